@@ -1,0 +1,58 @@
+cmake_minimum_required(VERSION 3.25)
+project(imu-fusiond VERSION 0.1.0 DESCRIPTION "Multi-IMU attitude and heading reference service" LANGUAGES C CXX)
+
+# ---- Build settings ---------------------------------------------------------
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(IMU_WERROR "Treat compiler warnings as errors (on in CI)" OFF)
+set(IMU_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined")
+option(IMU_BUILD_TESTS "Build the test suite" ON)
+option(IMU_BUILD_BENCHMARKS "Build the benchmarks" ON)
+
+add_library(imu_warnings INTERFACE)
+target_compile_options(imu_warnings INTERFACE
+  $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion
+  -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual -Wnull-dereference -Wdouble-promotion>
+  $<$<BOOL:${IMU_WERROR}>:-Werror>)
+if(IMU_SANITIZE)
+  add_compile_options(-fsanitize=${IMU_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${IMU_SANITIZE})
+endif()
+
+include(GNUInstallDirs)
+
+# ---- Dependencies (Debian packages, installed by tools/install-deps) --------
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(CycloneDDS 0.10 REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(GPIODCXX REQUIRED IMPORTED_TARGET libgpiodcxx)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+
+# Every DDS participant started by a test or the quick start stays on loopback.
+set(IMU_LOOPBACK_DDS_URI "file://${CMAKE_CURRENT_SOURCE_DIR}/config/cyclonedds-loopback.xml")
+
+# ---- The product, dependencies pointing one way: fusion <- hal <- daemon ----
+add_subdirectory(fusion)
+add_subdirectory(hal)
+add_subdirectory(idl)
+add_subdirectory(daemon)
+add_subdirectory(tools)
+
+if(IMU_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,19 @@
+# imuctl: one executable, one file per subcommand (tools/imuctl/<name>_command.cpp), each
+# registering itself with the command table in tools/imuctl/command_registry.hpp.
+file(GLOB imuctl_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/imuctl/*.cpp")
+add_executable(imuctl ${imuctl_sources})
+target_include_directories(imuctl PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(imuctl PRIVATE imu_daemon_core CLI11::CLI11 imu_warnings)
+install(TARGETS imuctl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+if(IMU_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  file(GLOB bench_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp")
+  foreach(src ${bench_sources})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+    target_link_libraries(${name} PRIVATE imu_daemon_core benchmark::benchmark imu_warnings)
+    target_compile_definitions(${name} PRIVATE IMU_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+  endforeach()
+endif()
