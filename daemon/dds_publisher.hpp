@@ -1,0 +1,93 @@
+// Publishes the service's topics on Cyclone DDS. Runs on the publisher thread only; the
+// sampling thread never calls into DDS.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "daemon/cycle_record.hpp"
+#include "daemon/dds_entities.hpp"
+
+namespace imu::daemon {
+
+struct DdsPublisherOptions {
+  int domain_id = 0;
+  std::string topic_prefix = "rt/";
+  std::string frame_id = "imu_link";
+  std::string world_frame = "enu";
+  std::vector<std::string> sensor_names;  // one raw topic each
+  bool publish_raw = true;
+  bool publish_mag = true;
+};
+
+struct SensorHealthInfo {
+  std::string name;
+  unsigned mux_channel = 0;
+  unsigned address = 0;
+};
+
+struct HealthInfo {
+  std::string state = "running";
+  double rate_hz = 0.0;
+  double period_jitter_p99_us = 0.0;
+  double period_jitter_max_us = 0.0;
+  double bus_time_per_cycle_us = 0.0;
+  std::string calibration_state = "identity";
+};
+
+struct CalibrationInfo {
+  std::string source = "identity";
+  struct Sensor {
+    std::string name, key;
+    double gyro_bias_radps[3]{};
+    double accel_bias_mps2[3]{};
+    double accel_correction[9]{1, 0, 0, 0, 1, 0, 0, 0, 1};
+    double hard_iron_uT[3]{};
+    double soft_iron[9]{1, 0, 0, 0, 1, 0, 0, 0, 1};
+    double mag_residual_uT = 0.0;
+  };
+  std::vector<Sensor> sensors;
+};
+
+class DdsPublisher {
+ public:
+  // Creates the participant, topics and writers; throws std::runtime_error on failure.
+  explicit DdsPublisher(const DdsPublisherOptions& options);
+  ~DdsPublisher();
+  DdsPublisher(const DdsPublisher&) = delete;
+  DdsPublisher& operator=(const DdsPublisher&) = delete;
+
+  // rt/imu/data, the attitude topic, and (when present) rt/imu/mag and rt/imu{k}/data_raw.
+  void publish_cycle(const CycleRecord& record, std::int64_t realtime_ns);
+  void publish_health(const CycleRecord& latest, const HealthInfo& info,
+                      const std::vector<SensorHealthInfo>& sensors, std::int64_t realtime_ns);
+  void publish_calibration(const CalibrationInfo& info, std::int64_t realtime_ns);
+
+  // Matched subscriptions per topic, for status.
+  struct Subscribers {
+    std::uint32_t imu = 0, mag = 0, attitude = 0, health = 0, calibration = 0, raw = 0;
+  };
+  Subscribers subscribers() const;
+  std::uint64_t write_errors() const { return write_errors_; }
+
+ private:
+  void write(dds_entity_t writer, const void* sample);
+
+  DdsPublisherOptions options_;
+  DdsEntity participant_;
+  dds_entity_t imu_writer_ = 0, mag_writer_ = 0, attitude_writer_ = 0, health_writer_ = 0,
+               calibration_writer_ = 0;
+  std::vector<dds_entity_t> raw_writers_;
+  std::uint64_t write_errors_ = 0;
+};
+
+// Wall-clock nanoseconds split the ROS way.
+struct RosTime {
+  std::int32_t sec;
+  std::uint32_t nanosec;
+};
+RosTime to_ros_time(std::int64_t realtime_ns);
+
+}  // namespace imu::daemon
