@@ -1,0 +1,28 @@
+// The control socket's protocol: one JSON object per line each way.
+//   request:  {"v": 1, "id": <any>, "cmd": "<name>", ...arguments}
+//   reply:    {"v": 1, "id": <same>, "ok": true, "result": {...}}
+//          or {"v": 1, "id": <same>, "ok": false, "error": {"code": "<code>", "message": "..."}}
+// Error codes: bad_request (not JSON, not an object, missing/wrong field), too_large,
+// unknown_command, unsupported_version, busy, failed, rate_limited.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <string>
+
+namespace imu::daemon {
+
+inline constexpr int kControlProtocolVersion = 1;
+
+struct ControlError {
+  std::string code;
+  std::string message;
+};
+
+// Parses one request line; on failure fills `error` and returns false.
+bool parse_control_request(const std::string& line, nlohmann::json& request, ControlError& error);
+
+nlohmann::json make_control_reply(const nlohmann::json& id, const nlohmann::json& result);
+nlohmann::json make_control_error(const nlohmann::json& id, const ControlError& error);
+
+}  // namespace imu::daemon

@@ -1,0 +1,58 @@
+#include "daemon/realtime.hpp"
+
+#include <pthread.h>
+#include <sched.h>
+#include <sys/mman.h>
+
+#include <cerrno>
+#include <cstring>
+
+namespace imu::daemon {
+
+void lock_process_memory(const RealtimeRequest& request, RealtimeOutcome& outcome) {
+  if (!request.lock_memory) return;
+  if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {
+    outcome.memory_locked = true;
+  } else {
+    outcome.warnings.push_back(std::string("mlockall failed (") + std::strerror(errno) +
+                               "): pages may fault in the sampling loop; raise LimitMEMLOCK");
+  }
+}
+
+void make_current_thread_realtime(const RealtimeRequest& request, RealtimeOutcome& outcome) {
+  if (request.fifo_priority > 0) {
+    sched_param param{};
+    param.sched_priority = request.fifo_priority;
+    const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
+    if (rc == 0) {
+      outcome.fifo = true;
+    } else {
+      outcome.warnings.push_back("SCHED_FIFO priority " + std::to_string(request.fifo_priority) +
+                                 " not permitted (" + std::strerror(rc) +
+                                 "); sampling with normal scheduling. Grant LimitRTPRIO or CAP_SYS_NICE.");
+    }
+  }
+  if (request.cpu >= 0) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(static_cast<unsigned>(request.cpu), &set);
+    const int rc = pthread_setaffinity_np(pthread_self(), sizeof set, &set);
+    if (rc == 0) {
+      outcome.pinned = true;
+    } else {
+      outcome.warnings.push_back("cannot pin the sampling thread to CPU " + std::to_string(request.cpu) + " (" +
+                                 std::strerror(rc) + ")");
+    }
+  }
+}
+
+void prefault_stack(std::size_t bytes) {
+  constexpr std::size_t kMax = 256 * 1024;
+  volatile unsigned char buffer[kMax];
+  const std::size_t n = bytes < kMax ? bytes : kMax;
+  for (std::size_t i = 0; i < n; i += 4096) buffer[i] = 0;
+  const unsigned char touched = buffer[0];  // reading back keeps the writes
+  (void)touched;
+}
+
+}  // namespace imu::daemon

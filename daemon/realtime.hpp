@@ -1,0 +1,32 @@
+// Real-time set-up of the sampling thread. Each step that the system refuses (no
+// CAP_SYS_NICE / RLIMIT_RTPRIO, no RLIMIT_MEMLOCK) is reported, and the service carries on
+// with normal scheduling rather than fail.
+#pragma once
+
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace imu::daemon {
+
+struct RealtimeRequest {
+  int fifo_priority = 50;  // 0: keep SCHED_OTHER
+  bool lock_memory = true;
+  int cpu = -1;            // -1: any CPU
+};
+
+struct RealtimeOutcome {
+  bool fifo = false;
+  bool memory_locked = false;
+  bool pinned = false;
+  std::vector<std::string> warnings;  // one line each, for the log
+};
+
+// mlockall for the whole process; call once before starting threads.
+void lock_process_memory(const RealtimeRequest& request, RealtimeOutcome& outcome);
+// Scheduling and affinity of the calling thread.
+void make_current_thread_realtime(const RealtimeRequest& request, RealtimeOutcome& outcome);
+// Touches `bytes` of stack so page faults happen now, not in the loop.
+void prefault_stack(std::size_t bytes);
+
+}  // namespace imu::daemon
