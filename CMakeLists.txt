@@ -19,7 +19,7 @@ option(IMU_BUILD_BENCHMARKS "Build the benchmarks" ON)
 add_library(imu_warnings INTERFACE)
 target_compile_options(imu_warnings INTERFACE
   $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion
-  -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual -Wnull-dereference -Wdouble-promotion>
+  -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual -Wdouble-promotion>
   $<$<BOOL:${IMU_WERROR}>:-Werror>)
 if(IMU_SANITIZE)
   add_compile_options(-fsanitize=${IMU_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)

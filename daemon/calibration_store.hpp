@@ -1,0 +1,55 @@
+// The daemon's calibration store: one YAML file in the state directory holding every
+// sensor's calibration, keyed by where the sensor sits (bus, mux channel, address) so a
+// sensor moved to another channel is not given another sensor's numbers. Loaded at start,
+// written atomically (temp file, fsync, rename, fsync of the directory) and never from the
+// sampling thread. A bad file never stops the service: it is reported and identity used.
+#pragma once
+
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fusion/sensor_calibration.hpp"
+
+namespace imu::daemon {
+
+struct StoredCalibration {
+  std::string key;   // e.g. "/dev/i2c-1:mux0x70:ch2:0x68"
+  std::string name;  // the sensor's name when it was saved (informative)
+  std::string updated_utc;
+  fusion::SensorCalibration calibration;
+  double mag_residual_uT = 0.0;
+  double mag_coverage = 0.0;
+  double accel_residual_mps2 = 0.0;
+  bool has_gyro = false, has_accel = false, has_mag = false;  // which parts were calibrated
+};
+
+enum class CalibrationFileState { loaded, missing, corrupt, unusable };
+const char* to_string(CalibrationFileState state);
+
+struct CalibrationLoadResult {
+  CalibrationFileState state = CalibrationFileState::missing;
+  std::string message;  // why corrupt/unusable, with the file and line where known
+  std::map<std::string, StoredCalibration> entries;  // by key
+};
+
+std::string calibration_key(const std::string& bus, bool mux_enabled, int mux_address, int mux_channel,
+                            int address);
+
+// Never throws: a missing, truncated, corrupt or inconsistent file gives state != loaded and
+// a message; individual unusable entries (non-finite, singular) are dropped and reported.
+CalibrationLoadResult load_calibration_store(const std::string& path);
+
+// Atomic replace. Returns an empty string on success or the reason (ENOSPC, EROFS, ...).
+std::string save_calibration_store(const std::string& path, const std::map<std::string, StoredCalibration>& entries);
+
+// The contract's single-sensor file (`imuctl calibrate mag --output CAL.yaml`): top-level
+// hard_iron_uT and soft_iron, and optionally gyro_bias_radps, accel_bias_mps2,
+// accel_correction. Throws std::runtime_error naming the file, line and key.
+StoredCalibration load_sensor_calibration_file(const std::string& path);
+
+// Writes `text` to `path` atomically; returns "" or the reason.
+std::string write_file_atomically(const std::string& path, const std::string& text);
+
+}  // namespace imu::daemon
