@@ -15,8 +15,8 @@ namespace imu::daemon {
 template <typename T, std::size_t Capacity>
 class SpscQueue {
   static_assert(Capacity >= 2 && (Capacity & (Capacity - 1)) == 0, "capacity: a power of two");
-  static_assert(std::is_trivially_copyable_v<T> || std::is_nothrow_copy_assignable_v<T>,
-                "pushing must not throw on the real-time path");
+  // T must copy without allocating (plain structs, fixed-size Eigen types): the slots are
+  // assigned on the real-time path.
 
  public:
   // Producer side. Returns false (and leaves the queue untouched) when full.

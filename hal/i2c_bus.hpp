@@ -2,6 +2,8 @@
 // register-level simulated board in tests. Errors come back as values carrying errno.
 #pragma once
 
+#include <cerrno>
+#include <cstddef>
 #include <cstdint>
 #include <span>
 #include <system_error>
@@ -18,6 +20,11 @@ struct I2cMessage {
   std::uint16_t length = 0;
 };
 
+// The most messages one transfer may carry. Linux refuses more than 42 in one I2C_RDWR
+// (I2C_RDWR_IOCTL_MAX_MSGS); every bus here uses the same cap so code that works on the
+// simulated board also works on hardware.
+inline constexpr std::size_t kMaxI2cMessagesPerTransfer = 42;
+
 class I2cBus {
  public:
   virtual ~I2cBus() = default;
@@ -28,6 +35,41 @@ class I2cBus {
 
 inline std::error_code errno_error(int errno_value) {
   return {errno_value, std::generic_category()};
+}
+
+// True for the errors Linux adapters report when the addressed device did not acknowledge.
+inline bool is_nack(const std::error_code& ec) {
+  const std::error_condition c = ec.default_error_condition();
+  return c == std::error_condition(ENXIO, std::generic_category()) ||
+         c == std::error_condition(EREMOTEIO, std::generic_category());
+}
+
+// ---- Register access as most sensors speak it (allocation-free helpers) ----------------
+
+// Writes one register: a single message [reg, value].
+inline std::error_code write_register(I2cBus& bus, std::uint16_t address, std::uint8_t reg,
+                                      std::uint8_t value) {
+  std::uint8_t bytes[2] = {reg, value};
+  I2cMessage message{address, false, bytes, 2};
+  return bus.transfer(std::span<I2cMessage>(&message, 1));
+}
+
+// Reads out.size() consecutive registers from `reg` on: a write of the register pointer,
+// a repeated START, then the read (one transfer, so nothing can come between).
+inline std::error_code read_registers(I2cBus& bus, std::uint16_t address, std::uint8_t reg,
+                                      std::span<std::uint8_t> out) {
+  if (out.empty() || out.size() > 0xFFFFU) return errno_error(EINVAL);
+  std::uint8_t pointer = reg;
+  I2cMessage messages[2] = {
+      {address, false, &pointer, 1},
+      {address, true, out.data(), static_cast<std::uint16_t>(out.size())},
+  };
+  return bus.transfer(messages);
+}
+
+inline std::error_code read_register(I2cBus& bus, std::uint16_t address, std::uint8_t reg,
+                                     std::uint8_t& value) {
+  return read_registers(bus, address, reg, std::span<std::uint8_t>(&value, 1));
 }
 
 }  // namespace imu::hal

@@ -2,13 +2,23 @@
 # loopback-only Cyclone DDS configuration before any participant exists.
 include(GoogleTest)
 
-set(IMU_TEST_ENVIRONMENT
-  "CYCLONEDDS_URI=${IMU_LOOPBACK_DDS_URI}"
-  "IMU_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
-  "IMU_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared"
-  "IMU_BINARY_DIR=${PROJECT_BINARY_DIR}"
-  "IMU_FUSIOND=$<TARGET_FILE:imu-fusiond>"
-  "IMUCTL=$<TARGET_FILE:imuctl>")
+# The loopback URI is also set per test (ctest's ENVIRONMENT) so that it is in place even
+# for a process that is not a GoogleTest executable.
+set(IMU_TEST_ENVIRONMENT "CYCLONEDDS_URI=${IMU_LOOPBACK_DDS_URI}")
+
+# One entry point for all test executables; see support/test_main.cpp for why the paths are
+# compiled in.
+add_library(imu_test_main STATIC support/test_main.cpp)
+target_link_libraries(imu_test_main PUBLIC GTest::gtest GTest::gmock PRIVATE imu_warnings)
+target_compile_definitions(imu_test_main PRIVATE
+  "IMU_TEST_CYCLONEDDS_URI=\"${IMU_LOOPBACK_DDS_URI}\""
+  "IMU_TEST_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\""
+  "IMU_TEST_SHARED_DIR=\"${PROJECT_SOURCE_DIR}/../shared\""
+  "IMU_TEST_BINARY_DIR=\"${PROJECT_BINARY_DIR}\""
+  "IMU_TEST_FUSIOND=\"$<TARGET_FILE:imu-fusiond>\""
+  "IMU_TEST_IMUCTL=\"$<TARGET_FILE:imuctl>\"")
+# Tests start these programs.
+add_dependencies(imu_test_main imu-fusiond imuctl)
 
 if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/shim/CMakeLists.txt")
   add_subdirectory(shim)
@@ -20,7 +30,7 @@ function(imu_add_test_area area)
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
     target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
-    target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gmock GTest::gtest_main imu_warnings)
+    target_link_libraries(${name} PRIVATE ${ARGN} imu_test_main imu_warnings)
     gtest_discover_tests(${name}
       DISCOVERY_MODE PRE_TEST
       DISCOVERY_TIMEOUT 60

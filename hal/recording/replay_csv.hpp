@@ -7,6 +7,7 @@
 #include <array>
 #include <cstddef>
 #include <memory>
+#include <span>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -41,13 +42,16 @@ class ReplayCsvReader {
   // Opens `path` and reads the header. Looks for sensors 0..sensor_count-1; a sensor whose
   // gyr/acc columns are all missing is an error (ReplayCsvError naming the column); a
   // missing mag{k} triple means that sensor has no magnetometer.
+  // (Implementation: every gyr{k}_x..z and acc{k}_x..z column must be present, and a mag
+  // triple must be complete or absent; errors name the first missing column, line 1.)
   ReplayCsvReader(const std::string& path, int sensor_count);
   ~ReplayCsvReader();
   ReplayCsvReader(const ReplayCsvReader&) = delete;
   ReplayCsvReader& operator=(const ReplayCsvReader&) = delete;
 
   // Reads the next row; false at the end of the file. Throws ReplayCsvError for a cell that
-  // is not a number, a short row, or a t that does not increase.
+  // is not a number, a short row, or a t that does not increase. Blank lines are skipped.
+  // A triple with any absent component counts as absent (has_* false).
   bool next(ReplayRow& row);
   std::size_t line_number() const;  // of the row last returned
   const std::string& path() const;
@@ -66,5 +70,35 @@ struct QuaternionSeries {
   std::vector<double> movement;      // the `movement` column if present, else empty
 };
 QuaternionSeries read_quaternion_csv(const std::string& path);
+
+// Writes an estimate file: header `t,qw,qx,qy,qz` followed by `extra_columns`, one row per
+// call to write_row. Rows go to a temporary file beside `path`; commit() flushes, fsyncs
+// and renames it over `path` atomically (and fsyncs the directory), so a reader never sees
+// a half-written file. Without commit() the destructor removes the temporary file.
+// Numbers are written in shortest round-trip form; NaN is written as an empty cell.
+// Throws std::runtime_error on I/O failure (with errno text).
+class ReplayCsvWriter {
+ public:
+  ReplayCsvWriter(const std::string& path, std::vector<std::string> extra_columns = {});
+  ~ReplayCsvWriter();
+  ReplayCsvWriter(const ReplayCsvWriter&) = delete;
+  ReplayCsvWriter& operator=(const ReplayCsvWriter&) = delete;
+
+  // `extras` must hold exactly extra_columns().size() values (else std::invalid_argument).
+  void write_row(double t_s, const fusion::Quat& q, std::span<const double> extras = {});
+  void commit();
+  const std::vector<std::string>& extra_columns() const { return extra_columns_; }
+  const std::string& path() const { return path_; }
+  const std::string& temp_path() const { return temp_path_; }
+
+ private:
+  std::string path_;
+  std::string temp_path_;
+  std::vector<std::string> extra_columns_;
+  int fd_ = -1;
+  std::string buffer_;
+  bool committed_ = false;
+  void flush_buffer();
+};
 
 }  // namespace imu::hal

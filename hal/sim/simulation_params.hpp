@@ -1,10 +1,13 @@
 // Everything that defines a simulated board run: the motion, the environment, each
 // sensor's error figures and the injected faults. Filled from the `sim:` config section.
+// Every field has a default, so a run needs nothing but the sensor placements.
 #pragma once
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "fusion/types.hpp"
@@ -17,14 +20,35 @@ enum class MotionKind {
   translation,  // fixed attitude, band-limited random linear acceleration up to max_accel_mps2
   combined,     // rotation and translation together
   tumble,       // slow rotation through all orientations (for magnetometer/accel calibration)
+  spin,         // constant rate max_rate_dps about spin_axis_board (a rate table)
 };
 
 struct MotionParams {
   MotionKind kind = MotionKind::rest;
+  // Attitude at t = 0 as [yaw, pitch, roll], q_world_from_board = Rz(yaw)·Ry(pitch)·Rx(roll).
+  // Used by the first motion only; a later switch (Trajectory::set_motion) keeps the attitude
+  // the board has at the switch.
   std::array<double, 3> initial_ypr_deg{0.0, 0.0, 0.0};
+  // rotation/combined: the peak |angular rate| of the steady motion (reached, not just bounded:
+  // the random amplitudes are scaled so that the largest rate over a whole period equals it).
+  // spin: the constant rate.
   double max_rate_dps = 100.0;
+  // translation/combined: the peak |linear acceleration| of the board origin, same meaning.
   double max_accel_mps2 = 2.0;
-  double bandwidth_hz = 0.5;  // how quickly the motion changes
+  // Highest frequency of the random motion; its tones lie in [bandwidth/4, bandwidth].
+  double bandwidth_hz = 0.5;
+  // The motion spins up smoothly from rest over this time (at t = 0 and after a switch), by
+  // running its clock slower at first: the angular rate never exceeds the steady peak while it
+  // ramps (the linear acceleration may, by up to about 1.9·v_peak/ramp_s). After a switch the
+  // old rate and velocity fade out over the same time. 0 starts at full motion at once (and a
+  // switch then makes the rate jump).
+  double ramp_s = 1.0;
+  // tumble: the time in which the body-frame directions of gravity and of the field sweep the
+  // whole sphere (every direction within ~20 deg; ~10 deg after two periods). The board spins
+  // 9.5 times about its start-up vertical while that axis turns over once; peak ~57 dps at 60 s.
+  double tumble_period_s = 60.0;
+  // spin: the axis, in board axes at the start of the motion (normalised; zero = z).
+  fusion::Vec3 spin_axis_board = fusion::Vec3::UnitZ();
 };
 
 struct EnvironmentParams {
@@ -32,9 +56,15 @@ struct EnvironmentParams {
   // 49 uT with 64 deg dip.
   fusion::Vec3 field_world_uT{0.0, 21.5, -44.0};
   double gravity_mps2 = fusion::kStandardGravity_mps2;
+  // Die temperature: starts at temperature_degC and warms by temperature_warmup_degC with
+  // time constant temperature_warmup_tau_s (self-heating after power-on); 0 = constant.
+  double temperature_degC = 25.0;
+  double temperature_warmup_degC = 0.0;
+  double temperature_warmup_tau_s = 300.0;
 };
 
-// Error figures of one MPU-9250; defaults from the datasheet (typical values).
+// Error figures of one MPU-9250; defaults from the datasheet (typical values). Each "uniform
+// +-" figure is drawn once per sensor at power-on from the run's seed (independent per sensor).
 struct SensorErrorParams {
   double gyro_noise_density_dps_rthz = 0.01;         // 0.01 dps/sqrt(Hz)
   double gyro_turn_on_bias_dps = 5.0;                // uniform in +-this per axis
@@ -47,16 +77,57 @@ struct SensorErrorParams {
   double mag_noise_uT = 0.6;                         // white, per sample (1 sigma)
   double mag_hard_iron_uT = 0.0;                     // uniform +- per axis
   double mag_soft_iron = 0.0;                        // uniform +- per matrix term (symmetric)
+  // Additions beyond the original figures (all off by default):
+  double accel_bias_random_walk_mps2_rts = 0.0;      // m/s^2/sqrt(s)
+  double gyro_bias_tempco_dps_per_degC = 0.0;        // uniform +- per axis, times (T - 25 degC)
 };
 
-enum class FaultKind { disconnect, stuck, spikes, bias_step, saturation, bus_errors };
+// Datasheet tolerances of the MPU-9250 (PS-MPU-9250A-01 rev 1.1, typical/max columns) and a
+// plausible board-level iron: a harder test than the all-zero defaults above.
+inline SensorErrorParams mpu9250_datasheet_errors() {
+  SensorErrorParams e;
+  e.gyro_scale_error = 0.03;      // sensitivity tolerance +-3 %
+  e.accel_bias_mps2 = 0.6;        // zero-g offset +-60 mg (x, y)
+  e.accel_scale_error = 0.03;     // sensitivity tolerance +-3 %
+  e.misalignment_rad = 0.02;      // cross-axis sensitivity +-2 %
+  e.mag_hard_iron_uT = 30.0;      // board and chip offset, tens of uT
+  e.mag_soft_iron = 0.05;         // a few percent of soft-iron distortion
+  return e;
+}
 
+enum class FaultKind {
+  disconnect,  // register level: the sensor NACKs every transfer
+  stuck,       // register level: the registers freeze
+  spikes,      // occasional outliers on gyro and accel
+  bias_step,   // the gyro bias jumps by `magnitude` along `direction`, for the window
+  saturation,  // the gyro is driven beyond full scale
+  bus_errors,  // register level: transfers fail at rate `magnitude`
+  mag_disturbance,  // extra magnetic field (uniform in the world, or a dipole on the board)
+};
+
+// The physics applies spikes, bias_step, saturation and mag_disturbance; the register models
+// apply the others. A fault is active for start_s <= t < end_s.
 struct FaultSpec {
-  int sensor = 0;
+  int sensor = 0;  // index in `sensors`; -1 = every sensor (a shock, a magnet near the board)
   FaultKind kind = FaultKind::disconnect;
   double start_s = 0.0;
   double end_s = 1e300;
-  double magnitude = 0.0;  // kind-specific: spike size (rad/s), bias step (rad/s), error rate
+  // Kind-specific size; 0 selects the kind's default:
+  //   spikes: gyro spike size, rad/s (default 10)   bias_step: rad/s (default 0.05)
+  //   saturation: extra rate, rad/s (default 50, beyond the 2000 dps full scale)
+  //   mag_disturbance: field at the board origin, uT (default 20)   bus_errors: error rate
+  double magnitude = 0.0;
+  // spikes: accelerometer spike size, m/s^2 (0 = default 50).
+  double accel_magnitude_mps2 = 0.0;
+  // spikes: chance that a sample carries a spike (0 = default 0.02).
+  double probability = 0.0;
+  // bias_step, saturation: direction in sensor axes. mag_disturbance: the direction of the
+  // uniform field (world axes) or of the dipole moment (board axes). Normalised when used.
+  fusion::Vec3 direction = fusion::Vec3::UnitX();
+  // mag_disturbance: zero = a uniform field in the world frame (e.g. walking past a steel
+  // cabinet); non-zero = a dipole fixed to the board at this point (board frame, m), e.g. a
+  // motor or a battery lead, whose field differs from sensor to sensor.
+  fusion::Vec3 source_position_m = fusion::Vec3::Zero();
 };
 
 struct SensorPlacement {
@@ -70,8 +141,100 @@ struct SimulationParams {
   MotionParams motion;
   EnvironmentParams environment;
   SensorErrorParams errors;
-  std::vector<SensorPlacement> sensors;  // board geometry, in config order
+  std::vector<SensorPlacement> sensors;  // board geometry, in config order (empty: the thesis board)
   std::vector<FaultSpec> faults;
 };
+
+// The thesis board: a 2x2 grid, one inch by 1.4 inch, all sensors aligned with the board.
+inline std::vector<SensorPlacement> thesis_board_sensors() {
+  return {
+      {"imu0", fusion::Vec3(0.0, 0.0, 0.0), fusion::Mat3::Identity()},
+      {"imu1", fusion::Vec3(0.0254, 0.0, 0.0), fusion::Mat3::Identity()},
+      {"imu2", fusion::Vec3(0.0, 0.03556, 0.0), fusion::Mat3::Identity()},
+      {"imu3", fusion::Vec3(0.0254, 0.03556, 0.0), fusion::Mat3::Identity()},
+  };
+}
+
+// Named motions for the accuracy scenarios:
+//   "rest"     the board still
+//   "moderate" rotation up to 200 dps and translation up to 2 m/s^2, tones up to 0.5 Hz
+//   "fast"     rotation peaking at 500 dps and translation at 6 m/s^2, tones up to 1.5 Hz
+//   "tumble"   the calibration sweep (all orientations within a minute)
+// Unknown name: nullopt.
+inline std::optional<MotionParams> motion_preset(std::string_view name) {
+  MotionParams m;
+  if (name == "rest") {
+    m.kind = MotionKind::rest;
+  } else if (name == "moderate") {
+    m.kind = MotionKind::combined;
+    m.max_rate_dps = 200.0;
+    m.max_accel_mps2 = 2.0;
+    m.bandwidth_hz = 0.5;
+  } else if (name == "fast") {
+    m.kind = MotionKind::combined;
+    m.max_rate_dps = 500.0;
+    m.max_accel_mps2 = 6.0;
+    m.bandwidth_hz = 1.5;
+  } else if (name == "tumble") {
+    m.kind = MotionKind::tumble;
+    m.tumble_period_s = 60.0;
+  } else {
+    return std::nullopt;
+  }
+  return m;
+}
+
+// Config spellings (the enumerator names).
+inline std::optional<MotionKind> motion_kind_from_string(std::string_view s) {
+  if (s == "rest") return MotionKind::rest;
+  if (s == "rotation") return MotionKind::rotation;
+  if (s == "translation") return MotionKind::translation;
+  if (s == "combined") return MotionKind::combined;
+  if (s == "tumble") return MotionKind::tumble;
+  if (s == "spin") return MotionKind::spin;
+  return std::nullopt;
+}
+
+inline std::optional<FaultKind> fault_kind_from_string(std::string_view s) {
+  if (s == "disconnect") return FaultKind::disconnect;
+  if (s == "stuck") return FaultKind::stuck;
+  if (s == "spikes") return FaultKind::spikes;
+  if (s == "bias_step") return FaultKind::bias_step;
+  if (s == "saturation") return FaultKind::saturation;
+  if (s == "bus_errors") return FaultKind::bus_errors;
+  if (s == "mag_disturbance") return FaultKind::mag_disturbance;
+  return std::nullopt;
+}
+
+inline constexpr std::string_view to_string(FaultKind kind) {
+  switch (kind) {
+    case FaultKind::disconnect: return "disconnect";
+    case FaultKind::stuck: return "stuck";
+    case FaultKind::spikes: return "spikes";
+    case FaultKind::bias_step: return "bias_step";
+    case FaultKind::saturation: return "saturation";
+    case FaultKind::bus_errors: return "bus_errors";
+    case FaultKind::mag_disturbance: return "mag_disturbance";
+  }
+  return "unknown";
+}
+
+inline constexpr std::string_view to_string(MotionKind kind) {
+  switch (kind) {
+    case MotionKind::rest: return "rest";
+    case MotionKind::rotation: return "rotation";
+    case MotionKind::translation: return "translation";
+    case MotionKind::combined: return "combined";
+    case MotionKind::tumble: return "tumble";
+    case MotionKind::spin: return "spin";
+  }
+  return "unknown";
+}
+
+// Whether `fault` is active for sensor `sensor_index` at time t_s.
+inline bool fault_active(const FaultSpec& fault, int sensor_index, double t_s) {
+  return (fault.sensor < 0 || fault.sensor == sensor_index) && t_s >= fault.start_s &&
+         t_s < fault.end_s;
+}
 
 }  // namespace imu::hal::sim

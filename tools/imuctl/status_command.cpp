@@ -21,10 +21,8 @@ struct StatusOptions {
   int count = 0;  // --watch iterations, 0 = until Ctrl-C
 };
 
-std::string fmt(const char* format, double value) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof buffer, format, value);
-  return buffer;
+double element(const nlohmann::json& array, std::size_t index) {
+  return array.is_array() && index < array.size() && array[index].is_number() ? array[index].get<double>() : 0.0;
 }
 
 void print_table(const nlohmann::json& s, bool colour) {
@@ -45,7 +43,7 @@ void print_table(const nlohmann::json& s, bool colour) {
   const auto& f = s["filter"];
   std::printf("filter yaw %+.2f  pitch %+.2f  roll %+.2f deg  bias [%+.4f %+.4f %+.4f] deg/s  resets %u  flags %s\n",
               f.value("yaw_deg", 0.0), f.value("pitch_deg", 0.0), f.value("roll_deg", 0.0),
-              f["gyro_bias_dps"].value(0, 0.0), f["gyro_bias_dps"].value(1, 0.0), f["gyro_bias_dps"].value(2, 0.0),
+              element(f["gyro_bias_dps"], 0), element(f["gyro_bias_dps"], 1), element(f["gyro_bias_dps"], 2),
               f.value("reset_counter", 0u), f.value("flags_text", std::string("")).c_str());
   std::printf("\n%-8s %-9s %4s %5s %10s %8s %8s %8s  %-24s %s\n", "sensor", "state", "chan", "addr", "samples",
               "errors", "rejects", "mag ovf", "gyro bias [deg/s]", "calibration");
@@ -58,8 +56,8 @@ void print_table(const nlohmann::json& s, bool colour) {
                 static_cast<unsigned long long>(sensor.value("read_errors", 0ULL)),
                 static_cast<unsigned long long>(sensor.value("rejections", 0ULL)),
                 static_cast<unsigned long long>(sensor.value("mag_overflows", 0ULL)),
-                sensor["gyro_bias_dps"].value(0, 0.0), sensor["gyro_bias_dps"].value(1, 0.0),
-                sensor["gyro_bias_dps"].value(2, 0.0), sensor.value("calibration", std::string("")).c_str());
+                element(sensor["gyro_bias_dps"], 0), element(sensor["gyro_bias_dps"], 1),
+                element(sensor["gyro_bias_dps"], 2), sensor.value("calibration", std::string("")).c_str());
   }
   if (s.contains("dds")) {
     const auto& d = s["dds"];

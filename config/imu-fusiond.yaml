@@ -1,0 +1,413 @@
+# imu-fusiond configuration, installed as /etc/imu-fusion/imu-fusiond.yaml.
+# Every key is shown with its default, so delete any you do not change: only board.sensors (each
+# with a name) is required. Units are in the key names (_hz, _s, _m, _deg, _dps, _uT, _mps2).
+# The key reference is config/README.md; `imu-fusiond --check-config FILE` validates a file.
+# Sensors below: the thesis board, four MPU-9250 on TCA9548A channels 2, 4, 5, 7 in a 2x2 grid.
+
+# The sensor board: how it is reached and where each sensor sits.
+board:
+  # Which board to read. simulated: the register-level simulated board driven by the sim section
+  # (no hardware); linux_i2c: the real board on i2c_device. Default: linux_i2c. Allowed:
+  # simulated, linux_i2c.
+  kind: linux_i2c
+  # Linux I2C adapter (i2c-dev) the board is connected to. Default: /dev/i2c-1. Allowed: non-empty
+  # text.
+  i2c_device: /dev/i2c-1
+  # I2C clock of the adapter. Linux sets it in the device tree (e.g.
+  # dtparam=i2c_arm_baudrate=400000 on a Raspberry Pi); the service budgets the sampling cycle
+  # with it and the simulated bus times transfers with it. Unit: Hz. Default: 400000. Allowed:
+  # 100000, 400000.
+  bus_speed_hz: 400000
+  # TCA9548A I2C multiplexer in front of the sensors.
+  mux:
+    # The sensors sit behind the multiplexer. false: all on the adapter directly, told apart by
+    # address alone (so at most two, 0x68 and 0x69). Default: true. Allowed: true, false.
+    enabled: true
+    # 7-bit I2C address of the multiplexer (0x70 plus the A2..A0 straps). Default: 0x70. Allowed:
+    # 0x70 to 0x77.
+    address: 0x70
+    # GPIO wired to the multiplexer's active-low RESET, pulsed to recover a stuck bus.
+    reset_gpio:
+      # GPIO chip: a name in /dev (gpiochip0) or a full path. Default: gpiochip0. Allowed:
+      # non-empty text.
+      chip: gpiochip0
+      # Line offset on the chip; -1 = not connected. Default: -1. Allowed: -1 to 1023.
+      line: -1
+  # GPIO wired to the sensors' INT (data ready) output; needed by sampler.data_ready_mode.
+  data_ready_gpio:
+    # GPIO chip: a name in /dev (gpiochip0) or a full path. Default: gpiochip0. Allowed: non-empty
+    # text.
+    chip: gpiochip0
+    # Line offset on the chip; -1 = not connected. Default: -1. Allowed: -1 to 1023.
+    line: -1
+  # The sensors, in order: sensor k is the k-th entry (0-based). Required. Allowed: 1 to 8
+  # entries.
+  sensors:
+    # Name of the sensor in status, logs and health topics; unique on the board. Required.
+    # Allowed: 1 to 32 characters from A-Z a-z 0-9 _ -.
+    - name: imu0
+      # Position of the sensor in the board frame (the lever arm used to combine the
+      # accelerometers). Unit: m. Default: [0, 0, 0]. Allowed: each -10 to 10.
+      position_m: [0, 0, 0]
+      # Orientation of the sensor's axes in the board frame, [yaw, pitch, roll]:
+      # R_board_from_sensor = Rz(yaw)·Ry(pitch)·Rx(roll). Unit: deg. Default: [0, 0, 0].
+      # Allowed: each -360 to 360.
+      rotation_deg: [0, 0, 0]
+      # Multiplexer channel the sensor is on; unique when the multiplexer is enabled. The default
+      # depends on the entry's position: 2, 4, 5, 7 (the thesis board), then 0, 1, 3, 6. Default:
+      # 2. Allowed: 0 to 7.
+      mux_channel: 2
+      # 7-bit I2C address of the MPU-9250: 0x68 with AD0 low, 0x69 with AD0 high. Default: 0x68.
+      # Allowed: 0x68, 0x69.
+      address: 0x68
+      # Read the AK8963 magnetometer in the MPU-9250; false for a chip without one (MPU-6500) or
+      # with a broken one. Default: true. Allowed: true, false.
+      magnetometer: true
+      # Gyroscope full scale (GYRO_FS_SEL). At 2000 fast motion does not clip and the resolution
+      # (0.061 deg/s per LSB) is still below the noise. Unit: deg/s. Default: 2000. Allowed: 250,
+      # 500, 1000, 2000.
+      gyro_range_dps: 2000
+      # Accelerometer full scale (ACCEL_FS_SEL). 8 g leaves headroom for taps and vibration, which
+      # clip at 2 or 4 g and then bias the attitude; its resolution (0.24 mg per LSB) is ten times
+      # below the noise. Unit: g. Default: 8. Allowed: 2, 4, 8, 16.
+      accel_range_g: 8
+      # Digital low-pass bandwidth of gyroscope and accelerometer (DLPF_CFG and A_DLPF_CFG). Keep
+      # it below half of fusion.rate_hz against aliasing: 41 for 100 Hz, 92 for 200 Hz, 184 for
+      # 500 Hz. Unit: Hz. Default: 41. Allowed: 5, 10, 20, 41, 92, 184, 250.
+      dlpf_hz: 41
+      # This sensor's noise figures, replacing the fusion.* datasheet values (e.g. measured with
+      # imuctl allan); null = use fusion.*.
+      noise:
+        # Gyroscope white-noise density. Unit: deg/s/sqrt(Hz). Default: null. Allowed: > 0 and <=
+        # 1, or null.
+        gyro_noise_density_dps_rthz: null
+        # Accelerometer white-noise density. Unit: ug/sqrt(Hz). Default: null. Allowed: > 0 and <=
+        # 10000, or null.
+        accel_noise_density_ug_rthz: null
+        # Magnetometer noise per sample (1 sigma). Unit: uT. Default: null. Allowed: > 0 and <=
+        # 100, or null.
+        mag_noise_uT: null
+    - name: imu1
+      position_m: [0.0254, 0, 0]
+      rotation_deg: [0, 0, 0]
+      mux_channel: 4
+      address: 0x68
+      magnetometer: true
+      gyro_range_dps: 2000
+      accel_range_g: 8
+      dlpf_hz: 41
+      noise:
+        gyro_noise_density_dps_rthz: null
+        accel_noise_density_ug_rthz: null
+        mag_noise_uT: null
+    - name: imu2
+      position_m: [0, 0.03556, 0]
+      rotation_deg: [0, 0, 0]
+      mux_channel: 5
+      address: 0x68
+      magnetometer: true
+      gyro_range_dps: 2000
+      accel_range_g: 8
+      dlpf_hz: 41
+      noise:
+        gyro_noise_density_dps_rthz: null
+        accel_noise_density_ug_rthz: null
+        mag_noise_uT: null
+    - name: imu3
+      position_m: [0.0254, 0.03556, 0]
+      rotation_deg: [0, 0, 0]
+      mux_channel: 7
+      address: 0x68
+      magnetometer: true
+      gyro_range_dps: 2000
+      accel_range_g: 8
+      dlpf_hz: 41
+      noise:
+        gyro_noise_density_dps_rthz: null
+        accel_noise_density_ug_rthz: null
+        mag_noise_uT: null
+
+# The estimator: rate, frame, noise figures and disturbance handling.
+fusion:
+  # Output rate of the filter, and the rate the sensors are sampled at. Fractional rates are fine
+  # (a replayed recording's rate). Unit: Hz. Default: 100. Allowed: 50 to 1000.
+  rate_hz: 100
+  # World frame of the published attitude: enu (x east, y north, z up) or ned (x north, y east, z
+  # down). Default: enu. Allowed: enu, ned.
+  world_frame: enu
+  # Fuse the magnetometers. false: 6-axis attitude whose heading drifts freely, for places with no
+  # usable magnetic field. Default: true. Allowed: true, false.
+  use_magnetometer: true
+  # Gyroscope white-noise density of one sensor (MPU-9250 datasheet: 0.01). Unit: deg/s/sqrt(Hz).
+  # Default: 0.01. Allowed: > 0 and <= 1.
+  gyro_noise_density_dps_rthz: 0.01
+  # Accelerometer white-noise density of one sensor (MPU-9250 datasheet: 300). Unit: ug/sqrt(Hz).
+  # Default: 300. Allowed: > 0 and <= 10000.
+  accel_noise_density_ug_rthz: 300
+  # Magnetometer noise of one sensor per sample, 1 sigma (AK8963: about 0.6). Unit: uT. Default:
+  # 0.6. Allowed: > 0 and <= 100.
+  mag_noise_uT: 0.6
+  # How fast the gyroscope bias wanders: the process noise of the filter's bias states. Unit:
+  # deg/s/sqrt(s). Default: 0.0005. Allowed: 0 to 1.
+  gyro_bias_random_walk_dps_rts: 0.0005
+  # Uncertainty (1 sigma) of the gyroscope bias at start before any calibration (the MPU-9250
+  # turn-on bias is up to +-5 deg/s). Unit: deg/s. Default: 3. Allowed: > 0 and <= 100.
+  gyro_bias_initial_sigma_dps: 3
+  # Ignoring magnetometer samples disturbed by nearby iron or magnets, so that heading survives
+  # them.
+  magnetic_rejection:
+    # Reject disturbed magnetometer samples. Default: true. Allowed: true, false.
+    enabled: true
+    # A sample whose magnitude differs more than this from the learned field magnitude is
+    # disturbed. Unit: uT. Default: 5. Allowed: > 0 and <= 100.
+    norm_tolerance_uT: 5
+    # A sample whose dip angle differs more than this from the learned dip is disturbed. Unit:
+    # deg. Default: 10. Allowed: > 0 and <= 90.
+    dip_tolerance_deg: 10
+    # The field must look undisturbed this long before it is fused again. Unit: s. Default: 0.5.
+    # Allowed: 0 to 60.
+    min_undisturbed_time_s: 0.5
+    # After rejecting this long, the present field is accepted as the new reference (the
+    # environment changed). Unit: s. Default: 60. Allowed: > 0 and <= 3600.
+    max_rejection_time_s: 60
+  # Ignoring accelerometer samples dominated by linear acceleration (taps, vibration, manoeuvres),
+  # so that inclination survives them.
+  accel_rejection:
+    # Reject accelerometer samples that are not mostly gravity. Default: true. Allowed: true,
+    # false.
+    enabled: true
+    # A sample whose magnitude differs more than this from gravity is rejected. Unit: m/s^2.
+    # Default: 1. Allowed: > 0 and <= 50.
+    norm_tolerance_mps2: 1
+    # After rejecting this long, samples are fused anyway (the inclination would otherwise drift
+    # without bound). Unit: s. Default: 10. Allowed: > 0 and <= 3600.
+    max_rejection_time_s: 10
+  # Detecting that the board is still, when the gyroscope bias can be measured directly.
+  rest_detection:
+    # Detect rest and update the gyroscope biases from it. Default: true. Allowed: true, false.
+    enabled: true
+    # Largest bias-corrected rotation rate that counts as rest. Unit: deg/s. Default: 2. Allowed:
+    # > 0 and <= 90.
+    gyro_threshold_dps: 2
+    # Largest deviation of the accelerometer from its recent mean that counts as rest. Unit:
+    # m/s^2. Default: 0.5. Allowed: > 0 and <= 50.
+    accel_threshold_mps2: 0.5
+    # How long both must hold before the board is at rest. Unit: s. Default: 1.5. Allowed: > 0 and
+    # <= 60.
+    min_duration_s: 1.5
+  # Finding sensors that disagree with the others or stopped working, and leaving them out of the
+  # combination.
+  fault_detection:
+    # Vote the sensors against each other and exclude outliers (needs 3 or more sensors to tell
+    # which one is wrong). Default: true. Allowed: true, false.
+    enabled: true
+    # A gyroscope further than this from the consensus is excluded. Unit: deg/s. Default: 3.
+    # Allowed: > 0 and <= 1000.
+    gyro_tolerance_dps: 3
+    # An accelerometer further than this from the consensus (after lever-arm correction) is
+    # excluded. Unit: m/s^2. Default: 1. Allowed: > 0 and <= 100.
+    accel_tolerance_mps2: 1
+    # A magnetometer further than this from the consensus is excluded. Unit: uT. Default: 15.
+    # Allowed: > 0 and <= 1000.
+    mag_tolerance_uT: 15
+    # This many consecutive samples with every gyroscope and accelerometer register unchanged =
+    # the sensor is stuck. Default: 10. Allowed: 2 to 10000.
+    stuck_sample_count: 10
+    # Consecutive failed bus transfers before a sensor is declared failed. Default: 3. Allowed: 1
+    # to 1000.
+    error_limit: 3
+    # How often a failed sensor is re-initialised. Unit: s. Default: 1. Allowed: > 0 and <= 3600.
+    retry_period_s: 1
+    # How long an excluded sensor must agree with the others before it is fused again. Unit: s.
+    # Default: 1. Allowed: 0 to 3600.
+    recovery_time_s: 1
+
+# The real-time sampling thread.
+sampler:
+  # SCHED_FIFO priority of the sampling thread; 0 = normal scheduling. Refused priorities are
+  # logged and the service runs on. Default: 50. Allowed: 0 to 99.
+  realtime_priority: 50
+  # Lock the process in RAM (mlockall) so the sampling thread never waits for a page. Default:
+  # true. Allowed: true, false.
+  lock_memory: true
+  # CPU the sampling thread is pinned to; -1 = any. Default: -1. Allowed: -1 to 1023.
+  cpu: -1
+  # Records the hand-off queue between sampler and publisher holds. Unit: records. Default: 256.
+  # Allowed: a power of two from 2 to 65536.
+  queue_capacity: 256
+  # Wake on the sensors' data-ready interrupt (board.data_ready_gpio) instead of a timer. Default:
+  # false. Allowed: true, false.
+  data_ready_mode: false
+
+# Publishing on Cyclone DDS (ROS 2 compatible).
+dds:
+  # DDS domain (ROS_DOMAIN_ID). Default: 0. Allowed: 0 to 232.
+  domain_id: 0
+  # Prefix of every topic name; rt/ gives the ROS 2 names (rt/imu/data, ...). Default: rt/.
+  # Allowed: A-Z a-z 0-9 _ / (not starting with /), may be empty.
+  topic_prefix: rt/
+  # header.frame_id of every published message. Default: imu_link. Allowed: non-empty text without
+  # spaces.
+  frame_id: imu_link
+  # Publish each sensor's calibrated sample on rt/imu{k}/data_raw. Default: true. Allowed: true,
+  # false.
+  publish_raw: true
+  # Publish the combined magnetic field on rt/imu/mag. Default: true. Allowed: true, false.
+  publish_mag: true
+  # Period of the health topic. Unit: s. Default: 1. Allowed: 0.1 to 3600.
+  health_period_s: 1
+
+# The control socket imuctl uses.
+control:
+  # Unix socket imuctl talks to the service through. Default: /run/imu-fusion/control.sock.
+  # Allowed: a path of 1 to 107 bytes.
+  socket_path: /run/imu-fusion/control.sock
+  # Group owning the socket; empty = the service's own group. Default: "". Allowed: a group name,
+  # or empty.
+  socket_group: ""
+  # Permission bits of the socket, in octal like chmod. Default: 0660. Allowed: 0 to 0777.
+  socket_mode: 0660
+  # Largest request accepted on the socket. Unit: bytes. Default: 65536. Allowed: 1024 to
+  # 16777216.
+  max_request_bytes: 65536
+
+# Files the service keeps.
+storage:
+  # Where the service keeps its state (calibration, learned biases). Default: /var/lib/imu-fusion.
+  # Allowed: non-empty text.
+  state_directory: /var/lib/imu-fusion
+  # Calibration store; a relative path is inside state_directory. Default: calibration.yaml.
+  # Allowed: non-empty text.
+  calibration_file: calibration.yaml
+  # How often learned gyroscope biases are saved; 0 = at shutdown only. Unit: s. Default: 600.
+  # Allowed: 0 to 86400.
+  bias_save_period_s: 600
+
+# Log output (to the journal under systemd).
+logging:
+  # Least severe message logged. Default: info. Allowed: trace, debug, info, warn, error.
+  level: info
+  # How often per second one repeated message may be logged (the rest are counted and summarised);
+  # 0 = no limit. Unit: 1/s. Default: 5. Allowed: 0 to 1000.
+  rate_limit_per_s: 5
+
+# The simulated board, used when board.kind is simulated.
+sim:
+  # Seed of every random process of the simulation (motion, noise, turn-on errors); the same seed
+  # gives the same run. Default: 1. Allowed: 0 to 9223372036854775807.
+  seed: 1
+  # How the simulated board moves.
+  motion:
+    # rest: still at initial_ypr_deg; rotation: smooth random rotation peaking at max_rate_dps;
+    # translation: fixed attitude, random linear acceleration peaking at max_accel_mps2; combined:
+    # both; tumble: a slow turn through all orientations (for calibration); spin: constant rate
+    # max_rate_dps about spin_axis_board (a rate table). Default: rest. Allowed: rest, rotation,
+    # translation, combined, tumble, spin.
+    kind: rest
+    # Attitude at start, [yaw, pitch, roll] of the board in the world (ENU). Unit: deg. Default:
+    # [0, 0, 0]. Allowed: each -360 to 360.
+    initial_ypr_deg: [0, 0, 0]
+    # Peak rotation rate of rotation/combined (reached, not just bounded), and the rate of spin.
+    # Unit: deg/s. Default: 100. Allowed: 0 to 2000.
+    max_rate_dps: 100
+    # Peak linear acceleration of the board origin in translation/combined. Unit: m/s^2. Default:
+    # 2. Allowed: 0 to 150.
+    max_accel_mps2: 2
+    # Highest frequency of the random motion; its tones lie in [bandwidth/4, bandwidth]. Unit: Hz.
+    # Default: 0.5. Allowed: > 0 and <= 50.
+    bandwidth_hz: 0.5
+    # The motion spins up smoothly from rest over this time; 0 = full motion at once. Unit: s.
+    # Default: 1. Allowed: 0 to 600.
+    ramp_s: 1
+    # tumble: the time in which gravity and field sweep every direction of the board. Unit: s.
+    # Default: 60. Allowed: > 0 and <= 3600.
+    tumble_period_s: 60
+    # spin: the axis in board axes at the start (normalised; [0, 0, 0] = z). Default: [0, 0, 1].
+    # Allowed: each -1000 to 1000.
+    spin_axis_board: [0, 0, 1]
+  # The world the board is in.
+  environment:
+    # Earth's magnetic field in the world (ENU) frame; the default is central Europe, 49 uT with
+    # 64 deg dip. Unit: uT. Default: [0, 21.5, -44]. Allowed: each -200 to 200.
+    field_world_uT: [0, 21.5, -44]
+    # Local gravity. Unit: m/s^2. Default: 9.80665. Allowed: 9 to 10.5.
+    gravity_mps2: 9.80665
+    # Die temperature at start. Unit: degC. Default: 25. Allowed: -40 to 85.
+    temperature_degC: 25
+    # Self-heating after power-on: the die warms by this much; 0 = constant temperature. Unit:
+    # degC. Default: 0. Allowed: -50 to 50.
+    temperature_warmup_degC: 0
+    # Time constant of the warm-up. Unit: s. Default: 300. Allowed: > 0 and <= 100000.
+    temperature_warmup_tau_s: 300
+  # Error figures of every simulated MPU-9250; each sensor draws its own turn-on errors from them.
+  # 0 turns an error off.
+  errors:
+    # Gyroscope white-noise density. Unit: deg/s/sqrt(Hz). Default: 0.01. Allowed: 0 to 1.
+    gyro_noise_density_dps_rthz: 0.01
+    # Gyroscope bias at power-on, uniform in +-this per axis. Unit: deg/s. Default: 5. Allowed: 0
+    # to 100.
+    gyro_turn_on_bias_dps: 5
+    # Random walk of the gyroscope bias. Unit: deg/s/sqrt(s). Default: 0.0005. Allowed: 0 to 1.
+    gyro_bias_random_walk_dps_rts: 0.0005
+    # Gyroscope scale-factor error, a fraction, uniform in +-this. Default: 0. Allowed: 0 to 0.5.
+    gyro_scale_error: 0
+    # Accelerometer white-noise density. Unit: ug/sqrt(Hz). Default: 300. Allowed: 0 to 10000.
+    accel_noise_density_ug_rthz: 300
+    # Accelerometer bias, uniform in +-this per axis. Unit: m/s^2. Default: 0. Allowed: 0 to 10.
+    accel_bias_mps2: 0
+    # Accelerometer scale-factor error, a fraction, uniform in +-this. Default: 0. Allowed: 0 to
+    # 0.5.
+    accel_scale_error: 0
+    # Axis misalignment, uniform in +-this per off-diagonal term. Unit: rad. Default: 0. Allowed:
+    # 0 to 0.2.
+    misalignment_rad: 0
+    # Magnetometer white noise per sample, 1 sigma. Unit: uT. Default: 0.6. Allowed: 0 to 100.
+    mag_noise_uT: 0.6
+    # Hard-iron offset, uniform in +-this per axis. Unit: uT. Default: 0. Allowed: 0 to 1000.
+    mag_hard_iron_uT: 0
+    # Soft-iron distortion, uniform in +-this per (symmetric) matrix term. Default: 0. Allowed: 0
+    # to 0.9.
+    mag_soft_iron: 0
+    # Random walk of the accelerometer bias. Unit: m/s^2/sqrt(s). Default: 0. Allowed: 0 to 1.
+    accel_bias_random_walk_mps2_rts: 0
+    # Gyroscope bias temperature coefficient, uniform in +-this per axis, times (T - 25 degC).
+    # Unit: deg/s/degC. Default: 0. Allowed: 0 to 1.
+    gyro_bias_tempco_dps_per_degC: 0
+  # Injected faults, each {sensor, kind, start_s, end_s, ...}; e.g. - {sensor: 2, kind: spikes,
+  # start_s: 30, end_s: 40}. Allowed: 0 to 64 entries.
+  # Each entry (keys shown with their defaults):
+  #   # Index of the faulty sensor in board.sensors (0-based); -1 = every sensor (a shock, a
+  #   # magnet near the board). Default: 0. Allowed: -1 to 7.
+  #   - sensor: 0
+  #     # disconnect: the sensor NACKs every transfer; stuck: its registers freeze; spikes:
+  #     # occasional outliers on gyroscope and accelerometer; bias_step: the gyroscope bias jumps
+  #     # by magnitude along direction; saturation: the gyroscope is driven beyond full scale;
+  #     # bus_errors: transfers fail at rate magnitude; mag_disturbance: an extra magnetic field.
+  #     # Default: disconnect. Allowed: disconnect, stuck, spikes, bias_step, saturation,
+  #     # bus_errors, mag_disturbance.
+  #     kind: disconnect
+  #     # When the fault begins, seconds since start (active for start_s <= t < end_s). Unit: s.
+  #     # Default: 0. Allowed: 0 to 1000000000.
+  #     start_s: 0
+  #     # When it ends, seconds since start; omitted or .inf = never. Unit: s. Default: .inf.
+  #     # Allowed: > 0, or .inf.
+  #     end_s: .inf
+  #     # Size by kind, 0 = the kind's default: spikes gyroscope spike rad/s (10); bias_step rad/s
+  #     # (0.05); saturation extra rate rad/s (50); mag_disturbance field at the board origin uT
+  #     # (20); bus_errors failure rate 0 to 1. Default: 0. Allowed: 0 to 1000000.
+  #     magnitude: 0
+  #     # spikes: accelerometer spike size; 0 = default (50). Unit: m/s^2. Default: 0. Allowed: 0
+  #     # to 10000.
+  #     accel_magnitude_mps2: 0
+  #     # spikes: chance that a sample carries a spike; 0 = default (0.02). Default: 0. Allowed: 0
+  #     # to 1.
+  #     probability: 0
+  #     # bias_step, saturation: direction in sensor axes; mag_disturbance: direction of the
+  #     # uniform field (world axes) or of the dipole moment (board axes). Normalised when used.
+  #     # Default: [1, 0, 0]. Allowed: each -1000 to 1000.
+  #     direction: [1, 0, 0]
+  #     # mag_disturbance: [0, 0, 0] = a uniform field in the world frame; otherwise a dipole
+  #     # fixed to the board at this point (board frame), different at each sensor. Unit: m.
+  #     # Default: [0, 0, 0]. Allowed: each -10 to 10.
+  #     source_position_m: [0, 0, 0]
+  faults: []

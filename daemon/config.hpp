@@ -1,0 +1,274 @@
+// The service configuration: one YAML file parsed once, here, into typed structs; every other
+// module receives the struct it needs, never a YAML node. Every key has a default suited to an
+// MPU-9250 board except board.sensors[].name, so the contract's minimal config (sensors with
+// name/position/rotation, fusion rate and world frame) is complete.
+//
+// A bad file is refused with a ConfigError whose what() reads
+//   FILE:LINE:COLUMN: key.path: what is wrong; what is allowed
+// (LINE/COLUMN 1-based; COLUMN omitted where unknown). The daemon maps it to exit 78.
+// The key reference (every key, unit, default, allowed values) is config/README.md, and
+// default_config_yaml() prints the same as a commented file.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <iosfwd>
+#include <map>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "fusion/types.hpp"
+#include "fusion/world_frame.hpp"
+#include "hal/sim/simulation_params.hpp"
+
+namespace imu::daemon {
+
+inline constexpr int kExitConfig = 78;  // EX_CONFIG, the status for any ConfigError
+
+// ---- Errors -----------------------------------------------------------------------------------
+
+class ConfigError : public std::runtime_error {
+ public:
+  // line/column are 1-based; 0 = unknown. key_path is e.g. "board.sensors[2].position_m"
+  // ("" when the error is not about one key, e.g. a syntax error).
+  ConfigError(std::string file, int line, int column, std::string key_path, std::string detail);
+
+  const std::string& file() const { return file_; }
+  int line() const { return line_; }
+  int column() const { return column_; }
+  const std::string& key_path() const { return key_path_; }
+  const std::string& detail() const { return detail_; }  // the message after the key path
+
+ private:
+  std::string file_;
+  int line_;
+  int column_;
+  std::string key_path_;
+  std::string detail_;
+};
+
+// ---- board ------------------------------------------------------------------------------------
+
+enum class BoardKind { simulated, linux_i2c };
+
+// A GPIO line through the character device (libgpiod). line -1: not connected.
+struct GpioLineConfig {
+  std::string chip = "gpiochip0";  // name in /dev, or a full path
+  int line = -1;                   // offset on the chip; -1 = none
+};
+
+// TCA9548A multiplexer in front of the sensors.
+struct MuxConfig {
+  bool enabled = true;      // false: all sensors on the bus directly (then addresses must differ)
+  int address = 0x70;       // 0x70..0x77 (A0..A2 straps)
+  GpioLineConfig reset_gpio;  // active-low RESET of the mux; -1 = not wired
+};
+
+// Per-sensor replacement of the fusion's datasheet noise figures (e.g. from `imuctl allan`);
+// unset = use the fusion.* value.
+struct SensorNoiseOverrides {
+  std::optional<double> gyro_noise_density_dps_rthz;
+  std::optional<double> accel_noise_density_ug_rthz;
+  std::optional<double> mag_noise_uT;
+};
+
+struct SensorConfig {
+  std::string name;                              // required, unique
+  std::array<double, 3> position_m{0, 0, 0};     // board frame
+  std::array<double, 3> rotation_deg{0, 0, 0};   // [yaw, pitch, roll], R = Rz·Ry·Rx
+  int mux_channel = 2;                           // 0..7; default by index, see default_sensor()
+  int address = 0x68;                            // 0x68 (AD0 low) or 0x69
+  bool magnetometer = true;                      // read the AK8963
+  int gyro_range_dps = 2000;                     // 250 | 500 | 1000 | 2000
+  int accel_range_g = 8;                         // 2 | 4 | 8 | 16
+  int dlpf_hz = 41;                              // 5 | 10 | 20 | 41 | 92 | 184 | 250
+  SensorNoiseOverrides noise;
+};
+
+struct BoardConfig {
+  BoardKind kind = BoardKind::linux_i2c;
+  std::string i2c_device = "/dev/i2c-1";
+  int bus_speed_hz = 400000;                     // 100000 | 400000
+  MuxConfig mux;
+  GpioLineConfig data_ready_gpio;                // MPU-9250 INT of the sensors (wired-OR); -1 = none
+  std::vector<SensorConfig> sensors;             // 1..8, sensor k = k-th entry
+};
+
+// ---- fusion -----------------------------------------------------------------------------------
+
+struct MagneticRejectionConfig {
+  bool enabled = true;
+  double norm_tolerance_uT = 5.0;      // |m| may differ this much from the learned field norm
+  double dip_tolerance_deg = 10.0;     // the dip angle may differ this much from the learned one
+  double min_undisturbed_time_s = 0.5; // the field must look clean this long before it is used again
+  double max_rejection_time_s = 60.0;  // after this long rejected, the new field is accepted as the reference
+};
+
+struct AccelRejectionConfig {
+  bool enabled = true;
+  double norm_tolerance_mps2 = 1.0;    // | |a| - g | above this: the accelerometer is not gravity now
+  double max_rejection_time_s = 10.0;  // after this long rejected, use it anyway (inclination would drift)
+};
+
+struct RestDetectionConfig {
+  bool enabled = true;
+  double gyro_threshold_dps = 2.0;     // |w| below this (after bias removal) ...
+  double accel_threshold_mps2 = 0.5;   // ... and a deviating this little from its mean ...
+  double min_duration_s = 1.5;         // ... for this long = at rest (gyro bias observable directly)
+};
+
+struct FaultDetectionConfig {
+  bool enabled = true;
+  double gyro_tolerance_dps = 3.0;     // a sensor this far from the consensus is excluded
+  double accel_tolerance_mps2 = 1.0;   // after lever-arm correction
+  double mag_tolerance_uT = 15.0;
+  int stuck_sample_count = 10;         // this many bit-identical gyro+accel samples = stuck
+  int error_limit = 3;                 // consecutive failed transfers before a sensor is failed
+  double retry_period_s = 1.0;         // how often a failed sensor is re-initialised
+  double recovery_time_s = 1.0;        // consistent this long before an excluded sensor is fused again
+};
+
+struct FusionConfig {
+  double rate_hz = 100.0;                          // 50..1000; fractional rates allowed (replay)
+  fusion::WorldFrame world_frame = fusion::WorldFrame::enu;
+  bool use_magnetometer = true;                    // false: 6-axis, heading drifts freely
+  double gyro_noise_density_dps_rthz = 0.01;       // MPU-9250 datasheet
+  double accel_noise_density_ug_rthz = 300.0;      // MPU-9250 datasheet
+  double mag_noise_uT = 0.6;                       // AK8963, 1 sigma per sample
+  double gyro_bias_random_walk_dps_rts = 0.0005;   // bias process noise, deg/s/sqrt(s)
+  double gyro_bias_initial_sigma_dps = 3.0;        // 1 sigma of the turn-on bias (+-5 dps uniform)
+  MagneticRejectionConfig magnetic_rejection;
+  AccelRejectionConfig accel_rejection;
+  RestDetectionConfig rest_detection;
+  FaultDetectionConfig fault_detection;
+};
+
+// ---- the service ------------------------------------------------------------------------------
+
+struct SamplerConfig {
+  int realtime_priority = 50;   // SCHED_FIFO 1..99; 0 = normal scheduling
+  bool lock_memory = true;      // mlockall
+  int cpu = -1;                 // pin the sampling thread; -1 = any
+  int queue_capacity = 256;     // records between sampler and publisher; a power of two
+  bool data_ready_mode = false; // wake on board.data_ready_gpio instead of a timer
+};
+
+struct DdsConfig {
+  int domain_id = 0;                  // 0..232
+  std::string topic_prefix = "rt/";   // "rt/" = ROS 2 topic names
+  std::string frame_id = "imu_link";  // header.frame_id of every message
+  bool publish_raw = true;            // rt/imu{k}/data_raw per sensor
+  bool publish_mag = true;            // rt/imu/mag
+  double health_period_s = 1.0;
+};
+
+struct ControlConfig {
+  std::string socket_path = "/run/imu-fusion/control.sock";
+  std::string socket_group;           // "" = the service's own group
+  int socket_mode = 0660;             // permission bits, written in octal in YAML
+  int max_request_bytes = 65536;
+};
+
+struct StorageConfig {
+  std::string state_directory = "/var/lib/imu-fusion";
+  std::string calibration_file = "calibration.yaml";  // relative = inside state_directory
+  double bias_save_period_s = 600.0;                  // 0 = save at shutdown only
+};
+
+enum class LogLevel { trace, debug, info, warn, error };
+
+struct LoggingConfig {
+  LogLevel level = LogLevel::info;
+  int rate_limit_per_s = 5;           // repeats of one message per second; 0 = unlimited
+};
+
+// The simulated board (used when board.kind is simulated). params.sensors is derived from
+// board.sensors by the loader (see simulation_params()); everything else maps sim.* keys.
+struct SimConfig {
+  hal::sim::SimulationParams params;
+};
+
+struct Config {
+  std::string source_path;  // the file it came from (or the source name given to parse_config)
+  BoardConfig board;
+  FusionConfig fusion;
+  SamplerConfig sampler;
+  DdsConfig dds;
+  ControlConfig control;
+  StorageConfig storage;
+  LoggingConfig logging;
+  SimConfig sim;
+};
+
+// ---- loading ----------------------------------------------------------------------------------
+
+// Reads, parses and validates a file. Throws ConfigError (also when the file cannot be read).
+Config load_config(const std::string& path);
+// The same from text; source_name is what error messages call the file.
+Config parse_config(const std::string& yaml_text, const std::string& source_name);
+// Checks a Config built or modified in code (ranges and cross-key rules); throws ConfigError
+// without a line number. load_config/parse_config already did this.
+void validate_config(const Config& config);
+// Returns `base` with KEY.PATH=VALUE assignments applied (VALUE is YAML, e.g.
+// "sim.motion.kind=rest", "board.sensors[1].position_m=[0.03, 0, 0]"), validated. Lets the
+// command line and tests override any key. Throws ConfigError naming the assignment.
+Config with_overrides(const Config& base, const std::vector<std::string>& assignments);
+
+// ---- defaults and documentation ---------------------------------------------------------------
+
+// Sensor `index`'s defaults: name "imuK", mux channel by index from the thesis board
+// (2, 4, 5, 7, then the free channels 0, 1, 3, 6), everything else the SensorConfig defaults.
+SensorConfig default_sensor(int index);
+// The defaults for the thesis board on hardware: linux_i2c, four sensors imu0..imu3 on mux
+// channels 2, 4, 5, 7 at (0,0,0), (0.0254,0,0), (0,0.03556,0), (0.0254,0.03556,0).
+Config default_config();
+// default_config() as a complete YAML file, every key with a comment (meaning, unit, default,
+// allowed values). Parses back to default_config(). config/imu-fusiond.yaml is this text.
+std::string default_config_yaml();
+void print_default_config(std::ostream& out);
+// Any config as YAML (every key; comments optional). parse_config(config_to_yaml(c)) == c.
+std::string config_to_yaml(const Config& config, bool with_comments = false);
+// The key reference as Markdown tables, one per section (the tables of config/README.md).
+std::string config_reference_markdown();
+
+// ---- comparing and reloading ------------------------------------------------------------------
+
+// Every setting as "key.path" -> canonical value text ("board.sensors[1].address" -> "0x68").
+// source_path and the derived sim sensor placements are not settings and are left out.
+std::map<std::string, std::string> flatten_config(const Config& config);
+
+struct ConfigChange {
+  std::string key;        // key path, e.g. "fusion.magnetic_rejection.norm_tolerance_uT"
+  std::string old_value;  // canonical text; "(absent)" when the key did not exist (a list grew)
+  std::string new_value;
+  bool live = false;      // SIGHUP may apply it to the running service
+};
+
+// Whether a change to this key can be applied on SIGHUP: logging.*, fusion.* tuning (not
+// rate_hz / world_frame), dds.health_period_s, storage.bias_save_period_s. Everything else
+// (board, sampler, dds domain/prefix/frame/topics, control socket, storage paths, sim) needs a
+// restart.
+bool is_live_reloadable(const std::string& key_path);
+// All settings that differ, in key order.
+std::vector<ConfigChange> config_changes(const Config& running, const Config& reloaded);
+// The same as lines "key: old -> new": the live-appliable ones returned, the ones needing a
+// restart appended to *needs_restart (when not null).
+std::vector<std::string> reload_differences(const Config& running, const Config& reloaded,
+                                            std::vector<std::string>* needs_restart);
+
+// ---- derived values ---------------------------------------------------------------------------
+
+fusion::Mat3 R_board_from_sensor(const SensorConfig& sensor);
+fusion::Vec3 position_m(const SensorConfig& sensor);
+// sim.params with sensors filled from board.sensors (name, position, R_board_from_sensor).
+hal::sim::SimulationParams simulation_params(const Config& config);
+// storage.calibration_file resolved against storage.state_directory.
+std::string calibration_path(const StorageConfig& storage);
+
+const char* to_string(BoardKind kind);
+const char* to_string(LogLevel level);
+const char* world_frame_name(fusion::WorldFrame frame);  // "enu" | "ned"
+
+}  // namespace imu::daemon

@@ -1,0 +1,261 @@
+#include "daemon/sampler.hpp"
+
+#include <sys/eventfd.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+
+#include "ImuFusion.h"
+
+namespace imu::daemon {
+namespace {
+
+constexpr std::int64_t kNsPerS = 1'000'000'000;
+
+std::int64_t monotonic_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * kNsPerS + ts.tv_nsec;
+}
+
+timespec to_timespec(std::int64_t ns) {
+  timespec ts{};
+  ts.tv_sec = static_cast<time_t>(ns / kNsPerS);
+  ts.tv_nsec = static_cast<long>(ns % kNsPerS);
+  return ts;
+}
+
+SensorState from_array_state(fusion::SensorState state) {
+  switch (state) {
+    case fusion::SensorState::ok: return SensorState::ok;
+    case fusion::SensorState::suspect: return SensorState::suspect;
+    case fusion::SensorState::excluded: return SensorState::excluded;
+    case fusion::SensorState::missing: return SensorState::absent;
+  }
+  return SensorState::absent;
+}
+
+void copy3(double (&out)[3], const fusion::Vec3& v) {
+  out[0] = v.x();
+  out[1] = v.y();
+  out[2] = v.z();
+}
+
+}  // namespace
+
+Sampler::Sampler(hal::ImuArrayReader& reader, AccountingBus& bus, fusion::BoardEstimator& estimator,
+                 const hal::Clock& clock, hal::Sleeper& recovery_sleeper, SamplerOptions options)
+    : reader_(reader),
+      bus_(bus),
+      estimator_(estimator),
+      clock_(clock),
+      recovery_sleeper_(recovery_sleeper),
+      options_(options) {
+  records_eventfd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
+  for (int k = 0; k < reader_.sensor_count(); ++k) {
+    SensorHealthState& h = health_[static_cast<std::size_t>(k)];
+    h.retry_interval_s = options_.retry_period_s;
+    if (!reader_.sensor_ready(k)) {
+      h.state = SensorState::failed;
+      h.next_retry_s = clock_.now_s() + options_.retry_period_s;
+    }
+  }
+}
+
+Sampler::~Sampler() {
+  stop();
+  if (records_eventfd_ >= 0) ::close(records_eventfd_);
+}
+
+void Sampler::start() {
+  stop_requested_ = false;
+  thread_ = std::thread([this] { thread_main(); });
+}
+
+void Sampler::stop() {
+  stop_requested_ = true;
+  if (thread_.joinable()) thread_.join();
+}
+
+void Sampler::thread_main() {
+  make_current_thread_realtime(options_.realtime, realtime_outcome_);
+  prefault_stack(64 * 1024);
+  running_.store(true, std::memory_order_release);
+  const auto period_ns = static_cast<std::int64_t>(std::llround(1e9 / options_.rate_hz));
+  std::int64_t deadline_ns = monotonic_ns() + period_ns;
+  while (!stop_requested_.load(std::memory_order_acquire)) {
+    if (options_.data_ready != nullptr) {
+      // The chip paces the loop; the timer deadline only measures lateness and guards
+      // against a dead line (then the loop carries on at the timer's pace).
+      hal::GpioEdgeEvent event{};
+      const std::error_code ec = options_.data_ready->wait_edge(std::chrono::nanoseconds(2 * period_ns), event);
+      if (ec) {
+        const timespec ts = to_timespec(deadline_ns);
+        while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+        }
+      }
+    } else {
+      const timespec ts = to_timespec(deadline_ns);
+      while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+        if (stop_requested_.load(std::memory_order_acquire)) break;
+      }
+    }
+    const std::int64_t wake_ns = monotonic_ns();
+    run_one_cycle(static_cast<double>(wake_ns) * 1e-9, static_cast<double>(deadline_ns) * 1e-9);
+    deadline_ns += period_ns;
+    const std::int64_t now_ns = monotonic_ns();
+    if (now_ns > deadline_ns) {
+      // Late by more than a period: count it and restart the schedule from now instead of
+      // running a burst of catch-up cycles with stale timing.
+      ++loop_.overruns;
+      deadline_ns = now_ns + period_ns;
+    }
+  }
+  running_.store(false, std::memory_order_release);
+}
+
+void Sampler::run_cycles_for_test(int cycles) {
+  for (int i = 0; i < cycles; ++i) {
+    const double now = clock_.now_s();
+    run_one_cycle(now, now);
+  }
+}
+
+void Sampler::apply_commands() {
+  SamplerCommand command;
+  for (int i = 0; i < static_cast<int>(kCommandQueueCapacity) && commands_.try_pop(command); ++i) {
+    switch (command.kind) {
+      case SamplerCommand::Kind::reset_filter: estimator_.reset_filter(); break;
+      case SamplerCommand::Kind::set_calibration: estimator_.set_calibration(command.sensor, command.calibration); break;
+    }
+  }
+}
+
+void Sampler::run_one_cycle(double wake_s, double deadline_s) {
+  apply_commands();
+  const double bus_before_s = bus_.wire_time_s();
+  const int n = reader_.sensor_count();
+  reader_.read_cycle(std::span<hal::SensorReading>(readings_.data(), static_cast<std::size_t>(n)), clock_);
+  for (int k = 0; k < n; ++k) {
+    const auto ku = static_cast<std::size_t>(k);
+    const hal::SensorReading& reading = readings_[ku];
+    SensorHealthState& h = health_[ku];
+    fusion::ImuSample& sample = samples_[ku];
+    const bool good = !reading.error && reading.status.data_valid;
+    if (good) {
+      h.consecutive_failures = 0;
+    } else if (++h.consecutive_failures >= static_cast<std::uint32_t>(options_.error_limit) &&
+               h.state != SensorState::failed) {
+      h.state = SensorState::failed;
+      h.retry_interval_s = options_.retry_period_s;
+      h.next_retry_s = wake_s + h.retry_interval_s;
+    }
+    if (good && h.state != SensorState::failed) {
+      sample = reading.sample;
+    } else {
+      sample = fusion::ImuSample{};
+      sample.t_s = reading.sample.t_s;
+    }
+  }
+  estimator_.update(std::span<const fusion::ImuSample>(samples_.data(), static_cast<std::size_t>(n)));
+  fill_record(record_, wake_s, deadline_s, bus_before_s);
+  update_sensor_health(clock_.now_s());
+  ++loop_.cycles;
+  if (records_.try_push(record_)) {
+    const std::uint64_t one = 1;
+    [[maybe_unused]] const ssize_t written = ::write(records_eventfd_, &one, sizeof one);
+  } else {
+    ++loop_.queue_drops;
+  }
+  progress_.fetch_add(1, std::memory_order_release);
+}
+
+void Sampler::update_sensor_health(double now_s) {
+  for (int k = 0; k < reader_.sensor_count(); ++k) {
+    SensorHealthState& h = health_[static_cast<std::size_t>(k)];
+    if (h.state != SensorState::failed || now_s < h.next_retry_s) continue;
+    // A cheap probe first (one transfer): only a sensor that answers again costs the
+    // full re-initialisation with its start-up waits.
+    hal::ChipKind kind = hal::ChipKind::unknown;
+    const bool answers = !reader_.device(k).probe(kind);
+    const bool recovered = answers && !reader_.reinitialise(k, recovery_sleeper_).error;
+    if (recovered) {
+      h.state = SensorState::ok;  // the array's voting decides when it is fused again
+      h.consecutive_failures = 0;
+      h.retry_interval_s = options_.retry_period_s;
+    } else {
+      h.retry_interval_s = std::min(2.0 * h.retry_interval_s, options_.retry_max_s);
+      h.next_retry_s = clock_.now_s() + h.retry_interval_s;
+    }
+  }
+}
+
+void Sampler::fill_record(CycleRecord& r, double wake_s, double deadline_s, double bus_before_s) {
+  const fusion::AttitudeEstimate& e = estimator_.estimate();
+  const fusion::BoardSample& b = estimator_.board_sample();
+  r.cycle = cycle_++;
+  r.t_s = b.t_s;
+  r.initialised = e.initialised;
+  const fusion::Quat q = e.q_world_from_board.normalized();
+  r.q_world_from_board[0] = q.w();
+  r.q_world_from_board[1] = q.x();
+  r.q_world_from_board[2] = q.y();
+  r.q_world_from_board[3] = q.z();
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) r.attitude_cov_rad2[3 * i + j] = e.attitude_covariance_rad2(i, j);
+  copy3(r.angular_velocity_radps, e.angular_velocity_radps);
+  copy3(r.gyro_bias_radps, e.gyro_bias_radps);
+  std::uint32_t flags = 0;
+  if (e.initialised) flags |= imu_fusion_msg_ATTITUDE_INITIALISED;
+  if (e.at_rest) flags |= imu_fusion_msg_ATTITUDE_AT_REST;
+  if (e.mag_disturbed) flags |= imu_fusion_msg_ATTITUDE_MAG_DISTURBED;
+  if (e.mag_unused) flags |= imu_fusion_msg_ATTITUDE_MAG_UNUSED;
+  if (e.accel_rejected) flags |= imu_fusion_msg_ATTITUDE_ACCEL_REJECTED;
+  const int n = reader_.sensor_count();
+  const std::uint32_t all = n >= 32 ? 0xffffffffu : ((1u << n) - 1u);
+  if ((b.gyro_sensor_mask & all) != all) flags |= imu_fusion_msg_ATTITUDE_DEGRADED;
+  r.flags = flags;
+  r.reset_counter = e.reset_counter;
+  copy3(r.accel_mps2, b.accel_mps2);
+  copy3(r.field_uT, b.field_uT);
+  r.has_field = b.has_mag;
+  r.gyro_noise_var_radps2 = b.gyro_noise_var_radps2;
+  r.accel_noise_var_mps2sq = b.accel_noise_var_mps2sq;
+  r.field_noise_var_uT2 = b.field_noise_var_uT2;
+  r.sensors_used_mask = b.gyro_sensor_mask;
+  r.sensor_count = n;
+  for (int k = 0; k < n; ++k) {
+    const auto ku = static_cast<std::size_t>(k);
+    SensorCycleData& s = r.sensors[ku];
+    const hal::SensorReading& reading = readings_[ku];
+    const fusion::ImuSample& calibrated = samples_[ku];
+    const fusion::SensorCalibration& cal = estimator_.calibration(k);
+    const fusion::ImuSample c = fusion::apply_calibration(cal, calibrated);
+    s.t_s = reading.sample.t_s;
+    copy3(s.gyro_radps, c.gyro_radps);
+    copy3(s.accel_mps2, c.accel_mps2);
+    copy3(s.field_uT, c.field_uT);
+    s.temperature_degC = reading.sample.temperature_degC;
+    s.has_gyro = c.has_gyro;
+    s.has_accel = c.has_accel;
+    s.has_mag = c.has_mag;
+    const SensorState health_state = health_[ku].state;
+    s.state = health_state == SensorState::failed ? SensorState::failed
+                                                  : from_array_state(estimator_.array().sensor_state(k));
+    const hal::SensorCounters& counters = reader_.counters(k);
+    s.samples = counters.good_reads;
+    s.read_errors = counters.errors;
+    s.mag_overflows = counters.mag_overflows;
+    s.rejections = estimator_.array().health(k).channel[0].rejections;
+    s.last_errno = counters.last_errno;
+    copy3(s.gyro_bias_radps, estimator_.sensor_gyro_bias_radps(k));
+  }
+  loop_.period_error_us = (wake_s - deadline_s) * 1e6;
+  loop_.bus_time_us = (bus_.wire_time_s() - bus_before_s) * 1e6;
+  loop_.cycle_time_us = (clock_.now_s() - wake_s) * 1e6;
+  r.loop = loop_;
+}
+
+}  // namespace imu::daemon

@@ -1,0 +1,112 @@
+// The real-time sampling thread: wakes on absolute deadlines of CLOCK_MONOTONIC (or on the
+// data-ready line), reads the array, runs the estimator, and hands a CycleRecord to the
+// publisher through a lock-free queue. In the loop: no allocation, no logging, no lock; the
+// only ways in are lock-free mailboxes (commands) and the only way out is the record queue.
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <thread>
+
+#include "daemon/accounting_bus.hpp"
+#include "daemon/cycle_record.hpp"
+#include "daemon/realtime.hpp"
+#include "daemon/spsc_queue.hpp"
+#include "fusion/board_estimator.hpp"
+#include "fusion/sensor_calibration.hpp"
+#include "hal/clock.hpp"
+#include "hal/gpio_line.hpp"
+#include "hal/imu_array_reader.hpp"
+
+namespace imu::daemon {
+
+struct SamplerOptions {
+  double rate_hz = 100.0;
+  RealtimeRequest realtime;
+  int error_limit = 3;            // consecutive failed cycles before a sensor is failed
+  double retry_period_s = 1.0;    // first retry of a failed sensor; doubles up to retry_max_s
+  double retry_max_s = 30.0;
+  hal::GpioEdgeInput* data_ready = nullptr;  // wake on its edges instead of the timer
+};
+
+// What other threads may ask of the sampler; executed at the start of the next cycle.
+struct SamplerCommand {
+  enum class Kind : std::uint8_t { reset_filter, set_calibration } kind = Kind::reset_filter;
+  int sensor = 0;
+  fusion::SensorCalibration calibration{};
+};
+
+class Sampler {
+ public:
+  static constexpr std::size_t kRecordQueueCapacity = 512;
+  static constexpr std::size_t kCommandQueueCapacity = 16;
+  using RecordQueue = SpscQueue<CycleRecord, kRecordQueueCapacity>;
+  using CommandQueue = SpscQueue<SamplerCommand, kCommandQueueCapacity>;
+
+  Sampler(hal::ImuArrayReader& reader, AccountingBus& bus, fusion::BoardEstimator& estimator,
+          const hal::Clock& clock, hal::Sleeper& recovery_sleeper, SamplerOptions options);
+  ~Sampler();
+  Sampler(const Sampler&) = delete;
+  Sampler& operator=(const Sampler&) = delete;
+
+  void start();
+  void stop();  // joins the thread; safe to call twice
+
+  RecordQueue& records() { return records_; }
+  // Becomes readable (eventfd counter) whenever records were pushed: the publisher polls it
+  // instead of spinning. Writing it never blocks the sampler (EFD_NONBLOCK).
+  int records_eventfd() const { return records_eventfd_; }
+  // Single producer: only one thread (the service's control thread) may push commands.
+  bool post(const SamplerCommand& command) { return commands_.try_push(command); }
+
+  // Cycles completed: the watchdog is fed only while this advances.
+  std::uint64_t progress() const { return progress_.load(std::memory_order_acquire); }
+  bool running() const { return running_.load(std::memory_order_acquire); }
+  // Set once the thread has applied its real-time settings (read after progress() > 0).
+  const RealtimeOutcome& realtime_outcome() const { return realtime_outcome_; }
+
+  // Runs `cycles` cycles on the calling thread without sleeping between them (tests and the
+  // offline simulation step a ManualClock themselves through the reader's clock).
+  void run_cycles_for_test(int cycles);
+
+ private:
+  struct SensorHealthState {
+    SensorState state = SensorState::ok;
+    std::uint32_t consecutive_failures = 0;
+    double next_retry_s = 0.0;
+    double retry_interval_s = 1.0;
+  };
+
+  void thread_main();
+  void run_one_cycle(double wake_s, double deadline_s);
+  void apply_commands();
+  void update_sensor_health(double now_s);
+  void fill_record(CycleRecord& record, double wake_s, double deadline_s, double cycle_start_bus_s);
+
+  hal::ImuArrayReader& reader_;
+  AccountingBus& bus_;
+  fusion::BoardEstimator& estimator_;
+  const hal::Clock& clock_;
+  hal::Sleeper& recovery_sleeper_;
+  SamplerOptions options_;
+
+  RecordQueue records_;
+  int records_eventfd_ = -1;
+  CommandQueue commands_;
+  std::thread thread_;
+  std::atomic<bool> stop_requested_{false};
+  std::atomic<bool> running_{false};
+  std::atomic<std::uint64_t> progress_{0};
+  RealtimeOutcome realtime_outcome_;
+
+  // Owned by the sampling thread only.
+  std::array<hal::SensorReading, fusion::kMaxSensors> readings_{};
+  std::array<fusion::ImuSample, fusion::kMaxSensors> samples_{};
+  std::array<SensorHealthState, fusion::kMaxSensors> health_{};
+  LoopStatistics loop_{};
+  std::uint64_t cycle_ = 0;
+  CycleRecord record_{};
+};
+
+}  // namespace imu::daemon

@@ -1,0 +1,574 @@
+#include "daemon/service.hpp"
+
+#include <poll.h>
+#include <signal.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+
+#include "ImuFusion.h"
+#include "daemon/control_protocol.hpp"
+#include "fusion/rotation.hpp"
+#include "hal/bus_timing.hpp"
+
+namespace imu::daemon {
+namespace {
+
+std::int64_t realtime_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+// Wall-clock time of a monotonic instant: wall time is read now, never fed to the filter, so
+// a wall-clock step only shifts published header stamps.
+std::int64_t realtime_of(double monotonic_s, const hal::Clock& clock) {
+  return realtime_ns() - static_cast<std::int64_t>((clock.now_s() - monotonic_s) * 1e9);
+}
+
+hal::DlpfBandwidth dlpf_from_hz(int hz) {
+  switch (hz) {
+    case 250: return hal::DlpfBandwidth::hz250;
+    case 184: return hal::DlpfBandwidth::hz184;
+    case 92: return hal::DlpfBandwidth::hz92;
+    case 41: return hal::DlpfBandwidth::hz41;
+    case 20: return hal::DlpfBandwidth::hz20;
+    case 10: return hal::DlpfBandwidth::hz10;
+    default: return hal::DlpfBandwidth::hz5;
+  }
+}
+
+std::string flags_text(std::uint32_t flags) {
+  std::string out;
+  const std::pair<std::uint32_t, const char*> names[] = {
+      {imu_fusion_msg_ATTITUDE_INITIALISED, "initialised"}, {imu_fusion_msg_ATTITUDE_AT_REST, "at_rest"},
+      {imu_fusion_msg_ATTITUDE_MAG_DISTURBED, "mag_disturbed"}, {imu_fusion_msg_ATTITUDE_MAG_UNUSED, "mag_unused"},
+      {imu_fusion_msg_ATTITUDE_ACCEL_REJECTED, "accel_rejected"}, {imu_fusion_msg_ATTITUDE_DEGRADED, "degraded"}};
+  for (const auto& [bit, name] : names)
+    if ((flags & bit) != 0) out += (out.empty() ? "" : ",") + std::string(name);
+  return out;
+}
+
+}  // namespace
+
+hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz) {
+  hal::Mpu9250Config chip;
+  chip.gyro_range_dps = sensor.gyro_range_dps;
+  chip.accel_range_g = sensor.accel_range_g;
+  chip.dlpf = dlpf_from_hz(sensor.dlpf_hz);
+  chip.magnetometer = sensor.magnetometer;
+  // 1 kHz output data rate (divider 0) whatever the loop rate: every read finds a sample
+  // younger than 1 ms, so the timestamp taken at the read is within 1 ms of the measurement.
+  chip.sample_rate_divider = 0;
+  (void)rate_hz;
+  return chip;
+}
+
+fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) {
+  fusion::BoardEstimatorParams p;
+  const auto& f = config.fusion;
+  const int n = static_cast<int>(config.board.sensors.size());
+  p.array.sensor_count = n;
+  for (int k = 0; k < n; ++k) {
+    const SensorConfig& s = config.board.sensors[static_cast<std::size_t>(k)];
+    const auto ku = static_cast<std::size_t>(k);
+    p.array.geometry[ku].position_m = position_m(s);
+    p.array.geometry[ku].R_board_from_sensor = R_board_from_sensor(s);
+    const hal::Mpu9250Config chip = chip_config_from(s, f.rate_hz);
+    const double gyro_density = s.noise.gyro_noise_density_dps_rthz.value_or(f.gyro_noise_density_dps_rthz);
+    const double accel_density = s.noise.accel_noise_density_ug_rthz.value_or(f.accel_noise_density_ug_rthz);
+    const double mag_noise = s.noise.mag_noise_uT.value_or(f.mag_noise_uT);
+    // The noise a sample carries is set by the chip's low-pass, capped by what the loop's
+    // sampling can see (Nyquist of the read rate).
+    const double nyquist = 0.5 * f.rate_hz;
+    p.array.noise[ku] = fusion::sensor_noise_from_density(
+        gyro_density, accel_density, mag_noise, std::min(hal::gyro_bandwidth_hz(chip), nyquist),
+        std::min(hal::accel_bandwidth_hz(chip), nyquist));
+  }
+  const auto& fd = f.fault_detection;
+  p.array.gyro.min_residual = fusion::deg_to_rad(fd.gyro_tolerance_dps);
+  p.array.accel.min_residual = fd.accel_tolerance_mps2;
+  p.array.mag.min_residual = fd.mag_tolerance_uT;
+  p.array.gyro.stuck_samples = p.array.accel.stuck_samples = fd.stuck_sample_count;
+  p.array.readmit_s = fd.recovery_time_s;
+
+  p.ekf.world_frame = f.world_frame;
+  p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);
+  p.ekf.init_bias_std_radps = fusion::deg_to_rad(f.gyro_bias_initial_sigma_dps);
+  if (f.magnetic_rejection.enabled) {
+    p.ekf.mag_dip_threshold_rad = fusion::deg_to_rad(f.magnetic_rejection.dip_tolerance_deg);
+    p.ekf.mag_min_undisturbed_s = f.magnetic_rejection.min_undisturbed_time_s;
+  }
+  if (f.rest_detection.enabled) {
+    p.ekf.rest_gyro_threshold_radps = fusion::deg_to_rad(f.rest_detection.gyro_threshold_dps);
+    p.ekf.rest_min_time_s = f.rest_detection.min_duration_s;
+  } else {
+    p.ekf.rest_min_time_s = 1e9;  // never at rest
+  }
+  return p;
+}
+
+std::string bus_budget_problem(const Config& config) {
+  int magnetometers = 0;
+  for (const SensorConfig& s : config.board.sensors) magnetometers += s.magnetometer ? 1 : 0;
+  const int n = static_cast<int>(config.board.sensors.size());
+  hal::CycleShape shape = hal::board_cycle_shape(n, false, config.board.mux.enabled);
+  shape.magnetometers = magnetometers;
+  const double bus_hz = config.board.bus_speed_hz;
+  // 80 %: the gaps between transfers (driver, scheduling) need the rest.
+  const hal::CycleBudget budget = hal::cycle_budget(shape, bus_hz, config.fusion.rate_hz, 0.8);
+  if (budget.fits) return {};
+  char text[512];
+  std::snprintf(text, sizeof text,
+                "%s: the bus cannot carry fusion.rate_hz = %.0f Hz: one cycle (%d mux selects, %d accel/gyro bursts, "
+                "%d magnetometer reads) takes %.0f us on the wire at %.0f kHz, %.0f %% of the %.0f us period "
+                "(at most 80 %%); this board reaches at most %.0f Hz at %.0f kHz. Lower fusion.rate_hz, raise "
+                "board.bus_speed_hz to 400000, or turn magnetometers off.",
+                config.source_path.c_str(), config.fusion.rate_hz, shape.mux_selects, shape.sensors,
+                shape.magnetometers, budget.wire_time_s * 1e6, bus_hz / 1e3, budget.utilisation * 100.0,
+                budget.period_s * 1e6, 0.8 * budget.max_rate_hz, bus_hz / 1e3);
+  return text;
+}
+
+Service::Service(Config config) : config_(std::move(config)) {
+  const std::string budget = bus_budget_problem(config_);
+  if (!budget.empty()) throw ServiceConfigError(budget);
+  build_board();
+  estimator_ = std::make_unique<fusion::BoardEstimator>(estimator_params_from_config(config_));
+  load_calibration();
+  SamplerOptions options;
+  options.rate_hz = config_.fusion.rate_hz;
+  options.realtime = {config_.sampler.realtime_priority, config_.sampler.lock_memory, config_.sampler.cpu};
+  options.error_limit = config_.fusion.fault_detection.error_limit;
+  options.retry_period_s = config_.fusion.fault_detection.retry_period_s;
+  options.data_ready = config_.sampler.data_ready_mode ? data_ready_.get() : nullptr;
+  sampler_ = std::make_unique<Sampler>(*reader_, *bus_, *estimator_, clock_, sleeper_, options);
+  build_publisher();
+  build_control();
+}
+
+Service::~Service() {
+  stopping_ = true;
+  if (control_) control_->stop();
+  if (sampler_) sampler_->stop();
+  if (publisher_thread_.joinable()) publisher_thread_.join();
+}
+
+void Service::build_board() {
+  const BoardConfig& board = config_.board;
+  std::vector<hal::ArraySensorConfig> sensors;
+  for (const SensorConfig& s : board.sensors) {
+    hal::ArraySensorConfig a;
+    a.name = s.name;
+    a.mux_channel = board.mux.enabled ? s.mux_channel : -1;
+    a.address = static_cast<std::uint16_t>(s.address);
+    a.chip = chip_config_from(s, config_.fusion.rate_hz);
+    sensors.push_back(a);
+  }
+  hal::I2cBus* raw_bus = nullptr;
+  if (board.kind == BoardKind::simulated) {
+    physics_ = std::make_unique<hal::sim::BoardPhysics>(simulation_params(config_));
+    std::vector<hal::sim::SensorWiring> wiring;
+    const auto thesis = hal::sim::thesis_board_wiring();
+    for (std::size_t k = 0; k < sensors.size(); ++k) {
+      hal::sim::SensorWiring w;
+      w.name = sensors[k].name;
+      w.mux_channel = sensors[k].mux_channel;
+      w.address = sensors[k].address;
+      if (k < thesis.size()) w.ak_fuse_rom = thesis[k].ak_fuse_rom;
+      wiring.push_back(w);
+    }
+    hal::sim::SimulatedBoardOptions options;
+    options.has_mux = board.mux.enabled;
+    options.mux_address = static_cast<std::uint16_t>(board.mux.address);
+    options.seed = config_.sim.params.seed;
+    sim_board_ = std::make_unique<hal::sim::SimulatedBoard>(std::move(wiring), *physics_, clock_,
+                                                            static_cast<double>(board.bus_speed_hz),
+                                                            config_.sim.params.faults, options);
+    raw_bus = &sim_board_->bus();
+  } else {
+    const std::error_code ec = linux_bus_.open(board.i2c_device);
+    if (ec)
+      throw std::runtime_error("cannot open I2C bus " + board.i2c_device + ": " + ec.message() +
+                               " (is the i2c-dev module loaded and the service in the i2c group?)");
+    raw_bus = &linux_bus_;
+    if (board.mux.reset_gpio.line >= 0) {
+      std::error_code gpio_error;
+      mux_reset_ = hal::LibgpiodOutput::open(board.mux.reset_gpio.chip,
+                                             static_cast<unsigned>(board.mux.reset_gpio.line), true,
+                                             "imu-fusiond mux reset", gpio_error);
+      if (!mux_reset_)
+        throw ServiceConfigError(config_.source_path + ": board.mux.reset_gpio: cannot request line " +
+                                 std::to_string(board.mux.reset_gpio.line) + " of " + board.mux.reset_gpio.chip +
+                                 ": " + gpio_error.message());
+    }
+    if (config_.sampler.data_ready_mode && board.data_ready_gpio.line >= 0) {
+      std::error_code gpio_error;
+      data_ready_ = hal::LibgpiodEdgeInput::open(board.data_ready_gpio.chip,
+                                                 static_cast<unsigned>(board.data_ready_gpio.line),
+                                                 "imu-fusiond data ready", gpio_error);
+      if (!data_ready_)
+        throw ServiceConfigError(config_.source_path + ": board.data_ready_gpio: " + gpio_error.message());
+    }
+  }
+  bus_ = std::make_unique<AccountingBus>(*raw_bus, static_cast<double>(board.bus_speed_hz));
+  if (board.mux.enabled)
+    mux_ = std::make_unique<hal::Tca9548a>(*bus_, static_cast<std::uint16_t>(board.mux.address), mux_reset_.get());
+  reader_ = std::make_unique<hal::ImuArrayReader>(*bus_, mux_.get(), std::move(sensors));
+  const std::vector<hal::SensorInitResult> results = reader_->initialise(sleeper_);
+  for (std::size_t k = 0; k < results.size(); ++k) {
+    const auto& r = results[k];
+    const std::string& name = board.sensors[k].name;
+    if (r.error) {
+      init_messages_.push_back(name + ": not available (" + r.error.message() + "); retrying in the background");
+      spdlog::warn("sensor {} (channel {}, 0x{:02x}): {}", name, board.sensors[k].mux_channel, board.sensors[k].address,
+                   r.error.message());
+    } else {
+      spdlog::info("sensor {}: {} on channel {}, magnetometer {}", name, hal::to_string(r.chip),
+                   board.sensors[k].mux_channel,
+                   r.magnetometer_active ? "on" : ("off (" + r.magnetometer_error.message() + ")"));
+    }
+  }
+}
+
+std::string Service::sensor_key(int k) const {
+  const SensorConfig& s = config_.board.sensors[static_cast<std::size_t>(k)];
+  const std::string bus = config_.board.kind == BoardKind::simulated ? "sim" : config_.board.i2c_device;
+  return calibration_key(bus, config_.board.mux.enabled, config_.board.mux.address, s.mux_channel, s.address);
+}
+
+void Service::load_calibration() {
+  calibration_path_ = calibration_path(config_.storage);
+  calibration_ = load_calibration_store(calibration_path_);
+  calibration_state_ = to_string(calibration_.state);
+  if (calibration_.state == CalibrationFileState::loaded) {
+    spdlog::info("calibration: {} ({} entries)", calibration_path_, calibration_.entries.size());
+  } else if (calibration_.state == CalibrationFileState::missing) {
+    spdlog::info("calibration: {}", calibration_.message);
+  } else {
+    spdlog::warn("calibration: {}", calibration_.message);
+  }
+  stored_ = calibration_.entries;
+  int applied = 0;
+  for (int k = 0; k < static_cast<int>(config_.board.sensors.size()); ++k) {
+    const auto it = stored_.find(sensor_key(k));
+    if (it == stored_.end()) continue;
+    estimator_->set_calibration(k, it->second.calibration);
+    ++applied;
+  }
+  if (calibration_.state == CalibrationFileState::loaded && applied == 0 && !stored_.empty()) {
+    calibration_state_ = "mismatched";
+    spdlog::warn("calibration: {} holds no entry for this board's sensors (keys like {}); identity used",
+                 calibration_path_, sensor_key(0));
+  }
+}
+
+void Service::build_publisher() {
+  DdsPublisherOptions options;
+  options.domain_id = config_.dds.domain_id;
+  options.topic_prefix = config_.dds.topic_prefix;
+  options.frame_id = config_.dds.frame_id;
+  options.world_frame = world_frame_name(config_.fusion.world_frame);
+  for (const SensorConfig& s : config_.board.sensors) options.sensor_names.push_back(s.name);
+  options.publish_raw = config_.dds.publish_raw;
+  options.publish_mag = config_.dds.publish_mag;
+  publisher_ = std::make_unique<DdsPublisher>(options);
+}
+
+void Service::build_control() {
+  ControlServerOptions options;
+  options.socket_path = config_.control.socket_path;
+  options.mode = static_cast<unsigned>(config_.control.socket_mode);
+  options.group = config_.control.socket_group;
+  options.max_request_bytes = static_cast<std::size_t>(config_.control.max_request_bytes);
+  control_ = std::make_unique<ControlServer>(options);
+  control_->add_handler("version", [](const nlohmann::json&) {
+    return nlohmann::json{{"version", IMU_VERSION}, {"protocol", kControlProtocolVersion}};
+  });
+  control_->add_handler("status", [this](const nlohmann::json&) { return status_json(); });
+  control_->add_handler("reset_filter", [this](const nlohmann::json&) {
+    SamplerCommand command;
+    command.kind = SamplerCommand::Kind::reset_filter;
+    if (!sampler_->post(command)) throw ControlFailure{"busy", "sampler command queue full; try again"};
+    return nlohmann::json{{"reset", true}};
+  });
+  control_->add_handler("reload", [this](const nlohmann::json&) {
+    reload();
+    return nlohmann::json{{"reloaded", true}};
+  });
+}
+
+nlohmann::json Service::status_json() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const CycleRecord& r = latest_;
+  nlohmann::json sensors = nlohmann::json::array();
+  for (std::size_t k = 0; k < config_.board.sensors.size(); ++k) {
+    const SensorConfig& s = config_.board.sensors[k];
+    const SensorCycleData& d = r.sensors[k];
+    const auto it = stored_.find(sensor_key(static_cast<int>(k)));
+    std::string calibration = "identity";
+    if (it != stored_.end()) {
+      calibration = it->second.updated_utc;
+      if (it->second.has_mag) calibration += " mag " + std::to_string(it->second.mag_residual_uT).substr(0, 4) + " uT";
+    }
+    sensors.push_back({{"name", s.name},
+                       {"state", have_latest_ ? to_string(d.state) : "starting"},
+                       {"mux_channel", s.mux_channel},
+                       {"address", s.address},
+                       {"samples", d.samples},
+                       {"read_errors", d.read_errors},
+                       {"rejections", d.rejections},
+                       {"mag_overflows", d.mag_overflows},
+                       {"last_errno", d.last_errno},
+                       {"temperature_degC", d.temperature_degC},
+                       {"gyro_bias_dps",
+                        {fusion::rad_to_deg(d.gyro_bias_radps[0]), fusion::rad_to_deg(d.gyro_bias_radps[1]),
+                         fusion::rad_to_deg(d.gyro_bias_radps[2])}},
+                       {"calibration", calibration}});
+  }
+  const fusion::YawPitchRoll ypr = fusion::yaw_pitch_roll_from(
+      fusion::Quat(r.q_world_from_board[0], r.q_world_from_board[1], r.q_world_from_board[2], r.q_world_from_board[3]));
+  const double uptime = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count();
+  return {{"version", IMU_VERSION},
+          {"state", !have_latest_ ? "starting" : ((r.flags & imu_fusion_msg_ATTITUDE_DEGRADED) ? "degraded" : "running")},
+          {"uptime_s", uptime},
+          {"board", config_.board.kind == BoardKind::simulated ? "simulated" : config_.board.i2c_device},
+          {"sensors", sensors},
+          {"filter",
+           {{"initialised", r.initialised},
+            {"q_world_from_board", {r.q_world_from_board[0], r.q_world_from_board[1], r.q_world_from_board[2], r.q_world_from_board[3]}},
+            {"yaw_deg", fusion::rad_to_deg(ypr.yaw_rad)},
+            {"pitch_deg", fusion::rad_to_deg(ypr.pitch_rad)},
+            {"roll_deg", fusion::rad_to_deg(ypr.roll_rad)},
+            {"gyro_bias_dps",
+             {fusion::rad_to_deg(r.gyro_bias_radps[0]), fusion::rad_to_deg(r.gyro_bias_radps[1]),
+              fusion::rad_to_deg(r.gyro_bias_radps[2])}},
+            {"flags", r.flags},
+            {"flags_text", flags_text(r.flags)},
+            {"reset_counter", r.reset_counter},
+            {"sensors_used_mask", r.sensors_used_mask},
+            {"world_frame", world_frame_name(config_.fusion.world_frame)}}},
+          {"loop",
+           {{"target_rate_hz", config_.fusion.rate_hz},
+            {"rate_hz", measured_rate_hz_},
+            {"cycles", r.loop.cycles},
+            {"overruns", r.loop.overruns},
+            {"queue_drops", r.loop.queue_drops},
+            {"jitter_p50_us", jitter_.quantile_us(0.5)},
+            {"jitter_p99_us", jitter_.quantile_us(0.99)},
+            {"jitter_max_us", jitter_.max_us()},
+            {"bus_time_us", bus_time_us_},
+            {"realtime", sampler_->realtime_outcome().fifo},
+            {"memory_locked", sampler_->realtime_outcome().memory_locked}}},
+          {"dds",
+           {{"domain_id", config_.dds.domain_id},
+            {"topic_prefix", config_.dds.topic_prefix},
+            {"subscribers",
+             {{"imu", subscribers_.imu}, {"attitude", subscribers_.attitude}, {"mag", subscribers_.mag},
+              {"raw", subscribers_.raw}, {"health", subscribers_.health}, {"calibration", subscribers_.calibration}}}}},
+          {"calibration", {{"state", calibration_state_}, {"file", calibration_path_}}}};
+}
+
+void Service::publisher_main() {
+  std::uint64_t window_records = 0;
+  auto window_start = std::chrono::steady_clock::now();
+  auto next_health = window_start;
+  const auto health_period = std::chrono::duration<double>(config_.dds.health_period_s);
+  RateLimitedLog limited(config_.logging.rate_limit_per_s > 0 ? config_.logging.rate_limit_per_s : 1000000,
+                         std::chrono::seconds(1));
+  std::array<SensorState, fusion::kMaxSensors> last_state{};
+  last_state.fill(SensorState::ok);
+  std::uint32_t last_resets = 0;
+  CycleRecord record;
+  std::vector<SensorHealthInfo> sensor_info;
+  for (const SensorConfig& s : config_.board.sensors)
+    sensor_info.push_back({s.name, static_cast<unsigned>(s.mux_channel), static_cast<unsigned>(s.address)});
+  while (!stopping_.load()) {
+    pollfd p{sampler_->records_eventfd(), POLLIN, 0};
+    ::poll(&p, 1, 100);
+    std::uint64_t ignored = 0;
+    [[maybe_unused]] const ssize_t n = ::read(sampler_->records_eventfd(), &ignored, sizeof ignored);
+    bool any = false;
+    while (sampler_->records().try_pop(record)) {
+      any = true;
+      publisher_->publish_cycle(record, realtime_of(record.t_s, clock_));
+      ++window_records;
+      for (int k = 0; k < record.sensor_count; ++k) {
+        const SensorState state = record.sensors[static_cast<std::size_t>(k)].state;
+        if (state != last_state[static_cast<std::size_t>(k)]) {
+          const auto level = state == SensorState::ok ? spdlog::level::info : spdlog::level::warn;
+          limited.log("sensor " + config_.board.sensors[static_cast<std::size_t>(k)].name, level,
+                      "sensor {}: {} -> {} (errno {})", config_.board.sensors[static_cast<std::size_t>(k)].name,
+                      to_string(last_state[static_cast<std::size_t>(k)]), to_string(state),
+                      record.sensors[static_cast<std::size_t>(k)].last_errno);
+          last_state[static_cast<std::size_t>(k)] = state;
+        }
+      }
+      if (record.reset_counter != last_resets) {
+        spdlog::info("filter output reset (reset counter {})", record.reset_counter);
+        last_resets = record.reset_counter;
+      }
+      std::lock_guard<std::mutex> lock(mutex_);
+      latest_ = record;
+      have_latest_ = true;
+      jitter_.add(record.loop.period_error_us);
+      bus_time_us_ = record.loop.bus_time_us;
+    }
+    (void)any;
+    const auto now = std::chrono::steady_clock::now();
+    const double window_s = std::chrono::duration<double>(now - window_start).count();
+    if (window_s >= 1.0) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      measured_rate_hz_ = static_cast<double>(window_records) / window_s;
+      window_records = 0;
+      window_start = now;
+      subscribers_ = publisher_->subscribers();
+    }
+    if (now >= next_health) {
+      next_health = now + std::chrono::duration_cast<std::chrono::steady_clock::duration>(health_period);
+      HealthInfo info;
+      CycleRecord latest;
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (!have_latest_) continue;
+        latest = latest_;
+        info.rate_hz = measured_rate_hz_;
+        info.period_jitter_p99_us = jitter_.quantile_us(0.99);
+        info.period_jitter_max_us = jitter_.max_us();
+        info.bus_time_per_cycle_us = bus_time_us_;
+        info.calibration_state = calibration_state_;
+        info.state = (latest.flags & imu_fusion_msg_ATTITUDE_DEGRADED) ? "degraded" : "running";
+      }
+      publisher_->publish_health(latest, info, sensor_info, realtime_ns());
+    }
+  }
+}
+
+void Service::reload() {
+  systemd_.reloading();
+  try {
+    const Config reloaded = load_config(config_.source_path);
+    std::vector<std::string> restart;
+    const std::vector<std::string> live = reload_differences(config_, reloaded, &restart);
+    for (const std::string& line : live) spdlog::info("reload: applied {}", line);
+    for (const std::string& line : restart) spdlog::warn("reload: needs a restart, not applied: {}", line);
+    if (reloaded.logging.level != config_.logging.level) {
+      spdlog::set_level(parse_log_level(to_string(reloaded.logging.level)));
+      config_.logging = reloaded.logging;
+    }
+    config_.dds.health_period_s = reloaded.dds.health_period_s;
+    config_.storage.bias_save_period_s = reloaded.storage.bias_save_period_s;
+    if (live.empty() && restart.empty()) spdlog::info("reload: {} unchanged", config_.source_path);
+  } catch (const ConfigError& e) {
+    spdlog::error("reload refused, running configuration kept: {}", e.what());
+  }
+  systemd_.status("running");
+  if (systemd_.under_systemd()) systemd_.ready("reloaded");
+}
+
+void Service::save_learned_biases(const char* why) {
+  std::map<std::string, StoredCalibration> entries;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!have_latest_ || !latest_.initialised) return;
+    entries = stored_;
+    for (std::size_t k = 0; k < config_.board.sensors.size(); ++k) {
+      const SensorCycleData& d = latest_.sensors[k];
+      if (d.state != SensorState::ok && d.state != SensorState::suspect) continue;
+      StoredCalibration& e = entries[sensor_key(static_cast<int>(k))];
+      e.key = sensor_key(static_cast<int>(k));
+      e.name = config_.board.sensors[k].name;
+      e.updated_utc.clear();
+      e.calibration.gyro_bias_radps = fusion::Vec3(d.gyro_bias_radps[0], d.gyro_bias_radps[1], d.gyro_bias_radps[2]);
+      e.has_gyro = true;
+    }
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(config_.storage.state_directory, ec);
+  const std::string error = save_calibration_store(calibration_path_, entries);
+  if (error.empty()) {
+    spdlog::info("calibration: learned gyro biases saved to {} ({})", calibration_path_, why);
+    std::lock_guard<std::mutex> lock(mutex_);
+    stored_ = entries;
+  } else {
+    spdlog::error("calibration: cannot save ({}): {}; carrying on with what is in memory", why, error);
+  }
+}
+
+int Service::run() {
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);  // inherited by every thread started below
+
+  RealtimeOutcome memory;
+  lock_process_memory({config_.sampler.realtime_priority, config_.sampler.lock_memory, config_.sampler.cpu}, memory);
+  for (const std::string& w : memory.warnings) spdlog::warn("{}", w);
+  control_->start();
+  sampler_->start();
+  publisher_thread_ = std::thread([this] { publisher_main(); });
+
+  // READY only once the loop runs and DDS is up.
+  for (int i = 0; i < 200 && sampler_->progress() < 2; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  for (const std::string& w : sampler_->realtime_outcome().warnings) spdlog::warn("{}", w);
+  const auto status_line = [this] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    int ok = 0;
+    for (std::size_t k = 0; k < config_.board.sensors.size(); ++k)
+      ok += (latest_.sensors[k].state == SensorState::ok) ? 1 : 0;
+    char text[160];
+    std::snprintf(text, sizeof text, "%.1f Hz, %d/%zu sensors ok, %s", measured_rate_hz_, ok,
+                  config_.board.sensors.size(), latest_.initialised ? "attitude valid" : "initialising");
+    return std::string(text);
+  };
+  spdlog::info("imu-fusiond {} running: {} board, {} sensors, {:.0f} Hz, DDS domain {}, control {}", IMU_VERSION,
+               to_string(config_.board.kind), config_.board.sensors.size(), config_.fusion.rate_hz,
+               config_.dds.domain_id, config_.control.socket_path);
+  systemd_.ready(status_line());
+
+  std::uint64_t last_progress = sampler_->progress();
+  auto last_status = std::chrono::steady_clock::now();
+  auto last_bias_save = last_status;
+  const double watchdog_s = systemd_.watchdog_interval_s();
+  int exit_code = 0;
+  for (;;) {
+    const timespec wait{0, 100'000'000};
+    siginfo_t info{};
+    const int sig = sigtimedwait(&signals, &info, &wait);
+    if (sig == SIGTERM || sig == SIGINT) {
+      spdlog::info("{}: stopping", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+      break;
+    }
+    if (sig == SIGHUP) reload();
+    // The watchdog is fed only while the sampling loop makes progress.
+    const std::uint64_t progress = sampler_->progress();
+    if (progress != last_progress && watchdog_s > 0) systemd_.watchdog();
+    last_progress = progress;
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_status >= std::chrono::seconds(5)) {
+      systemd_.status(status_line());
+      last_status = now;
+    }
+    if (config_.storage.bias_save_period_s > 0 &&
+        now - last_bias_save >= std::chrono::duration<double>(config_.storage.bias_save_period_s)) {
+      save_learned_biases("periodic");
+      last_bias_save = now;
+    }
+  }
+  systemd_.stopping();
+  control_->stop();
+  sampler_->stop();
+  stopping_ = true;
+  if (publisher_thread_.joinable()) publisher_thread_.join();
+  save_learned_biases("stop");
+  return exit_code;
+}
+
+}  // namespace imu::daemon

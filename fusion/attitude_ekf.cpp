@@ -1,0 +1,470 @@
+#include "fusion/attitude_ekf.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace imu::fusion {
+namespace {
+
+constexpr double kPiD = 3.14159265358979323846;
+
+// Exp map of a rotation vector to a unit quaternion; second-order series near zero keeps it
+// exact to rounding without dividing by a tiny angle.
+Quat quat_exp(const Vec3& v) {
+  const double a2 = v.squaredNorm();
+  if (a2 < 1e-12) {
+    const Quat q(1.0 - a2 / 8.0, 0.5 * v.x(), 0.5 * v.y(), 0.5 * v.z());
+    return q.normalized();
+  }
+  const double a = std::sqrt(a2);
+  const double s = std::sin(0.5 * a) / a;
+  return Quat(std::cos(0.5 * a), s * v.x(), s * v.y(), s * v.z());
+}
+
+double wrap_pi(double a) {
+  if (a > kPiD || a <= -kPiD) a = std::remainder(a, 2.0 * kPiD);
+  return a;
+}
+
+bool finite3(const Vec3& v) { return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z()); }
+
+// Rotation by `angle` about the world z axis.
+Quat quat_about_z(double angle_rad) { return Quat(std::cos(0.5 * angle_rad), 0.0, 0.0, std::sin(0.5 * angle_rad)); }
+
+// Horizontal field direction, clockwise from the y (north) axis.
+double field_heading(const Vec3& field_world) { return std::atan2(field_world.x(), field_world.y()); }
+
+}  // namespace
+
+AttitudeEkf::AttitudeEkf(const AttitudeEkfParams& params) : params_(params) {}
+
+void AttitudeEkf::reset() {
+  const std::uint32_t counter = state_.reset_counter + 1;
+  state_ = AttitudeEkfState{};
+  state_.reset_counter = counter;
+}
+
+void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
+  AttitudeEkfState& s = state_;
+  const bool relearn = s.lost;  // after a gap: keep the bias and what is known about it
+  // Tilt: R^T·up = a/|a| with R = Ry(pitch)·Rx(roll); heading left at zero, or kept after a gap.
+  const double roll = std::atan2(accel_mps2.y(), accel_mps2.z());
+  const double pitch = std::atan2(-accel_mps2.x(), std::hypot(accel_mps2.y(), accel_mps2.z()));
+  Quat q = Quat(Eigen::AngleAxisd(pitch, Vec3::UnitY())) * Quat(Eigen::AngleAxisd(roll, Vec3::UnitX()));
+  if (relearn) {
+    // Keep the old heading: rotate the new tilt-only attitude so its board x axis points
+    // where the old one did horizontally.
+    const Vec3 x_old = s.q_enu_from_board * Vec3::UnitX();
+    const Vec3 x_new = q * Vec3::UnitX();
+    const double yaw = std::atan2(x_old.y(), x_old.x()) - std::atan2(x_new.y(), x_new.x());
+    q = quat_about_z(yaw) * q;
+  }
+  s.q_enu_from_board = q.normalized();
+  const double tilt_var = params_.init_tilt_std_rad * params_.init_tilt_std_rad;
+  const double heading_var = params_.init_heading_std_rad * params_.init_heading_std_rad;
+  const double bias_var = params_.init_bias_std_radps * params_.init_bias_std_radps;
+  const Mat3 P_bb = relearn ? Mat3(s.P.bottomRightCorner<3, 3>()) : Mat3(bias_var * Mat3::Identity());
+  s.P.setZero();
+  s.P(0, 0) = tilt_var;
+  s.P(1, 1) = tilt_var;
+  s.P(2, 2) = relearn ? heading_var : kPiD * kPiD;  // unknown until a field is seen
+  s.P.bottomRightCorner<3, 3>() = P_bb;
+  if (!relearn) s.gyro_bias_radps.setZero();
+  s.initialised = true;
+  s.acc_lp_valid = false;
+  s.heading_initialised = false;
+  s.lost = false;
+  s.dt_since_accel_s = 0.0;
+  s.dt_since_mag_s = 0.0;
+  s.accel_rejected = false;
+  s.mag_used = false;
+  if (field_uT != nullptr && finite3(*field_uT) && field_uT->norm() > 1.0) {
+    initialise_heading(s.q_enu_from_board * (*field_uT));
+  }
+}
+
+void AttitudeEkf::initialise_heading(const Vec3& field_world_uT) {
+  AttitudeEkfState& s = state_;
+  // Turn the world about z so the horizontal field points along the reference direction.
+  const double home_heading = params_.declination_rad;
+  const double delta = wrap_pi(field_heading(field_world_uT) - home_heading);
+  s.q_enu_from_board = (quat_about_z(delta) * s.q_enu_from_board).normalized();
+  s.P.row(2).setZero();
+  s.P.col(2).setZero();
+  s.P(2, 2) = params_.init_heading_std_rad * params_.init_heading_std_rad;
+  const Vec3 m_w = quat_about_z(delta) * field_world_uT;
+  const double norm = m_w.norm();
+  const double dip = std::atan2(-m_w.z(), std::hypot(m_w.x(), m_w.y()));
+  if (!s.mag_ref_valid) {
+    s.mag_ref_valid = true;
+    s.mag_home_norm_uT = norm;
+    s.mag_home_dip_rad = dip;
+    s.mag_ref_samples = 1.0;
+  }
+  s.mag_ref_norm_uT = s.mag_home_norm_uT;
+  s.mag_ref_dip_rad = s.mag_home_dip_rad;
+  s.mag_ref_heading_rad = home_heading;
+  s.mag_ref_is_home = true;
+  s.mag_norm_lp_uT = norm;
+  s.mag_dip_lp_rad = dip;
+  s.mag_lp_valid = true;
+  s.mag_undisturbed_s = params_.mag_min_undisturbed_s;
+  s.mag_gated_s = 0.0;
+  s.mag_cand_s = 0.0;
+  s.mag_disturbed = false;
+  s.heading_initialised = true;
+}
+
+Vec3 AttitudeEkf::lowpass_accel(const Vec3& x, double dt_s) {
+  AttitudeEkfState& s = state_;
+  if (std::abs(dt_s - s.acc_lp_dt_s) > 1e-4 * s.acc_lp_dt_s) {  // timestamps jitter: reuse within 0.01 %
+    // Bilinear-transform Butterworth, cutoff sqrt(2)/(2·pi·tau) as in VQF.
+    const double fc = std::sqrt(2.0) / (2.0 * kPiD * params_.accel_lp_tau_s);
+    const double w = std::tan(kPiD * std::min(fc * dt_s, 0.45));
+    const double d = 1.0 + std::sqrt(2.0) * w + w * w;
+    s.acc_lp_b0 = w * w / d;
+    s.acc_lp_b1 = 2.0 * s.acc_lp_b0;
+    s.acc_lp_b2 = s.acc_lp_b0;
+    s.acc_lp_a1 = 2.0 * (w * w - 1.0) / d;
+    s.acc_lp_a2 = (1.0 - std::sqrt(2.0) * w + w * w) / d;
+    s.acc_lp_dt_s = dt_s;
+  }
+  if (!s.acc_lp_valid) {  // start in steady state at the first sample
+    s.acc_lp_s1 = (1.0 - s.acc_lp_b0) * x;
+    s.acc_lp_s2 = (s.acc_lp_b2 - s.acc_lp_a2) * x;
+    s.acc_lp_valid = true;
+  }
+  const Vec3 y = s.acc_lp_b0 * x + s.acc_lp_s1;
+  s.acc_lp_s1 = s.acc_lp_b1 * x - s.acc_lp_a1 * y + s.acc_lp_s2;
+  s.acc_lp_s2 = s.acc_lp_b2 * x - s.acc_lp_a2 * y;
+  return y;
+}
+
+void AttitudeEkf::apply_correction(const Vec6& dx) {
+  AttitudeEkfState& s = state_;
+  if (s.acc_lp_valid) {
+    // The low-pass holds world-frame vectors: they turn with the world estimate.
+    const Vec3 dtheta = dx.head<3>();
+    s.acc_lp_s1 += dtheta.cross(s.acc_lp_s1);
+    s.acc_lp_s2 += dtheta.cross(s.acc_lp_s2);
+  }
+  s.q_enu_from_board = (quat_exp(dx.head<3>()) * s.q_enu_from_board).normalized();
+  s.gyro_bias_radps += dx.tail<3>();
+  const double lim = params_.max_bias_radps;
+  s.gyro_bias_radps = s.gyro_bias_radps.cwiseMax(-lim).cwiseMin(lim);
+}
+
+void AttitudeEkf::update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var) {
+  AttitudeEkfState& s = state_;
+  if (!s.rest_lp_valid) {
+    s.rest_gyro_lp_radps = gyro_radps;
+    s.rest_lp_valid = true;
+  }
+  const double alpha = dt_s / (params_.rest_filter_tau_s + dt_s);
+  s.rest_gyro_lp_radps += alpha * (gyro_radps - s.rest_gyro_lp_radps);
+  const double th = params_.rest_gyro_threshold_radps;
+  // The rate itself must be small too (a slow steady turn has low variance), allowing for
+  // the bias still unknown.
+  const double bias_std = std::sqrt(std::max(0.0, s.P.bottomRightCorner<3, 3>().diagonal().maxCoeff()));
+  const bool gyro_ok = (gyro_radps - s.rest_gyro_lp_radps).squaredNorm() < th * th &&
+                       (s.rest_gyro_lp_radps - s.gyro_bias_radps).norm() < th + 3.0 * bias_std;
+  if (gyro_ok && s.rest_accel_ok) {
+    s.rest_time_s += dt_s;
+  } else {
+    s.rest_time_s = 0.0;
+  }
+  s.at_rest = s.rest_time_s >= params_.rest_min_time_s;
+  if (!s.at_rest || !s.initialised) return;
+  // Zero-rate update: the gyro reads its bias. Three scalar updates (H = unit rows on the
+  // bias block) cost less than one 3x3 inverse.
+  const double r = noise_var * params_.rest_bias_noise_factor * params_.rest_bias_noise_factor;
+  Vec6 dx = Vec6::Zero();
+  for (int i = 0; i < 3; ++i) {
+    const int j = 3 + i;
+    const double innov = gyro_radps[i] - (s.gyro_bias_radps[i] + dx[j]);
+    const double S = s.P(j, j) + r;
+    const Vec6 k = s.P.col(j) / S;
+    dx += k * innov;
+    s.P.noalias() -= (k * S) * k.transpose();
+  }
+  apply_correction(dx);
+}
+
+bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise_var_radps2) {
+  AttitudeEkfState& s = state_;
+  if (!(dt_s > 0.0) || !std::isfinite(dt_s) || !finite3(gyro_radps)) return false;
+  const double var = gyro_noise_var_radps2 > 0.0 ? gyro_noise_var_radps2
+                                                 : params_.gyro_noise_std_radps * params_.gyro_noise_std_radps;
+  s.dt_since_accel_s += dt_s;
+  s.dt_since_mag_s += dt_s;
+  if (dt_s > params_.max_gap_s && s.initialised) {
+    s.lost = true;
+    s.rest_time_s = 0.0;
+    s.at_rest = false;
+    return false;
+  }
+  if (!s.initialised || s.lost) {
+    update_rest_gyro(gyro_radps, dt_s, var);
+    return false;
+  }
+  s.rate_radps = gyro_radps - s.gyro_bias_radps;
+  const Vec3 dtheta = s.rate_radps * dt_s;
+  s.q_enu_from_board = (s.q_enu_from_board * quat_exp(dtheta)).normalized();
+
+  // Error dynamics in the world frame: dtheta' = dtheta - R·dbias·dt. With M = R·dt and
+  // P = [A B; B^T C]: A' = A - M B^T - B M^T + M C M^T + Qa, B' = B - M C, C' = C + Qb.
+  const Mat3 M = s.q_enu_from_board.toRotationMatrix() * dt_s;
+  const Mat3 C = s.P.bottomRightCorner<3, 3>();
+  const Mat3 B = s.P.topRightCorner<3, 3>();
+  const Mat3 MC = M * C;
+  const Mat3 MBt = M * B.transpose();
+  Mat3 A = s.P.topLeftCorner<3, 3>();
+  A -= MBt + MBt.transpose();
+  A.noalias() += MC * M.transpose();
+  const double k_rot = params_.gyro_rotation_noise_rad_rtrad;
+  const double q_att = var * dt_s * dt_s + k_rot * k_rot * dtheta.norm();
+  A.diagonal().array() += q_att;
+  const Mat3 B_new = B - MC;
+  s.P.topLeftCorner<3, 3>() = 0.5 * (A + A.transpose());
+  s.P.topRightCorner<3, 3>() = B_new;
+  s.P.bottomLeftCorner<3, 3>() = B_new.transpose();
+  const double q_bias = params_.gyro_bias_random_walk_radps_rts * params_.gyro_bias_random_walk_radps_rts * dt_s;
+  s.P.bottomRightCorner<3, 3>().diagonal().array() += q_bias;
+
+  update_rest_gyro(gyro_radps, dt_s, var);
+  return true;
+}
+
+bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mps2sq) {
+  AttitudeEkfState& s = state_;
+  if (!finite3(accel_mps2)) return false;
+  const double g = params_.gravity_mps2;
+  const double var = accel_noise_var_mps2sq > 0.0 ? accel_noise_var_mps2sq
+                                                  : params_.accel_noise_std_mps2 * params_.accel_noise_std_mps2;
+  // Rest detector, accelerometer half.
+  const double dt = s.dt_since_accel_s;
+  s.dt_since_accel_s = 0.0;
+  if (!s.rest_accel_lp_valid) {
+    s.rest_accel_lp_mps2 = accel_mps2;
+    s.rest_accel_lp_valid = true;
+  }
+  const double alpha = dt / (params_.rest_filter_tau_s + dt);
+  s.rest_accel_lp_mps2 += alpha * (accel_mps2 - s.rest_accel_lp_mps2);
+  const double th_a = params_.rest_accel_threshold_mps2;
+  s.rest_accel_ok = (accel_mps2 - s.rest_accel_lp_mps2).squaredNorm() < th_a * th_a;
+
+  const double n = accel_mps2.norm();
+  if (!s.initialised || s.lost) {
+    if (n < 0.5 * g || n > 1.5 * g) return false;  // no usable gravity direction to start from
+    const bool relearn = s.lost;
+    initialise(accel_mps2, nullptr);
+    if (relearn) ++s.reset_counter;
+    return false;
+  }
+  Vec3 v = s.q_enu_from_board * accel_mps2;  // specific force in the world
+  if (params_.accel_lp_tau_s > 0.0 && dt > 0.0) v = lowpass_accel(v, dt);
+  const double n_lp = v.norm();
+  const double dnorm = std::abs(n_lp - g);
+  if (dnorm > params_.accel_reject_mps2 || n_lp < 1e-6) {
+    s.accel_rejected = true;
+    return false;
+  }
+  const Vec3 u = v / n_lp;  // measured "up" in the world
+  // Small-angle model: u ≈ up + up × dtheta ⇒ u_x = -dtheta_y, u_y = dtheta_x.
+  const Eigen::Vector2d nu(u.x(), u.y());
+  const double gain = params_.accel_norm_error_gain * dnorm / g;
+  const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_radps.norm();
+  const double r = var / (g * g) + params_.accel_motion_std_rad * params_.accel_motion_std_rad + gain * gain +
+                   rate_std * rate_std;
+  Eigen::Matrix<double, 6, 2> PHt;
+  PHt.col(0) = -s.P.col(1);
+  PHt.col(1) = s.P.col(0);
+  Eigen::Matrix2d S;
+  S << s.P(1, 1) + r, -s.P(1, 0), -s.P(0, 1), s.P(0, 0) + r;
+  Eigen::Matrix2d S_inv = S.inverse();
+  const double m2 = nu.dot(S_inv * nu);
+  s.accel_rejected = false;
+  if (m2 > params_.accel_gate_chi2) {
+    // Huber-like: inflate S (equivalently R by a PSD amount) until the sample sits on the gate.
+    S_inv *= params_.accel_gate_chi2 / m2;
+    s.accel_rejected = true;
+  }
+  const Eigen::Matrix<double, 6, 2> K = PHt * S_inv;
+  const Vec6 dx = K * nu;
+  s.P.noalias() -= K * PHt.transpose();
+  s.P = 0.5 * (s.P + s.P.transpose());
+  apply_correction(dx);
+  return true;
+}
+
+bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
+  AttitudeEkfState& s = state_;
+  s.mag_used = false;
+  if (!finite3(field_uT) || !s.initialised || s.lost) return false;
+  if (params_.mag_skip_repeated && field_uT == s.mag_last_field_uT) return false;
+  s.mag_last_field_uT = field_uT;
+  const double dt = s.dt_since_mag_s;
+  s.dt_since_mag_s = 0.0;
+  const double var = field_noise_var_uT2 > 0.0 ? field_noise_var_uT2 : params_.mag_noise_std_uT * params_.mag_noise_std_uT;
+  // The field was measured mag_delay_s ago: express it with the attitude of that instant.
+  const Vec3 m_w = s.q_enu_from_board * (quat_exp(-params_.mag_delay_s * s.rate_radps) * field_uT);
+  const double norm = m_w.norm();
+  const double h = std::hypot(m_w.x(), m_w.y());
+  if (norm < 1.0) return false;  // no field worth the name (a dead sensor reads zeros)
+  if (!s.heading_initialised) {
+    initialise_heading(m_w);
+    ++s.reset_counter;  // the heading snaps to the field: the output jumps
+    return false;
+  }
+  const double dip = std::atan2(-m_w.z(), h);
+  if (!s.mag_lp_valid) {
+    s.mag_norm_lp_uT = norm;
+    s.mag_dip_lp_rad = dip;
+    s.mag_lp_valid = true;
+  }
+  const double alpha = dt / (params_.mag_current_tau_s + dt);
+  s.mag_norm_lp_uT += alpha * (norm - s.mag_norm_lp_uT);
+  s.mag_dip_lp_rad += alpha * (dip - s.mag_dip_lp_rad);
+
+  const double th_norm = params_.mag_norm_threshold;
+  const double th_dip = params_.mag_dip_threshold_rad;
+  auto matches = [&](double ref_norm, double ref_dip) {
+    return std::abs(s.mag_norm_lp_uT - ref_norm) < th_norm * ref_norm && std::abs(s.mag_dip_lp_rad - ref_dip) < th_dip;
+  };
+  // Back home: the Earth field the heading was defined on is there again.
+  if (!s.mag_ref_is_home && matches(s.mag_home_norm_uT, s.mag_home_dip_rad)) {
+    s.mag_ref_norm_uT = s.mag_home_norm_uT;
+    s.mag_ref_dip_rad = s.mag_home_dip_rad;
+    s.mag_ref_heading_rad = params_.declination_rad;
+    s.mag_ref_is_home = true;
+  }
+  const bool field_ok = matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad);
+  if (field_ok) {
+    s.mag_undisturbed_s += dt;
+    s.mag_cand_s = 0.0;
+  } else {
+    s.mag_undisturbed_s = 0.0;
+    // A new field candidate: stable norm, dip and (gyro-held) world direction.
+    const double horiz_angle = s.mag_cand_s > 0.0
+                                   ? std::abs(wrap_pi(field_heading(m_w) - field_heading(s.mag_cand_field_world_uT)))
+                                   : 0.0;
+    if (s.mag_cand_s > 0.0 && std::abs(s.mag_norm_lp_uT - s.mag_cand_norm_uT) < th_norm * s.mag_cand_norm_uT &&
+        std::abs(s.mag_dip_lp_rad - s.mag_cand_dip_rad) < th_dip && horiz_angle < th_dip) {
+      const double beta = dt / (1.0 + dt);  // 1 s smoothing of the candidate
+      s.mag_cand_norm_uT += beta * (s.mag_norm_lp_uT - s.mag_cand_norm_uT);
+      s.mag_cand_dip_rad += beta * (s.mag_dip_lp_rad - s.mag_cand_dip_rad);
+      s.mag_cand_field_world_uT += beta * (m_w - s.mag_cand_field_world_uT);
+      s.mag_cand_s += dt;
+    } else {
+      s.mag_cand_norm_uT = s.mag_norm_lp_uT;
+      s.mag_cand_dip_rad = s.mag_dip_lp_rad;
+      s.mag_cand_field_world_uT = m_w;
+      s.mag_cand_s = std::max(dt, 1e-9);
+    }
+    if (s.mag_cand_s >= params_.mag_new_field_s) {
+      s.mag_ref_norm_uT = s.mag_cand_norm_uT;
+      s.mag_ref_dip_rad = s.mag_cand_dip_rad;
+      s.mag_ref_heading_rad = field_heading(s.mag_cand_field_world_uT);
+      s.mag_ref_is_home = false;
+      s.mag_cand_s = 0.0;
+      s.mag_undisturbed_s = params_.mag_min_undisturbed_s;
+    }
+  }
+  s.mag_disturbed = !matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad);
+  if (s.mag_disturbed || s.mag_undisturbed_s < params_.mag_min_undisturbed_s) return false;
+
+  const double innov = wrap_pi(field_heading(m_w) - s.mag_ref_heading_rad);
+  const double h_safe = std::max(h, 1.0);
+  const double tan_dip2 = std::min((m_w.z() * m_w.z()) / (h_safe * h_safe), 100.0);
+  // Tilt uncertainty leaks into the horizontal projection by tan(dip).
+  const double timing_std = params_.mag_timing_s * s.rate_radps.norm();
+  const double r = var / (h_safe * h_safe) + params_.mag_model_std_rad * params_.mag_model_std_rad +
+                   tan_dip2 * 0.5 * (s.P(0, 0) + s.P(1, 1)) + timing_std * timing_std;
+  const double S = s.P(2, 2) + r;
+  if (innov * innov > params_.mag_gate_chi2 * S) {
+    s.mag_gated_s += dt;
+    if (s.mag_gated_s > params_.mag_reacquire_s) {
+      // A clean field (right norm and dip) refused for this long: the heading is what is
+      // wrong. Re-acquire it from the field against the current reference; a counted jump.
+      const double delta = innov;
+      s.q_enu_from_board = (quat_about_z(delta) * s.q_enu_from_board).normalized();
+      s.P.row(2).setZero();
+      s.P.col(2).setZero();
+      s.P(2, 2) = params_.mag_reacquire_std_rad * params_.mag_reacquire_std_rad;
+      s.mag_gated_s = 0.0;
+      ++s.reset_counter;
+    }
+    return false;
+  }
+  s.mag_gated_s = 0.0;
+  // Gain restricted to heading and bias (Schmidt-style); the Joseph form keeps P right for
+  // the suboptimal gain: P' = P - k p^T - p k^T + S k k^T, p = P·H^T.
+  const Vec6 p = s.P.col(2);
+  Vec6 k = p / S;
+  k[0] = 0.0;
+  k[1] = 0.0;
+  if (!params_.mag_corrects_bias) k.tail<3>().setZero();
+  s.P.noalias() -= k * p.transpose();
+  s.P.noalias() -= p * k.transpose();
+  s.P.noalias() += (S * k) * k.transpose();
+  apply_correction(k * innov);
+
+  // Learn the reference from clean, used samples (fast at first: a running mean).
+  s.mag_ref_samples = std::min(s.mag_ref_samples + 1.0, 1e9);
+  const double a_ref = std::max(dt / params_.mag_ref_tau_s, 1.0 / s.mag_ref_samples);
+  s.mag_ref_norm_uT += a_ref * (norm - s.mag_ref_norm_uT);
+  s.mag_ref_dip_rad += a_ref * (dip - s.mag_ref_dip_rad);
+  if (s.mag_ref_is_home) {
+    s.mag_home_norm_uT = s.mag_ref_norm_uT;
+    s.mag_home_dip_rad = s.mag_ref_dip_rad;
+  }
+  s.mag_used = true;
+  return true;
+}
+
+void AttitudeEkf::update(const BoardSample& sample) {
+  AttitudeEkfState& s = state_;
+  const double dt = s.has_time ? sample.t_s - s.t_s : 0.0;
+  if (dt > 0.0 || !s.has_time) {
+    s.t_s = sample.t_s;
+    s.has_time = true;
+  }
+  if (dt > 0.0) {
+    if (sample.has_gyro) {
+      predict(sample.gyro_radps, dt, sample.gyro_noise_var_radps2);
+    } else if (s.initialised) {
+      // Gyro dropout: hold the last rate, with its noise doubled for the doubt.
+      predict(s.rate_radps + s.gyro_bias_radps, dt, 4.0 * params_.gyro_noise_std_radps * params_.gyro_noise_std_radps);
+    }
+  }
+  if (sample.has_accel) {
+    if (!s.initialised && sample.has_mag) {
+      const double n = sample.accel_mps2.norm();
+      if (finite3(sample.accel_mps2) && n > 0.5 * params_.gravity_mps2 && n < 1.5 * params_.gravity_mps2) {
+        initialise(sample.accel_mps2, &sample.field_uT);
+        return;
+      }
+    }
+    update_accel(sample.accel_mps2, sample.accel_noise_var_mps2sq);
+  }
+  if (sample.has_mag) update_mag(sample.field_uT, sample.field_noise_var_uT2);
+}
+
+AttitudeEstimate AttitudeEkf::estimate() const {
+  const AttitudeEkfState& s = state_;
+  AttitudeEstimate e;
+  e.q_world_from_board = to_world_frame(s.q_enu_from_board, params_.world_frame);
+  e.angular_velocity_radps = s.rate_radps;
+  e.attitude_covariance_rad2 = covariance_to_world_frame(s.P.topLeftCorner<3, 3>(), params_.world_frame);
+  e.gyro_bias_radps = s.gyro_bias_radps;
+  e.gyro_bias_std_radps = s.P.bottomRightCorner<3, 3>().diagonal().cwiseMax(0.0).cwiseSqrt();
+  e.initialised = s.initialised && !s.lost;
+  e.at_rest = s.at_rest;
+  e.mag_disturbed = s.mag_disturbed;
+  e.mag_unused = !s.mag_used;
+  e.accel_rejected = s.accel_rejected;
+  e.reset_counter = s.reset_counter;
+  return e;
+}
+
+}  // namespace imu::fusion

@@ -1,0 +1,248 @@
+// Error-state (multiplicative) extended Kalman filter for attitude and heading from a gyro,
+// an accelerometer and a magnetometer (Sola 2017, "Quaternion kinematics for the error-state
+// Kalman filter"; Markley 2003). Shaped like VQF / x-io Fusion: a Params struct with
+// documented defaults, a plain State that can be copied out and restored for identical
+// continuation, separate update functions per sensor, no allocation, no exceptions, no clock.
+//
+// Nominal state: q_enu_from_board (unit quaternion; NED only at the output), gyro bias in
+// board axes. Error state (6): attitude error as a WORLD-frame rotation vector
+// (q = Exp(dtheta) ⊗ q_hat) and gyro bias error. The world-frame error splits cleanly into
+// tilt (x, y) and heading (z): the accelerometer measurement has no heading column, and the
+// magnetometer is a heading pseudo-measurement whose gain is restricted to heading and bias,
+// so it can never change the inclination.
+//
+// BROAD benchmark (17 trials, default params, `accuracy_benchmark`), see the report in
+// the block below the Params struct for the table and the rationale of the defaults.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+
+#include "fusion/types.hpp"
+#include "fusion/world_frame.hpp"
+
+namespace imu::fusion {
+
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+
+struct AttitudeEkfParams {
+  WorldFrame world_frame = WorldFrame::enu;  // of the output; the filter runs in ENU
+  // Magnetic declination (east positive): the horizontal field points this far clockwise
+  // from the world's y (north) axis. 0 makes the world frame magnetic ENU.
+  double declination_rad = 0.0;
+
+  // --- Gyroscope ----------------------------------------------------------------------
+  // Per-sample white noise (1 sigma) when the caller passes no variance. MPU-9250 class:
+  // 0.01 °/s/√Hz at ~100 Hz bandwidth ≈ 0.1 °/s = 1.7e-3 rad/s.
+  double gyro_noise_std_radps = 1.7e-3;
+  // Bias instability modelled as a random walk; MEMS gyros of this class drift by
+  // ~0.01 °/s over a minute of temperature change → ~2e-5 rad/s/√s.
+  double gyro_bias_random_walk_radps_rts = 5e-5;
+  // Unmodelled angle error per radian turned (scale factor and misalignment, ~0.5 % for an
+  // uncalibrated MEMS gyro): process-noise std in rad/√rad, added as k²·|Δangle|.
+  double gyro_rotation_noise_rad_rtrad = 0.001;
+  // Turn-on bias uncertainty (1 sigma): MPU-9250 datasheet ±5 °/s → 3 °/s.
+  double init_bias_std_radps = 0.05;
+  // Biases are clamped to this: no MEMS gyro of the class has a larger one.
+  double max_bias_radps = 0.35;
+
+  // --- Timing ---------------------------------------------------------------------------
+  // A gap between samples longer than this cannot be integrated honestly (the board may
+  // have turned by anything): the filter re-initialises from the next accelerometer sample.
+  double max_gap_s = 0.5;
+
+  // --- Accelerometer ----------------------------------------------------------------------
+  // Per-sample white noise when the caller passes none (MPU-9250: 300 µg/√Hz at ~100 Hz
+  // bandwidth ≈ 0.03 m/s²).
+  double accel_noise_std_mps2 = 0.03;
+  // Time constant of a second-order Butterworth low-pass applied to the specific force in
+  // the world frame before it is used (as VQF does): linear acceleration integrates to a
+  // bounded velocity, so its world-frame mean over a few seconds is ~zero, while gravity
+  // stays. 0 uses each raw sample.
+  double accel_lp_tau_s = 1.0;
+  // Direction noise (rad) that stands for linear acceleration the filter cannot see:
+  // a body moved by hand accelerates by ~0.5 m/s² in random directions → 0.05 rad.
+  double accel_motion_std_rad = 0.05;
+  // Extra direction variance per unit of |a|−g: a norm away from g is linear acceleration.
+  // R_dir += (gain · (|a|−g)/g)².
+  double accel_norm_error_gain = 0.0;
+  // Direction noise per rad/s of rotation: during fast turns the accelerometer also reads
+  // centripetal/tangential acceleration of the hand-held body (~0.1 m/s² per rad/s).
+  double accel_rate_std_rad_per_radps = 0.01;
+  // Samples whose norm is further than this from g carry no usable gravity direction.
+  double accel_reject_mps2 = 3.0;
+  // Innovation gate, χ² with 2 dof; beyond it the sample's weight is reduced (Huber-like)
+  // so that its normalised innovation equals the gate.
+  double accel_gate_chi2 = 9.2;  // 99 %
+  double gravity_mps2 = kStandardGravity_mps2;
+
+  // --- Magnetometer -------------------------------------------------------------------------
+  // Per-sample white noise when the caller passes none (AK8963: 0.15 µT/LSB, ~0.5 µT rms).
+  double mag_noise_std_uT = 0.6;
+  // Heading error of the field model itself (calibration residual, local field variation):
+  // the horizontal field is only known to a few degrees indoors.
+  double mag_model_std_rad = 0.3;
+  // Timing uncertainty between magnetometer and gyro (the AK8963 samples at 100 Hz and is
+  // read late): a heading error of rate·this during turns.
+  double mag_timing_s = 0.01;
+  // Age of a magnetometer sample relative to the gyro sample it arrives with: the field is
+  // rotated back by rate·delay before use. The AK8963 in an MPU-9250 measures at 100 Hz and is
+  // read through the MPU's I2C master (sample-and-hold: mean age ≈ 5 ms, plus conversion and
+  // transfer); on BROAD's IMU the cross-correlation with optical truth gives 10–12 ms.
+  double mag_delay_s = 0.01;
+  // A reading identical on all three axes to the previous one is a re-sent old sample
+  // (sample-and-hold at a slower rate), not a new measurement: skip it.
+  bool mag_skip_repeated = true;
+  // Whether a heading update may also correct the gyro bias (through their correlation).
+  // Indoor field errors are slow and orientation-dependent; feeding them into the bias
+  // turns a passing heading error into a lasting drift, so by default only rest and the
+  // accelerometer (which sees two axes) learn the bias.
+  bool mag_corrects_bias = false;
+  // Disturbance detection against the learned reference field (Earth: 25–65 µT, dip known
+  // to a few degrees locally): |norm − ref| > fraction · ref or |dip − ref| > threshold.
+  double mag_norm_threshold = 0.06;
+  double mag_dip_threshold_rad = 0.1745;  // 10°
+  // Low-pass of the norm and dip that are compared (suppresses per-sample noise).
+  double mag_current_tau_s = 0.05;
+  // Reference learning time constant (when undisturbed).
+  double mag_ref_tau_s = 20.0;
+  // After a disturbance the field must look clean this long before it is used again.
+  double mag_min_undisturbed_s = 0.5;
+  // A disturbed field that stays stable this long is accepted as the new reference,
+  // with its horizontal direction taken from the current heading (no jump).
+  double mag_new_field_s = 20.0;
+  // Heading innovation gate, χ² with 1 dof.
+  double mag_gate_chi2 = 10.8;  // 99.9 %
+  // A clean field (norm and dip fine) that the gate refuses for this long means the heading
+  // estimate is what is wrong: the heading is re-acquired from the field (a counted jump)
+  // with this uncertainty.
+  double mag_reacquire_s = 5.0;
+  double mag_reacquire_std_rad = 0.17;
+
+  // --- Rest detection -----------------------------------------------------------------------
+  double rest_gyro_threshold_radps = 0.035;  // 2 °/s deviation from the low-pass
+  double rest_accel_threshold_mps2 = 0.5;
+  double rest_filter_tau_s = 0.5;
+  double rest_min_time_s = 1.5;
+  // At rest the gyro measures its bias directly; its per-sample noise is the measurement
+  // noise of this zero-rate update, inflated by this factor for correlated (non-white) noise.
+  double rest_bias_noise_factor = 2.0;
+
+  // --- Initialisation -----------------------------------------------------------------------
+  double init_tilt_std_rad = 0.035;     // 2°: linear acceleration in the first sample
+  double init_heading_std_rad = 0.17;   // 10°: one magnetometer sample indoors
+};
+
+// Everything the filter remembers; copy it out with state() and back with set_state() for
+// an identical continuation.
+struct AttitudeEkfState {
+  Quat q_enu_from_board = Quat::Identity();
+  Vec3 gyro_bias_radps = Vec3::Zero();
+  Mat6 P = Mat6::Zero();  // error covariance [dtheta_world; dbias]
+  Vec3 rate_radps = Vec3::Zero();  // last bias-corrected rate, board axes
+  double t_s = 0.0;       // time of the last sample seen by update(BoardSample)
+  bool has_time = false;
+  bool initialised = false;
+  bool heading_initialised = false;
+  bool lost = false;  // a gap was too long: re-initialise tilt/heading, keep the bias
+  std::uint32_t reset_counter = 0;
+
+  // Time since the last accel / mag update (accumulated by predict).
+  double dt_since_accel_s = 0.0;
+  double dt_since_mag_s = 0.0;
+
+  // World-frame accelerometer low-pass (direct form II transposed) and its coefficients for
+  // the last dt (recomputed only when dt changes).
+  Vec3 acc_lp_s1 = Vec3::Zero();
+  Vec3 acc_lp_s2 = Vec3::Zero();
+  bool acc_lp_valid = false;
+  double acc_lp_dt_s = 0.0;
+  double acc_lp_b0 = 0.0, acc_lp_b1 = 0.0, acc_lp_b2 = 0.0, acc_lp_a1 = 0.0, acc_lp_a2 = 0.0;
+
+  // Rest detector.
+  Vec3 rest_gyro_lp_radps = Vec3::Zero();
+  Vec3 rest_accel_lp_mps2 = Vec3::Zero();
+  bool rest_lp_valid = false;
+  bool rest_accel_lp_valid = false;
+  bool rest_accel_ok = false;
+  double rest_time_s = 0.0;
+  bool at_rest = false;
+
+  // Magnetometer reference and disturbance detector.
+  bool mag_ref_valid = false;
+  double mag_ref_norm_uT = 0.0;
+  double mag_ref_dip_rad = 0.0;
+  double mag_ref_heading_rad = 0.0;  // direction of the horizontal field, clockwise from y
+  bool mag_ref_is_home = true;       // the reference the heading was initialised on
+  double mag_home_norm_uT = 0.0;
+  double mag_home_dip_rad = 0.0;
+  double mag_ref_samples = 0.0;      // for fast early learning
+  double mag_norm_lp_uT = 0.0;
+  double mag_dip_lp_rad = 0.0;
+  bool mag_lp_valid = false;
+  double mag_undisturbed_s = 0.0;
+  double mag_gated_s = 0.0;
+  // Candidate for a new reference field while disturbed.
+  double mag_cand_norm_uT = 0.0;
+  double mag_cand_dip_rad = 0.0;
+  Vec3 mag_cand_field_world_uT = Vec3::Zero();
+  double mag_cand_s = 0.0;
+  Vec3 mag_last_field_uT = Vec3::Zero();
+  bool mag_disturbed = false;
+  bool mag_used = false;
+  bool accel_rejected = false;
+};
+
+struct AttitudeEstimate {
+  Quat q_world_from_board = Quat::Identity();
+  Vec3 angular_velocity_radps = Vec3::Zero();  // board axes, bias corrected
+  Mat3 attitude_covariance_rad2 = Mat3::Identity();  // world-frame rotation-vector error
+  Vec3 gyro_bias_radps = Vec3::Zero();
+  Vec3 gyro_bias_std_radps = Vec3::Zero();
+  bool initialised = false;
+  bool at_rest = false;
+  bool mag_disturbed = false;
+  bool mag_unused = true;  // the last magnetometer sample did not correct the heading
+  bool accel_rejected = false;
+  std::uint32_t reset_counter = 0;  // increments whenever the output may jump
+};
+
+class AttitudeEkf {
+ public:
+  explicit AttitudeEkf(const AttitudeEkfParams& params = {});
+
+  // Forget the attitude and bias; the next accelerometer sample initialises again.
+  void reset();
+
+  // Starts from one accelerometer sample (tilt) and, if given, a magnetometer sample
+  // (heading). Called automatically by the first update_accel()/update().
+  void initialise(const Vec3& accel_mps2, const Vec3* field_uT = nullptr);
+
+  // Propagates by dt with the bias-corrected rate (exact quaternion exponential). A
+  // variance <= 0 uses params.gyro_noise_std_radps. Returns false (and does nothing) for
+  // dt <= 0 or non-finite input; a dt beyond max_gap_s marks the attitude lost.
+  bool predict(const Vec3& gyro_radps, double dt_s, double gyro_noise_var_radps2 = 0.0);
+  // Gravity-direction update; false if the sample was rejected (or used to initialise).
+  bool update_accel(const Vec3& accel_mps2, double accel_noise_var_mps2sq = 0.0);
+  // Heading-only update; false if the field was not used (disturbed, gated, ...).
+  bool update_mag(const Vec3& field_uT, double field_noise_var_uT2 = 0.0);
+  // One combined sample: dt from the timestamps, then gyro, accel, mag as flagged.
+  void update(const BoardSample& sample);
+
+  AttitudeEstimate estimate() const;
+  const AttitudeEkfState& state() const { return state_; }
+  void set_state(const AttitudeEkfState& state) { state_ = state; }
+  const AttitudeEkfParams& params() const { return params_; }
+
+ private:
+  void apply_correction(const Vec6& dx);
+  Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
+  void update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var);
+  void initialise_heading(const Vec3& field_world_uT);
+
+  AttitudeEkfParams params_;
+  AttitudeEkfState state_;
+};
+
+}  // namespace imu::fusion

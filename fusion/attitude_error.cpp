@@ -1,0 +1,65 @@
+#include "fusion/attitude_error.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace imu::fusion {
+
+AttitudeErrorRad attitude_error(const Quat& q_est_world_from_board, const Quat& q_true_world_from_board) {
+  const Quat e = q_est_world_from_board.normalized() * q_true_world_from_board.normalized().conjugate();
+  const double w = std::abs(e.w());
+  const double z = std::abs(e.z());
+  AttitudeErrorRad out;
+  out.total_rad = 2.0 * std::acos(std::min(1.0, w));
+  // atan2 equals atan(|z/w|) for w > 0 and stays defined at w = 0 (a 180° heading error).
+  out.heading_rad = 2.0 * std::atan2(z, w);
+  out.inclination_rad = 2.0 * std::acos(std::min(1.0, std::sqrt(w * w + z * z)));
+  return out;
+}
+
+void AttitudeRmseAccumulator::add(const Quat& q_est, const Quat& q_true) {
+  if (!q_est.coeffs().allFinite() || !q_true.coeffs().allFinite()) return;
+  if (q_est.squaredNorm() <= 0.0 || q_true.squaredNorm() <= 0.0) return;
+  const AttitudeErrorRad e = attitude_error(q_est, q_true);
+  sum_total_ += e.total_rad * e.total_rad;
+  sum_heading_ += e.heading_rad * e.heading_rad;
+  sum_inclination_ += e.inclination_rad * e.inclination_rad;
+  ++n_;
+}
+
+AttitudeRmseDeg AttitudeRmseAccumulator::result() const {
+  AttitudeRmseDeg r;
+  r.samples = n_;
+  if (n_ == 0) return r;
+  constexpr double kDegPerRad = 57.295779513082320876798;
+  const double n = static_cast<double>(n_);
+  r.total_deg = std::sqrt(sum_total_ / n) * kDegPerRad;
+  r.heading_deg = std::sqrt(sum_heading_ / n) * kDegPerRad;
+  r.inclination_deg = std::sqrt(sum_inclination_ / n) * kDegPerRad;
+  return r;
+}
+
+AttitudeScore score_attitude(std::span<const double> est_t_s, std::span<const Quat> est_q,
+                             std::span<const double> truth_t_s, std::span<const Quat> truth_q,
+                             std::span<const double> truth_movement, double max_time_offset_s) {
+  AttitudeScore score;
+  AttitudeRmseAccumulator acc;
+  const std::size_t n_est = std::min(est_t_s.size(), est_q.size());
+  const std::size_t n_truth = std::min(truth_t_s.size(), truth_q.size());
+  std::size_t j = 0;  // both series increase, so one forward walk pairs them
+  for (std::size_t i = 0; i < n_truth; ++i) {
+    if (!truth_movement.empty() && (i >= truth_movement.size() || !(truth_movement[i] == 1.0))) continue;
+    if (!truth_q[i].coeffs().allFinite()) continue;
+    const double t = truth_t_s[i];
+    while (j + 1 < n_est && std::abs(est_t_s[j + 1] - t) <= std::abs(est_t_s[j] - t)) ++j;
+    if (n_est == 0 || !(std::abs(est_t_s[j] - t) <= max_time_offset_s) || !est_q[j].coeffs().allFinite()) {
+      ++score.unmatched;
+      continue;
+    }
+    acc.add(est_q[j], truth_q[i]);
+  }
+  score.rmse = acc.result();
+  return score;
+}
+
+}  // namespace imu::fusion

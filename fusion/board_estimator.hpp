@@ -1,0 +1,59 @@
+// The whole estimator for one board, as the daemon and the offline replay both run it:
+// per-sensor calibration -> array combination (board frame, lever arms, weights, voting,
+// relative biases) -> error-state EKF. One call per sampling cycle; no allocation, no clock.
+#pragma once
+
+#include <algorithm>
+#include <array>
+#include <cstdint>
+#include <span>
+
+#include "fusion/attitude_ekf.hpp"
+#include "fusion/sensor_array.hpp"
+#include "fusion/sensor_calibration.hpp"
+#include "fusion/types.hpp"
+
+namespace imu::fusion {
+
+struct BoardEstimatorParams {
+  SensorArrayParams array;  // geometry and noise of each sensor
+  AttitudeEkfParams ekf;
+};
+
+class BoardEstimator {
+ public:
+  explicit BoardEstimator(const BoardEstimatorParams& params);
+
+  void set_calibration(int sensor, const SensorCalibration& calibration);
+  const SensorCalibration& calibration(int sensor) const { return calibrations_[static_cast<std::size_t>(sensor)]; }
+
+  // One cycle: raw samples of sensors 0..N-1 in their own axes (absent quantities have
+  // has_* false). Returns the estimate after the update.
+  const AttitudeEstimate& update(std::span<const ImuSample> raw_samples);
+
+  // Clears the filter (the output jumps: the reset counter increments) but keeps the
+  // calibrations and the learned per-sensor relative biases.
+  void reset_filter();
+
+  const AttitudeEstimate& estimate() const { return estimate_; }
+  const BoardSample& board_sample() const { return board_sample_; }
+  const SensorArray& array() const { return array_; }
+  const AttitudeEkf& ekf() const { return ekf_; }
+  int sensor_count() const { return sensor_count_; }
+  // Sensor k's total gyro bias in its own axes: its calibrated bias, the array's relative
+  // bias and the EKF's common-mode bias.
+  Vec3 sensor_gyro_bias_radps(int sensor) const;
+
+ private:
+  BoardEstimatorParams params_;
+  int sensor_count_;
+  std::array<SensorCalibration, kMaxSensors> calibrations_{};
+  std::array<ImuSample, kMaxSensors> calibrated_{};
+  SensorArray array_;
+  AttitudeEkf ekf_;
+  BoardSample board_sample_{};
+  AttitudeEstimate estimate_{};
+  std::uint32_t filter_resets_ = 0;  // reset_filter() calls, added to the EKF's own count
+};
+
+}  // namespace imu::fusion

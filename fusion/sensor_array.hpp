@@ -1,0 +1,330 @@
+// The multi-IMU combination: N calibrated samples (each in its own sensor's axes) become one
+// virtual sensor at the board origin, in board axes, plus the health of every sensor.
+//
+// Per sampling cycle, for each quantity (gyro, then accelerometer, then magnetometer):
+//  1. Geometry: y_k = R_board_from_sensor_k · x_k.
+//  2. Relative biases: y_k −= β_k. β_k is what sensor k reads on top of the others (all
+//     sensors of a rigid board see one ω and one field; at rest, one specific force). It is
+//     learned from y_k − consensus with a gain 1/n that becomes 1/(rate·τ) (a running mean
+//     that turns into a slow tracker). The update is projected so that the weighted mean of
+//     the β over the fused set never changes: it starts at zero, so the combined output keeps
+//     the plain weighted average's bias — the common bias the EKF estimates — and the two never
+//     fight. The per-sensor bias is then R_kᵀ(common bias + β_k) (gyro_bias_sensor_radps()).
+//     Because each y_k is corrected, ANY subset of the sensors gives the same expected value:
+//     a sensor leaving or rejoining the fused set (fault, dropout, magnetometer rates) does not
+//     step the output.
+//  3. Lever arms (accelerometer): the centripetal ω×(ω×r_k) with the combined ω is removed,
+//     and the tangential ω̇×r_k with ω̇ from the gyro (second-order backward difference of the
+//     combined ω; AngularAccelMethod::gyro_derivative), from the accelerometers' own least
+//     squares (accel_least_squares), or both in one weighted least squares with the gyro
+//     derivative as a prior (joint, the default). See tests/fusion/sensor_array_test.cpp
+//     (LeverArm.*) for the comparison.
+//  4. Voting (fusion/sensor_voting.hpp): leave-one-out χ² against the inverse-variance mean of
+//     the others; outliers are rejected per sample. Besides, each sensor is watched for
+//       stuck      bit-identical values for stuck_samples samples and stuck_min_duration_s
+//       bias step  a fast exponential mean of its residual (time constant step_time_constant_s)
+//                  whose χ² exceeds step_chi2: sub-threshold steps that no single sample shows
+//       dropout    no sample for missing_timeout_s
+//     A sensor whose samples are rejected becomes suspect; exclude_after_rejections
+//     rejections before suspect_clear_s of clean samples exclude it. Stuck and bias-step
+//     sensors are excluded at once. An excluded sensor is readmitted after agreeing with the
+//     fused set for readmit_s; after relearn_after_s excluded, its β is learned afresh (a bias
+//     step that stays for good is learned, then readmitted). A sensor back from a long dropout
+//     serves the same probation.
+//  5. Combination: inverse-variance weights; the reported variance is 1/Σ(1/σ_k²) (σ²/N for N
+//     equal sensors) times the measured noise scale (how much larger the inter-sensor residuals
+//     are than the noise figures say; never below 1), plus the ω̇ error's share for the
+//     accelerometer, plus the ambiguity variance of an unresolved two-sensor disagreement.
+//
+// Two sensors: see fusion/sensor_voting.hpp — a disagreement is attributed only by a jump in
+// one sensor's own history or by one sensor's record of recent rejections; otherwise both
+// stay fused, both are reported suspect (fault `disagreement`) and the output's variance grows
+// by the disagreement. One sensor: nothing to vote with; stuck and dropout are still detected.
+//
+// The first warmup_samples cycles of a quantity learn the relative biases with no voting
+// (every present sensor is fused), so uncalibrated turn-on biases are not taken for faults.
+// A sensor first seen after that learns while excluded and then serves the readmission time.
+//
+// Real-time: combine() does no allocation, throws nothing and has no clock: time comes from
+// the samples' t_s. Params, State and the health records are plain values.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <span>
+
+#include "fusion/rotation.hpp"
+#include "fusion/types.hpp"
+
+namespace imu::fusion {
+
+enum class Quantity : std::uint8_t { gyro = 0, accel = 1, mag = 2 };
+inline constexpr int kQuantityCount = 3;
+
+// A std::array of zero vectors (Eigen's default constructor leaves a Vec3 uninitialised,
+// even under value-initialisation `{}`).
+template <std::size_t N>
+std::array<Vec3, N> zero_vectors() {
+  std::array<Vec3, N> a;
+  a.fill(Vec3::Zero());
+  return a;
+}
+
+// ---- Geometry and noise figures ------------------------------------------------------------
+
+struct SensorGeometry {
+  Vec3 position_m = Vec3::Zero();              // board frame, from the board origin
+  Mat3 R_board_from_sensor = Mat3::Identity();  // v_board = R · v_sensor
+};
+
+// From the config's position_m and rotation_deg [yaw, pitch, roll]: R = Rz(yaw)·Ry(pitch)·Rx(roll).
+inline SensorGeometry sensor_geometry(const Vec3& position_m, double yaw_deg, double pitch_deg,
+                                      double roll_deg) {
+  return SensorGeometry{position_m, rotation_from_yaw_pitch_roll(deg_to_rad(yaw_deg),
+                                                                 deg_to_rad(pitch_deg),
+                                                                 deg_to_rad(roll_deg))};
+}
+
+// Per-axis white-noise variance of one sample.
+struct SensorNoise {
+  double gyro_var_radps2 = 0.0;   // (rad/s)²
+  double accel_var_mps2sq = 0.0;  // (m/s²)²
+  double field_var_uT2 = 0.0;     // µT²
+};
+
+// Datasheet densities turned into per-sample variances: σ² = density² · bandwidth (the
+// digital low-pass's bandwidth stands for the noise-equivalent bandwidth).
+constexpr SensorNoise sensor_noise_from_density(double gyro_density_dps_rthz,
+                                                double accel_density_ug_rthz, double mag_noise_uT,
+                                                double gyro_bandwidth_hz,
+                                                double accel_bandwidth_hz) {
+  const double g = deg_to_rad(gyro_density_dps_rthz);
+  const double a = accel_density_ug_rthz * 1e-6 * kStandardGravity_mps2;
+  return SensorNoise{g * g * gyro_bandwidth_hz, a * a * accel_bandwidth_hz,
+                     mag_noise_uT * mag_noise_uT};
+}
+
+// MPU-9250 (gyro 0.01 °/s/√Hz, accel 300 µg/√Hz) with the DLPF at 41 Hz, AK8963 0.6 µT:
+// gyro 1.25e-6 (rad/s)² (σ 1.1e-3 rad/s), accel 3.55e-4 (m/s²)² (σ 0.019 m/s²), mag 0.36 µT².
+inline constexpr double kMpu9250DefaultBandwidth_hz = 41.0;
+inline constexpr SensorNoise kMpu9250Noise = sensor_noise_from_density(
+    0.01, 300.0, 0.6, kMpu9250DefaultBandwidth_hz, kMpu9250DefaultBandwidth_hz);
+
+constexpr std::array<SensorNoise, kMaxSensors> same_noise_for_all(const SensorNoise& noise) {
+  std::array<SensorNoise, kMaxSensors> all{};
+  for (auto& n : all) n = noise;
+  return all;
+}
+
+// ---- Parameters ----------------------------------------------------------------------------
+
+// Detection and learning figures of one quantity (the same for every sensor).
+struct ChannelParams {
+  // Per-sample outlier test, χ² with 3 dof of the residual against the others. 25: a
+  // Gaussian sample fails once in 60 000.
+  double reject_chi2 = 25.0;
+  // And the residual's norm must exceed this (units of the quantity; 0 = χ² alone). Lets a
+  // config's absolute tolerance act as a floor.
+  double min_residual = 0.0;
+  // Bias-step test on the exponential mean of the residual (χ² of that mean, 3 dof).
+  double step_chi2 = 25.0;
+  double step_time_constant_s = 0.2;
+  // Stuck: this many consecutive bit-identical samples spanning at least this long.
+  int stuck_samples = 10;
+  double stuck_min_duration_s = 0.0;
+  // Health turns `missing` after no sample for this long (the mask drops it at once).
+  double missing_timeout_s = 0.1;
+  // Relative-bias tracking time constant once the first warmup_samples are averaged.
+  double bias_time_constant_s = 10.0;
+  bool learn_relative_bias = true;
+};
+
+enum class AngularAccelMethod : std::uint8_t {
+  gyro_derivative,      // ω̇ from the combined gyro only
+  accel_least_squares,  // ω̇ from the accelerometers (gyro derivative only where unobservable)
+  joint,                // both, weighted by their variances
+};
+
+struct SensorArrayParams {
+  int sensor_count = 1;  // 1..kMaxSensors; sensor k = k-th config entry
+  std::array<SensorGeometry, kMaxSensors> geometry{};
+  std::array<SensorNoise, kMaxSensors> noise = same_noise_for_all(kMpu9250Noise);
+
+  ChannelParams gyro{};
+  ChannelParams accel{.bias_time_constant_s = 30.0};
+  // The AK8963 may run slower than the gyro (8 Hz, upsampled by a reader): a longer stuck
+  // span and dropout timeout.
+  ChannelParams mag{.stuck_samples = 25, .stuck_min_duration_s = 0.3, .missing_timeout_s = 0.5,
+                    .bias_time_constant_s = 30.0};
+
+  // The accelerometers' relative biases are tracked (after the warmup) only while the board
+  // turns slower than this: the lever-arm model's errors grow with ω² and ω̇.
+  double accel_bias_max_rate_radps = 1.0;
+
+  AngularAccelMethod angular_accel_method = AngularAccelMethod::joint;
+  // Optional first-order low-pass of the gyro derivative (0 = off). Off by default: its lag
+  // costs more than its noise reduction saves once the board turns (see the tests).
+  double angular_accel_lowpass_hz = 0.0;
+  // Added to the gyro derivative's noise variance in the joint solve: what the backward
+  // difference's truncation (≈ ω⃛·dt²/3) may add under brisk motion.
+  double angular_accel_model_var_radps2sq = 0.01;
+  // Samples further apart than this are not differentiated (and break the history).
+  double max_gap_s = 0.1;
+
+  int warmup_samples = 50;  // cycles of bias learning, without voting, at the start
+  int exclude_after_rejections = 3;
+  double suspect_clear_s = 0.5;   // clean samples this long end a suspect episode
+  double readmit_s = 1.0;         // agreement this long readmits an excluded sensor
+  double relearn_after_s = 20.0;  // excluded this long: learn its β afresh (<= 0: never)
+  double attribution_ratio = 4.0; // two-sensor jump rule, see fusion/sensor_voting.hpp
+
+  // Measured noise scale: exponential mean of χ²/3 of the fused sensors' residuals (1 when
+  // the noise figures are right). Scales the thresholds and the reported variances.
+  double noise_scale_time_constant_s = 10.0;  // <= 0: fixed at 1
+  double max_noise_scale = 100.0;
+
+  // Optionally pulls the weighted mean of the fused sensors' β back to zero after the fused
+  // set changed for good. Off by default: the projected learning already keeps the output's
+  // bias where it was (the mean over the set it was defined on), and recentring would move
+  // the output by up to |β_k|/(N−1) — the very step the relative biases avoid, only slower.
+  double recenter_time_constant_s = 0.0;  // <= 0: never
+};
+
+// nullptr when the params are usable, else a static message naming the first problem.
+const char* validate(const SensorArrayParams& params);
+
+// ---- Health --------------------------------------------------------------------------------
+
+enum class SensorState : std::uint8_t {
+  ok,        // fused
+  suspect,   // fused, but rejected recently or in an unresolved two-sensor disagreement
+  excluded,  // not fused until it agrees again for readmit_s
+  missing,   // no sample for missing_timeout_s (or never any)
+};
+
+enum class FaultKind : std::uint8_t {
+  none,
+  outlier,       // samples failed the per-sample test (spikes, large steps, wrong values)
+  bias_step,     // the residual's mean moved (a step too small for single samples)
+  stuck,         // identical values
+  dropout,       // samples missing
+  disagreement,  // two sensors disagree and neither can be blamed
+  learning,      // first seen after the warmup: its relative bias is being learned
+};
+
+const char* to_string(SensorState state);
+const char* to_string(FaultKind kind);
+
+struct ChannelHealth {
+  SensorState state = SensorState::missing;
+  FaultKind fault = FaultKind::none;       // why it is not ok (none when ok)
+  FaultKind last_fault = FaultKind::none;  // the latest fault ever seen
+  bool seen = false;                       // has ever delivered a sample
+  bool fused = false;                      // contributed to the latest output
+  std::uint32_t rejections = 0;            // samples rejected, in total
+  std::uint32_t episode_rejections = 0;    // in the current suspect episode
+  std::uint32_t exclusions = 0;            // times excluded
+  std::uint32_t consecutive_agreements = 0;
+  double residual_chi2 = 0.0;              // latest per-sample χ² / noise scale (0: no reference)
+  double step_chi2 = 0.0;                  // latest bias-step χ² / noise scale
+  Vec3 residual = Vec3::Zero();            // latest y_k − mean of the others, board frame
+  double last_sample_t_s = 0.0;
+  double state_since_t_s = 0.0;
+  double fault_t_s = 0.0;                  // when last_fault was raised
+  double agree_since_t_s = 0.0;            // start of the current agreement run
+};
+
+struct SensorHealth {
+  // Overall, from the gyro and accelerometer it has delivered (a sensor with neither: its
+  // magnetometer's state): missing if both are missing; excluded if either is excluded or
+  // missing; suspect if any channel is suspect or the magnetometer is excluded or missing;
+  // else ok.
+  SensorState state = SensorState::missing;
+  std::array<ChannelHealth, kQuantityCount> channel{};  // indexed by Quantity
+};
+
+// ---- State ---------------------------------------------------------------------------------
+
+struct ChannelState {
+  ChannelHealth health;
+  Vec3 relative_bias = Vec3::Zero();  // β, board frame
+  Vec3 step_mean = Vec3::Zero();      // fast mean of the (clipped) residual
+  std::uint32_t learn_count = 0;      // samples in the running mean of β
+  bool relearning = false;
+  bool stuck = false;
+  Vec3 last_raw = Vec3::Zero();       // sensor axes, for the stuck test
+  bool has_last_raw = false;
+  std::uint32_t identical_count = 1;  // length of the current run of identical samples
+  double identical_since_t_s = 0.0;
+  // The sensor's own recent corrected values, oldest first (two-sensor attribution).
+  std::array<Vec3, 2> history = zero_vectors<2>();
+  std::array<double, 2> history_t_s{};
+  int history_count = 0;
+};
+
+struct SensorArrayState {
+  std::array<std::array<ChannelState, kQuantityCount>, kMaxSensors> channel{};
+  std::array<double, kQuantityCount> noise_scale{1.0, 1.0, 1.0};
+  std::array<double, kQuantityCount> noise_scale_mean{1.0, 1.0, 1.0};  // unclamped
+  std::array<std::uint32_t, kQuantityCount> warmup_cycles{};
+  // Combined rate history for ω̇ (oldest first).
+  std::array<Vec3, 3> rate_history = zero_vectors<3>();
+  std::array<double, 3> rate_history_t_s{};
+  int rate_history_count = 0;
+  Vec3 angular_accel_gyro_radps2 = Vec3::Zero();  // from the gyro (filtered if configured)
+  double angular_accel_gyro_var = 0.0;            // per axis; 0 = unknown
+  bool angular_accel_gyro_valid = false;
+  Vec3 angular_accel_radps2 = Vec3::Zero();       // as used for the last accelerometer output
+  Vec3 last_rate_radps = Vec3::Zero();
+  bool has_last_rate = false;
+  double last_t_s = 0.0;
+  bool has_time = false;
+  std::uint64_t cycles = 0;
+};
+
+// ---- The combiner --------------------------------------------------------------------------
+
+class SensorArray {
+ public:
+  // Params that fail validate() are used anyway with sensor_count clamped to 1..kMaxSensors;
+  // check validate() first.
+  explicit SensorArray(const SensorArrayParams& params = {});
+
+  // Forget everything learned (relative biases, health, history).
+  void reset();
+
+  // One sampling cycle: samples[k] is sensor k (missing quantities have has_* false; a
+  // shorter span means the rest are missing, entries beyond sensor_count are ignored). The
+  // cycle's time is the mean t_s of the samples that carry anything; with none, the latest
+  // t_s given (callers should stamp absent samples too, so dropout timers advance).
+  BoardSample combine(std::span<const ImuSample> samples) noexcept;
+
+  const SensorArrayParams& params() const { return params_; }
+  const SensorArrayState& state() const { return state_; }
+  void set_state(const SensorArrayState& state) { state_ = state; }
+
+  SensorHealth health(int sensor) const;
+  SensorState sensor_state(int sensor) const { return health(sensor).state; }
+
+  // β_k of one quantity, board frame (gyro rad/s, accel m/s², mag µT).
+  Vec3 relative_bias_board(int sensor, Quantity q) const;
+  // Sensor k's whole gyro bias in its own axes, given the common bias the EKF estimated for
+  // the combined output (board axes): R_kᵀ (common + β_k).
+  Vec3 gyro_bias_sensor_radps(int sensor, const Vec3& common_bias_board_radps) const;
+  // ω̇ used for the latest accelerometer output (board frame).
+  Vec3 angular_accel_radps2() const { return state_.angular_accel_radps2; }
+
+ private:
+  struct QuantityInput;
+  struct QuantityOutput;
+  void process_quantity(Quantity q, const QuantityInput& in, double t_s, double dt_s,
+                        QuantityOutput& out) noexcept;
+  void update_angular_accel(double t_s, const Vec3& rate_radps, double rate_var) noexcept;
+  int count() const { return params_.sensor_count; }
+
+  SensorArrayParams params_;
+  SensorArrayState state_;
+};
+
+}  // namespace imu::fusion

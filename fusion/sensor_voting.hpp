@@ -1,0 +1,82 @@
+// Consistency voting among redundant sensors of one quantity: which of the candidate values,
+// all of them estimates of one board-frame vector, are fused and which are outliers.
+//
+// Method (fault detection and exclusion, as in receiver autonomous integrity monitoring):
+// every candidate is compared with the inverse-variance mean of the OTHERS,
+//   χ²_k = |y_k − ȳ_{−k}|² / (var_k + var(ȳ_{−k})),   3 degrees of freedom,
+// the candidate with the largest χ² is dropped while that χ² exceeds the threshold and at
+// least three remain. Comparing with the others (not with a mean that contains the candidate)
+// keeps a large outlier from dragging the reference towards itself; removing one at a time
+// keeps the good sensors, whose leave-one-out residual a single outlier inflates too, in.
+//
+// Two candidates that disagree cannot be told apart by the vote. They are attributed only by
+// evidence from their own history, in this order:
+//   1. a jump: the candidate's value left its own linear extrapolation (a spike, the onset of
+//      a bias step) clearly more than the other's did (jump_chi2 > threshold and more than
+//      attribution_ratio times the other's);
+//   2. a record: one is already suspect (rejected recently), the other is not.
+// Otherwise both stay fused and marked ambiguous, and the result carries the extra variance
+// of not knowing which one is right.
+// Pure functions over fixed-size arrays; no allocation.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+
+#include "fusion/types.hpp"
+
+namespace imu::fusion {
+
+struct VoteCandidate {
+  Vec3 value = Vec3::Zero();  // board frame, with everything known about the sensor removed
+  double var = 1.0;           // per-axis white-noise variance
+  bool eligible = false;      // present and allowed to vote
+  bool suspect = false;       // rejected recently (attribution rule 2)
+  double jump_chi2 = -1.0;    // normalised residual against its own extrapolation; < 0 unknown
+};
+
+enum class VoteOutcome : std::uint8_t {
+  not_eligible,
+  included,
+  rejected,   // an outlier in this sample
+  ambiguous,  // included, but in an unresolved two-way disagreement
+};
+
+struct VoteParams {
+  double reject_chi2 = 25.0;       // per-sample test (3 dof: p ≈ 1.7e-5 for Gaussian noise)
+  double min_residual = 0.0;       // and |y_k − ȳ_{−k}| must also exceed this (units of y)
+  double attribution_ratio = 4.0;  // rule 1: the jumping one must jump this much more (χ²)
+};
+
+struct VoteResult {
+  std::array<VoteOutcome, kMaxSensors> outcome{};
+  std::uint32_t included_mask = 0;
+  int included_count = 0;
+  Vec3 consensus = Vec3::Zero();  // inverse-variance mean of the included
+  double consensus_var = 0.0;     // its per-axis variance, 1 / Σ 1/var_k
+  double ambiguity_var = 0.0;     // extra per-axis variance of an unresolved disagreement
+};
+
+// Inverse-variance mean of the candidates in `mask`; false if the mask is empty.
+struct WeightedMean {
+  Vec3 mean = Vec3::Zero();
+  double var = 0.0;
+  double weight_sum = 0.0;  // Σ 1/var_k
+};
+bool weighted_mean(std::span<const VoteCandidate> candidates, std::uint32_t mask,
+                   WeightedMean& out) noexcept;
+
+// The vote described above, over candidates[0..min(size, kMaxSensors)).
+VoteResult vote(std::span<const VoteCandidate> candidates, const VoteParams& params) noexcept;
+
+// Residual of candidate k against the mean of the included others (leave-one-out when k is
+// included, plain mean when not). False when there is nothing to compare with.
+struct VoteResidual {
+  Vec3 residual = Vec3::Zero();  // y_k − ȳ_others
+  double var = 0.0;              // per axis: var_k + var(ȳ_others)
+};
+bool residual_against_others(std::span<const VoteCandidate> candidates, const VoteResult& result,
+                             int k, VoteResidual& out) noexcept;
+
+}  // namespace imu::fusion

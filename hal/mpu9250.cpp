@@ -1,0 +1,250 @@
+#include "hal/mpu9250.hpp"
+
+#include <cerrno>
+#include <cstring>
+
+#include "fusion/rotation.hpp"
+#include "hal/bus_timing.hpp"
+#include "hal/mpu9250_registers.hpp"
+
+namespace imu::hal {
+
+namespace reg = mpu9250;
+namespace ak = ak8963;
+
+static_assert(kAccelTempGyroBurstBytes == 14 && kMagnetometerBurstBytes == 8,
+              "the read sequence in bus_timing.hpp must match the driver");
+
+const char* to_string(ChipKind kind) {
+  switch (kind) {
+    case ChipKind::unknown: return "unknown";
+    case ChipKind::mpu6500: return "MPU-6500";
+    case ChipKind::mpu9250: return "MPU-9250";
+    case ChipKind::mpu9255: return "MPU-9255";
+  }
+  return "unknown";
+}
+
+ChipKind chip_kind_from_who_am_i(std::uint8_t who_am_i) {
+  switch (who_am_i) {
+    case reg::kWhoAmIMpu6500: return ChipKind::mpu6500;
+    case reg::kWhoAmIMpu9250: return ChipKind::mpu9250;
+    case reg::kWhoAmIMpu9255: return ChipKind::mpu9255;
+    default: return ChipKind::unknown;
+  }
+}
+
+std::error_code validate(const Mpu9250Config& config) {
+  if (reg::gyro_fs_sel(config.gyro_range_dps) < 0) return errno_error(EINVAL);
+  if (reg::accel_fs_sel(config.accel_range_g) < 0) return errno_error(EINVAL);
+  if (static_cast<unsigned>(config.dlpf) > 6U) return errno_error(EINVAL);
+  if (!(config.reset_wait_s >= 0.0) || !(config.wake_wait_s >= 0.0) ||
+      !(config.mag_mode_wait_s >= 0.0)) {
+    return errno_error(EINVAL);
+  }
+  return {};
+}
+
+double output_data_rate_hz(const Mpu9250Config& config) {
+  if (config.dlpf == DlpfBandwidth::hz250) return 8000.0;  // DLPF_CFG 0: divider bypassed
+  return reg::kDlpfInternalRateHz / (1.0 + static_cast<double>(config.sample_rate_divider));
+}
+
+double gyro_bandwidth_hz(const Mpu9250Config& config) {
+  return reg::kGyroDlpfBandwidthHz[static_cast<unsigned>(config.dlpf) & 7U];
+}
+
+double accel_bandwidth_hz(const Mpu9250Config& config) {
+  return reg::kAccelDlpfBandwidthHz[static_cast<unsigned>(config.dlpf) & 7U];
+}
+
+std::int16_t Mpu9250::be16(const std::uint8_t* bytes) {
+  return static_cast<std::int16_t>(static_cast<std::uint16_t>((bytes[0] << 8) | bytes[1]));
+}
+
+std::int16_t Mpu9250::le16(const std::uint8_t* bytes) {
+  return static_cast<std::int16_t>(static_cast<std::uint16_t>((bytes[1] << 8) | bytes[0]));
+}
+
+Mpu9250::Mpu9250(I2cBus& bus, std::uint16_t address) : bus_(bus), address_(address) {}
+
+std::error_code Mpu9250::probe(ChipKind& kind, std::uint8_t* who_am_i) {
+  kind = ChipKind::unknown;
+  std::uint8_t value = 0;
+  if (const std::error_code ec = read_register(bus_, address_, reg::kWhoAmI, value)) return ec;
+  if (who_am_i != nullptr) *who_am_i = value;
+  kind = chip_kind_from_who_am_i(value);
+  return kind == ChipKind::unknown ? errno_error(ENODEV) : std::error_code{};
+}
+
+std::error_code Mpu9250::initialise(const Mpu9250Config& config, Sleeper& sleeper) {
+  initialised_ = false;
+  mag_active_ = false;
+  mag_error_.clear();
+  have_last_burst_ = false;
+  stale_run_ = 0;
+  if (const std::error_code ec = validate(config)) return ec;
+  config_ = config;
+
+  ChipKind kind = ChipKind::unknown;
+  if (const std::error_code ec = probe(kind)) return ec;
+  chip_ = kind;
+
+  // Reset every register, then wait for the chip to come back (it does not answer meanwhile).
+  if (const std::error_code ec = write_register(bus_, address_, reg::kPwrMgmt1, reg::kPwrMgmt1HReset)) {
+    return ec;
+  }
+  sleeper.sleep_for(config.reset_wait_s);
+  // Wake (SLEEP is set after reset) on the PLL: more stable than the internal oscillator.
+  if (const std::error_code ec = write_register(bus_, address_, reg::kPwrMgmt1, reg::kPwrMgmt1ClkselPll)) {
+    return ec;
+  }
+  const auto gyro_fs = static_cast<unsigned>(reg::gyro_fs_sel(config.gyro_range_dps));
+  const auto accel_fs = static_cast<unsigned>(reg::accel_fs_sel(config.accel_range_g));
+  const auto dlpf_cfg = static_cast<std::uint8_t>(config.dlpf);
+  // Registers 0x19..0x1D in order: SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG, ACCEL_CONFIG2.
+  const std::uint8_t wanted[5] = {
+      config.sample_rate_divider,
+      dlpf_cfg,                                                      // FIFO off, no FSYNC
+      static_cast<std::uint8_t>(gyro_fs << reg::kGyroConfigFsShift),  // FCHOICE_B = 00: DLPF on
+      static_cast<std::uint8_t>(accel_fs << reg::kAccelConfigFsShift),
+      dlpf_cfg,                                                      // ACCEL_FCHOICE_B = 0
+  };
+  const std::uint8_t writes[][2] = {
+      {reg::kPwrMgmt2, 0x00},  // every axis on
+      {reg::kSmplrtDiv, wanted[0]},
+      {reg::kConfig, wanted[1]},
+      {reg::kGyroConfig, wanted[2]},
+      {reg::kAccelConfig, wanted[3]},
+      {reg::kAccelConfig2, wanted[4]},
+      {reg::kIntEnable, reg::kIntEnableRawRdy},  // INT pin pulses on data ready
+  };
+  for (const auto& w : writes) {
+    if (const std::error_code ec = write_register(bus_, address_, w[0], w[1])) return ec;
+  }
+  // Read back: catches a write lost on the bus or a chip that is not what it claims.
+  std::uint8_t readback[5] = {};
+  if (const std::error_code ec = read_registers(bus_, address_, reg::kSmplrtDiv, readback)) return ec;
+  if (std::memcmp(readback, wanted, sizeof wanted) != 0) return errno_error(EIO);
+  std::uint8_t pwr = 0;
+  if (const std::error_code ec = read_register(bus_, address_, reg::kPwrMgmt1, pwr)) return ec;
+  if ((pwr & (reg::kPwrMgmt1Sleep | reg::kPwrMgmt1ClkselMask)) != reg::kPwrMgmt1ClkselPll) {
+    return errno_error(EIO);
+  }
+
+  gyro_radps_per_lsb_ = fusion::deg_to_rad(1.0) / reg::kGyroLsbPerDps[gyro_fs];
+  accel_mps2_per_lsb_ = fusion::kStandardGravity_mps2 / reg::kAccelLsbPerG[accel_fs];
+  sleeper.sleep_for(config.wake_wait_s);  // gyro start-up
+  initialised_ = true;
+
+  if (config.magnetometer && has_magnetometer(chip_)) {
+    mag_error_ = init_magnetometer(sleeper);
+    mag_active_ = !mag_error_;
+  } else if (config.magnetometer) {
+    mag_error_ = errno_error(ENODEV);  // an MPU-6500 has no AK8963 die
+  }
+  return {};
+}
+
+std::error_code Mpu9250::init_magnetometer(Sleeper& sleeper) {
+  // The AK8963 hangs off the MPU's auxiliary bus: with the internal I2C master off and
+  // bypass on, it appears on this bus segment at 0x0C.
+  if (const std::error_code ec = write_register(bus_, address_, reg::kUserCtrl, 0x00)) return ec;
+  if (const std::error_code ec = write_register(bus_, address_, reg::kIntPinCfg, reg::kIntPinCfgBypassEn)) {
+    return ec;
+  }
+  std::uint8_t wia = 0;
+  if (const std::error_code ec = read_register(bus_, ak::kAddress, ak::kWia, wia)) return ec;
+  if (wia != ak::kWiaValue) return errno_error(ENODEV);
+
+  // Mode changes must pass through power-down, with 100 us between.
+  if (const std::error_code ec = write_register(bus_, ak::kAddress, ak::kCntl1, ak::kModePowerDown)) {
+    return ec;
+  }
+  sleeper.sleep_for(config_.mag_mode_wait_s);
+  if (const std::error_code ec = write_register(bus_, ak::kAddress, ak::kCntl1, ak::kModeFuseRom)) {
+    return ec;
+  }
+  sleeper.sleep_for(config_.mag_mode_wait_s);
+  std::uint8_t asa[3] = {};
+  if (const std::error_code ec = read_registers(bus_, ak::kAddress, ak::kAsax, asa)) return ec;
+  for (int i = 0; i < 3; ++i) {
+    asa_raw_[static_cast<std::size_t>(i)] = asa[i];
+    asa_[static_cast<std::size_t>(i)] = ak::sensitivity_adjustment(asa[i]);
+  }
+  if (const std::error_code ec = write_register(bus_, ak::kAddress, ak::kCntl1, ak::kModePowerDown)) {
+    return ec;
+  }
+  sleeper.sleep_for(config_.mag_mode_wait_s);
+  const std::uint8_t mode = ak::kCntl1Bit16 | ak::kModeContinuous2;
+  if (const std::error_code ec = write_register(bus_, ak::kAddress, ak::kCntl1, mode)) return ec;
+  std::uint8_t cntl1 = 0;
+  if (const std::error_code ec = read_register(bus_, ak::kAddress, ak::kCntl1, cntl1)) return ec;
+  if (cntl1 != mode) return errno_error(EIO);
+  return {};
+}
+
+std::error_code Mpu9250::read_accel_gyro(fusion::ImuSample& sample, Mpu9250Status& status) {
+  status.chip = chip_;
+  status.data_valid = false;
+  status.stale = false;
+  sample.has_accel = sample.has_gyro = sample.has_temperature = false;
+  if (!initialised_) return errno_error(ENODEV);
+  std::uint8_t raw[kAccelTempGyroBurstBytes];
+  if (const std::error_code ec = read_registers(bus_, address_, reg::kAccelXoutH, raw)) return ec;
+
+  const double a = accel_mps2_per_lsb_;
+  const double g = gyro_radps_per_lsb_;
+  sample.accel_mps2 = fusion::Vec3(a * be16(raw + 0), a * be16(raw + 2), a * be16(raw + 4));
+  sample.temperature_degC =
+      static_cast<double>(be16(raw + 6)) / reg::kTempSensitivityLsbPerDegC + reg::kTempOffsetDegC;
+  sample.gyro_radps = fusion::Vec3(g * be16(raw + 8), g * be16(raw + 10), g * be16(raw + 12));
+  sample.has_accel = sample.has_gyro = sample.has_temperature = true;
+  status.data_valid = true;
+
+  status.stale = have_last_burst_ && std::memcmp(raw, last_burst_.data(), sizeof raw) == 0;
+  stale_run_ = status.stale ? stale_run_ + 1U : 0U;
+  std::memcpy(last_burst_.data(), raw, sizeof raw);
+  have_last_burst_ = true;
+  return {};
+}
+
+std::error_code Mpu9250::read_magnetometer(fusion::ImuSample& sample, Mpu9250Status& status) {
+  status.mag_fresh = status.mag_overflow = status.mag_overrun = false;
+  sample.has_mag = false;
+  if (!mag_active_) return {};
+  std::uint8_t raw[kMagnetometerBurstBytes];  // ST1, HXL..HZH, ST2: reading ST2 ends the read
+  if (const std::error_code ec = read_registers(bus_, ak::kAddress, ak::kSt1, raw)) return ec;
+  const std::uint8_t st1 = raw[0];
+  const std::uint8_t st2 = raw[7];
+  status.mag_overrun = (st1 & ak::kSt1Dor) != 0;
+  if ((st1 & ak::kSt1Drdy) == 0) return {};  // no new measurement since the last read
+  if ((st2 & ak::kSt2Hofl) != 0) {
+    status.mag_overflow = true;  // the values are not a measurement of the field
+    return {};
+  }
+  const double lsb = (st2 & ak::kSt2Bitm) != 0 ? ak::kMicroteslaPerLsb16 : ak::kMicroteslaPerLsb14;
+  const double mx = lsb * asa_[0] * le16(raw + 1);
+  const double my = lsb * asa_[1] * le16(raw + 3);
+  const double mz = lsb * asa_[2] * le16(raw + 5);
+  // AK8963 axes: x along the accel y, y along the accel x, z opposite the accel z.
+  sample.field_uT = fusion::Vec3(my, mx, -mz);
+  sample.has_mag = true;
+  status.mag_fresh = true;
+  return {};
+}
+
+std::error_code Mpu9250::read(fusion::ImuSample& sample, Mpu9250Status& status,
+                              const Clock& clock) {
+  const std::error_code burst = read_accel_gyro(sample, status);
+  sample.t_s = clock.now_s();
+  if (burst) {
+    // The chip did not answer: asking its magnetometer too would only add a second failure.
+    sample.has_mag = false;
+    status.mag_fresh = status.mag_overflow = status.mag_overrun = false;
+    return burst;
+  }
+  return read_magnetometer(sample, status);
+}
+
+}  // namespace imu::hal

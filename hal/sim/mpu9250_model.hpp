@@ -1,0 +1,134 @@
+// Register-level model of an MPU-9250 (or MPU-9255 / MPU-6500 by WHO_AM_I) and of the
+// AK8963 magnetometer die inside it. The models are lazy: on every address byte they bring
+// their registers up to the transfer's time by sampling the SignalSource at the latest
+// output-data-rate tick (and the latest magnetometer measurement) before it, then quantise
+// and saturate at the configured full scale. Time only ever moves forward for the source.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <optional>
+
+#include "fusion/types.hpp"
+#include "hal/sim/signal_source.hpp"
+#include "hal/sim/simulated_i2c_bus.hpp"
+
+namespace imu::hal::sim {
+
+// The AK8963 die. Reached only through its MPU's bypass; the owning Mpu9250Model routes
+// bytes and time to it.
+class Ak8963Model {
+ public:
+  static constexpr std::uint16_t kAddress = 0x0C;
+
+  // `fuse_rom`: ASAX, ASAY, ASAZ. The model divides the field by the resulting sensitivity
+  // adjustment, so a driver that applies Hadj = H * ((ASA-128)/256 + 1) recovers it.
+  explicit Ak8963Model(std::array<std::uint8_t, 3> fuse_rom = {176, 180, 166});
+
+  void power_on_reset();  // also CNTL2.SRST
+
+  // A measurement that has completed by t_s and is not in the registers yet.
+  struct Due {
+    bool due = false;
+    double t_s = 0.0;
+    std::int64_t index = 0;  // measurement number since the mode was set
+  };
+  Due due(double t_s) const;
+  // Puts the measurement of `field_sensor_uT` (accel/gyro axes; mapped here into the
+  // AK8963's own axes) into the data registers, unless data protection is on.
+  void complete(const Due& due, const fusion::Vec3& field_sensor_uT);
+
+  // I2C, as routed by the owner.
+  void begin_message(bool read);
+  void write_byte(std::uint8_t byte, double t_s);
+  std::uint8_t read_byte();
+
+  std::uint8_t peek(std::uint8_t reg) const;  // no side effects
+  std::uint8_t mode() const { return mode_; }
+  bool output_16bit() const { return bit16_; }
+  double sensitivity_adjustment(int axis) const;
+  std::uint64_t measurements() const { return measurements_; }  // written to the registers
+
+ private:
+  double period_s() const;
+
+  std::array<std::uint8_t, 3> fuse_rom_;
+  std::array<std::uint8_t, 0x13> regs_{};
+  std::uint8_t mode_ = 0;
+  bool bit16_ = false;
+  bool drdy_ = false;
+  bool dor_ = false;
+  bool protected_ = false;  // data registers being read: not updated until ST2 is read
+  double mode_epoch_s_ = 0.0;
+  std::int64_t last_index_ = 0;
+  std::uint8_t pointer_ = 0;
+  bool expect_pointer_ = false;
+  std::uint64_t measurements_ = 0;
+};
+
+struct Mpu9250ModelOptions {
+  int sensor_index = 0;           // which sensor of the SignalSource it samples
+  std::uint16_t address = 0x68;
+  std::uint8_t who_am_i = 0x71;   // 0x73 MPU-9255; 0x70 MPU-6500 (no AK8963); anything else
+  std::array<std::uint8_t, 3> ak_fuse_rom{176, 180, 166};
+  double reset_busy_s = 0.011;    // NACKs this long after H_RESET (datasheet start-up, typ.)
+};
+
+class Mpu9250Model final : public I2cDeviceModel {
+ public:
+  Mpu9250Model(SignalSource& source, const Mpu9250ModelOptions& options = {});
+
+  bool on_address(std::uint16_t address, bool read, double t_s) override;
+  void on_write_byte(std::uint8_t byte) override;
+  std::uint8_t on_read_byte() override;
+  void on_stop(double t_s) override;
+
+  // Power-on: every register at its reset value (all 0 except WHO_AM_I and PWR_MGMT_1 =
+  // 0x40, asleep: a driver has to wake the chip), the AK8963 reset too.
+  void power_on_reset();
+
+  std::uint8_t register_value(std::uint8_t reg) const { return regs_[reg & 0x7FU]; }  // peek
+  Ak8963Model* magnetometer() { return ak_ ? &*ak_ : nullptr; }
+  const Ak8963Model* magnetometer() const { return ak_ ? &*ak_ : nullptr; }
+  bool bypass_active() const;
+  bool asleep() const;
+  double output_data_rate_hz() const;  // data-register refresh rate under the current config
+  double gyro_bandwidth_hz() const;
+  double accel_bandwidth_hz() const;
+  int gyro_range_dps() const;
+  int accel_range_g() const;
+  const Mpu9250ModelOptions& options() const { return options_; }
+  std::uint64_t source_calls() const { return source_calls_; }
+  std::uint64_t latched_samples() const { return latched_; }
+  double last_latch_time_s() const { return last_latch_t_s_; }
+
+  // Brings the registers up to t_s (the bus does this on every address byte).
+  void update(double t_s);
+
+ private:
+  enum class Target : std::uint8_t { none, mpu, ak };
+
+  void hardware_reset(double t_s);
+  void restart_sampling(double t_s);
+  void write_mpu(std::uint8_t reg, std::uint8_t value, double t_s);
+  void latch(const TransducerOutput& out, double t_s);
+  TransducerOutput sample_source(double t_s);
+
+  SignalSource& source_;
+  Mpu9250ModelOptions options_;
+  std::optional<Ak8963Model> ak_;
+  std::array<std::uint8_t, 128> regs_{};
+  Target target_ = Target::none;
+  std::uint8_t pointer_ = 0;
+  bool expect_pointer_ = false;
+  double t_s_ = 0.0;  // time of the current transfer
+  double busy_until_s_ = -1.0;
+  double odr_epoch_s_ = 0.0;
+  std::int64_t last_tick_ = -1;
+  double last_source_t_s_ = -1e300;
+  double last_latch_t_s_ = 0.0;
+  std::uint64_t source_calls_ = 0;
+  std::uint64_t latched_ = 0;
+};
+
+}  // namespace imu::hal::sim

@@ -1,0 +1,95 @@
+// The register-level simulated board: a SimulatedI2cBus with a TCA9548A model at 0x70 and
+// one Mpu9250Model (with its AK8963) per sensor, all driven by one SignalSource and one
+// Clock. It applies the register-level faults of a run (disconnect, stuck, bus_errors) by
+// their time windows; the physics behind the SignalSource applies the others.
+// Simulation time (what the SignalSource sees) = clock.now_s() - the clock at construction.
+// Not thread-safe: one sampler thread talks to it, as to a real bus.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "hal/bus_timing.hpp"
+#include "hal/clock.hpp"
+#include "hal/gpio_line.hpp"
+#include "hal/sim/mpu9250_model.hpp"
+#include "hal/sim/signal_source.hpp"
+#include "hal/sim/simulated_i2c_bus.hpp"
+#include "hal/sim/simulation_params.hpp"
+#include "hal/sim/tca9548a_model.hpp"
+
+namespace imu::hal::sim {
+
+// Where one sensor is wired, and which chip it is. Sensor k samples SignalSource sensor k.
+struct SensorWiring {
+  std::string name;
+  int mux_channel = -1;          // 0..7 behind the mux; -1 = on the upstream segment
+  std::uint16_t address = 0x68;
+  std::uint8_t who_am_i = 0x71;  // 0x73 MPU-9255, 0x70 MPU-6500
+  std::array<std::uint8_t, 3> ak_fuse_rom{176, 180, 166};
+};
+
+// The thesis board: imu0..imu3 on channels 2, 4, 5, 7 at 0x68, each with its own fuse ROM.
+std::vector<SensorWiring> thesis_board_wiring();
+
+struct SimulatedBoardOptions {
+  bool has_mux = true;
+  std::uint16_t mux_address = 0x70;
+  std::uint64_t seed = 1;              // bus-error draws
+  double reset_busy_s = 0.011;         // MPU silence after H_RESET
+  double default_bus_error_rate = 0.05;  // for a bus_errors fault with magnitude 0
+};
+
+class SimulatedBoard final : private TransferObserver {
+ public:
+  // Throws std::invalid_argument for a channel out of range, a channel without a mux, or
+  // more than fusion::kMaxSensors sensors.
+  SimulatedBoard(std::vector<SensorWiring> sensors, SignalSource& source, const Clock& clock,
+                 double bus_speed_hz = kFastModeHz, std::vector<FaultSpec> faults = {},
+                 const SimulatedBoardOptions& options = {});
+  SimulatedBoard(const SimulatedBoard&) = delete;
+  SimulatedBoard& operator=(const SimulatedBoard&) = delete;
+  ~SimulatedBoard() override;
+
+  I2cBus& bus() { return bus_; }
+  SimulatedI2cBus& simulated_bus() { return bus_; }
+  const BusCounters& counters() const { return bus_.counters(); }
+
+  Tca9548aModel* mux() { return mux_.get(); }  // nullptr when the board has none
+  Mpu9250Model& sensor(int k) { return *models_.at(static_cast<std::size_t>(k)); }
+  const Mpu9250Model& sensor(int k) const { return *models_.at(static_cast<std::size_t>(k)); }
+  int sensor_count() const { return static_cast<int>(models_.size()); }
+  const SensorWiring& wiring(int k) const { return wiring_.at(static_cast<std::size_t>(k)); }
+
+  // The mux's RESET pin (active = asserted): pass it to hal::Tca9548a. While asserted the
+  // mux does not answer; asserting clears its selection.
+  FakeGpioOutput& mux_reset_line() { return mux_reset_; }
+
+  double sim_time_s() const { return clock_.now_s() - epoch_s_; }
+  double epoch_s() const { return epoch_s_; }
+
+  // Replaces the fault list. A sensor named by a register-level fault (or every sensor,
+  // for sensor -1) gets its DeviceFaults recomputed before every transfer; the faults of
+  // other sensors stay as set by hand through sensor(k).faults().
+  void set_faults(std::vector<FaultSpec> faults);
+  const std::vector<FaultSpec>& faults() const { return faults_; }
+
+ private:
+  void before_transfer(double t_s) override;
+
+  const Clock& clock_;
+  double epoch_s_;
+  SimulatedBoardOptions options_;
+  SimulatedI2cBus bus_;
+  std::unique_ptr<Tca9548aModel> mux_;
+  std::vector<SensorWiring> wiring_;
+  std::vector<std::unique_ptr<Mpu9250Model>> models_;
+  std::vector<FaultSpec> faults_;
+  std::vector<bool> managed_;  // sensor k has register-level faults in the list
+  FakeGpioOutput mux_reset_;
+};
+
+}  // namespace imu::hal::sim

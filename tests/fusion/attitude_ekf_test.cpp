@@ -1,0 +1,324 @@
+// The attitude EKF on synthetic signals generated here (no simulator): known answers for
+// initialisation, integration, bias learning, heading-only magnetometer updates,
+// disturbance rejection, save/restore and timing guards.
+#include "fusion/attitude_ekf.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+#include <random>
+#include <vector>
+
+#include "fusion/attitude_error.hpp"
+#include "fusion/rotation.hpp"
+
+namespace imu::fusion {
+namespace {
+
+const Vec3 kFieldEnu_uT(0.0, 20.0, -44.0);  // 48 µT, dip 65.6°, pointing north
+constexpr double kG = kStandardGravity_mps2;
+
+Quat quat_exp(const Vec3& v) {
+  const double a = v.norm();
+  if (a < 1e-12) return Quat(1.0, 0.5 * v.x(), 0.5 * v.y(), 0.5 * v.z()).normalized();
+  const double s = std::sin(0.5 * a) / a;
+  return Quat(std::cos(0.5 * a), s * v.x(), s * v.y(), s * v.z());
+}
+
+Quat from_ypr_deg(double yaw, double pitch, double roll) {
+  return Quat(rotation_from_yaw_pitch_roll(deg_to_rad(yaw), deg_to_rad(pitch), deg_to_rad(roll)));
+}
+
+double deg(double rad) { return rad_to_deg(rad); }
+
+// A board following q(t) with rate w(t) (board axes), read by sensors with white noise,
+// a constant gyro bias and an optional field disturbance.
+struct SyntheticBoard {
+  Quat q_true = Quat::Identity();
+  Vec3 gyro_bias_radps = Vec3::Zero();
+  double gyro_noise = 0.0017, accel_noise = 0.03, mag_noise = 0.5;
+  std::function<Vec3(double)> rate_radps = [](double) { return Vec3::Zero(); };
+  std::function<Vec3(double, const Vec3&)> field_world = [](double, const Vec3& f) { return f; };
+  std::mt19937 rng{42};
+  std::normal_distribution<double> n01{0.0, 1.0};
+  double t_s = 0.0;
+
+  Vec3 noise(double sigma) { return sigma * Vec3(n01(rng), n01(rng), n01(rng)); }
+
+  // Advances by dt (exact rotation for the rate at the step midpoint) and returns the sample.
+  BoardSample step(double dt) {
+    const Vec3 w = rate_radps(t_s + 0.5 * dt);
+    q_true = (q_true * quat_exp(w * dt)).normalized();
+    t_s += dt;
+    BoardSample s;
+    s.t_s = t_s;
+    s.gyro_radps = w + gyro_bias_radps + noise(gyro_noise);
+    s.accel_mps2 = q_true.conjugate() * Vec3(0, 0, kG) + noise(accel_noise);
+    s.field_uT = q_true.conjugate() * field_world(t_s, kFieldEnu_uT) + noise(mag_noise);
+    s.has_gyro = s.has_accel = s.has_mag = true;
+    return s;
+  }
+  BoardSample first_sample() {
+    BoardSample s = step(0.0);
+    return s;
+  }
+};
+
+AttitudeErrorRad error_of(const AttitudeEkf& ekf, const Quat& q_true) {
+  return attitude_error(ekf.estimate().q_world_from_board, q_true);
+}
+
+TEST(AttitudeEkf, StaticBoardIsRightFromTheFirstSampleAndStays) {
+  const double orientations[][3] = {{0, 0, 0}, {90, 0, 0}, {-135, 20, -30}, {45, -60, 10}, {10, 5, 175}};
+  for (const auto& ypr : orientations) {
+    SyntheticBoard board;
+    board.q_true = from_ypr_deg(ypr[0], ypr[1], ypr[2]);
+    AttitudeEkf ekf;
+    ekf.update(board.first_sample());
+    ASSERT_TRUE(ekf.estimate().initialised);
+    // One noisy sample: tilt within ~0.5°, heading within what one noisy field sample allows.
+    EXPECT_LT(deg(error_of(ekf, board.q_true).inclination_rad), 0.5) << ypr[0] << "," << ypr[1];
+    EXPECT_LT(deg(error_of(ekf, board.q_true).heading_rad), 3.0) << ypr[0] << "," << ypr[1];
+    double worst_deg = 0.0;
+    for (int i = 0; i < 1000; ++i) {  // 10 s at 100 Hz
+      ekf.update(board.step(0.01));
+      worst_deg = std::max(worst_deg, deg(error_of(ekf, board.q_true).total_rad));
+    }
+    EXPECT_LT(worst_deg, 3.0) << "no settling transient";
+    EXPECT_LT(deg(error_of(ekf, board.q_true).total_rad), 1.0);
+    EXPECT_TRUE(ekf.estimate().at_rest);
+    EXPECT_EQ(ekf.estimate().reset_counter, 0u);
+  }
+}
+
+TEST(AttitudeEkf, WrongHeadingIsCorrectedByTheMagnetometer) {
+  for (double wrong_deg : {30.0, 90.0, 179.0, -120.0}) {
+    SyntheticBoard board;
+    board.q_true = from_ypr_deg(20, 10, -5);
+    AttitudeEkf ekf;
+    ekf.update(board.first_sample());
+    // Plant a wrong heading with a confident covariance: the gate refuses the field at
+    // first, then the filter must admit it is lost and re-acquire.
+    AttitudeEkfState st = ekf.state();
+    st.q_enu_from_board = (Quat(Eigen::AngleAxisd(deg_to_rad(wrong_deg), Vec3::UnitZ())) * st.q_enu_from_board).normalized();
+    ekf.set_state(st);
+    ASSERT_GT(deg(error_of(ekf, board.q_true).heading_rad), std::abs(wrong_deg) - 1.0);
+    for (int i = 0; i < 3000; ++i) ekf.update(board.step(0.01));  // 30 s
+    EXPECT_LT(deg(error_of(ekf, board.q_true).heading_rad), 2.0) << wrong_deg;
+    EXPECT_LT(deg(error_of(ekf, board.q_true).inclination_rad), 1.0) << wrong_deg;
+    if (std::abs(wrong_deg) >= 90.0) {
+      EXPECT_GT(ekf.estimate().reset_counter, 0u) << "re-acquisition is a jump and must be counted";
+    }
+  }
+}
+
+TEST(AttitudeEkf, GyroBiasConvergesAtRest) {
+  SyntheticBoard board;
+  board.q_true = from_ypr_deg(-40, 15, 25);
+  board.gyro_bias_radps = Vec3::Constant(deg_to_rad(2.0));
+  AttitudeEkf ekf;
+  ekf.update(board.first_sample());
+  for (int i = 0; i < 500; ++i) ekf.update(board.step(0.01));  // 5 s
+  const AttitudeEstimate e = ekf.estimate();
+  // The first 1.5 s (before rest is declared) integrate the unknown 2 °/s; that error is
+  // then corrected by gravity and the field.
+  EXPECT_LT(deg(error_of(ekf, board.q_true).total_rad), 2.5);
+  EXPECT_TRUE(e.at_rest);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(deg(e.gyro_bias_radps[k]), 2.0, 0.05) << "axis " << k;
+    EXPECT_LT(deg(e.gyro_bias_std_radps[k]), 0.05);
+  }
+  for (int i = 0; i < 2000; ++i) ekf.update(board.step(0.01));  // 20 s more
+  EXPECT_LT(deg(error_of(ekf, board.q_true).total_rad), 1.0);
+}
+
+TEST(AttitudeEkf, ConstantRateIntegratesExactlyWithIrregularSteps) {
+  AttitudeEkf ekf;
+  const Quat q0 = from_ypr_deg(30, -20, 10);
+  const Vec3 accel = q0.conjugate() * Vec3(0, 0, kG);
+  const Vec3 field = q0.conjugate() * kFieldEnu_uT;
+  ekf.initialise(accel, &field);
+  const Quat q_start = ekf.state().q_enu_from_board;
+  const Vec3 w(deg_to_rad(90.0), deg_to_rad(-30.0), deg_to_rad(45.0));
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> dt_dist(0.001, 0.02);  // 50 Hz – 1 kHz, jittered
+  double total_s = 0.0;
+  for (int i = 0; i < 400; ++i) {
+    const double dt = dt_dist(rng);
+    ASSERT_TRUE(ekf.predict(w, dt));
+    total_s += dt;
+  }
+  const Quat expected = q_start * quat_exp(w * total_s);
+  EXPECT_LT(attitude_error(ekf.state().q_enu_from_board, expected).total_rad, 1e-9);
+  EXPECT_GT(deg(w.norm() * total_s), 300.0);  // really turned a lot
+}
+
+TEST(AttitudeEkf, TracksRotationWithIrregularTimestamps) {
+  SyntheticBoard board;
+  board.q_true = from_ypr_deg(0, 10, 0);
+  board.gyro_bias_radps = Vec3(0.01, -0.005, 0.008);
+  board.rate_radps = [](double t) {
+    if (t < 3.0) return Vec3(0, 0, 0);
+    return Vec3(1.5 * std::sin(0.9 * t), 1.0 * std::cos(1.3 * t), 2.0 * std::sin(0.4 * t + 1.0));
+  };
+  AttitudeEkf ekf;
+  ekf.update(board.first_sample());
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> dt_dist(0.002, 0.02);
+  AttitudeRmseAccumulator rmse;
+  for (int i = 0; i < 4000; ++i) {
+    ekf.update(board.step(dt_dist(rng)));
+    if (board.t_s > 3.0) rmse.add(ekf.estimate().q_world_from_board, board.q_true);
+  }
+  ASSERT_GT(rmse.result().samples, 1000u);
+  EXPECT_LT(rmse.result().total_deg, 1.5);
+}
+
+TEST(AttitudeEkf, MagnetometerUpdateNeverChangesTilt) {
+  SyntheticBoard board;
+  board.q_true = from_ypr_deg(50, 25, -35);
+  board.rate_radps = [](double t) { return Vec3(0.6 * std::sin(t), 0.4, -0.5 * std::cos(2 * t)); };
+  AttitudeEkf ekf;
+  ekf.update(board.first_sample());
+  for (int i = 0; i < 300; ++i) ekf.update(board.step(0.01));  // fills P with correlations
+  ASSERT_NE(ekf.state().P(0, 2), 0.0);
+  // A field 5° off in heading: inside the gate, so the update must act.
+  const Quat q_before = ekf.state().q_enu_from_board;
+  const Vec3 field_b = board.q_true.conjugate() * (Quat(Eigen::AngleAxisd(deg_to_rad(5.0), Vec3::UnitZ())) * kFieldEnu_uT);
+  const Vec3 up_board_before = q_before.conjugate() * Vec3::UnitZ();
+  ASSERT_TRUE(ekf.update_mag(field_b + Vec3(0.01, 0.02, -0.01)));
+  const Quat q_after = ekf.state().q_enu_from_board;
+  const Vec3 up_board_after = q_after.conjugate() * Vec3::UnitZ();
+  EXPECT_LT((up_board_after - up_board_before).norm(), 1e-9);
+  EXPECT_GT(attitude_error(q_after, q_before).heading_rad, 1e-6) << "the update did change heading";
+  EXPECT_LT(attitude_error(q_after, q_before).inclination_rad, 1e-9);
+}
+
+// A disturbance that starts at 10 s and lasts 15 s, on a tilted board that turns slowly.
+double heading_error_under_disturbance(const std::function<Vec3(const Vec3&)>& disturb, bool* detected) {
+  SyntheticBoard board;
+  board.q_true = from_ypr_deg(-30, 25, 15);
+  board.rate_radps = [](double t) { return t < 5.0 ? Vec3(0, 0, 0) : Vec3(0.0, 0.0, 0.3 * std::sin(0.5 * t)); };
+  board.field_world = [disturb](double t, const Vec3& f) { return (t > 10.0 && t < 25.0) ? disturb(f) : f; };
+  AttitudeEkf ekf;
+  ekf.update(board.first_sample());
+  double worst = 0.0;
+  int disturbed = 0, during = 0;
+  for (int i = 0; i < 3000; ++i) {
+    ekf.update(board.step(0.01));
+    if (board.t_s > 10.1 && board.t_s < 25.0) {
+      ++during;
+      disturbed += ekf.estimate().mag_disturbed ? 1 : 0;
+    }
+    worst = std::max(worst, error_of(ekf, board.q_true).heading_rad);
+  }
+  *detected = during > 0 && disturbed > 0.95 * during;
+  return deg(worst);
+}
+
+TEST(AttitudeEkf, HeadingSurvivesANormDisturbance) {
+  bool detected = false;
+  const double worst = heading_error_under_disturbance(
+      [](const Vec3& f) { return Vec3(1.3 * f + Vec3(8.0, -5.0, 0.0)); }, &detected);
+  EXPECT_TRUE(detected);
+  EXPECT_LT(worst, 2.0);
+}
+
+TEST(AttitudeEkf, HeadingSurvivesADipDisturbanceOfUnchangedNorm) {
+  bool detected = false;
+  // Same norm, dip 20° shallower and the horizontal part turned by 40°.
+  const double worst = heading_error_under_disturbance(
+      [](const Vec3& f) {
+        const Quat tilt(Eigen::AngleAxisd(deg_to_rad(20.0), Vec3::UnitX()));
+        const Quat turn(Eigen::AngleAxisd(deg_to_rad(40.0), Vec3::UnitZ()));
+        return Vec3(turn * (tilt * f));
+      },
+      &detected);
+  EXPECT_TRUE(detected);
+  EXPECT_LT(worst, 2.0);
+}
+
+TEST(AttitudeEkf, SaveAndRestoreContinuesBitIdentically) {
+  SyntheticBoard board;
+  board.q_true = from_ypr_deg(10, 30, -20);
+  board.gyro_bias_radps = Vec3(0.02, -0.01, 0.015);
+  board.rate_radps = [](double t) { return Vec3(std::sin(t), 0.5 * std::cos(0.7 * t), 0.3); };
+  std::vector<BoardSample> samples;
+  samples.push_back(board.first_sample());
+  for (int i = 0; i < 1500; ++i) samples.push_back(board.step(0.005));
+
+  AttitudeEkf a;
+  for (int i = 0; i < 700; ++i) a.update(samples[i]);
+  const AttitudeEkfState saved = a.state();
+  for (int i = 700; i < 1500; ++i) a.update(samples[i]);
+
+  AttitudeEkf b;
+  b.set_state(saved);
+  for (int i = 700; i < 1500; ++i) b.update(samples[i]);
+  EXPECT_EQ(a.state().q_enu_from_board.coeffs(), b.state().q_enu_from_board.coeffs());
+  EXPECT_EQ(a.state().gyro_bias_radps, b.state().gyro_bias_radps);
+  EXPECT_EQ(a.state().P, b.state().P);
+}
+
+TEST(AttitudeEkf, RefusesBadTimeStepsAndReinitialisesAfterAGap) {
+  SyntheticBoard board;
+  board.q_true = from_ypr_deg(0, 0, 20);
+  AttitudeEkf ekf;
+  ekf.update(board.first_sample());
+  const AttitudeEkfState before = ekf.state();
+  EXPECT_FALSE(ekf.predict(Vec3(1, 2, 3), 0.0));
+  EXPECT_FALSE(ekf.predict(Vec3(1, 2, 3), -0.01));
+  EXPECT_FALSE(ekf.predict(Vec3(1, 2, 3), std::nan("")));
+  EXPECT_EQ(ekf.state().q_enu_from_board.coeffs(), before.q_enu_from_board.coeffs());
+  // A sample that goes back in time must not be integrated either.
+  BoardSample back = board.first_sample();
+  back.t_s = -1.0;
+  back.gyro_radps = Vec3(5, 5, 5);
+  ekf.update(back);
+  EXPECT_LT(deg(error_of(ekf, board.q_true).total_rad), 1.0);
+
+  for (int i = 0; i < 100; ++i) ekf.update(board.step(0.01));
+  const std::uint32_t resets = ekf.estimate().reset_counter;
+  // 2 s without samples while the board turns by 90° about z: the filter must not pretend.
+  board.q_true = (Quat(Eigen::AngleAxisd(deg_to_rad(90.0), Vec3::UnitZ())) * board.q_true).normalized();
+  board.t_s += 2.0;
+  ekf.update(board.step(0.01));
+  EXPECT_GT(ekf.estimate().reset_counter, resets);
+  for (int i = 0; i < 100; ++i) ekf.update(board.step(0.01));
+  EXPECT_LT(deg(error_of(ekf, board.q_true).total_rad), 3.0);
+}
+
+TEST(AttitudeEkf, NedOutputIsTheSameAttitudeInTheOtherFrame) {
+  SyntheticBoard board;
+  board.q_true = from_ypr_deg(70, -15, 40);
+  AttitudeEkfParams ned_params;
+  ned_params.world_frame = WorldFrame::ned;
+  AttitudeEkf enu, ned(ned_params);
+  const BoardSample s = board.first_sample();
+  enu.update(s);
+  ned.update(s);
+  const Quat q_ned = ned.estimate().q_world_from_board;
+  // At rest the accelerometer reads +g on the up axis: NED z is down.
+  const Vec3 accel_world = q_ned * s.accel_mps2;
+  EXPECT_NEAR(accel_world.z(), -kG, 0.1);
+  EXPECT_LT(attitude_error(q_ned, q_ned_from_enu() * enu.estimate().q_world_from_board).total_rad, 1e-12);
+  // NED x is north: the field's horizontal part points along +x.
+  const Vec3 field_world = q_ned * s.field_uT;
+  EXPECT_GT(field_world.x(), 15.0);
+  EXPECT_NEAR(field_world.y(), 0.0, 2.0);
+}
+
+TEST(AttitudeEkf, ResetForgetsAndCounts) {
+  SyntheticBoard board;
+  AttitudeEkf ekf;
+  ekf.update(board.first_sample());
+  ekf.reset();
+  EXPECT_FALSE(ekf.estimate().initialised);
+  EXPECT_EQ(ekf.estimate().reset_counter, 1u);
+  ekf.update(board.step(0.01));
+  EXPECT_TRUE(ekf.estimate().initialised);
+}
+
+}  // namespace
+}  // namespace imu::fusion
