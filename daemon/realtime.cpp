@@ -11,7 +11,15 @@ namespace imu::daemon {
 
 void lock_process_memory(const RealtimeRequest& request, RealtimeOutcome& outcome) {
   if (!request.lock_memory) return;
-  if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {
+  // MCL_ONFAULT: lock pages as they are touched instead of faulting in every mapping at
+  // once. Without it each thread's whole 8 MiB stack (Cyclone starts several) becomes
+  // resident: ~95 MiB RSS against ~20 with it. The sampling thread prefaults its own stack
+  // and allocates before its loop, so the loop still takes no page faults.
+  int flags = MCL_CURRENT | MCL_FUTURE;
+#ifdef MCL_ONFAULT
+  flags |= MCL_ONFAULT;
+#endif
+  if (mlockall(flags) == 0) {
     outcome.memory_locked = true;
   } else {
     outcome.warnings.push_back(std::string("mlockall failed (") + std::strerror(errno) +

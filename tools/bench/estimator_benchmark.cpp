@@ -1,0 +1,173 @@
+// Cost of the estimator (Google Benchmark): the whole per-cycle update of BoardEstimator
+// (calibration -> array combination -> EKF) for 1, 2, 4 and 8 sensors, the calibration fits,
+// and offline replay throughput on a BROAD trial.
+//
+//   estimator_benchmark [--benchmark_filter=REGEX] [--benchmark_min_time=0.5]
+//
+// The per-sensor-sample figure (counter "ns_per_sensor_sample") is what issue 7 targets
+// (<= 500 ns). Inputs are generated before the timed loop, so only the estimator is measured.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "fusion/accel_calibration.hpp"
+#include "fusion/board_estimator.hpp"
+#include "fusion/mag_calibration.hpp"
+#include "fusion/rotation.hpp"
+#include "hal/recording/replay_csv.hpp"
+
+namespace {
+
+using imu::fusion::BoardEstimator;
+using imu::fusion::BoardEstimatorParams;
+using imu::fusion::ImuSample;
+using imu::fusion::Mat3;
+using imu::fusion::Quat;
+using imu::fusion::Vec3;
+
+constexpr double kRateHz = 100.0;
+constexpr int kCycles = 4096;  // one pre-generated input loop, replayed with advancing time
+
+// The thesis grid, repeated at a second height for more than four sensors.
+Vec3 grid_position_m(int k) {
+  return Vec3(0.0254 * (k % 2), 0.03556 * ((k / 2) % 2), 0.01 * (k / 4));
+}
+
+BoardEstimatorParams params_for(int sensors) {
+  BoardEstimatorParams p;
+  p.array.sensor_count = sensors;
+  for (int k = 0; k < sensors; ++k) {
+    p.array.geometry[static_cast<std::size_t>(k)].position_m = grid_position_m(k);
+  }
+  return p;
+}
+
+// A board turning about all axes with MPU-9250-like noise; every sensor gets its own noise.
+std::vector<ImuSample> moving_board_samples(int sensors, int cycles) {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> gyro_noise(0.0, 0.0017);
+  std::normal_distribution<double> accel_noise(0.0, 0.03);
+  std::normal_distribution<double> mag_noise(0.0, 0.6);
+  const Vec3 gravity_world(0.0, 0.0, 9.80665);
+  const Vec3 field_world_uT(0.0, 21.5, -44.0);
+  std::vector<ImuSample> out(static_cast<std::size_t>(sensors * cycles));
+  Quat q = Quat::Identity();
+  const double dt = 1.0 / kRateHz;
+  for (int c = 0; c < cycles; ++c) {
+    const double t = c * dt;
+    const Vec3 omega(0.6 * std::sin(0.7 * t), 0.4 * std::cos(0.5 * t), 0.8 * std::sin(0.3 * t));
+    const double angle = omega.norm() * dt;
+    if (angle > 0.0) q = (q * Quat(Eigen::AngleAxisd(angle, omega / omega.norm()))).normalized();
+    const Mat3 R_board_from_world = q.toRotationMatrix().transpose();
+    for (int k = 0; k < sensors; ++k) {
+      ImuSample& s = out[static_cast<std::size_t>(c * sensors + k)];
+      s.t_s = t;
+      s.gyro_radps = omega + Vec3(gyro_noise(rng), gyro_noise(rng), gyro_noise(rng));
+      s.accel_mps2 = R_board_from_world * gravity_world + Vec3(accel_noise(rng), accel_noise(rng), accel_noise(rng));
+      s.field_uT = R_board_from_world * field_world_uT + Vec3(mag_noise(rng), mag_noise(rng), mag_noise(rng));
+      s.has_gyro = s.has_accel = s.has_mag = true;
+    }
+  }
+  return out;
+}
+
+void BM_BoardEstimatorUpdate(benchmark::State& state) {
+  const int sensors = static_cast<int>(state.range(0));
+  std::vector<ImuSample> samples = moving_board_samples(sensors, kCycles);
+  BoardEstimator estimator(params_for(sensors));
+  std::size_t cycle = 0;
+  double t_offset_s = 0.0;
+  for (auto _ : state) {
+    // Time keeps increasing when the input loop restarts (the filter sees one long run).
+    ImuSample* row = &samples[cycle * static_cast<std::size_t>(sensors)];
+    for (int k = 0; k < sensors; ++k) row[k].t_s += t_offset_s;
+    benchmark::DoNotOptimize(estimator.update(std::span<const ImuSample>(row, static_cast<std::size_t>(sensors))));
+    for (int k = 0; k < sensors; ++k) row[k].t_s -= t_offset_s;
+    if (++cycle == kCycles) {
+      cycle = 0;
+      t_offset_s += kCycles / kRateHz;
+    }
+  }
+  state.SetItemsProcessed(state.iterations() * sensors);
+  state.counters["ns_per_sensor_sample"] = benchmark::Counter(
+      static_cast<double>(state.iterations()) * sensors,
+      benchmark::Counter::kIsRate | benchmark::Counter::kInvert, benchmark::Counter::OneK::kIs1000);
+}
+BENCHMARK(BM_BoardEstimatorUpdate)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
+
+// Magnetometer ellipsoid fit + Levenberg-Marquardt refinement on a 2000-sample tumble.
+void BM_MagCalibrationFit(benchmark::State& state) {
+  std::mt19937 rng(3);
+  std::normal_distribution<double> noise(0.0, 0.6);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Mat3 soft;
+  soft << 1.08, 0.04, -0.02, 0.04, 0.93, 0.05, -0.02, 0.05, 1.02;
+  const Vec3 hard(25.0, -12.0, 40.0);
+  std::vector<Vec3> field_uT;
+  for (int i = 0; i < 2000; ++i) {
+    Vec3 d(u(rng), u(rng), u(rng));
+    if (d.norm() < 1e-3) continue;
+    d.normalize();
+    field_uT.push_back(soft.inverse() * (49.0 * d) + hard + Vec3(noise(rng), noise(rng), noise(rng)));
+  }
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(imu::fusion::fit_mag_calibration(field_uT));
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<std::int64_t>(field_uT.size()));
+}
+BENCHMARK(BM_MagCalibrationFit)->Unit(benchmark::kMicrosecond);
+
+// Accelerometer bias/scale/misalignment from six faces plus six tilted poses.
+void BM_AccelCalibrationFit(benchmark::State& state) {
+  std::vector<imu::fusion::StaticPose> poses;
+  const Vec3 bias(0.1, -0.05, 0.2);
+  Mat3 scale = Mat3::Identity();
+  scale(0, 0) = 1.01;
+  scale(1, 1) = 0.99;
+  scale(0, 1) = 0.003;
+  for (int i = 0; i < 12; ++i) {
+    Vec3 up = i < 6 ? imu::fusion::face_up_axis(i)
+                    : Vec3(std::cos(i * 1.1), std::sin(i * 0.7), std::cos(i * 0.3)).normalized();
+    imu::fusion::StaticPose pose;
+    pose.accel_mean_mps2 = scale * (9.80665 * up) + bias;
+    pose.accel_std_mps2 = Vec3::Constant(0.03);
+    pose.samples = 200;
+    pose.face = i < 6 ? i : -1;
+    poses.push_back(pose);
+  }
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(imu::fusion::fit_accel_calibration(poses));
+  }
+}
+BENCHMARK(BM_AccelCalibrationFit)->Unit(benchmark::kMicrosecond);
+
+// Offline replay: CSV parsing and the estimator on a BROAD trial, in sensor samples per second.
+void BM_ReplayThroughput(benchmark::State& state) {
+  const std::filesystem::path trial =
+      std::filesystem::path(IMU_SHARED_DIR) / "data/broad/07_undisturbed_fast_rotation_B/input.csv.gz";
+  if (!std::filesystem::exists(trial)) {
+    state.SkipWithError(("no BROAD data at " + trial.string()).c_str());
+    return;
+  }
+  std::int64_t samples = 0;
+  for (auto _ : state) {
+    imu::hal::ReplayCsvReader reader(trial.string(), 1);
+    BoardEstimator estimator(params_for(1));
+    imu::hal::ReplayRow row;
+    while (reader.next(row)) {
+      benchmark::DoNotOptimize(estimator.update(std::span<const ImuSample>(row.sensors.data(), 1)));
+      ++samples;
+    }
+  }
+  state.SetItemsProcessed(samples);
+}
+BENCHMARK(BM_ReplayThroughput)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+}  // namespace
+
+BENCHMARK_MAIN();

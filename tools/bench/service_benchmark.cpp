@@ -1,0 +1,276 @@
+// What the running service costs (issue 7): imu-fusiond on the simulated four-sensor board
+// (config/sim.yaml), measured from outside as an integrator would see it.
+//
+//   service_benchmark [--seconds 20] [--rate 100 --rate 280 ...] [--fusiond PATH] [--config FILE]
+//
+// Per rate it starts the daemon (own temp state dir, socket and DDS domain), waits for it to
+// publish, then for the window measures:
+//   CPU      utime+stime of the daemon from /proc/PID/stat over the window, % of one core;
+//   sim      the cost of the simulated chips and physics alone (same board, same drivers,
+//            timed in this process on a manual clock), % of one core at that rate — the part
+//            of the daemon's CPU that real hardware would not cost;
+//   RSS      VmRSS at the end of the window (VmHWM in brackets);
+//   latency  subscriber receive time (CLOCK_MONOTONIC) − the sample's read stamp
+//            (Attitude.stamp_monotonic_ns, CLOCK_MONOTONIC at the bus read), p50/p99/max;
+//   jitter   the sampler's own period jitter histogram (status over the control socket);
+//   lost     gaps in Attitude.cycle at a reliable subscriber + the sampler's queue drops.
+// Defaults: 100 Hz and the highest rate the bus budget allows at 400 kHz (80 % of 359.7 Hz).
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <fcntl.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "ImuFusion.h"
+#include "daemon/config.hpp"
+#include "daemon/control_server.hpp"
+#include "daemon/dds_reader.hpp"
+#include "daemon/service.hpp"
+#include "hal/bus_timing.hpp"
+#include "hal/clock.hpp"
+#include "hal/imu_array_reader.hpp"
+#include "hal/sim/board_physics.hpp"
+#include "hal/sim/simulated_board.hpp"
+#include "hal/sleeper.hpp"
+#include "hal/tca9548a.hpp"
+
+extern char** environ;
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace imu;
+
+double monotonic_s() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<double>(ts.tv_sec) + static_cast<double>(ts.tv_nsec) * 1e-9;
+}
+
+double process_cpu_s(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto close = text.rfind(')');
+  if (close == std::string::npos) return 0.0;
+  std::istringstream fields(text.substr(close + 2));
+  std::string f;
+  unsigned long long utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && fields >> f; ++i) {
+    if (i == 14) utime = std::stoull(f);
+    if (i == 15) stime = std::stoull(f);
+  }
+  return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+double status_kib(pid_t pid, const char* key) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind(key, 0) == 0) return std::atof(line.c_str() + std::strlen(key) + 1);
+  }
+  return 0.0;
+}
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const auto i = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5);
+  return v[std::min(i, v.size() - 1)];
+}
+
+// CPU the simulated chips + physics + drivers take per second at `rate_hz`, timed here.
+double simulation_cpu_fraction(const daemon::Config& config, double rate_hz) {
+  hal::ManualClock clock(0.0);
+  hal::sim::BoardPhysics physics(daemon::simulation_params(config));
+  hal::sim::SimulatedBoard board(hal::sim::thesis_board_wiring(), physics, clock, hal::kFastModeHz);
+  hal::Tca9548a mux(board.bus(), 0x70, nullptr);
+  hal::ImuArrayReader reader(board.bus(), &mux,
+                             hal::thesis_board_sensors(daemon::chip_config_from(config.board.sensors[0], rate_hz)));
+  hal::ManualClockSleeper sleeper(clock);
+  reader.initialise(sleeper);
+  std::vector<hal::SensorReading> readings(4);
+  const int cycles = static_cast<int>(rate_hz * 20.0);
+  timespec a{}, b{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &a);
+  long long valid = 0;
+  for (int i = 0; i < cycles; ++i) {
+    clock.advance(1.0 / rate_hz);
+    valid += reader.read_cycle(readings, clock);
+  }
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &b);
+  const double cpu_s = static_cast<double>(b.tv_sec - a.tv_sec) + static_cast<double>(b.tv_nsec - a.tv_nsec) * 1e-9;
+  if (valid < 4LL * cycles * 9 / 10) {
+    std::fprintf(stderr, "simulation cost: only %lld of %d sensor reads valid\n", valid, 4 * cycles);
+  }
+  return cpu_s / (cycles / rate_hz);
+}
+
+struct Result {
+  double rate_hz = 0, cpu_pct = 0, sim_pct = 0, rss_mib = 0, hwm_mib = 0;
+  double lat_p50_us = 0, lat_p99_us = 0, lat_max_us = 0;
+  double jit_p50_us = 0, jit_p99_us = 0, jit_max_us = 0;
+  long long received = 0, lost = 0, queue_drops = 0, overruns = 0;
+  bool ok = false;
+  std::string error;
+};
+
+Result measure(const std::string& fusiond, const std::string& config_path, double rate_hz, double seconds,
+               int domain_id) {
+  Result res;
+  res.rate_hz = rate_hz;
+  const fs::path dir = fs::temp_directory_path() / ("imu-service-bench-" + std::to_string(getpid()) + "-" +
+                                                     std::to_string(domain_id));
+  fs::create_directories(dir);
+  const std::string socket = (dir / "ctl.sock").string();
+  const std::string log = (dir / "daemon.log").string();
+  std::vector<std::string> args = {fusiond,
+                                   "--config", config_path,
+                                   "--state-directory", dir.string(),
+                                   "--socket", socket,
+                                   "--set", "fusion.rate_hz=" + std::to_string(static_cast<int>(rate_hz)),
+                                   "--set", "dds.domain_id=" + std::to_string(domain_id)};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&actions, 1, 2);
+  pid_t pid = 0;
+  if (posix_spawn(&pid, fusiond.c_str(), &actions, nullptr, argv.data(), environ) != 0) {
+    res.error = "cannot start " + fusiond;
+    return res;
+  }
+  posix_spawn_file_actions_destroy(&actions);
+
+  {
+    dds_qos_t* qos = daemon::make_stream_reader_qos(true, 1000);
+    daemon::DdsReader<imu_fusion_msg_Attitude> reader(&imu_fusion_msg_Attitude_desc,
+                                                      daemon::TopicNames{}.attitude(), qos, domain_id);
+    dds_delete_qos(qos);
+    // Warm-up: first sample, then 3 s for the filter, DDS discovery and the page cache.
+    if (reader.take(std::chrono::milliseconds(15000)) == nullptr) {
+      res.error = "no attitude within 15 s (see " + log + ")";
+    } else {
+      const double warm_end = monotonic_s() + 3.0;
+      for (int i = 0; i < 100000 && monotonic_s() < warm_end; ++i) reader.take(std::chrono::milliseconds(100));
+      std::vector<double> latency_us;
+      latency_us.reserve(static_cast<std::size_t>(rate_hz * seconds * 1.2));
+      std::uint64_t last_cycle = 0;
+      bool have_last = false;
+      const double cpu0 = process_cpu_s(pid);
+      const double t0 = monotonic_s();
+      const double t_end = t0 + seconds;
+      for (long long i = 0; i < 100'000'000 && monotonic_s() < t_end; ++i) {
+        const imu_fusion_msg_Attitude* a = reader.take(std::chrono::milliseconds(200));
+        if (a == nullptr) continue;
+        const double now_s = monotonic_s();
+        latency_us.push_back((now_s - static_cast<double>(a->stamp_monotonic_ns) * 1e-9) * 1e6);
+        if (have_last && a->cycle > last_cycle + 1) res.lost += static_cast<long long>(a->cycle - last_cycle - 1);
+        last_cycle = a->cycle;
+        have_last = true;
+        ++res.received;
+      }
+      const double window_s = monotonic_s() - t0;
+      res.cpu_pct = 100.0 * (process_cpu_s(pid) - cpu0) / window_s;
+      res.rss_mib = status_kib(pid, "VmRSS:") / 1024.0;
+      res.hwm_mib = status_kib(pid, "VmHWM:") / 1024.0;
+      res.lat_p50_us = quantile(latency_us, 0.5);
+      res.lat_p99_us = quantile(latency_us, 0.99);
+      res.lat_max_us = latency_us.empty() ? 0.0 : *std::max_element(latency_us.begin(), latency_us.end());
+      try {
+        const nlohmann::json status = daemon::control_request(socket, {{"v", 1}, {"cmd", "status"}}, 5000);
+        const nlohmann::json& loop = status.contains("result") ? status["result"]["loop"] : status["loop"];
+        res.jit_p50_us = loop.value("jitter_p50_us", 0.0);
+        res.jit_p99_us = loop.value("jitter_p99_us", 0.0);
+        res.jit_max_us = loop.value("jitter_max_us", 0.0);
+        res.queue_drops = loop.value("queue_drops", 0LL);
+        res.overruns = loop.value("overruns", 0LL);
+        res.ok = true;
+      } catch (const daemon::ControlUnavailable& e) {
+        res.error = "status: " + e.message;
+      } catch (const std::exception& e) {
+        res.error = std::string("status: ") + e.what();
+      }
+    }
+  }
+  kill(pid, SIGTERM);
+  int wstatus = 0;
+  for (int i = 0; i < 100 && waitpid(pid, &wstatus, WNOHANG) == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  if (waitpid(pid, &wstatus, WNOHANG) == 0) {
+    kill(pid, SIGKILL);
+    waitpid(pid, &wstatus, 0);
+  }
+  std::error_code ec;
+  if (res.ok) fs::remove_all(dir, ec);
+  return res;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  double seconds = 20.0;
+  std::vector<double> rates;
+  std::string fusiond = IMU_FUSIOND_PATH;
+  std::string config_path = std::string(IMU_SOURCE_DIR) + "/config/sim.yaml";
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    const bool has_value = i + 1 < argc;
+    if (a == "--seconds" && has_value) seconds = std::atof(argv[++i]);
+    else if (a == "--rate" && has_value) rates.push_back(std::atof(argv[++i]));
+    else if (a == "--fusiond" && has_value) fusiond = argv[++i];
+    else if (a == "--config" && has_value) config_path = argv[++i];
+    else {
+      std::fprintf(stderr, "usage: service_benchmark [--seconds S] [--rate HZ ...] [--fusiond PATH] [--config FILE]\n");
+      return 2;
+    }
+  }
+  if (std::getenv("CYCLONEDDS_URI") == nullptr) {
+    // Loopback only, before any participant exists (the daemon inherits it).
+    setenv("CYCLONEDDS_URI", ("file://" + std::string(IMU_SOURCE_DIR) + "/config/cyclonedds-loopback.xml").c_str(), 1);
+  }
+  const daemon::Config config = daemon::load_config(config_path);
+  if (rates.empty()) {
+    // The bus budget: the highest rate this board reaches at 400 kHz, with the daemon's 80 % margin.
+    hal::CycleShape shape = hal::board_cycle_shape(4, true, true);
+    const hal::CycleBudget budget = hal::cycle_budget(shape, hal::kFastModeHz, 100.0, 0.8);
+    rates = {100.0, std::floor(0.8 * budget.max_rate_hz)};
+  }
+  std::printf("service_benchmark: %s on %s, %.0f s per rate, 4 simulated MPU-9250 at 400 kHz\n", fusiond.c_str(),
+              config_path.c_str(), seconds);
+  std::printf("%8s %8s %8s %9s %9s | %9s %9s %9s | %9s %9s %9s | %8s %6s %6s %6s\n", "rate_Hz", "CPU_%", "sim_%",
+              "net_%", "RSS_MiB", "lat_p50", "lat_p99", "lat_max", "jit_p50", "jit_p99", "jit_max", "received",
+              "lost", "drops", "ovrun");
+  int failures = 0;
+  int domain = 120;
+  for (const double rate : rates) {
+    const double sim_pct = 100.0 * simulation_cpu_fraction(config, rate);
+    Result r = measure(fusiond, config_path, rate, seconds, domain++);
+    r.sim_pct = sim_pct;
+    if (!r.ok) {
+      std::printf("%8.0f  FAILED: %s\n", rate, r.error.c_str());
+      ++failures;
+      continue;
+    }
+    std::printf("%8.0f %8.2f %8.2f %9.2f %9.1f | %7.0fus %7.0fus %7.0fus | %7.0fus %7.0fus %7.0fus | %8lld %6lld %6lld %6lld\n",
+                r.rate_hz, r.cpu_pct, r.sim_pct, r.cpu_pct - r.sim_pct, r.rss_mib, r.lat_p50_us, r.lat_p99_us,
+                r.lat_max_us, r.jit_p50_us, r.jit_p99_us, r.jit_max_us, r.received, r.lost, r.queue_drops,
+                r.overruns);
+  }
+  std::printf("net_%% = daemon CPU − simulation CPU: what the service costs beyond the simulated chips.\n");
+  return failures == 0 ? 0 : 1;
+}
