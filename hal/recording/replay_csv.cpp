@@ -379,8 +379,8 @@ std::string directory_of(const std::string& path) {
 
 }  // namespace
 
-ReplayCsvWriter::ReplayCsvWriter(const std::string& path, std::vector<std::string> extra_columns)
-    : path_(path), extra_columns_(std::move(extra_columns)) {
+AtomicCsvWriter::AtomicCsvWriter(const std::string& path, std::vector<std::string> columns)
+    : path_(path), columns_(std::move(columns)) {
   std::string templ = path + ".tmp.XXXXXX";
   std::vector<char> name(templ.begin(), templ.end());
   name.push_back('\0');
@@ -389,39 +389,33 @@ ReplayCsvWriter::ReplayCsvWriter(const std::string& path, std::vector<std::strin
   temp_path_ = name.data();
   ::fchmod(fd_, 0644);  // mkstemp makes 0600; an output file should be readable like any other
   buffer_.reserve(1 << 16);
-  buffer_ += "t,qw,qx,qy,qz";
-  for (const auto& c : extra_columns_) {
-    buffer_ += ',';
-    buffer_ += c;
+  for (std::size_t i = 0; i < columns_.size(); ++i) {
+    if (i > 0) buffer_ += ',';
+    buffer_ += columns_[i];
   }
   buffer_ += '\n';
 }
 
-ReplayCsvWriter::~ReplayCsvWriter() {
+AtomicCsvWriter::~AtomicCsvWriter() {
   if (fd_ >= 0) ::close(fd_);
   if (!committed_ && !temp_path_.empty()) ::unlink(temp_path_.c_str());
 }
 
-void ReplayCsvWriter::write_row(double t_s, const fusion::Quat& q, std::span<const double> extras) {
-  if (extras.size() != extra_columns_.size()) {
-    throw std::invalid_argument("ReplayCsvWriter: " + std::to_string(extras.size()) + " extra values for " +
-                                std::to_string(extra_columns_.size()) + " extra columns");
+void AtomicCsvWriter::write_row(std::span<const double> values) {
+  if (values.size() != columns_.size()) {
+    throw std::invalid_argument("AtomicCsvWriter: " + std::to_string(values.size()) + " values for " +
+                                std::to_string(columns_.size()) + " columns");
   }
-  if (committed_) throw std::logic_error("ReplayCsvWriter: write after commit");
-  append_number(buffer_, t_s);
-  for (double v : {q.w(), q.x(), q.y(), q.z()}) {
-    buffer_ += ',';
-    append_number(buffer_, v);
-  }
-  for (double v : extras) {
-    buffer_ += ',';
-    append_number(buffer_, v);
+  if (committed_) throw std::logic_error("AtomicCsvWriter: write after commit");
+  for (std::size_t i = 0; i < values.size(); ++i) {
+    if (i > 0) buffer_ += ',';
+    append_number(buffer_, values[i]);
   }
   buffer_ += '\n';
   if (buffer_.size() >= (1u << 16)) flush_buffer();
 }
 
-void ReplayCsvWriter::flush_buffer() {
+void AtomicCsvWriter::flush_buffer() {
   std::size_t done = 0;
   while (done < buffer_.size()) {
     const ssize_t n = ::write(fd_, buffer_.data() + done, buffer_.size() - done);
@@ -434,7 +428,7 @@ void ReplayCsvWriter::flush_buffer() {
   buffer_.clear();
 }
 
-void ReplayCsvWriter::commit() {
+void AtomicCsvWriter::commit() {
   if (committed_) return;
   flush_buffer();
   if (::fsync(fd_) != 0) throw_errno("cannot fsync " + temp_path_);
@@ -451,6 +445,74 @@ void ReplayCsvWriter::commit() {
     ::fsync(dir);
     ::close(dir);
   }
+}
+
+// ---------------------------------------------------------------------------------------
+namespace {
+std::vector<std::string> estimate_header(const std::vector<std::string>& extra_columns) {
+  std::vector<std::string> columns = {"t", "qw", "qx", "qy", "qz"};
+  columns.insert(columns.end(), extra_columns.begin(), extra_columns.end());
+  return columns;
+}
+}  // namespace
+
+ReplayCsvWriter::ReplayCsvWriter(const std::string& path, std::vector<std::string> extra_columns)
+    : extra_columns_(std::move(extra_columns)), file_(path, estimate_header(extra_columns_)) {
+  row_.resize(5 + extra_columns_.size());
+}
+
+void ReplayCsvWriter::write_row(double t_s, const fusion::Quat& q, std::span<const double> extras) {
+  if (extras.size() != extra_columns_.size()) {
+    throw std::invalid_argument("ReplayCsvWriter: " + std::to_string(extras.size()) + " extra values for " +
+                                std::to_string(extra_columns_.size()) + " extra columns");
+  }
+  row_[0] = t_s;
+  row_[1] = q.w();
+  row_[2] = q.x();
+  row_[3] = q.y();
+  row_[4] = q.z();
+  std::copy(extras.begin(), extras.end(), row_.begin() + 5);
+  file_.write_row(row_);
+}
+
+// ---------------------------------------------------------------------------------------
+std::vector<std::string> replay_input_columns(int sensor_count, std::span<const bool> has_mag) {
+  std::vector<std::string> columns = {"t"};
+  const char* const kQuantity[3] = {"gyr", "acc", "mag"};
+  for (int k = 0; k < sensor_count; ++k) {
+    const bool mag = static_cast<std::size_t>(k) >= has_mag.size() || has_mag[static_cast<std::size_t>(k)];
+    for (int q = 0; q < (mag ? 3 : 2); ++q)
+      for (const char* axis : kAxis) columns.push_back(kQuantity[q] + std::to_string(k) + axis);
+  }
+  return columns;
+}
+
+ReplayInputWriter::ReplayInputWriter(const std::string& path, int sensor_count, std::span<const bool> has_mag)
+    : sensor_count_(std::clamp(sensor_count, 1, fusion::kMaxSensors)),
+      file_(path, replay_input_columns(sensor_count_, has_mag)) {
+  for (int k = 0; k < sensor_count_; ++k) {
+    const auto ku = static_cast<std::size_t>(k);
+    has_mag_[ku] = ku >= has_mag.size() || has_mag[ku];
+  }
+  row_.resize(file_.columns().size());
+}
+
+void ReplayInputWriter::write_row(double t_s, std::span<const fusion::ImuSample> samples) {
+  constexpr double kAbsent = std::numeric_limits<double>::quiet_NaN();
+  std::size_t i = 0;
+  row_[i++] = t_s;
+  auto put = [&](bool present, const fusion::Vec3& v) {
+    for (int a = 0; a < 3; ++a) row_[i++] = present ? v[a] : kAbsent;
+  };
+  for (int k = 0; k < sensor_count_; ++k) {
+    const auto ku = static_cast<std::size_t>(k);
+    const fusion::ImuSample none{};
+    const fusion::ImuSample& s = ku < samples.size() ? samples[ku] : none;
+    put(s.has_gyro, s.gyro_radps);
+    put(s.has_accel, s.accel_mps2);
+    if (has_mag_[ku]) put(s.has_mag, s.field_uT);
+  }
+  file_.write_row(row_);
 }
 
 }  // namespace imu::hal

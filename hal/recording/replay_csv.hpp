@@ -71,34 +71,73 @@ struct QuaternionSeries {
 };
 QuaternionSeries read_quaternion_csv(const std::string& path);
 
-// Writes an estimate file: header `t,qw,qx,qy,qz` followed by `extra_columns`, one row per
-// call to write_row. Rows go to a temporary file beside `path`; commit() flushes, fsyncs
-// and renames it over `path` atomically (and fsyncs the directory), so a reader never sees
-// a half-written file. Without commit() the destructor removes the temporary file.
-// Numbers are written in shortest round-trip form; NaN is written as an empty cell.
-// Throws std::runtime_error on I/O failure (with errno text).
-class ReplayCsvWriter {
+// A CSV file written atomically: `columns` as the header, then one row of numbers per
+// write_row call. Rows go to a temporary file beside `path`; commit() flushes, fsyncs and
+// renames it over `path` (and fsyncs the directory), so a reader never sees a half-written
+// file. Without commit() the destructor removes the temporary file. Numbers are written in
+// shortest round-trip form (a reader gets the very same doubles back); NaN is written as an
+// empty cell (= no value). Throws std::runtime_error on I/O failure (with errno text).
+class AtomicCsvWriter {
  public:
-  ReplayCsvWriter(const std::string& path, std::vector<std::string> extra_columns = {});
-  ~ReplayCsvWriter();
-  ReplayCsvWriter(const ReplayCsvWriter&) = delete;
-  ReplayCsvWriter& operator=(const ReplayCsvWriter&) = delete;
+  AtomicCsvWriter(const std::string& path, std::vector<std::string> columns);
+  ~AtomicCsvWriter();
+  AtomicCsvWriter(const AtomicCsvWriter&) = delete;
+  AtomicCsvWriter& operator=(const AtomicCsvWriter&) = delete;
 
-  // `extras` must hold exactly extra_columns().size() values (else std::invalid_argument).
-  void write_row(double t_s, const fusion::Quat& q, std::span<const double> extras = {});
+  // `values` must hold exactly columns().size() numbers (else std::invalid_argument).
+  void write_row(std::span<const double> values);
   void commit();
-  const std::vector<std::string>& extra_columns() const { return extra_columns_; }
+  const std::vector<std::string>& columns() const { return columns_; }
   const std::string& path() const { return path_; }
   const std::string& temp_path() const { return temp_path_; }
 
  private:
   std::string path_;
   std::string temp_path_;
-  std::vector<std::string> extra_columns_;
+  std::vector<std::string> columns_;
   int fd_ = -1;
   std::string buffer_;
   bool committed_ = false;
   void flush_buffer();
+};
+
+// Writes an estimate file: header `t,qw,qx,qy,qz` followed by `extra_columns`, one row per
+// call to write_row, atomically (see AtomicCsvWriter).
+class ReplayCsvWriter {
+ public:
+  ReplayCsvWriter(const std::string& path, std::vector<std::string> extra_columns = {});
+
+  // `extras` must hold exactly extra_columns().size() values (else std::invalid_argument).
+  void write_row(double t_s, const fusion::Quat& q, std::span<const double> extras = {});
+  void commit() { file_.commit(); }
+  const std::vector<std::string>& extra_columns() const { return extra_columns_; }
+  const std::string& path() const { return file_.path(); }
+  const std::string& temp_path() const { return file_.temp_path(); }
+
+ private:
+  std::vector<std::string> extra_columns_;
+  AtomicCsvWriter file_;
+  std::vector<double> row_;
+};
+
+// The input side of the format: `t`, then per sensor k gyr{k}_x..z, acc{k}_x..z and (when
+// that sensor has a magnetometer) mag{k}_x..z. A quantity a sample does not carry (has_*
+// false) is written as empty cells, which ReplayCsvReader reads back as absent.
+std::vector<std::string> replay_input_columns(int sensor_count, std::span<const bool> has_mag);
+class ReplayInputWriter {
+ public:
+  // has_mag[k]: sensor k gets mag columns (a missing entry counts as true).
+  ReplayInputWriter(const std::string& path, int sensor_count, std::span<const bool> has_mag = {});
+  // samples[k] = sensor k in its own axes; fewer than sensor_count = the rest absent.
+  void write_row(double t_s, std::span<const fusion::ImuSample> samples);
+  void commit() { file_.commit(); }
+  const std::string& path() const { return file_.path(); }
+
+ private:
+  int sensor_count_;
+  std::array<bool, fusion::kMaxSensors> has_mag_{};
+  AtomicCsvWriter file_;
+  std::vector<double> row_;
 };
 
 }  // namespace imu::hal

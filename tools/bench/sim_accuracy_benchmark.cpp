@@ -1,0 +1,261 @@
+// Simulated accuracy of the whole daemon path (issue 3): the register-level simulated board
+// read by the real drivers and the daemon's sampler with a manual clock, estimated by the
+// daemon's BoardEstimator (tools/imuctl/offline_run.hpp, the code behind `imuctl simulate`).
+//
+//   sim_accuracy_benchmark [--seeds N] [--duration S]
+//
+// Conditions (issue 3): the thesis board (4 MPU-9250 on a 2x2 grid: lever arms), 100 Hz,
+// DLPF 41 Hz, datasheet noise and quantisation; turn-on gyro bias uniform in +-2.5 deg/s per
+// axis and sensor, NOT calibrated beforehand; accelerometer bias/scale and magnetometer hard
+// and soft iron from the datasheet error preset, removed by their exact calibration (what a
+// good `imuctl calibrate` gives). Figures are total RMS errors (BROAD rule) after the first
+// 15 s, the mean over the seeds. Prints:
+//   1. 4 sensors at rest / moderate / fast against the targets (<= 0.05, 0.4, 0.8 deg)
+//   2. 1, 2, 3, 4 sensors for each motion
+//   3. four sensors against one at rest without gyro bias (ratio, target <= 0.6)
+//   4. one faulty sensor among four during the middle third of a moderate run (growth of the
+//      RMS error against the same run without the fault, target < 0.1 deg)
+//   5. CPU ns per filter update (BoardEstimator::update on preloaded samples), 1 and 4 sensors
+//   6. magnetometer calibration on a tumble (hard iron up to 60 uT, soft iron up to 15 %),
+//      scored on a second recording of the same sensor (other motion)
+#include <time.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "daemon/config.hpp"
+#include "fusion/attitude_error.hpp"
+#include "fusion/board_estimator.hpp"
+#include "fusion/mag_calibration.hpp"
+#include "fusion/rotation.hpp"
+#include "hal/sim/simulation_params.hpp"
+#include "tools/imuctl/offline_run.hpp"
+
+namespace {
+
+using imu::daemon::Config;
+using imu::fusion::ImuSample;
+using imu::fusion::Mat3;
+using imu::fusion::Vec3;
+using imu::hal::sim::FaultKind;
+using imu::hal::sim::FaultSpec;
+using imu::tools::SimulatedDaemonRun;
+
+constexpr double kSkip_s = 15.0;
+
+double thread_cpu_s() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+// The simulated thesis board with issue 3's error figures.
+Config base_config(int sensors, const std::string& motion, std::uint64_t seed, double turn_on_bias_dps) {
+  Config c = imu::daemon::default_config();
+  c.board.kind = imu::daemon::BoardKind::simulated;
+  c.board.sensors.resize(static_cast<std::size_t>(sensors));
+  c.storage.state_directory = "/nonexistent";  // nothing is loaded or saved
+  auto& p = c.sim.params;
+  p.seed = seed;
+  p.motion = *imu::hal::sim::motion_preset(motion);
+  p.errors = imu::hal::sim::mpu9250_datasheet_errors();
+  p.errors.gyro_turn_on_bias_dps = turn_on_bias_dps;
+  // The gyro's own scale and misalignment are not part of the issue's scenario (bias only);
+  // misalignment_rad acts on gyro and accelerometer alike, so it is off for both.
+  p.errors.gyro_scale_error = 0.0;
+  p.errors.misalignment_rad = 0.0;
+  p.faults.clear();
+  return c;
+}
+
+// Accelerometer and magnetometer calibrated exactly (the physics' own turn-on draws); the
+// gyro left raw.
+void calibrate_accel_and_mag(SimulatedDaemonRun& run) {
+  for (int k = 0; k < run.sensor_count(); ++k) {
+    const auto es = run.physics().error_state(k);
+    imu::fusion::SensorCalibration cal;
+    cal.accel_bias_mps2 = es.accel_bias_mps2;
+    cal.accel_correction = es.accel_transform.inverse();
+    cal.hard_iron_uT = es.hard_iron_uT;
+    cal.soft_iron = es.soft_iron_correction;
+    run.estimator().set_calibration(k, cal);
+  }
+}
+
+struct RunResult {
+  imu::fusion::AttitudeRmseDeg rmse;
+  std::vector<std::array<ImuSample, imu::fusion::kMaxSensors>> samples;  // as fed (calibrated)
+};
+
+RunResult run(const Config& config, double duration_s, bool keep_samples = false) {
+  SimulatedDaemonRun sim(config);
+  calibrate_accel_and_mag(sim);
+  imu::fusion::AttitudeRmseAccumulator acc;
+  RunResult out;
+  const long cycles = static_cast<long>(duration_s * config.fusion.rate_hz);
+  double t0 = -1.0;
+  for (long i = 0; i < cycles; ++i) {
+    sim.step();
+    const double t = sim.cycle_time_s();
+    if (t0 < 0.0) t0 = t;
+    if (keep_samples) out.samples.push_back(sim.last_samples());
+    if (t - t0 >= kSkip_s) acc.add(sim.estimator().estimate().q_world_from_board, sim.truth_now().q_world_from_board);
+  }
+  out.rmse = acc.result();
+  return out;
+}
+
+double mean_total(int sensors, const std::string& motion, int seeds, double duration_s, double bias_dps,
+                  const std::vector<FaultSpec>& faults = {}) {
+  double sum = 0.0;
+  for (int s = 0; s < seeds; ++s) {
+    Config c = base_config(sensors, motion, static_cast<std::uint64_t>(101 + s), bias_dps);
+    c.sim.params.faults = faults;
+    sum += run(c, duration_s).rmse.total_deg;
+  }
+  return sum / seeds;
+}
+
+const char* verdict(bool ok) { return ok ? "ok" : "MISSED"; }
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int seeds = 3;
+  double duration_s = 60.0;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--seeds" && i + 1 < argc) {
+      seeds = std::max(1, std::atoi(argv[++i]));
+    } else if (a == "--duration" && i + 1 < argc) {
+      duration_s = std::max(kSkip_s + 5.0, std::atof(argv[++i]));
+    } else {
+      std::fprintf(stderr, "usage: sim_accuracy_benchmark [--seeds N] [--duration S]\n");
+      return 2;
+    }
+  }
+  const double c_start = thread_cpu_s();
+  std::printf("Simulated thesis board, 100 Hz, DLPF 41 Hz, datasheet noise; gyro turn-on bias +-2.5 dps uncalibrated;\n"
+              "accel/mag errors of the datasheet preset, exactly calibrated. Total RMS error after %.0f s, mean of %d "
+              "seeds x %.0f s.\n\n",
+              kSkip_s, seeds, duration_s);
+
+  // 1 + 2: motions x sensor counts.
+  const char* motions[3] = {"rest", "moderate", "fast"};
+  const double targets[3] = {0.05, 0.4, 0.8};
+  double four[3] = {0, 0, 0};
+  std::printf("%-10s %10s %10s %10s %10s   %s\n", "motion", "1 sensor", "2 sensors", "3 sensors", "4 sensors",
+              "target (4 sensors)");
+  for (int m = 0; m < 3; ++m) {
+    double r[4];
+    for (int n = 1; n <= 4; ++n) r[n - 1] = mean_total(n, motions[m], seeds, duration_s, 2.5);
+    four[m] = r[3];
+    std::printf("%-10s %9.3f° %9.3f° %9.3f° %9.3f°   <= %.2f° %s\n", motions[m], r[0], r[1], r[2], r[3], targets[m],
+                verdict(r[3] <= targets[m]));
+  }
+
+  // 3: four against one at rest without gyro bias.
+  const double one_nb = mean_total(1, "rest", seeds, duration_s, 0.0);
+  const double four_nb = mean_total(4, "rest", seeds, duration_s, 0.0);
+  std::printf("\nrest, no gyro bias: 1 sensor %.4f°, 4 sensors %.4f°, ratio %.2f (target <= 0.60, independent limit 0.50) %s\n",
+              one_nb, four_nb, four_nb / one_nb, verdict(four_nb / one_nb <= 0.6));
+
+  // 4: a faulty sensor (imu1) for the middle third of a moderate run.
+  std::printf("\none faulty sensor (imu1) from %.0f s to %.0f s, moderate motion, 4 sensors:\n", duration_s / 3.0,
+              2.0 * duration_s / 3.0);
+  const double clean = four[1];
+  const std::pair<FaultKind, const char*> kinds[] = {{FaultKind::bias_step, "bias_step (0.05 rad/s)"},
+                                                     {FaultKind::spikes, "spikes (2 %, 10 rad/s, 50 m/s^2)"},
+                                                     {FaultKind::stuck, "stuck registers"},
+                                                     {FaultKind::disconnect, "disconnect"}};
+  for (const auto& [kind, label] : kinds) {
+    FaultSpec f;
+    f.sensor = 1;
+    f.kind = kind;
+    f.start_s = duration_s / 3.0;
+    f.end_s = 2.0 * duration_s / 3.0;
+    const double with = mean_total(4, "moderate", seeds, duration_s, 2.5, {f});
+    std::printf("  %-34s %8.3f° (clean %.3f°): growth %+.3f° (target < 0.1°) %s\n", label, with, clean, with - clean,
+                verdict(with - clean < 0.1));
+  }
+
+  // 5: cost of the filter update, on preloaded samples of a moderate run.
+  std::printf("\nfilter cost (BoardEstimator::update, CPU time, preloaded moderate-motion samples):\n");
+  for (int n : {1, 4}) {
+    const Config c = base_config(n, "moderate", 101, 2.5);
+    const RunResult r = run(c, duration_s, true);
+    imu::fusion::BoardEstimator est(imu::daemon::estimator_params_from_config(c));
+    const int reps = 5;
+    const double c0 = thread_cpu_s();
+    double sink = 0.0;
+    for (int rep = 0; rep < reps; ++rep) {
+      est.reset_filter();
+      for (const auto& s : r.samples)
+        sink += est.update(std::span<const ImuSample>(s.data(), static_cast<std::size_t>(n))).q_world_from_board.w();
+    }
+    const double c1 = thread_cpu_s();
+    const double updates = static_cast<double>(reps) * static_cast<double>(r.samples.size());
+    const double ns = 1e9 * (c1 - c0) / updates;
+    std::printf("  %d sensor(s): %7.0f ns per update, %5.0f ns per sensor sample (target <= 500) %s%s\n", n, ns, ns / n,
+                verdict(ns / n <= 500.0), sink == 12345.0 ? " " : "");
+  }
+
+  // 6: magnetometer calibration on a tumble, checked on a second recording.
+  {
+    Config c = base_config(1, "tumble", 7, 2.5);
+    c.sim.params.errors.mag_hard_iron_uT = 60.0;
+    c.sim.params.errors.mag_soft_iron = 0.15;
+    std::vector<Vec3> fit_field;
+    Vec3 true_hard;
+    Mat3 true_soft;
+    {
+      SimulatedDaemonRun sim(c);  // identity calibration: the record holds the raw field
+      for (long i = 0; i < static_cast<long>(60.0 * c.fusion.rate_hz); ++i) {
+        sim.step();
+        const auto s = sim.last_samples()[0];
+        if (s.has_mag) fit_field.push_back(s.field_uT);
+      }
+      true_hard = sim.physics().error_state(0).hard_iron_uT;
+      true_soft = sim.physics().error_state(0).soft_iron_correction;
+    }
+    const imu::fusion::MagFitResult fit = imu::fusion::fit_mag_calibration(fit_field);
+    // The second recording: the same sensor (same seed: same turn-on draws), other motion.
+    Config c2 = c;
+    c2.sim.params.motion = *imu::hal::sim::motion_preset("moderate");
+    SimulatedDaemonRun sim2(c2);
+    const bool same_sensor = (sim2.physics().error_state(0).hard_iron_uT - true_hard).norm() < 1e-12;
+    double sum_sq = 0.0, sum_n = 0.0, sum_n2 = 0.0;
+    std::size_t count = 0;
+    for (long i = 0; i < static_cast<long>(60.0 * c.fusion.rate_hz); ++i) {
+      sim2.step();
+      const auto s = sim2.last_samples()[0];
+      if (!s.has_mag || !fit.ok()) continue;
+      // Direction error of the fitted calibration against the exact one on the same reading:
+      // the calibration's own error, free of the sample's timing.
+      const Vec3 m_fit = fit.soft_iron * (s.field_uT - fit.hard_iron_uT);
+      const Vec3 m_true = true_soft * (s.field_uT - true_hard);
+      const double ang = std::atan2(m_fit.cross(m_true).norm(), m_fit.dot(m_true));
+      sum_sq += ang * ang;
+      sum_n += m_fit.norm();
+      sum_n2 += m_fit.squaredNorm();
+      ++count;
+    }
+    const double nc = static_cast<double>(std::max<std::size_t>(count, 1));
+    const double dir_rms_deg = imu::fusion::rad_to_deg(std::sqrt(sum_sq / nc));
+    const double mean_n = sum_n / nc;
+    const double spread = std::sqrt(std::max(0.0, sum_n2 / nc - mean_n * mean_n)) / mean_n;
+    std::printf("\nmagnetometer calibration (tumble 60 s, hard iron |b| = %.1f uT, soft iron up to 15 %%): fit %s, "
+                "residual %.3f uT, coverage %.2f\n",
+                true_hard.norm(), imu::fusion::to_string(fit.status), fit.residual_uT, fit.coverage.fraction);
+    std::printf("  on a second recording (moderate motion, %zu samples%s): direction RMS %.3f° (target <= 0.7°) %s, "
+                "norm spread %.2f %% (target <= 1.2 %%; the AK8963's own 0.6 uT noise alone gives ~%.2f %%) %s\n",
+                count, same_sensor ? "" : ", WARNING: other sensor draws", dir_rms_deg, verdict(dir_rms_deg <= 0.7),
+                100.0 * spread, 100.0 * 0.6 / mean_n, verdict(spread <= 0.012));
+  }
+  std::printf("\nbenchmark CPU time %.1f s\n", thread_cpu_s() - c_start);
+  return 0;
+}
