@@ -259,6 +259,7 @@ void Service::load_calibration() {
     const auto it = stored_.find(sensor_key(k));
     if (it == stored_.end()) continue;
     estimator_->set_calibration(k, it->second.calibration);
+    in_force_[static_cast<std::size_t>(k)] = it->second.calibration;
     ++applied;
   }
   if (calibration_.state == CalibrationFileState::loaded && applied == 0 && !stored_.empty()) {
@@ -297,10 +298,9 @@ void Service::build_control() {
     if (!sampler_->post(command)) throw ControlFailure{"busy", "sampler command queue full; try again"};
     return nlohmann::json{{"reset", true}};
   });
-  control_->add_handler("reload", [this](const nlohmann::json&) {
-    reload();
-    return nlohmann::json{{"reloaded", true}};
-  });
+  control_->add_handler("reload", [this](const nlohmann::json&) { return reload(); });
+  control_->add_handler("calibrate", [this](const nlohmann::json& request) { return handle_calibrate(request); });
+  control_->add_handler("sim_motion", [this](const nlohmann::json& request) { return handle_sim_motion(request); });
 }
 
 nlohmann::json Service::status_json() {
@@ -371,7 +371,13 @@ nlohmann::json Service::status_json() {
             {"subscribers",
              {{"imu", subscribers_.imu}, {"attitude", subscribers_.attitude}, {"mag", subscribers_.mag},
               {"raw", subscribers_.raw}, {"health", subscribers_.health}, {"calibration", subscribers_.calibration}}}}},
-          {"calibration", {{"state", calibration_state_}, {"file", calibration_path_}}}};
+          {"calibration",
+           {{"state", calibration_state_},
+            // The health flag: false when the file was corrupt, unusable or for another board
+            // (identity in force for the sensors it should have covered).
+            {"ok", calibration_state_ == "loaded" || calibration_state_ == "missing"},
+            {"message", calibration_.state == CalibrationFileState::loaded ? "" : calibration_.message},
+            {"file", calibration_path_}}}};
 }
 
 void Service::publisher_main() {
@@ -394,9 +400,16 @@ void Service::publisher_main() {
     std::uint64_t ignored = 0;
     [[maybe_unused]] const ssize_t n = ::read(sampler_->records_eventfd(), &ignored, sizeof ignored);
     bool any = false;
+    std::shared_ptr<CalibrationSession> session;
+    {
+      std::lock_guard<std::mutex> lock(session_mutex_);
+      if (session_ && session_->state() == CalibrationSession::State::collecting) session = session_;
+    }
+    if (calibration_changed_.exchange(false)) publisher_->publish_calibration(calibration_info(), realtime_ns());
     while (sampler_->records().try_pop(record)) {
       any = true;
       publisher_->publish_cycle(record, realtime_of(record.t_s, clock_));
+      if (session) session->feed(record);
       ++window_records;
       for (int k = 0; k < record.sensor_count; ++k) {
         const SensorState state = record.sensors[static_cast<std::size_t>(k)].state;
@@ -449,8 +462,9 @@ void Service::publisher_main() {
   }
 }
 
-void Service::reload() {
+nlohmann::json Service::reload() {
   systemd_.reloading();
+  nlohmann::json reply{{"reloaded", false}, {"file", config_.source_path}};
   try {
     const Config reloaded = load_config(config_.source_path);
     std::vector<std::string> restart;
@@ -464,14 +478,267 @@ void Service::reload() {
     config_.dds.health_period_s = reloaded.dds.health_period_s;
     config_.storage.bias_save_period_s = reloaded.storage.bias_save_period_s;
     if (live.empty() && restart.empty()) spdlog::info("reload: {} unchanged", config_.source_path);
+    reply["reloaded"] = true;
+    reply["applied"] = live;
+    reply["needs_restart"] = restart;
   } catch (const ConfigError& e) {
     spdlog::error("reload refused, running configuration kept: {}", e.what());
+    reply["error"] = e.what();
   }
   systemd_.status("running");
   if (systemd_.under_systemd()) systemd_.ready("reloaded");
+  return reply;
+}
+
+CalibrationInfo Service::calibration_info() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  CalibrationInfo info;
+  info.source = calibration_state_ == "loaded" ? calibration_path_ : "identity (" + calibration_state_ + ")";
+  for (std::size_t k = 0; k < config_.board.sensors.size(); ++k) {
+    const fusion::SensorCalibration& c = in_force_[k];
+    CalibrationInfo::Sensor s;
+    s.name = config_.board.sensors[k].name;
+    s.key = sensor_key(static_cast<int>(k));
+    for (int i = 0; i < 3; ++i) {
+      s.gyro_bias_radps[i] = c.gyro_bias_radps[i];
+      s.accel_bias_mps2[i] = c.accel_bias_mps2[i];
+      s.hard_iron_uT[i] = c.hard_iron_uT[i];
+      for (int j = 0; j < 3; ++j) {
+        s.accel_correction[3 * i + j] = c.accel_correction(i, j);
+        s.soft_iron[3 * i + j] = c.soft_iron(i, j);
+      }
+    }
+    const auto it = stored_.find(s.key);
+    if (it != stored_.end()) s.mag_residual_uT = it->second.mag_residual_uT;
+    info.sensors.push_back(std::move(s));
+  }
+  return info;
+}
+
+namespace {
+
+double number_in(const nlohmann::json& request, const char* key, double fallback, double lo, double hi) {
+  if (!request.contains(key)) return fallback;
+  const nlohmann::json& v = request[key];
+  if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() < lo || v.get<double>() > hi)
+    throw ControlFailure{"bad_request", std::string("'") + key + "' must be a number in [" + std::to_string(lo) +
+                                            ", " + std::to_string(hi) + "]"};
+  return v.get<double>();
+}
+
+}  // namespace
+
+nlohmann::json Service::handle_calibrate(const nlohmann::json& request) {
+  if (!request.contains("action") || !request["action"].is_string())
+    throw ControlFailure{"bad_request", "'action' must be one of start, progress, cancel, result, apply"};
+  const std::string action = request["action"].get<std::string>();
+  std::shared_ptr<CalibrationSession> session;
+  int id = 0;
+  {
+    std::lock_guard<std::mutex> lock(session_mutex_);
+    session = session_;
+    id = session_id_;
+  }
+  if (action == "start") {
+    if (session && (session->state() == CalibrationSession::State::collecting ||
+                    session->state() == CalibrationSession::State::fitting))
+      throw ControlFailure{"busy", std::string("a ") + to_string(session->kind()) +
+                                       " calibration is running; cancel it first (action cancel)"};
+    const std::string kind_text = request.value("kind", std::string());
+    const std::optional<CalibrationKind> kind = parse_calibration_kind(kind_text);
+    if (!kind) throw ControlFailure{"bad_request", "'kind' must be gyro, accel or mag"};
+    const int n = static_cast<int>(config_.board.sensors.size());
+    std::vector<int> indices;
+    if (!request.contains("sensor") || (request["sensor"].is_string() && request["sensor"] == "all")) {
+      for (int k = 0; k < n; ++k) indices.push_back(k);
+    } else if (request["sensor"].is_number_integer() && request["sensor"].get<int>() >= 0 &&
+               request["sensor"].get<int>() < n) {
+      indices.push_back(request["sensor"].get<int>());
+    } else {
+      throw ControlFailure{"bad_request", "'sensor' must be \"all\" or an index 0.." + std::to_string(n - 1)};
+    }
+    CalibrationSessionOptions options;
+    options.kind = *kind;
+    options.duration_s = number_in(request, "duration_s", default_calibration_duration_s(*kind), 1.0, 600.0);
+    options.rate_hz = config_.fusion.rate_hz;
+    options.start_s = clock_.now_s();
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      for (int k : indices)
+        options.sensors.push_back({k, config_.board.sensors[static_cast<std::size_t>(k)].name,
+                                   in_force_[static_cast<std::size_t>(k)]});
+    }
+    auto created = std::make_shared<CalibrationSession>(options);
+    {
+      std::lock_guard<std::mutex> lock(session_mutex_);
+      session_ = created;
+      id = ++session_id_;
+    }
+    if (session) session->wait_for_fit();  // the previous one, finished or cancelled
+    nlohmann::json names = nlohmann::json::array();
+    for (const auto& s : options.sensors) names.push_back(s.name);
+    spdlog::info("calibration: {} calibration of {} started ({:.0f} s at most)", to_string(*kind),
+                 indices.size() == static_cast<std::size_t>(n) ? std::string("all sensors") : names[0].get<std::string>(),
+                 options.duration_s);
+    return {{"session", id},
+            {"kind", to_string(*kind)},
+            {"sensors", names},
+            {"duration_s", options.duration_s},
+            {"instructions", calibration_instructions(*kind)}};
+  }
+  if (!session) throw ControlFailure{"failed", "no calibration has been started (action start)"};
+  if (action == "progress") {
+    session->poll(clock_.now_s());
+    nlohmann::json p = session->progress(clock_.now_s());
+    p["session"] = id;
+    return p;
+  }
+  if (action == "cancel") {
+    const bool was_running = session->state() == CalibrationSession::State::collecting ||
+                             session->state() == CalibrationSession::State::fitting;
+    session->cancel();
+    if (was_running) spdlog::info("calibration: {} calibration cancelled; the old calibration stays", to_string(session->kind()));
+    return {{"session", id}, {"cancelled", was_running}, {"state", "cancelled"}};
+  }
+  if (action == "result") {
+    session->poll(clock_.now_s());
+    nlohmann::json r = session->result_json();
+    r["session"] = id;
+    return r;
+  }
+  if (action == "apply") {
+    nlohmann::json r = apply_calibration_session(*session);
+    r["session"] = id;
+    return r;
+  }
+  throw ControlFailure{"bad_request", "unknown action '" + action + "'; use start, progress, cancel, result, apply"};
+}
+
+nlohmann::json Service::apply_calibration_session(CalibrationSession& session) {
+  if (session.state() != CalibrationSession::State::done)
+    throw ControlFailure{"failed", "the calibration has not finished (state " + session.progress(clock_.now_s())["state"].get<std::string>() +
+                                       "); wait for state done"};
+  if (session.applied()) throw ControlFailure{"failed", "this calibration has already been applied"};
+  const std::vector<CalibrationSession::SensorOutcome> outcomes = session.outcomes();
+  std::lock_guard<std::mutex> store_lock(store_mutex_);
+  std::map<std::string, StoredCalibration> entries;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    entries = stored_;
+  }
+  nlohmann::json applied = nlohmann::json::array(), skipped = nlohmann::json::array();
+  for (const auto& o : outcomes) {
+    if (!o.ok) {
+      skipped.push_back({{"name", o.name}, {"error", o.message}});
+      continue;
+    }
+    const std::string key = sensor_key(o.index);
+    StoredCalibration& e = entries[key];
+    e.key = key;
+    e.name = o.name;
+    e.updated_utc.clear();  // stamped now by the store
+    e.calibration = o.calibration;
+    switch (session.kind()) {
+      case CalibrationKind::gyro: e.has_gyro = true; break;
+      case CalibrationKind::accel:
+        e.has_accel = true;
+        e.accel_residual_mps2 = o.accel_residual_mps2;
+        break;
+      case CalibrationKind::mag:
+        e.has_mag = true;
+        e.mag_residual_uT = o.mag_residual_uT;
+        e.mag_coverage = o.mag_coverage;
+        break;
+    }
+    applied.push_back(o.name);
+  }
+  if (applied.empty()) throw ControlFailure{"failed", "no sensor's fit succeeded; nothing applied (see action result)"};
+  // Persist first: a calibration in force that the next start would not load is worse than
+  // one refused now.
+  std::error_code ec;
+  std::filesystem::create_directories(config_.storage.state_directory, ec);
+  const std::string error = save_calibration_store(calibration_path_, entries);
+  if (!error.empty()) throw ControlFailure{"failed", "cannot save " + calibration_path_ + ": " + error + "; nothing applied"};
+  for (const auto& o : outcomes) {
+    if (!o.ok) continue;
+    SamplerCommand command;
+    command.kind = SamplerCommand::Kind::set_calibration;
+    command.sensor = o.index;
+    command.calibration = o.calibration;
+    bool posted = false;
+    for (int attempt = 0; attempt < 500 && !(posted = sampler_->post(command)); ++attempt)
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));  // the sampler drains 16 per cycle
+    if (!posted) throw ControlFailure{"failed", "sampler command queue stays full; saved but not yet in force"};
+  }
+  if (session.kind() == CalibrationKind::gyro) {
+    // The filter's common-mode bias was learned on top of the old biases: start it afresh so
+    // the correction is not counted twice (the output's reset counter increments).
+    SamplerCommand reset;
+    reset.kind = SamplerCommand::Kind::reset_filter;
+    for (int attempt = 0; attempt < 500 && !sampler_->post(reset); ++attempt)
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stored_ = entries;
+    for (const auto& o : outcomes) {
+      if (!o.ok) continue;
+      in_force_[static_cast<std::size_t>(o.index)] = o.calibration;
+      if (session.kind() == CalibrationKind::gyro) gyro_calibrated_at_[o.index] = std::chrono::steady_clock::now();
+    }
+    calibration_state_ = "loaded";
+    calibration_.state = CalibrationFileState::loaded;
+  }
+  session.mark_applied();
+  calibration_changed_ = true;
+  spdlog::info("calibration: {} calibration applied to {} and saved to {}", to_string(session.kind()), applied.dump(),
+               calibration_path_);
+  return {{"applied", applied}, {"skipped", skipped}, {"file", calibration_path_}};
+}
+
+nlohmann::json Service::handle_sim_motion(const nlohmann::json& request) {
+  if (!physics_ || !sim_board_)
+    throw ControlFailure{"failed", "sim_motion is only available on a simulated board (board.kind: simulated)"};
+  const std::string motion = request.value("motion", std::string());
+  const double now = sim_board_->sim_time_s() + 0.02;  // a little ahead of the sampling thread
+  auto switch_to = [&](const hal::sim::MotionParams& params, double at_s) {
+    const std::optional<double> t = physics_->set_motion(params, at_s);
+    if (!t) throw ControlFailure{"failed", "the simulated trajectory holds no more motion changes; restart the daemon"};
+    return *t;
+  };
+  hal::sim::MotionParams params;
+  params.ramp_s = number_in(request, "ramp_s", 0.5, 0.0, 60.0);
+  if (motion == "rest") {
+    params.kind = hal::sim::MotionKind::rest;
+    switch_to(params, now);
+    return {{"motion", "rest"}};
+  }
+  if (motion == "tumble") {
+    params.kind = hal::sim::MotionKind::tumble;
+    params.tumble_period_s = number_in(request, "tumble_period_s", 60.0, 5.0, 3600.0);
+    switch_to(params, now);
+    return {{"motion", "tumble"}, {"tumble_period_s", params.tumble_period_s}};
+  }
+  if (motion == "rotation") {
+    params.kind = hal::sim::MotionKind::rotation;
+    params.max_rate_dps = number_in(request, "max_rate_dps", 45.0, 0.0, 2000.0);
+    switch_to(params, now);
+    return {{"motion", "rotation"}, {"max_rate_dps", params.max_rate_dps}};
+  }
+  if (motion == "faces") {
+    const double hold_s = number_in(request, "hold_s", 2.5, 1.5, 60.0);
+    const std::optional<double> duration = schedule_faces_tour(*physics_, now, hold_s);
+    if (!duration) throw ControlFailure{"failed", "the simulated trajectory holds no more motion changes; restart the daemon"};
+    return {{"motion", "faces"}, {"duration_s", *duration}, {"hold_s", hold_s}};
+  }
+  throw ControlFailure{"bad_request", "'motion' must be rest, tumble, rotation or faces"};
 }
 
 void Service::save_learned_biases(const char* why) {
+  // The estimator's per-sensor biases include relative biases learned against the previous
+  // calibration; they need this long to settle on top of an operator's fresh gyro fit.
+  constexpr auto kRelearnAfterCalibration = std::chrono::minutes(10);
+  std::lock_guard<std::mutex> store_lock(store_mutex_);
   std::map<std::string, StoredCalibration> entries;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -480,6 +747,10 @@ void Service::save_learned_biases(const char* why) {
     for (std::size_t k = 0; k < config_.board.sensors.size(); ++k) {
       const SensorCycleData& d = latest_.sensors[k];
       if (d.state != SensorState::ok && d.state != SensorState::suspect) continue;
+      const auto calibrated = gyro_calibrated_at_.find(static_cast<int>(k));
+      if (calibrated != gyro_calibrated_at_.end() &&
+          std::chrono::steady_clock::now() - calibrated->second < kRelearnAfterCalibration)
+        continue;
       StoredCalibration& e = entries[sensor_key(static_cast<int>(k))];
       e.key = sensor_key(static_cast<int>(k));
       e.name = config_.board.sensors[k].name;
@@ -547,6 +818,10 @@ int Service::run() {
       break;
     }
     if (sig == SIGHUP) reload();
+    {
+      std::lock_guard<std::mutex> lock(session_mutex_);
+      if (session_) session_->poll(clock_.now_s());
+    }
     // The watchdog is fed only while the sampling loop makes progress.
     const std::uint64_t progress = sampler_->progress();
     if (progress != last_progress && watchdog_s > 0) systemd_.watchdog();

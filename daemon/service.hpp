@@ -4,8 +4,10 @@
 // saved) and SIGHUP (reload what can change safely) on the main thread; talks to systemd.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <chrono>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -17,6 +19,7 @@
 #include <nlohmann/json.hpp>
 
 #include "daemon/accounting_bus.hpp"
+#include "daemon/calibration_session.hpp"
 #include "daemon/calibration_store.hpp"
 #include "daemon/config.hpp"
 #include "daemon/control_server.hpp"
@@ -68,7 +71,14 @@ class Service {
   void build_control();
   void publisher_main();
   nlohmann::json status_json();
-  void reload();
+  // Re-reads the config file; returns what was applied and what needs a restart.
+  nlohmann::json reload();
+  // Control request `calibrate` (start, progress, cancel, result, apply).
+  nlohmann::json handle_calibrate(const nlohmann::json& request);
+  nlohmann::json apply_calibration_session(CalibrationSession& session);
+  // Control request `sim_motion`: simulated boards only.
+  nlohmann::json handle_sim_motion(const nlohmann::json& request);
+  CalibrationInfo calibration_info();
   void save_learned_biases(const char* why);
   std::string sensor_key(int k) const;
 
@@ -112,6 +122,20 @@ class Service {
   DdsPublisher::Subscribers subscribers_{};
   std::uint64_t records_published_ = 0;
   std::vector<std::string> init_messages_;
+  // The calibration the sampler applies, per sensor (the service's own copy: the estimator's
+  // belongs to the sampling thread).
+  std::array<fusion::SensorCalibration, fusion::kMaxSensors> in_force_{};
+  // When an operator calibration last replaced a sensor's gyro bias: learned biases are not
+  // saved over it until the estimator has had time to re-learn on top of it.
+  std::map<int, std::chrono::steady_clock::time_point> gyro_calibrated_at_;
+  std::atomic<bool> calibration_changed_{true};  // the publisher republishes the calibration topic
+
+  // The guided calibration: created by the control thread, fed by the publisher thread.
+  std::mutex session_mutex_;
+  std::shared_ptr<CalibrationSession> session_;
+  int session_id_ = 0;
+  // Serialises writers of the calibration file (control thread: apply; main thread: biases).
+  std::mutex store_mutex_;
 };
 
 }  // namespace imu::daemon

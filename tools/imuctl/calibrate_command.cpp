@@ -8,13 +8,23 @@
 // still long enough) is refused with exit 65 and a message naming what is missing; the output
 // file is then left untouched.
 //
-// Extension point for the online form (through the running daemon): every kind is a
-// `Collector` fed one fusion::ImuSample at a time and finished into an `Outcome`. The
-// offline source is read_recording(); an online source would feed the same collectors from
-// the daemon (selected by --socket/--config instead of --input) and reuse finish_and_write().
-// It is not implemented: without --input the command says so and exits 2.
+// Live form (without --input): the running daemon collects and fits (control request
+// `calibrate`, daemon/calibration_session.hpp); this command tells the operator what to do,
+// shows the progress (a bar with coverage, samples and time left on a terminal's stderr,
+// plain lines otherwise), prints the result with its quality figures and asks before
+// applying (--yes for scripts). Ctrl-C cancels the run in the daemon, which keeps the old
+// calibration in force.
+//
+//   imuctl calibrate gyro|accel|mag [--sensor K | --all] [--duration S] [--yes] [--json]
+#include <signal.h>
+#include <unistd.h>
+
+#include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
+#include <iostream>
+#include <thread>
 #include <ctime>
 #include <fstream>
 #include <memory>
@@ -31,6 +41,8 @@
 #include "fusion/mag_calibration.hpp"
 #include "hal/recording/replay_csv.hpp"
 #include "tools/imuctl/command_registry.hpp"
+#include "tools/imuctl/daemon_connection.hpp"
+#include "tools/imuctl/terminal.hpp"
 
 namespace imu::tools {
 namespace {
@@ -62,7 +74,17 @@ struct CalibrateOptions {
   double gravity_mps2 = fusion::kStandardGravity_mps2;
   // gyro
   double min_still_s = 5.0;
+  // live
+  DaemonConnection connection;
+  bool all = false;
+  double duration_s = 0.0;  // 0: the daemon's default for the kind
+  bool yes = false;
+  bool sim_motion = false;
+  double sim_tumble_period_s = 60.0;
+  std::vector<CLI::Option*> sensor_options;  // one per kind: was --sensor given?
 };
+
+constexpr int kExitInterrupted = 130;  // 128 + SIGINT, as a shell reports Ctrl-C
 
 // What a finished calibration contributes to the file, plus what to tell the operator.
 struct Outcome {
@@ -378,16 +400,290 @@ int finish_and_write(const CalibrateOptions& o, Kind kind, Collector& collector)
   return kExitOk;
 }
 
-int run(const CalibrateOptions& o, Kind kind) {
+// ---- Live form, through the daemon -------------------------------------------------------------
+
+volatile std::sig_atomic_t g_interrupted = 0;
+extern "C" void on_interrupt(int) { g_interrupted = 1; }
+
+// Ctrl-C sets a flag (no SA_RESTART, so a sleep or a read returns early) instead of killing
+// the process: the run must be cancelled in the daemon first.
+class InterruptGuard {
+ public:
+  InterruptGuard() {
+    g_interrupted = 0;
+    struct sigaction action {};
+    action.sa_handler = on_interrupt;
+    sigemptyset(&action.sa_mask);
+    sigaction(SIGINT, &action, &old_int_);
+    sigaction(SIGTERM, &action, &old_term_);
+  }
+  ~InterruptGuard() {
+    sigaction(SIGINT, &old_int_, nullptr);
+    sigaction(SIGTERM, &old_term_, nullptr);
+  }
+
+ private:
+  struct sigaction old_int_ {};
+  struct sigaction old_term_ {};
+};
+
+std::string join(const nlohmann::json& list, const char* separator, std::size_t max_items) {
+  std::string out;
+  std::size_t n = 0;
+  for (const auto& item : list) {
+    if (n == max_items) {
+      out += std::string(separator) + "...";
+      break;
+    }
+    out += (n++ == 0 ? "" : separator) + item.get<std::string>();
+  }
+  return out;
+}
+
+// The coverage part of a progress line: the sensor furthest behind.
+std::string coverage_text(Kind kind, const nlohmann::json& progress) {
+  const nlohmann::json* worst = nullptr;
+  for (const auto& s : progress["sensors"])
+    if (worst == nullptr || s.value("percent", 0.0) < worst->value("percent", 0.0)) worst = &s;
+  if (worst == nullptr) return "";
+  const nlohmann::json& s = *worst;
+  char text[512];
+  switch (kind) {
+    case Kind::kGyro:
+      std::snprintf(text, sizeof text, "still %.0f %%", 100.0 * s.value("still_fraction", 0.0));
+      return text;
+    case Kind::kAccel:
+      std::snprintf(text, sizeof text, "faces %zu/6%s%s%s", s["faces_done"].size(),
+                    s.value("holding_still", false) ? " (holding)" : "",
+                    s["faces_missing"].empty() ? "" : "  missing: ", join(s["faces_missing"], ", ", 6).c_str());
+      return text;
+    case Kind::kMag:
+      std::snprintf(text, sizeof text, "sphere %d/%d regions%s%s", s.value("regions_hit", 0), s.value("regions", 32),
+                    s["missing"].empty() ? "" : "  missing: ", join(s["missing"], ", ", 4).c_str());
+      return text;
+  }
+  return "";
+}
+
+std::uint64_t min_samples(const nlohmann::json& progress) {
+  std::uint64_t least = 0;
+  bool first = true;
+  for (const auto& s : progress["sensors"]) {
+    const auto n = s.value("samples", std::uint64_t{0});
+    least = first ? n : std::min(least, n);
+    first = false;
+  }
+  return least;
+}
+
+class ProgressView {
+ public:
+  explicit ProgressView(Kind kind) : kind_(kind), terminal_(is_terminal(STDERR_FILENO)) {}
+  void show(const nlohmann::json& p) {
+    const double percent = p.value("percent", 0.0);
+    const std::string coverage = coverage_text(kind_, p);
+    char line[768];
+    if (terminal_) {
+      constexpr int kWidth = 24;
+      const int filled = static_cast<int>(std::lround(std::clamp(percent, 0.0, 100.0) / 100.0 * kWidth));
+      std::string bar(static_cast<std::size_t>(filled), '#');
+      bar.resize(kWidth, '-');
+      std::snprintf(line, sizeof line, "\r[%s] %3.0f %%  %6llu samples  %3.0f s left  %s", bar.c_str(), percent,
+                    static_cast<unsigned long long>(min_samples(p)), p.value("time_left_s", 0.0), coverage.c_str());
+      std::string text = line;
+      if (text.size() > 150) text.resize(150);
+      std::fprintf(stderr, "%s\033[K", text.c_str());
+      std::fflush(stderr);
+      drawn_ = true;
+      return;
+    }
+    // Plain lines for logs: at most one every 2 s, and whenever the coverage changes.
+    const auto now = std::chrono::steady_clock::now();
+    if (coverage == last_coverage_ && now - last_line_ < std::chrono::seconds(2)) return;
+    last_coverage_ = coverage;
+    last_line_ = now;
+    std::fprintf(stderr, "progress %3.0f %%  %llu samples  %.0f s left  %s\n", percent,
+                 static_cast<unsigned long long>(min_samples(p)), p.value("time_left_s", 0.0), coverage.c_str());
+  }
+  void end() {
+    if (terminal_ && drawn_) std::fprintf(stderr, "\n");
+    drawn_ = false;
+  }
+
+ private:
+  Kind kind_;
+  bool terminal_;
+  bool drawn_ = false;
+  std::string last_coverage_;
+  std::chrono::steady_clock::time_point last_line_{};
+};
+
+void print_quality(Kind kind, const nlohmann::json& sensor) {
+  const nlohmann::json& q = sensor["quality"];
+  const std::string name = sensor.value("name", "?");
+  if (!sensor.value("ok", false)) {
+    std::fprintf(stderr, "  %-6s refused: %s\n", name.c_str(), sensor.value("error", std::string("?")).c_str());
+    return;
+  }
+  auto v = [&](const char* key, std::size_t i, double scale) {
+    return q.contains(key) && q[key].is_array() ? q[key][i].get<double>() * scale : 0.0;
+  };
+  switch (kind) {
+    case Kind::kGyro:
+      std::fprintf(stderr, "  %-6s bias [%+.4f %+.4f %+.4f] deg/s  (change [%+.4f %+.4f %+.4f])  noise %.4f deg/s  "
+                   "standard error %.5f deg/s  %lld still samples\n",
+                   name.c_str(), v("gyro_bias_radps", 0, 57.29577951308232), v("gyro_bias_radps", 1, 57.29577951308232),
+                   v("gyro_bias_radps", 2, 57.29577951308232), v("change_radps", 0, 57.29577951308232),
+                   v("change_radps", 1, 57.29577951308232), v("change_radps", 2, 57.29577951308232),
+                   v("gyro_std_radps", 0, 57.29577951308232), v("standard_error_radps", 0, 57.29577951308232),
+                   q.value("still_samples", 0LL));
+      break;
+    case Kind::kAccel:
+      std::fprintf(stderr, "  %-6s bias [%+.4f %+.4f %+.4f] m/s^2  residual %.4f m/s^2 (max %.4f)  faces %.2f deg  %d poses\n",
+                   name.c_str(), v("accel_bias_mps2", 0, 1), v("accel_bias_mps2", 1, 1), v("accel_bias_mps2", 2, 1),
+                   q.value("residual_mps2", 0.0), q.value("max_abs_residual_mps2", 0.0), q.value("face_residual_deg", 0.0),
+                   q.value("poses", 0));
+      break;
+    case Kind::kMag:
+      std::fprintf(stderr, "  %-6s hard iron [%+.2f %+.2f %+.2f] uT  residual %.3f uT (max %.3f)  field %.2f uT  "
+                   "coverage %.0f %%  %lld samples\n",
+                   name.c_str(), v("hard_iron_uT", 0, 1), v("hard_iron_uT", 1, 1), v("hard_iron_uT", 2, 1),
+                   q.value("residual_uT", 0.0), q.value("max_abs_residual_uT", 0.0), q.value("field_norm_uT", 0.0),
+                   100.0 * q.value("coverage", 0.0), q.value("samples", 0LL));
+      break;
+  }
+}
+
+bool ask_to_apply() {
+  if (!is_terminal(STDIN_FILENO)) return false;
+  std::fprintf(stderr, "Apply this calibration? [y/N] ");
+  std::fflush(stderr);
+  char answer[16] = {0};
+  if (::read(STDIN_FILENO, answer, sizeof answer - 1) <= 0 || g_interrupted) return false;
+  return answer[0] == 'y' || answer[0] == 'Y';
+}
+
+int run_live(const CalibrateOptions& o, Kind kind) {
   const std::string prog = std::string("imuctl calibrate ") + kind_name(kind);
-  if (o.input.empty()) {
-    // The online form (collect through the running daemon) belongs here; not available yet.
-    std::fprintf(stderr,
-                 "%s: --input FILE is required: only the offline form (from a recording) is "
-                 "available in this version; record one with 'imuctl record'\n",
+  if (!o.output.empty()) {
+    std::fprintf(stderr, "%s: --output is for the offline form (with --input); the daemon keeps its own store\n",
                  prog.c_str());
     return kExitUsage;
   }
+  bool sensor_given = false;
+  for (const CLI::Option* opt : o.sensor_options) sensor_given = sensor_given || (opt != nullptr && opt->count() > 0);
+  const DaemonConnection& c = o.connection;
+  // Reply or exit code: prints the daemon's error.
+  auto call = [&](nlohmann::json body, nlohmann::json& result) -> int {
+    body["v"] = 1;
+    const nlohmann::json reply = c.request(body);
+    if (reply.is_null()) return kExitUnavailable;
+    if (!reply.value("ok", false)) {
+      const auto& e = reply["error"];
+      std::fprintf(stderr, "%s: the daemon refused: %s (%s)\n", prog.c_str(),
+                   e.value("message", std::string("?")).c_str(), e.value("code", std::string("?")).c_str());
+      return kExitFailure;
+    }
+    result = reply["result"];
+    return kExitOk;
+  };
+  nlohmann::json result;
+  if (o.sim_motion) {
+    nlohmann::json motion{{"cmd", "sim_motion"}};
+    motion["motion"] = kind == Kind::kGyro ? "rest" : (kind == Kind::kAccel ? "faces" : "tumble");
+    if (kind == Kind::kMag) motion["tumble_period_s"] = o.sim_tumble_period_s;
+    if (const int rc = call(motion, result); rc != kExitOk) return rc;
+  }
+  nlohmann::json start{{"cmd", "calibrate"}, {"action", "start"}, {"kind", kind_name(kind)}};
+  if (sensor_given && !o.all) start["sensor"] = o.sensor; else start["sensor"] = "all";
+  if (o.duration_s > 0) start["duration_s"] = o.duration_s;
+  InterruptGuard guard;
+  if (const int rc = call(start, result); rc != kExitOk) return rc;
+  const double duration = result.value("duration_s", 60.0);
+  std::fprintf(stderr, "%s: %s\n  sensors: %s; at most %.0f s. Ctrl-C cancels (the old calibration stays).\n",
+               prog.c_str(), result.value("instructions", std::string()).c_str(),
+               join(result["sensors"], ", ", 8).c_str(), duration);
+
+  auto cancel = [&](const char* why) {
+    nlohmann::json ignored;
+    call({{"cmd", "calibrate"}, {"action", "cancel"}}, ignored);
+    std::fprintf(stderr, "%s: %s: cancelled; the old calibration stays in force\n", prog.c_str(), why);
+    return kExitInterrupted;
+  };
+  ProgressView view(kind);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration + 60.0);
+  std::string state = "collecting";
+  while (state == "collecting" || state == "fitting") {
+    if (g_interrupted) {
+      view.end();
+      return cancel("interrupted");
+    }
+    if (std::chrono::steady_clock::now() > deadline) {
+      view.end();
+      cancel("no result in time");
+      return kExitFailure;
+    }
+    nlohmann::json progress;
+    if (const int rc = call({{"cmd", "calibrate"}, {"action", "progress"}}, progress); rc != kExitOk) {
+      view.end();
+      return rc;
+    }
+    state = progress.value("state", std::string("?"));
+    view.show(progress);
+    if (state == "collecting" || state == "fitting") std::this_thread::sleep_for(std::chrono::milliseconds(250));
+  }
+  view.end();
+  if (state != "done") {
+    std::fprintf(stderr, "%s: the run ended as '%s' (another client may have cancelled it)\n", prog.c_str(),
+                 state.c_str());
+    return kExitFailure;
+  }
+  nlohmann::json outcome;
+  if (const int rc = call({{"cmd", "calibrate"}, {"action", "result"}}, outcome); rc != kExitOk) return rc;
+  std::fprintf(stderr, "%s: result\n", prog.c_str());
+  bool any_ok = false;
+  for (const auto& s : outcome["sensors"]) {
+    print_quality(kind, s);
+    any_ok = any_ok || s.value("ok", false);
+  }
+  nlohmann::json report{{"kind", kind_name(kind)}, {"result", outcome}, {"applied", false}};
+  auto finish = [&](int rc) {
+    if (o.json) std::printf("%s\n", report.dump().c_str());
+    return rc;
+  };
+  if (!any_ok) {
+    std::fprintf(stderr, "%s: no usable fit; nothing applied, the old calibration stays in force\n", prog.c_str());
+    return finish(kExitDataError);
+  }
+  bool apply = o.yes;
+  if (!apply) {
+    if (!is_terminal(STDIN_FILENO)) {
+      std::fprintf(stderr, "%s: not applied (no terminal to ask on); run with --yes to apply without asking\n",
+                   prog.c_str());
+      return finish(kExitFailure);
+    }
+    apply = ask_to_apply();
+    if (g_interrupted) return finish(kExitInterrupted);
+    if (!apply) {
+      std::fprintf(stderr, "%s: not applied; the old calibration stays in force\n", prog.c_str());
+      return finish(kExitFailure);
+    }
+  }
+  nlohmann::json applied;
+  if (const int rc = call({{"cmd", "calibrate"}, {"action", "apply"}}, applied); rc != kExitOk) return finish(rc);
+  report["applied"] = true;
+  report["apply"] = applied;
+  std::fprintf(stderr, "%s: applied to %s and saved in %s\n", prog.c_str(), join(applied["applied"], ", ", 8).c_str(),
+               applied.value("file", std::string("?")).c_str());
+  for (const auto& skipped : applied["skipped"])
+    std::fprintf(stderr, "  %s not changed: %s\n", skipped.value("name", std::string("?")).c_str(),
+                 skipped.value("error", std::string("?")).c_str());
+  return finish(kExitOk);
+}
+
+int run(const CalibrateOptions& o, Kind kind) {
+  const std::string prog = std::string("imuctl calibrate ") + kind_name(kind);
+  if (o.input.empty()) return run_live(o, kind);
   if (o.output.empty()) {
     std::fprintf(stderr, "%s: --output CAL.yaml is required\n", prog.c_str());
     return kExitUsage;
@@ -400,10 +696,23 @@ int run(const CalibrateOptions& o, Kind kind) {
 
 CLI::App* add_common(CLI::App* sub, CalibrateOptions& o) {
   sub->add_option("--input,-i", o.input, "Recording to calibrate from: replay CSV, plain or gzip");
-  sub->add_option("--sensor,-s", o.sensor, "Sensor index K (columns gyr{K}_*, acc{K}_*, mag{K}_*)")
-      ->check(CLI::Range(0, fusion::kMaxSensors - 1))
-      ->capture_default_str();
-  sub->add_option("--output,-o", o.output, "Calibration file to write (atomically)");
+  CLI::Option* sensor =
+      sub->add_option("--sensor,-s", o.sensor,
+                      "Sensor index K (offline: columns gyr{K}_*, acc{K}_*, mag{K}_*; live: the K-th configured sensor, "
+                      "default all)")
+          ->check(CLI::Range(0, fusion::kMaxSensors - 1))
+          ->capture_default_str();
+  o.sensor_options.push_back(sensor);
+  sub->add_flag("--all", o.all, "Live: calibrate every sensor at once (the default)")->excludes(sensor);
+  sub->add_option("--output,-o", o.output, "Offline: calibration file to write (atomically)");
+  sub->add_option("--duration", o.duration_s, "Live: collect for at most S seconds (default: gyro 10, accel and mag 120)")
+      ->check(CLI::Range(1.0, 600.0))
+      ->type_name("S");
+  sub->add_flag("--yes,-y", o.yes, "Live: apply a successful result without asking");
+  sub->add_flag("--sim-motion", o.sim_motion,
+                "Live, simulated board only: have the daemon move the board as the calibration needs (rest, a tour "
+                "of the six faces, a tumble)");
+  o.connection.add_options(*sub);
   sub->add_flag("--merge", o.merge,
                 "Keep the other keys of an existing output file (e.g. put gyro, accel and mag "
                 "into one file)");
@@ -416,12 +725,16 @@ const RegisterCommand kCalibrate{"calibrate", 20, [](CLI::App& app) -> CommandRu
   CLI::App* cal = app.add_subcommand("calibrate", "Calibrate one sensor's magnetometer, gyro or accelerometer");
   cal->require_subcommand(1);
   cal->footer(
-      "Examples:\n"
+      "Examples (live, through the running daemon):\n"
+      "  imuctl calibrate gyro --all --duration 10\n"
+      "  imuctl calibrate mag --sensor 2 --yes --json\n"
+      "Examples (offline, from a recording):\n"
       "  imuctl calibrate mag --input tumble.csv.gz --sensor 0 --output imu0.yaml\n"
       "  imuctl calibrate gyro --input still.csv --sensor 0 --output imu0.yaml --merge\n"
       "  imuctl calibrate accel --input faces.csv --sensor 0 --output imu0.yaml --merge\n"
-      "Exit status: 0 written, 2 usage, 65 input refused (what is missing is printed), "
-      "66 input unreadable, 73 output not writable.");
+      "Exit status: 0 written/applied, 1 not applied (declined, or no --yes without a terminal), 2 usage, "
+      "65 input or fit refused (what is missing is printed), 66 input unreadable, 69 daemon not reachable, "
+      "73 output not writable, 130 cancelled with Ctrl-C (the old calibration stays in force).");
 
   CLI::App* mag = add_common(
       cal->add_subcommand("mag", "Hard and soft iron from a recording that tumbles the board"),
@@ -432,6 +745,10 @@ const RegisterCommand kCalibrate{"calibrate", 20, [](CLI::App& app) -> CommandRu
       ->capture_default_str();
   mag->add_flag("--no-refine", options->no_refine,
                 "Algebraic ellipsoid fit only (no Levenberg-Marquardt refinement)");
+  mag->add_option("--sim-tumble-period", options->sim_tumble_period_s,
+                  "With --sim-motion: seconds the simulated tumble takes to sweep the sphere")
+      ->check(CLI::Range(5.0, 3600.0))
+      ->capture_default_str();
   mag->footer(
       "Turn the board slowly through every orientation (a tumble, or turns about x, y and z "
       "in turn) away from steel and magnets. Writes hard_iron_uT, soft_iron (m_cal = soft_iron "

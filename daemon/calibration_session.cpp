@@ -1,0 +1,419 @@
+#include "daemon/calibration_session.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace imu::daemon {
+namespace {
+
+nlohmann::json json_vec(const fusion::Vec3& v) { return {v(0), v(1), v(2)}; }
+nlohmann::json json_mat(const fusion::Mat3& m) {
+  return {json_vec(m.row(0).transpose()), json_vec(m.row(1).transpose()), json_vec(m.row(2).transpose())};
+}
+
+std::vector<std::string> split_list(const std::string& text) {
+  std::vector<std::string> out;
+  if (text == "(none)" || text.empty()) return out;
+  std::size_t start = 0;
+  while (start <= text.size()) {
+    const std::size_t end = text.find("; ", start);
+    out.push_back(text.substr(start, end == std::string::npos ? std::string::npos : end - start));
+    if (end == std::string::npos) break;
+    start = end + 2;
+  }
+  return out;
+}
+
+fusion::Vec3 vec3(const double (&v)[3]) { return {v[0], v[1], v[2]}; }
+
+}  // namespace
+
+const char* to_string(CalibrationKind kind) {
+  switch (kind) {
+    case CalibrationKind::gyro: return "gyro";
+    case CalibrationKind::accel: return "accel";
+    case CalibrationKind::mag: return "mag";
+  }
+  return "?";
+}
+
+std::optional<CalibrationKind> parse_calibration_kind(const std::string& text) {
+  if (text == "gyro") return CalibrationKind::gyro;
+  if (text == "accel") return CalibrationKind::accel;
+  if (text == "mag") return CalibrationKind::mag;
+  return std::nullopt;
+}
+
+const char* calibration_instructions(CalibrationKind kind) {
+  switch (kind) {
+    case CalibrationKind::gyro:
+      return "Hold the board still: leave it untouched on a steady surface until the bar is full.";
+    case CalibrationKind::accel:
+      return "Rest the board still on each of its six faces (+x, -x, +y, -y, +z, -z up) for 2 s each, "
+             "moving it in between.";
+    case CalibrationKind::mag:
+      return "Tumble the board slowly through every orientation (turn it about all three axes), away from "
+             "steel and magnets.";
+  }
+  return "";
+}
+
+double default_calibration_duration_s(CalibrationKind kind) {
+  switch (kind) {
+    case CalibrationKind::gyro: return 10.0;
+    case CalibrationKind::accel: return 120.0;
+    case CalibrationKind::mag: return 120.0;
+  }
+  return 10.0;
+}
+
+struct CalibrationSession::PerSensor {
+  CalibrationSessionOptions::Sensor sensor;
+  fusion::Mat3 accel_correction_inverse = fusion::Mat3::Identity();
+  fusion::Mat3 soft_iron_inverse = fusion::Mat3::Identity();
+  std::unique_ptr<fusion::GyroBiasCalibrator> gyro;
+  std::unique_ptr<fusion::AccelPoseCollector> accel;
+  std::unique_ptr<fusion::MagCalibrationCollector> mag;
+  std::uint64_t samples = 0;
+};
+
+CalibrationSession::CalibrationSession(CalibrationSessionOptions options) : options_(std::move(options)) {
+  const double rate = options_.rate_hz > 0 ? options_.rate_hz : 100.0;
+  for (const auto& s : options_.sensors) {
+    auto p = std::make_unique<PerSensor>();
+    p->sensor = s;
+    p->accel_correction_inverse = s.in_force.accel_correction.inverse();
+    p->soft_iron_inverse = s.in_force.soft_iron.inverse();
+    switch (options_.kind) {
+      case CalibrationKind::gyro: {
+        fusion::GyroBiasParams params;
+        // Still samples needed: half the collection time (at most 5 s), so a short run is
+        // still judged and a disturbed half of a long one does not fail it.
+        const double still_s = std::min(5.0, 0.5 * options_.duration_s);
+        params.min_still_samples = static_cast<std::int64_t>(std::ceil(still_s * rate));
+        p->gyro = std::make_unique<fusion::GyroBiasCalibrator>(params);
+        break;
+      }
+      case CalibrationKind::accel: p->accel = std::make_unique<fusion::AccelPoseCollector>(); break;
+      case CalibrationKind::mag: p->mag = std::make_unique<fusion::MagCalibrationCollector>(); break;
+    }
+    sensors_.push_back(std::move(p));
+  }
+  last_record_s_ = options_.start_s;
+}
+
+CalibrationSession::~CalibrationSession() { wait_for_fit(); }
+
+void CalibrationSession::wait_for_fit() {
+  std::thread worker;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    worker.swap(fit_thread_);
+  }
+  if (worker.joinable()) worker.join();
+}
+
+void CalibrationSession::add_sample_locked(PerSensor& p, const SensorCycleData& d) {
+  if (d.state == SensorState::failed || d.state == SensorState::absent || d.state == SensorState::retrying) return;
+  // Undo the correction in force: the fits estimate the raw-to-calibrated map.
+  const fusion::SensorCalibration& c = p.sensor.in_force;
+  fusion::ImuSample raw;
+  raw.t_s = d.t_s;
+  raw.has_gyro = d.has_gyro;
+  raw.has_accel = d.has_accel;
+  raw.has_mag = d.has_mag;
+  raw.gyro_radps = vec3(d.gyro_radps) + c.gyro_bias_radps;
+  raw.accel_mps2 = p.accel_correction_inverse * vec3(d.accel_mps2) + c.accel_bias_mps2;
+  raw.field_uT = p.soft_iron_inverse * vec3(d.field_uT) + c.hard_iron_uT;
+  raw.temperature_degC = d.temperature_degC;
+  switch (options_.kind) {
+    case CalibrationKind::gyro:
+      if (!raw.has_gyro) return;
+      p.gyro->add(raw);
+      break;
+    case CalibrationKind::accel:
+      if (!raw.has_accel) return;
+      p.accel->add(raw);
+      break;
+    case CalibrationKind::mag:
+      if (!raw.has_mag) return;
+      p.mag->add(raw.field_uT);
+      break;
+  }
+  ++p.samples;
+}
+
+void CalibrationSession::feed(const CycleRecord& record) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (state_ != State::collecting) return;
+  if (record.t_s < options_.start_s + options_.settle_s) return;
+  last_record_s_ = record.t_s;
+  ++records_;
+  for (auto& p : sensors_) {
+    const int k = p->sensor.index;
+    if (k < 0 || k >= record.sensor_count) continue;
+    add_sample_locked(*p, record.sensors[static_cast<std::size_t>(k)]);
+  }
+  // Coverage checks cost O(samples kept); twice a second is enough to end promptly.
+  const bool check = (records_ % 50) == 0 || record.t_s >= options_.start_s + options_.duration_s;
+  if (check && collection_complete_locked(record.t_s)) finish_collection_locked();
+}
+
+void CalibrationSession::poll(double now_s) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (state_ != State::collecting) return;
+  // Time is judged on the records' clock; without records for a second, on the caller's.
+  if (now_s >= options_.start_s + options_.duration_s + 1.0) finish_collection_locked();
+}
+
+bool CalibrationSession::collection_complete_locked(double now_s) const {
+  if (now_s >= options_.start_s + options_.duration_s) return true;
+  switch (options_.kind) {
+    case CalibrationKind::gyro: return false;  // the whole duration: more still samples, less noise
+    case CalibrationKind::accel:
+      for (const auto& p : sensors_) {
+        fusion::AccelPoseCollector copy;
+        copy.restore(p->accel->state());
+        copy.finish();  // the pose being held counts once it is long enough
+        if (copy.faces_missing() != 0) return false;
+      }
+      return !sensors_.empty();
+    case CalibrationKind::mag:
+      for (const auto& p : sensors_) {
+        if (!p->mag->ready() || p->mag->coverage().fraction < options_.mag_target_coverage) return false;
+      }
+      return !sensors_.empty();
+  }
+  return false;
+}
+
+void CalibrationSession::finish_collection_locked() {
+  state_ = State::fitting;
+  end_s_ = last_record_s_;
+  if (options_.kind == CalibrationKind::accel)
+    for (auto& p : sensors_) p->accel->finish();
+  // The collectors are not touched by feed() any more; the worker reads them without the lock.
+  fit_thread_ = std::thread([this] { run_fits(); });
+}
+
+void CalibrationSession::run_fits() {
+  std::vector<SensorOutcome> outcomes;
+  for (const auto& p : sensors_) {
+    SensorOutcome o;
+    o.index = p->sensor.index;
+    o.name = p->sensor.name;
+    o.calibration = p->sensor.in_force;
+    o.quality["samples"] = p->samples;
+    switch (options_.kind) {
+      case CalibrationKind::gyro: {
+        const fusion::GyroBiasEstimate e = p->gyro->estimate();
+        o.quality["still_samples"] = e.still_samples;
+        o.quality["still_fraction"] = e.still_fraction;
+        if (!e.ready) {
+          char text[320];
+          std::snprintf(text, sizeof text,
+                        "not still long enough: %lld still gyro samples (%.0f %% of %lld), need %lld; leave the "
+                        "board untouched on a steady surface",
+                        static_cast<long long>(e.still_samples), 100.0 * e.still_fraction,
+                        static_cast<long long>(e.total_samples),
+                        static_cast<long long>(p->gyro->params().min_still_samples));
+          o.message = text;
+          break;
+        }
+        o.ok = true;
+        o.calibration.gyro_bias_radps = e.bias_radps;
+        o.quality["gyro_bias_radps"] = json_vec(e.bias_radps);
+        o.quality["gyro_std_radps"] = json_vec(e.std_radps);
+        o.quality["standard_error_radps"] = json_vec(e.standard_error_radps);
+        o.quality["change_radps"] = json_vec(e.bias_radps - p->sensor.in_force.gyro_bias_radps);
+        break;
+      }
+      case CalibrationKind::accel: {
+        const fusion::AccelFitResult fit = fusion::fit_accel_calibration(p->accel->poses());
+        o.quality["status"] = fusion::to_string(fit.status);
+        o.quality["poses"] = fit.poses;
+        o.quality["distinct_orientations"] = fit.distinct_orientations;
+        o.quality["faces_missing"] = split_list(fusion::describe_missing_faces(fit.faces_seen));
+        if (!fit.ok()) {
+          o.message = fit.message;
+          break;
+        }
+        o.ok = true;
+        fit.apply_to(o.calibration);
+        o.accel_residual_mps2 = fit.residual_mps2;
+        o.quality["accel_bias_mps2"] = json_vec(fit.bias_mps2);
+        o.quality["accel_correction"] = json_mat(fit.correction);
+        o.quality["residual_mps2"] = fit.residual_mps2;
+        o.quality["max_abs_residual_mps2"] = fit.max_abs_residual_mps2;
+        o.quality["face_residual_deg"] = fit.face_residual_deg;
+        o.quality["condition_number"] = fit.condition_number;
+        break;
+      }
+      case CalibrationKind::mag: {
+        const fusion::MagFitResult fit = p->mag->fit();
+        o.quality["status"] = fusion::to_string(fit.status);
+        o.quality["coverage"] = fit.coverage.fraction;
+        o.quality["regions_hit"] = fit.coverage.regions_hit;
+        o.quality["regions"] = fusion::kCoverageRegions;
+        if (!fit.ok()) {
+          o.message = fit.message;
+          break;
+        }
+        o.ok = true;
+        fit.apply_to(o.calibration);
+        o.mag_residual_uT = fit.residual_uT;
+        o.mag_coverage = fit.coverage.fraction;
+        o.quality["hard_iron_uT"] = json_vec(fit.hard_iron_uT);
+        o.quality["soft_iron"] = json_mat(fit.soft_iron);
+        o.quality["residual_uT"] = fit.residual_uT;
+        o.quality["max_abs_residual_uT"] = fit.max_abs_residual_uT;
+        o.quality["field_norm_uT"] = fit.field_norm_uT;
+        o.quality["hard_iron_sigma_uT"] = fit.hard_iron_sigma_uT;
+        o.quality["soft_iron_sigma"] = fit.soft_iron_sigma;
+        o.quality["outliers_rejected"] = fit.outliers_rejected;
+        break;
+      }
+    }
+    if (o.ok && !fusion::is_usable(o.calibration)) {
+      o.ok = false;
+      o.message = "the fit gave a correction that is not invertible; not applied";
+    }
+    outcomes.push_back(std::move(o));
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  outcomes_ = std::move(outcomes);
+  if (state_ == State::fitting) state_ = State::done;
+}
+
+void CalibrationSession::cancel() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (state_ == State::collecting || state_ == State::fitting) state_ = State::cancelled;
+}
+
+CalibrationSession::State CalibrationSession::state() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return state_;
+}
+
+const char* CalibrationSession::state_name(State state) {
+  switch (state) {
+    case State::collecting: return "collecting";
+    case State::fitting: return "fitting";
+    case State::done: return "done";
+    case State::cancelled: return "cancelled";
+  }
+  return "?";
+}
+
+nlohmann::json CalibrationSession::progress(double now_s) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const double t = state_ == State::collecting ? std::max(last_record_s_, std::min(now_s, last_record_s_ + 1.0)) : end_s_;
+  const double elapsed = std::max(0.0, t - options_.start_s);
+  const double time_fraction = std::clamp(elapsed / options_.duration_s, 0.0, 1.0);
+  nlohmann::json sensors = nlohmann::json::array();
+  double percent = 100.0;
+  for (const auto& p : sensors_) {
+    nlohmann::json s{{"index", p->sensor.index}, {"name", p->sensor.name}, {"samples", p->samples}};
+    double sensor_percent = 0.0;
+    switch (options_.kind) {
+      case CalibrationKind::gyro: {
+        const fusion::GyroBiasEstimate e = p->gyro->estimate();
+        s["still_samples"] = e.still_samples;
+        s["still_fraction"] = e.still_fraction;
+        s["ready"] = e.ready;
+        sensor_percent = 100.0 * time_fraction;
+        break;
+      }
+      case CalibrationKind::accel: {
+        fusion::AccelPoseCollector copy;
+        copy.restore(p->accel->state());
+        const bool holding = copy.holding_pose();
+        copy.finish();
+        const fusion::FaceMask seen = copy.faces_seen();
+        nlohmann::json done = nlohmann::json::array();
+        for (int f = 0; f < fusion::kAccelFaces; ++f)
+          if ((seen & (1u << f)) != 0) done.push_back(fusion::face_name(f));
+        s["faces_done"] = done;
+        s["faces_missing"] = split_list(fusion::describe_missing_faces(seen));
+        s["holding_still"] = holding;
+        s["poses"] = copy.poses().size();
+        sensor_percent = 100.0 * static_cast<double>(done.size()) / fusion::kAccelFaces;
+        break;
+      }
+      case CalibrationKind::mag: {
+        const fusion::CoverageReport c = p->mag->coverage();
+        s["coverage"] = c.fraction;
+        s["regions_hit"] = c.regions_hit;
+        s["regions"] = fusion::kCoverageRegions;
+        s["missing"] = split_list(fusion::describe_missing_regions(c));
+        s["ready"] = p->mag->ready();
+        sensor_percent = std::min(100.0, 100.0 * c.fraction / options_.mag_target_coverage);
+        break;
+      }
+    }
+    s["percent"] = sensor_percent;
+    percent = std::min(percent, sensor_percent);
+    sensors.push_back(std::move(s));
+  }
+  if (sensors_.empty()) percent = 0.0;
+  if (state_ != State::collecting) percent = 100.0;
+  return {{"state", state_name(state_)},
+          {"kind", to_string(options_.kind)},
+          {"elapsed_s", elapsed},
+          {"duration_s", options_.duration_s},
+          {"time_left_s", std::max(0.0, options_.duration_s - elapsed)},
+          {"percent", percent},
+          {"sensors", sensors}};
+}
+
+std::vector<CalibrationSession::SensorOutcome> CalibrationSession::outcomes() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return outcomes_;
+}
+
+nlohmann::json CalibrationSession::result_json() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  nlohmann::json sensors = nlohmann::json::array();
+  bool all_ok = !outcomes_.empty();
+  for (const SensorOutcome& o : outcomes_) {
+    all_ok = all_ok && o.ok;
+    nlohmann::json s{{"index", o.index}, {"name", o.name}, {"ok", o.ok}, {"quality", o.quality}};
+    if (!o.ok) s["error"] = o.message;
+    sensors.push_back(std::move(s));
+  }
+  return {{"state", state_name(state_)},
+          {"kind", to_string(options_.kind)},
+          {"ok", state_ == State::done && all_ok},
+          {"applied", applied_.load()},
+          {"sensors", sensors}};
+}
+
+std::optional<double> schedule_faces_tour(hal::sim::BoardPhysics& physics, double from_s, double hold_s) {
+  hal::sim::MotionParams rest;
+  rest.kind = hal::sim::MotionKind::rest;
+  rest.ramp_s = 0.0;
+  std::optional<double> at = physics.set_motion(rest, from_s);
+  if (!at) return std::nullopt;
+  const double start = *at;
+  double t = start + hold_s;
+  const auto turn = [&](const fusion::Vec3& axis, double degrees) {
+    hal::sim::MotionParams spin;
+    spin.kind = hal::sim::MotionKind::spin;
+    spin.ramp_s = 0.0;
+    spin.max_rate_dps = 90.0;
+    spin.spin_axis_board = axis;
+    const std::optional<double> spun = physics.set_motion(spin, t);
+    if (!spun) return false;
+    const std::optional<double> stopped = physics.set_motion(rest, *spun + degrees / 90.0);
+    if (!stopped) return false;
+    t = *stopped + hold_s;
+    return true;
+  };
+  for (int i = 0; i < 4; ++i)
+    if (!turn(fusion::Vec3::UnitX(), 90.0)) return std::nullopt;
+  if (!turn(fusion::Vec3::UnitY(), 90.0) || !turn(fusion::Vec3::UnitY(), 180.0)) return std::nullopt;
+  return t - start;
+}
+
+}  // namespace imu::daemon

@@ -1,0 +1,341 @@
+// imu-fusiond as a process on the simulated board, driven as an integrator would: a ROS-typed
+// DDS subscriber, the control socket, signals, a bad config, a corrupt calibration file, a
+// subscriber that never takes its samples. Every process gets a temporary state directory and
+// socket and a DDS domain of its own (70-79), so tests may run in parallel; every wait is
+// bounded.
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "RosSensorMsgs.h"
+#include "daemon/calibration_store.hpp"
+#include "daemon/config.hpp"
+#include "daemon/control_server.hpp"
+#include "daemon/dds_entities.hpp"
+#include "daemon/dds_reader.hpp"
+#include "fusion/rotation.hpp"
+#include "hal/sim/board_physics.hpp"
+#include "tests/shim/daemon_process.hpp"
+
+namespace {
+
+using namespace std::chrono_literals;
+using nlohmann::json;
+namespace fs = std::filesystem;
+using imu::test::read_text;
+using imu::test::TempDir;
+using imu::test::write_text;
+
+std::string source_dir() { return std::getenv("IMU_SOURCE_DIR") ? std::getenv("IMU_SOURCE_DIR") : "."; }
+std::string sim_config_path() { return source_dir() + "/config/sim.yaml"; }
+
+// One imu-fusiond child (tests/shim/daemon_process.hpp) and its control socket.
+class Daemon {
+ public:
+  Daemon(const TempDir& dir, int domain, const std::vector<std::string>& sets = {},
+         const std::string& config = sim_config_path())
+      : socket_(dir.file("control.sock")),
+        process_(imu::test::fusiond_argv(dir, config, domain, sets), {}, dir.file("daemon.log")) {}
+
+  // Waits until the control socket answers `status`, every sensor is fused and the filter is
+  // initialised (bounded).
+  bool wait_ready(std::chrono::seconds limit = 20s) {
+    const auto deadline = std::chrono::steady_clock::now() + limit;
+    while (std::chrono::steady_clock::now() < deadline && process_.running()) {
+      try {
+        const json s = request({{"cmd", "status"}});
+        if (s.value("ok", false)) {
+          bool all_ok = !s["result"]["sensors"].empty();
+          for (const auto& sensor : s["result"]["sensors"]) all_ok = all_ok && sensor["state"] == "ok";
+          if (all_ok && s["result"]["filter"]["initialised"].get<bool>()) return true;
+        }
+      } catch (const imu::daemon::ControlUnavailable&) {
+      }
+      std::this_thread::sleep_for(100ms);
+    }
+    return false;
+  }
+
+  json request(json body) {
+    body["v"] = 1;
+    return imu::daemon::control_request(socket_, body, 5000);
+  }
+  json result(json body) {
+    const json reply = request(std::move(body));
+    EXPECT_TRUE(reply.value("ok", false)) << reply.dump();
+    return reply.value("result", json::object());
+  }
+
+  void signal(int sig) { ::kill(process_.pid(), sig); }
+  // Sends SIGTERM and waits (bounded); returns the exit code (-1: did not exit, 128+N: signal
+  // N) and the time it took.
+  int terminate(double* seconds = nullptr) {
+    const auto t0 = std::chrono::steady_clock::now();
+    signal(SIGTERM);
+    const int rc = wait_exit(10s);
+    if (seconds) *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return rc;
+  }
+  int wait_exit(std::chrono::seconds limit) {
+    if (!process_.wait_exit(limit)) return -1;
+    const int status = process_.exit_status();
+    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  }
+  std::string log() const { return process_.log(); }
+
+ private:
+  std::string socket_;
+  imu::test::ChildProcess process_;
+};
+
+double norm4(const geometry_msgs_msg_dds__Quaternion_& q) {
+  return std::sqrt(q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z);
+}
+
+// ---------------------------------------------------------------------------------------------
+
+TEST(DaemonProcess, PublishesImuDataAt100HzAndReportsFourSensorsOk) {
+  TempDir dir("imu-daemon-test");
+  Daemon daemon(dir, 71);
+  ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
+  // A subscriber that knows only the ROS 2 type, with ROS 2's default QoS (reliable, depth 10).
+  dds_qos_t* qos = imu::daemon::make_stream_reader_qos(true, 10);
+  imu::daemon::DdsReader<sensor_msgs_msg_dds__Imu_> reader(&sensor_msgs_msg_dds__Imu__desc, "rt/imu/data", qos, 71);
+  dds_delete_qos(qos);
+  ASSERT_NE(reader.take(10s), nullptr) << "no rt/imu/data within 10 s";
+  int count = 0;
+  double worst_norm_error = 0.0;
+  bool covariance_filled = true;
+  const auto t0 = std::chrono::steady_clock::now();
+  while (std::chrono::steady_clock::now() - t0 < 2s) {
+    const sensor_msgs_msg_dds__Imu_* m = reader.take(1s);
+    if (m == nullptr) continue;
+    ++count;
+    worst_norm_error = std::max(worst_norm_error, std::abs(norm4(m->orientation) - 1.0));
+    covariance_filled = covariance_filled && m->orientation_covariance[0] > 0.0 &&
+                        m->angular_velocity_covariance[0] > 0.0 && m->linear_acceleration_covariance[0] > 0.0;
+    EXPECT_STREQ(m->header.frame_id, "imu_link");
+  }
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double rate = count / elapsed;
+  std::printf("rt/imu/data: %d samples in %.2f s = %.1f Hz, worst | |q| - 1 | = %.2e\n", count, elapsed, rate,
+              worst_norm_error);
+  EXPECT_GT(rate, 80.0);
+  EXPECT_LT(rate, 120.0);
+  EXPECT_LT(worst_norm_error, 1e-9);
+  EXPECT_TRUE(covariance_filled);
+
+  const json status = daemon.result({{"cmd", "status"}});
+  ASSERT_EQ(status["sensors"].size(), 4u);
+  for (const auto& s : status["sensors"]) EXPECT_EQ(s["state"], "ok") << s.dump();
+  EXPECT_EQ(status["calibration"]["state"], "missing");  // a fresh state directory
+  EXPECT_TRUE(status["calibration"]["ok"].get<bool>());
+  EXPECT_GE(status["dds"]["subscribers"]["imu"].get<int>(), 0);
+  EXPECT_EQ(daemon.terminate(), 0);
+}
+
+TEST(DaemonProcess, GyroRecalibrationThroughTheSocketIsAppliedPersistedAndSurvivesRestart) {
+  TempDir dir("imu-daemon-test");
+  const std::vector<std::string> rest{"sim.motion.kind=rest"};
+  // Ground truth: the simulator's turn-on biases, drawn from the config's seed.
+  const imu::daemon::Config config =
+      imu::daemon::with_overrides(imu::daemon::load_config(sim_config_path()),
+                                  {"sim.motion.kind=rest"});
+  imu::hal::sim::BoardPhysics truth(imu::daemon::simulation_params(config));
+  std::vector<std::vector<double>> applied;
+  {
+    Daemon daemon(dir, 72, rest);
+    ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
+    const json start = daemon.result({{"cmd", "calibrate"}, {"action", "start"}, {"kind", "gyro"},
+                                      {"sensor", "all"}, {"duration_s", 3.0}});
+    EXPECT_EQ(start["sensors"].size(), 4u);
+    // A second start while one runs is refused, and the first carries on.
+    EXPECT_EQ(daemon.request({{"cmd", "calibrate"}, {"action", "start"}, {"kind", "mag"}})["error"]["code"], "busy");
+    std::string state = "collecting";
+    for (int i = 0; i < 100 && (state == "collecting" || state == "fitting"); ++i) {
+      std::this_thread::sleep_for(100ms);
+      state = daemon.result({{"cmd", "calibrate"}, {"action", "progress"}})["state"].get<std::string>();
+    }
+    ASSERT_EQ(state, "done");
+    const json result = daemon.result({{"cmd", "calibrate"}, {"action", "result"}});
+    ASSERT_TRUE(result["ok"].get<bool>()) << result.dump();
+    const json apply = daemon.result({{"cmd", "calibrate"}, {"action", "apply"}});
+    EXPECT_EQ(apply["applied"].size(), 4u);
+
+    // The file holds the fitted biases, and they are the simulator's turn-on biases.
+    const auto store = imu::daemon::load_calibration_store(dir.file("state/calibration.yaml"));
+    ASSERT_EQ(store.state, imu::daemon::CalibrationFileState::loaded) << store.message;
+    ASSERT_EQ(store.entries.size(), 4u);
+    for (int k = 0; k < 4; ++k) {
+      const json& fitted = result["sensors"][static_cast<std::size_t>(k)]["quality"]["gyro_bias_radps"];
+      const auto key = imu::daemon::calibration_key("sim", true, 0x70, config.board.sensors[static_cast<std::size_t>(k)].mux_channel,
+                                                    config.board.sensors[static_cast<std::size_t>(k)].address);
+      ASSERT_TRUE(store.entries.count(key)) << key;
+      const imu::fusion::Vec3 saved = store.entries.at(key).calibration.gyro_bias_radps;
+      const imu::fusion::Vec3 expected = truth.error_state(k).gyro_turn_on_bias_radps;
+      EXPECT_LT((saved - expected).norm(), imu::fusion::deg_to_rad(0.02)) << "sensor " << k;
+      for (int a = 0; a < 3; ++a) EXPECT_DOUBLE_EQ(saved[a], fitted[static_cast<std::size_t>(a)].get<double>());
+      applied.push_back({saved[0], saved[1], saved[2]});
+    }
+    EXPECT_EQ(daemon.result({{"cmd", "status"}})["calibration"]["state"], "loaded");
+    EXPECT_EQ(daemon.terminate(), 0);
+  }
+  // The stop does not overwrite the fresh fit with the estimator's learned biases, and a
+  // restart loads it.
+  {
+    Daemon daemon(dir, 72, rest);
+    ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
+    EXPECT_EQ(daemon.result({{"cmd", "status"}})["calibration"]["state"], "loaded");
+    const auto store = imu::daemon::load_calibration_store(dir.file("state/calibration.yaml"));
+    int k = 0;
+    for (const auto& [key, entry] : store.entries) {
+      (void)key;
+      bool found = false;
+      for (const auto& a : applied)
+        found = found || (std::abs(a[0] - entry.calibration.gyro_bias_radps[0]) < 1e-12 &&
+                          std::abs(a[2] - entry.calibration.gyro_bias_radps[2]) < 1e-12);
+      EXPECT_TRUE(found) << "entry " << k++ << " changed";
+    }
+    EXPECT_EQ(daemon.terminate(), 0);
+  }
+}
+
+TEST(DaemonProcess, CancelKeepsTheOldCalibration) {
+  TempDir dir("imu-daemon-test");
+  Daemon daemon(dir, 73, {"sim.motion.kind=rest"});
+  ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
+  daemon.result({{"cmd", "calibrate"}, {"action", "start"}, {"kind", "gyro"}, {"duration_s", 30.0}});
+  std::this_thread::sleep_for(300ms);
+  EXPECT_TRUE(daemon.result({{"cmd", "calibrate"}, {"action", "cancel"}})["cancelled"].get<bool>());
+  EXPECT_EQ(daemon.result({{"cmd", "calibrate"}, {"action", "progress"}})["state"], "cancelled");
+  const json apply = daemon.request({{"cmd", "calibrate"}, {"action", "apply"}});
+  EXPECT_FALSE(apply["ok"].get<bool>());
+  EXPECT_FALSE(fs::exists(dir.file("state/calibration.yaml")));
+  // Malformed requests get an error and the daemon carries on.
+  EXPECT_EQ(daemon.request({{"cmd", "calibrate"}, {"action", "start"}, {"kind", "compass"}})["error"]["code"],
+            "bad_request");
+  EXPECT_EQ(daemon.request({{"cmd", "calibrate"}, {"action", "start"}, {"kind", "gyro"}, {"sensor", 9}})["error"]["code"],
+            "bad_request");
+  EXPECT_EQ(daemon.terminate(), 0);
+}
+
+TEST(DaemonProcess, SighupReloadsAndSaysWhatNeedsARestartThenSigtermExitsQuickly) {
+  TempDir dir("imu-daemon-test");
+  const std::string config = dir.file("sim.yaml");
+  std::string text = read_text(sim_config_path());
+  write_text(config, text);
+  Daemon daemon(dir, 74, {}, config);
+  ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
+  // A live-appliable change (log level) and one that needs a restart (the rate).
+  const auto rate = text.find("rate_hz: 100");
+  ASSERT_NE(rate, std::string::npos);
+  text.replace(rate, 12, "rate_hz: 50");
+  text += "\nlogging:\n  level: debug\n";
+  write_text(config, text);
+  daemon.signal(SIGHUP);
+  std::string log;
+  for (int i = 0; i < 50; ++i) {
+    std::this_thread::sleep_for(100ms);
+    log = daemon.log();
+    if (log.find("needs a restart") != std::string::npos) break;
+  }
+  EXPECT_NE(log.find("reload: needs a restart, not applied: fusion.rate_hz"), std::string::npos) << log;
+  EXPECT_NE(log.find("reload: applied logging.level"), std::string::npos) << log;
+  // The same over the socket, as data.
+  const json reload = daemon.result({{"cmd", "reload"}});
+  EXPECT_TRUE(reload["reloaded"].get<bool>());
+  // Still sampling at the old rate.
+  const json status = daemon.result({{"cmd", "status"}});
+  EXPECT_DOUBLE_EQ(status["loop"]["target_rate_hz"].get<double>(), 100.0);
+
+  double seconds = 0.0;
+  const int rc = daemon.terminate(&seconds);
+  std::printf("SIGTERM to exit: %.3f s (exit status %d)\n", seconds, rc);
+  EXPECT_EQ(rc, 0);
+  EXPECT_LT(seconds, 3.0);  // the target is 1 s; margin for a loaded machine
+  EXPECT_NE(daemon.log().find("learned gyro biases saved"), std::string::npos);
+  EXPECT_TRUE(fs::exists(dir.file("state/calibration.yaml")));
+}
+
+TEST(DaemonProcess, BadConfigExits78WithFileAndLine) {
+  TempDir dir("imu-daemon-test");
+  const std::string config = dir.file("bad.yaml");
+  // The shipped simulated config with one bad value; the error must name its line.
+  std::string text = read_text(sim_config_path());
+  const auto at = text.find("world_frame: enu");
+  ASSERT_NE(at, std::string::npos);
+  text.replace(at, 16, "world_frame: upside_down");
+  const long line = 1 + std::count(text.begin(), text.begin() + static_cast<std::ptrdiff_t>(at), '\n');
+  write_text(config, text);
+  Daemon daemon(dir, 75, {}, config);
+  EXPECT_EQ(daemon.wait_exit(10s), 78);
+  const std::string log = daemon.log();
+  EXPECT_EQ(log.rfind(config + ":" + std::to_string(line) + ":", 0), 0u) << log;
+  EXPECT_NE(log.find("enu"), std::string::npos) << "the allowed values: " << log;
+  EXPECT_NE(log.find("world_frame"), std::string::npos) << log;
+}
+
+TEST(DaemonProcess, CorruptCalibrationFileGivesWarningIdentityAndHealthFlag) {
+  TempDir dir("imu-daemon-test");
+  // Truncated in the middle of an entry.
+  fs::create_directories(dir.file("state"));
+  write_text(dir.file("state/calibration.yaml"), "format: imu-fusion-calibration\nversion: 1\nsensors:\n  - key: sim:mux0x70:ch2:0x68\n    gyro_bias_radps: [0.01, 0.0");
+  Daemon daemon(dir, 76);
+  ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
+  const json status = daemon.result({{"cmd", "status"}});
+  EXPECT_EQ(status["calibration"]["state"], "corrupt") << status["calibration"].dump();
+  EXPECT_FALSE(status["calibration"]["ok"].get<bool>());
+  EXPECT_NE(status["calibration"]["message"].get<std::string>().find("calibration.yaml"), std::string::npos);
+  for (const auto& s : status["sensors"]) EXPECT_EQ(s["calibration"], "identity") << s.dump();
+  const std::string log = daemon.log();
+  EXPECT_NE(log.find("warn"), std::string::npos) << log;
+  EXPECT_NE(log.find("calibration"), std::string::npos) << log;
+  EXPECT_EQ(daemon.terminate(), 0);
+}
+
+TEST(DaemonProcess, SlowReliableSubscriberDoesNotSlowTheLoop) {
+  TempDir dir("imu-daemon-test");
+  Daemon daemon(dir, 77);
+  ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
+  // Reliable, KEEP_ALL, never taken: the writer's history fills and it must not wait for us.
+  dds_qos_t* qos = dds_create_qos();
+  dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_SECS(10));
+  dds_qset_history(qos, DDS_HISTORY_KEEP_ALL, 0);
+  dds_qset_resource_limits(qos, 20, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
+  imu::daemon::DdsReader<sensor_msgs_msg_dds__Imu_> stalled(&sensor_msgs_msg_dds__Imu__desc, "rt/imu/data", qos, 77);
+  dds_delete_qos(qos);
+  for (int i = 0; i < 100 && stalled.matched_writers() == 0; ++i) std::this_thread::sleep_for(50ms);
+  ASSERT_GT(stalled.matched_writers(), 0u);
+  const json before = daemon.result({{"cmd", "status"}});
+  std::this_thread::sleep_for(3s);
+  const json after = daemon.result({{"cmd", "status"}});
+  const double cycles = after["loop"]["cycles"].get<double>() - before["loop"]["cycles"].get<double>();
+  const double uptime = after["uptime_s"].get<double>() - before["uptime_s"].get<double>();
+  const auto overruns = after["loop"]["overruns"].get<std::uint64_t>() - before["loop"]["overruns"].get<std::uint64_t>();
+  const auto drops = after["loop"]["queue_drops"].get<std::uint64_t>() - before["loop"]["queue_drops"].get<std::uint64_t>();
+  std::printf("with a stalled reliable reader: %.1f Hz over %.1f s, %llu overruns, %llu queue drops, rate_hz %.1f\n",
+              cycles / uptime, uptime, static_cast<unsigned long long>(overruns),
+              static_cast<unsigned long long>(drops), after["loop"]["rate_hz"].get<double>());
+  EXPECT_GT(cycles / uptime, 90.0);
+  EXPECT_GT(after["loop"]["rate_hz"].get<double>(), 90.0);
+  EXPECT_EQ(overruns, 0u);
+  EXPECT_EQ(drops, 0u);
+  EXPECT_EQ(daemon.terminate(), 0);
+}
+
+}  // namespace
