@@ -17,6 +17,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <span>
 #include <stdexcept>
@@ -88,8 +89,11 @@ class SimulatedDaemonRun {
   // `config.sim.params` (motion, seed, errors, faults) defines the run; board.kind is not
   // looked at (this is always the simulated board). No calibration is loaded: the estimator
   // starts with identity calibrations, like a daemon without a calibration store, until
-  // set_calibration() is called. Throws std::runtime_error when the board cannot be built.
-  explicit SimulatedDaemonRun(const daemon::Config& config)
+  // set_calibration() is called. `tune`, when given, may change the estimator's parameters
+  // after they are derived from the config (experiments in the benchmarks). Throws
+  // std::runtime_error when the board cannot be built.
+  explicit SimulatedDaemonRun(const daemon::Config& config,
+                              const std::function<void(fusion::BoardEstimatorParams&)>& tune = {})
       : config_(config),
         physics_(daemon::simulation_params(config_)),
         sleeper_(clock_) {
@@ -123,7 +127,9 @@ class SimulatedDaemonRun {
     if (board.mux.enabled) mux_ = std::make_unique<hal::Tca9548a>(*bus_, static_cast<std::uint16_t>(board.mux.address));
     reader_ = std::make_unique<hal::ImuArrayReader>(*bus_, mux_.get(), std::move(sensors));
     init_results_ = reader_->initialise(sleeper_);  // advances the manual clock by the chips' waits
-    estimator_ = std::make_unique<fusion::BoardEstimator>(daemon::estimator_params_from_config(config_));
+    fusion::BoardEstimatorParams estimator_params = daemon::estimator_params_from_config(config_);
+    if (tune) tune(estimator_params);
+    estimator_ = std::make_unique<fusion::BoardEstimator>(estimator_params);
     daemon::SamplerOptions so;
     so.rate_hz = config_.fusion.rate_hz;
     so.error_limit = config_.fusion.fault_detection.error_limit;

@@ -9,6 +9,7 @@
 
 #include "tools/imuctl/command_registry.hpp"
 #include "tools/imuctl/daemon_connection.hpp"
+#include "tools/imuctl/terminal.hpp"
 
 namespace imu::tools {
 namespace {
@@ -94,7 +95,7 @@ const RegisterCommand kStatus{"status", 10, [](CLI::App& app) -> CommandRunner {
         std::printf("%s\n", reply["result"].dump().c_str());
       } else {
         if (o->watch && tty) std::printf("\033[H\033[2J");
-        print_table(reply["result"], tty);
+        print_table(reply["result"], colour_allowed(STDOUT_FILENO));
       }
       std::fflush(stdout);
       if (!o->watch) break;

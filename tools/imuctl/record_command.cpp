@@ -1,0 +1,298 @@
+// imuctl record: the daemon's per-sensor samples and its fused attitude from DDS into one CSV
+// in the replay format (contracts.md "Replay CSV"), so a field recording can be fused again
+// offline (`imuctl replay`) and analysed (`imuctl allan`, `imuctl plot`).
+//
+// What the recording holds (see daemon/dds_publisher.cpp, daemon/sampler.cpp):
+//   gyr{k}_*, acc{k}_*  from rt/imu{k}/data_raw: sensor k in its OWN axes, but with the daemon's
+//                       calibration in force applied (gyro bias, accel bias/scale): the daemon
+//                       publishes calibrated samples on data_raw, not register values. Replaying
+//                       with the same calibration therefore applies it a second time; replay
+//                       with an identity calibration (a fresh state directory) to fuse these.
+//   mag{k}_*            per-sensor fields are NOT on DDS; only the combined, calibrated field in
+//                       BOARD axes (rt/imu/mag). With --config (for R_board_from_sensor) it is
+//                       written into every sensor's axes, m_k = R_board_from_sensor_k^T m_board;
+//                       without it no mag{k} columns are written.
+//   field_board_*_uT    rt/imu/mag as received (board axes, uT).
+//   qw,qx,qy,qz         rt/imu_fusion/attitude: q_world_from_board, scalar first.
+//   t                   seconds since the first row; rows are matched by the samples' common
+//                       header stamp (every topic of one cycle carries the same stamp).
+// Rows are written atomically (temp file, fsync, rename) when the recording ends.
+#include <csignal>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "ImuFusion.h"
+#include "RosSensorMsgs.h"
+#include "daemon/config.hpp"
+#include "daemon/dds_entities.hpp"
+#include "daemon/dds_reader.hpp"
+#include "hal/recording/replay_csv.hpp"
+#include "tools/imuctl/command_registry.hpp"
+#include "tools/imuctl/terminal.hpp"
+
+namespace imu::tools {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+volatile std::sig_atomic_t g_stop = 0;
+void on_signal(int) { g_stop = 1; }
+
+struct RecordOptions {
+  double duration_s = 0.0;
+  std::string output;
+  std::string config;
+  int domain_id = 0;
+  std::string prefix = "rt/";
+  int sensors = 4;
+  double timeout_s = 5.0;
+  bool quiet = false;
+};
+
+struct Row {
+  std::array<bool, fusion::kMaxSensors> has_imu{};
+  std::array<fusion::Vec3, fusion::kMaxSensors> gyro_radps{};
+  std::array<fusion::Vec3, fusion::kMaxSensors> accel_mps2{};
+  bool has_field = false;
+  fusion::Vec3 field_board_uT = fusion::Vec3::Zero();
+  bool has_q = false;
+  double q[4] = {0, 0, 0, 0};
+};
+
+std::int64_t stamp_ns(const builtin_interfaces_msg_dds__Time_& t) {
+  return static_cast<std::int64_t>(t.sec) * 1000000000LL + static_cast<std::int64_t>(t.nanosec);
+}
+
+class Recorder {
+ public:
+  Recorder(const RecordOptions& o, int sensor_count, std::vector<fusion::Mat3> R_board_from_sensor,
+           std::vector<bool> magnetometer)
+      : sensor_count_(sensor_count), R_board_from_sensor_(std::move(R_board_from_sensor)) {
+    std::array<bool, fusion::kMaxSensors> has_mag{};
+    for (int k = 0; k < sensor_count; ++k)
+      has_mag[static_cast<std::size_t>(k)] = !R_board_from_sensor_.empty() && magnetometer[static_cast<std::size_t>(k)];
+    has_mag_ = has_mag;
+    columns_ = hal::replay_input_columns(sensor_count, std::span<const bool>(has_mag.data(), static_cast<std::size_t>(sensor_count)));
+    for (const char* c : {"qw", "qx", "qy", "qz", "field_board_x_uT", "field_board_y_uT", "field_board_z_uT"})
+      columns_.push_back(c);
+    writer_ = std::make_unique<hal::AtomicCsvWriter>(o.output, columns_);
+  }
+
+  Row& row(std::int64_t stamp) { return rows_[stamp]; }
+  bool accepts(std::int64_t stamp) const { return !written_any_ || stamp > last_written_; }
+
+  // Writes every row older than `keep_after` (all with keep_after = max).
+  void flush(std::int64_t keep_after) {
+    std::vector<double> values(columns_.size());
+    while (!rows_.empty() && rows_.begin()->first < keep_after) {
+      const auto [stamp, r] = *rows_.begin();
+      rows_.erase(rows_.begin());
+      if (!written_any_) first_stamp_ = stamp;
+      std::size_t c = 0;
+      values[c++] = static_cast<double>(stamp - first_stamp_) * 1e-9;
+      for (int k = 0; k < sensor_count_; ++k) {
+        const auto ku = static_cast<std::size_t>(k);
+        for (int a = 0; a < 3; ++a) values[c++] = r.has_imu[ku] ? r.gyro_radps[ku][a] : kNaN;
+        for (int a = 0; a < 3; ++a) values[c++] = r.has_imu[ku] ? r.accel_mps2[ku][a] : kNaN;
+        if (has_mag_[ku]) {
+          const fusion::Vec3 m = R_board_from_sensor_[ku].transpose() * r.field_board_uT;
+          for (int a = 0; a < 3; ++a) values[c++] = r.has_field ? m[a] : kNaN;
+        }
+      }
+      for (double q : r.q) values[c++] = r.has_q ? q : kNaN;
+      for (int a = 0; a < 3; ++a) values[c++] = r.has_field ? r.field_board_uT[a] : kNaN;
+      writer_->write_row(values);
+      written_any_ = true;
+      last_written_ = stamp;
+      ++rows_written_;
+    }
+  }
+  void commit() { writer_->commit(); }
+  std::size_t rows_written() const { return rows_written_; }
+  double seconds_written() const {
+    return written_any_ ? static_cast<double>(last_written_ - first_stamp_) * 1e-9 : 0.0;
+  }
+
+ private:
+  int sensor_count_;
+  std::vector<fusion::Mat3> R_board_from_sensor_;
+  std::array<bool, fusion::kMaxSensors> has_mag_{};
+  std::vector<std::string> columns_;
+  std::unique_ptr<hal::AtomicCsvWriter> writer_;
+  std::map<std::int64_t, Row> rows_;
+  bool written_any_ = false;
+  std::int64_t first_stamp_ = 0;
+  std::int64_t last_written_ = 0;
+  std::size_t rows_written_ = 0;
+};
+
+int run_record(RecordOptions o) {
+  std::vector<fusion::Mat3> rotations;
+  std::vector<bool> magnetometer;
+  int sensor_count = o.sensors;
+  if (!o.config.empty()) {
+    try {
+      const daemon::Config config = daemon::load_config(o.config);
+      o.domain_id = config.dds.domain_id;
+      o.prefix = config.dds.topic_prefix;
+      sensor_count = static_cast<int>(config.board.sensors.size());
+      for (const daemon::SensorConfig& s : config.board.sensors) {
+        rotations.push_back(daemon::R_board_from_sensor(s));
+        magnetometer.push_back(s.magnetometer);
+      }
+      if (!config.dds.publish_raw) {
+        std::fprintf(stderr, "imuctl record: %s: dds.publish_raw is false, so the daemon publishes no per-sensor "
+                             "samples; set it to true and restart imu-fusiond\n", o.config.c_str());
+        return kExitConfig;
+      }
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "imuctl record: %s\n", e.what());
+      return kExitConfig;
+    }
+  }
+  try {
+    const daemon::TopicNames names{o.prefix};
+    daemon::DdsEntity participant(daemon::dds_check(
+        dds_create_participant(static_cast<dds_domainid_t>(o.domain_id), nullptr, nullptr), "create participant"));
+    dds_qos_t* qos = daemon::make_stream_reader_qos(true, 400);
+    std::vector<std::unique_ptr<daemon::DdsReader<sensor_msgs_msg_dds__Imu_>>> raw;
+    for (int k = 0; k < sensor_count; ++k)
+      raw.push_back(std::make_unique<daemon::DdsReader<sensor_msgs_msg_dds__Imu_>>(
+          &sensor_msgs_msg_dds__Imu__desc, names.raw(k), qos, o.domain_id, participant.get()));
+    daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_> mag(&sensor_msgs_msg_dds__MagneticField__desc, names.mag(),
+                                                               qos, o.domain_id, participant.get());
+    daemon::DdsReader<imu_fusion_msg_Attitude> attitude(&imu_fusion_msg_Attitude_desc, names.attitude(), qos,
+                                                        o.domain_id, participant.get());
+    dds_delete_qos(qos);
+    Recorder recorder(o, sensor_count, rotations, magnetometer);
+
+    std::signal(SIGINT, on_signal);
+    std::signal(SIGTERM, on_signal);
+    const bool progress = !o.quiet && is_terminal(2);
+    const auto start = std::chrono::steady_clock::now();
+    auto last_sample = start;
+    auto last_progress = start;
+    std::int64_t newest = 0;
+    std::int64_t first = -1;
+    std::size_t late = 0;
+    constexpr std::int64_t kMatchWindowNs = 500000000;  // a topic's sample may come this much later
+    const auto seen = [&](std::int64_t stamp) {
+      last_sample = std::chrono::steady_clock::now();
+      if (first < 0) first = stamp;
+      newest = std::max(newest, stamp);
+      if (!recorder.accepts(stamp)) {
+        ++late;
+        return false;
+      }
+      return true;
+    };
+    // Bounded: stops at the duration (of data, once data flow) or the timeout.
+    while (g_stop == 0) {
+      bool any = false;
+      for (int k = 0; k < sensor_count; ++k) {
+        while (const sensor_msgs_msg_dds__Imu_* m = raw[static_cast<std::size_t>(k)]->take(std::chrono::milliseconds(0))) {
+          any = true;
+          const std::int64_t s = stamp_ns(m->header.stamp);
+          if (!seen(s)) continue;
+          Row& r = recorder.row(s);
+          const auto ku = static_cast<std::size_t>(k);
+          r.has_imu[ku] = true;
+          r.gyro_radps[ku] = {m->angular_velocity.x, m->angular_velocity.y, m->angular_velocity.z};
+          r.accel_mps2[ku] = {m->linear_acceleration.x, m->linear_acceleration.y, m->linear_acceleration.z};
+        }
+      }
+      while (const sensor_msgs_msg_dds__MagneticField_* m = mag.take(std::chrono::milliseconds(0))) {
+        any = true;
+        const std::int64_t s = stamp_ns(m->header.stamp);
+        if (!seen(s)) continue;
+        Row& r = recorder.row(s);
+        r.has_field = true;
+        r.field_board_uT = fusion::Vec3(m->magnetic_field.x, m->magnetic_field.y, m->magnetic_field.z) * 1e6;
+      }
+      while (const imu_fusion_msg_Attitude* a = attitude.take(std::chrono::milliseconds(0))) {
+        any = true;
+        const std::int64_t s = a->stamp_realtime_ns;
+        if (!seen(s)) continue;
+        Row& r = recorder.row(s);
+        r.has_q = true;
+        for (int i = 0; i < 4; ++i) r.q[i] = a->q_world_from_board[i];
+      }
+      const auto now = std::chrono::steady_clock::now();
+      if (first >= 0 && static_cast<double>(newest - first) * 1e-9 >= o.duration_s) break;
+      if (!any && now - last_sample > std::chrono::duration<double>(o.timeout_s)) {
+        if (first < 0) {
+          std::fprintf(stderr,
+                       "imuctl record: nothing received on %simu{k}/data_raw (domain %d) within %.1f s; is imu-fusiond running "
+                       "with dds.publish_raw? (start it with: imu-fusiond --config FILE; pass the same --config "
+                       "here or --domain N)\n",
+                       o.prefix.c_str(), o.domain_id, o.timeout_s);
+          return kExitUnavailable;
+        }
+        std::fprintf(stderr, "imuctl record: the daemon stopped publishing; keeping the %.1f s recorded\n",
+                     recorder.seconds_written());
+        break;
+      }
+      recorder.flush(newest - kMatchWindowNs);
+      if (progress && now - last_progress > std::chrono::milliseconds(250)) {
+        last_progress = now;
+        const double got = first >= 0 ? static_cast<double>(newest - first) * 1e-9 : 0.0;
+        std::fprintf(stderr, "\rrecording %6.1f / %.1f s  %zu rows ", got, o.duration_s, recorder.rows_written());
+        std::fflush(stderr);
+      }
+      if (!any) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    // Give the last cycle's other topics a moment to arrive, then write everything.
+    recorder.flush(std::numeric_limits<std::int64_t>::max());
+    recorder.commit();
+    if (progress) std::fprintf(stderr, "\r\033[K");
+    if (!o.quiet)
+      std::fprintf(stderr, "imuctl record: wrote %s: %zu rows, %.2f s%s\n", o.output.c_str(), recorder.rows_written(),
+                   recorder.seconds_written(),
+                   late > 0 ? (", " + std::to_string(late) + " samples arrived too late to match").c_str() : "");
+    return kExitOk;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "imuctl record: %s\n", e.what());
+    return kExitFailure;
+  }
+}
+
+const RegisterCommand kRecord{"record", 40, [](CLI::App& app) -> CommandRunner {
+  auto o = std::make_shared<RecordOptions>();
+  CLI::App* sub = app.add_subcommand("record", "Record per-sensor samples and the fused attitude to a replay CSV");
+  sub->add_option("--duration,-d", o->duration_s, "Seconds of data to record")->required()->check(CLI::PositiveNumber);
+  sub->add_option("--output,-o", o->output, "The CSV to write (atomically, at the end)")->required()->type_name("FILE.csv");
+  auto* config = sub->add_option("--config,-c", o->config,
+                                 "The daemon's config: domain, topic prefix, sensors and their rotations")
+                     ->type_name("FILE");
+  sub->add_option("--domain", o->domain_id, "DDS domain id (without --config)")
+      ->check(CLI::Range(0, 232))
+      ->excludes(config)
+      ->capture_default_str();
+  sub->add_option("--prefix", o->prefix, "Topic prefix (without --config)")->excludes(config)->capture_default_str();
+  sub->add_option("--sensors", o->sensors, "Number of sensors (without --config)")
+      ->check(CLI::Range(1, fusion::kMaxSensors))
+      ->excludes(config)
+      ->capture_default_str();
+  sub->add_option("--timeout", o->timeout_s, "Give up (exit 69) when nothing arrives for this long [s]")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  sub->add_flag("--quiet,-q", o->quiet, "No summary line");
+  sub->footer(
+      "Example:\n  imuctl record --config /etc/imu-fusion/imu-fusiond.yaml --duration 60 --output field.csv\n"
+      "  imuctl record --domain 5 --sensors 4 --duration 600 --output still.csv   (then: imuctl allan --input still.csv)\n"
+      "Per-sensor gyr/acc are in sensor axes with the daemon's calibration applied; mag{k} only with --config\n"
+      "(the board field rotated into each sensor's axes). Ctrl-C ends early and keeps what was recorded.\n"
+      "Exit status: 0 written, 1 write failed, 2 usage, 69 no data (daemon not running), 78 bad --config.");
+  return [o]() { return run_record(*o); };
+}};
+
+}  // namespace
+}  // namespace imu::tools
