@@ -389,6 +389,11 @@ void Service::publisher_main() {
                          std::chrono::seconds(1));
   std::array<SensorState, fusion::kMaxSensors> last_state{};
   last_state.fill(SensorState::ok);
+  // A sensor that did not come up was reported at start (with its errno): its first
+  // record's "failed" is not news.
+  for (int k = 0; k < reader_->sensor_count() && k < static_cast<int>(fusion::kMaxSensors); ++k) {
+    if (reader_->init_result(k).error) last_state[static_cast<std::size_t>(k)] = SensorState::failed;
+  }
   std::uint32_t last_resets = 0;
   CycleRecord record;
   std::vector<SensorHealthInfo> sensor_info;
