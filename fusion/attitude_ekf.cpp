@@ -263,6 +263,18 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   }
   Vec3 v = s.q_enu_from_board * accel_mps2;  // specific force in the world
   if (params_.accel_lp_tau_s > 0.0 && dt > 0.0) v = lowpass_accel(v, dt);
+  if (params_.accel_lin_gain > 0.0 && dt > 0.0) {
+    const Vec3 lin = v - Vec3(0.0, 0.0, g);  // low-passed linear acceleration + g × tilt error
+    if (!s.acc_lin_valid) {
+      s.acc_lin_mean_mps2 = lin;
+      s.acc_lin_var_mps2sq = 0.0;
+      s.acc_lin_valid = true;
+    }
+    const double a_lin = dt / (params_.accel_lin_tau_s + dt);
+    const Vec3 dev = lin - s.acc_lin_mean_mps2;
+    s.acc_lin_mean_mps2 += a_lin * dev;
+    s.acc_lin_var_mps2sq += a_lin * (dev.squaredNorm() - s.acc_lin_var_mps2sq);
+  }
   const double n_lp = v.norm();
   const double dnorm = std::abs(n_lp - g);
   if (dnorm > params_.accel_reject_mps2 || n_lp < 1e-6) {
@@ -274,8 +286,9 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   const Eigen::Vector2d nu(u.x(), u.y());
   const double gain = params_.accel_norm_error_gain * dnorm / g;
   const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_radps.norm();
+  const double lin_var = s.acc_lin_valid ? params_.accel_lin_gain * params_.accel_lin_gain * s.acc_lin_var_mps2sq / (g * g) : 0.0;
   const double r = var / (g * g) + params_.accel_motion_std_rad * params_.accel_motion_std_rad + gain * gain +
-                   rate_std * rate_std;
+                   rate_std * rate_std + lin_var;
   Eigen::Matrix<double, 6, 2> PHt;
   PHt.col(0) = -s.P.col(1);
   PHt.col(1) = s.P.col(0);
@@ -289,9 +302,21 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
     S_inv *= params_.accel_gate_chi2 / m2;
     s.accel_rejected = true;
   }
-  const Eigen::Matrix<double, 6, 2> K = PHt * S_inv;
+  Eigen::Matrix<double, 6, 2> K = PHt * S_inv;
+  // The low-passed direction is a weighted mean of the last ~accel_lp_tau_s, while the
+  // bias-attitude correlation in P says how the bias moves the attitude NOW. While the board
+  // turns by |ω|·τ within the filter's memory, the bias acted along other world directions
+  // than P assumes: the bias column of the gain is wrong in direction and feeds back into a
+  // diverging bias. Its share is cut by 1/(1 + (|ω|·τ)²) (a suboptimal gain: P by the Joseph
+  // form below); the attitude part is the optimal one.
+  const double turn = params_.accel_lp_tau_s * s.rate_radps.norm();
+  const double bias_share = 1.0 / (1.0 + turn * turn);
+  K.bottomRows<3>() *= bias_share;
   const Vec6 dx = K * nu;
+  const Eigen::Matrix2d S_used = S_inv.inverse();
   s.P.noalias() -= K * PHt.transpose();
+  s.P.noalias() -= PHt * K.transpose();
+  s.P.noalias() += K * S_used * K.transpose();
   s.P = 0.5 * (s.P + s.P.transpose());
   apply_correction(dx);
   return true;

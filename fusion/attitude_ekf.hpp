@@ -70,6 +70,26 @@ struct AttitudeEkfParams {
   // Direction noise per rad/s of rotation: during fast turns the accelerometer also reads
   // centripetal/tangential acceleration of the hand-held body (~0.1 m/s² per rad/s).
   double accel_rate_std_rad_per_radps = 0.01;
+  // Adaptive linear-acceleration noise. The world-frame specific force minus gravity is the
+  // board's linear acceleration plus g × (tilt error). Its fluctuation about its own mean
+  // over accel_lin_tau_s (a running variance: the slowly varying tilt error drops out, so a
+  // wrong tilt never lowers the trust in the accelerometer that would correct it) measures
+  // how much linear acceleration the samples carry right now. That acceleration is
+  // correlated over seconds (a swaying vehicle, a walking person), so the many samples do
+  // not average it away as white noise: each sample's direction variance grows by
+  // (accel_lin_gain · σ_lin / g)². At rest or in pure rotation σ_lin ≈ the sensor noise and
+  // the fixed figures above decide; under sustained sway the filter holds the attitude on
+  // the gyro and lets the accelerometer in only through its long-term mean.
+  // The variance is taken of the LOW-PASSED direction (what the update uses): hand-held
+  // jitter that the low-pass removes costs nothing (BROAD: 1.616° -> 1.69° at gain 2), while
+  // sway slower than the low-pass (the simulated vehicle, 0.125-0.5 Hz) is what it is for.
+  double accel_lin_gain = 2.0;
+  double accel_lin_tau_s = 2.0;
+  // While the board turns, the accelerometer's share of the gyro-bias correction is cut by
+  // 1/(1 + (|ω|·accel_lp_tau_s)²): the low-passed direction remembers attitudes of the last
+  // ~tau, when the bias acted along other world directions than P's current bias-attitude
+  // correlation assumes (see update_accel). Without it the bias diverged under brisk motion
+  // (simulated board, moderate motion: bias error 0.1 rad/s, larger than the turn-on bias).
   // Samples whose norm is further than this from g carry no usable gravity direction.
   double accel_reject_mps2 = 3.0;
   // Innovation gate, χ² with 2 dof; beyond it the sample's weight is reduced (Huber-like)
@@ -157,6 +177,11 @@ struct AttitudeEkfState {
   Vec3 acc_lp_s1 = Vec3::Zero();
   Vec3 acc_lp_s2 = Vec3::Zero();
   bool acc_lp_valid = false;
+  // Linear-acceleration level (adaptive accelerometer noise): running mean and variance of
+  // the world-frame specific force minus gravity.
+  Vec3 acc_lin_mean_mps2 = Vec3::Zero();
+  double acc_lin_var_mps2sq = 0.0;
+  bool acc_lin_valid = false;
   double acc_lp_dt_s = 0.0;
   double acc_lp_b0 = 0.0, acc_lp_b1 = 0.0, acc_lp_b2 = 0.0, acc_lp_a1 = 0.0, acc_lp_a2 = 0.0;
 

@@ -666,7 +666,9 @@ BoardSample SensorArray::combine(std::span<const ImuSample> samples) noexcept {
     }
     r_bar /= info;
     bool solved = false;
-    if (params_.angular_accel_method != AngularAccelMethod::gyro_derivative) {
+    // One accelerometer cannot see ω̇ (the 6x6 solve would return the gyro prior at ~1 µs a
+    // cycle): the joint solve needs two or more.
+    if (params_.angular_accel_method != AngularAccelMethod::gyro_derivative && std::popcount(mask) >= 2) {
       const double prior_var = params_.angular_accel_method == AngularAccelMethod::joint
                                    ? alpha_var + params_.angular_accel_model_var_radps2sq
                                    : 1e6 * (alpha_var + params_.angular_accel_model_var_radps2sq);

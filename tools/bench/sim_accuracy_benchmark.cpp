@@ -2,7 +2,12 @@
 // read by the real drivers and the daemon's sampler with a manual clock, estimated by the
 // daemon's BoardEstimator (tools/imuctl/offline_run.hpp, the code behind `imuctl simulate`).
 //
-//   sim_accuracy_benchmark [--seeds N] [--duration S]
+//   sim_accuracy_benchmark [--seeds N] [--duration S] [--set NAME=VALUE ...]
+//                          [--diagnose MOTION SENSORS SEED]
+//
+// --set overrides an EKF parameter (experiments; the defaults are what ships). --diagnose
+// runs one case and prints each stage (array gyro and accelerometer, ω̇, EKF bias, tilt and
+// heading, voting counters) against the physics' truth instead of the tables.
 //
 // Conditions (issue 3): the thesis board (4 MPU-9250 on a 2x2 grid: lever arms), 100 Hz,
 // DLPF 41 Hz, datasheet noise and quantisation; turn-on gyro bias uniform in +-2.5 deg/s per
@@ -46,6 +51,40 @@ using imu::hal::sim::FaultSpec;
 using imu::tools::SimulatedDaemonRun;
 
 constexpr double kSkip_s = 15.0;
+
+// --set NAME=VALUE: EKF parameter overrides for experiments (the defaults are what ships).
+struct NamedParam {
+  const char* name;
+  double imu::fusion::AttitudeEkfParams::*member;
+};
+using P = imu::fusion::AttitudeEkfParams;
+constexpr NamedParam kParams[] = {
+    {"gyro_noise_std_radps", &P::gyro_noise_std_radps},
+    {"gyro_bias_random_walk_radps_rts", &P::gyro_bias_random_walk_radps_rts},
+    {"gyro_rotation_noise_rad_rtrad", &P::gyro_rotation_noise_rad_rtrad},
+    {"init_bias_std_radps", &P::init_bias_std_radps},
+    {"accel_noise_std_mps2", &P::accel_noise_std_mps2},
+    {"accel_lp_tau_s", &P::accel_lp_tau_s},
+    {"accel_motion_std_rad", &P::accel_motion_std_rad},
+    {"accel_norm_error_gain", &P::accel_norm_error_gain},
+    {"accel_rate_std_rad_per_radps", &P::accel_rate_std_rad_per_radps},
+    {"accel_reject_mps2", &P::accel_reject_mps2},
+    {"accel_lin_gain", &P::accel_lin_gain},
+    {"accel_lin_tau_s", &P::accel_lin_tau_s},
+    {"accel_gate_chi2", &P::accel_gate_chi2},
+    {"mag_model_std_rad", &P::mag_model_std_rad},
+    {"mag_timing_s", &P::mag_timing_s},
+    {"mag_delay_s", &P::mag_delay_s},
+    {"mag_gate_chi2", &P::mag_gate_chi2},
+    {"rest_min_time_s", &P::rest_min_time_s},
+};
+std::vector<std::pair<const NamedParam*, double>> g_overrides;
+int g_mag_corrects_bias = -1;  // -1: default
+
+void tune(imu::fusion::BoardEstimatorParams& p) {
+  for (const auto& [param, value] : g_overrides) p.ekf.*(param->member) = value;
+  if (g_mag_corrects_bias >= 0) p.ekf.mag_corrects_bias = g_mag_corrects_bias != 0;
+}
 
 double thread_cpu_s() {
   timespec ts{};
@@ -92,7 +131,7 @@ struct RunResult {
 };
 
 RunResult run(const Config& config, double duration_s, bool keep_samples = false) {
-  SimulatedDaemonRun sim(config);
+  SimulatedDaemonRun sim(config, tune);
   calibrate_accel_and_mag(sim);
   imu::fusion::AttitudeRmseAccumulator acc;
   RunResult out;
@@ -120,6 +159,125 @@ double mean_total(int sensors, const std::string& motion, int seeds, double dura
   return sum / seeds;
 }
 
+
+// ---- Diagnosis: every stage against the physics' truth (--diagnose MOTION SENSORS SEED) -----
+
+struct Rms {
+  double sum = 0.0;
+  long n = 0;
+  void add(double x) { sum += x * x; ++n; }
+  double value() const { return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0; }
+};
+
+int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double duration_s) {
+  Config c = base_config(sensors, motion, seed, 2.5);
+  SimulatedDaemonRun sim(c, tune);
+  calibrate_accel_and_mag(sim);
+  const long cycles = static_cast<long>(duration_s * c.fusion.rate_hz);
+  Rms gyro_err, gyro_err_latch, accel_err, accel_err_latch, bias_err, tilt, heading, rate, alpha_err;
+  std::vector<Rms> sensor_accel(static_cast<std::size_t>(sensors)), sensor_gyro(static_cast<std::size_t>(sensors));
+  std::vector<Rms> sample_age(static_cast<std::size_t>(sensors));
+  std::vector<Rms> sensor_field(static_cast<std::size_t>(sensors));
+  long mag_used = 0, mag_samples = 0, at_rest = 0, accel_rejected = 0;
+  const char* trace = std::getenv("IMU_DIAG_TRACE");
+  long partial_gyro = 0, partial_accel = 0, scored = 0;
+  double t0 = -1.0;
+  for (long i = 0; i < cycles; ++i) {
+    sim.step();
+    const double t_cycle = sim.cycle_time_s();
+    if (t0 < 0.0) t0 = t_cycle;
+    if (t_cycle - t0 < kSkip_s) continue;
+    ++scored;
+    const auto& est = sim.estimator();
+    const imu::fusion::BoardSample& b = est.board_sample();
+    const auto samples = sim.last_samples();
+    // Mean latch time of the fused sensors and the mean true gyro bias (board axes).
+    double t_latch = 0.0;
+    Vec3 true_bias = Vec3::Zero();
+    int fused = 0;
+    for (int k = 0; k < sensors; ++k) {
+      const double latch = sim.board().sensor(k).last_latch_time_s();
+      sample_age[static_cast<std::size_t>(k)].add(1e3 * (sim.record().sensors[static_cast<std::size_t>(k)].t_s - latch));
+      const imu::hal::sim::SensorErrorState es = sim.physics().error_state(k);
+      const Vec3 bias_board = sim.physics().placement(k).R_board_from_sensor * es.gyro_bias_radps;
+      if ((b.gyro_sensor_mask & (1u << k)) != 0u) {
+        t_latch += latch;
+        true_bias += bias_board;
+        ++fused;
+      }
+      const auto st = sim.physics().sensor_truth(k, latch);
+      if (samples[static_cast<std::size_t>(k)].has_accel)
+        sensor_accel[static_cast<std::size_t>(k)].add((samples[static_cast<std::size_t>(k)].accel_mps2 - st.accel_mps2).norm());
+      if (samples[static_cast<std::size_t>(k)].has_mag) {
+        const auto ft = sim.physics().sensor_truth(k, t_cycle - sim.board().epoch_s());
+        sensor_field[static_cast<std::size_t>(k)].add((samples[static_cast<std::size_t>(k)].field_uT - ft.field_uT).norm());
+      }
+      if (samples[static_cast<std::size_t>(k)].has_gyro)
+        sensor_gyro[static_cast<std::size_t>(k)].add(
+            (samples[static_cast<std::size_t>(k)].gyro_radps - es.gyro_bias_radps - st.gyro_radps).norm());
+    }
+    if (fused == 0) continue;
+    t_latch /= fused;
+    true_bias /= fused;
+    const unsigned all = (1u << sensors) - 1u;
+    if ((b.gyro_sensor_mask & all) != all) ++partial_gyro;
+    if ((b.accel_sensor_mask & all) != all) ++partial_accel;
+    const auto truth_t = sim.physics().truth(b.t_s - sim.board().epoch_s());
+    const auto truth_l = sim.physics().truth(t_latch - sim.board().epoch_s());
+    gyro_err.add((b.gyro_radps - true_bias - truth_t.angular_velocity_board_radps).norm());
+    gyro_err_latch.add((b.gyro_radps - true_bias - truth_l.angular_velocity_board_radps).norm());
+    accel_err.add((b.accel_mps2 - truth_t.specific_force_board_mps2).norm());
+    accel_err_latch.add((b.accel_mps2 - truth_l.specific_force_board_mps2).norm());
+    alpha_err.add((est.array().angular_accel_radps2() - truth_l.angular_acceleration_board_radps2).norm());
+    bias_err.add((est.estimate().gyro_bias_radps - true_bias).norm());
+    rate.add(truth_t.angular_velocity_board_radps.norm());
+    const auto e = imu::fusion::attitude_error(est.estimate().q_world_from_board, sim.truth_now().q_world_from_board);
+    if (b.has_mag) {
+      ++mag_samples;
+      if (!est.estimate().mag_unused) ++mag_used;
+    }
+    if (est.estimate().at_rest) ++at_rest;
+    if (est.estimate().accel_rejected) ++accel_rejected;
+    if (trace != nullptr && i % 100 == 0) {
+      const Vec3 be = est.estimate().gyro_bias_radps - true_bias;
+      std::printf("  t %6.1f tilt %7.3f heading %7.3f bias err %8.5f %8.5f %8.5f |w| %.2f |a_lin| %.2f\n", t_cycle,
+                  imu::fusion::rad_to_deg(e.inclination_rad), imu::fusion::rad_to_deg(e.heading_rad), be.x(), be.y(),
+                  be.z(), truth_t.angular_velocity_board_radps.norm(), truth_t.acceleration_world_mps2.norm());
+    }
+    tilt.add(e.inclination_rad);
+    heading.add(e.heading_rad);
+  }
+  std::printf("diagnosis: motion %s, %d sensor(s), seed %llu, %.0f s (scored after %.0f s, %ld cycles)\n", motion.c_str(),
+              sensors, static_cast<unsigned long long>(seed), duration_s, kSkip_s, scored);
+  std::printf("  truth |omega| RMS %.3f rad/s\n", rate.value());
+  std::printf("  attitude RMS: tilt %.3f deg, heading %.3f deg\n", imu::fusion::rad_to_deg(tilt.value()),
+              imu::fusion::rad_to_deg(heading.value()));
+  std::printf("  combined gyro - true mean bias - truth: at cycle t %.5f rad/s, at mean latch t %.5f rad/s\n",
+              gyro_err.value(), gyro_err_latch.value());
+  std::printf("  EKF gyro bias - true mean bias: %.5f rad/s RMS\n", bias_err.value());
+  std::printf("  combined accel - truth at origin: at cycle t %.4f m/s^2, at mean latch t %.4f m/s^2\n", accel_err.value(),
+              accel_err_latch.value());
+  std::printf("  array angular accel - truth: %.3f rad/s^2 RMS\n", alpha_err.value());
+  std::printf("  mag used %ld of %ld cycles with a field; at rest %ld cycles; accel gated %ld cycles\n", mag_used,
+              mag_samples, at_rest, accel_rejected);
+  std::printf("  cycles with a sensor left out: gyro %ld, accel %ld\n", partial_gyro, partial_accel);
+  const auto& st = sim.estimator().array().state();
+  std::printf("  noise scale: gyro %.2f accel %.2f mag %.2f\n", st.noise_scale[0], st.noise_scale[1], st.noise_scale[2]);
+  for (int k = 0; k < sensors; ++k) {
+    const auto h = sim.estimator().array().health(k);
+    std::printf("  sensor %d: read - latch %.3f ms RMS; accel - own truth %.4f m/s^2, gyro - bias - truth %.5f rad/s, field - truth %.3f uT", k,
+                sample_age[static_cast<std::size_t>(k)].value(), sensor_accel[static_cast<std::size_t>(k)].value(),
+                sensor_gyro[static_cast<std::size_t>(k)].value(), sensor_field[static_cast<std::size_t>(k)].value());
+    for (int q = 0; q < 3; ++q) {
+      const auto& ch = h.channel[static_cast<std::size_t>(q)];
+      std::printf("; %s rej %u excl %u %s", q == 0 ? "gyro" : (q == 1 ? "accel" : "mag"), ch.rejections, ch.exclusions,
+                  imu::fusion::to_string(ch.state));
+    }
+    std::printf("\n");
+  }
+  return 0;
+}
+
 const char* verdict(bool ok) { return ok ? "ok" : "MISSED"; }
 
 }  // namespace
@@ -133,8 +291,33 @@ int main(int argc, char** argv) {
       seeds = std::max(1, std::atoi(argv[++i]));
     } else if (a == "--duration" && i + 1 < argc) {
       duration_s = std::max(kSkip_s + 5.0, std::atof(argv[++i]));
+    } else if (a == "--set" && i + 1 < argc) {
+      const std::string kv = argv[++i];
+      const auto eq = kv.find('=');
+      const std::string key = kv.substr(0, eq);
+      const double value = eq == std::string::npos ? 0.0 : std::strtod(kv.c_str() + eq + 1, nullptr);
+      bool found = false;
+      if (key == "mag_corrects_bias") {
+        g_mag_corrects_bias = value != 0.0 ? 1 : 0;
+        found = true;
+      }
+      for (const auto& p : kParams) {
+        if (key == p.name) {
+          g_overrides.emplace_back(&p, value);
+          found = true;
+        }
+      }
+      if (!found || eq == std::string::npos) {
+        std::fprintf(stderr, "--set NAME=VALUE: unknown parameter '%s'\n", key.c_str());
+        return 2;
+      }
+    } else if (a == "--diagnose" && i + 3 < argc) {
+      const std::string motion = argv[i + 1];
+      const int n = std::atoi(argv[i + 2]);
+      const auto seed = static_cast<std::uint64_t>(std::atoll(argv[i + 3]));
+      return diagnose(motion, std::clamp(n, 1, 4), seed, duration_s);
     } else {
-      std::fprintf(stderr, "usage: sim_accuracy_benchmark [--seeds N] [--duration S]\n");
+      std::fprintf(stderr, "usage: sim_accuracy_benchmark [--seeds N] [--duration S] [--set NAME=VALUE ...] [--diagnose MOTION SENSORS SEED]\n");
       return 2;
     }
   }
@@ -188,7 +371,9 @@ int main(int argc, char** argv) {
   for (int n : {1, 4}) {
     const Config c = base_config(n, "moderate", 101, 2.5);
     const RunResult r = run(c, duration_s, true);
-    imu::fusion::BoardEstimator est(imu::daemon::estimator_params_from_config(c));
+    imu::fusion::BoardEstimatorParams params = imu::daemon::estimator_params_from_config(c);
+    tune(params);
+    imu::fusion::BoardEstimator est(params);
     const int reps = 5;
     const double c0 = thread_cpu_s();
     double sink = 0.0;
