@@ -193,3 +193,76 @@ inline Csv read_csv(const fs::path& p) {
 }
 
 }  // namespace imu::tools::testing_support
+
+// The offline-command tests (replay, simulate, evaluate): a fixture with its own temp dir and
+// imuctl run through the shell on one command line.
+namespace imu::tools::test {
+
+using testing_support::RunResult;
+using testing_support::slurp;
+namespace fs = std::filesystem;
+
+inline void write_text(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+  ASSERT_TRUE(out.good()) << "cannot write " << path;
+}
+
+inline std::vector<std::string> lines_of(const std::string& text) {
+  std::vector<std::string> lines;
+  std::stringstream in(text);
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  return lines;
+}
+
+// Cells of one CSV line; empty cells stay (as empty strings).
+inline std::vector<std::string> split_csv(const std::string& line) {
+  std::vector<std::string> cells;
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t comma = line.find(',', start);
+    cells.push_back(line.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+    if (comma == std::string::npos) return cells;
+    start = comma + 1;
+  }
+}
+
+// The thesis board's first `sensors` sensors on the simulated bus at 100 Hz, plus `extra`
+// top-level YAML (e.g. a sim: section; this config has none of its own).
+inline std::string sim_config_yaml(int sensors, const std::string& extra = "") {
+  static const char* const kSensors[4] = {
+      "  - {name: imu0, position_m: [0, 0, 0], rotation_deg: [0, 0, 0], mux_channel: 2}\n",
+      "  - {name: imu1, position_m: [0.0254, 0, 0], rotation_deg: [0, 0, 0], mux_channel: 4}\n",
+      "  - {name: imu2, position_m: [0, 0.03556, 0], rotation_deg: [0, 0, 0], mux_channel: 5}\n",
+      "  - {name: imu3, position_m: [0.0254, 0.03556, 0], rotation_deg: [0, 0, 0], mux_channel: 7}\n"};
+  std::string yaml = "board:\n  kind: simulated\n  mux: {enabled: true, address: 0x70}\n  sensors:\n";
+  for (int k = 0; k < sensors && k < 4; ++k) yaml += kSensors[k];
+  yaml += "fusion:\n  rate_hz: 100\n  world_frame: enu\n";
+  return yaml + extra;
+}
+
+class ImuctlTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    imuctl_ = testing_support::env_or_empty("IMUCTL");
+    if (imuctl_.empty() || !fs::exists(imuctl_)) GTEST_SKIP() << "IMUCTL not set or missing";
+    dir_ = testing_support::make_temp_dir("imuctl-offline");
+    ASSERT_FALSE(dir_.empty());
+  }
+  void TearDown() override {
+    std::error_code ec;
+    if (!dir_.empty() && !HasFailure()) fs::remove_all(dir_, ec);
+  }
+  // A file name inside this test's directory.
+  std::string path(const std::string& name) const { return (dir_ / name).string(); }
+  // `imuctl ARGS` (ARGS split by the shell; the test's paths hold no spaces).
+  RunResult run(const std::string& args, int timeout_s = 240) const {
+    return testing_support::run_program(dir_, {"/bin/sh", "-c", "exec '" + imuctl_ + "' " + args}, timeout_s);
+  }
+
+ protected:
+  std::string imuctl_;
+  fs::path dir_;
+};
+
+}  // namespace imu::tools::test
