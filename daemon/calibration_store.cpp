@@ -24,12 +24,23 @@ std::string where(const YAML::Node& node) {
   return mark.line >= 0 ? std::to_string(mark.line + 1) : "?";
 }
 
+// A value of the wrong type is refused naming the file, line and key (yaml-cpp's own
+// conversion error names neither).
+template <class T>
+T read_as(const YAML::Node& value, const std::string& key, const std::string& file) {
+  try {
+    return value.as<T>();
+  } catch (const YAML::Exception&) {
+    throw std::runtime_error(file + ":" + where(value) + ": '" + key + "' has a value of the wrong type");
+  }
+}
+
 fusion::Vec3 read_vec3(const YAML::Node& node, const std::string& key, const std::string& file) {
   const YAML::Node v = node[key];
   if (!v || !v.IsSequence() || v.size() != 3)
     throw std::runtime_error(file + ":" + where(v ? v : node) + ": '" + key + "' must be a list of 3 numbers");
   fusion::Vec3 out;
-  for (int i = 0; i < 3; ++i) out[i] = v[static_cast<std::size_t>(i)].as<double>();
+  for (int i = 0; i < 3; ++i) out[i] = read_as<double>(v[static_cast<std::size_t>(i)], key, file);
   return out;
 }
 
@@ -43,7 +54,7 @@ fusion::Mat3 read_mat3(const YAML::Node& node, const std::string& key, const std
     if (!row.IsSequence() || row.size() != 3)
       throw std::runtime_error(file + ":" + where(row) + ": '" + key + "' row " + std::to_string(r) +
                                " must have 3 numbers");
-    for (std::size_t c = 0; c < 3; ++c) out(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = row[c].as<double>();
+    for (std::size_t c = 0; c < 3; ++c) out(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = read_as<double>(row[c], key, file);
   }
   return out;
 }
@@ -62,9 +73,9 @@ StoredCalibration parse_entry(const YAML::Node& node, const std::string& file) {
   StoredCalibration e;
   if (!node.IsMap()) throw std::runtime_error(file + ":" + where(node) + ": each sensor entry must be a map");
   if (!node["key"]) throw std::runtime_error(file + ":" + where(node) + ": entry without 'key'");
-  e.key = node["key"].as<std::string>();
-  if (node["name"]) e.name = node["name"].as<std::string>();
-  if (node["updated_utc"]) e.updated_utc = node["updated_utc"].as<std::string>();
+  e.key = read_as<std::string>(node["key"], "key", file);
+  if (node["name"]) e.name = read_as<std::string>(node["name"], "name", file);
+  if (node["updated_utc"]) e.updated_utc = read_as<std::string>(node["updated_utc"], "updated_utc", file);
   if (node["gyro_bias_radps"]) {
     e.calibration.gyro_bias_radps = read_vec3(node, "gyro_bias_radps", file);
     e.has_gyro = true;
@@ -79,9 +90,9 @@ StoredCalibration parse_entry(const YAML::Node& node, const std::string& file) {
     if (node["soft_iron"]) e.calibration.soft_iron = read_mat3(node, "soft_iron", file);
     e.has_mag = true;
   }
-  if (node["mag_residual_uT"]) e.mag_residual_uT = node["mag_residual_uT"].as<double>();
-  if (node["mag_coverage"]) e.mag_coverage = node["mag_coverage"].as<double>();
-  if (node["accel_residual_mps2"]) e.accel_residual_mps2 = node["accel_residual_mps2"].as<double>();
+  if (node["mag_residual_uT"]) e.mag_residual_uT = read_as<double>(node["mag_residual_uT"], "mag_residual_uT", file);
+  if (node["mag_coverage"]) e.mag_coverage = read_as<double>(node["mag_coverage"], "mag_coverage", file);
+  if (node["accel_residual_mps2"]) e.accel_residual_mps2 = read_as<double>(node["accel_residual_mps2"], "accel_residual_mps2", file);
   return e;
 }
 

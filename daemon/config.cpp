@@ -9,6 +9,7 @@
 // Cross-key rules (unique names/channels, fault sensor indices, ...) are in check_relations().
 #include "daemon/config.hpp"
 
+#include <yaml-cpp/eventhandler.h>
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -1597,9 +1598,40 @@ Config parse_node(const YAML::Node& root, const std::string& source) {
 
 // ---- public API ---------------------------------------------------------------------------------
 
+namespace {
+// yaml-cpp 0.7 (Debian bookworm) loops for ever in LoadAll, allocating, on some malformed
+// input (e.g. ", 0]": jbeder/yaml-cpp#1040, fixed upstream by PR #1319). A first pass with
+// a bounded number of documents and an event handler that keeps nothing finds those inputs
+// (and reports ordinary syntax errors the same way) before LoadAll sees them.
+class DiscardEvents final : public YAML::EventHandler {
+ public:
+  void OnDocumentStart(const YAML::Mark&) override {}
+  void OnDocumentEnd() override {}
+  void OnNull(const YAML::Mark&, YAML::anchor_t) override {}
+  void OnAlias(const YAML::Mark&, YAML::anchor_t) override {}
+  void OnScalar(const YAML::Mark&, const std::string&, YAML::anchor_t, const std::string&) override {}
+  void OnSequenceStart(const YAML::Mark&, const std::string&, YAML::anchor_t, YAML::EmitterStyle::value) override {}
+  void OnSequenceEnd() override {}
+  void OnMapStart(const YAML::Mark&, const std::string&, YAML::anchor_t, YAML::EmitterStyle::value) override {}
+  void OnMapEnd() override {}
+};
+
+// True when the text holds a bounded number of documents (LoadAll will terminate).
+bool documents_bounded(const std::string& yaml_text) {
+  std::istringstream in(yaml_text);
+  YAML::Parser parser(in);
+  DiscardEvents events;
+  for (int i = 0; i < 1000; ++i)
+    if (!parser.HandleNextDocument(events)) return true;
+  return false;
+}
+}  // namespace
+
 Config parse_config(const std::string& yaml_text, const std::string& source_name) {
   std::vector<YAML::Node> docs;
   try {
+    if (!documents_bounded(yaml_text))
+      throw ConfigError(source_name, 1, 0, "", "YAML syntax error: not a YAML document (stray ',', ']' or '}'?)");
     docs = YAML::LoadAll(yaml_text);
   } catch (const YAML::ParserException& e) {
     const Loc l = loc_of(e.mark);

@@ -4,6 +4,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 
@@ -54,10 +55,12 @@ Sampler::Sampler(hal::ImuArrayReader& reader, AccountingBus& bus, fusion::BoardE
       recovery_sleeper_(recovery_sleeper),
       options_(options) {
   records_eventfd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
+  mux_reset_interval_s_ = options_.retry_period_s;
   for (int k = 0; k < reader_.sensor_count(); ++k) {
     SensorHealthState& h = health_[static_cast<std::size_t>(k)];
     h.retry_interval_s = options_.retry_period_s;
     if (!reader_.sensor_ready(k)) {
+      bump(events_.sensor_failures);
       h.state = SensorState::failed;
       h.next_retry_s = clock_.now_s() + options_.retry_period_s;
     }
@@ -143,14 +146,15 @@ void Sampler::run_one_cycle(double wake_s, double deadline_s) {
     const hal::SensorReading& reading = readings_[ku];
     SensorHealthState& h = health_[ku];
     fusion::ImuSample& sample = samples_[ku];
-    const bool good = !reading.error && reading.status.data_valid;
+    // Frozen registers still read "successfully": the same bytes over and over.
+    const bool frozen = !reading.error && reading.status.data_valid &&
+                        reader_.device(k).consecutive_stale_reads() >= static_cast<std::uint32_t>(options_.stale_limit);
+    const bool good = !reading.error && reading.status.data_valid && !frozen;
     if (good) {
       h.consecutive_failures = 0;
-    } else if (++h.consecutive_failures >= static_cast<std::uint32_t>(options_.error_limit) &&
-               h.state != SensorState::failed) {
-      h.state = SensorState::failed;
-      h.retry_interval_s = options_.retry_period_s;
-      h.next_retry_s = wake_s + h.retry_interval_s;
+    } else if (h.state != SensorState::failed &&
+               (frozen || ++h.consecutive_failures >= static_cast<std::uint32_t>(options_.error_limit))) {
+      mark_failed(h, wake_s, frozen);
     }
     if (good && h.state != SensorState::failed) {
       sample = reading.sample;
@@ -161,7 +165,9 @@ void Sampler::run_one_cycle(double wake_s, double deadline_s) {
   }
   estimator_.update(std::span<const fusion::ImuSample>(samples_.data(), static_cast<std::size_t>(n)));
   fill_record(record_, wake_s, deadline_s, bus_before_s);
-  update_sensor_health(clock_.now_s());
+  const double now_s = clock_.now_s();
+  recover_mux(now_s);
+  update_sensor_health(now_s);
   ++loop_.cycles;
   if (records_.try_push(record_)) {
     const std::uint64_t one = 1;
@@ -172,22 +178,97 @@ void Sampler::run_one_cycle(double wake_s, double deadline_s) {
   progress_.fetch_add(1, std::memory_order_release);
 }
 
+SamplerEvents Sampler::events() const {
+  SamplerEvents e;
+  e.sensor_failures = events_.sensor_failures.load(std::memory_order_relaxed);
+  e.sensor_retries = events_.sensor_retries.load(std::memory_order_relaxed);
+  e.sensor_recoveries = events_.sensor_recoveries.load(std::memory_order_relaxed);
+  e.sensor_resumes = events_.sensor_resumes.load(std::memory_order_relaxed);
+  e.mux_hangs = events_.mux_hangs.load(std::memory_order_relaxed);
+  e.mux_resets = events_.mux_resets.load(std::memory_order_relaxed);
+  e.mux_reset_failures = events_.mux_reset_failures.load(std::memory_order_relaxed);
+  return e;
+}
+
+void Sampler::mark_failed(SensorHealthState& h, double now_s, bool frozen) {
+  // Failing again soon after coming back (a flapping connector): wait longer this time.
+  if (now_s - h.ok_since_s < options_.stable_s) {
+    h.retry_interval_s = std::min(2.0 * h.retry_interval_s, options_.retry_max_s);
+  } else {
+    h.retry_interval_s = options_.retry_period_s;
+  }
+  h.state = SensorState::failed;
+  h.needs_reset = h.needs_reset || frozen;
+  h.next_retry_s = now_s + h.retry_interval_s;
+  bump(events_.sensor_failures);
+}
+
+void Sampler::recover_mux(double now_s) {
+  if (!reader_.has_mux()) return;
+  const int routed = reader_.last_cycle_mux_sensors();
+  if (routed == 0 || reader_.last_cycle_mux_failures() < routed) {
+    // Some channel could be selected: the mux answers.
+    if (mux_failed_cycles_ > 0 && reader_.last_cycle_mux_failures() == 0) mux_reset_interval_s_ = options_.retry_period_s;
+    if (routed > 0 && reader_.last_cycle_mux_failures() == 0) mux_failed_cycles_ = 0;
+    return;
+  }
+  // No sensor behind the mux could be reached through it, cycle after cycle: a TCA9548A
+  // that locked up answers nothing until its RESET line is pulsed.
+  if (++mux_failed_cycles_ == options_.error_limit) bump(events_.mux_hangs);
+  if (mux_failed_cycles_ < options_.error_limit || now_s < mux_next_reset_s_) return;
+  if (reader_.reset_mux(recovery_sleeper_)) {
+    bump(events_.mux_reset_failures);
+  } else {
+    bump(events_.mux_resets);
+    // The sensors behind it lost nothing but their route: try them again at once.
+    for (int k = 0; k < reader_.sensor_count(); ++k) {
+      SensorHealthState& h = health_[static_cast<std::size_t>(k)];
+      if (h.state == SensorState::failed && reader_.sensor_config(k).mux_channel >= 0) h.next_retry_s = now_s;
+    }
+  }
+  mux_next_reset_s_ = now_s + mux_reset_interval_s_;
+  mux_reset_interval_s_ = std::min(2.0 * mux_reset_interval_s_, options_.retry_max_s);
+}
+
 void Sampler::update_sensor_health(double now_s) {
   for (int k = 0; k < reader_.sensor_count(); ++k) {
     SensorHealthState& h = health_[static_cast<std::size_t>(k)];
-    if (h.state != SensorState::failed || now_s < h.next_retry_s) continue;
-    // A cheap probe first (one transfer): only a sensor that answers again costs the
-    // full re-initialisation with its start-up waits.
-    hal::ChipKind kind = hal::ChipKind::unknown;
-    const bool answers = !reader_.device(k).probe(kind);
-    const bool recovered = answers && !reader_.reinitialise(k, recovery_sleeper_).error;
+    if (h.state != SensorState::failed) continue;
+    bool recovered = false;
+    if (h.reinitialising) {
+      // The chip's reset and start-up waits pass while the loop runs on: nothing blocks.
+      const std::error_code ec = reader_.continue_reinitialise(k, now_s, recovery_sleeper_);
+      if (ec == std::errc::operation_in_progress) continue;
+      h.reinitialising = false;
+      recovered = !ec;
+    } else {
+      if (now_s < h.next_retry_s) continue;
+      bump(events_.sensor_retries);
+      // A cheap probe first (one transfer): only a sensor that answers again costs more. One
+      // that kept its registers (a loose contact, a hung mux) resumes at once; one that lost
+      // them, or froze, is reset and configured again over the next cycles.
+      if (!reader_.probe(k)) {
+        if (!h.needs_reset && !reader_.resume(k)) {
+          recovered = true;
+          bump(events_.sensor_resumes);
+        } else if (!reader_.begin_reinitialise(k, now_s)) {
+          h.reinitialising = true;
+          continue;
+        }
+      }
+    }
+    const double after_s = clock_.now_s();
     if (recovered) {
-      h.state = SensorState::ok;  // the array's voting decides when it is fused again
+      // Back on the bus; the array's probation (agreement for readmit_s) decides when it is
+      // fused again, and a frozen chip that is still frozen fails again within stale_limit.
+      h.state = SensorState::ok;
       h.consecutive_failures = 0;
-      h.retry_interval_s = options_.retry_period_s;
+      h.needs_reset = false;
+      h.ok_since_s = after_s;
+      bump(events_.sensor_recoveries);
     } else {
       h.retry_interval_s = std::min(2.0 * h.retry_interval_s, options_.retry_max_s);
-      h.next_retry_s = clock_.now_s() + h.retry_interval_s;
+      h.next_retry_s = after_s + h.retry_interval_s;
     }
   }
 }

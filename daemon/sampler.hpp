@@ -25,9 +25,28 @@ struct SamplerOptions {
   double rate_hz = 100.0;
   RealtimeRequest realtime;
   int error_limit = 3;            // consecutive failed cycles before a sensor is failed
+  // Consecutive reads returning the very same 14 bytes before a sensor is failed as frozen
+  // (at a 1 kHz output rate, noise makes two equal bursts practically impossible): 4 cycles
+  // mark it within 50 ms at 100 Hz. A frozen sensor is re-initialised (reset), not resumed.
+  int stale_limit = 4;
   double retry_period_s = 1.0;    // first retry of a failed sensor; doubles up to retry_max_s
   double retry_max_s = 30.0;
+  // A sensor that fails again within this time of coming back keeps its longer retry
+  // interval (a flapping connector backs off); ok this long, it starts from retry_period_s.
+  double stable_s = 10.0;
   hal::GpioEdgeInput* data_ready = nullptr;  // wake on its edges instead of the timer
+};
+
+// Fault handling events since start, for health and status. Written by the sampling thread
+// only (relaxed atomics: any thread may read them at any time, none ever blocks).
+struct SamplerEvents {
+  std::uint64_t sensor_failures = 0;    // a sensor marked failed (errors, NACKs, frozen)
+  std::uint64_t sensor_retries = 0;     // attempts to bring a failed sensor back
+  std::uint64_t sensor_recoveries = 0;  // attempts that succeeded
+  std::uint64_t sensor_resumes = 0;     // of which without re-initialisation
+  std::uint64_t mux_hangs = 0;          // runs of error_limit cycles with no mux channel selectable
+  std::uint64_t mux_resets = 0;         // RESET pulses that went out
+  std::uint64_t mux_reset_failures = 0; // RESET impossible (no line, GPIO error)
 };
 
 // What other threads may ask of the sampler; executed at the start of the next cycle.
@@ -65,6 +84,7 @@ class Sampler {
   bool running() const { return running_.load(std::memory_order_acquire); }
   // Set once the thread has applied its real-time settings (read after progress() > 0).
   const RealtimeOutcome& realtime_outcome() const { return realtime_outcome_; }
+  SamplerEvents events() const;
 
   // Runs `cycles` cycles on the calling thread without sleeping between them (tests and the
   // offline simulation step a ManualClock themselves through the reader's clock).
@@ -76,12 +96,24 @@ class Sampler {
     std::uint32_t consecutive_failures = 0;
     double next_retry_s = 0.0;
     double retry_interval_s = 1.0;
+    double ok_since_s = -1e300;  // when it last came back
+    bool needs_reset = false;    // failed frozen: only a re-initialisation brings it back
+    bool reinitialising = false; // a phased re-initialisation is waiting for the chip
+  };
+  struct AtomicEvents {
+    std::atomic<std::uint64_t> sensor_failures{0}, sensor_retries{0}, sensor_recoveries{0},
+        sensor_resumes{0}, mux_hangs{0}, mux_resets{0}, mux_reset_failures{0};
   };
 
   void thread_main();
   void run_one_cycle(double wake_s, double deadline_s);
   void apply_commands();
+  void mark_failed(SensorHealthState& h, double now_s, bool frozen);
+  void recover_mux(double now_s);
   void update_sensor_health(double now_s);
+  static void bump(std::atomic<std::uint64_t>& counter) {
+    counter.store(counter.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+  }
   void fill_record(CycleRecord& record, double wake_s, double deadline_s, double cycle_start_bus_s);
 
   hal::ImuArrayReader& reader_;
@@ -104,6 +136,10 @@ class Sampler {
   std::array<hal::SensorReading, fusion::kMaxSensors> readings_{};
   std::array<fusion::ImuSample, fusion::kMaxSensors> samples_{};
   std::array<SensorHealthState, fusion::kMaxSensors> health_{};
+  int mux_failed_cycles_ = 0;
+  double mux_next_reset_s_ = -1e300;
+  double mux_reset_interval_s_ = 1.0;
+  AtomicEvents events_;
   LoopStatistics loop_{};
   std::uint64_t cycle_ = 0;
   CycleRecord record_{};

@@ -86,6 +86,67 @@ SensorInitResult ImuArrayReader::reinitialise(int sensor, Sleeper& sleeper) {
   return result;
 }
 
+std::error_code ImuArrayReader::begin_reinitialise(int sensor, double now_s) {
+  Slot& slot = sensors_.at(static_cast<std::size_t>(sensor));
+  slot.ready = false;
+  std::error_code ec = select(slot);
+  if (!ec) ec = slot.device.begin_initialise(slot.config.chip, now_s);
+  if (ec) {
+    if (mux_ != nullptr) mux_->invalidate_cache();
+    slot.init.error = ec;
+  }
+  return ec;
+}
+
+std::error_code ImuArrayReader::continue_reinitialise(int sensor, double now_s, Sleeper& sleeper) {
+  Slot& slot = sensors_.at(static_cast<std::size_t>(sensor));
+  if (!slot.device.initialising()) return slot.ready ? std::error_code{} : slot.init.error;
+  if (now_s < slot.device.initialise_due_s()) return errno_error(EINPROGRESS);
+  std::error_code ec = select(slot);
+  if (!ec) ec = slot.device.continue_initialise(now_s, sleeper);
+  if (ec == std::errc::operation_in_progress) return ec;
+  if (ec && mux_ != nullptr) mux_->invalidate_cache();
+  SensorInitResult result;
+  result.error = ec;
+  result.chip = slot.device.chip_kind();
+  result.magnetometer_active = !ec && slot.device.magnetometer_active();
+  result.magnetometer_error = slot.device.magnetometer_error();
+  slot.ready = !ec;
+  slot.init = result;
+  if (!ec) slot.counters.consecutive_failures = 0;
+  return ec;
+}
+
+std::error_code ImuArrayReader::resume(int sensor) {
+  Slot& slot = sensors_.at(static_cast<std::size_t>(sensor));
+  if (!slot.device.initialised()) return errno_error(ENODEV);
+  std::error_code ec = select(slot);
+  if (!ec) ec = slot.device.verify_configuration();
+  if (ec) {
+    if (mux_ != nullptr) mux_->invalidate_cache();
+    return ec;
+  }
+  slot.ready = true;
+  slot.counters.consecutive_failures = 0;
+  return {};
+}
+
+std::error_code ImuArrayReader::probe(int sensor) {
+  Slot& slot = sensors_.at(static_cast<std::size_t>(sensor));
+  std::error_code ec = select(slot);
+  ChipKind kind = ChipKind::unknown;
+  if (!ec) ec = slot.device.probe(kind);
+  if (ec && mux_ != nullptr) mux_->invalidate_cache();
+  return ec;
+}
+
+std::error_code ImuArrayReader::reset_mux(Sleeper& sleeper) {
+  if (mux_ == nullptr) return errno_error(ENOTSUP);
+  const std::error_code ec = mux_->reset(sleeper);
+  if (!ec) ++mux_resets_;
+  return ec;
+}
+
 void ImuArrayReader::count_error(Slot& slot, const std::error_code& ec) {
   ++slot.counters.errors;
   if (is_nack(ec)) ++slot.counters.nacks;
@@ -98,6 +159,8 @@ void ImuArrayReader::count_error(Slot& slot, const std::error_code& ec) {
 int ImuArrayReader::read_cycle(std::span<SensorReading> out, const Clock& clock) {
   const std::size_t n = std::min(out.size(), sensors_.size());
   int valid = 0;
+  last_mux_sensors_ = 0;
+  last_mux_failures_ = 0;
   for (std::size_t k = 0; k < n; ++k) {
     Slot& slot = sensors_[k];
     SensorReading& r = out[k];
@@ -115,11 +178,13 @@ int ImuArrayReader::read_cycle(std::span<SensorReading> out, const Clock& clock)
       ++c.consecutive_failures;
       continue;
     }
+    if (slot.config.mux_channel >= 0 && mux_ != nullptr) ++last_mux_sensors_;  // ready ones only
     if (const std::error_code ec = select(slot)) {
       r.error = ec;
       r.sample.t_s = clock.now_s();
       count_error(slot, ec);
       ++c.mux_errors;
+      ++last_mux_failures_;
       ++c.consecutive_failures;
       continue;
     }

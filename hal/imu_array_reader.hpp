@@ -72,6 +72,31 @@ class ImuArrayReader {
   std::vector<SensorInitResult> initialise(Sleeper& sleeper);
   // Retries one sensor (e.g. after it came back from a disconnect). Not real-time.
   SensorInitResult reinitialise(int sensor, Sleeper& sleeper);
+  // The quick way back for a sensor that was initialised and then stopped answering: selects
+  // it and checks its registers (Mpu9250::verify_configuration) without a reset or a wait.
+  // {} = it is read again from the next cycle on; otherwise reinitialise() is needed
+  // (EIO: its registers changed; ENODEV: never initialised). Real-time safe.
+  std::error_code resume(int sensor);
+  // reinitialise() for the sampling loop, without blocking (Mpu9250::begin_initialise /
+  // continue_initialise): the sensor is not read meanwhile. continue_reinitialise() returns
+  // EINPROGRESS (and puts nothing on the bus) until the chip's start-up waits have passed,
+  // then {} when the sensor is read again from the next cycle on, or why it failed.
+  std::error_code begin_reinitialise(int sensor, double now_s);
+  std::error_code continue_reinitialise(int sensor, double now_s, Sleeper& sleeper);
+  // Selects the sensor's channel and reads WHO_AM_I (one cheap check whether it answers at
+  // all, before the cost of a re-initialisation). Real-time safe.
+  std::error_code probe(int sensor);
+
+  // The mux: whether there is one, and pulsing its RESET line (ENOTSUP without a line, or
+  // without a mux). A hung TCA9548A answers nothing until reset; the reset leaves no channel
+  // selected, which the driver's cache then knows. Blocks for the pulse only (1 us).
+  bool has_mux() const { return mux_ != nullptr; }
+  std::error_code reset_mux(Sleeper& sleeper);
+  std::uint64_t mux_resets() const { return mux_resets_; }
+  // Of the last read_cycle(): sensors routed through the mux, and how many of them failed
+  // to select their channel. All of them failing, cycle after cycle, means the mux hangs.
+  int last_cycle_mux_sensors() const { return last_mux_sensors_; }
+  int last_cycle_mux_failures() const { return last_mux_failures_; }
 
   // Reads every configured sensor once, in config order: out[k] = sensor k (only the first
   // min(out.size(), sensor_count()) are read). Returns how many have data_valid.
@@ -104,6 +129,9 @@ class ImuArrayReader {
   I2cBus& bus_;
   Tca9548a* mux_;
   std::vector<Slot> sensors_;
+  std::uint64_t mux_resets_ = 0;
+  int last_mux_sensors_ = 0;
+  int last_mux_failures_ = 0;
 };
 
 }  // namespace imu::hal

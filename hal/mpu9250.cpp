@@ -78,11 +78,26 @@ std::error_code Mpu9250::probe(ChipKind& kind, std::uint8_t* who_am_i) {
 }
 
 std::error_code Mpu9250::initialise(const Mpu9250Config& config, Sleeper& sleeper) {
+  // The phased initialisation on a virtual timeline: each wait is a real sleep here.
+  double t_s = 0.0;
+  std::error_code ec = begin_initialise(config, t_s);
+  if (ec) return ec;
+  for (int phase = 0; phase < 2; ++phase) {
+    sleeper.sleep_for(phase == 0 ? config.reset_wait_s : config.wake_wait_s);
+    t_s = init_due_s_;
+    ec = continue_initialise(t_s, sleeper);
+    if (ec != std::errc::operation_in_progress) return ec;
+  }
+  return errno_error(EIO);  // not reached: two waits end the sequence
+}
+
+std::error_code Mpu9250::begin_initialise(const Mpu9250Config& config, double now_s) {
   initialised_ = false;
   mag_active_ = false;
   mag_error_.clear();
   have_last_burst_ = false;
   stale_run_ = 0;
+  init_phase_ = InitPhase::idle;
   if (const std::error_code ec = validate(config)) return ec;
   config_ = config;
 
@@ -94,49 +109,63 @@ std::error_code Mpu9250::initialise(const Mpu9250Config& config, Sleeper& sleepe
   if (const std::error_code ec = write_register(bus_, address_, reg::kPwrMgmt1, reg::kPwrMgmt1HReset)) {
     return ec;
   }
-  sleeper.sleep_for(config.reset_wait_s);
-  // Wake (SLEEP is set after reset) on the PLL: more stable than the internal oscillator.
-  if (const std::error_code ec = write_register(bus_, address_, reg::kPwrMgmt1, reg::kPwrMgmt1ClkselPll)) {
-    return ec;
-  }
-  const auto gyro_fs = static_cast<unsigned>(reg::gyro_fs_sel(config.gyro_range_dps));
-  const auto accel_fs = static_cast<unsigned>(reg::accel_fs_sel(config.accel_range_g));
-  const auto dlpf_cfg = static_cast<std::uint8_t>(config.dlpf);
-  // Registers 0x19..0x1D in order: SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG, ACCEL_CONFIG2.
-  const std::uint8_t wanted[5] = {
-      config.sample_rate_divider,
-      dlpf_cfg,                                                      // FIFO off, no FSYNC
-      static_cast<std::uint8_t>(gyro_fs << reg::kGyroConfigFsShift),  // FCHOICE_B = 00: DLPF on
-      static_cast<std::uint8_t>(accel_fs << reg::kAccelConfigFsShift),
-      dlpf_cfg,                                                      // ACCEL_FCHOICE_B = 0
-  };
-  const std::uint8_t writes[][2] = {
-      {reg::kPwrMgmt2, 0x00},  // every axis on
-      {reg::kSmplrtDiv, wanted[0]},
-      {reg::kConfig, wanted[1]},
-      {reg::kGyroConfig, wanted[2]},
-      {reg::kAccelConfig, wanted[3]},
-      {reg::kAccelConfig2, wanted[4]},
-      {reg::kIntEnable, reg::kIntEnableRawRdy},  // INT pin pulses on data ready
-  };
-  for (const auto& w : writes) {
-    if (const std::error_code ec = write_register(bus_, address_, w[0], w[1])) return ec;
-  }
-  // Read back: catches a write lost on the bus or a chip that is not what it claims.
-  std::uint8_t readback[5] = {};
-  if (const std::error_code ec = read_registers(bus_, address_, reg::kSmplrtDiv, readback)) return ec;
-  if (std::memcmp(readback, wanted, sizeof wanted) != 0) return errno_error(EIO);
-  std::uint8_t pwr = 0;
-  if (const std::error_code ec = read_register(bus_, address_, reg::kPwrMgmt1, pwr)) return ec;
-  if ((pwr & (reg::kPwrMgmt1Sleep | reg::kPwrMgmt1ClkselMask)) != reg::kPwrMgmt1ClkselPll) {
-    return errno_error(EIO);
-  }
+  init_phase_ = InitPhase::resetting;
+  init_due_s_ = now_s + config.reset_wait_s;
+  return {};
+}
 
-  gyro_radps_per_lsb_ = fusion::deg_to_rad(1.0) / reg::kGyroLsbPerDps[gyro_fs];
-  accel_mps2_per_lsb_ = fusion::kStandardGravity_mps2 / reg::kAccelLsbPerG[accel_fs];
-  sleeper.sleep_for(config.wake_wait_s);  // gyro start-up
+std::error_code Mpu9250::continue_initialise(double now_s, Sleeper& sleeper) {
+  if (init_phase_ == InitPhase::idle) return initialised_ ? std::error_code{} : errno_error(ENODEV);
+  if (now_s < init_due_s_) return errno_error(EINPROGRESS);
+  const Mpu9250Config& config = config_;
+  if (init_phase_ == InitPhase::resetting) {
+    init_phase_ = InitPhase::idle;  // any failure below ends the attempt
+    // Wake (SLEEP is set after reset) on the PLL: more stable than the internal oscillator.
+    if (const std::error_code ec = write_register(bus_, address_, reg::kPwrMgmt1, reg::kPwrMgmt1ClkselPll)) {
+      return ec;
+    }
+    const auto gyro_fs = static_cast<unsigned>(reg::gyro_fs_sel(config.gyro_range_dps));
+    const auto accel_fs = static_cast<unsigned>(reg::accel_fs_sel(config.accel_range_g));
+    const auto dlpf_cfg = static_cast<std::uint8_t>(config.dlpf);
+    // Registers 0x19..0x1D in order: SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG, ACCEL_CONFIG2.
+    const std::uint8_t wanted[5] = {
+        config.sample_rate_divider,
+        dlpf_cfg,                                                      // FIFO off, no FSYNC
+        static_cast<std::uint8_t>(gyro_fs << reg::kGyroConfigFsShift),  // FCHOICE_B = 00: DLPF on
+        static_cast<std::uint8_t>(accel_fs << reg::kAccelConfigFsShift),
+        dlpf_cfg,                                                      // ACCEL_FCHOICE_B = 0
+    };
+    const std::uint8_t writes[][2] = {
+        {reg::kPwrMgmt2, 0x00},  // every axis on
+        {reg::kSmplrtDiv, wanted[0]},
+        {reg::kConfig, wanted[1]},
+        {reg::kGyroConfig, wanted[2]},
+        {reg::kAccelConfig, wanted[3]},
+        {reg::kAccelConfig2, wanted[4]},
+        {reg::kIntEnable, reg::kIntEnableRawRdy},  // INT pin pulses on data ready
+    };
+    for (const auto& w : writes) {
+      if (const std::error_code ec = write_register(bus_, address_, w[0], w[1])) return ec;
+    }
+    // Read back: catches a write lost on the bus or a chip that is not what it claims.
+    std::uint8_t readback[5] = {};
+    if (const std::error_code ec = read_registers(bus_, address_, reg::kSmplrtDiv, readback)) return ec;
+    if (std::memcmp(readback, wanted, sizeof wanted) != 0) return errno_error(EIO);
+    std::memcpy(wanted_config_.data(), wanted, sizeof wanted);
+    std::uint8_t pwr = 0;
+    if (const std::error_code ec = read_register(bus_, address_, reg::kPwrMgmt1, pwr)) return ec;
+    if ((pwr & (reg::kPwrMgmt1Sleep | reg::kPwrMgmt1ClkselMask)) != reg::kPwrMgmt1ClkselPll) {
+      return errno_error(EIO);
+    }
+    gyro_radps_per_lsb_ = fusion::deg_to_rad(1.0) / reg::kGyroLsbPerDps[gyro_fs];
+    accel_mps2_per_lsb_ = fusion::kStandardGravity_mps2 / reg::kAccelLsbPerG[accel_fs];
+    init_phase_ = InitPhase::waking;  // gyro start-up
+    init_due_s_ = now_s + config.wake_wait_s;
+    return errno_error(EINPROGRESS);
+  }
+  // waking
+  init_phase_ = InitPhase::idle;
   initialised_ = true;
-
   if (config.magnetometer && has_magnetometer(chip_)) {
     mag_error_ = init_magnetometer(sleeper);
     mag_active_ = !mag_error_;
@@ -181,6 +210,28 @@ std::error_code Mpu9250::init_magnetometer(Sleeper& sleeper) {
   std::uint8_t cntl1 = 0;
   if (const std::error_code ec = read_register(bus_, ak::kAddress, ak::kCntl1, cntl1)) return ec;
   if (cntl1 != mode) return errno_error(EIO);
+  return {};
+}
+
+std::error_code Mpu9250::verify_configuration() {
+  if (!initialised_) return errno_error(ENODEV);
+  ChipKind kind = ChipKind::unknown;
+  if (const std::error_code ec = probe(kind)) return ec;
+  if (kind != chip_) return errno_error(ENODEV);
+  std::uint8_t readback[5] = {};
+  if (const std::error_code ec = read_registers(bus_, address_, reg::kSmplrtDiv, readback)) return ec;
+  if (std::memcmp(readback, wanted_config_.data(), sizeof readback) != 0) return errno_error(EIO);
+  std::uint8_t pwr = 0;
+  if (const std::error_code ec = read_register(bus_, address_, reg::kPwrMgmt1, pwr)) return ec;
+  if ((pwr & (reg::kPwrMgmt1Sleep | reg::kPwrMgmt1ClkselMask)) != reg::kPwrMgmt1ClkselPll) return errno_error(EIO);
+  if (mag_active_) {
+    std::uint8_t cntl1 = 0;
+    if (const std::error_code ec = read_register(bus_, ak::kAddress, ak::kCntl1, cntl1)) return ec;
+    if (cntl1 != (ak::kCntl1Bit16 | ak::kModeContinuous2)) return errno_error(EIO);
+  }
+  // The next burst is compared with a fresh one, not with what was read before the outage.
+  have_last_burst_ = false;
+  stale_run_ = 0;
   return {};
 }
 

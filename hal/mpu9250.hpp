@@ -88,6 +88,24 @@ class Mpu9250 {
   // magnetometer_error() says why. Returns the error that makes the sensor unusable.
   std::error_code initialise(const Mpu9250Config& config, Sleeper& sleeper);
 
+  // The same initialisation without blocking, for the sampling loop: begin_initialise()
+  // checks WHO_AM_I and resets the chip; continue_initialise(now) does nothing until the
+  // reset and the gyro start-up waits have passed (EINPROGRESS meanwhile), then configures
+  // and checks it. {} once initialised(); any other error ends the attempt. Only the
+  // magnetometer's three 1 ms mode-change waits still go through `sleeper`.
+  std::error_code begin_initialise(const Mpu9250Config& config, double now_s);
+  std::error_code continue_initialise(double now_s, Sleeper& sleeper);
+  bool initialising() const { return init_phase_ != InitPhase::idle; }
+  double initialise_due_s() const { return init_due_s_; }  // when continue_initialise acts next
+
+  // After the chip stopped answering for a while (loose connector, bus glitch, a hung mux):
+  // checks, without resetting or waiting, that it is still the chip initialise() set up —
+  // WHO_AM_I, the five configuration registers, the power/clock setting, and (when it was
+  // active) the magnetometer's mode. {} means reading may resume at once; EIO means the
+  // registers changed (e.g. it lost power) and initialise() is needed; ENODEV when it was
+  // never initialised. A few short transfers: real-time safe.
+  std::error_code verify_configuration();
+
   bool initialised() const { return initialised_; }
   ChipKind chip_kind() const { return chip_; }
   bool magnetometer_active() const { return mag_active_; }
@@ -117,6 +135,7 @@ class Mpu9250 {
 
  private:
   std::error_code init_magnetometer(Sleeper& sleeper);
+  enum class InitPhase : std::uint8_t { idle, resetting, waking };
 
   I2cBus& bus_;
   std::uint16_t address_;
@@ -129,6 +148,9 @@ class Mpu9250 {
   std::array<std::uint8_t, 3> asa_raw_{128, 128, 128};
   double gyro_radps_per_lsb_ = 0.0;
   double accel_mps2_per_lsb_ = 0.0;
+  InitPhase init_phase_ = InitPhase::idle;
+  double init_due_s_ = 0.0;
+  std::array<std::uint8_t, 5> wanted_config_{};  // SMPLRT_DIV..ACCEL_CONFIG2 as written
   std::array<std::uint8_t, 14> last_burst_{};
   bool have_last_burst_ = false;
   std::uint32_t stale_run_ = 0;

@@ -145,6 +145,10 @@ BoardPhysics::BoardPhysics(const SimulationParams& params)
         case FaultKind::stuck:
         case FaultKind::bus_errors:
           continue;  // register level
+        case FaultKind::mux_hang:
+        case FaultKind::stall:
+        case FaultKind::clock_step:
+          continue;  // board level (SimulatedBoard)
       }
       s.faults.push_back(fx);
     }

@@ -1,6 +1,9 @@
 #include "hal/sim/simulated_board.hpp"
 
+#include <time.h>
+
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 namespace imu::hal::sim {
@@ -65,6 +68,9 @@ SimulatedBoard::~SimulatedBoard() { bus_.set_observer(nullptr); }
 void SimulatedBoard::set_faults(std::vector<FaultSpec> faults) {
   faults_ = std::move(faults);
   managed_.assign(models_.size(), false);
+  fired_.assign(faults_.size(), false);
+  has_board_faults_ = std::any_of(faults_.begin(), faults_.end(),
+                                  [](const FaultSpec& f) { return board_level(f.kind); });
   for (const FaultSpec& f : faults_) {
     if (!register_level(f.kind)) continue;
     for (std::size_t k = 0; k < models_.size(); ++k) {
@@ -73,7 +79,52 @@ void SimulatedBoard::set_faults(std::vector<FaultSpec> faults) {
   }
 }
 
+double SimulatedBoard::wall_clock_offset_s() const {
+  const double t = sim_time_s();
+  double offset_s = 0.0;
+  for (const FaultSpec& f : faults_) {
+    // A step stays: the wall clock does not step back when the fault's window closes.
+    if (f.kind == FaultKind::clock_step && t >= f.start_s)
+      offset_s += f.magnitude != 0.0 ? f.magnitude : options_.default_clock_step_s;
+  }
+  return offset_s;
+}
+
+std::int64_t SimulatedBoard::wall_time_ns() const {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec +
+         std::llround(wall_clock_offset_s() * 1e9);
+}
+
+void SimulatedBoard::apply_board_faults(double t_s) {
+  for (std::size_t i = 0; i < faults_.size(); ++i) {
+    const FaultSpec& f = faults_[i];
+    if (fired_[i] || !(t_s >= f.start_s && t_s < f.end_s)) continue;
+    switch (f.kind) {
+      case FaultKind::mux_hang:
+        fired_[i] = true;
+        if (mux_) {
+          mux_->hang();  // until the RESET line is pulsed (mux_reset_line())
+          ++mux_hangs_;
+        }
+        break;
+      case FaultKind::stall: {
+        // Set before sleeping: the sleeper may move a ManualClock, and the next transfer
+        // must not stall again.
+        fired_[i] = true;
+        ++stalls_;
+        Sleeper& sleeper = options_.stall_sleeper != nullptr ? *options_.stall_sleeper : thread_sleeper_;
+        sleeper.sleep_for(f.magnitude > 0.0 ? f.magnitude : options_.default_stall_s);
+        break;
+      }
+      default: break;  // clock_step is read by wall_time_ns(); the rest are not board level
+    }
+  }
+}
+
 void SimulatedBoard::before_transfer(double t_s) {
+  if (has_board_faults_) apply_board_faults(t_s);
   for (std::size_t k = 0; k < models_.size(); ++k) {
     if (!managed_[k]) continue;
     DeviceFaults state;

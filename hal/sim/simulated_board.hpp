@@ -1,7 +1,8 @@
 // The register-level simulated board: a SimulatedI2cBus with a TCA9548A model at 0x70 and
 // one Mpu9250Model (with its AK8963) per sensor, all driven by one SignalSource and one
 // Clock. It applies the register-level faults of a run (disconnect, stuck, bus_errors) by
-// their time windows; the physics behind the SignalSource applies the others.
+// their time windows, and the board-level ones (mux_hang, stall, clock_step) at their start;
+// the physics behind the SignalSource applies the others.
 // Simulation time (what the SignalSource sees) = clock.now_s() - the clock at construction.
 // Not thread-safe: one sampler thread talks to it, as to a real bus.
 #pragma once
@@ -15,6 +16,7 @@
 #include "hal/bus_timing.hpp"
 #include "hal/clock.hpp"
 #include "hal/gpio_line.hpp"
+#include "hal/sleeper.hpp"
 #include "hal/sim/mpu9250_model.hpp"
 #include "hal/sim/signal_source.hpp"
 #include "hal/sim/simulated_i2c_bus.hpp"
@@ -41,6 +43,11 @@ struct SimulatedBoardOptions {
   std::uint64_t seed = 1;              // bus-error draws
   double reset_busy_s = 0.011;         // MPU silence after H_RESET
   double default_bus_error_rate = 0.05;  // for a bus_errors fault with magnitude 0
+  // How a stall fault blocks the bus: null = really wait (a ThreadSleeper); tests with a
+  // ManualClock pass a ManualClockSleeper so the stall moves simulated time only.
+  Sleeper* stall_sleeper = nullptr;
+  double default_stall_s = 0.05;
+  double default_clock_step_s = 3600.0;
 };
 
 class SimulatedBoard final : private TransferObserver {
@@ -77,8 +84,17 @@ class SimulatedBoard final : private TransferObserver {
   void set_faults(std::vector<FaultSpec> faults);
   const std::vector<FaultSpec>& faults() const { return faults_; }
 
+  // The board's wall clock: CLOCK_REALTIME plus the clock_step faults begun by now. Only
+  // header stamps may use it; nothing that feeds the filter.
+  double wall_clock_offset_s() const;
+  std::int64_t wall_time_ns() const;
+
+  std::uint64_t stalls() const { return stalls_; }        // stall faults that blocked the bus
+  std::uint64_t mux_hangs() const { return mux_hangs_; }  // mux_hang faults that struck
+
  private:
   void before_transfer(double t_s) override;
+  void apply_board_faults(double t_s);
 
   const Clock& clock_;
   double epoch_s_;
@@ -89,6 +105,11 @@ class SimulatedBoard final : private TransferObserver {
   std::vector<std::unique_ptr<Mpu9250Model>> models_;
   std::vector<FaultSpec> faults_;
   std::vector<bool> managed_;  // sensor k has register-level faults in the list
+  std::vector<bool> fired_;    // one-shot board-level faults (mux_hang, stall) already struck
+  bool has_board_faults_ = false;
+  std::uint64_t stalls_ = 0;
+  std::uint64_t mux_hangs_ = 0;
+  ThreadSleeper thread_sleeper_;
   FakeGpioOutput mux_reset_;
 };
 

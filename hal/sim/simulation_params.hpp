@@ -103,10 +103,21 @@ enum class FaultKind {
   saturation,  // the gyro is driven beyond full scale
   bus_errors,  // register level: transfers fail at rate `magnitude`
   mag_disturbance,  // extra magnetic field (uniform in the world, or a dipole on the board)
+  mux_hang,    // board level: the TCA9548A stops answering at start_s (NACKs, channels off)
+               // and stays so until its RESET line is pulsed; end_s is not used
+  stall,       // board level: the bus blocks once, for `magnitude` s (default 0.05), at the
+               // first transfer after start_s: the sampling loop comes late
+  clock_step,  // board level: the wall clock (CLOCK_REALTIME) steps by `magnitude` s (default
+               // 3600) at start_s; the monotonic clock, and so the filter, must not notice
 };
 
+// Faults that act on the board as a whole; their `sensor` is ignored.
+inline constexpr bool board_level(FaultKind kind) {
+  return kind == FaultKind::mux_hang || kind == FaultKind::stall || kind == FaultKind::clock_step;
+}
+
 // The physics applies spikes, bias_step, saturation and mag_disturbance; the register models
-// apply the others. A fault is active for start_s <= t < end_s.
+// apply disconnect, stuck and bus_errors; the SimulatedBoard applies the board-level ones. A fault is active for start_s <= t < end_s.
 struct FaultSpec {
   int sensor = 0;  // index in `sensors`; -1 = every sensor (a shock, a magnet near the board)
   FaultKind kind = FaultKind::disconnect;
@@ -116,6 +127,8 @@ struct FaultSpec {
   //   spikes: gyro spike size, rad/s (default 10)   bias_step: rad/s (default 0.05)
   //   saturation: extra rate, rad/s (default 50, beyond the 2000 dps full scale)
   //   mag_disturbance: field at the board origin, uT (default 20)   bus_errors: error rate
+  //   stall: how long the bus blocks, s (default 0.05)   clock_step: wall-clock step, s
+  //   (signed; default +3600)
   double magnitude = 0.0;
   // spikes: accelerometer spike size, m/s^2 (0 = default 50).
   double accel_magnitude_mps2 = 0.0;
@@ -203,6 +216,9 @@ inline std::optional<FaultKind> fault_kind_from_string(std::string_view s) {
   if (s == "saturation") return FaultKind::saturation;
   if (s == "bus_errors") return FaultKind::bus_errors;
   if (s == "mag_disturbance") return FaultKind::mag_disturbance;
+  if (s == "mux_hang") return FaultKind::mux_hang;
+  if (s == "stall") return FaultKind::stall;
+  if (s == "clock_step") return FaultKind::clock_step;
   return std::nullopt;
 }
 
@@ -215,6 +231,9 @@ inline constexpr std::string_view to_string(FaultKind kind) {
     case FaultKind::saturation: return "saturation";
     case FaultKind::bus_errors: return "bus_errors";
     case FaultKind::mag_disturbance: return "mag_disturbance";
+    case FaultKind::mux_hang: return "mux_hang";
+    case FaultKind::stall: return "stall";
+    case FaultKind::clock_step: return "clock_step";
   }
   return "unknown";
 }

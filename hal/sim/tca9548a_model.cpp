@@ -5,7 +5,7 @@ namespace imu::hal::sim {
 bool Tca9548aModel::on_address(std::uint16_t address, bool read, double t_s) {
   (void)read;
   (void)t_s;
-  addressed_ = address == address_;
+  addressed_ = !hung_ && address == address_;
   return addressed_;
 }
 
@@ -26,6 +26,8 @@ void Tca9548aModel::on_stop(double t_s) {
 }
 
 void Tca9548aModel::reset() {
+  ++resets_;
+  hung_ = false;
   control_ = 0;
   pending_ = 0;
   has_pending_ = false;

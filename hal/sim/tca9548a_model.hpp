@@ -1,6 +1,7 @@
 // Register model of the TCA9548A: one control register, bit c connects channel c. A write
 // takes effect at the STOP (as on the chip); a read returns the register; RESET (pin or
-// power-on) clears it.
+// power-on) clears it. A hung mux (the mux_hang fault: its state machine locked up) ACKs
+// nothing and connects no channel until RESET.
 #pragma once
 
 #include <cstdint>
@@ -18,9 +19,12 @@ class Tca9548aModel final : public I2cDeviceModel, public MuxRouting {
   std::uint8_t on_read_byte() override { return control_; }
   void on_stop(double t_s) override;
 
-  std::uint8_t active_channels() const override { return control_; }
+  std::uint8_t active_channels() const override { return hung_ ? std::uint8_t{0} : control_; }
 
-  void reset();  // the RESET pin asserted, or power-on
+  void reset();  // the RESET pin asserted, or power-on; also ends a hang
+  void hang() { hung_ = true; }
+  bool hung() const { return hung_; }
+  std::uint64_t resets() const { return resets_; }
   std::uint8_t control() const { return control_; }
   std::uint16_t address() const { return address_; }
   std::uint64_t control_writes() const { return writes_; }  // writes that reached a STOP
@@ -31,7 +35,9 @@ class Tca9548aModel final : public I2cDeviceModel, public MuxRouting {
   std::uint8_t pending_ = 0;
   bool has_pending_ = false;
   bool addressed_ = false;
+  bool hung_ = false;
   std::uint64_t writes_ = 0;
+  std::uint64_t resets_ = 0;
 };
 
 }  // namespace imu::hal::sim

@@ -1,0 +1,398 @@
+// The sampler under injected faults, on the register-level simulated board with a ManualClock
+// (deterministic: every cycle is 10 ms of simulated time, waits move the clock, nothing
+// sleeps). Each test injects one fault kind through sim.faults and asserts what the service
+// promises: the fused output keeps its rate and accuracy with the remaining sensors, a failed
+// sensor is marked within 50 ms, excluded, retried with backoff and readmitted only after it
+// passes its checks, a hung mux is recovered through its RESET line, every event is counted,
+// and wall-clock steps never reach the filter.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "ImuFusion.h"
+#include "daemon/accounting_bus.hpp"
+#include "daemon/config.hpp"
+#include "daemon/sampler.hpp"
+#include "daemon/service.hpp"
+#include "fusion/board_estimator.hpp"
+#include "hal/clock.hpp"
+#include "hal/imu_array_reader.hpp"
+#include "hal/sim/board_physics.hpp"
+#include "hal/sim/simulated_board.hpp"
+#include "hal/sleeper.hpp"
+#include "hal/tca9548a.hpp"
+
+namespace imu::daemon {
+namespace {
+
+using hal::sim::FaultKind;
+using hal::sim::FaultSpec;
+
+constexpr double kPeriod_s = 0.01;  // 100 Hz, the configured rate
+constexpr std::uint32_t kAllSensors = 0xF;
+
+Config sim_config() {
+  Config config = load_config(std::string(std::getenv("IMU_SOURCE_DIR")) + "/config/sim.yaml");
+  return config;
+}
+
+double angle_between_deg(const fusion::Quat& a, const fusion::Quat& b) {
+  const double dot = std::min(1.0, std::fabs(a.normalized().dot(b.normalized())));
+  return fusion::rad_to_deg(2.0 * std::acos(dot));
+}
+
+// The daemon's sampling path exactly as Service::build_board wires it for the simulated
+// board, but on a ManualClock, and with the mux RESET line wired to the mux model.
+class Rig {
+ public:
+  explicit Rig(std::vector<FaultSpec> faults, SamplerOptions options = {}, bool wire_mux_reset = true)
+      : config_(sim_config()) {
+    config_.sim.params.faults = std::move(faults);
+    physics_ = std::make_unique<hal::sim::BoardPhysics>(simulation_params(config_));
+    std::vector<hal::sim::SensorWiring> wiring = hal::sim::thesis_board_wiring();
+    hal::sim::SimulatedBoardOptions board_options;
+    board_options.seed = config_.sim.params.seed;
+    board_options.stall_sleeper = &sleeper_;
+    board_ = std::make_unique<hal::sim::SimulatedBoard>(wiring, *physics_, clock_, hal::kFastModeHz,
+                                                        config_.sim.params.faults, board_options);
+    bus_ = std::make_unique<AccountingBus>(board_->bus(), hal::kFastModeHz);
+    mux_ = std::make_unique<hal::Tca9548a>(*bus_, hal::Tca9548a::kDefaultAddress,
+                                           wire_mux_reset ? &board_->mux_reset_line() : nullptr);
+    std::vector<hal::ArraySensorConfig> sensors;
+    for (const SensorConfig& s : config_.board.sensors) {
+      hal::ArraySensorConfig a;
+      a.name = s.name;
+      a.mux_channel = s.mux_channel;
+      a.address = static_cast<std::uint16_t>(s.address);
+      a.chip = chip_config_from(s, config_.fusion.rate_hz);
+      sensors.push_back(a);
+    }
+    reader_ = std::make_unique<hal::ImuArrayReader>(*bus_, mux_.get(), std::move(sensors));
+    for (const auto& r : reader_->initialise(sleeper_)) EXPECT_FALSE(r.error) << r.error.message();
+    estimator_ = std::make_unique<fusion::BoardEstimator>(estimator_params_from_config(config_));
+    options.rate_hz = config_.fusion.rate_hz;
+    sampler_ = std::make_unique<Sampler>(*reader_, *bus_, *estimator_, clock_, sleeper_, options);
+  }
+
+  double sim_time_s() const { return board_->sim_time_s(); }
+
+  // Runs cycles until simulation time `until_s`, handing every record to `each`. Returns
+  // the number of cycles run.
+  int run_until(double until_s, const std::function<void(const CycleRecord&, double sim_t_s)>& each = {}) {
+    int cycles = 0;
+    for (int guard = 0; guard < 200000 && sim_time_s() < until_s; ++guard) {
+      clock_.advance(kPeriod_s);
+      sampler_->run_cycles_for_test(1);
+      ++cycles;
+      CycleRecord record;
+      int popped = 0;
+      while (sampler_->records().try_pop(record)) {
+        ++popped;
+        last_ = record;
+        if (each) each(record, sim_time_s());
+      }
+      EXPECT_EQ(popped, 1) << "one record per cycle";
+    }
+    return cycles;
+  }
+
+  double error_deg(const CycleRecord& r) const {
+    const fusion::Quat q(r.q_world_from_board[0], r.q_world_from_board[1], r.q_world_from_board[2],
+                         r.q_world_from_board[3]);
+    return angle_between_deg(q, physics_->truth(r.t_s - board_->epoch_s()).q_world_from_board);
+  }
+
+  hal::ManualClock& clock() { return clock_; }
+  hal::sim::SimulatedBoard& board() { return *board_; }
+  hal::ImuArrayReader& reader() { return *reader_; }
+  Sampler& sampler() { return *sampler_; }
+  const CycleRecord& last() const { return last_; }
+
+ private:
+  Config config_;
+  hal::ManualClock clock_{1000.0};
+  hal::ManualClockSleeper sleeper_{clock_};
+  std::unique_ptr<hal::sim::BoardPhysics> physics_;
+  std::unique_ptr<hal::sim::SimulatedBoard> board_;
+  std::unique_ptr<AccountingBus> bus_;
+  std::unique_ptr<hal::Tca9548a> mux_;
+  std::unique_ptr<hal::ImuArrayReader> reader_;
+  std::unique_ptr<fusion::BoardEstimator> estimator_;
+  std::unique_ptr<Sampler> sampler_;
+  CycleRecord last_{};
+};
+
+FaultSpec fault(int sensor, FaultKind kind, double start_s, double end_s, double magnitude = 0.0) {
+  FaultSpec f;
+  f.sensor = sensor;
+  f.kind = kind;
+  f.start_s = start_s;
+  f.end_s = end_s;
+  f.magnitude = magnitude;
+  return f;
+}
+
+// Converged and accurate with all four sensors before any fault: the reference the fault
+// tests are held to.
+TEST(SamplerFaults, FaultFreeRunIsAccurateWithEverySensorFused) {
+  Rig rig({});
+  double worst_deg = 0.0;
+  int fused_all = 0, counted = 0;
+  rig.run_until(12.0, [&](const CycleRecord& r, double t) {
+    if (t < 4.0) return;
+    ++counted;
+    worst_deg = std::max(worst_deg, rig.error_deg(r));
+    fused_all += r.sensors_used_mask == kAllSensors ? 1 : 0;
+    for (int k = 0; k < 4; ++k) EXPECT_EQ(r.sensors[static_cast<std::size_t>(k)].state, SensorState::ok);
+  });
+  EXPECT_TRUE(rig.last().initialised);
+  EXPECT_LT(worst_deg, 2.0);
+  EXPECT_EQ(fused_all, counted);
+  EXPECT_EQ(rig.sampler().events().sensor_failures, 0u);
+}
+
+TEST(SamplerFaults, DisconnectedSensorIsFailedWithin50msExcludedRetriedAndReadmittedAfterProbation) {
+  constexpr double kStart = 5.0, kEnd = 7.5;
+  Rig rig({fault(1, FaultKind::disconnect, kStart, kEnd)});
+  std::optional<double> failed_at, back_at, fused_again_at;
+  double worst_deg = 0.0;
+  int cycles_after_start = 0;
+  rig.run_until(14.0, [&](const CycleRecord& r, double t) {
+    const SensorCycleData& s1 = r.sensors[1];
+    if (t >= 4.0) worst_deg = std::max(worst_deg, rig.error_deg(r));
+    if (t >= kStart) ++cycles_after_start;
+    if (!failed_at && s1.state == SensorState::failed) failed_at = t;
+    if (failed_at && !back_at && s1.state != SensorState::failed) back_at = t;
+    if (back_at && !fused_again_at && (r.sensors_used_mask & 2u) != 0) fused_again_at = t;
+    if (t >= kStart + 0.05 && t < kEnd) {
+      EXPECT_EQ(r.sensors_used_mask & 2u, 0u) << "a disconnected sensor is not fused, t=" << t;
+      EXPECT_EQ(r.sensors_used_mask, kAllSensors & ~2u) << "the other three are, t=" << t;
+    }
+    EXPECT_EQ(r.sensors[0].state == SensorState::failed, false);
+  });
+  ASSERT_TRUE(failed_at);
+  EXPECT_GE(*failed_at, kStart);
+  EXPECT_LE(*failed_at - kStart, 0.05 + 1e-9) << "marked within 50 ms";
+  // Rate: one record every cycle, fault or not.
+  EXPECT_NEAR(cycles_after_start, (14.0 - kStart) / kPeriod_s, 2);
+  EXPECT_LT(worst_deg, 2.0) << "accuracy kept with the remaining three";
+  // Retries at +1 s (still disconnected) and then +2 s more (connected again): backoff.
+  ASSERT_TRUE(back_at);
+  EXPECT_GT(*back_at, kEnd);
+  EXPECT_NEAR(*back_at - *failed_at, 1.0 + 2.0, 0.05);
+  const SamplerEvents e = rig.sampler().events();
+  EXPECT_EQ(e.sensor_failures, 1u);
+  EXPECT_EQ(e.sensor_retries, 2u);
+  EXPECT_EQ(e.sensor_recoveries, 1u);
+  EXPECT_EQ(e.sensor_resumes, 1u) << "registers were kept: resumed without a reset";
+  // Readmission only after probation: back on the bus is not fused yet.
+  ASSERT_TRUE(fused_again_at) << "readmitted by the end";
+  EXPECT_GE(*fused_again_at - *back_at, 0.5) << "fused only after agreeing for a while";
+  EXPECT_EQ(rig.last().sensors_used_mask, kAllSensors);
+  // Counted in health: the read errors of the outage.
+  EXPECT_GT(rig.last().sensors[1].read_errors, 100u);
+  EXPECT_EQ(rig.last().sensors[0].read_errors, 0u);
+}
+
+TEST(SamplerFaults, PermanentDisconnectIsRetriedWithDoublingIntervalUpToTheCap) {
+  SamplerOptions options;
+  options.retry_period_s = 0.5;
+  options.retry_max_s = 4.0;
+  Rig rig({fault(2, FaultKind::disconnect, 2.0, 1e300)}, options);
+  std::vector<double> retry_times;
+  std::uint64_t retries = 0;
+  rig.run_until(30.0, [&](const CycleRecord&, double t) {
+    const std::uint64_t now = rig.sampler().events().sensor_retries;
+    if (now != retries) retry_times.push_back(t);
+    retries = now;
+  });
+  ASSERT_GE(retry_times.size(), 6u);
+  const double expected[] = {1.0, 2.0, 4.0, 4.0, 4.0};  // 0.5 -> 1 -> 2 -> 4 (cap) -> 4
+  for (std::size_t i = 0; i + 1 < retry_times.size() && i < 5; ++i)
+    EXPECT_NEAR(retry_times[i + 1] - retry_times[i], expected[i], 0.021) << "interval " << i;
+  EXPECT_EQ(rig.sampler().events().sensor_recoveries, 0u);
+  EXPECT_EQ(rig.last().sensors[2].state, SensorState::failed);
+  EXPECT_EQ(rig.last().sensors_used_mask, kAllSensors & ~4u);
+}
+
+TEST(SamplerFaults, FrozenRegistersAreFailedWithin50msAndOnlyAResetBringsTheSensorBack) {
+  constexpr double kStart = 5.0, kEnd = 7.5;
+  Rig rig({fault(3, FaultKind::stuck, kStart, kEnd)});
+  std::optional<double> failed_at;
+  double worst_deg = 0.0, longest_cycle_us = 0.0;
+  rig.run_until(14.0, [&](const CycleRecord& r, double t) {
+    if (t >= 4.0) worst_deg = std::max(worst_deg, rig.error_deg(r));
+    longest_cycle_us = std::max(longest_cycle_us, r.loop.cycle_time_us);
+    if (!failed_at && r.sensors[3].state == SensorState::failed) failed_at = t;
+    if (t >= kStart + 0.05 && t < kEnd) {
+      EXPECT_EQ(r.sensors_used_mask & 8u, 0u) << t;
+    }
+  });
+  ASSERT_TRUE(failed_at);
+  EXPECT_LE(*failed_at - kStart, 0.05 + 1e-9);
+  EXPECT_LT(worst_deg, 2.0);
+  const SamplerEvents e = rig.sampler().events();
+  // A frozen chip still answers: the retry re-initialises it (no resume), and while it is
+  // still frozen that fails again; after the window it stays.
+  EXPECT_EQ(e.sensor_resumes, 0u);
+  // The reset's 150 ms of start-up waits pass between cycles: no cycle takes a period.
+  EXPECT_LT(longest_cycle_us, 1e6 * kPeriod_s) << "re-initialisation never blocks the loop";
+  EXPECT_GE(e.sensor_recoveries, 1u);
+  EXPECT_GE(e.sensor_failures, e.sensor_recoveries);
+  EXPECT_NE(rig.last().sensors[3].state, SensorState::failed);
+  EXPECT_EQ(rig.last().sensors_used_mask, kAllSensors);
+}
+
+TEST(SamplerFaults, HungMuxIsResetThroughItsResetLineAndEverySensorResumes) {
+  constexpr double kHang = 5.0;
+  Rig rig({fault(-1, FaultKind::mux_hang, kHang, 1e300)});
+  std::optional<double> all_failed_at, all_back_at;
+  std::uint32_t resets_before = 0;
+  rig.run_until(kHang - 0.5, [&](const CycleRecord& r, double) { resets_before = r.reset_counter; });
+  double worst_after_deg = 0.0;
+  rig.run_until(12.0, [&](const CycleRecord& r, double t) {
+    bool all_failed = true, none_failed = true;
+    for (int k = 0; k < 4; ++k) {
+      const bool failed = r.sensors[static_cast<std::size_t>(k)].state == SensorState::failed;
+      all_failed = all_failed && failed;
+      none_failed = none_failed && !failed;
+    }
+    if (!all_failed_at && all_failed) all_failed_at = t;
+    if (all_failed_at && !all_back_at && none_failed) all_back_at = t;
+    if (all_back_at && t > *all_back_at + 3.0) worst_after_deg = std::max(worst_after_deg, rig.error_deg(r));
+  });
+  EXPECT_EQ(rig.board().mux_hangs(), 1u);
+  ASSERT_TRUE(all_failed_at);
+  EXPECT_LE(*all_failed_at - kHang, 0.05 + 1e-9);
+  ASSERT_TRUE(all_back_at) << "recovered through the RESET line";
+  EXPECT_LE(*all_back_at - *all_failed_at, 0.05);
+  const SamplerEvents e = rig.sampler().events();
+  EXPECT_EQ(e.mux_hangs, 1u);
+  EXPECT_EQ(e.mux_resets, 1u);
+  EXPECT_EQ(e.mux_reset_failures, 0u);
+  EXPECT_EQ(e.sensor_resumes, 4u) << "the sensors kept their registers";
+  EXPECT_EQ(rig.reader().mux_resets(), 1u);
+  // The line was pulsed: asserted then released.
+  const std::vector<bool>& pulses = rig.board().mux_reset_line().history();
+  ASSERT_EQ(pulses.size(), 2u);
+  EXPECT_TRUE(pulses[0]);
+  EXPECT_FALSE(pulses[1]);
+  EXPECT_FALSE(rig.board().mux()->hung());
+  EXPECT_EQ(rig.last().sensors_used_mask, kAllSensors);
+  EXPECT_LT(worst_after_deg, 2.0);
+  // Whether the outage made the output jump is the filter's call; if it did, the reset
+  // counter says so, and it never goes back.
+  EXPECT_GE(rig.last().reset_counter, resets_before);
+}
+
+TEST(SamplerFaults, HungMuxWithoutResetLineIsReportedAndRetriedWithBackoffNotHammered) {
+  Rig rig({fault(-1, FaultKind::mux_hang, 3.0, 1e300)}, {}, /*wire_mux_reset=*/false);
+  rig.run_until(10.0);
+  const SamplerEvents e = rig.sampler().events();
+  EXPECT_EQ(e.mux_hangs, 1u);
+  EXPECT_EQ(e.mux_resets, 0u);
+  // Attempts at 3.03 s, then +1, +2, +4 s: four in seven seconds, not one per cycle.
+  EXPECT_GE(e.mux_reset_failures, 3u);
+  EXPECT_LE(e.mux_reset_failures, 4u);
+  for (int k = 0; k < 4; ++k) EXPECT_EQ(rig.last().sensors[static_cast<std::size_t>(k)].state, SensorState::failed);
+}
+
+TEST(SamplerFaults, IntermittentBusErrorsOnOneSensorCostNeitherRateNorAccuracy) {
+  Rig rig({fault(0, FaultKind::bus_errors, 4.0, 12.0, 0.2)});
+  double worst_deg = 0.0;
+  int cycles = 0;
+  rig.run_until(12.0, [&](const CycleRecord& r, double t) {
+    if (t < 4.0) return;
+    ++cycles;
+    worst_deg = std::max(worst_deg, rig.error_deg(r));
+    EXPECT_EQ(r.sensors_used_mask & 0xEu, 0xEu) << "the healthy three are always fused, t=" << t;
+  });
+  EXPECT_NEAR(cycles, 800, 2);
+  EXPECT_LT(worst_deg, 2.0);
+  // At 20 % per transfer the sensor loses many reads; they are all counted.
+  EXPECT_GT(rig.last().sensors[0].read_errors, 100u);
+  EXPECT_GT(rig.board().counters().bus_errors, 100u);
+}
+
+TEST(SamplerFaults, SpikesBiasStepAndSaturationOnOneSensorAreOutvoted) {
+  for (const FaultKind kind : {FaultKind::spikes, FaultKind::bias_step, FaultKind::saturation}) {
+    SCOPED_TRACE(std::string(hal::sim::to_string(kind)));
+    const double magnitude = kind == FaultKind::bias_step ? 0.2 : 0.0;
+    Rig rig({fault(2, kind, 5.0, 9.0, magnitude)});
+    double worst_deg = 0.0;
+    bool excluded_seen = false;
+    rig.run_until(11.0, [&](const CycleRecord& r, double t) {
+      if (t < 4.0) return;
+      worst_deg = std::max(worst_deg, rig.error_deg(r));
+      if (t > 5.5 && t < 9.0 && (r.sensors_used_mask & 4u) == 0) excluded_seen = true;
+      EXPECT_EQ(r.sensors_used_mask & 0xBu, 0xBu) << t;
+    });
+    EXPECT_LT(worst_deg, 2.0);
+    if (kind != FaultKind::spikes) {
+      EXPECT_TRUE(excluded_seen);
+    }
+    EXPECT_GT(rig.last().sensors[2].rejections, 0u);
+    // Not a bus fault: the sampler never failed it.
+    EXPECT_EQ(rig.sampler().events().sensor_failures, 0u);
+  }
+}
+
+TEST(SamplerFaults, MagneticDisturbanceIsFlaggedAndHeadingHolds) {
+  hal::sim::FaultSpec magnet = fault(-1, FaultKind::mag_disturbance, 5.0, 9.0, 30.0);
+  magnet.direction = fusion::Vec3(1.0, 0.0, 0.0);
+  Rig rig({magnet});
+  double worst_deg = 0.0;
+  bool flagged = false;
+  rig.run_until(11.0, [&](const CycleRecord& r, double t) {
+    if (t < 4.0) return;
+    worst_deg = std::max(worst_deg, rig.error_deg(r));
+    if (t > 5.0 && t < 9.0 && (r.flags & imu_fusion_msg_ATTITUDE_MAG_DISTURBED) != 0) flagged = true;
+  });
+  EXPECT_TRUE(flagged) << "ATTITUDE_MAG_DISTURBED raised";
+  EXPECT_LT(worst_deg, 3.0);
+}
+
+TEST(SamplerFaults, StalledCycleIsMeasuredAndHarmless) {
+  Rig rig({fault(-1, FaultKind::stall, 5.0, 1e300, 0.06)});
+  double worst_deg = 0.0, longest_cycle_us = 0.0;
+  rig.run_until(10.0, [&](const CycleRecord& r, double t) {
+    if (t < 4.0) return;
+    worst_deg = std::max(worst_deg, rig.error_deg(r));
+    longest_cycle_us = std::max(longest_cycle_us, r.loop.cycle_time_us);
+  });
+  EXPECT_EQ(rig.board().stalls(), 1u);
+  EXPECT_GE(longest_cycle_us, 59000.0) << "the late cycle shows in the loop statistics";
+  EXPECT_LT(worst_deg, 2.0);
+  EXPECT_EQ(rig.sampler().events().sensor_failures, 0u) << "late is not failed";
+  EXPECT_EQ(rig.last().sensors_used_mask, kAllSensors);
+}
+
+// Wall time never reaches the filter: a run whose wall clock steps by an hour (and back by
+// two) gives bit-identical output and timestamps to one without.
+TEST(SamplerFaults, WallClockStepsNeverReachTheFilter) {
+  Rig stepped({fault(-1, FaultKind::clock_step, 3.0, 1e300, 3600.0), fault(-1, FaultKind::clock_step, 5.0, 1e300, -7200.0)});
+  Rig plain({});
+  std::vector<CycleRecord> a, b;
+  stepped.run_until(7.0, [&](const CycleRecord& r, double) { a.push_back(r); });
+  plain.run_until(7.0, [&](const CycleRecord& r, double) { b.push_back(r); });
+  EXPECT_NEAR(stepped.board().wall_clock_offset_s(), -3600.0, 1e-9);
+  EXPECT_NEAR(static_cast<double>(stepped.board().wall_time_ns()) * 1e-9 -
+                  static_cast<double>(plain.board().wall_time_ns()) * 1e-9,
+              -3600.0, 5.0);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a[i].t_s, b[i].t_s) << i;
+    for (int j = 0; j < 4; ++j) ASSERT_EQ(a[i].q_world_from_board[j], b[i].q_world_from_board[j]) << i;
+    if (i > 0) {
+      ASSERT_GT(a[i].t_s, a[i - 1].t_s);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace imu::daemon

@@ -1,0 +1,5 @@
+hard_iron_uT: [0, 0, 0]
+soft_iron: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+gyro_bias_radps: [0.01, -0.02, 0.003]
+accel_bias_mps2: [0.1, 0, -0.05]
+accel_correction: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
