@@ -117,14 +117,17 @@ constexpr std::array<Named<hal::sim::MotionKind>, 6> kMotionKinds{{{hal::sim::Mo
                                                                    {hal::sim::MotionKind::combined, "combined"},
                                                                    {hal::sim::MotionKind::tumble, "tumble"},
                                                                    {hal::sim::MotionKind::spin, "spin"}}};
-constexpr std::array<Named<hal::sim::FaultKind>, 7> kFaultKinds{
+constexpr std::array<Named<hal::sim::FaultKind>, 10> kFaultKinds{
     {{hal::sim::FaultKind::disconnect, "disconnect"},
      {hal::sim::FaultKind::stuck, "stuck"},
      {hal::sim::FaultKind::spikes, "spikes"},
      {hal::sim::FaultKind::bias_step, "bias_step"},
      {hal::sim::FaultKind::saturation, "saturation"},
      {hal::sim::FaultKind::bus_errors, "bus_errors"},
-     {hal::sim::FaultKind::mag_disturbance, "mag_disturbance"}}};
+     {hal::sim::FaultKind::mag_disturbance, "mag_disturbance"},
+     {hal::sim::FaultKind::mux_hang, "mux_hang"},
+     {hal::sim::FaultKind::stall, "stall"},
+     {hal::sim::FaultKind::clock_step, "clock_step"}}};
 
 constexpr std::array<int, 2> kBusSpeeds{100000, 400000};
 constexpr std::array<int, 2> kSensorAddresses{0x68, 0x69};
@@ -1400,7 +1403,8 @@ void describe_fault(V& v, hal::sim::FaultSpec& f) {
   }
   v.real({"magnitude", "", "Size by kind, 0 = the kind's default: spikes gyroscope spike rad/s (10); bias_step rad/s "
                            "(0.05); saturation extra rate rad/s (50); mag_disturbance field at the board origin uT "
-                           "(20); bus_errors failure rate 0 to 1."},
+                           "(20); bus_errors failure rate 0 to 1; stall how long the bus blocks, s (0.05); clock_step wall-clock step, s "
+                           "(3600); mux_hang none (until the RESET line is pulsed)."},
          f.magnitude, closed(0.0, 1e6));
   v.real({"accel_magnitude_mps2", "m/s^2", "spikes: accelerometer spike size; 0 = default (50)."},
          f.accel_magnitude_mps2, closed(0.0, 1e4));

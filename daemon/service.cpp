@@ -217,8 +217,12 @@ void Service::build_board() {
     }
   }
   bus_ = std::make_unique<AccountingBus>(*raw_bus, static_cast<double>(board.bus_speed_hz));
-  if (board.mux.enabled)
-    mux_ = std::make_unique<hal::Tca9548a>(*bus_, static_cast<std::uint16_t>(board.mux.address), mux_reset_.get());
+  if (board.mux.enabled) {
+    // The simulated board has its own RESET line into the mux model, so a hung mux is
+    // recovered the same way as on hardware.
+    hal::GpioOutput* reset_line = sim_board_ ? &sim_board_->mux_reset_line() : mux_reset_.get();
+    mux_ = std::make_unique<hal::Tca9548a>(*bus_, static_cast<std::uint16_t>(board.mux.address), reset_line);
+  }
   reader_ = std::make_unique<hal::ImuArrayReader>(*bus_, mux_.get(), std::move(sensors));
   const std::vector<hal::SensorInitResult> results = reader_->initialise(sleeper_);
   for (std::size_t k = 0; k < results.size(); ++k) {
@@ -304,6 +308,7 @@ void Service::build_control() {
 }
 
 nlohmann::json Service::status_json() {
+  const SamplerEvents events = sampler_->events();
   std::lock_guard<std::mutex> lock(mutex_);
   const CycleRecord& r = latest_;
   nlohmann::json sensors = nlohmann::json::array();
@@ -365,6 +370,14 @@ nlohmann::json Service::status_json() {
             {"bus_time_us", bus_time_us_},
             {"realtime", sampler_->realtime_outcome().fifo},
             {"memory_locked", sampler_->realtime_outcome().memory_locked}}},
+          {"faults",
+           {{"sensor_failures", events.sensor_failures},
+            {"sensor_retries", events.sensor_retries},
+            {"sensor_recoveries", events.sensor_recoveries},
+            {"sensor_resumes", events.sensor_resumes},
+            {"mux_hangs", events.mux_hangs},
+            {"mux_resets", events.mux_resets},
+            {"mux_reset_failures", events.mux_reset_failures}}},
           {"dds",
            {{"domain_id", config_.dds.domain_id},
             {"topic_prefix", config_.dds.topic_prefix},
@@ -395,6 +408,8 @@ void Service::publisher_main() {
     if (reader_->init_result(k).error) last_state[static_cast<std::size_t>(k)] = SensorState::failed;
   }
   std::uint32_t last_resets = 0;
+  SamplerEvents last_events{};
+  int events_check = 0;
   CycleRecord record;
   std::vector<SensorHealthInfo> sensor_info;
   for (const SensorConfig& s : config_.board.sensors)
@@ -413,19 +428,36 @@ void Service::publisher_main() {
     if (calibration_changed_.exchange(false)) publisher_->publish_calibration(calibration_info(), realtime_ns());
     while (sampler_->records().try_pop(record)) {
       any = true;
-      publisher_->publish_cycle(record, realtime_of(record.t_s, clock_));
+      // Wall time only ever reaches header stamps; on the simulated board a clock_step fault
+      // steps it (read-only: the fault list does not change while running).
+      const std::int64_t wall_step_ns =
+          sim_board_ ? std::llround(sim_board_->wall_clock_offset_s() * 1e9) : std::int64_t{0};
+      publisher_->publish_cycle(record, realtime_of(record.t_s, clock_) + wall_step_ns);
       if (session) session->feed(record);
       ++window_records;
       for (int k = 0; k < record.sensor_count; ++k) {
         const SensorState state = record.sensors[static_cast<std::size_t>(k)].state;
         if (state != last_state[static_cast<std::size_t>(k)]) {
           const auto level = state == SensorState::ok ? spdlog::level::info : spdlog::level::warn;
-          limited.log("sensor " + config_.board.sensors[static_cast<std::size_t>(k)].name, level,
-                      "sensor {}: {} -> {} (errno {})", config_.board.sensors[static_cast<std::size_t>(k)].name,
-                      to_string(last_state[static_cast<std::size_t>(k)]), to_string(state),
-                      record.sensors[static_cast<std::size_t>(k)].last_errno);
+          const int error_number = record.sensors[static_cast<std::size_t>(k)].last_errno;
+          const std::string cause =
+              state == SensorState::ok || error_number == 0 ? std::string() : " (" + std::string(std::strerror(error_number)) + ")";
+          limited.log("sensor " + config_.board.sensors[static_cast<std::size_t>(k)].name, level, "sensor {}: {} -> {}{}",
+                      config_.board.sensors[static_cast<std::size_t>(k)].name,
+                      to_string(last_state[static_cast<std::size_t>(k)]), to_string(state), cause);
           last_state[static_cast<std::size_t>(k)] = state;
         }
+      }
+      if (++events_check == 10) {  // ~10 Hz is often enough for these counters
+        events_check = 0;
+        const SamplerEvents events = sampler_->events();
+        if (events.mux_resets != last_events.mux_resets)
+          limited.log("mux reset", spdlog::level::warn, "multiplexer stopped answering: RESET pulsed ({} so far)",
+                      events.mux_resets);
+        if (events.mux_reset_failures != last_events.mux_reset_failures)
+          limited.log("mux reset failure", spdlog::level::err,
+                      "multiplexer stopped answering and cannot be reset (no RESET line or GPIO error)");
+        last_events = events;
       }
       if (record.reset_counter != last_resets) {
         spdlog::info("filter output reset (reset counter {})", record.reset_counter);
