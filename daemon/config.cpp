@@ -76,7 +76,6 @@ struct RealLimits {
 };
 constexpr RealLimits closed(double lo, double hi) { return {lo, hi, false, false}; }
 constexpr RealLimits positive(double hi) { return {0.0, hi, true, false}; }
-constexpr RealLimits at_least(double lo) { return {lo, std::numeric_limits<double>::max(), false, false}; }
 
 enum class IntStyle { decimal, hex, octal };
 

@@ -120,7 +120,6 @@ class Service {
   double measured_rate_hz_ = 0.0;
   double bus_time_us_ = 0.0;
   DdsPublisher::Subscribers subscribers_{};
-  std::uint64_t records_published_ = 0;
   std::vector<std::string> init_messages_;
   // The calibration the sampler applies, per sensor (the service's own copy: the estimator's
   // belongs to the sampling thread).
