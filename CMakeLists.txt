@@ -51,6 +51,9 @@ add_subdirectory(idl)
 add_subdirectory(daemon)
 add_subdirectory(tools)
 
+# Install layout and the Debian package.
+include(cmake/packaging.cmake)
+
 if(IMU_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
