@@ -63,12 +63,16 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
   const double tilt_var = params_.init_tilt_std_rad * params_.init_tilt_std_rad;
   const double heading_var = params_.init_heading_std_rad * params_.init_heading_std_rad;
   const double bias_var = params_.init_bias_std_radps * params_.init_bias_std_radps;
-  const Mat3 P_bb = relearn ? Mat3(s.P.bottomRightCorner<3, 3>()) : Mat3(bias_var * Mat3::Identity());
+  const Mat3 P_bb = relearn ? Mat3(s.P.block<3, 3>(3, 3)) : Mat3(bias_var * Mat3::Identity());
   s.P.setZero();
   s.P(0, 0) = tilt_var;
   s.P(1, 1) = tilt_var;
   s.P(2, 2) = relearn ? heading_var : kPiD * kPiD;  // unknown until a field is seen
-  s.P.bottomRightCorner<3, 3>() = P_bb;
+  s.P.block<3, 3>(3, 3) = P_bb;
+  const double lin_std = params_.accel_lin_floor_mps2 / params_.gravity_mps2;
+  s.P(6, 6) = lin_std * lin_std;
+  s.P(7, 7) = lin_std * lin_std;
+  s.lin_dir.setZero();
   if (!relearn) s.gyro_bias_radps.setZero();
   s.initialised = true;
   s.acc_lp_valid = false;
@@ -133,6 +137,11 @@ Vec3 AttitudeEkf::lowpass_accel(const Vec3& x, double dt_s) {
     s.acc_lp_s1 = (1.0 - s.acc_lp_b0) * x;
     s.acc_lp_s2 = (s.acc_lp_b2 - s.acc_lp_a2) * x;
     s.acc_lp_valid = true;
+    // The rotation-integral filter starts in steady state too: no memory of other attitudes.
+    s.acc_G.setZero();
+    s.acc_J_s1.setZero();
+    s.acc_J_s2.setZero();
+    s.acc_J.setZero();
   }
   const Vec3 y = s.acc_lp_b0 * x + s.acc_lp_s1;
   s.acc_lp_s1 = s.acc_lp_b1 * x - s.acc_lp_a1 * y + s.acc_lp_s2;
@@ -140,16 +149,33 @@ Vec3 AttitudeEkf::lowpass_accel(const Vec3& x, double dt_s) {
   return y;
 }
 
-void AttitudeEkf::apply_correction(const Vec6& dx) {
+void AttitudeEkf::lowpass_rotation_integral() {
+  // The same filter (coefficients of the last lowpass_accel) on G = ∫R dt; J = G − LP[G].
+  // Re-centring keeps G and the states bounded: the filter has unit DC gain, so subtracting
+  // a constant from its input shifts its states by their steady-state values for it.
+  AttitudeEkfState& s = state_;
+  const Mat3 G = s.acc_G;
+  const Mat3 y = s.acc_lp_b0 * G + s.acc_J_s1;
+  s.acc_J_s1 = s.acc_lp_b1 * G - s.acc_lp_a1 * y + s.acc_J_s2;
+  s.acc_J_s2 = s.acc_lp_b2 * G - s.acc_lp_a2 * y;
+  s.acc_J = G - y;
+  s.acc_J_s1 -= (1.0 - s.acc_lp_b0) * G;
+  s.acc_J_s2 -= (s.acc_lp_b2 - s.acc_lp_a2) * G;
+  s.acc_G.setZero();
+}
+
+void AttitudeEkf::apply_correction(const EkfVec& dx) {
   AttitudeEkfState& s = state_;
   if (s.acc_lp_valid) {
-    // The low-pass holds world-frame vectors: they turn with the world estimate.
-    const Vec3 dtheta = dx.head<3>();
+    // The low-pass holds world-frame vectors of past attitudes: they turn with the world
+    // estimate, and with what the bias correction says about the past (J·dbias).
+    const Vec3 dtheta = dx.head<3>() + s.acc_J * dx.segment<3>(3);
     s.acc_lp_s1 += dtheta.cross(s.acc_lp_s1);
     s.acc_lp_s2 += dtheta.cross(s.acc_lp_s2);
   }
+  s.lin_dir += dx.tail<2>();
   s.q_enu_from_board = (quat_exp(dx.head<3>()) * s.q_enu_from_board).normalized();
-  s.gyro_bias_radps += dx.tail<3>();
+  s.gyro_bias_radps += dx.segment<3>(3);
   const double lim = params_.max_bias_radps;
   s.gyro_bias_radps = s.gyro_bias_radps.cwiseMax(-lim).cwiseMin(lim);
 }
@@ -165,7 +191,7 @@ void AttitudeEkf::update_rest_gyro(const Vec3& gyro_radps, double dt_s, double n
   const double th = params_.rest_gyro_threshold_radps;
   // The rate itself must be small too (a slow steady turn has low variance), allowing for
   // the bias still unknown.
-  const double bias_std = std::sqrt(std::max(0.0, s.P.bottomRightCorner<3, 3>().diagonal().maxCoeff()));
+  const double bias_std = std::sqrt(std::max(0.0, s.P.block<3, 3>(3, 3).diagonal().maxCoeff()));
   const bool gyro_ok = (gyro_radps - s.rest_gyro_lp_radps).squaredNorm() < th * th &&
                        (s.rest_gyro_lp_radps - s.gyro_bias_radps).norm() < th + 3.0 * bias_std;
   if (gyro_ok && s.rest_accel_ok) {
@@ -178,12 +204,12 @@ void AttitudeEkf::update_rest_gyro(const Vec3& gyro_radps, double dt_s, double n
   // Zero-rate update: the gyro reads its bias. Three scalar updates (H = unit rows on the
   // bias block) cost less than one 3x3 inverse.
   const double r = noise_var * params_.rest_bias_noise_factor * params_.rest_bias_noise_factor;
-  Vec6 dx = Vec6::Zero();
+  EkfVec dx = EkfVec::Zero();
   for (int i = 0; i < 3; ++i) {
     const int j = 3 + i;
     const double innov = gyro_radps[i] - (s.gyro_bias_radps[i] + dx[j]);
     const double S = s.P(j, j) + r;
-    const Vec6 k = s.P.col(j) / S;
+    const EkfVec k = s.P.col(j) / S;
     dx += k * innov;
     s.P.noalias() -= (k * S) * k.transpose();
   }
@@ -214,8 +240,9 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   // Error dynamics in the world frame: dtheta' = dtheta - R·dbias·dt. With M = R·dt and
   // P = [A B; B^T C]: A' = A - M B^T - B M^T + M C M^T + Qa, B' = B - M C, C' = C + Qb.
   const Mat3 M = s.q_enu_from_board.toRotationMatrix() * dt_s;
-  const Mat3 C = s.P.bottomRightCorner<3, 3>();
-  const Mat3 B = s.P.topRightCorner<3, 3>();
+  if (params_.accel_lp_tau_s > 0.0) s.acc_G += M;
+  const Mat3 C = s.P.block<3, 3>(3, 3);
+  const Mat3 B = s.P.block<3, 3>(0, 3);
   const Mat3 MC = M * C;
   const Mat3 MBt = M * B.transpose();
   Mat3 A = s.P.topLeftCorner<3, 3>();
@@ -226,10 +253,28 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   A.diagonal().array() += q_att;
   const Mat3 B_new = B - MC;
   s.P.topLeftCorner<3, 3>() = 0.5 * (A + A.transpose());
-  s.P.topRightCorner<3, 3>() = B_new;
-  s.P.bottomLeftCorner<3, 3>() = B_new.transpose();
+  s.P.block<3, 3>(0, 3) = B_new;
+  s.P.block<3, 3>(3, 0) = B_new.transpose();
   const double q_bias = params_.gyro_bias_random_walk_radps_rts * params_.gyro_bias_random_walk_radps_rts * dt_s;
-  s.P.bottomRightCorner<3, 3>().diagonal().array() += q_bias;
+  s.P.block<3, 3>(3, 3).diagonal().array() += q_bias;
+  // Linear-acceleration direction: first-order Gauss–Markov, d' = φ·d + w, with the
+  // stationary variance the measured linear-acceleration level gives.
+  const double phi = std::exp(-dt_s / std::max(params_.accel_lin_corr_s, 1e-3));
+  const double g = params_.gravity_mps2;
+  const double lin_var = (params_.accel_lin_floor_mps2 * params_.accel_lin_floor_mps2 +
+                          (s.acc_lin_valid ? params_.accel_lin_gain * params_.accel_lin_gain * s.acc_lin_var_mps2sq / 3.0
+                                           : 0.0)) /
+                         (g * g);
+  const Eigen::Matrix<double, 3, 2> Pad = s.P.block<3, 2>(0, 6);
+  const Eigen::Matrix<double, 3, 2> Pbd = s.P.block<3, 2>(3, 6);
+  const Eigen::Matrix<double, 3, 2> Pad_new = phi * (Pad - M * Pbd);
+  s.P.block<3, 2>(0, 6) = Pad_new;
+  s.P.block<2, 3>(6, 0) = Pad_new.transpose();
+  s.P.block<3, 2>(3, 6) = phi * Pbd;
+  s.P.block<2, 3>(6, 3) = phi * Pbd.transpose();
+  s.P.block<2, 2>(6, 6) *= phi * phi;
+  s.P.block<2, 2>(6, 6).diagonal().array() += lin_var * (1.0 - phi * phi);
+  s.lin_dir *= phi;
 
   update_rest_gyro(gyro_radps, dt_s, var);
   return true;
@@ -262,7 +307,14 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
     return false;
   }
   Vec3 v = s.q_enu_from_board * accel_mps2;  // specific force in the world
-  if (params_.accel_lp_tau_s > 0.0 && dt > 0.0) v = lowpass_accel(v, dt);
+  const bool lowpassed = params_.accel_lp_tau_s > 0.0 && dt > 0.0;
+  if (lowpassed) {
+    v = lowpass_accel(v, dt);
+    lowpass_rotation_integral();
+  } else {
+    s.acc_J.setZero();
+    s.acc_G.setZero();
+  }
   if (params_.accel_lin_gain > 0.0 && dt > 0.0) {
     const Vec3 lin = v - Vec3(0.0, 0.0, g);  // low-passed linear acceleration + g × tilt error
     if (!s.acc_lin_valid) {
@@ -282,18 +334,23 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
     return false;
   }
   const Vec3 u = v / n_lp;  // measured "up" in the world
-  // Small-angle model: u ≈ up + up × dtheta ⇒ u_x = -dtheta_y, u_y = dtheta_x.
-  const Eigen::Vector2d nu(u.x(), u.y());
+  // Model (see the header): u_xy = up × (dtheta + J·dbias) + lin_dir + white noise, where
+  // up × x = (−x_y, x_x). H = [Hθ, Hθ·J, I2] with Hθ = [[0, −1, 0], [1, 0, 0]].
+  Eigen::Matrix<double, 2, kEkfStates> H = Eigen::Matrix<double, 2, kEkfStates>::Zero();
+  H(0, 1) = -1.0;
+  H(1, 0) = 1.0;
+  H.block<1, 3>(0, 3) = -s.acc_J.row(1);
+  H.block<1, 3>(1, 3) = s.acc_J.row(0);
+  H(0, 6) = 1.0;
+  H(1, 7) = 1.0;
+  const Eigen::Vector2d nu = Eigen::Vector2d(u.x(), u.y()) - s.lin_dir;
   const double gain = params_.accel_norm_error_gain * dnorm / g;
   const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_radps.norm();
-  const double lin_var = s.acc_lin_valid ? params_.accel_lin_gain * params_.accel_lin_gain * s.acc_lin_var_mps2sq / (g * g) : 0.0;
   const double r = var / (g * g) + params_.accel_motion_std_rad * params_.accel_motion_std_rad + gain * gain +
-                   rate_std * rate_std + lin_var;
-  Eigen::Matrix<double, 6, 2> PHt;
-  PHt.col(0) = -s.P.col(1);
-  PHt.col(1) = s.P.col(0);
-  Eigen::Matrix2d S;
-  S << s.P(1, 1) + r, -s.P(1, 0), -s.P(0, 1), s.P(0, 0) + r;
+                   rate_std * rate_std;
+  const Eigen::Matrix<double, kEkfStates, 2> PHt = s.P * H.transpose();
+  Eigen::Matrix2d S = H * PHt;
+  S.diagonal().array() += r;
   Eigen::Matrix2d S_inv = S.inverse();
   const double m2 = nu.dot(S_inv * nu);
   s.accel_rejected = false;
@@ -302,17 +359,9 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
     S_inv *= params_.accel_gate_chi2 / m2;
     s.accel_rejected = true;
   }
-  Eigen::Matrix<double, 6, 2> K = PHt * S_inv;
-  // The low-passed direction is a weighted mean of the last ~accel_lp_tau_s, while the
-  // bias-attitude correlation in P says how the bias moves the attitude NOW. While the board
-  // turns by |ω|·τ within the filter's memory, the bias acted along other world directions
-  // than P assumes: the bias column of the gain is wrong in direction and feeds back into a
-  // diverging bias. Its share is cut by 1/(1 + (|ω|·τ)²) (a suboptimal gain: P by the Joseph
-  // form below); the attitude part is the optimal one.
-  const double turn = params_.accel_lp_tau_s * s.rate_radps.norm();
-  const double bias_share = 1.0 / (1.0 + turn * turn);
-  K.bottomRows<3>() *= bias_share;
-  const Vec6 dx = K * nu;
+  const Eigen::Matrix<double, kEkfStates, 2> K = PHt * S_inv;
+  const EkfVec dx = K * nu;
+  // Joseph-equivalent for a gain that is optimal for the inflated S: P' = P − K·PHᵀᵀ − PHᵀ·Kᵀ + K·S_used·Kᵀ.
   const Eigen::Matrix2d S_used = S_inv.inverse();
   s.P.noalias() -= K * PHt.transpose();
   s.P.noalias() -= PHt * K.transpose();
@@ -396,6 +445,24 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
     }
   }
   s.mag_disturbed = !matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad);
+  // Field steadiness against the reference -> the model std of this heading update.
+  {
+    const double dn = (norm - s.mag_ref_norm_uT) / std::max(s.mag_ref_norm_uT, 1.0);
+    const double dd = wrap_pi(dip - s.mag_ref_dip_rad);
+    const double dev2 = dn * dn + dd * dd;
+    if (!s.mag_dev_valid) {
+      s.mag_dev_ms = dev2;
+      s.mag_dev_valid = true;
+    }
+    const double a_dev = dt / (params_.mag_steady_tau_s + dt);
+    s.mag_dev_ms += a_dev * (dev2 - s.mag_dev_ms);
+    // Sensor noise alone: var/|m|² in the relative norm and about the same in the dip.
+    const double excess = std::max(0.0, s.mag_dev_ms - 2.0 * var / (norm * norm));
+    s.mag_model_std_now_rad = std::clamp(params_.mag_model_gain * std::sqrt(excess), params_.mag_model_min_std_rad,
+                                         std::max(params_.mag_model_std_rad, params_.mag_model_min_std_rad));
+    const bool steady = !s.mag_disturbed && s.mag_model_std_now_rad <= params_.mag_bias_max_model_std_rad;
+    s.mag_steady_s = steady ? s.mag_steady_s + dt : 0.0;
+  }
   if (s.mag_disturbed || s.mag_undisturbed_s < params_.mag_min_undisturbed_s) return false;
 
   const double innov = wrap_pi(field_heading(m_w) - s.mag_ref_heading_rad);
@@ -403,7 +470,8 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   const double tan_dip2 = std::min((m_w.z() * m_w.z()) / (h_safe * h_safe), 100.0);
   // Tilt uncertainty leaks into the horizontal projection by tan(dip).
   const double timing_std = params_.mag_timing_s * s.rate_radps.norm();
-  const double r = var / (h_safe * h_safe) + params_.mag_model_std_rad * params_.mag_model_std_rad +
+  const double model_std = s.mag_model_std_now_rad;
+  const double r = var / (h_safe * h_safe) + model_std * model_std +
                    tan_dip2 * 0.5 * (s.P(0, 0) + s.P(1, 1)) + timing_std * timing_std;
   const double S = s.P(2, 2) + r;
   if (innov * innov > params_.mag_gate_chi2 * S) {
@@ -424,11 +492,23 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   s.mag_gated_s = 0.0;
   // Gain restricted to heading and bias (Schmidt-style); the Joseph form keeps P right for
   // the suboptimal gain: P' = P - k p^T - p k^T + S k k^T, p = P·H^T.
-  const Vec6 p = s.P.col(2);
-  Vec6 k = p / S;
+  const EkfVec p = s.P.col(2);
+  EkfVec k = p / S;
   k[0] = 0.0;
   k[1] = 0.0;
-  if (!params_.mag_corrects_bias) k.tail<3>().setZero();
+  k[6] = 0.0;
+  k[7] = 0.0;
+  if (!params_.mag_corrects_bias) {
+    if (params_.mag_corrects_vertical_bias_when_steady && s.mag_steady_s >= params_.mag_bias_steady_s) {
+      // Only the bias component about the world vertical (board axes: Rᵀ·z): heading is
+      // what the field measures, and a steady field makes its long-term drift trustworthy.
+      const Vec3 up_board = s.q_enu_from_board.conjugate() * Vec3::UnitZ();
+      const Vec3 kb = k.segment<3>(3);
+      k.segment<3>(3) = up_board * up_board.dot(kb);
+    } else {
+      k.segment<3>(3).setZero();
+    }
+  }
   s.P.noalias() -= k * p.transpose();
   s.P.noalias() -= p * k.transpose();
   s.P.noalias() += (S * k) * k.transpose();
@@ -482,7 +562,7 @@ AttitudeEstimate AttitudeEkf::estimate() const {
   e.angular_velocity_radps = s.rate_radps;
   e.attitude_covariance_rad2 = covariance_to_world_frame(s.P.topLeftCorner<3, 3>(), params_.world_frame);
   e.gyro_bias_radps = s.gyro_bias_radps;
-  e.gyro_bias_std_radps = s.P.bottomRightCorner<3, 3>().diagonal().cwiseMax(0.0).cwiseSqrt();
+  e.gyro_bias_std_radps = s.P.block<3, 3>(3, 3).diagonal().cwiseMax(0.0).cwiseSqrt();
   e.initialised = s.initialised && !s.lost;
   e.at_rest = s.at_rest;
   e.mag_disturbed = s.mag_disturbed;

@@ -5,8 +5,9 @@
 // continuation, separate update functions per sensor, no allocation, no exceptions, no clock.
 //
 // Nominal state: q_enu_from_board (unit quaternion; NED only at the output), gyro bias in
-// board axes. Error state (6): attitude error as a WORLD-frame rotation vector
-// (q = Exp(dtheta) ⊗ q_hat) and gyro bias error. The world-frame error splits cleanly into
+// board axes, and the horizontal linear acceleration left in the low-passed accelerometer
+// direction. Error state (8): attitude error as a WORLD-frame rotation vector
+// (q = Exp(dtheta) ⊗ q_hat), gyro bias error, and that linear-acceleration direction (2). The world-frame error splits cleanly into
 // tilt (x, y) and heading (z): the accelerometer measurement has no heading column, and the
 // magnetometer is a heading pseudo-measurement whose gain is restricted to heading and bias,
 // so it can never change the inclination.
@@ -25,6 +26,10 @@ namespace imu::fusion {
 
 using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
+// Error state [dtheta_world (3); dbias_board (3); lin_dir_world_xy (2)].
+inline constexpr int kEkfStates = 8;
+using EkfMat = Eigen::Matrix<double, kEkfStates, kEkfStates>;
+using EkfVec = Eigen::Matrix<double, kEkfStates, 1>;
 
 struct AttitudeEkfParams {
   WorldFrame world_frame = WorldFrame::enu;  // of the output; the filter runs in ENU
@@ -61,8 +66,8 @@ struct AttitudeEkfParams {
   // bounded velocity, so its world-frame mean over a few seconds is ~zero, while gravity
   // stays. 0 uses each raw sample.
   double accel_lp_tau_s = 1.0;
-  // Direction noise (rad) that stands for linear acceleration the filter cannot see:
-  // a body moved by hand accelerates by ~0.5 m/s² in random directions → 0.05 rad.
+  // White direction noise (rad) per low-passed sample on top of the sensor noise: what the
+  // linear-acceleration state below does not describe (hand-held jitter, vibration).
   double accel_motion_std_rad = 0.05;
   // Extra direction variance per unit of |a|−g: a norm away from g is linear acceleration.
   // R_dir += (gain · (|a|−g)/g)².
@@ -70,26 +75,36 @@ struct AttitudeEkfParams {
   // Direction noise per rad/s of rotation: during fast turns the accelerometer also reads
   // centripetal/tangential acceleration of the hand-held body (~0.1 m/s² per rad/s).
   double accel_rate_std_rad_per_radps = 0.01;
-  // Adaptive linear-acceleration noise. The world-frame specific force minus gravity is the
-  // board's linear acceleration plus g × (tilt error). Its fluctuation about its own mean
-  // over accel_lin_tau_s (a running variance: the slowly varying tilt error drops out, so a
-  // wrong tilt never lowers the trust in the accelerometer that would correct it) measures
-  // how much linear acceleration the samples carry right now. That acceleration is
-  // correlated over seconds (a swaying vehicle, a walking person), so the many samples do
-  // not average it away as white noise: each sample's direction variance grows by
-  // (accel_lin_gain · σ_lin / g)². At rest or in pure rotation σ_lin ≈ the sensor noise and
-  // the fixed figures above decide; under sustained sway the filter holds the attitude on
-  // the gyro and lets the accelerometer in only through its long-term mean.
-  // The variance is taken of the LOW-PASSED direction (what the update uses): hand-held
-  // jitter that the low-pass removes costs nothing (BROAD: 1.616° -> 1.69° at gain 2), while
-  // sway slower than the low-pass (the simulated vehicle, 0.125-0.5 Hz) is what it is for.
-  double accel_lin_gain = 2.0;
+  // Measurement model of the low-passed direction (why there are 8 error states).
+  // The update compares u = LP[R̂·a]/|LP[R̂·a]| with "up". Two things in it are not white:
+  //  1. The attitude error it sees is the low-pass of the PAST errors, LP[dtheta](t) =
+  //     dtheta(t) + J·dbias with J = G(t) − LP[G](t), G(t) = ∫R dt (the bias turned past
+  //     attitudes by ∫_τ^t R·dbias): the bias Jacobian is J, run through the same filter,
+  //     so a bias is only learned from what the low-passed direction really says about it,
+  //     also while the board turns (VQF does the same with a low-passed rotation matrix).
+  //  2. Linear acceleration that the low-pass lets through (sway slower than it, a vehicle or
+  //     a person walking: 0.1–0.5 Hz, ~2 m/s²) is correlated over seconds. It is a state:
+  //     the horizontal world-frame linear acceleration over g, a first-order Gauss–Markov
+  //     process with correlation time accel_lin_corr_s and a stationary std that follows the
+  //     measured linear-acceleration level (below). Linear acceleration has no long-term
+  //     mean (velocity stays bounded), gravity has: the filter learns tilt from the
+  //     accelerometer's long-term mean while holding the attitude on the gyro over the sway,
+  //     instead of averaging thousands of correlated samples as if they were independent.
+  // Measured level: the world-frame low-passed specific force minus gravity fluctuates
+  // about its own mean over accel_lin_tau_s (a running variance: a slowly varying tilt
+  // error drops out, so a wrong tilt never lowers the trust in the accelerometer that would
+  // correct it). Per horizontal axis, σ_lin² = floor² + accel_lin_gain²·var/3.
+  // Measured (accuracy_benchmark, sim_accuracy_benchmark --seeds 3): gain 2 → BROAD 3.86°,
+  // sim moderate 5.8°; 0.5 → 2.18°, 4.9°; 0 → 1.64°, 3.7° (mag model fixed at 0.3 rad). With
+  // a σ_lin from the measured level the state takes too much of the tilt and the bias is
+  // learned too slowly (the Gauss–Markov model has a long-term mean of zero but allows a
+  // random-walk velocity, so it discounts the accelerometer's long-term mean far more than
+  // bounded real motion deserves). Until a bounded-velocity model replaces it, the state
+  // runs at the floor only; the Jacobian J (point 1) is what fixed the bias divergence.
+  double accel_lin_gain = 0.0;
   double accel_lin_tau_s = 2.0;
-  // While the board turns, the accelerometer's share of the gyro-bias correction is cut by
-  // 1/(1 + (|ω|·accel_lp_tau_s)²): the low-passed direction remembers attitudes of the last
-  // ~tau, when the bias acted along other world directions than P's current bias-attitude
-  // correlation assumes (see update_accel). Without it the bias diverged under brisk motion
-  // (simulated board, moderate motion: bias error 0.1 rad/s, larger than the turn-on bias).
+  double accel_lin_corr_s = 2.0;
+  double accel_lin_floor_mps2 = 0.02;
   // Samples whose norm is further than this from g carry no usable gravity direction.
   double accel_reject_mps2 = 3.0;
   // Innovation gate, χ² with 2 dof; beyond it the sample's weight is reduced (Huber-like)
@@ -100,9 +115,19 @@ struct AttitudeEkfParams {
   // --- Magnetometer -------------------------------------------------------------------------
   // Per-sample white noise when the caller passes none (AK8963: 0.15 µT/LSB, ~0.5 µT rms).
   double mag_noise_std_uT = 0.6;
-  // Heading error of the field model itself (calibration residual, local field variation):
-  // the horizontal field is only known to a few degrees indoors.
-  double mag_model_std_rad = 0.3;
+  // Heading error of the field model itself (calibration residual, local field variation).
+  // Adaptive: a field distortion that bends the heading by ε rad also changes the measured
+  // norm (relative) and dip by ~ε, so the model std is taken from the steadiness of the
+  // field against its learned reference: σ_model = clamp(mag_model_gain · rms_excess,
+  // mag_model_min_std_rad, mag_model_std_rad), rms_excess being the running RMS (over
+  // mag_steady_tau_s) of (|m| − ref)/ref and dip − ref_dip beyond what the sensor noise
+  // alone gives. A clean, calibrated field (the simulator) gets the floor and the heading
+  // averages the per-sample noise down; magnets and indoor steel (BROAD) get up to the
+  // ceiling, as before.
+  double mag_model_std_rad = 0.3;      // ceiling
+  double mag_model_min_std_rad = 0.01; // floor (calibration residual of a good calibration)
+  double mag_model_gain = 5.0;
+  double mag_steady_tau_s = 2.0;
   // Timing uncertainty between magnetometer and gyro (the AK8963 samples at 100 Hz and is
   // read late): a heading error of rate·this during turns.
   double mag_timing_s = 0.01;
@@ -119,6 +144,15 @@ struct AttitudeEkfParams {
   // turns a passing heading error into a lasting drift, so by default only rest and the
   // accelerometer (which sees two axes) learn the bias.
   bool mag_corrects_bias = false;
+  // The exception: while the field has been steady (model std at most
+  // mag_bias_max_model_std_rad) for mag_bias_steady_s, a heading update may correct the
+  // world-VERTICAL component of the bias, the one the accelerometer can never see while
+  // the board keeps its vertical axis (vehicles, a board on a table turning).
+  // Off by default: measured with the rest of this model, neutral to slightly worse
+  // (sim 4 sensors moderate 2.07° -> 2.11°, fast 1.90° -> 2.04°; BROAD 1.744° -> 1.741°).
+  bool mag_corrects_vertical_bias_when_steady = false;
+  double mag_bias_steady_s = 5.0;
+  double mag_bias_max_model_std_rad = 0.03;
   // Disturbance detection against the learned reference field (Earth: 25–65 µT, dip known
   // to a few degrees locally): |norm − ref| > fraction · ref or |dip − ref| > threshold.
   double mag_norm_threshold = 0.06;
@@ -159,7 +193,9 @@ struct AttitudeEkfParams {
 struct AttitudeEkfState {
   Quat q_enu_from_board = Quat::Identity();
   Vec3 gyro_bias_radps = Vec3::Zero();
-  Mat6 P = Mat6::Zero();  // error covariance [dtheta_world; dbias]
+  EkfMat P = EkfMat::Zero();  // error covariance [dtheta_world; dbias; lin_dir_xy]
+  // Horizontal world-frame linear acceleration / g in the low-passed direction (Gauss–Markov).
+  Eigen::Vector2d lin_dir = Eigen::Vector2d::Zero();
   Vec3 rate_radps = Vec3::Zero();  // last bias-corrected rate, board axes
   double t_s = 0.0;       // time of the last sample seen by update(BoardSample)
   bool has_time = false;
@@ -182,6 +218,12 @@ struct AttitudeEkfState {
   Vec3 acc_lin_mean_mps2 = Vec3::Zero();
   double acc_lin_var_mps2sq = 0.0;
   bool acc_lin_valid = false;
+  // Bias Jacobian of the low-passed direction: G = ∫R dt (re-centred to 0 after each
+  // accelerometer update), the same low-pass run on G (3x3 states), and J = G − LP[G].
+  Mat3 acc_G = Mat3::Zero();
+  Mat3 acc_J_s1 = Mat3::Zero();
+  Mat3 acc_J_s2 = Mat3::Zero();
+  Mat3 acc_J = Mat3::Zero();
   double acc_lp_dt_s = 0.0;
   double acc_lp_b0 = 0.0, acc_lp_b1 = 0.0, acc_lp_b2 = 0.0, acc_lp_a1 = 0.0, acc_lp_a2 = 0.0;
 
@@ -207,6 +249,12 @@ struct AttitudeEkfState {
   double mag_dip_lp_rad = 0.0;
   bool mag_lp_valid = false;
   double mag_undisturbed_s = 0.0;
+  // Field steadiness: running mean square of the relative norm and dip deviations from the
+  // reference, and how long the resulting model std has been small.
+  double mag_dev_ms = 0.0;
+  bool mag_dev_valid = false;
+  double mag_model_std_now_rad = 0.0;
+  double mag_steady_s = 0.0;
   double mag_gated_s = 0.0;
   // Candidate for a new reference field while disturbed.
   double mag_cand_norm_uT = 0.0;
@@ -261,7 +309,8 @@ class AttitudeEkf {
   const AttitudeEkfParams& params() const { return params_; }
 
  private:
-  void apply_correction(const Vec6& dx);
+  void apply_correction(const EkfVec& dx);
+  void lowpass_rotation_integral();
   Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
   void update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var);
   void initialise_heading(const Vec3& field_world_uT);

@@ -71,8 +71,15 @@ constexpr NamedParam kParams[] = {
     {"accel_reject_mps2", &P::accel_reject_mps2},
     {"accel_lin_gain", &P::accel_lin_gain},
     {"accel_lin_tau_s", &P::accel_lin_tau_s},
+    {"accel_lin_corr_s", &P::accel_lin_corr_s},
+    {"accel_lin_floor_mps2", &P::accel_lin_floor_mps2},
     {"accel_gate_chi2", &P::accel_gate_chi2},
     {"mag_model_std_rad", &P::mag_model_std_rad},
+    {"mag_model_min_std_rad", &P::mag_model_min_std_rad},
+    {"mag_model_gain", &P::mag_model_gain},
+    {"mag_steady_tau_s", &P::mag_steady_tau_s},
+    {"mag_bias_steady_s", &P::mag_bias_steady_s},
+    {"mag_bias_max_model_std_rad", &P::mag_bias_max_model_std_rad},
     {"mag_timing_s", &P::mag_timing_s},
     {"mag_delay_s", &P::mag_delay_s},
     {"mag_gate_chi2", &P::mag_gate_chi2},
@@ -80,10 +87,12 @@ constexpr NamedParam kParams[] = {
 };
 std::vector<std::pair<const NamedParam*, double>> g_overrides;
 int g_mag_corrects_bias = -1;  // -1: default
+int g_mag_vertical_bias = -1;  // -1: default
 
 void tune(imu::fusion::BoardEstimatorParams& p) {
   for (const auto& [param, value] : g_overrides) p.ekf.*(param->member) = value;
   if (g_mag_corrects_bias >= 0) p.ekf.mag_corrects_bias = g_mag_corrects_bias != 0;
+  if (g_mag_vertical_bias >= 0) p.ekf.mag_corrects_vertical_bias_when_steady = g_mag_vertical_bias != 0;
 }
 
 double thread_cpu_s() {
@@ -299,6 +308,10 @@ int main(int argc, char** argv) {
       bool found = false;
       if (key == "mag_corrects_bias") {
         g_mag_corrects_bias = value != 0.0 ? 1 : 0;
+        found = true;
+      }
+      if (key == "mag_corrects_vertical_bias_when_steady") {
+        g_mag_vertical_bias = value != 0.0 ? 1 : 0;
         found = true;
       }
       for (const auto& p : kParams) {

@@ -1,0 +1,143 @@
+// The attitude EKF under sustained motion, on synthetic signals generated here: rotation
+// about all axes with slow sway (linear acceleration of a vehicle or a walking person,
+// 0.15-0.25 Hz, ~2 m/s²) and an unknown turn-on gyro bias. Known answers: the bias is
+// learned from the accelerometer through the low-pass-consistent Jacobian instead of
+// diverging, the tilt stays small, and the magnetometer model noise follows the field's
+// steadiness (floor for a clean field, ceiling for a fluctuating one).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include "fusion/attitude_ekf.hpp"
+#include "fusion/attitude_error.hpp"
+#include "fusion/rotation.hpp"
+
+namespace imu::fusion {
+namespace {
+
+const Vec3 kFieldEnu_uT(0.0, 21.5, -44.0);  // 49 µT, dip 64°
+constexpr double kG = kStandardGravity_mps2;
+constexpr double kTwoPi = 6.283185307179586;
+
+Quat exp_quat(const Vec3& v) {
+  const double a = v.norm();
+  if (a < 1e-12) return Quat(1.0, 0.5 * v.x(), 0.5 * v.y(), 0.5 * v.z()).normalized();
+  const double s = std::sin(0.5 * a) / a;
+  return Quat(std::cos(0.5 * a), s * v.x(), s * v.y(), s * v.z());
+}
+
+// A swaying, turning board at 100 Hz: rate (board axes) and linear acceleration (world)
+// are sums of slow tones, so velocity and position stay bounded as on a real body.
+struct SwayingBoard {
+  double rate_amp_radps = 1.0;
+  double sway_amp_mps2 = 2.0;
+  double field_wobble = 0.0;  // relative norm fluctuation of the field (a magnet nearby)
+  Vec3 gyro_bias_radps{0.03, -0.025, 0.02};
+  Quat q_true = Quat::Identity();
+  double t_s = 0.0;
+  std::mt19937 rng{7};
+  std::normal_distribution<double> n01{0.0, 1.0};
+
+  Vec3 noise(double sigma) { return sigma * Vec3(n01(rng), n01(rng), n01(rng)); }
+  Vec3 rate(double t) const {
+    return rate_amp_radps * Vec3(std::sin(kTwoPi * 0.21 * t), std::sin(kTwoPi * 0.13 * t + 1.0),
+                                 std::sin(kTwoPi * 0.31 * t + 2.0));
+  }
+  Vec3 lin_world(double t) const {
+    return sway_amp_mps2 * Vec3(std::sin(kTwoPi * 0.15 * t), std::cos(kTwoPi * 0.25 * t),
+                                0.3 * std::sin(kTwoPi * 0.2 * t));
+  }
+  BoardSample step(double dt) {
+    const Vec3 w = rate(t_s + 0.5 * dt);
+    q_true = (q_true * exp_quat(w * dt)).normalized();
+    t_s += dt;
+    BoardSample s;
+    s.t_s = t_s;
+    s.gyro_radps = w + gyro_bias_radps + noise(0.0017);
+    s.accel_mps2 = q_true.conjugate() * (Vec3(0, 0, kG) + lin_world(t_s)) + noise(0.03);
+    const double wobble = 1.0 + field_wobble * std::sin(kTwoPi * 0.7 * t_s);
+    s.field_uT = q_true.conjugate() * (wobble * kFieldEnu_uT) + noise(0.5);
+    s.has_gyro = s.has_accel = s.has_mag = true;
+    return s;
+  }
+};
+
+struct MotionResult {
+  double tilt_rms_deg = 0.0;      // after 30 s
+  double bias_err_final_radps = 0.0;
+  double bias_err_start_radps = 0.0;
+};
+
+MotionResult run_swaying(const AttitudeEkfParams& params, double duration_s) {
+  SwayingBoard board;
+  AttitudeEkf ekf(params);
+  ekf.update(board.step(0.0));
+  double sum = 0.0;
+  long n = 0;
+  MotionResult r;
+  r.bias_err_start_radps = board.gyro_bias_radps.norm();
+  const long steps = static_cast<long>(duration_s * 100.0);
+  for (long i = 0; i < steps; ++i) {
+    ekf.update(board.step(0.01));
+    if (board.t_s >= 30.0) {
+      const double tilt = attitude_error(ekf.estimate().q_world_from_board, board.q_true).inclination_rad;
+      sum += tilt * tilt;
+      ++n;
+    }
+  }
+  r.tilt_rms_deg = rad_to_deg(std::sqrt(sum / static_cast<double>(std::max(n, 1L))));
+  r.bias_err_final_radps = (ekf.estimate().gyro_bias_radps - board.gyro_bias_radps).norm();
+  return r;
+}
+
+TEST(AttitudeEkfMotion, BiasIsLearnedUnderRotationAndSwayAndTiltStaysSmall) {
+  const MotionResult r = run_swaying(AttitudeEkfParams{}, 90.0);
+  std::printf("swaying board: tilt RMS after 30 s %.3f deg, bias error %.5f rad/s (start %.4f)\n", r.tilt_rms_deg,
+              r.bias_err_final_radps, r.bias_err_start_radps);
+  EXPECT_LT(r.tilt_rms_deg, 4.0);  // measured 2.78°
+  EXPECT_LT(r.bias_err_final_radps, 0.01);  // measured 0.0038 rad/s from 0.044
+}
+
+TEST(AttitudeEkfMotion, BiasConvergesWithAndWithoutTheLowPass) {
+  // Raw samples (no low-pass, J = 0) are a consistent model too (measured here: 0.0024 rad/s
+  // against 0.0038 with the low-pass); both must converge. Guards the J bookkeeping
+  // (re-centring, retro-rotation of the low-pass on bias corrections): a wrong sign or a
+  // missing J diverges under this rotation (bias error above the turn-on bias).
+  AttitudeEkfParams raw;
+  raw.accel_lp_tau_s = 0.0;
+  const MotionResult with_lp = run_swaying(AttitudeEkfParams{}, 90.0);
+  const MotionResult without = run_swaying(raw, 90.0);
+  std::printf("bias error: low-passed %.5f rad/s, raw %.5f rad/s\n", with_lp.bias_err_final_radps,
+              without.bias_err_final_radps);
+  EXPECT_LT(with_lp.bias_err_final_radps, 0.25 * with_lp.bias_err_start_radps);
+  EXPECT_LT(without.bias_err_final_radps, 0.25 * without.bias_err_start_radps);
+}
+
+TEST(AttitudeEkfMotion, MagModelNoiseFollowsFieldSteadiness) {
+  for (const double wobble : {0.0, 0.08}) {
+    SwayingBoard board;
+    board.rate_amp_radps = 0.0;
+    board.sway_amp_mps2 = 0.0;
+    board.gyro_bias_radps.setZero();
+    board.field_wobble = wobble;
+    AttitudeEkfParams p;
+    p.mag_norm_threshold = 0.2;  // the wobble must not count as a disturbance here
+    AttitudeEkf ekf(p);
+    ekf.update(board.step(0.0));
+    for (int i = 0; i < 1000; ++i) ekf.update(board.step(0.01));
+    const double model_std = ekf.state().mag_model_std_now_rad;
+    if (wobble == 0.0) {
+      EXPECT_LT(model_std, 2.0 * p.mag_model_min_std_rad) << "clean field";
+      EXPECT_LT(rad_to_deg(attitude_error(ekf.estimate().q_world_from_board, board.q_true).heading_rad), 0.3);
+    } else {
+      // RMS of an 8 % sine is 5.7 %: gain 5 puts it at the 0.3 rad ceiling.
+      EXPECT_GT(model_std, 0.2) << "fluctuating field";
+    }
+  }
+}
+
+}  // namespace
+}  // namespace imu::fusion
