@@ -96,7 +96,9 @@ StoredCalibration parse_entry(const YAML::Node& node, const std::string& file) {
   return e;
 }
 
-std::string utc_now() {
+}  // namespace
+
+std::string utc_timestamp_now() {
   const std::time_t now = std::time(nullptr);
   std::tm tm{};
   gmtime_r(&now, &tm);
@@ -104,8 +106,6 @@ std::string utc_now() {
   std::strftime(buffer, sizeof buffer, "%Y-%m-%dT%H:%M:%SZ", &tm);
   return buffer;
 }
-
-}  // namespace
 
 const char* to_string(CalibrationFileState state) {
   switch (state) {
@@ -221,7 +221,7 @@ std::string save_calibration_store(const std::string& path, const std::map<std::
     out << YAML::BeginMap;
     out << YAML::Key << "key" << YAML::Value << key;
     out << YAML::Key << "name" << YAML::Value << e.name;
-    out << YAML::Key << "updated_utc" << YAML::Value << (e.updated_utc.empty() ? utc_now() : e.updated_utc);
+    out << YAML::Key << "updated_utc" << YAML::Value << (e.updated_utc.empty() ? utc_timestamp_now() : e.updated_utc);
     if (e.has_gyro) emit_vec3(out, "gyro_bias_radps", e.calibration.gyro_bias_radps);
     if (e.has_accel) {
       emit_vec3(out, "accel_bias_mps2", e.calibration.accel_bias_mps2);

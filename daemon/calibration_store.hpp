@@ -52,4 +52,7 @@ StoredCalibration load_sensor_calibration_file(const std::string& path);
 // Writes `text` to `path` atomically; returns "" or the reason.
 std::string write_file_atomically(const std::string& path, const std::string& text);
 
+// "2026-12-14T20:00:00Z": how the store and the calibration files stamp a fit.
+std::string utc_timestamp_now();
+
 }  // namespace imu::daemon

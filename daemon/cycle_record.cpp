@@ -1,5 +1,7 @@
 #include "daemon/cycle_record.hpp"
 
+#include "ImuFusion.h"
+
 namespace imu::daemon {
 
 const char* to_string(SensorState state) {
@@ -12,6 +14,18 @@ const char* to_string(SensorState state) {
     case SensorState::retrying: return "retrying";
   }
   return "unknown";
+}
+
+std::uint32_t attitude_flags(const fusion::AttitudeEstimate& e, const fusion::BoardSample& b, int sensor_count) {
+  std::uint32_t flags = 0;
+  if (e.initialised) flags |= imu_fusion_msg_ATTITUDE_INITIALISED;
+  if (e.at_rest) flags |= imu_fusion_msg_ATTITUDE_AT_REST;
+  if (e.mag_disturbed) flags |= imu_fusion_msg_ATTITUDE_MAG_DISTURBED;
+  if (e.mag_unused) flags |= imu_fusion_msg_ATTITUDE_MAG_UNUSED;
+  if (e.accel_rejected) flags |= imu_fusion_msg_ATTITUDE_ACCEL_REJECTED;
+  const std::uint32_t all = sensor_count >= 32 ? 0xffffffffu : ((1u << sensor_count) - 1u);
+  if ((b.gyro_sensor_mask & all) != all) flags |= imu_fusion_msg_ATTITUDE_DEGRADED;
+  return flags;
 }
 
 }  // namespace imu::daemon

@@ -7,12 +7,19 @@
 #include <cstdint>
 #include <type_traits>
 
+#include "fusion/attitude_ekf.hpp"
 #include "fusion/types.hpp"
 
 namespace imu::daemon {
 
 enum class SensorState : std::uint8_t { ok, suspect, excluded, failed, absent, retrying };
 const char* to_string(SensorState state);
+
+// The Attitude message's flags (imu_fusion::msg ATTITUDE_*) for an estimate and the board
+// sample it came from: DEGRADED when any of the `sensor_count` gyros was not fused. One place
+// for the daemon's records and the offline runs (imuctl simulate/replay).
+std::uint32_t attitude_flags(const fusion::AttitudeEstimate& estimate, const fusion::BoardSample& board,
+                             int sensor_count);
 
 struct SensorCycleData {
   // Calibrated sample in the sensor's own axes (what rt/imu{k}/data_raw carries).

@@ -288,16 +288,8 @@ void Sampler::fill_record(CycleRecord& r, double wake_s, double deadline_s, doub
     for (int j = 0; j < 3; ++j) r.attitude_cov_rad2[3 * i + j] = e.attitude_covariance_rad2(i, j);
   copy3(r.angular_velocity_radps, e.angular_velocity_radps);
   copy3(r.gyro_bias_radps, e.gyro_bias_radps);
-  std::uint32_t flags = 0;
-  if (e.initialised) flags |= imu_fusion_msg_ATTITUDE_INITIALISED;
-  if (e.at_rest) flags |= imu_fusion_msg_ATTITUDE_AT_REST;
-  if (e.mag_disturbed) flags |= imu_fusion_msg_ATTITUDE_MAG_DISTURBED;
-  if (e.mag_unused) flags |= imu_fusion_msg_ATTITUDE_MAG_UNUSED;
-  if (e.accel_rejected) flags |= imu_fusion_msg_ATTITUDE_ACCEL_REJECTED;
   const int n = reader_.sensor_count();
-  const std::uint32_t all = n >= 32 ? 0xffffffffu : ((1u << n) - 1u);
-  if ((b.gyro_sensor_mask & all) != all) flags |= imu_fusion_msg_ATTITUDE_DEGRADED;
-  r.flags = flags;
+  r.flags = attitude_flags(e, b, n);
   r.reset_counter = e.reset_counter;
   copy3(r.accel_mps2, b.accel_mps2);
   copy3(r.field_uT, b.field_uT);

@@ -324,15 +324,6 @@ int read_recording(const CalibrateOptions& o, Kind kind, Collector& collector) {
 
 // ---- Output ---------------------------------------------------------------------------------
 
-std::string utc_now() {
-  const std::time_t now = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&now, &tm);
-  char buffer[32];
-  std::strftime(buffer, sizeof buffer, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buffer;
-}
-
 int finish_and_write(const CalibrateOptions& o, Kind kind, Collector& collector) {
   const std::string prog = std::string("imuctl calibrate ") + kind_name(kind);
   Outcome outcome = collector.finish();
@@ -368,7 +359,7 @@ int finish_and_write(const CalibrateOptions& o, Kind kind, Collector& collector)
   for (const auto& kv : outcome.keys) root[kv.first.as<std::string>()] = kv.second;
   root["sensor"] = o.sensor;
   root[std::string(kind_name(kind)) + "_source"] = o.input;
-  root[std::string(kind_name(kind)) + "_calibrated_utc"] = utc_now();
+  root[std::string(kind_name(kind)) + "_calibrated_utc"] = daemon::utc_timestamp_now();
 
   YAML::Emitter out;
   out.SetDoublePrecision(12);

@@ -57,15 +57,7 @@ inline constexpr std::size_t kEstimateColumnCount = 9;
 
 inline std::uint32_t estimate_flags(const fusion::AttitudeEstimate& e, const fusion::BoardSample& b,
                                     int sensor_count) {
-  std::uint32_t flags = 0;
-  if (e.initialised) flags |= imu_fusion_msg_ATTITUDE_INITIALISED;
-  if (e.at_rest) flags |= imu_fusion_msg_ATTITUDE_AT_REST;
-  if (e.mag_disturbed) flags |= imu_fusion_msg_ATTITUDE_MAG_DISTURBED;
-  if (e.mag_unused) flags |= imu_fusion_msg_ATTITUDE_MAG_UNUSED;
-  if (e.accel_rejected) flags |= imu_fusion_msg_ATTITUDE_ACCEL_REJECTED;
-  const std::uint32_t all = sensor_count >= 32 ? 0xffffffffu : ((1u << sensor_count) - 1u);
-  if ((b.gyro_sensor_mask & all) != all) flags |= imu_fusion_msg_ATTITUDE_DEGRADED;
-  return flags;
+  return daemon::attitude_flags(e, b, sensor_count);
 }
 
 inline std::array<double, kEstimateColumnCount> estimate_extras(const fusion::AttitudeEstimate& e,
