@@ -8,13 +8,18 @@ namespace {
 
 constexpr double kPiD = 3.14159265358979323846;
 
-// Exp map of a rotation vector to a unit quaternion; second-order series near zero keeps it
-// exact to rounding without dividing by a tiny angle.
+// Exp map of a rotation vector to a unit quaternion. Below 0.1 rad (every gyro step and
+// every correction in practice) the Taylor series of cos(a/2) and sin(a/2)/a in a² up to a⁸
+// is exact to rounding (the first omitted term is < 3e-20 relative) and costs a few
+// multiplies instead of a sqrt, a division and sincos; it also needs no division by a tiny angle.
 Quat quat_exp(const Vec3& v) {
   const double a2 = v.squaredNorm();
-  if (a2 < 1e-12) {
-    const Quat q(1.0 - a2 / 8.0, 0.5 * v.x(), 0.5 * v.y(), 0.5 * v.z());
-    return q.normalized();
+  if (a2 < 1e-2) {
+    const double c =
+        1.0 - a2 * (1.0 / 8.0) * (1.0 - a2 * (1.0 / 48.0) * (1.0 - a2 * (1.0 / 120.0) * (1.0 - a2 * (1.0 / 224.0))));
+    const double s =
+        0.5 * (1.0 - a2 * (1.0 / 24.0) * (1.0 - a2 * (1.0 / 80.0) * (1.0 - a2 * (1.0 / 168.0) * (1.0 - a2 * (1.0 / 288.0)))));
+    return Quat(c, s * v.x(), s * v.y(), s * v.z());
   }
   const double a = std::sqrt(a2);
   const double s = std::sin(0.5 * a) / a;
@@ -33,6 +38,20 @@ Quat quat_about_z(double angle_rad) { return Quat(std::cos(0.5 * angle_rad), 0.0
 
 // Horizontal field direction, clockwise from the y (north) axis.
 double field_heading(const Vec3& field_world) { return std::atan2(field_world.x(), field_world.y()); }
+
+// P −= U·Vᵀ for a product that is symmetric in exact arithmetic (U = P·Hᵀ·S⁻¹, V = P·Hᵀ):
+// only the upper triangle is computed and mirrored, which halves the work and keeps P
+// exactly symmetric without a separate symmetrisation pass.
+template <int N>
+void subtract_symmetric(EkfMat& P, const Eigen::Matrix<double, kEkfStates, N>& U,
+                        const Eigen::Matrix<double, kEkfStates, N>& V) {
+  for (int j = 0; j < kEkfStates; ++j) {
+    for (int i = 0; i <= j; ++i) {
+      P(i, j) -= U.row(i).dot(V.row(j));
+      P(j, i) = P(i, j);
+    }
+  }
+}
 
 }  // namespace
 
@@ -209,9 +228,10 @@ void AttitudeEkf::update_rest_gyro(const Vec3& gyro_radps, double dt_s, double n
     const int j = 3 + i;
     const double innov = gyro_radps[i] - (s.gyro_bias_radps[i] + dx[j]);
     const double S = s.P(j, j) + r;
-    const EkfVec k = s.P.col(j) / S;
+    const EkfVec p = s.P.col(j);
+    const EkfVec k = p / S;
     dx += k * innov;
-    s.P.noalias() -= (k * S) * k.transpose();
+    subtract_symmetric<1>(s.P, k, p);
   }
   apply_correction(dx);
 }
@@ -259,7 +279,11 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   s.P.block<3, 3>(3, 3).diagonal().array() += q_bias;
   // Linear-acceleration direction: first-order Gauss–Markov, d' = φ·d + w, with the
   // stationary variance the measured linear-acceleration level gives.
-  const double phi = std::exp(-dt_s / std::max(params_.accel_lin_corr_s, 1e-3));
+  if (dt_s != s.lin_phi_dt_s) {  // the sample period rarely changes: exp only when it does
+    s.lin_phi = std::exp(-dt_s / std::max(params_.accel_lin_corr_s, 1e-3));
+    s.lin_phi_dt_s = dt_s;
+  }
+  const double phi = s.lin_phi;
   const double g = params_.gravity_mps2;
   const double lin_var = (params_.accel_lin_floor_mps2 * params_.accel_lin_floor_mps2 +
                           (s.acc_lin_valid ? params_.accel_lin_gain * params_.accel_lin_gain * s.acc_lin_var_mps2sq / 3.0
@@ -335,22 +359,29 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   }
   const Vec3 u = v / n_lp;  // measured "up" in the world
   // Model (see the header): u_xy = up × (dtheta + J·dbias) + lin_dir + white noise, where
-  // up × x = (−x_y, x_x). H = [Hθ, Hθ·J, I2] with Hθ = [[0, −1, 0], [1, 0, 0]].
-  Eigen::Matrix<double, 2, kEkfStates> H = Eigen::Matrix<double, 2, kEkfStates>::Zero();
-  H(0, 1) = -1.0;
-  H(1, 0) = 1.0;
-  H.block<1, 3>(0, 3) = -s.acc_J.row(1);
-  H.block<1, 3>(1, 3) = s.acc_J.row(0);
-  H(0, 6) = 1.0;
-  H(1, 7) = 1.0;
+  // up × x = (−x_y, x_x). H = [Hθ, Hθ·J, I2] with Hθ = [[0, −1, 0], [1, 0, 0]]:
+  //   row 0 = [0, −1, 0, −J(1,:), 1, 0],  row 1 = [1, 0, 0, J(0,:), 0, 1].
+  // H is unit entries apart from the bias block, so P·Hᵀ and H·P·Hᵀ are assembled from the
+  // columns it selects instead of dense 8×8 products.
+  const Vec3 j0 = s.acc_J.row(0).transpose();
+  const Vec3 j1 = s.acc_J.row(1).transpose();
+  Eigen::Matrix<double, kEkfStates, 2> PHt;
+  PHt.col(0) = s.P.col(6) - s.P.col(1);
+  PHt.col(0).noalias() -= s.P.middleCols<3>(3) * j1;
+  PHt.col(1) = s.P.col(7) + s.P.col(0);
+  PHt.col(1).noalias() += s.P.middleCols<3>(3) * j0;
+  const double S01 = PHt(6, 1) - PHt(1, 1) - j1.dot(PHt.block<3, 1>(3, 1));
+  const double S10 = PHt(7, 0) + PHt(0, 0) + j0.dot(PHt.block<3, 1>(3, 0));
   const Eigen::Vector2d nu = Eigen::Vector2d(u.x(), u.y()) - s.lin_dir;
   const double gain = params_.accel_norm_error_gain * dnorm / g;
   const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_radps.norm();
   const double r = var / (g * g) + params_.accel_motion_std_rad * params_.accel_motion_std_rad + gain * gain +
                    rate_std * rate_std;
-  const Eigen::Matrix<double, kEkfStates, 2> PHt = s.P * H.transpose();
-  Eigen::Matrix2d S = H * PHt;
-  S.diagonal().array() += r;
+  Eigen::Matrix2d S;
+  S(0, 0) = PHt(6, 0) - PHt(1, 0) - j1.dot(PHt.block<3, 1>(3, 0)) + r;
+  S(1, 1) = PHt(7, 1) + PHt(0, 1) + j0.dot(PHt.block<3, 1>(3, 1)) + r;
+  S(0, 1) = 0.5 * (S01 + S10);
+  S(1, 0) = S(0, 1);
   Eigen::Matrix2d S_inv = S.inverse();
   const double m2 = nu.dot(S_inv * nu);
   s.accel_rejected = false;
@@ -361,12 +392,10 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   }
   const Eigen::Matrix<double, kEkfStates, 2> K = PHt * S_inv;
   const EkfVec dx = K * nu;
-  // Joseph-equivalent for a gain that is optimal for the inflated S: P' = P − K·PHᵀᵀ − PHᵀ·Kᵀ + K·S_used·Kᵀ.
-  const Eigen::Matrix2d S_used = S_inv.inverse();
-  s.P.noalias() -= K * PHt.transpose();
-  s.P.noalias() -= PHt * K.transpose();
-  s.P.noalias() += K * S_used * K.transpose();
-  s.P = 0.5 * (s.P + s.P.transpose());
+  // Joseph form for the gain that is optimal for the used S_u = c⁻¹·S (c = 1, or the gate
+  // scale): P − K·PHtᵀ − PHt·Kᵀ + K·S_u·Kᵀ = P − c·PHt·S⁻¹·PHtᵀ = P − K·PHtᵀ, a symmetric
+  // rank-2 update.
+  subtract_symmetric<2>(s.P, K, PHt);
   apply_correction(dx);
   return true;
 }
@@ -509,9 +538,18 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
       k.segment<3>(3).setZero();
     }
   }
-  s.P.noalias() -= k * p.transpose();
-  s.P.noalias() -= p * k.transpose();
-  s.P.noalias() += (S * k) * k.transpose();
+  // k is zero outside heading (2) and bias (3..5), and outside heading alone by default:
+  // only the rows (and mirrored columns) of the non-zero entries change. Each entry is
+  // written in a form symmetric in (i, j), so P stays exactly symmetric.
+  const bool bias_gain = k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0;
+  const int last_row = bias_gain ? 5 : 2;
+  for (int i = 2; i <= last_row; ++i) {
+    for (int j = 0; j < kEkfStates; ++j) {
+      if (j >= 2 && j < i) continue;  // done as row j
+      s.P(i, j) -= k[i] * p[j] + p[i] * k[j] - S * (k[i] * k[j]);
+      s.P(j, i) = s.P(i, j);
+    }
+  }
   apply_correction(k * innov);
 
   // Learn the reference from clean, used samples (fast at first: a running mean).

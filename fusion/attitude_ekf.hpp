@@ -196,6 +196,9 @@ struct AttitudeEkfState {
   EkfMat P = EkfMat::Zero();  // error covariance [dtheta_world; dbias; lin_dir_xy]
   // Horizontal world-frame linear acceleration / g in the low-passed direction (Gauss–Markov).
   Eigen::Vector2d lin_dir = Eigen::Vector2d::Zero();
+  // Gauss–Markov transition exp(−dt/accel_lin_corr_s) for the last dt (recomputed only when dt changes).
+  double lin_phi_dt_s = 0.0;
+  double lin_phi = 1.0;
   Vec3 rate_radps = Vec3::Zero();  // last bias-corrected rate, board axes
   double t_s = 0.0;       // time of the last sample seen by update(BoardSample)
   bool has_time = false;
