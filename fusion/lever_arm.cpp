@@ -79,7 +79,10 @@ OriginForceSolution solve_origin_specific_force(std::span<const Vec3> z_mps2,
   const Vec6 d = ldlt.vectorD();
   if (!(d.minCoeff() > 1e-12 * d.maxCoeff())) return out;
   const Vec6 x = ldlt.solve(rhs);
-  const Mat6 cov = ldlt.solve(Mat6::Identity());
+  // Column by column: a fixed-size vector solve each; solving against Mat6::Identity() at once
+  // goes through Eigen's blocked dynamic-size kernels (~10 % of a 4-sensor update).
+  Mat6 cov;
+  for (int c = 0; c < 6; ++c) cov.col(c) = ldlt.solve(Vec6::Unit(c));
   if (!x.allFinite() || !cov.allFinite()) return out;
   out.specific_force_mps2 = x.head<3>();
   out.angular_accel_radps2 = x.tail<3>();
