@@ -290,6 +290,18 @@ TEST(DaemonProcess, BadConfigExits78WithFileAndLine) {
   EXPECT_NE(log.find("world_frame"), std::string::npos) << log;
 }
 
+TEST(DaemonProcess, RateTheBusCannotCarryIsRefusedWithTheArithmetic) {
+  // Four sensors with magnetometers need 1112 clocks a cycle: 11.12 ms at 100 kHz, so at most
+  // 89.9 Hz on the wire and 72 Hz with the 80 % margin; 100 Hz is refused before any I/O.
+  TempDir dir("imu-daemon-test");
+  Daemon daemon(dir, 75, {"board.bus_speed_hz=100000"});
+  EXPECT_EQ(daemon.wait_exit(10s), 78);
+  const std::string log = daemon.log();
+  EXPECT_NE(log.find("11120 us"), std::string::npos) << log;
+  EXPECT_NE(log.find("at most 72 Hz at 100 kHz"), std::string::npos) << log;
+  EXPECT_NE(log.find("board.bus_speed_hz to 400000"), std::string::npos) << "the fix: " << log;
+}
+
 TEST(DaemonProcess, CorruptCalibrationFileGivesWarningIdentityAndHealthFlag) {
   TempDir dir("imu-daemon-test");
   // Truncated in the middle of an entry.
