@@ -70,8 +70,6 @@ double default_calibration_duration_s(CalibrationKind kind) {
 
 struct CalibrationSession::PerSensor {
   CalibrationSessionOptions::Sensor sensor;
-  fusion::Mat3 accel_correction_inverse = fusion::Mat3::Identity();
-  fusion::Mat3 soft_iron_inverse = fusion::Mat3::Identity();
   std::unique_ptr<fusion::GyroBiasCalibrator> gyro;
   std::unique_ptr<fusion::AccelPoseCollector> accel;
   std::unique_ptr<fusion::MagCalibrationCollector> mag;
@@ -83,8 +81,6 @@ CalibrationSession::CalibrationSession(CalibrationSessionOptions options) : opti
   for (const auto& s : options_.sensors) {
     auto p = std::make_unique<PerSensor>();
     p->sensor = s;
-    p->accel_correction_inverse = s.in_force.accel_correction.inverse();
-    p->soft_iron_inverse = s.in_force.soft_iron.inverse();
     switch (options_.kind) {
       case CalibrationKind::gyro: {
         fusion::GyroBiasParams params;
@@ -116,16 +112,16 @@ void CalibrationSession::wait_for_fit() {
 
 void CalibrationSession::add_sample_locked(PerSensor& p, const SensorCycleData& d) {
   if (d.state == SensorState::failed || d.state == SensorState::absent || d.state == SensorState::retrying) return;
-  // Undo the correction in force: the fits estimate the raw-to-calibrated map.
-  const fusion::SensorCalibration& c = p.sensor.in_force;
+  // The records carry raw samples: the fits estimate the raw-to-calibrated map directly,
+  // whatever calibration is in force meanwhile.
   fusion::ImuSample raw;
   raw.t_s = d.t_s;
   raw.has_gyro = d.has_gyro;
   raw.has_accel = d.has_accel;
   raw.has_mag = d.has_mag;
-  raw.gyro_radps = vec3(d.gyro_radps) + c.gyro_bias_radps;
-  raw.accel_mps2 = p.accel_correction_inverse * vec3(d.accel_mps2) + c.accel_bias_mps2;
-  raw.field_uT = p.soft_iron_inverse * vec3(d.field_uT) + c.hard_iron_uT;
+  raw.gyro_radps = vec3(d.gyro_radps);
+  raw.accel_mps2 = vec3(d.accel_mps2);
+  raw.field_uT = vec3(d.field_uT);
   raw.temperature_degC = d.temperature_degC;
   switch (options_.kind) {
     case CalibrationKind::gyro:

@@ -47,7 +47,7 @@ struct CalibrationSessionOptions {
   struct Sensor {
     int index = 0;
     std::string name;
-    fusion::SensorCalibration in_force;  // applied to the records' samples while collecting
+    fusion::SensorCalibration in_force;  // the calibration the daemon applies now (kept on cancel)
   };
   std::vector<Sensor> sensors;
   double duration_s = 10.0;  // collection ends after this at the latest

@@ -22,7 +22,9 @@ std::uint32_t attitude_flags(const fusion::AttitudeEstimate& estimate, const fus
                              int sensor_count);
 
 struct SensorCycleData {
-  // Calibrated sample in the sensor's own axes (what rt/imu{k}/data_raw carries).
+  // The sample as read, in the sensor's own axes and SI units, before any calibration: what
+  // rt/imu{k}/data_raw carries (REP-145), what `imuctl record` writes and the calibration
+  // fits consume. The estimator applies the calibration in force itself.
   double t_s = 0.0;
   double gyro_radps[3]{};
   double accel_mps2[3]{};

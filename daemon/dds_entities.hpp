@@ -53,6 +53,8 @@ struct TopicNames {
   std::string imu() const { return prefix + "imu/data"; }
   std::string mag() const { return prefix + "imu/mag"; }
   std::string raw(int sensor) const { return prefix + "imu" + std::to_string(sensor) + "/data_raw"; }
+  // Sensor k's own magnetometer, raw, in its axes (the data_raw of the field).
+  std::string raw_mag(int sensor) const { return prefix + "imu" + std::to_string(sensor) + "/mag_raw"; }
   std::string attitude() const { return prefix + "imu_fusion/attitude"; }
   std::string health() const { return prefix + "imu_fusion/health"; }
   std::string calibration() const { return prefix + "imu_fusion/calibration"; }

@@ -62,6 +62,11 @@ DdsPublisher::DdsPublisher(const DdsPublisherOptions& options) : options_(option
     for (std::size_t k = 0; k < options.sensor_names.size(); ++k)
       raw_writers_.push_back(make_writer(p, &sensor_msgs_msg_dds__Imu__desc,
                                          names.raw(static_cast<int>(k)), stream_qos.get()));
+    if (options.publish_mag) {
+      for (std::size_t k = 0; k < options.sensor_names.size(); ++k)
+        raw_mag_writers_.push_back(make_writer(p, &sensor_msgs_msg_dds__MagneticField__desc,
+                                               names.raw_mag(static_cast<int>(k)), stream_qos.get()));
+    }
   }
 }
 
@@ -140,6 +145,18 @@ void DdsPublisher::publish_cycle(const CycleRecord& r, std::int64_t realtime_ns)
     fill_diagonal(raw.linear_acceleration_covariance, r.accel_noise_var_mps2sq * n);
     write(raw_writers_[k], &raw);
   }
+  // Only when the AK8963 delivered a new measurement this cycle (it runs at 100 Hz at most).
+  for (std::size_t k = 0; k < raw_mag_writers_.size() && k < static_cast<std::size_t>(r.sensor_count); ++k) {
+    const SensorCycleData& s = r.sensors[k];
+    if (!s.has_mag) continue;
+    sensor_msgs_msg_dds__MagneticField_ field{};
+    field.header = imu.header;
+    field.magnetic_field = {s.field_uT[0] * kTeslaPerMicrotesla, s.field_uT[1] * kTeslaPerMicrotesla,
+                            s.field_uT[2] * kTeslaPerMicrotesla};
+    const double n = std::max(1, __builtin_popcount(r.sensors_used_mask));
+    fill_diagonal(field.magnetic_field_covariance, r.field_noise_var_uT2 * n * kTeslaPerMicrotesla * kTeslaPerMicrotesla);
+    write(raw_mag_writers_[k], &field);
+  }
 }
 
 void DdsPublisher::publish_health(const CycleRecord& latest, const HealthInfo& info,
@@ -216,6 +233,7 @@ DdsPublisher::Subscribers DdsPublisher::subscribers() const {
   s.health = matched(health_writer_);
   s.calibration = matched(calibration_writer_);
   for (dds_entity_t w : raw_writers_) s.raw += matched(w);
+  for (dds_entity_t w : raw_mag_writers_) s.raw += matched(w);
   return s;
 }
 

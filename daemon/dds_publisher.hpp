@@ -80,6 +80,7 @@ class DdsPublisher {
   dds_entity_t imu_writer_ = 0, mag_writer_ = 0, attitude_writer_ = 0, health_writer_ = 0,
                calibration_writer_ = 0;
   std::vector<dds_entity_t> raw_writers_;
+  std::vector<dds_entity_t> raw_mag_writers_;
   std::uint64_t write_errors_ = 0;
 };
 

@@ -303,9 +303,7 @@ void Sampler::fill_record(CycleRecord& r, double wake_s, double deadline_s, doub
     const auto ku = static_cast<std::size_t>(k);
     SensorCycleData& s = r.sensors[ku];
     const hal::SensorReading& reading = readings_[ku];
-    const fusion::ImuSample& calibrated = samples_[ku];
-    const fusion::SensorCalibration& cal = estimator_.calibration(k);
-    const fusion::ImuSample c = fusion::apply_calibration(cal, calibrated);
+    const fusion::ImuSample& c = samples_[ku];  // raw: the estimator calibrates it
     s.t_s = reading.sample.t_s;
     copy3(s.gyro_radps, c.gyro_radps);
     copy3(s.accel_mps2, c.accel_mps2);

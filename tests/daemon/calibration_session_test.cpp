@@ -55,7 +55,9 @@ void feed(CalibrationSession& session, hal::sim::BoardPhysics& physics, double f
       raw.accel_mps2 = out.accel_mps2;
       raw.field_uT = out.field_uT;
       raw.has_gyro = raw.has_accel = raw.has_mag = true;
-      const fusion::ImuSample c = fusion::apply_calibration(in_force[static_cast<std::size_t>(k)], raw);
+      // Records carry raw samples whatever calibration is in force (`in_force` must not matter).
+      (void)in_force;
+      const fusion::ImuSample& c = raw;
       auto& s = r.sensors[static_cast<std::size_t>(k)];
       s.t_s = r.t_s;
       for (int a = 0; a < 3; ++a) {

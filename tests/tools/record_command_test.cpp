@@ -72,8 +72,12 @@ TEST_F(RecordCommand, RecordsAStillBoardInTheReplayFormat) {
     // Level and still: gravity on +z of every sensor (rotation_deg zero in sim.yaml).
     for (int k = 0; k < 4; ++k) {
       EXPECT_NEAR(row[static_cast<std::size_t>(csv.column("acc" + std::to_string(k) + "_z"))], 9.80665, 0.5);
-      // The board field in sensor axes: identity rotations, so the same numbers.
-      EXPECT_DOUBLE_EQ(row[static_cast<std::size_t>(csv.column("mag" + std::to_string(k) + "_y"))], row[bx + 1]);
+      // Each sensor's own raw field (identity rotations, no iron in sim.yaml): the combined
+      // board field within the AK8963's noise (0.6 uT) and quantisation (0.15 uT).
+      const int mk = csv.column("mag" + std::to_string(k) + "_y");
+      if (!std::isnan(row[static_cast<std::size_t>(mk)])) {
+        EXPECT_NEAR(row[static_cast<std::size_t>(mk)], row[bx + 1], 3.0);
+      }
     }
     const double field = std::hypot(row[bx], row[bx + 1], row[bx + 2]);
     EXPECT_NEAR(field, 49.0, 3.0);  // sim.yaml: [0, 21.5, -44] uT
@@ -106,7 +110,7 @@ TEST_F(RecordCommand, RecordsAStillBoardInTheReplayFormat) {
   }
 }
 
-TEST_F(RecordCommand, WithoutConfigRecordsNoPerSensorField) {
+TEST_F(RecordCommand, WithoutConfigRecordsTheSensorsAsked) {
   const fs::path config = write_sim_config(dir_, kDomain + 1);
   DaemonProcess daemon(dir_, config);
   ASSERT_TRUE(wait_until_publishing(dir_, kDomain + 1)) << daemon.log();
@@ -117,7 +121,8 @@ TEST_F(RecordCommand, WithoutConfigRecordsNoPerSensorField) {
   const Csv csv = read_csv(out);
   EXPECT_GE(csv.column("gyr1_x"), 0);
   EXPECT_EQ(csv.column("gyr2_x"), -1);
-  EXPECT_EQ(csv.column("mag0_x"), -1) << "no rotations known: no per-sensor field";
+  EXPECT_GE(csv.column("mag1_z"), 0) << "each sensor's raw field, from rt/imu{k}/mag_raw";
+  EXPECT_EQ(csv.column("mag2_x"), -1);
   EXPECT_GE(csv.column("field_board_z_uT"), 0);
   EXPECT_GE(csv.rows.size(), 50u);
 }

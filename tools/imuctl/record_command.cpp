@@ -3,15 +3,11 @@
 // offline (`imuctl replay`) and analysed (`imuctl allan`, `imuctl plot`).
 //
 // What the recording holds (see daemon/dds_publisher.cpp, daemon/sampler.cpp):
-//   gyr{k}_*, acc{k}_*  from rt/imu{k}/data_raw: sensor k in its OWN axes, but with the daemon's
-//                       calibration in force applied (gyro bias, accel bias/scale): the daemon
-//                       publishes calibrated samples on data_raw, not register values. Replaying
-//                       with the same calibration therefore applies it a second time; replay
-//                       with an identity calibration (a fresh state directory) to fuse these.
-//   mag{k}_*            per-sensor fields are NOT on DDS; only the combined, calibrated field in
-//                       BOARD axes (rt/imu/mag). With --config (for R_board_from_sensor) it is
-//                       written into every sensor's axes, m_k = R_board_from_sensor_k^T m_board;
-//                       without it no mag{k} columns are written.
+//   gyr{k}_*, acc{k}_*  from rt/imu{k}/data_raw: sensor k as read, in its OWN axes, before any
+//                       calibration (replay it with the calibration you want applied).
+//   mag{k}_*            from rt/imu{k}/mag_raw: sensor k's AK8963 as read, in sensor k's axes
+//                       (the driver maps the AK8963 axes onto the accel/gyro axes), before
+//                       hard/soft-iron correction; empty where no new measurement came.
 //   field_board_*_uT    rt/imu/mag as received (board axes, uT).
 //   qw,qx,qy,qz         rt/imu_fusion/attitude: q_world_from_board, scalar first.
 //   t                   seconds since the first row; rows are matched by the samples' common
@@ -61,6 +57,8 @@ struct Row {
   std::array<bool, fusion::kMaxSensors> has_imu{};
   std::array<fusion::Vec3, fusion::kMaxSensors> gyro_radps{};
   std::array<fusion::Vec3, fusion::kMaxSensors> accel_mps2{};
+  std::array<bool, fusion::kMaxSensors> has_mag{};
+  std::array<fusion::Vec3, fusion::kMaxSensors> field_uT{};
   bool has_field = false;
   fusion::Vec3 field_board_uT = fusion::Vec3::Zero();
   bool has_q = false;
@@ -73,12 +71,12 @@ std::int64_t stamp_ns(const builtin_interfaces_msg_dds__Time_& t) {
 
 class Recorder {
  public:
-  Recorder(const RecordOptions& o, int sensor_count, std::vector<fusion::Mat3> R_board_from_sensor,
-           std::vector<bool> magnetometer)
-      : sensor_count_(sensor_count), R_board_from_sensor_(std::move(R_board_from_sensor)) {
+  // `magnetometer`: which sensors have one (from the config); empty = all.
+  Recorder(const RecordOptions& o, int sensor_count, const std::vector<bool>& magnetometer)
+      : sensor_count_(sensor_count) {
     std::array<bool, fusion::kMaxSensors> has_mag{};
     for (int k = 0; k < sensor_count; ++k)
-      has_mag[static_cast<std::size_t>(k)] = !R_board_from_sensor_.empty() && magnetometer[static_cast<std::size_t>(k)];
+      has_mag[static_cast<std::size_t>(k)] = magnetometer.empty() || magnetometer[static_cast<std::size_t>(k)];
     has_mag_ = has_mag;
     columns_ = hal::replay_input_columns(sensor_count, std::span<const bool>(has_mag.data(), static_cast<std::size_t>(sensor_count)));
     for (const char* c : {"qw", "qx", "qy", "qz", "field_board_x_uT", "field_board_y_uT", "field_board_z_uT"})
@@ -103,8 +101,7 @@ class Recorder {
         for (int a = 0; a < 3; ++a) values[c++] = r.has_imu[ku] ? r.gyro_radps[ku][a] : kNaN;
         for (int a = 0; a < 3; ++a) values[c++] = r.has_imu[ku] ? r.accel_mps2[ku][a] : kNaN;
         if (has_mag_[ku]) {
-          const fusion::Vec3 m = R_board_from_sensor_[ku].transpose() * r.field_board_uT;
-          for (int a = 0; a < 3; ++a) values[c++] = r.has_field ? m[a] : kNaN;
+          for (int a = 0; a < 3; ++a) values[c++] = r.has_mag[ku] ? r.field_uT[ku][a] : kNaN;
         }
       }
       for (double q : r.q) values[c++] = r.has_q ? q : kNaN;
@@ -123,7 +120,6 @@ class Recorder {
 
  private:
   int sensor_count_;
-  std::vector<fusion::Mat3> R_board_from_sensor_;
   std::array<bool, fusion::kMaxSensors> has_mag_{};
   std::vector<std::string> columns_;
   std::unique_ptr<hal::AtomicCsvWriter> writer_;
@@ -135,7 +131,6 @@ class Recorder {
 };
 
 int run_record(RecordOptions o) {
-  std::vector<fusion::Mat3> rotations;
   std::vector<bool> magnetometer;
   int sensor_count = o.sensors;
   if (!o.config.empty()) {
@@ -145,7 +140,6 @@ int run_record(RecordOptions o) {
       o.prefix = config.dds.topic_prefix;
       sensor_count = static_cast<int>(config.board.sensors.size());
       for (const daemon::SensorConfig& s : config.board.sensors) {
-        rotations.push_back(daemon::R_board_from_sensor(s));
         magnetometer.push_back(s.magnetometer);
       }
       if (!config.dds.publish_raw) {
@@ -167,12 +161,16 @@ int run_record(RecordOptions o) {
     for (int k = 0; k < sensor_count; ++k)
       raw.push_back(std::make_unique<daemon::DdsReader<sensor_msgs_msg_dds__Imu_>>(
           &sensor_msgs_msg_dds__Imu__desc, names.raw(k), qos, o.domain_id, participant.get()));
+    std::vector<std::unique_ptr<daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_>>> raw_mag;
+    for (int k = 0; k < sensor_count; ++k)
+      raw_mag.push_back(std::make_unique<daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_>>(
+          &sensor_msgs_msg_dds__MagneticField__desc, names.raw_mag(k), qos, o.domain_id, participant.get()));
     daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_> mag(&sensor_msgs_msg_dds__MagneticField__desc, names.mag(),
                                                                qos, o.domain_id, participant.get());
     daemon::DdsReader<imu_fusion_msg_Attitude> attitude(&imu_fusion_msg_Attitude_desc, names.attitude(), qos,
                                                         o.domain_id, participant.get());
     dds_delete_qos(qos);
-    Recorder recorder(o, sensor_count, rotations, magnetometer);
+    Recorder recorder(o, sensor_count, magnetometer);
 
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
@@ -207,6 +205,18 @@ int run_record(RecordOptions o) {
           r.has_imu[ku] = true;
           r.gyro_radps[ku] = {m->angular_velocity.x, m->angular_velocity.y, m->angular_velocity.z};
           r.accel_mps2[ku] = {m->linear_acceleration.x, m->linear_acceleration.y, m->linear_acceleration.z};
+        }
+      }
+      for (int k = 0; k < sensor_count; ++k) {
+        while (const sensor_msgs_msg_dds__MagneticField_* m =
+                   raw_mag[static_cast<std::size_t>(k)]->take(std::chrono::milliseconds(0))) {
+          any = true;
+          const std::int64_t s = stamp_ns(m->header.stamp);
+          if (!seen(s)) continue;
+          Row& r = recorder.row(s);
+          const auto ku = static_cast<std::size_t>(k);
+          r.has_mag[ku] = true;
+          r.field_uT[ku] = fusion::Vec3(m->magnetic_field.x, m->magnetic_field.y, m->magnetic_field.z) * 1e6;
         }
       }
       while (const sensor_msgs_msg_dds__MagneticField_* m = mag.take(std::chrono::milliseconds(0))) {
@@ -288,8 +298,8 @@ const RegisterCommand kRecord{"record", 40, [](CLI::App& app) -> CommandRunner {
   sub->footer(
       "Example:\n  imuctl record --config /etc/imu-fusion/imu-fusiond.yaml --duration 60 --output field.csv\n"
       "  imuctl record --domain 5 --sensors 4 --duration 600 --output still.csv   (then: imuctl allan --input still.csv)\n"
-      "Per-sensor gyr/acc are in sensor axes with the daemon's calibration applied; mag{k} only with --config\n"
-      "(the board field rotated into each sensor's axes). Ctrl-C ends early and keeps what was recorded.\n"
+      "Per-sensor gyr/acc/mag are raw (before calibration), in each sensor's own axes.\n"
+      "Ctrl-C ends early and keeps what was recorded.\n"
       "Exit status: 0 written, 1 write failed, 2 usage, 69 no data (daemon not running), 78 bad --config.");
   return [o]() { return run_record(*o); };
 }};
