@@ -9,7 +9,12 @@ target_link_libraries(imu_i2c_shim PRIVATE imu_hal_sim imu_warnings ${CMAKE_DL_L
 set_target_properties(imu_i2c_shim PROPERTIES CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
 # A fortified build would turn our definitions of open() into inline wrappers.
 target_compile_options(imu_i2c_shim PRIVATE -U_FORTIFY_SOURCE)
-target_link_options(imu_i2c_shim PRIVATE -Wl,--exclude-libs,ALL -Wl,--no-undefined)
+target_link_options(imu_i2c_shim PRIVATE -Wl,--exclude-libs,ALL)
+# Every symbol resolved at link time -- except in a sanitizer build, where the runtime the
+# instrumented code calls lives in the executable the shim is preloaded into.
+if(NOT IMU_SANITIZE)
+  target_link_options(imu_i2c_shim PRIVATE -Wl,--no-undefined)
+endif()
 
 # The test executables (one per *_test.cpp). The shim must be preloaded into the test process
 # itself, which gtest_discover_tests cannot pass (CMake 3.25 mangles a multi-entry
