@@ -90,14 +90,17 @@ void Sampler::thread_main() {
   std::int64_t deadline_ns = monotonic_ns() + period_ns;
   while (!stop_requested_.load(std::memory_order_acquire)) {
     if (options_.data_ready != nullptr) {
-      // The chip paces the loop; the timer deadline only measures lateness and guards
-      // against a dead line (then the loop carries on at the timer's pace).
+      // The chip paces the loop: wait for its data-ready edge until half a period past the
+      // expected time. An edge makes its own time this cycle's deadline (so period_error is
+      // the edge-to-wake latency); a missed edge (dead line, chip reset) runs the cycle on
+      // the timer's pace, half a period late, without counting overruns.
       hal::GpioEdgeEvent event{};
-      const std::error_code ec = options_.data_ready->wait_edge(std::chrono::nanoseconds(2 * period_ns), event);
-      if (ec) {
-        const timespec ts = to_timespec(deadline_ns);
-        while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
-        }
+      const std::int64_t wait_ns = std::max<std::int64_t>(0, deadline_ns + period_ns / 2 - monotonic_ns());
+      const std::error_code ec = options_.data_ready->wait_edge(std::chrono::nanoseconds(wait_ns), event);
+      if (!ec) {
+        deadline_ns = monotonic_ns();
+      } else {
+        missed_edges_.fetch_add(1, std::memory_order_relaxed);
       }
     } else {
       const timespec ts = to_timespec(deadline_ns);

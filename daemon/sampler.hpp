@@ -81,6 +81,8 @@ class Sampler {
 
   // Cycles completed: the watchdog is fed only while this advances.
   std::uint64_t progress() const { return progress_.load(std::memory_order_acquire); }
+  // Data-ready mode: cycles that ran on the timer because no edge came in time.
+  std::uint64_t missed_data_ready_edges() const { return missed_edges_.load(std::memory_order_relaxed); }
   bool running() const { return running_.load(std::memory_order_acquire); }
   // Set once the thread has applied its real-time settings (read after progress() > 0).
   const RealtimeOutcome& realtime_outcome() const { return realtime_outcome_; }
@@ -130,6 +132,7 @@ class Sampler {
   std::atomic<bool> stop_requested_{false};
   std::atomic<bool> running_{false};
   std::atomic<std::uint64_t> progress_{0};
+  std::atomic<std::uint64_t> missed_edges_{0};
   RealtimeOutcome realtime_outcome_;
 
   // Owned by the sampling thread only.
