@@ -113,7 +113,7 @@ class FastDdsImuReader {
       const auto now = std::chrono::steady_clock::now();
       if (now >= deadline) return false;
       const double left_s = std::chrono::duration<double>(deadline - now).count();
-      reader_->wait_for_unread_message(eprosima::fastrtps::Duration_t(std::min(left_s, 0.1)));
+      reader_->wait_for_unread_message(eprosima::fastrtps::Duration_t(static_cast<long double>(std::min(left_s, 0.1))));
     }
     return false;
   }
