@@ -98,7 +98,11 @@ void Sampler::thread_main() {
       const std::int64_t wait_ns = std::max<std::int64_t>(0, deadline_ns + period_ns / 2 - monotonic_ns());
       const std::error_code ec = options_.data_ready->wait_edge(std::chrono::nanoseconds(wait_ns), event);
       if (!ec) {
-        deadline_ns = monotonic_ns();
+        // The kernel's edge timestamp (CLOCK_MONOTONIC) when it is plausible, else the wake.
+        const std::int64_t now_ns = monotonic_ns();
+        const bool stamp_ok = event.timestamp_ns > 0 && event.timestamp_ns <= now_ns &&
+                              now_ns - event.timestamp_ns < 2 * period_ns;
+        deadline_ns = stamp_ok ? event.timestamp_ns : now_ns;
       } else {
         missed_edges_.fetch_add(1, std::memory_order_relaxed);
       }
