@@ -144,7 +144,8 @@ TEST_F(ViewCommand, ServesTheSelfContainedPageAndLiveEvents) {
 }
 
 TEST_F(ViewCommand, RefusesNonLoopbackAddresses) {
-  for (const char* address : {"0.0.0.0", "192.168.1.10", "::", "example.org"}) {
+  // Only the wildcard and names: no other host address is ever written into a test.
+  for (const char* address : {"0.0.0.0", "::", "any-host"}) {
     const RunResult r = run_program(dir_, {imuctl_, "view", "--bind", address, "--port", "0", "--duration", "1"});
     EXPECT_EQ(r.exit_code, 2) << address;
     EXPECT_NE(r.err.find("loopback only"), std::string::npos) << r.err;
