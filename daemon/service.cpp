@@ -159,37 +159,49 @@ Service::~Service() {
   if (publisher_thread_.joinable()) publisher_thread_.join();
 }
 
-void Service::build_board() {
-  const BoardConfig& board = config_.board;
+std::vector<hal::ArraySensorConfig> array_sensor_configs(const Config& config) {
   std::vector<hal::ArraySensorConfig> sensors;
-  for (const SensorConfig& s : board.sensors) {
+  for (const SensorConfig& s : config.board.sensors) {
     hal::ArraySensorConfig a;
     a.name = s.name;
-    a.mux_channel = board.mux.enabled ? s.mux_channel : -1;
+    a.mux_channel = config.board.mux.enabled ? s.mux_channel : -1;
     a.address = static_cast<std::uint16_t>(s.address);
-    a.chip = chip_config_from(s, config_.fusion.rate_hz);
+    a.chip = chip_config_from(s, config.fusion.rate_hz);
     sensors.push_back(a);
   }
+  return sensors;
+}
+
+std::unique_ptr<hal::sim::SimulatedBoard> make_simulated_board(const Config& config, hal::sim::SignalSource& physics,
+                                                              const hal::Clock& clock) {
+  const BoardConfig& board = config.board;
+  const std::vector<hal::ArraySensorConfig> sensors = array_sensor_configs(config);
+  std::vector<hal::sim::SensorWiring> wiring;
+  const auto thesis = hal::sim::thesis_board_wiring();
+  for (std::size_t k = 0; k < sensors.size(); ++k) {
+    hal::sim::SensorWiring w;
+    w.name = sensors[k].name;
+    w.mux_channel = sensors[k].mux_channel;
+    w.address = sensors[k].address;
+    if (k < thesis.size()) w.ak_fuse_rom = thesis[k].ak_fuse_rom;
+    wiring.push_back(w);
+  }
+  hal::sim::SimulatedBoardOptions options;
+  options.has_mux = board.mux.enabled;
+  options.mux_address = static_cast<std::uint16_t>(board.mux.address);
+  options.seed = config.sim.params.seed;
+  return std::make_unique<hal::sim::SimulatedBoard>(std::move(wiring), physics, clock,
+                                                    static_cast<double>(board.bus_speed_hz), config.sim.params.faults,
+                                                    options);
+}
+
+void Service::build_board() {
+  const BoardConfig& board = config_.board;
+  std::vector<hal::ArraySensorConfig> sensors = array_sensor_configs(config_);
   hal::I2cBus* raw_bus = nullptr;
   if (board.kind == BoardKind::simulated) {
     physics_ = std::make_unique<hal::sim::BoardPhysics>(simulation_params(config_));
-    std::vector<hal::sim::SensorWiring> wiring;
-    const auto thesis = hal::sim::thesis_board_wiring();
-    for (std::size_t k = 0; k < sensors.size(); ++k) {
-      hal::sim::SensorWiring w;
-      w.name = sensors[k].name;
-      w.mux_channel = sensors[k].mux_channel;
-      w.address = sensors[k].address;
-      if (k < thesis.size()) w.ak_fuse_rom = thesis[k].ak_fuse_rom;
-      wiring.push_back(w);
-    }
-    hal::sim::SimulatedBoardOptions options;
-    options.has_mux = board.mux.enabled;
-    options.mux_address = static_cast<std::uint16_t>(board.mux.address);
-    options.seed = config_.sim.params.seed;
-    sim_board_ = std::make_unique<hal::sim::SimulatedBoard>(std::move(wiring), *physics_, clock_,
-                                                            static_cast<double>(board.bus_speed_hz),
-                                                            config_.sim.params.faults, options);
+    sim_board_ = make_simulated_board(config_, *physics_, clock_);
     raw_bus = &sim_board_->bus();
   } else {
     const std::error_code ec = linux_bus_.open(board.i2c_device);

@@ -50,6 +50,12 @@ class ServiceConfigError : public std::runtime_error {
 // algorithms' own parameter structs (also used by imuctl replay).
 fusion::BoardEstimatorParams estimator_params_from_config(const Config& config);
 hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz);
+// What the array reader reads, in config order (mux channel -1 when the mux is off).
+std::vector<hal::ArraySensorConfig> array_sensor_configs(const Config& config);
+// The config's board on the register-level simulated bus, driven by `physics` (the daemon,
+// `imuctl simulate` and the offline runs build it the same way).
+std::unique_ptr<hal::sim::SimulatedBoard> make_simulated_board(const Config& config, hal::sim::SignalSource& physics,
+                                                              const hal::Clock& clock);
 // "4 sensors x (...) = N us per cycle at 100 kHz; 100 Hz allows 10000 us" or "" when it fits.
 std::string bus_budget_problem(const Config& config);
 

@@ -90,31 +90,8 @@ class SimulatedDaemonRun {
         physics_(daemon::simulation_params(config_)),
         sleeper_(clock_) {
     const daemon::BoardConfig& board = config_.board;
-    std::vector<hal::ArraySensorConfig> sensors;
-    std::vector<hal::sim::SensorWiring> wiring;
-    const auto thesis = hal::sim::thesis_board_wiring();
-    for (std::size_t k = 0; k < board.sensors.size(); ++k) {
-      const daemon::SensorConfig& s = board.sensors[k];
-      hal::ArraySensorConfig a;
-      a.name = s.name;
-      a.mux_channel = board.mux.enabled ? s.mux_channel : -1;
-      a.address = static_cast<std::uint16_t>(s.address);
-      a.chip = daemon::chip_config_from(s, config_.fusion.rate_hz);
-      hal::sim::SensorWiring w;
-      w.name = a.name;
-      w.mux_channel = a.mux_channel;
-      w.address = a.address;
-      if (k < thesis.size()) w.ak_fuse_rom = thesis[k].ak_fuse_rom;  // as the daemon wires it
-      sensors.push_back(a);
-      wiring.push_back(w);
-    }
-    hal::sim::SimulatedBoardOptions options;
-    options.has_mux = board.mux.enabled;
-    options.mux_address = static_cast<std::uint16_t>(board.mux.address);
-    options.seed = config_.sim.params.seed;
-    board_ = std::make_unique<hal::sim::SimulatedBoard>(std::move(wiring), physics_, clock_,
-                                                        static_cast<double>(board.bus_speed_hz),
-                                                        config_.sim.params.faults, options);
+    std::vector<hal::ArraySensorConfig> sensors = daemon::array_sensor_configs(config_);
+    board_ = daemon::make_simulated_board(config_, physics_, clock_);  // as the daemon builds it
     bus_ = std::make_unique<daemon::AccountingBus>(board_->bus(), static_cast<double>(board.bus_speed_hz));
     if (board.mux.enabled) mux_ = std::make_unique<hal::Tca9548a>(*bus_, static_cast<std::uint16_t>(board.mux.address));
     reader_ = std::make_unique<hal::ImuArrayReader>(*bus_, mux_.get(), std::move(sensors));
