@@ -30,6 +30,11 @@ if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/packaging/CMakeLists.txt")
   add_subdirectory(packaging)
 endif()
 
+# Executables whose tests measure the daemon's own loop (rate, overruns) while another reader
+# stalls: they run alone, so that the suite's other processes on a 2-core machine are not
+# what they measure.
+set(IMU_SERIAL_TEST_EXECUTABLES daemon_process_test)
+
 function(imu_add_test_area area)
   file(GLOB test_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/${area}/*_test.cpp")
   foreach(src ${test_sources})
@@ -37,10 +42,14 @@ function(imu_add_test_area area)
     add_executable(${name} ${src})
     target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
     target_link_libraries(${name} PRIVATE ${ARGN} imu_test_main imu_warnings)
+    set(serial FALSE)
+    if(name IN_LIST IMU_SERIAL_TEST_EXECUTABLES)
+      set(serial TRUE)
+    endif()
     gtest_discover_tests(${name}
       DISCOVERY_MODE PRE_TEST
       DISCOVERY_TIMEOUT 60
-      PROPERTIES ENVIRONMENT "${IMU_TEST_ENVIRONMENT}" TIMEOUT 300 LABELS ${area})
+      PROPERTIES ENVIRONMENT "${IMU_TEST_ENVIRONMENT}" TIMEOUT 300 LABELS ${area} RUN_SERIAL ${serial})
   endforeach()
 endfunction()
 
