@@ -1,4 +1,4 @@
-// imuctl view against imu-fusiond on the simulated board (DDS domain 62): the page is
+// imuctl view against imu-fusiond on the simulated board (DDS domain 181): the page is
 // self-contained (no absolute URL), the SSE stream carries unit quaternions whose yaw is the
 // published yaw, and health with every sensor; a non-loopback --bind is refused.
 #include <arpa/inet.h>
@@ -18,7 +18,7 @@ namespace {
 
 using namespace testing_support;
 
-constexpr int kDomain = 62;
+constexpr int kDomain = 181;
 
 // GET `path` from 127.0.0.1:port; reads until `enough(text)` or the time limit.
 template <class Enough>

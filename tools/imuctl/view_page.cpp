@@ -3,7 +3,7 @@
 namespace imu::tools {
 
 // Events (see view_command.cpp): `attitude` {q:[w,x,y,z], ypr_deg:[yaw,pitch,roll],
-// world_frame, flags, sensors_used_mask, cycle}; `health` {state, rate_hz, overruns,
+// world_frame, flags, sensors_used_mask, reset_counter, cycle, stamp_realtime_ns}; `health` {state, rate_hz, overruns,
 // sensors:[{name,state,samples,read_errors,rejections}]}.
 const char* view_page_html() {
   return R"PAGE(<!DOCTYPE html>
@@ -100,7 +100,8 @@ function drawBoard() {
   g.strokeStyle = "#ff8c42"; g.lineWidth = 3; g.beginPath(); g.moveTo(o[0], o[1]); g.lineTo(t[0], t[1]); g.stroke();
   g.fillStyle = "#ff8c42"; g.fillText("+x", t[0] + 4, t[1]);
 }
-// Pitch = elevation of the board's +x axis, bank = roll about it.
+// Pitch = elevation of the board's +x axis (nose up positive in either world frame), bank =
+// roll about it (positive: right side down, for FLU boards in ENU and FRD boards in NED).
 function horizonAngles() {
   if (!att) return [0, 0];
   const ned = att.world_frame === "ned";
@@ -125,7 +126,9 @@ function drawHorizon() {
   g.lineTo(r * 0.5, 0); g.stroke(); g.strokeStyle = "#9fb0c3"; g.lineWidth = 1;
   g.beginPath(); g.arc(0, 0, r, 0, 2 * Math.PI); g.stroke(); g.restore();
   g.fillStyle = "#dde3ea"; g.font = "12px monospace";
-  g.fillText("pitch " + pitch.toFixed(1) + "\u00b0", 6, 16); g.fillText("roll  " + roll.toFixed(1) + "\u00b0", 6, 32);
+  // In words: the Euler pitch's sign depends on the world frame (ENU: positive is nose down).
+  g.fillText("nose " + Math.abs(pitch).toFixed(1) + "\u00b0 " + (pitch >= 0 ? "up" : "down"), 6, 16);
+  g.fillText("bank " + Math.abs(roll).toFixed(1) + "\u00b0 " + (roll >= 0 ? "right" : "left"), 6, 32);
 }
 // Compass heading (clockwise from north): NED yaw as it is, ENU yaw counted from east anticlockwise.
 function heading() {
@@ -147,13 +150,23 @@ function drawTape() {
   g.fillStyle = "#ffcc33"; g.beginPath(); g.moveTo(w / 2, 0); g.lineTo(w / 2 - 7, 12); g.lineTo(w / 2 + 7, 12); g.fill();
   g.font = "14px monospace"; g.fillText(hd.toFixed(1) + "\u00b0", w / 2, 58); g.textAlign = "start";
 }
+// #numbers shows the sample that was drawn last and keeps it in data- attributes (yaw, pitch,
+// roll, heading, cycle, wall-clock stamp), so what is on screen can be read from the DOM:
+// the browser test compares it with the sample the daemon published for that cycle.
 function draw() {
   if (dirty) { drawBoard(); drawHorizon(); drawTape(); dirty = false;
-    if (att) document.getElementById("numbers").textContent =
-      "q_world_from_board = [" + att.q.map(v => v.toFixed(4)).join(", ") + "]  (" + att.world_frame + ")\n" +
-      "yaw " + att.ypr_deg[0].toFixed(2) + "\u00b0  pitch " + att.ypr_deg[1].toFixed(2) + "\u00b0  roll " +
-      att.ypr_deg[2].toFixed(2) + "\u00b0   heading " + heading().toFixed(1) + "\u00b0\n" +
-      "cycle " + att.cycle + "  sensors fused 0x" + att.sensors_used_mask.toString(16) + "  flags 0x" + att.flags.toString(16);
+    if (att) {
+      const n = document.getElementById("numbers"), [yaw, pitch, roll] = att.ypr_deg, hd = heading();
+      const stampMs = Math.round(att.stamp_realtime_ns / 1e6);
+      n.textContent =
+        "q_world_from_board = [" + att.q.map(v => v.toFixed(4)).join(", ") + "]  (" + att.world_frame + ")\n" +
+        "yaw " + yaw.toFixed(2) + "\u00b0  pitch " + pitch.toFixed(2) + "\u00b0  roll " + roll.toFixed(2) +
+        "\u00b0   heading " + hd.toFixed(1) + "\u00b0\n" +
+        "cycle " + att.cycle + "  sampled " + new Date(stampMs).toISOString().slice(11, 23) + " UTC  sensors fused 0x" +
+        att.sensors_used_mask.toString(16) + "  flags 0x" + att.flags.toString(16);
+      Object.assign(n.dataset, {yawDeg: yaw, pitchDeg: pitch, rollDeg: roll, headingDeg: hd, cycle: att.cycle,
+                                stampRealtimeMs: stampMs});
+    }
   }
   requestAnimationFrame(draw);
 }
