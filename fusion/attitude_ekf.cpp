@@ -79,7 +79,10 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
     q = quat_about_z(yaw) * q;
   }
   s.q_enu_from_board = q.normalized();
-  const double tilt_var = params_.init_tilt_std_rad * params_.init_tilt_std_rad;
+  // Turning at the start: the first sample's "up" may be off by the linear acceleration.
+  const double tilt_std = std::min(std::max(params_.init_tilt_max_std_rad, params_.init_tilt_std_rad),
+                                   params_.init_tilt_std_rad + params_.init_tilt_std_per_radps * s.rate_radps.norm());
+  const double tilt_var = tilt_std * tilt_std;
   const double heading_var = params_.init_heading_std_rad * params_.init_heading_std_rad;
   const double bias_var = params_.init_bias_std_radps * params_.init_bias_std_radps;
   const Mat3 P_bb = relearn ? Mat3(s.P.block<3, 3>(3, 3)) : Mat3(bias_var * Mat3::Identity());
@@ -114,8 +117,12 @@ void AttitudeEkf::initialise_heading(const Vec3& field_world_uT) {
   s.q_enu_from_board = (quat_about_z(delta) * s.q_enu_from_board).normalized();
   s.P.row(2).setZero();
   s.P.col(2).setZero();
-  s.P(2, 2) = params_.init_heading_std_rad * params_.init_heading_std_rad;
   const Vec3 m_w = quat_about_z(delta) * field_world_uT;
+  // A tilt error leaks into the horizontal projection of the field by tan(dip).
+  const double h_init = std::max(std::hypot(m_w.x(), m_w.y()), 1.0);
+  const double tan_dip2_init = std::min((m_w.z() * m_w.z()) / (h_init * h_init), 100.0);
+  s.P(2, 2) = params_.init_heading_std_rad * params_.init_heading_std_rad +
+              tan_dip2_init * 0.5 * (s.P(0, 0) + s.P(1, 1));
   const double norm = m_w.norm();
   const double dip = std::atan2(-m_w.z(), std::hypot(m_w.x(), m_w.y()));
   if (!s.mag_ref_valid) {
@@ -152,9 +159,12 @@ Vec3 AttitudeEkf::lowpass_accel(const Vec3& x, double dt_s) {
     s.acc_lp_a2 = (1.0 - std::sqrt(2.0) * w + w * w) / d;
     s.acc_lp_dt_s = dt_s;
   }
-  if (!s.acc_lp_valid) {  // start in steady state at the first sample
+  const bool first = !s.acc_lp_valid;
+  if (first) {  // start in steady state at the first sample
     s.acc_lp_s1 = (1.0 - s.acc_lp_b0) * x;
     s.acc_lp_s2 = (s.acc_lp_b2 - s.acc_lp_a2) * x;
+    s.acc_lp_share_s1 = 1.0 - s.acc_lp_b0;
+    s.acc_lp_share_s2 = s.acc_lp_b2 - s.acc_lp_a2;
     s.acc_lp_valid = true;
     // The rotation-integral filter starts in steady state too: no memory of other attitudes.
     s.acc_G.setZero();
@@ -165,6 +175,11 @@ Vec3 AttitudeEkf::lowpass_accel(const Vec3& x, double dt_s) {
   const Vec3 y = s.acc_lp_b0 * x + s.acc_lp_s1;
   s.acc_lp_s1 = s.acc_lp_b1 * x - s.acc_lp_a1 * y + s.acc_lp_s2;
   s.acc_lp_s2 = s.acc_lp_b2 * x - s.acc_lp_a2 * y;
+  // The first sample's share: the filter's response to it alone, fed zeros afterwards.
+  const double x_share = first ? 1.0 : 0.0;
+  s.acc_lp_share = s.acc_lp_b0 * x_share + s.acc_lp_share_s1;
+  s.acc_lp_share_s1 = s.acc_lp_b1 * x_share - s.acc_lp_a1 * s.acc_lp_share + s.acc_lp_share_s2;
+  s.acc_lp_share_s2 = s.acc_lp_b2 * x_share - s.acc_lp_a2 * s.acc_lp_share;
   return y;
 }
 
@@ -250,6 +265,7 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
     return false;
   }
   if (!s.initialised || s.lost) {
+    s.rate_radps = gyro_radps - s.gyro_bias_radps;  // for initialise(): is the board turning?
     update_rest_gyro(gyro_radps, dt_s, var);
     return false;
   }
@@ -339,7 +355,7 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
     s.acc_J.setZero();
     s.acc_G.setZero();
   }
-  if (params_.accel_lin_gain > 0.0 && dt > 0.0) {
+  if ((params_.accel_lin_gain > 0.0 || params_.accel_lin_noise_gain > 0.0) && dt > 0.0) {
     const Vec3 lin = v - Vec3(0.0, 0.0, g);  // low-passed linear acceleration + g × tilt error
     if (!s.acc_lin_valid) {
       s.acc_lin_mean_mps2 = lin;
@@ -375,8 +391,12 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   const Eigen::Vector2d nu = Eigen::Vector2d(u.x(), u.y()) - s.lin_dir;
   const double gain = params_.accel_norm_error_gain * dnorm / g;
   const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_radps.norm();
+  const double start_std = lowpassed ? s.acc_lp_share * params_.accel_start_std_rad : 0.0;
+  const double lin_noise_var = s.acc_lin_valid ? params_.accel_lin_noise_gain * params_.accel_lin_noise_gain *
+                                                     s.acc_lin_var_mps2sq / (3.0 * g * g)
+                                               : 0.0;
   const double r = var / (g * g) + params_.accel_motion_std_rad * params_.accel_motion_std_rad + gain * gain +
-                   rate_std * rate_std;
+                   rate_std * rate_std + start_std * start_std + lin_noise_var;
   Eigen::Matrix2d S;
   S(0, 0) = PHt(6, 0) - PHt(1, 0) - j1.dot(PHt.block<3, 1>(3, 0)) + r;
   S(1, 1) = PHt(7, 1) + PHt(0, 1) + j0.dot(PHt.block<3, 1>(3, 1)) + r;
@@ -580,6 +600,8 @@ void AttitudeEkf::update(const BoardSample& sample) {
       predict(s.rate_radps + s.gyro_bias_radps, dt, 4.0 * params_.gyro_noise_std_radps * params_.gyro_noise_std_radps);
     }
   }
+  // Before the first attitude: the rate initialise() judges the first sample by.
+  if (!s.initialised && sample.has_gyro && finite3(sample.gyro_radps)) s.rate_radps = sample.gyro_radps - s.gyro_bias_radps;
   if (sample.has_accel) {
     if (!s.initialised && sample.has_mag) {
       const double n = sample.accel_mps2.norm();

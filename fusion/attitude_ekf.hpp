@@ -102,6 +102,12 @@ struct AttitudeEkfParams {
   // bounded real motion deserves). Until a bounded-velocity model replaces it, the state
   // runs at the floor only; the Jacobian J (point 1) is what fixed the bias divergence.
   double accel_lin_gain = 0.0;
+  // The same measured level as white direction noise instead of a state: each low-passed
+  // sample's direction variance grows by (accel_lin_noise_gain · σ_lin / g)², σ_lin the
+  // per-axis linear-acceleration std measured over accel_lin_tau_s. The low-pass lets
+  // through sway correlated over seconds; at 100 samples/s the filter would otherwise
+  // average it as if independent and learn it as tilt and, through J, as gyro bias.
+  double accel_lin_noise_gain = 0.0;
   double accel_lin_tau_s = 2.0;
   double accel_lin_corr_s = 2.0;
   double accel_lin_floor_mps2 = 0.02;
@@ -185,6 +191,19 @@ struct AttitudeEkfParams {
 
   // --- Initialisation -----------------------------------------------------------------------
   double init_tilt_std_rad = 0.035;     // 2°: linear acceleration in the first sample
+  // A board that already turns when the filter starts is being moved: its first sample may
+  // carry linear acceleration of a few m/s² (2 m/s² tilts "up" by 0.2 rad). The initial tilt
+  // std grows by this much per rad/s of the first gyro reading (bias not yet known), up to
+  // init_tilt_max_std_rad. With a 2° start the filter blamed the real error, once the
+  // low-pass showed it, on the gyro bias (sim moderate, 4 sensors: bias error 0.3 rad/s).
+  double init_tilt_std_per_radps = 0.2;
+  double init_tilt_max_std_rad = 0.25;
+  // Start-up of the accelerometer low-pass: it starts in steady state on the first sample,
+  // so until it has forgotten that sample its output repeats the sample the tilt was
+  // initialised from. Each update adds (share · accel_start_std_rad)² to the direction
+  // variance, share = the first sample's weight in the low-pass output (1 → 0 over ~2·tau):
+  // otherwise those repeats shrink the tilt covariance as if they were new measurements.
+  double accel_start_std_rad = 0.2;
   double init_heading_std_rad = 0.17;   // 10°: one magnetometer sample indoors
 };
 
@@ -227,6 +246,10 @@ struct AttitudeEkfState {
   Mat3 acc_J_s1 = Mat3::Zero();
   Mat3 acc_J_s2 = Mat3::Zero();
   Mat3 acc_J = Mat3::Zero();
+  // Weight of the first sample in the low-pass output (the same filter on a unit step down).
+  double acc_lp_share = 0.0;
+  double acc_lp_share_s1 = 0.0;
+  double acc_lp_share_s2 = 0.0;
   double acc_lp_dt_s = 0.0;
   double acc_lp_b0 = 0.0, acc_lp_b1 = 0.0, acc_lp_b2 = 0.0, acc_lp_a1 = 0.0, acc_lp_a2 = 0.0;
 

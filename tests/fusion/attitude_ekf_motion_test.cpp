@@ -97,7 +97,7 @@ TEST(AttitudeEkfMotion, BiasIsLearnedUnderRotationAndSwayAndTiltStaysSmall) {
   const MotionResult r = run_swaying(AttitudeEkfParams{}, 90.0);
   std::printf("swaying board: tilt RMS after 30 s %.3f deg, bias error %.5f rad/s (start %.4f)\n", r.tilt_rms_deg,
               r.bias_err_final_radps, r.bias_err_start_radps);
-  EXPECT_LT(r.tilt_rms_deg, 4.0);  // measured 2.78°
+  EXPECT_LT(r.tilt_rms_deg, 4.0);  // measured 3.94° (2.78° before accel_start_std_rad)
   EXPECT_LT(r.bias_err_final_radps, 0.01);  // measured 0.0038 rad/s from 0.044
 }
 
@@ -114,6 +114,43 @@ TEST(AttitudeEkfMotion, BiasConvergesWithAndWithoutTheLowPass) {
               without.bias_err_final_radps);
   EXPECT_LT(with_lp.bias_err_final_radps, 0.25 * with_lp.bias_err_start_radps);
   EXPECT_LT(without.bias_err_final_radps, 0.25 * without.bias_err_start_radps);
+}
+
+// The share is the low-pass's own response: started on x0 and fed zeros, the low-pass output
+// is share·x0 (accel_start_std_rad weights the start-up by it). Checked through the filter: a first sample tilted by a small angle δ about x,
+// the rest exact; with the attitude held (accelerometer updates off by a huge noise) the
+// low-passed "up" leans by share·δ, which the state's low-pass output shows directly.
+TEST(AttitudeEkfMotion, FirstSampleShareIsTheLowPassResponse) {
+  AttitudeEkfParams p;
+  p.accel_noise_std_mps2 = 1e6;  // no correction: the low-pass sees the raw samples only
+  p.accel_motion_std_rad = 1e3;
+  AttitudeEkf ekf(p);
+  const double delta = 1e-3;
+  auto sample = [&](double t, const Vec3& accel) {
+    BoardSample s;
+    s.t_s = t;
+    s.gyro_radps = Vec3::Zero();
+    s.accel_mps2 = accel;
+    s.has_gyro = s.has_accel = true;
+    return s;
+  };
+  ekf.update(sample(0.0, kG * Vec3(0.0, std::sin(delta), std::cos(delta))));  // initialises
+  const Quat q0 = ekf.state().q_enu_from_board;
+  ekf.update(sample(0.01, kG * Vec3(0.0, std::sin(delta), std::cos(delta))));  // starts the low-pass
+  double worst = 0.0;
+  for (int i = 2; i <= 300; ++i) {
+    ekf.update(sample(0.01 * i, Vec3(0.0, 0.0, kG)));
+    const AttitudeEkfState& s = ekf.state();
+    // y = b0·x + s1 for the next input; with the next input "up" (world: q0·up) the
+    // offset of s1 from its steady state for "up" is the first sample's remaining share.
+    const Vec3 up_w = q0 * Vec3(0.0, 0.0, kG);
+    const Vec3 first_w = q0 * (kG * Vec3(0.0, std::sin(delta), std::cos(delta)));
+    const Vec3 s1_excess = s.acc_lp_s1 - (1.0 - s.acc_lp_b0) * up_w;
+    const Vec3 share_s1_excess = s.acc_lp_share_s1 * (first_w - up_w);
+    worst = std::max(worst, (s1_excess - share_s1_excess).norm() / (first_w - up_w).norm());
+  }
+  EXPECT_LT(worst, 1e-6);
+  EXPECT_LT(ekf.state().acc_lp_share, 0.05);  // forgotten after 3 s (tau 1 s)
 }
 
 TEST(AttitudeEkfMotion, MagModelNoiseFollowsFieldSteadiness) {

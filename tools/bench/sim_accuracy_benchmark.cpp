@@ -2,10 +2,12 @@
 // read by the real drivers and the daemon's sampler with a manual clock, estimated by the
 // daemon's BoardEstimator (tools/imuctl/offline_run.hpp, the code behind `imuctl simulate`).
 //
-//   sim_accuracy_benchmark [--seeds N] [--duration S] [--set NAME=VALUE ...]
-//                          [--diagnose MOTION SENSORS SEED]
+//   sim_accuracy_benchmark [--seeds N] [--duration S] [--set NAME=VALUE ...] [--bias DPS]
+//                          [--diagnose MOTION SENSORS SEED | --quick MOTION[,MOTION...]]
 //
-// --set overrides an EKF parameter (experiments; the defaults are what ships). --diagnose
+// --set overrides an EKF parameter, or an array one as array.NAME (experiments; the defaults
+// are what ships). --quick prints only the per-seed totals of 1 and 4 sensors for the listed
+// motions; --bias changes the turn-on gyro bias of --quick and --diagnose (default 2.5 dps). --diagnose
 // runs one case and prints each stage (array gyro and accelerometer, ω̇, EKF bias, tilt and
 // heading, voting counters) against the physics' truth instead of the tables.
 //
@@ -37,6 +39,7 @@
 #include "fusion/board_estimator.hpp"
 #include "fusion/mag_calibration.hpp"
 #include "fusion/rotation.hpp"
+#include "fusion/sensor_calibration.hpp"
 #include "hal/sim/simulation_params.hpp"
 #include "tools/imuctl/offline_run.hpp"
 
@@ -70,6 +73,7 @@ constexpr NamedParam kParams[] = {
     {"accel_rate_std_rad_per_radps", &P::accel_rate_std_rad_per_radps},
     {"accel_reject_mps2", &P::accel_reject_mps2},
     {"accel_lin_gain", &P::accel_lin_gain},
+    {"accel_lin_noise_gain", &P::accel_lin_noise_gain},
     {"accel_lin_tau_s", &P::accel_lin_tau_s},
     {"accel_lin_corr_s", &P::accel_lin_corr_s},
     {"accel_lin_floor_mps2", &P::accel_lin_floor_mps2},
@@ -84,13 +88,38 @@ constexpr NamedParam kParams[] = {
     {"mag_delay_s", &P::mag_delay_s},
     {"mag_gate_chi2", &P::mag_gate_chi2},
     {"rest_min_time_s", &P::rest_min_time_s},
+    {"init_tilt_std_rad", &P::init_tilt_std_rad},
+    {"init_heading_std_rad", &P::init_heading_std_rad},
+    {"init_tilt_std_per_radps", &P::init_tilt_std_per_radps},
+    {"init_tilt_max_std_rad", &P::init_tilt_max_std_rad},
+    {"accel_start_std_rad", &P::accel_start_std_rad},
 };
 std::vector<std::pair<const NamedParam*, double>> g_overrides;
 int g_mag_corrects_bias = -1;  // -1: default
 int g_mag_vertical_bias = -1;  // -1: default
 
+// --set array.NAME=VALUE: array parameter overrides (experiments).
+struct NamedArrayParam {
+  const char* name;
+  void (*apply)(imu::fusion::SensorArrayParams&, double);
+};
+constexpr NamedArrayParam kArrayParams[] = {
+    {"array.gyro_bias_time_constant_s", [](imu::fusion::SensorArrayParams& a, double v) { a.gyro.bias_time_constant_s = v; }},
+    {"array.accel_bias_time_constant_s", [](imu::fusion::SensorArrayParams& a, double v) { a.accel.bias_time_constant_s = v; }},
+    {"array.mag_bias_time_constant_s", [](imu::fusion::SensorArrayParams& a, double v) { a.mag.bias_time_constant_s = v; }},
+    {"array.learn_gyro_bias", [](imu::fusion::SensorArrayParams& a, double v) { a.gyro.learn_relative_bias = v != 0.0; }},
+    {"array.learn_accel_bias", [](imu::fusion::SensorArrayParams& a, double v) { a.accel.learn_relative_bias = v != 0.0; }},
+    {"array.learn_mag_bias", [](imu::fusion::SensorArrayParams& a, double v) { a.mag.learn_relative_bias = v != 0.0; }},
+    {"array.angular_accel_method", [](imu::fusion::SensorArrayParams& a, double v) {
+       a.angular_accel_method = static_cast<imu::fusion::AngularAccelMethod>(static_cast<int>(v)); }},
+    {"array.warmup_samples", [](imu::fusion::SensorArrayParams& a, double v) { a.warmup_samples = static_cast<int>(v); }},
+    {"array.noise_scale_time_constant_s", [](imu::fusion::SensorArrayParams& a, double v) { a.noise_scale_time_constant_s = v; }},
+};
+std::vector<std::pair<const NamedArrayParam*, double>> g_array_overrides;
+
 void tune(imu::fusion::BoardEstimatorParams& p) {
   for (const auto& [param, value] : g_overrides) p.ekf.*(param->member) = value;
+  for (const auto& [param, value] : g_array_overrides) param->apply(p.array, value);
   if (g_mag_corrects_bias >= 0) p.ekf.mag_corrects_bias = g_mag_corrects_bias != 0;
   if (g_mag_vertical_bias >= 0) p.ekf.mag_corrects_vertical_bias_when_steady = g_mag_vertical_bias != 0;
 }
@@ -139,8 +168,24 @@ struct RunResult {
   std::vector<std::array<ImuSample, imu::fusion::kMaxSensors>> samples;  // as fed (calibrated)
 };
 
-RunResult run(const Config& config, double duration_s, bool keep_samples = false) {
+// --motion-start S (experiments): the board rests until S s of simulation time, then the
+// motion starts (whatever the sensor count's initialisation time).
+double g_motion_start_s = -1.0;
+
+void delay_motion(SimulatedDaemonRun& sim, const Config& config) {
+  if (g_motion_start_s < 0.0) return;
+  sim.physics().set_motion(config.sim.params.motion, g_motion_start_s);
+}
+
+Config with_delayed_motion(Config c) {
+  if (g_motion_start_s >= 0.0) c.sim.params.motion.kind = imu::hal::sim::MotionKind::rest;
+  return c;
+}
+
+RunResult run(const Config& config_in, double duration_s, bool keep_samples = false) {
+  const Config config = with_delayed_motion(config_in);
   SimulatedDaemonRun sim(config, tune);
+  delay_motion(sim, config_in);
   calibrate_accel_and_mag(sim);
   imu::fusion::AttitudeRmseAccumulator acc;
   RunResult out;
@@ -178,9 +223,13 @@ struct Rms {
   double value() const { return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0; }
 };
 
+double g_bias_dps = 2.5;  // --bias: turn-on gyro bias for --quick and --diagnose
+
 int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double duration_s) {
-  Config c = base_config(sensors, motion, seed, 2.5);
+  const Config c_in = base_config(sensors, motion, seed, g_bias_dps);
+  const Config c = with_delayed_motion(c_in);
   SimulatedDaemonRun sim(c, tune);
+  delay_motion(sim, c_in);
   calibrate_accel_and_mag(sim);
   const long cycles = static_cast<long>(duration_s * c.fusion.rate_hz);
   Rms gyro_err, gyro_err_latch, accel_err, accel_err_latch, bias_err, tilt, heading, rate, alpha_err;
@@ -188,14 +237,22 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
   std::vector<Rms> sample_age(static_cast<std::size_t>(sensors));
   std::vector<Rms> sensor_field(static_cast<std::size_t>(sensors));
   long mag_used = 0, mag_samples = 0, at_rest = 0, accel_rejected = 0;
+  // IMU_DIAG_TRACE=N prints a line every N cycles; IMU_DIAG_SKIP=S scores (and traces) from S s on.
   const char* trace = std::getenv("IMU_DIAG_TRACE");
+  const char* skip_env = std::getenv("IMU_DIAG_SKIP");
+  const double skip_s = skip_env != nullptr ? std::atof(skip_env) : kSkip_s;
   long partial_gyro = 0, partial_accel = 0, scored = 0;
+  // Combined and per-sensor calibrated field against the truth some delay before the cycle:
+  // the delay with the least error is the field's real age (the EKF assumes mag_delay_s).
+  constexpr int kDelays = 11;  // 0, 2, ..., 20 ms
+  std::array<Rms, kDelays> field_err_delay{};
+  std::vector<std::array<Rms, kDelays>> sensor_field_delay(static_cast<std::size_t>(sensors));
   double t0 = -1.0;
   for (long i = 0; i < cycles; ++i) {
     sim.step();
     const double t_cycle = sim.cycle_time_s();
     if (t0 < 0.0) t0 = t_cycle;
-    if (t_cycle - t0 < kSkip_s) continue;
+    if (t_cycle - t0 < skip_s) continue;
     ++scored;
     const auto& est = sim.estimator();
     const imu::fusion::BoardSample& b = est.board_sample();
@@ -225,6 +282,18 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
         sensor_gyro[static_cast<std::size_t>(k)].add(
             (samples[static_cast<std::size_t>(k)].gyro_radps - es.gyro_bias_radps - st.gyro_radps).norm());
     }
+    for (int d = 0; d < kDelays; ++d) {
+      const double age = 0.002 * d;
+      const auto tr = sim.physics().truth(t_cycle - age - sim.board().epoch_s());
+      if (b.has_mag) field_err_delay[static_cast<std::size_t>(d)].add((b.field_uT - tr.field_board_uT).norm());
+      for (int k = 0; k < sensors; ++k) {
+        const ImuSample& raw = samples[static_cast<std::size_t>(k)];
+        if (!raw.has_mag) continue;
+        const Vec3 cal = imu::fusion::calibrate_field(est.calibration(k), raw.field_uT);
+        const Vec3 truth_sensor = sim.physics().placement(k).R_board_from_sensor.transpose() * tr.field_board_uT;
+        sensor_field_delay[static_cast<std::size_t>(k)][static_cast<std::size_t>(d)].add((cal - truth_sensor).norm());
+      }
+    }
     if (fused == 0) continue;
     t_latch /= fused;
     true_bias /= fused;
@@ -247,7 +316,7 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
     }
     if (est.estimate().at_rest) ++at_rest;
     if (est.estimate().accel_rejected) ++accel_rejected;
-    if (trace != nullptr && i % 100 == 0) {
+    if (trace != nullptr && i % std::max(1, std::atoi(trace)) == 0) {
       const Vec3 be = est.estimate().gyro_bias_radps - true_bias;
       std::printf("  t %6.1f tilt %7.3f heading %7.3f bias err %8.5f %8.5f %8.5f |w| %.2f |a_lin| %.2f\n", t_cycle,
                   imu::fusion::rad_to_deg(e.inclination_rad), imu::fusion::rad_to_deg(e.heading_rad), be.x(), be.y(),
@@ -257,7 +326,7 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
     heading.add(e.heading_rad);
   }
   std::printf("diagnosis: motion %s, %d sensor(s), seed %llu, %.0f s (scored after %.0f s, %ld cycles)\n", motion.c_str(),
-              sensors, static_cast<unsigned long long>(seed), duration_s, kSkip_s, scored);
+              sensors, static_cast<unsigned long long>(seed), duration_s, skip_s, scored);
   std::printf("  truth |omega| RMS %.3f rad/s\n", rate.value());
   std::printf("  attitude RMS: tilt %.3f deg, heading %.3f deg\n", imu::fusion::rad_to_deg(tilt.value()),
               imu::fusion::rad_to_deg(heading.value()));
@@ -270,6 +339,14 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
   std::printf("  mag used %ld of %ld cycles with a field; at rest %ld cycles; accel gated %ld cycles\n", mag_used,
               mag_samples, at_rest, accel_rejected);
   std::printf("  cycles with a sensor left out: gyro %ld, accel %ld\n", partial_gyro, partial_accel);
+  std::printf("  field - truth(t - age), uT RMS, age 0..20 ms by 2:\n    combined:");
+  for (const Rms& r : field_err_delay) std::printf(" %.2f", r.value());
+  std::printf("\n");
+  for (int k = 0; k < sensors; ++k) {
+    std::printf("    sensor %d:", k);
+    for (const Rms& r : sensor_field_delay[static_cast<std::size_t>(k)]) std::printf(" %.2f", r.value());
+    std::printf(" (%ld samples)\n", sensor_field_delay[static_cast<std::size_t>(k)][0].n);
+  }
   const auto& st = sim.estimator().array().state();
   std::printf("  noise scale: gyro %.2f accel %.2f mag %.2f\n", st.noise_scale[0], st.noise_scale[1], st.noise_scale[2]);
   for (int k = 0; k < sensors; ++k) {
@@ -294,6 +371,9 @@ const char* verdict(bool ok) { return ok ? "ok" : "MISSED"; }
 int main(int argc, char** argv) {
   int seeds = 3;
   double duration_s = 60.0;
+  std::string quick, diagnose_motion;  // options act after all of them are read
+  int diagnose_sensors = 1;
+  std::uint64_t diagnose_seed = 101;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--seeds" && i + 1 < argc) {
@@ -320,20 +400,58 @@ int main(int argc, char** argv) {
           found = true;
         }
       }
+      for (const auto& p : kArrayParams) {
+        if (key == p.name) {
+          g_array_overrides.emplace_back(&p, value);
+          found = true;
+        }
+      }
       if (!found || eq == std::string::npos) {
         std::fprintf(stderr, "--set NAME=VALUE: unknown parameter '%s'\n", key.c_str());
         return 2;
       }
+    } else if (a == "--motion-start" && i + 1 < argc) {
+      g_motion_start_s = std::atof(argv[++i]);
+    } else if (a == "--bias" && i + 1 < argc) {
+      g_bias_dps = std::atof(argv[++i]);
+    } else if (a == "--quick" && i + 1 < argc) {
+      quick = argv[++i];
     } else if (a == "--diagnose" && i + 3 < argc) {
-      const std::string motion = argv[i + 1];
-      const int n = std::atoi(argv[i + 2]);
-      const auto seed = static_cast<std::uint64_t>(std::atoll(argv[i + 3]));
-      return diagnose(motion, std::clamp(n, 1, 4), seed, duration_s);
+      diagnose_motion = argv[i + 1];
+      diagnose_sensors = std::clamp(std::atoi(argv[i + 2]), 1, 4);
+      diagnose_seed = static_cast<std::uint64_t>(std::atoll(argv[i + 3]));
+      i += 3;
     } else {
-      std::fprintf(stderr, "usage: sim_accuracy_benchmark [--seeds N] [--duration S] [--set NAME=VALUE ...] [--diagnose MOTION SENSORS SEED]\n");
+      std::fprintf(stderr, "usage: sim_accuracy_benchmark [--seeds N] [--duration S] [--set NAME=VALUE ...] [--bias DPS] [--diagnose MOTION SENSORS SEED | --quick MOTION[,MOTION...]]\n");
       return 2;
     }
   }
+  if (!quick.empty()) {
+    // Experiments: per-seed totals of 1 and 4 sensors for the listed motions, nothing else.
+    const std::string list = quick;
+    for (std::size_t start = 0; start <= list.size();) {
+      const std::size_t comma = std::min(list.find(',', start), list.size());
+      const std::string motion = list.substr(start, comma - start);
+      start = comma + 1;
+      if (!imu::hal::sim::motion_preset(motion)) {
+        std::fprintf(stderr, "--quick: unknown motion '%s'\n", motion.c_str());
+        return 2;
+      }
+      for (int n : {1, 4}) {
+        double sum = 0.0;
+        std::printf("%-9s %d sensor(s):", motion.c_str(), n);
+        for (int sd = 0; sd < seeds; ++sd) {
+          const double r = run(base_config(n, motion, static_cast<std::uint64_t>(101 + sd), g_bias_dps), duration_s).rmse.total_deg;
+          sum += r;
+          std::printf(" %7.3f", r);
+        }
+        std::printf("  mean %.3f°\n", sum / seeds);
+        std::fflush(stdout);
+      }
+    }
+    return 0;
+  }
+  if (!diagnose_motion.empty()) return diagnose(diagnose_motion, diagnose_sensors, diagnose_seed, duration_s);
   const double c_start = thread_cpu_s();
   std::printf("Simulated thesis board, 100 Hz, DLPF 41 Hz, datasheet noise; gyro turn-on bias +-2.5 dps uncalibrated;\n"
               "accel/mag errors of the datasheet preset, exactly calibrated. Total RMS error after %.0f s, mean of %d "
