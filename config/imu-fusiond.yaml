@@ -256,6 +256,46 @@ dds:
   publish_mag: true
   # Period of the health topic. Unit: s. Default: 1. Allowed: 0.1 to 3600.
   health_period_s: 1
+  # DDS Security with Cyclone's builtin plugins (PKI-DH authentication, signed governance and
+  # permissions, AES-GCM crypto). Applies to every participant of the service and of imuctl
+  # echo/record given the same --config. Relative paths are relative to the config file's
+  # directory.
+  security:
+    # Authenticate, access-control and encrypt as the governance says; every path below except
+    # plugin_directory is then required. Default: false. Allowed: true, false.
+    enabled: false
+    # PEM certificate of the identity CA: only participants whose identity it signed are accepted.
+    # Default: "". Allowed: a path (relative = to the config file's directory), or empty.
+    identity_ca: ""
+    # PEM identity certificate of this participant (signed by identity_ca). Default: "". Allowed:
+    # a path (relative = to the config file's directory), or empty.
+    identity_certificate: ""
+    # PEM private key of identity_certificate (keep it readable by the service only). Default: "".
+    # Allowed: a path (relative = to the config file's directory), or empty.
+    private_key: ""
+    # PEM certificate of the CA that signed governance and permissions. Default: "". Allowed: a
+    # path (relative = to the config file's directory), or empty.
+    permissions_ca: ""
+    # S/MIME-signed governance XML (what is protected, join access control). Default: "". Allowed:
+    # a path (relative = to the config file's directory), or empty.
+    governance: ""
+    # S/MIME-signed permissions XML (which subject may publish/subscribe what). Default: "".
+    # Allowed: a path (relative = to the config file's directory), or empty.
+    permissions: ""
+    # Directory holding libdds_security_{auth,ac,crypto}.so; empty = the libddsc0debian directory
+    # next to the libddsc in use. Default: "". Allowed: a path (relative = to the config file's
+    # directory), or empty.
+    plugin_directory: ""
+  # Control requests over DDS: <prefix>imu_fusion/command in, <prefix>imu_fusion/command_reply
+  # out; run like control-socket requests.
+  commands:
+    # Take requests from DDS. false: no command reader is created at all. Turn on only with
+    # dds.security.enabled, or anyone on the network may send them. Default: false. Allowed: true,
+    # false.
+    enabled: false
+    # The control commands a DDS request may run; any other gets a not_allowed reply. Default:
+    # [status]. Allowed: any of calibrate, reload, reset_filter, sim_motion, status, version.
+    allow: [status]
 
 # The control socket imuctl uses.
 control:

@@ -4,26 +4,10 @@
 #include <cmath>
 #include <cstdio>
 
+#include "daemon/calibration_quality.hpp"
+
 namespace imu::daemon {
 namespace {
-
-nlohmann::json json_vec(const fusion::Vec3& v) { return {v(0), v(1), v(2)}; }
-nlohmann::json json_mat(const fusion::Mat3& m) {
-  return {json_vec(m.row(0).transpose()), json_vec(m.row(1).transpose()), json_vec(m.row(2).transpose())};
-}
-
-std::vector<std::string> split_list(const std::string& text) {
-  std::vector<std::string> out;
-  if (text == "(none)" || text.empty()) return out;
-  std::size_t start = 0;
-  while (start <= text.size()) {
-    const std::size_t end = text.find("; ", start);
-    out.push_back(text.substr(start, end == std::string::npos ? std::string::npos : end - start));
-    if (end == std::string::npos) break;
-    start = end + 2;
-  }
-  return out;
-}
 
 fusion::Vec3 vec3(const double (&v)[3]) { return {v[0], v[1], v[2]}; }
 
@@ -204,8 +188,7 @@ void CalibrationSession::run_fits() {
     switch (options_.kind) {
       case CalibrationKind::gyro: {
         const fusion::GyroBiasEstimate e = p->gyro->estimate();
-        o.quality["still_samples"] = e.still_samples;
-        o.quality["still_fraction"] = e.still_fraction;
+        o.quality.update(gyro_fit_quality(e));
         if (!e.ready) {
           char text[320];
           std::snprintf(text, sizeof text,
@@ -219,18 +202,12 @@ void CalibrationSession::run_fits() {
         }
         o.ok = true;
         o.calibration.gyro_bias_radps = e.bias_radps;
-        o.quality["gyro_bias_radps"] = json_vec(e.bias_radps);
-        o.quality["gyro_std_radps"] = json_vec(e.std_radps);
-        o.quality["standard_error_radps"] = json_vec(e.standard_error_radps);
         o.quality["change_radps"] = json_vec(e.bias_radps - p->sensor.in_force.gyro_bias_radps);
         break;
       }
       case CalibrationKind::accel: {
         const fusion::AccelFitResult fit = fusion::fit_accel_calibration(p->accel->poses());
-        o.quality["status"] = fusion::to_string(fit.status);
-        o.quality["poses"] = fit.poses;
-        o.quality["distinct_orientations"] = fit.distinct_orientations;
-        o.quality["faces_missing"] = split_list(fusion::describe_missing_faces(fit.faces_seen));
+        o.quality.update(accel_fit_quality(fit));
         if (!fit.ok()) {
           o.message = fit.message;
           break;
@@ -238,20 +215,11 @@ void CalibrationSession::run_fits() {
         o.ok = true;
         fit.apply_to(o.calibration);
         o.accel_residual_mps2 = fit.residual_mps2;
-        o.quality["accel_bias_mps2"] = json_vec(fit.bias_mps2);
-        o.quality["accel_correction"] = json_mat(fit.correction);
-        o.quality["residual_mps2"] = fit.residual_mps2;
-        o.quality["max_abs_residual_mps2"] = fit.max_abs_residual_mps2;
-        o.quality["face_residual_deg"] = fit.face_residual_deg;
-        o.quality["condition_number"] = fit.condition_number;
         break;
       }
       case CalibrationKind::mag: {
         const fusion::MagFitResult fit = p->mag->fit();
-        o.quality["status"] = fusion::to_string(fit.status);
-        o.quality["coverage"] = fit.coverage.fraction;
-        o.quality["regions_hit"] = fit.coverage.regions_hit;
-        o.quality["regions"] = fusion::kCoverageRegions;
+        o.quality.update(mag_fit_quality(fit));
         if (!fit.ok()) {
           o.message = fit.message;
           break;
@@ -260,14 +228,6 @@ void CalibrationSession::run_fits() {
         fit.apply_to(o.calibration);
         o.mag_residual_uT = fit.residual_uT;
         o.mag_coverage = fit.coverage.fraction;
-        o.quality["hard_iron_uT"] = json_vec(fit.hard_iron_uT);
-        o.quality["soft_iron"] = json_mat(fit.soft_iron);
-        o.quality["residual_uT"] = fit.residual_uT;
-        o.quality["max_abs_residual_uT"] = fit.max_abs_residual_uT;
-        o.quality["field_norm_uT"] = fit.field_norm_uT;
-        o.quality["hard_iron_sigma_uT"] = fit.hard_iron_sigma_uT;
-        o.quality["soft_iron_sigma"] = fit.soft_iron_sigma;
-        o.quality["outliers_rejected"] = fit.outliers_rejected;
         break;
       }
     }

@@ -93,6 +93,7 @@ enum class TextRule {
   topic_prefix,  // DDS topic prefix
   socket_path,   // fits sockaddr_un.sun_path
   group,         // a Unix group name or ""
+  path,          // a file or directory path, relative = to the config file's directory, or ""
 };
 
 template <class E>
@@ -191,6 +192,32 @@ std::string format_triple(const std::array<double, 3>& v) {
   return "[" + format_real(v[0]) + ", " + format_real(v[1]) + ", " + format_real(v[2]) + "]";
 }
 
+// A list of names as a YAML flow sequence: [status, version].
+std::string format_names(const std::vector<std::string>& names) {
+  std::string out = "[";
+  for (std::size_t i = 0; i < names.size(); ++i) out += (i ? ", " : "") + names[i];
+  return out + "]";
+}
+
+std::string allowed_names_of(const std::vector<std::string>& names) {
+  std::string out;
+  for (std::size_t i = 0; i < names.size(); ++i) out += (i ? ", " : "") + names[i];
+  return out;
+}
+
+// Why a list of names is not acceptable (an unknown or repeated name), or nullopt.
+std::optional<std::string> check_names(const std::vector<std::string>& xs, const std::vector<std::string>& allowed,
+                                       std::size_t* bad_index) {
+  for (std::size_t i = 0; i < xs.size(); ++i) {
+    *bad_index = i;
+    if (std::find(allowed.begin(), allowed.end(), xs[i]) == allowed.end())
+      return "'" + xs[i] + "' is not allowed; allowed values: " + allowed_names_of(allowed);
+    for (std::size_t j = 0; j < i; ++j)
+      if (xs[j] == xs[i]) return "'" + xs[i] + "' is listed twice (first at [" + std::to_string(j) + "])";
+  }
+  return std::nullopt;
+}
+
 bool iequals(std::string_view a, std::string_view b) {
   return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
            return std::tolower(static_cast<unsigned char>(x)) == std::tolower(static_cast<unsigned char>(y));
@@ -271,6 +298,7 @@ std::string allowed_text(TextRule rule) {
     case TextRule::topic_prefix: return "A-Z a-z 0-9 _ / (not starting with /), may be empty";
     case TextRule::socket_path: return "a path of 1 to 107 bytes";
     case TextRule::group: return "a group name, or empty";
+    case TextRule::path: return "a path (relative = to the config file's directory), or empty";
   }
   return "text";
 }
@@ -307,7 +335,8 @@ std::optional<std::string> check_text(const std::string& s, TextRule rule) {
     return std::any_of(s.begin(), s.end(), [](char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; });
   };
   switch (rule) {
-    case TextRule::any: return std::nullopt;
+    case TextRule::any:
+    case TextRule::path: return std::nullopt;  // existence is checked when it is needed (check_security)
     case TextRule::nonempty:
       if (s.empty()) return bad("must not be empty");
       return std::nullopt;
@@ -615,6 +644,30 @@ class Reader {
     else x = real_value(*e, k);
   }
 
+  void names(const Key& k, std::vector<std::string>& xs, const std::vector<std::string>& allowed) {
+    Entry* e = take(k);
+    if (!e) return;
+    const std::string path = child(k.name);
+    std::vector<std::string> out;
+    if (!e->value.IsNull()) {  // `key:` with nothing: the empty list
+      if (!e->value.IsSequence())
+        fail(path, value_loc(*e), "expected a list of names (" + allowed_names_of(allowed) + "), got " +
+                                      kind_of(e->value));
+      for (std::size_t i = 0; i < e->value.size(); ++i) {
+        const YAML::Node item = e->value[i];
+        const std::string item_path = path + "[" + std::to_string(i) + "]";
+        Loc loc = loc_of(item.Mark());
+        if (loc.line == 0) loc = e->key_loc;
+        locs_[item_path] = loc;
+        if (!item.IsScalar()) fail(item_path, loc, "expected a name, got " + kind_of(item));
+        out.push_back(item.Scalar());
+        std::size_t bad = 0;
+        if (auto err = check_names(out, allowed, &bad)) fail(item_path, loc, *err);
+      }
+    }
+    xs = std::move(out);
+  }
+
   template <class F>
   void section(const Key& k, F&& children) {
     Entry* e = take(k);
@@ -817,6 +870,10 @@ class Checker {
   void optional_real(const Key& k, const std::optional<double>& x, const RealLimits& lim) {
     if (x) real(k, *x, lim);
   }
+  void names(const Key& k, const std::vector<std::string>& xs, const std::vector<std::string>& allowed) {
+    std::size_t bad = 0;
+    if (auto err = check_names(xs, allowed, &bad)) at_.fail(child(k.name) + "[" + std::to_string(bad) + "]", *err);
+  }
   template <class F>
   void section(const Key& k, F&& children) {
     paths_.push_back(child(k.name));
@@ -877,6 +934,9 @@ class Flattener {
   }
   void optional_real(const Key& k, const std::optional<double>& x, const RealLimits&) {
     put(k, x ? format_real(*x) : "null");
+  }
+  void names(const Key& k, const std::vector<std::string>& xs, const std::vector<std::string>&) {
+    put(k, format_names(xs));
   }
   template <class F>
   void section(const Key& k, F&& children) {
@@ -964,6 +1024,9 @@ class Emitter {
   }
   void optional_real(const Key& k, const std::optional<double>& x, const RealLimits& lim) {
     scalar(k, x ? format_real(*x) : "null", {"number or null", allowed_real(lim) + ", or null"});
+  }
+  void names(const Key& k, const std::vector<std::string>& xs, const std::vector<std::string>& allowed) {
+    scalar(k, format_names(xs), {"list of names", "any of " + allowed_names_of(allowed)});
   }
   template <class F>
   void section(const Key& k, F&& children) {
@@ -1105,6 +1168,9 @@ class DocWriter {
   }
   void optional_real(const Key& k, const std::optional<double>& x, const RealLimits& lim) {
     row(k, x ? format_real(*x) : "null", {"number or null", allowed_real(lim) + ", or null"});
+  }
+  void names(const Key& k, const std::vector<std::string>& xs, const std::vector<std::string>& allowed) {
+    row(k, format_names(xs), {"list of names", "any of " + allowed_names_of(allowed)});
   }
   template <class F>
   void section(const Key& k, F&& children) {
@@ -1351,6 +1417,45 @@ void describe_dds(V& v, DdsConfig& d) {
   v.boolean({"publish_raw", "", "Publish each sensor's calibrated sample on rt/imu{k}/data_raw."}, d.publish_raw);
   v.boolean({"publish_mag", "", "Publish the combined magnetic field on rt/imu/mag."}, d.publish_mag);
   v.real({"health_period_s", "s", "Period of the health topic."}, d.health_period_s, closed(0.1, 3600.0));
+  v.section({"security", "", "DDS Security with Cyclone's builtin plugins (PKI-DH authentication, signed "
+                             "governance and permissions, AES-GCM crypto). Applies to every participant of the "
+                             "service and of imuctl echo/record given the same --config. Relative paths are "
+                             "relative to the config file's directory."},
+            [&] {
+              auto& s = d.security;
+              v.boolean({"enabled", "", "Authenticate, access-control and encrypt as the governance says; every "
+                                        "path below except plugin_directory is then required."},
+                        s.enabled);
+              v.text({"identity_ca", "", "PEM certificate of the identity CA: only participants whose identity it "
+                                         "signed are accepted."},
+                     s.identity_ca, TextRule::path);
+              v.text({"identity_certificate", "", "PEM identity certificate of this participant (signed by "
+                                                  "identity_ca)."},
+                     s.identity_certificate, TextRule::path);
+              v.text({"private_key", "", "PEM private key of identity_certificate (keep it readable by the service "
+                                         "only)."},
+                     s.private_key, TextRule::path);
+              v.text({"permissions_ca", "", "PEM certificate of the CA that signed governance and permissions."},
+                     s.permissions_ca, TextRule::path);
+              v.text({"governance", "", "S/MIME-signed governance XML (what is protected, join access control)."},
+                     s.governance, TextRule::path);
+              v.text({"permissions", "", "S/MIME-signed permissions XML (which subject may publish/subscribe "
+                                         "what)."},
+                     s.permissions, TextRule::path);
+              v.text({"plugin_directory", "", "Directory holding libdds_security_{auth,ac,crypto}.so; empty = the "
+                                              "libddsc0debian directory next to the libddsc in use."},
+                     s.plugin_directory, TextRule::path);
+            });
+  v.section({"commands", "", "Control requests over DDS: <prefix>imu_fusion/command in, "
+                             "<prefix>imu_fusion/command_reply out; run like control-socket requests."},
+            [&] {
+              v.boolean({"enabled", "", "Take requests from DDS. false: no command reader is created at all. Turn "
+                                        "on only with dds.security.enabled, or anyone on the network may send them."},
+                        d.commands.enabled);
+              v.names({"allow", "", "The control commands a DDS request may run; any other gets a not_allowed "
+                                    "reply."},
+                      d.commands.allow, control_command_names());
+            });
 }
 
 template <class V>
@@ -1579,6 +1684,50 @@ void check_relations(const Config& c, const Locator& at) {
   }
 }
 
+void check_security(const Config& c, const Locator& at) {
+  const DdsSecurityConfig& s = c.dds.security;
+  if (!s.enabled) return;
+  const std::pair<const char*, const std::string*> files[] = {
+      {"identity_ca", &s.identity_ca},   {"identity_certificate", &s.identity_certificate},
+      {"private_key", &s.private_key},   {"permissions_ca", &s.permissions_ca},
+      {"governance", &s.governance},     {"permissions", &s.permissions}};
+  for (const auto& [key, value] : files) {
+    const std::string path = std::string("dds.security.") + key;
+    if (value->empty())
+      at.fail(path, "dds.security.enabled is true but no file is given; allowed: the path of a readable file "
+                    "(relative = next to the config file)");
+    std::error_code ec;
+    const auto status = std::filesystem::status(*value, ec);
+    if (ec || !std::filesystem::exists(status))
+      at.fail(path, "'" + *value + "' does not exist; allowed: the path of a readable file");
+    if (!std::filesystem::is_regular_file(status)) at.fail(path, "'" + *value + "' is not a regular file");
+    std::ifstream probe(*value, std::ios::binary);
+    if (!probe) at.fail(path, "'" + *value + "' cannot be read: " + std::strerror(errno));
+  }
+  if (!s.plugin_directory.empty()) {
+    for (const char* lib : {"libdds_security_auth.so", "libdds_security_ac.so", "libdds_security_crypto.so"}) {
+      std::error_code ec;
+      if (!std::filesystem::exists(std::filesystem::path(s.plugin_directory) / lib, ec))
+        at.fail("dds.security.plugin_directory", "'" + s.plugin_directory + "' holds no " + lib +
+                                                     "; allowed: a directory with libdds_security_{auth,ac,crypto}.so, "
+                                                     "or empty = found at run time");
+    }
+  }
+}
+
+// Relative dds.security paths are relative to the directory of the file they were written in
+// (so a config and its PKI can move together); made absolute here so nothing later depends on
+// the working directory.
+void resolve_relative_paths(Config& c, const std::string& source) {
+  const std::filesystem::path dir = std::filesystem::path(source).parent_path();
+  if (dir.empty()) return;  // text without a file, or a file in the working directory
+  DdsSecurityConfig& s = c.dds.security;
+  for (std::string* p : {&s.identity_ca, &s.identity_certificate, &s.private_key, &s.permissions_ca, &s.governance,
+                         &s.permissions, &s.plugin_directory}) {
+    if (!p->empty() && std::filesystem::path(*p).is_relative()) *p = (dir / *p).lexically_normal().string();
+  }
+}
+
 void fill_derived(Config& c) { c.sim.params = simulation_params(c); }
 
 Config parse_node(const YAML::Node& root, const std::string& source) {
@@ -1589,10 +1738,12 @@ Config parse_node(const YAML::Node& root, const std::string& source) {
   reader.begin_root(root);
   describe_config(reader, c);
   reader.end_root();
+  resolve_relative_paths(c, source);
   const Locator at(source, &locs);
   Checker checker(at);
   describe_config(checker, c);
   check_relations(c, at);
+  check_security(c, at);
   fill_derived(c);
   return c;
 }
@@ -1676,6 +1827,7 @@ void validate_config(const Config& config) {
   Checker checker(at);
   describe_config(checker, c);
   check_relations(c, at);
+  check_security(c, at);
 }
 
 Config with_overrides(const Config& base, const std::vector<std::string>& assignments) {
@@ -1760,6 +1912,12 @@ Config with_overrides(const Config& base, const std::vector<std::string>& assign
     for (std::size_t k = 0; k < assignments.size(); ++k) list += (k ? " " : "") + assignments[k];
     throw ConfigError("override '" + list + "'", 0, 0, e.key_path(), e.detail());
   }
+}
+
+const std::vector<std::string>& control_command_names() {
+  static const std::vector<std::string> names{"calibrate", "reload", "reset_filter", "sim_motion", "status",
+                                              "version"};
+  return names;
 }
 
 SensorConfig default_sensor(int index) {

@@ -155,6 +155,31 @@ struct SamplerConfig {
   bool data_ready_mode = false; // wake on board.data_ready_gpio instead of a timer
 };
 
+// DDS Security (Cyclone's builtin authentication, access-control and crypto plugins). The
+// loader resolves relative paths against the config file's directory, so the struct holds
+// paths usable as they are.
+struct DdsSecurityConfig {
+  bool enabled = false;
+  std::string identity_ca;            // PEM, the CA that signed every trusted identity
+  std::string identity_certificate;   // PEM, this participant's identity
+  std::string private_key;            // PEM, its key
+  std::string permissions_ca;         // PEM, the CA that signed governance and permissions
+  std::string governance;             // S/MIME signed governance XML
+  std::string permissions;            // S/MIME signed permissions XML
+  std::string plugin_directory;       // "" = found at run time next to libddsc (libddsc0debian/)
+};
+
+// Requests over DDS (<prefix>imu_fusion/command -> command_reply), run like control-socket
+// requests but only for the allow-listed commands.
+struct DdsCommandsConfig {
+  bool enabled = false;                        // false: no command reader exists at all
+  std::vector<std::string> allow{"status"};    // control commands a DDS request may run
+};
+
+// The control commands the service knows (the handler table of the control socket), which
+// dds.commands.allow is validated against.
+const std::vector<std::string>& control_command_names();
+
 struct DdsConfig {
   int domain_id = 0;                  // 0..232
   std::string topic_prefix = "rt/";   // "rt/" = ROS 2 topic names
@@ -162,6 +187,8 @@ struct DdsConfig {
   bool publish_raw = true;            // rt/imu{k}/data_raw per sensor
   bool publish_mag = true;            // rt/imu/mag
   double health_period_s = 1.0;
+  DdsSecurityConfig security;
+  DdsCommandsConfig commands;
 };
 
 struct ControlConfig {

@@ -6,6 +6,8 @@
 
 #include <string>
 
+#include "daemon/config.hpp"
+
 namespace imu::daemon {
 
 // Owns one DDS entity (participant, topic, writer, reader, waitset...); deleting a
@@ -58,7 +60,17 @@ struct TopicNames {
   std::string attitude() const { return prefix + "imu_fusion/attitude"; }
   std::string health() const { return prefix + "imu_fusion/health"; }
   std::string calibration() const { return prefix + "imu_fusion/calibration"; }
+  // Control requests over DDS (dds.commands) and their replies.
+  std::string command() const { return prefix + "imu_fusion/command"; }
+  std::string command_reply() const { return prefix + "imu_fusion/command_reply"; }
 };
+
+// The one way participants are made (daemon, imuctl, tests): on `domain_id` (CYCLONEDDS_URI
+// applies), with the dds.security properties when security.enabled. Throws
+// std::runtime_error naming `who`, the domain and Cyclone's own explanation of a refusal (a
+// certificate that does not verify, a key that does not match, an unsigned permissions
+// file...).
+DdsEntity make_participant(int domain_id, const DdsSecurityConfig& security, const std::string& who);
 
 // Streams (imu, mag, raw, attitude): RELIABLE + VOLATILE + KEEP_LAST, which both the ROS 2
 // sensor-data profile (BEST_EFFORT, KEEP_LAST 5) and the default profile (RELIABLE,
@@ -69,5 +81,8 @@ dds_qos_t* make_stream_writer_qos();
 dds_qos_t* make_state_qos();
 // Readers used by imuctl and tests.
 dds_qos_t* make_stream_reader_qos(bool reliable, int depth);
+// Command requests and replies (both directions, both ends): RELIABLE + VOLATILE + KEEP_LAST
+// 16 — a request is for the daemon running now, never replayed to a late joiner.
+dds_qos_t* make_command_qos();
 
 }  // namespace imu::daemon

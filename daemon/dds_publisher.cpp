@@ -44,9 +44,7 @@ RosTime to_ros_time(std::int64_t realtime_ns) {
 }
 
 DdsPublisher::DdsPublisher(const DdsPublisherOptions& options) : options_(options) {
-  participant_ = DdsEntity(dds_check(
-      dds_create_participant(static_cast<dds_domainid_t>(options.domain_id), nullptr, nullptr),
-      "create participant (domain " + std::to_string(options.domain_id) + ")"));
+  participant_ = make_participant(options.domain_id, options.security, "the publisher");
   const TopicNames names{options.topic_prefix};
   const QosPtr stream_qos(make_stream_writer_qos());
   const QosPtr state_qos(make_state_qos());
@@ -68,6 +66,7 @@ DdsPublisher::DdsPublisher(const DdsPublisherOptions& options) : options_(option
                                                names.raw_mag(static_cast<int>(k)), stream_qos.get()));
     }
   }
+  if (options.commands_enabled) commands_ = std::make_unique<DdsCommandBridge>(p, names, options.commands);
 }
 
 DdsPublisher::~DdsPublisher() = default;  // deleting the participant deletes its writers

@@ -4,10 +4,12 @@
 
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "daemon/cycle_record.hpp"
+#include "daemon/dds_command_bridge.hpp"
 #include "daemon/dds_entities.hpp"
 
 namespace imu::daemon {
@@ -20,6 +22,11 @@ struct DdsPublisherOptions {
   std::vector<std::string> sensor_names;  // one raw topic each
   bool publish_raw = true;
   bool publish_mag = true;
+  DdsSecurityConfig security;  // applied to the participant when enabled
+  // dds.commands: when enabled, a DdsCommandBridge on the same participant (one security
+  // handshake per peer); when not, no command reader exists.
+  bool commands_enabled = false;
+  DdsCommandBridgeOptions commands;
 };
 
 struct SensorHealthInfo {
@@ -71,6 +78,8 @@ class DdsPublisher {
   };
   Subscribers subscribers() const;
   std::uint64_t write_errors() const { return write_errors_; }
+  // The command bridge, or null when dds.commands is off.
+  const DdsCommandBridge* command_bridge() const { return commands_.get(); }
 
  private:
   void write(dds_entity_t writer, const void* sample);
@@ -82,6 +91,7 @@ class DdsPublisher {
   std::vector<dds_entity_t> raw_writers_;
   std::vector<dds_entity_t> raw_mag_writers_;
   std::uint64_t write_errors_ = 0;
+  std::unique_ptr<DdsCommandBridge> commands_;  // after participant_: stopped before it is deleted
 };
 
 // Wall-clock nanoseconds split the ROS way.

@@ -15,15 +15,13 @@ namespace imu::daemon {
 template <typename T>
 class DdsReader {
  public:
-  // Creates its own participant on `domain_id` (CYCLONEDDS_URI applies) unless `participant`
-  // is given.
+  // Creates its own participant on `domain_id` (CYCLONEDDS_URI applies; without security)
+  // unless `participant` is given — make one with make_participant() to apply dds.security.
   DdsReader(const dds_topic_descriptor_t* type, const std::string& topic_name, const dds_qos_t* qos,
             int domain_id, dds_entity_t participant = 0)
       : type_(type) {
     if (participant <= 0) {
-      own_participant_ = DdsEntity(dds_check(
-          dds_create_participant(static_cast<dds_domainid_t>(domain_id), nullptr, nullptr),
-          "create participant"));
+      own_participant_ = make_participant(domain_id, DdsSecurityConfig{}, "reader of " + topic_name);
       participant = own_participant_.get();
     }
     const dds_entity_t topic = dds_check(

@@ -294,7 +294,22 @@ void Service::build_publisher() {
   for (const SensorConfig& s : config_.board.sensors) options.sensor_names.push_back(s.name);
   options.publish_raw = config_.dds.publish_raw;
   options.publish_mag = config_.dds.publish_mag;
+  options.security = config_.dds.security;
+  options.commands_enabled = config_.dds.commands.enabled;
+  options.commands.allow = config_.dds.commands.allow;
+  // DDS requests go through the control socket: the control server's own thread runs them
+  // with its handler table, one at a time with socket clients, never on the sampling thread.
+  options.commands.execute = [socket = config_.control.socket_path](const nlohmann::json& request) {
+    return control_request(socket, request, 10000);
+  };
+  if (config_.dds.commands.enabled && !config_.dds.security.enabled)
+    spdlog::warn("dds.commands is enabled without dds.security: anyone on the DDS network may run {}",
+                 nlohmann::json(config_.dds.commands.allow).dump());
   publisher_ = std::make_unique<DdsPublisher>(options);
+  if (config_.dds.security.enabled) spdlog::info("DDS Security on (governance {})", config_.dds.security.governance);
+  if (publisher_->command_bridge() != nullptr)
+    spdlog::info("DDS commands on {}: allowed {}", TopicNames{config_.dds.topic_prefix}.command(),
+                 nlohmann::json(config_.dds.commands.allow).dump());
 }
 
 void Service::build_control() {

@@ -9,6 +9,7 @@ set(IMU_TEST_ENVIRONMENT "CYCLONEDDS_URI=${IMU_LOOPBACK_DDS_URI}")
 # One entry point for all test executables; see support/test_main.cpp for why the paths are
 # compiled in.
 add_library(imu_test_main STATIC support/test_main.cpp)
+target_include_directories(imu_test_main PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(imu_test_main PUBLIC GTest::gtest GTest::gmock PRIVATE imu_warnings)
 target_compile_definitions(imu_test_main PRIVATE
   "IMU_TEST_CYCLONEDDS_URI=\"${IMU_LOOPBACK_DDS_URI}\""

@@ -30,7 +30,8 @@
 #include "daemon/dds_reader.hpp"
 #include "fusion/rotation.hpp"
 #include "hal/sim/board_physics.hpp"
-#include "tests/shim/daemon_process.hpp"
+#include "tests/support/daemon_process.hpp"
+#include "tests/support/fusiond_process.hpp"
 
 namespace {
 
@@ -41,67 +42,9 @@ using imu::test::read_text;
 using imu::test::TempDir;
 using imu::test::write_text;
 
-std::string source_dir() { return std::getenv("IMU_SOURCE_DIR") ? std::getenv("IMU_SOURCE_DIR") : "."; }
-std::string sim_config_path() { return source_dir() + "/config/sim.yaml"; }
-
-// One imu-fusiond child (tests/shim/daemon_process.hpp) and its control socket.
-class Daemon {
- public:
-  Daemon(const TempDir& dir, int domain, const std::vector<std::string>& sets = {},
-         const std::string& config = sim_config_path())
-      : socket_(dir.file("control.sock")),
-        process_(imu::test::fusiond_argv(dir, config, domain, sets), {}, dir.file("daemon.log")) {}
-
-  // Waits until the control socket answers `status`, every sensor is fused and the filter is
-  // initialised (bounded).
-  bool wait_ready(std::chrono::seconds limit = 20s) {
-    const auto deadline = std::chrono::steady_clock::now() + limit;
-    while (std::chrono::steady_clock::now() < deadline && process_.running()) {
-      try {
-        const json s = request({{"cmd", "status"}});
-        if (s.value("ok", false)) {
-          bool all_ok = !s["result"]["sensors"].empty();
-          for (const auto& sensor : s["result"]["sensors"]) all_ok = all_ok && sensor["state"] == "ok";
-          if (all_ok && s["result"]["filter"]["initialised"].get<bool>()) return true;
-        }
-      } catch (const imu::daemon::ControlUnavailable&) {
-      }
-      std::this_thread::sleep_for(100ms);
-    }
-    return false;
-  }
-
-  json request(json body) {
-    body["v"] = 1;
-    return imu::daemon::control_request(socket_, body, 5000);
-  }
-  json result(json body) {
-    const json reply = request(std::move(body));
-    EXPECT_TRUE(reply.value("ok", false)) << reply.dump();
-    return reply.value("result", json::object());
-  }
-
-  void signal(int sig) { ::kill(process_.pid(), sig); }
-  // Sends SIGTERM and waits (bounded); returns the exit code (-1: did not exit, 128+N: signal
-  // N) and the time it took.
-  int terminate(double* seconds = nullptr) {
-    const auto t0 = std::chrono::steady_clock::now();
-    signal(SIGTERM);
-    const int rc = wait_exit(10s);
-    if (seconds) *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return rc;
-  }
-  int wait_exit(std::chrono::seconds limit) {
-    if (!process_.wait_exit(limit)) return -1;
-    const int status = process_.exit_status();
-    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  }
-  std::string log() const { return process_.log(); }
-
- private:
-  std::string socket_;
-  imu::test::ChildProcess process_;
-};
+using Daemon = imu::test::FusiondProcess;
+using imu::test::sim_config_path;
+using imu::test::source_dir;
 
 double norm4(const geometry_msgs_msg_dds__Quaternion_& q) {
   return std::sqrt(q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z);

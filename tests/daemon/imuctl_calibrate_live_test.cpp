@@ -22,7 +22,7 @@
 
 #include "daemon/calibration_store.hpp"
 #include "daemon/control_server.hpp"
-#include "tests/shim/daemon_process.hpp"
+#include "tests/support/daemon_process.hpp"
 
 namespace {
 

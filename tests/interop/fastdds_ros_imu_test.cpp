@@ -29,7 +29,22 @@
 
 #include "RosSensorMsgs.h"
 #include "RosSensorMsgsPubSubTypes.h"
-#include "tests/shim/daemon_process.hpp"
+#include "tests/support/daemon_process.hpp"
+
+// Under AddressSanitizer (the sanitizer stage), Fast DDS 2.9 as Debian builds it frees some of
+// its own objects with a sized delete of another size: a new-delete-type-mismatch inside
+// libfastrtps, not in this project. That one check is off for this executable only (ASan reads
+// these defaults before ASAN_OPTIONS, which still wins); every other check stays on.
+#if defined(__SANITIZE_ADDRESS__)
+#define IMU_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define IMU_ASAN 1
+#endif
+#endif
+#ifdef IMU_ASAN
+extern "C" const char* __asan_default_options() { return "new_delete_type_mismatch=0"; }
+#endif
 
 namespace {
 

@@ -20,7 +20,7 @@
 #include "daemon/dds_reader.hpp"
 #include "fusion/rotation.hpp"
 #include "fusion/types.hpp"
-#include "tests/shim/daemon_process.hpp"
+#include "tests/support/daemon_process.hpp"
 
 namespace {
 

@@ -306,8 +306,11 @@ constexpr int kMaxFd = 4096;
 std::array<std::atomic<bool>, kMaxFd> g_ours{};  // descriptor fd is the adapter's
 
 std::mutex g_mutex;  // guards everything below
-// Never freed: threads of the host process may still be in an ioctl while it exits.
+// Never freed: threads of the host process may still be in an ioctl while it exits. Boards
+// replaced by a new configuration stay reachable from g_retired_boards (never destroyed
+// either), so LeakSanitizer does not report them as leaks.
 Board* g_board = nullptr;
+std::vector<Board*>* g_retired_boards = new std::vector<Board*>;
 std::array<std::uint16_t, kMaxFd> g_slave_address{};  // I2C_SLAVE per descriptor
 int g_open = 0;
 std::uint64_t g_boards_built = 0;
@@ -337,7 +340,8 @@ int open_adapter(int flags) {
   if (g_board == nullptr || (g_open == 0 && g_board->config.fingerprint != config.fingerprint)) {
     try {
       Board* fresh = new Board(std::move(config));
-      g_board = fresh;  // the old one is leaked on purpose (see above); tests rebuild rarely
+      if (g_board != nullptr) g_retired_boards->push_back(g_board);  // kept, see above
+      g_board = fresh;
       ++g_boards_built;
     } catch (const std::exception& e) {
       g_last_error = std::string("cannot build the simulated board: ") + e.what();

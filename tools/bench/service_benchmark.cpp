@@ -14,7 +14,13 @@
 //            (Attitude.stamp_monotonic_ns, CLOCK_MONOTONIC at the bus read), p50/p99/max;
 //   jitter   the sampler's own period jitter histogram (status over the control socket);
 //   lost     gaps in Attitude.cycle at a reliable subscriber + the sampler's queue drops.
+// The subscriber (this process and the DDS threads it starts) runs SCHED_FIFO at
+// --subscriber-priority (default 20; 0 = normal scheduling), as a vehicle's consumer of a
+// 100 Hz attitude would: otherwise what is measured on a loaded machine is the subscriber
+// waiting for a time slice, not the service. The daemon is started with normal scheduling
+// and applies its own configuration (sampler.realtime_priority) as in production.
 // Defaults: 100 Hz and the highest rate the bus budget allows at 400 kHz (80 % of 359.7 Hz).
+#include <sched.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -27,6 +33,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <cerrno>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -150,8 +157,17 @@ Result measure(const std::string& fusiond, const std::string& config_path, doubl
   posix_spawn_file_actions_init(&actions);
   posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   posix_spawn_file_actions_adddup2(&actions, 1, 2);
+  // The daemon starts with normal scheduling whatever this process runs with.
+  posix_spawnattr_t attr;
+  posix_spawnattr_init(&attr);
+  sched_param normal{};
+  posix_spawnattr_setschedpolicy(&attr, SCHED_OTHER);
+  posix_spawnattr_setschedparam(&attr, &normal);
+  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSCHEDULER);
   pid_t pid = 0;
-  if (posix_spawn(&pid, fusiond.c_str(), &actions, nullptr, argv.data(), environ) != 0) {
+  const int spawn_rc = posix_spawn(&pid, fusiond.c_str(), &actions, &attr, argv.data(), environ);
+  posix_spawnattr_destroy(&attr);
+  if (spawn_rc != 0) {
     res.error = "cannot start " + fusiond;
     return res;
   }
@@ -227,6 +243,7 @@ int main(int argc, char** argv) {
   std::vector<double> rates;
   std::string fusiond = IMU_FUSIOND_PATH;
   std::string config_path = std::string(IMU_SOURCE_DIR) + "/config/sim.yaml";
+  int subscriber_priority = 20;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const bool has_value = i + 1 < argc;
@@ -234,8 +251,10 @@ int main(int argc, char** argv) {
     else if (a == "--rate" && has_value) rates.push_back(std::atof(argv[++i]));
     else if (a == "--fusiond" && has_value) fusiond = argv[++i];
     else if (a == "--config" && has_value) config_path = argv[++i];
+    else if (a == "--subscriber-priority" && has_value) subscriber_priority = std::atoi(argv[++i]);
     else {
-      std::fprintf(stderr, "usage: service_benchmark [--seconds S] [--rate HZ ...] [--fusiond PATH] [--config FILE]\n");
+      std::fprintf(stderr, "usage: service_benchmark [--seconds S] [--rate HZ ...] [--fusiond PATH] [--config FILE] "
+                           "[--subscriber-priority 0..99]\n");
       return 2;
     }
   }
@@ -250,8 +269,19 @@ int main(int argc, char** argv) {
     const hal::CycleBudget budget = hal::cycle_budget(shape, hal::kFastModeHz, 100.0, 0.8);
     rates = {100.0, std::floor(0.8 * budget.max_rate_hz)};
   }
-  std::printf("service_benchmark: %s on %s, %.0f s per rate, 4 simulated MPU-9250 at 400 kHz\n", fusiond.c_str(),
-              config_path.c_str(), seconds);
+  // Before any participant exists: Cyclone's threads inherit this thread's policy.
+  std::string subscriber_scheduling = "normal scheduling";
+  if (subscriber_priority > 0) {
+    sched_param param{};
+    param.sched_priority = subscriber_priority;
+    if (sched_setscheduler(0, SCHED_FIFO, &param) == 0) {
+      subscriber_scheduling = "SCHED_FIFO " + std::to_string(subscriber_priority);
+    } else {
+      subscriber_scheduling = std::string("normal scheduling (SCHED_FIFO refused: ") + std::strerror(errno) + ")";
+    }
+  }
+  std::printf("service_benchmark: %s on %s, %.0f s per rate, 4 simulated MPU-9250 at 400 kHz, subscriber %s\n",
+              fusiond.c_str(), config_path.c_str(), seconds, subscriber_scheduling.c_str());
   std::printf("%8s %8s %8s %9s %9s | %9s %9s %9s | %9s %9s %9s | %8s %6s %6s %6s\n", "rate_Hz", "CPU_%", "sim_%",
               "net_%", "RSS_MiB", "lat_p50", "lat_p99", "lat_max", "jit_p50", "jit_p99", "jit_max", "received",
               "lost", "drops", "ovrun");

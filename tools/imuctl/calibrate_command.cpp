@@ -35,6 +35,7 @@
 #include <nlohmann/json.hpp>
 #include <yaml-cpp/yaml.h>
 
+#include "daemon/calibration_quality.hpp"
 #include "daemon/calibration_store.hpp"
 #include "fusion/accel_calibration.hpp"
 #include "fusion/gyro_bias_calibration.hpp"
@@ -46,6 +47,9 @@
 
 namespace imu::tools {
 namespace {
+using daemon::accel_fit_quality;
+using daemon::gyro_fit_quality;
+using daemon::mag_fit_quality;
 
 constexpr int kExitNoInput = 66;      // EX_NOINPUT: input file missing or unreadable
 constexpr int kExitCantCreate = 73;   // EX_CANTCREAT: output not writable
@@ -113,12 +117,6 @@ void emit_mat(YAML::Node& node, const std::string& key, const fusion::Mat3& m) {
   node[key] = rows;
 }
 
-nlohmann::json json_vec(const fusion::Vec3& v) { return {v(0), v(1), v(2)}; }
-nlohmann::json json_mat(const fusion::Mat3& m) {
-  return {json_vec(m.row(0).transpose()), json_vec(m.row(1).transpose()),
-          json_vec(m.row(2).transpose())};
-}
-
 // ---- The three kinds, each a collector fed sample by sample ---------------------------------
 
 class Collector {
@@ -145,12 +143,8 @@ class MagCollector final : public Collector {
   Outcome finish() override {
     const fusion::MagFitResult fit = fusion::fit_mag_calibration(field_uT_, params_);
     Outcome out;
-    out.summary = {{"kind", "mag"},
-                   {"status", fusion::to_string(fit.status)},
-                   {"samples", fit.samples},
-                   {"coverage", fit.coverage.fraction},
-                   {"regions_hit", fit.coverage.regions_hit},
-                   {"regions", fusion::kCoverageRegions}};
+    out.summary = {{"kind", "mag"}};
+    out.summary.update(mag_fit_quality(fit));
     if (!fit.ok()) {
       out.refusal = fit.message;
       return out;
@@ -162,14 +156,6 @@ class MagCollector final : public Collector {
     out.keys["coverage"] = fit.coverage.fraction;
     out.keys["field_norm_uT"] = fit.field_norm_uT;
     out.keys["samples"] = static_cast<long long>(fit.samples);
-    out.summary["hard_iron_uT"] = json_vec(fit.hard_iron_uT);
-    out.summary["soft_iron"] = json_mat(fit.soft_iron);
-    out.summary["residual_uT"] = fit.residual_uT;
-    out.summary["algebraic_residual_uT"] = fit.algebraic_residual_uT;
-    out.summary["field_norm_uT"] = fit.field_norm_uT;
-    out.summary["outliers_rejected"] = fit.outliers_rejected;
-    out.summary["soft_iron_sigma"] = fit.soft_iron_sigma;
-    out.summary["hard_iron_sigma_uT"] = fit.hard_iron_sigma_uT;
     return out;
   }
 
@@ -190,10 +176,8 @@ class GyroCollector final : public Collector {
   Outcome finish() override {
     const fusion::GyroBiasEstimate e = calibrator_.estimate();
     Outcome out;
-    out.summary = {{"kind", "gyro"},
-                   {"still_samples", e.still_samples},
-                   {"total_samples", e.total_samples},
-                   {"still_fraction", e.still_fraction}};
+    out.summary = {{"kind", "gyro"}};
+    out.summary.update(gyro_fit_quality(e));
     if (!e.ready) {
       char buf[320];
       std::snprintf(buf, sizeof buf,
@@ -211,9 +195,6 @@ class GyroCollector final : public Collector {
     emit_vec(out.keys, "gyro_std_radps", e.std_radps);
     out.keys["gyro_samples"] = static_cast<long long>(e.still_samples);
     out.keys["gyro_still_fraction"] = e.still_fraction;
-    out.summary["gyro_bias_radps"] = json_vec(e.bias_radps);
-    out.summary["gyro_std_radps"] = json_vec(e.std_radps);
-    out.summary["standard_error_radps"] = json_vec(e.standard_error_radps);
     return out;
   }
 
@@ -243,11 +224,8 @@ class AccelCollector final : public Collector {
     poses_.finish();
     const fusion::AccelFitResult fit = fusion::fit_accel_calibration(poses_.poses(), params_);
     Outcome out;
-    out.summary = {{"kind", "accel"},
-                   {"status", fusion::to_string(fit.status)},
-                   {"poses", fit.poses},
-                   {"distinct_orientations", fit.distinct_orientations},
-                   {"faces_missing", fusion::describe_missing_faces(fit.faces_seen)}};
+    out.summary = {{"kind", "accel"}};
+    out.summary.update(accel_fit_quality(fit));
     if (!fit.ok()) {
       out.refusal = fit.message;
       if (poses_.overflow()) out.refusal += " (pose table full: later poses were dropped)";
@@ -259,10 +237,6 @@ class AccelCollector final : public Collector {
     out.keys["accel_residual_mps2"] = fit.residual_mps2;
     out.keys["accel_face_residual_deg"] = fit.face_residual_deg;
     out.keys["accel_poses"] = fit.poses;
-    out.summary["accel_bias_mps2"] = json_vec(fit.bias_mps2);
-    out.summary["accel_correction"] = json_mat(fit.correction);
-    out.summary["accel_residual_mps2"] = fit.residual_mps2;
-    out.summary["accel_face_residual_deg"] = fit.face_residual_deg;
     return out;
   }
 

@@ -10,6 +10,7 @@
 
 #include "ImuFusion.h"
 #include "RosSensorMsgs.h"
+#include "daemon/config.hpp"
 #include "daemon/dds_entities.hpp"
 #include "daemon/dds_reader.hpp"
 #include "tools/imuctl/command_registry.hpp"
@@ -30,6 +31,8 @@ struct EchoOptions {
   int domain_id = 0;
   std::string prefix = "rt/";
   int sensor = 0;
+  std::string config;                  // the daemon's config: domain, prefix, dds.security
+  daemon::DdsSecurityConfig security;  // from --config; off without it
 };
 
 nlohmann::json to_json(const imu_fusion_msg_Attitude& a) {
@@ -115,7 +118,8 @@ template <typename T>
 int echo_topic(const dds_topic_descriptor_t* type, const std::string& topic, bool state_topic,
                const EchoOptions& o) {
   dds_qos_t* qos = state_topic ? daemon::make_state_qos() : daemon::make_stream_reader_qos(false, 5);
-  daemon::DdsReader<T> reader(type, topic, qos, o.domain_id);
+  const daemon::DdsEntity participant = daemon::make_participant(o.domain_id, o.security, "imuctl echo");
+  daemon::DdsReader<T> reader(type, topic, qos, o.domain_id, participant.get());
   dds_delete_qos(qos);
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
@@ -171,10 +175,27 @@ const RegisterCommand kEcho{"echo", 30, [](CLI::App& app) -> CommandRunner {
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--timeout", options->timeout_s, "Fail (exit 69) when nothing arrives for this long [s]")
       ->check(CLI::PositiveNumber)->capture_default_str();
-  sub->add_option("--domain", options->domain_id, "DDS domain id")->check(CLI::Range(0, 232))->capture_default_str();
-  sub->add_option("--prefix", options->prefix, "Topic prefix")->capture_default_str();
+  auto* config = sub->add_option("--config,-c", options->config,
+                                 "The daemon's config: DDS domain, topic prefix and dds.security")
+                     ->type_name("FILE");
+  sub->add_option("--domain", options->domain_id, "DDS domain id (without --config)")
+      ->check(CLI::Range(0, 232))
+      ->excludes(config)
+      ->capture_default_str();
+  sub->add_option("--prefix", options->prefix, "Topic prefix (without --config)")->excludes(config)->capture_default_str();
   sub->add_option("--sensor", options->sensor, "Sensor index for 'raw'")->check(CLI::Range(0, 7));
   return [options]() -> int {
+    if (!options->config.empty()) {
+      try {
+        const daemon::Config loaded = daemon::load_config(options->config);
+        options->domain_id = loaded.dds.domain_id;
+        options->prefix = loaded.dds.topic_prefix;
+        options->security = loaded.dds.security;
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "imuctl echo: %s\n", e.what());
+        return kExitConfig;
+      }
+    }
     const daemon::TopicNames names{options->prefix};
     try {
       if (options->what == "attitude")

@@ -133,11 +133,13 @@ class Recorder {
 int run_record(RecordOptions o) {
   std::vector<bool> magnetometer;
   int sensor_count = o.sensors;
+  daemon::DdsSecurityConfig security;  // the config's dds.security; off without --config
   if (!o.config.empty()) {
     try {
       const daemon::Config config = daemon::load_config(o.config);
       o.domain_id = config.dds.domain_id;
       o.prefix = config.dds.topic_prefix;
+      security = config.dds.security;
       sensor_count = static_cast<int>(config.board.sensors.size());
       for (const daemon::SensorConfig& s : config.board.sensors) {
         magnetometer.push_back(s.magnetometer);
@@ -154,8 +156,7 @@ int run_record(RecordOptions o) {
   }
   try {
     const daemon::TopicNames names{o.prefix};
-    daemon::DdsEntity participant(daemon::dds_check(
-        dds_create_participant(static_cast<dds_domainid_t>(o.domain_id), nullptr, nullptr), "create participant"));
+    const daemon::DdsEntity participant = daemon::make_participant(o.domain_id, security, "imuctl record");
     dds_qos_t* qos = daemon::make_stream_reader_qos(true, 400);
     std::vector<std::unique_ptr<daemon::DdsReader<sensor_msgs_msg_dds__Imu_>>> raw;
     for (int k = 0; k < sensor_count; ++k)

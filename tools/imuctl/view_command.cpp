@@ -74,11 +74,13 @@ int run_view(ViewOptions o) {
                  o.bind.c_str(), o.port, o.port);
     return kExitUsage;
   }
+  daemon::DdsSecurityConfig security;
   if (!o.config.empty()) {
     try {
       const daemon::Config config = daemon::load_config(o.config);
       o.domain_id = config.dds.domain_id;
       o.prefix = config.dds.topic_prefix;
+      security = config.dds.security;
     } catch (const std::exception& e) {
       std::fprintf(stderr, "imuctl view: %s\n", e.what());
       return kExitConfig;
@@ -86,8 +88,7 @@ int run_view(ViewOptions o) {
   }
   try {
     const daemon::TopicNames names{o.prefix};
-    daemon::DdsEntity participant(daemon::dds_check(
-        dds_create_participant(static_cast<dds_domainid_t>(o.domain_id), nullptr, nullptr), "create participant"));
+    const daemon::DdsEntity participant = daemon::make_participant(o.domain_id, security, "imuctl view");
     dds_qos_t* stream_qos = daemon::make_stream_reader_qos(false, 5);
     dds_qos_t* state_qos = daemon::make_state_qos();
     daemon::DdsReader<imu_fusion_msg_Attitude> attitude(&imu_fusion_msg_Attitude_desc, names.attitude(), stream_qos,

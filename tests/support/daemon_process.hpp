@@ -1,7 +1,7 @@
 // Running imu-fusiond as a child of a test: a private temp directory for its config, state and
 // control socket, the environment it gets (e.g. LD_PRELOAD of the i2c shim), its output in a
 // log file the test can show on failure, and a bounded stop (SIGTERM, then SIGKILL).
-// Header-only; used by tests/shim and tests/interop.
+// Header-only; tests/support/fusiond_process.hpp adds the control socket on top.
 #pragma once
 
 #include <fcntl.h>
