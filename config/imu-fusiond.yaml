@@ -227,6 +227,11 @@ sampler:
   # SCHED_FIFO priority of the sampling thread; 0 = normal scheduling. Refused priorities are
   # logged and the service runs on. Default: 50. Allowed: 0 to 99.
   realtime_priority: 50
+  # SCHED_FIFO priority of the thread that takes the sampler's records and writes them to DDS;
+  # below realtime_priority, so sampling always wins. 0 = normal scheduling. Raise it (e.g. 40)
+  # when other busy processes share the CPUs: it shortens the latency tail, at some CPU cost per
+  # wake-up. Default: 0. Allowed: 0 to 98.
+  publisher_priority: 0
   # Lock the process in RAM (mlockall) so the sampling thread never waits for a page. Default:
   # true. Allowed: true, false.
   lock_memory: true

@@ -1397,6 +1397,11 @@ void describe_sampler(V& v, SamplerConfig& s) {
   v.integer({"realtime_priority", "", "SCHED_FIFO priority of the sampling thread; 0 = normal scheduling. Refused "
                                       "priorities are logged and the service runs on."},
             s.realtime_priority, IntLimits{0, 99}, IntStyle::decimal);
+  v.integer({"publisher_priority", "", "SCHED_FIFO priority of the thread that takes the sampler's records and "
+                                       "writes them to DDS; below realtime_priority, so sampling always wins. 0 = "
+                                       "normal scheduling. Raise it (e.g. 40) when other busy processes share the "
+                                       "CPUs: it shortens the latency tail, at some CPU cost per wake-up."},
+            s.publisher_priority, IntLimits{0, 98}, IntStyle::decimal);
   v.boolean({"lock_memory", "", "Lock the process in RAM (mlockall) so the sampling thread never waits for a page."},
             s.lock_memory);
   v.integer({"cpu", "", "CPU the sampling thread is pinned to; -1 = any."}, s.cpu, IntLimits{-1, 1023},
@@ -1664,6 +1669,13 @@ void check_relations(const Config& c, const Locator& at) {
                                       "apart by address alone, allowed: 0x68, 0x69");
     }
   }
+  if (c.sampler.publisher_priority > 0 && c.sampler.realtime_priority > 0 &&
+      c.sampler.publisher_priority >= c.sampler.realtime_priority)
+    at.fail("sampler.publisher_priority", std::to_string(c.sampler.publisher_priority) +
+                                              " is not below sampler.realtime_priority (" +
+                                              std::to_string(c.sampler.realtime_priority) +
+                                              "): the publisher would delay the sampling; allowed: 0 (normal "
+                                              "scheduling) or 1 to " + std::to_string(c.sampler.realtime_priority - 1));
   if (c.sampler.data_ready_mode && c.board.data_ready_gpio.line < 0)
     at.fail("sampler.data_ready_mode", "true needs the interrupt line: set board.data_ready_gpio.line (now -1 = "
                                        "not connected)");

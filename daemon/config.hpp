@@ -149,6 +149,7 @@ struct FusionConfig {
 
 struct SamplerConfig {
   int realtime_priority = 50;   // SCHED_FIFO 1..99; 0 = normal scheduling
+  int publisher_priority = 0;   // SCHED_FIFO of the DDS publishing thread (below the sampler's); 0 = normal
   bool lock_memory = true;      // mlockall
   int cpu = -1;                 // pin the sampling thread; -1 = any
   int queue_capacity = 256;     // records between sampler and publisher; a power of two

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -81,16 +82,34 @@ class DdsPublisher {
   // The command bridge, or null when dds.commands is off.
   const DdsCommandBridge* command_bridge() const { return commands_.get(); }
 
+  // Stream samples built and written so far, and those left out because no reader had
+  // matched their topic (for the benchmarks and tests).
+  std::uint64_t stream_writes() const { return stream_writes_; }
+  std::uint64_t stream_skips() const { return stream_skips_; }
+
  private:
+  // A stream topic's writer and how many readers it has matched, kept by a Cyclone listener.
+  // A stream sample nobody has subscribed to is neither built nor written: the topics are
+  // VOLATILE, so a reader that matches later would not have received it anyway. (The state
+  // topics, TRANSIENT_LOCAL, are always written: a late joiner gets the latest.)
+  struct StreamWriter {
+    dds_entity_t handle = 0;
+    std::atomic<std::uint32_t> readers{0};
+  };
+  std::unique_ptr<StreamWriter> make_stream_writer(const dds_topic_descriptor_t* type, const std::string& name,
+                                                   const dds_qos_t* qos);
+  // True when `w` exists and has a reader; counts the skip otherwise.
+  bool wanted(const std::unique_ptr<StreamWriter>& w);
   void write(dds_entity_t writer, const void* sample);
 
   DdsPublisherOptions options_;
   DdsEntity participant_;
-  dds_entity_t imu_writer_ = 0, mag_writer_ = 0, attitude_writer_ = 0, health_writer_ = 0,
-               calibration_writer_ = 0;
-  std::vector<dds_entity_t> raw_writers_;
-  std::vector<dds_entity_t> raw_mag_writers_;
+  std::unique_ptr<StreamWriter> imu_, mag_, attitude_;
+  std::vector<std::unique_ptr<StreamWriter>> raw_, raw_mag_;
+  dds_entity_t health_writer_ = 0, calibration_writer_ = 0;
   std::uint64_t write_errors_ = 0;
+  std::uint64_t stream_writes_ = 0;
+  std::uint64_t stream_skips_ = 0;
   std::unique_ptr<DdsCommandBridge> commands_;  // after participant_: stopped before it is deleted
 };
 

@@ -27,19 +27,20 @@ void lock_process_memory(const RealtimeRequest& request, RealtimeOutcome& outcom
   }
 }
 
+bool set_current_thread_fifo(int priority, const std::string& role, std::vector<std::string>& warnings) {
+  if (priority <= 0) return false;
+  sched_param param{};
+  param.sched_priority = priority;
+  const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
+  if (rc == 0) return true;
+  warnings.push_back("SCHED_FIFO priority " + std::to_string(priority) + " for the " + role +
+                     " thread not permitted (" + std::strerror(rc) +
+                     "); it runs with normal scheduling. Grant LimitRTPRIO or CAP_SYS_NICE.");
+  return false;
+}
+
 void make_current_thread_realtime(const RealtimeRequest& request, RealtimeOutcome& outcome) {
-  if (request.fifo_priority > 0) {
-    sched_param param{};
-    param.sched_priority = request.fifo_priority;
-    const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
-    if (rc == 0) {
-      outcome.fifo = true;
-    } else {
-      outcome.warnings.push_back("SCHED_FIFO priority " + std::to_string(request.fifo_priority) +
-                                 " not permitted (" + std::strerror(rc) +
-                                 "); sampling with normal scheduling. Grant LimitRTPRIO or CAP_SYS_NICE.");
-    }
-  }
+  outcome.fifo = set_current_thread_fifo(request.fifo_priority, "sampling", outcome.warnings);
   if (request.cpu >= 0) {
     cpu_set_t set;
     CPU_ZERO(&set);

@@ -24,7 +24,10 @@ struct RealtimeOutcome {
 
 // mlockall for the whole process; call once before starting threads.
 void lock_process_memory(const RealtimeRequest& request, RealtimeOutcome& outcome);
-// Scheduling and affinity of the calling thread.
+// SCHED_FIFO at `priority` for the calling thread (0: leave it as it is); a refusal adds one
+// warning naming the thread's `role` and returns false.
+bool set_current_thread_fifo(int priority, const std::string& role, std::vector<std::string>& warnings);
+// Scheduling and affinity of the calling (sampling) thread.
 void make_current_thread_realtime(const RealtimeRequest& request, RealtimeOutcome& outcome);
 // Touches `bytes` of stack so page faults happen now, not in the loop.
 void prefault_stack(std::size_t bytes);

@@ -421,6 +421,10 @@ nlohmann::json Service::status_json() {
 }
 
 void Service::publisher_main() {
+  // Real-time below the sampler: on a busy machine the attitude still leaves within the cycle.
+  std::vector<std::string> scheduling_warnings;
+  set_current_thread_fifo(config_.sampler.publisher_priority, "publishing", scheduling_warnings);
+  for (const std::string& w : scheduling_warnings) spdlog::warn("{}", w);
   std::uint64_t window_records = 0;
   auto window_start = std::chrono::steady_clock::now();
   auto next_health = window_start;

@@ -97,6 +97,7 @@ TEST(ConfigContract, MinimalExampleLoadsWithMpu9250Defaults) {
   EXPECT_DOUBLE_EQ(c.fusion.mag_noise_uT, 0.6);
   EXPECT_TRUE(c.fusion.magnetic_rejection.enabled);
   EXPECT_EQ(c.sampler.realtime_priority, 50);
+  EXPECT_EQ(c.sampler.publisher_priority, 0);
   EXPECT_TRUE(c.sampler.lock_memory);
   EXPECT_EQ(c.sampler.cpu, -1);
   EXPECT_EQ(c.sampler.queue_capacity, 256);
@@ -411,6 +412,19 @@ TEST(ConfigErrors, CrossKeyRules) {
       three_sensors("", "  data_ready_gpio: {chip: gpiochip0, line: 17}\nsampler:\n  data_ready_mode: true\n"),
       "test.yaml");
   EXPECT_EQ(ok.board.data_ready_gpio.line, 17);
+
+  // The publisher runs below the sampler, never beside or above it.
+  const ConfigError publisher = expect_config_error(
+      three_sensors("", "sampler:\n  realtime_priority: 30\n  publisher_priority: 30\n"));
+  EXPECT_THAT(publisher.what(), HasSubstr("sampler.publisher_priority: 30 is not below sampler.realtime_priority (30)"));
+  EXPECT_THAT(publisher.what(), HasSubstr("allowed: 0 (normal scheduling) or 1 to 29"));
+  EXPECT_EQ(parse_config(three_sensors("", "sampler:\n  realtime_priority: 30\n  publisher_priority: 29\n"), "t.yaml")
+                .sampler.publisher_priority,
+            29);
+  // With the sampler on normal scheduling any publisher priority is allowed.
+  EXPECT_EQ(parse_config(three_sensors("", "sampler:\n  realtime_priority: 0\n  publisher_priority: 60\n"), "t.yaml")
+                .sampler.publisher_priority,
+            60);
 }
 
 TEST(ConfigErrors, OtherSources) {

@@ -157,3 +157,40 @@ TEST(DdsPublisher, LateJoinerReceivesLatestHealth) {
 }
 
 }  // namespace
+
+// A stream topic nobody reads costs nothing: no sample is built or written until a reader
+// matches, writing starts when one does, and stops again when it leaves.
+TEST(DdsPublisher, StreamsWithoutReadersAreSkippedUntilOneMatches) {
+  DdsPublisherOptions options;
+  options.domain_id = kDomain + 3;
+  options.sensor_names = {"imu0", "imu1"};
+  DdsPublisher publisher(options);
+  for (int i = 0; i < 10; ++i) publisher.publish_cycle(make_record(static_cast<std::uint64_t>(i)), 0);
+  EXPECT_EQ(publisher.stream_writes(), 0u);
+  // Per cycle: imu, attitude, mag and the two sensors' data_raw (make_record has no per-sensor mag).
+  EXPECT_EQ(publisher.stream_skips(), 10u * 5u);
+
+  {
+    dds_qos_t* qos = make_stream_reader_qos(true, 10);
+    DdsReader<imu_fusion_msg_Attitude> attitude(&imu_fusion_msg_Attitude_desc, "rt/imu_fusion/attitude", qos,
+                                                kDomain + 3);
+    dds_delete_qos(qos);
+    ASSERT_TRUE(publish_until(publisher, [&] { return publisher.stream_writes() >= 3; }))
+        << "the attitude writer never saw its reader";
+    const auto* a = attitude.take(2000ms);
+    ASSERT_NE(a, nullptr);
+    EXPECT_NEAR(a->yaw_pitch_roll_deg[0], 2 * 0.25 * 180.0 / M_PI, 1e-9);
+    // Only the read topic is written: one write per cycle.
+    const std::uint64_t writes = publisher.stream_writes();
+    const std::uint64_t skips = publisher.stream_skips();
+    publisher.publish_cycle(make_record(1000), 0);
+    EXPECT_EQ(publisher.stream_writes(), writes + 1);
+    EXPECT_EQ(publisher.stream_skips(), skips + 4);
+  }
+  // The reader has gone: writing stops again once the writer has noticed.
+  ASSERT_TRUE(publish_until(publisher, [&] {
+    const std::uint64_t writes = publisher.stream_writes();
+    publisher.publish_cycle(make_record(2000), 0);
+    return publisher.stream_writes() == writes;
+  }));
+}

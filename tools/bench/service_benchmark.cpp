@@ -2,10 +2,13 @@
 // (config/sim.yaml), measured from outside as an integrator would see it.
 //
 //   service_benchmark [--seconds 20] [--rate 100 --rate 280 ...] [--fusiond PATH] [--config FILE]
+//                     [--subscriber-priority N] [--set KEY=VALUE ...]   (--set goes to the daemon)
 //
 // Per rate it starts the daemon (own temp state dir, socket and DDS domain), waits for it to
 // publish, then for the window measures:
-//   CPU      utime+stime of the daemon from /proc/PID/stat over the window, % of one core;
+//   CPU      the daemon's threads' time on a CPU over the window (/proc/PID/task/*/schedstat,
+//            exact; see process_cpu_s), % of one core;
+//   floor    two bare threads doing only the hand-off (timer wake, eventfd, poll) at that rate;
 //   sim      the cost of the simulated chips and physics alone (same board, same drivers,
 //            timed in this process on a manual clock), % of one core at that rate — the part
 //            of the daemon's CPU that real hardware would not cost;
@@ -20,9 +23,13 @@
 // waiting for a time slice, not the service. The daemon is started with normal scheduling
 // and applies its own configuration (sampler.realtime_priority) as in production.
 // Defaults: 100 Hz and the highest rate the bus budget allows at 400 kHz (80 % of 359.7 Hz).
+#include <poll.h>
+#include <pthread.h>
 #include <sched.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/eventfd.h>
+#include <sys/syscall.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
@@ -30,10 +37,12 @@
 #include <fcntl.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
-#include <cstdlib>
 #include <cerrno>
+#include <cstdint>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -68,19 +77,20 @@ double monotonic_s() {
   return static_cast<double>(ts.tv_sec) + static_cast<double>(ts.tv_nsec) * 1e-9;
 }
 
+// CPU time of every thread of a process, in seconds: the sum over /proc/PID/task/*/schedstat
+// of the first field (time on a CPU, ns, the scheduler's exact account). Not utime+stime from
+// /proc/PID/stat: with tick-based accounting (CONFIG_TICK_CPU_ACCOUNTING, the usual kernel) those
+// are sampled at the tick, which a thread waking at a fixed 100 Hz aliases with (the same daemon
+// measured 1.2 % or 2.7 % "user" from one run to the next).
 double process_cpu_s(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const auto close = text.rfind(')');
-  if (close == std::string::npos) return 0.0;
-  std::istringstream fields(text.substr(close + 2));
-  std::string f;
-  unsigned long long utime = 0, stime = 0;
-  for (int i = 3; i <= 15 && fields >> f; ++i) {
-    if (i == 14) utime = std::stoull(f);
-    if (i == 15) stime = std::stoull(f);
+  std::error_code ec;
+  double total_ns = 0.0;
+  for (const auto& task : fs::directory_iterator("/proc/" + std::to_string(pid) + "/task", ec)) {
+    std::ifstream in(task.path() / "schedstat");
+    unsigned long long on_cpu_ns = 0;
+    if (in >> on_cpu_ns) total_ns += static_cast<double>(on_cpu_ns);
   }
-  return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+  return total_ns * 1e-9;
 }
 
 double status_kib(pid_t pid, const char* key) {
@@ -97,6 +107,63 @@ double quantile(std::vector<double> v, double q) {
   std::sort(v.begin(), v.end());
   const auto i = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5);
   return v[std::min(i, v.size() - 1)];
+}
+
+// The floor under any service built this way, on this machine: two threads doing nothing but
+// the daemon's hand-off — one wakes on an absolute timer at `rate_hz` (SCHED_FIFO 50, as the
+// sampler) and signals an eventfd, the other (normal scheduling, as the publisher) polls it
+// and reads — for `seconds`. Returns their CPU time as a fraction of one core. On a VM a
+// wake-up costs far more than on bare metal; this line says how much of CPU_% is that.
+double handoff_floor_fraction(double rate_hz, double seconds) {
+  const int efd = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
+  if (efd < 0) return 0.0;
+  std::atomic<bool> stop{false};
+  std::atomic<pid_t> tids[2] = {0, 0};
+  std::thread timer([&] {
+    tids[0] = static_cast<pid_t>(::syscall(SYS_gettid));
+    sched_param param{};
+    param.sched_priority = 50;
+    pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
+    const auto period_ns = static_cast<std::int64_t>(1e9 / rate_hz);
+    timespec next{};
+    clock_gettime(CLOCK_MONOTONIC, &next);
+    while (!stop.load()) {
+      const std::int64_t t = next.tv_sec * 1'000'000'000LL + next.tv_nsec + period_ns;
+      next.tv_sec = t / 1'000'000'000LL;
+      next.tv_nsec = t % 1'000'000'000LL;
+      clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
+      const std::uint64_t one = 1;
+      [[maybe_unused]] const ssize_t n = ::write(efd, &one, sizeof one);
+    }
+  });
+  std::thread consumer([&] {
+    tids[1] = static_cast<pid_t>(::syscall(SYS_gettid));
+    sched_param param{};
+    pthread_setschedparam(pthread_self(), SCHED_OTHER, &param);
+    while (!stop.load()) {
+      pollfd p{efd, POLLIN, 0};
+      ::poll(&p, 1, 100);
+      std::uint64_t value = 0;
+      [[maybe_unused]] const ssize_t n = ::read(efd, &value, sizeof value);
+    }
+  });
+  const auto thread_cpu_s = [](pid_t tid) {
+    std::ifstream in("/proc/self/task/" + std::to_string(tid) + "/schedstat");
+    unsigned long long ns = 0;
+    in >> ns;
+    return static_cast<double>(ns) * 1e-9;
+  };
+  for (int i = 0; i < 1000 && (tids[0] == 0 || tids[1] == 0); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  const double c0 = thread_cpu_s(tids[0]) + thread_cpu_s(tids[1]);
+  const double t0 = monotonic_s();
+  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+  const double fraction = (thread_cpu_s(tids[0]) + thread_cpu_s(tids[1]) - c0) / (monotonic_s() - t0);
+  stop = true;
+  timer.join();
+  consumer.join();
+  ::close(efd);
+  return fraction;
 }
 
 // CPU the simulated chips + physics + drivers take per second at `rate_hz`, timed here.
@@ -127,7 +194,7 @@ double simulation_cpu_fraction(const daemon::Config& config, double rate_hz) {
 }
 
 struct Result {
-  double rate_hz = 0, cpu_pct = 0, sim_pct = 0, rss_mib = 0, hwm_mib = 0;
+  double rate_hz = 0, cpu_pct = 0, sim_pct = 0, floor_pct = 0, rss_mib = 0, hwm_mib = 0;
   double lat_p50_us = 0, lat_p99_us = 0, lat_max_us = 0;
   double jit_p50_us = 0, jit_p99_us = 0, jit_max_us = 0;
   long long received = 0, lost = 0, queue_drops = 0, overruns = 0;
@@ -135,8 +202,8 @@ struct Result {
   std::string error;
 };
 
-Result measure(const std::string& fusiond, const std::string& config_path, double rate_hz, double seconds,
-               int domain_id) {
+Result measure(const std::string& fusiond, const std::string& config_path, const std::vector<std::string>& sets,
+               double rate_hz, double seconds, int domain_id) {
   Result res;
   res.rate_hz = rate_hz;
   const fs::path dir = fs::temp_directory_path() / ("imu-service-bench-" + std::to_string(getpid()) + "-" +
@@ -150,6 +217,10 @@ Result measure(const std::string& fusiond, const std::string& config_path, doubl
                                    "--socket", socket,
                                    "--set", "fusion.rate_hz=" + std::to_string(static_cast<int>(rate_hz)),
                                    "--set", "dds.domain_id=" + std::to_string(domain_id)};
+  for (const std::string& set : sets) {
+    args.push_back("--set");
+    args.push_back(set);
+  }
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -244,6 +315,7 @@ int main(int argc, char** argv) {
   std::string fusiond = IMU_FUSIOND_PATH;
   std::string config_path = std::string(IMU_SOURCE_DIR) + "/config/sim.yaml";
   int subscriber_priority = 20;
+  std::vector<std::string> sets;  // --set KEY=VALUE passed on to the daemon
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const bool has_value = i + 1 < argc;
@@ -252,9 +324,10 @@ int main(int argc, char** argv) {
     else if (a == "--fusiond" && has_value) fusiond = argv[++i];
     else if (a == "--config" && has_value) config_path = argv[++i];
     else if (a == "--subscriber-priority" && has_value) subscriber_priority = std::atoi(argv[++i]);
+    else if (a == "--set" && has_value) sets.push_back(argv[++i]);
     else {
       std::fprintf(stderr, "usage: service_benchmark [--seconds S] [--rate HZ ...] [--fusiond PATH] [--config FILE] "
-                           "[--subscriber-priority 0..99]\n");
+                           "[--subscriber-priority 0..99] [--set KEY=VALUE ...]\n");
       return 2;
     }
   }
@@ -282,25 +355,30 @@ int main(int argc, char** argv) {
   }
   std::printf("service_benchmark: %s on %s, %.0f s per rate, 4 simulated MPU-9250 at 400 kHz, subscriber %s\n",
               fusiond.c_str(), config_path.c_str(), seconds, subscriber_scheduling.c_str());
-  std::printf("%8s %8s %8s %9s %9s | %9s %9s %9s | %9s %9s %9s | %8s %6s %6s %6s\n", "rate_Hz", "CPU_%", "sim_%",
-              "net_%", "RSS_MiB", "lat_p50", "lat_p99", "lat_max", "jit_p50", "jit_p99", "jit_max", "received",
+  std::printf("%8s %8s %8s %9s %8s %9s | %9s %9s %9s | %9s %9s %9s | %8s %6s %6s %6s\n", "rate_Hz", "CPU_%",
+              "sim_%", "net_%", "floor_%", "RSS_MiB", "lat_p50", "lat_p99", "lat_max", "jit_p50", "jit_p99", "jit_max", "received",
               "lost", "drops", "ovrun");
   int failures = 0;
   int domain = 120;
   for (const double rate : rates) {
     const double sim_pct = 100.0 * simulation_cpu_fraction(config, rate);
-    Result r = measure(fusiond, config_path, rate, seconds, domain++);
+    Result r = measure(fusiond, config_path, sets, rate, seconds, domain++);
     r.sim_pct = sim_pct;
+    r.floor_pct = 100.0 * handoff_floor_fraction(rate, std::min(seconds, 10.0));
     if (!r.ok) {
       std::printf("%8.0f  FAILED: %s\n", rate, r.error.c_str());
       ++failures;
       continue;
     }
-    std::printf("%8.0f %8.2f %8.2f %9.2f %9.1f | %7.0fus %7.0fus %7.0fus | %7.0fus %7.0fus %7.0fus | %8lld %6lld %6lld %6lld\n",
-                r.rate_hz, r.cpu_pct, r.sim_pct, r.cpu_pct - r.sim_pct, r.rss_mib, r.lat_p50_us, r.lat_p99_us,
+    std::printf("%8.0f %8.2f %8.2f %9.2f %8.2f %9.1f | %7.0fus %7.0fus %7.0fus | %7.0fus %7.0fus %7.0fus | %8lld "
+                "%6lld %6lld %6lld\n",
+                r.rate_hz, r.cpu_pct, r.sim_pct, r.cpu_pct - r.sim_pct, r.floor_pct, r.rss_mib, r.lat_p50_us, r.lat_p99_us,
                 r.lat_max_us, r.jit_p50_us, r.jit_p99_us, r.jit_max_us, r.received, r.lost, r.queue_drops,
                 r.overruns);
   }
-  std::printf("net_%% = daemon CPU − simulation CPU: what the service costs beyond the simulated chips.\n");
+  std::printf("CPU_%% = the daemon's threads' time on a CPU (schedstat, exact), user and kernel, %% of one core.\n"
+              "net_%% = daemon CPU − simulation CPU: what the service costs beyond the simulated chips.\n"
+              "floor_%% = two bare threads doing only the sampler-to-publisher hand-off at that rate (timer\n"
+              "wake-up, eventfd, poll): what any such service pays on this machine before doing any work.\n");
   return failures == 0 ? 0 : 1;
 }
