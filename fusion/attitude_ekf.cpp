@@ -214,6 +214,27 @@ void AttitudeEkf::apply_correction(const EkfVec& dx) {
   s.gyro_bias_radps = s.gyro_bias_radps.cwiseMax(-lim).cwiseMin(lim);
 }
 
+Vec3 AttitudeEkf::bias_gain_scale(const Vec3& dbias) {
+  AttitudeEkfState& s = state_;
+  Vec3 f = Vec3::Ones();
+  const double bound = params_.gyro_bias_bound_radps;
+  if (!(bound > 0.0)) return f;
+  bool limited = false;
+  for (int i = 0; i < 3; ++i) {
+    const double b = s.gyro_bias_radps[i];
+    const double nb = b + dbias[i];
+    if (std::abs(nb) <= bound || std::abs(nb) <= std::abs(b)) continue;  // inside, or inward
+    // Land on the bound; an estimate already beyond it (set at rest) is not pushed further.
+    f[i] = std::abs(b) >= bound ? 0.0 : std::clamp((std::copysign(bound, nb) - b) / dbias[i], 0.0, 1.0);
+    limited = true;
+  }
+  if (limited) {
+    s.bias_bounded = true;  // cleared by the next accelerometer update
+    ++s.bias_bound_hits;
+  }
+  return f;
+}
+
 void AttitudeEkf::update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var) {
   AttitudeEkfState& s = state_;
   if (!s.rest_lp_valid) {
@@ -405,18 +426,32 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   Eigen::Matrix2d S_inv = S.inverse();
   const double m2 = nu.dot(S_inv * nu);
   s.accel_rejected = false;
+  s.bias_bounded = false;
   if (m2 > params_.accel_gate_chi2) {
     // Huber-like: inflate S (equivalently R by a PSD amount) until the sample sits on the gate.
     S_inv *= params_.accel_gate_chi2 / m2;
     s.accel_rejected = true;
   }
-  const Eigen::Matrix<double, kEkfStates, 2> K = PHt * S_inv;
-  const EkfVec dx = K * nu;
+  Eigen::Matrix<double, kEkfStates, 2> K = PHt * S_inv;
   // Joseph form for the gain that is optimal for the used S_u = c⁻¹·S (c = 1, or the gate
   // scale): P − K·PHtᵀ − PHt·Kᵀ + K·S_u·Kᵀ = P − c·PHt·S⁻¹·PHtᵀ = P − K·PHtᵀ, a symmetric
   // rank-2 update.
   subtract_symmetric<2>(s.P, K, PHt);
-  apply_correction(dx);
+  // Physical bias bound: scale the bias rows of K where the estimate would leave it. For
+  // K = K_opt + Δ the Joseph form is P − K_opt·S_u·K_optᵀ + Δ·S_u·Δᵀ; Δ lives in the bias
+  // rows only, so the bias block gets back the certainty the refused part would have taken.
+  const Vec3 f = bias_gain_scale(K.middleRows<3>(3) * nu);
+  if ((f.array() < 1.0).any()) {
+    Eigen::Matrix<double, 3, 2> delta = K.middleRows<3>(3);
+    for (int i = 0; i < 3; ++i) {
+      delta.row(i) *= f[i] - 1.0;
+      K.row(3 + i) *= f[i];
+    }
+    const Eigen::Matrix2d S_used = S_inv.inverse();
+    const Mat3 add = delta * S_used * delta.transpose();
+    s.P.block<3, 3>(3, 3) += 0.5 * (add + add.transpose());
+  }
+  apply_correction(K * nu);
   return true;
 }
 
@@ -558,6 +593,10 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
       k.segment<3>(3).setZero();
     }
   }
+  if (k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0) {
+    // The Joseph form below is exact for any gain: bounding the bias rows needs nothing else.
+    k.segment<3>(3) = k.segment<3>(3).cwiseProduct(bias_gain_scale(k.segment<3>(3) * innov));
+  }
   // k is zero outside heading (2) and bias (3..5), and outside heading alone by default:
   // only the rows (and mirrored columns) of the non-zero entries change. Each entry is
   // written in a form symmetric in (i, j), so P stays exactly symmetric.
@@ -628,6 +667,8 @@ AttitudeEstimate AttitudeEkf::estimate() const {
   e.mag_disturbed = s.mag_disturbed;
   e.mag_unused = !s.mag_used;
   e.accel_rejected = s.accel_rejected;
+  e.bias_bounded = s.bias_bounded;
+  e.bias_bound_hits = s.bias_bound_hits;
   e.reset_counter = s.reset_counter;
   return e;
 }

@@ -51,6 +51,20 @@ struct AttitudeEkfParams {
   double init_bias_std_radps = 0.05;
   // Biases are clamped to this: no MEMS gyro of the class has a larger one.
   double max_bias_radps = 0.35;
+  // Physical bound of the zero-rate offset per board axis (MPU-9250 datasheet: ZRO initial
+  // tolerance ±5 °/s at 25 °C). An indirect correction (accelerometer, magnetometer) that
+  // would move a bias component outward beyond it has that component of its gain scaled
+  // down until the estimate lands on the bound (gain projection; P follows with the
+  // Joseph form for the gain actually used, so the covariance stays honest for the refused
+  // part). Counted in AttitudeEstimate::bias_bound_hits. The zero-rate update at rest is a
+  // direct measurement of the bias and is not bounded (only clamped by max_bias_radps).
+  // Why: under sustained motion the low-passed gravity direction carries linear
+  // acceleration correlated over seconds, and the bias Jacobian J lets it pull the bias
+  // estimate to 0.3 rad/s (7× the largest real bias) within seconds. 0 disables the bound.
+  // Measured (10 seeds, 1/4 sensors, with mag_corrects_bias): off → moderate 1.39/1.61°,
+  // fast 1.12/1.25°; on → 1.47/1.28°, 1.14/1.10° (seed spread 0.62–2.5° → 0.66–2.4°); BROAD
+  // never reaches it (1.694° either way with mag_corrects_bias off).
+  double gyro_bias_bound_radps = 0.087;
 
   // --- Timing ---------------------------------------------------------------------------
   // A gap between samples longer than this cannot be integrated honestly (the board may
@@ -146,11 +160,17 @@ struct AttitudeEkfParams {
   // (sample-and-hold at a slower rate), not a new measurement: skip it.
   bool mag_skip_repeated = true;
   // Whether a heading update may also correct the gyro bias (through their correlation).
-  // Indoor field errors are slow and orientation-dependent; feeding them into the bias
-  // turns a passing heading error into a lasting drift, so by default only rest and the
-  // accelerometer (which sees two axes) learn the bias.
-  bool mag_corrects_bias = false;
-  // The exception: while the field has been steady (model std at most
+  // Indoor field errors are slow and orientation-dependent, and feeding them into the bias
+  // turns a passing heading error into a drift; but under sustained motion the bias
+  // component about the vertical (and, as the board turns, every board axis spends time
+  // near the vertical) is seen by the heading only: without it a wrong bias learned during
+  // a start in motion stays (sim moderate, 1 sensor: bias error 0.04 rad/s after 20 s,
+  // heading error 7°). The disturbance detector and the adaptive model std keep magnets
+  // and steel out of it. Measured with gyro_bias_bound_radps (10 seeds, `--quick
+  // moderate,fast --seeds 10`, 1/4 sensors): false → moderate 2.41/2.21°, fast 1.22/1.22°;
+  // true → 1.47/1.28°, 1.14/1.10°. BROAD 1.694° → 1.705°.
+  bool mag_corrects_bias = true;
+  // With mag_corrects_bias off, an exception: while the field has been steady (model std at most
   // mag_bias_max_model_std_rad) for mag_bias_steady_s, a heading update may correct the
   // world-VERTICAL component of the bias, the one the accelerometer can never see while
   // the board keeps its vertical axis (vehicles, a board on a table turning).
@@ -291,6 +311,10 @@ struct AttitudeEkfState {
   bool mag_disturbed = false;
   bool mag_used = false;
   bool accel_rejected = false;
+  // Corrections whose bias part the physical bound refused (gyro_bias_bound_radps), and
+  // whether the last accelerometer/magnetometer correction was one of them.
+  std::uint32_t bias_bound_hits = 0;
+  bool bias_bounded = false;
 };
 
 struct AttitudeEstimate {
@@ -304,6 +328,9 @@ struct AttitudeEstimate {
   bool mag_disturbed = false;
   bool mag_unused = true;  // the last magnetometer sample did not correct the heading
   bool accel_rejected = false;
+  // The last indirect correction had its bias part limited by the physical bound.
+  bool bias_bounded = false;
+  std::uint32_t bias_bound_hits = 0;  // how often that happened since start
   std::uint32_t reset_counter = 0;  // increments whenever the output may jump
 };
 
@@ -336,6 +363,10 @@ class AttitudeEkf {
 
  private:
   void apply_correction(const EkfVec& dx);
+  // Per-axis factors in [0, 1] for the bias rows of an indirect correction's gain that
+  // would change the bias by dbias: 1 inside the physical bound (or moving inward), less
+  // where the estimate would leave it. Counts the refusals.
+  Vec3 bias_gain_scale(const Vec3& dbias_radps);
   void lowpass_rotation_integral();
   Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
   void update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var);

@@ -9,11 +9,15 @@ AttitudeErrorRad attitude_error(const Quat& q_est_world_from_board, const Quat& 
   const Quat e = q_est_world_from_board.normalized() * q_true_world_from_board.normalized().conjugate();
   const double w = std::abs(e.w());
   const double z = std::abs(e.z());
+  const double xy = std::hypot(e.x(), e.y());
   AttitudeErrorRad out;
-  out.total_rad = 2.0 * std::acos(std::min(1.0, w));
+  // The benchmark's 2·acos(|w|) and 2·acos(sqrt(w² + z²)), written as atan2 of the sine and
+  // cosine halves (equal for a unit e): acos cannot resolve angles below ~3e-8 rad (its
+  // argument rounds to 1 ± 1e-16), atan2 is exact down to the smallest error.
+  out.total_rad = 2.0 * std::atan2(std::hypot(xy, e.z()), w);
   // atan2 equals atan(|z/w|) for w > 0 and stays defined at w = 0 (a 180° heading error).
   out.heading_rad = 2.0 * std::atan2(z, w);
-  out.inclination_rad = 2.0 * std::acos(std::min(1.0, std::sqrt(w * w + z * z)));
+  out.inclination_rad = 2.0 * std::atan2(xy, std::hypot(w, z));
   return out;
 }
 

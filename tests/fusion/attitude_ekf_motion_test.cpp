@@ -153,6 +153,86 @@ TEST(AttitudeEkfMotion, FirstSampleShareIsTheLowPassResponse) {
   EXPECT_LT(ekf.state().acc_lp_share, 0.05);  // forgotten after 3 s (tau 1 s)
 }
 
+// A start in the middle of the motion with a large tilt error: the board turns (1 rad/s per
+// axis) and sways (2 m/s²), and the filter's attitude starts 20° off in tilt (honestly: its
+// tilt std says so). While the tilt is being found, the low-passed direction's error looks
+// like a bias through J; the physical bound (±5 °/s, MPU-9250 datasheet) must hold the
+// estimate inside it, and the bias must still converge to the true one.
+struct BoundedRun {
+  double max_abs_bias_radps = 0.0;  // largest |component| of the estimate after the start
+  double bias_err_final_radps = 0.0;
+  double tilt_rms_deg = 0.0;        // after 30 s
+  std::uint32_t bound_hits = 0;
+};
+
+BoundedRun run_tilted_start(const AttitudeEkfParams& params, const Vec3& true_bias_radps, double tilt_error_rad) {
+  SwayingBoard board;
+  board.gyro_bias_radps = true_bias_radps;
+  AttitudeEkf ekf(params);
+  ekf.update(board.step(0.0));
+  for (int i = 0; i < 20; ++i) ekf.update(board.step(0.01));  // the low-pass has started
+  AttitudeEkfState st = ekf.state();
+  st.q_enu_from_board = (exp_quat(Vec3(tilt_error_rad, 0.0, 0.0)) * st.q_enu_from_board).normalized();
+  st.P(0, 0) = std::max(st.P(0, 0), tilt_error_rad * tilt_error_rad);
+  st.P(1, 1) = std::max(st.P(1, 1), tilt_error_rad * tilt_error_rad);
+  ekf.set_state(st);
+  BoundedRun r;
+  double sum = 0.0;
+  long n = 0;
+  for (long i = 0; i < 9000; ++i) {
+    ekf.update(board.step(0.01));
+    r.max_abs_bias_radps = std::max(r.max_abs_bias_radps, ekf.estimate().gyro_bias_radps.cwiseAbs().maxCoeff());
+    if (board.t_s >= 30.0) {
+      const double tilt = attitude_error(ekf.estimate().q_world_from_board, board.q_true).inclination_rad;
+      sum += tilt * tilt;
+      ++n;
+    }
+  }
+  r.tilt_rms_deg = rad_to_deg(std::sqrt(sum / static_cast<double>(std::max(n, 1L))));
+  r.bias_err_final_radps = (ekf.estimate().gyro_bias_radps - board.gyro_bias_radps).norm();
+  r.bound_hits = ekf.estimate().bias_bound_hits;
+  return r;
+}
+
+TEST(AttitudeEkfMotion, BiasStaysWithinThePhysicalBoundAndConverges) {
+  AttitudeEkfParams bounded;
+  AttitudeEkfParams unbounded;
+  unbounded.gyro_bias_bound_radps = 0.0;
+  const Vec3 bias(0.03, -0.025, 0.02);
+  const double bound = bounded.gyro_bias_bound_radps;
+  const BoundedRun with = run_tilted_start(bounded, bias, deg_to_rad(20.0));
+  const BoundedRun without = run_tilted_start(unbounded, bias, deg_to_rad(20.0));
+  std::printf("20° tilted start: max |bias| bounded %.4f rad/s (%u refusals), unbounded %.4f; final bias error "
+              "%.5f / %.5f rad/s; tilt RMS after 30 s %.3f / %.3f deg\n",
+              with.max_abs_bias_radps, with.bound_hits, without.max_abs_bias_radps, with.bias_err_final_radps,
+              without.bias_err_final_radps, with.tilt_rms_deg, without.tilt_rms_deg);
+  EXPECT_GT(without.max_abs_bias_radps, bound) << "the scenario must provoke the runaway the bound is for";
+  EXPECT_LE(with.max_abs_bias_radps, bound + 1e-12);
+  EXPECT_GT(with.bound_hits, 0u);
+  EXPECT_LT(with.bias_err_final_radps, 0.01);  // measured 0.0023 rad/s (unbounded 0.0063)
+  EXPECT_LT(with.tilt_rms_deg, 4.0);            // measured 2.42° (unbounded 5.76°)
+}
+
+TEST(AttitudeEkfMotion, BoundDoesNotSlowHonestBiasLearning) {
+  // A correct start. Measured: even so the unbounded estimate runs to the 0.35 rad/s clamp
+  // under this rotation and sway (the low-passed sway seen through J), so the bound acts;
+  // the refused corrections must not learn the bias worse than the unbounded filter, also
+  // for a true bias of 3.4 °/s close to the 5 °/s bound.
+  AttitudeEkfParams unbounded;
+  unbounded.gyro_bias_bound_radps = 0.0;
+  for (const Vec3& bias : {Vec3(0.03, -0.025, 0.02), Vec3(0.06, -0.02, 0.03)}) {
+    const BoundedRun with = run_tilted_start(AttitudeEkfParams{}, bias, 0.0);
+    const BoundedRun without = run_tilted_start(unbounded, bias, 0.0);
+    std::printf("correct start, bias %.3f rad/s: final error %.5f (bounded) / %.5f rad/s, max |bias| %.4f / %.4f, "
+                "%u refusals\n",
+                bias.norm(), with.bias_err_final_radps, without.bias_err_final_radps, with.max_abs_bias_radps,
+                without.max_abs_bias_radps, with.bound_hits);
+    EXPECT_LE(with.max_abs_bias_radps, AttitudeEkfParams{}.gyro_bias_bound_radps + 1e-12);
+    EXPECT_LE(with.bias_err_final_radps, without.bias_err_final_radps);  // measured 0.0058 vs 0.0059, 0.0061 vs 0.0063
+    EXPECT_LT(with.bias_err_final_radps, 0.01);
+  }
+}
+
 TEST(AttitudeEkfMotion, MagModelNoiseFollowsFieldSteadiness) {
   for (const double wobble : {0.0, 0.08}) {
     SwayingBoard board;

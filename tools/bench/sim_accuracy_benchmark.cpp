@@ -9,7 +9,10 @@
 // are what ships). --quick prints only the per-seed totals of 1 and 4 sensors for the listed
 // motions; --bias changes the turn-on gyro bias of --quick and --diagnose (default 2.5 dps). --diagnose
 // runs one case and prints each stage (array gyro and accelerometer, ω̇, EKF bias, tilt and
-// heading, voting counters) against the physics' truth instead of the tables.
+// heading, voting counters) against the physics' truth instead of the tables; its trace
+// (IMU_DIAG_TRACE) also prints the filter's own tilt and bias sigmas, the NEES of the attitude
+// and of the bias (≈3 each when the covariance is honest) and the count of bias corrections
+// the physical bound refused.
 //
 // Conditions (issue 3): the thesis board (4 MPU-9250 on a 2x2 grid: lever arms), 100 Hz,
 // DLPF 41 Hz, datasheet noise and quantisation; turn-on gyro bias uniform in +-2.5 deg/s per
@@ -66,6 +69,8 @@ constexpr NamedParam kParams[] = {
     {"gyro_bias_random_walk_radps_rts", &P::gyro_bias_random_walk_radps_rts},
     {"gyro_rotation_noise_rad_rtrad", &P::gyro_rotation_noise_rad_rtrad},
     {"init_bias_std_radps", &P::init_bias_std_radps},
+    {"gyro_bias_bound_radps", &P::gyro_bias_bound_radps},
+    {"max_bias_radps", &P::max_bias_radps},
     {"accel_noise_std_mps2", &P::accel_noise_std_mps2},
     {"accel_lp_tau_s", &P::accel_lp_tau_s},
     {"accel_motion_std_rad", &P::accel_motion_std_rad},
@@ -318,9 +323,25 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
     if (est.estimate().accel_rejected) ++accel_rejected;
     if (trace != nullptr && i % std::max(1, std::atoi(trace)) == 0) {
       const Vec3 be = est.estimate().gyro_bias_radps - true_bias;
-      std::printf("  t %6.1f tilt %7.3f heading %7.3f bias err %8.5f %8.5f %8.5f |w| %.2f |a_lin| %.2f\n", t_cycle,
-                  imu::fusion::rad_to_deg(e.inclination_rad), imu::fusion::rad_to_deg(e.heading_rad), be.x(), be.y(),
-                  be.z(), truth_t.angular_velocity_board_radps.norm(), truth_t.acceleration_world_mps2.norm());
+      // Consistency: the world-frame error rotation against what the filter reports (NEES,
+      // ~3 for the attitude and ~3 for the bias when the covariance is honest).
+      const imu::fusion::Quat q_err =
+          sim.truth_now().q_world_from_board * est.estimate().q_world_from_board.conjugate();
+      const Eigen::AngleAxisd aa(q_err.normalized());
+      const Vec3 dtheta = aa.angle() > imu::fusion::kPi ? Vec3((aa.angle() - 2.0 * imu::fusion::kPi) * aa.axis())
+                                                          : Vec3(aa.angle() * aa.axis());
+      const Mat3 P_att = est.estimate().attitude_covariance_rad2;
+      const Mat3 P_bias = est.ekf().state().P.block<3, 3>(3, 3);
+      const double nees_att = dtheta.dot(P_att.ldlt().solve(dtheta));
+      const double nees_bias = be.dot(P_bias.ldlt().solve(be));
+      const double tilt_sigma = std::sqrt(std::max(0.0, est.ekf().state().P(0, 0) + est.ekf().state().P(1, 1)));
+      const double bias_sigma = std::sqrt(std::max(0.0, P_bias.trace()));
+      std::printf("  t %6.1f tilt %7.3f heading %7.3f bias err %8.5f %8.5f %8.5f |w| %.2f |a_lin| %.2f"
+                  " | tilt sd %6.2f bias sd %.4f est %.4f NEES att %8.1f bias %8.1f bounded %u%s\n",
+                  t_cycle, imu::fusion::rad_to_deg(e.inclination_rad), imu::fusion::rad_to_deg(e.heading_rad), be.x(),
+                  be.y(), be.z(), truth_t.angular_velocity_board_radps.norm(), truth_t.acceleration_world_mps2.norm(),
+                  imu::fusion::rad_to_deg(tilt_sigma), bias_sigma, est.estimate().gyro_bias_radps.norm(), nees_att,
+                  nees_bias, est.estimate().bias_bound_hits, est.estimate().accel_rejected ? " gated" : "");
     }
     tilt.add(e.inclination_rad);
     heading.add(e.heading_rad);
