@@ -48,7 +48,8 @@ std::string flags_text(std::uint32_t flags) {
   const std::pair<std::uint32_t, const char*> names[] = {
       {imu_fusion_msg_ATTITUDE_INITIALISED, "initialised"}, {imu_fusion_msg_ATTITUDE_AT_REST, "at_rest"},
       {imu_fusion_msg_ATTITUDE_MAG_DISTURBED, "mag_disturbed"}, {imu_fusion_msg_ATTITUDE_MAG_UNUSED, "mag_unused"},
-      {imu_fusion_msg_ATTITUDE_ACCEL_REJECTED, "accel_rejected"}, {imu_fusion_msg_ATTITUDE_DEGRADED, "degraded"}};
+      {imu_fusion_msg_ATTITUDE_ACCEL_REJECTED, "accel_rejected"}, {imu_fusion_msg_ATTITUDE_DEGRADED, "degraded"},
+      {imu_fusion_msg_ATTITUDE_BIAS_BOUNDED, "bias_bounded"}};
   for (const auto& [bit, name] : names)
     if ((flags & bit) != 0) out += (out.empty() ? "" : ",") + std::string(name);
   return out;

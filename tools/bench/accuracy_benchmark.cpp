@@ -40,6 +40,7 @@ constexpr NamedParam kParams[] = {
     {"gyro_rotation_noise_rad_rtrad", &AttitudeEkfParams::gyro_rotation_noise_rad_rtrad},
     {"init_bias_std_radps", &AttitudeEkfParams::init_bias_std_radps},
     {"max_bias_radps", &AttitudeEkfParams::max_bias_radps},
+    {"gyro_bias_bound_radps", &AttitudeEkfParams::gyro_bias_bound_radps},
     {"max_gap_s", &AttitudeEkfParams::max_gap_s},
     {"accel_noise_std_mps2", &AttitudeEkfParams::accel_noise_std_mps2},
     {"accel_lp_tau_s", &AttitudeEkfParams::accel_lp_tau_s},
