@@ -136,13 +136,25 @@ const char* validate(const SensorArrayParams& p) {
 
 // ---- Per-quantity processing ----------------------------------------------------------------
 
+// raw and board are read only where present is set (and only below sensor_count), so they are
+// left unset: combine() fills one of these per quantity, and zeroing 2 x 8 vectors each time
+// cost a tenth of a one-sensor cycle.
 struct SensorArray::QuantityInput {
   std::array<bool, kMaxSensors> present{};
-  std::array<Vec3, kMaxSensors> raw = zero_vectors<kMaxSensors>();    // as delivered (sensor axes): the stuck test
-  std::array<Vec3, kMaxSensors> board = zero_vectors<kMaxSensors>();  // board frame (accel: at the origin), before β
-  std::array<double, kMaxSensors> var{};  // per-axis variance used by the vote
+  std::array<Vec3, kMaxSensors> raw;    // as delivered (sensor axes): the stuck test
+  std::array<Vec3, kMaxSensors> board;  // board frame (accel: at the origin), before β
+  std::array<double, kMaxSensors> var{};  // per-axis variance used by the vote; 0 where absent
   bool learn_allowed = true;              // tracking, after the first warmup samples
   bool learn_blocked = false;             // no learning at all (accel: ω or ω̇ unknown)
+
+  // Ready for the next quantity: nothing present, no variance, learning free. (Whole fixed-size
+  // arrays: a loop to sensor_count becomes two memset calls, dearer than the stores.)
+  void clear() noexcept {
+    present.fill(false);
+    var.fill(0.0);
+    learn_allowed = true;
+    learn_blocked = false;
+  }
 };
 
 struct SensorArray::QuantityOutput {
@@ -166,6 +178,9 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
       q == Quantity::gyro ? params_.gyro : (q == Quantity::accel ? params_.accel : params_.mag);
   const std::size_t qi = idx(q);
   const int n = count();
+  // The vote and the residuals look at the existing sensors only (entries beyond n are never
+  // eligible, so the result is the same; scanning them cost more than the one sensor itself).
+  const std::span<const VoteCandidate> voters(out.candidates.data(), uk(n));
   const bool warm = state_.warmup_cycles[qi] < static_cast<std::uint32_t>(params_.warmup_samples);
   const double scale = state_.noise_scale[qi];
   const double reject_chi2 = cp.reject_chi2 * scale;
@@ -209,6 +224,11 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
     h.last_sample_t_s = t_s;
   }
 
+  // A lone sensor in its steady state takes the short way (same result, a third of the work).
+  if (n == 1 && !warm && in.present[0] && params_.recenter_time_constant_s <= 0.0 &&
+      lone_sensor_steady_state(qi, in, t_s, scale, out))
+    return;
+
   // 2. Candidates: the corrected values of the sensors allowed to vote.
   auto& cand = out.candidates;
   for (int k = 0; k < n; ++k) {
@@ -221,14 +241,15 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
     const SensorState s = c.health.state;
     v.eligible = !c.stuck && (warm || s == SensorState::ok || s == SensorState::suspect);
     v.suspect = s == SensorState::suspect && c.health.episode_rejections > 0;
-    v.jump_chi2 = jump_chi2(c, v.value, v.var, t_s);
+    // Only a two-way disagreement reads it, and one sensor never has one.
+    if (n >= 2) v.jump_chi2 = jump_chi2(c, v.value, v.var, t_s);
   }
 
   // 3. The vote (none while warming up: every present sensor is fused).
   VoteParams vp{reject_chi2, cp.min_residual, params_.attribution_ratio};
   if (warm) vp.reject_chi2 = kInf;
   VoteResult& result = out.vote;
-  result = vote(cand, vp);
+  result = vote(voters, vp);
 
   // 4. Nothing left to fuse: take back sensors excluded only for having been away or new —
   //    better unverified data than none (a single sensor after a dropout).
@@ -243,7 +264,7 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
       }
     }
     if (any) {
-      result = vote(cand, vp);
+      result = vote(voters, vp);
       for (int k = 0; k < n; ++k) {
         if (!fused(result.outcome[uk(k)])) continue;
         ChannelHealth& h = state_.channel[uk(k)][qi].health;
@@ -262,7 +283,10 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
   auto residuals = [&](int k) {
     ChannelState& c = state_.channel[uk(k)][qi];
     VoteResidual r;
-    has_ref[uk(k)] = residual_against_others(cand, result, k, r);
+    // No other sensor fused (always so for one sensor): nothing to compare with, which is what
+    // residual_against_others() would answer (false, zero residual and variance).
+    has_ref[uk(k)] = (result.included_mask & ~(1u << k)) != 0u &&
+                     residual_against_others(voters, result, k, r);
     ref_var[uk(k)] = r.var;
     c.health.residual = r.residual;
     chi2[uk(k)] = has_ref[uk(k)] ? r.residual.squaredNorm() / r.var : 0.0;
@@ -314,9 +338,9 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
         exclude(c.health, FaultKind::bias_step, t_s);
         result.outcome[uk(blamed)] = VoteOutcome::not_eligible;
         result.included_mask &= ~(1u << blamed);
-        result.included_count = std::popcount(result.included_mask);
+        result.included_count = mask_count(result.included_mask);
         WeightedMean wm;
-        if (weighted_mean(cand, result.included_mask, wm)) {
+        if (weighted_mean(voters, result.included_mask, wm)) {
           result.consensus = wm.mean;
           result.consensus_var = wm.var;
         }
@@ -404,10 +428,14 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
     }
   }
 
+  // Steps 8 and 9 learn from residuals only: without any (one sensor, or one left) they do nothing.
+  bool any_ref = false;
+  for (int k = 0; k < n; ++k) any_ref = any_ref || has_ref[uk(k)];
+
   // 8. Relative biases. Fused sensors: a projected update that keeps the weighted mean of
   //    their β (hence the output) where it is. Excluded ones being (re)learned: free.
-  if (cp.learn_relative_bias && !in.learn_blocked && result.included_count > 0) {
-    auto delta = zero_vectors<kMaxSensors>();
+  if (any_ref && cp.learn_relative_bias && !in.learn_blocked && result.included_count > 0) {
+    std::array<Vec3, kMaxSensors> delta;  // set below for every k < n
     Vec3 weighted_delta = Vec3::Zero();
     double weight_sum = 0.0;
     const double g_track = std::clamp(dt_s / cp.bias_time_constant_s, 0.0, 1.0);
@@ -445,7 +473,7 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
   }
 
   // 9. Noise scale: how the fused sensors' residuals compare with their noise figures.
-  if (!warm && params_.noise_scale_time_constant_s > 0.0 && dt_s > 0.0) {
+  if (any_ref && !warm && params_.noise_scale_time_constant_s > 0.0 && dt_s > 0.0) {
     double sum = 0.0;
     int used = 0;
     for (int k = 0; k < n; ++k) {
@@ -504,6 +532,55 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
     out.value = result.consensus;
     out.var = result.consensus_var * scale + result.ambiguity_var;
   }
+}
+
+// The steps 2-13 above for the case that dominates a one-sensor board: one sensor, present,
+// not stuck, ok, after the warmup, no recentring. Nothing to vote with, so its value is the
+// output: the vote includes it (when usable), it has no residual (so no bias-step test and
+// nothing to learn from in steps 8 and 9), it counts one more agreement. Every expression
+// that reaches the state or the output is the one the general path evaluates, so the result
+// is bit for bit the same. Anything else (unusable value, suspect/excluded/missing, warmup)
+// returns false before touching the state, and the general path runs.
+bool SensorArray::lone_sensor_steady_state(std::size_t qi, const QuantityInput& in, double t_s,
+                                           double scale, QuantityOutput& out) noexcept {
+  ChannelState& c = state_.channel[0][qi];
+  ChannelHealth& h = c.health;
+  if (c.stuck || h.state != SensorState::ok) return false;
+  VoteCandidate& v = out.candidates[0];
+  v = VoteCandidate{};
+  v.value = in.board[0] - c.relative_bias;
+  v.var = in.var[0];
+  v.eligible = true;  // not stuck and ok; not suspect; jump_chi2 unknown (read by two only)
+  if (!(v.var > 0.0) || !std::isfinite(v.var) || !v.value.allFinite()) return false;  // vote's usable()
+
+  // 3. The vote of one usable candidate.
+  VoteResult& result = out.vote;
+  result = VoteResult{};
+  result.outcome[0] = VoteOutcome::included;
+  WeightedMean wm;
+  if (weighted_mean(std::span<const VoteCandidate>(out.candidates.data(), 1), 1u, wm)) {
+    result.consensus = wm.mean;
+    result.consensus_var = wm.var;
+  }
+  result.included_mask = 1u;
+  result.included_count = 1;
+
+  // 5. No other sensor: no residual, no bias-step mean.
+  h.residual = Vec3::Zero();
+  // 7. Health: fused, agrees (not stuck, nothing to disagree with), stays ok.
+  h.fused = true;
+  h.residual_chi2 = 0.0 / scale;
+  h.step_chi2 = 0.0 / scale;
+  if (h.consecutive_agreements == 0) h.agree_since_t_s = t_s;
+  ++h.consecutive_agreements;
+  // 8-10: nothing to learn from, no noise scale with one sensor, recentring is off.
+  // 11. Own history.
+  push_history(c, v.value, t_s, params_.max_gap_s);
+  // 13. Output.
+  out.valid = true;
+  out.value = result.consensus;
+  out.var = result.consensus_var * scale + result.ambiguity_var;
+  return true;
 }
 
 // ---- Angular acceleration from the combined gyro ---------------------------------------------
@@ -594,6 +671,7 @@ BoardSample SensorArray::combine(std::span<const ImuSample> samples) noexcept {
   // ---- Gyro.
   QuantityInput in;
   QuantityOutput res;
+  in.clear();
   for (int k = 0; k < n; ++k) {
     in.present[uk(k)] = present(k, Quantity::gyro);
     if (!in.present[uk(k)]) continue;
@@ -619,20 +697,34 @@ BoardSample SensorArray::combine(std::span<const ImuSample> samples) noexcept {
   const bool alpha_known = state_.angular_accel_gyro_valid;
   const Vec3 alpha_gyro = alpha_known ? state_.angular_accel_gyro_radps2 : Vec3::Zero();
   const double alpha_var = alpha_known ? state_.angular_accel_gyro_var : kUnknownAngularAccelVar;
-  auto z = zero_vectors<kMaxSensors>();      // centripetal removed, β not yet
-  auto pos = zero_vectors<kMaxSensors>();
-  Vec3 centroid = Vec3::Zero();
-  double w_sum = 0.0;
-  in = QuantityInput{};
+  // Per sensor, written for k < n where read (z: present ones; zc: fused ones), so not zeroed.
+  std::array<Vec3, kMaxSensors> z;  // centripetal removed, β not yet
+  std::array<Vec3, kMaxSensors> pos;
+  in.clear();
+  std::uint32_t accel_present = 0;
   for (int k = 0; k < n; ++k) {
     in.present[uk(k)] = present(k, Quantity::accel);
     pos[uk(k)] = params_.geometry[uk(k)].position_m;
-    if (!in.present[uk(k)]) continue;
-    const double w = 1.0 / params_.noise[uk(k)].accel_var_mps2sq;
-    centroid += w * pos[uk(k)];
-    w_sum += w;
+    if (in.present[uk(k)]) accel_present |= 1u << k;
   }
-  if (w_sum > 0.0) centroid /= w_sum;
+  // The present sensors' weighted centroid depends on the params and on which sensors are
+  // present only: computed again when that set changes, not every cycle.
+  AccelGeometryCache& geo = accel_geometry_;
+  if (!geo.centroid_valid || geo.present_mask != accel_present) {
+    Vec3 centroid = Vec3::Zero();
+    double w_sum = 0.0;
+    for (int k = 0; k < n; ++k) {
+      if (!in.present[uk(k)]) continue;
+      const double w = 1.0 / params_.noise[uk(k)].accel_var_mps2sq;
+      centroid += w * pos[uk(k)];
+      w_sum += w;
+    }
+    if (w_sum > 0.0) centroid /= w_sum;
+    geo.centroid = centroid;
+    geo.present_mask = accel_present;
+    geo.centroid_valid = true;
+  }
+  const Vec3& centroid = geo.centroid;
   for (int k = 0; k < n; ++k) {
     if (!in.present[uk(k)]) continue;
     in.raw[uk(k)] = samples[uk(k)].accel_mps2;
@@ -653,22 +745,35 @@ BoardSample SensorArray::combine(std::span<const ImuSample> samples) noexcept {
     const std::uint32_t mask = res.vote.included_mask;
     const double scale = state_.noise_scale[idx(Quantity::accel)];
     // Variance of the plain combination (noise figures only) and its centroid.
-    double info = 0.0;
-    Vec3 r_bar = Vec3::Zero();
-    auto zc = zero_vectors<kMaxSensors>();
+    std::array<Vec3, kMaxSensors> zc;
     std::array<double, kMaxSensors> var{};
     for (int k = 0; k < n; ++k) {
       var[uk(k)] = params_.noise[uk(k)].accel_var_mps2sq * scale;
       if ((mask & (1u << k)) == 0u) continue;
       zc[uk(k)] = z[uk(k)] - state_.channel[uk(k)][idx(Quantity::accel)].relative_bias;
-      info += 1.0 / var[uk(k)];
-      r_bar += pos[uk(k)] / var[uk(k)];
     }
-    r_bar /= info;
+    // Depends on the fused set and the noise scale only (the scale is fixed with one sensor).
+    if (!geo.fused_valid || geo.fused_mask != mask || geo.fused_scale != scale) {
+      double info = 0.0;
+      Vec3 r_bar = Vec3::Zero();
+      for (int k = 0; k < n; ++k) {
+        if ((mask & (1u << k)) == 0u) continue;
+        info += 1.0 / var[uk(k)];
+        r_bar += pos[uk(k)] / var[uk(k)];
+      }
+      r_bar /= info;
+      geo.info = info;
+      geo.r_bar = r_bar;
+      geo.fused_mask = mask;
+      geo.fused_scale = scale;
+      geo.fused_valid = true;
+    }
+    const double info = geo.info;
+    const Vec3& r_bar = geo.r_bar;
     bool solved = false;
     // One accelerometer cannot see ω̇ (the 6x6 solve would return the gyro prior at ~1 µs a
     // cycle): the joint solve needs two or more.
-    if (params_.angular_accel_method != AngularAccelMethod::gyro_derivative && std::popcount(mask) >= 2) {
+    if (params_.angular_accel_method != AngularAccelMethod::gyro_derivative && mask_count(mask) >= 2) {
       const double prior_var = params_.angular_accel_method == AngularAccelMethod::joint
                                    ? alpha_var + params_.angular_accel_model_var_radps2sq
                                    : 1e6 * (alpha_var + params_.angular_accel_model_var_radps2sq);
@@ -693,7 +798,7 @@ BoardSample SensorArray::combine(std::span<const ImuSample> samples) noexcept {
   }
 
   // ---- Magnetometer: a uniform field over the board.
-  in = QuantityInput{};
+  in.clear();
   for (int k = 0; k < n; ++k) {
     in.present[uk(k)] = present(k, Quantity::mag);
     if (!in.present[uk(k)]) continue;

@@ -320,11 +320,26 @@ class SensorArray {
   struct QuantityOutput;
   void process_quantity(Quantity q, const QuantityInput& in, double t_s, double dt_s,
                         QuantityOutput& out) noexcept;
+  bool lone_sensor_steady_state(std::size_t qi, const QuantityInput& in, double t_s, double scale,
+                                QuantityOutput& out) noexcept;
   void update_angular_accel(double t_s, const Vec3& rate_radps, double rate_var) noexcept;
   int count() const { return params_.sensor_count; }
 
   SensorArrayParams params_;
   SensorArrayState state_;
+  // Accelerometer figures that follow from the params and the set of sensors taking part
+  // (not from the samples): kept until that set (or the noise scale) changes.
+  struct AccelGeometryCache {
+    bool centroid_valid = false;
+    std::uint32_t present_mask = 0;
+    Vec3 centroid = Vec3::Zero();  // inverse-variance centroid of the present positions
+    bool fused_valid = false;
+    std::uint32_t fused_mask = 0;
+    double fused_scale = 0.0;
+    double info = 0.0;             // Σ 1/(var_k · scale) over the fused
+    Vec3 r_bar = Vec3::Zero();     // their inverse-variance centroid
+  };
+  AccelGeometryCache accel_geometry_;
 };
 
 }  // namespace imu::fusion

@@ -50,7 +50,7 @@ VoteResult vote(std::span<const VoteCandidate> candidates, const VoteParams& par
   }
 
   // Drop the worst while it fails and three or more remain (at most n rounds).
-  for (std::size_t round = 0; round < n && std::popcount(mask) >= 3; ++round) {
+  for (std::size_t round = 0; round < n && mask_count(mask) >= 3; ++round) {
     WeightedMean all;
     weighted_mean(candidates, mask, all);
     const Vec3 weighted_sum = all.mean * all.weight_sum;
@@ -74,7 +74,7 @@ VoteResult vote(std::span<const VoteCandidate> candidates, const VoteParams& par
     result.outcome[static_cast<std::size_t>(worst)] = VoteOutcome::rejected;
   }
 
-  if (std::popcount(mask) == 2) {
+  if (mask_count(mask) == 2) {
     const int a = std::countr_zero(mask);
     const int b = 31 - std::countl_zero(mask);
     const VoteCandidate& ca = candidates[static_cast<std::size_t>(a)];
@@ -109,7 +109,7 @@ VoteResult vote(std::span<const VoteCandidate> candidates, const VoteParams& par
     result.consensus_var = fused.var;
   }
   result.included_mask = mask;
-  result.included_count = std::popcount(mask);
+  result.included_count = mask_count(mask);
   return result;
 }
 

@@ -28,6 +28,18 @@
 
 namespace imu::fusion {
 
+// Number of sensors in a mask. std::popcount becomes a call into libgcc on the baseline x86-64
+// target the build uses (no -mpopcnt); this is the same count in a dozen branch-free
+// instructions (pairs, nibbles, bytes, then the bytes summed by one multiply).
+constexpr int mask_count(std::uint32_t mask) noexcept {
+  mask -= (mask >> 1) & 0x55555555u;
+  mask = (mask & 0x33333333u) + ((mask >> 2) & 0x33333333u);
+  mask = (mask + (mask >> 4)) & 0x0F0F0F0Fu;
+  return static_cast<int>((mask * 0x01010101u) >> 24);
+}
+static_assert(mask_count(0u) == 0 && mask_count(0xFFu) == 8 && mask_count(0xFFFFFFFFu) == 32 &&
+              mask_count(0x80000001u) == 2);
+
 struct VoteCandidate {
   Vec3 value = Vec3::Zero();  // board frame, with everything known about the sensor removed
   double var = 1.0;           // per-axis white-noise variance
@@ -67,7 +79,8 @@ struct WeightedMean {
 bool weighted_mean(std::span<const VoteCandidate> candidates, std::uint32_t mask,
                    WeightedMean& out) noexcept;
 
-// The vote described above, over candidates[0..min(size, kMaxSensors)).
+// The vote described above, over candidates[0..min(size, kMaxSensors)). Pass only the
+// sensors that exist: every candidate is visited in each round.
 VoteResult vote(std::span<const VoteCandidate> candidates, const VoteParams& params) noexcept;
 
 // Residual of candidate k against the mean of the included others (leave-one-out when k is

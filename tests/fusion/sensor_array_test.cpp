@@ -8,6 +8,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <functional>
 #include <initializer_list>
 #include <random>
@@ -369,6 +370,69 @@ TEST(SensorArrayLeverArm, CollinearPairFallsBackOnTheGyroForTheInvisibleAxis) {
       EXPECT_LT((out.accel_mps2 - rig.truth().f_origin_mps2).norm(), 1e-6) << static_cast<int>(m);
     }
   }
+}
+
+TEST(SensorArrayLeverArm, ClosedFormSolveMatchesTheFullNormalEquations) {
+  // solve_origin_specific_force eliminates f in closed form; the answer must be the one the
+  // full 6x6 weighted least squares (built here from its definition) gives, covariances too.
+  using Mat6 = Eigen::Matrix<double, 6, 6>;
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int trial = 0; trial < 40; ++trial) {
+    const int n = 2 + trial % 7;
+    const bool planar = trial % 2 == 0;
+    auto z = zero_vectors<kMaxSensors>();
+    auto r = zero_vectors<kMaxSensors>();
+    std::array<double, kMaxSensors> var{};
+    const std::uint32_t mask = trial % 5 == 0 ? ((1u << n) - 1u) & ~2u : (1u << n) - 1u;
+    for (int k = 0; k < n; ++k) {
+      const auto uk = static_cast<std::size_t>(k);
+      r[uk] = 0.03 * Vec3(u(rng), u(rng), planar ? 0.0 : u(rng));
+      z[uk] = Vec3(0.3 * u(rng), 0.3 * u(rng), 9.8 + 0.3 * u(rng));
+      var[uk] = 3.5e-4 * (1.0 + 0.5 * (u(rng) + 1.0));
+    }
+    const Vec3 prior(5.0 * u(rng), 5.0 * u(rng), 5.0 * u(rng));
+    const double prior_var = trial % 3 == 0 ? 1e4 : 0.03;
+    Mat6 info = Mat6::Zero();
+    Vec6 rhs = Vec6::Zero();
+    for (int k = 0; k < n; ++k) {
+      const auto uk = static_cast<std::size_t>(k);
+      if ((mask & (1u << k)) == 0u) continue;
+      Eigen::Matrix<double, 3, 6> H;
+      H.leftCols<3>().setIdentity();
+      H.rightCols<3>() << 0.0, r[uk].z(), -r[uk].y(), -r[uk].z(), 0.0, r[uk].x(), r[uk].y(), -r[uk].x(), 0.0;
+      info += H.transpose() * H / var[uk];
+      rhs += H.transpose() * z[uk] / var[uk];
+    }
+    info.bottomRightCorner<3, 3>().diagonal().array() += 1.0 / prior_var;
+    rhs.tail<3>() += prior / prior_var;
+    const Mat6 cov = info.inverse();
+    const Vec6 x = cov * rhs;
+    const OriginForceSolution sol = solve_origin_specific_force(
+        std::span<const Vec3>(z.data(), static_cast<std::size_t>(n)),
+        std::span<const Vec3>(r.data(), static_cast<std::size_t>(n)),
+        std::span<const double>(var.data(), static_cast<std::size_t>(n)), mask, prior, prior_var);
+    ASSERT_TRUE(sol.valid) << trial;
+    EXPECT_LT((sol.specific_force_mps2 - x.head<3>()).norm(), 1e-9 * x.head<3>().norm()) << trial;
+    EXPECT_LT((sol.angular_accel_radps2 - x.tail<3>()).norm(), 1e-8 * (1.0 + x.tail<3>().norm())) << trial;
+    const Mat3 f_cov = cov.topLeftCorner<3, 3>();
+    const Mat3 alpha_cov = cov.bottomRightCorner<3, 3>();
+    EXPECT_LT((sol.specific_force_cov - f_cov).norm(), 1e-8 * f_cov.norm()) << trial;
+    EXPECT_LT((sol.angular_accel_cov - alpha_cov).norm(), 1e-8 * alpha_cov.norm()) << trial;
+  }
+  // Collinear sensors without a prior: the rotation about their line is unobservable.
+  const std::array<Vec3, 3> line_r{Vec3(0.0, 0.0, 0.0), Vec3(0.02, 0.0, 0.0), Vec3(0.05, 0.0, 0.0)};
+  const std::array<Vec3, 3> line_z{Vec3(0.0, 0.0, 9.8), Vec3(0.0, 0.1, 9.8), Vec3(0.0, 0.25, 9.7)};
+  const std::array<double, 3> line_var{3.5e-4, 3.5e-4, 3.5e-4};
+  EXPECT_FALSE(solve_origin_specific_force(line_z, line_r, line_var, 7u, Vec3::Zero(), 0.0).valid);
+  // With one, that component is the prior's.
+  const OriginForceSolution with_prior =
+      solve_origin_specific_force(line_z, line_r, line_var, 7u, Vec3(3.0, 0.0, 0.0), 0.01);
+  ASSERT_TRUE(with_prior.valid);
+  EXPECT_NEAR(with_prior.angular_accel_radps2.x(), 3.0, 1e-9);
+  // No usable sensor.
+  EXPECT_FALSE(solve_origin_specific_force(line_z, line_r, line_var, 0u, Vec3::Zero(), 0.01).valid);
 }
 
 struct MethodFigure {
@@ -1044,6 +1108,60 @@ TEST(SensorArrayOneSensor, StuckIsStillDetected) {
   EXPECT_EQ(r.health[kFaultStart + 9].channel[0].fault, FaultKind::stuck);
   EXPECT_FALSE(r.out[600 + static_cast<int>(0.9 / kDt)].has_gyro);  // readmit_s of good values first
   EXPECT_TRUE(r.out[600 + static_cast<int>(1.05 / kDt)].has_gyro);
+}
+
+TEST(SensorArrayOneSensor, ShortPathGivesTheGeneralPathsResultsBitForBit) {
+  // A lone sensor in its steady state skips the vote (SensorArray::lone_sensor_steady_state);
+  // recentring on sends every cycle through the general path instead, and with one sensor it
+  // changes nothing (its β is zero). Both must agree exactly, through dropouts, a stuck
+  // sensor, spikes and readmissions, in every output value and health field.
+  Board fast = thesis_board(1);
+  Board general = fast;
+  general.params.recenter_time_constant_s = 5.0;
+  auto fault = [](int c, Rig::Samples& s) {
+    if (c >= 300 && c < 340) s[0].has_gyro = s[0].has_accel = s[0].has_mag = false;
+    if (c >= 500 && c < 560) s[0].gyro_radps = Vec3(0.1, 0.2, 0.3);
+    if (c >= 700 && c < 800 && c % 7 == 0) s[0].accel_mps2.x() += 50.0;
+    if (c >= 900 && c < 905) s[0].has_mag = false;
+    if (c == 950) s[0].gyro_radps.x() = std::nan("");
+  };
+  Rig a(fast, smooth_motion(0.8, 0.4), 9);
+  Rig b(general, smooth_motion(0.8, 0.4), 9);
+  int fused_cycles = 0;
+  for (int i = 0; i < 1200; ++i) {
+    const BoardSample oa = a.step(fault);
+    const BoardSample ob = b.step(fault);
+    ASSERT_EQ(oa.has_gyro, ob.has_gyro) << i;
+    ASSERT_EQ(oa.has_accel, ob.has_accel) << i;
+    ASSERT_EQ(oa.has_mag, ob.has_mag) << i;
+    fused_cycles += oa.has_gyro ? 1 : 0;
+    // Bitwise: the same expressions on the same inputs.
+    ASSERT_EQ(std::memcmp(&oa.gyro_radps, &ob.gyro_radps, sizeof(Vec3)), 0) << i;
+    ASSERT_EQ(std::memcmp(&oa.accel_mps2, &ob.accel_mps2, sizeof(Vec3)), 0) << i;
+    ASSERT_EQ(std::memcmp(&oa.field_uT, &ob.field_uT, sizeof(Vec3)), 0) << i;
+    ASSERT_EQ(oa.gyro_noise_var_radps2, ob.gyro_noise_var_radps2) << i;
+    ASSERT_EQ(oa.accel_noise_var_mps2sq, ob.accel_noise_var_mps2sq) << i;
+    ASSERT_EQ(oa.field_noise_var_uT2, ob.field_noise_var_uT2) << i;
+    ASSERT_EQ(oa.gyro_sensor_mask | oa.accel_sensor_mask << 8 | oa.mag_sensor_mask << 16,
+              ob.gyro_sensor_mask | ob.accel_sensor_mask << 8 | ob.mag_sensor_mask << 16) << i;
+    const SensorHealth ha = a.array().health(0), hb = b.array().health(0);
+    ASSERT_EQ(ha.state, hb.state) << i;
+    for (std::size_t q = 0; q < 3; ++q) {
+      const ChannelHealth &x = ha.channel[q], &y = hb.channel[q];
+      ASSERT_EQ(x.state, y.state) << i;
+      ASSERT_EQ(x.fault, y.fault) << i;
+      ASSERT_EQ(x.last_fault, y.last_fault) << i;
+      ASSERT_EQ(x.fused, y.fused) << i;
+      ASSERT_EQ(x.rejections + 1000 * x.exclusions, y.rejections + 1000 * y.exclusions) << i;
+      ASSERT_EQ(x.consecutive_agreements, y.consecutive_agreements) << i;
+      ASSERT_EQ(x.residual_chi2, y.residual_chi2) << i;
+      ASSERT_EQ(x.agree_since_t_s, y.agree_since_t_s) << i;
+      ASSERT_EQ(x.state_since_t_s, y.state_since_t_s) << i;
+    }
+  }
+  // The faults did take the sensor out and the steady state did dominate.
+  EXPECT_GT(fused_cycles, 1000);
+  EXPECT_LT(fused_cycles, 1200);
 }
 
 TEST(SensorArrayMag, SlowMagnetometerWithRelativeOffsets) {

@@ -1,5 +1,6 @@
 // Cost of the estimator (Google Benchmark): the whole per-cycle update of BoardEstimator
-// (calibration -> array combination -> EKF) for 1, 2, 4 and 8 sensors, the calibration fits,
+// (calibration -> array combination -> EKF) for 1, 2, 4 and 8 sensors, the array combination
+// alone (BM_SensorArrayCombine) and the EKF alone (BM_AttitudeEkfUpdate), the calibration fits,
 // and offline replay throughput on a BROAD trial.
 //
 //   estimator_benchmark [--benchmark_filter=REGEX] [--benchmark_min_time=0.5]
@@ -76,17 +77,18 @@ std::vector<ImuSample> moving_board_samples(int sensors, int cycles) {
   return out;
 }
 
-void BM_BoardEstimatorUpdate(benchmark::State& state) {
-  const int sensors = static_cast<int>(state.range(0));
+// Feeds the moving board, one cycle per iteration, to `cycle_fn(span of the cycle's samples)`
+// and reports the cost per sensor sample.
+template <typename CycleFn>
+void run_moving_board(benchmark::State& state, int sensors, CycleFn&& cycle_fn) {
   std::vector<ImuSample> samples = moving_board_samples(sensors, kCycles);
-  BoardEstimator estimator(params_for(sensors));
   std::size_t cycle = 0;
   double t_offset_s = 0.0;
   for (auto _ : state) {
     // Time keeps increasing when the input loop restarts (the filter sees one long run).
     ImuSample* row = &samples[cycle * static_cast<std::size_t>(sensors)];
     for (int k = 0; k < sensors; ++k) row[k].t_s += t_offset_s;
-    benchmark::DoNotOptimize(estimator.update(std::span<const ImuSample>(row, static_cast<std::size_t>(sensors))));
+    cycle_fn(std::span<const ImuSample>(row, static_cast<std::size_t>(sensors)));
     for (int k = 0; k < sensors; ++k) row[k].t_s -= t_offset_s;
     if (++cycle == kCycles) {
       cycle = 0;
@@ -98,7 +100,54 @@ void BM_BoardEstimatorUpdate(benchmark::State& state) {
       static_cast<double>(state.iterations()) * sensors,
       benchmark::Counter::kIsRate | benchmark::Counter::kInvert, benchmark::Counter::OneK::kIs1000);
 }
+
+void BM_BoardEstimatorUpdate(benchmark::State& state) {
+  const int sensors = static_cast<int>(state.range(0));
+  BoardEstimator estimator(params_for(sensors));
+  run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
+    benchmark::DoNotOptimize(estimator.update(cycle));
+  });
+}
 BENCHMARK(BM_BoardEstimatorUpdate)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
+
+// The array's share alone (geometry, lever arms, weights, voting, relative biases), on the same
+// input, so that its cost can be told from the EKF's.
+void BM_SensorArrayCombine(benchmark::State& state) {
+  const int sensors = static_cast<int>(state.range(0));
+  imu::fusion::SensorArray array(params_for(sensors).array);
+  run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
+    benchmark::DoNotOptimize(array.combine(cycle));
+  });
+}
+BENCHMARK(BM_SensorArrayCombine)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
+
+// The EKF's share alone: the array's outputs for the moving board are made first, then only
+// AttitudeEkf::update is timed (per board sample, whatever the sensor count behind it).
+void BM_AttitudeEkfUpdate(benchmark::State& state) {
+  const int sensors = static_cast<int>(state.range(0));
+  const BoardEstimatorParams params = params_for(sensors);
+  const std::vector<ImuSample> samples = moving_board_samples(sensors, kCycles);
+  imu::fusion::SensorArray array(params.array);
+  std::vector<imu::fusion::BoardSample> boards;
+  boards.reserve(kCycles);
+  for (std::size_t c = 0; c < static_cast<std::size_t>(kCycles); ++c)
+    boards.push_back(array.combine(std::span<const ImuSample>(&samples[c * static_cast<std::size_t>(sensors)],
+                                                              static_cast<std::size_t>(sensors))));
+  imu::fusion::AttitudeEkf ekf(params.ekf);
+  std::size_t cycle = 0;
+  double t_offset_s = 0.0;
+  for (auto _ : state) {
+    imu::fusion::BoardSample b = boards[cycle];
+    b.t_s += t_offset_s;
+    ekf.update(b);
+    benchmark::DoNotOptimize(ekf.state());
+    if (++cycle == boards.size()) {
+      cycle = 0;
+      t_offset_s += kCycles / kRateHz;
+    }
+  }
+}
+BENCHMARK(BM_AttitudeEkfUpdate)->Arg(1)->Arg(4);
 
 // Magnetometer ellipsoid fit + Levenberg-Marquardt refinement on a 2000-sample tumble.
 void BM_MagCalibrationFit(benchmark::State& state) {
