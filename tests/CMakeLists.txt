@@ -43,6 +43,11 @@ function(imu_add_test_area area)
     add_executable(${name} ${src})
     target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
     target_link_libraries(${name} PRIVATE ${ARGN} imu_test_main imu_warnings)
+    # The test code itself at -O1 (the libraries it tests keep the build type's -O3): about a
+    # third less compile time for the suite, same IEEE results (no fast-math, no contraction).
+    if(CMAKE_BUILD_TYPE STREQUAL "Release")
+      target_compile_options(${name} PRIVATE -O1)
+    endif()
     set(serial FALSE)
     if(name IN_LIST IMU_SERIAL_TEST_EXECUTABLES)
       set(serial TRUE)

@@ -14,6 +14,7 @@
 #include "fusion/attitude_ekf.hpp"
 #include "fusion/attitude_error.hpp"
 #include "fusion/rotation.hpp"
+#include "tests/support/random_draws.hpp"
 
 namespace imu::fusion {
 namespace {
@@ -41,7 +42,7 @@ struct SwayingBoard {
   std::mt19937 rng{7};
   std::normal_distribution<double> n01{0.0, 1.0};
 
-  Vec3 noise(double sigma) { return sigma * Vec3(n01(rng), n01(rng), n01(rng)); }
+  Vec3 noise(double sigma) { return sigma * imu::test::draw_vec3(n01, rng); }
   Vec3 rate(double t) const {
     return rate_amp_radps * Vec3(std::sin(kTwoPi * 0.21 * t), std::sin(kTwoPi * 0.13 * t + 1.0),
                                  std::sin(kTwoPi * 0.31 * t + 2.0));

@@ -12,6 +12,7 @@
 
 #include "fusion/attitude_error.hpp"
 #include "fusion/rotation.hpp"
+#include "tests/support/random_draws.hpp"
 
 namespace imu::fusion {
 namespace {
@@ -44,7 +45,7 @@ struct SyntheticBoard {
   std::normal_distribution<double> n01{0.0, 1.0};
   double t_s = 0.0;
 
-  Vec3 noise(double sigma) { return sigma * Vec3(n01(rng), n01(rng), n01(rng)); }
+  Vec3 noise(double sigma) { return sigma * imu::test::draw_vec3(n01, rng); }
 
   // Advances by dt (exact rotation for the rate at the step midpoint) and returns the sample.
   BoardSample step(double dt) {

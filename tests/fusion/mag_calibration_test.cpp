@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "fusion/rotation.hpp"
+#include "tests/support/random_draws.hpp"
 
 namespace imu::fusion {
 namespace {
@@ -27,7 +28,7 @@ Vec3 world_field_uT() {
 
 Quat random_quaternion(std::mt19937_64& rng) {
   std::normal_distribution<double> n(0.0, 1.0);
-  Quat q(n(rng), n(rng), n(rng), n(rng));
+  Quat q = imu::test::draw_quat(n, rng);
   q.normalize();
   return q;
 }
@@ -87,10 +88,10 @@ Distortion random_distortion(std::uint64_t seed, double hard_uT, double soft) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   const Mat3 Q = random_quaternion(rng).toRotationMatrix();
-  const Vec3 e(soft * u(rng), soft * u(rng), soft * u(rng));
+  const Vec3 e = soft * imu::test::draw_vec3(u, rng);
   Distortion d;
   d.D = Q * (Vec3::Ones() + e).asDiagonal() * Q.transpose();
-  d.b_uT = Vec3(hard_uT * u(rng), hard_uT * u(rng), hard_uT * u(rng));
+  d.b_uT = hard_uT * imu::test::draw_vec3(u, rng);
   return d;
 }
 
@@ -100,7 +101,7 @@ std::vector<Vec3> distort(const std::vector<Vec3>& truth, const Distortion& d, d
   std::normal_distribution<double> n(0.0, noise_uT);
   std::vector<Vec3> raw;
   raw.reserve(truth.size());
-  for (const Vec3& m : truth) raw.push_back(d.D * m + d.b_uT + Vec3(n(rng), n(rng), n(rng)));
+  for (const Vec3& m : truth) raw.push_back(d.D * m + d.b_uT + imu::test::draw_vec3(n, rng));
   return raw;
 }
 
@@ -143,7 +144,7 @@ TEST(MagCoverage, RegionsPartitionTheSphere) {
   std::normal_distribution<double> n(0.0, 1.0);
   double worst_deg = 0.0;
   for (int k = 0; k < 20000; ++k) {
-    const Vec3 v = Vec3(n(rng), n(rng), n(rng)).normalized();
+    const Vec3 v = imu::test::draw_vec3(n, rng).normalized();
     const Vec3 c = coverage_region_direction(coverage_region_of(v));
     worst_deg = std::max(worst_deg, rad_to_deg(std::acos(std::clamp(v.dot(c), -1.0, 1.0))));
   }

@@ -17,6 +17,7 @@
 #include "fusion/lever_arm.hpp"
 #include "fusion/rotation.hpp"
 #include "fusion/sensor_voting.hpp"
+#include "tests/support/random_draws.hpp"
 
 namespace imu::fusion {
 namespace {
@@ -173,7 +174,7 @@ class Rig {
   Vec3 noise(double var) {
     if (!board_.noise) return Vec3::Zero();
     const double s = std::sqrt(var);
-    return Vec3(s * normal_(rng_), s * normal_(rng_), s * normal_(rng_));
+    return s * imu::test::draw_vec3(normal_, rng_);
   }
 
   Board board_;
