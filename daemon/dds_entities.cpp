@@ -60,37 +60,32 @@ dds_return_t dds_check(dds_return_t rc, const std::string& what) {
   return rc;
 }
 
-dds_qos_t* make_stream_writer_qos() {
+namespace {
+dds_qos_t* make_qos(dds_reliability_kind_t reliability, dds_duration_t max_blocking, dds_durability_kind_t durability,
+                    int32_t keep_last) {
   dds_qos_t* qos = dds_create_qos();
-  dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_MSECS(5));
-  dds_qset_durability(qos, DDS_DURABILITY_VOLATILE);
-  dds_qset_history(qos, DDS_HISTORY_KEEP_LAST, 10);
+  dds_qset_reliability(qos, reliability, max_blocking);
+  dds_qset_durability(qos, durability);
+  dds_qset_history(qos, DDS_HISTORY_KEEP_LAST, keep_last);
   return qos;
+}
+}  // namespace
+
+dds_qos_t* make_stream_writer_qos() {
+  return make_qos(DDS_RELIABILITY_RELIABLE, DDS_MSECS(5), DDS_DURABILITY_VOLATILE, 10);
 }
 
 dds_qos_t* make_state_qos() {
-  dds_qos_t* qos = dds_create_qos();
-  dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_MSECS(100));
-  dds_qset_durability(qos, DDS_DURABILITY_TRANSIENT_LOCAL);
-  dds_qset_history(qos, DDS_HISTORY_KEEP_LAST, 1);
-  return qos;
+  return make_qos(DDS_RELIABILITY_RELIABLE, DDS_MSECS(100), DDS_DURABILITY_TRANSIENT_LOCAL, 1);
 }
 
 dds_qos_t* make_command_qos() {
-  dds_qos_t* qos = dds_create_qos();
-  dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_MSECS(100));
-  dds_qset_durability(qos, DDS_DURABILITY_VOLATILE);
-  dds_qset_history(qos, DDS_HISTORY_KEEP_LAST, 16);
-  return qos;
+  return make_qos(DDS_RELIABILITY_RELIABLE, DDS_MSECS(100), DDS_DURABILITY_VOLATILE, 16);
 }
 
 dds_qos_t* make_stream_reader_qos(bool reliable, int depth) {
-  dds_qos_t* qos = dds_create_qos();
-  dds_qset_reliability(qos, reliable ? DDS_RELIABILITY_RELIABLE : DDS_RELIABILITY_BEST_EFFORT,
-                       DDS_MSECS(100));
-  dds_qset_durability(qos, DDS_DURABILITY_VOLATILE);
-  dds_qset_history(qos, DDS_HISTORY_KEEP_LAST, depth);
-  return qos;
+  return make_qos(reliable ? DDS_RELIABILITY_RELIABLE : DDS_RELIABILITY_BEST_EFFORT, DDS_MSECS(100),
+                  DDS_DURABILITY_VOLATILE, depth);
 }
 
 }  // namespace imu::daemon
