@@ -14,6 +14,7 @@
 #include "daemon/dds_entities.hpp"
 #include "daemon/dds_reader.hpp"
 #include "tools/imuctl/command_registry.hpp"
+#include "tools/imuctl/dds_target.hpp"
 
 namespace imu::tools {
 namespace {
@@ -28,11 +29,8 @@ struct EchoOptions {
   double rate_hz = 10.0;   // printing rate; samples in between are skipped
   double duration_s = 0.0; // 0 = until Ctrl-C
   double timeout_s = 5.0;  // give up when nothing arrives for this long
-  int domain_id = 0;
-  std::string prefix = "rt/";
   int sensor = 0;
-  std::string config;                  // the daemon's config: domain, prefix, dds.security
-  daemon::DdsSecurityConfig security;  // from --config; off without it
+  DdsTarget dds;  // --config or --domain/--prefix
 };
 
 nlohmann::json to_json(const imu_fusion_msg_Attitude& a) {
@@ -118,8 +116,8 @@ template <typename T>
 int echo_topic(const dds_topic_descriptor_t* type, const std::string& topic, bool state_topic,
                const EchoOptions& o) {
   dds_qos_t* qos = state_topic ? daemon::make_state_qos() : daemon::make_stream_reader_qos(false, 5);
-  const daemon::DdsEntity participant = daemon::make_participant(o.domain_id, o.security, "imuctl echo");
-  daemon::DdsReader<T> reader(type, topic, qos, o.domain_id, participant.get());
+  const daemon::DdsEntity participant = daemon::make_participant(o.dds.domain_id, o.dds.security, "imuctl echo");
+  daemon::DdsReader<T> reader(type, topic, qos, o.dds.domain_id, participant.get());
   dds_delete_qos(qos);
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
@@ -137,7 +135,7 @@ int echo_topic(const dds_topic_descriptor_t* type, const std::string& topic, boo
         std::fprintf(stderr,
                      "imuctl echo: nothing received on %s (domain %d) for %.1f s; is imu-fusiond running? "
                      "(start it with: imu-fusiond --config FILE)\n",
-                     topic.c_str(), o.domain_id, o.timeout_s);
+                     topic.c_str(), o.dds.domain_id, o.timeout_s);
         return kExitUnavailable;
       }
       continue;
@@ -175,28 +173,16 @@ const RegisterCommand kEcho{"echo", 30, [](CLI::App& app) -> CommandRunner {
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--timeout", options->timeout_s, "Fail (exit 69) when nothing arrives for this long [s]")
       ->check(CLI::PositiveNumber)->capture_default_str();
-  auto* config = sub->add_option("--config,-c", options->config,
-                                 "The daemon's config: DDS domain, topic prefix and dds.security")
-                     ->type_name("FILE");
-  sub->add_option("--domain", options->domain_id, "DDS domain id (without --config)")
-      ->check(CLI::Range(0, 232))
-      ->excludes(config)
-      ->capture_default_str();
-  sub->add_option("--prefix", options->prefix, "Topic prefix (without --config)")->excludes(config)->capture_default_str();
+  add_dds_target_options(sub, options->dds, "The daemon's config: DDS domain, topic prefix and dds.security");
   sub->add_option("--sensor", options->sensor, "Sensor index for 'raw'")->check(CLI::Range(0, 7));
   return [options]() -> int {
-    if (!options->config.empty()) {
-      try {
-        const daemon::Config loaded = daemon::load_config(options->config);
-        options->domain_id = loaded.dds.domain_id;
-        options->prefix = loaded.dds.topic_prefix;
-        options->security = loaded.dds.security;
-      } catch (const std::exception& e) {
-        std::fprintf(stderr, "imuctl echo: %s\n", e.what());
-        return kExitConfig;
-      }
+    try {
+      resolve_dds_target(options->dds);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "imuctl echo: %s\n", e.what());
+      return kExitConfig;
     }
-    const daemon::TopicNames names{options->prefix};
+    const daemon::TopicNames names{options->dds.prefix};
     try {
       if (options->what == "attitude")
         return echo_topic<imu_fusion_msg_Attitude>(&imu_fusion_msg_Attitude_desc, names.attitude(), false, *options);

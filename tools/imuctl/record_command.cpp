@@ -32,6 +32,7 @@
 #include "daemon/dds_reader.hpp"
 #include "hal/recording/replay_csv.hpp"
 #include "tools/imuctl/command_registry.hpp"
+#include "tools/imuctl/dds_target.hpp"
 #include "tools/imuctl/terminal.hpp"
 
 namespace imu::tools {
@@ -45,9 +46,7 @@ void on_signal(int) { g_stop = 1; }
 struct RecordOptions {
   double duration_s = 0.0;
   std::string output;
-  std::string config;
-  int domain_id = 0;
-  std::string prefix = "rt/";
+  DdsTarget dds;  // --config or --domain/--prefix
   int sensors = 4;
   double timeout_s = 5.0;
   bool quiet = false;
@@ -133,43 +132,36 @@ class Recorder {
 int run_record(RecordOptions o) {
   std::vector<bool> magnetometer;
   int sensor_count = o.sensors;
-  daemon::DdsSecurityConfig security;  // the config's dds.security; off without --config
-  if (!o.config.empty()) {
-    try {
-      const daemon::Config config = daemon::load_config(o.config);
-      o.domain_id = config.dds.domain_id;
-      o.prefix = config.dds.topic_prefix;
-      security = config.dds.security;
-      sensor_count = static_cast<int>(config.board.sensors.size());
-      for (const daemon::SensorConfig& s : config.board.sensors) {
-        magnetometer.push_back(s.magnetometer);
-      }
-      if (!config.dds.publish_raw) {
+  try {
+    if (const std::optional<daemon::Config> config = resolve_dds_target(o.dds)) {
+      sensor_count = static_cast<int>(config->board.sensors.size());
+      for (const daemon::SensorConfig& s : config->board.sensors) magnetometer.push_back(s.magnetometer);
+      if (!config->dds.publish_raw) {
         std::fprintf(stderr, "imuctl record: %s: dds.publish_raw is false, so the daemon publishes no per-sensor "
-                             "samples; set it to true and restart imu-fusiond\n", o.config.c_str());
+                             "samples; set it to true and restart imu-fusiond\n", o.dds.config.c_str());
         return kExitConfig;
       }
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "imuctl record: %s\n", e.what());
-      return kExitConfig;
     }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "imuctl record: %s\n", e.what());
+    return kExitConfig;
   }
   try {
-    const daemon::TopicNames names{o.prefix};
-    const daemon::DdsEntity participant = daemon::make_participant(o.domain_id, security, "imuctl record");
+    const daemon::TopicNames names{o.dds.prefix};
+    const daemon::DdsEntity participant = daemon::make_participant(o.dds.domain_id, o.dds.security, "imuctl record");
     dds_qos_t* qos = daemon::make_stream_reader_qos(true, 400);
     std::vector<std::unique_ptr<daemon::DdsReader<sensor_msgs_msg_dds__Imu_>>> raw;
     for (int k = 0; k < sensor_count; ++k)
       raw.push_back(std::make_unique<daemon::DdsReader<sensor_msgs_msg_dds__Imu_>>(
-          &sensor_msgs_msg_dds__Imu__desc, names.raw(k), qos, o.domain_id, participant.get()));
+          &sensor_msgs_msg_dds__Imu__desc, names.raw(k), qos, o.dds.domain_id, participant.get()));
     std::vector<std::unique_ptr<daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_>>> raw_mag;
     for (int k = 0; k < sensor_count; ++k)
       raw_mag.push_back(std::make_unique<daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_>>(
-          &sensor_msgs_msg_dds__MagneticField__desc, names.raw_mag(k), qos, o.domain_id, participant.get()));
+          &sensor_msgs_msg_dds__MagneticField__desc, names.raw_mag(k), qos, o.dds.domain_id, participant.get()));
     daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_> mag(&sensor_msgs_msg_dds__MagneticField__desc, names.mag(),
-                                                               qos, o.domain_id, participant.get());
+                                                               qos, o.dds.domain_id, participant.get());
     daemon::DdsReader<imu_fusion_msg_Attitude> attitude(&imu_fusion_msg_Attitude_desc, names.attitude(), qos,
-                                                        o.domain_id, participant.get());
+                                                        o.dds.domain_id, participant.get());
     dds_delete_qos(qos);
     Recorder recorder(o, sensor_count, magnetometer);
 
@@ -244,7 +236,7 @@ int run_record(RecordOptions o) {
                        "imuctl record: nothing received on %simu{k}/data_raw (domain %d) within %.1f s; is imu-fusiond running "
                        "with dds.publish_raw? (start it with: imu-fusiond --config FILE; pass the same --config "
                        "here or --domain N)\n",
-                       o.prefix.c_str(), o.domain_id, o.timeout_s);
+                       o.dds.prefix.c_str(), o.dds.domain_id, o.timeout_s);
           return kExitUnavailable;
         }
         std::fprintf(stderr, "imuctl record: the daemon stopped publishing; keeping the %.1f s recorded\n",
@@ -280,14 +272,8 @@ const RegisterCommand kRecord{"record", 40, [](CLI::App& app) -> CommandRunner {
   CLI::App* sub = app.add_subcommand("record", "Record per-sensor samples and the fused attitude to a replay CSV");
   sub->add_option("--duration,-d", o->duration_s, "Seconds of data to record")->required()->check(CLI::PositiveNumber);
   sub->add_option("--output,-o", o->output, "The CSV to write (atomically, at the end)")->required()->type_name("FILE.csv");
-  auto* config = sub->add_option("--config,-c", o->config,
-                                 "The daemon's config: domain, topic prefix, sensors and their rotations")
-                     ->type_name("FILE");
-  sub->add_option("--domain", o->domain_id, "DDS domain id (without --config)")
-      ->check(CLI::Range(0, 232))
-      ->excludes(config)
-      ->capture_default_str();
-  sub->add_option("--prefix", o->prefix, "Topic prefix (without --config)")->excludes(config)->capture_default_str();
+  CLI::Option* config =
+      add_dds_target_options(sub, o->dds, "The daemon's config: domain, topic prefix, dds.security, sensors and their rotations");
   sub->add_option("--sensors", o->sensors, "Number of sensors (without --config)")
       ->check(CLI::Range(1, fusion::kMaxSensors))
       ->excludes(config)

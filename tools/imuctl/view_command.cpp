@@ -20,6 +20,7 @@
 #include "daemon/dds_entities.hpp"
 #include "daemon/dds_reader.hpp"
 #include "tools/imuctl/command_registry.hpp"
+#include "tools/imuctl/dds_target.hpp"
 #include "tools/imuctl/http_server.hpp"
 #include "tools/imuctl/view_page.hpp"
 
@@ -32,9 +33,7 @@ void on_signal(int) { g_stop = 1; }
 struct ViewOptions {
   int port = 8765;
   std::string bind = "127.0.0.1";
-  int domain_id = 0;
-  std::string prefix = "rt/";
-  std::string config;
+  DdsTarget dds;  // --config or --domain/--prefix
   double rate_hz = 30.0;
   double duration_s = 0.0;
 };
@@ -74,27 +73,21 @@ int run_view(ViewOptions o) {
                  o.bind.c_str(), o.port, o.port);
     return kExitUsage;
   }
-  daemon::DdsSecurityConfig security;
-  if (!o.config.empty()) {
-    try {
-      const daemon::Config config = daemon::load_config(o.config);
-      o.domain_id = config.dds.domain_id;
-      o.prefix = config.dds.topic_prefix;
-      security = config.dds.security;
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "imuctl view: %s\n", e.what());
-      return kExitConfig;
-    }
+  try {
+    resolve_dds_target(o.dds);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "imuctl view: %s\n", e.what());
+    return kExitConfig;
   }
   try {
-    const daemon::TopicNames names{o.prefix};
-    const daemon::DdsEntity participant = daemon::make_participant(o.domain_id, security, "imuctl view");
+    const daemon::TopicNames names{o.dds.prefix};
+    const daemon::DdsEntity participant = daemon::make_participant(o.dds.domain_id, o.dds.security, "imuctl view");
     dds_qos_t* stream_qos = daemon::make_stream_reader_qos(false, 5);
     dds_qos_t* state_qos = daemon::make_state_qos();
     daemon::DdsReader<imu_fusion_msg_Attitude> attitude(&imu_fusion_msg_Attitude_desc, names.attitude(), stream_qos,
-                                                        o.domain_id, participant.get());
+                                                        o.dds.domain_id, participant.get());
     daemon::DdsReader<imu_fusion_msg_Health> health(&imu_fusion_msg_Health_desc, names.health(), state_qos,
-                                                    o.domain_id, participant.get());
+                                                    o.dds.domain_id, participant.get());
     dds_delete_qos(stream_qos);
     dds_delete_qos(state_qos);
 
@@ -109,7 +102,7 @@ int run_view(ViewOptions o) {
     std::printf("http://%s:%d/\n", o.bind == "localhost" ? "127.0.0.1" : o.bind.c_str(), server.port());
     std::fflush(stdout);
     std::fprintf(stderr, "imuctl view: serving the attitude of domain %d (%s); open the URL above, Ctrl-C to stop\n",
-                 o.domain_id, names.attitude().c_str());
+                 o.dds.domain_id, names.attitude().c_str());
 
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
@@ -156,13 +149,7 @@ const RegisterCommand kView{"view", 80, [](CLI::App& app) -> CommandRunner {
       ->capture_default_str();
   sub->add_option("--bind", o->bind, "Address to listen on; loopback only (127.0.0.1, localhost)")
       ->capture_default_str();
-  auto* config = sub->add_option("--config,-c", o->config, "The daemon's config (its DDS domain and topic prefix)")
-                     ->type_name("FILE");
-  sub->add_option("--domain", o->domain_id, "DDS domain id (without --config)")
-      ->check(CLI::Range(0, 232))
-      ->excludes(config)
-      ->capture_default_str();
-  sub->add_option("--prefix", o->prefix, "Topic prefix (without --config)")->excludes(config)->capture_default_str();
+  add_dds_target_options(sub, o->dds, "The daemon's config: DDS domain, topic prefix and dds.security");
   sub->add_option("--rate", o->rate_hz, "Attitude events per second at most")
       ->check(CLI::Range(1.0, 200.0))
       ->capture_default_str();
