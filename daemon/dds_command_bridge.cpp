@@ -1,6 +1,7 @@
 #include "daemon/dds_command_bridge.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <memory>
 #include <stdexcept>
 
@@ -59,6 +60,21 @@ nlohmann::json DdsCommandBridge::reply_to(const std::string& request_id, const s
     for (const std::string& a : options_.allow) allowed += (allowed.empty() ? "" : ", ") + a;
     return make_control_error(id, {"not_allowed", "command '" + command + "' is not allowed over DDS (dds.commands."
                                                   "allow: " + (allowed.empty() ? "none" : allowed) + ")"});
+  }
+  if (arguments_json.size() > options_.max_request_bytes) {
+    refused_.fetch_add(1);
+    return make_control_error(id, {"too_large", "arguments_json exceeds " + std::to_string(options_.max_request_bytes) +
+                                                    " bytes"});
+  }
+  const auto now = std::chrono::steady_clock::now();
+  if (now - window_start_ >= std::chrono::seconds(1)) {
+    window_start_ = now;
+    window_requests_ = 0;
+  }
+  if (++window_requests_ > options_.max_requests_per_second) {
+    refused_.fetch_add(1);
+    return make_control_error(id, {"rate_limited", "more than " + std::to_string(options_.max_requests_per_second) +
+                                                       " DDS requests per second"});
   }
   nlohmann::json request = nlohmann::json::object();
   if (!arguments_json.empty()) {

@@ -7,6 +7,8 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
+#include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -24,6 +26,10 @@ struct DdsCommandBridgeOptions {
   // Runs one control-protocol request ({"v":1,"id":...,"cmd":...,args}) and returns the reply
   // object. May throw; the reply then says "unavailable"/"failed".
   std::function<nlohmann::json(const nlohmann::json& request)> execute;
+  // The control socket's limits, applied to DDS requests too: larger arguments_json is
+  // refused as too_large, requests beyond the rate (over all writers) as rate_limited.
+  std::size_t max_request_bytes = 65536;
+  int max_requests_per_second = 20;
 };
 
 class DdsCommandBridge {
@@ -49,6 +55,8 @@ class DdsCommandBridge {
   dds_entity_t reader_ = 0, writer_ = 0, waitset_ = 0, stop_ = 0;
   std::atomic<bool> running_{true};
   std::atomic<std::uint64_t> executed_{0}, refused_{0};
+  std::chrono::steady_clock::time_point window_start_{};  // rate window, bridge thread only
+  int window_requests_ = 0;
   std::thread thread_;
 };
 

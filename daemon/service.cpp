@@ -298,6 +298,7 @@ void Service::build_publisher() {
   options.security = config_.dds.security;
   options.commands_enabled = config_.dds.commands.enabled;
   options.commands.allow = config_.dds.commands.allow;
+  options.commands.max_request_bytes = static_cast<std::size_t>(config_.control.max_request_bytes);
   // DDS requests go through the control socket: the control server's own thread runs them
   // with its handler table, one at a time with socket clients, never on the sampling thread.
   options.commands.execute = [socket = config_.control.socket_path](const nlohmann::json& request) {

@@ -363,6 +363,25 @@ TEST(DdsCommands, BridgeRunsOnlyAllowedWellFormedRequests) {
   r = down.reply_to("e", "status", "");
   EXPECT_EQ(r["error"].value("code", ""), "unavailable") << r.dump();
   EXPECT_EQ(r.value("id", json()), "e");
+
+  // The control socket's limits hold on DDS too: size, then rate (the window is one second,
+  // so a burst of 50 in a row sees at most 20 through).
+  options.execute = [](const json& request) {
+    return json{{"v", 1}, {"id", request["id"]}, {"ok", true}, {"result", json::object()}};
+  };
+  options.max_request_bytes = 64;
+  imu::daemon::DdsCommandBridge limited(participant.get(), imu::daemon::TopicNames{"limited/"}, options);
+  r = limited.reply_to("f", "status", R"({"pad": ")" + std::string(100, 'x') + R"("})");
+  EXPECT_EQ(r["error"].value("code", ""), "too_large") << r.dump();
+  int ok = 0, rate_limited = 0;
+  for (int i = 0; i < 50; ++i) {
+    const json reply = limited.reply_to("g" + std::to_string(i), "status", "");
+    if (reply.value("ok", false)) ++ok;
+    if (reply.contains("error") && reply["error"].value("code", "") == "rate_limited") ++rate_limited;
+  }
+  EXPECT_LE(ok, 20);
+  EXPECT_GE(rate_limited, 30);
+  EXPECT_EQ(ok + rate_limited, 50);
 }
 
 // ---- participant creation names the cause --------------------------------------------------------
