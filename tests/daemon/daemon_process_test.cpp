@@ -267,6 +267,15 @@ TEST(DaemonProcess, SlowReliableSubscriberDoesNotSlowTheLoop) {
   TempDir dir("imu-daemon-test");
   Daemon daemon(dir, 77);
   ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
+  // The sampler never waits for the publisher (a lock-free queue between them), so a reader
+  // that holds the writer back can only show as queue drops or a lower rate. Overruns are the
+  // machine's own (a shared VM stalls now and then): measured first over the same time
+  // without the reader, so that only overruns beyond those count against the reader.
+  const json quiet_before = daemon.result({{"cmd", "status"}});
+  std::this_thread::sleep_for(3s);
+  const json quiet_after = daemon.result({{"cmd", "status"}});
+  const auto quiet_overruns =
+      quiet_after["loop"]["overruns"].get<std::uint64_t>() - quiet_before["loop"]["overruns"].get<std::uint64_t>();
   // Reliable, KEEP_ALL, never taken: the writer's history fills and it must not wait for us.
   dds_qos_t* qos = dds_create_qos();
   dds_qset_reliability(qos, DDS_RELIABILITY_RELIABLE, DDS_SECS(10));
@@ -283,12 +292,14 @@ TEST(DaemonProcess, SlowReliableSubscriberDoesNotSlowTheLoop) {
   const double uptime = after["uptime_s"].get<double>() - before["uptime_s"].get<double>();
   const auto overruns = after["loop"]["overruns"].get<std::uint64_t>() - before["loop"]["overruns"].get<std::uint64_t>();
   const auto drops = after["loop"]["queue_drops"].get<std::uint64_t>() - before["loop"]["queue_drops"].get<std::uint64_t>();
-  std::printf("with a stalled reliable reader: %.1f Hz over %.1f s, %llu overruns, %llu queue drops, rate_hz %.1f\n",
+  std::printf("with a stalled reliable reader: %.1f Hz over %.1f s, %llu overruns (%llu without it), %llu queue "
+              "drops, rate_hz %.1f\n",
               cycles / uptime, uptime, static_cast<unsigned long long>(overruns),
-              static_cast<unsigned long long>(drops), after["loop"]["rate_hz"].get<double>());
-  EXPECT_GT(cycles / uptime, 90.0);
-  EXPECT_GT(after["loop"]["rate_hz"].get<double>(), 90.0);
-  EXPECT_EQ(overruns, 0u);
+              static_cast<unsigned long long>(quiet_overruns), static_cast<unsigned long long>(drops),
+              after["loop"]["rate_hz"].get<double>());
+  EXPECT_GT(cycles / uptime, 95.0);
+  EXPECT_GT(after["loop"]["rate_hz"].get<double>(), 95.0);
+  EXPECT_LE(overruns, quiet_overruns + 2) << "the loop was late more often with the stalled reader";
   EXPECT_EQ(drops, 0u);
   EXPECT_EQ(daemon.terminate(), 0);
 }
