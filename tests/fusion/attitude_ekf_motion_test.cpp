@@ -72,17 +72,18 @@ struct MotionResult {
   double bias_err_start_radps = 0.0;
 };
 
-MotionResult run_swaying(const AttitudeEkfParams& params, double duration_s) {
-  SwayingBoard board;
-  AttitudeEkf ekf(params);
-  ekf.update(board.step(0.0));
+// `steps` cycles of 10 ms: the tilt RMS after t = 30 s and the largest bias component seen.
+struct CyclesRun {
+  double tilt_rms_deg = 0.0;
+  double max_abs_bias_radps = 0.0;
+};
+CyclesRun run_cycles(SwayingBoard& board, AttitudeEkf& ekf, long steps) {
+  CyclesRun r;
   double sum = 0.0;
   long n = 0;
-  MotionResult r;
-  r.bias_err_start_radps = board.gyro_bias_radps.norm();
-  const long steps = static_cast<long>(duration_s * 100.0);
   for (long i = 0; i < steps; ++i) {
     ekf.update(board.step(0.01));
+    r.max_abs_bias_radps = std::max(r.max_abs_bias_radps, ekf.estimate().gyro_bias_radps.cwiseAbs().maxCoeff());
     if (board.t_s >= 30.0) {
       const double tilt = attitude_error(ekf.estimate().q_world_from_board, board.q_true).inclination_rad;
       sum += tilt * tilt;
@@ -90,6 +91,16 @@ MotionResult run_swaying(const AttitudeEkfParams& params, double duration_s) {
     }
   }
   r.tilt_rms_deg = rad_to_deg(std::sqrt(sum / static_cast<double>(std::max(n, 1L))));
+  return r;
+}
+
+MotionResult run_swaying(const AttitudeEkfParams& params, double duration_s) {
+  SwayingBoard board;
+  AttitudeEkf ekf(params);
+  ekf.update(board.step(0.0));
+  MotionResult r;
+  r.bias_err_start_radps = board.gyro_bias_radps.norm();
+  r.tilt_rms_deg = run_cycles(board, ekf, static_cast<long>(duration_s * 100.0)).tilt_rms_deg;
   r.bias_err_final_radps = (ekf.estimate().gyro_bias_radps - board.gyro_bias_radps).norm();
   return r;
 }
@@ -178,18 +189,9 @@ BoundedRun run_tilted_start(const AttitudeEkfParams& params, const Vec3& true_bi
   st.P(1, 1) = std::max(st.P(1, 1), tilt_error_rad * tilt_error_rad);
   ekf.set_state(st);
   BoundedRun r;
-  double sum = 0.0;
-  long n = 0;
-  for (long i = 0; i < 9000; ++i) {
-    ekf.update(board.step(0.01));
-    r.max_abs_bias_radps = std::max(r.max_abs_bias_radps, ekf.estimate().gyro_bias_radps.cwiseAbs().maxCoeff());
-    if (board.t_s >= 30.0) {
-      const double tilt = attitude_error(ekf.estimate().q_world_from_board, board.q_true).inclination_rad;
-      sum += tilt * tilt;
-      ++n;
-    }
-  }
-  r.tilt_rms_deg = rad_to_deg(std::sqrt(sum / static_cast<double>(std::max(n, 1L))));
+  const CyclesRun run = run_cycles(board, ekf, 9000);
+  r.max_abs_bias_radps = run.max_abs_bias_radps;
+  r.tilt_rms_deg = run.tilt_rms_deg;
   r.bias_err_final_radps = (ekf.estimate().gyro_bias_radps - board.gyro_bias_radps).norm();
   r.bound_hits = ekf.estimate().bias_bound_hits;
   return r;
