@@ -32,6 +32,15 @@ struct QosFree {
   void operator()(dds_qos_t* qos) const { dds_delete_qos(qos); }
 };
 
+dds_qos_t* make_qos(dds_reliability_kind_t reliability, dds_duration_t max_blocking, dds_durability_kind_t durability,
+                    int32_t keep_last) {
+  dds_qos_t* qos = dds_create_qos();
+  dds_qset_reliability(qos, reliability, max_blocking);
+  dds_qset_durability(qos, durability);
+  dds_qset_history(qos, DDS_HISTORY_KEEP_LAST, keep_last);
+  return qos;
+}
+
 }  // namespace
 
 DdsEntity make_participant(int domain_id, const DdsSecurityConfig& security, const std::string& who) {
@@ -60,16 +69,6 @@ dds_return_t dds_check(dds_return_t rc, const std::string& what) {
   return rc;
 }
 
-namespace {
-dds_qos_t* make_qos(dds_reliability_kind_t reliability, dds_duration_t max_blocking, dds_durability_kind_t durability,
-                    int32_t keep_last) {
-  dds_qos_t* qos = dds_create_qos();
-  dds_qset_reliability(qos, reliability, max_blocking);
-  dds_qset_durability(qos, durability);
-  dds_qset_history(qos, DDS_HISTORY_KEEP_LAST, keep_last);
-  return qos;
-}
-}  // namespace
 
 dds_qos_t* make_stream_writer_qos() {
   return make_qos(DDS_RELIABILITY_RELIABLE, DDS_MSECS(5), DDS_DURABILITY_VOLATILE, 10);
