@@ -237,6 +237,10 @@ sampler:
   lock_memory: true
   # CPU the sampling thread is pinned to; -1 = any. Default: -1. Allowed: -1 to 1023.
   cpu: -1
+  # CPU the DDS publishing thread is pinned to; -1 = any. The same CPU as the sampler (cpu) makes
+  # the per-cycle hand-off a wake-up on that CPU instead of one across CPUs, which is dearer, on
+  # virtual machines especially. Default: -1. Allowed: -1 to 1023.
+  publisher_cpu: -1
   # Records the hand-off queue between sampler and publisher holds. Unit: records. Default: 256.
   # Allowed: a power of two from 2 to 65536.
   queue_capacity: 256

@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "daemon/calibration_quality.hpp"
+#include "daemon/realtime.hpp"
 
 namespace imu::daemon {
 namespace {
@@ -174,7 +175,10 @@ void CalibrationSession::finish_collection_locked() {
   if (options_.kind == CalibrationKind::accel)
     for (auto& p : sensors_) p->accel->finish();
   // The collectors are not touched by feed() any more; the worker reads them without the lock.
-  fit_thread_ = std::thread([this] { run_fits(); });
+  fit_thread_ = std::thread([this] {
+    name_current_thread("imu-calib-fit");
+    run_fits();
+  });
 }
 
 void CalibrationSession::run_fits() {

@@ -1406,6 +1406,10 @@ void describe_sampler(V& v, SamplerConfig& s) {
             s.lock_memory);
   v.integer({"cpu", "", "CPU the sampling thread is pinned to; -1 = any."}, s.cpu, IntLimits{-1, 1023},
             IntStyle::decimal);
+  v.integer({"publisher_cpu", "", "CPU the DDS publishing thread is pinned to; -1 = any. The same CPU as "
+                                  "the sampler (cpu) makes the per-cycle hand-off a wake-up on that CPU instead "
+                                  "of one across CPUs, which is dearer, on virtual machines especially."},
+            s.publisher_cpu, IntLimits{-1, 1023}, IntStyle::decimal);
   v.integer({"queue_capacity", "records", "Records the hand-off queue between sampler and publisher holds."},
             s.queue_capacity, IntLimits{2, 65536, true}, IntStyle::decimal);
   v.boolean({"data_ready_mode", "", "Wake on the sensors' data-ready interrupt (board.data_ready_gpio) instead of "

@@ -152,6 +152,7 @@ struct SamplerConfig {
   int publisher_priority = 0;   // SCHED_FIFO of the DDS publishing thread (below the sampler's); 0 = normal
   bool lock_memory = true;      // mlockall
   int cpu = -1;                 // pin the sampling thread; -1 = any
+  int publisher_cpu = -1;       // pin the DDS publishing thread; -1 = any
   int queue_capacity = 256;     // records between sampler and publisher; a power of two
   bool data_ready_mode = false; // wake on board.data_ready_gpio instead of a timer
 };

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "daemon/control_protocol.hpp"
+#include "daemon/realtime.hpp"
 
 namespace imu::daemon {
 namespace {
@@ -98,7 +99,10 @@ void ControlServer::start() {
   if (::listen(listen_fd_, 16) != 0) throw errno_failure("listen on control socket");
   if (::pipe2(wake_pipe_, O_CLOEXEC | O_NONBLOCK) != 0) throw errno_failure("pipe");
   running_ = true;
-  thread_ = std::thread([this] { run(); });
+  thread_ = std::thread([this] {
+    name_current_thread("imu-control");
+    run();
+  });
 }
 
 void ControlServer::stop() {

@@ -8,6 +8,7 @@
 #include "ImuFusion.h"
 #include "daemon/control_protocol.hpp"
 #include "daemon/control_server.hpp"
+#include "daemon/realtime.hpp"
 
 namespace imu::daemon {
 namespace {
@@ -41,7 +42,10 @@ DdsCommandBridge::DdsCommandBridge(dds_entity_t participant, const TopicNames& n
   dds_check(dds_waitset_attach(waitset_, readable, reader_), "attach read condition");
   stop_ = dds_check(dds_create_guardcondition(participant), "create guard condition");
   dds_check(dds_waitset_attach(waitset_, stop_, 0), "attach guard condition");
-  thread_ = std::thread([this] { run(); });
+  thread_ = std::thread([this] {
+    name_current_thread("imu-dds-command");
+    run();
+  });
 }
 
 DdsCommandBridge::~DdsCommandBridge() {

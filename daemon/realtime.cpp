@@ -39,20 +39,26 @@ bool set_current_thread_fifo(int priority, const std::string& role, std::vector<
   return false;
 }
 
+void name_current_thread(const char* name) {
+  char truncated[16] = {};
+  std::strncpy(truncated, name, sizeof truncated - 1);
+  pthread_setname_np(pthread_self(), truncated);
+}
+
+bool pin_current_thread(int cpu, const std::string& role, std::vector<std::string>& warnings) {
+  if (cpu < 0) return false;
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(static_cast<unsigned>(cpu), &set);
+  const int rc = pthread_setaffinity_np(pthread_self(), sizeof set, &set);
+  if (rc == 0) return true;
+  warnings.push_back("cannot pin the " + role + " thread to CPU " + std::to_string(cpu) + " (" + std::strerror(rc) + ")");
+  return false;
+}
+
 void make_current_thread_realtime(const RealtimeRequest& request, RealtimeOutcome& outcome) {
   outcome.fifo = set_current_thread_fifo(request.fifo_priority, "sampling", outcome.warnings);
-  if (request.cpu >= 0) {
-    cpu_set_t set;
-    CPU_ZERO(&set);
-    CPU_SET(static_cast<unsigned>(request.cpu), &set);
-    const int rc = pthread_setaffinity_np(pthread_self(), sizeof set, &set);
-    if (rc == 0) {
-      outcome.pinned = true;
-    } else {
-      outcome.warnings.push_back("cannot pin the sampling thread to CPU " + std::to_string(request.cpu) + " (" +
-                                 std::strerror(rc) + ")");
-    }
-  }
+  outcome.pinned = pin_current_thread(request.cpu, "sampling", outcome.warnings);
 }
 
 void prefault_stack(std::size_t bytes) {

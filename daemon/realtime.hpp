@@ -27,6 +27,12 @@ void lock_process_memory(const RealtimeRequest& request, RealtimeOutcome& outcom
 // SCHED_FIFO at `priority` for the calling thread (0: leave it as it is); a refusal adds one
 // warning naming the thread's `role` and returns false.
 bool set_current_thread_fifo(int priority, const std::string& role, std::vector<std::string>& warnings);
+// Names the calling thread (what `top -H`, `ps -L` and /proc/PID/task/*/comm show); at most
+// 15 characters are kept.
+void name_current_thread(const char* name);
+// Pins the calling thread to `cpu` (-1: leave it); a refusal adds one warning naming the
+// thread's `role` and returns false.
+bool pin_current_thread(int cpu, const std::string& role, std::vector<std::string>& warnings);
 // Scheduling and affinity of the calling (sampling) thread.
 void make_current_thread_realtime(const RealtimeRequest& request, RealtimeOutcome& outcome);
 // Touches `bytes` of stack so page faults happen now, not in the loop.

@@ -83,6 +83,7 @@ void Sampler::stop() {
 }
 
 void Sampler::thread_main() {
+  name_current_thread("imu-sampler");
   make_current_thread_realtime(options_.realtime, realtime_outcome_);
   prefault_stack(64 * 1024);
   running_.store(true, std::memory_order_release);

@@ -13,6 +13,7 @@
 
 #include "ImuFusion.h"
 #include "daemon/control_protocol.hpp"
+#include "daemon/realtime.hpp"
 #include "fusion/rotation.hpp"
 #include "hal/bus_timing.hpp"
 
@@ -423,9 +424,11 @@ nlohmann::json Service::status_json() {
 }
 
 void Service::publisher_main() {
+  name_current_thread("imu-publisher");
   // Real-time below the sampler: on a busy machine the attitude still leaves within the cycle.
   std::vector<std::string> scheduling_warnings;
   set_current_thread_fifo(config_.sampler.publisher_priority, "publishing", scheduling_warnings);
+  pin_current_thread(config_.sampler.publisher_cpu, "publishing", scheduling_warnings);
   for (const std::string& w : scheduling_warnings) spdlog::warn("{}", w);
   std::uint64_t window_records = 0;
   auto window_start = std::chrono::steady_clock::now();

@@ -33,6 +33,19 @@ double wrap_pi(double a) {
 
 bool finite3(const Vec3& v) { return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z()); }
 
+// atan2(y, x) in (−π, π]. Innovations are small: for |y| < x/10 the odd series of atan in
+// t = y/x up to t¹⁵ is exact to rounding (the first omitted term is < 1e-17 relative) and
+// costs one division and a few multiplies instead of a libm atan2.
+double atan2_near_zero(double y, double x) {
+  if (x > 0.0 && std::abs(y) < 0.1 * x) {
+    const double t = y / x;
+    const double t2 = t * t;
+    return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (1.0 / 5.0 - t2 * (1.0 / 7.0 - t2 * (1.0 / 9.0 - t2 * (1.0 / 11.0 -
+                    t2 * (1.0 / 13.0 - t2 * (1.0 / 15.0))))))));
+  }
+  return std::atan2(y, x);
+}
+
 // Rotation by `angle` about the world z axis.
 Quat quat_about_z(double angle_rad) { return Quat(std::cos(0.5 * angle_rad), 0.0, 0.0, std::sin(0.5 * angle_rad)); }
 
@@ -133,7 +146,7 @@ void AttitudeEkf::initialise_heading(const Vec3& field_world_uT) {
   }
   s.mag_ref_norm_uT = s.mag_home_norm_uT;
   s.mag_ref_dip_rad = s.mag_home_dip_rad;
-  s.mag_ref_heading_rad = home_heading;
+  set_mag_ref_heading(home_heading);
   s.mag_ref_is_home = true;
   s.mag_norm_lp_uT = norm;
   s.mag_dip_lp_rad = dip;
@@ -143,6 +156,17 @@ void AttitudeEkf::initialise_heading(const Vec3& field_world_uT) {
   s.mag_cand_s = 0.0;
   s.mag_disturbed = false;
   s.heading_initialised = true;
+}
+
+void AttitudeEkf::set_rate(const Vec3& rate_radps) {
+  state_.rate_radps = rate_radps;
+  state_.rate_norm_radps = rate_radps.norm();
+}
+
+void AttitudeEkf::set_mag_ref_heading(double heading_rad) {
+  state_.mag_ref_heading_rad = heading_rad;
+  state_.mag_ref_heading_sin = std::sin(heading_rad);
+  state_.mag_ref_heading_cos = std::cos(heading_rad);
 }
 
 Vec3 AttitudeEkf::lowpass_accel(const Vec3& x, double dt_s) {
@@ -286,11 +310,11 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
     return false;
   }
   if (!s.initialised || s.lost) {
-    s.rate_radps = gyro_radps - s.gyro_bias_radps;  // for initialise(): is the board turning?
+    set_rate(gyro_radps - s.gyro_bias_radps);  // for initialise(): is the board turning?
     update_rest_gyro(gyro_radps, dt_s, var);
     return false;
   }
-  s.rate_radps = gyro_radps - s.gyro_bias_radps;
+  set_rate(gyro_radps - s.gyro_bias_radps);
   const Vec3 dtheta = s.rate_radps * dt_s;
   s.q_enu_from_board = (s.q_enu_from_board * quat_exp(dtheta)).normalized();
 
@@ -306,7 +330,7 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   A -= MBt + MBt.transpose();
   A.noalias() += MC * M.transpose();
   const double k_rot = params_.gyro_rotation_noise_rad_rtrad;
-  const double q_att = var * dt_s * dt_s + k_rot * k_rot * dtheta.norm();
+  const double q_att = var * dt_s * dt_s + k_rot * k_rot * s.rate_norm_radps * dt_s;
   A.diagonal().array() += q_att;
   const Mat3 B_new = B - MC;
   s.P.topLeftCorner<3, 3>() = 0.5 * (A + A.transpose());
@@ -411,7 +435,7 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   const double S10 = PHt(7, 0) + PHt(0, 0) + j0.dot(PHt.block<3, 1>(3, 0));
   const Eigen::Vector2d nu = Eigen::Vector2d(u.x(), u.y()) - s.lin_dir;
   const double gain = params_.accel_norm_error_gain * dnorm / g;
-  const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_radps.norm();
+  const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_norm_radps;
   const double start_std = lowpassed ? s.acc_lp_share * params_.accel_start_std_rad : 0.0;
   const double lin_noise_var = s.acc_lin_valid ? params_.accel_lin_noise_gain * params_.accel_lin_noise_gain *
                                                      s.acc_lin_var_mps2sq / (3.0 * g * g)
@@ -465,9 +489,11 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   s.dt_since_mag_s = 0.0;
   const double var = field_noise_var_uT2 > 0.0 ? field_noise_var_uT2 : params_.mag_noise_std_uT * params_.mag_noise_std_uT;
   // The field was measured mag_delay_s ago: express it with the attitude of that instant.
-  const Vec3 m_w = s.q_enu_from_board * (quat_exp(-params_.mag_delay_s * s.rate_radps) * field_uT);
+  const Vec3 m_w = params_.mag_delay_s != 0.0
+                       ? Vec3((s.q_enu_from_board * quat_exp(-params_.mag_delay_s * s.rate_radps)) * field_uT)
+                       : Vec3(s.q_enu_from_board * field_uT);
   const double norm = m_w.norm();
-  const double h = std::hypot(m_w.x(), m_w.y());
+  const double h = std::sqrt(m_w.x() * m_w.x() + m_w.y() * m_w.y());  // µT: no overflow to guard against
   if (norm < 1.0) return false;  // no field worth the name (a dead sensor reads zeros)
   if (!s.heading_initialised) {
     initialise_heading(m_w);
@@ -493,7 +519,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   if (!s.mag_ref_is_home && matches(s.mag_home_norm_uT, s.mag_home_dip_rad)) {
     s.mag_ref_norm_uT = s.mag_home_norm_uT;
     s.mag_ref_dip_rad = s.mag_home_dip_rad;
-    s.mag_ref_heading_rad = params_.declination_rad;
+    set_mag_ref_heading(params_.declination_rad);
     s.mag_ref_is_home = true;
   }
   const bool field_ok = matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad);
@@ -522,7 +548,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
     if (s.mag_cand_s >= params_.mag_new_field_s) {
       s.mag_ref_norm_uT = s.mag_cand_norm_uT;
       s.mag_ref_dip_rad = s.mag_cand_dip_rad;
-      s.mag_ref_heading_rad = field_heading(s.mag_cand_field_world_uT);
+      set_mag_ref_heading(field_heading(s.mag_cand_field_world_uT));
       s.mag_ref_is_home = false;
       s.mag_cand_s = 0.0;
       s.mag_undisturbed_s = params_.mag_min_undisturbed_s;
@@ -549,11 +575,13 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   }
   if (s.mag_disturbed || s.mag_undisturbed_s < params_.mag_min_undisturbed_s) return false;
 
-  const double innov = wrap_pi(field_heading(m_w) - s.mag_ref_heading_rad);
+  // field_heading(m_w) − reference, as the heading of the field turned back by the reference.
+  const double innov = atan2_near_zero(m_w.x() * s.mag_ref_heading_cos - m_w.y() * s.mag_ref_heading_sin,
+                                       m_w.y() * s.mag_ref_heading_cos + m_w.x() * s.mag_ref_heading_sin);
   const double h_safe = std::max(h, 1.0);
   const double tan_dip2 = std::min((m_w.z() * m_w.z()) / (h_safe * h_safe), 100.0);
   // Tilt uncertainty leaks into the horizontal projection by tan(dip).
-  const double timing_std = params_.mag_timing_s * s.rate_radps.norm();
+  const double timing_std = params_.mag_timing_s * s.rate_norm_radps;
   const double model_std = s.mag_model_std_now_rad;
   const double r = var / (h_safe * h_safe) + model_std * model_std +
                    tan_dip2 * 0.5 * (s.P(0, 0) + s.P(1, 1)) + timing_std * timing_std;
@@ -640,7 +668,7 @@ void AttitudeEkf::update(const BoardSample& sample) {
     }
   }
   // Before the first attitude: the rate initialise() judges the first sample by.
-  if (!s.initialised && sample.has_gyro && finite3(sample.gyro_radps)) s.rate_radps = sample.gyro_radps - s.gyro_bias_radps;
+  if (!s.initialised && sample.has_gyro && finite3(sample.gyro_radps)) set_rate(sample.gyro_radps - s.gyro_bias_radps);
   if (sample.has_accel) {
     if (!s.initialised && sample.has_mag) {
       const double n = sample.accel_mps2.norm();

@@ -239,6 +239,7 @@ struct AttitudeEkfState {
   double lin_phi_dt_s = 0.0;
   double lin_phi = 1.0;
   Vec3 rate_radps = Vec3::Zero();  // last bias-corrected rate, board axes
+  double rate_norm_radps = 0.0;    // |rate_radps|, which three noise terms need
   double t_s = 0.0;       // time of the last sample seen by update(BoardSample)
   bool has_time = false;
   bool initialised = false;
@@ -287,6 +288,7 @@ struct AttitudeEkfState {
   double mag_ref_norm_uT = 0.0;
   double mag_ref_dip_rad = 0.0;
   double mag_ref_heading_rad = 0.0;  // direction of the horizontal field, clockwise from y
+  double mag_ref_heading_sin = 0.0, mag_ref_heading_cos = 1.0;  // of mag_ref_heading_rad
   bool mag_ref_is_home = true;       // the reference the heading was initialised on
   double mag_home_norm_uT = 0.0;
   double mag_home_dip_rad = 0.0;
@@ -371,6 +373,8 @@ class AttitudeEkf {
   Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
   void update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var);
   void initialise_heading(const Vec3& field_world_uT);
+  void set_rate(const Vec3& rate_radps);
+  void set_mag_ref_heading(double heading_rad);
 
   AttitudeEkfParams params_;
   AttitudeEkfState state_;

@@ -100,6 +100,7 @@ TEST(ConfigContract, MinimalExampleLoadsWithMpu9250Defaults) {
   EXPECT_EQ(c.sampler.publisher_priority, 0);
   EXPECT_TRUE(c.sampler.lock_memory);
   EXPECT_EQ(c.sampler.cpu, -1);
+  EXPECT_EQ(c.sampler.publisher_cpu, -1);
   EXPECT_EQ(c.sampler.queue_capacity, 256);
   EXPECT_FALSE(c.sampler.data_ready_mode);
   EXPECT_EQ(c.dds.domain_id, 0);

@@ -16,6 +16,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -231,6 +232,47 @@ TEST(DaemonProcess, BadConfigExits78WithFileAndLine) {
   EXPECT_EQ(log.rfind(config + ":" + std::to_string(line) + ":", 0), 0u) << log;
   EXPECT_NE(log.find("enu"), std::string::npos) << "the allowed values: " << log;
   EXPECT_NE(log.find("world_frame"), std::string::npos) << log;
+}
+
+// The daemon's threads by name (/proc/PID/task/*/comm) with the CPUs each may run on.
+std::vector<std::pair<std::string, std::string>> threads_and_cpus(pid_t pid) {
+  std::vector<std::pair<std::string, std::string>> out;
+  const fs::path tasks = "/proc/" + std::to_string(pid) + "/task";
+  std::error_code ec;
+  for (const auto& task : fs::directory_iterator(tasks, ec)) {
+    std::string name = read_text(task.path() / "comm");
+    while (!name.empty() && name.back() == '\n') name.pop_back();
+    std::string cpus;
+    std::istringstream status(read_text(task.path() / "status"));
+    for (std::string line; std::getline(status, line);) {
+      if (line.rfind("Cpus_allowed_list:", 0) == 0) cpus = line.substr(line.find_first_not_of(" \t", 18));
+    }
+    out.emplace_back(name, cpus);
+  }
+  return out;
+}
+
+TEST(DaemonProcess, ThreadsAreNamedAndTheSamplerAndPublisherRunOnTheirConfiguredCpu) {
+  // CPU 0 exists everywhere; the control thread is left to the scheduler (all CPUs).
+  TempDir dir("imu-daemon-test");
+  Daemon daemon(dir, 78, {"sampler.cpu=0", "sampler.publisher_cpu=0"});
+  ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
+  std::string all_cpus;
+  {
+    std::istringstream status(read_text("/proc/self/status"));
+    for (std::string line; std::getline(status, line);)
+      if (line.rfind("Cpus_allowed_list:", 0) == 0) all_cpus = line.substr(line.find_first_not_of(" \t", 18));
+  }
+  std::map<std::string, std::string> cpus_by_name;
+  for (const auto& [name, cpus] : threads_and_cpus(daemon.pid())) cpus_by_name[name] = cpus;
+  ASSERT_TRUE(cpus_by_name.count("imu-sampler")) << daemon.log();
+  ASSERT_TRUE(cpus_by_name.count("imu-publisher"));
+  ASSERT_TRUE(cpus_by_name.count("imu-control"));
+  EXPECT_EQ(cpus_by_name["imu-sampler"], "0");
+  EXPECT_EQ(cpus_by_name["imu-publisher"], "0");
+  EXPECT_EQ(cpus_by_name["imu-control"], all_cpus);
+  EXPECT_EQ(daemon.log().find("cannot pin"), std::string::npos) << daemon.log();
+  EXPECT_EQ(daemon.terminate(), 0);
 }
 
 TEST(DaemonProcess, RateTheBusCannotCarryIsRefusedWithTheArithmetic) {

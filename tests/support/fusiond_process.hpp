@@ -60,6 +60,7 @@ class FusiondProcess {
     return reply.value("result", nlohmann::json::object());
   }
 
+  pid_t pid() const { return process_.pid(); }
   void signal(int sig) { ::kill(process_.pid(), sig); }
   // Sends SIGTERM and waits (bounded); returns the exit code (-1: did not exit, 128+N: signal
   // N) and the time it took.

@@ -3,7 +3,12 @@
 //
 //   service_benchmark [--seconds 20] [--rate 100 --rate 280 ...] [--fusiond PATH] [--config FILE]
 //                     [--subscriber-priority N] [--set KEY=VALUE ...]   (--set goes to the daemon)
+//                     [--repeat N] [--pinned-cpu CPU|-1]
 //
+// Each rate runs twice: threads where the scheduler puts them ("any"), and with the sampler
+// and the publisher pinned to one CPU (default the last; -1 leaves that row out). --repeat N
+// alternates the two N times and prints the medians: this machine's noise is larger than the
+// difference, so only figures from one run are compared.
 // Per rate it starts the daemon (own temp state dir, socket and DDS domain), waits for it to
 // publish, then for the window measures:
 //   CPU      the daemon's threads' time on a CPU over the window (/proc/PID/task/*/schedstat,
@@ -37,6 +42,7 @@
 #include <fcntl.h>
 
 #include <algorithm>
+#include <map>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -114,13 +120,22 @@ double quantile(std::vector<double> v, double q) {
 // sampler) and signals an eventfd, the other (normal scheduling, as the publisher) polls it
 // and reads — for `seconds`. Returns their CPU time as a fraction of one core. On a VM a
 // wake-up costs far more than on bare metal; this line says how much of CPU_% is that.
-double handoff_floor_fraction(double rate_hz, double seconds) {
+void pin_to(int cpu) {
+  if (cpu < 0) return;
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(static_cast<unsigned>(cpu), &set);
+  pthread_setaffinity_np(pthread_self(), sizeof set, &set);
+}
+
+double handoff_floor_fraction(double rate_hz, double seconds, int cpu) {
   const int efd = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   if (efd < 0) return 0.0;
   std::atomic<bool> stop{false};
   std::atomic<pid_t> tids[2] = {0, 0};
   std::thread timer([&] {
     tids[0] = static_cast<pid_t>(::syscall(SYS_gettid));
+    pin_to(cpu);
     sched_param param{};
     param.sched_priority = 50;
     pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
@@ -138,6 +153,7 @@ double handoff_floor_fraction(double rate_hz, double seconds) {
   });
   std::thread consumer([&] {
     tids[1] = static_cast<pid_t>(::syscall(SYS_gettid));
+    pin_to(cpu);
     sched_param param{};
     pthread_setschedparam(pthread_self(), SCHED_OTHER, &param);
     while (!stop.load()) {
@@ -315,6 +331,9 @@ int main(int argc, char** argv) {
   std::string fusiond = IMU_FUSIOND_PATH;
   std::string config_path = std::string(IMU_SOURCE_DIR) + "/config/sim.yaml";
   int subscriber_priority = 20;
+  int repeat = 1;
+  const long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+  int pinned_cpu = cpus > 1 ? static_cast<int>(cpus - 1) : -1;  // the last CPU; -1: no pinned rows
   std::vector<std::string> sets;  // --set KEY=VALUE passed on to the daemon
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -325,9 +344,11 @@ int main(int argc, char** argv) {
     else if (a == "--config" && has_value) config_path = argv[++i];
     else if (a == "--subscriber-priority" && has_value) subscriber_priority = std::atoi(argv[++i]);
     else if (a == "--set" && has_value) sets.push_back(argv[++i]);
+    else if (a == "--repeat" && has_value) repeat = std::max(1, std::atoi(argv[++i]));
+    else if (a == "--pinned-cpu" && has_value) pinned_cpu = std::atoi(argv[++i]);
     else {
       std::fprintf(stderr, "usage: service_benchmark [--seconds S] [--rate HZ ...] [--fusiond PATH] [--config FILE] "
-                           "[--subscriber-priority 0..99] [--set KEY=VALUE ...]\n");
+                           "[--subscriber-priority 0..99] [--set KEY=VALUE ...] [--repeat N] [--pinned-cpu CPU|-1]\n");
       return 2;
     }
   }
@@ -355,30 +376,75 @@ int main(int argc, char** argv) {
   }
   std::printf("service_benchmark: %s on %s, %.0f s per rate, 4 simulated MPU-9250 at 400 kHz, subscriber %s\n",
               fusiond.c_str(), config_path.c_str(), seconds, subscriber_scheduling.c_str());
-  std::printf("%8s %8s %8s %9s %8s %9s | %9s %9s %9s | %9s %9s %9s | %8s %6s %6s %6s\n", "rate_Hz", "CPU_%",
+  std::printf("%8s %6s %8s %8s %9s %8s %9s | %9s %9s %9s | %9s %9s %9s | %8s %6s %6s %6s\n", "rate_Hz", "cpus", "CPU_%",
               "sim_%", "net_%", "floor_%", "RSS_MiB", "lat_p50", "lat_p99", "lat_max", "jit_p50", "jit_p99", "jit_max", "received",
               "lost", "drops", "ovrun");
   int failures = 0;
   int domain = 120;
+  // Each rate as configured (threads anywhere) and, with --pinned-cpu, with the sampler and the
+  // publisher on one CPU (sampler.cpu = sampler.publisher_cpu); --repeat alternates the two so
+  // that both see the same machine, and the medians close the table.
+  struct Layout {
+    std::string name;
+    int cpu;
+  };
+  std::vector<Layout> layouts = {{"any", -1}};
+  if (pinned_cpu >= 0) layouts.push_back({"cpu" + std::to_string(pinned_cpu), pinned_cpu});
+  std::map<std::pair<double, std::string>, std::vector<Result>> runs;
   for (const double rate : rates) {
     const double sim_pct = 100.0 * simulation_cpu_fraction(config, rate);
-    Result r = measure(fusiond, config_path, sets, rate, seconds, domain++);
-    r.sim_pct = sim_pct;
-    r.floor_pct = 100.0 * handoff_floor_fraction(rate, std::min(seconds, 10.0));
-    if (!r.ok) {
-      std::printf("%8.0f  FAILED: %s\n", rate, r.error.c_str());
-      ++failures;
-      continue;
+    for (int k = 0; k < repeat; ++k) {
+      for (std::size_t j = 0; j < layouts.size(); ++j) {
+        const Layout& layout = layouts[(j + static_cast<std::size_t>(k)) % layouts.size()];
+        std::vector<std::string> run_sets = sets;
+        if (layout.cpu >= 0) {
+          run_sets.push_back("sampler.cpu=" + std::to_string(layout.cpu));
+          run_sets.push_back("sampler.publisher_cpu=" + std::to_string(layout.cpu));
+        }
+        Result r = measure(fusiond, config_path, run_sets, rate, seconds, domain++);
+        if (domain > 139) domain = 120;
+        r.sim_pct = sim_pct;
+        r.floor_pct = 100.0 * handoff_floor_fraction(rate, std::min(seconds, 10.0), layout.cpu);
+        if (!r.ok) {
+          std::printf("%8.0f %6s  FAILED: %s\n", rate, layout.name.c_str(), r.error.c_str());
+          ++failures;
+          continue;
+        }
+        std::printf("%8.0f %6s %8.2f %8.2f %9.2f %8.2f %9.1f | %7.0fus %7.0fus %7.0fus | %7.0fus %7.0fus %7.0fus | "
+                    "%8lld %6lld %6lld %6lld\n",
+                    r.rate_hz, layout.name.c_str(), r.cpu_pct, r.sim_pct, r.cpu_pct - r.sim_pct, r.floor_pct,
+                    r.rss_mib, r.lat_p50_us, r.lat_p99_us, r.lat_max_us, r.jit_p50_us, r.jit_p99_us, r.jit_max_us,
+                    r.received, r.lost, r.queue_drops, r.overruns);
+        std::fflush(stdout);
+        runs[{rate, layout.name}].push_back(r);
+      }
     }
-    std::printf("%8.0f %8.2f %8.2f %9.2f %8.2f %9.1f | %7.0fus %7.0fus %7.0fus | %7.0fus %7.0fus %7.0fus | %8lld "
-                "%6lld %6lld %6lld\n",
-                r.rate_hz, r.cpu_pct, r.sim_pct, r.cpu_pct - r.sim_pct, r.floor_pct, r.rss_mib, r.lat_p50_us, r.lat_p99_us,
-                r.lat_max_us, r.jit_p50_us, r.jit_p99_us, r.jit_max_us, r.received, r.lost, r.queue_drops,
-                r.overruns);
+  }
+  if (repeat > 1) {
+    std::printf("medians of %d runs each:\n", repeat);
+    for (const double rate : rates) {
+      for (const Layout& layout : layouts) {
+        const auto& rs = runs[{rate, layout.name}];
+        if (rs.empty()) continue;
+        auto med = [&](double Result::*field) {
+          std::vector<double> v;
+          for (const Result& r : rs) v.push_back(r.*field);
+          return quantile(v, 0.5);
+        };
+        std::vector<double> net;
+        for (const Result& r : rs) net.push_back(r.cpu_pct - r.sim_pct);
+        std::printf("%8.0f %6s  CPU %6.2f %%  net %6.2f %%  floor %6.2f %%  latency p50 %5.0f us p99 %6.0f us  jitter p99 "
+                    "%5.0f us\n",
+                    rate, layout.name.c_str(), med(&Result::cpu_pct), quantile(net, 0.5), med(&Result::floor_pct),
+                    med(&Result::lat_p50_us), med(&Result::lat_p99_us), med(&Result::jit_p99_us));
+      }
+    }
   }
   std::printf("CPU_%% = the daemon's threads' time on a CPU (schedstat, exact), user and kernel, %% of one core.\n"
               "net_%% = daemon CPU − simulation CPU: what the service costs beyond the simulated chips.\n"
               "floor_%% = two bare threads doing only the sampler-to-publisher hand-off at that rate (timer\n"
-              "wake-up, eventfd, poll): what any such service pays on this machine before doing any work.\n");
+              "wake-up, eventfd, poll): what any such service pays on this machine before doing any work.\n"
+              "cpus = where the sampler and the publisher run: any (the scheduler's choice), or cpuN (both\n"
+              "pinned there: sampler.cpu and sampler.publisher_cpu); the floor is measured the same way.\n");
   return failures == 0 ? 0 : 1;
 }
