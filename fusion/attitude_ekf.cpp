@@ -128,14 +128,8 @@ void AttitudeEkf::initialise_heading(const Vec3& field_world_uT) {
   const double home_heading = params_.declination_rad;
   const double delta = wrap_pi(field_heading(field_world_uT) - home_heading);
   s.q_enu_from_board = (quat_about_z(delta) * s.q_enu_from_board).normalized();
-  s.P.row(2).setZero();
-  s.P.col(2).setZero();
   const Vec3 m_w = quat_about_z(delta) * field_world_uT;
-  // A tilt error leaks into the horizontal projection of the field by tan(dip).
-  const double h_init = std::max(std::hypot(m_w.x(), m_w.y()), 1.0);
-  const double tan_dip2_init = std::min((m_w.z() * m_w.z()) / (h_init * h_init), 100.0);
-  s.P(2, 2) = params_.init_heading_std_rad * params_.init_heading_std_rad +
-              tan_dip2_init * 0.5 * (s.P(0, 0) + s.P(1, 1));
+  set_snapped_heading_covariance(m_w, params_.init_heading_std_rad * params_.init_heading_std_rad);
   const double norm = m_w.norm();
   const double dip = std::atan2(-m_w.z(), std::hypot(m_w.x(), m_w.y()));
   if (!s.mag_ref_valid) {
@@ -156,6 +150,34 @@ void AttitudeEkf::initialise_heading(const Vec3& field_world_uT) {
   s.mag_cand_s = 0.0;
   s.mag_disturbed = false;
   s.heading_initialised = true;
+}
+
+Eigen::Vector2d AttitudeEkf::heading_tilt_coupling(const Vec3& m_w) const {
+  // ∂(field heading)/∂(tilt error) = (−m_x·m_z, −m_y·m_z)/h², tan(dip) capped at 10 (a field
+  // near vertical says little about heading).
+  const double h2 = std::max(m_w.x() * m_w.x() + m_w.y() * m_w.y(), 1.0);
+  const double cap = std::min(1.0, 10.0 * std::sqrt(h2) / std::max(std::abs(m_w.z()), 1e-12));
+  const double zs = -cap * m_w.z() / h2;
+  return Eigen::Vector2d(zs * m_w.x(), zs * m_w.y());
+}
+
+void AttitudeEkf::set_snapped_heading_covariance(const Vec3& field_world_uT, double heading_noise_var) {
+  // The heading was just set from the field through the estimated tilt, so its error is the
+  // tilt error seen through the field, −h·δθ_tilt, plus the field's own noise. Said in P
+  // (mag_tilt_in_model), the next heading update sees only noise, and a tilt correction
+  // corrects the heading with it. Otherwise: independent, with the tilt variance added.
+  AttitudeEkfState& s = state_;
+  const Eigen::Vector2d h = heading_tilt_coupling(field_world_uT);
+  s.P.row(2).setZero();
+  s.P.col(2).setZero();
+  if (params_.mag_tilt_in_model) {
+    const EkfVec row = -(h.x() * s.P.col(0) + h.y() * s.P.col(1));
+    s.P.col(2) = row;
+    s.P.row(2) = row.transpose();
+    s.P(2, 2) = heading_noise_var + h.dot(s.P.topLeftCorner<2, 2>() * h);
+  } else {
+    s.P(2, 2) = heading_noise_var + h.squaredNorm() * 0.5 * (s.P(0, 0) + s.P(1, 1));
+  }
 }
 
 void AttitudeEkf::set_rate(const Vec3& rate_radps) {
@@ -580,12 +602,21 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
                                        m_w.y() * s.mag_ref_heading_cos + m_w.x() * s.mag_ref_heading_sin);
   const double h_safe = std::max(h, 1.0);
   const double tan_dip2 = std::min((m_w.z() * m_w.z()) / (h_safe * h_safe), 100.0);
-  // Tilt uncertainty leaks into the horizontal projection by tan(dip).
   const double timing_std = params_.mag_timing_s * s.rate_norm_radps;
   const double model_std = s.mag_model_std_now_rad;
-  const double r = var / (h_safe * h_safe) + model_std * model_std +
-                   tan_dip2 * 0.5 * (s.P(0, 0) + s.P(1, 1)) + timing_std * timing_std;
-  const double S = s.P(2, 2) + r;
+  double r = var / (h_safe * h_safe) + model_std * model_std + timing_std * timing_std;
+  // Tilt errors leak into the horizontal projection by tan(dip): H = [h_x, h_y, 1, 0…].
+  double h_x = 0.0, h_y = 0.0;
+  EkfVec p = s.P.col(2);  // P·Hᵀ
+  if (params_.mag_tilt_in_model) {
+    const Eigen::Vector2d coupling = heading_tilt_coupling(m_w);
+    h_x = coupling.x();
+    h_y = coupling.y();
+    p.noalias() += h_x * s.P.col(0) + h_y * s.P.col(1);
+  } else {
+    r += tan_dip2 * 0.5 * (s.P(0, 0) + s.P(1, 1));
+  }
+  const double S = p[2] + h_x * p[0] + h_y * p[1] + r;
   if (innov * innov > params_.mag_gate_chi2 * S) {
     s.mag_gated_s += dt;
     if (s.mag_gated_s > params_.mag_reacquire_s) {
@@ -593,9 +624,8 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
       // wrong. Re-acquire it from the field against the current reference; a counted jump.
       const double delta = innov;
       s.q_enu_from_board = (quat_about_z(delta) * s.q_enu_from_board).normalized();
-      s.P.row(2).setZero();
-      s.P.col(2).setZero();
-      s.P(2, 2) = params_.mag_reacquire_std_rad * params_.mag_reacquire_std_rad;
+      set_snapped_heading_covariance(quat_about_z(delta) * m_w,
+                                     params_.mag_reacquire_std_rad * params_.mag_reacquire_std_rad);
       s.mag_gated_s = 0.0;
       ++s.reset_counter;
     }
@@ -604,7 +634,6 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   s.mag_gated_s = 0.0;
   // Gain restricted to heading and bias (Schmidt-style); the Joseph form keeps P right for
   // the suboptimal gain: P' = P - k p^T - p k^T + S k k^T, p = P·H^T.
-  const EkfVec p = s.P.col(2);
   EkfVec k = p / S;
   k[0] = 0.0;
   k[1] = 0.0;

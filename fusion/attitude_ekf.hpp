@@ -151,6 +151,17 @@ struct AttitudeEkfParams {
   // Timing uncertainty between magnetometer and gyro (the AK8963 samples at 100 Hz and is
   // read late): a heading error of rate·this during turns.
   double mag_timing_s = 0.01;
+  // The heading a tilted estimate reads from the field is off by tan(dip) times the tilt error
+  // along the horizontal field. true: that dependence is in H (−m_x·m_z/h², −m_y·m_z/h², 1), so
+  // P learns how heading and tilt errors go together and a later tilt correction carries the
+  // heading with it (the gain on tilt stays zero: the field never corrects tilt). false: the
+  // tilt variance is added to the noise instead (tan²dip·(P_xx + P_yy)/2).
+  // Measured (2026-12-15): BROAD 1.705° → 1.612° (heading 1.482° → 1.352°), simulated 4-sensor
+  // board rest/moderate/fast 0.027/1.005/1.091° → 0.035/0.990/1.081°. But a static board started
+  // from its first sample shows a 5–8° transient in the first 1.5 s: the heading update's bias
+  // gain, through the tilt–bias covariance, runs the bias away until rest detection catches it
+  // (test AttitudeEkf.StaticBoardIsRightFromTheFirstSampleAndStays). Off until that is understood.
+  bool mag_tilt_in_model = false;
   // Age of a magnetometer sample relative to the gyro sample it arrives with: the field is
   // rotated back by rate·delay before use. The AK8963 in an MPU-9250 measures at 100 Hz and is
   // read through the MPU's I2C master (sample-and-hold: mean age ≈ 5 ms, plus conversion and
@@ -374,6 +385,10 @@ class AttitudeEkf {
   void update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var);
   void initialise_heading(const Vec3& field_world_uT);
   void set_rate(const Vec3& rate_radps);
+  // (∂heading/∂tilt_x, ∂heading/∂tilt_y) of the field heading for the world field m_w.
+  Eigen::Vector2d heading_tilt_coupling(const Vec3& field_world_uT) const;
+  // Row and column 2 of P after the heading has been set from the field.
+  void set_snapped_heading_covariance(const Vec3& field_world_uT, double heading_noise_var);
   void set_mag_ref_heading(double heading_rad);
 
   AttitudeEkfParams params_;

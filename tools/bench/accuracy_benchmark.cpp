@@ -104,7 +104,7 @@ double thread_cpu_s() {
 int usage() {
   std::fprintf(stderr,
                "usage: accuracy_benchmark [--data DIR] [--trial SUBSTRING] [--set NAME=VALUE ...] "
-               "[--list-params]\n");
+               "[--mag-corrects-bias 0|1] [--mag-tilt-in-model 0|1] [--list-params]\n");
   return 2;
 }
 
@@ -125,6 +125,8 @@ int main(int argc, char** argv) {
       return 0;
     } else if (arg == "--mag-corrects-bias" && i + 1 < argc) {
       params.mag_corrects_bias = std::atoi(argv[++i]) != 0;
+    } else if (arg == "--mag-tilt-in-model" && i + 1 < argc) {
+      params.mag_tilt_in_model = std::atoi(argv[++i]) != 0;
     } else if (arg == "--set" && i + 1 < argc) {
       const std::string kv = argv[++i];
       const auto eq = kv.find('=');

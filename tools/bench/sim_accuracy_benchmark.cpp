@@ -102,6 +102,7 @@ constexpr NamedParam kParams[] = {
 std::vector<std::pair<const NamedParam*, double>> g_overrides;
 int g_mag_corrects_bias = -1;  // -1: default
 int g_mag_vertical_bias = -1;  // -1: default
+int g_mag_tilt_in_model = -1;  // -1: default
 
 // --set array.NAME=VALUE: array parameter overrides (experiments).
 struct NamedArrayParam {
@@ -127,6 +128,7 @@ void tune(imu::fusion::BoardEstimatorParams& p) {
   for (const auto& [param, value] : g_array_overrides) param->apply(p.array, value);
   if (g_mag_corrects_bias >= 0) p.ekf.mag_corrects_bias = g_mag_corrects_bias != 0;
   if (g_mag_vertical_bias >= 0) p.ekf.mag_corrects_vertical_bias_when_steady = g_mag_vertical_bias != 0;
+  if (g_mag_tilt_in_model >= 0) p.ekf.mag_tilt_in_model = g_mag_tilt_in_model != 0;
 }
 
 double thread_cpu_s() {
@@ -409,6 +411,10 @@ int main(int argc, char** argv) {
       bool found = false;
       if (key == "mag_corrects_bias") {
         g_mag_corrects_bias = value != 0.0 ? 1 : 0;
+        found = true;
+      }
+      if (key == "mag_tilt_in_model") {
+        g_mag_tilt_in_model = value != 0.0 ? 1 : 0;
         found = true;
       }
       if (key == "mag_corrects_vertical_bias_when_steady") {
