@@ -8,6 +8,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <string>
 
 namespace imu::daemon {
@@ -24,5 +25,19 @@ bool parse_control_request(const std::string& line, nlohmann::json& request, Con
 
 nlohmann::json make_control_reply(const nlohmann::json& id, const nlohmann::json& result);
 nlohmann::json make_control_error(const nlohmann::json& id, const ControlError& error);
+
+// The rate limit of control requests (socket clients, DDS): at most `max_per_second` in a
+// window that opens with the first request after the last one closed. Every call counts.
+struct ControlRateWindow {
+  std::chrono::steady_clock::time_point start{};
+  int requests = 0;
+  bool admit(std::chrono::steady_clock::time_point now, int max_per_second) {
+    if (now - start >= std::chrono::seconds(1)) {
+      start = now;
+      requests = 0;
+    }
+    return ++requests <= max_per_second;
+  }
+};
 
 }  // namespace imu::daemon

@@ -53,8 +53,7 @@ bool write_all(int fd, const std::string& data) {
 struct Client {
   int fd = -1;
   std::string buffer;
-  std::chrono::steady_clock::time_point window_start{};
-  int window_requests = 0;
+  ControlRateWindow rate;
   bool close_after_write = false;
 };
 
@@ -187,13 +186,8 @@ void ControlServer::run() {
            newline = client.buffer.find('\n')) {
         const std::string line = client.buffer.substr(0, newline);
         client.buffer.erase(0, newline + 1);
-        const auto now = std::chrono::steady_clock::now();
-        if (now - client.window_start >= std::chrono::seconds(1)) {
-          client.window_start = now;
-          client.window_requests = 0;
-        }
         std::string reply;
-        if (++client.window_requests > options_.max_requests_per_second) {
+        if (!client.rate.admit(std::chrono::steady_clock::now(), options_.max_requests_per_second)) {
           rejected_.fetch_add(1);
           reply = make_control_error(nullptr, {"rate_limited", "more than " +
                                                                    std::to_string(options_.max_requests_per_second) +

@@ -70,12 +70,7 @@ nlohmann::json DdsCommandBridge::reply_to(const std::string& request_id, const s
     return make_control_error(id, {"too_large", "arguments_json exceeds " + std::to_string(options_.max_request_bytes) +
                                                     " bytes"});
   }
-  const auto now = std::chrono::steady_clock::now();
-  if (now - window_start_ >= std::chrono::seconds(1)) {
-    window_start_ = now;
-    window_requests_ = 0;
-  }
-  if (++window_requests_ > options_.max_requests_per_second) {
+  if (!rate_.admit(std::chrono::steady_clock::now(), options_.max_requests_per_second)) {
     refused_.fetch_add(1);
     return make_control_error(id, {"rate_limited", "more than " + std::to_string(options_.max_requests_per_second) +
                                                        " DDS requests per second"});

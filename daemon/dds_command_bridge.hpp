@@ -7,7 +7,6 @@
 #pragma once
 
 #include <atomic>
-#include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -17,6 +16,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "daemon/control_protocol.hpp"
 #include "daemon/dds_entities.hpp"
 
 namespace imu::daemon {
@@ -55,8 +55,7 @@ class DdsCommandBridge {
   dds_entity_t reader_ = 0, writer_ = 0, waitset_ = 0, stop_ = 0;
   std::atomic<bool> running_{true};
   std::atomic<std::uint64_t> executed_{0}, refused_{0};
-  std::chrono::steady_clock::time_point window_start_{};  // rate window, bridge thread only
-  int window_requests_ = 0;
+  ControlRateWindow rate_;  // bridge thread only
   std::thread thread_;
 };
 
