@@ -601,20 +601,19 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   const double innov = atan2_near_zero(m_w.x() * s.mag_ref_heading_cos - m_w.y() * s.mag_ref_heading_sin,
                                        m_w.y() * s.mag_ref_heading_cos + m_w.x() * s.mag_ref_heading_sin);
   const double h_safe = std::max(h, 1.0);
-  const double tan_dip2 = std::min((m_w.z() * m_w.z()) / (h_safe * h_safe), 100.0);
   const double timing_std = params_.mag_timing_s * s.rate_norm_radps;
   const double model_std = s.mag_model_std_now_rad;
   double r = var / (h_safe * h_safe) + model_std * model_std + timing_std * timing_std;
   // Tilt errors leak into the horizontal projection by tan(dip): H = [h_x, h_y, 1, 0…].
+  const Eigen::Vector2d coupling = heading_tilt_coupling(m_w);
   double h_x = 0.0, h_y = 0.0;
   EkfVec p = s.P.col(2);  // P·Hᵀ
   if (params_.mag_tilt_in_model) {
-    const Eigen::Vector2d coupling = heading_tilt_coupling(m_w);
     h_x = coupling.x();
     h_y = coupling.y();
     p.noalias() += h_x * s.P.col(0) + h_y * s.P.col(1);
   } else {
-    r += tan_dip2 * 0.5 * (s.P(0, 0) + s.P(1, 1));
+    r += coupling.squaredNorm() * 0.5 * (s.P(0, 0) + s.P(1, 1));  // tan²(dip), capped
   }
   const double S = p[2] + h_x * p[0] + h_y * p[1] + r;
   if (innov * innov > params_.mag_gate_chi2 * S) {
