@@ -69,7 +69,6 @@ dds_return_t dds_check(dds_return_t rc, const std::string& what) {
   return rc;
 }
 
-
 dds_qos_t* make_stream_writer_qos() {
   return make_qos(DDS_RELIABILITY_RELIABLE, DDS_MSECS(5), DDS_DURABILITY_VOLATILE, 10);
 }

@@ -234,6 +234,15 @@ TEST(DaemonProcess, BadConfigExits78WithFileAndLine) {
   EXPECT_NE(log.find("world_frame"), std::string::npos) << log;
 }
 
+// The Cpus_allowed_list of a /proc status file ("0", "0-1", ...).
+std::string cpus_allowed(const fs::path& status_file) {
+  std::istringstream status(read_text(status_file));
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("Cpus_allowed_list:", 0) == 0) return line.substr(line.find_first_not_of(" \t", 18));
+  }
+  return "";
+}
+
 // The daemon's threads by name (/proc/PID/task/*/comm) with the CPUs each may run on.
 std::vector<std::pair<std::string, std::string>> threads_and_cpus(pid_t pid) {
   std::vector<std::pair<std::string, std::string>> out;
@@ -242,12 +251,7 @@ std::vector<std::pair<std::string, std::string>> threads_and_cpus(pid_t pid) {
   for (const auto& task : fs::directory_iterator(tasks, ec)) {
     std::string name = read_text(task.path() / "comm");
     while (!name.empty() && name.back() == '\n') name.pop_back();
-    std::string cpus;
-    std::istringstream status(read_text(task.path() / "status"));
-    for (std::string line; std::getline(status, line);) {
-      if (line.rfind("Cpus_allowed_list:", 0) == 0) cpus = line.substr(line.find_first_not_of(" \t", 18));
-    }
-    out.emplace_back(name, cpus);
+    out.emplace_back(name, cpus_allowed(task.path() / "status"));
   }
   return out;
 }
@@ -257,12 +261,7 @@ TEST(DaemonProcess, ThreadsAreNamedAndTheSamplerAndPublisherRunOnTheirConfigured
   TempDir dir("imu-daemon-test");
   Daemon daemon(dir, 78, {"sampler.cpu=0", "sampler.publisher_cpu=0"});
   ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
-  std::string all_cpus;
-  {
-    std::istringstream status(read_text("/proc/self/status"));
-    for (std::string line; std::getline(status, line);)
-      if (line.rfind("Cpus_allowed_list:", 0) == 0) all_cpus = line.substr(line.find_first_not_of(" \t", 18));
-  }
+  const std::string all_cpus = cpus_allowed("/proc/self/status");
   std::map<std::string, std::string> cpus_by_name;
   for (const auto& [name, cpus] : threads_and_cpus(daemon.pid())) cpus_by_name[name] = cpus;
   ASSERT_TRUE(cpus_by_name.count("imu-sampler")) << daemon.log();

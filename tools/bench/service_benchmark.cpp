@@ -61,6 +61,7 @@
 #include "daemon/config.hpp"
 #include "daemon/control_server.hpp"
 #include "daemon/dds_reader.hpp"
+#include "daemon/realtime.hpp"
 #include "daemon/service.hpp"
 #include "hal/bus_timing.hpp"
 #include "hal/clock.hpp"
@@ -120,14 +121,6 @@ double quantile(std::vector<double> v, double q) {
 // sampler) and signals an eventfd, the other (normal scheduling, as the publisher) polls it
 // and reads — for `seconds`. Returns their CPU time as a fraction of one core. On a VM a
 // wake-up costs far more than on bare metal; this line says how much of CPU_% is that.
-void pin_to(int cpu) {
-  if (cpu < 0) return;
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  CPU_SET(static_cast<unsigned>(cpu), &set);
-  pthread_setaffinity_np(pthread_self(), sizeof set, &set);
-}
-
 double handoff_floor_fraction(double rate_hz, double seconds, int cpu) {
   const int efd = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   if (efd < 0) return 0.0;
@@ -135,10 +128,9 @@ double handoff_floor_fraction(double rate_hz, double seconds, int cpu) {
   std::atomic<pid_t> tids[2] = {0, 0};
   std::thread timer([&] {
     tids[0] = static_cast<pid_t>(::syscall(SYS_gettid));
-    pin_to(cpu);
-    sched_param param{};
-    param.sched_priority = 50;
-    pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
+    std::vector<std::string> ignored;  // a refusal leaves normal scheduling, as in the daemon
+    daemon::pin_current_thread(cpu, "hand-off timer", ignored);
+    daemon::set_current_thread_fifo(50, "hand-off timer", ignored);
     const auto period_ns = static_cast<std::int64_t>(1e9 / rate_hz);
     timespec next{};
     clock_gettime(CLOCK_MONOTONIC, &next);
@@ -153,7 +145,8 @@ double handoff_floor_fraction(double rate_hz, double seconds, int cpu) {
   });
   std::thread consumer([&] {
     tids[1] = static_cast<pid_t>(::syscall(SYS_gettid));
-    pin_to(cpu);
+    std::vector<std::string> ignored;
+    daemon::pin_current_thread(cpu, "hand-off consumer", ignored);
     sched_param param{};
     pthread_setschedparam(pthread_self(), SCHED_OTHER, &param);
     while (!stop.load()) {
