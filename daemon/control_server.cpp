@@ -167,7 +167,10 @@ void ControlServer::run() {
           write_all(fd, make_control_error(nullptr, {"busy", "too many control clients"}).dump() + "\n");
           ::close(fd);
         } else {
-          clients.push_back({fd, {}, std::chrono::steady_clock::now(), 0, false});
+          Client client;
+          client.fd = fd;
+          client.rate.start = std::chrono::steady_clock::now();
+          clients.push_back(std::move(client));
         }
       }
     }
