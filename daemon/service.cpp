@@ -76,12 +76,14 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   const auto& f = config.fusion;
   const int n = static_cast<int>(config.board.sensors.size());
   p.array.sensor_count = n;
+  double gyro_delay_sum_s = 0.0;
   for (int k = 0; k < n; ++k) {
     const SensorConfig& s = config.board.sensors[static_cast<std::size_t>(k)];
     const auto ku = static_cast<std::size_t>(k);
     p.array.geometry[ku].position_m = position_m(s);
     p.array.geometry[ku].R_board_from_sensor = R_board_from_sensor(s);
     const hal::Mpu9250Config chip = chip_config_from(s, f.rate_hz);
+    gyro_delay_sum_s += hal::gyro_group_delay_s(chip);
     const double gyro_density = s.noise.gyro_noise_density_dps_rthz.value_or(f.gyro_noise_density_dps_rthz);
     const double accel_density = s.noise.accel_noise_density_ug_rthz.value_or(f.accel_noise_density_ug_rthz);
     const double mag_noise = s.noise.mag_noise_uT.value_or(f.mag_noise_uT);
@@ -100,6 +102,9 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   p.array.readmit_s = fd.recovery_time_s;
 
   p.ekf.world_frame = f.world_frame;
+  // How old the combined gyro reading is: the chips' DLPF group delay (their mean, should the
+  // sensors differ). The simulated chips latch the truth of the latch instant: no delay.
+  p.ekf.gyro_delay_s = config.board.kind == BoardKind::simulated || n == 0 ? 0.0 : gyro_delay_sum_s / n;
   p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);
   p.ekf.init_bias_std_radps = fusion::deg_to_rad(f.gyro_bias_initial_sigma_dps);
   if (f.magnetic_rejection.enabled) {

@@ -327,17 +327,28 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   s.dt_since_mag_s += dt_s;
   if (dt_s > params_.max_gap_s && s.initialised) {
     s.lost = true;
+    s.last_gyro_valid = false;
     s.rest_time_s = 0.0;
     s.at_rest = false;
     return false;
   }
   if (!s.initialised || s.lost) {
     set_rate(gyro_radps - s.gyro_bias_radps);  // for initialise(): is the board turning?
+    s.last_gyro_valid = false;
     update_rest_gyro(gyro_radps, dt_s, var);
     return false;
   }
   set_rate(gyro_radps - s.gyro_bias_radps);
-  const Vec3 dtheta = s.rate_radps * dt_s;
+  Vec3 interval_rate = s.rate_radps;
+  if (params_.gyro_delay_s >= 0.0 && s.last_gyro_valid) {
+    // The reading is the rate gyro_delay_s before its timestamp; the step needs the rate at
+    // the middle of (t − dt, t]: along the line through the last two readings.
+    const double f = std::clamp((params_.gyro_delay_s - 0.5 * dt_s) / dt_s, -0.5, 1.0);
+    interval_rate += f * (gyro_radps - s.last_gyro_radps);
+  }
+  s.last_gyro_radps = gyro_radps;
+  s.last_gyro_valid = true;
+  const Vec3 dtheta = interval_rate * dt_s;
   s.q_enu_from_board = (s.q_enu_from_board * quat_exp(dtheta)).normalized();
 
   // Error dynamics in the world frame: dtheta' = dtheta - R·dbias·dt. With M = R·dt and

@@ -47,6 +47,15 @@ struct AttitudeEkfParams {
   // Unmodelled angle error per radian turned (scale factor and misalignment, ~0.5 % for an
   // uncalibrated MEMS gyro): process-noise std in rad/√rad, added as k²·|Δangle|.
   double gyro_rotation_noise_rad_rtrad = 0.001;
+  // Age of a gyro reading at its timestamp (the sensor's low-pass group delay). Each step turns
+  // by the rate at the middle of its interval, on the line through the last two readings; a
+  // reading taken as the rate of the whole interval that ends at it is half a step early,
+  // an attitude error of |ω|·dt/2 (1° at 200 °/s and 100 Hz). < 0: that simple rule.
+  // Default: BROAD's IMU, whose gyro lags its optical truth by 3.5–4.0 ms (cross-correlation
+  // over trials 02, 07, 21); BROAD 1.705° (simple rule) → 1.633°. The daemon sets the
+  // MPU-9250's DLPF delay (datasheet), and 0 for the simulated chips, which have none
+  // (simulated 4-sensor fast motion 1.091° → 0.506°).
+  double gyro_delay_s = 0.0035;
   // Turn-on bias uncertainty (1 sigma): MPU-9250 datasheet ±5 °/s → 3 °/s.
   double init_bias_std_radps = 0.05;
   // Biases are clamped to this: no MEMS gyro of the class has a larger one.
@@ -250,6 +259,8 @@ struct AttitudeEkfState {
   double lin_phi_dt_s = 0.0;
   double lin_phi = 1.0;
   Vec3 rate_radps = Vec3::Zero();  // last bias-corrected rate, board axes
+  Vec3 last_gyro_radps = Vec3::Zero();  // the reading predict() last integrated
+  bool last_gyro_valid = false;
   double rate_norm_radps = 0.0;    // |rate_radps|, which three noise terms need
   double t_s = 0.0;       // time of the last sample seen by update(BoardSample)
   bool has_time = false;

@@ -54,6 +54,10 @@ double gyro_bandwidth_hz(const Mpu9250Config& config) {
   return reg::kGyroDlpfBandwidthHz[static_cast<unsigned>(config.dlpf) & 7U];
 }
 
+double gyro_group_delay_s(const Mpu9250Config& config) {
+  return reg::kGyroDlpfDelayS[static_cast<unsigned>(config.dlpf) & 7U];
+}
+
 double accel_bandwidth_hz(const Mpu9250Config& config) {
   return reg::kAccelDlpfBandwidthHz[static_cast<unsigned>(config.dlpf) & 7U];
 }

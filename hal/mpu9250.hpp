@@ -61,6 +61,8 @@ std::error_code validate(const Mpu9250Config& config);
 double output_data_rate_hz(const Mpu9250Config& config);
 double gyro_bandwidth_hz(const Mpu9250Config& config);
 double accel_bandwidth_hz(const Mpu9250Config& config);
+// Age of a gyro reading at its latch instant (the DLPF's group delay, datasheet figure).
+double gyro_group_delay_s(const Mpu9250Config& config);
 
 // What one read produced, besides the values.
 struct Mpu9250Status {

@@ -90,6 +90,10 @@ inline constexpr double kGyroDlpfBandwidthHz[8] = {250.0, 184.0, 92.0, 41.0,
                                                    20.0,  10.0,  5.0,  3600.0};
 inline constexpr double kAccelDlpfBandwidthHz[8] = {218.1, 218.1, 99.0, 44.8,
                                                     21.2,  10.2,  5.05, 420.0};
+// Gyro group delay (s) per DLPF_CFG with FCHOICE_B = 00 (register map, CONFIG table): how
+// old a gyro reading is when it is latched.
+inline constexpr double kGyroDlpfDelayS[8] = {0.97e-3, 2.9e-3,  3.9e-3,   5.9e-3,
+                                              9.9e-3,  17.85e-3, 33.48e-3, 0.17e-3};
 
 }  // namespace imu::hal::mpu9250
 

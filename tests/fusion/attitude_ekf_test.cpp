@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <random>
@@ -153,6 +154,39 @@ TEST(AttitudeEkf, ConstantRateIntegratesExactlyWithIrregularSteps) {
   const Quat expected = q_start * quat_exp(w * total_s);
   EXPECT_LT(attitude_error(ekf.state().q_enu_from_board, expected).total_rad, 1e-9);
   EXPECT_GT(deg(w.norm() * total_s), 300.0);  // really turned a lot
+}
+
+// A rate that changes within a step: a reading taken as the rate of the whole interval that
+// ends at it is half a step early (|ω|·dt/2); integrated at each interval's middle for the
+// reading's age, the attitude follows. Rate ω(t) = A·sin(2πft) about one axis, angle known.
+TEST(AttitudeEkf, ChangingRateIsIntegratedAtTheMiddleOfEachStepForTheReadingsAge) {
+  constexpr double kA = 4.0, kF = 1.0, kDt = 0.01;  // 230 °/s peak, 100 Hz
+  const Vec3 axis = Vec3(1.0, -2.0, 0.5).normalized();
+  auto rate = [&](double t) { return kA * std::sin(2.0 * kPi * kF * t); };
+  auto angle = [&](double t) { return kA / (2.0 * kPi * kF) * (1.0 - std::cos(2.0 * kPi * kF * t)); };
+  // Worst attitude error over 2 s, readings `age_s` old at their timestamps.
+  auto worst_error_deg = [&](double age_s, double assumed_delay_s) {
+    AttitudeEkfParams p;
+    p.gyro_delay_s = assumed_delay_s;
+    AttitudeEkf ekf(p);
+    const Vec3 accel(0.0, 0.0, kG);
+    ekf.initialise(accel, &kFieldEnu_uT);
+    const Quat q_start = ekf.state().q_enu_from_board;
+    double worst = 0.0;
+    for (int k = 1; k <= 200; ++k) {
+      const double t = k * kDt;
+      EXPECT_TRUE(ekf.predict(rate(t - age_s) * axis, kDt));
+      const Quat truth = q_start * Quat(Eigen::AngleAxisd(angle(t), axis));
+      worst = std::max(worst, deg(attitude_error(ekf.state().q_enu_from_board, truth).total_rad));
+    }
+    return worst;
+  };
+  // Instant readings (the simulated chips).
+  EXPECT_LT(worst_error_deg(0.0, 0.0), 0.1);
+  EXPECT_GT(worst_error_deg(0.0, -1.0), 0.8);  // the simple rule: A·dt/2 = 1.15°
+  // Readings 5.9 ms old (the MPU-9250's 41 Hz DLPF).
+  EXPECT_LT(worst_error_deg(5.9e-3, 5.9e-3), 0.1);
+  EXPECT_GT(worst_error_deg(5.9e-3, 0.0), 0.8);  // A·5.9 ms = 1.35°
 }
 
 TEST(AttitudeEkf, TracksRotationWithIrregularTimestamps) {

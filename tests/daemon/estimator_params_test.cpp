@@ -1,0 +1,37 @@
+// What the daemon tells the estimator about its chips: the gyro reading's age follows the
+// configured DLPF on real MPU-9250s and is zero for the simulated ones.
+#include <gtest/gtest.h>
+
+#include "daemon/config.hpp"
+#include "daemon/service.hpp"
+
+namespace imu::daemon {
+namespace {
+
+Config board_with_dlpf(BoardKind kind, int dlpf_hz) {
+  Config c = default_config();
+  c.board.kind = kind;
+  c.board.sensors.resize(4);
+  for (SensorConfig& s : c.board.sensors) s.dlpf_hz = dlpf_hz;
+  return c;
+}
+
+TEST(EstimatorParams, GyroDelayIsTheDatasheetGroupDelayOfTheConfiguredDlpf) {
+  // MPU-9250 register map, CONFIG: DLPF_CFG 3 (41 Hz) 5.9 ms, 2 (92 Hz) 3.9 ms, 5 (10 Hz) 17.85 ms.
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf.gyro_delay_s, 5.9e-3);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 92)).ekf.gyro_delay_s, 3.9e-3);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 10)).ekf.gyro_delay_s, 17.85e-3);
+  // Sensors set differently: their mean.
+  Config mixed = board_with_dlpf(BoardKind::linux_i2c, 41);
+  mixed.board.sensors[0].dlpf_hz = 92;
+  EXPECT_NEAR(estimator_params_from_config(mixed).ekf.gyro_delay_s, (3.9e-3 + 3 * 5.9e-3) / 4, 1e-15);
+}
+
+TEST(EstimatorParams, SimulatedChipsHaveNoGyroDelay) {
+  // The simulated MPU-9250 latches the truth of the latch instant, whatever its DLPF.
+  EXPECT_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.gyro_delay_s, 0.0);
+  EXPECT_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 5)).ekf.gyro_delay_s, 0.0);
+}
+
+}  // namespace
+}  // namespace imu::daemon
