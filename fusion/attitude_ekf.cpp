@@ -107,13 +107,7 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
   const double lin_std = params_.accel_lin_floor_mps2 / params_.gravity_mps2;
   s.P(6, 6) = lin_std * lin_std;
   s.P(7, 7) = lin_std * lin_std;
-  if (params_.accel_lin_sway_hz > 0.0) {
-    const double w0 = 2.0 * kPiD * params_.accel_lin_sway_hz;
-    s.P(8, 8) = lin_std * lin_std / (w0 * w0);
-    s.P(9, 9) = s.P(8, 8);
-  }
   s.lin_dir.setZero();
-  s.lin_vel.setZero();
   if (!relearn) s.gyro_bias_radps.setZero();
   s.initialised = true;
   s.acc_lp_valid = false;
@@ -259,8 +253,7 @@ void AttitudeEkf::apply_correction(const EkfVec& dx) {
     s.acc_lp_s1 += dtheta.cross(s.acc_lp_s1);
     s.acc_lp_s2 += dtheta.cross(s.acc_lp_s2);
   }
-  s.lin_dir += dx.segment<2>(6);
-  s.lin_vel += dx.segment<2>(8);
+  s.lin_dir += dx.tail<2>();
   s.q_enu_from_board = (quat_exp(dx.head<3>()) * s.q_enu_from_board).normalized();
   s.gyro_bias_radps += dx.segment<3>(3);
   const double lim = params_.max_bias_radps;
@@ -378,52 +371,28 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   s.P.block<3, 3>(3, 0) = B_new.transpose();
   const double q_bias = params_.gyro_bias_random_walk_radps_rts * params_.gyro_bias_random_walk_radps_rts * dt_s;
   s.P.block<3, 3>(3, 3).diagonal().array() += q_bias;
-  // Linear acceleration per horizontal axis, x = (lin_dir, lin_vel): x' = Φ·x + w, with Φ and
-  // the noise for the stationary variance that the measured linear-acceleration level gives.
+  // Linear-acceleration direction: first-order Gauss–Markov, d' = φ·d + w, with the
+  // stationary variance the measured linear-acceleration level gives.
   if (dt_s != s.lin_phi_dt_s) {  // the sample period rarely changes: exp only when it does
-    Eigen::Matrix2d sigma_unit = Eigen::Matrix2d::Zero();  // stationary covariance per unit var(a)
-    if (params_.accel_lin_sway_hz > 0.0) {
-      // Critically damped: (A + ω0·I)² = 0, so exp(A·dt) = e^(−ω0·dt)·(I + (A + ω0·I)·dt).
-      const double w0 = 2.0 * kPiD * params_.accel_lin_sway_hz;
-      const double e = std::exp(-w0 * dt_s);
-      s.lin_phi << e * (1.0 - w0 * dt_s), -e * w0 * w0 * dt_s, e * dt_s, e * (1.0 + w0 * dt_s);
-      sigma_unit.diagonal() << 1.0, 1.0 / (w0 * w0);
-    } else {
-      s.lin_phi.setZero();
-      s.lin_phi(0, 0) = std::exp(-dt_s / std::max(params_.accel_lin_corr_s, 1e-3));
-      sigma_unit(0, 0) = 1.0;
-    }
-    // Exact for a stationary process: what the transition forgets, the noise puts back.
-    s.lin_q = sigma_unit - s.lin_phi * sigma_unit * s.lin_phi.transpose();
+    s.lin_phi = std::exp(-dt_s / std::max(params_.accel_lin_corr_s, 1e-3));
     s.lin_phi_dt_s = dt_s;
   }
+  const double phi = s.lin_phi;
   const double g = params_.gravity_mps2;
   const double lin_var = (params_.accel_lin_floor_mps2 * params_.accel_lin_floor_mps2 +
                           (s.acc_lin_valid ? params_.accel_lin_gain * params_.accel_lin_gain * s.acc_lin_var_mps2sq / 3.0
                                            : 0.0)) /
                          (g * g);
-  // L = Φ ⊗ I2 on the states (6..9) = (dir_x, dir_y, vel_x, vel_y).
-  Eigen::Matrix4d L = Eigen::Matrix4d::Zero();
-  Eigen::Matrix4d Q = Eigen::Matrix4d::Zero();
-  for (int r = 0; r < 2; ++r) {
-    for (int c = 0; c < 2; ++c) {
-      L.block<2, 2>(2 * r, 2 * c).diagonal().setConstant(s.lin_phi(r, c));
-      Q.block<2, 2>(2 * r, 2 * c).diagonal().setConstant(lin_var * s.lin_q(r, c));
-    }
-  }
-  const Eigen::Matrix<double, 3, 4> Pal = s.P.block<3, 4>(0, 6);
-  const Eigen::Matrix<double, 3, 4> Pbl = s.P.block<3, 4>(3, 6);
-  const Eigen::Matrix<double, 3, 4> Pal_new = (Pal - M * Pbl) * L.transpose();
-  const Eigen::Matrix<double, 3, 4> Pbl_new = Pbl * L.transpose();
-  s.P.block<3, 4>(0, 6) = Pal_new;
-  s.P.block<4, 3>(6, 0) = Pal_new.transpose();
-  s.P.block<3, 4>(3, 6) = Pbl_new;
-  s.P.block<4, 3>(6, 3) = Pbl_new.transpose();
-  const Eigen::Matrix4d Pll = L * s.P.block<4, 4>(6, 6) * L.transpose() + Q;
-  s.P.block<4, 4>(6, 6) = 0.5 * (Pll + Pll.transpose());
-  const Eigen::Vector2d dir = s.lin_dir;
-  s.lin_dir = s.lin_phi(0, 0) * dir + s.lin_phi(0, 1) * s.lin_vel;
-  s.lin_vel = s.lin_phi(1, 0) * dir + s.lin_phi(1, 1) * s.lin_vel;
+  const Eigen::Matrix<double, 3, 2> Pad = s.P.block<3, 2>(0, 6);
+  const Eigen::Matrix<double, 3, 2> Pbd = s.P.block<3, 2>(3, 6);
+  const Eigen::Matrix<double, 3, 2> Pad_new = phi * (Pad - M * Pbd);
+  s.P.block<3, 2>(0, 6) = Pad_new;
+  s.P.block<2, 3>(6, 0) = Pad_new.transpose();
+  s.P.block<3, 2>(3, 6) = phi * Pbd;
+  s.P.block<2, 3>(6, 3) = phi * Pbd.transpose();
+  s.P.block<2, 2>(6, 6) *= phi * phi;
+  s.P.block<2, 2>(6, 6).diagonal().array() += lin_var * (1.0 - phi * phi);
+  s.lin_dir *= phi;
 
   update_rest_gyro(gyro_radps, dt_s, var);
   return true;
@@ -678,7 +647,8 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   EkfVec k = p / S;
   k[0] = 0.0;
   k[1] = 0.0;
-  k.tail<kEkfStates - 6>().setZero();
+  k[6] = 0.0;
+  k[7] = 0.0;
   if (!params_.mag_corrects_bias) {
     if (params_.mag_corrects_vertical_bias_when_steady && s.mag_steady_s >= params_.mag_bias_steady_s) {
       // Only the bias component about the world vertical (board axes: Rᵀ·z): heading is

@@ -26,8 +26,8 @@ namespace imu::fusion {
 
 using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
-// Error state [dtheta_world (3); dbias_board (3); lin_dir_world_xy (2); lin_vel_world_xy (2)].
-inline constexpr int kEkfStates = 10;
+// Error state [dtheta_world (3); dbias_board (3); lin_dir_world_xy (2)].
+inline constexpr int kEkfStates = 8;
 using EkfMat = Eigen::Matrix<double, kEkfStates, kEkfStates>;
 using EkfVec = Eigen::Matrix<double, kEkfStates, 1>;
 
@@ -133,15 +133,6 @@ struct AttitudeEkfParams {
   double accel_lin_noise_gain = 0.0;
   double accel_lin_tau_s = 2.0;
   double accel_lin_corr_s = 2.0;
-  // EXPERIMENT. > 0: the linear acceleration is a sway with no long-term mean instead of the
-  // Gauss–Markov process above: per horizontal axis a = v̇, v̈ + 2ω0·v̇ + ω0²·v = w (critically
-  // damped, ω0 = 2π·accel_lin_sway_hz), so its velocity v stays bounded (std σ_lin/ω0) and its
-  // spectrum vanishes at zero frequency — what is left in the long-term mean is tilt.
-  // Measured (2026-12-15, with gyro_delay_s, sway 0.25 Hz, accel_lin_gain 1, mag_tilt_in_model):
-  // simulated 4-sensor rest/moderate/fast 0.027/0.993/0.506° → 0.033/0.743/0.682°; with the
-  // gyro bias known 0.159/0.198° (moderate/fast); BROAD 1.633° → 1.596°. Without
-  // mag_tilt_in_model moderate gets worse (1.385°). Costs 20 % more per 1-sensor update.
-  double accel_lin_sway_hz = 0.0;
   double accel_lin_floor_mps2 = 0.02;
   // Samples whose norm is further than this from g carry no usable gravity direction.
   double accel_reject_mps2 = 3.0;
@@ -262,15 +253,11 @@ struct AttitudeEkfState {
   Quat q_enu_from_board = Quat::Identity();
   Vec3 gyro_bias_radps = Vec3::Zero();
   EkfMat P = EkfMat::Zero();  // error covariance [dtheta_world; dbias; lin_dir_xy]
-  // Horizontal world-frame linear acceleration / g in the low-passed direction, and its
-  // integral (velocity / g, s) when the sway model runs.
+  // Horizontal world-frame linear acceleration / g in the low-passed direction (Gauss–Markov).
   Eigen::Vector2d lin_dir = Eigen::Vector2d::Zero();
-  Eigen::Vector2d lin_vel = Eigen::Vector2d::Zero();
-  // Per-axis transition of (lin_dir, lin_vel) over the last dt and its process noise per unit
-  // stationary variance (recomputed only when dt changes).
+  // Gauss–Markov transition exp(−dt/accel_lin_corr_s) for the last dt (recomputed only when dt changes).
   double lin_phi_dt_s = 0.0;
-  Eigen::Matrix2d lin_phi = Eigen::Matrix2d::Identity();
-  Eigen::Matrix2d lin_q = Eigen::Matrix2d::Zero();
+  double lin_phi = 1.0;
   Vec3 rate_radps = Vec3::Zero();  // last bias-corrected rate, board axes
   Vec3 last_gyro_radps = Vec3::Zero();  // the reading predict() last integrated
   bool last_gyro_valid = false;

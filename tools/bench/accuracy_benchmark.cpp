@@ -53,7 +53,6 @@ constexpr NamedParam kParams[] = {
     {"init_tilt_std_per_radps", &AttitudeEkfParams::init_tilt_std_per_radps},
     {"accel_lin_tau_s", &AttitudeEkfParams::accel_lin_tau_s},
     {"accel_lin_corr_s", &AttitudeEkfParams::accel_lin_corr_s},
-    {"accel_lin_sway_hz", &AttitudeEkfParams::accel_lin_sway_hz},
     {"gyro_delay_s", &AttitudeEkfParams::gyro_delay_s},
     {"accel_lin_floor_mps2", &AttitudeEkfParams::accel_lin_floor_mps2},
     {"mag_timing_s", &AttitudeEkfParams::mag_timing_s},

@@ -81,7 +81,6 @@ constexpr NamedParam kParams[] = {
     {"accel_lin_noise_gain", &P::accel_lin_noise_gain},
     {"accel_lin_tau_s", &P::accel_lin_tau_s},
     {"accel_lin_corr_s", &P::accel_lin_corr_s},
-    {"accel_lin_sway_hz", &P::accel_lin_sway_hz},
     {"gyro_delay_s", &P::gyro_delay_s},
     {"accel_lin_floor_mps2", &P::accel_lin_floor_mps2},
     {"accel_gate_chi2", &P::accel_gate_chi2},
