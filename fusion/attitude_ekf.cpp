@@ -342,7 +342,8 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   Vec3 interval_rate = s.rate_radps;
   if (params_.gyro_delay_s >= 0.0 && s.last_gyro_valid) {
     // The reading is the rate gyro_delay_s before its timestamp; the step needs the rate at
-    // the middle of (t − dt, t]: along the line through the last two readings.
+    // the middle of (t − dt, t]: along the line through the last two readings (extrapolated
+    // by at most one step, for a delay far beyond the sample period).
     const double f = std::clamp((params_.gyro_delay_s - 0.5 * dt_s) / dt_s, -0.5, 1.0);
     interval_rate += f * (gyro_radps - s.last_gyro_radps);
   }
