@@ -73,7 +73,9 @@ board:
       accel_range_g: 8
       # Digital low-pass bandwidth of gyroscope and accelerometer (DLPF_CFG and A_DLPF_CFG). Keep
       # it below half of fusion.rate_hz against aliasing: 41 for 100 Hz, 92 for 200 Hz, 184 for
-      # 500 Hz. Unit: Hz. Default: 41. Allowed: 5, 10, 20, 41, 92, 184, 250.
+      # 500 Hz. The estimator allows for the filter's group delay (datasheet: 5.9 ms at 41 Hz);
+      # the simulated chips have none. Unit: Hz. Default: 41. Allowed: 5, 10, 20, 41, 92, 184,
+      # 250.
       dlpf_hz: 41
       # This sensor's noise figures, replacing the fusion.* datasheet values (e.g. measured with
       # imuctl allan); null = use fusion.*.

@@ -1253,7 +1253,8 @@ void describe_sensor(V& v, SensorConfig& s) {
                s.accel_range_g, kAccelRanges, IntStyle::decimal);
   v.int_choice({"dlpf_hz", "Hz", "Digital low-pass bandwidth of gyroscope and accelerometer (DLPF_CFG and "
                                  "A_DLPF_CFG). Keep it below half of fusion.rate_hz against aliasing: 41 for 100 "
-                                 "Hz, 92 for 200 Hz, 184 for 500 Hz."},
+                                 "Hz, 92 for 200 Hz, 184 for 500 Hz. The estimator allows for the filter's "
+                                 "group delay (datasheet: 5.9 ms at 41 Hz); the simulated chips have none."},
                s.dlpf_hz, kDlpfBandwidths, IntStyle::decimal);
   v.section({"noise", "", "This sensor's noise figures, replacing the fusion.* datasheet values (e.g. measured "
                           "with imuctl allan); null = use fusion.*."},
