@@ -139,10 +139,13 @@ class Client {
   }
   // Whether a first rt/imu/data sample arrives within `limit`.
   bool first_imu(std::chrono::seconds limit) { return imu_->take(limit) != nullptr; }
-  bool wait_command_reader(std::chrono::seconds limit) {
+  // Both halves of the command path matched: the command writer to the daemon's reader and the
+  // reply reader to the daemon's reply writer. Under load the second secured match can come
+  // later than the first, and a reply written before it is lost (the reply topic is volatile).
+  bool wait_command_path(std::chrono::seconds limit) {
     const auto deadline = std::chrono::steady_clock::now() + limit;
     while (std::chrono::steady_clock::now() < deadline) {
-      if (command_readers() > 0) return true;
+      if (command_readers() > 0 && replies_->matched_writers() > 0) return true;
       std::this_thread::sleep_for(50ms);
     }
     return false;
@@ -206,7 +209,7 @@ IMU_TEST_CHILD_ENTRY(dds_outsider) {
     // The control child (the operator's identity) asks for status only, so that the reset
     // counter stays what the outsiders could have changed.
     const std::string command = who == "operator" ? "status" : "reset_filter";
-    if (who == "operator") client.wait_command_reader(15s);
+    if (who == "operator") client.wait_command_path(15s);
     for (int i = 0; i < 3; ++i) client.send(who + "-" + std::to_string(i), command);
     result["imu"] = client.count_imu(kOutsiderWindow);
     result["reply"] = client.reply(std::string(role) + "-0", 1s);
@@ -257,7 +260,7 @@ TEST(DdsSecurity, OnlyTheCertifiedOperatorReadsAndCommands) {
 
   // The operator: authenticated, allowed to subscribe, gets the data (decrypted).
   ASSERT_TRUE(op.first_imu(20s)) << "the operator received no rt/imu/data\n" << daemon.log();
-  ASSERT_TRUE(op.wait_command_reader(15s)) << "the operator's command writer never matched the daemon's reader";
+  ASSERT_TRUE(op.wait_command_path(15s)) << "the operator's command writer and reply reader never both matched the daemon";
 
   // An allowed command runs (through the control server) and has its effect.
   const std::uint64_t resets_before = reset_counter(daemon);
