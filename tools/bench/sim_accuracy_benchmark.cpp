@@ -101,9 +101,17 @@ constexpr NamedParam kParams[] = {
     {"accel_start_std_rad", &P::accel_start_std_rad},
 };
 std::vector<std::pair<const NamedParam*, double>> g_overrides;
-int g_mag_corrects_bias = -1;  // -1: default
-int g_mag_vertical_bias = -1;  // -1: default
-int g_mag_tilt_in_model = -1;  // -1: default
+// The switches among them (--set NAME=0|1; any non-zero value is true).
+struct NamedSwitch {
+  const char* name;
+  bool imu::fusion::AttitudeEkfParams::*member;
+};
+constexpr NamedSwitch kSwitches[] = {
+    {"mag_corrects_bias", &P::mag_corrects_bias},
+    {"mag_tilt_in_model", &P::mag_tilt_in_model},
+    {"mag_corrects_vertical_bias_when_steady", &P::mag_corrects_vertical_bias_when_steady},
+};
+std::vector<std::pair<const NamedSwitch*, bool>> g_switch_overrides;
 
 // --set array.NAME=VALUE: array parameter overrides (experiments).
 struct NamedArrayParam {
@@ -127,9 +135,7 @@ std::vector<std::pair<const NamedArrayParam*, double>> g_array_overrides;
 void tune(imu::fusion::BoardEstimatorParams& p) {
   for (const auto& [param, value] : g_overrides) p.ekf.*(param->member) = value;
   for (const auto& [param, value] : g_array_overrides) param->apply(p.array, value);
-  if (g_mag_corrects_bias >= 0) p.ekf.mag_corrects_bias = g_mag_corrects_bias != 0;
-  if (g_mag_vertical_bias >= 0) p.ekf.mag_corrects_vertical_bias_when_steady = g_mag_vertical_bias != 0;
-  if (g_mag_tilt_in_model >= 0) p.ekf.mag_tilt_in_model = g_mag_tilt_in_model != 0;
+  for (const auto& [param, value] : g_switch_overrides) p.ekf.*(param->member) = value;
 }
 
 double thread_cpu_s() {
@@ -410,17 +416,11 @@ int main(int argc, char** argv) {
       const std::string key = kv.substr(0, eq);
       const double value = eq == std::string::npos ? 0.0 : std::strtod(kv.c_str() + eq + 1, nullptr);
       bool found = false;
-      if (key == "mag_corrects_bias") {
-        g_mag_corrects_bias = value != 0.0 ? 1 : 0;
-        found = true;
-      }
-      if (key == "mag_tilt_in_model") {
-        g_mag_tilt_in_model = value != 0.0 ? 1 : 0;
-        found = true;
-      }
-      if (key == "mag_corrects_vertical_bias_when_steady") {
-        g_mag_vertical_bias = value != 0.0 ? 1 : 0;
-        found = true;
+      for (const auto& p : kSwitches) {
+        if (key == p.name) {
+          g_switch_overrides.emplace_back(&p, value != 0.0);
+          found = true;
+        }
       }
       for (const auto& p : kParams) {
         if (key == p.name) {
