@@ -166,7 +166,8 @@ struct AttitudeEkfParams {
   // heading with it (the gain on tilt stays zero: the field never corrects tilt). false: the
   // tilt variance is added to the noise instead (tan²dip·(P_xx + P_yy)/2).
   // Measured (2026-12-15): BROAD 1.705° → 1.612° (heading 1.482° → 1.352°), simulated 4-sensor
-  // board rest/moderate/fast 0.027/1.005/1.091° → 0.035/0.990/1.081°. But a static board started
+  // board rest/moderate/fast 0.027/1.005/1.091° → 0.035/0.990/1.081°; with gyro_delay_s: BROAD
+  // 1.633° → 1.527°, simulated 0.027/0.993/0.506° → 0.036/0.915/0.435°. But a static board started
   // from its first sample shows a 5–8° transient in the first 1.5 s: the heading update's bias
   // gain, through the tilt–bias covariance, runs the bias away until rest detection catches it
   // (test AttitudeEkf.StaticBoardIsRightFromTheFirstSampleAndStays). Off until that is understood.
