@@ -208,11 +208,24 @@ IMU_TEST_CHILD_ENTRY(dds_outsider) {
     Client client(kSecuredDomain, security, who);
     // The control child (the operator's identity) asks for status only, so that the reset
     // counter stays what the outsiders could have changed.
-    const std::string command = who == "operator" ? "status" : "reset_filter";
-    if (who == "operator") client.wait_command_path(15s);
-    for (int i = 0; i < 3; ++i) client.send(who + "-" + std::to_string(i), command);
-    result["imu"] = client.count_imu(kOutsiderWindow);
-    result["reply"] = client.reply(std::string(role) + "-0", 1s);
+    if (who == "operator") {
+      // The control. Its side can see both halves of the command path matched before the
+      // daemon's side has matched its reply reader, and a volatile reply written before that is
+      // lost (seen in CI under load): status is idempotent, so it asks again under the same id,
+      // every 500 ms and at most 10 times, until one is answered (a late answer still counts).
+      client.wait_command_path(15s);
+      json reply;
+      for (int i = 0; i < 10 && reply.is_null(); ++i) {
+        client.send(who + "-0", "status");
+        reply = client.reply(who + "-0", 500ms);
+      }
+      result["imu"] = client.count_imu(kOutsiderWindow);
+      result["reply"] = reply;
+    } else {
+      for (int i = 0; i < 3; ++i) client.send(who + "-" + std::to_string(i), "reset_filter");
+      result["imu"] = client.count_imu(kOutsiderWindow);
+      result["reply"] = client.reply(std::string(role) + "-0", 1s);
+    }
     result["replies"] = client.replies_seen;
     result["command_readers"] = client.command_readers();
   } catch (const std::exception& e) {
