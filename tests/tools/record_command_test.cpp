@@ -58,14 +58,24 @@ TEST_F(RecordCommand, RecordsAStillBoardInTheReplayFormat) {
   // 12 s at 100 Hz; a loaded machine may lose a few samples, never most of them.
   ASSERT_GE(csv.rows.size(), 1000u);
   ASSERT_LE(csv.rows.size(), 1300u);
+  // A row is complete when it holds the attitude, the board field and every sensor's sample.
+  const auto is_complete = [&](const std::vector<double>& row) {
+    if (std::isnan(row[static_cast<std::size_t>(qw)]) || std::isnan(row[static_cast<std::size_t>(bx)])) return false;
+    for (int k = 0; k < 4; ++k)
+      for (const char* q : {"gyr", "acc"})
+        if (std::isnan(row[static_cast<std::size_t>(csv.column(q + std::to_string(k) + "_z"))])) return false;
+    return true;
+  };
+  // The recording's end waits for the last cycle's other topics as the middle does (a partly
+  // received last cycle failed this test under load before).
+  EXPECT_TRUE(is_complete(csv.rows.back())) << "the last row holds every topic of its cycle";
   std::size_t complete = 0;
   for (std::size_t i = 0; i < csv.rows.size(); ++i) {
     const auto& row = csv.rows[i];
     if (i > 0) {
       ASSERT_GT(row[0], csv.rows[i - 1][0]) << "t increases, row " << i;
     }
-    if (std::isnan(row[qw]) || std::isnan(row[static_cast<std::size_t>(csv.column("gyr3_x"))]) || std::isnan(row[bx]))
-      continue;
+    if (!is_complete(row)) continue;
     ++complete;
     const double qn = std::hypot(row[qw], row[qw + 1], row[qw + 2]) ;
     EXPECT_NEAR(std::sqrt(qn * qn + row[qw + 3] * row[qw + 3]), 1.0, 1e-6);

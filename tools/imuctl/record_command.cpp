@@ -13,6 +13,7 @@
 //   t                   seconds since the first row; rows are matched by the samples' common
 //                       header stamp (every topic of one cycle carries the same stamp).
 // Rows are written atomically (temp file, fsync, rename) when the recording ends.
+#include <algorithm>
 #include <csignal>
 #include <chrono>
 #include <cmath>
@@ -175,10 +176,15 @@ int run_record(RecordOptions o) {
     std::int64_t first = -1;
     std::size_t late = 0;
     constexpr std::int64_t kMatchWindowNs = 500000000;  // a topic's sample may come this much later
+    const auto duration_ns = static_cast<std::int64_t>(std::llround(o.duration_s * 1e9));
+    // Rows up to first + duration are kept. The loop runs on until the match window has passed
+    // beyond that stamp too, so the last rows get their other topics exactly as the middle ones do
+    // (the topics of one cycle arrive one after another, not at once).
     const auto seen = [&](std::int64_t stamp) {
       last_sample = std::chrono::steady_clock::now();
       if (first < 0) first = stamp;
       newest = std::max(newest, stamp);
+      if (stamp - first > duration_ns) return false;  // after the end: not recorded, not late
       if (!recorder.accepts(stamp)) {
         ++late;
         return false;
@@ -229,7 +235,7 @@ int run_record(RecordOptions o) {
         for (int i = 0; i < 4; ++i) r.q[i] = a->q_world_from_board[i];
       }
       const auto now = std::chrono::steady_clock::now();
-      if (first >= 0 && static_cast<double>(newest - first) * 1e-9 >= o.duration_s) break;
+      if (first >= 0 && newest - first >= duration_ns + kMatchWindowNs) break;
       if (!any && now - last_sample > std::chrono::duration<double>(o.timeout_s)) {
         if (first < 0) {
           std::fprintf(stderr,
@@ -246,13 +252,13 @@ int run_record(RecordOptions o) {
       recorder.flush(newest - kMatchWindowNs);
       if (progress && now - last_progress > std::chrono::milliseconds(250)) {
         last_progress = now;
-        const double got = first >= 0 ? static_cast<double>(newest - first) * 1e-9 : 0.0;
+        const double got = first >= 0 ? static_cast<double>(std::min(newest - first, duration_ns)) * 1e-9 : 0.0;
         std::fprintf(stderr, "\rrecording %6.1f / %.1f s  %zu rows ", got, o.duration_s, recorder.rows_written());
         std::fflush(stderr);
       }
       if (!any) std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
-    // Give the last cycle's other topics a moment to arrive, then write everything.
+    // Everything left is within the duration and has had its match window (or the daemon stopped).
     recorder.flush(std::numeric_limits<std::int64_t>::max());
     recorder.commit();
     if (progress) std::fprintf(stderr, "\r\033[K");
