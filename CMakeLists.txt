@@ -15,6 +15,8 @@ option(IMU_WERROR "Treat compiler warnings as errors (on in CI)" OFF)
 set(IMU_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined")
 option(IMU_BUILD_TESTS "Build the test suite" ON)
 option(IMU_BUILD_BENCHMARKS "Build the benchmarks" ON)
+option(IMU_UNITY_BUILD "Compile imuctl and the daemon library in two batches of files each (a third of their build time); OFF checks that every file compiles alone" ON)
+option(IMU_MERGE_TESTS "One test executable per area (tests/<area>), compiled in batches of files, instead of one per file" ON)
 
 add_library(imu_warnings INTERFACE)
 target_compile_options(imu_warnings INTERFACE

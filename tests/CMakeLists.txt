@@ -35,28 +35,50 @@ endif()
 # stalls: they run alone, so that the suite's other processes on a 2-core machine are not
 # what they measure.
 set(IMU_SERIAL_TEST_EXECUTABLES daemon_process_test)
+# Kept out of the area executables (IMU_MERGE_TESTS): the serial ones, and the two that replace
+# the global operator new to count allocations.
+set(IMU_STANDALONE_TEST_EXECUTABLES ${IMU_SERIAL_TEST_EXECUTABLES} board_physics_test imu_array_reader_test)
 
+function(imu_add_test_executable name area sources libs)
+  add_executable(${name} ${sources})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(${name} PRIVATE ${libs} imu_test_main imu_warnings)
+  # The test code itself at -O1 (the libraries it tests keep the build type's -O3): about a
+  # third less compile time for the suite, same IEEE results (no fast-math, no contraction).
+  if(CMAKE_BUILD_TYPE STREQUAL "Release")
+    target_compile_options(${name} PRIVATE -O1)
+  endif()
+  set(serial FALSE)
+  if(name IN_LIST IMU_SERIAL_TEST_EXECUTABLES)
+    set(serial TRUE)
+  endif()
+  gtest_discover_tests(${name}
+    DISCOVERY_MODE PRE_TEST
+    DISCOVERY_TIMEOUT 60
+    PROPERTIES ENVIRONMENT "${IMU_TEST_ENVIRONMENT}" TIMEOUT 300 LABELS ${area} RUN_SERIAL ${serial})
+endfunction()
+
+# One executable per tests/<area>/<name>_test.cpp, or (IMU_MERGE_TESTS) one <area>_tests for
+# the area compiled in three batches of files: GoogleTest and the project headers are then
+# compiled a few times instead of once per file. ctest still runs every test in a process of
+# its own, under the same GoogleTest name.
 function(imu_add_test_area area)
   file(GLOB test_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/${area}/*_test.cpp")
+  set(merged "")
   foreach(src ${test_sources})
     get_filename_component(name ${src} NAME_WE)
-    add_executable(${name} ${src})
-    target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
-    target_link_libraries(${name} PRIVATE ${ARGN} imu_test_main imu_warnings)
-    # The test code itself at -O1 (the libraries it tests keep the build type's -O3): about a
-    # third less compile time for the suite, same IEEE results (no fast-math, no contraction).
-    if(CMAKE_BUILD_TYPE STREQUAL "Release")
-      target_compile_options(${name} PRIVATE -O1)
+    if(IMU_MERGE_TESTS AND NOT name IN_LIST IMU_STANDALONE_TEST_EXECUTABLES)
+      list(APPEND merged ${src})
+    else()
+      imu_add_test_executable(${name} ${area} "${src}" "${ARGN}")
     endif()
-    set(serial FALSE)
-    if(name IN_LIST IMU_SERIAL_TEST_EXECUTABLES)
-      set(serial TRUE)
-    endif()
-    gtest_discover_tests(${name}
-      DISCOVERY_MODE PRE_TEST
-      DISCOVERY_TIMEOUT 60
-      PROPERTIES ENVIRONMENT "${IMU_TEST_ENVIRONMENT}" TIMEOUT 300 LABELS ${area} RUN_SERIAL ${serial})
   endforeach()
+  if(merged)
+    imu_add_test_executable(${area}_tests ${area} "${merged}" "${ARGN}")
+    list(LENGTH merged count)
+    math(EXPR batch "(${count} + 2) / 3")
+    set_target_properties(${area}_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${batch})
+  endif()
 endfunction()
 
 imu_add_test_area(fusion imu_fusion)

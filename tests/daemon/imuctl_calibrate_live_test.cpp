@@ -23,6 +23,7 @@
 #include "daemon/calibration_store.hpp"
 #include "daemon/control_server.hpp"
 #include "tests/support/daemon_process.hpp"
+#include "tests/support/environment.hpp"
 
 namespace {
 
@@ -30,10 +31,7 @@ using namespace std::chrono_literals;
 using nlohmann::json;
 namespace fs = std::filesystem;
 
-std::string env(const char* name) {
-  const char* v = std::getenv(name);
-  return v ? v : "";
-}
+using imu::test::env;
 
 // imuctl on a pseudo-terminal: what it wrote, and a way to type.
 class PtyProcess {

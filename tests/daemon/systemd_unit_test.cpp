@@ -15,14 +15,13 @@
 #include <sstream>
 #include <string>
 
+#include "tests/support/environment.hpp"
+
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string env(const char* name) {
-  const char* v = std::getenv(name);
-  return v ? v : "";
-}
+using imu::test::env;
 
 // Runs a shell command; returns its exit status and combined output.
 int run(const std::string& command, std::string& output) {

@@ -18,13 +18,14 @@
 #include <vector>
 
 #include "fusion/rotation.hpp"
+#include "tests/support/sensor_constants.hpp"
 
 namespace imu::fusion {
 namespace {
 
-constexpr double kG = kStandardGravity_mps2;
-constexpr double kAccelSigma_mps2 = 0.077;
-constexpr double kGyroSigma_radps = 1.75e-3;
+using test::kAccelSigma_mps2;
+using test::kG;
+using test::kGyroSigma_radps;
 constexpr double kBiasTol_mps2 = 0.02;
 constexpr double kScaleTol = 2e-3;
 constexpr double kMisalignTol_rad = 5.2e-3;

@@ -15,12 +15,13 @@
 #include "fusion/attitude_error.hpp"
 #include "fusion/rotation.hpp"
 #include "tests/support/random_draws.hpp"
+#include "tests/support/sensor_constants.hpp"
 
 namespace imu::fusion {
 namespace {
 
-const Vec3 kFieldEnu_uT(0.0, 21.5, -44.0);  // 49 µT, dip 64°
-constexpr double kG = kStandardGravity_mps2;
+const Vec3 kMotionFieldEnu_uT(0.0, 21.5, -44.0);  // 49 µT, dip 64°
+using test::kG;
 constexpr double kTwoPi = 6.283185307179586;
 
 Quat exp_quat(const Vec3& v) {
@@ -60,7 +61,7 @@ struct SwayingBoard {
     s.gyro_radps = w + gyro_bias_radps + noise(0.0017);
     s.accel_mps2 = q_true.conjugate() * (Vec3(0, 0, kG) + lin_world(t_s)) + noise(0.03);
     const double wobble = 1.0 + field_wobble * std::sin(kTwoPi * 0.7 * t_s);
-    s.field_uT = q_true.conjugate() * (wobble * kFieldEnu_uT) + noise(0.5);
+    s.field_uT = q_true.conjugate() * (wobble * kMotionFieldEnu_uT) + noise(0.5);
     s.has_gyro = s.has_accel = s.has_mag = true;
     return s;
   }

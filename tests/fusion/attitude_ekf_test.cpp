@@ -14,12 +14,13 @@
 #include "fusion/attitude_error.hpp"
 #include "fusion/rotation.hpp"
 #include "tests/support/random_draws.hpp"
+#include "tests/support/sensor_constants.hpp"
 
 namespace imu::fusion {
 namespace {
 
 const Vec3 kFieldEnu_uT(0.0, 20.0, -44.0);  // 48 µT, dip 65.6°, pointing north
-constexpr double kG = kStandardGravity_mps2;
+using test::kG;
 
 Quat quat_exp(const Vec3& v) {
   const double a = v.norm();

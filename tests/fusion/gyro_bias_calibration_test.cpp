@@ -10,12 +10,13 @@
 #include <vector>
 
 #include "fusion/rotation.hpp"
+#include "tests/support/sensor_constants.hpp"
 
 namespace imu::fusion {
 namespace {
 
-constexpr double kGyroSigma_radps = 1.75e-3;  // MPU-9250 at 100 Hz (thesis: 3.046e-6 rad^2/s^2)
-constexpr double kAccelSigma_mps2 = 0.077;    // thesis: 0.006 (m/s^2)^2
+using test::kAccelSigma_mps2;  // MPU-9250 at 100 Hz
+using test::kGyroSigma_radps;
 
 struct Generator {
   std::mt19937_64 rng;

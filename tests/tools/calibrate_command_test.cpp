@@ -21,6 +21,7 @@
 #include "daemon/calibration_store.hpp"
 #include "fusion/rotation.hpp"
 #include "fusion/types.hpp"
+#include "tests/tools/imuctl_test_support.hpp"
 
 namespace imu::tools {
 namespace {
@@ -33,18 +34,8 @@ namespace fs = std::filesystem;
 constexpr double kG = fusion::kStandardGravity_mps2;
 constexpr double kPi = fusion::kPi;
 
-struct RunResult {
-  int exit_code = -1;
-  std::string out;
-  std::string err;
-};
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using testing_support::RunResult;
+using testing_support::slurp;
 
 class CalibrateCommand : public ::testing::Test {
  protected:

@@ -16,7 +16,7 @@ namespace {
 
 using namespace testing_support;
 
-constexpr int kDomain = 60;
+constexpr int kRecordDomain = 60;
 
 class RecordCommand : public ::testing::Test {
  protected:
@@ -34,9 +34,9 @@ class RecordCommand : public ::testing::Test {
 };
 
 TEST_F(RecordCommand, RecordsAStillBoardInTheReplayFormat) {
-  const fs::path config = write_sim_config(dir_, kDomain);
+  const fs::path config = write_sim_config(dir_, kRecordDomain);
   DaemonProcess daemon(dir_, config, {"sim.motion.kind=rest"});
-  ASSERT_TRUE(wait_until_publishing(dir_, kDomain)) << daemon.log();
+  ASSERT_TRUE(wait_until_publishing(dir_, kRecordDomain)) << daemon.log();
   const fs::path out = dir_ / "still.csv";
   const RunResult r =
       run_program(dir_, {imuctl_, "record", "--config", config.string(), "--duration", "12", "--output", out.string()});
@@ -121,11 +121,11 @@ TEST_F(RecordCommand, RecordsAStillBoardInTheReplayFormat) {
 }
 
 TEST_F(RecordCommand, WithoutConfigRecordsTheSensorsAsked) {
-  const fs::path config = write_sim_config(dir_, kDomain + 1);
+  const fs::path config = write_sim_config(dir_, kRecordDomain + 1);
   DaemonProcess daemon(dir_, config);
-  ASSERT_TRUE(wait_until_publishing(dir_, kDomain + 1)) << daemon.log();
+  ASSERT_TRUE(wait_until_publishing(dir_, kRecordDomain + 1)) << daemon.log();
   const fs::path out = dir_ / "short.csv";
-  const RunResult r = run_program(dir_, {imuctl_, "record", "--domain", std::to_string(kDomain + 1), "--sensors", "2",
+  const RunResult r = run_program(dir_, {imuctl_, "record", "--domain", std::to_string(kRecordDomain + 1), "--sensors", "2",
                                          "--duration", "1", "--output", out.string()});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const Csv csv = read_csv(out);

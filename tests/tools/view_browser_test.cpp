@@ -45,7 +45,7 @@ using namespace testing_support;
 using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
 
-constexpr int kDomain = 180;
+constexpr int kBrowserDomain = 180;
 constexpr const char* kChromium = "/usr/bin/chromium";
 
 // ---------------------------------------------------------------- base64 and PNG
@@ -415,7 +415,7 @@ class AttitudeRecorder {
     try {
       dds_qos_t* qos = daemon::make_stream_reader_qos(true, 200);  // reliable: miss no cycle
       daemon::DdsReader<imu_fusion_msg_Attitude> reader(&imu_fusion_msg_Attitude_desc,
-                                                        daemon::TopicNames{"rt/"}.attitude(), qos, kDomain);
+                                                        daemon::TopicNames{"rt/"}.attitude(), qos, kBrowserDomain);
       dds_delete_qos(qos);
       while (!stop_) {
         const imu_fusion_msg_Attitude* a = reader.take(100ms);
@@ -544,14 +544,14 @@ class ViewBrowser : public ::testing::Test {
 };
 
 TEST_F(ViewBrowser, DrawingFollowsThePublishedAttitudeAsTheBoardTurns) {
-  DaemonProcess daemon(dir_, write_sim_config(dir_, kDomain));
+  DaemonProcess daemon(dir_, write_sim_config(dir_, kBrowserDomain));
   AttitudeRecorder published;
   for (const auto deadline = Clock::now() + 30s; Clock::now() < deadline && published.count() < 20;)
     std::this_thread::sleep_for(100ms);
   ASSERT_GE(published.count(), 20u) << published.error() << "\n" << daemon.log();
 
   const fs::path view_out = dir_ / "view.out";
-  ChildGroup view({imuctl_, "view", "--port", "0", "--domain", std::to_string(kDomain), "--duration", "120"},
+  ChildGroup view({imuctl_, "view", "--port", "0", "--domain", std::to_string(kBrowserDomain), "--duration", "120"},
                   view_out);
   ASSERT_TRUE(view.started());
   std::string url;

@@ -18,7 +18,7 @@ namespace {
 
 using namespace testing_support;
 
-constexpr int kDomain = 181;
+constexpr int kViewDomain = 181;
 
 // GET `path` from 127.0.0.1:port; reads until `enough(text)` or the time limit.
 template <class Enough>
@@ -75,11 +75,11 @@ class ViewCommand : public ::testing::Test {
 };
 
 TEST_F(ViewCommand, ServesTheSelfContainedPageAndLiveEvents) {
-  DaemonProcess daemon(dir_, write_sim_config(dir_, kDomain));
-  ASSERT_TRUE(wait_until_publishing(dir_, kDomain)) << daemon.log();
+  DaemonProcess daemon(dir_, write_sim_config(dir_, kViewDomain));
+  ASSERT_TRUE(wait_until_publishing(dir_, kViewDomain)) << daemon.log();
   // The viewer, in the background for at most 40 s; its first stdout line is the URL.
   const fs::path out = dir_ / "view.out";
-  const std::string cmd = "'" + imuctl_ + "' view --port 0 --domain " + std::to_string(kDomain) +
+  const std::string cmd = "'" + imuctl_ + "' view --port 0 --domain " + std::to_string(kViewDomain) +
                           " --duration 40 >'" + out.string() + "' 2>'" + (dir_ / "view.err").string() + "' & echo $!";
   FILE* p = ::popen(cmd.c_str(), "r");
   ASSERT_NE(p, nullptr);

@@ -51,9 +51,6 @@ using daemon::accel_fit_quality;
 using daemon::gyro_fit_quality;
 using daemon::mag_fit_quality;
 
-constexpr int kExitNoInput = 66;      // EX_NOINPUT: input file missing or unreadable
-constexpr int kExitCantCreate = 73;   // EX_CANTCREAT: output not writable
-
 enum class Kind { kMag, kGyro, kAccel };
 
 const char* kind_name(Kind k) {

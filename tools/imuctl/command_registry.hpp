@@ -15,7 +15,9 @@ inline constexpr int kExitOk = 0;
 inline constexpr int kExitFailure = 1;
 inline constexpr int kExitUsage = 2;
 inline constexpr int kExitDataError = 65;      // EX_DATAERR: bad input file
+inline constexpr int kExitNoInput = 66;        // EX_NOINPUT: input file missing or unreadable
 inline constexpr int kExitUnavailable = 69;    // EX_UNAVAILABLE: daemon not reachable
+inline constexpr int kExitCantCreate = 73;     // EX_CANTCREAT: output not writable
 inline constexpr int kExitConfig = 78;         // EX_CONFIG
 
 // A command adds its CLI11 subcommand to `app` and returns the function that runs it once

@@ -1,7 +1,6 @@
 // imuctl echo: live values from the daemon's DDS topics.
 #include <chrono>
 #include <cmath>
-#include <csignal>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -15,12 +14,10 @@
 #include "daemon/dds_reader.hpp"
 #include "tools/imuctl/command_registry.hpp"
 #include "tools/imuctl/dds_target.hpp"
+#include "tools/imuctl/stop_signal.hpp"
 
 namespace imu::tools {
 namespace {
-
-volatile std::sig_atomic_t g_stop = 0;
-void on_signal(int) { g_stop = 1; }
 
 struct EchoOptions {
   std::string what = "attitude";
@@ -119,14 +116,13 @@ int echo_topic(const dds_topic_descriptor_t* type, const std::string& topic, boo
   const daemon::DdsEntity participant = daemon::make_participant(o.dds.domain_id, o.dds.security, "imuctl echo");
   daemon::DdsReader<T> reader(type, topic, qos, o.dds.domain_id, participant.get());
   dds_delete_qos(qos);
-  std::signal(SIGINT, on_signal);
-  std::signal(SIGTERM, on_signal);
+  install_stop_handlers();
   const auto start = std::chrono::steady_clock::now();
   auto last_print = start - std::chrono::hours(1);
   auto last_sample = start;
   const auto print_period = std::chrono::duration<double>(o.rate_hz > 0 ? 1.0 / o.rate_hz : 0.0);
   std::uint64_t printed = 0;
-  while (g_stop == 0) {
+  while (!stop_requested()) {
     const auto now = std::chrono::steady_clock::now();
     if (o.duration_s > 0 && now - start >= std::chrono::duration<double>(o.duration_s)) break;
     const T* sample = reader.take(std::chrono::milliseconds(200));

@@ -14,7 +14,6 @@
 //                       header stamp (every topic of one cycle carries the same stamp).
 // Rows are written atomically (temp file, fsync, rename) when the recording ends.
 #include <algorithm>
-#include <csignal>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -34,6 +33,7 @@
 #include "hal/recording/replay_csv.hpp"
 #include "tools/imuctl/command_registry.hpp"
 #include "tools/imuctl/dds_target.hpp"
+#include "tools/imuctl/stop_signal.hpp"
 #include "tools/imuctl/terminal.hpp"
 
 namespace imu::tools {
@@ -41,8 +41,6 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-volatile std::sig_atomic_t g_stop = 0;
-void on_signal(int) { g_stop = 1; }
 
 struct RecordOptions {
   double duration_s = 0.0;
@@ -166,8 +164,7 @@ int run_record(RecordOptions o) {
     dds_delete_qos(qos);
     Recorder recorder(o, sensor_count, magnetometer);
 
-    std::signal(SIGINT, on_signal);
-    std::signal(SIGTERM, on_signal);
+    install_stop_handlers();
     const bool progress = !o.quiet && is_terminal(2);
     const auto start = std::chrono::steady_clock::now();
     auto last_sample = start;
@@ -192,7 +189,7 @@ int run_record(RecordOptions o) {
       return true;
     };
     // Bounded: stops at the duration (of data, once data flow) or the timeout.
-    while (g_stop == 0) {
+    while (!stop_requested()) {
       bool any = false;
       for (int k = 0; k < sensor_count; ++k) {
         while (const sensor_msgs_msg_dds__Imu_* m = raw[static_cast<std::size_t>(k)]->take(std::chrono::milliseconds(0))) {

@@ -34,9 +34,6 @@
 namespace imu::tools {
 namespace {
 
-constexpr int kExitNoInput = 66;
-constexpr int kExitCantCreate = 73;
-
 struct ReplayOptions {
   std::string config;
   std::string input;

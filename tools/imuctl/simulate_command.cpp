@@ -37,7 +37,6 @@
 namespace imu::tools {
 namespace {
 
-constexpr int kExitCantCreate = 73;
 constexpr double kScoreSkip_s = 15.0;  // issue 3's simulated figures leave out the start-up
 
 struct SimulateOptions {

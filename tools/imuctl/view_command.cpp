@@ -8,7 +8,6 @@
 // stdout: one line with the page's URL (for scripts: --port 0 picks a free port); the rest
 // goes to stderr.
 #include <chrono>
-#include <csignal>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -22,13 +21,11 @@
 #include "tools/imuctl/command_registry.hpp"
 #include "tools/imuctl/dds_target.hpp"
 #include "tools/imuctl/http_server.hpp"
+#include "tools/imuctl/stop_signal.hpp"
 #include "tools/imuctl/view_page.hpp"
 
 namespace imu::tools {
 namespace {
-
-volatile std::sig_atomic_t g_stop = 0;
-void on_signal(int) { g_stop = 1; }
 
 struct ViewOptions {
   int port = 8765;
@@ -104,14 +101,13 @@ int run_view(ViewOptions o) {
     std::fprintf(stderr, "imuctl view: serving the attitude of domain %d (%s); open the URL above, Ctrl-C to stop\n",
                  o.dds.domain_id, names.attitude().c_str());
 
-    std::signal(SIGINT, on_signal);
-    std::signal(SIGTERM, on_signal);
+    install_stop_handlers();
     const auto start = std::chrono::steady_clock::now();
     auto last_sent = start - std::chrono::hours(1);
     auto last_attitude = start;
     bool stale_sent = false;
     const auto period = std::chrono::duration<double>(1.0 / o.rate_hz);
-    while (g_stop == 0) {
+    while (!stop_requested()) {
       const auto now = std::chrono::steady_clock::now();
       if (o.duration_s > 0 && now - start > std::chrono::duration<double>(o.duration_s)) break;
       server.poll(10);
