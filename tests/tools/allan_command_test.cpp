@@ -103,20 +103,7 @@ TEST_F(AllanCommand, WritesAConfigFragmentTheDaemonAccepts) {
 
 // The refusals need no recording: a fixture of their own, so that this test does not wait
 // for the 15-minute simulation (each test runs in a process of its own).
-class AllanCommandInput : public ::testing::Test {
- protected:
-  void SetUp() override {
-    imuctl_ = env_or_empty("IMUCTL");
-    if (imuctl_.empty() || !fs::exists(imuctl_)) GTEST_SKIP() << "IMUCTL not set";
-    dir_ = make_temp_dir("imuctl-allan-input");
-    ASSERT_FALSE(dir_.empty());
-  }
-  void TearDown() override {
-    if (!dir_.empty()) fs::remove_all(dir_);
-  }
-  std::string imuctl_;
-  fs::path dir_;
-};
+class AllanCommandInput : public test::ImuctlTest {};
 
 TEST_F(AllanCommandInput, RefusesBadAndShortInput) {
   const fs::path bad = dir_ / "bad.csv";

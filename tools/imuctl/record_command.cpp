@@ -41,7 +41,6 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-
 struct RecordOptions {
   double duration_s = 0.0;
   std::string output;
@@ -255,7 +254,8 @@ int run_record(RecordOptions o) {
       }
       if (!any) std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
-    // Everything left is within the duration and has had its match window (or the daemon stopped).
+    // Everything left is within the duration and has had its match window (or the recording
+    // ended early: Ctrl-C, or the daemon stopped).
     recorder.flush(std::numeric_limits<std::int64_t>::max());
     recorder.commit();
     if (progress) std::fprintf(stderr, "\r\033[K");
