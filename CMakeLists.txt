@@ -18,6 +18,15 @@ option(IMU_BUILD_BENCHMARKS "Build the benchmarks" ON)
 option(IMU_UNITY_BUILD "Compile imuctl and the daemon library in two batches of files each (a third of their build time); OFF checks that every file compiles alone" ON)
 option(IMU_MERGE_TESTS "One test executable per area (tests/<area>), compiled in batches of files, instead of one per file" ON)
 
+# Compiles TARGET's sources as a unity build in BATCHES batches of about equal numbers of files
+# (IMU_UNITY_BUILD, IMU_MERGE_TESTS): shared heavy headers are compiled once per batch.
+function(imu_compile_in_batches target batches)
+  get_target_property(sources ${target} SOURCES)
+  list(LENGTH sources count)
+  math(EXPR batch_size "(${count} + ${batches} - 1) / ${batches}")
+  set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${batch_size})
+endfunction()
+
 add_library(imu_warnings INTERFACE)
 target_compile_options(imu_warnings INTERFACE
   $<$<COMPILE_LANGUAGE:CXX>:-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion

@@ -14,9 +14,7 @@ target_link_libraries(imu_daemon_core
   PRIVATE imu_warnings)
 target_compile_definitions(imu_daemon_core PUBLIC IMU_VERSION="${PROJECT_VERSION}")
 if(IMU_UNITY_BUILD)  # the files share spdlog, yaml-cpp, the DDS types and Eigen: two batches
-  list(LENGTH imu_daemon_sources imu_daemon_source_count)
-  math(EXPR imu_daemon_batch "(${imu_daemon_source_count} + 1) / 2")
-  set_target_properties(imu_daemon_core PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${imu_daemon_batch})
+  imu_compile_in_batches(imu_daemon_core 2)
 endif()
 
 add_executable(imu-fusiond main.cpp)

@@ -7,9 +7,7 @@ target_link_libraries(imuctl PRIVATE imu_daemon_core CLI11::CLI11 imu_warnings)
 # The commands share heavy headers (CLI11, nlohmann/json, the DDS types, Eigen): compiled in
 # two batches instead of one file at a time, imuctl takes a third of the compile time.
 if(IMU_UNITY_BUILD)
-  list(LENGTH imuctl_sources imuctl_source_count)
-  math(EXPR imuctl_batch "(${imuctl_source_count} + 1) / 2")
-  set_target_properties(imuctl PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${imuctl_batch})
+  imu_compile_in_batches(imuctl 2)
 endif()
 install(TARGETS imuctl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 

@@ -31,7 +31,7 @@ using namespace std::chrono_literals;
 using nlohmann::json;
 namespace fs = std::filesystem;
 
-using imu::test::env;
+using imu::test::env_or_empty;
 
 // imuctl on a pseudo-terminal: what it wrote, and a way to type.
 class PtyProcess {
@@ -94,7 +94,7 @@ class LiveCalibration : public ::testing::Test {
   void start_daemon(int domain, const std::vector<std::string>& sets) {
     socket_ = dir_.file("control.sock");
     daemon_ = std::make_unique<imu::test::ChildProcess>(
-        imu::test::fusiond_argv(dir_, env("IMU_SOURCE_DIR") + "/config/sim.yaml", domain, sets),
+        imu::test::fusiond_argv(dir_, env_or_empty("IMU_SOURCE_DIR") + "/config/sim.yaml", domain, sets),
         std::vector<std::string>{}, dir_.file("daemon.log"));
     for (int i = 0; i < 100 && daemon_->running(); ++i) {
       try {
@@ -120,7 +120,7 @@ class LiveCalibration : public ::testing::Test {
 
 TEST_F(LiveCalibration, GuidedMagCalibrationOnATerminalAsksThenApplies) {
   start_daemon(78, {"sim.motion.kind=rest", "sim.errors.mag_hard_iron_uT=25", "sim.errors.mag_soft_iron=0.05"});
-  PtyProcess imuctl({env("IMUCTL"), "calibrate", "mag", "--socket", socket_, "--sim-motion", "--sim-tumble-period",
+  PtyProcess imuctl({env_or_empty("IMUCTL"), "calibrate", "mag", "--socket", socket_, "--sim-motion", "--sim-tumble-period",
                      "15", "--duration", "60"});
   ASSERT_TRUE(imuctl.wait_for("Tumble the board", 10s)) << imuctl.output();
   ASSERT_TRUE(imuctl.wait_for("Apply this calibration? [y/N]", 70s)) << imuctl.output();
@@ -147,7 +147,7 @@ TEST_F(LiveCalibration, GuidedMagCalibrationOnATerminalAsksThenApplies) {
 
 TEST_F(LiveCalibration, CtrlCCancelsAndKeepsTheOldCalibration) {
   start_daemon(79, {"sim.motion.kind=rest"});
-  PtyProcess imuctl({env("IMUCTL"), "calibrate", "gyro", "--socket", socket_, "--duration", "60", "--yes"});
+  PtyProcess imuctl({env_or_empty("IMUCTL"), "calibrate", "gyro", "--socket", socket_, "--duration", "60", "--yes"});
   ASSERT_TRUE(imuctl.wait_for("Hold the board still", 10s)) << imuctl.output();
   ASSERT_TRUE(imuctl.wait_for("samples", 10s)) << imuctl.output();
   imuctl.type("\x03");  // the terminal turns it into SIGINT
@@ -161,7 +161,7 @@ TEST_F(LiveCalibration, CtrlCCancelsAndKeepsTheOldCalibration) {
 
 TEST(LiveCalibrationNoDaemon, UnreachableDaemonExits69WithTheSocketPath) {
   imu::test::TempDir dir("imu-live-cal-nodaemon");
-  imu::test::ChildProcess imuctl({env("IMUCTL"), "calibrate", "gyro", "--socket", dir.file("none.sock"), "--yes"}, {},
+  imu::test::ChildProcess imuctl({env_or_empty("IMUCTL"), "calibrate", "gyro", "--socket", dir.file("none.sock"), "--yes"}, {},
                                  dir.file("imuctl.log"));
   ASSERT_TRUE(imuctl.wait_exit(10s));
   EXPECT_EQ(WEXITSTATUS(imuctl.exit_status()), 69);

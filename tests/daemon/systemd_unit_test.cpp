@@ -21,7 +21,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-using imu::test::env;
+using imu::test::env_or_empty;
 
 // Runs a shell command; returns its exit status and combined output.
 int run(const std::string& command, std::string& output) {
@@ -40,7 +40,7 @@ std::string systemd_analyze() {
   return "";
 }
 
-std::string unit_path() { return env("IMU_SOURCE_DIR") + "/systemd/imu-fusiond.service"; }
+std::string unit_path() { return env_or_empty("IMU_SOURCE_DIR") + "/systemd/imu-fusiond.service"; }
 
 TEST(SystemdUnit, VerifiesClean) {
   const std::string tool = systemd_analyze();
@@ -53,7 +53,7 @@ TEST(SystemdUnit, VerifiesClean) {
   const std::string installed = "ExecStart=/usr/sbin/imu-fusiond ";
   const auto at = unit.find(installed);
   ASSERT_NE(at, std::string::npos) << "the unit should start /usr/sbin/imu-fusiond";
-  unit.replace(at, installed.size(), "ExecStart=" + env("IMU_FUSIOND") + " ");
+  unit.replace(at, installed.size(), "ExecStart=" + env_or_empty("IMU_FUSIOND") + " ");
   char pattern[] = "/tmp/imu-unit-XXXXXX";
   const std::string dir = ::mkdtemp(pattern);
   const std::string copy = dir + "/imu-fusiond.service";

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "fusion/rotation.hpp"
+#include "tests/support/sensor_constants.hpp"
 
 // Counts heap allocations, to prove sample() makes none. GCC warns (wrongly) about free() on
 // memory from operator new once it inlines these replacements into std::allocator.
@@ -35,7 +36,7 @@ using fusion::Quat;
 using fusion::Vec3;
 
 constexpr double kDeg = fusion::kPi / 180.0;
-constexpr double kG = fusion::kStandardGravity_mps2;
+using ::imu::test::kG;
 
 SensorPlacement placed(const char* name, Vec3 position_m, double yaw_deg, double pitch_deg,
                        double roll_deg) {

@@ -7,7 +7,7 @@
 
 namespace imu::test {
 
-inline std::string env(const char* name) {
+inline std::string env_or_empty(const char* name) {
   const char* v = std::getenv(name);
   return v ? v : "";
 }

@@ -21,6 +21,7 @@
 #include "daemon/calibration_store.hpp"
 #include "fusion/rotation.hpp"
 #include "fusion/types.hpp"
+#include "tests/support/sensor_constants.hpp"
 #include "tests/tools/imuctl_test_support.hpp"
 
 namespace imu::tools {
@@ -31,7 +32,7 @@ using fusion::Quat;
 using fusion::Vec3;
 namespace fs = std::filesystem;
 
-constexpr double kG = fusion::kStandardGravity_mps2;
+using ::imu::test::kG;
 constexpr double kPi = fusion::kPi;
 
 using testing_support::RunResult;

@@ -20,6 +20,8 @@
 #include <thread>
 #include <vector>
 
+#include "tests/support/environment.hpp"
+
 extern char** environ;
 
 namespace imu::tools::testing_support {
@@ -39,10 +41,7 @@ inline std::string slurp(const fs::path& p) {
   return ss.str();
 }
 
-inline std::string env_or_empty(const char* name) {
-  const char* v = std::getenv(name);
-  return v ? v : "";
-}
+using imu::test::env_or_empty;
 
 inline fs::path make_temp_dir(const std::string& stem) {
   std::string tmpl = (fs::temp_directory_path() / (stem + "-XXXXXX")).string();
