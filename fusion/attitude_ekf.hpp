@@ -168,9 +168,20 @@ struct AttitudeEkfParams {
   // Measured (2026-12-15): BROAD 1.705° → 1.612° (heading 1.482° → 1.352°), simulated 4-sensor
   // board rest/moderate/fast 0.027/1.005/1.091° → 0.035/0.990/1.081°; with gyro_delay_s: BROAD
   // 1.633° → 1.527°, simulated 0.027/0.993/0.506° → 0.036/0.915/0.435°. But a static board started
-  // from its first sample shows a 5–8° transient in the first 1.5 s: the heading update's bias
-  // gain, through the tilt–bias covariance, runs the bias away until rest detection catches it
-  // (test AttitudeEkf.StaticBoardIsRightFromTheFirstSampleAndStays). Off until that is understood.
+  // from its first sample shows a 5–8° transient in the first 1.5 s (test
+  // AttitudeEkf.StaticBoardIsRightFromTheFirstSampleAndStays), so it stays off. Why (traced
+  // 2026-12-15 on the test's static boards): with tilt in H the heading update sees the tilt
+  // about the horizontal field's axis, and the bias through it. Level, field north and down:
+  // p_b = P(b,θz) + h_y·P(b,θy) ≈ (4.5 − 8.7)e-4 after 0.2 s, a gain of −0.3 (rad/s)/rad, so
+  // the field's noise (0.5 µT of 21.5 µT horizontal: 0.023 rad) moves the bias by up to
+  // 0.005 rad/s a sample. The gain's tilt rows are zero, so what the field says about the tilt
+  // offset is dropped at every step and never builds up: P_bb hardly shrinks (0.050 → 0.049
+  // rad/s in 0.2 s) while the estimate random-walks inside it, to the 0.087 rad/s bound within
+  // 0.7 s on the (45, −60, 10) board, and the tilt follows at 5°/s. Within 2σ of P, but
+  // learning nothing. A tighter start (init_tilt_std 0.3°) or an accelerometer trusted from the
+  // start (accel_start_std 0.02) leaves it as it is; a bias gain from P(b,θz) alone makes P
+  // grow. What would fix it: a state in which the field's tilt information can accumulate
+  // without steering the output's tilt.
   bool mag_tilt_in_model = false;
   // Age of a magnetometer sample relative to the gyro sample it arrives with: the field is
   // rotated back by rate·delay before use. The AK8963 in an MPU-9250 measures at 100 Hz and is
