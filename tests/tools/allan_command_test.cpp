@@ -17,16 +17,19 @@ namespace {
 
 using namespace testing_support;
 
-class AllanCommand : public ::testing::Test {
+// A still run of `imuctl simulate` with sim.yaml's datasheet errors (0.01 deg/s/sqrt(Hz),
+// 300 ug/sqrt(Hz)), made once per test process; simulate steps time, so this takes seconds
+// (a minute under the sanitizers for the 15-minute run).
+template <int kSeconds>
+class AllanOnStillRun : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     imuctl_ = env_or_empty("IMUCTL");
     if (imuctl_.empty() || !fs::exists(imuctl_)) return;
     dir_ = make_temp_dir("imuctl-allan");
-    // 15 minutes of a still board with sim.yaml's datasheet errors (0.01 deg/s/sqrt(Hz),
-    // 300 ug/sqrt(Hz)); simulate steps time, so this takes seconds.
-    const RunResult r = run_program(dir_, {imuctl_, "simulate", "--config", source("config/sim.yaml"), "--motion",
-                                           "rest", "--duration", "900", "--output-dir", (dir_ / "still").string(), "-q"});
+    const RunResult r =
+        run_program(dir_, {imuctl_, "simulate", "--config", source("config/sim.yaml"), "--motion", "rest", "--duration",
+                           std::to_string(kSeconds), "--output-dir", (dir_ / "still").string(), "-q"});
     simulated_ = r.exit_code == 0;
     if (!simulated_) std::fprintf(stderr, "simulate failed: %s\n", r.err.c_str());
   }
@@ -44,6 +47,11 @@ class AllanCommand : public ::testing::Test {
   static inline fs::path dir_;
   static inline bool simulated_ = false;
 };
+
+// 15 minutes: long enough for the bias random walk to show.
+using AllanCommand = AllanOnStillRun<900>;
+// Two minutes: the white-noise densities are within 4 % already, and the fragment needs no more.
+using AllanFragment = AllanOnStillRun<120>;
 
 TEST_F(AllanCommand, RecoversTheSimulatorsNoiseDensities) {
   const RunResult r = run_program(dir_, {imuctl_, "allan", "--input", input(), "--config", source("config/sim.yaml"), "--json"});
@@ -77,7 +85,7 @@ TEST_F(AllanCommand, RecoversTheSimulatorsNoiseDensities) {
   }
 }
 
-TEST_F(AllanCommand, WritesAConfigFragmentTheDaemonAccepts) {
+TEST_F(AllanFragment, WritesAConfigFragmentTheDaemonAccepts) {
   const fs::path noise = dir_ / "noise.yaml";
   const RunResult r = run_program(dir_, {imuctl_, "allan", "--input", input(), "--sensor", "2", "--output", noise.string()});
   ASSERT_EQ(r.exit_code, 0) << r.err;
