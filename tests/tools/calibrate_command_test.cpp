@@ -3,14 +3,11 @@
 // values and through the daemon's own loader, the refusals (exit 65, naming what is missing,
 // output untouched) and the usage errors.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 #include <yaml-cpp/yaml.h>
 #include <zlib.h>
 
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -38,38 +35,7 @@ constexpr double kPi = fusion::kPi;
 using testing_support::RunResult;
 using testing_support::slurp;
 
-class CalibrateCommand : public ::testing::Test {
- protected:
-  void SetUp() override {
-    const char* exe = std::getenv("IMUCTL");
-    if (exe == nullptr || !fs::exists(exe)) GTEST_SKIP() << "IMUCTL not set or missing";
-    imuctl_ = exe;
-    std::string tmpl = (fs::temp_directory_path() / "imuctl-calibrate-XXXXXX").string();
-    ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
-    dir_ = tmpl;
-  }
-  void TearDown() override {
-    if (!dir_.empty()) fs::remove_all(dir_);
-  }
-
-  RunResult run(const std::string& args) {
-    const fs::path out = dir_ / "stdout.txt";
-    const fs::path err = dir_ / "stderr.txt";
-    const std::string cmd = "'" + imuctl_ + "' " + args + " >'" + out.string() + "' 2>'" +
-                            err.string() + "' </dev/null";
-    const int status = std::system(cmd.c_str());
-    RunResult r;
-    r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.out = slurp(out);
-    r.err = slurp(err);
-    return r;
-  }
-
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
-
-  std::string imuctl_;
-  fs::path dir_;
-};
+class CalibrateCommand : public test::ImuctlTest {};
 
 // ---- A small recording generator ---------------------------------------------------------------
 
@@ -263,8 +229,8 @@ TEST_F(CalibrateCommand, MagWritesTheContractFileFromAGzipRecording) {
   // Nothing but the output (and our captured streams) is left in the directory.
   for (const auto& entry : fs::directory_iterator(dir_)) {
     const std::string name = entry.path().filename().string();
-    EXPECT_TRUE(name == "tumble.csv.gz" || name == "imu1.yaml" || name == "stdout.txt" ||
-                name == "stderr.txt")
+    EXPECT_TRUE(name == "tumble.csv.gz" || name == "imu1.yaml" || name == "run-stdout.txt" ||
+                name == "run-stderr.txt")
         << name;
   }
 }

@@ -18,20 +18,7 @@ using namespace testing_support;
 
 constexpr int kRecordDomain = 60;
 
-class RecordCommand : public ::testing::Test {
- protected:
-  void SetUp() override {
-    imuctl_ = env_or_empty("IMUCTL");
-    if (imuctl_.empty() || !fs::exists(imuctl_)) GTEST_SKIP() << "IMUCTL not set";
-    dir_ = make_temp_dir("imuctl-record");
-    ASSERT_FALSE(dir_.empty());
-  }
-  void TearDown() override {
-    if (!dir_.empty()) fs::remove_all(dir_);
-  }
-  std::string imuctl_;
-  fs::path dir_;
-};
+class RecordCommand : public test::ImuctlTest {};
 
 TEST_F(RecordCommand, RecordsAStillBoardInTheReplayFormat) {
   const fs::path config = write_sim_config(dir_, kRecordDomain);

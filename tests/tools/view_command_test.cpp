@@ -60,19 +60,7 @@ std::vector<nlohmann::json> events_named(const std::string& stream, const std::s
   return out;
 }
 
-class ViewCommand : public ::testing::Test {
- protected:
-  void SetUp() override {
-    imuctl_ = env_or_empty("IMUCTL");
-    if (imuctl_.empty() || !fs::exists(imuctl_)) GTEST_SKIP() << "IMUCTL not set";
-    dir_ = make_temp_dir("imuctl-view");
-  }
-  void TearDown() override {
-    if (!dir_.empty()) fs::remove_all(dir_);
-  }
-  std::string imuctl_;
-  fs::path dir_;
-};
+class ViewCommand : public test::ImuctlTest {};
 
 TEST_F(ViewCommand, ServesTheSelfContainedPageAndLiveEvents) {
   DaemonProcess daemon(dir_, write_sim_config(dir_, kViewDomain));
