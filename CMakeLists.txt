@@ -39,6 +39,20 @@ endif()
 
 include(GNUInstallDirs)
 
+# Installs the manual page PAGE (next to the program it documents, e.g. imuctl.1) into
+# man/manN, gzip-compressed without a timestamp as Debian policy asks (reproducible packages).
+function(imu_install_man_page page)
+  get_filename_component(name ${page} NAME)
+  string(REGEX MATCH "[0-9]$" section ${name})
+  set(source ${CMAKE_CURRENT_SOURCE_DIR}/${page})
+  set(compressed ${CMAKE_CURRENT_BINARY_DIR}/${name}.gz)
+  add_custom_command(OUTPUT ${compressed}
+    COMMAND sh -c "gzip -9nc \"$1\" > \"$2\"" sh ${source} ${compressed}
+    DEPENDS ${source} VERBATIM)
+  add_custom_target(man_${name} ALL DEPENDS ${compressed})
+  install(FILES ${compressed} DESTINATION ${CMAKE_INSTALL_MANDIR}/man${section})
+endfunction()
+
 # ---- Dependencies (Debian packages, installed by tools/install-deps) --------
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(CycloneDDS 0.10 REQUIRED)

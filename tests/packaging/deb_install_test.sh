@@ -114,6 +114,10 @@ config_arg="$(sed -n 's/^ExecStart=.*--config \([^ ]*\).*/\1/p' "$src/systemd/im
 check "ExecStart's program $exec_start is installed and executable" test -x "$root$exec_start"
 check "ExecStart's config $config_arg is the default config" cmp -s "$root$config_arg" "$src/config/imu-fusiond.yaml"
 check "imuctl in /usr/bin" test -x "$root/usr/bin/imuctl"
+check "imu-fusiond(8) is the source page, compressed" \
+  bash -c "gzip -dc '$root/usr/share/man/man8/imu-fusiond.8.gz' | cmp -s - '$src/daemon/imu-fusiond.8'"
+check "imuctl(1) is the source page, compressed" \
+  bash -c "gzip -dc '$root/usr/share/man/man1/imuctl.1.gz' | cmp -s - '$src/tools/imuctl/imuctl.1'"
 check "unit in /lib/systemd/system" cmp -s "$root/lib/systemd/system/imu-fusiond.service" "$src/systemd/imu-fusiond.service"
 check "sysusers.d entry" cmp -s "$root/usr/lib/sysusers.d/imu-fusiond.conf" "$src/systemd/imu-fusiond.sysusers"
 check "tmpfiles.d entry" cmp -s "$root/usr/lib/tmpfiles.d/imu-fusiond.conf" "$src/systemd/imu-fusiond.tmpfiles"

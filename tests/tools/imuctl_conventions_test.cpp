@@ -1,9 +1,12 @@
 // imuctl's conventions (issue 5 item 8): every subcommand has --help with an example, --version
 // works, an unknown subcommand is a usage error (2), and a daemon that is not there gives 69
-// with the socket path and how to start the daemon.
+// with the socket path and how to start the daemon. The manual pages (imuctl.1, imu-fusiond.8)
+// describe every option the programs' --help lists, and render without groff warnings.
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <fstream>
+#include <map>
 #include <regex>
 #include <sstream>
 
@@ -14,19 +17,7 @@ namespace {
 
 using namespace testing_support;
 
-class ImuctlConventions : public ::testing::Test {
- protected:
-  void SetUp() override {
-    imuctl_ = env_or_empty("IMUCTL");
-    if (imuctl_.empty() || !fs::exists(imuctl_)) GTEST_SKIP() << "IMUCTL not set";
-    dir_ = make_temp_dir("imuctl-conventions");
-  }
-  void TearDown() override {
-    if (!dir_.empty()) fs::remove_all(dir_);
-  }
-  std::string imuctl_;
-  fs::path dir_;
-};
+class ImuctlConventions : public test::ImuctlTest {};
 
 // The subcommand names listed under "Subcommands:" in `imuctl --help`.
 std::vector<std::string> subcommands(const std::string& help) {
@@ -75,6 +66,100 @@ TEST_F(ImuctlConventions, DaemonDownExits69WithThePathAndHowToStart) {
   EXPECT_NE(r.err.find(socket), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("imu-fusiond --config"), std::string::npos) << r.err;
   EXPECT_TRUE(r.out.empty()) << "nothing on stdout: " << r.out;
+}
+
+// The long options of a --help text: "--name" at the start of an option line or after a comma.
+std::vector<std::string> long_options(const std::string& help) {
+  std::vector<std::string> names;
+  const std::regex option(R"(^\s+(?:-[a-zA-Z],)?(--[a-z][a-z0-9-]*))");
+  std::stringstream ss(help);
+  std::string line;
+  while (std::getline(ss, line)) {
+    std::smatch m;
+    if (std::regex_search(line, m, option) && m[1] != "--help") names.push_back(m[1]);
+  }
+  return names;
+}
+
+// A manual page as text: roff's "\-" is a hyphen, font escapes dropped.
+std::string man_page_text(const fs::path& page) {
+  std::ifstream in(page);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  std::string text = std::regex_replace(ss.str(), std::regex(R"(\\f[BIRP])"), "");
+  return std::regex_replace(text, std::regex(R"(\\-)"), "-");
+}
+
+bool names_option(const std::string& text, const std::string& option) {
+  return std::regex_search(text, std::regex(option + "(?![a-z0-9-])"));
+}
+
+// The page's ".SS imuctl NAME ..." sections by NAME.
+std::map<std::string, std::string> subcommand_sections(const std::string& page) {
+  std::map<std::string, std::string> sections;
+  const std::regex header(R"(^\.SS imuctl ([a-z]+))");
+  std::stringstream ss(page);
+  std::string line, current;
+  while (std::getline(ss, line)) {
+    std::smatch m;
+    if (line.rfind(".SH", 0) == 0) current.clear();
+    if (std::regex_search(line, m, header)) current = m[1];
+    else if (!current.empty()) sections[current] += line + "\n";
+  }
+  return sections;
+}
+
+TEST_F(ImuctlConventions, ManPageDescribesEveryOptionOfEverySubcommand) {
+  const std::string page = man_page_text(fs::path(env_or_empty("IMU_SOURCE_DIR")) / "tools/imuctl/imuctl.1");
+  ASSERT_NE(page.find(".TH IMUCTL 1"), std::string::npos);
+  const std::map<std::string, std::string> sections = subcommand_sections(page);
+  const RunResult top = run_program(dir_, {imuctl_, "--help"});
+  ASSERT_EQ(top.exit_code, 0);
+  const std::vector<std::string> names = subcommands(top.out);
+  ASSERT_GE(names.size(), 9u);
+  for (const std::string& name : names) {
+    ASSERT_TRUE(sections.count(name)) << "imuctl.1 has no section .SS imuctl " << name;
+    // Nested subcommands (calibrate mag/gyro/accel) share their parent's section.
+    std::vector<std::vector<std::string>> commands;
+    const RunResult help = run_program(dir_, {imuctl_, name, "--help"});
+    const std::vector<std::string> nested = subcommands(help.out);
+    if (nested.empty()) commands.push_back({name});
+    for (const std::string& sub : nested) commands.push_back({name, sub});
+    for (const std::vector<std::string>& command : commands) {
+      std::vector<std::string> args{imuctl_};
+      args.insert(args.end(), command.begin(), command.end());
+      args.push_back("--help");
+      const RunResult r = run_program(dir_, args);
+      ASSERT_EQ(r.exit_code, 0) << args[1];
+      const std::vector<std::string> options = long_options(r.out);
+      EXPECT_FALSE(options.empty()) << args[1];
+      for (const std::string& option : options)
+        EXPECT_TRUE(names_option(sections.at(name), option)) << "imuctl.1, section " << name << ": " << option;
+    }
+  }
+}
+
+TEST_F(ImuctlConventions, DaemonManPageDescribesEveryOption) {
+  const std::string page = man_page_text(fs::path(env_or_empty("IMU_SOURCE_DIR")) / "daemon/imu-fusiond.8");
+  const std::size_t options_at = page.find(".SH OPTIONS");
+  ASSERT_NE(options_at, std::string::npos);
+  const std::string options_section = page.substr(options_at, page.find(".SH", options_at + 1) - options_at);
+  const RunResult r = run_program(dir_, {env_or_empty("IMU_FUSIOND"), "--help"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::vector<std::string> options = long_options(r.out);
+  EXPECT_GE(options.size(), 6u) << r.out;
+  for (const std::string& option : options)
+    EXPECT_TRUE(names_option(options_section, option)) << "imu-fusiond.8, OPTIONS: " << option;
+}
+
+TEST_F(ImuctlConventions, ManPagesRenderWithoutWarnings) {
+  if (!fs::exists("/usr/bin/groff")) GTEST_SKIP() << "no groff (Debian package groff-base)";
+  const fs::path source(env_or_empty("IMU_SOURCE_DIR"));
+  for (const char* page : {"tools/imuctl/imuctl.1", "daemon/imu-fusiond.8"}) {
+    const RunResult r = run_program(dir_, {"/usr/bin/groff", "-man", "-Tutf8", "-ww", "-z", (source / page).string()});
+    EXPECT_EQ(r.exit_code, 0) << page;
+    EXPECT_TRUE(r.err.empty()) << page << ":\n" << r.err;
+  }
 }
 
 TEST_F(ImuctlConventions, NoColourWhenNotATerminal) {
