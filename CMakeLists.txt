@@ -39,9 +39,10 @@ endif()
 
 include(GNUInstallDirs)
 
-# Installs the manual page PAGE (next to the program it documents, e.g. imuctl.1) into
+# Installs the manual page PAGE of PROGRAM (next to it in the tree, e.g. imuctl/imuctl.1) into
 # man/manN, gzip-compressed without a timestamp as Debian policy asks (reproducible packages).
-function(imu_install_man_page page)
+# Built with the program, so that a build of just the program can be installed and packed.
+function(imu_install_man_page page program)
   get_filename_component(name ${page} NAME)
   string(REGEX MATCH "[0-9]$" section ${name})
   set(source ${CMAKE_CURRENT_SOURCE_DIR}/${page})
@@ -49,7 +50,8 @@ function(imu_install_man_page page)
   add_custom_command(OUTPUT ${compressed}
     COMMAND sh -c "gzip -9nc \"$1\" > \"$2\"" sh ${source} ${compressed}
     DEPENDS ${source} VERBATIM)
-  add_custom_target(man_${name} ALL DEPENDS ${compressed})
+  add_custom_target(man_${name} DEPENDS ${compressed})
+  add_dependencies(${program} man_${name})
   install(FILES ${compressed} DESTINATION ${CMAKE_INSTALL_MANDIR}/man${section})
 endfunction()
 

@@ -10,7 +10,7 @@ if(IMU_UNITY_BUILD)
   imu_compile_in_batches(imuctl 2)
 endif()
 install(TARGETS imuctl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-imu_install_man_page(imuctl/imuctl.1)
+imu_install_man_page(imuctl/imuctl.1 imuctl)
 
 if(IMU_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
