@@ -40,7 +40,7 @@ class AllanOnStillRun : public ::testing::Test {
     if (imuctl_.empty()) GTEST_SKIP() << "IMUCTL not set";
     ASSERT_TRUE(simulated_);
   }
-  static std::string source(const std::string& rel) { return (fs::path(env_or_empty("IMU_SOURCE_DIR")) / rel).string(); }
+  static std::string source(const std::string& rel) { return source_file(rel).string(); }
   static std::string input() { return (dir_ / "still" / "input.csv").string(); }
 
   static inline std::string imuctl_;

@@ -5,8 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <fstream>
 #include <map>
+#include <utility>
 #include <regex>
 #include <sstream>
 
@@ -81,12 +81,9 @@ std::vector<std::string> long_options(const std::string& help) {
   return names;
 }
 
-// A manual page as text: roff's "\-" is a hyphen, font escapes dropped.
-std::string man_page_text(const fs::path& page) {
-  std::ifstream in(page);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  std::string text = std::regex_replace(ss.str(), std::regex(R"(\\f[BIRP])"), "");
+// A manual page of the source tree as text: roff's "\-" is a hyphen, font escapes dropped.
+std::string man_page_text(const std::string& page) {
+  const std::string text = std::regex_replace(slurp(source_file(page)), std::regex(R"(\\f[BIRP])"), "");
   return std::regex_replace(text, std::regex(R"(\\-)"), "-");
 }
 
@@ -110,7 +107,7 @@ std::map<std::string, std::string> subcommand_sections(const std::string& page) 
 }
 
 TEST_F(ImuctlConventions, ManPageDescribesEveryOptionOfEverySubcommand) {
-  const std::string page = man_page_text(fs::path(env_or_empty("IMU_SOURCE_DIR")) / "tools/imuctl/imuctl.1");
+  const std::string page = man_page_text("tools/imuctl/imuctl.1");
   ASSERT_NE(page.find(".TH IMUCTL 1"), std::string::npos);
   const std::map<std::string, std::string> sections = subcommand_sections(page);
   const RunResult top = run_program(dir_, {imuctl_, "--help"});
@@ -119,28 +116,28 @@ TEST_F(ImuctlConventions, ManPageDescribesEveryOptionOfEverySubcommand) {
   ASSERT_GE(names.size(), 9u);
   for (const std::string& name : names) {
     ASSERT_TRUE(sections.count(name)) << "imuctl.1 has no section .SS imuctl " << name;
-    // Nested subcommands (calibrate mag/gyro/accel) share their parent's section.
-    std::vector<std::vector<std::string>> commands;
     const RunResult help = run_program(dir_, {imuctl_, name, "--help"});
+    ASSERT_EQ(help.exit_code, 0) << name;
+    // (command, its --help): nested subcommands (calibrate mag/gyro/accel) share their parent's section.
+    std::vector<std::pair<std::string, std::string>> helps;
     const std::vector<std::string> nested = subcommands(help.out);
-    if (nested.empty()) commands.push_back({name});
-    for (const std::string& sub : nested) commands.push_back({name, sub});
-    for (const std::vector<std::string>& command : commands) {
-      std::vector<std::string> args{imuctl_};
-      args.insert(args.end(), command.begin(), command.end());
-      args.push_back("--help");
-      const RunResult r = run_program(dir_, args);
-      ASSERT_EQ(r.exit_code, 0) << args[1];
-      const std::vector<std::string> options = long_options(r.out);
-      EXPECT_FALSE(options.empty()) << args[1];
+    if (nested.empty()) helps.emplace_back(name, help.out);
+    for (const std::string& sub : nested) {
+      const RunResult r = run_program(dir_, {imuctl_, name, sub, "--help"});
+      ASSERT_EQ(r.exit_code, 0) << name << " " << sub;
+      helps.emplace_back(name + " " + sub, r.out);
+    }
+    for (const auto& [command, text] : helps) {
+      const std::vector<std::string> options = long_options(text);
+      EXPECT_FALSE(options.empty()) << command;
       for (const std::string& option : options)
-        EXPECT_TRUE(names_option(sections.at(name), option)) << "imuctl.1, section " << name << ": " << option;
+        EXPECT_TRUE(names_option(sections.at(name), option)) << "imuctl.1, section " << name << " (" << command << "): " << option;
     }
   }
 }
 
 TEST_F(ImuctlConventions, DaemonManPageDescribesEveryOption) {
-  const std::string page = man_page_text(fs::path(env_or_empty("IMU_SOURCE_DIR")) / "daemon/imu-fusiond.8");
+  const std::string page = man_page_text("daemon/imu-fusiond.8");
   const std::size_t options_at = page.find(".SH OPTIONS");
   ASSERT_NE(options_at, std::string::npos);
   const std::string options_section = page.substr(options_at, page.find(".SH", options_at + 1) - options_at);
@@ -154,9 +151,8 @@ TEST_F(ImuctlConventions, DaemonManPageDescribesEveryOption) {
 
 TEST_F(ImuctlConventions, ManPagesRenderWithoutWarnings) {
   if (!fs::exists("/usr/bin/groff")) GTEST_SKIP() << "no groff (Debian package groff-base)";
-  const fs::path source(env_or_empty("IMU_SOURCE_DIR"));
   for (const char* page : {"tools/imuctl/imuctl.1", "daemon/imu-fusiond.8"}) {
-    const RunResult r = run_program(dir_, {"/usr/bin/groff", "-man", "-Tutf8", "-ww", "-z", (source / page).string()});
+    const RunResult r = run_program(dir_, {"/usr/bin/groff", "-man", "-Tutf8", "-ww", "-z", source_file(page).string()});
     EXPECT_EQ(r.exit_code, 0) << page;
     EXPECT_TRUE(r.err.empty()) << page << ":\n" << r.err;
   }

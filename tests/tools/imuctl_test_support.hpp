@@ -43,6 +43,9 @@ inline std::string slurp(const fs::path& p) {
 
 using imu::test::env_or_empty;
 
+// A file of the source tree (IMU_SOURCE_DIR), e.g. source_file("config/sim.yaml").
+inline fs::path source_file(const std::string& relative) { return fs::path(env_or_empty("IMU_SOURCE_DIR")) / relative; }
+
 inline fs::path make_temp_dir(const std::string& stem) {
   std::string tmpl = (fs::temp_directory_path() / (stem + "-XXXXXX")).string();
   if (::mkdtemp(tmpl.data()) == nullptr) return {};
@@ -93,7 +96,7 @@ inline RunResult run_program(const fs::path& dir, const std::vector<std::string>
 inline fs::path write_sim_config(const fs::path& dir, int domain, const std::string& extra = "") {
   const fs::path p = dir / "sim-test.yaml";
   std::ofstream out(p);
-  out << slurp(fs::path(env_or_empty("IMU_SOURCE_DIR")) / "config" / "sim.yaml") << "\ndds:\n  domain_id: " << domain
+  out << slurp(source_file("config/sim.yaml")) << "\ndds:\n  domain_id: " << domain
       << "\n" << extra;
   return p;
 }
