@@ -240,8 +240,9 @@ sampler:
   # CPU the sampling thread is pinned to; -1 = any. Default: -1. Allowed: -1 to 1023.
   cpu: -1
   # CPU the DDS publishing thread is pinned to; -1 = any. The same CPU as the sampler (cpu) makes
-  # the per-cycle hand-off a wake-up on that CPU instead of one across CPUs, which is dearer, on
-  # virtual machines especially. Default: -1. Allowed: -1 to 1023.
+  # each wake-up of it by the sampler (every cycle with publisher_wake: every_cycle, a late
+  # record's with paced) one on that CPU instead of one across CPUs, which is dearer, on virtual
+  # machines especially. Default: -1. Allowed: -1 to 1023.
   publisher_cpu: -1
   # Records the hand-off queue between sampler and publisher holds. Unit: records. Default: 256.
   # Allowed: a power of two from 2 to 65536.
@@ -249,6 +250,12 @@ sampler:
   # Wake on the sensors' data-ready interrupt (board.data_ready_gpio) instead of a timer. Default:
   # false. Allowed: true, false.
   data_ready_mode: false
+  # How the publishing thread learns of each record. paced: it sleeps on its own timer until the
+  # next record is due and the sampler wakes it only when that one is late, so most cycles pay no
+  # wake-up across threads (on virtual machines the dearest part of a cycle); a record waits at
+  # most about the 95th percentile of the hand-off jitter. every_cycle: the sampler wakes it after
+  # every record, for the lowest latency. Default: paced. Allowed: paced, every_cycle.
+  publisher_wake: paced
 
 # Publishing on Cyclone DDS (ROS 2 compatible).
 dds:

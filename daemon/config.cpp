@@ -111,6 +111,8 @@ constexpr std::array<Named<LogLevel>, 5> kLogLevels{{{LogLevel::trace, "trace"},
                                                      {LogLevel::info, "info"},
                                                      {LogLevel::warn, "warn"},
                                                      {LogLevel::error, "error"}}};
+constexpr std::array<Named<PublisherWake>, 2> kPublisherWakes{
+    {{PublisherWake::paced, "paced"}, {PublisherWake::every_cycle, "every_cycle"}}};
 constexpr std::array<Named<hal::sim::MotionKind>, 6> kMotionKinds{{{hal::sim::MotionKind::rest, "rest"},
                                                                    {hal::sim::MotionKind::rotation, "rotation"},
                                                                    {hal::sim::MotionKind::translation, "translation"},
@@ -1408,14 +1410,22 @@ void describe_sampler(V& v, SamplerConfig& s) {
   v.integer({"cpu", "", "CPU the sampling thread is pinned to; -1 = any."}, s.cpu, IntLimits{-1, 1023},
             IntStyle::decimal);
   v.integer({"publisher_cpu", "", "CPU the DDS publishing thread is pinned to; -1 = any. The same CPU as "
-                                  "the sampler (cpu) makes the per-cycle hand-off a wake-up on that CPU instead "
-                                  "of one across CPUs, which is dearer, on virtual machines especially."},
+                                  "the sampler (cpu) makes each wake-up of it by the sampler (every cycle with "
+                                  "publisher_wake: every_cycle, a late record's with paced) one on that CPU "
+                                  "instead of one across CPUs, which is dearer, on virtual machines especially."},
             s.publisher_cpu, IntLimits{-1, 1023}, IntStyle::decimal);
   v.integer({"queue_capacity", "records", "Records the hand-off queue between sampler and publisher holds."},
             s.queue_capacity, IntLimits{2, 65536, true}, IntStyle::decimal);
   v.boolean({"data_ready_mode", "", "Wake on the sensors' data-ready interrupt (board.data_ready_gpio) instead of "
                                     "a timer."},
             s.data_ready_mode);
+  v.choice({"publisher_wake", "", "How the publishing thread learns of each record. paced: it sleeps on its own "
+                                  "timer until the next record is due and the sampler wakes it only when that "
+                                  "one is late, so most cycles pay no wake-up across threads (on virtual "
+                                  "machines the dearest part of a cycle); a record waits at most about the "
+                                  "95th percentile of the hand-off jitter. every_cycle: the sampler wakes it "
+                                  "after every record, for the lowest latency."},
+           s.publisher_wake, kPublisherWakes);
 }
 
 template <class V>

@@ -147,6 +147,12 @@ struct FusionConfig {
 
 // ---- the service ------------------------------------------------------------------------------
 
+// How the publishing thread learns of the sampler's records. paced: it sleeps on its own timer
+// until the next record is due and is woken by the sampler only when that one is late (no
+// wake-up across threads most cycles; a record waits up to a margin). every_cycle: the sampler
+// wakes it after each record (lowest latency; one wake-up across threads a cycle).
+enum class PublisherWake { paced, every_cycle };
+
 struct SamplerConfig {
   int realtime_priority = 50;   // SCHED_FIFO 1..99; 0 = normal scheduling
   int publisher_priority = 0;   // SCHED_FIFO of the DDS publishing thread (below the sampler's); 0 = normal
@@ -155,6 +161,7 @@ struct SamplerConfig {
   int publisher_cpu = -1;       // pin the DDS publishing thread; -1 = any
   int queue_capacity = 256;     // records between sampler and publisher; a power of two
   bool data_ready_mode = false; // wake on board.data_ready_gpio instead of a timer
+  PublisherWake publisher_wake = PublisherWake::paced;
 };
 
 // DDS Security (Cyclone's builtin authentication, access-control and crypto plugins). The

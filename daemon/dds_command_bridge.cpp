@@ -15,16 +15,12 @@ namespace {
 
 constexpr int kTakeBatch = 8;
 
-struct QosFree {
-  void operator()(dds_qos_t* qos) const { dds_delete_qos(qos); }
-};
-
 }  // namespace
 
 DdsCommandBridge::DdsCommandBridge(dds_entity_t participant, const TopicNames& names,
                                    DdsCommandBridgeOptions options)
     : options_(std::move(options)) {
-  const std::unique_ptr<dds_qos_t, QosFree> qos(make_command_qos());
+  const DdsQos qos(make_command_qos());
   const dds_entity_t request_topic =
       dds_check(dds_create_topic(participant, &imu_fusion_msg_CommandRequest_desc, names.command().c_str(), nullptr,
                                  nullptr),

@@ -28,10 +28,6 @@ struct LogCapture {
   }
 };
 
-struct QosFree {
-  void operator()(dds_qos_t* qos) const { dds_delete_qos(qos); }
-};
-
 dds_qos_t* make_qos(dds_reliability_kind_t reliability, dds_duration_t max_blocking, dds_durability_kind_t durability,
                     int32_t keep_last) {
   dds_qos_t* qos = dds_create_qos();
@@ -44,7 +40,7 @@ dds_qos_t* make_qos(dds_reliability_kind_t reliability, dds_duration_t max_block
 }  // namespace
 
 DdsEntity make_participant(int domain_id, const DdsSecurityConfig& security, const std::string& who) {
-  const std::unique_ptr<dds_qos_t, QosFree> qos(dds_create_qos());
+  const DdsQos qos(dds_create_qos());
   apply_dds_security(qos.get(), security);
   const std::lock_guard<std::mutex> lock(g_creation_mutex);
   LogCapture capture;

@@ -4,6 +4,7 @@
 
 #include <dds/dds.h>
 
+#include <memory>
 #include <string>
 
 #include "daemon/config.hpp"
@@ -43,6 +44,12 @@ class DdsEntity {
  private:
   dds_entity_t handle_ = 0;
 };
+
+// Owns a QoS object (dds_create_qos and the make_*_qos below).
+struct DdsQosDeleter {
+  void operator()(dds_qos_t* qos) const { dds_delete_qos(qos); }
+};
+using DdsQos = std::unique_ptr<dds_qos_t, DdsQosDeleter>;
 
 // Throws std::runtime_error naming `what` and Cyclone's message when `rc` is an error;
 // returns rc otherwise (entity handles are positive return codes).

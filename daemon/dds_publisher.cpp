@@ -14,11 +14,6 @@ namespace {
 
 constexpr double kTeslaPerMicrotesla = 1e-6;
 
-struct QosDeleter {
-  void operator()(dds_qos_t* qos) const { dds_delete_qos(qos); }
-};
-using QosPtr = std::unique_ptr<dds_qos_t, QosDeleter>;
-
 dds_entity_t make_writer(dds_entity_t participant, const dds_topic_descriptor_t* type,
                          const std::string& name, const dds_qos_t* qos) {
   const dds_entity_t topic =
@@ -46,8 +41,8 @@ RosTime to_ros_time(std::int64_t realtime_ns) {
 DdsPublisher::DdsPublisher(const DdsPublisherOptions& options) : options_(options) {
   participant_ = make_participant(options.domain_id, options.security, "the publisher");
   const TopicNames names{options.topic_prefix};
-  const QosPtr stream_qos(make_stream_writer_qos());
-  const QosPtr state_qos(make_state_qos());
+  const DdsQos stream_qos(make_stream_writer_qos());
+  const DdsQos state_qos(make_state_qos());
   const dds_entity_t p = participant_.get();
   imu_ = make_stream_writer(&sensor_msgs_msg_dds__Imu__desc, names.imu(), stream_qos.get());
   if (options.publish_mag)

@@ -1,6 +1,5 @@
 #include "daemon/sampler.hpp"
 
-#include <sys/eventfd.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -54,7 +53,6 @@ Sampler::Sampler(hal::ImuArrayReader& reader, AccountingBus& bus, fusion::BoardE
       clock_(clock),
       recovery_sleeper_(recovery_sleeper),
       options_(options) {
-  records_eventfd_ = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   mux_reset_interval_s_ = options_.retry_period_s;
   for (int k = 0; k < reader_.sensor_count(); ++k) {
     SensorHealthState& h = health_[static_cast<std::size_t>(k)];
@@ -69,7 +67,6 @@ Sampler::Sampler(hal::ImuArrayReader& reader, AccountingBus& bus, fusion::BoardE
 
 Sampler::~Sampler() {
   stop();
-  if (records_eventfd_ >= 0) ::close(records_eventfd_);
 }
 
 void Sampler::start() {
@@ -177,9 +174,13 @@ void Sampler::run_one_cycle(double wake_s, double deadline_s) {
   recover_mux(now_s);
   update_sensor_health(now_s);
   ++loop_.cycles;
+  record_.loop.handoff_s = clock_.now_s();
   if (records_.try_push(record_)) {
-    const std::uint64_t one = 1;
-    [[maybe_unused]] const ssize_t written = ::write(records_eventfd_, &one, sizeof one);
+    if (options_.ring_every_cycle) {
+      doorbell_.ring();
+    } else {
+      doorbell_.ring_if_parked();
+    }
   } else {
     ++loop_.queue_drops;
   }

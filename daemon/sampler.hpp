@@ -11,6 +11,7 @@
 
 #include "daemon/accounting_bus.hpp"
 #include "daemon/cycle_record.hpp"
+#include "daemon/handoff_doorbell.hpp"
 #include "daemon/realtime.hpp"
 #include "daemon/spsc_queue.hpp"
 #include "fusion/board_estimator.hpp"
@@ -35,6 +36,9 @@ struct SamplerOptions {
   // interval (a flapping connector backs off); ok this long, it starts from retry_period_s.
   double stable_s = 10.0;
   hal::GpioEdgeInput* data_ready = nullptr;  // wake on its edges instead of the timer
+  // Ring the publisher's doorbell after every record (sampler.publisher_wake: every_cycle)
+  // instead of only when it is parked waiting for one (paced).
+  bool ring_every_cycle = false;
 };
 
 // Fault handling events since start, for health and status. Written by the sampling thread
@@ -73,9 +77,9 @@ class Sampler {
   void stop();  // joins the thread; safe to call twice
 
   RecordQueue& records() { return records_; }
-  // Becomes readable (eventfd counter) whenever records were pushed: the publisher polls it
-  // instead of spinning. Writing it never blocks the sampler (EFD_NONBLOCK).
-  int records_eventfd() const { return records_eventfd_; }
+  // Where the publisher parks when it finds no record (rung after a push: always, or only
+  // for a parked publisher, as ring_every_cycle says).
+  HandoffDoorbell& doorbell() { return doorbell_; }
   // Single producer: only one thread (the service's control thread) may push commands.
   bool post(const SamplerCommand& command) { return commands_.try_push(command); }
 
@@ -126,7 +130,7 @@ class Sampler {
   SamplerOptions options_;
 
   RecordQueue records_;
-  int records_eventfd_ = -1;
+  HandoffDoorbell doorbell_;
   CommandQueue commands_;
   std::thread thread_;
   std::atomic<bool> stop_requested_{false};

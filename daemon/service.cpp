@@ -13,6 +13,7 @@
 
 #include "ImuFusion.h"
 #include "daemon/control_protocol.hpp"
+#include "daemon/publisher_pacer.hpp"
 #include "daemon/realtime.hpp"
 #include "fusion/rotation.hpp"
 #include "hal/bus_timing.hpp"
@@ -24,6 +25,16 @@ std::int64_t realtime_ns() {
   timespec ts{};
   clock_gettime(CLOCK_REALTIME, &ts);
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+// Sleeps until a CLOCK_MONOTONIC instant (seconds, the service clock's); a signal ends it early.
+void sleep_until_monotonic(double t_s) {
+  const double whole = std::floor(t_s);
+  timespec ts{};
+  ts.tv_sec = static_cast<time_t>(whole);
+  ts.tv_nsec = static_cast<long>((t_s - whole) * 1e9);
+  if (ts.tv_nsec >= 1'000'000'000L) ts.tv_nsec = 999'999'999L;
+  clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
 }
 
 // Wall-clock time of a monotonic instant: wall time is read now, never fed to the filter, so
@@ -154,6 +165,7 @@ Service::Service(Config config) : config_(std::move(config)) {
   options.error_limit = config_.fusion.fault_detection.error_limit;
   options.retry_period_s = config_.fusion.fault_detection.retry_period_s;
   options.data_ready = config_.sampler.data_ready_mode ? data_ready_.get() : nullptr;
+  options.ring_every_cycle = config_.sampler.publisher_wake == PublisherWake::every_cycle;
   sampler_ = std::make_unique<Sampler>(*reader_, *bus_, *estimator_, clock_, sleeper_, options);
   build_publisher();
   build_control();
@@ -163,6 +175,7 @@ Service::~Service() {
   stopping_ = true;
   if (control_) control_->stop();
   if (sampler_) sampler_->stop();
+  if (sampler_) sampler_->doorbell().ring();  // a parked publisher sees stopping_ now, not at its timeout
   if (publisher_thread_.joinable()) publisher_thread_.join();
 }
 
@@ -399,6 +412,7 @@ nlohmann::json Service::status_json() {
             {"cycles", r.loop.cycles},
             {"overruns", r.loop.overruns},
             {"queue_drops", r.loop.queue_drops},
+            {"publisher_wakeups", sampler_->doorbell().rings()},
             {"jitter_p50_us", jitter_.quantile_us(0.5)},
             {"jitter_p99_us", jitter_.quantile_us(0.99)},
             {"jitter_max_us", jitter_.max_us()},
@@ -455,11 +469,16 @@ void Service::publisher_main() {
   std::vector<SensorHealthInfo> sensor_info;
   for (const SensorConfig& s : config_.board.sensors)
     sensor_info.push_back({s.name, static_cast<unsigned>(s.mux_channel), static_cast<unsigned>(s.address)});
+  // paced: wake on the own timer when the next record is due, park on the doorbell only when
+  // it is late (HandoffDoorbell, PublisherPacer). At most 100 ms either way: health and
+  // stopping are looked after below.
+  const bool paced = config_.sampler.publisher_wake == PublisherWake::paced;
+  PublisherPacer pacer(1.0 / config_.fusion.rate_hz);
+  Sampler::RecordQueue& records = sampler_->records();
+  const auto has_records = [&records] { return records.size_approx() > 0; };
   while (!stopping_.load()) {
-    pollfd p{sampler_->records_eventfd(), POLLIN, 0};
-    ::poll(&p, 1, 100);
-    std::uint64_t ignored = 0;
-    [[maybe_unused]] const ssize_t n = ::read(sampler_->records_eventfd(), &ignored, sizeof ignored);
+    if (paced && pacer.has_due() && !has_records()) sleep_until_monotonic(std::min(pacer.due_s(), clock_.now_s() + 0.1));
+    if (!has_records()) sampler_->doorbell().park(has_records, 100);
     bool any = false;
     std::shared_ptr<CalibrationSession> session;
     {
@@ -467,8 +486,9 @@ void Service::publisher_main() {
       if (session_ && session_->state() == CalibrationSession::State::collecting) session = session_;
     }
     if (calibration_changed_.exchange(false)) publisher_->publish_calibration(calibration_info(), realtime_ns());
-    while (sampler_->records().try_pop(record)) {
+    while (records.try_pop(record)) {
       any = true;
+      pacer.on_record(record.loop.handoff_s);
       // Wall time only ever reaches header stamps; on the simulated board a clock_step fault
       // steps it (read-only: the fault list does not change while running).
       const std::int64_t wall_step_ns =
@@ -919,6 +939,7 @@ int Service::run() {
   control_->stop();
   sampler_->stop();
   stopping_ = true;
+  sampler_->doorbell().ring();  // a parked publisher sees stopping_ now, not at its timeout
   if (publisher_thread_.joinable()) publisher_thread_.join();
   save_learned_biases("stop");
   return exit_code;

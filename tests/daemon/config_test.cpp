@@ -426,6 +426,14 @@ TEST(ConfigErrors, CrossKeyRules) {
   EXPECT_EQ(parse_config(three_sensors("", "sampler:\n  realtime_priority: 0\n  publisher_priority: 60\n"), "t.yaml")
                 .sampler.publisher_priority,
             60);
+
+  // How the publisher is woken: paced unless asked otherwise, and only the two ways there are.
+  EXPECT_EQ(parse_config(three_sensors("", ""), "t.yaml").sampler.publisher_wake, PublisherWake::paced);
+  EXPECT_EQ(parse_config(three_sensors("", "sampler:\n  publisher_wake: every_cycle\n"), "t.yaml").sampler.publisher_wake,
+            PublisherWake::every_cycle);
+  const ConfigError wake = expect_config_error(three_sensors("", "sampler:\n  publisher_wake: sometimes\n"));
+  EXPECT_THAT(wake.what(),
+              HasSubstr("sampler.publisher_wake: 'sometimes' is not allowed; allowed values: paced, every_cycle"));
 }
 
 TEST(ConfigErrors, OtherSources) {

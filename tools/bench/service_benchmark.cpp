@@ -3,17 +3,22 @@
 //
 //   service_benchmark [--seconds 20] [--rate 100 --rate 280 ...] [--fusiond PATH] [--config FILE]
 //                     [--subscriber-priority N] [--set KEY=VALUE ...]   (--set goes to the daemon)
-//                     [--repeat N] [--pinned-cpu CPU|-1]
+//                     [--repeat N] [--pinned-cpu CPU|-1] [--wake paced,every_cycle]
 //
-// Each rate runs twice: threads where the scheduler puts them ("any"), and with the sampler
-// and the publisher pinned to one CPU (default the last; -1 leaves that row out). --repeat N
-// alternates the two N times and prints the medians: this machine's noise is larger than the
-// difference, so only figures from one run are compared.
+// Each rate runs with the threads where the scheduler puts them ("any") and with the sampler
+// and the publisher pinned to one CPU (default the last; -1 leaves those rows out), each with
+// every --wake mode (sampler.publisher_wake; default both: paced, the default, and
+// every_cycle, the way before it). --repeat N alternates them N times and prints the medians:
+// this machine's noise is larger than most differences, so only figures from one run are
+// compared.
 // Per rate it starts the daemon (own temp state dir, socket and DDS domain), waits for it to
 // publish, then for the window measures:
 //   CPU      the daemon's threads' time on a CPU over the window (/proc/PID/task/*/schedstat,
 //            exact; see process_cpu_s), % of one core;
-//   floor    two bare threads doing only the hand-off (timer wake, eventfd, poll) at that rate;
+//   floor    two bare threads doing only the hand-off at that rate, with the daemon's SPSC queue,
+//            doorbell and pacer (HandoffDoorbell, PublisherPacer) and woken the same way:
+//            every_cycle, a timer wake-up and a ring the other waits for; paced, two timer
+//            wake-ups and a ring only for a late record;
 //   sim      the cost of the simulated chips and physics alone (same board, same drivers,
 //            timed in this process on a manual clock), % of one core at that rate — the part
 //            of the daemon's CPU that real hardware would not cost;
@@ -28,12 +33,10 @@
 // waiting for a time slice, not the service. The daemon is started with normal scheduling
 // and applies its own configuration (sampler.realtime_priority) as in production.
 // Defaults: 100 Hz and the highest rate the bus budget allows at 400 kHz (80 % of 359.7 Hz).
-#include <poll.h>
 #include <pthread.h>
 #include <sched.h>
 #include <signal.h>
 #include <spawn.h>
-#include <sys/eventfd.h>
 #include <sys/syscall.h>
 #include <sys/wait.h>
 #include <time.h>
@@ -61,8 +64,11 @@
 #include "daemon/config.hpp"
 #include "daemon/control_server.hpp"
 #include "daemon/dds_reader.hpp"
+#include "daemon/handoff_doorbell.hpp"
+#include "daemon/publisher_pacer.hpp"
 #include "daemon/realtime.hpp"
 #include "daemon/service.hpp"
+#include "daemon/spsc_queue.hpp"
 #include "hal/bus_timing.hpp"
 #include "hal/clock.hpp"
 #include "hal/imu_array_reader.hpp"
@@ -118,12 +124,15 @@ double quantile(std::vector<double> v, double q) {
 
 // The floor under any service built this way, on this machine: two threads doing nothing but
 // the daemon's hand-off — one wakes on an absolute timer at `rate_hz` (SCHED_FIFO 50, as the
-// sampler) and signals an eventfd, the other (normal scheduling, as the publisher) polls it
-// and reads — for `seconds`. Returns their CPU time as a fraction of one core. On a VM a
-// wake-up costs far more than on bare metal; this line says how much of CPU_% is that.
-double handoff_floor_fraction(double rate_hz, double seconds, int cpu) {
-  const int efd = ::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
-  if (efd < 0) return 0.0;
+// sampler) and hands a counter over an SPSC queue, the other (normal scheduling, as the
+// publisher) takes it, woken as publisher_wake says (every_cycle: the doorbell rung after each
+// push; paced: its own timer, the doorbell only when it finds nothing) — for `seconds`.
+// Returns their CPU time as a fraction of one core. On a VM a wake-up costs far more than on
+// bare metal; this line says how much of CPU_% is that.
+double handoff_floor_fraction(double rate_hz, double seconds, int cpu, bool paced) {
+  daemon::HandoffDoorbell doorbell;
+  if (!doorbell.valid()) return 0.0;
+  daemon::SpscQueue<double, 64> queue;
   std::atomic<bool> stop{false};
   std::atomic<pid_t> tids[2] = {0, 0};
   std::thread timer([&] {
@@ -139,8 +148,13 @@ double handoff_floor_fraction(double rate_hz, double seconds, int cpu) {
       next.tv_sec = t / 1'000'000'000LL;
       next.tv_nsec = t % 1'000'000'000LL;
       clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
-      const std::uint64_t one = 1;
-      [[maybe_unused]] const ssize_t n = ::write(efd, &one, sizeof one);
+      if (queue.try_push(monotonic_s())) {
+        if (paced) {
+          doorbell.ring_if_parked();
+        } else {
+          doorbell.ring();
+        }
+      }
     }
   });
   std::thread consumer([&] {
@@ -149,11 +163,19 @@ double handoff_floor_fraction(double rate_hz, double seconds, int cpu) {
     daemon::pin_current_thread(cpu, "hand-off consumer", ignored);
     sched_param param{};
     pthread_setschedparam(pthread_self(), SCHED_OTHER, &param);
+    daemon::PublisherPacer pacer(1.0 / rate_hz);
+    const auto has_work = [&queue] { return queue.size_approx() > 0; };
     while (!stop.load()) {
-      pollfd p{efd, POLLIN, 0};
-      ::poll(&p, 1, 100);
-      std::uint64_t value = 0;
-      [[maybe_unused]] const ssize_t n = ::read(efd, &value, sizeof value);
+      if (paced && pacer.has_due() && !has_work()) {
+        const double due = std::min(pacer.due_s(), monotonic_s() + 0.1);
+        timespec t{};
+        t.tv_sec = static_cast<time_t>(due);
+        t.tv_nsec = static_cast<long>((due - static_cast<double>(t.tv_sec)) * 1e9);
+        clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &t, nullptr);
+      }
+      if (!has_work()) doorbell.park(has_work, 100);
+      double handoff_s = 0.0;
+      while (queue.try_pop(handoff_s)) pacer.on_record(handoff_s);
     }
   });
   const auto thread_cpu_s = [](pid_t tid) {
@@ -171,7 +193,6 @@ double handoff_floor_fraction(double rate_hz, double seconds, int cpu) {
   stop = true;
   timer.join();
   consumer.join();
-  ::close(efd);
   return fraction;
 }
 
@@ -207,6 +228,7 @@ struct Result {
   double lat_p50_us = 0, lat_p99_us = 0, lat_max_us = 0;
   double jit_p50_us = 0, jit_p99_us = 0, jit_max_us = 0;
   long long received = 0, lost = 0, queue_drops = 0, overruns = 0;
+  double woken_pct = 0;  // records for which the sampler woke the publisher (status: publisher_wakeups / cycles)
   bool ok = false;
   std::string error;
 };
@@ -296,6 +318,8 @@ Result measure(const std::string& fusiond, const std::string& config_path, const
         res.jit_max_us = loop.value("jitter_max_us", 0.0);
         res.queue_drops = loop.value("queue_drops", 0LL);
         res.overruns = loop.value("overruns", 0LL);
+        const double cycles = loop.value("cycles", 0.0);
+        res.woken_pct = cycles > 0.0 ? 100.0 * loop.value("publisher_wakeups", 0.0) / cycles : 0.0;
         res.ok = true;
       } catch (const daemon::ControlUnavailable& e) {
         res.error = "status: " + e.message;
@@ -328,6 +352,7 @@ int main(int argc, char** argv) {
   const long cpus = sysconf(_SC_NPROCESSORS_ONLN);
   int pinned_cpu = cpus > 1 ? static_cast<int>(cpus - 1) : -1;  // the last CPU; -1: no pinned rows
   std::vector<std::string> sets;  // --set KEY=VALUE passed on to the daemon
+  std::vector<std::string> wakes = {"paced", "every_cycle"};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const bool has_value = i + 1 < argc;
@@ -339,9 +364,24 @@ int main(int argc, char** argv) {
     else if (a == "--set" && has_value) sets.push_back(argv[++i]);
     else if (a == "--repeat" && has_value) repeat = std::max(1, std::atoi(argv[++i]));
     else if (a == "--pinned-cpu" && has_value) pinned_cpu = std::atoi(argv[++i]);
-    else {
+    else if (a == "--wake" && has_value) {
+      wakes.clear();
+      std::stringstream list(argv[++i]);
+      for (std::string w; std::getline(list, w, ',');) {
+        if (w != "paced" && w != "every_cycle") {
+          std::fprintf(stderr, "service_benchmark: --wake %s: allowed: paced, every_cycle\n", w.c_str());
+          return 2;
+        }
+        wakes.push_back(w);
+      }
+      if (wakes.empty()) {
+        std::fprintf(stderr, "service_benchmark: --wake needs paced and/or every_cycle\n");
+        return 2;
+      }
+    } else {
       std::fprintf(stderr, "usage: service_benchmark [--seconds S] [--rate HZ ...] [--fusiond PATH] [--config FILE] "
-                           "[--subscriber-priority 0..99] [--set KEY=VALUE ...] [--repeat N] [--pinned-cpu CPU|-1]\n");
+                           "[--subscriber-priority 0..99] [--set KEY=VALUE ...] [--repeat N] [--pinned-cpu CPU|-1] "
+                           "[--wake paced,every_cycle]\n");
       return 2;
     }
   }
@@ -369,8 +409,8 @@ int main(int argc, char** argv) {
   }
   std::printf("service_benchmark: %s on %s, %.0f s per rate, 4 simulated MPU-9250 at 400 kHz, subscriber %s\n",
               fusiond.c_str(), config_path.c_str(), seconds, subscriber_scheduling.c_str());
-  std::printf("%8s %6s %8s %8s %9s %8s %9s | %9s %9s %9s | %9s %9s %9s | %8s %6s %6s %6s\n", "rate_Hz", "cpus", "CPU_%",
-              "sim_%", "net_%", "floor_%", "RSS_MiB", "lat_p50", "lat_p99", "lat_max", "jit_p50", "jit_p99", "jit_max", "received",
+  std::printf("%8s %6s %11s %8s %8s %9s %8s %8s %9s | %9s %9s %9s | %9s %9s %9s | %8s %6s %6s %6s\n", "rate_Hz", "cpus",
+              "wake", "CPU_%", "sim_%", "net_%", "floor_%", "woken_%", "RSS_MiB", "lat_p50", "lat_p99", "lat_max", "jit_p50", "jit_p99", "jit_max", "received",
               "lost", "drops", "ovrun");
   int failures = 0;
   int domain = 120;
@@ -378,18 +418,23 @@ int main(int argc, char** argv) {
   // publisher on one CPU (sampler.cpu = sampler.publisher_cpu); --repeat alternates the two so
   // that both see the same machine, and the medians close the table.
   struct Layout {
-    std::string name;
+    std::string name;  // where the threads run
     int cpu;
+    std::string wake;  // sampler.publisher_wake
   };
-  std::vector<Layout> layouts = {{"any", -1}};
-  if (pinned_cpu >= 0) layouts.push_back({"cpu" + std::to_string(pinned_cpu), pinned_cpu});
-  std::map<std::pair<double, std::string>, std::vector<Result>> runs;
+  std::vector<Layout> layouts;
+  for (const std::string& wake : wakes) {
+    layouts.push_back({"any", -1, wake});
+    if (pinned_cpu >= 0) layouts.push_back({"cpu" + std::to_string(pinned_cpu), pinned_cpu, wake});
+  }
+  std::map<std::pair<double, std::string>, std::vector<Result>> runs;  // by rate and name + wake
   for (const double rate : rates) {
     const double sim_pct = 100.0 * simulation_cpu_fraction(config, rate);
     for (int k = 0; k < repeat; ++k) {
       for (std::size_t j = 0; j < layouts.size(); ++j) {
         const Layout& layout = layouts[(j + static_cast<std::size_t>(k)) % layouts.size()];
         std::vector<std::string> run_sets = sets;
+        run_sets.push_back("sampler.publisher_wake=" + layout.wake);
         if (layout.cpu >= 0) {
           run_sets.push_back("sampler.cpu=" + std::to_string(layout.cpu));
           run_sets.push_back("sampler.publisher_cpu=" + std::to_string(layout.cpu));
@@ -397,19 +442,19 @@ int main(int argc, char** argv) {
         Result r = measure(fusiond, config_path, run_sets, rate, seconds, domain++);
         if (domain > 139) domain = 120;
         r.sim_pct = sim_pct;
-        r.floor_pct = 100.0 * handoff_floor_fraction(rate, std::min(seconds, 10.0), layout.cpu);
+        r.floor_pct = 100.0 * handoff_floor_fraction(rate, std::min(seconds, 10.0), layout.cpu, layout.wake == "paced");
         if (!r.ok) {
-          std::printf("%8.0f %6s  FAILED: %s\n", rate, layout.name.c_str(), r.error.c_str());
+          std::printf("%8.0f %6s %11s  FAILED: %s\n", rate, layout.name.c_str(), layout.wake.c_str(), r.error.c_str());
           ++failures;
           continue;
         }
-        std::printf("%8.0f %6s %8.2f %8.2f %9.2f %8.2f %9.1f | %7.0fus %7.0fus %7.0fus | %7.0fus %7.0fus %7.0fus | "
-                    "%8lld %6lld %6lld %6lld\n",
-                    r.rate_hz, layout.name.c_str(), r.cpu_pct, r.sim_pct, r.cpu_pct - r.sim_pct, r.floor_pct,
-                    r.rss_mib, r.lat_p50_us, r.lat_p99_us, r.lat_max_us, r.jit_p50_us, r.jit_p99_us, r.jit_max_us,
+        std::printf("%8.0f %6s %11s %8.2f %8.2f %9.2f %8.2f %8.1f %9.1f | %7.0fus %7.0fus %7.0fus | %7.0fus %7.0fus "
+                    "%7.0fus | %8lld %6lld %6lld %6lld\n",
+                    r.rate_hz, layout.name.c_str(), layout.wake.c_str(), r.cpu_pct, r.sim_pct, r.cpu_pct - r.sim_pct, r.floor_pct,
+                    r.woken_pct, r.rss_mib, r.lat_p50_us, r.lat_p99_us, r.lat_max_us, r.jit_p50_us, r.jit_p99_us, r.jit_max_us,
                     r.received, r.lost, r.queue_drops, r.overruns);
         std::fflush(stdout);
-        runs[{rate, layout.name}].push_back(r);
+        runs[{rate, layout.name + " " + layout.wake}].push_back(r);
       }
     }
   }
@@ -417,7 +462,7 @@ int main(int argc, char** argv) {
     std::printf("medians of %d runs each:\n", repeat);
     for (const double rate : rates) {
       for (const Layout& layout : layouts) {
-        const auto& rs = runs[{rate, layout.name}];
+        const auto& rs = runs[{rate, layout.name + " " + layout.wake}];
         if (rs.empty()) continue;
         auto med = [&](double Result::*field) {
           std::vector<double> v;
@@ -426,18 +471,22 @@ int main(int argc, char** argv) {
         };
         std::vector<double> net;
         for (const Result& r : rs) net.push_back(r.cpu_pct - r.sim_pct);
-        std::printf("%8.0f %6s  CPU %6.2f %%  net %6.2f %%  floor %6.2f %%  latency p50 %5.0f us p99 %6.0f us  jitter p99 "
-                    "%5.0f us\n",
-                    rate, layout.name.c_str(), med(&Result::cpu_pct), quantile(net, 0.5), med(&Result::floor_pct),
+        std::printf("%8.0f %6s %11s  CPU %6.2f %%  net %6.2f %%  floor %6.2f %%  latency p50 %5.0f us p99 %6.0f us  "
+                    "jitter p99 %5.0f us\n",
+                    rate, layout.name.c_str(), layout.wake.c_str(), med(&Result::cpu_pct), quantile(net, 0.5), med(&Result::floor_pct),
                     med(&Result::lat_p50_us), med(&Result::lat_p99_us), med(&Result::jit_p99_us));
       }
     }
   }
   std::printf("CPU_%% = the daemon's threads' time on a CPU (schedstat, exact), user and kernel, %% of one core.\n"
               "net_%% = daemon CPU − simulation CPU: what the service costs beyond the simulated chips.\n"
-              "floor_%% = two bare threads doing only the sampler-to-publisher hand-off at that rate (timer\n"
-              "wake-up, eventfd, poll): what any such service pays on this machine before doing any work.\n"
+              "floor_%% = two bare threads doing only the sampler-to-publisher hand-off at that rate, woken\n"
+              "as the wake column says: what any such service pays on this machine before doing any work.\n"
               "cpus = where the sampler and the publisher run: any (the scheduler's choice), or cpuN (both\n"
-              "pinned there: sampler.cpu and sampler.publisher_cpu); the floor is measured the same way.\n");
+              "pinned there: sampler.cpu and sampler.publisher_cpu); the floor is measured the same way.\n"
+              "wake = sampler.publisher_wake: paced (the publisher's own timer; the sampler wakes it only\n"
+              "for a late record) or every_cycle (the sampler wakes it after every record).\n"
+              "woken_%% = records for which the sampler woke the publisher (status loop.publisher_wakeups\n"
+              "over loop.cycles, the whole run).\n");
   return failures == 0 ? 0 : 1;
 }
