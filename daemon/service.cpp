@@ -17,6 +17,7 @@
 #include "daemon/realtime.hpp"
 #include "fusion/rotation.hpp"
 #include "hal/bus_timing.hpp"
+#include "hal/mpu9250_registers.hpp"
 
 namespace imu::daemon {
 namespace {
@@ -116,6 +117,13 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   // How old the combined gyro reading is: the chips' DLPF group delay (their mean, should the
   // sensors differ). The simulated chips latch the truth of the latch instant: no delay.
   p.ekf.gyro_delay_s = config.board.kind == BoardKind::simulated || n == 0 ? 0.0 : gyro_delay_sum_s / n;
+  // How old the combined field is when it is read. The AK8963 runs free at 100 Hz and is read at
+  // instants unrelated to its own: half a period on average (each sensor has its own phase).
+  // A real chip adds its conversion and the read (the EKF's default, 10 ms, close to what
+  // BROAD's IMU shows); the simulated chips latch the truth as a measurement completes, so
+  // half a period is their whole age (sim_accuracy_benchmark --diagnose: the combined field
+  // of four sensors is closest to the truth 4 ms back, the sensors' own at 0, 3, 6 and 9 ms).
+  if (config.board.kind == BoardKind::simulated) p.ekf.mag_delay_s = 0.5 / hal::ak8963::kModeContinuous2Hz;
   p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);
   p.ekf.init_bias_std_radps = fusion::deg_to_rad(f.gyro_bias_initial_sigma_dps);
   if (f.magnetic_rejection.enabled) {

@@ -184,9 +184,11 @@ struct AttitudeEkfParams {
   // without steering the output's tilt.
   bool mag_tilt_in_model = false;
   // Age of a magnetometer sample relative to the gyro sample it arrives with: the field is
-  // rotated back by rate·delay before use. The AK8963 in an MPU-9250 measures at 100 Hz and is
-  // read through the MPU's I2C master (sample-and-hold: mean age ≈ 5 ms, plus conversion and
-  // transfer); on BROAD's IMU the cross-correlation with optical truth gives 10–12 ms.
+  // rotated back by rate·delay before use. The AK8963 in an MPU-9250 measures at 100 Hz on its
+  // own clock and is read at unrelated instants (sample-and-hold: mean age 5 ms), plus its
+  // conversion and the read; on BROAD's IMU the cross-correlation with optical truth gives
+  // 10–12 ms. The daemon sets 5 ms for the simulated chips, which have no conversion time
+  // (simulated 4-sensor moderate/fast motion 0.993/0.506° → 0.909/0.412°).
   double mag_delay_s = 0.01;
   // A reading identical on all three axes to the previous one is a re-sent old sample
   // (sample-and-hold at a slower rate), not a new measurement: skip it.

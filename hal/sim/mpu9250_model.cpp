@@ -61,8 +61,8 @@ double Ak8963Model::sensitivity_adjustment(int axis) const {
 }
 
 double Ak8963Model::period_s() const {
-  if (mode_ == ak::kModeContinuous1) return 1.0 / 8.0;
-  if (mode_ == ak::kModeContinuous2) return 1.0 / 100.0;
+  if (mode_ == ak::kModeContinuous1) return 1.0 / ak::kModeContinuous1Hz;
+  if (mode_ == ak::kModeContinuous2) return 1.0 / ak::kModeContinuous2Hz;
   return 0.0;
 }
 

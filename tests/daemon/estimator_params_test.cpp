@@ -33,5 +33,14 @@ TEST(EstimatorParams, SimulatedChipsHaveNoGyroDelay) {
   EXPECT_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 5)).ekf.gyro_delay_s, 0.0);
 }
 
+TEST(EstimatorParams, TheFieldIsHalfAMagnetometerPeriodOldOnTheSimulatedChips) {
+  // The AK8963 runs free at 100 Hz and is read at unrelated instants: 5 ms old on average. The
+  // simulated chips have no conversion time on top; real ones keep the filter's default, which
+  // allows for it (and the read).
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.mag_delay_s, 0.005);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf.mag_delay_s,
+                   fusion::AttitudeEkfParams{}.mag_delay_s);
+}
+
 }  // namespace
 }  // namespace imu::daemon
