@@ -1,6 +1,6 @@
 // How the sampler tells the publisher that records are waiting, without waking it every
 // cycle. Waking a thread that sleeps on another CPU is the dearest thing a cycle did: on this
-// project's VMs perf put the sampler's eventfd write at 28 % of the sampling thread's CPU
+// project's VMs perf put the sampler's eventfd write at 28–33 % of the sampling thread's CPU
 // (the wake-up's inter-processor interrupt). So the publisher sleeps on its own timer until the
 // next record is due (PublisherPacer) and parks on the doorbell only when it finds none; the
 // sampler rings only a parked publisher. Most cycles it costs the sampler one fence and one

@@ -2,9 +2,9 @@
 // why it does not simply wait to be woken): one period after the last hand-off, the period
 // being the one measured between hand-offs (a data-ready chip's clock is not the nominal
 // rate), plus a margin that follows how much later than that hand-offs come — a running 95th
-// percentile of the lateness. So about one record in twenty finds the publisher parked on the
-// doorbell (a wake-up the sampler pays for), and the rest are taken on the publisher's own
-// timer, at most a margin after they were handed off. Pure arithmetic: no clock, no thread.
+// percentile of the lateness. So at most about one record in twenty finds the publisher parked
+// on the doorbell (a wake-up the sampler pays for), and the rest are taken on the publisher's
+// own timer, at most a margin after they were handed off. Pure arithmetic: no clock, no thread.
 #pragma once
 
 namespace imu::daemon {
