@@ -124,7 +124,7 @@ double quantile(std::vector<double> v, double q) {
 
 // The floor under any service built this way, on this machine: two threads doing nothing but
 // the daemon's hand-off — one wakes on an absolute timer at `rate_hz` (SCHED_FIFO 50, as the
-// sampler) and hands a counter over an SPSC queue, the other (normal scheduling, as the
+// sampler) and hands its time over an SPSC queue, the other (normal scheduling, as the
 // publisher) takes it, woken as publisher_wake says (every_cycle: the doorbell rung after each
 // push; paced: its own timer, the doorbell only when it finds nothing) — for `seconds`.
 // Returns their CPU time as a fraction of one core. On a VM a wake-up costs far more than on
