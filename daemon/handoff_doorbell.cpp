@@ -4,9 +4,13 @@
 #include <sys/eventfd.h>
 #include <unistd.h>
 
+#include <cerrno>
+
 namespace imu::daemon {
 
-HandoffDoorbell::HandoffDoorbell() : fd_(::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC)) {}
+HandoffDoorbell::HandoffDoorbell() : fd_(::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC)) {
+  if (fd_ < 0) error_ = errno;
+}
 
 HandoffDoorbell::~HandoffDoorbell() {
   if (fd_ >= 0) ::close(fd_);

@@ -19,12 +19,13 @@ namespace imu::daemon {
 
 class HandoffDoorbell {
  public:
-  HandoffDoorbell();  // an eventfd; valid() says whether it could be made
+  HandoffDoorbell();  // an eventfd; valid() says whether it could be made, error() why not
   ~HandoffDoorbell();
   HandoffDoorbell(const HandoffDoorbell&) = delete;
   HandoffDoorbell& operator=(const HandoffDoorbell&) = delete;
 
   bool valid() const { return fd_ >= 0; }
+  int error() const { return error_; }  // errno of eventfd(2) when not valid
 
   // Producer, after a push. Real-time safe: rings (a non-blocking eventfd write) only when the
   // consumer is parked.
@@ -51,6 +52,7 @@ class HandoffDoorbell {
   void drain();
 
   int fd_ = -1;
+  int error_ = 0;
   std::atomic<bool> parked_{false};
   std::atomic<std::uint64_t> rings_{0};
 };

@@ -175,6 +175,9 @@ Service::Service(Config config) : config_(std::move(config)) {
   options.data_ready = config_.sampler.data_ready_mode ? data_ready_.get() : nullptr;
   options.ring_every_cycle = config_.sampler.publisher_wake == PublisherWake::every_cycle;
   sampler_ = std::make_unique<Sampler>(*reader_, *bus_, *estimator_, clock_, sleeper_, options);
+  if (!sampler_->doorbell().valid())  // without it the publisher would see records only every 100 ms
+    throw std::runtime_error(std::string("cannot create the sampler's doorbell (eventfd): ") +
+                             std::strerror(sampler_->doorbell().error()));
   build_publisher();
   build_control();
 }

@@ -4,7 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <sys/resource.h>
+
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cstdint>
 #include <random>
@@ -33,6 +36,25 @@ TEST(HandoffDoorbell, RingsOnlyAParkedConsumer) {
   const auto t1 = Clock::now();
   bell.park([] { return false; }, 50);
   EXPECT_GE(Clock::now() - t1, std::chrono::milliseconds(40));
+}
+
+TEST(HandoffDoorbell, SaysWhyItCouldNotBeMade) {
+  // No file descriptor left (a soft limit below the ones already open): eventfd fails.
+  rlimit old{};
+  ASSERT_EQ(getrlimit(RLIMIT_NOFILE, &old), 0);
+  rlimit low = old;
+  low.rlim_cur = 3;
+  ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &low), 0);
+  bool valid = true;
+  int error = 0;
+  {
+    HandoffDoorbell bell;
+    valid = bell.valid();
+    error = bell.error();
+  }
+  ASSERT_EQ(setrlimit(RLIMIT_NOFILE, &old), 0);
+  EXPECT_FALSE(valid);
+  EXPECT_EQ(error, EMFILE);
 }
 
 TEST(HandoffDoorbell, ParkSeesWorkQueuedBeforeIt) {
