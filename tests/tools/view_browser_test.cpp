@@ -544,7 +544,11 @@ class ViewBrowser : public ::testing::Test {
 };
 
 TEST_F(ViewBrowser, DrawingFollowsThePublishedAttitudeAsTheBoardTurns) {
-  DaemonProcess daemon(dir_, write_sim_config(dir_, kBrowserDomain));
+  // A steady turn about the vertical (10 °/s): the shown yaw only ever moves one way, so the
+  // second page cannot catch the board back where the first one saw it, as the random
+  // rotation of sim.yaml could (it swings to and fro).
+  DaemonProcess daemon(dir_, write_sim_config(dir_, kBrowserDomain),
+                       {"sim.motion.kind=spin", "sim.motion.max_rate_dps=10"});
   AttitudeRecorder published;
   for (const auto deadline = Clock::now() + 30s; Clock::now() < deadline && published.count() < 20;)
     std::this_thread::sleep_for(100ms);
