@@ -1,6 +1,5 @@
 #include "daemon/service.hpp"
 
-#include <poll.h>
 #include <signal.h>
 #include <sys/stat.h>
 #include <time.h>
