@@ -49,7 +49,7 @@ struct LoopStatistics {
   double period_error_us = 0.0;        // this cycle's wake-up lateness
   double bus_time_us = 0.0;            // time spent in bus transfers this cycle
   double cycle_time_us = 0.0;          // wake-up to hand-off
-  double handoff_s = 0.0;              // monotonic time of the hand-off (the publisher's pacing)
+  double handoff_s = 0.0;              // monotonic time the cycle ended and was handed off (the publisher's pacing)
 };
 
 struct CycleRecord {

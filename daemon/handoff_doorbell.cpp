@@ -4,11 +4,15 @@
 #include <sys/eventfd.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
+
+#include "hal/clock.hpp"
+#include "hal/sleeper.hpp"
 
 namespace imu::daemon {
 
-HandoffDoorbell::HandoffDoorbell() : fd_(::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC)) {
+HandoffDoorbell::HandoffDoorbell(bool paced) : paced_(paced), fd_(::eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC)) {
   if (fd_ < 0) error_ = errno;
 }
 
@@ -30,6 +34,10 @@ void HandoffDoorbell::ring() noexcept {
 void HandoffDoorbell::wait(int timeout_ms) {
   pollfd p{fd_, POLLIN, 0};
   ::poll(&p, 1, timeout_ms);
+}
+
+void HandoffDoorbell::sleep_until_due(double due_s, int timeout_ms) {
+  hal::ThreadSleeper::sleep_until(std::min(due_s, hal::MonotonicClock().now_s() + 1e-3 * timeout_ms));
 }
 
 void HandoffDoorbell::drain() {

@@ -19,7 +19,10 @@ namespace imu::daemon {
 
 class HandoffDoorbell {
  public:
-  HandoffDoorbell();  // an eventfd; valid() says whether it could be made, error() why not
+  // An eventfd; valid() says whether it could be made, error() why not. `paced`: the consumer
+  // keeps its own time (await's due_s) and pushed() rings only a parked consumer; otherwise
+  // every push rings and the consumer parks at once (sampler.publisher_wake: every_cycle).
+  explicit HandoffDoorbell(bool paced = true);
   ~HandoffDoorbell();
   HandoffDoorbell(const HandoffDoorbell&) = delete;
   HandoffDoorbell& operator=(const HandoffDoorbell&) = delete;
@@ -27,11 +30,27 @@ class HandoffDoorbell {
   bool valid() const { return fd_ >= 0; }
   int error() const { return error_; }  // errno of eventfd(2) when not valid
 
-  // Producer, after a push. Real-time safe: rings (a non-blocking eventfd write) only when the
-  // consumer is parked.
+  // Producer, after each push: ring_if_parked() when paced, ring() otherwise. Real-time safe.
+  void pushed() noexcept {
+    if (paced_) {
+      ring_if_parked();
+    } else {
+      ring();
+    }
+  }
+  // Rings (a non-blocking eventfd write) only when the consumer is parked.
   void ring_if_parked() noexcept;
-  // Producer, after a push, when every record is to wake the consumer at once.
+  // Rings whatever the consumer does (also to end a park early, e.g. when stopping).
   void ring() noexcept;
+
+  // Consumer, before taking work: when paced and `due_s` > 0 (monotonic seconds, when the next
+  // work should be there: PublisherPacer), sleeps until then (at most `timeout_ms`) unless
+  // there is work already; then, if there is still none, parks (below).
+  template <class HasWork>
+  void await(HasWork&& has_work, double due_s, int timeout_ms) {
+    if (paced_ && due_s > 0.0 && !has_work()) sleep_until_due(due_s, timeout_ms);
+    if (!has_work()) park(has_work, timeout_ms);
+  }
 
   // Consumer: parks until a ring, `timeout_ms` or — checked after announcing the wait, so a
   // push just before it is not slept through — `has_work()` being true already.
@@ -50,7 +69,9 @@ class HandoffDoorbell {
  private:
   void wait(int timeout_ms);
   void drain();
+  static void sleep_until_due(double due_s, int timeout_ms);
 
+  bool paced_;
   int fd_ = -1;
   int error_ = 0;
   std::atomic<bool> parked_{false};

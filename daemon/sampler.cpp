@@ -52,7 +52,8 @@ Sampler::Sampler(hal::ImuArrayReader& reader, AccountingBus& bus, fusion::BoardE
       estimator_(estimator),
       clock_(clock),
       recovery_sleeper_(recovery_sleeper),
-      options_(options) {
+      options_(options),
+      doorbell_(!options.ring_every_cycle) {
   mux_reset_interval_s_ = options_.retry_period_s;
   for (int k = 0; k < reader_.sensor_count(); ++k) {
     SensorHealthState& h = health_[static_cast<std::size_t>(k)];
@@ -169,18 +170,13 @@ void Sampler::run_one_cycle(double wake_s, double deadline_s) {
     }
   }
   estimator_.update(std::span<const fusion::ImuSample>(samples_.data(), static_cast<std::size_t>(n)));
-  fill_record(record_, wake_s, deadline_s, bus_before_s);
   const double now_s = clock_.now_s();
+  fill_record(record_, wake_s, deadline_s, bus_before_s, now_s);
   recover_mux(now_s);
   update_sensor_health(now_s);
   ++loop_.cycles;
-  record_.loop.handoff_s = clock_.now_s();
   if (records_.try_push(record_)) {
-    if (options_.ring_every_cycle) {
-      doorbell_.ring();
-    } else {
-      doorbell_.ring_if_parked();
-    }
+    doorbell_.pushed();
   } else {
     ++loop_.queue_drops;
   }
@@ -282,7 +278,7 @@ void Sampler::update_sensor_health(double now_s) {
   }
 }
 
-void Sampler::fill_record(CycleRecord& r, double wake_s, double deadline_s, double bus_before_s) {
+void Sampler::fill_record(CycleRecord& r, double wake_s, double deadline_s, double bus_before_s, double now_s) {
   const fusion::AttitudeEstimate& e = estimator_.estimate();
   const fusion::BoardSample& b = estimator_.board_sample();
   r.cycle = cycle_++;
@@ -334,7 +330,8 @@ void Sampler::fill_record(CycleRecord& r, double wake_s, double deadline_s, doub
   }
   loop_.period_error_us = (wake_s - deadline_s) * 1e6;
   loop_.bus_time_us = (bus_.wire_time_s() - bus_before_s) * 1e6;
-  loop_.cycle_time_us = (clock_.now_s() - wake_s) * 1e6;
+  loop_.cycle_time_us = (now_s - wake_s) * 1e6;
+  loop_.handoff_s = now_s;
   r.loop = loop_;
 }
 

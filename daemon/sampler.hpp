@@ -37,7 +37,7 @@ struct SamplerOptions {
   double stable_s = 10.0;
   hal::GpioEdgeInput* data_ready = nullptr;  // wake on its edges instead of the timer
   // Ring the publisher's doorbell after every record (sampler.publisher_wake: every_cycle)
-  // instead of only when it is parked waiting for one (paced).
+  // instead of only when it is parked waiting for one (paced): HandoffDoorbell's mode.
   bool ring_every_cycle = false;
 };
 
@@ -77,8 +77,8 @@ class Sampler {
   void stop();  // joins the thread; safe to call twice
 
   RecordQueue& records() { return records_; }
-  // Where the publisher parks when it finds no record (rung after a push: always, or only
-  // for a parked publisher, as ring_every_cycle says).
+  // Where the publisher waits for records (rung after a push: always, or only for a parked
+  // publisher, as ring_every_cycle says).
   HandoffDoorbell& doorbell() { return doorbell_; }
   // Single producer: only one thread (the service's control thread) may push commands.
   bool post(const SamplerCommand& command) { return commands_.try_push(command); }
@@ -120,7 +120,8 @@ class Sampler {
   static void bump(std::atomic<std::uint64_t>& counter) {
     counter.store(counter.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
   }
-  void fill_record(CycleRecord& record, double wake_s, double deadline_s, double cycle_start_bus_s);
+  // `now_s`: the cycle's end, its hand-off time (one clock read for the record and what follows).
+  void fill_record(CycleRecord& record, double wake_s, double deadline_s, double cycle_start_bus_s, double now_s);
 
   hal::ImuArrayReader& reader_;
   AccountingBus& bus_;

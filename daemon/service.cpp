@@ -27,16 +27,6 @@ std::int64_t realtime_ns() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
-// Sleeps until a CLOCK_MONOTONIC instant (seconds, the service clock's); a signal ends it early.
-void sleep_until_monotonic(double t_s) {
-  const double whole = std::floor(t_s);
-  timespec ts{};
-  ts.tv_sec = static_cast<time_t>(whole);
-  ts.tv_nsec = static_cast<long>((t_s - whole) * 1e9);
-  if (ts.tv_nsec >= 1'000'000'000L) ts.tv_nsec = 999'999'999L;
-  clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
-}
-
 // Wall-clock time of a monotonic instant: wall time is read now, never fed to the filter, so
 // a wall-clock step only shifts published header stamps.
 std::int64_t realtime_of(double monotonic_s, const hal::Clock& clock) {
@@ -482,13 +472,11 @@ void Service::publisher_main() {
   // paced: wake on the own timer when the next record is due, park on the doorbell only when
   // it is late (HandoffDoorbell, PublisherPacer). At most 100 ms either way: health and
   // stopping are looked after below.
-  const bool paced = config_.sampler.publisher_wake == PublisherWake::paced;
   PublisherPacer pacer(1.0 / config_.fusion.rate_hz);
   Sampler::RecordQueue& records = sampler_->records();
   const auto has_records = [&records] { return records.size_approx() > 0; };
   while (!stopping_.load()) {
-    if (paced && pacer.has_due() && !has_records()) sleep_until_monotonic(std::min(pacer.due_s(), clock_.now_s() + 0.1));
-    if (!has_records()) sampler_->doorbell().park(has_records, 100);
+    sampler_->doorbell().await(has_records, pacer.has_due() ? pacer.due_s() : 0.0, 100);
     bool any = false;
     std::shared_ptr<CalibrationSession> session;
     {

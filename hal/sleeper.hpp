@@ -17,6 +17,8 @@ class Sleeper {
 class ThreadSleeper final : public Sleeper {
  public:
   void sleep_for(double duration_s) override;
+  // Until a CLOCK_MONOTONIC instant in seconds (MonotonicClock's); at once if it has passed.
+  static void sleep_until(double monotonic_s);
 };
 
 // Advances a ManualClock by the requested time: simulated waits take no real time.

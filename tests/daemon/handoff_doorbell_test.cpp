@@ -14,6 +14,7 @@
 #include <thread>
 
 #include "daemon/spsc_queue.hpp"
+#include "hal/clock.hpp"
 
 namespace {
 
@@ -36,6 +37,34 @@ TEST(HandoffDoorbell, RingsOnlyAParkedConsumer) {
   const auto t1 = Clock::now();
   bell.park([] { return false; }, 50);
   EXPECT_GE(Clock::now() - t1, std::chrono::milliseconds(40));
+}
+
+// await(): paced, the consumer keeps its own time and a push before the due time costs no
+// ring; every_cycle, it parks at once and the push rings it.
+TEST(HandoffDoorbell, AwaitSleepsToTheDueTimeWhenPacedAndIsRungOtherwise) {
+  for (const bool paced : {true, false}) {
+    HandoffDoorbell bell(paced);
+    std::atomic<bool> work{false};
+    const auto has_work = [&work] { return work.load(); };
+    const auto t0 = Clock::now();
+    const double due_s = imu::hal::MonotonicClock().now_s() + 0.08;
+    std::thread producer([&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      work = true;
+      bell.pushed();
+    });
+    bell.await(has_work, due_s, 2000);
+    const auto waited = Clock::now() - t0;
+    producer.join();
+    EXPECT_TRUE(work.load()) << paced;
+    if (paced) {
+      EXPECT_GE(waited, std::chrono::milliseconds(75));  // its own timer, not the push
+      EXPECT_EQ(bell.rings(), 0u);
+    } else {
+      EXPECT_EQ(bell.rings(), 1u);
+    }
+    EXPECT_LT(waited, std::chrono::milliseconds(1500)) << paced;  // never the park's timeout
+  }
 }
 
 TEST(HandoffDoorbell, SaysWhyItCouldNotBeMade) {

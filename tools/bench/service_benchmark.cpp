@@ -130,7 +130,7 @@ double quantile(std::vector<double> v, double q) {
 // Returns their CPU time as a fraction of one core. On a VM a wake-up costs far more than on
 // bare metal; this line says how much of CPU_% is that.
 double handoff_floor_fraction(double rate_hz, double seconds, int cpu, bool paced) {
-  daemon::HandoffDoorbell doorbell;
+  daemon::HandoffDoorbell doorbell(paced);
   if (!doorbell.valid()) return 0.0;
   daemon::SpscQueue<double, 64> queue;
   std::atomic<bool> stop{false};
@@ -148,13 +148,7 @@ double handoff_floor_fraction(double rate_hz, double seconds, int cpu, bool pace
       next.tv_sec = t / 1'000'000'000LL;
       next.tv_nsec = t % 1'000'000'000LL;
       clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
-      if (queue.try_push(monotonic_s())) {
-        if (paced) {
-          doorbell.ring_if_parked();
-        } else {
-          doorbell.ring();
-        }
-      }
+      if (queue.try_push(monotonic_s())) doorbell.pushed();
     }
   });
   std::thread consumer([&] {
@@ -166,14 +160,7 @@ double handoff_floor_fraction(double rate_hz, double seconds, int cpu, bool pace
     daemon::PublisherPacer pacer(1.0 / rate_hz);
     const auto has_work = [&queue] { return queue.size_approx() > 0; };
     while (!stop.load()) {
-      if (paced && pacer.has_due() && !has_work()) {
-        const double due = std::min(pacer.due_s(), monotonic_s() + 0.1);
-        timespec t{};
-        t.tv_sec = static_cast<time_t>(due);
-        t.tv_nsec = static_cast<long>((due - static_cast<double>(t.tv_sec)) * 1e9);
-        clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &t, nullptr);
-      }
-      if (!has_work()) doorbell.park(has_work, 100);
+      doorbell.await(has_work, pacer.has_due() ? pacer.due_s() : 0.0, 100);
       double handoff_s = 0.0;
       while (queue.try_pop(handoff_s)) pacer.on_record(handoff_s);
     }
