@@ -181,7 +181,10 @@ struct AttitudeEkfParams {
   // learning nothing. A tighter start (init_tilt_std 0.3°) or an accelerometer trusted from the
   // start (accel_start_std 0.02) leaves it as it is; a bias gain from P(b,θz) alone makes P
   // grow. What would fix it: a state in which the field's tilt information can accumulate
-  // without steering the output's tilt.
+  // without steering the output's tilt. Not a world-frame tilt offset of the field (tried the
+  // same day as a ninth state: it enters the heading innovation with a constant tan(dip), as the
+  // heading does, so the two cannot be told apart; simulated 4-sensor moderate 2.09°). It
+  // would have to be a board-frame misalignment, which the board's turning makes observable.
   bool mag_tilt_in_model = false;
   // Age of a magnetometer sample relative to the gyro sample it arrives with: the field is
   // rotated back by rate·delay before use. The AK8963 in an MPU-9250 measures at 100 Hz on its
