@@ -113,6 +113,14 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   // half a period is their whole age (sim_accuracy_benchmark --diagnose: the combined field
   // of four sensors is closest to the truth 4 ms back, the sensors' own at 0, 3, 6 and 9 ms).
   if (config.board.kind == BoardKind::simulated) p.ekf.mag_delay_s = 0.5 / hal::ak8963::kModeContinuous2Hz;
+  if (f.motion_model == MotionModel::bounded) {
+    p.ekf.bounded_velocity = true;
+    p.ekf.bounded_velocity_std_mps = f.bounded_velocity_sigma_mps;
+    // The bounded velocity learns the bias from the accelerometer; the field's heading errors,
+    // which follow the slowly found tilt, would feed it (simulated 4-sensor board, moderate
+    // motion: 0.906 deg with, 0.428 deg without).
+    p.ekf.mag_corrects_bias = false;
+  }
   p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);
   p.ekf.init_bias_std_radps = fusion::deg_to_rad(f.gyro_bias_initial_sigma_dps);
   if (f.magnetic_rejection.enabled) {

@@ -104,10 +104,12 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
   s.P(1, 1) = tilt_var;
   s.P(2, 2) = relearn ? heading_var : kPiD * kPiD;  // unknown until a field is seen
   s.P.block<3, 3>(3, 3) = P_bb;
-  const double lin_std = params_.accel_lin_floor_mps2 / params_.gravity_mps2;
+  const double lin_std = params_.bounded_velocity ? params_.bounded_velocity_std_mps
+                                                  : params_.accel_lin_floor_mps2 / params_.gravity_mps2;
   s.P(6, 6) = lin_std * lin_std;
   s.P(7, 7) = lin_std * lin_std;
   s.lin_dir.setZero();
+  s.velocity_xy_mps.setZero();
   if (!relearn) s.gyro_bias_radps.setZero();
   s.initialised = true;
   s.acc_lp_valid = false;
@@ -253,7 +255,11 @@ void AttitudeEkf::apply_correction(const EkfVec& dx) {
     s.acc_lp_s1 += dtheta.cross(s.acc_lp_s1);
     s.acc_lp_s2 += dtheta.cross(s.acc_lp_s2);
   }
-  s.lin_dir += dx.tail<2>();
+  if (params_.bounded_velocity) {
+    s.velocity_xy_mps += dx.tail<2>();
+  } else {
+    s.lin_dir += dx.tail<2>();
+  }
   s.q_enu_from_board = (quat_exp(dx.head<3>()) * s.q_enu_from_board).normalized();
   s.gyro_bias_radps += dx.segment<3>(3);
   const double lim = params_.max_bias_radps;
@@ -378,9 +384,10 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
     s.lin_phi = std::exp(-dt_s / std::max(params_.accel_lin_corr_s, 1e-3));
     s.lin_phi_dt_s = dt_s;
   }
-  const double phi = s.lin_phi;
+  // Bounded velocity: the prior acts in update_accel (a_lin + v/τ white), so no decay here.
+  const double phi = params_.bounded_velocity ? 1.0 : s.lin_phi;
   const double g = params_.gravity_mps2;
-  const double lin_var = (params_.accel_lin_floor_mps2 * params_.accel_lin_floor_mps2 +
+  const double lin_var = params_.bounded_velocity ? 0.0 : (params_.accel_lin_floor_mps2 * params_.accel_lin_floor_mps2 +
                           (s.acc_lin_valid ? params_.accel_lin_gain * params_.accel_lin_gain * s.acc_lin_var_mps2sq / 3.0
                                            : 0.0)) /
                          (g * g);
@@ -393,7 +400,7 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   s.P.block<2, 3>(6, 3) = phi * Pbd.transpose();
   s.P.block<2, 2>(6, 6) *= phi * phi;
   s.P.block<2, 2>(6, 6).diagonal().array() += lin_var * (1.0 - phi * phi);
-  s.lin_dir *= phi;
+  if (!params_.bounded_velocity) s.lin_dir *= phi;
 
   update_rest_gyro(gyro_radps, dt_s, var);
   return true;
@@ -425,6 +432,7 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
     if (relearn) ++s.reset_counter;
     return false;
   }
+  if (params_.bounded_velocity) return update_accel_bounded_velocity(accel_mps2, dt, var);
   Vec3 v = s.q_enu_from_board * accel_mps2;  // specific force in the world
   const bool lowpassed = params_.accel_lp_tau_s > 0.0 && dt > 0.0;
   if (lowpassed) {
@@ -495,9 +503,90 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   // scale): P − K·PHtᵀ − PHt·Kᵀ + K·S_u·Kᵀ = P − c·PHt·S⁻¹·PHtᵀ = P − K·PHtᵀ, a symmetric
   // rank-2 update.
   subtract_symmetric<2>(s.P, K, PHt);
+  bound_bias_rows(K, nu, S_inv);
+  apply_correction(K * nu);
+  return true;
+}
+
+void AttitudeEkf::forget_velocity() {
+  AttitudeEkfState& s = state_;
+  s.velocity_xy_mps.setZero();
+  s.P.middleRows<2>(6).setZero();
+  s.P.middleCols<2>(6).setZero();
+  const double var = params_.bounded_velocity_std_mps * params_.bounded_velocity_std_mps;
+  s.P(6, 6) = var;
+  s.P(7, 7) = var;
+  ++s.velocity_resets;
+}
+
+bool AttitudeEkf::update_accel_bounded_velocity(const Vec3& accel_mps2, double dt, double var) {
+  AttitudeEkfState& s = state_;
+  if (!(dt > 0.0)) return false;
+  const Vec3 f = s.q_enu_from_board * accel_mps2;  // specific force in the world
+  // d(velocity error)/dt = dtheta × f (world-frame attitude error): F, the rows x and y of −[f]×.
+  Eigen::Matrix<double, 2, 3> F;
+  F << 0.0, f.z(), -f.y(), -f.z(), 0.0, f.x();
+  // Propagate over the interval: P' = T·P·Tᵀ + Q with T = I + (rows 6, 7 += dt·F on the attitude).
+  const Eigen::Matrix<double, 2, 3> F_dt = F * dt;
+  s.P.middleRows<2>(6) += F_dt * s.P.topRows<3>();
+  s.P.middleCols<2>(6) += s.P.leftCols<3>() * F_dt.transpose();
+  s.P(6, 7) = s.P(7, 6) = 0.5 * (s.P(6, 7) + s.P(7, 6));
+  s.P(6, 6) += var * dt * dt;
+  s.P(7, 7) += var * dt * dt;
+  s.velocity_xy_mps += Eigen::Vector2d(f.x(), f.y()) * dt;  // gravity has no horizontal part
+  const double sigma = params_.bounded_velocity_std_mps;
+  if (s.velocity_xy_mps.squaredNorm() >
+      params_.bounded_velocity_reset_sigma * params_.bounded_velocity_reset_sigma * sigma * sigma) {
+    forget_velocity();  // not sway: the board is going somewhere
+  }
+  s.accel_rejected = false;
+  s.bias_bounded = false;
+  // The Gauss–Markov prior: a_lin + v/τ = w, w white with PSD 2σ²/τ, so per sample variance
+  // 2σ²/(τ·dt); the accelerometer's own noise, and the centripetal jitter of a turning
+  // hand-held body (accel_rate_std), on top. Predicted 0; h = f_xy + v/τ.
+  const double tau = params_.bounded_velocity_corr_s;
+  Eigen::Matrix<double, 2, kEkfStates> H = Eigen::Matrix<double, 2, kEkfStates>::Zero();
+  H.leftCols<3>() = F;
+  H(0, 6) = 1.0 / tau;
+  H(1, 7) = 1.0 / tau;
+  const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_norm_radps * params_.gravity_mps2;
+  const double r = 2.0 * sigma * sigma / (tau * dt) + var + rate_std * rate_std;
+  apply_velocity_update(H, -(Eigen::Vector2d(f.x(), f.y()) + s.velocity_xy_mps / tau), r);
+  if (s.at_rest) {  // zero-velocity update
+    Eigen::Matrix<double, 2, kEkfStates> H_rest = Eigen::Matrix<double, 2, kEkfStates>::Zero();
+    H_rest(0, 6) = 1.0;
+    H_rest(1, 7) = 1.0;
+    apply_velocity_update(H_rest, -s.velocity_xy_mps, params_.rest_velocity_std_mps * params_.rest_velocity_std_mps);
+  }
+  return true;
+}
+
+void AttitudeEkf::apply_velocity_update(const Eigen::Matrix<double, 2, kEkfStates>& H, const Eigen::Vector2d& nu,
+                                        double noise_var) {
+  AttitudeEkfState& s = state_;
+  const Eigen::Matrix<double, kEkfStates, 2> PHt = s.P * H.transpose();
+  Eigen::Matrix2d S = H * PHt;
+  S(0, 0) += noise_var;
+  S(1, 1) += noise_var;
+  S(0, 1) = S(1, 0) = 0.5 * (S(0, 1) + S(1, 0));
+  Eigen::Matrix2d S_inv = S.inverse();
+  const double m2 = nu.dot(S_inv * nu);
+  if (m2 > params_.accel_gate_chi2) {  // Huber-like, as in update_accel
+    S_inv *= params_.accel_gate_chi2 / m2;
+    s.accel_rejected = true;
+  }
+  Eigen::Matrix<double, kEkfStates, 2> K = PHt * S_inv;
+  subtract_symmetric<2>(s.P, K, PHt);
+  bound_bias_rows(K, nu, S_inv);
+  apply_correction(K * nu);
+}
+
+void AttitudeEkf::bound_bias_rows(Eigen::Matrix<double, kEkfStates, 2>& K, const Eigen::Vector2d& nu,
+                                  const Eigen::Matrix2d& S_inv) {
   // Physical bias bound: scale the bias rows of K where the estimate would leave it. For
   // K = K_opt + Δ the Joseph form is P − K_opt·S_u·K_optᵀ + Δ·S_u·Δᵀ; Δ lives in the bias
   // rows only, so the bias block gets back the certainty the refused part would have taken.
+  AttitudeEkfState& s = state_;
   const Vec3 f = bias_gain_scale(K.middleRows<3>(3) * nu);
   if ((f.array() < 1.0).any()) {
     Eigen::Matrix<double, 3, 2> delta = K.middleRows<3>(3);
@@ -509,8 +598,6 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
     const Mat3 add = delta * S_used * delta.transpose();
     s.P.block<3, 3>(3, 3) += 0.5 * (add + add.transpose());
   }
-  apply_correction(K * nu);
-  return true;
 }
 
 bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
@@ -738,6 +825,7 @@ AttitudeEstimate AttitudeEkf::estimate() const {
   e.bias_bounded = s.bias_bounded;
   e.bias_bound_hits = s.bias_bound_hits;
   e.reset_counter = s.reset_counter;
+  e.velocity_resets = s.velocity_resets;
   return e;
 }
 

@@ -26,7 +26,8 @@ namespace imu::fusion {
 
 using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
-// Error state [dtheta_world (3); dbias_board (3); lin_dir_world_xy (2)].
+// Error state [dtheta_world (3); dbias_board (3); lin_dir_world_xy (2)]; with the
+// bounded-velocity model the last two are the horizontal world velocity (m/s).
 inline constexpr int kEkfStates = 8;
 using EkfMat = Eigen::Matrix<double, kEkfStates, kEkfStates>;
 using EkfVec = Eigen::Matrix<double, kEkfStates, 1>;
@@ -134,6 +135,30 @@ struct AttitudeEkfParams {
   double accel_lin_tau_s = 2.0;
   double accel_lin_corr_s = 2.0;
   double accel_lin_floor_mps2 = 0.02;
+  // Bounded-velocity motion model (off by default). The model above makes no assumption about
+  // where the board goes, which suits a vehicle that drives away, but it cannot tell sway
+  // slower than its low-pass (0.1-0.5 Hz) from tilt. A board that stays where it is (hand-held,
+  // a gimbal, a swaying mast, a robot's wrist) has a horizontal world velocity that stays near
+  // zero: modelled as first-order Gauss-Markov (std bounded_velocity_std_mps, correlation time
+  // bounded_velocity_corr_s). Then states 6 and 7 are that velocity (m/s), integrated from the
+  // raw specific force (no low-pass), and a tilt error δ shows as a velocity growing by g·δ a
+  // second, which the prior refuses: per sample a_lin + v/τ = w, w white with PSD 2σ²/τ
+  // (the Gauss-Markov step with the integration substituted), an update of tilt, heading,
+  // bias and velocity. At rest the velocity is measured as zero (rest_velocity_std_mps).
+  // A velocity beyond bounded_velocity_reset_sigma · σ is not sway: the model does not hold
+  // (a vehicle accelerating away), and the velocity is forgotten (velocity_resets), which bounds
+  // the tilt it can pull to what one such stretch gives.
+  // Measured (2026-12-15, with mag_corrects_bias off, which the daemon's
+  // fusion.motion_model: bounded also sets): simulated 4-sensor board, 3 seeds, moderate/fast
+  // 0.909/0.412° -> 0.428/0.379° (10 seeds: 1.175/0.439° -> 0.650/0.378°, at rest
+  // 0.031 -> 0.019°); one sensor moderate 1.369 -> 0.782°, but fast 0.530 -> 0.752°: without the
+  // field the bias of a tumbling single gyro is learned slowly. BROAD 1.633 -> 1.856° (its gyro's
+  // scale errors want the tighter low-pass model). Hence off by default.
+  bool bounded_velocity = false;
+  double bounded_velocity_std_mps = 0.5;
+  double bounded_velocity_corr_s = 0.5;
+  double bounded_velocity_reset_sigma = 8.0;
+  double rest_velocity_std_mps = 0.01;
   // Samples whose norm is further than this from g carry no usable gravity direction.
   double accel_reject_mps2 = 3.0;
   // Innovation gate, χ² with 2 dof; beyond it the sample's weight is reduced (Huber-like)
@@ -272,6 +297,9 @@ struct AttitudeEkfState {
   EkfMat P = EkfMat::Zero();  // error covariance [dtheta_world; dbias; lin_dir_xy]
   // Horizontal world-frame linear acceleration / g in the low-passed direction (Gauss–Markov).
   Eigen::Vector2d lin_dir = Eigen::Vector2d::Zero();
+  // With params.bounded_velocity, states 6 and 7 are instead the horizontal world velocity.
+  Eigen::Vector2d velocity_xy_mps = Eigen::Vector2d::Zero();
+  std::uint32_t velocity_resets = 0;  // velocities the bounded model refused as not sway
   // Gauss–Markov transition exp(−dt/accel_lin_corr_s) for the last dt (recomputed only when dt changes).
   double lin_phi_dt_s = 0.0;
   double lin_phi = 1.0;
@@ -373,6 +401,7 @@ struct AttitudeEstimate {
   bool bias_bounded = false;
   std::uint32_t bias_bound_hits = 0;  // how often that happened since start
   std::uint32_t reset_counter = 0;  // increments whenever the output may jump
+  std::uint32_t velocity_resets = 0;  // bounded-velocity model: velocities refused as not sway
 };
 
 class AttitudeEkf {
@@ -411,6 +440,15 @@ class AttitudeEkf {
   void lowpass_rotation_integral();
   Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
   void update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var);
+  // update_accel() under params.bounded_velocity.
+  bool update_accel_bounded_velocity(const Vec3& accel_mps2, double dt_s, double noise_var);
+  void forget_velocity();
+  // A 2-row update of the bounded-velocity model (gated as the accelerometer's).
+  void apply_velocity_update(const Eigen::Matrix<double, 2, kEkfStates>& H, const Eigen::Vector2d& nu,
+                             double noise_var);
+  // The physical bias bound applied to the bias rows of a 2-row gain (see gyro_bias_bound_radps).
+  void bound_bias_rows(Eigen::Matrix<double, kEkfStates, 2>& K, const Eigen::Vector2d& nu,
+                       const Eigen::Matrix2d& S_inv);
   void initialise_heading(const Vec3& field_world_uT);
   void set_rate(const Vec3& rate_radps);
   // (∂heading/∂tilt_x, ∂heading/∂tilt_y) of the field heading for the world field m_w.

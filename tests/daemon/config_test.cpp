@@ -434,6 +434,17 @@ TEST(ConfigErrors, CrossKeyRules) {
   const ConfigError wake = expect_config_error(three_sensors("", "sampler:\n  publisher_wake: sometimes\n"));
   EXPECT_THAT(wake.what(),
               HasSubstr("sampler.publisher_wake: 'sometimes' is not allowed; allowed values: paced, every_cycle"));
+
+  // The motion model: free unless asked otherwise; bounded with a velocity sigma that must be positive.
+  EXPECT_EQ(parse_config(three_sensors("", ""), "t.yaml").fusion.motion_model, MotionModel::free);
+  const Config bounded =
+      parse_config(three_sensors("", "fusion:\n  motion_model: bounded\n  bounded_velocity_sigma_mps: 0.8\n"), "t.yaml");
+  EXPECT_EQ(bounded.fusion.motion_model, MotionModel::bounded);
+  EXPECT_EQ(bounded.fusion.bounded_velocity_sigma_mps, 0.8);
+  EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  motion_model: parked\n")).what(),
+              HasSubstr("fusion.motion_model: 'parked' is not allowed; allowed values: free, bounded"));
+  EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  bounded_velocity_sigma_mps: 0\n")).what(),
+              HasSubstr("fusion.bounded_velocity_sigma_mps: 0 is out of range"));
 }
 
 TEST(ConfigErrors, OtherSources) {

@@ -42,5 +42,18 @@ TEST(EstimatorParams, TheFieldIsHalfAMagnetometerPeriodOldOnTheSimulatedChips) {
                    fusion::AttitudeEkfParams{}.mag_delay_s);
 }
 
+TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCorrectionOff) {
+  Config c = board_with_dlpf(BoardKind::simulated, 41);
+  const fusion::AttitudeEkfParams free_ekf = estimator_params_from_config(c).ekf;
+  EXPECT_FALSE(free_ekf.bounded_velocity);
+  EXPECT_TRUE(free_ekf.mag_corrects_bias);
+  c.fusion.motion_model = MotionModel::bounded;
+  c.fusion.bounded_velocity_sigma_mps = 0.8;
+  const fusion::AttitudeEkfParams bounded = estimator_params_from_config(c).ekf;
+  EXPECT_TRUE(bounded.bounded_velocity);
+  EXPECT_EQ(bounded.bounded_velocity_std_mps, 0.8);
+  EXPECT_FALSE(bounded.mag_corrects_bias);
+}
+
 }  // namespace
 }  // namespace imu::daemon

@@ -260,5 +260,107 @@ TEST(AttitudeEkfMotion, MagModelNoiseFollowsFieldSteadiness) {
   }
 }
 
+
+// The bounded-velocity model on the swaying board, whose sway (0.15 and 0.25 Hz, 2 m/s²) the
+// 1 s low-pass lets through: the velocity it integrates stays bounded, so the tilt it would
+// take for sway is refused.
+AttitudeEkfParams bounded_velocity_params() {
+  AttitudeEkfParams p;
+  p.bounded_velocity = true;
+  p.mag_corrects_bias = false;  // as fusion.motion_model: bounded sets it
+  return p;
+}
+
+TEST(AttitudeEkfMotion, BoundedVelocityModelRefusesTheSwayTheLowPassTakesForTilt) {
+  const MotionResult low_pass = run_swaying(AttitudeEkfParams{}, 90.0);
+  const MotionResult bounded = run_swaying(bounded_velocity_params(), 90.0);
+  std::printf("swaying board: tilt RMS after 30 s low-pass %.3f deg, bounded velocity %.3f deg; bias error %.5f / %.5f "
+              "rad/s\n",
+              low_pass.tilt_rms_deg, bounded.tilt_rms_deg, low_pass.bias_err_final_radps, bounded.bias_err_final_radps);
+  EXPECT_LT(bounded.tilt_rms_deg, 0.6 * low_pass.tilt_rms_deg);  // measured 1.45° against 2.71°
+  EXPECT_LT(bounded.bias_err_final_radps, 0.01);
+}
+
+// A level board that accelerates at 2 m/s² along x for 20 s (to 40 m/s: a vehicle driving
+// off) and then cruises: the velocity is not sway, and the model must let go of it instead of
+// tilting the attitude to make it vanish.
+struct DriveOffRun {
+  double max_tilt_deg = 0.0;    // during the acceleration
+  double final_tilt_deg = 0.0;  // 20 s into the cruise
+  std::uint32_t velocity_resets = 0;
+};
+
+DriveOffRun run_drive_off(const AttitudeEkfParams& params) {
+  SwayingBoard board;
+  board.rate_amp_radps = 0.0;
+  board.sway_amp_mps2 = 0.0;
+  board.gyro_bias_radps.setZero();
+  AttitudeEkf ekf(params);
+  ekf.update(board.step(0.0));
+  DriveOffRun r;
+  for (int i = 0; i < 6000; ++i) {
+    BoardSample s = board.step(0.01);
+    const bool accelerating = board.t_s > 10.0 && board.t_s <= 30.0;
+    if (accelerating) s.accel_mps2 += board.q_true.conjugate() * Vec3(2.0, 0.0, 0.0);
+    ekf.update(s);
+    const double tilt = rad_to_deg(attitude_error(ekf.estimate().q_world_from_board, board.q_true).inclination_rad);
+    if (accelerating) r.max_tilt_deg = std::max(r.max_tilt_deg, tilt);
+    r.final_tilt_deg = tilt;
+  }
+  r.velocity_resets = ekf.estimate().velocity_resets;
+  return r;
+}
+
+TEST(AttitudeEkfMotion, BoundedVelocityModelLetsGoOfAVelocityThatIsNotSway) {
+  const DriveOffRun low_pass = run_drive_off(AttitudeEkfParams{});
+  const DriveOffRun bounded = run_drive_off(bounded_velocity_params());
+  AttitudeEkfParams never_forgets = bounded_velocity_params();
+  never_forgets.bounded_velocity_reset_sigma = 1e9;
+  const DriveOffRun held = run_drive_off(never_forgets);
+  std::printf("20 s at 2 m/s^2: max tilt low-pass %.2f, bounded %.2f (%u resets), never forgetting %.2f deg; 20 s "
+              "later %.3f / %.3f / %.3f deg\n",
+              low_pass.max_tilt_deg, bounded.max_tilt_deg, bounded.velocity_resets, held.max_tilt_deg,
+              low_pass.final_tilt_deg, bounded.final_tilt_deg, held.final_tilt_deg);
+  EXPECT_GT(bounded.velocity_resets, 0u);
+  EXPECT_EQ(low_pass.velocity_resets, 0u);
+  // Measured: 9.10° (low-pass), 8.19° (8 resets), 8.28° (never forgetting) at most while
+  // accelerating; 20 s into the cruise 1.41°, 0.006° and 3.50°.
+  EXPECT_LT(bounded.max_tilt_deg, 1.2 * low_pass.max_tilt_deg);
+  EXPECT_LT(bounded.final_tilt_deg, 0.1);
+  EXPECT_GT(held.final_tilt_deg, 10.0 * bounded.final_tilt_deg) << "the scenario must show what forgetting is for";
+}
+
+// Still, with the turn-on bias unknown: until the rest detector fires (1.5 s) both models drift
+// by the bias (measured: 1.73° bounded, 2.06° low-pass at most); from then on the zero-velocity
+// update holds the tilt (measured 0.034° at most after 2.5 s, against 0.36° low-passed).
+TEST(AttitudeEkfMotion, BoundedVelocityModelHoldsAStillBoardAndMeasuresZeroVelocity) {
+  SwayingBoard board;
+  board.rate_amp_radps = 0.0;
+  board.sway_amp_mps2 = 0.0;
+  AttitudeEkf ekf(bounded_velocity_params());
+  AttitudeEkf low_pass(AttitudeEkfParams{});
+  const BoardSample first = board.step(0.0);
+  ekf.update(first);
+  low_pass.update(first);
+  double max_tilt_deg = 0.0, max_tilt_low_pass_deg = 0.0;  // after 2.5 s
+  for (int i = 0; i < 3000; ++i) {
+    const BoardSample s = board.step(0.01);
+    ekf.update(s);
+    low_pass.update(s);
+    if (board.t_s < 2.5) continue;
+    const auto tilt_deg = [&](const AttitudeEkf& f) {
+      return rad_to_deg(attitude_error(f.estimate().q_world_from_board, board.q_true).inclination_rad);
+    };
+    max_tilt_deg = std::max(max_tilt_deg, tilt_deg(ekf));
+    max_tilt_low_pass_deg = std::max(max_tilt_low_pass_deg, tilt_deg(low_pass));
+  }
+  std::printf("still board, after 2.5 s: max tilt %.3f deg (low-pass %.3f)\n", max_tilt_deg, max_tilt_low_pass_deg);
+  EXPECT_TRUE(ekf.estimate().at_rest);
+  EXPECT_LT(ekf.state().velocity_xy_mps.norm(), 0.01);
+  EXPECT_LT(max_tilt_deg, 0.1);
+  EXPECT_LT(max_tilt_deg, max_tilt_low_pass_deg);
+  EXPECT_LT((ekf.estimate().gyro_bias_radps - board.gyro_bias_radps).norm(), 0.002);
+}
+
 }  // namespace
 }  // namespace imu::fusion

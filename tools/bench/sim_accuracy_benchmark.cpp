@@ -83,6 +83,10 @@ constexpr NamedParam kParams[] = {
     {"accel_lin_corr_s", &P::accel_lin_corr_s},
     {"gyro_delay_s", &P::gyro_delay_s},
     {"accel_lin_floor_mps2", &P::accel_lin_floor_mps2},
+    {"bounded_velocity_std_mps", &P::bounded_velocity_std_mps},
+    {"bounded_velocity_corr_s", &P::bounded_velocity_corr_s},
+    {"rest_velocity_std_mps", &P::rest_velocity_std_mps},
+    {"bounded_velocity_reset_sigma", &P::bounded_velocity_reset_sigma},
     {"accel_gate_chi2", &P::accel_gate_chi2},
     {"mag_model_std_rad", &P::mag_model_std_rad},
     {"mag_model_min_std_rad", &P::mag_model_min_std_rad},
@@ -109,6 +113,7 @@ struct NamedSwitch {
 constexpr NamedSwitch kSwitches[] = {
     {"mag_corrects_bias", &P::mag_corrects_bias},
     {"mag_tilt_in_model", &P::mag_tilt_in_model},
+    {"bounded_velocity", &P::bounded_velocity},
     {"mag_corrects_vertical_bias_when_steady", &P::mag_corrects_vertical_bias_when_steady},
 };
 std::vector<std::pair<const NamedSwitch*, bool>> g_switch_overrides;
