@@ -141,16 +141,20 @@ fusion:
   # usable magnetic field. Default: true. Allowed: true, false.
   use_magnetometer: true
   # What the filter may assume about the board's linear motion. free: nothing (it may drive away);
-  # linear acceleration is told from gravity by a low-pass. bounded: its horizontal velocity stays
-  # near zero (hand-held, on a gimbal or a swaying mast): sway is told from tilt by the velocity
-  # it would build up. On the simulated board bounded halves the attitude error in moderate
-  # motion; on BROAD's hand-held real data it is worse (1.86 against 1.63 deg). See
-  # fusion/attitude_ekf.hpp. Default: free. Allowed: free, bounded.
+  # linear acceleration is told from gravity by a low-pass. bounded: its horizontal velocity and
+  # position stay near zero (hand-held, on a gimbal or a swaying mast): sway is told from tilt by
+  # the velocity and displacement it would build up. On the simulated board, bounded more than
+  # halves the attitude error in moderate motion; on BROAD's hand-held real data it is worse (1.78
+  # against 1.63 deg). See fusion/attitude_ekf.hpp. Default: free. Allowed: free, bounded.
   motion_model: free
   # With motion_model bounded: how far the horizontal velocity strays from zero (1 sigma). A
   # velocity beyond 8 sigma is taken for travel, not sway, and forgotten. Unit: m/s. Default: 0.5.
   # Allowed: > 0 and <= 100.
   bounded_velocity_sigma_mps: 0.5
+  # With motion_model bounded: how far the board strays horizontally from where it was (1 sigma).
+  # A displacement beyond 8 sigma is taken for travel and forgotten. Unit: m. Default: 0.5.
+  # Allowed: > 0 and <= 1000.
+  bounded_position_sigma_m: 0.5
   # Gyroscope white-noise density of one sensor (MPU-9250 datasheet: 0.01). Unit: deg/s/sqrt(Hz).
   # Default: 0.01. Allowed: > 0 and <= 1.
   gyro_noise_density_dps_rthz: 0.01

@@ -1314,15 +1314,20 @@ void describe_fusion(V& v, FusionConfig& f) {
             f.use_magnetometer);
   v.choice({"motion_model", "", "What the filter may assume about the board's linear motion. free: nothing (it may "
                                 "drive away); linear acceleration is told from gravity by a low-pass. bounded: its "
-                                "horizontal velocity stays near zero (hand-held, on a gimbal or a swaying mast): sway "
-                                "is told from tilt by the velocity it would build up. On the simulated board bounded "
-                                "halves the attitude error in moderate motion; on BROAD's hand-held real data it is "
-                                "worse (1.86 against 1.63 deg). See fusion/attitude_ekf.hpp."},
+                                "horizontal velocity and position stay near zero (hand-held, on a gimbal or a swaying "
+                                "mast): sway is told from tilt by the velocity and displacement it would build up. On "
+                                "the simulated board, bounded more than halves the attitude error in moderate motion; "
+                                "on BROAD's hand-held real data it is worse (1.78 against 1.63 deg). See "
+                                "fusion/attitude_ekf.hpp."},
            f.motion_model, kMotionModels);
   v.real({"bounded_velocity_sigma_mps", "m/s", "With motion_model bounded: how far the horizontal velocity strays "
                                                "from zero (1 sigma). A velocity beyond 8 sigma is taken for travel, "
                                                "not sway, and forgotten."},
          f.bounded_velocity_sigma_mps, positive(100.0));
+  v.real({"bounded_position_sigma_m", "m", "With motion_model bounded: how far the board strays horizontally from "
+                                           "where it was (1 sigma). A displacement beyond 8 sigma is taken for "
+                                           "travel and forgotten."},
+         f.bounded_position_sigma_m, positive(1000.0));
   v.real({"gyro_noise_density_dps_rthz", "deg/s/sqrt(Hz)", "Gyroscope white-noise density of one sensor (MPU-9250 "
                                                            "datasheet: 0.01)."},
          f.gyro_noise_density_dps_rthz, positive(1.0));

@@ -133,7 +133,7 @@ struct FaultDetectionConfig {
 // What the filter may assume about the board's linear motion (fusion::AttitudeEkfParams).
 enum class MotionModel {
   free,     // nothing: it may drive away (the low-passed accelerometer direction)
-  bounded,  // its horizontal velocity stays near zero (hand-held, gimbal, swaying mast)
+  bounded,  // its horizontal velocity and position stay near zero (hand-held, gimbal, mast)
 };
 
 struct FusionConfig {
@@ -142,6 +142,7 @@ struct FusionConfig {
   bool use_magnetometer = true;                    // false: 6-axis, heading drifts freely
   MotionModel motion_model = MotionModel::free;
   double bounded_velocity_sigma_mps = 0.5;         // motion_model bounded: 1 sigma of the velocity
+  double bounded_position_sigma_m = 0.5;           // motion_model bounded: 1 sigma of the position
   double gyro_noise_density_dps_rthz = 0.01;       // MPU-9250 datasheet
   double accel_noise_density_ug_rthz = 300.0;      // MPU-9250 datasheet
   double mag_noise_uT = 0.6;                       // AK8963, 1 sigma per sample

@@ -116,9 +116,10 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   if (f.motion_model == MotionModel::bounded) {
     p.ekf.bounded_velocity = true;
     p.ekf.bounded_velocity_std_mps = f.bounded_velocity_sigma_mps;
-    // The bounded velocity learns the bias from the accelerometer; the field's heading errors,
+    p.ekf.bounded_position_std_m = f.bounded_position_sigma_m;
+    // The bounded motion learns the bias from the accelerometer; the field's heading errors,
     // which follow the slowly found tilt, would feed it (simulated 4-sensor board, moderate
-    // motion: 0.906 deg with, 0.428 deg without).
+    // motion, 10 seeds: 1.007 deg with, 0.546 deg without).
     p.ekf.mag_corrects_bias = false;
   }
   p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);

@@ -54,11 +54,12 @@ double field_heading(const Vec3& field_world) { return std::atan2(field_world.x(
 
 // P −= U·Vᵀ for a product that is symmetric in exact arithmetic (U = P·Hᵀ·S⁻¹, V = P·Hᵀ):
 // only the upper triangle is computed and mirrored, which halves the work and keeps P
-// exactly symmetric without a separate symmetrisation pass.
+// exactly symmetric without a separate symmetrisation pass. Only the first `states` rows and
+// columns: the states beyond them are unused (zero rows of P, so zero rows of U and V).
 template <int N>
 void subtract_symmetric(EkfMat& P, const Eigen::Matrix<double, kEkfStates, N>& U,
-                        const Eigen::Matrix<double, kEkfStates, N>& V) {
-  for (int j = 0; j < kEkfStates; ++j) {
+                        const Eigen::Matrix<double, kEkfStates, N>& V, int states) {
+  for (int j = 0; j < states; ++j) {
     for (int i = 0; i <= j; ++i) {
       P(i, j) -= U.row(i).dot(V.row(j));
       P(j, i) = P(i, j);
@@ -108,6 +109,11 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
                                                   : params_.accel_lin_floor_mps2 / params_.gravity_mps2;
   s.P(6, 6) = lin_std * lin_std;
   s.P(7, 7) = lin_std * lin_std;
+  if (params_.bounded_velocity) {
+    s.P(8, 8) = params_.bounded_position_std_m * params_.bounded_position_std_m;
+    s.P(9, 9) = s.P(8, 8);
+  }
+  s.position_xy_m.setZero();
   s.lin_dir.setZero();
   s.velocity_xy_mps.setZero();
   if (!relearn) s.gyro_bias_radps.setZero();
@@ -256,9 +262,10 @@ void AttitudeEkf::apply_correction(const EkfVec& dx) {
     s.acc_lp_s2 += dtheta.cross(s.acc_lp_s2);
   }
   if (params_.bounded_velocity) {
-    s.velocity_xy_mps += dx.tail<2>();
+    s.velocity_xy_mps += dx.segment<2>(6);
+    s.position_xy_m += dx.segment<2>(8);
   } else {
-    s.lin_dir += dx.tail<2>();
+    s.lin_dir += dx.segment<2>(6);
   }
   s.q_enu_from_board = (quat_exp(dx.head<3>()) * s.q_enu_from_board).normalized();
   s.gyro_bias_radps += dx.segment<3>(3);
@@ -319,7 +326,7 @@ void AttitudeEkf::update_rest_gyro(const Vec3& gyro_radps, double dt_s, double n
     const EkfVec p = s.P.col(j);
     const EkfVec k = p / S;
     dx += k * innov;
-    subtract_symmetric<1>(s.P, k, p);
+    subtract_symmetric<1>(s.P, k, p, used_states());
   }
   apply_correction(dx);
 }
@@ -401,6 +408,11 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   s.P.block<2, 2>(6, 6) *= phi * phi;
   s.P.block<2, 2>(6, 6).diagonal().array() += lin_var * (1.0 - phi * phi);
   if (!params_.bounded_velocity) s.lin_dir *= phi;
+  if (params_.bounded_velocity && params_.bounded_position_std_m > 0.0) {
+    const Eigen::Matrix<double, 3, 2> Pap_new = s.P.block<3, 2>(0, 8) - M * s.P.block<3, 2>(3, 8);
+    s.P.block<3, 2>(0, 8) = Pap_new;
+    s.P.block<2, 3>(8, 0) = Pap_new.transpose();
+  }
 
   update_rest_gyro(gyro_radps, dt_s, var);
   return true;
@@ -502,7 +514,7 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   // Joseph form for the gain that is optimal for the used S_u = c⁻¹·S (c = 1, or the gate
   // scale): P − K·PHtᵀ − PHt·Kᵀ + K·S_u·Kᵀ = P − c·PHt·S⁻¹·PHtᵀ = P − K·PHtᵀ, a symmetric
   // rank-2 update.
-  subtract_symmetric<2>(s.P, K, PHt);
+  subtract_symmetric<2>(s.P, K, PHt, used_states());
   bound_bias_rows(K, nu, S_inv);
   apply_correction(K * nu);
   return true;
@@ -511,11 +523,15 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
 void AttitudeEkf::forget_velocity() {
   AttitudeEkfState& s = state_;
   s.velocity_xy_mps.setZero();
-  s.P.middleRows<2>(6).setZero();
-  s.P.middleCols<2>(6).setZero();
+  s.position_xy_m.setZero();
+  s.P.middleRows<4>(6).setZero();
+  s.P.middleCols<4>(6).setZero();
   const double var = params_.bounded_velocity_std_mps * params_.bounded_velocity_std_mps;
   s.P(6, 6) = var;
   s.P(7, 7) = var;
+  const double pvar = params_.bounded_position_std_m * params_.bounded_position_std_m;
+  s.P(8, 8) = pvar;
+  s.P(9, 9) = pvar;
   ++s.velocity_resets;
 }
 
@@ -527,6 +543,12 @@ bool AttitudeEkf::update_accel_bounded_velocity(const Vec3& accel_mps2, double d
   Eigen::Matrix<double, 2, 3> F;
   F << 0.0, f.z(), -f.y(), -f.z(), 0.0, f.x();
   // Propagate over the interval: P' = T·P·Tᵀ + Q with T = I + (rows 6, 7 += dt·F on the attitude).
+  const bool with_position = params_.bounded_position_std_m > 0.0;
+  if (with_position) {
+    s.P.middleRows<2>(8) += dt * s.P.middleRows<2>(6);
+    s.P.middleCols<2>(8) += dt * s.P.middleCols<2>(6);
+    s.position_xy_m += dt * s.velocity_xy_mps;
+  }
   const Eigen::Matrix<double, 2, 3> F_dt = F * dt;
   s.P.middleRows<2>(6) += F_dt * s.P.topRows<3>();
   s.P.middleCols<2>(6) += s.P.leftCols<3>() * F_dt.transpose();
@@ -535,8 +557,10 @@ bool AttitudeEkf::update_accel_bounded_velocity(const Vec3& accel_mps2, double d
   s.P(7, 7) += var * dt * dt;
   s.velocity_xy_mps += Eigen::Vector2d(f.x(), f.y()) * dt;  // gravity has no horizontal part
   const double sigma = params_.bounded_velocity_std_mps;
-  if (s.velocity_xy_mps.squaredNorm() >
-      params_.bounded_velocity_reset_sigma * params_.bounded_velocity_reset_sigma * sigma * sigma) {
+  const double k_reset2 = params_.bounded_velocity_reset_sigma * params_.bounded_velocity_reset_sigma;
+  if (s.velocity_xy_mps.squaredNorm() > k_reset2 * sigma * sigma ||
+      (with_position && s.position_xy_m.squaredNorm() >
+                            k_reset2 * params_.bounded_position_std_m * params_.bounded_position_std_m)) {
     forget_velocity();  // not sway: the board is going somewhere
   }
   s.accel_rejected = false;
@@ -549,9 +573,15 @@ bool AttitudeEkf::update_accel_bounded_velocity(const Vec3& accel_mps2, double d
   H.leftCols<3>() = F;
   H(0, 6) = 1.0 / tau;
   H(1, 7) = 1.0 / tau;
+  double w0sq = 0.0;
+  if (with_position) {
+    w0sq = sigma * sigma / (params_.bounded_position_std_m * params_.bounded_position_std_m);
+    H(0, 8) = w0sq;
+    H(1, 9) = w0sq;
+  }
   const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_norm_radps * params_.gravity_mps2;
   const double r = 2.0 * sigma * sigma / (tau * dt) + var + rate_std * rate_std;
-  apply_velocity_update(H, -(Eigen::Vector2d(f.x(), f.y()) + s.velocity_xy_mps / tau), r);
+  apply_velocity_update(H, -(Eigen::Vector2d(f.x(), f.y()) + s.velocity_xy_mps / tau + w0sq * s.position_xy_m), r);
   if (s.at_rest) {  // zero-velocity update
     Eigen::Matrix<double, 2, kEkfStates> H_rest = Eigen::Matrix<double, 2, kEkfStates>::Zero();
     H_rest(0, 6) = 1.0;
@@ -576,7 +606,7 @@ void AttitudeEkf::apply_velocity_update(const Eigen::Matrix<double, 2, kEkfState
     s.accel_rejected = true;
   }
   Eigen::Matrix<double, kEkfStates, 2> K = PHt * S_inv;
-  subtract_symmetric<2>(s.P, K, PHt);
+  subtract_symmetric<2>(s.P, K, PHt, used_states());
   bound_bias_rows(K, nu, S_inv);
   apply_correction(K * nu);
 }
@@ -737,6 +767,8 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   k[1] = 0.0;
   k[6] = 0.0;
   k[7] = 0.0;
+  k[8] = 0.0;
+  k[9] = 0.0;
   if (!params_.mag_corrects_bias) {
     if (params_.mag_corrects_vertical_bias_when_steady && s.mag_steady_s >= params_.mag_bias_steady_s) {
       // Only the bias component about the world vertical (board axes: Rᵀ·z): heading is
@@ -758,7 +790,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   const bool bias_gain = k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0;
   const int last_row = bias_gain ? 5 : 2;
   for (int i = 2; i <= last_row; ++i) {
-    for (int j = 0; j < kEkfStates; ++j) {
+    for (int j = 0; j < used_states(); ++j) {
       if (j >= 2 && j < i) continue;  // done as row j
       s.P(i, j) -= k[i] * p[j] + p[i] * k[j] - S * (k[i] * k[j]);
       s.P(j, i) = s.P(i, j);

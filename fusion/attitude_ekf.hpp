@@ -28,7 +28,7 @@ using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
 // Error state [dtheta_world (3); dbias_board (3); lin_dir_world_xy (2)]; with the
 // bounded-velocity model the last two are the horizontal world velocity (m/s).
-inline constexpr int kEkfStates = 8;
+inline constexpr int kEkfStates = 10;
 using EkfMat = Eigen::Matrix<double, kEkfStates, kEkfStates>;
 using EkfVec = Eigen::Matrix<double, kEkfStates, 1>;
 
@@ -135,29 +135,38 @@ struct AttitudeEkfParams {
   double accel_lin_tau_s = 2.0;
   double accel_lin_corr_s = 2.0;
   double accel_lin_floor_mps2 = 0.02;
-  // Bounded-velocity motion model (off by default). The model above makes no assumption about
-  // where the board goes, which suits a vehicle that drives away, but it cannot tell sway
-  // slower than its low-pass (0.1-0.5 Hz) from tilt. A board that stays where it is (hand-held,
-  // a gimbal, a swaying mast, a robot's wrist) has a horizontal world velocity that stays near
-  // zero: modelled as first-order Gauss-Markov (std bounded_velocity_std_mps, correlation time
-  // bounded_velocity_corr_s). Then states 6 and 7 are that velocity (m/s), integrated from the
-  // raw specific force (no low-pass), and a tilt error δ shows as a velocity growing by g·δ a
-  // second, which the prior refuses: per sample a_lin + v/τ = w, w white with PSD 2σ²/τ
-  // (the Gauss-Markov step with the integration substituted), an update of tilt, heading,
-  // bias and velocity. At rest the velocity is measured as zero (rest_velocity_std_mps).
-  // A velocity beyond bounded_velocity_reset_sigma · σ is not sway: the model does not hold
-  // (a vehicle accelerating away), and the velocity is forgotten (velocity_resets), which bounds
-  // the tilt it can pull to what one such stretch gives.
-  // Measured (2026-12-15, with mag_corrects_bias off, which the daemon's
-  // fusion.motion_model: bounded also sets): simulated 4-sensor board, 3 seeds, moderate/fast
-  // 0.909/0.412° -> 0.428/0.379° (10 seeds: 1.175/0.439° -> 0.650/0.378°, at rest
-  // 0.031 -> 0.019°); one sensor moderate 1.369 -> 0.782°, but fast 0.530 -> 0.752°: without the
-  // field the bias of a tumbling single gyro is learned slowly. BROAD 1.633 -> 1.856° (its gyro's
-  // scale errors want the tighter low-pass model). Hence off by default.
+  // Bounded-motion model (off by default). The model above makes no assumption about where
+  // the board goes, which suits a vehicle that drives away, but it cannot tell sway slower than
+  // its low-pass (0.1-0.5 Hz) from tilt. A board that stays where it is (hand-held, a gimbal, a
+  // swaying mast, a robot's wrist) has a horizontal world velocity and position that stay near
+  // zero. Then states 6-7 are that velocity (m/s) and 8-9 that position (m), integrated from the
+  // raw specific force (no low-pass): a tilt error δ shows as a velocity growing by g·δ a second
+  // and a position by g·δ·t²/2, which the prior refuses. The prior is a damped oscillator,
+  // a_lin = −ω0²·p − v/τ + w, ω0 = σ_v/σ_p, w white with PSD 2σ_v²/τ: with σ_p → ∞ the
+  // first-order Gauss–Markov velocity (std σ_v, correlation time τ). Per sample it is a
+  // measurement a_lin + v/τ + ω0²·p = 0 of variance 2σ_v²/(τ·dt) (the step of the prior with the
+  // integration substituted): an update of tilt, heading, bias, velocity and position.
+  // At rest the velocity is measured as zero (rest_velocity_std_mps).
+  // A velocity or position beyond bounded_velocity_reset_sigma · σ is not sway: the model does
+  // not hold (a vehicle driving off), and both are forgotten (velocity_resets), so that the tilt
+  // it can pull stays what one such stretch gives.
+  // Defaults: a board within about half a metre and half a metre a second of where it was (the
+  // simulated motions: 0.26-0.42 m/s and 0.05-0.38 m RMS per axis, `sim_accuracy_benchmark
+  // --diagnose`). Measured (2026-12-15, with mag_corrects_bias off, which the daemon's
+  // fusion.motion_model: bounded also sets), 1 / 4 sensors:
+  //   simulated, 3 seeds: rest 0.078/0.027 -> 0.046/0.020°, moderate 0.973/0.909 -> 0.544/0.374°,
+  //   fast 0.406/0.412 -> 0.659/0.351°; 10 seeds: moderate 1.369/1.175 -> 0.690/0.546°, fast
+  //   0.530/0.439 -> 0.699/0.348°. Velocity only (σ_p = 0): moderate 3 seeds 0.579/0.428°.
+  //   BROAD 1.633 -> 1.775° (velocity only 1.856°).
+  // With the field correcting the bias as well: moderate 10 seeds 1.255/1.007°. The field's
+  // heading error follows the tilt, which this model finds slowly, and would feed the bias. One
+  // gyro tumbling fast then learns its bias slowly (fast, 1 sensor, above). Off by default: the
+  // service's users include vehicles, and BROAD's hand-held real data do better without it.
   bool bounded_velocity = false;
   double bounded_velocity_std_mps = 0.5;
   double bounded_velocity_corr_s = 0.5;
   double bounded_velocity_reset_sigma = 8.0;
+  double bounded_position_std_m = 0.5;
   double rest_velocity_std_mps = 0.01;
   // Samples whose norm is further than this from g carry no usable gravity direction.
   double accel_reject_mps2 = 3.0;
@@ -299,6 +308,7 @@ struct AttitudeEkfState {
   Eigen::Vector2d lin_dir = Eigen::Vector2d::Zero();
   // With params.bounded_velocity, states 6 and 7 are instead the horizontal world velocity.
   Eigen::Vector2d velocity_xy_mps = Eigen::Vector2d::Zero();
+  Eigen::Vector2d position_xy_m = Eigen::Vector2d::Zero();
   std::uint32_t velocity_resets = 0;  // velocities the bounded model refused as not sway
   // Gauss–Markov transition exp(−dt/accel_lin_corr_s) for the last dt (recomputed only when dt changes).
   double lin_phi_dt_s = 0.0;
@@ -443,6 +453,11 @@ class AttitudeEkf {
   // update_accel() under params.bounded_velocity.
   bool update_accel_bounded_velocity(const Vec3& accel_mps2, double dt_s, double noise_var);
   void forget_velocity();
+  // States in use: the position (8, 9) only in the bounded-motion model with a position bound.
+  // Their rows of P stay zero otherwise, and the updates skip them (the cost of a free update).
+  int used_states() const {
+    return params_.bounded_velocity && params_.bounded_position_std_m > 0.0 ? kEkfStates : kEkfStates - 2;
+  }
   // A 2-row update of the bounded-velocity model (gated as the accelerometer's).
   void apply_velocity_update(const Eigen::Matrix<double, 2, kEkfStates>& H, const Eigen::Vector2d& nu,
                              double noise_var);

@@ -49,9 +49,11 @@ TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCor
   EXPECT_TRUE(free_ekf.mag_corrects_bias);
   c.fusion.motion_model = MotionModel::bounded;
   c.fusion.bounded_velocity_sigma_mps = 0.8;
+  c.fusion.bounded_position_sigma_m = 0.3;
   const fusion::AttitudeEkfParams bounded = estimator_params_from_config(c).ekf;
   EXPECT_TRUE(bounded.bounded_velocity);
   EXPECT_EQ(bounded.bounded_velocity_std_mps, 0.8);
+  EXPECT_EQ(bounded.bounded_position_std_m, 0.3);
   EXPECT_FALSE(bounded.mag_corrects_bias);
 }
 

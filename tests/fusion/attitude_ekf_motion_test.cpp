@@ -262,8 +262,9 @@ TEST(AttitudeEkfMotion, MagModelNoiseFollowsFieldSteadiness) {
 
 
 // The bounded-velocity model on the swaying board, whose sway (0.15 and 0.25 Hz, 2 m/s²) the
-// 1 s low-pass lets through: the velocity it integrates stays bounded, so the tilt it would
-// take for sway is refused.
+// 1 s low-pass lets through: the velocity and position it integrates stay bounded, so the tilt
+// it would take for sway is refused. (The sway here reaches 2 m/s and 2 m, beyond the model's
+// 0.5 m/s and 0.5 m: it helps even so.)
 AttitudeEkfParams bounded_velocity_params() {
   AttitudeEkfParams p;
   p.bounded_velocity = true;
@@ -277,7 +278,7 @@ TEST(AttitudeEkfMotion, BoundedVelocityModelRefusesTheSwayTheLowPassTakesForTilt
   std::printf("swaying board: tilt RMS after 30 s low-pass %.3f deg, bounded velocity %.3f deg; bias error %.5f / %.5f "
               "rad/s\n",
               low_pass.tilt_rms_deg, bounded.tilt_rms_deg, low_pass.bias_err_final_radps, bounded.bias_err_final_radps);
-  EXPECT_LT(bounded.tilt_rms_deg, 0.6 * low_pass.tilt_rms_deg);  // measured 1.45° against 2.71°
+  EXPECT_LT(bounded.tilt_rms_deg, 0.6 * low_pass.tilt_rms_deg);  // measured 1.14° against 2.71°
   EXPECT_LT(bounded.bias_err_final_radps, 0.01);
 }
 
@@ -323,8 +324,8 @@ TEST(AttitudeEkfMotion, BoundedVelocityModelLetsGoOfAVelocityThatIsNotSway) {
               low_pass.final_tilt_deg, bounded.final_tilt_deg, held.final_tilt_deg);
   EXPECT_GT(bounded.velocity_resets, 0u);
   EXPECT_EQ(low_pass.velocity_resets, 0u);
-  // Measured: 9.10° (low-pass), 8.19° (8 resets), 8.28° (never forgetting) at most while
-  // accelerating; 20 s into the cruise 1.41°, 0.006° and 3.50°.
+  // Measured: 9.10° (low-pass), 8.46° (8 resets), 7.48° (never forgetting) at most while
+  // accelerating; 20 s into the cruise 1.41°, 0.006° and 0.62°.
   EXPECT_LT(bounded.max_tilt_deg, 1.2 * low_pass.max_tilt_deg);
   EXPECT_LT(bounded.final_tilt_deg, 0.1);
   EXPECT_GT(held.final_tilt_deg, 10.0 * bounded.final_tilt_deg) << "the scenario must show what forgetting is for";

@@ -59,6 +59,7 @@ constexpr NamedParam kParams[] = {
     {"bounded_velocity_corr_s", &AttitudeEkfParams::bounded_velocity_corr_s},
     {"rest_velocity_std_mps", &AttitudeEkfParams::rest_velocity_std_mps},
     {"bounded_velocity_reset_sigma", &AttitudeEkfParams::bounded_velocity_reset_sigma},
+    {"bounded_position_std_m", &AttitudeEkfParams::bounded_position_std_m},
     {"mag_timing_s", &AttitudeEkfParams::mag_timing_s},
     {"mag_delay_s", &AttitudeEkfParams::mag_delay_s},
     {"accel_reject_mps2", &AttitudeEkfParams::accel_reject_mps2},

@@ -87,6 +87,7 @@ constexpr NamedParam kParams[] = {
     {"bounded_velocity_corr_s", &P::bounded_velocity_corr_s},
     {"rest_velocity_std_mps", &P::rest_velocity_std_mps},
     {"bounded_velocity_reset_sigma", &P::bounded_velocity_reset_sigma},
+    {"bounded_position_std_m", &P::bounded_position_std_m},
     {"accel_gate_chi2", &P::accel_gate_chi2},
     {"mag_model_std_rad", &P::mag_model_std_rad},
     {"mag_model_min_std_rad", &P::mag_model_min_std_rad},
@@ -251,7 +252,11 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
   delay_motion(sim, c_in);
   calibrate_accel_and_mag(sim);
   const long cycles = static_cast<long>(duration_s * c.fusion.rate_hz);
-  Rms gyro_err, gyro_err_latch, accel_err, accel_err_latch, bias_err, tilt, heading, rate, alpha_err;
+  Rms gyro_err, gyro_err_latch, accel_err, accel_err_latch, bias_err, tilt, heading, rate, alpha_err, horizontal_velocity;
+  // Horizontal position about its mean (the tones' sines start at zero, not at their mean).
+  Eigen::Vector2d position_sum_m = Eigen::Vector2d::Zero();
+  double position_sumsq_m2 = 0.0;
+  long position_count = 0;
   std::vector<Rms> sensor_accel(static_cast<std::size_t>(sensors)), sensor_gyro(static_cast<std::size_t>(sensors));
   std::vector<Rms> sample_age(static_cast<std::size_t>(sensors));
   std::vector<Rms> sensor_field(static_cast<std::size_t>(sensors));
@@ -328,6 +333,11 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
     alpha_err.add((est.array().angular_accel_radps2() - truth_l.angular_acceleration_board_radps2).norm());
     bias_err.add((est.estimate().gyro_bias_radps - true_bias).norm());
     rate.add(truth_t.angular_velocity_board_radps.norm());
+    // Per horizontal axis (what fusion.bounded_velocity_sigma_mps describes).
+    horizontal_velocity.add(std::sqrt(0.5) * truth_t.velocity_world_mps.head<2>().norm());
+    position_sum_m += truth_t.position_world_m.head<2>();
+    position_sumsq_m2 += truth_t.position_world_m.head<2>().squaredNorm();
+    ++position_count;
     const auto e = imu::fusion::attitude_error(est.estimate().q_world_from_board, sim.truth_now().q_world_from_board);
     if (b.has_mag) {
       ++mag_samples;
@@ -362,7 +372,11 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
   }
   std::printf("diagnosis: motion %s, %d sensor(s), seed %llu, %.0f s (scored after %.0f s, %ld cycles)\n", motion.c_str(),
               sensors, static_cast<unsigned long long>(seed), duration_s, skip_s, scored);
-  std::printf("  truth |omega| RMS %.3f rad/s\n", rate.value());
+  std::printf("  truth |omega| RMS %.3f rad/s; per horizontal axis: velocity RMS %.3f m/s, position RMS %.3f m\n",
+              rate.value(), horizontal_velocity.value(),
+              std::sqrt(std::max(0.0, 0.5 * (position_sumsq_m2 / static_cast<double>(std::max(position_count, 1L)) -
+                                             (position_sum_m / static_cast<double>(std::max(position_count, 1L)))
+                                                 .squaredNorm()))));
   std::printf("  attitude RMS: tilt %.3f deg, heading %.3f deg\n", imu::fusion::rad_to_deg(tilt.value()),
               imu::fusion::rad_to_deg(heading.value()));
   std::printf("  combined gyro - true mean bias - truth: at cycle t %.5f rad/s, at mean latch t %.5f rad/s\n",
