@@ -114,7 +114,7 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   // of four sensors is closest to the truth 4 ms back, the sensors' own at 0, 3, 6 and 9 ms).
   if (config.board.kind == BoardKind::simulated) p.ekf.mag_delay_s = 0.5 / hal::ak8963::kModeContinuous2Hz;
   if (f.motion_model == MotionModel::bounded) {
-    p.ekf.bounded_velocity = true;
+    p.ekf.bounded_motion = true;
     p.ekf.bounded_velocity_std_mps = f.bounded_velocity_sigma_mps;
     p.ekf.bounded_position_std_m = f.bounded_position_sigma_m;
     // The bounded motion learns the bias from the accelerometer; the field's heading errors,

@@ -105,11 +105,11 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
   s.P(1, 1) = tilt_var;
   s.P(2, 2) = relearn ? heading_var : kPiD * kPiD;  // unknown until a field is seen
   s.P.block<3, 3>(3, 3) = P_bb;
-  const double lin_std = params_.bounded_velocity ? params_.bounded_velocity_std_mps
+  const double lin_std = params_.bounded_motion ? params_.bounded_velocity_std_mps
                                                   : params_.accel_lin_floor_mps2 / params_.gravity_mps2;
   s.P(6, 6) = lin_std * lin_std;
   s.P(7, 7) = lin_std * lin_std;
-  if (params_.bounded_velocity) {
+  if (params_.bounded_motion) {
     s.P(8, 8) = params_.bounded_position_std_m * params_.bounded_position_std_m;
     s.P(9, 9) = s.P(8, 8);
   }
@@ -261,7 +261,7 @@ void AttitudeEkf::apply_correction(const EkfVec& dx) {
     s.acc_lp_s1 += dtheta.cross(s.acc_lp_s1);
     s.acc_lp_s2 += dtheta.cross(s.acc_lp_s2);
   }
-  if (params_.bounded_velocity) {
+  if (params_.bounded_motion) {
     s.velocity_xy_mps += dx.segment<2>(6);
     s.position_xy_m += dx.segment<2>(8);
   } else {
@@ -392,12 +392,14 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
     s.lin_phi_dt_s = dt_s;
   }
   // Bounded velocity: the prior acts in update_accel (a_lin + v/τ white), so no decay here.
-  const double phi = params_.bounded_velocity ? 1.0 : s.lin_phi;
+  const double phi = params_.bounded_motion ? 1.0 : s.lin_phi;
   const double g = params_.gravity_mps2;
-  const double lin_var = params_.bounded_velocity ? 0.0 : (params_.accel_lin_floor_mps2 * params_.accel_lin_floor_mps2 +
-                          (s.acc_lin_valid ? params_.accel_lin_gain * params_.accel_lin_gain * s.acc_lin_var_mps2sq / 3.0
-                                           : 0.0)) /
-                         (g * g);
+  const double lin_var =
+      params_.bounded_motion
+          ? 0.0
+          : (params_.accel_lin_floor_mps2 * params_.accel_lin_floor_mps2 +
+             (s.acc_lin_valid ? params_.accel_lin_gain * params_.accel_lin_gain * s.acc_lin_var_mps2sq / 3.0 : 0.0)) /
+                (g * g);
   const Eigen::Matrix<double, 3, 2> Pad = s.P.block<3, 2>(0, 6);
   const Eigen::Matrix<double, 3, 2> Pbd = s.P.block<3, 2>(3, 6);
   const Eigen::Matrix<double, 3, 2> Pad_new = phi * (Pad - M * Pbd);
@@ -407,8 +409,8 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   s.P.block<2, 3>(6, 3) = phi * Pbd.transpose();
   s.P.block<2, 2>(6, 6) *= phi * phi;
   s.P.block<2, 2>(6, 6).diagonal().array() += lin_var * (1.0 - phi * phi);
-  if (!params_.bounded_velocity) s.lin_dir *= phi;
-  if (params_.bounded_velocity && params_.bounded_position_std_m > 0.0) {
+  if (!params_.bounded_motion) s.lin_dir *= phi;
+  if (params_.bounded_motion && params_.bounded_position_std_m > 0.0) {
     const Eigen::Matrix<double, 3, 2> Pap_new = s.P.block<3, 2>(0, 8) - M * s.P.block<3, 2>(3, 8);
     s.P.block<3, 2>(0, 8) = Pap_new;
     s.P.block<2, 3>(8, 0) = Pap_new.transpose();
@@ -444,7 +446,7 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
     if (relearn) ++s.reset_counter;
     return false;
   }
-  if (params_.bounded_velocity) return update_accel_bounded_velocity(accel_mps2, dt, var);
+  if (params_.bounded_motion) return update_accel_bounded_motion(accel_mps2, dt, var);
   Vec3 v = s.q_enu_from_board * accel_mps2;  // specific force in the world
   const bool lowpassed = params_.accel_lp_tau_s > 0.0 && dt > 0.0;
   if (lowpassed) {
@@ -520,7 +522,7 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   return true;
 }
 
-void AttitudeEkf::forget_velocity() {
+void AttitudeEkf::forget_motion() {
   AttitudeEkfState& s = state_;
   s.velocity_xy_mps.setZero();
   s.position_xy_m.setZero();
@@ -535,7 +537,7 @@ void AttitudeEkf::forget_velocity() {
   ++s.velocity_resets;
 }
 
-bool AttitudeEkf::update_accel_bounded_velocity(const Vec3& accel_mps2, double dt, double var) {
+bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt, double var) {
   AttitudeEkfState& s = state_;
   if (!(dt > 0.0)) return false;
   const Vec3 f = s.q_enu_from_board * accel_mps2;  // specific force in the world
@@ -552,22 +554,26 @@ bool AttitudeEkf::update_accel_bounded_velocity(const Vec3& accel_mps2, double d
   const Eigen::Matrix<double, 2, 3> F_dt = F * dt;
   s.P.middleRows<2>(6) += F_dt * s.P.topRows<3>();
   s.P.middleCols<2>(6) += s.P.leftCols<3>() * F_dt.transpose();
-  s.P(6, 7) = s.P(7, 6) = 0.5 * (s.P(6, 7) + s.P(7, 6));
+  {  // equal in exact arithmetic; the sums above round in different orders
+    const Eigen::Matrix<double, 4, kEkfStates> rows = 0.5 * (s.P.middleRows<4>(6) + s.P.middleCols<4>(6).transpose());
+    s.P.middleRows<4>(6) = rows;
+    s.P.middleCols<4>(6) = rows.transpose();
+  }
   s.P(6, 6) += var * dt * dt;
   s.P(7, 7) += var * dt * dt;
   s.velocity_xy_mps += Eigen::Vector2d(f.x(), f.y()) * dt;  // gravity has no horizontal part
   const double sigma = params_.bounded_velocity_std_mps;
-  const double k_reset2 = params_.bounded_velocity_reset_sigma * params_.bounded_velocity_reset_sigma;
+  const double k_reset2 = params_.bounded_motion_reset_sigma * params_.bounded_motion_reset_sigma;
   if (s.velocity_xy_mps.squaredNorm() > k_reset2 * sigma * sigma ||
       (with_position && s.position_xy_m.squaredNorm() >
                             k_reset2 * params_.bounded_position_std_m * params_.bounded_position_std_m)) {
-    forget_velocity();  // not sway: the board is going somewhere
+    forget_motion();  // not sway: the board is going somewhere
   }
   s.accel_rejected = false;
   s.bias_bounded = false;
-  // The Gauss–Markov prior: a_lin + v/τ = w, w white with PSD 2σ²/τ, so per sample variance
-  // 2σ²/(τ·dt); the accelerometer's own noise, and the centripetal jitter of a turning
-  // hand-held body (accel_rate_std), on top. Predicted 0; h = f_xy + v/τ.
+  // The prior: a_lin + v/τ + ω0²·p = w, w white with PSD 2σ_v²/τ, so per sample variance
+  // 2σ_v²/(τ·dt); the accelerometer's own noise, and the centripetal jitter of a turning
+  // hand-held body (accel_rate_std), on top. Predicted 0; h = f_xy + v/τ + ω0²·p.
   const double tau = params_.bounded_velocity_corr_s;
   Eigen::Matrix<double, 2, kEkfStates> H = Eigen::Matrix<double, 2, kEkfStates>::Zero();
   H.leftCols<3>() = F;
@@ -581,17 +587,19 @@ bool AttitudeEkf::update_accel_bounded_velocity(const Vec3& accel_mps2, double d
   }
   const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_norm_radps * params_.gravity_mps2;
   const double r = 2.0 * sigma * sigma / (tau * dt) + var + rate_std * rate_std;
-  apply_velocity_update(H, -(Eigen::Vector2d(f.x(), f.y()) + s.velocity_xy_mps / tau + w0sq * s.position_xy_m), r);
+  const Eigen::Vector2d h = Eigen::Vector2d(f.x(), f.y()) + s.velocity_xy_mps / tau + w0sq * s.position_xy_m;
+  apply_bounded_motion_update(H, -h, r);
   if (s.at_rest) {  // zero-velocity update
     Eigen::Matrix<double, 2, kEkfStates> H_rest = Eigen::Matrix<double, 2, kEkfStates>::Zero();
     H_rest(0, 6) = 1.0;
     H_rest(1, 7) = 1.0;
-    apply_velocity_update(H_rest, -s.velocity_xy_mps, params_.rest_velocity_std_mps * params_.rest_velocity_std_mps);
+    const double r_rest = params_.rest_velocity_std_mps * params_.rest_velocity_std_mps;
+    apply_bounded_motion_update(H_rest, -s.velocity_xy_mps, r_rest);
   }
   return true;
 }
 
-void AttitudeEkf::apply_velocity_update(const Eigen::Matrix<double, 2, kEkfStates>& H, const Eigen::Vector2d& nu,
+void AttitudeEkf::apply_bounded_motion_update(const Eigen::Matrix<double, 2, kEkfStates>& H, const Eigen::Vector2d& nu,
                                         double noise_var) {
   AttitudeEkfState& s = state_;
   const Eigen::Matrix<double, kEkfStates, 2> PHt = s.P * H.transpose();

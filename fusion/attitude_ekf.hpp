@@ -26,8 +26,8 @@ namespace imu::fusion {
 
 using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
-// Error state [dtheta_world (3); dbias_board (3); lin_dir_world_xy (2)]; with the
-// bounded-velocity model the last two are the horizontal world velocity (m/s).
+// Error state [dtheta_world (3); dbias_board (3); lin_dir_world_xy (2); unused (2)]; with the
+// bounded-motion model [...; velocity_world_xy (2, m/s); position_world_xy (2, m)].
 inline constexpr int kEkfStates = 10;
 using EkfMat = Eigen::Matrix<double, kEkfStates, kEkfStates>;
 using EkfVec = Eigen::Matrix<double, kEkfStates, 1>;
@@ -123,8 +123,9 @@ struct AttitudeEkfParams {
   // a σ_lin from the measured level the state takes too much of the tilt and the bias is
   // learned too slowly (the Gauss–Markov model has a long-term mean of zero but allows a
   // random-walk velocity, so it discounts the accelerometer's long-term mean far more than
-  // bounded real motion deserves). Until a bounded-velocity model replaces it, the state
-  // runs at the floor only; the Jacobian J (point 1) is what fixed the bias divergence.
+  // bounded real motion deserves). The bounded-motion model below is such a model (opt-in);
+  // here the state runs at the floor only; the Jacobian J (point 1) is what fixed the bias
+  // divergence.
   double accel_lin_gain = 0.0;
   // The same measured level as white direction noise instead of a state: each low-passed
   // sample's direction variance grows by (accel_lin_noise_gain · σ_lin / g)², σ_lin the
@@ -147,7 +148,7 @@ struct AttitudeEkfParams {
   // measurement a_lin + v/τ + ω0²·p = 0 of variance 2σ_v²/(τ·dt) (the step of the prior with the
   // integration substituted): an update of tilt, heading, bias, velocity and position.
   // At rest the velocity is measured as zero (rest_velocity_std_mps).
-  // A velocity or position beyond bounded_velocity_reset_sigma · σ is not sway: the model does
+  // A velocity or position beyond bounded_motion_reset_sigma · σ is not sway: the model does
   // not hold (a vehicle driving off), and both are forgotten (velocity_resets), so that the tilt
   // it can pull stays what one such stretch gives.
   // Defaults: a board within about half a metre and half a metre a second of where it was (the
@@ -162,10 +163,10 @@ struct AttitudeEkfParams {
   // heading error follows the tilt, which this model finds slowly, and would feed the bias. One
   // gyro tumbling fast then learns its bias slowly (fast, 1 sensor, above). Off by default: the
   // service's users include vehicles, and BROAD's hand-held real data do better without it.
-  bool bounded_velocity = false;
+  bool bounded_motion = false;
   double bounded_velocity_std_mps = 0.5;
   double bounded_velocity_corr_s = 0.5;
-  double bounded_velocity_reset_sigma = 8.0;
+  double bounded_motion_reset_sigma = 8.0;
   double bounded_position_std_m = 0.5;
   double rest_velocity_std_mps = 0.01;
   // Samples whose norm is further than this from g carry no usable gravity direction.
@@ -303,13 +304,14 @@ struct AttitudeEkfParams {
 struct AttitudeEkfState {
   Quat q_enu_from_board = Quat::Identity();
   Vec3 gyro_bias_radps = Vec3::Zero();
-  EkfMat P = EkfMat::Zero();  // error covariance [dtheta_world; dbias; lin_dir_xy]
+  EkfMat P = EkfMat::Zero();  // error covariance, states as kEkfStates says
   // Horizontal world-frame linear acceleration / g in the low-passed direction (Gauss–Markov).
   Eigen::Vector2d lin_dir = Eigen::Vector2d::Zero();
-  // With params.bounded_velocity, states 6 and 7 are instead the horizontal world velocity.
+  // With params.bounded_motion, states 6-7 are instead the horizontal world velocity, 8-9 the
+  // position (from where the model last started).
   Eigen::Vector2d velocity_xy_mps = Eigen::Vector2d::Zero();
   Eigen::Vector2d position_xy_m = Eigen::Vector2d::Zero();
-  std::uint32_t velocity_resets = 0;  // velocities the bounded model refused as not sway
+  std::uint32_t velocity_resets = 0;  // motions the bounded model refused as not sway
   // Gauss–Markov transition exp(−dt/accel_lin_corr_s) for the last dt (recomputed only when dt changes).
   double lin_phi_dt_s = 0.0;
   double lin_phi = 1.0;
@@ -411,7 +413,7 @@ struct AttitudeEstimate {
   bool bias_bounded = false;
   std::uint32_t bias_bound_hits = 0;  // how often that happened since start
   std::uint32_t reset_counter = 0;  // increments whenever the output may jump
-  std::uint32_t velocity_resets = 0;  // bounded-velocity model: velocities refused as not sway
+  std::uint32_t velocity_resets = 0;  // bounded-motion model: motions refused as not sway
 };
 
 class AttitudeEkf {
@@ -450,16 +452,16 @@ class AttitudeEkf {
   void lowpass_rotation_integral();
   Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
   void update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var);
-  // update_accel() under params.bounded_velocity.
-  bool update_accel_bounded_velocity(const Vec3& accel_mps2, double dt_s, double noise_var);
-  void forget_velocity();
+  // update_accel() under params.bounded_motion.
+  bool update_accel_bounded_motion(const Vec3& accel_mps2, double dt_s, double noise_var);
+  void forget_motion();
   // States in use: the position (8, 9) only in the bounded-motion model with a position bound.
   // Their rows of P stay zero otherwise, and the updates skip them (the cost of a free update).
   int used_states() const {
-    return params_.bounded_velocity && params_.bounded_position_std_m > 0.0 ? kEkfStates : kEkfStates - 2;
+    return params_.bounded_motion && params_.bounded_position_std_m > 0.0 ? kEkfStates : kEkfStates - 2;
   }
-  // A 2-row update of the bounded-velocity model (gated as the accelerometer's).
-  void apply_velocity_update(const Eigen::Matrix<double, 2, kEkfStates>& H, const Eigen::Vector2d& nu,
+  // A 2-row update of the bounded-motion model (gated as the accelerometer's).
+  void apply_bounded_motion_update(const Eigen::Matrix<double, 2, kEkfStates>& H, const Eigen::Vector2d& nu,
                              double noise_var);
   // The physical bias bound applied to the bias rows of a 2-row gain (see gyro_bias_bound_radps).
   void bound_bias_rows(Eigen::Matrix<double, kEkfStates, 2>& K, const Eigen::Vector2d& nu,

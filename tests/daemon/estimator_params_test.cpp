@@ -45,13 +45,13 @@ TEST(EstimatorParams, TheFieldIsHalfAMagnetometerPeriodOldOnTheSimulatedChips) {
 TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCorrectionOff) {
   Config c = board_with_dlpf(BoardKind::simulated, 41);
   const fusion::AttitudeEkfParams free_ekf = estimator_params_from_config(c).ekf;
-  EXPECT_FALSE(free_ekf.bounded_velocity);
+  EXPECT_FALSE(free_ekf.bounded_motion);
   EXPECT_TRUE(free_ekf.mag_corrects_bias);
   c.fusion.motion_model = MotionModel::bounded;
   c.fusion.bounded_velocity_sigma_mps = 0.8;
   c.fusion.bounded_position_sigma_m = 0.3;
   const fusion::AttitudeEkfParams bounded = estimator_params_from_config(c).ekf;
-  EXPECT_TRUE(bounded.bounded_velocity);
+  EXPECT_TRUE(bounded.bounded_motion);
   EXPECT_EQ(bounded.bounded_velocity_std_mps, 0.8);
   EXPECT_EQ(bounded.bounded_position_std_m, 0.3);
   EXPECT_FALSE(bounded.mag_corrects_bias);

@@ -261,21 +261,21 @@ TEST(AttitudeEkfMotion, MagModelNoiseFollowsFieldSteadiness) {
 }
 
 
-// The bounded-velocity model on the swaying board, whose sway (0.15 and 0.25 Hz, 2 m/s²) the
+// The bounded-motion model on the swaying board, whose sway (0.15 and 0.25 Hz, 2 m/s²) the
 // 1 s low-pass lets through: the velocity and position it integrates stay bounded, so the tilt
 // it would take for sway is refused. (The sway here reaches 2 m/s and 2 m, beyond the model's
 // 0.5 m/s and 0.5 m: it helps even so.)
-AttitudeEkfParams bounded_velocity_params() {
+AttitudeEkfParams bounded_motion_params() {
   AttitudeEkfParams p;
-  p.bounded_velocity = true;
+  p.bounded_motion = true;
   p.mag_corrects_bias = false;  // as fusion.motion_model: bounded sets it
   return p;
 }
 
-TEST(AttitudeEkfMotion, BoundedVelocityModelRefusesTheSwayTheLowPassTakesForTilt) {
+TEST(AttitudeEkfMotion, BoundedMotionModelRefusesTheSwayTheLowPassTakesForTilt) {
   const MotionResult low_pass = run_swaying(AttitudeEkfParams{}, 90.0);
-  const MotionResult bounded = run_swaying(bounded_velocity_params(), 90.0);
-  std::printf("swaying board: tilt RMS after 30 s low-pass %.3f deg, bounded velocity %.3f deg; bias error %.5f / %.5f "
+  const MotionResult bounded = run_swaying(bounded_motion_params(), 90.0);
+  std::printf("swaying board: tilt RMS after 30 s low-pass %.3f deg, bounded motion %.3f deg; bias error %.5f / %.5f "
               "rad/s\n",
               low_pass.tilt_rms_deg, bounded.tilt_rms_deg, low_pass.bias_err_final_radps, bounded.bias_err_final_radps);
   EXPECT_LT(bounded.tilt_rms_deg, 0.6 * low_pass.tilt_rms_deg);  // measured 1.14° against 2.71°
@@ -312,11 +312,11 @@ DriveOffRun run_drive_off(const AttitudeEkfParams& params) {
   return r;
 }
 
-TEST(AttitudeEkfMotion, BoundedVelocityModelLetsGoOfAVelocityThatIsNotSway) {
+TEST(AttitudeEkfMotion, BoundedMotionModelLetsGoOfAVelocityThatIsNotSway) {
   const DriveOffRun low_pass = run_drive_off(AttitudeEkfParams{});
-  const DriveOffRun bounded = run_drive_off(bounded_velocity_params());
-  AttitudeEkfParams never_forgets = bounded_velocity_params();
-  never_forgets.bounded_velocity_reset_sigma = 1e9;
+  const DriveOffRun bounded = run_drive_off(bounded_motion_params());
+  AttitudeEkfParams never_forgets = bounded_motion_params();
+  never_forgets.bounded_motion_reset_sigma = 1e9;
   const DriveOffRun held = run_drive_off(never_forgets);
   std::printf("20 s at 2 m/s^2: max tilt low-pass %.2f, bounded %.2f (%u resets), never forgetting %.2f deg; 20 s "
               "later %.3f / %.3f / %.3f deg\n",
@@ -334,11 +334,11 @@ TEST(AttitudeEkfMotion, BoundedVelocityModelLetsGoOfAVelocityThatIsNotSway) {
 // Still, with the turn-on bias unknown: until the rest detector fires (1.5 s) both models drift
 // by the bias (measured: 1.73° bounded, 2.06° low-pass at most); from then on the zero-velocity
 // update holds the tilt (measured 0.034° at most after 2.5 s, against 0.36° low-passed).
-TEST(AttitudeEkfMotion, BoundedVelocityModelHoldsAStillBoardAndMeasuresZeroVelocity) {
+TEST(AttitudeEkfMotion, BoundedMotionModelHoldsAStillBoardAndMeasuresZeroVelocity) {
   SwayingBoard board;
   board.rate_amp_radps = 0.0;
   board.sway_amp_mps2 = 0.0;
-  AttitudeEkf ekf(bounded_velocity_params());
+  AttitudeEkf ekf(bounded_motion_params());
   AttitudeEkf low_pass(AttitudeEkfParams{});
   const BoardSample first = board.step(0.0);
   ekf.update(first);

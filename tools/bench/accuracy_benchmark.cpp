@@ -58,7 +58,7 @@ constexpr NamedParam kParams[] = {
     {"bounded_velocity_std_mps", &AttitudeEkfParams::bounded_velocity_std_mps},
     {"bounded_velocity_corr_s", &AttitudeEkfParams::bounded_velocity_corr_s},
     {"rest_velocity_std_mps", &AttitudeEkfParams::rest_velocity_std_mps},
-    {"bounded_velocity_reset_sigma", &AttitudeEkfParams::bounded_velocity_reset_sigma},
+    {"bounded_motion_reset_sigma", &AttitudeEkfParams::bounded_motion_reset_sigma},
     {"bounded_position_std_m", &AttitudeEkfParams::bounded_position_std_m},
     {"mag_timing_s", &AttitudeEkfParams::mag_timing_s},
     {"mag_delay_s", &AttitudeEkfParams::mag_delay_s},
@@ -110,7 +110,7 @@ double thread_cpu_s() {
 int usage() {
   std::fprintf(stderr,
                "usage: accuracy_benchmark [--data DIR] [--trial SUBSTRING] [--set NAME=VALUE ...] "
-               "[--mag-corrects-bias 0|1] [--mag-tilt-in-model 0|1] [--bounded-velocity 0|1] [--list-params]\n");
+               "[--mag-corrects-bias 0|1] [--mag-tilt-in-model 0|1] [--bounded-motion 0|1] [--list-params]\n");
   return 2;
 }
 
@@ -131,8 +131,8 @@ int main(int argc, char** argv) {
       return 0;
     } else if (arg == "--mag-corrects-bias" && i + 1 < argc) {
       params.mag_corrects_bias = std::atoi(argv[++i]) != 0;
-    } else if (arg == "--bounded-velocity" && i + 1 < argc) {
-      params.bounded_velocity = std::atoi(argv[++i]) != 0;
+    } else if (arg == "--bounded-motion" && i + 1 < argc) {
+      params.bounded_motion = std::atoi(argv[++i]) != 0;
     } else if (arg == "--mag-tilt-in-model" && i + 1 < argc) {
       params.mag_tilt_in_model = std::atoi(argv[++i]) != 0;
     } else if (arg == "--set" && i + 1 < argc) {

@@ -86,7 +86,7 @@ constexpr NamedParam kParams[] = {
     {"bounded_velocity_std_mps", &P::bounded_velocity_std_mps},
     {"bounded_velocity_corr_s", &P::bounded_velocity_corr_s},
     {"rest_velocity_std_mps", &P::rest_velocity_std_mps},
-    {"bounded_velocity_reset_sigma", &P::bounded_velocity_reset_sigma},
+    {"bounded_motion_reset_sigma", &P::bounded_motion_reset_sigma},
     {"bounded_position_std_m", &P::bounded_position_std_m},
     {"accel_gate_chi2", &P::accel_gate_chi2},
     {"mag_model_std_rad", &P::mag_model_std_rad},
@@ -114,7 +114,7 @@ struct NamedSwitch {
 constexpr NamedSwitch kSwitches[] = {
     {"mag_corrects_bias", &P::mag_corrects_bias},
     {"mag_tilt_in_model", &P::mag_tilt_in_model},
-    {"bounded_velocity", &P::bounded_velocity},
+    {"bounded_motion", &P::bounded_motion},
     {"mag_corrects_vertical_bias_when_steady", &P::mag_corrects_vertical_bias_when_steady},
 };
 std::vector<std::pair<const NamedSwitch*, bool>> g_switch_overrides;
