@@ -503,10 +503,17 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   S(1, 1) = PHt(7, 1) + PHt(0, 1) + j0.dot(PHt.block<3, 1>(3, 1)) + r;
   S(0, 1) = 0.5 * (S01 + S10);
   S(1, 0) = S(0, 1);
-  Eigen::Matrix2d S_inv = S.inverse();
-  const double m2 = nu.dot(S_inv * nu);
   s.accel_rejected = false;
   s.bias_bounded = false;
+  gated_update(PHt, S, nu);
+  return true;
+}
+
+void AttitudeEkf::gated_update(const Eigen::Matrix<double, kEkfStates, 2>& PHt, const Eigen::Matrix2d& S,
+                               const Eigen::Vector2d& nu) {
+  AttitudeEkfState& s = state_;
+  Eigen::Matrix2d S_inv = S.inverse();
+  const double m2 = nu.dot(S_inv * nu);
   if (m2 > params_.accel_gate_chi2) {
     // Huber-like: inflate S (equivalently R by a PSD amount) until the sample sits on the gate.
     S_inv *= params_.accel_gate_chi2 / m2;
@@ -519,7 +526,6 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   subtract_symmetric<2>(s.P, K, PHt, used_states());
   bound_bias_rows(K, nu, S_inv);
   apply_correction(K * nu);
-  return true;
 }
 
 void AttitudeEkf::forget_motion() {
@@ -599,24 +605,14 @@ bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt,
   return true;
 }
 
-void AttitudeEkf::apply_bounded_motion_update(const Eigen::Matrix<double, 2, kEkfStates>& H, const Eigen::Vector2d& nu,
-                                        double noise_var) {
-  AttitudeEkfState& s = state_;
-  const Eigen::Matrix<double, kEkfStates, 2> PHt = s.P * H.transpose();
+void AttitudeEkf::apply_bounded_motion_update(const Eigen::Matrix<double, 2, kEkfStates>& H,
+                                              const Eigen::Vector2d& nu, double noise_var) {
+  const Eigen::Matrix<double, kEkfStates, 2> PHt = state_.P * H.transpose();
   Eigen::Matrix2d S = H * PHt;
   S(0, 0) += noise_var;
   S(1, 1) += noise_var;
   S(0, 1) = S(1, 0) = 0.5 * (S(0, 1) + S(1, 0));
-  Eigen::Matrix2d S_inv = S.inverse();
-  const double m2 = nu.dot(S_inv * nu);
-  if (m2 > params_.accel_gate_chi2) {  // Huber-like, as in update_accel
-    S_inv *= params_.accel_gate_chi2 / m2;
-    s.accel_rejected = true;
-  }
-  Eigen::Matrix<double, kEkfStates, 2> K = PHt * S_inv;
-  subtract_symmetric<2>(s.P, K, PHt, used_states());
-  bound_bias_rows(K, nu, S_inv);
-  apply_correction(K * nu);
+  gated_update(PHt, S, nu);
 }
 
 void AttitudeEkf::bound_bias_rows(Eigen::Matrix<double, kEkfStates, 2>& K, const Eigen::Vector2d& nu,

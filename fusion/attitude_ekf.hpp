@@ -462,7 +462,11 @@ class AttitudeEkf {
   }
   // A 2-row update of the bounded-motion model (gated as the accelerometer's).
   void apply_bounded_motion_update(const Eigen::Matrix<double, 2, kEkfStates>& H, const Eigen::Vector2d& nu,
-                             double noise_var);
+                                   double noise_var);
+  // The end of a 2-row update from P·Hᵀ and S = H·P·Hᵀ + R: the innovation gate (χ², Huber-like,
+  // counted in accel_rejected), the gain, P, the physical bias bound and the correction.
+  void gated_update(const Eigen::Matrix<double, kEkfStates, 2>& PHt, const Eigen::Matrix2d& S,
+                    const Eigen::Vector2d& nu);
   // The physical bias bound applied to the bias rows of a 2-row gain (see gyro_bias_bound_radps).
   void bound_bias_rows(Eigen::Matrix<double, kEkfStates, 2>& K, const Eigen::Vector2d& nu,
                        const Eigen::Matrix2d& S_inv);
