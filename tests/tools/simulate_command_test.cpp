@@ -14,6 +14,8 @@
 #include "hal/sim/simulation_params.hpp"
 #include "tests/tools/imuctl_test_support.hpp"
 
+#include <nlohmann/json.hpp>
+
 namespace imu::tools::test {
 namespace {
 
@@ -129,6 +131,31 @@ TEST_F(SimulateCommand, FaultsFromTheConfigApply) {
   ASSERT_LT(flags_col, header.size());
   const auto at_7s = split_csv(est[700]);
   EXPECT_NE(static_cast<int>(std::stod(at_7s[flags_col])) & 32, 0) << est[700];
+}
+
+TEST_F(SimulateCommand, BoundedMotionModelFromTheConfigMoreThanHalvesTheErrorInModerateMotion) {
+  // The daemon's own path (config, drivers, sampler on a manual clock) on the 4-sensor board in
+  // moderate motion, three seeds, scored after 15 s as the accuracy benchmark does. Measured:
+  // free 1.013 / 0.891 / 0.987 deg, bounded 0.531 / 0.317 / 0.272 deg (mean 0.964 and 0.374).
+  double free_sum_deg = 0.0, bounded_sum_deg = 0.0;
+  for (const int seed : {101, 102, 103}) {
+    for (const bool bounded : {false, true}) {
+      const std::string name = std::to_string(seed) + (bounded ? "b" : "f");
+      write_text(path(name + ".yaml"), sim_config_yaml(4, std::string(bounded ? "  motion_model: bounded\n" : "") +
+                                                             "sim:\n  seed: " + std::to_string(seed) + "\n"));
+      const RunResult sim = run("simulate --config " + path(name + ".yaml") + " --duration 60 --motion moderate --output-dir " +
+                                path(name));
+      ASSERT_EQ(sim.exit_code, 0) << sim.err;
+      const RunResult score = run("evaluate --output " + path(name + "/estimate.csv") + " --truth " +
+                                  path(name + "/truth.csv") + " --skip-s 15 --json");
+      ASSERT_EQ(score.exit_code, 0) << score.err;
+      const double total_deg = nlohmann::json::parse(score.out).at("total_deg").get<double>();
+      std::printf("seed %d, motion model %s: %.3f deg\n", seed, bounded ? "bounded" : "free", total_deg);
+      (bounded ? bounded_sum_deg : free_sum_deg) += total_deg;
+    }
+  }
+  EXPECT_LT(bounded_sum_deg, 0.5 * free_sum_deg);
+  EXPECT_LT(bounded_sum_deg / 3.0, 0.45);
 }
 
 TEST_F(SimulateCommand, UsageAndConfigErrors) {
