@@ -2096,5 +2096,6 @@ std::string calibration_path(const StorageConfig& storage) {
 const char* to_string(BoardKind kind) { return name_of(kind, kBoardKinds); }
 const char* to_string(LogLevel level) { return name_of(level, kLogLevels); }
 const char* world_frame_name(fusion::WorldFrame frame) { return name_of(frame, kWorldFrames); }
+const char* motion_model_name(MotionModel model) { return name_of(model, kMotionModels); }
 
 }  // namespace imu::daemon

@@ -315,5 +315,6 @@ std::string calibration_path(const StorageConfig& storage);
 const char* to_string(BoardKind kind);
 const char* to_string(LogLevel level);
 const char* world_frame_name(fusion::WorldFrame frame);  // "enu" | "ned"
+const char* motion_model_name(MotionModel model);         // "free" | "bounded"
 
 }  // namespace imu::daemon

@@ -63,6 +63,7 @@ struct CycleRecord {
   double gyro_bias_radps[3]{};         // common-mode, board frame
   std::uint32_t flags = 0;             // imu_fusion_msg_ATTITUDE_* bits
   std::uint32_t reset_counter = 0;
+  std::uint32_t motion_resets = 0;     // fusion.motion_model bounded: motions forgotten as travel
   // Combined measurement at the board origin
   double accel_mps2[3]{};
   double field_uT[3]{};

@@ -32,6 +32,7 @@
 #include "fusion/rotation.hpp"
 #include "hal/sim/board_physics.hpp"
 #include "tests/support/daemon_process.hpp"
+#include "tests/support/environment.hpp"
 #include "tests/support/fusiond_process.hpp"
 
 namespace {
@@ -214,6 +215,33 @@ TEST(DaemonProcess, SighupReloadsAndSaysWhatNeedsARestartThenSigtermExitsQuickly
   EXPECT_LT(seconds, 3.0);  // the target is 1 s; margin for a loaded machine
   EXPECT_NE(daemon.log().find("learned gyro biases saved"), std::string::npos);
   EXPECT_TRUE(fs::exists(dir.file("state/calibration.yaml")));
+}
+
+// The status names the motion model the filter runs and how often the bounded one forgot a
+// motion as travel. A still board never travels.
+TEST(DaemonProcess, StatusNamesTheMotionModelAndCountsWhatItForgot) {
+  TempDir dir("imu-daemon-test");
+  Daemon daemon(dir, 79, {"sim.motion.kind=rest", "fusion.motion_model=bounded"});
+  ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
+  json status;
+  for (int i = 0; i < 50; ++i) {  // until the filter has started
+    status = daemon.result({{"cmd", "status"}});
+    if (status["filter"]["initialised"].get<bool>()) break;
+    std::this_thread::sleep_for(100ms);
+  }
+  EXPECT_TRUE(status["filter"]["initialised"].get<bool>());
+  EXPECT_EQ(status["filter"]["motion_model"], "bounded");
+  EXPECT_EQ(status["filter"]["motion_resets"].get<std::uint32_t>(), 0u);
+  EXPECT_LT(std::abs(status["filter"]["pitch_deg"].get<double>()), 1.0) << status.dump();  // sim.yaml's rest is level
+  EXPECT_LT(std::abs(status["filter"]["roll_deg"].get<double>()), 1.0) << status.dump();
+  // imuctl status says it too.
+  const std::string imuctl = imu::test::env_or_empty("IMUCTL");
+  if (!imuctl.empty()) {
+    imu::test::ChildProcess text({imuctl, "status", "--socket", dir.file("control.sock")}, {}, dir.file("status.out"));
+    ASSERT_TRUE(text.wait_exit(20s));
+    EXPECT_NE(text.log().find("motion model bounded (0 motions forgotten as travel)"), std::string::npos) << text.log();
+  }
+  EXPECT_EQ(daemon.terminate(), 0);
 }
 
 TEST(DaemonProcess, BadConfigExits78WithFileAndLine) {

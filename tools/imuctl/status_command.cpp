@@ -46,6 +46,12 @@ void print_table(const nlohmann::json& s, bool colour) {
               f.value("yaw_deg", 0.0), f.value("pitch_deg", 0.0), f.value("roll_deg", 0.0),
               element(f["gyro_bias_dps"], 0), element(f["gyro_bias_dps"], 1), element(f["gyro_bias_dps"], 2),
               f.value("reset_counter", 0u), f.value("flags_text", std::string("")).c_str());
+  const std::string motion_model = f.value("motion_model", std::string("free"));
+  if (motion_model == "bounded") {
+    std::printf("motion model bounded (%u motions forgotten as travel)\n", f.value("motion_resets", 0u));
+  } else {
+    std::printf("motion model %s\n", motion_model.c_str());
+  }
   std::printf("\n%-8s %-9s %4s %5s %10s %8s %8s %8s  %-24s %s\n", "sensor", "state", "chan", "addr", "samples",
               "errors", "rejects", "mag ovf", "gyro bias [deg/s]", "calibration");
   for (const auto& sensor : s["sensors"]) {
