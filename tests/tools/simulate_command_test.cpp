@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "daemon/config.hpp"
 #include "fusion/rotation.hpp"
 #include "fusion/types.hpp"
@@ -13,8 +15,6 @@
 #include "hal/sim/board_physics.hpp"
 #include "hal/sim/simulation_params.hpp"
 #include "tests/tools/imuctl_test_support.hpp"
-
-#include <nlohmann/json.hpp>
 
 namespace imu::tools::test {
 namespace {
