@@ -105,17 +105,14 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
   s.P(1, 1) = tilt_var;
   s.P(2, 2) = relearn ? heading_var : kPiD * kPiD;  // unknown until a field is seen
   s.P.block<3, 3>(3, 3) = P_bb;
-  const double lin_std = params_.bounded_motion ? params_.bounded_velocity_std_mps
-                                                  : params_.accel_lin_floor_mps2 / params_.gravity_mps2;
-  s.P(6, 6) = lin_std * lin_std;
-  s.P(7, 7) = lin_std * lin_std;
-  if (params_.bounded_motion) {
-    s.P(8, 8) = params_.bounded_position_std_m * params_.bounded_position_std_m;
-    s.P(9, 9) = s.P(8, 8);
-  }
-  s.position_xy_m.setZero();
   s.lin_dir.setZero();
-  s.velocity_xy_mps.setZero();
+  if (params_.bounded_motion) {
+    restart_motion();
+  } else {
+    const double lin_std = params_.accel_lin_floor_mps2 / params_.gravity_mps2;
+    s.P(6, 6) = lin_std * lin_std;
+    s.P(7, 7) = lin_std * lin_std;
+  }
   if (!relearn) s.gyro_bias_radps.setZero();
   s.initialised = true;
   s.acc_lp_valid = false;
@@ -391,7 +388,7 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
     s.lin_phi = std::exp(-dt_s / std::max(params_.accel_lin_corr_s, 1e-3));
     s.lin_phi_dt_s = dt_s;
   }
-  // Bounded velocity: the prior acts in update_accel (a_lin + v/τ white), so no decay here.
+  // Bounded motion: its prior acts in update_accel_bounded_motion, so no decay here.
   const double phi = params_.bounded_motion ? 1.0 : s.lin_phi;
   const double g = params_.gravity_mps2;
   const double lin_var =
@@ -410,7 +407,7 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   s.P.block<2, 2>(6, 6) *= phi * phi;
   s.P.block<2, 2>(6, 6).diagonal().array() += lin_var * (1.0 - phi * phi);
   if (!params_.bounded_motion) s.lin_dir *= phi;
-  if (params_.bounded_motion && params_.bounded_position_std_m > 0.0) {
+  if (tracks_position()) {
     const Eigen::Matrix<double, 3, 2> Pap_new = s.P.block<3, 2>(0, 8) - M * s.P.block<3, 2>(3, 8);
     s.P.block<3, 2>(0, 8) = Pap_new;
     s.P.block<2, 3>(8, 0) = Pap_new.transpose();
@@ -528,7 +525,7 @@ void AttitudeEkf::gated_update(const Eigen::Matrix<double, kEkfStates, 2>& PHt, 
   apply_correction(K * nu);
 }
 
-void AttitudeEkf::forget_motion() {
+void AttitudeEkf::restart_motion() {
   AttitudeEkfState& s = state_;
   s.velocity_xy_mps.setZero();
   s.position_xy_m.setZero();
@@ -540,7 +537,6 @@ void AttitudeEkf::forget_motion() {
   const double pvar = params_.bounded_position_std_m * params_.bounded_position_std_m;
   s.P(8, 8) = pvar;
   s.P(9, 9) = pvar;
-  ++s.velocity_resets;
 }
 
 bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt, double var) {
@@ -551,7 +547,7 @@ bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt,
   Eigen::Matrix<double, 2, 3> F;
   F << 0.0, f.z(), -f.y(), -f.z(), 0.0, f.x();
   // Propagate over the interval: P' = T·P·Tᵀ + Q with T = I + (rows 6, 7 += dt·F on the attitude).
-  const bool with_position = params_.bounded_position_std_m > 0.0;
+  const bool with_position = tracks_position();
   if (with_position) {
     s.P.middleRows<2>(8) += dt * s.P.middleRows<2>(6);
     s.P.middleCols<2>(8) += dt * s.P.middleCols<2>(6);
@@ -573,7 +569,8 @@ bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt,
   if (s.velocity_xy_mps.squaredNorm() > k_reset2 * sigma * sigma ||
       (with_position && s.position_xy_m.squaredNorm() >
                             k_reset2 * params_.bounded_position_std_m * params_.bounded_position_std_m)) {
-    forget_motion();  // not sway: the board is going somewhere
+    restart_motion();  // not sway: the board is going somewhere
+    ++s.motion_resets;
   }
   s.accel_rejected = false;
   s.bias_bounded = false;
@@ -861,7 +858,7 @@ AttitudeEstimate AttitudeEkf::estimate() const {
   e.bias_bounded = s.bias_bounded;
   e.bias_bound_hits = s.bias_bound_hits;
   e.reset_counter = s.reset_counter;
-  e.velocity_resets = s.velocity_resets;
+  e.motion_resets = s.motion_resets;
   return e;
 }
 

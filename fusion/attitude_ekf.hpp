@@ -149,7 +149,7 @@ struct AttitudeEkfParams {
   // integration substituted): an update of tilt, heading, bias, velocity and position.
   // At rest the velocity is measured as zero (rest_velocity_std_mps).
   // A velocity or position beyond bounded_motion_reset_sigma · σ is not sway: the model does
-  // not hold (a vehicle driving off), and both are forgotten (velocity_resets), so that the tilt
+  // not hold (a vehicle driving off), and both are forgotten (motion_resets), so that the tilt
   // it can pull stays what one such stretch gives.
   // Defaults: a board within about half a metre and half a metre a second of where it was (the
   // simulated motions: 0.26-0.42 m/s and 0.05-0.38 m RMS per axis, `sim_accuracy_benchmark
@@ -311,7 +311,7 @@ struct AttitudeEkfState {
   // position (from where the model last started).
   Eigen::Vector2d velocity_xy_mps = Eigen::Vector2d::Zero();
   Eigen::Vector2d position_xy_m = Eigen::Vector2d::Zero();
-  std::uint32_t velocity_resets = 0;  // motions the bounded model refused as not sway
+  std::uint32_t motion_resets = 0;  // motions the bounded model refused as not sway
   // Gauss–Markov transition exp(−dt/accel_lin_corr_s) for the last dt (recomputed only when dt changes).
   double lin_phi_dt_s = 0.0;
   double lin_phi = 1.0;
@@ -413,7 +413,7 @@ struct AttitudeEstimate {
   bool bias_bounded = false;
   std::uint32_t bias_bound_hits = 0;  // how often that happened since start
   std::uint32_t reset_counter = 0;  // increments whenever the output may jump
-  std::uint32_t velocity_resets = 0;  // bounded-motion model: motions refused as not sway
+  std::uint32_t motion_resets = 0;  // bounded-motion model: motions refused as not sway
 };
 
 class AttitudeEkf {
@@ -454,12 +454,14 @@ class AttitudeEkf {
   void update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var);
   // update_accel() under params.bounded_motion.
   bool update_accel_bounded_motion(const Vec3& accel_mps2, double dt_s, double noise_var);
-  void forget_motion();
-  // States in use: the position (8, 9) only in the bounded-motion model with a position bound.
-  // Their rows of P stay zero otherwise, and the updates skip them (the cost of a free update).
-  int used_states() const {
-    return params_.bounded_motion && params_.bounded_position_std_m > 0.0 ? kEkfStates : kEkfStates - 2;
-  }
+  // Velocity and position back to zero with their prior covariance, uncorrelated with the rest
+  // (at initialisation, and when a motion is not sway).
+  void restart_motion();
+  // The position (states 8, 9) is tracked only in the bounded-motion model with a position bound.
+  bool tracks_position() const { return params_.bounded_motion && params_.bounded_position_std_m > 0.0; }
+  // States in use. The position's rows of P stay zero when it is not tracked, and the updates
+  // skip them (the cost of a free update).
+  int used_states() const { return tracks_position() ? kEkfStates : kEkfStates - 2; }
   // A 2-row update of the bounded-motion model (gated as the accelerometer's).
   void apply_bounded_motion_update(const Eigen::Matrix<double, 2, kEkfStates>& H, const Eigen::Vector2d& nu,
                                    double noise_var);

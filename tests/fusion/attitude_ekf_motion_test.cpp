@@ -288,7 +288,7 @@ TEST(AttitudeEkfMotion, BoundedMotionModelRefusesTheSwayTheLowPassTakesForTilt) 
 struct DriveOffRun {
   double max_tilt_deg = 0.0;    // during the acceleration
   double final_tilt_deg = 0.0;  // 20 s into the cruise
-  std::uint32_t velocity_resets = 0;
+  std::uint32_t motion_resets = 0;
 };
 
 DriveOffRun run_drive_off(const AttitudeEkfParams& params) {
@@ -308,7 +308,7 @@ DriveOffRun run_drive_off(const AttitudeEkfParams& params) {
     if (accelerating) r.max_tilt_deg = std::max(r.max_tilt_deg, tilt);
     r.final_tilt_deg = tilt;
   }
-  r.velocity_resets = ekf.estimate().velocity_resets;
+  r.motion_resets = ekf.estimate().motion_resets;
   return r;
 }
 
@@ -320,10 +320,10 @@ TEST(AttitudeEkfMotion, BoundedMotionModelLetsGoOfAVelocityThatIsNotSway) {
   const DriveOffRun held = run_drive_off(never_forgets);
   std::printf("20 s at 2 m/s^2: max tilt low-pass %.2f, bounded %.2f (%u resets), never forgetting %.2f deg; 20 s "
               "later %.3f / %.3f / %.3f deg\n",
-              low_pass.max_tilt_deg, bounded.max_tilt_deg, bounded.velocity_resets, held.max_tilt_deg,
+              low_pass.max_tilt_deg, bounded.max_tilt_deg, bounded.motion_resets, held.max_tilt_deg,
               low_pass.final_tilt_deg, bounded.final_tilt_deg, held.final_tilt_deg);
-  EXPECT_GT(bounded.velocity_resets, 0u);
-  EXPECT_EQ(low_pass.velocity_resets, 0u);
+  EXPECT_GT(bounded.motion_resets, 0u);
+  EXPECT_EQ(low_pass.motion_resets, 0u);
   // Measured: 9.10° (low-pass), 8.46° (8 resets), 7.48° (never forgetting) at most while
   // accelerating; 20 s into the cruise 1.41°, 0.006° and 0.62°.
   EXPECT_LT(bounded.max_tilt_deg, 1.2 * low_pass.max_tilt_deg);

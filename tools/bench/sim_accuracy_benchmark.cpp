@@ -372,11 +372,10 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
   }
   std::printf("diagnosis: motion %s, %d sensor(s), seed %llu, %.0f s (scored after %.0f s, %ld cycles)\n", motion.c_str(),
               sensors, static_cast<unsigned long long>(seed), duration_s, skip_s, scored);
+  const double position_n = static_cast<double>(std::max(position_count, 1L));
+  const double position_var_m2 = position_sumsq_m2 / position_n - (position_sum_m / position_n).squaredNorm();
   std::printf("  truth |omega| RMS %.3f rad/s; per horizontal axis: velocity RMS %.3f m/s, position RMS %.3f m\n",
-              rate.value(), horizontal_velocity.value(),
-              std::sqrt(std::max(0.0, 0.5 * (position_sumsq_m2 / static_cast<double>(std::max(position_count, 1L)) -
-                                             (position_sum_m / static_cast<double>(std::max(position_count, 1L)))
-                                                 .squaredNorm()))));
+              rate.value(), horizontal_velocity.value(), std::sqrt(std::max(0.0, 0.5 * position_var_m2)));
   std::printf("  attitude RMS: tilt %.3f deg, heading %.3f deg\n", imu::fusion::rad_to_deg(tilt.value()),
               imu::fusion::rad_to_deg(heading.value()));
   std::printf("  combined gyro - true mean bias - truth: at cycle t %.5f rad/s, at mean latch t %.5f rad/s\n",
