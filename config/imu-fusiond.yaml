@@ -173,31 +173,33 @@ fusion:
   # Ignoring magnetometer samples disturbed by nearby iron or magnets, so that heading survives
   # them.
   magnetic_rejection:
-    # Reject disturbed magnetometer samples. Default: true. Allowed: true, false.
+    # Reject disturbed magnetometer samples (norm, dip and innovation gate). false: every field
+    # sample corrects the heading. Default: true. Allowed: true, false.
     enabled: true
-    # A sample whose magnitude differs more than this from the learned field magnitude is
-    # disturbed. Unit: uT. Default: 5. Allowed: > 0 and <= 100.
-    norm_tolerance_uT: 5
+    # A field whose magnitude (low-passed) differs more than this percentage from the learned
+    # field magnitude is disturbed. Unit: %. Default: 6. Allowed: > 0 and <= 100.
+    norm_tolerance_percent: 6
     # A sample whose dip angle differs more than this from the learned dip is disturbed. Unit:
     # deg. Default: 10. Allowed: > 0 and <= 90.
     dip_tolerance_deg: 10
     # The field must look undisturbed this long before it is fused again. Unit: s. Default: 0.5.
     # Allowed: 0 to 60.
     min_undisturbed_time_s: 0.5
-    # After rejecting this long, the present field is accepted as the new reference (the
-    # environment changed). Unit: s. Default: 60. Allowed: > 0 and <= 3600.
-    max_rejection_time_s: 60
+    # A disturbed field that stays the same this long is accepted as the new reference (the
+    # environment changed). Unit: s. Default: 20. Allowed: > 0 and <= 3600.
+    max_rejection_time_s: 20
   # Ignoring accelerometer samples dominated by linear acceleration (taps, vibration, manoeuvres),
   # so that inclination survives them.
   accel_rejection:
-    # Reject accelerometer samples that are not mostly gravity. Default: true. Allowed: true,
-    # false.
+    # Reject accelerometer samples that are not mostly gravity (norm and innovation gate). false:
+    # every sample corrects the tilt. Default: true. Allowed: true, false.
     enabled: true
-    # A sample whose magnitude differs more than this from gravity is rejected. Unit: m/s^2.
-    # Default: 1. Allowed: > 0 and <= 50.
-    norm_tolerance_mps2: 1
-    # After rejecting this long, samples are fused anyway (the inclination would otherwise drift
-    # without bound). Unit: s. Default: 10. Allowed: > 0 and <= 3600.
+    # A specific force (low-passed, in the world frame) whose magnitude differs more than this
+    # from gravity is rejected. Unit: m/s^2. Default: 3. Allowed: > 0 and <= 50.
+    norm_tolerance_mps2: 3
+    # Refused this long without a break, the accelerometer is trusted again: the tilt is relearned
+    # from it and the gyroscope bias uncertainty reset (the filter was sure of a wrong tilt).
+    # Counted in the reset counter. Unit: s. Default: 10. Allowed: > 0 and <= 3600.
     max_rejection_time_s: 10
   # Detecting that the board is still, when the gyroscope bias can be measured directly.
   rest_detection:

@@ -1346,30 +1346,36 @@ void describe_fusion(V& v, FusionConfig& f) {
                                        "heading survives them."},
             [&] {
               auto& m = f.magnetic_rejection;
-              v.boolean({"enabled", "", "Reject disturbed magnetometer samples."}, m.enabled);
-              v.real({"norm_tolerance_uT", "uT", "A sample whose magnitude differs more than this from the learned "
-                                                 "field magnitude is disturbed."},
-                     m.norm_tolerance_uT, positive(100.0));
+              v.boolean({"enabled", "", "Reject disturbed magnetometer samples (norm, dip and innovation gate). "
+                                        "false: every field sample corrects the heading."},
+                        m.enabled);
+              v.real({"norm_tolerance_percent", "%", "A field whose magnitude (low-passed) differs more than this "
+                                                     "percentage from the learned field magnitude is disturbed."},
+                     m.norm_tolerance_percent, positive(100.0));
               v.real({"dip_tolerance_deg", "deg", "A sample whose dip angle differs more than this from the learned "
                                                   "dip is disturbed."},
                      m.dip_tolerance_deg, positive(90.0));
               v.real({"min_undisturbed_time_s", "s", "The field must look undisturbed this long before it is fused "
                                                      "again."},
                      m.min_undisturbed_time_s, closed(0.0, 60.0));
-              v.real({"max_rejection_time_s", "s", "After rejecting this long, the present field is accepted as the "
-                                                   "new reference (the environment changed)."},
+              v.real({"max_rejection_time_s", "s", "A disturbed field that stays the same this long is accepted as "
+                                                   "the new reference (the environment changed)."},
                      m.max_rejection_time_s, positive(3600.0));
             });
   v.section({"accel_rejection", "", "Ignoring accelerometer samples dominated by linear acceleration (taps, "
                                     "vibration, manoeuvres), so that inclination survives them."},
             [&] {
               auto& a = f.accel_rejection;
-              v.boolean({"enabled", "", "Reject accelerometer samples that are not mostly gravity."}, a.enabled);
-              v.real({"norm_tolerance_mps2", "m/s^2", "A sample whose magnitude differs more than this from gravity "
-                                                      "is rejected."},
+              v.boolean({"enabled", "", "Reject accelerometer samples that are not mostly gravity (norm and "
+                                        "innovation gate). false: every sample corrects the tilt."},
+                        a.enabled);
+              v.real({"norm_tolerance_mps2", "m/s^2", "A specific force (low-passed, in the world frame) whose "
+                                                      "magnitude differs more than this from gravity is rejected."},
                      a.norm_tolerance_mps2, positive(50.0));
-              v.real({"max_rejection_time_s", "s", "After rejecting this long, samples are fused anyway (the "
-                                                   "inclination would otherwise drift without bound)."},
+              v.real({"max_rejection_time_s", "s", "Refused this long without a break, the accelerometer is trusted "
+                                                   "again: the tilt is relearned from it and the gyroscope bias "
+                                                   "uncertainty reset (the filter was sure of a wrong tilt). Counted "
+                                                   "in the reset counter."},
                      a.max_rejection_time_s, positive(3600.0));
             });
   v.section({"rest_detection", "", "Detecting that the board is still, when the gyroscope bias can be measured "

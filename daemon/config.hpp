@@ -100,16 +100,16 @@ struct BoardConfig {
 
 struct MagneticRejectionConfig {
   bool enabled = true;
-  double norm_tolerance_uT = 5.0;      // |m| may differ this much from the learned field norm
+  double norm_tolerance_percent = 6.0; // |m| may differ this much from the learned field norm
   double dip_tolerance_deg = 10.0;     // the dip angle may differ this much from the learned one
   double min_undisturbed_time_s = 0.5; // the field must look clean this long before it is used again
-  double max_rejection_time_s = 60.0;  // after this long rejected, the new field is accepted as the reference
+  double max_rejection_time_s = 20.0;  // a new field steady this long is accepted as the reference
 };
 
 struct AccelRejectionConfig {
   bool enabled = true;
-  double norm_tolerance_mps2 = 1.0;    // | |a| - g | above this: the accelerometer is not gravity now
-  double max_rejection_time_s = 10.0;  // after this long rejected, use it anyway (inclination would drift)
+  double norm_tolerance_mps2 = 3.0;    // | |a| - g | above this (low-passed): the accelerometer is not gravity now
+  double max_rejection_time_s = 10.0;  // refused this long: the tilt is relearned from it (it would drift)
 };
 
 struct RestDetectionConfig {
@@ -285,7 +285,7 @@ std::string config_reference_markdown();
 std::map<std::string, std::string> flatten_config(const Config& config);
 
 struct ConfigChange {
-  std::string key;        // key path, e.g. "fusion.magnetic_rejection.norm_tolerance_uT"
+  std::string key;        // key path, e.g. "fusion.magnetic_rejection.dip_tolerance_deg"
   std::string old_value;  // canonical text; "(absent)" when the key did not exist (a list grew)
   std::string new_value;
   bool live = false;      // SIGHUP may apply it to the running service

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 
 #include "ImuFusion.h"
 #include "daemon/control_protocol.hpp"
@@ -101,6 +102,14 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   p.array.mag.min_residual = fd.mag_tolerance_uT;
   p.array.gyro.stuck_samples = p.array.accel.stuck_samples = fd.stuck_sample_count;
   p.array.readmit_s = fd.recovery_time_s;
+  if (!fd.enabled) {
+    // No vote: every sensor that delivers is fused (a dead one still drops out as missing).
+    for (fusion::ChannelParams* c : {&p.array.gyro, &p.array.accel, &p.array.mag}) {
+      c->reject_chi2 = std::numeric_limits<double>::infinity();
+      c->step_chi2 = std::numeric_limits<double>::infinity();
+      c->stuck_samples = std::numeric_limits<int>::max();
+    }
+  }
 
   p.ekf.world_frame = f.world_frame;
   // How old the combined gyro reading is: the chips' DLPF group delay (their mean, should the
@@ -124,16 +133,22 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   }
   p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);
   p.ekf.init_bias_std_radps = fusion::deg_to_rad(f.gyro_bias_initial_sigma_dps);
-  if (f.magnetic_rejection.enabled) {
-    p.ekf.mag_dip_threshold_rad = fusion::deg_to_rad(f.magnetic_rejection.dip_tolerance_deg);
-    p.ekf.mag_min_undisturbed_s = f.magnetic_rejection.min_undisturbed_time_s;
-  }
-  if (f.rest_detection.enabled) {
-    p.ekf.rest_gyro_threshold_radps = fusion::deg_to_rad(f.rest_detection.gyro_threshold_dps);
-    p.ekf.rest_min_time_s = f.rest_detection.min_duration_s;
-  } else {
-    p.ekf.rest_min_time_s = 1e9;  // never at rest
-  }
+  p.ekf.use_magnetometer = f.use_magnetometer;
+  constexpr double kNever = std::numeric_limits<double>::infinity();
+  const MagneticRejectionConfig& mr = f.magnetic_rejection;
+  p.ekf.mag_norm_threshold = mr.enabled ? mr.norm_tolerance_percent / 100.0 : kNever;
+  p.ekf.mag_dip_threshold_rad = mr.enabled ? fusion::deg_to_rad(mr.dip_tolerance_deg) : kNever;
+  p.ekf.mag_min_undisturbed_s = mr.min_undisturbed_time_s;
+  p.ekf.mag_new_field_s = mr.max_rejection_time_s;
+  if (!mr.enabled) p.ekf.mag_gate_chi2 = kNever;
+  const AccelRejectionConfig& ar = f.accel_rejection;
+  p.ekf.accel_reject_mps2 = ar.enabled ? ar.norm_tolerance_mps2 : kNever;
+  if (!ar.enabled) p.ekf.accel_gate_chi2 = kNever;
+  p.ekf.accel_recovery_s = ar.max_rejection_time_s;
+  const RestDetectionConfig& rd = f.rest_detection;
+  p.ekf.rest_gyro_threshold_radps = fusion::deg_to_rad(rd.gyro_threshold_dps);
+  p.ekf.rest_accel_threshold_mps2 = rd.accel_threshold_mps2;
+  p.ekf.rest_min_time_s = rd.enabled ? rd.min_duration_s : kNever;
   return p;
 }
 

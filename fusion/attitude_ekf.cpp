@@ -305,7 +305,7 @@ void AttitudeEkf::update_rest_gyro(const Vec3& gyro_radps, double dt_s, double n
   const double bias_std = std::sqrt(std::max(0.0, s.P.block<3, 3>(3, 3).diagonal().maxCoeff()));
   const bool gyro_ok = (gyro_radps - s.rest_gyro_lp_radps).squaredNorm() < th * th &&
                        (s.rest_gyro_lp_radps - s.gyro_bias_radps).norm() < th + 3.0 * bias_std;
-  if (gyro_ok && s.rest_accel_ok) {
+  if (gyro_ok && s.rest_accel_ok && s.rest_field_ok) {
     s.rest_time_s += dt_s;
   } else {
     s.rest_time_s = 0.0;
@@ -420,6 +420,39 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
 bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mps2sq) {
   AttitudeEkfState& s = state_;
   if (!finite3(accel_mps2)) return false;
+  const bool tracking = s.initialised && !s.lost;
+  const double dt = s.dt_since_accel_s;  // fuse_accel consumes it
+  const bool fused = fuse_accel(accel_mps2, accel_noise_var_mps2sq);
+  if (!tracking || !s.initialised || s.lost || !s.accel_rejected) {
+    s.accel_refused_s = 0.0;
+    return fused;
+  }
+  s.accel_refused_s += dt;
+  // Relearn only from a sample that is mostly gravity: not in the middle of a manoeuvre.
+  const double g = params_.gravity_mps2;
+  if (params_.accel_recovery_s > 0.0 && s.accel_refused_s > params_.accel_recovery_s &&
+      std::abs(accel_mps2.norm() - g) < params_.accel_reject_mps2) {
+    recover_tilt(accel_mps2);
+  }
+  return fused;
+}
+
+void AttitudeEkf::recover_tilt(const Vec3& accel_mps2) {
+  AttitudeEkfState& s = state_;
+  s.lost = true;  // initialise() keeps the heading and the bias as after a gap
+  initialise(accel_mps2, nullptr);
+  // The bias it was sure of is what led the tilt astray: back to its prior uncertainty.
+  const double bias_var = params_.init_bias_std_radps * params_.init_bias_std_radps;
+  s.P.block<3, 3>(3, 3) = bias_var * Mat3::Identity();
+  s.rest_time_s = 0.0;
+  s.at_rest = false;
+  s.accel_refused_s = 0.0;
+  ++s.reset_counter;
+  ++s.accel_recoveries;
+}
+
+bool AttitudeEkf::fuse_accel(const Vec3& accel_mps2, double accel_noise_var_mps2sq) {
+  AttitudeEkfState& s = state_;
   const double g = params_.gravity_mps2;
   const double var = accel_noise_var_mps2sq > 0.0 ? accel_noise_var_mps2sq
                                                   : params_.accel_noise_std_mps2 * params_.accel_noise_std_mps2;
@@ -433,7 +466,10 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   const double alpha = dt / (params_.rest_filter_tau_s + dt);
   s.rest_accel_lp_mps2 += alpha * (accel_mps2 - s.rest_accel_lp_mps2);
   const double th_a = params_.rest_accel_threshold_mps2;
-  s.rest_accel_ok = (accel_mps2 - s.rest_accel_lp_mps2).squaredNorm() < th_a * th_a;
+  if (!(s.rest_time_s > 0.0)) s.rest_accel_anchor_mps2 = s.rest_accel_lp_mps2;  // a rest run starts here
+  const double drift_a = params_.rest_accel_drift_mps2;
+  s.rest_accel_ok = (accel_mps2 - s.rest_accel_lp_mps2).squaredNorm() < th_a * th_a &&
+                    (s.rest_accel_lp_mps2 - s.rest_accel_anchor_mps2).squaredNorm() < drift_a * drift_a;
 
   const double n = accel_mps2.norm();
   if (!s.initialised || s.lost) {
@@ -639,6 +675,15 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   s.mag_last_field_uT = field_uT;
   const double dt = s.dt_since_mag_s;
   s.dt_since_mag_s = 0.0;
+  // Rest detector, field half: a turn about the vertical moves the field, not gravity.
+  if (!s.rest_field_lp_valid) {
+    s.rest_field_lp_uT = field_uT;
+    s.rest_field_lp_valid = true;
+  }
+  s.rest_field_lp_uT += dt / (params_.rest_filter_tau_s + dt) * (field_uT - s.rest_field_lp_uT);
+  if (!(s.rest_time_s > 0.0)) s.rest_field_anchor_uT = s.rest_field_lp_uT;
+  const double drift_m = params_.rest_field_drift_uT;
+  s.rest_field_ok = (s.rest_field_lp_uT - s.rest_field_anchor_uT).squaredNorm() < drift_m * drift_m;
   const double var = field_noise_var_uT2 > 0.0 ? field_noise_var_uT2 : params_.mag_noise_std_uT * params_.mag_noise_std_uT;
   // The field was measured mag_delay_s ago: express it with the attitude of that instant.
   const Vec3 m_w = params_.mag_delay_s != 0.0
@@ -830,7 +875,7 @@ void AttitudeEkf::update(const BoardSample& sample) {
   // Before the first attitude: the rate initialise() judges the first sample by.
   if (!s.initialised && sample.has_gyro && finite3(sample.gyro_radps)) set_rate(sample.gyro_radps - s.gyro_bias_radps);
   if (sample.has_accel) {
-    if (!s.initialised && sample.has_mag) {
+    if (!s.initialised && sample.has_mag && params_.use_magnetometer) {
       const double n = sample.accel_mps2.norm();
       if (finite3(sample.accel_mps2) && n > 0.5 * params_.gravity_mps2 && n < 1.5 * params_.gravity_mps2) {
         initialise(sample.accel_mps2, &sample.field_uT);
@@ -839,7 +884,7 @@ void AttitudeEkf::update(const BoardSample& sample) {
     }
     update_accel(sample.accel_mps2, sample.accel_noise_var_mps2sq);
   }
-  if (sample.has_mag) update_mag(sample.field_uT, sample.field_noise_var_uT2);
+  if (sample.has_mag && params_.use_magnetometer) update_mag(sample.field_uT, sample.field_noise_var_uT2);
 }
 
 AttitudeEstimate AttitudeEkf::estimate() const {
@@ -859,6 +904,7 @@ AttitudeEstimate AttitudeEkf::estimate() const {
   e.bias_bound_hits = s.bias_bound_hits;
   e.reset_counter = s.reset_counter;
   e.motion_resets = s.motion_resets;
+  e.accel_recoveries = s.accel_recoveries;
   return e;
 }
 

@@ -174,9 +174,18 @@ struct AttitudeEkfParams {
   // Innovation gate, χ² with 2 dof; beyond it the sample's weight is reduced (Huber-like)
   // so that its normalised innovation equals the gate.
   double accel_gate_chi2 = 9.2;  // 99 %
+  // Recovery: once the accelerometer has been refused (norm or gate) this long without a
+  // break, the tilt is relearned from it, keeping the heading and the bias estimate but giving
+  // the bias its prior covariance back. A manoeuvre explains refusals of a few seconds; a
+  // filter that refuses gravity for longer is sure of a wrong tilt (a slow turn taken for rest
+  // taught it a wrong bias) and would otherwise never come back. Counted in reset_counter and
+  // accel_recoveries. 0 = never.
+  double accel_recovery_s = 10.0;
   double gravity_mps2 = kStandardGravity_mps2;
 
   // --- Magnetometer -------------------------------------------------------------------------
+  // false: 6-axis; the field is never fused and the heading drifts with the gyro bias.
+  bool use_magnetometer = true;
   // Per-sample white noise when the caller passes none (AK8963: 0.15 µT/LSB, ~0.5 µT rms).
   double mag_noise_std_uT = 0.6;
   // Heading error of the field model itself (calibration residual, local field variation).
@@ -275,6 +284,12 @@ struct AttitudeEkfParams {
   // --- Rest detection -----------------------------------------------------------------------
   double rest_gyro_threshold_radps = 0.035;  // 2 °/s deviation from the low-pass
   double rest_accel_threshold_mps2 = 0.5;
+  // And nothing turns: from where a rest began, the low-passed accelerometer may move this
+  // far (0.05 m/s² ≈ 0.3° of tilt) and the low-passed field this far (0.5 µT ≈ 1.3° of a 21 µT
+  // horizontal field). A turn slower than the gyro threshold is otherwise taken for rest and
+  // learned as bias: 1.7 °/s about x moves the accelerometer 0.3 m/s² a second.
+  double rest_accel_drift_mps2 = 0.05;
+  double rest_field_drift_uT = 0.5;
   double rest_filter_tau_s = 0.5;
   double rest_min_time_s = 1.5;
   // At rest the gyro measures its bias directly; its per-sample noise is the measurement
@@ -329,6 +344,9 @@ struct AttitudeEkfState {
   // Time since the last accel / mag update (accumulated by predict).
   double dt_since_accel_s = 0.0;
   double dt_since_mag_s = 0.0;
+  // How long the accelerometer has been refused without a break, and the recoveries from it.
+  double accel_refused_s = 0.0;
+  std::uint32_t accel_recoveries = 0;
 
   // World-frame accelerometer low-pass (direct form II transposed) and its coefficients for
   // the last dt (recomputed only when dt changes).
@@ -359,6 +377,12 @@ struct AttitudeEkfState {
   bool rest_lp_valid = false;
   bool rest_accel_lp_valid = false;
   bool rest_accel_ok = false;
+  // Where the low-passed accelerometer and field were when the current rest run began.
+  Vec3 rest_accel_anchor_mps2 = Vec3::Zero();
+  Vec3 rest_field_lp_uT = Vec3::Zero();
+  Vec3 rest_field_anchor_uT = Vec3::Zero();
+  bool rest_field_lp_valid = false;
+  bool rest_field_ok = true;  // true without a magnetometer
   double rest_time_s = 0.0;
   bool at_rest = false;
 
@@ -414,6 +438,7 @@ struct AttitudeEstimate {
   std::uint32_t bias_bound_hits = 0;  // how often that happened since start
   std::uint32_t reset_counter = 0;  // increments whenever the output may jump
   std::uint32_t motion_resets = 0;  // bounded-motion model: motions refused as not sway
+  std::uint32_t accel_recoveries = 0;  // tilts relearned after accel_recovery_s of refusals
 };
 
 class AttitudeEkf {
@@ -454,6 +479,10 @@ class AttitudeEkf {
   void update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var);
   // update_accel() under params.bounded_motion.
   bool update_accel_bounded_motion(const Vec3& accel_mps2, double dt_s, double noise_var);
+  // update_accel() without the recovery's accounting.
+  bool fuse_accel(const Vec3& accel_mps2, double accel_noise_var_mps2sq);
+  // Relearns the tilt from this sample (params.accel_recovery_s).
+  void recover_tilt(const Vec3& accel_mps2);
   // Velocity and position back to zero with their prior covariance, uncorrelated with the rest
   // (at initialisation, and when a motion is not sway).
   void restart_motion();

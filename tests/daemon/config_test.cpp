@@ -718,13 +718,13 @@ TEST(ConfigReload, ClassifiesLiveAndRestartChanges) {
 
   Config live = running;
   live.logging.level = LogLevel::debug;
-  live.fusion.magnetic_rejection.norm_tolerance_uT = 8.0;
+  live.fusion.magnetic_rejection.norm_tolerance_percent = 8.0;
   live.dds.health_period_s = 2.0;
   std::vector<std::string> restart;
   const auto applied = reload_differences(running, live, &restart);
   EXPECT_TRUE(restart.empty());
   EXPECT_THAT(applied, ::testing::UnorderedElementsAre("logging.level: info -> debug",
-                                                       "fusion.magnetic_rejection.norm_tolerance_uT: 5 -> 8",
+                                                       "fusion.magnetic_rejection.norm_tolerance_percent: 6 -> 8",
                                                        "dds.health_period_s: 1 -> 2"));
 
   Config heavy = running;

@@ -317,6 +317,7 @@ TEST(AttitudeEkfMotion, BoundedMotionModelLetsGoOfAVelocityThatIsNotSway) {
   const DriveOffRun bounded = run_drive_off(bounded_motion_params());
   AttitudeEkfParams never_forgets = bounded_motion_params();
   never_forgets.bounded_motion_reset_sigma = 1e9;
+  never_forgets.accel_recovery_s = 0.0;  // the tilt recovery would rescue it later: forgetting alone
   const DriveOffRun held = run_drive_off(never_forgets);
   std::printf("20 s at 2 m/s^2: max tilt low-pass %.2f, bounded %.2f (%u resets), never forgetting %.2f deg; 20 s "
               "later %.3f / %.3f / %.3f deg\n",

@@ -34,6 +34,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -151,6 +152,31 @@ double thread_cpu_s() {
 }
 
 // The simulated thesis board with issue 3's error figures.
+// A named motion (motion_preset), or KIND:MAX_RATE_DPS:MAX_ACCEL_MPS2:BANDWIDTH_HZ[:RAMP_S]
+// for other regimes, e.g. combined:30:1:0.05 (slow, large, sustained motion as a vehicle's).
+std::optional<imu::hal::sim::MotionParams> motion_from_spec(const std::string& spec) {
+  if (auto preset = imu::hal::sim::motion_preset(spec)) return preset;
+  std::vector<std::string> parts;
+  for (std::size_t start = 0; start <= spec.size();) {
+    const std::size_t colon = std::min(spec.find(':', start), spec.size());
+    parts.push_back(spec.substr(start, colon - start));
+    start = colon + 1;
+  }
+  if (parts.size() < 4 || parts.size() > 5) return std::nullopt;
+  const auto kind = imu::hal::sim::motion_kind_from_string(parts[0]);
+  if (!kind) return std::nullopt;
+  imu::hal::sim::MotionParams m;
+  m.kind = *kind;
+  double* fields[4] = {&m.max_rate_dps, &m.max_accel_mps2, &m.bandwidth_hz, &m.ramp_s};
+  for (std::size_t i = 1; i < parts.size(); ++i) {
+    char* end = nullptr;
+    const double v = std::strtod(parts[i].c_str(), &end);
+    if (end == parts[i].c_str() || *end != '\0' || !std::isfinite(v) || v < 0.0) return std::nullopt;
+    *fields[i - 1] = v;
+  }
+  return m;
+}
+
 Config base_config(int sensors, const std::string& motion, std::uint64_t seed, double turn_on_bias_dps) {
   Config c = imu::daemon::default_config();
   c.board.kind = imu::daemon::BoardKind::simulated;
@@ -158,7 +184,7 @@ Config base_config(int sensors, const std::string& motion, std::uint64_t seed, d
   c.storage.state_directory = "/nonexistent";  // nothing is loaded or saved
   auto& p = c.sim.params;
   p.seed = seed;
-  p.motion = *imu::hal::sim::motion_preset(motion);
+  p.motion = *motion_from_spec(motion);
   p.errors = imu::hal::sim::mpu9250_datasheet_errors();
   p.errors.gyro_turn_on_bias_dps = turn_on_bias_dps;
   // The gyro's own scale and misalignment are not part of the issue's scenario (bias only);
@@ -479,8 +505,8 @@ int main(int argc, char** argv) {
       const std::size_t comma = std::min(list.find(',', start), list.size());
       const std::string motion = list.substr(start, comma - start);
       start = comma + 1;
-      if (!imu::hal::sim::motion_preset(motion)) {
-        std::fprintf(stderr, "--quick: unknown motion '%s'\n", motion.c_str());
+      if (!motion_from_spec(motion)) {
+        std::fprintf(stderr, "--quick: unknown motion '%s' (rest, moderate, fast, tumble or KIND:RATE_DPS:ACCEL_MPS2:BW_HZ[:RAMP_S])\n", motion.c_str());
         return 2;
       }
       for (int n : {1, 4}) {
@@ -496,6 +522,10 @@ int main(int argc, char** argv) {
       }
     }
     return 0;
+  }
+  if (!diagnose_motion.empty() && !motion_from_spec(diagnose_motion)) {
+    std::fprintf(stderr, "--diagnose: unknown motion '%s'\n", diagnose_motion.c_str());
+    return 2;
   }
   if (!diagnose_motion.empty()) return diagnose(diagnose_motion, diagnose_sensors, diagnose_seed, duration_s);
   const double c_start = thread_cpu_s();
