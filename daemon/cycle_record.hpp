@@ -64,6 +64,7 @@ struct CycleRecord {
   std::uint32_t flags = 0;             // imu_fusion_msg_ATTITUDE_* bits
   std::uint32_t reset_counter = 0;
   std::uint32_t motion_resets = 0;     // fusion.motion_model bounded: motions forgotten as travel
+  std::uint32_t accel_recoveries = 0;  // tilts relearned after the accelerometer was refused too long
   // Combined measurement at the board origin
   double accel_mps2[3]{};
   double field_uT[3]{};

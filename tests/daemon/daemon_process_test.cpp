@@ -232,6 +232,7 @@ TEST(DaemonProcess, StatusNamesTheMotionModelAndCountsWhatItForgot) {
   EXPECT_TRUE(status["filter"]["initialised"].get<bool>());
   EXPECT_EQ(status["filter"]["motion_model"], "bounded");
   EXPECT_EQ(status["filter"]["motion_resets"].get<std::uint32_t>(), 0u);
+  EXPECT_EQ(status["filter"]["accel_recoveries"].get<std::uint32_t>(), 0u);  // still: gravity never refused
   EXPECT_LT(std::abs(status["filter"]["pitch_deg"].get<double>()), 1.0) << status.dump();  // sim.yaml's rest is level
   EXPECT_LT(std::abs(status["filter"]["roll_deg"].get<double>()), 1.0) << status.dump();
   // imuctl status says it too.
@@ -239,7 +240,9 @@ TEST(DaemonProcess, StatusNamesTheMotionModelAndCountsWhatItForgot) {
   if (!imuctl.empty()) {
     imu::test::ChildProcess text({imuctl, "status", "--socket", dir.file("control.sock")}, {}, dir.file("status.out"));
     ASSERT_TRUE(text.wait_exit(20s));
-    EXPECT_NE(text.log().find("motion model bounded (0 motions forgotten as travel)"), std::string::npos) << text.log();
+    EXPECT_NE(text.log().find("motion model bounded (0 motions forgotten as travel), 0 tilts relearned"),
+              std::string::npos)
+        << text.log();
   }
   EXPECT_EQ(daemon.terminate(), 0);
 }

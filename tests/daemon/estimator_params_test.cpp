@@ -1,9 +1,15 @@
-// What the daemon tells the estimator about its chips: the gyro reading's age follows the
-// configured DLPF on real MPU-9250s and is zero for the simulated ones.
+// What the daemon tells the estimator: the gyro reading's age follows the configured DLPF on
+// real MPU-9250s and is zero for the simulated ones; every fusion.* key reaches the filter or
+// the array, and the default config is the filter's own defaults (which the benchmarks run).
 #include <gtest/gtest.h>
+
+#include <array>
+#include <cmath>
+#include <limits>
 
 #include "daemon/config.hpp"
 #include "daemon/service.hpp"
+#include "fusion/sensor_array.hpp"
 
 namespace imu::daemon {
 namespace {
@@ -55,6 +61,94 @@ TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCor
   EXPECT_EQ(bounded.bounded_velocity_std_mps, 0.8);
   EXPECT_EQ(bounded.bounded_position_std_m, 0.3);
   EXPECT_FALSE(bounded.mag_corrects_bias);
+}
+
+// The shipped defaults are the filter's own: the BROAD benchmark (AttitudeEkfParams{}) scores
+// what the daemon runs.
+TEST(EstimatorParams, TheDefaultConfigGivesTheFilterItsOwnDefaults) {
+  const fusion::AttitudeEkfParams ekf = estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf;
+  const fusion::AttitudeEkfParams own;
+  EXPECT_EQ(ekf.use_magnetometer, own.use_magnetometer);
+  EXPECT_DOUBLE_EQ(ekf.accel_reject_mps2, own.accel_reject_mps2);
+  EXPECT_DOUBLE_EQ(ekf.accel_gate_chi2, own.accel_gate_chi2);
+  EXPECT_DOUBLE_EQ(ekf.accel_recovery_s, own.accel_recovery_s);
+  EXPECT_DOUBLE_EQ(ekf.mag_norm_threshold, own.mag_norm_threshold);
+  EXPECT_NEAR(ekf.mag_dip_threshold_rad, own.mag_dip_threshold_rad, 1e-4);  // 10 deg
+  EXPECT_DOUBLE_EQ(ekf.mag_gate_chi2, own.mag_gate_chi2);
+  EXPECT_DOUBLE_EQ(ekf.mag_min_undisturbed_s, own.mag_min_undisturbed_s);
+  EXPECT_DOUBLE_EQ(ekf.mag_new_field_s, own.mag_new_field_s);
+  EXPECT_NEAR(ekf.rest_gyro_threshold_radps, own.rest_gyro_threshold_radps, 2e-4);  // 2 deg/s
+  EXPECT_DOUBLE_EQ(ekf.rest_accel_threshold_mps2, own.rest_accel_threshold_mps2);
+  EXPECT_DOUBLE_EQ(ekf.rest_min_time_s, own.rest_min_time_s);
+}
+
+TEST(EstimatorParams, EveryRejectionAndDetectionKeyReachesTheFilter) {
+  Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
+  FusionConfig& f = c.fusion;
+  f.use_magnetometer = false;
+  f.magnetic_rejection.norm_tolerance_percent = 9.0;
+  f.magnetic_rejection.dip_tolerance_deg = 20.0;
+  f.magnetic_rejection.min_undisturbed_time_s = 2.0;
+  f.magnetic_rejection.max_rejection_time_s = 45.0;
+  f.accel_rejection.norm_tolerance_mps2 = 1.5;
+  f.accel_rejection.max_rejection_time_s = 4.0;
+  f.rest_detection.gyro_threshold_dps = 1.0;
+  f.rest_detection.accel_threshold_mps2 = 0.2;
+  f.rest_detection.min_duration_s = 3.0;
+  const fusion::AttitudeEkfParams ekf = estimator_params_from_config(c).ekf;
+  EXPECT_FALSE(ekf.use_magnetometer);
+  EXPECT_DOUBLE_EQ(ekf.mag_norm_threshold, 0.09);
+  EXPECT_DOUBLE_EQ(ekf.mag_dip_threshold_rad, 20.0 * std::acos(-1.0) / 180.0);
+  EXPECT_DOUBLE_EQ(ekf.mag_min_undisturbed_s, 2.0);
+  EXPECT_DOUBLE_EQ(ekf.mag_new_field_s, 45.0);
+  EXPECT_DOUBLE_EQ(ekf.accel_reject_mps2, 1.5);
+  EXPECT_DOUBLE_EQ(ekf.accel_recovery_s, 4.0);
+  EXPECT_DOUBLE_EQ(ekf.rest_gyro_threshold_radps, std::acos(-1.0) / 180.0);
+  EXPECT_DOUBLE_EQ(ekf.rest_accel_threshold_mps2, 0.2);
+  EXPECT_DOUBLE_EQ(ekf.rest_min_time_s, 3.0);
+}
+
+TEST(EstimatorParams, SwitchedOffRejectionsFuseEverySampleAndNoRestIsDetected) {
+  Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
+  c.fusion.magnetic_rejection.enabled = false;
+  c.fusion.accel_rejection.enabled = false;
+  c.fusion.rest_detection.enabled = false;
+  const fusion::AttitudeEkfParams ekf = estimator_params_from_config(c).ekf;
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(ekf.mag_norm_threshold, kInf);
+  EXPECT_EQ(ekf.mag_dip_threshold_rad, kInf);
+  EXPECT_EQ(ekf.mag_gate_chi2, kInf);
+  EXPECT_EQ(ekf.accel_reject_mps2, kInf);
+  EXPECT_EQ(ekf.accel_gate_chi2, kInf);
+  EXPECT_EQ(ekf.rest_min_time_s, kInf);
+}
+
+// fault_detection.enabled false: a sensor far from the others is fused all the same (it is
+// voted out with the default config).
+TEST(EstimatorParams, WithoutFaultDetectionADisagreeingSensorStaysFused) {
+  auto mask_after = [](bool enabled) {
+    Config c = board_with_dlpf(BoardKind::simulated, 41);
+    c.fusion.fault_detection.enabled = enabled;
+    fusion::SensorArray array(estimator_params_from_config(c).array);
+    std::uint32_t mask = 0;
+    for (int i = 0; i < 300; ++i) {
+      std::array<fusion::ImuSample, 4> samples{};
+      for (int k = 0; k < 4; ++k) {
+        fusion::ImuSample& s = samples[static_cast<std::size_t>(k)];
+        s.t_s = 0.01 * i;
+        // Tiny per-sensor wobble so that no sensor reads bit-identical samples (stuck).
+        const double w = 1e-4 * std::sin(0.37 * i + k);
+        s.gyro_radps = fusion::Vec3(w, -w, 0.5 * w);
+        if (k == 2 && i >= 100) s.gyro_radps.x() += 0.5;  // 29 deg/s off the others
+        s.accel_mps2 = fusion::Vec3(w, w, 9.80665);
+        s.has_gyro = s.has_accel = true;
+      }
+      mask = array.combine(samples).gyro_sensor_mask;
+    }
+    return mask;
+  };
+  EXPECT_EQ(mask_after(true), 0b1011u);
+  EXPECT_EQ(mask_after(false), 0b1111u);
 }
 
 }  // namespace

@@ -116,6 +116,30 @@ TEST(AttitudeEkf, WrongHeadingIsCorrectedByTheMagnetometer) {
   }
 }
 
+// use_magnetometer false (fusion.use_magnetometer): a 6-axis filter starts from the first
+// accelerometer sample alone and never takes its heading from the field, which here points
+// 20° away from where the board's start heading (zero) says.
+TEST(AttitudeEkf, SixAxisStartsWithoutAFieldAndNeverTakesItsHeadingFromIt) {
+  AttitudeEkfParams six_axis;
+  six_axis.use_magnetometer = false;
+  SyntheticBoard board;
+  board.q_true = from_ypr_deg(20, 10, -5);
+  AttitudeEkf ekf(six_axis);
+  ekf.update(board.first_sample());
+  ASSERT_TRUE(ekf.estimate().initialised);
+  for (int i = 0; i < 1000; ++i) ekf.update(board.step(0.01));  // 10 s
+  EXPECT_LT(deg(error_of(ekf, board.q_true).inclination_rad), 0.5);
+  EXPECT_NEAR(deg(error_of(ekf, board.q_true).heading_rad), 20.0, 1.0);
+  EXPECT_TRUE(ekf.estimate().mag_unused);
+  // The same board with the field fused: the heading is the field's.
+  SyntheticBoard board9;
+  board9.q_true = board.q_true;
+  AttitudeEkf nine_axis;
+  nine_axis.update(board9.first_sample());
+  for (int i = 0; i < 1000; ++i) nine_axis.update(board9.step(0.01));
+  EXPECT_LT(deg(error_of(nine_axis, board9.q_true).heading_rad), 2.0);
+}
+
 TEST(AttitudeEkf, GyroBiasConvergesAtRest) {
   SyntheticBoard board;
   board.q_true = from_ypr_deg(-40, 15, 25);

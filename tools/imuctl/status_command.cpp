@@ -48,10 +48,11 @@ void print_table(const nlohmann::json& s, bool colour) {
               f.value("reset_counter", 0u), f.value("flags_text", std::string("")).c_str());
   const std::string motion_model = f.value("motion_model", std::string("free"));
   if (motion_model == "bounded") {
-    std::printf("motion model bounded (%u motions forgotten as travel)\n", f.value("motion_resets", 0u));
+    std::printf("motion model bounded (%u motions forgotten as travel)", f.value("motion_resets", 0u));
   } else {
-    std::printf("motion model %s\n", motion_model.c_str());
+    std::printf("motion model %s", motion_model.c_str());
   }
+  std::printf(", %u tilts relearned after the accelerometer was refused too long\n", f.value("accel_recoveries", 0u));
   std::printf("\n%-8s %-9s %4s %5s %10s %8s %8s %8s  %-24s %s\n", "sensor", "state", "chan", "addr", "samples",
               "errors", "rejects", "mag ovf", "gyro bias [deg/s]", "calibration");
   for (const auto& sensor : s["sensors"]) {
