@@ -141,6 +141,7 @@ void AttitudeEkf::initialise_heading(const Vec3& field_world_uT) {
     s.mag_ref_valid = true;
     s.mag_home_norm_uT = norm;
     s.mag_home_dip_rad = dip;
+    s.mag_home_dip_std_rad = std::sqrt(std::max(0.0, 0.5 * (s.P(0, 0) + s.P(1, 1))));
     s.mag_ref_samples = 1.0;
   }
   s.mag_ref_norm_uT = s.mag_home_norm_uT;
@@ -709,17 +710,19 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
 
   const double th_norm = params_.mag_norm_threshold;
   const double th_dip = params_.mag_dip_threshold_rad;
-  auto matches = [&](double ref_norm, double ref_dip) {
-    return std::abs(s.mag_norm_lp_uT - ref_norm) < th_norm * ref_norm && std::abs(s.mag_dip_lp_rad - ref_dip) < th_dip;
+  auto matches = [&](double ref_norm, double ref_dip, double ref_dip_std) {
+    return std::abs(s.mag_norm_lp_uT - ref_norm) < th_norm * ref_norm &&
+           std::abs(s.mag_dip_lp_rad - ref_dip) < th_dip + 3.0 * ref_dip_std;
   };
+  const double ref_dip_std = s.mag_ref_is_home ? s.mag_home_dip_std_rad : 0.0;
   // Back home: the Earth field the heading was defined on is there again.
-  if (!s.mag_ref_is_home && matches(s.mag_home_norm_uT, s.mag_home_dip_rad)) {
+  if (!s.mag_ref_is_home && matches(s.mag_home_norm_uT, s.mag_home_dip_rad, s.mag_home_dip_std_rad)) {
     s.mag_ref_norm_uT = s.mag_home_norm_uT;
     s.mag_ref_dip_rad = s.mag_home_dip_rad;
     set_mag_ref_heading(params_.declination_rad);
     s.mag_ref_is_home = true;
   }
-  const bool field_ok = matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad);
+  const bool field_ok = matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad, ref_dip_std);
   if (field_ok) {
     s.mag_undisturbed_s += dt;
     s.mag_cand_s = 0.0;
@@ -751,7 +754,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
       s.mag_undisturbed_s = params_.mag_min_undisturbed_s;
     }
   }
-  s.mag_disturbed = !matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad);
+  s.mag_disturbed = !matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad, s.mag_ref_is_home ? s.mag_home_dip_std_rad : 0.0);
   // Field steadiness against the reference -> the model std of this heading update.
   {
     const double dn = (norm - s.mag_ref_norm_uT) / std::max(s.mag_ref_norm_uT, 1.0);
@@ -852,6 +855,8 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   if (s.mag_ref_is_home) {
     s.mag_home_norm_uT = s.mag_ref_norm_uT;
     s.mag_home_dip_rad = s.mag_ref_dip_rad;
+    const double tilt_std = std::sqrt(std::max(0.0, 0.5 * (s.P(0, 0) + s.P(1, 1))));
+    s.mag_home_dip_std_rad += a_ref * (tilt_std - s.mag_home_dip_std_rad);
   }
   s.mag_used = true;
   return true;

@@ -395,6 +395,10 @@ struct AttitudeEkfState {
   bool mag_ref_is_home = true;       // the reference the heading was initialised on
   double mag_home_norm_uT = 0.0;
   double mag_home_dip_rad = 0.0;
+  // The home dip is seen through the estimated tilt: its uncertainty, the tilt's when it was
+  // learned. It widens the dip tolerance, so that a home learned through a wrong tilt (a start
+  // under acceleration) is corrected by the fields that follow instead of refusing them all.
+  double mag_home_dip_std_rad = 0.0;
   double mag_ref_samples = 0.0;      // for fast early learning
   double mag_norm_lp_uT = 0.0;
   double mag_dip_lp_rad = 0.0;

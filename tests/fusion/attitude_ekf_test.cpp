@@ -140,6 +140,32 @@ TEST(AttitudeEkf, SixAxisStartsWithoutAFieldAndNeverTakesItsHeadingFromIt) {
   EXPECT_LT(deg(error_of(nine_axis, board9.q_true).heading_rad), 2.0);
 }
 
+// Started while accelerating (a restart on a moving vehicle): the first samples carry 6 m/s²
+// of linear acceleration, so the tilt, and the field's dip seen through it, start 30° off.
+// The home dip is learned through that tilt; the fields that follow must correct it rather
+// than all look disturbed. (Here the filter manages that without the home dip's uncertainty
+// too; the run where it did not, a heading locked 30-56° off for 100 s, is end to end in
+// SimulateCommand.SlowLargeMotionStartedAbruptlyKeepsTheAttitude.)
+TEST(AttitudeEkf, StartedUnderAccelerationLearnsTheTrueDipAndHeading) {
+  SyntheticBoard board;
+  board.q_true = from_ypr_deg(40, 5, -3);
+  board.rate_radps = [](double t) { return Vec3(0.0, 0.0, 0.2 * std::sin(0.5 * t)); };
+  AttitudeEkf ekf;
+  for (int i = 0; i < 3000; ++i) {  // 30 s
+    BoardSample s = i == 0 ? board.first_sample() : board.step(0.01);
+    if (board.t_s < 1.0) s.accel_mps2 += board.q_true.conjugate() * Vec3(6.0, 0.0, 0.0);
+    ekf.update(s);
+    if (i == 0) {
+      ASSERT_GT(deg(error_of(ekf, board.q_true).inclination_rad), 20.0) << "the start must be wrong";
+    }
+  }
+  EXPECT_LT(deg(error_of(ekf, board.q_true).inclination_rad), 1.0);
+  EXPECT_LT(deg(error_of(ekf, board.q_true).heading_rad), 2.0);
+  EXPECT_FALSE(ekf.estimate().mag_disturbed);
+  const double true_dip = std::atan2(-kFieldEnu_uT.z(), std::hypot(kFieldEnu_uT.x(), kFieldEnu_uT.y()));
+  EXPECT_NEAR(deg(ekf.state().mag_home_dip_rad), deg(true_dip), 1.0);
+}
+
 TEST(AttitudeEkf, GyroBiasConvergesAtRest) {
   SyntheticBoard board;
   board.q_true = from_ypr_deg(-40, 15, 25);

@@ -158,6 +158,33 @@ TEST_F(SimulateCommand, BoundedMotionModelFromTheConfigMoreThanHalvesTheErrorInM
   EXPECT_LT(bounded_sum_deg / 3.0, 0.45);
 }
 
+TEST_F(SimulateCommand, SlowLargeMotionStartedAbruptlyKeepsTheAttitude) {
+  // A vehicle-like regime on the daemon's own path: tones of 0.0125-0.05 Hz, 30 deg/s, 1 m/s^2,
+  // started within 1 s (several m/s^2 at the start), 120 s on the 4-sensor board with a 2 deg/s
+  // turn-on gyro bias, scored after 15 s. Before the rest detector checked that nothing turns,
+  // the tilt recovery and the home dip's uncertainty, these runs with config/sim.yaml's sensor
+  // errors gave 5.10 / 136.0 / 40.6 deg: a slow turn taken for rest sent seed 102 upside down,
+  // and seed 103 kept a heading 30-56 deg off. Measured since, with this config: 3.22 / 2.34 /
+  // 2.35 deg (config/sim.yaml: 3.37 / 2.59 / 2.65).
+  for (const int seed : {101, 102, 103}) {
+    const std::string name = "slow" + std::to_string(seed);
+    write_text(path(name + ".yaml"),
+               sim_config_yaml(4, "sim:\n  seed: " + std::to_string(seed) +
+                                      "\n  motion: {kind: combined, max_rate_dps: 30, max_accel_mps2: 1, bandwidth_hz: "
+                                      "0.05, ramp_s: 1}\n  errors: {gyro_turn_on_bias_dps: 2.0}\n"));
+    const RunResult sim = run("simulate --config " + path(name + ".yaml") + " --duration 120 --output-dir " + path(name));
+    ASSERT_EQ(sim.exit_code, 0) << sim.err;
+    const RunResult score = run("evaluate --output " + path(name + "/estimate.csv") + " --truth " +
+                                path(name + "/truth.csv") + " --skip-s 15 --json");
+    ASSERT_EQ(score.exit_code, 0) << score.err;
+    const auto j = nlohmann::json::parse(score.out);
+    std::printf("seed %d: total %.3f deg (inclination %.3f, heading %.3f)\n", seed, j.at("total_deg").get<double>(),
+                j.at("inclination_deg").get<double>(), j.at("heading_deg").get<double>());
+    EXPECT_LT(j.at("total_deg").get<double>(), 6.0) << "seed " << seed;
+    EXPECT_LT(j.at("inclination_deg").get<double>(), 4.0) << "seed " << seed;
+  }
+}
+
 TEST_F(SimulateCommand, UsageAndConfigErrors) {
   write_text(path("c.yaml"), sim_config_yaml(1));
   EXPECT_EQ(run("simulate --config " + path("c.yaml") + " --duration 1 --output-dir " + path("o") + " --motion wobble")
