@@ -261,9 +261,6 @@ sampler:
   # record's with paced) one on that CPU instead of one across CPUs, which is dearer, on virtual
   # machines especially. Default: -1. Allowed: -1 to 1023.
   publisher_cpu: -1
-  # Records the hand-off queue between sampler and publisher holds. Unit: records. Default: 256.
-  # Allowed: a power of two from 2 to 65536.
-  queue_capacity: 256
   # Wake on the sensors' data-ready interrupt (board.data_ready_gpio) instead of a timer. Default:
   # false. Allowed: true, false.
   data_ready_mode: false

@@ -82,7 +82,6 @@ enum class IntStyle { decimal, hex, octal };
 struct IntLimits {
   long long min;
   long long max;
-  bool power_of_two = false;
 };
 
 enum class TextRule {
@@ -276,7 +275,6 @@ std::string allowed_real(const RealLimits& lim) {
 }
 
 std::string allowed_int(const IntLimits& lim, IntStyle style) {
-  if (lim.power_of_two) return "a power of two from " + format_int(lim.min, style) + " to " + format_int(lim.max, style);
   return format_int(lim.min, style) + " to " + format_int(lim.max, style);
 }
 
@@ -321,8 +319,6 @@ std::optional<std::string> check_real(double x, const RealLimits& lim, const cha
 std::optional<std::string> check_int(long long x, const IntLimits& lim, IntStyle style, const char* unit) {
   if (x < lim.min || x > lim.max)
     return format_int(x, style) + " is out of range; allowed: " + with_unit(allowed_int(lim, style), unit);
-  if (lim.power_of_two && (x <= 0 || (x & (x - 1)) != 0))
-    return format_int(x, style) + " is not a power of two; allowed: " + with_unit(allowed_int(lim, style), unit);
   return std::nullopt;
 }
 
@@ -1438,8 +1434,6 @@ void describe_sampler(V& v, SamplerConfig& s) {
                                   "publisher_wake: every_cycle, a late record's with paced) one on that CPU "
                                   "instead of one across CPUs, which is dearer, on virtual machines especially."},
             s.publisher_cpu, IntLimits{-1, 1023}, IntStyle::decimal);
-  v.integer({"queue_capacity", "records", "Records the hand-off queue between sampler and publisher holds."},
-            s.queue_capacity, IntLimits{2, 65536, true}, IntStyle::decimal);
   v.boolean({"data_ready_mode", "", "Wake on the sensors' data-ready interrupt (board.data_ready_gpio) instead of "
                                     "a timer."},
             s.data_ready_mode);
@@ -2031,10 +2025,10 @@ std::map<std::string, std::string> flatten_config(const Config& config) {
 }
 
 bool is_live_reloadable(const std::string& key_path) {
-  const auto starts = [&](std::string_view prefix) { return key_path.rfind(prefix, 0) == 0; };
-  if (starts("logging.")) return true;
-  if (starts("fusion.")) return key_path != "fusion.rate_hz" && key_path != "fusion.world_frame";
-  return key_path == "dds.health_period_s" || key_path == "storage.bias_save_period_s";
+  // Only what Service::reload() applies. The filter's parameters belong to the sampling thread's
+  // estimator, built at start: they need a restart.
+  return key_path == "logging.level" || key_path == "dds.health_period_s" ||
+         key_path == "storage.bias_save_period_s";
 }
 
 std::vector<ConfigChange> config_changes(const Config& running, const Config& reloaded) {

@@ -168,7 +168,6 @@ struct SamplerConfig {
   bool lock_memory = true;      // mlockall
   int cpu = -1;                 // pin the sampling thread; -1 = any
   int publisher_cpu = -1;       // pin the DDS publishing thread; -1 = any
-  int queue_capacity = 256;     // records between sampler and publisher; a power of two
   bool data_ready_mode = false; // wake on board.data_ready_gpio instead of a timer
   PublisherWake publisher_wake = PublisherWake::paced;
 };
@@ -291,10 +290,9 @@ struct ConfigChange {
   bool live = false;      // SIGHUP may apply it to the running service
 };
 
-// Whether a change to this key can be applied on SIGHUP: logging.*, fusion.* tuning (not
-// rate_hz / world_frame), dds.health_period_s, storage.bias_save_period_s. Everything else
-// (board, sampler, dds domain/prefix/frame/topics, control socket, storage paths, sim) needs a
-// restart.
+// Whether a change to this key can be applied on SIGHUP: logging.level, dds.health_period_s,
+// storage.bias_save_period_s. Everything else (board, fusion, sampler, dds domain/prefix/frame/
+// topics, the log rate limit, control socket, storage paths, sim) needs a restart.
 bool is_live_reloadable(const std::string& key_path);
 // All settings that differ, in key order.
 std::vector<ConfigChange> config_changes(const Config& running, const Config& reloaded);

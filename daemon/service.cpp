@@ -175,6 +175,8 @@ std::string bus_budget_problem(const Config& config) {
 }
 
 Service::Service(Config config) : config_(std::move(config)) {
+  health_period_s_.store(config_.dds.health_period_s);
+  bias_save_period_s_.store(config_.storage.bias_save_period_s);
   const std::string budget = bus_budget_problem(config_);
   if (!budget.empty()) throw ServiceConfigError(budget);
   build_board();
@@ -479,7 +481,6 @@ void Service::publisher_main() {
   std::uint64_t window_records = 0;
   auto window_start = std::chrono::steady_clock::now();
   auto next_health = window_start;
-  const auto health_period = std::chrono::duration<double>(config_.dds.health_period_s);
   RateLimitedLog limited(config_.logging.rate_limit_per_s > 0 ? config_.logging.rate_limit_per_s : 1000000,
                          std::chrono::seconds(1));
   std::array<SensorState, fusion::kMaxSensors> last_state{};
@@ -566,7 +567,8 @@ void Service::publisher_main() {
       subscribers_ = publisher_->subscribers();
     }
     if (now >= next_health) {
-      next_health = now + std::chrono::duration_cast<std::chrono::steady_clock::duration>(health_period);
+      next_health = now + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                              std::chrono::duration<double>(health_period_s_.load(std::memory_order_relaxed)));
       HealthInfo info;
       CycleRecord latest;
       {
@@ -586,6 +588,7 @@ void Service::publisher_main() {
 }
 
 nlohmann::json Service::reload() {
+  std::lock_guard<std::mutex> reloading(reload_mutex_);
   systemd_.reloading();
   nlohmann::json reply{{"reloaded", false}, {"file", config_.source_path}};
   try {
@@ -594,12 +597,16 @@ nlohmann::json Service::reload() {
     const std::vector<std::string> live = reload_differences(config_, reloaded, &restart);
     for (const std::string& line : live) spdlog::info("reload: applied {}", line);
     for (const std::string& line : restart) spdlog::warn("reload: needs a restart, not applied: {}", line);
+    // What is_live_reloadable() says is live, and only that (config_ is compared with the next
+    // reload; the threads read the atomics).
     if (reloaded.logging.level != config_.logging.level) {
       spdlog::set_level(parse_log_level(to_string(reloaded.logging.level)));
-      config_.logging = reloaded.logging;
+      config_.logging.level = reloaded.logging.level;
     }
     config_.dds.health_period_s = reloaded.dds.health_period_s;
+    health_period_s_.store(reloaded.dds.health_period_s, std::memory_order_relaxed);
     config_.storage.bias_save_period_s = reloaded.storage.bias_save_period_s;
+    bias_save_period_s_.store(reloaded.storage.bias_save_period_s, std::memory_order_relaxed);
     if (live.empty() && restart.empty()) spdlog::info("reload: {} unchanged", config_.source_path);
     reply["reloaded"] = true;
     reply["applied"] = live;
@@ -954,8 +961,8 @@ int Service::run() {
       systemd_.status(status_line());
       last_status = now;
     }
-    if (config_.storage.bias_save_period_s > 0 &&
-        now - last_bias_save >= std::chrono::duration<double>(config_.storage.bias_save_period_s)) {
+    const double bias_save_period_s = bias_save_period_s_.load(std::memory_order_relaxed);
+    if (bias_save_period_s > 0 && now - last_bias_save >= std::chrono::duration<double>(bias_save_period_s)) {
       save_learned_biases("periodic");
       last_bias_save = now;
     }

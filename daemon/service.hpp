@@ -134,6 +134,11 @@ class Service {
   // saved over it until the estimator has had time to re-learn on top of it.
   std::map<int, std::chrono::steady_clock::time_point> gyro_calibrated_at_;
   std::atomic<bool> calibration_changed_{true};  // the publisher republishes the calibration topic
+  // What a reload changes while running (read by the publisher and the main loop); reloads,
+  // from SIGHUP on the main thread or a control command, take turns.
+  std::mutex reload_mutex_;
+  std::atomic<double> health_period_s_{1.0};
+  std::atomic<double> bias_save_period_s_{0.0};
 
   // The guided calibration: created by the control thread, fed by the publisher thread.
   std::mutex session_mutex_;

@@ -101,7 +101,6 @@ TEST(ConfigContract, MinimalExampleLoadsWithMpu9250Defaults) {
   EXPECT_TRUE(c.sampler.lock_memory);
   EXPECT_EQ(c.sampler.cpu, -1);
   EXPECT_EQ(c.sampler.publisher_cpu, -1);
-  EXPECT_EQ(c.sampler.queue_capacity, 256);
   EXPECT_FALSE(c.sampler.data_ready_mode);
   EXPECT_EQ(c.dds.domain_id, 0);
   EXPECT_EQ(c.dds.topic_prefix, "rt/");
@@ -321,9 +320,6 @@ TEST(ConfigErrors, OutOfRangeNamesTheAllowedRangeOrValues) {
   const ConfigError frame = expect_config_error(three_sensors("", "fusion:\n  world_frame: nwu\n"));
   EXPECT_THAT(frame.what(), StartsWith(where(10, 16) + "fusion.world_frame: 'nwu' is not allowed; allowed values: "
                                                        "enu, ned"));
-
-  const ConfigError queue = expect_config_error(three_sensors("", "sampler:\n  queue_capacity: 300\n"));
-  EXPECT_THAT(queue.what(), HasSubstr("sampler.queue_capacity: 300 is not a power of two"));
 
   const ConfigError position = expect_config_error(three_sensors("      rotation_deg: [0, 400, 0]\n"));
   EXPECT_THAT(position.what(), StartsWith(where(9, 25) + "board.sensors[2].rotation_deg[1]: 400 is out of range; "
@@ -718,14 +714,13 @@ TEST(ConfigReload, ClassifiesLiveAndRestartChanges) {
 
   Config live = running;
   live.logging.level = LogLevel::debug;
-  live.fusion.magnetic_rejection.norm_tolerance_percent = 8.0;
   live.dds.health_period_s = 2.0;
+  live.storage.bias_save_period_s = 30.0;
   std::vector<std::string> restart;
   const auto applied = reload_differences(running, live, &restart);
   EXPECT_TRUE(restart.empty());
-  EXPECT_THAT(applied, ::testing::UnorderedElementsAre("logging.level: info -> debug",
-                                                       "fusion.magnetic_rejection.norm_tolerance_percent: 6 -> 8",
-                                                       "dds.health_period_s: 1 -> 2"));
+  EXPECT_THAT(applied, ::testing::UnorderedElementsAre("logging.level: info -> debug", "dds.health_period_s: 1 -> 2",
+                                                       "storage.bias_save_period_s: 600 -> 30"));
 
   Config heavy = running;
   heavy.board.sensors[0].mux_channel = 1;
@@ -734,11 +729,17 @@ TEST(ConfigReload, ClassifiesLiveAndRestartChanges) {
   heavy.dds.topic_prefix = "lab/";
   heavy.control.socket_path = "/tmp/x.sock";
   heavy.sampler.realtime_priority = 10;
-  heavy.fusion.gyro_noise_density_dps_rthz = 0.02;  // the one live change among them
+  // The filter's parameters belong to the estimator the sampling thread built at start.
+  heavy.fusion.gyro_noise_density_dps_rthz = 0.02;
+  heavy.fusion.magnetic_rejection.norm_tolerance_percent = 8.0;
+  heavy.logging.rate_limit_per_s = 3;  // the publisher's rate limiter, built at start
+  heavy.dds.health_period_s = 5.0;     // the one live change among them
   restart.clear();
   const auto applied2 = reload_differences(running, heavy, &restart);
-  EXPECT_THAT(applied2, ::testing::ElementsAre("fusion.gyro_noise_density_dps_rthz: 0.01 -> 0.02"));
+  EXPECT_THAT(applied2, ::testing::ElementsAre("dds.health_period_s: 1 -> 5"));
   EXPECT_THAT(restart, ::testing::UnorderedElementsAre(
+                           "fusion.gyro_noise_density_dps_rthz: 0.01 -> 0.02",
+                           "fusion.magnetic_rejection.norm_tolerance_percent: 6 -> 8", "logging.rate_limit_per_s: 5 -> 3",
                            "board.sensors[0].mux_channel: 2 -> 1", "fusion.rate_hz: 100 -> 200", "dds.domain_id: 0 -> 7",
                            "dds.topic_prefix: rt/ -> lab/", "control.socket_path: /run/imu-fusion/control.sock -> "
                                                             "/tmp/x.sock",
@@ -755,7 +756,8 @@ TEST(ConfigReload, ClassifiesLiveAndRestartChanges) {
     EXPECT_THAT(ch.key, StartsWith("board.sensors[4]."));
   }
   EXPECT_FALSE(is_live_reloadable("fusion.world_frame"));
-  EXPECT_TRUE(is_live_reloadable("fusion.rest_detection.min_duration_s"));
+  EXPECT_FALSE(is_live_reloadable("fusion.rest_detection.min_duration_s"));
+  EXPECT_TRUE(is_live_reloadable("logging.level"));
   EXPECT_FALSE(is_live_reloadable("sim.motion.kind"));
 }
 
