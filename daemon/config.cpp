@@ -1712,6 +1712,25 @@ void check_relations(const Config& c, const Locator& at) {
   if (c.sampler.data_ready_mode && c.board.data_ready_gpio.line < 0)
     at.fail("sampler.data_ready_mode", "true needs the interrupt line: set board.data_ready_gpio.line (now -1 = "
                                        "not connected)");
+  if (c.sampler.data_ready_mode && c.board.kind != BoardKind::linux_i2c)
+    at.fail("sampler.data_ready_mode", "true needs board.kind linux_i2c: the simulated board has no interrupt line "
+                                       "(its loop runs on the timer)");
+  if (c.sampler.data_ready_mode) {
+    // One edge a cycle: the chips' output rate must be the loop's, 1 kHz / (1 + SMPLRT_DIV).
+    const double divisor = 1000.0 / c.fusion.rate_hz;
+    const long n = std::lround(divisor);
+    if (n < 1 || n > 256 || std::abs(divisor - static_cast<double>(n)) > 1e-6) {
+      at.fail("fusion.rate_hz", format_real(c.fusion.rate_hz) +
+                                    " Hz is not a rate the MPU-9250 can pace with data-ready "
+                                    "(sampler.data_ready_mode); allowed: 1000 Hz divided by 1 to 256, e.g. 1000, 500, "
+                                    "250, 200, 125, 100, 50");
+    }
+    for (std::size_t i = 0; i < sensors.size(); ++i) {
+      if (sensors[i].dlpf_hz == 250)
+        at.fail(sensor_path(i) + ".dlpf_hz", "250 bypasses the chip's rate divider (8 kHz output): with "
+                                              "sampler.data_ready_mode allowed: 5, 10, 20, 41, 92, 184");
+    }
+  }
   const auto& faults = c.sim.params.faults;
   for (std::size_t i = 0; i < faults.size(); ++i) {
     const std::string path = "sim.faults[" + std::to_string(i) + "]";

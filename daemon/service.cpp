@@ -60,16 +60,18 @@ std::string flags_text(std::uint32_t flags) {
 
 }  // namespace
 
-hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz) {
+hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz, bool paced_by_data_ready) {
   hal::Mpu9250Config chip;
   chip.gyro_range_dps = sensor.gyro_range_dps;
   chip.accel_range_g = sensor.accel_range_g;
   chip.dlpf = dlpf_from_hz(sensor.dlpf_hz);
   chip.magnetometer = sensor.magnetometer;
-  // 1 kHz output data rate (divider 0) whatever the loop rate: every read finds a sample
-  // younger than 1 ms, so the timestamp taken at the read is within 1 ms of the measurement.
-  chip.sample_rate_divider = 0;
-  (void)rate_hz;
+  // On the timer: 1 kHz output data rate (divider 0) whatever the loop rate, so every read
+  // finds a sample younger than 1 ms and the timestamp taken at the read is within 1 ms of the
+  // measurement. Paced by data-ready: the chip's rate is the loop's (one edge a cycle), which
+  // validate() has checked is 1 kHz / (1 + divider).
+  chip.sample_rate_divider =
+      paced_by_data_ready ? static_cast<std::uint8_t>(std::lround(hal::mpu9250::kDlpfInternalRateHz / rate_hz) - 1) : 0;
   return chip;
 }
 
@@ -212,7 +214,7 @@ std::vector<hal::ArraySensorConfig> array_sensor_configs(const Config& config) {
     a.name = s.name;
     a.mux_channel = config.board.mux.enabled ? s.mux_channel : -1;
     a.address = static_cast<std::uint16_t>(s.address);
-    a.chip = chip_config_from(s, config.fusion.rate_hz);
+    a.chip = chip_config_from(s, config.fusion.rate_hz, config.sampler.data_ready_mode);
     sensors.push_back(a);
   }
   return sensors;

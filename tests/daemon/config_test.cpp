@@ -409,6 +409,17 @@ TEST(ConfigErrors, CrossKeyRules) {
       three_sensors("", "  data_ready_gpio: {chip: gpiochip0, line: 17}\nsampler:\n  data_ready_mode: true\n"),
       "test.yaml");
   EXPECT_EQ(ok.board.data_ready_gpio.line, 17);
+  // One data-ready edge a cycle: the chips must be able to run at the loop's rate.
+  const std::string irq_line = "  data_ready_gpio: {chip: gpiochip0, line: 17}\nsampler:\n  data_ready_mode: true\n";
+  const ConfigError odd_rate = expect_config_error(three_sensors("", irq_line + "fusion:\n  rate_hz: 300\n"));
+  EXPECT_THAT(odd_rate.what(), HasSubstr("fusion.rate_hz: 300 Hz is not a rate the MPU-9250 can pace with data-ready"));
+  EXPECT_THAT(odd_rate.what(), HasSubstr("allowed: 1000 Hz divided by 1 to 256"));
+  const ConfigError bypass = expect_config_error(three_sensors("      dlpf_hz: 250\n", irq_line));
+  EXPECT_THAT(bypass.what(), HasSubstr("board.sensors[2].dlpf_hz: 250 bypasses the chip's rate divider"));
+  const ConfigError simulated = expect_config_error(
+      "board:\n  kind: simulated\n  data_ready_gpio: {chip: gpiochip0, line: 17}\n  sensors:\n    - name: a\n"
+      "sampler:\n  data_ready_mode: true\n");
+  EXPECT_THAT(simulated.what(), HasSubstr("sampler.data_ready_mode: true needs board.kind linux_i2c"));
 
   // The publisher runs below the sampler, never beside or above it.
   const ConfigError publisher = expect_config_error(

@@ -63,6 +63,20 @@ TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCor
   EXPECT_FALSE(bounded.mag_corrects_bias);
 }
 
+// On the timer the chips run at 1 kHz whatever the loop's rate (a read finds a sample younger
+// than 1 ms); paced by their data-ready edges they run at the loop's rate, one edge a cycle.
+TEST(EstimatorParams, DataReadyPacingSetsTheChipsOutputRateToTheLoopRate) {
+  const SensorConfig sensor = default_config().board.sensors.empty() ? default_sensor(0) : default_config().board.sensors[0];
+  EXPECT_EQ(chip_config_from(sensor, 100.0).sample_rate_divider, 0);
+  EXPECT_DOUBLE_EQ(hal::output_data_rate_hz(chip_config_from(sensor, 100.0)), 1000.0);
+  EXPECT_EQ(chip_config_from(sensor, 100.0, true).sample_rate_divider, 9);
+  EXPECT_DOUBLE_EQ(hal::output_data_rate_hz(chip_config_from(sensor, 100.0, true)), 100.0);
+  EXPECT_DOUBLE_EQ(hal::output_data_rate_hz(chip_config_from(sensor, 250.0, true)), 250.0);
+  Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
+  c.sampler.data_ready_mode = true;
+  for (const hal::ArraySensorConfig& a : array_sensor_configs(c)) EXPECT_EQ(a.chip.sample_rate_divider, 9);
+}
+
 // The shipped defaults are the filter's own: the BROAD benchmark (AttitudeEkfParams{}) scores
 // what the daemon runs.
 TEST(EstimatorParams, TheDefaultConfigGivesTheFilterItsOwnDefaults) {
