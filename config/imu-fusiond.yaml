@@ -229,13 +229,16 @@ fusion:
     # A magnetometer further than this from the consensus is excluded. Unit: uT. Default: 15.
     # Allowed: > 0 and <= 1000.
     mag_tolerance_uT: 15
-    # This many consecutive samples with every gyroscope and accelerometer register unchanged =
-    # the sensor is stuck. Default: 10. Allowed: 2 to 10000.
+    # The fusion's vote: this many consecutive bit-identical gyroscope (or accelerometer) samples
+    # = that channel is stuck and left out. (Separately the sampler fails a chip whose 14 data
+    # bytes read the same 4 times running: frozen registers.) Default: 10. Allowed: 2 to 10000.
     stuck_sample_count: 10
     # Consecutive failed bus transfers before a sensor is declared failed. Default: 3. Allowed: 1
     # to 1000.
     error_limit: 3
-    # How often a failed sensor is re-initialised. Unit: s. Default: 1. Allowed: > 0 and <= 3600.
+    # A failed sensor is re-initialised after this long, then after twice as long each time it
+    # fails again, up to 30 s; also the first back-off of the multiplexer's RESET. Unit: s.
+    # Default: 1. Allowed: > 0 and <= 3600.
     retry_period_s: 1
     # How long an excluded sensor must agree with the others before it is fused again. Unit: s.
     # Default: 1. Allowed: 0 to 3600.
@@ -284,7 +287,8 @@ dds:
   # Publish each sensor's calibrated sample on rt/imu{k}/data_raw. Default: true. Allowed: true,
   # false.
   publish_raw: true
-  # Publish the combined magnetic field on rt/imu/mag. Default: true. Allowed: true, false.
+  # Publish the combined magnetic field on rt/imu/mag (and, with publish_raw, each sensor's on
+  # rt/imu{k}/mag_raw); false: no magnetometer topic at all. Default: true. Allowed: true, false.
   publish_mag: true
   # Period of the health topic. Unit: s. Default: 1. Allowed: 0.1 to 3600.
   health_period_s: 1
@@ -454,9 +458,11 @@ sim:
   #     # disconnect: the sensor NACKs every transfer; stuck: its registers freeze; spikes:
   #     # occasional outliers on gyroscope and accelerometer; bias_step: the gyroscope bias jumps
   #     # by magnitude along direction; saturation: the gyroscope is driven beyond full scale;
-  #     # bus_errors: transfers fail at rate magnitude; mag_disturbance: an extra magnetic field.
-  #     # Default: disconnect. Allowed: disconnect, stuck, spikes, bias_step, saturation,
-  #     # bus_errors, mag_disturbance, mux_hang, stall, clock_step.
+  #     # bus_errors: transfers fail at rate magnitude; mag_disturbance: an extra magnetic field;
+  #     # mux_hang: the TCA9548A stops answering until its RESET line is pulsed; stall: the bus
+  #     # blocks once for magnitude s; clock_step: the wall clock (CLOCK_REALTIME) steps forward
+  #     # by magnitude s. Default: disconnect. Allowed: disconnect, stuck, spikes, bias_step,
+  #     # saturation, bus_errors, mag_disturbance, mux_hang, stall, clock_step.
   #     kind: disconnect
   #     # When the fault begins, seconds since start (active for start_s <= t < end_s). Unit: s.
   #     # Default: 0. Allowed: 0 to 1000000000.

@@ -1402,12 +1402,17 @@ void describe_fusion(V& v, FusionConfig& f) {
                      d.accel_tolerance_mps2, positive(100.0));
               v.real({"mag_tolerance_uT", "uT", "A magnetometer further than this from the consensus is excluded."},
                      d.mag_tolerance_uT, positive(1000.0));
-              v.integer({"stuck_sample_count", "", "This many consecutive samples with every gyroscope and "
-                                                   "accelerometer register unchanged = the sensor is stuck."},
+              v.integer({"stuck_sample_count", "", "The fusion's vote: this many consecutive bit-identical "
+                                                   "gyroscope (or accelerometer) samples = that channel is stuck and "
+                                                   "left out. (Separately the sampler fails a chip whose 14 data "
+                                                   "bytes read the same 4 times running: frozen registers.)"},
                         d.stuck_sample_count, IntLimits{2, 10000}, IntStyle::decimal);
               v.integer({"error_limit", "", "Consecutive failed bus transfers before a sensor is declared failed."},
                         d.error_limit, IntLimits{1, 1000}, IntStyle::decimal);
-              v.real({"retry_period_s", "s", "How often a failed sensor is re-initialised."}, d.retry_period_s,
+              v.real({"retry_period_s", "s", "A failed sensor is re-initialised after this long, then after twice as "
+                                             "long each time it fails again, up to 30 s; also the first back-off "
+                                             "of the multiplexer's RESET."},
+                     d.retry_period_s,
                      positive(3600.0));
               v.real({"recovery_time_s", "s", "How long an excluded sensor must agree with the others before it is "
                                               "fused again."},
@@ -1453,7 +1458,9 @@ void describe_dds(V& v, DdsConfig& d) {
          d.topic_prefix, TextRule::topic_prefix);
   v.text({"frame_id", "", "header.frame_id of every published message."}, d.frame_id, TextRule::no_space);
   v.boolean({"publish_raw", "", "Publish each sensor's calibrated sample on rt/imu{k}/data_raw."}, d.publish_raw);
-  v.boolean({"publish_mag", "", "Publish the combined magnetic field on rt/imu/mag."}, d.publish_mag);
+  v.boolean({"publish_mag", "", "Publish the combined magnetic field on rt/imu/mag (and, with publish_raw, each "
+                                "sensor's on rt/imu{k}/mag_raw); false: no magnetometer topic at all."},
+            d.publish_mag);
   v.real({"health_period_s", "s", "Period of the health topic."}, d.health_period_s, closed(0.1, 3600.0));
   v.section({"security", "", "DDS Security with Cyclone's builtin plugins (PKI-DH authentication, signed "
                              "governance and permissions, AES-GCM crypto). Applies to every participant of the "
@@ -1534,7 +1541,10 @@ void describe_fault(V& v, hal::sim::FaultSpec& f) {
   v.choice({"kind", "", "disconnect: the sensor NACKs every transfer; stuck: its registers freeze; spikes: "
                         "occasional outliers on gyroscope and accelerometer; bias_step: the gyroscope bias jumps by "
                         "magnitude along direction; saturation: the gyroscope is driven beyond full scale; "
-                        "bus_errors: transfers fail at rate magnitude; mag_disturbance: an extra magnetic field."},
+                        "bus_errors: transfers fail at rate magnitude; mag_disturbance: an extra magnetic field; "
+                        "mux_hang: the TCA9548A stops answering until its RESET line is pulsed; stall: the bus "
+                        "blocks once for magnitude s; clock_step: the wall clock (CLOCK_REALTIME) steps forward by "
+                        "magnitude s."},
            f.kind, kFaultKinds);
   v.real({"start_s", "s", "When the fault begins, seconds since start (active for start_s <= t < end_s)."}, f.start_s,
          closed(0.0, 1e9));
