@@ -424,6 +424,7 @@ bool AttitudeEkf::update_accel(const Vec3& accel_mps2, double accel_noise_var_mp
   const bool tracking = s.initialised && !s.lost;
   const double dt = s.dt_since_accel_s;  // fuse_accel consumes it
   const bool fused = fuse_accel(accel_mps2, accel_noise_var_mps2sq);
+  // Counted only while tracking, before and after this sample (not when it initialised).
   if (!tracking || !s.initialised || s.lost || !s.accel_rejected) {
     s.accel_refused_s = 0.0;
     return fused;
@@ -714,7 +715,9 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
     return std::abs(s.mag_norm_lp_uT - ref_norm) < th_norm * ref_norm &&
            std::abs(s.mag_dip_lp_rad - ref_dip) < th_dip + 3.0 * ref_dip_std;
   };
-  const double ref_dip_std = s.mag_ref_is_home ? s.mag_home_dip_std_rad : 0.0;
+  // Only the home reference was learned through a tilt of known uncertainty; a new field's is
+  // taken as it stands.
+  const auto ref_dip_std = [&s] { return s.mag_ref_is_home ? s.mag_home_dip_std_rad : 0.0; };
   // Back home: the Earth field the heading was defined on is there again.
   if (!s.mag_ref_is_home && matches(s.mag_home_norm_uT, s.mag_home_dip_rad, s.mag_home_dip_std_rad)) {
     s.mag_ref_norm_uT = s.mag_home_norm_uT;
@@ -722,7 +725,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
     set_mag_ref_heading(params_.declination_rad);
     s.mag_ref_is_home = true;
   }
-  const bool field_ok = matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad, ref_dip_std);
+  const bool field_ok = matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad, ref_dip_std());
   if (field_ok) {
     s.mag_undisturbed_s += dt;
     s.mag_cand_s = 0.0;
@@ -754,7 +757,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
       s.mag_undisturbed_s = params_.mag_min_undisturbed_s;
     }
   }
-  s.mag_disturbed = !matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad, s.mag_ref_is_home ? s.mag_home_dip_std_rad : 0.0);
+  s.mag_disturbed = !matches(s.mag_ref_norm_uT, s.mag_ref_dip_rad, ref_dip_std());
   // Field steadiness against the reference -> the model std of this heading update.
   {
     const double dn = (norm - s.mag_ref_norm_uT) / std::max(s.mag_ref_norm_uT, 1.0);

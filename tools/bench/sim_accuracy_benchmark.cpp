@@ -5,6 +5,9 @@
 //   sim_accuracy_benchmark [--seeds N] [--duration S] [--set NAME=VALUE ...] [--bias DPS]
 //                          [--diagnose MOTION SENSORS SEED | --quick MOTION[,MOTION...]]
 //
+// MOTION is a preset (rest, moderate, fast, tumble) or KIND:MAX_RATE_DPS:MAX_ACCEL_MPS2:
+// BANDWIDTH_HZ[:RAMP_S] with KIND one of sim.motion.kind's (e.g. combined:30:1:0.05:40, slow
+// and large as a vehicle's motion; --duration 120 to see it).
 // --set overrides an EKF parameter, or an array one as array.NAME (experiments; the defaults
 // are what ships). --quick prints only the per-seed totals of 1 and 4 sensors for the listed
 // motions; --bias changes the turn-on gyro bias of --quick and --diagnose (default 2.5 dps). --diagnose
