@@ -141,7 +141,7 @@ void AttitudeEkf::initialise_heading(const Vec3& field_world_uT) {
     s.mag_ref_valid = true;
     s.mag_home_norm_uT = norm;
     s.mag_home_dip_rad = dip;
-    s.mag_home_dip_std_rad = std::sqrt(std::max(0.0, 0.5 * (s.P(0, 0) + s.P(1, 1))));
+    s.mag_home_dip_std_rad = std::sqrt(std::max(0.0, mean_tilt_var()));
     s.mag_ref_samples = 1.0;
   }
   s.mag_ref_norm_uT = s.mag_home_norm_uT;
@@ -182,7 +182,7 @@ void AttitudeEkf::set_snapped_heading_covariance(const Vec3& field_world_uT, dou
     s.P.row(2) = row.transpose();
     s.P(2, 2) = heading_noise_var + h.dot(s.P.topLeftCorner<2, 2>() * h);
   } else {
-    s.P(2, 2) = heading_noise_var + h.squaredNorm() * 0.5 * (s.P(0, 0) + s.P(1, 1));
+    s.P(2, 2) = heading_noise_var + h.squaredNorm() * mean_tilt_var();
   }
 }
 
@@ -329,6 +329,18 @@ void AttitudeEkf::update_rest_gyro(const Vec3& gyro_radps, double dt_s, double n
   apply_correction(dx);
 }
 
+bool AttitudeEkf::low_pass_steady_since_rest_began(const Vec3& x, double dt_s, Vec3& lp, bool& lp_valid,
+                                                   Vec3& anchor, double drift) {
+  if (!lp_valid) {
+    lp = x;
+    lp_valid = true;
+  }
+  const double alpha = dt_s / (params_.rest_filter_tau_s + dt_s);
+  lp += alpha * (x - lp);
+  if (!(state_.rest_time_s > 0.0)) anchor = lp;  // a rest run starts here
+  return (lp - anchor).squaredNorm() < drift * drift;
+}
+
 bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise_var_radps2) {
   AttitudeEkfState& s = state_;
   if (!(dt_s > 0.0) || !std::isfinite(dt_s) || !finite3(gyro_radps)) return false;
@@ -461,17 +473,10 @@ bool AttitudeEkf::fuse_accel(const Vec3& accel_mps2, double accel_noise_var_mps2
   // Rest detector, accelerometer half.
   const double dt = s.dt_since_accel_s;
   s.dt_since_accel_s = 0.0;
-  if (!s.rest_accel_lp_valid) {
-    s.rest_accel_lp_mps2 = accel_mps2;
-    s.rest_accel_lp_valid = true;
-  }
-  const double alpha = dt / (params_.rest_filter_tau_s + dt);
-  s.rest_accel_lp_mps2 += alpha * (accel_mps2 - s.rest_accel_lp_mps2);
+  const bool steady = low_pass_steady_since_rest_began(accel_mps2, dt, s.rest_accel_lp_mps2, s.rest_accel_lp_valid,
+                                                       s.rest_accel_anchor_mps2, params_.rest_accel_drift_mps2);
   const double th_a = params_.rest_accel_threshold_mps2;
-  if (!(s.rest_time_s > 0.0)) s.rest_accel_anchor_mps2 = s.rest_accel_lp_mps2;  // a rest run starts here
-  const double drift_a = params_.rest_accel_drift_mps2;
-  s.rest_accel_ok = (accel_mps2 - s.rest_accel_lp_mps2).squaredNorm() < th_a * th_a &&
-                    (s.rest_accel_lp_mps2 - s.rest_accel_anchor_mps2).squaredNorm() < drift_a * drift_a;
+  s.rest_accel_ok = (accel_mps2 - s.rest_accel_lp_mps2).squaredNorm() < th_a * th_a && steady;
 
   const double n = accel_mps2.norm();
   if (!s.initialised || s.lost) {
@@ -678,14 +683,8 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   const double dt = s.dt_since_mag_s;
   s.dt_since_mag_s = 0.0;
   // Rest detector, field half: a turn about the vertical moves the field, not gravity.
-  if (!s.rest_field_lp_valid) {
-    s.rest_field_lp_uT = field_uT;
-    s.rest_field_lp_valid = true;
-  }
-  s.rest_field_lp_uT += dt / (params_.rest_filter_tau_s + dt) * (field_uT - s.rest_field_lp_uT);
-  if (!(s.rest_time_s > 0.0)) s.rest_field_anchor_uT = s.rest_field_lp_uT;
-  const double drift_m = params_.rest_field_drift_uT;
-  s.rest_field_ok = (s.rest_field_lp_uT - s.rest_field_anchor_uT).squaredNorm() < drift_m * drift_m;
+  s.rest_field_ok = low_pass_steady_since_rest_began(field_uT, dt, s.rest_field_lp_uT, s.rest_field_lp_valid,
+                                                     s.rest_field_anchor_uT, params_.rest_field_drift_uT);
   const double var = field_noise_var_uT2 > 0.0 ? field_noise_var_uT2 : params_.mag_noise_std_uT * params_.mag_noise_std_uT;
   // The field was measured mag_delay_s ago: express it with the attitude of that instant.
   const Vec3 m_w = params_.mag_delay_s != 0.0
@@ -794,7 +793,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
     h_y = coupling.y();
     p.noalias() += h_x * s.P.col(0) + h_y * s.P.col(1);
   } else {
-    r += coupling.squaredNorm() * 0.5 * (s.P(0, 0) + s.P(1, 1));  // tan²(dip), capped
+    r += coupling.squaredNorm() * mean_tilt_var();  // tan²(dip), capped
   }
   const double S = p[2] + h_x * p[0] + h_y * p[1] + r;
   if (innov * innov > params_.mag_gate_chi2 * S) {
@@ -858,8 +857,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   if (s.mag_ref_is_home) {
     s.mag_home_norm_uT = s.mag_ref_norm_uT;
     s.mag_home_dip_rad = s.mag_ref_dip_rad;
-    const double tilt_std = std::sqrt(std::max(0.0, 0.5 * (s.P(0, 0) + s.P(1, 1))));
-    s.mag_home_dip_std_rad += a_ref * (tilt_std - s.mag_home_dip_std_rad);
+    s.mag_home_dip_std_rad += a_ref * (std::sqrt(std::max(0.0, mean_tilt_var())) - s.mag_home_dip_std_rad);
   }
   s.mag_used = true;
   return true;
@@ -882,8 +880,9 @@ void AttitudeEkf::update(const BoardSample& sample) {
   }
   // Before the first attitude: the rate initialise() judges the first sample by.
   if (!s.initialised && sample.has_gyro && finite3(sample.gyro_radps)) set_rate(sample.gyro_radps - s.gyro_bias_radps);
+  const bool fuses_field = sample.has_mag && params_.use_magnetometer;
   if (sample.has_accel) {
-    if (!s.initialised && sample.has_mag && params_.use_magnetometer) {
+    if (!s.initialised && fuses_field) {
       const double n = sample.accel_mps2.norm();
       if (finite3(sample.accel_mps2) && n > 0.5 * params_.gravity_mps2 && n < 1.5 * params_.gravity_mps2) {
         initialise(sample.accel_mps2, &sample.field_uT);
@@ -892,7 +891,7 @@ void AttitudeEkf::update(const BoardSample& sample) {
     }
     update_accel(sample.accel_mps2, sample.accel_noise_var_mps2sq);
   }
-  if (sample.has_mag && params_.use_magnetometer) update_mag(sample.field_uT, sample.field_noise_var_uT2);
+  if (fuses_field) update_mag(sample.field_uT, sample.field_noise_var_uT2);
 }
 
 AttitudeEstimate AttitudeEkf::estimate() const {

@@ -481,6 +481,12 @@ class AttitudeEkf {
   void lowpass_rotation_integral();
   Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
   void update_rest_gyro(const Vec3& gyro_radps, double dt_s, double noise_var);
+  // Rest detector, accelerometer and field: low-passes x (rest_filter_tau_s) into lp and says
+  // whether lp is still within `drift` of where it was when the current rest run began.
+  bool low_pass_steady_since_rest_began(const Vec3& x, double dt_s, Vec3& lp, bool& lp_valid, Vec3& anchor,
+                                        double drift);
+  // The tilt error's variance, the mean of its two axes.
+  double mean_tilt_var() const { return 0.5 * (state_.P(0, 0) + state_.P(1, 1)); }
   // update_accel() under params.bounded_motion.
   bool update_accel_bounded_motion(const Vec3& accel_mps2, double dt_s, double noise_var);
   // update_accel() without the recovery's accounting.
