@@ -29,6 +29,7 @@
 #include <utility>
 
 #include "fusion/rotation.hpp"
+#include "hal/mpu9250_registers.hpp"
 
 namespace imu::daemon {
 
@@ -1727,7 +1728,7 @@ void check_relations(const Config& c, const Locator& at) {
                                        "(its loop runs on the timer)");
   if (c.sampler.data_ready_mode) {
     // One edge a cycle: the chips' output rate must be the loop's, 1 kHz / (1 + SMPLRT_DIV).
-    const double divisor = 1000.0 / c.fusion.rate_hz;
+    const double divisor = hal::mpu9250::kDlpfInternalRateHz / c.fusion.rate_hz;
     const long n = std::lround(divisor);
     if (n < 1 || n > 256 || std::abs(divisor - static_cast<double>(n)) > 1e-6) {
       at.fail("fusion.rate_hz", format_real(c.fusion.rate_hz) +

@@ -104,11 +104,12 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   p.array.mag.min_residual = fd.mag_tolerance_uT;
   p.array.gyro.stuck_samples = p.array.accel.stuck_samples = fd.stuck_sample_count;
   p.array.readmit_s = fd.recovery_time_s;
+  constexpr double kNever = std::numeric_limits<double>::infinity();  // a threshold never crossed
   if (!fd.enabled) {
     // No vote: every sensor that delivers is fused (a dead one still drops out as missing).
     for (fusion::ChannelParams* c : {&p.array.gyro, &p.array.accel, &p.array.mag}) {
-      c->reject_chi2 = std::numeric_limits<double>::infinity();
-      c->step_chi2 = std::numeric_limits<double>::infinity();
+      c->reject_chi2 = kNever;
+      c->step_chi2 = kNever;
       c->stuck_samples = std::numeric_limits<int>::max();
     }
   }
@@ -136,7 +137,6 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);
   p.ekf.init_bias_std_radps = fusion::deg_to_rad(f.gyro_bias_initial_sigma_dps);
   p.ekf.use_magnetometer = f.use_magnetometer;
-  constexpr double kNever = std::numeric_limits<double>::infinity();
   const MagneticRejectionConfig& mr = f.magnetic_rejection;
   p.ekf.mag_norm_threshold = mr.enabled ? mr.norm_tolerance_percent / 100.0 : kNever;
   p.ekf.mag_dip_threshold_rad = mr.enabled ? fusion::deg_to_rad(mr.dip_tolerance_deg) : kNever;

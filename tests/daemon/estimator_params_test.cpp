@@ -66,7 +66,7 @@ TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCor
 // On the timer the chips run at 1 kHz whatever the loop's rate (a read finds a sample younger
 // than 1 ms); paced by their data-ready edges they run at the loop's rate, one edge a cycle.
 TEST(EstimatorParams, DataReadyPacingSetsTheChipsOutputRateToTheLoopRate) {
-  const SensorConfig sensor = default_config().board.sensors.empty() ? default_sensor(0) : default_config().board.sensors[0];
+  const SensorConfig sensor = default_sensor(0);
   EXPECT_EQ(chip_config_from(sensor, 100.0).sample_rate_divider, 0);
   EXPECT_DOUBLE_EQ(hal::output_data_rate_hz(chip_config_from(sensor, 100.0)), 1000.0);
   EXPECT_EQ(chip_config_from(sensor, 100.0, true).sample_rate_divider, 9);
