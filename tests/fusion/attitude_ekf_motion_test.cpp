@@ -15,6 +15,7 @@
 #include "fusion/attitude_error.hpp"
 #include "fusion/rotation.hpp"
 #include "tests/support/random_draws.hpp"
+#include "tests/support/rotation_vector.hpp"
 #include "tests/support/sensor_constants.hpp"
 
 namespace imu::fusion {
@@ -24,12 +25,7 @@ const Vec3 kMotionFieldEnu_uT(0.0, 21.5, -44.0);  // 49 µT, dip 64°
 using test::kG;
 constexpr double kTwoPi = 6.283185307179586;
 
-Quat exp_quat(const Vec3& v) {
-  const double a = v.norm();
-  if (a < 1e-12) return Quat(1.0, 0.5 * v.x(), 0.5 * v.y(), 0.5 * v.z()).normalized();
-  const double s = std::sin(0.5 * a) / a;
-  return Quat(std::cos(0.5 * a), s * v.x(), s * v.y(), s * v.z());
-}
+using test::quat_from_rotation_vector;
 
 // A swaying, turning board at 100 Hz: rate (board axes) and linear acceleration (world)
 // are sums of slow tones, so velocity and position stay bounded as on a real body.
@@ -54,7 +50,7 @@ struct SwayingBoard {
   }
   BoardSample step(double dt) {
     const Vec3 w = rate(t_s + 0.5 * dt);
-    q_true = (q_true * exp_quat(w * dt)).normalized();
+    q_true = (q_true * quat_from_rotation_vector(w * dt)).normalized();
     t_s += dt;
     BoardSample s;
     s.t_s = t_s;
@@ -185,7 +181,7 @@ BoundedRun run_tilted_start(const AttitudeEkfParams& params, const Vec3& true_bi
   ekf.update(board.step(0.0));
   for (int i = 0; i < 20; ++i) ekf.update(board.step(0.01));  // the low-pass has started
   AttitudeEkfState st = ekf.state();
-  st.q_enu_from_board = (exp_quat(Vec3(tilt_error_rad, 0.0, 0.0)) * st.q_enu_from_board).normalized();
+  st.q_enu_from_board = (quat_from_rotation_vector(Vec3(tilt_error_rad, 0.0, 0.0)) * st.q_enu_from_board).normalized();
   st.P(0, 0) = std::max(st.P(0, 0), tilt_error_rad * tilt_error_rad);
   st.P(1, 1) = std::max(st.P(1, 1), tilt_error_rad * tilt_error_rad);
   ekf.set_state(st);

@@ -18,6 +18,7 @@
 #include "fusion/attitude_error.hpp"
 #include "fusion/rotation.hpp"
 #include "tests/support/random_draws.hpp"
+#include "tests/support/rotation_vector.hpp"
 #include "tests/support/sensor_constants.hpp"
 
 namespace imu::fusion {
@@ -36,7 +37,7 @@ struct Board {
   std::normal_distribution<double> n01{0.0, 1.0};
 
   BoardSample step(const Vec3& rate_board_radps, const Vec3& lin_world_mps2, double dt = 0.01) {
-    q_true = (q_true * quat_exp_map(rate_board_radps * dt)).normalized();
+    q_true = (q_true * test::quat_from_rotation_vector(rate_board_radps * dt)).normalized();
     t_s += dt;
     BoardSample s;
     s.t_s = t_s;
@@ -45,12 +46,6 @@ struct Board {
     s.field_uT = q_true.conjugate() * kFieldEnu_uT + 0.5 * test::draw_vec3(n01, rng);
     s.has_gyro = s.has_accel = s.has_mag = true;
     return s;
-  }
-  static Quat quat_exp_map(const Vec3& v) {
-    const double a = v.norm();
-    if (a < 1e-12) return Quat(1.0, 0.5 * v.x(), 0.5 * v.y(), 0.5 * v.z()).normalized();
-    return Quat(std::cos(0.5 * a), std::sin(0.5 * a) / a * v.x(), std::sin(0.5 * a) / a * v.y(),
-                std::sin(0.5 * a) / a * v.z());
   }
 };
 

@@ -14,6 +14,7 @@
 #include "fusion/attitude_error.hpp"
 #include "fusion/rotation.hpp"
 #include "tests/support/random_draws.hpp"
+#include "tests/support/rotation_vector.hpp"
 #include "tests/support/sensor_constants.hpp"
 
 namespace imu::fusion {
@@ -22,12 +23,7 @@ namespace {
 const Vec3 kFieldEnu_uT(0.0, 20.0, -44.0);  // 48 µT, dip 65.6°, pointing north
 using test::kG;
 
-Quat quat_exp(const Vec3& v) {
-  const double a = v.norm();
-  if (a < 1e-12) return Quat(1.0, 0.5 * v.x(), 0.5 * v.y(), 0.5 * v.z()).normalized();
-  const double s = std::sin(0.5 * a) / a;
-  return Quat(std::cos(0.5 * a), s * v.x(), s * v.y(), s * v.z());
-}
+using test::quat_from_rotation_vector;
 
 Quat from_ypr_deg(double yaw, double pitch, double roll) {
   return Quat(rotation_from_yaw_pitch_roll(deg_to_rad(yaw), deg_to_rad(pitch), deg_to_rad(roll)));
@@ -52,7 +48,7 @@ struct SyntheticBoard {
   // Advances by dt (exact rotation for the rate at the step midpoint) and returns the sample.
   BoardSample step(double dt) {
     const Vec3 w = rate_radps(t_s + 0.5 * dt);
-    q_true = (q_true * quat_exp(w * dt)).normalized();
+    q_true = (q_true * quat_from_rotation_vector(w * dt)).normalized();
     t_s += dt;
     BoardSample s;
     s.t_s = t_s;
@@ -202,7 +198,7 @@ TEST(AttitudeEkf, ConstantRateIntegratesExactlyWithIrregularSteps) {
     ASSERT_TRUE(ekf.predict(w, dt));
     total_s += dt;
   }
-  const Quat expected = q_start * quat_exp(w * total_s);
+  const Quat expected = q_start * quat_from_rotation_vector(w * total_s);
   EXPECT_LT(attitude_error(ekf.state().q_enu_from_board, expected).total_rad, 1e-9);
   EXPECT_GT(deg(w.norm() * total_s), 300.0);  // really turned a lot
 }
