@@ -274,7 +274,9 @@ TEST(AttitudeEkfMotion, BoundedMotionModelRefusesTheSwayTheLowPassTakesForTilt) 
   std::printf("swaying board: tilt RMS after 30 s low-pass %.3f deg, bounded motion %.3f deg; bias error %.5f / %.5f "
               "rad/s\n",
               low_pass.tilt_rms_deg, bounded.tilt_rms_deg, low_pass.bias_err_final_radps, bounded.bias_err_final_radps);
-  EXPECT_LT(bounded.tilt_rms_deg, 0.6 * low_pass.tilt_rms_deg);  // measured 1.14° against 2.71°
+  // Measured 1.171° against 2.616° (1.14° against 2.71° before the sixth session.s filter
+  // changes).
+  EXPECT_LT(bounded.tilt_rms_deg, 0.6 * low_pass.tilt_rms_deg);
   EXPECT_LT(bounded.bias_err_final_radps, 0.01);
 }
 
@@ -321,8 +323,9 @@ TEST(AttitudeEkfMotion, BoundedMotionModelLetsGoOfAVelocityThatIsNotSway) {
               low_pass.final_tilt_deg, bounded.final_tilt_deg, held.final_tilt_deg);
   EXPECT_GT(bounded.motion_resets, 0u);
   EXPECT_EQ(low_pass.motion_resets, 0u);
-  // Measured: 9.10° (low-pass), 8.46° (8 resets), 7.48° (never forgetting) at most while
-  // accelerating; 20 s into the cruise 1.41°, 0.006° and 0.62°.
+  // Measured: 9.21° (low-pass), 8.76° (9 resets), 7.91° (never forgetting) at most while
+  // accelerating; 20 s into the cruise 1.308°, 0.009° and 0.469° (9.10°, 8.46°, 7.48° and 1.41°,
+  // 0.006°, 0.62° before the sixth session's filter changes).
   EXPECT_LT(bounded.max_tilt_deg, 1.2 * low_pass.max_tilt_deg);
   EXPECT_LT(bounded.final_tilt_deg, 0.1);
   EXPECT_GT(held.final_tilt_deg, 10.0 * bounded.final_tilt_deg) << "the scenario must show what forgetting is for";
