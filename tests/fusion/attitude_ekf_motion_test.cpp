@@ -274,7 +274,7 @@ TEST(AttitudeEkfMotion, BoundedMotionModelRefusesTheSwayTheLowPassTakesForTilt) 
   std::printf("swaying board: tilt RMS after 30 s low-pass %.3f deg, bounded motion %.3f deg; bias error %.5f / %.5f "
               "rad/s\n",
               low_pass.tilt_rms_deg, bounded.tilt_rms_deg, low_pass.bias_err_final_radps, bounded.bias_err_final_radps);
-  // Measured 1.171° against 2.616° (1.14° against 2.71° before the sixth session.s filter
+  // Measured 1.171° against 2.616° (1.14° against 2.71° before the sixth session's filter
   // changes).
   EXPECT_LT(bounded.tilt_rms_deg, 0.6 * low_pass.tilt_rms_deg);
   EXPECT_LT(bounded.bias_err_final_radps, 0.01);
