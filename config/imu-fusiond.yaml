@@ -143,18 +143,27 @@ fusion:
   # What the filter may assume about the board's linear motion. free: nothing (it may drive away);
   # linear acceleration is told from gravity by a low-pass. bounded: its horizontal velocity and
   # position stay near zero (hand-held, on a gimbal or a swaying mast): sway is told from tilt by
-  # the velocity and displacement it would build up. On the simulated board, bounded more than
-  # halves the attitude error in moderate motion; on BROAD's hand-held real data it is worse (1.78
-  # against 1.63 deg). See fusion/attitude_ekf.hpp. Default: free. Allowed: free, bounded.
-  motion_model: free
-  # With motion_model bounded: how far the horizontal velocity strays from zero (1 sigma). A
-  # velocity beyond 8 sigma is taken for travel, not sway, and forgotten. Unit: m/s. Default: 0.5.
-  # Allowed: > 0 and <= 100.
+  # the velocity and displacement it would build up. auto: both run, and the output follows
+  # bounded until the motion goes beyond travel_sigma, then free for travel_hold_s (twice the
+  # filter's cost). On the simulated board bounded and auto more than halve the error in moderate
+  # motion; in slow travel bounded is worse than free and auto as good. See
+  # fusion/motion_switching_ekf.hpp. Default: auto. Allowed: free, bounded, auto.
+  motion_model: auto
+  # With motion_model bounded or auto: how far the horizontal velocity strays from zero (1 sigma).
+  # Under bounded, a velocity beyond 8 sigma is taken for travel, not sway, and forgotten. Unit:
+  # m/s. Default: 0.5. Allowed: > 0 and <= 100.
   bounded_velocity_sigma_mps: 0.5
-  # With motion_model bounded: how far the board strays horizontally from where it was (1 sigma).
-  # A displacement beyond 8 sigma is taken for travel and forgotten. Unit: m. Default: 0.5.
-  # Allowed: > 0 and <= 1000.
+  # With motion_model bounded or auto: how far the board strays horizontally from where it was (1
+  # sigma). Under bounded, a displacement beyond 8 sigma is taken for travel and forgotten. Unit:
+  # m. Default: 0.5. Allowed: > 0 and <= 1000.
   bounded_position_sigma_m: 0.5
+  # With motion_model auto: a velocity or displacement beyond this many bounded_*_sigma is travel,
+  # and the output follows the free model. 3 is the lowest that no simulated sway reached (2.5
+  # did). Unit: sigma. Default: 3. Allowed: 1 to 100.
+  travel_sigma: 3
+  # With motion_model auto: after travel, the output follows the free model until this long has
+  # passed without more. Unit: s. Default: 60. Allowed: 0 to 86400.
+  travel_hold_s: 60
   # Gyroscope white-noise density of one sensor (MPU-9250 datasheet: 0.01). Unit: deg/s/sqrt(Hz).
   # Default: 0.01. Allowed: > 0 and <= 1.
   gyro_noise_density_dps_rthz: 0.01

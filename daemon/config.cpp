@@ -111,8 +111,8 @@ constexpr std::array<Named<LogLevel>, 5> kLogLevels{{{LogLevel::trace, "trace"},
                                                      {LogLevel::info, "info"},
                                                      {LogLevel::warn, "warn"},
                                                      {LogLevel::error, "error"}}};
-constexpr std::array<Named<MotionModel>, 2> kMotionModels{
-    {{MotionModel::free, "free"}, {MotionModel::bounded, "bounded"}}};
+constexpr std::array<Named<MotionModel>, 3> kMotionModels{
+    {{MotionModel::free, "free"}, {MotionModel::bounded, "bounded"}, {MotionModel::automatic, "auto"}}};
 constexpr std::array<Named<PublisherWake>, 2> kPublisherWakes{
     {{PublisherWake::paced, "paced"}, {PublisherWake::every_cycle, "every_cycle"}}};
 constexpr std::array<Named<hal::sim::MotionKind>, 6> kMotionKinds{{{hal::sim::MotionKind::rest, "rest"},
@@ -1312,19 +1312,27 @@ void describe_fusion(V& v, FusionConfig& f) {
   v.choice({"motion_model", "", "What the filter may assume about the board's linear motion. free: nothing (it may "
                                 "drive away); linear acceleration is told from gravity by a low-pass. bounded: its "
                                 "horizontal velocity and position stay near zero (hand-held, on a gimbal or a swaying "
-                                "mast): sway is told from tilt by the velocity and displacement it would build up. On "
-                                "the simulated board, bounded more than halves the attitude error in moderate motion; "
-                                "on BROAD's hand-held real data it is worse (1.78 against 1.63 deg). See "
-                                "fusion/attitude_ekf.hpp."},
+                                "mast): sway is told from tilt by the velocity and displacement it would build up. "
+                                "auto: both run, and the output follows bounded until the motion goes beyond "
+                                "travel_sigma, then free for travel_hold_s (twice the filter's cost). On the simulated "
+                                "board bounded and auto more than halve the error in moderate motion; in slow travel "
+                                "bounded is worse than free and auto as good. See fusion/motion_switching_ekf.hpp."},
            f.motion_model, kMotionModels);
-  v.real({"bounded_velocity_sigma_mps", "m/s", "With motion_model bounded: how far the horizontal velocity strays "
-                                               "from zero (1 sigma). A velocity beyond 8 sigma is taken for travel, "
-                                               "not sway, and forgotten."},
+  v.real({"bounded_velocity_sigma_mps", "m/s", "With motion_model bounded or auto: how far the horizontal velocity "
+                                               "strays from zero (1 sigma). Under bounded, a velocity beyond 8 sigma "
+                                               "is taken for travel, not sway, and forgotten."},
          f.bounded_velocity_sigma_mps, positive(100.0));
-  v.real({"bounded_position_sigma_m", "m", "With motion_model bounded: how far the board strays horizontally from "
-                                           "where it was (1 sigma). A displacement beyond 8 sigma is taken for "
-                                           "travel and forgotten."},
+  v.real({"bounded_position_sigma_m", "m", "With motion_model bounded or auto: how far the board strays "
+                                           "horizontally from where it was (1 sigma). Under bounded, a displacement "
+                                           "beyond 8 sigma is taken for travel and forgotten."},
          f.bounded_position_sigma_m, positive(1000.0));
+  v.real({"travel_sigma", "sigma", "With motion_model auto: a velocity or displacement beyond this many "
+                                   "bounded_*_sigma is travel, and the output follows the free model. 3 is the "
+                                   "lowest that no simulated sway reached (2.5 did)."},
+         f.travel_sigma, closed(1.0, 100.0));
+  v.real({"travel_hold_s", "s", "With motion_model auto: after travel, the output follows the free model until "
+                                "this long has passed without more."},
+         f.travel_hold_s, closed(0.0, 86400.0));
   v.real({"gyro_noise_density_dps_rthz", "deg/s/sqrt(Hz)", "Gyroscope white-noise density of one sensor (MPU-9250 "
                                                            "datasheet: 0.01)."},
          f.gyro_noise_density_dps_rthz, positive(1.0));

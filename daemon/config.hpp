@@ -134,15 +134,20 @@ struct FaultDetectionConfig {
 enum class MotionModel {
   free,     // nothing: it may drive away (the low-passed accelerometer direction)
   bounded,  // its horizontal velocity and position stay near zero (hand-held, gimbal, mast)
+  // both run; the output follows bounded while the motion is sway, free once it travels
+  // (fusion::MotionSwitchingEkf)
+  automatic,
 };
 
 struct FusionConfig {
   double rate_hz = 100.0;                          // 50..1000; fractional rates allowed (replay)
   fusion::WorldFrame world_frame = fusion::WorldFrame::enu;
   bool use_magnetometer = true;                    // false: 6-axis, heading drifts freely
-  MotionModel motion_model = MotionModel::free;
-  double bounded_velocity_sigma_mps = 0.5;         // motion_model bounded: 1 sigma of the velocity
-  double bounded_position_sigma_m = 0.5;           // motion_model bounded: 1 sigma of the position
+  MotionModel motion_model = MotionModel::automatic;
+  double bounded_velocity_sigma_mps = 0.5;         // motion_model bounded/auto: 1 sigma of the velocity
+  double bounded_position_sigma_m = 0.5;           // motion_model bounded/auto: 1 sigma of the position
+  double travel_sigma = 3.0;                       // motion_model auto: beyond this many sigma it is travel
+  double travel_hold_s = 60.0;                     // motion_model auto: the free model this long after travel
   double gyro_noise_density_dps_rthz = 0.01;       // MPU-9250 datasheet
   double accel_noise_density_ug_rthz = 300.0;      // MPU-9250 datasheet
   double mag_noise_uT = 0.6;                       // AK8963, 1 sigma per sample
@@ -313,6 +318,6 @@ std::string calibration_path(const StorageConfig& storage);
 const char* to_string(BoardKind kind);
 const char* to_string(LogLevel level);
 const char* world_frame_name(fusion::WorldFrame frame);  // "enu" | "ned"
-const char* motion_model_name(MotionModel model);         // "free" | "bounded"
+const char* motion_model_name(MotionModel model);         // "free" | "bounded" | "auto"
 
 }  // namespace imu::daemon

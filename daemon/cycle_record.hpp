@@ -63,7 +63,9 @@ struct CycleRecord {
   double gyro_bias_radps[3]{};         // common-mode, board frame
   std::uint32_t flags = 0;             // imu_fusion_msg_ATTITUDE_* bits
   std::uint32_t reset_counter = 0;
-  std::uint32_t motion_resets = 0;     // fusion.motion_model bounded: motions forgotten as travel
+  std::uint32_t motion_resets = 0;     // fusion.motion_model bounded/auto: motions taken for travel
+  bool motion_bounded = false;         // the output assumes bounded motion (bounded, or auto in sway)
+  std::uint32_t motion_switches = 0;   // fusion.motion_model auto: changes of the model followed
   std::uint32_t accel_recoveries = 0;  // tilts relearned after the accelerometer was refused too long
   // Combined measurement at the board origin
   double accel_mps2[3]{};

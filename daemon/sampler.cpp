@@ -297,6 +297,8 @@ void Sampler::fill_record(CycleRecord& r, double wake_s, double deadline_s, doub
   r.flags = attitude_flags(e, b, n);
   r.reset_counter = e.reset_counter;
   r.motion_resets = e.motion_resets;
+  r.motion_bounded = e.motion_bounded;
+  r.motion_switches = e.motion_switches;
   r.accel_recoveries = e.accel_recoveries;
   copy3(r.accel_mps2, b.accel_mps2);
   copy3(r.field_uT, b.field_uT);

@@ -125,15 +125,8 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   // half a period is their whole age (sim_accuracy_benchmark --diagnose: the combined field
   // of four sensors is closest to the truth 4 ms back, the sensors' own at 0, 3, 6 and 9 ms).
   if (config.board.kind == BoardKind::simulated) p.ekf.mag_delay_s = 0.5 / hal::ak8963::kModeContinuous2Hz;
-  if (f.motion_model == MotionModel::bounded) {
-    p.ekf.bounded_motion = true;
-    p.ekf.bounded_velocity_std_mps = f.bounded_velocity_sigma_mps;
-    p.ekf.bounded_position_std_m = f.bounded_position_sigma_m;
-    // The bounded motion learns the bias from the accelerometer; the field's heading errors,
-    // which follow the slowly found tilt, would feed it (simulated 4-sensor board, moderate
-    // motion, 10 seeds: 1.007 deg with, 0.546 deg without).
-    p.ekf.mag_corrects_bias = false;
-  }
+  p.ekf.bounded_velocity_std_mps = f.bounded_velocity_sigma_mps;
+  p.ekf.bounded_position_std_m = f.bounded_position_sigma_m;
   p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);
   p.ekf.init_bias_std_radps = fusion::deg_to_rad(f.gyro_bias_initial_sigma_dps);
   p.ekf.use_magnetometer = f.use_magnetometer;
@@ -151,6 +144,16 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   p.ekf.rest_gyro_threshold_radps = fusion::deg_to_rad(rd.gyro_threshold_dps);
   p.ekf.rest_accel_threshold_mps2 = rd.accel_threshold_mps2;
   p.ekf.rest_min_time_s = rd.enabled ? rd.min_duration_s : kNever;
+  // Last, as it derives the bounded filter's parameters from all of the above.
+  switch (f.motion_model) {
+    case MotionModel::free: break;
+    case MotionModel::bounded: p.ekf = fusion::bounded_motion_params(p.ekf); break;
+    case MotionModel::automatic:
+      p.switch_motion_model = true;
+      p.motion_switching.travel_sigma = f.travel_sigma;
+      p.motion_switching.travel_hold_s = f.travel_hold_s;
+      break;
+  }
   return p;
 }
 
@@ -435,6 +438,8 @@ nlohmann::json Service::status_json() {
             {"sensors_used_mask", r.sensors_used_mask},
             {"world_frame", world_frame_name(config_.fusion.world_frame)},
             {"motion_model", motion_model_name(config_.fusion.motion_model)},
+            {"motion_followed", r.motion_bounded ? "bounded" : "free"},
+            {"motion_switches", r.motion_switches},
             {"motion_resets", r.motion_resets},
             {"accel_recoveries", r.accel_recoveries}}},
           {"loop",

@@ -582,6 +582,20 @@ void AttitudeEkf::restart_motion() {
   s.P(9, 9) = pvar;
 }
 
+void AttitudeEkf::take_over_from(const AttitudeEkf& other) {
+  const std::uint32_t reset_counter = state_.reset_counter;
+  const std::uint32_t motion_resets = state_.motion_resets;
+  const std::uint32_t accel_recoveries = state_.accel_recoveries;
+  const std::uint32_t bias_bound_hits = state_.bias_bound_hits;
+  state_ = other.state_;
+  state_.reset_counter = reset_counter;
+  state_.motion_resets = motion_resets;
+  state_.accel_recoveries = accel_recoveries;
+  state_.bias_bound_hits = bias_bound_hits;
+  // States 6-9 mean something else in a free filter (the linear-acceleration direction).
+  if (params_.bounded_motion && !other.params_.bounded_motion) restart_motion();
+}
+
 bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt, double var) {
   AttitudeEkfState& s = state_;
   if (!(dt > 0.0)) return false;
@@ -911,6 +925,7 @@ AttitudeEstimate AttitudeEkf::estimate() const {
   e.bias_bound_hits = s.bias_bound_hits;
   e.reset_counter = s.reset_counter;
   e.motion_resets = s.motion_resets;
+  e.motion_bounded = params_.bounded_motion;
   e.accel_recoveries = s.accel_recoveries;
   return e;
 }

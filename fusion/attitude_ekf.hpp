@@ -442,6 +442,10 @@ struct AttitudeEstimate {
   std::uint32_t bias_bound_hits = 0;  // how often that happened since start
   std::uint32_t reset_counter = 0;  // increments whenever the output may jump
   std::uint32_t motion_resets = 0;  // bounded-motion model: motions refused as not sway
+  // The output assumes bounded motion (motion_model bounded, or auto while the motion is sway),
+  // and how often motion_model auto changed the model it follows (MotionSwitchingEkf).
+  bool motion_bounded = false;
+  std::uint32_t motion_switches = 0;
   std::uint32_t accel_recoveries = 0;  // tilts relearned after accel_recovery_s of refusals
 };
 
@@ -470,6 +474,10 @@ class AttitudeEkf {
   AttitudeEstimate estimate() const;
   const AttitudeEkfState& state() const { return state_; }
   void set_state(const AttitudeEkfState& state) { state_ = state; }
+  // Continues from another filter's state on the same board (MotionSwitchingEkf): its attitude,
+  // bias, covariance and detectors. This filter keeps its own counters; a bounded-motion filter
+  // taking over from a free one starts its velocity and position afresh.
+  void take_over_from(const AttitudeEkf& other);
   const AttitudeEkfParams& params() const { return params_; }
 
  private:

@@ -9,6 +9,7 @@
 #include <span>
 
 #include "fusion/attitude_ekf.hpp"
+#include "fusion/motion_switching_ekf.hpp"
 #include "fusion/sensor_array.hpp"
 #include "fusion/sensor_calibration.hpp"
 #include "fusion/types.hpp"
@@ -18,6 +19,10 @@ namespace imu::fusion {
 struct BoardEstimatorParams {
   SensorArrayParams array;  // geometry and noise of each sensor
   AttitudeEkfParams ekf;
+  // fusion.motion_model auto: ekf is the free filter's, and its bounded-motion twin runs beside
+  // it (MotionSwitchingEkf); the output follows whichever model the motion fits.
+  bool switch_motion_model = false;
+  MotionSwitchingParams motion_switching;
 };
 
 class BoardEstimator {
@@ -38,7 +43,9 @@ class BoardEstimator {
   const AttitudeEstimate& estimate() const { return estimate_; }
   const BoardSample& board_sample() const { return board_sample_; }
   const SensorArray& array() const { return array_; }
-  const AttitudeEkf& ekf() const { return ekf_; }
+  // The filter the output comes from (with motion model switching, the one followed now).
+  const AttitudeEkf& ekf() const { return params_.switch_motion_model ? switching_.followed() : ekf_; }
+  const MotionSwitchingEkf* motion_switching() const { return params_.switch_motion_model ? &switching_ : nullptr; }
   int sensor_count() const { return sensor_count_; }
   // Sensor k's total gyro bias in its own axes: its calibrated bias, the array's relative
   // bias and the EKF's common-mode bias.
@@ -50,7 +57,8 @@ class BoardEstimator {
   std::array<SensorCalibration, kMaxSensors> calibrations_{};
   std::array<ImuSample, kMaxSensors> calibrated_{};
   SensorArray array_;
-  AttitudeEkf ekf_;
+  AttitudeEkf ekf_;                // one motion model: the filter
+  MotionSwitchingEkf switching_;   // switch_motion_model: the pair (ekf_ idles)
   BoardSample board_sample_{};
   AttitudeEstimate estimate_{};
   std::uint32_t filter_resets_ = 0;  // reset_filter() calls, added to the EKF's own count

@@ -442,14 +442,29 @@ TEST(ConfigErrors, CrossKeyRules) {
   EXPECT_THAT(wake.what(),
               HasSubstr("sampler.publisher_wake: 'sometimes' is not allowed; allowed values: paced, every_cycle"));
 
-  // The motion model: free unless asked otherwise; bounded with a velocity sigma that must be positive.
-  EXPECT_EQ(parse_config(three_sensors("", ""), "t.yaml").fusion.motion_model, MotionModel::free);
+  // The motion model: auto unless asked otherwise; bounded with a velocity sigma that must be
+  // positive; auto's travel threshold and hold.
+  const Config defaults = parse_config(three_sensors("", ""), "t.yaml");
+  EXPECT_EQ(defaults.fusion.motion_model, MotionModel::automatic);
+  EXPECT_EQ(defaults.fusion.travel_sigma, 3.0);
+  EXPECT_EQ(defaults.fusion.travel_hold_s, 60.0);
+  EXPECT_EQ(parse_config(three_sensors("", "fusion:\n  motion_model: free\n"), "t.yaml").fusion.motion_model,
+            MotionModel::free);
+  const Config automatic =
+      parse_config(three_sensors("", "fusion:\n  motion_model: auto\n  travel_sigma: 4\n  travel_hold_s: 0\n"), "t.yaml");
+  EXPECT_EQ(automatic.fusion.motion_model, MotionModel::automatic);
+  EXPECT_EQ(automatic.fusion.travel_sigma, 4.0);
+  EXPECT_EQ(automatic.fusion.travel_hold_s, 0.0);
+  EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  travel_sigma: 0.5\n")).what(),
+              HasSubstr("fusion.travel_sigma: 0.5 is out of range"));
+  EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  travel_hold_s: -1\n")).what(),
+              HasSubstr("fusion.travel_hold_s: -1 is out of range"));
   const Config bounded =
       parse_config(three_sensors("", "fusion:\n  motion_model: bounded\n  bounded_velocity_sigma_mps: 0.8\n"), "t.yaml");
   EXPECT_EQ(bounded.fusion.motion_model, MotionModel::bounded);
   EXPECT_EQ(bounded.fusion.bounded_velocity_sigma_mps, 0.8);
   EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  motion_model: parked\n")).what(),
-              HasSubstr("fusion.motion_model: 'parked' is not allowed; allowed values: free, bounded"));
+              HasSubstr("fusion.motion_model: 'parked' is not allowed; allowed values: free, bounded, auto"));
   EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  bounded_velocity_sigma_mps: 0\n")).what(),
               HasSubstr("fusion.bounded_velocity_sigma_mps: 0 is out of range"));
 }

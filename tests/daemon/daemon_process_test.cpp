@@ -217,11 +217,11 @@ TEST(DaemonProcess, SighupReloadsAndSaysWhatNeedsARestartThenSigtermExitsQuickly
   EXPECT_TRUE(fs::exists(dir.file("state/calibration.yaml")));
 }
 
-// The status names the motion model the filter runs and how often the bounded one forgot a
-// motion as travel. A still board never travels.
+// The status names the motion model (the default, auto), the one its output follows and how
+// often the bounded one took a motion for travel. A still board never travels.
 TEST(DaemonProcess, StatusNamesTheMotionModelAndCountsWhatItForgot) {
   TempDir dir("imu-daemon-test");
-  Daemon daemon(dir, 79, {"sim.motion.kind=rest", "fusion.motion_model=bounded"});
+  Daemon daemon(dir, 79, {"sim.motion.kind=rest"});
   ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
   json status;
   for (int i = 0; i < 50; ++i) {  // until the filter has started
@@ -230,7 +230,9 @@ TEST(DaemonProcess, StatusNamesTheMotionModelAndCountsWhatItForgot) {
     std::this_thread::sleep_for(100ms);
   }
   EXPECT_TRUE(status["filter"]["initialised"].get<bool>());
-  EXPECT_EQ(status["filter"]["motion_model"], "bounded");
+  EXPECT_EQ(status["filter"]["motion_model"], "auto");
+  EXPECT_EQ(status["filter"]["motion_followed"], "bounded");
+  EXPECT_EQ(status["filter"]["motion_switches"].get<std::uint32_t>(), 0u);
   EXPECT_EQ(status["filter"]["motion_resets"].get<std::uint32_t>(), 0u);
   EXPECT_EQ(status["filter"]["accel_recoveries"].get<std::uint32_t>(), 0u);  // still: gravity never refused
   EXPECT_LT(std::abs(status["filter"]["pitch_deg"].get<double>()), 1.0) << status.dump();  // sim.yaml's rest is level
@@ -240,7 +242,8 @@ TEST(DaemonProcess, StatusNamesTheMotionModelAndCountsWhatItForgot) {
   if (!imuctl.empty()) {
     imu::test::ChildProcess text({imuctl, "status", "--socket", dir.file("control.sock")}, {}, dir.file("status.out"));
     ASSERT_TRUE(text.wait_exit(20s));
-    EXPECT_NE(text.log().find("motion model bounded (0 motions forgotten as travel), 0 tilts relearned"),
+    EXPECT_NE(text.log().find("motion model auto, following bounded (0 switches, 0 motions taken for travel), 0 "
+                              "tilts relearned"),
               std::string::npos)
         << text.log();
   }

@@ -50,9 +50,11 @@ TEST(EstimatorParams, TheFieldIsHalfAMagnetometerPeriodOldOnTheSimulatedChips) {
 
 TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCorrectionOff) {
   Config c = board_with_dlpf(BoardKind::simulated, 41);
-  const fusion::AttitudeEkfParams free_ekf = estimator_params_from_config(c).ekf;
-  EXPECT_FALSE(free_ekf.bounded_motion);
-  EXPECT_TRUE(free_ekf.mag_corrects_bias);
+  c.fusion.motion_model = MotionModel::free;
+  const fusion::BoardEstimatorParams free_model = estimator_params_from_config(c);
+  EXPECT_FALSE(free_model.ekf.bounded_motion);
+  EXPECT_TRUE(free_model.ekf.mag_corrects_bias);
+  EXPECT_FALSE(free_model.switch_motion_model);
   c.fusion.motion_model = MotionModel::bounded;
   c.fusion.bounded_velocity_sigma_mps = 0.8;
   c.fusion.bounded_position_sigma_m = 0.3;
@@ -61,6 +63,30 @@ TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCor
   EXPECT_EQ(bounded.bounded_velocity_std_mps, 0.8);
   EXPECT_EQ(bounded.bounded_position_std_m, 0.3);
   EXPECT_FALSE(bounded.mag_corrects_bias);
+  EXPECT_FALSE(estimator_params_from_config(c).switch_motion_model);
+}
+
+// auto: the free filter's parameters (its bounded twin is derived from them in fusion), with
+// the switch on and the travel threshold and hold from the config; the defaults agree with
+// fusion's own.
+TEST(EstimatorParams, AutoMotionRunsTheFreeFilterWithItsBoundedTwin) {
+  Config c = board_with_dlpf(BoardKind::simulated, 41);
+  ASSERT_EQ(c.fusion.motion_model, MotionModel::automatic);
+  const fusion::BoardEstimatorParams by_default = estimator_params_from_config(c);
+  EXPECT_TRUE(by_default.switch_motion_model);
+  EXPECT_FALSE(by_default.ekf.bounded_motion);
+  EXPECT_TRUE(by_default.ekf.mag_corrects_bias);
+  const fusion::MotionSwitchingParams own;
+  EXPECT_EQ(by_default.motion_switching.travel_sigma, own.travel_sigma);
+  EXPECT_EQ(by_default.motion_switching.travel_hold_s, own.travel_hold_s);
+  c.fusion.travel_sigma = 4.5;
+  c.fusion.travel_hold_s = 12.0;
+  c.fusion.bounded_velocity_sigma_mps = 0.7;
+  const fusion::BoardEstimatorParams set = estimator_params_from_config(c);
+  EXPECT_EQ(set.motion_switching.travel_sigma, 4.5);
+  EXPECT_EQ(set.motion_switching.travel_hold_s, 12.0);
+  EXPECT_EQ(set.ekf.bounded_velocity_std_mps, 0.7);  // the twin's, through bounded_motion_params
+  EXPECT_TRUE(fusion::bounded_motion_params(set.ekf).bounded_motion);
 }
 
 // On the timer the chips run at 1 kHz whatever the loop's rate (a read finds a sample younger

@@ -13,6 +13,7 @@
 
 #include "fusion/attitude_ekf.hpp"
 #include "fusion/attitude_error.hpp"
+#include "fusion/motion_switching_ekf.hpp"
 #include "fusion/rotation.hpp"
 #include "tests/support/random_draws.hpp"
 #include "tests/support/rotation_vector.hpp"
@@ -261,12 +262,7 @@ TEST(AttitudeEkfMotion, MagModelNoiseFollowsFieldSteadiness) {
 // 1 s low-pass lets through: the velocity and position it integrates stay bounded, so the tilt
 // it would take for sway is refused. (The sway here reaches 2 m/s and 2 m, beyond the model's
 // 0.5 m/s and 0.5 m: it helps even so.)
-AttitudeEkfParams bounded_motion_params() {
-  AttitudeEkfParams p;
-  p.bounded_motion = true;
-  p.mag_corrects_bias = false;  // as fusion.motion_model: bounded sets it
-  return p;
-}
+AttitudeEkfParams bounded_motion_params() { return fusion::bounded_motion_params(AttitudeEkfParams{}); }
 
 TEST(AttitudeEkfMotion, BoundedMotionModelRefusesTheSwayTheLowPassTakesForTilt) {
   const MotionResult low_pass = run_swaying(AttitudeEkfParams{}, 90.0);
@@ -289,21 +285,32 @@ struct DriveOffRun {
   std::uint32_t motion_resets = 0;
 };
 
-DriveOffRun run_drive_off(const AttitudeEkfParams& params) {
+// The level board of the drive-off: 10 s still, 20 s at 2 m/s² along x, then the cruise.
+struct DriveOffBoard {
   SwayingBoard board;
-  board.rate_amp_radps = 0.0;
-  board.sway_amp_mps2 = 0.0;
-  board.gyro_bias_radps.setZero();
+  DriveOffBoard() {
+    board.rate_amp_radps = 0.0;
+    board.sway_amp_mps2 = 0.0;
+    board.gyro_bias_radps.setZero();
+  }
+  bool accelerating() const { return board.t_s > 10.0 && board.t_s <= 30.0; }
+  BoardSample step() {
+    BoardSample s = board.step(0.01);
+    if (accelerating()) s.accel_mps2 += board.q_true.conjugate() * Vec3(2.0, 0.0, 0.0);
+    return s;
+  }
+  double tilt_deg(const Quat& q) const { return rad_to_deg(attitude_error(q, board.q_true).inclination_rad); }
+};
+
+DriveOffRun run_drive_off(const AttitudeEkfParams& params) {
+  DriveOffBoard drive;
   AttitudeEkf ekf(params);
-  ekf.update(board.step(0.0));
+  ekf.update(drive.board.step(0.0));
   DriveOffRun r;
   for (int i = 0; i < 6000; ++i) {
-    BoardSample s = board.step(0.01);
-    const bool accelerating = board.t_s > 10.0 && board.t_s <= 30.0;
-    if (accelerating) s.accel_mps2 += board.q_true.conjugate() * Vec3(2.0, 0.0, 0.0);
-    ekf.update(s);
-    const double tilt = rad_to_deg(attitude_error(ekf.estimate().q_world_from_board, board.q_true).inclination_rad);
-    if (accelerating) r.max_tilt_deg = std::max(r.max_tilt_deg, tilt);
+    ekf.update(drive.step());
+    const double tilt = drive.tilt_deg(ekf.estimate().q_world_from_board);
+    if (drive.accelerating()) r.max_tilt_deg = std::max(r.max_tilt_deg, tilt);
     r.final_tilt_deg = tilt;
   }
   r.motion_resets = ekf.estimate().motion_resets;
@@ -361,6 +368,134 @@ TEST(AttitudeEkfMotion, BoundedMotionModelHoldsAStillBoardAndMeasuresZeroVelocit
   EXPECT_LT(max_tilt_deg, 0.1);
   EXPECT_LT(max_tilt_deg, max_tilt_low_pass_deg);
   EXPECT_LT((ekf.estimate().gyro_bias_radps - board.gyro_bias_radps).norm(), 0.002);
+}
+
+// ---- fusion.motion_model auto: the free filter and its bounded twin (MotionSwitchingEkf) ----
+
+// Sway within the bounded model's σ (0.5 m/s², so about 0.55 m/s and 0.55 m at most, against
+// the 3 σ = 1.5 m/s and 1.5 m at which the twin takes it for travel): the pair follows the
+// bounded filter all along, sample for sample what that filter alone would give.
+TEST(MotionSwitchingEkf, FollowsTheBoundedFilterThroughSwayAndGivesExactlyItsOutput) {
+  SwayingBoard board;
+  board.sway_amp_mps2 = 0.5;
+  const MotionSwitchingParams switching;
+  AttitudeEkfParams twin = fusion::bounded_motion_params(AttitudeEkfParams{});
+  twin.bounded_motion_reset_sigma = switching.travel_sigma;
+  MotionSwitchingEkf pair(AttitudeEkfParams{}, switching);
+  AttitudeEkf bounded(twin);
+  AttitudeEkf free_model(AttitudeEkfParams{});
+  double sum_pair = 0.0, sum_free = 0.0;
+  long n = 0, identical = 0, steps = 0;
+  for (int i = 0; i < 9000; ++i) {
+    const BoardSample s = board.step(i == 0 ? 0.0 : 0.01);
+    pair.update(s);
+    bounded.update(s);
+    free_model.update(s);
+    ++steps;
+    identical += pair.estimate().q_world_from_board.coeffs() == bounded.estimate().q_world_from_board.coeffs() ? 1 : 0;
+    if (board.t_s < 30.0) continue;
+    const double e_pair = attitude_error(pair.estimate().q_world_from_board, board.q_true).inclination_rad;
+    const double e_free = attitude_error(free_model.estimate().q_world_from_board, board.q_true).inclination_rad;
+    sum_pair += e_pair * e_pair;
+    sum_free += e_free * e_free;
+    ++n;
+  }
+  const double pair_deg = rad_to_deg(std::sqrt(sum_pair / static_cast<double>(n)));
+  const double free_deg = rad_to_deg(std::sqrt(sum_free / static_cast<double>(n)));
+  std::printf("gentle sway: tilt RMS after 30 s pair %.3f deg, free %.3f deg; %ld of %ld outputs the bounded filter's\n",
+              pair_deg, free_deg, identical, steps);
+  EXPECT_TRUE(pair.following_bounded());
+  EXPECT_EQ(pair.estimate().motion_resets, 0u);
+  EXPECT_EQ(pair.estimate().motion_switches, 0u);
+  EXPECT_TRUE(pair.estimate().motion_bounded);
+  EXPECT_EQ(identical, steps);
+  EXPECT_LT(pair_deg, free_deg);
+}
+
+// The drive-off: the twin takes the acceleration for travel within a second or two, the
+// output follows the free filter from then on (exactly its output), and once the cruise has
+// lasted travel_hold_s the bounded filter again, from the free one's attitude: that switch does
+// not move the output, and the bounded model then clears the tilt the free one kept.
+TEST(MotionSwitchingEkf, FollowsTheFreeFilterOnceTheBoardTravelsAndReturnsWithoutAJump) {
+  MotionSwitchingParams switching;
+  switching.travel_hold_s = 20.0;
+  DriveOffBoard drive;
+  MotionSwitchingEkf pair(AttitudeEkfParams{}, switching);
+  AttitudeEkf free_model(AttitudeEkfParams{});
+  const BoardSample first = drive.board.step(0.0);
+  pair.update(first);
+  free_model.update(first);
+  double switched_to_free_s = -1.0, switched_back_s = -1.0, jump_at_return_deg = -1.0;
+  long following_free = 0, identical_to_free = 0;
+  std::uint32_t resets_before_return = 0;
+  for (int i = 0; i < 9000; ++i) {
+    const std::uint32_t resets_before = pair.estimate().reset_counter;
+    const bool was_bounded = pair.following_bounded();
+    const BoardSample s = drive.step();
+    pair.update(s);
+    free_model.update(s);
+    if (was_bounded && !pair.following_bounded() && switched_to_free_s < 0.0) switched_to_free_s = drive.board.t_s;
+    if (!was_bounded && pair.following_bounded() && switched_back_s < 0.0) {
+      switched_back_s = drive.board.t_s;
+      // The free filter's attitude of this very sample: the output moves only as the free one does.
+      jump_at_return_deg = rad_to_deg(
+          attitude_error(pair.estimate().q_world_from_board, free_model.estimate().q_world_from_board).total_rad);
+      resets_before_return = resets_before;
+      EXPECT_EQ(pair.estimate().reset_counter, resets_before) << "the return must not count as a jump";
+    }
+    if (!pair.following_bounded()) {
+      ++following_free;
+      identical_to_free +=
+          pair.estimate().q_world_from_board.coeffs() == free_model.estimate().q_world_from_board.coeffs() ? 1 : 0;
+    }
+  }
+  const double final_pair_deg = drive.tilt_deg(pair.estimate().q_world_from_board);
+  const double final_free_deg = drive.tilt_deg(free_model.estimate().q_world_from_board);
+  std::printf("drive-off: free from %.2f s, bounded again at %.2f s (jump %.5f deg); travel taken %u times; final tilt "
+              "pair %.3f deg, free %.3f deg\n",
+              switched_to_free_s, switched_back_s, jump_at_return_deg, pair.estimate().motion_resets, final_pair_deg,
+              final_free_deg);
+  EXPECT_GT(switched_to_free_s, 10.0);
+  EXPECT_LT(switched_to_free_s, 13.0);
+  EXPECT_GT(following_free, 0);
+  EXPECT_EQ(identical_to_free, following_free);
+  // The twin, restarted from the free filter's tilt (a degree off after the acceleration), still
+  // takes the start of the cruise for travel a few times. Measured: free from 10.75 s, the last
+  // refusal at 37.55 s, bounded again at 57.55 s.
+  EXPECT_GE(switched_back_s, switched_to_free_s + switching.travel_hold_s);
+  EXPECT_LT(switched_back_s, 30.0 + 15.0 + switching.travel_hold_s);
+  EXPECT_EQ(jump_at_return_deg, 0.0);
+  EXPECT_EQ(pair.estimate().motion_switches, 2u);
+  EXPECT_EQ(pair.estimate().reset_counter, resets_before_return);
+  EXPECT_GT(resets_before_return, 0u) << "the switch to the free filter may jump: it counts";
+  EXPECT_LT(final_pair_deg, 0.5 * final_free_deg);
+}
+
+// take_over_from: a bounded filter continuing from a free one has its attitude, bias and
+// covariance of them, a velocity and position that start afresh, and its own counters.
+TEST(MotionSwitchingEkf, TakingOverKeepsTheAttitudeAndBiasAndRestartsTheMotionStates) {
+  SwayingBoard board;
+  AttitudeEkf free_model(AttitudeEkfParams{});
+  AttitudeEkf bounded(bounded_motion_params());
+  for (int i = 0; i < 2000; ++i) {
+    const BoardSample s = board.step(i == 0 ? 0.0 : 0.01);
+    free_model.update(s);
+    bounded.update(s);
+  }
+  const std::uint32_t own_resets = bounded.state().reset_counter;
+  ASSERT_GT(bounded.state().velocity_xy_mps.norm(), 0.0);
+  bounded.take_over_from(free_model);
+  const AttitudeEkfState& b = bounded.state();
+  const AttitudeEkfState& f = free_model.state();
+  EXPECT_EQ(b.q_enu_from_board.coeffs(), f.q_enu_from_board.coeffs());
+  EXPECT_EQ(b.gyro_bias_radps, f.gyro_bias_radps);
+  EXPECT_TRUE((b.P.topLeftCorner<6, 6>() == f.P.topLeftCorner<6, 6>()));
+  EXPECT_EQ(b.velocity_xy_mps.norm(), 0.0);
+  EXPECT_EQ(b.position_xy_m.norm(), 0.0);
+  EXPECT_EQ((b.P.block<6, 4>(0, 6).norm()), 0.0);
+  EXPECT_DOUBLE_EQ(b.P(6, 6), 0.25);  // bounded_velocity_std_mps²
+  EXPECT_DOUBLE_EQ(b.P(8, 8), 0.25);  // bounded_position_std_m²
+  EXPECT_EQ(b.reset_counter, own_resets);
 }
 
 }  // namespace

@@ -133,16 +133,20 @@ TEST_F(SimulateCommand, FaultsFromTheConfigApply) {
   EXPECT_NE(static_cast<int>(std::stod(at_7s[flags_col])) & 32, 0) << est[700];
 }
 
-TEST_F(SimulateCommand, BoundedMotionModelFromTheConfigMoreThanHalvesTheErrorInModerateMotion) {
+TEST_F(SimulateCommand, BoundedAndAutoMotionModelsMoreThanHalveTheErrorInModerateMotion) {
   // The daemon's own path (config, drivers, sampler on a manual clock) on the 4-sensor board in
-  // moderate motion, three seeds, scored after 15 s as the accuracy benchmark does. Measured:
-  // free 1.013 / 0.891 / 0.987 deg, bounded 0.531 / 0.317 / 0.272 deg (mean 0.964 and 0.374).
-  double free_sum_deg = 0.0, bounded_sum_deg = 0.0;
+  // moderate motion, three seeds, scored after 15 s as the accuracy benchmark does. auto, the
+  // default, follows the bounded filter here: sway never looks like travel. Measured: free
+  // 1.013 / 0.891 / 0.987 deg, bounded 0.531 / 0.317 / 0.272 deg (mean 0.964 and 0.374), auto
+  // the same as bounded.
+  double sum_deg[3] = {0.0, 0.0, 0.0};
+  const char* models[3] = {"free", "bounded", nullptr};  // nullptr: the default
   for (const int seed : {101, 102, 103}) {
-    for (const bool bounded : {false, true}) {
-      const std::string name = std::to_string(seed) + (bounded ? "b" : "f");
-      write_text(path(name + ".yaml"), sim_config_yaml(4, std::string(bounded ? "  motion_model: bounded\n" : "") +
-                                                             "sim:\n  seed: " + std::to_string(seed) + "\n"));
+    for (int m = 0; m < 3; ++m) {
+      const std::string name = std::to_string(seed) + (models[m] != nullptr ? models[m] : "default");
+      write_text(path(name + ".yaml"),
+                 sim_config_yaml(4, (models[m] != nullptr ? std::string("  motion_model: ") + models[m] + "\n" : "") +
+                                        "sim:\n  seed: " + std::to_string(seed) + "\n"));
       const RunResult sim = run("simulate --config " + path(name + ".yaml") + " --duration 60 --motion moderate --output-dir " +
                                 path(name));
       ASSERT_EQ(sim.exit_code, 0) << sim.err;
@@ -150,12 +154,15 @@ TEST_F(SimulateCommand, BoundedMotionModelFromTheConfigMoreThanHalvesTheErrorInM
                                   path(name + "/truth.csv") + " --skip-s 15 --json");
       ASSERT_EQ(score.exit_code, 0) << score.err;
       const double total_deg = nlohmann::json::parse(score.out).at("total_deg").get<double>();
-      std::printf("seed %d, motion model %s: %.3f deg\n", seed, bounded ? "bounded" : "free", total_deg);
-      (bounded ? bounded_sum_deg : free_sum_deg) += total_deg;
+      std::printf("seed %d, motion model %s: %.3f deg\n", seed, models[m] != nullptr ? models[m] : "default (auto)",
+                  total_deg);
+      sum_deg[m] += total_deg;
     }
   }
-  EXPECT_LT(bounded_sum_deg, 0.5 * free_sum_deg);
-  EXPECT_LT(bounded_sum_deg / 3.0, 0.45);
+  EXPECT_LT(sum_deg[1], 0.5 * sum_deg[0]);
+  EXPECT_LT(sum_deg[1] / 3.0, 0.45);
+  EXPECT_LT(sum_deg[2], 0.5 * sum_deg[0]);
+  EXPECT_LT(sum_deg[2] / 3.0, 0.45);
 }
 
 TEST_F(SimulateCommand, SlowLargeMotionStartedAbruptlyKeepsTheAttitude) {
@@ -165,7 +172,9 @@ TEST_F(SimulateCommand, SlowLargeMotionStartedAbruptlyKeepsTheAttitude) {
   // the tilt recovery and the home dip's uncertainty, these runs with config/sim.yaml's sensor
   // errors gave 5.10 / 136.0 / 40.6 deg: a slow turn taken for rest sent seed 102 upside down,
   // and seed 103 kept a heading 30-56 deg off. Measured since, with this config: 3.22 / 2.34 /
-  // 2.35 deg (config/sim.yaml: 3.37 / 2.59 / 2.65).
+  // 2.35 deg (config/sim.yaml: 3.37 / 2.59 / 2.65) under motion_model free; under auto, the
+  // default since 2026-12-21, 3.17 / 2.41 / 3.01 deg (config/sim.yaml: 3.46 / 2.95 / 3.06): it
+  // follows the bounded filter until that takes the motion for travel (after 22-38 s here).
   for (const int seed : {101, 102, 103}) {
     const std::string name = "slow" + std::to_string(seed);
     write_text(path(name + ".yaml"),

@@ -1,12 +1,16 @@
 // Accuracy of the attitude EKF on the 17 BROAD trials (shared/data/broad), scored by the
 // benchmark's own rule (fusion/attitude_error.hpp), with ONE default parameter set.
 //
-//   accuracy_benchmark [--data DIR] [--trial SUBSTRING] [--set NAME=VALUE ...] [--list-params]
+//   accuracy_benchmark [--data DIR] [--trial SUBSTRING] [--motion-model free|bounded|auto]
+//                      [--set NAME=VALUE ...] [--list-params]
 //
 // Prints per-trial total/heading/inclination RMSE, the means over all trials, undisturbed
 // (01–21) and disturbed (24–36), and the filter's cost per sample (ns, timed over the filter
 // loop only, data preloaded). --set overrides a parameter for experiments; the defaults in
-// fusion/attitude_ekf.hpp are what the product ships.
+// fusion/attitude_ekf.hpp are what the product ships. --motion-model is fusion.motion_model's
+// choice, auto by default as in the daemon: the free filter with these parameters and its
+// bounded twin (fusion/motion_switching_ekf.hpp). The resets column counts the output's jumps;
+// under auto the travel column counts the motions the bounded twin took for travel.
 #include <algorithm>
 #include <time.h>
 
@@ -21,6 +25,7 @@
 
 #include "fusion/attitude_ekf.hpp"
 #include "fusion/attitude_error.hpp"
+#include "fusion/motion_switching_ekf.hpp"
 #include "hal/recording/replay_csv.hpp"
 
 namespace {
@@ -98,6 +103,7 @@ struct TrialResult {
   std::size_t samples = 0;
   double filter_s = 0.0;
   std::uint32_t resets = 0;
+  std::uint32_t travel = 0;
   double mag_used_fraction = 0.0;
   double accel_rejected_fraction = 0.0;
   double rest_fraction = 0.0;
@@ -113,7 +119,8 @@ double thread_cpu_s() {
 int usage() {
   std::fprintf(stderr,
                "usage: accuracy_benchmark [--data DIR] [--trial SUBSTRING] [--set NAME=VALUE ...] "
-               "[--mag-corrects-bias 0|1] [--mag-tilt-in-model 0|1] [--bounded-motion 0|1] [--list-params]\n");
+               "[--motion-model free|bounded|auto] [--mag-corrects-bias 0|1] [--mag-tilt-in-model 0|1] "
+               "[--list-params]\n");
   return 2;
 }
 
@@ -123,6 +130,7 @@ int main(int argc, char** argv) {
   std::string data_dir = std::string(IMU_SHARED_DIR) + "/data/broad";
   std::vector<std::string> filters;
   AttitudeEkfParams params;
+  std::string motion_model = "auto";
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--data" && i + 1 < argc) {
@@ -134,8 +142,9 @@ int main(int argc, char** argv) {
       return 0;
     } else if (arg == "--mag-corrects-bias" && i + 1 < argc) {
       params.mag_corrects_bias = std::atoi(argv[++i]) != 0;
-    } else if (arg == "--bounded-motion" && i + 1 < argc) {
-      params.bounded_motion = std::atoi(argv[++i]) != 0;
+    } else if (arg == "--motion-model" && i + 1 < argc) {
+      motion_model = argv[++i];
+      if (motion_model != "free" && motion_model != "bounded" && motion_model != "auto") return usage();
     } else if (arg == "--mag-tilt-in-model" && i + 1 < argc) {
       params.mag_tilt_in_model = std::atoi(argv[++i]) != 0;
     } else if (arg == "--set" && i + 1 < argc) {
@@ -177,8 +186,8 @@ int main(int argc, char** argv) {
   std::vector<TrialResult> results;
   std::vector<imu::fusion::BoardSample> samples;
   std::vector<imu::fusion::Quat> estimates;
-  std::printf("%-46s %8s %8s %8s   %6s %6s %6s %6s\n", "trial", "total", "heading", "incl.", "mag%", "accrj%",
-              "rest%", "resets");
+  std::printf("%-46s %8s %8s %8s   %6s %6s %6s %6s %6s\n", "trial", "total", "heading", "incl.", "mag%", "accrj%",
+              "rest%", "resets", "travel");
   for (const auto& dir : trials) {
     TrialResult res;
     res.name = dir.filename().string();
@@ -202,13 +211,20 @@ int main(int argc, char** argv) {
       }
       const auto truth = imu::hal::read_quaternion_csv((dir / "truth.csv.gz").string());
 
-      AttitudeEkf ekf(params);
+      // fusion.motion_model's filter: one AttitudeEkf, or the switching pair under auto.
+      const bool switching = motion_model == "auto";
+      AttitudeEkf single(motion_model == "bounded" ? imu::fusion::bounded_motion_params(params) : params);
+      imu::fusion::MotionSwitchingEkf pair(params, imu::fusion::MotionSwitchingParams{});
       estimates.resize(samples.size());
       const double c0 = thread_cpu_s();
       std::size_t mag_used = 0, mag_seen = 0, accel_rejected = 0, at_rest = 0;
       for (std::size_t i = 0; i < samples.size(); ++i) {
-        ekf.update(samples[i]);
-        const auto& st = ekf.state();
+        if (switching) {
+          pair.update(samples[i]);
+        } else {
+          single.update(samples[i]);
+        }
+        const auto& st = switching ? pair.followed().state() : single.state();
         estimates[i] = st.q_enu_from_board;
         mag_seen += samples[i].has_mag ? 1u : 0u;
         mag_used += (samples[i].has_mag && st.mag_used) ? 1u : 0u;
@@ -217,7 +233,9 @@ int main(int argc, char** argv) {
       }
       const double c1 = thread_cpu_s();
       const double n_samples = static_cast<double>(std::max<std::size_t>(samples.size(), 1));
-      res.resets = ekf.state().reset_counter;
+      const imu::fusion::AttitudeEstimate end = switching ? pair.estimate() : single.estimate();
+      res.resets = end.reset_counter;
+      res.travel = end.motion_resets;
       res.mag_used_fraction = static_cast<double>(mag_used) / static_cast<double>(std::max<std::size_t>(mag_seen, 1));
       res.accel_rejected_fraction = static_cast<double>(accel_rejected) / n_samples;
       res.rest_fraction = static_cast<double>(at_rest) / n_samples;
@@ -230,9 +248,9 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "%s: %s\n", res.name.c_str(), e.what());
       return 1;
     }
-    std::printf("%-46s %8.3f %8.3f %8.3f   %6.1f %6.1f %6.1f %6u\n", res.name.c_str(), res.rmse.total_deg,
+    std::printf("%-46s %8.3f %8.3f %8.3f   %6.1f %6.1f %6.1f %6u %6u\n", res.name.c_str(), res.rmse.total_deg,
                 res.rmse.heading_deg, res.rmse.inclination_deg, 100.0 * res.mag_used_fraction,
-                100.0 * res.accel_rejected_fraction, 100.0 * res.rest_fraction, res.resets);
+                100.0 * res.accel_rejected_fraction, 100.0 * res.rest_fraction, res.resets, res.travel);
     results.push_back(res);
   }
 

@@ -110,6 +110,19 @@ void BM_BoardEstimatorUpdate(benchmark::State& state) {
 }
 BENCHMARK(BM_BoardEstimatorUpdate)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
 
+// The same under the daemon's default fusion.motion_model, auto: the free filter and its
+// bounded twin both run (fusion/motion_switching_ekf.hpp).
+void BM_BoardEstimatorUpdateAutoMotion(benchmark::State& state) {
+  const int sensors = static_cast<int>(state.range(0));
+  BoardEstimatorParams params = params_for(sensors);
+  params.switch_motion_model = true;
+  BoardEstimator estimator(params);
+  run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
+    benchmark::DoNotOptimize(estimator.update(cycle));
+  });
+}
+BENCHMARK(BM_BoardEstimatorUpdateAutoMotion)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
+
 // The array's share alone (geometry, lever arms, weights, voting, relative biases), on the same
 // input, so that its cost can be told from the EKF's.
 void BM_SensorArrayCombine(benchmark::State& state) {

@@ -2,13 +2,16 @@
 // read by the real drivers and the daemon's sampler with a manual clock, estimated by the
 // daemon's BoardEstimator (tools/imuctl/offline_run.hpp, the code behind `imuctl simulate`).
 //
-//   sim_accuracy_benchmark [--seeds N] [--duration S] [--set NAME=VALUE ...] [--bias DPS]
+//   sim_accuracy_benchmark [--seeds N] [--duration S] [--motion-model free|bounded|auto]
+//                          [--set NAME=VALUE ...] [--bias DPS]
 //                          [--diagnose MOTION SENSORS SEED | --quick MOTION[,MOTION...]]
 //
 // MOTION is a preset (rest, moderate, fast, tumble) or KIND:MAX_RATE_DPS:MAX_ACCEL_MPS2:
 // BANDWIDTH_HZ[:RAMP_S] with KIND one of sim.motion.kind's (e.g. combined:30:1:0.05:40, slow
 // and large as a vehicle's motion; --duration 120 to see it).
-// --set overrides an EKF parameter, or an array one as array.NAME (experiments; the defaults
+// --motion-model replaces the config's fusion.motion_model (default: the config's, auto).
+// --set overrides an EKF parameter (with motion model auto: of the free filter, from which the
+// bounded twin's are derived), or an array one as array.NAME (experiments; the defaults
 // are what ships). --quick prints only the per-seed totals of 1 and 4 sensors for the listed
 // motions; --bias changes the turn-on gyro bias of --quick and --diagnose (default 2.5 dps). --diagnose
 // runs one case and prints each stage (array gyro and accelerometer, ω̇, EKF bias, tilt and
@@ -183,8 +186,11 @@ std::optional<imu::hal::sim::MotionParams> motion_from_spec(const std::string& s
   return m;
 }
 
+std::optional<imu::daemon::MotionModel> g_motion_model;  // --motion-model
+
 Config base_config(int sensors, const std::string& motion, std::uint64_t seed, double turn_on_bias_dps) {
   Config c = imu::daemon::default_config();
+  if (g_motion_model) c.fusion.motion_model = *g_motion_model;
   c.board.kind = imu::daemon::BoardKind::simulated;
   c.board.sensors.resize(static_cast<std::size_t>(sensors));
   c.storage.state_directory = "/nonexistent";  // nothing is loaded or saved
@@ -490,6 +496,15 @@ int main(int argc, char** argv) {
       }
     } else if (a == "--motion-start" && i + 1 < argc) {
       g_motion_start_s = std::atof(argv[++i]);
+    } else if (a == "--motion-model" && i + 1 < argc) {
+      const std::string name = argv[++i];
+      using imu::daemon::MotionModel;
+      for (MotionModel m : {MotionModel::free, MotionModel::bounded, MotionModel::automatic})
+        if (name == imu::daemon::motion_model_name(m)) g_motion_model = m;
+      if (!g_motion_model) {
+        std::fprintf(stderr, "--motion-model %s: expected free, bounded or auto\n", name.c_str());
+        return 2;
+      }
     } else if (a == "--bias" && i + 1 < argc) {
       g_bias_dps = std::atof(argv[++i]);
     } else if (a == "--quick" && i + 1 < argc) {
@@ -500,7 +515,7 @@ int main(int argc, char** argv) {
       diagnose_seed = static_cast<std::uint64_t>(std::atoll(argv[i + 3]));
       i += 3;
     } else {
-      std::fprintf(stderr, "usage: sim_accuracy_benchmark [--seeds N] [--duration S] [--set NAME=VALUE ...] [--bias DPS] [--diagnose MOTION SENSORS SEED | --quick MOTION[,MOTION...]]\n");
+      std::fprintf(stderr, "usage: sim_accuracy_benchmark [--seeds N] [--duration S] [--motion-model free|bounded|auto] [--set NAME=VALUE ...] [--bias DPS] [--diagnose MOTION SENSORS SEED | --quick MOTION[,MOTION...]]\n");
       return 2;
     }
   }

@@ -49,6 +49,10 @@ void print_table(const nlohmann::json& s, bool colour) {
   const std::string motion_model = f.value("motion_model", std::string("free"));
   if (motion_model == "bounded") {
     std::printf("motion model bounded (%u motions forgotten as travel)", f.value("motion_resets", 0u));
+  } else if (motion_model == "auto") {
+    std::printf("motion model auto, following %s (%u switches, %u motions taken for travel)",
+                f.value("motion_followed", std::string("?")).c_str(), f.value("motion_switches", 0u),
+                f.value("motion_resets", 0u));
   } else {
     std::printf("motion model %s", motion_model.c_str());
   }

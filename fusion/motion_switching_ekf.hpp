@@ -1,0 +1,73 @@
+// fusion.motion_model: auto. Two attitude filters on the same samples, one per motion model,
+// and an output that follows the one whose assumption holds.
+//
+// The bounded-motion model (AttitudeEkfParams::bounded_motion) tells sway from tilt by the
+// velocity that sway would build up, which the free model cannot: on the simulated board it
+// more than halves the error in moderate motion. A board that travels breaks its assumption,
+// and there it is worse than the free model (slow, large motion). The bounded filter itself
+// says when that happens: it refuses a velocity or displacement beyond
+// bounded_motion_reset_sigma · σ as travel (motion_resets). Its twin here refuses from
+// travel_sigma σ on (3 σ, below the 8 σ of motion_model: bounded). The simulated sway regimes
+// (10 seeds each, one and four sensors) never reach that, and BROAD's hand-held trials reach it
+// only where the bounded model loses to the free one; every slow-travel regime reaches it
+// within seconds.
+//
+// So the output follows the bounded filter until it refuses a motion, then the free filter,
+// which the travel did not mislead, until travel_hold_s have gone by without another refusal.
+// At each refusal the bounded filter takes over the free one's attitude, bias, covariance and
+// detectors (its velocity and position start afresh), and again when it is followed once more,
+// so that the switch back does not move the output. The switch to the free filter may: it
+// counts in reset_counter.
+//
+// Both filters run on every sample: twice the filter's cost.
+#pragma once
+
+#include <cstdint>
+
+#include "fusion/attitude_ekf.hpp"
+#include "fusion/types.hpp"
+
+namespace imu::fusion {
+
+struct MotionSwitchingParams {
+  double travel_sigma = 3.0;    // the bounded twin's bounded_motion_reset_sigma
+  double travel_hold_s = 60.0;  // after the last refusal, follow the free filter this long
+};
+
+// The bounded-motion twin of a free filter's parameters, as motion_model: bounded runs it: the
+// same sensors and noise, the velocity model on, and the field kept out of the bias. The
+// field's heading error follows the tilt, which the bounded model finds slowly, and would feed
+// the bias (simulated board, moderate motion, 10 seeds: 1.007° with it, 0.546° without).
+AttitudeEkfParams bounded_motion_params(AttitudeEkfParams free);
+
+class MotionSwitchingEkf {
+ public:
+  MotionSwitchingEkf(const AttitudeEkfParams& free, const MotionSwitchingParams& params);
+
+  void reset();
+  void update(const BoardSample& sample);
+
+  // The followed filter's estimate, with the pair's own reset counter and switch count.
+  AttitudeEstimate estimate() const;
+  const AttitudeEkf& followed() const { return following_bounded_ ? bounded_ : free_; }
+  const AttitudeEkf& free_filter() const { return free_; }
+  const AttitudeEkf& bounded_filter() const { return bounded_; }
+  bool following_bounded() const { return following_bounded_; }
+
+ private:
+  MotionSwitchingParams params_;
+  AttitudeEkf free_;
+  AttitudeEkf bounded_;
+  bool following_bounded_ = true;
+  double since_travel_s_ = 0.0;           // since the bounded filter last refused a motion
+  std::uint32_t seen_motion_resets_ = 0;  // its refusals already acted on
+  std::uint32_t switches_ = 0;
+  // The output's reset counter: the followed filter's own increments, plus each switch to free.
+  std::uint32_t reset_counter_ = 0;
+  std::uint32_t seen_free_resets_ = 0;
+  std::uint32_t seen_bounded_resets_ = 0;
+  double last_t_s_ = 0.0;
+  bool has_time_ = false;
+};
+
+}  // namespace imu::fusion
