@@ -45,7 +45,6 @@ class BoardEstimator {
   const SensorArray& array() const { return array_; }
   // The filter the output comes from (with motion model switching, the one followed now).
   const AttitudeEkf& ekf() const { return params_.switch_motion_model ? switching_.followed() : ekf_; }
-  const MotionSwitchingEkf* motion_switching() const { return params_.switch_motion_model ? &switching_ : nullptr; }
   int sensor_count() const { return sensor_count_; }
   // Sensor k's total gyro bias in its own axes: its calibrated bias, the array's relative
   // bias and the EKF's common-mode bias.

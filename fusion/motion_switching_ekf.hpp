@@ -50,8 +50,6 @@ class MotionSwitchingEkf {
   // The followed filter's estimate, with the pair's own reset counter and switch count.
   AttitudeEstimate estimate() const;
   const AttitudeEkf& followed() const { return following_bounded_ ? bounded_ : free_; }
-  const AttitudeEkf& free_filter() const { return free_; }
-  const AttitudeEkf& bounded_filter() const { return bounded_; }
   bool following_bounded() const { return following_bounded_; }
 
  private:

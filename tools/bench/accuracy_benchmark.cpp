@@ -9,7 +9,8 @@
 // loop only, data preloaded). --set overrides a parameter for experiments; the defaults in
 // fusion/attitude_ekf.hpp are what the product ships. --motion-model is fusion.motion_model's
 // choice, auto by default as in the daemon: the free filter with these parameters and its
-// bounded twin (fusion/motion_switching_ekf.hpp). The resets column counts the output's jumps;
+// bounded twin (fusion/motion_switching_ekf.hpp; --set travel_sigma=, travel_hold_s= for its
+// switching). The resets column counts the output's jumps;
 // under auto the travel column counts the motions the bounded twin took for travel.
 #include <algorithm>
 #include <time.h>
@@ -131,6 +132,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> filters;
   AttitudeEkfParams params;
   std::string motion_model = "auto";
+  imu::fusion::MotionSwitchingParams switching_params;  // --set travel_sigma=, travel_hold_s=
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--data" && i + 1 < argc) {
@@ -153,6 +155,11 @@ int main(int argc, char** argv) {
       if (eq == std::string::npos) return usage();
       const std::string key = kv.substr(0, eq);
       bool found = false;
+      if (key == "travel_sigma" || key == "travel_hold_s") {
+        (key == "travel_sigma" ? switching_params.travel_sigma : switching_params.travel_hold_s) =
+            std::strtod(kv.c_str() + eq + 1, nullptr);
+        found = true;
+      }
       for (const auto& p : kParams) {
         if (key == p.name) {
           params.*p.member = std::strtod(kv.c_str() + eq + 1, nullptr);
@@ -214,7 +221,7 @@ int main(int argc, char** argv) {
       // fusion.motion_model's filter: one AttitudeEkf, or the switching pair under auto.
       const bool switching = motion_model == "auto";
       AttitudeEkf single(motion_model == "bounded" ? imu::fusion::bounded_motion_params(params) : params);
-      imu::fusion::MotionSwitchingEkf pair(params, imu::fusion::MotionSwitchingParams{});
+      imu::fusion::MotionSwitchingEkf pair(params, switching_params);
       estimates.resize(samples.size());
       const double c0 = thread_cpu_s();
       std::size_t mag_used = 0, mag_seen = 0, accel_rejected = 0, at_rest = 0;

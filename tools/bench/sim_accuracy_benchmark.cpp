@@ -11,7 +11,8 @@
 // and large as a vehicle's motion; --duration 120 to see it).
 // --motion-model replaces the config's fusion.motion_model (default: the config's, auto).
 // --set overrides an EKF parameter (with motion model auto: of the free filter, from which the
-// bounded twin's are derived), or an array one as array.NAME (experiments; the defaults
+// bounded twin's are derived), auto's travel_sigma or travel_hold_s, or an array one as
+// array.NAME (experiments; the defaults
 // are what ships). --quick prints only the per-seed totals of 1 and 4 sensors for the listed
 // motions; --bias changes the turn-on gyro bias of --quick and --diagnose (default 2.5 dps). --diagnose
 // runs one case and prints each stage (array gyro and accelerometer, ω̇, EKF bias, tilt and
@@ -148,9 +149,21 @@ constexpr NamedArrayParam kArrayParams[] = {
 };
 std::vector<std::pair<const NamedArrayParam*, double>> g_array_overrides;
 
+// --set travel_sigma=S / travel_hold_s=S: motion_model auto's switching (fusion.travel_*).
+struct NamedSwitchingParam {
+  const char* name;
+  double imu::fusion::MotionSwitchingParams::*member;
+};
+constexpr NamedSwitchingParam kSwitchingParams[] = {
+    {"travel_sigma", &imu::fusion::MotionSwitchingParams::travel_sigma},
+    {"travel_hold_s", &imu::fusion::MotionSwitchingParams::travel_hold_s},
+};
+std::vector<std::pair<const NamedSwitchingParam*, double>> g_switching_overrides;
+
 void tune(imu::fusion::BoardEstimatorParams& p) {
   for (const auto& [param, value] : g_overrides) p.ekf.*(param->member) = value;
   for (const auto& [param, value] : g_array_overrides) param->apply(p.array, value);
+  for (const auto& [param, value] : g_switching_overrides) p.motion_switching.*(param->member) = value;
   for (const auto& [param, value] : g_switch_overrides) p.ekf.*(param->member) = value;
 }
 
@@ -487,6 +500,12 @@ int main(int argc, char** argv) {
       for (const auto& p : kArrayParams) {
         if (key == p.name) {
           g_array_overrides.emplace_back(&p, value);
+          found = true;
+        }
+      }
+      for (const auto& p : kSwitchingParams) {
+        if (key == p.name) {
+          g_switching_overrides.emplace_back(&p, value);
           found = true;
         }
       }
