@@ -3,9 +3,10 @@
 namespace imu::fusion {
 
 BoardEstimator::BoardEstimator(const BoardEstimatorParams& params)
-    : params_(params), sensor_count_(params.array.sensor_count), array_(params.array),
-      ekf_(params.ekf),
-      switching_(params.ekf, params.motion_switching) {}
+    : params_(params),
+      sensor_count_(params.array.sensor_count),
+      array_(params.array),
+      ekf_(params.ekf, params.switch_motion_model, params.motion_switching) {}
 
 void BoardEstimator::set_calibration(int sensor, const SensorCalibration& calibration) {
   if (sensor < 0 || sensor >= sensor_count_) return;
@@ -17,14 +18,9 @@ const AttitudeEstimate& BoardEstimator::update(std::span<const ImuSample> raw_sa
   for (std::size_t k = 0; k < n; ++k) calibrated_[k] = apply_calibration(calibrations_[k], raw_samples[k]);
   for (std::size_t k = n; k < static_cast<std::size_t>(sensor_count_); ++k) calibrated_[k] = ImuSample{};
   board_sample_ = array_.combine(std::span<const ImuSample>(calibrated_.data(), static_cast<std::size_t>(sensor_count_)));
+  ekf_.update(board_sample_);
   const std::uint32_t resets_before = estimate_.reset_counter;
-  if (params_.switch_motion_model) {
-    switching_.update(board_sample_);
-    estimate_ = switching_.estimate();
-  } else {
-    ekf_.update(board_sample_);
-    estimate_ = ekf_.estimate();
-  }
+  estimate_ = ekf_.estimate();
   estimate_.reset_counter += filter_resets_;
   // The counter never goes backwards, whatever the filter's own bookkeeping does.
   if (estimate_.reset_counter < resets_before) estimate_.reset_counter = resets_before;
@@ -33,14 +29,9 @@ const AttitudeEstimate& BoardEstimator::update(std::span<const ImuSample> raw_sa
 
 void BoardEstimator::reset_filter() {
   const std::uint32_t before = estimate_.reset_counter;
+  ekf_.reset();
   ++filter_resets_;
-  if (params_.switch_motion_model) {
-    switching_.reset();
-    estimate_ = switching_.estimate();
-  } else {
-    ekf_.reset();
-    estimate_ = ekf_.estimate();
-  }
+  estimate_ = ekf_.estimate();
   estimate_.reset_counter = std::max(before + 1, estimate_.reset_counter + filter_resets_);
 }
 

@@ -44,7 +44,7 @@ class BoardEstimator {
   const BoardSample& board_sample() const { return board_sample_; }
   const SensorArray& array() const { return array_; }
   // The filter the output comes from (with motion model switching, the one followed now).
-  const AttitudeEkf& ekf() const { return params_.switch_motion_model ? switching_.followed() : ekf_; }
+  const AttitudeEkf& ekf() const { return ekf_.followed(); }
   int sensor_count() const { return sensor_count_; }
   // Sensor k's total gyro bias in its own axes: its calibrated bias, the array's relative
   // bias and the EKF's common-mode bias.
@@ -56,8 +56,7 @@ class BoardEstimator {
   std::array<SensorCalibration, kMaxSensors> calibrations_{};
   std::array<ImuSample, kMaxSensors> calibrated_{};
   SensorArray array_;
-  AttitudeEkf ekf_;                // one motion model: the filter
-  MotionSwitchingEkf switching_;   // switch_motion_model: the pair (ekf_ idles)
+  MotionModelEkf ekf_;
   BoardSample board_sample_{};
   AttitudeEstimate estimate_{};
   std::uint32_t filter_resets_ = 0;  // reset_filter() calls, added to the EKF's own count

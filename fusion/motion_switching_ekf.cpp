@@ -26,20 +26,13 @@ void MotionSwitchingEkf::reset() {
   bounded_.reset();
   if (!following_bounded_) ++switches_;
   following_bounded_ = true;
-  since_travel_s_ = 0.0;
   seen_motion_resets_ = bounded_.state().motion_resets;
   seen_free_resets_ = free_.state().reset_counter;
   seen_bounded_resets_ = bounded_.state().reset_counter;
   ++reset_counter_;
-  has_time_ = false;
 }
 
 void MotionSwitchingEkf::update(const BoardSample& sample) {
-  const double dt = has_time_ ? sample.t_s - last_t_s_ : 0.0;
-  if (dt > 0.0 || !has_time_) {
-    last_t_s_ = sample.t_s;
-    has_time_ = true;
-  }
   free_.update(sample);
   bounded_.update(sample);
   // The followed filter's own jumps (initialisation, recovery, a new field) are the output's.
@@ -49,18 +42,19 @@ void MotionSwitchingEkf::update(const BoardSample& sample) {
   seen_free_resets_ = free_resets;
   seen_bounded_resets_ = bounded_resets;
 
-  if (dt > 0.0) since_travel_s_ += dt;
+  // The free filter keeps the sample clock (it advances only with the samples' timestamps).
+  const double t_s = free_.state().t_s;
   if (bounded_.state().motion_resets != seen_motion_resets_) {
     // Travel: the bounded filter's attitude has been pulled by a motion its model refuses.
     seen_motion_resets_ = bounded_.state().motion_resets;
     bounded_.take_over_from(free_);
-    since_travel_s_ = 0.0;
+    travel_t_s_ = t_s;
     if (following_bounded_) {
       following_bounded_ = false;
       ++switches_;
       ++reset_counter_;
     }
-  } else if (!following_bounded_ && since_travel_s_ >= params_.travel_hold_s) {
+  } else if (!following_bounded_ && t_s - travel_t_s_ >= params_.travel_hold_s) {
     // Sway for long enough: the bounded filter again, from the free one's attitude, so that
     // the output does not move.
     bounded_.take_over_from(free_);

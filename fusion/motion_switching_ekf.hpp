@@ -57,15 +57,45 @@ class MotionSwitchingEkf {
   AttitudeEkf free_;
   AttitudeEkf bounded_;
   bool following_bounded_ = true;
-  double since_travel_s_ = 0.0;           // since the bounded filter last refused a motion
+  double travel_t_s_ = 0.0;               // sample time of the bounded filter's last refusal
   std::uint32_t seen_motion_resets_ = 0;  // its refusals already acted on
   std::uint32_t switches_ = 0;
   // The output's reset counter: the followed filter's own increments, plus each switch to free.
   std::uint32_t reset_counter_ = 0;
   std::uint32_t seen_free_resets_ = 0;
   std::uint32_t seen_bounded_resets_ = 0;
-  double last_t_s_ = 0.0;
-  bool has_time_ = false;
+};
+
+// The attitude filter that fusion.motion_model names: one AttitudeEkf (free, or bounded with
+// bounded_motion_params already applied to `ekf`), or, with switch_motion_model, the pair above
+// with `ekf` as the free filter's. BoardEstimator and the BROAD benchmark run it.
+class MotionModelEkf {
+ public:
+  MotionModelEkf(const AttitudeEkfParams& ekf, bool switch_motion_model, const MotionSwitchingParams& switching)
+      : switching_(switch_motion_model), single_(ekf), pair_(ekf, switching) {}
+
+  void reset() {
+    if (switching_) {
+      pair_.reset();
+    } else {
+      single_.reset();
+    }
+  }
+  void update(const BoardSample& sample) {
+    if (switching_) {
+      pair_.update(sample);
+    } else {
+      single_.update(sample);
+    }
+  }
+  AttitudeEstimate estimate() const { return switching_ ? pair_.estimate() : single_.estimate(); }
+  // The filter the output comes from (with switching, the one followed now).
+  const AttitudeEkf& followed() const { return switching_ ? pair_.followed() : single_; }
+
+ private:
+  bool switching_;
+  AttitudeEkf single_;       // one motion model
+  MotionSwitchingEkf pair_;  // switch_motion_model (single_ idles)
 };
 
 }  // namespace imu::fusion

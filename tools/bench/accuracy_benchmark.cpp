@@ -218,20 +218,15 @@ int main(int argc, char** argv) {
       }
       const auto truth = imu::hal::read_quaternion_csv((dir / "truth.csv.gz").string());
 
-      // fusion.motion_model's filter: one AttitudeEkf, or the switching pair under auto.
-      const bool switching = motion_model == "auto";
-      AttitudeEkf single(motion_model == "bounded" ? imu::fusion::bounded_motion_params(params) : params);
-      imu::fusion::MotionSwitchingEkf pair(params, switching_params);
+      // fusion.motion_model's filter, as BoardEstimator runs it.
+      imu::fusion::MotionModelEkf filter(motion_model == "bounded" ? imu::fusion::bounded_motion_params(params) : params,
+                                         motion_model == "auto", switching_params);
       estimates.resize(samples.size());
       const double c0 = thread_cpu_s();
       std::size_t mag_used = 0, mag_seen = 0, accel_rejected = 0, at_rest = 0;
       for (std::size_t i = 0; i < samples.size(); ++i) {
-        if (switching) {
-          pair.update(samples[i]);
-        } else {
-          single.update(samples[i]);
-        }
-        const auto& st = switching ? pair.followed().state() : single.state();
+        filter.update(samples[i]);
+        const auto& st = filter.followed().state();
         estimates[i] = st.q_enu_from_board;
         mag_seen += samples[i].has_mag ? 1u : 0u;
         mag_used += (samples[i].has_mag && st.mag_used) ? 1u : 0u;
@@ -240,7 +235,7 @@ int main(int argc, char** argv) {
       }
       const double c1 = thread_cpu_s();
       const double n_samples = static_cast<double>(std::max<std::size_t>(samples.size(), 1));
-      const imu::fusion::AttitudeEstimate end = switching ? pair.estimate() : single.estimate();
+      const imu::fusion::AttitudeEstimate end = filter.estimate();
       res.resets = end.reset_counter;
       res.travel = end.motion_resets;
       res.mag_used_fraction = static_cast<double>(mag_used) / static_cast<double>(std::max<std::size_t>(mag_seen, 1));
