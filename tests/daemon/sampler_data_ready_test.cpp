@@ -94,29 +94,56 @@ class DataReadyRig {
   std::unique_ptr<Sampler> sampler_;
 };
 
+// How many timer fallbacks a gap between edges can legitimately cause. The sampler waits for
+// an edge until 1.5 periods after the last one it woke for (which came no earlier than that
+// edge), and after a fallback until one more period past the previous wait: so a gap of G
+// allows none if G <= 1.5 periods, else 1 + (G - 1.5 periods) / period.
+int fallbacks_allowed_by(std::chrono::steady_clock::duration gap, std::chrono::nanoseconds period) {
+  const auto wait = period + period / 2;
+  if (gap <= wait) return 0;
+  return 1 + static_cast<int>((gap - wait) / period);
+}
+
 TEST(SamplerDataReady, EdgesPaceTheLoopNotTheTimer) {
   // Edges at 80 Hz while the configured rate is 100 Hz: one cycle per edge, so about 80 a
-  // second instead of the timer's 100.
+  // second instead of the timer's 100. The test thread's own sleeps overshoot on a loaded
+  // machine (sanitizers, ctest -j2), so the timer's share is bounded by the gaps this run
+  // really had, measured, instead of by the nominal 12.5 ms.
+  using Clock = std::chrono::steady_clock;
+  constexpr std::chrono::nanoseconds kPeriod = 10ms;  // rate_hz 100
   ThreadedEdgeLine line;
   DataReadyRig rig(&line);
-  rig.sampler().start();
   constexpr int kEdges = 80;
   int records = 0;
+  int fallbacks_allowed = 0;
+  int late_gaps = 0;
+  auto last_edge = Clock::now();
+  rig.sampler().start();
   for (int i = 0; i < kEdges; ++i) {
     std::this_thread::sleep_for(12500us);
+    const auto now = Clock::now();
     line.pulse();
+    fallbacks_allowed += fallbacks_allowed_by(now - last_edge, kPeriod);
+    late_gaps += (now - last_edge > kPeriod + kPeriod / 2) ? 1 : 0;
+    last_edge = now;
     records += rig.drain();
   }
-  std::this_thread::sleep_for(5ms);
+  // Let the sampler take every edge before stopping it (bounded: 5 s).
+  for (int i = 0; i < 5000; ++i) {
+    if (rig.sampler().progress() - rig.sampler().missed_data_ready_edges() >= kEdges) break;
+    std::this_thread::sleep_for(1ms);
+  }
   rig.sampler().stop();
+  fallbacks_allowed += fallbacks_allowed_by(Clock::now() - last_edge, kPeriod);
   records += rig.drain();
   const auto missed = static_cast<int>(rig.sampler().missed_data_ready_edges());
   const auto cycles = static_cast<int>(rig.sampler().progress());
-  // Every cycle is either an edge's or a timer fallback; the edges were all taken.
-  EXPECT_GE(cycles - missed, kEdges - 2) << "cycles " << cycles << ", missed " << missed;
-  EXPECT_LE(cycles - missed, kEdges + 1);
-  // A 12.5 ms edge period is inside the 15 ms wait: the timer took over rarely, if at all.
-  EXPECT_LE(missed, kEdges / 4) << "cycles " << cycles;
+  // Every cycle is either an edge's or a timer fallback, and each edge made exactly one.
+  EXPECT_EQ(cycles - missed, kEdges) << "cycles " << cycles << ", missed " << missed;
+  // The timer took over only where an edge really came later than the wait: never while the
+  // edges were on time, at most once per period of lateness when they were not.
+  EXPECT_LE(missed, fallbacks_allowed) << "cycles " << cycles << ", " << late_gaps << " of " << kEdges
+                                       << " edge gaps longer than 15 ms";
   EXPECT_GE(records, cycles - 2);  // nothing lost on the way to the publisher
 }
 
