@@ -635,34 +635,28 @@ bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt,
   // 2σ_v²/(τ·dt); the accelerometer's own noise, and the centripetal jitter of a turning
   // hand-held body (accel_rate_std), on top. Predicted 0; h = f_xy + v/τ + ω0²·p.
   const double tau = params_.bounded_velocity_corr_s;
-  Eigen::Matrix<double, 2, kEkfStates> H = Eigen::Matrix<double, 2, kEkfStates>::Zero();
-  H.leftCols<3>() = F;
-  H(0, 6) = 1.0 / tau;
-  H(1, 7) = 1.0 / tau;
-  double w0sq = 0.0;
-  if (with_position) {
-    w0sq = sigma * sigma / (params_.bounded_position_std_m * params_.bounded_position_std_m);
-    H(0, 8) = w0sq;
-    H(1, 9) = w0sq;
-  }
+  const double w0sq =
+      with_position ? sigma * sigma / (params_.bounded_position_std_m * params_.bounded_position_std_m) : 0.0;
   const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_norm_radps * params_.gravity_mps2;
   const double r = 2.0 * sigma * sigma / (tau * dt) + var + rate_std * rate_std;
   const Eigen::Vector2d h = Eigen::Vector2d(f.x(), f.y()) + s.velocity_xy_mps / tau + w0sq * s.position_xy_m;
-  apply_bounded_motion_update(H, -h, r);
-  if (s.at_rest) {  // zero-velocity update
-    Eigen::Matrix<double, 2, kEkfStates> H_rest = Eigen::Matrix<double, 2, kEkfStates>::Zero();
-    H_rest(0, 6) = 1.0;
-    H_rest(1, 7) = 1.0;
+  apply_bounded_motion_update(F, 1.0 / tau, w0sq, -h, r);  // H = [F, 0, I2/τ, ω0²·I2]
+  if (s.at_rest) {  // zero-velocity update: H = [0, 0, I2, 0]
     const double r_rest = params_.rest_velocity_std_mps * params_.rest_velocity_std_mps;
-    apply_bounded_motion_update(H_rest, -s.velocity_xy_mps, r_rest);
+    apply_bounded_motion_update(Eigen::Matrix<double, 2, 3>::Zero(), 1.0, 0.0, -s.velocity_xy_mps, r_rest);
   }
   return true;
 }
 
-void AttitudeEkf::apply_bounded_motion_update(const Eigen::Matrix<double, 2, kEkfStates>& H,
-                                              const Eigen::Vector2d& nu, double noise_var) {
-  const Eigen::Matrix<double, kEkfStates, 2> PHt = state_.P * H.transpose();
-  Eigen::Matrix2d S = H * PHt;
+void AttitudeEkf::apply_bounded_motion_update(const Eigen::Matrix<double, 2, 3>& H_attitude, double h_velocity,
+                                              double h_position, const Eigen::Vector2d& nu, double noise_var) {
+  const EkfMat& P = state_.P;
+  Eigen::Matrix<double, kEkfStates, 2> PHt = h_velocity * P.middleCols<2>(6);
+  PHt.noalias() += P.leftCols<3>() * H_attitude.transpose();
+  if (h_position != 0.0) PHt += h_position * P.middleCols<2>(8);
+  Eigen::Matrix2d S = h_velocity * PHt.middleRows<2>(6);
+  S.noalias() += H_attitude * PHt.topRows<3>();
+  if (h_position != 0.0) S += h_position * PHt.middleRows<2>(8);
   S(0, 0) += noise_var;
   S(1, 1) += noise_var;
   S(0, 1) = S(1, 0) = 0.5 * (S(0, 1) + S(1, 0));

@@ -511,9 +511,12 @@ class AttitudeEkf {
   // States in use. The position's rows of P stay zero when it is not tracked, and the updates
   // skip them (the cost of a free update).
   int used_states() const { return tracks_position() ? kEkfStates : kEkfStates - 2; }
-  // A 2-row update of the bounded-motion model (gated as the accelerometer's).
-  void apply_bounded_motion_update(const Eigen::Matrix<double, 2, kEkfStates>& H, const Eigen::Vector2d& nu,
-                                   double noise_var);
+  // A 2-row update of the bounded-motion model (gated as the accelerometer's), for the only
+  // shape its measurements have: H = [H_attitude, 0 (bias), h_velocity·I2, h_position·I2].
+  // P·Hᵀ is assembled from the columns H selects: a dense 10×10 by 10×2 product is a GEMM
+  // call in Eigen and cost half of the update.
+  void apply_bounded_motion_update(const Eigen::Matrix<double, 2, 3>& H_attitude, double h_velocity,
+                                   double h_position, const Eigen::Vector2d& nu, double noise_var);
   // The end of a 2-row update from P·Hᵀ and S = H·P·Hᵀ + R: the innovation gate (χ², Huber-like,
   // counted in accel_rejected), the gain, P, the physical bias bound and the correction.
   void gated_update(const Eigen::Matrix<double, kEkfStates, 2>& PHt, const Eigen::Matrix2d& S,
