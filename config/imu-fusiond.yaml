@@ -240,15 +240,27 @@ fusion:
     mag_tolerance_uT: 15
     # The fusion's vote: this many consecutive bit-identical gyroscope (or accelerometer) samples
     # = that channel is stuck and left out. (Separately the sampler fails a chip whose 14 data
-    # bytes read the same 4 times running: frozen registers.) Default: 10. Allowed: 2 to 10000.
+    # bytes read the same frozen_read_limit times running.) Default: 10. Allowed: 2 to 10000.
     stuck_sample_count: 10
     # Consecutive failed bus transfers before a sensor is declared failed. Default: 3. Allowed: 1
     # to 1000.
     error_limit: 3
+    # This many consecutive reads returning the very same 14 data bytes = the chip's registers are
+    # frozen: it is failed and re-initialised (reset), not resumed. Noise makes two equal bursts
+    # practically impossible at the chip's 1 kHz output; 4 = within 50 ms at 100 Hz. Default: 4.
+    # Allowed: 2 to 1000.
+    frozen_read_limit: 4
     # A failed sensor is re-initialised after this long, then after twice as long each time it
-    # fails again, up to 30 s; also the first back-off of the multiplexer's RESET. Unit: s.
+    # fails again, up to retry_max_s; also the first back-off of the multiplexer's RESET. Unit: s.
     # Default: 1. Allowed: > 0 and <= 3600.
     retry_period_s: 1
+    # The longest wait between re-initialisations of a failed sensor (and between RESETs of a hung
+    # multiplexer); at least retry_period_s. Unit: s. Default: 30. Allowed: > 0 and <= 86400.
+    retry_max_s: 30
+    # A sensor that fails again sooner than this after coming back (a flapping connector) keeps
+    # doubling its wait; one that stayed up this long starts again from retry_period_s. Unit: s.
+    # Default: 10. Allowed: 0 to 86400.
+    retry_stable_s: 10
     # How long an excluded sensor must agree with the others before it is fused again. Unit: s.
     # Default: 1. Allowed: 0 to 3600.
     recovery_time_s: 1

@@ -1414,15 +1414,28 @@ void describe_fusion(V& v, FusionConfig& f) {
               v.integer({"stuck_sample_count", "", "The fusion's vote: this many consecutive bit-identical "
                                                    "gyroscope (or accelerometer) samples = that channel is stuck and "
                                                    "left out. (Separately the sampler fails a chip whose 14 data "
-                                                   "bytes read the same 4 times running: frozen registers.)"},
+                                                   "bytes read the same frozen_read_limit times running.)"},
                         d.stuck_sample_count, IntLimits{2, 10000}, IntStyle::decimal);
               v.integer({"error_limit", "", "Consecutive failed bus transfers before a sensor is declared failed."},
                         d.error_limit, IntLimits{1, 1000}, IntStyle::decimal);
+              v.integer({"frozen_read_limit", "", "This many consecutive reads returning the very same 14 data bytes "
+                                                  "= the chip's registers are frozen: it is failed and re-initialised "
+                                                  "(reset), not resumed. Noise makes two equal bursts practically "
+                                                  "impossible at the chip's 1 kHz output; 4 = within 50 ms at 100 "
+                                                  "Hz."},
+                        d.frozen_read_limit, IntLimits{2, 1000}, IntStyle::decimal);
               v.real({"retry_period_s", "s", "A failed sensor is re-initialised after this long, then after twice as "
-                                             "long each time it fails again, up to 30 s; also the first back-off "
-                                             "of the multiplexer's RESET."},
+                                             "long each time it fails again, up to retry_max_s; also the first "
+                                             "back-off of the multiplexer's RESET."},
                      d.retry_period_s,
                      positive(3600.0));
+              v.real({"retry_max_s", "s", "The longest wait between re-initialisations of a failed sensor (and "
+                                          "between RESETs of a hung multiplexer); at least retry_period_s."},
+                     d.retry_max_s, positive(86400.0));
+              v.real({"retry_stable_s", "s", "A sensor that fails again sooner than this after coming back (a "
+                                             "flapping connector) keeps doubling its wait; one that stayed up this "
+                                             "long starts again from retry_period_s."},
+                     d.retry_stable_s, closed(0.0, 86400.0));
               v.real({"recovery_time_s", "s", "How long an excluded sensor must agree with the others before it is "
                                               "fused again."},
                      d.recovery_time_s, closed(0.0, 3600.0));
@@ -1721,6 +1734,12 @@ void check_relations(const Config& c, const Locator& at) {
                                       "apart by address alone, allowed: 0x68, 0x69");
     }
   }
+  const FaultDetectionConfig& fd = c.fusion.fault_detection;
+  if (fd.retry_max_s < fd.retry_period_s)
+    at.fail("fusion.fault_detection.retry_max_s", format_real(fd.retry_max_s) +
+                                                      " is below fusion.fault_detection.retry_period_s (" +
+                                                      format_real(fd.retry_period_s) + "); allowed: " +
+                                                      format_real(fd.retry_period_s) + " to 86400");
   if (c.sampler.publisher_priority > 0 && c.sampler.realtime_priority > 0 &&
       c.sampler.publisher_priority >= c.sampler.realtime_priority)
     at.fail("sampler.publisher_priority", std::to_string(c.sampler.publisher_priority) +

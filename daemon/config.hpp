@@ -126,7 +126,10 @@ struct FaultDetectionConfig {
   double mag_tolerance_uT = 15.0;
   int stuck_sample_count = 10;         // this many bit-identical gyro+accel samples = stuck
   int error_limit = 3;                 // consecutive failed transfers before a sensor is failed
-  double retry_period_s = 1.0;         // how often a failed sensor is re-initialised
+  int frozen_read_limit = 4;           // identical 14-byte bursts in a row = frozen registers
+  double retry_period_s = 1.0;         // first re-initialisation of a failed sensor
+  double retry_max_s = 30.0;           // the doubling back-off stops here
+  double retry_stable_s = 10.0;        // back this long = not flapping: back-off starts over
   double recovery_time_s = 1.0;        // consistent this long before an excluded sensor is fused again
 };
 

@@ -154,7 +154,7 @@ void Sampler::run_one_cycle(double wake_s, double deadline_s) {
     fusion::ImuSample& sample = samples_[ku];
     // Frozen registers still read "successfully": the same bytes over and over.
     const bool frozen = !reading.error && reading.status.data_valid &&
-                        reader_.device(k).consecutive_stale_reads() >= static_cast<std::uint32_t>(options_.stale_limit);
+                        reader_.device(k).consecutive_stale_reads() >= static_cast<std::uint32_t>(options_.frozen_read_limit);
     const bool good = !reading.error && reading.status.data_valid && !frozen;
     if (good) {
       h.consecutive_failures = 0;
@@ -197,7 +197,7 @@ SamplerEvents Sampler::events() const {
 
 void Sampler::mark_failed(SensorHealthState& h, double now_s, bool frozen) {
   // Failing again soon after coming back (a flapping connector): wait longer this time.
-  if (now_s - h.ok_since_s < options_.stable_s) {
+  if (now_s - h.ok_since_s < options_.retry_stable_s) {
     h.retry_interval_s = std::min(2.0 * h.retry_interval_s, options_.retry_max_s);
   } else {
     h.retry_interval_s = options_.retry_period_s;
@@ -265,7 +265,7 @@ void Sampler::update_sensor_health(double now_s) {
     const double after_s = clock_.now_s();
     if (recovered) {
       // Back on the bus; the array's probation (agreement for readmit_s) decides when it is
-      // fused again, and a frozen chip that is still frozen fails again within stale_limit.
+      // fused again, and a frozen chip that is still frozen fails again within frozen_read_limit.
       h.state = SensorState::ok;
       h.consecutive_failures = 0;
       h.needs_reset = false;

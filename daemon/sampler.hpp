@@ -29,12 +29,12 @@ struct SamplerOptions {
   // Consecutive reads returning the very same 14 bytes before a sensor is failed as frozen
   // (at a 1 kHz output rate, noise makes two equal bursts practically impossible): 4 cycles
   // mark it within 50 ms at 100 Hz. A frozen sensor is re-initialised (reset), not resumed.
-  int stale_limit = 4;
+  int frozen_read_limit = 4;
   double retry_period_s = 1.0;    // first retry of a failed sensor; doubles up to retry_max_s
   double retry_max_s = 30.0;
   // A sensor that fails again within this time of coming back keeps its longer retry
   // interval (a flapping connector backs off); ok this long, it starts from retry_period_s.
-  double stable_s = 10.0;
+  double retry_stable_s = 10.0;
   hal::GpioEdgeInput* data_ready = nullptr;  // wake on its edges instead of the timer
   // Ring the publisher's doorbell after every record (sampler.publisher_wake: every_cycle)
   // instead of only when it is parked waiting for one (paced): HandoffDoorbell's mode.

@@ -75,6 +75,20 @@ hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz, 
   return chip;
 }
 
+SamplerOptions sampler_options_from_config(const Config& config) {
+  SamplerOptions options;
+  options.rate_hz = config.fusion.rate_hz;
+  options.realtime = {config.sampler.realtime_priority, config.sampler.lock_memory, config.sampler.cpu};
+  const FaultDetectionConfig& fd = config.fusion.fault_detection;
+  options.error_limit = fd.error_limit;
+  options.frozen_read_limit = fd.frozen_read_limit;
+  options.retry_period_s = fd.retry_period_s;
+  options.retry_max_s = fd.retry_max_s;
+  options.retry_stable_s = fd.retry_stable_s;
+  options.ring_every_cycle = config.sampler.publisher_wake == PublisherWake::every_cycle;
+  return options;
+}
+
 fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) {
   fusion::BoardEstimatorParams p;
   const auto& f = config.fusion;
@@ -187,13 +201,8 @@ Service::Service(Config config) : config_(std::move(config)) {
   build_board();
   estimator_ = std::make_unique<fusion::BoardEstimator>(estimator_params_from_config(config_));
   load_calibration();
-  SamplerOptions options;
-  options.rate_hz = config_.fusion.rate_hz;
-  options.realtime = {config_.sampler.realtime_priority, config_.sampler.lock_memory, config_.sampler.cpu};
-  options.error_limit = config_.fusion.fault_detection.error_limit;
-  options.retry_period_s = config_.fusion.fault_detection.retry_period_s;
+  SamplerOptions options = sampler_options_from_config(config_);
   options.data_ready = config_.sampler.data_ready_mode ? data_ready_.get() : nullptr;
-  options.ring_every_cycle = config_.sampler.publisher_wake == PublisherWake::every_cycle;
   sampler_ = std::make_unique<Sampler>(*reader_, *bus_, *estimator_, clock_, sleeper_, options);
   if (!sampler_->doorbell().valid())  // without it the publisher would see records only every 100 ms
     throw std::runtime_error(std::string("cannot create the sampler's doorbell (eventfd): ") +

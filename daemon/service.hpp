@@ -49,6 +49,9 @@ class ServiceConfigError : public std::runtime_error {
 // Estimator parameters from the config: one place maps config-domain values to the
 // algorithms' own parameter structs (also used by imuctl replay).
 fusion::BoardEstimatorParams estimator_params_from_config(const Config& config);
+// The sampling thread's options from the config, all but the data-ready line (the service's
+// own GPIO object).
+SamplerOptions sampler_options_from_config(const Config& config);
 // The chip settings of one sensor; paced_by_data_ready (sampler.data_ready_mode) sets its
 // output rate to rate_hz, so that its data-ready edges pace the loop.
 hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz, bool paced_by_data_ready = false);

@@ -467,6 +467,30 @@ TEST(ConfigErrors, CrossKeyRules) {
               HasSubstr("fusion.motion_model: 'parked' is not allowed; allowed values: free, bounded, auto"));
   EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  bounded_velocity_sigma_mps: 0\n")).what(),
               HasSubstr("fusion.bounded_velocity_sigma_mps: 0 is out of range"));
+
+  // A failed sensor's retries: the defaults the sampler had built in, each key read, and a cap
+  // below the first wait refused where the cap is written.
+  const FaultDetectionConfig& fd = defaults.fusion.fault_detection;
+  EXPECT_EQ(fd.frozen_read_limit, 4);
+  EXPECT_EQ(fd.retry_period_s, 1.0);
+  EXPECT_EQ(fd.retry_max_s, 30.0);
+  EXPECT_EQ(fd.retry_stable_s, 10.0);
+  const FaultDetectionConfig set =
+      parse_config(three_sensors("", "fusion:\n  fault_detection:\n    frozen_read_limit: 9\n    retry_period_s: 2\n"
+                                     "    retry_max_s: 2\n    retry_stable_s: 0\n"),
+                   "t.yaml")
+          .fusion.fault_detection;
+  EXPECT_EQ(set.frozen_read_limit, 9);
+  EXPECT_EQ(set.retry_max_s, 2.0);
+  EXPECT_EQ(set.retry_stable_s, 0.0);
+  const ConfigError cap = expect_config_error(
+      three_sensors("", "fusion:\n  fault_detection:\n    retry_period_s: 5\n    retry_max_s: 2\n"));
+  EXPECT_THAT(cap.what(), StartsWith(where(12, 18) + "fusion.fault_detection.retry_max_s: 2 is below "
+                                                     "fusion.fault_detection.retry_period_s (5); allowed: 5 to 86400"));
+  EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  fault_detection:\n    frozen_read_limit: 1\n")).what(),
+              HasSubstr("fusion.fault_detection.frozen_read_limit: 1 is out of range; allowed: 2 to 1000"));
+  EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  fault_detection:\n    retry_stable_s: -1\n")).what(),
+              HasSubstr("fusion.fault_detection.retry_stable_s: -1 is out of range"));
 }
 
 TEST(ConfigErrors, OtherSources) {

@@ -1,6 +1,7 @@
 // What the daemon tells the estimator: the gyro reading's age follows the configured DLPF on
 // real MPU-9250s and is zero for the simulated ones; every fusion.* key reaches the filter or
 // the array, and the default config is the filter's own defaults (which the benchmarks run).
+// And what it tells the sampling thread: every fault-detection and sampler key.
 #include <gtest/gtest.h>
 
 #include <array>
@@ -20,6 +21,41 @@ Config board_with_dlpf(BoardKind kind, int dlpf_hz) {
   c.board.sensors.resize(4);
   for (SensorConfig& s : c.board.sensors) s.dlpf_hz = dlpf_hz;
   return c;
+}
+
+TEST(SamplerOptionsFromConfig, EveryFaultDetectionAndSamplerKeyReachesTheSamplingThread) {
+  Config c = default_config();
+  c.fusion.rate_hz = 250.0;
+  c.sampler.realtime_priority = 42;
+  c.sampler.lock_memory = false;
+  c.sampler.cpu = 1;
+  c.sampler.publisher_wake = PublisherWake::every_cycle;
+  FaultDetectionConfig& fd = c.fusion.fault_detection;
+  fd.error_limit = 7;
+  fd.frozen_read_limit = 11;
+  fd.retry_period_s = 0.25;
+  fd.retry_max_s = 5.0;
+  fd.retry_stable_s = 3.5;
+  const SamplerOptions o = sampler_options_from_config(c);
+  EXPECT_EQ(o.rate_hz, 250.0);
+  EXPECT_EQ(o.realtime.fifo_priority, 42);
+  EXPECT_FALSE(o.realtime.lock_memory);
+  EXPECT_EQ(o.realtime.cpu, 1);
+  EXPECT_TRUE(o.ring_every_cycle);
+  EXPECT_EQ(o.error_limit, 7);
+  EXPECT_EQ(o.frozen_read_limit, 11);
+  EXPECT_EQ(o.retry_period_s, 0.25);
+  EXPECT_EQ(o.retry_max_s, 5.0);
+  EXPECT_EQ(o.retry_stable_s, 3.5);
+  EXPECT_EQ(o.data_ready, nullptr) << "the line is the service's to give";
+  // The default config is the sampler's own defaults.
+  const SamplerOptions d = sampler_options_from_config(default_config());
+  const SamplerOptions built_in;
+  EXPECT_EQ(d.error_limit, built_in.error_limit);
+  EXPECT_EQ(d.frozen_read_limit, built_in.frozen_read_limit);
+  EXPECT_EQ(d.retry_period_s, built_in.retry_period_s);
+  EXPECT_EQ(d.retry_max_s, built_in.retry_max_s);
+  EXPECT_EQ(d.retry_stable_s, built_in.retry_stable_s);
 }
 
 TEST(EstimatorParams, GyroDelayIsTheDatasheetGroupDelayOfTheConfiguredDlpf) {

@@ -248,6 +248,51 @@ TEST(SamplerFaults, FrozenRegistersAreFailedWithin50msAndOnlyAResetBringsTheSens
   EXPECT_EQ(rig.last().sensors_used_mask, kAllSensors);
 }
 
+TEST(SamplerFaults, FrozenReadLimitIsHowManyIdenticalBurstsFailAChip) {
+  // A chip frozen from kStart repeats its last burst: the limit-th identical read (counting
+  // the last good one) fails it, (limit − 1) cycles in.
+  constexpr double kStart = 5.0;
+  for (const int limit : {4, 12}) {
+    SamplerOptions options;
+    options.frozen_read_limit = limit;
+    Rig rig({fault(3, FaultKind::stuck, kStart, 1e300)}, options);
+    std::optional<double> failed_at;
+    rig.run_until(kStart + 0.5, [&](const CycleRecord& r, double t) {
+      if (!failed_at && r.sensors[3].state == SensorState::failed) failed_at = t;
+    });
+    ASSERT_TRUE(failed_at) << "limit " << limit;
+    EXPECT_NEAR(*failed_at - kStart, (limit - 1) * kPeriod_s, 1.5 * kPeriod_s) << "limit " << limit;
+  }
+}
+
+TEST(SamplerFaults, RetryStableSDecidesWhetherAFlappingSensorKeepsItsBackOff) {
+  // imu2 drops out at 2 s and at 4 s for 0.2 s each. The first retry (0.5 s) brings it back at
+  // ~2.5 s; it fails again 1.5 s later. Stable for less than retry_stable_s, it waits twice as
+  // long (1 s) for the next retry; with retry_stable_s below 1.5 s it starts over from 0.5 s.
+  for (const double stable_s : {10.0, 1.0}) {
+    SamplerOptions options;
+    options.retry_period_s = 0.5;
+    options.retry_max_s = 8.0;
+    options.retry_stable_s = stable_s;
+    Rig rig({fault(2, FaultKind::disconnect, 2.0, 2.2), fault(2, FaultKind::disconnect, 4.0, 4.2)}, options);
+    std::vector<double> failed_at, retried_at;
+    SensorState last_state = SensorState::ok;
+    std::uint64_t retries = 0;
+    rig.run_until(8.0, [&](const CycleRecord& r, double t) {
+      if (r.sensors[2].state == SensorState::failed && last_state != SensorState::failed) failed_at.push_back(t);
+      last_state = r.sensors[2].state;
+      const std::uint64_t now = rig.sampler().events().sensor_retries;
+      if (now != retries) retried_at.push_back(t);
+      retries = now;
+    });
+    ASSERT_EQ(failed_at.size(), 2u) << "stable_s " << stable_s;
+    ASSERT_EQ(retried_at.size(), 2u) << "stable_s " << stable_s;
+    EXPECT_NEAR(retried_at[0] - failed_at[0], 0.5, 1.5 * kPeriod_s);
+    const double expected_wait_s = stable_s > 1.5 ? 1.0 : 0.5;
+    EXPECT_NEAR(retried_at[1] - failed_at[1], expected_wait_s, 1.5 * kPeriod_s) << "stable_s " << stable_s;
+  }
+}
+
 TEST(SamplerFaults, HungMuxIsResetThroughItsResetLineAndEverySensorResumes) {
   constexpr double kHang = 5.0;
   Rig rig({fault(-1, FaultKind::mux_hang, kHang, 1e300)});
