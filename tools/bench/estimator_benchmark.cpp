@@ -1,5 +1,6 @@
 // Cost of the estimator (Google Benchmark): the whole per-cycle update of BoardEstimator
-// (calibration -> array combination -> EKF) for 1, 2, 4 and 8 sensors, the array combination
+// (calibration -> array combination -> EKF) for 1, 2, 4 and 8 sensors, the same with every
+// cache cold (BM_BoardEstimatorUpdateCold: what a 100 Hz service pays), the array combination
 // alone (BM_SensorArrayCombine) and the EKF alone (BM_AttitudeEkfUpdate), the calibration fits,
 // and offline replay throughput on a BROAD trial.
 //
@@ -9,6 +10,7 @@
 // (<= 500 ns). Inputs are generated before the timed loop, so only the estimator is measured.
 #include <benchmark/benchmark.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -122,6 +124,38 @@ void BM_BoardEstimatorUpdateAutoMotion(benchmark::State& state) {
   });
 }
 BENCHMARK(BM_BoardEstimatorUpdateAutoMotion)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
+
+// One update after everything it uses has left the caches. The loops above run it back to
+// back, so its code and data stay in L1 and L2; a 100 Hz service runs it once every 10 ms,
+// after other threads and processes have had the CPU. Before each timed update 64 MiB
+// (twice this machine's L3) are written; only the update is timed (by hand, steady clock),
+// so the eviction and the timer's own cost are not counted. Worst case: a quiet machine keeps
+// some of it in L3. Args: sensors, motion model (0 free, 1 auto, the daemon's default).
+void BM_BoardEstimatorUpdateCold(benchmark::State& state) {
+  const int sensors = static_cast<int>(state.range(0));
+  BoardEstimatorParams params = params_for(sensors);
+  params.switch_motion_model = state.range(1) != 0;
+  BoardEstimator estimator(params);
+  static std::vector<unsigned char> other_work(64u << 20);
+  unsigned char stamp = 0;
+  run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
+    ++stamp;
+    for (std::size_t i = 0; i < other_work.size(); i += 64) other_work[i] = stamp;
+    benchmark::ClobberMemory();
+    const auto t0 = std::chrono::steady_clock::now();
+    benchmark::DoNotOptimize(estimator.update(cycle));
+    benchmark::ClobberMemory();
+    const auto t1 = std::chrono::steady_clock::now();
+    state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count());
+  });
+}
+BENCHMARK(BM_BoardEstimatorUpdateCold)
+    ->Args({1, 0})
+    ->Args({1, 1})
+    ->Args({4, 0})
+    ->Args({4, 1})
+    ->UseManualTime()
+    ->Iterations(500);
 
 // The array's share alone (geometry, lever arms, weights, voting, relative biases), on the same
 // input, so that its cost can be told from the EKF's.
