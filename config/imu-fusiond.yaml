@@ -481,9 +481,10 @@ sim:
   #     # by magnitude along direction; saturation: the gyroscope is driven beyond full scale;
   #     # bus_errors: transfers fail at rate magnitude; mag_disturbance: an extra magnetic field;
   #     # mux_hang: the TCA9548A stops answering until its RESET line is pulsed; stall: the bus
-  #     # blocks once for magnitude s; clock_step: the wall clock (CLOCK_REALTIME) steps forward
-  #     # by magnitude s. Default: disconnect. Allowed: disconnect, stuck, spikes, bias_step,
-  #     # saturation, bus_errors, mag_disturbance, mux_hang, stall, clock_step.
+  #     # blocks once for magnitude s; clock_step: the wall clock (CLOCK_REALTIME) steps by
+  #     # magnitude s (negative: backwards, as an NTP correction can). Default: disconnect.
+  #     # Allowed: disconnect, stuck, spikes, bias_step, saturation, bus_errors, mag_disturbance,
+  #     # mux_hang, stall, clock_step.
   #     kind: disconnect
   #     # When the fault begins, seconds since start (active for start_s <= t < end_s). Unit: s.
   #     # Default: 0. Allowed: 0 to 1000000000.
@@ -494,8 +495,8 @@ sim:
   #     # Size by kind, 0 = the kind's default: spikes gyroscope spike rad/s (10); bias_step rad/s
   #     # (0.05); saturation extra rate rad/s (50); mag_disturbance field at the board origin uT
   #     # (20); bus_errors failure rate 0 to 1; stall how long the bus blocks, s (0.05);
-  #     # clock_step wall-clock step, s (3600); mux_hang none (until the RESET line is pulsed).
-  #     # Default: 0. Allowed: 0 to 1000000.
+  #     # clock_step wall-clock step, s (3600), the only kind that may be negative; mux_hang none
+  #     # (until the RESET line is pulsed). Default: 0. Allowed: -1000000 to 1000000.
   #     magnitude: 0
   #     # spikes: accelerometer spike size; 0 = default (50). Unit: m/s^2. Default: 0. Allowed: 0
   #     # to 10000.

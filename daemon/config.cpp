@@ -1565,8 +1565,8 @@ void describe_fault(V& v, hal::sim::FaultSpec& f) {
                         "magnitude along direction; saturation: the gyroscope is driven beyond full scale; "
                         "bus_errors: transfers fail at rate magnitude; mag_disturbance: an extra magnetic field; "
                         "mux_hang: the TCA9548A stops answering until its RESET line is pulsed; stall: the bus "
-                        "blocks once for magnitude s; clock_step: the wall clock (CLOCK_REALTIME) steps forward by "
-                        "magnitude s."},
+                        "blocks once for magnitude s; clock_step: the wall clock (CLOCK_REALTIME) steps by magnitude "
+                        "s (negative: backwards, as an NTP correction can)."},
            f.kind, kFaultKinds);
   v.real({"start_s", "s", "When the fault begins, seconds since start (active for start_s <= t < end_s)."}, f.start_s,
          closed(0.0, 1e9));
@@ -1578,8 +1578,9 @@ void describe_fault(V& v, hal::sim::FaultSpec& f) {
   v.real({"magnitude", "", "Size by kind, 0 = the kind's default: spikes gyroscope spike rad/s (10); bias_step rad/s "
                            "(0.05); saturation extra rate rad/s (50); mag_disturbance field at the board origin uT "
                            "(20); bus_errors failure rate 0 to 1; stall how long the bus blocks, s (0.05); clock_step wall-clock step, s "
-                           "(3600); mux_hang none (until the RESET line is pulsed)."},
-         f.magnitude, closed(0.0, 1e6));
+                           "(3600), the only kind that may be negative; mux_hang none (until the RESET line is "
+                           "pulsed)."},
+         f.magnitude, closed(-1e6, 1e6));
   v.real({"accel_magnitude_mps2", "m/s^2", "spikes: accelerometer spike size; 0 = default (50)."},
          f.accel_magnitude_mps2, closed(0.0, 1e4));
   v.real({"probability", "", "spikes: chance that a sample carries a spike; 0 = default (0.02)."}, f.probability,
@@ -1780,6 +1781,9 @@ void check_relations(const Config& c, const Locator& at) {
     if (!(f.end_s > f.start_s))
       at.fail(path + ".end_s", format_real(f.end_s) + " is not after start_s (" + format_real(f.start_s) +
                                    "); allowed: > start_s, or .inf");
+    if (f.magnitude < 0.0 && f.kind != hal::sim::FaultKind::clock_step)
+      at.fail(path + ".magnitude", format_real(f.magnitude) + " is out of range; allowed: 0 to " + format_real(1e6) + " (0 = the "
+                                                              "kind's default); only clock_step may step backwards");
     if (f.kind == hal::sim::FaultKind::bus_errors && !(f.magnitude >= 0.0 && f.magnitude <= 1.0))
       at.fail(path + ".magnitude", format_real(f.magnitude) + " is out of range; for bus_errors it is the failure "
                                                               "rate, allowed: 0 to 1 (0 = the default rate)");

@@ -514,7 +514,7 @@ class AttitudeEkf {
   // A 2-row update of the bounded-motion model (gated as the accelerometer's), for the only
   // shape its measurements have: H = [H_attitude, 0 (bias), h_velocity·I2, h_position·I2].
   // P·Hᵀ is assembled from the columns H selects: a dense 10×10 by 10×2 product is a GEMM
-  // call in Eigen and cost half of the update.
+  // call in Eigen and cost half of this function.
   void apply_bounded_motion_update(const Eigen::Matrix<double, 2, 3>& H_attitude, double h_velocity,
                                    double h_position, const Eigen::Vector2d& nu, double noise_var);
   // The end of a 2-row update from P·Hᵀ and S = H·P·Hᵀ + R: the innovation gate (χ², Huber-like,

@@ -398,6 +398,17 @@ TEST(ConfigErrors, CrossKeyRules) {
   const ConfigError probability = expect_config_error(
       three_sensors("", "sim:\n  faults:\n    - {sensor: 1, kind: bus_errors, start_s: 1, magnitude: 2}\n"));
   EXPECT_THAT(probability.what(), HasSubstr("sim.faults[0].magnitude: 2 is out of range; for bus_errors"));
+  // The wall clock may step backwards (an NTP correction); nothing else has a negative size.
+  EXPECT_EQ(parse_config(three_sensors("", "sim:\n  faults:\n    - {sensor: -1, kind: clock_step, start_s: 1, "
+                                           "magnitude: -7200}\n"),
+                         "t.yaml")
+                .sim.params.faults[0]
+                .magnitude,
+            -7200.0);
+  const ConfigError backwards = expect_config_error(
+      three_sensors("", "sim:\n  faults:\n    - {sensor: 1, kind: spikes, start_s: 1, magnitude: -3}\n"));
+  EXPECT_THAT(backwards.what(), HasSubstr("sim.faults[0].magnitude: -3 is out of range; allowed: 0 to "));
+  EXPECT_THAT(backwards.what(), HasSubstr("only clock_step may step backwards"));
   const ConfigError chance = expect_config_error(
       three_sensors("", "sim:\n  faults:\n    - {sensor: 1, kind: spikes, start_s: 1, probability: 1.5}\n"));
   EXPECT_THAT(chance.what(), HasSubstr("sim.faults[0].probability: 1.5 is out of range; allowed: 0 to 1"));
