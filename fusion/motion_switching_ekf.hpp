@@ -23,6 +23,7 @@
 #pragma once
 
 #include <cstdint>
+#include <variant>
 
 #include "fusion/attitude_ekf.hpp"
 #include "fusion/types.hpp"
@@ -68,34 +69,36 @@ class MotionSwitchingEkf {
 
 // The attitude filter that fusion.motion_model names: one AttitudeEkf (free, or bounded with
 // bounded_motion_params already applied to `ekf`), or, with switch_motion_model, the pair above
-// with `ekf` as the free filter's. BoardEstimator and the BROAD benchmark run it.
+// with `ekf` as the free filter's. BoardEstimator and the BROAD benchmark run it. Only the
+// chosen one exists.
 class MotionModelEkf {
  public:
   MotionModelEkf(const AttitudeEkfParams& ekf, bool switch_motion_model, const MotionSwitchingParams& switching)
-      : switching_(switch_motion_model), single_(ekf), pair_(ekf, switching) {}
+      : filter_(make(ekf, switch_motion_model, switching)) {}
 
   void reset() {
-    if (switching_) {
-      pair_.reset();
-    } else {
-      single_.reset();
-    }
+    std::visit([](auto& f) { f.reset(); }, filter_);
   }
   void update(const BoardSample& sample) {
-    if (switching_) {
-      pair_.update(sample);
-    } else {
-      single_.update(sample);
-    }
+    std::visit([&](auto& f) { f.update(sample); }, filter_);
   }
-  AttitudeEstimate estimate() const { return switching_ ? pair_.estimate() : single_.estimate(); }
+  AttitudeEstimate estimate() const {
+    return std::visit([](const auto& f) { return f.estimate(); }, filter_);
+  }
   // The filter the output comes from (with switching, the one followed now).
-  const AttitudeEkf& followed() const { return switching_ ? pair_.followed() : single_; }
+  const AttitudeEkf& followed() const {
+    if (const auto* pair = std::get_if<MotionSwitchingEkf>(&filter_)) return pair->followed();
+    return *std::get_if<AttitudeEkf>(&filter_);
+  }
 
  private:
-  bool switching_;
-  AttitudeEkf single_;       // one motion model
-  MotionSwitchingEkf pair_;  // switch_motion_model (single_ idles)
+  using Filter = std::variant<AttitudeEkf, MotionSwitchingEkf>;
+  static Filter make(const AttitudeEkfParams& ekf, bool switch_motion_model, const MotionSwitchingParams& switching) {
+    if (switch_motion_model) return Filter(std::in_place_type<MotionSwitchingEkf>, ekf, switching);
+    return Filter(std::in_place_type<AttitudeEkf>, ekf);
+  }
+
+  Filter filter_;
 };
 
 }  // namespace imu::fusion
