@@ -221,8 +221,9 @@ Config base_config(int sensors, const std::string& motion, std::uint64_t seed, d
 }
 
 // Accelerometer and magnetometer calibrated exactly (the physics' own turn-on draws); the
-// gyro left raw.
-void calibrate_accel_and_mag(SimulatedDaemonRun& run) {
+// gyro left raw. Returns what it gave the estimator, sensor by sensor.
+std::vector<imu::fusion::SensorCalibration> calibrate_accel_and_mag(SimulatedDaemonRun& run) {
+  std::vector<imu::fusion::SensorCalibration> given;
   for (int k = 0; k < run.sensor_count(); ++k) {
     const auto es = run.physics().error_state(k);
     imu::fusion::SensorCalibration cal;
@@ -231,12 +232,17 @@ void calibrate_accel_and_mag(SimulatedDaemonRun& run) {
     cal.hard_iron_uT = es.hard_iron_uT;
     cal.soft_iron = es.soft_iron_correction;
     run.estimator().set_calibration(k, cal);
+    given.push_back(cal);
   }
+  return given;
 }
 
 struct RunResult {
   imu::fusion::AttitudeRmseDeg rmse;
-  std::vector<std::array<ImuSample, imu::fusion::kMaxSensors>> samples;  // as fed (calibrated)
+  // With keep_samples: the samples as the estimator received them (raw: it calibrates them)
+  // and the calibration it held, so that the same work can be timed again.
+  std::vector<std::array<ImuSample, imu::fusion::kMaxSensors>> samples;
+  std::vector<imu::fusion::SensorCalibration> calibrations;
 };
 
 // --motion-start S (experiments): the board rests until S s of simulation time, then the
@@ -257,9 +263,9 @@ RunResult run(const Config& config_in, double duration_s, bool keep_samples = fa
   const Config config = with_delayed_motion(config_in);
   SimulatedDaemonRun sim(config, tune);
   delay_motion(sim, config_in);
-  calibrate_accel_and_mag(sim);
-  imu::fusion::AttitudeRmseAccumulator acc;
   RunResult out;
+  out.calibrations = calibrate_accel_and_mag(sim);
+  imu::fusion::AttitudeRmseAccumulator acc;
   const long cycles = static_cast<long>(duration_s * config.fusion.rate_hz);
   double t0 = -1.0;
   for (long i = 0; i < cycles; ++i) {
@@ -620,20 +626,31 @@ int main(int argc, char** argv) {
     const RunResult r = run(c, duration_s, true);
     imu::fusion::BoardEstimatorParams params = imu::daemon::estimator_params_from_config(c);
     tune(params);
-    imu::fusion::BoardEstimator est(params);
+    // Each repetition on a fresh estimator: a reset filter would still leave the array with the
+    // last repetition's clock, and the samples' time starts over. The run's calibration too: raw
+    // samples into an identity calibration read the hard iron as a disturbed field, and the
+    // estimator timed would skip its magnetometer updates.
     const int reps = 5;
-    const double c0 = thread_cpu_s();
+    double cpu_s = 0.0;
     double sink = 0.0;
+    long mag_fused = 0;
     for (int rep = 0; rep < reps; ++rep) {
-      est.reset_filter();
-      for (const auto& s : r.samples)
-        sink += est.update(std::span<const ImuSample>(s.data(), static_cast<std::size_t>(n))).q_world_from_board.w();
+      imu::fusion::BoardEstimator est(params);
+      for (std::size_t k = 0; k < r.calibrations.size(); ++k) est.set_calibration(static_cast<int>(k), r.calibrations[k]);
+      const double c0 = thread_cpu_s();
+      for (const auto& s : r.samples) {
+        const imu::fusion::AttitudeEstimate& e = est.update(std::span<const ImuSample>(s.data(), static_cast<std::size_t>(n)));
+        sink += e.q_world_from_board.w();
+        mag_fused += e.mag_unused ? 0 : 1;
+      }
+      cpu_s += thread_cpu_s() - c0;
     }
-    const double c1 = thread_cpu_s();
     const double updates = static_cast<double>(reps) * static_cast<double>(r.samples.size());
-    const double ns = 1e9 * (c1 - c0) / updates;
-    std::printf("  %d sensor(s): %7.0f ns per update, %5.0f ns per sensor sample (target <= 500) %s%s\n", n, ns, ns / n,
-                verdict(ns / n <= 500.0), sink == 12345.0 ? " " : "");
+    const double ns = 1e9 * cpu_s / updates;
+    // The share of updates that fused the field: the timed work is the accuracy runs' work.
+    std::printf("  %d sensor(s): %7.0f ns per update, %5.0f ns per sensor sample (target <= 500) %s; field fused in %.0f %% of updates%s\n",
+                n, ns, ns / n, verdict(ns / n <= 500.0), 100.0 * static_cast<double>(mag_fused) / updates,
+                sink == 12345.0 ? " " : "");
   }
 
   // 6: magnetometer calibration on a tumble, checked on a second recording.
