@@ -28,75 +28,11 @@
 #include "fusion/attitude_error.hpp"
 #include "fusion/motion_switching_ekf.hpp"
 #include "hal/recording/replay_csv.hpp"
+#include "tools/bench/filter_overrides.hpp"
 
 namespace {
 
-using imu::fusion::AttitudeEkf;
 using imu::fusion::AttitudeEkfParams;
-
-struct NamedParam {
-  const char* name;
-  double AttitudeEkfParams::*member;
-};
-
-constexpr NamedParam kParams[] = {
-    {"declination_rad", &AttitudeEkfParams::declination_rad},
-    {"gyro_noise_std_radps", &AttitudeEkfParams::gyro_noise_std_radps},
-    {"gyro_bias_random_walk_radps_rts", &AttitudeEkfParams::gyro_bias_random_walk_radps_rts},
-    {"gyro_rotation_noise_rad_rtrad", &AttitudeEkfParams::gyro_rotation_noise_rad_rtrad},
-    {"init_bias_std_radps", &AttitudeEkfParams::init_bias_std_radps},
-    {"max_bias_radps", &AttitudeEkfParams::max_bias_radps},
-    {"gyro_bias_bound_radps", &AttitudeEkfParams::gyro_bias_bound_radps},
-    {"max_gap_s", &AttitudeEkfParams::max_gap_s},
-    {"accel_noise_std_mps2", &AttitudeEkfParams::accel_noise_std_mps2},
-    {"accel_lp_tau_s", &AttitudeEkfParams::accel_lp_tau_s},
-    {"accel_motion_std_rad", &AttitudeEkfParams::accel_motion_std_rad},
-    {"accel_norm_error_gain", &AttitudeEkfParams::accel_norm_error_gain},
-    {"accel_rate_std_rad_per_radps", &AttitudeEkfParams::accel_rate_std_rad_per_radps},
-    {"accel_lin_gain", &AttitudeEkfParams::accel_lin_gain},
-    {"accel_lin_noise_gain", &AttitudeEkfParams::accel_lin_noise_gain},
-    {"accel_start_std_rad", &AttitudeEkfParams::accel_start_std_rad},
-    {"init_tilt_std_per_radps", &AttitudeEkfParams::init_tilt_std_per_radps},
-    {"accel_lin_tau_s", &AttitudeEkfParams::accel_lin_tau_s},
-    {"accel_lin_corr_s", &AttitudeEkfParams::accel_lin_corr_s},
-    {"gyro_delay_s", &AttitudeEkfParams::gyro_delay_s},
-    {"accel_lin_floor_mps2", &AttitudeEkfParams::accel_lin_floor_mps2},
-    {"bounded_velocity_std_mps", &AttitudeEkfParams::bounded_velocity_std_mps},
-    {"bounded_velocity_corr_s", &AttitudeEkfParams::bounded_velocity_corr_s},
-    {"rest_velocity_std_mps", &AttitudeEkfParams::rest_velocity_std_mps},
-    {"bounded_motion_reset_sigma", &AttitudeEkfParams::bounded_motion_reset_sigma},
-    {"bounded_position_std_m", &AttitudeEkfParams::bounded_position_std_m},
-    {"mag_timing_s", &AttitudeEkfParams::mag_timing_s},
-    {"mag_delay_s", &AttitudeEkfParams::mag_delay_s},
-    {"accel_reject_mps2", &AttitudeEkfParams::accel_reject_mps2},
-    {"accel_gate_chi2", &AttitudeEkfParams::accel_gate_chi2},
-    {"mag_noise_std_uT", &AttitudeEkfParams::mag_noise_std_uT},
-    {"mag_model_std_rad", &AttitudeEkfParams::mag_model_std_rad},
-    {"mag_model_min_std_rad", &AttitudeEkfParams::mag_model_min_std_rad},
-    {"mag_model_gain", &AttitudeEkfParams::mag_model_gain},
-    {"mag_steady_tau_s", &AttitudeEkfParams::mag_steady_tau_s},
-    {"mag_bias_steady_s", &AttitudeEkfParams::mag_bias_steady_s},
-    {"mag_bias_max_model_std_rad", &AttitudeEkfParams::mag_bias_max_model_std_rad},
-    {"mag_norm_threshold", &AttitudeEkfParams::mag_norm_threshold},
-    {"mag_dip_threshold_rad", &AttitudeEkfParams::mag_dip_threshold_rad},
-    {"mag_current_tau_s", &AttitudeEkfParams::mag_current_tau_s},
-    {"mag_ref_tau_s", &AttitudeEkfParams::mag_ref_tau_s},
-    {"mag_min_undisturbed_s", &AttitudeEkfParams::mag_min_undisturbed_s},
-    {"mag_new_field_s", &AttitudeEkfParams::mag_new_field_s},
-    {"mag_gate_chi2", &AttitudeEkfParams::mag_gate_chi2},
-    {"mag_reacquire_s", &AttitudeEkfParams::mag_reacquire_s},
-    {"mag_reacquire_std_rad", &AttitudeEkfParams::mag_reacquire_std_rad},
-    {"rest_gyro_threshold_radps", &AttitudeEkfParams::rest_gyro_threshold_radps},
-    {"rest_accel_threshold_mps2", &AttitudeEkfParams::rest_accel_threshold_mps2},
-    {"rest_accel_drift_mps2", &AttitudeEkfParams::rest_accel_drift_mps2},
-    {"rest_field_drift_uT", &AttitudeEkfParams::rest_field_drift_uT},
-    {"accel_recovery_s", &AttitudeEkfParams::accel_recovery_s},
-    {"rest_filter_tau_s", &AttitudeEkfParams::rest_filter_tau_s},
-    {"rest_min_time_s", &AttitudeEkfParams::rest_min_time_s},
-    {"rest_bias_noise_factor", &AttitudeEkfParams::rest_bias_noise_factor},
-    {"init_tilt_std_rad", &AttitudeEkfParams::init_tilt_std_rad},
-    {"init_heading_std_rad", &AttitudeEkfParams::init_heading_std_rad},
-};
 
 struct TrialResult {
   std::string name;
@@ -133,6 +69,7 @@ int main(int argc, char** argv) {
   AttitudeEkfParams params;
   std::string motion_model = "auto";
   imu::fusion::MotionSwitchingParams switching_params;  // --set travel_sigma=, travel_hold_s=
+  imu::tools::bench::FilterOverrides overrides;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--data" && i + 1 < argc) {
@@ -140,7 +77,7 @@ int main(int argc, char** argv) {
     } else if (arg == "--trial" && i + 1 < argc) {
       filters.emplace_back(argv[++i]);
     } else if (arg == "--list-params") {
-      for (const auto& p : kParams) std::printf("%s=%g\n", p.name, params.*p.member);
+      imu::tools::bench::print_filter_params(params, switching_params);
       return 0;
     } else if (arg == "--mag-corrects-bias" && i + 1 < argc) {
       params.mag_corrects_bias = std::atoi(argv[++i]) != 0;
@@ -150,30 +87,16 @@ int main(int argc, char** argv) {
     } else if (arg == "--mag-tilt-in-model" && i + 1 < argc) {
       params.mag_tilt_in_model = std::atoi(argv[++i]) != 0;
     } else if (arg == "--set" && i + 1 < argc) {
-      const std::string kv = argv[++i];
-      const auto eq = kv.find('=');
-      if (eq == std::string::npos) return usage();
-      const std::string key = kv.substr(0, eq);
-      bool found = false;
-      if (key == "travel_sigma" || key == "travel_hold_s") {
-        (key == "travel_sigma" ? switching_params.travel_sigma : switching_params.travel_hold_s) =
-            std::strtod(kv.c_str() + eq + 1, nullptr);
-        found = true;
-      }
-      for (const auto& p : kParams) {
-        if (key == p.name) {
-          params.*p.member = std::strtod(kv.c_str() + eq + 1, nullptr);
-          found = true;
-        }
-      }
-      if (!found) {
-        std::fprintf(stderr, "unknown parameter '%s' (see --list-params)\n", key.c_str());
+      if (!overrides.parse(argv[++i])) {
+        std::fprintf(stderr, "--set %s: expected NAME=NUMBER with a NAME of --list-params\n", argv[i]);
         return 2;
       }
     } else {
       return usage();
     }
   }
+
+  overrides.apply(params, switching_params);  // after the flags: --set has the last word
 
   std::vector<std::filesystem::path> trials;
   std::error_code ec;

@@ -11,9 +11,9 @@
 // and large as a vehicle's motion; --duration 120 to see it).
 // --motion-model replaces the config's fusion.motion_model (default: the config's, auto).
 // --set overrides an EKF parameter (with motion model auto: of the free filter, from which the
-// bounded twin's are derived), auto's travel_sigma or travel_hold_s, or an array one as
-// array.NAME (experiments; the defaults
-// are what ships). --quick prints only the per-seed totals of 1 and 4 sensors for the listed
+// bounded twin's are derived) or auto's travel_sigma or travel_hold_s, by the names of
+// tools/bench/filter_overrides.hpp (accuracy_benchmark --list-params), or an array one as
+// array.NAME (experiments; the defaults are what ships). --quick prints only the per-seed totals of 1 and 4 sensors for the listed
 // motions; --bias changes the turn-on gyro bias of --quick and --diagnose (default 2.5 dps). --diagnose
 // runs one case and prints each stage (array gyro and accelerometer, ω̇, EKF bias, tilt and
 // heading, voting counters) against the physics' truth instead of the tables; its trace
@@ -52,6 +52,7 @@
 #include "fusion/rotation.hpp"
 #include "fusion/sensor_calibration.hpp"
 #include "hal/sim/simulation_params.hpp"
+#include "tools/bench/filter_overrides.hpp"
 #include "tools/imuctl/offline_run.hpp"
 
 namespace {
@@ -66,69 +67,9 @@ using imu::tools::SimulatedDaemonRun;
 
 constexpr double kSkip_s = 15.0;
 
-// --set NAME=VALUE: EKF parameter overrides for experiments (the defaults are what ships).
-struct NamedParam {
-  const char* name;
-  double imu::fusion::AttitudeEkfParams::*member;
-};
-using P = imu::fusion::AttitudeEkfParams;
-constexpr NamedParam kParams[] = {
-    {"gyro_noise_std_radps", &P::gyro_noise_std_radps},
-    {"gyro_bias_random_walk_radps_rts", &P::gyro_bias_random_walk_radps_rts},
-    {"gyro_rotation_noise_rad_rtrad", &P::gyro_rotation_noise_rad_rtrad},
-    {"init_bias_std_radps", &P::init_bias_std_radps},
-    {"gyro_bias_bound_radps", &P::gyro_bias_bound_radps},
-    {"max_bias_radps", &P::max_bias_radps},
-    {"accel_noise_std_mps2", &P::accel_noise_std_mps2},
-    {"accel_lp_tau_s", &P::accel_lp_tau_s},
-    {"accel_motion_std_rad", &P::accel_motion_std_rad},
-    {"accel_norm_error_gain", &P::accel_norm_error_gain},
-    {"accel_rate_std_rad_per_radps", &P::accel_rate_std_rad_per_radps},
-    {"accel_reject_mps2", &P::accel_reject_mps2},
-    {"accel_lin_gain", &P::accel_lin_gain},
-    {"accel_lin_noise_gain", &P::accel_lin_noise_gain},
-    {"accel_lin_tau_s", &P::accel_lin_tau_s},
-    {"accel_lin_corr_s", &P::accel_lin_corr_s},
-    {"gyro_delay_s", &P::gyro_delay_s},
-    {"accel_lin_floor_mps2", &P::accel_lin_floor_mps2},
-    {"bounded_velocity_std_mps", &P::bounded_velocity_std_mps},
-    {"bounded_velocity_corr_s", &P::bounded_velocity_corr_s},
-    {"rest_velocity_std_mps", &P::rest_velocity_std_mps},
-    {"bounded_motion_reset_sigma", &P::bounded_motion_reset_sigma},
-    {"bounded_position_std_m", &P::bounded_position_std_m},
-    {"accel_gate_chi2", &P::accel_gate_chi2},
-    {"mag_model_std_rad", &P::mag_model_std_rad},
-    {"mag_model_min_std_rad", &P::mag_model_min_std_rad},
-    {"mag_model_gain", &P::mag_model_gain},
-    {"mag_steady_tau_s", &P::mag_steady_tau_s},
-    {"mag_bias_steady_s", &P::mag_bias_steady_s},
-    {"mag_bias_max_model_std_rad", &P::mag_bias_max_model_std_rad},
-    {"mag_timing_s", &P::mag_timing_s},
-    {"mag_delay_s", &P::mag_delay_s},
-    {"mag_gate_chi2", &P::mag_gate_chi2},
-    {"rest_min_time_s", &P::rest_min_time_s},
-    {"rest_accel_drift_mps2", &P::rest_accel_drift_mps2},
-    {"rest_field_drift_uT", &P::rest_field_drift_uT},
-    {"accel_recovery_s", &P::accel_recovery_s},
-    {"init_tilt_std_rad", &P::init_tilt_std_rad},
-    {"init_heading_std_rad", &P::init_heading_std_rad},
-    {"init_tilt_std_per_radps", &P::init_tilt_std_per_radps},
-    {"init_tilt_max_std_rad", &P::init_tilt_max_std_rad},
-    {"accel_start_std_rad", &P::accel_start_std_rad},
-};
-std::vector<std::pair<const NamedParam*, double>> g_overrides;
-// The switches among them (--set NAME=0|1; any non-zero value is true).
-struct NamedSwitch {
-  const char* name;
-  bool imu::fusion::AttitudeEkfParams::*member;
-};
-constexpr NamedSwitch kSwitches[] = {
-    {"mag_corrects_bias", &P::mag_corrects_bias},
-    {"mag_tilt_in_model", &P::mag_tilt_in_model},
-    {"bounded_motion", &P::bounded_motion},
-    {"mag_corrects_vertical_bias_when_steady", &P::mag_corrects_vertical_bias_when_steady},
-};
-std::vector<std::pair<const NamedSwitch*, bool>> g_switch_overrides;
+// --set NAME=VALUE: filter and switching parameter overrides for experiments (the defaults are
+// what ships; tools/bench/filter_overrides.hpp), and the array's below.
+imu::tools::bench::FilterOverrides g_filter_overrides;
 
 // --set array.NAME=VALUE: array parameter overrides (experiments).
 struct NamedArrayParam {
@@ -149,22 +90,9 @@ constexpr NamedArrayParam kArrayParams[] = {
 };
 std::vector<std::pair<const NamedArrayParam*, double>> g_array_overrides;
 
-// --set travel_sigma=S / travel_hold_s=S: motion_model auto's switching (fusion.travel_*).
-struct NamedSwitchingParam {
-  const char* name;
-  double imu::fusion::MotionSwitchingParams::*member;
-};
-constexpr NamedSwitchingParam kSwitchingParams[] = {
-    {"travel_sigma", &imu::fusion::MotionSwitchingParams::travel_sigma},
-    {"travel_hold_s", &imu::fusion::MotionSwitchingParams::travel_hold_s},
-};
-std::vector<std::pair<const NamedSwitchingParam*, double>> g_switching_overrides;
-
 void tune(imu::fusion::BoardEstimatorParams& p) {
-  for (const auto& [param, value] : g_overrides) p.ekf.*(param->member) = value;
+  g_filter_overrides.apply(p.ekf, p.motion_switching);
   for (const auto& [param, value] : g_array_overrides) param->apply(p.array, value);
-  for (const auto& [param, value] : g_switching_overrides) p.motion_switching.*(param->member) = value;
-  for (const auto& [param, value] : g_switch_overrides) p.ekf.*(param->member) = value;
 }
 
 double thread_cpu_s() {
@@ -490,28 +418,10 @@ int main(int argc, char** argv) {
       const auto eq = kv.find('=');
       const std::string key = kv.substr(0, eq);
       const double value = eq == std::string::npos ? 0.0 : std::strtod(kv.c_str() + eq + 1, nullptr);
-      bool found = false;
-      for (const auto& p : kSwitches) {
-        if (key == p.name) {
-          g_switch_overrides.emplace_back(&p, value != 0.0);
-          found = true;
-        }
-      }
-      for (const auto& p : kParams) {
-        if (key == p.name) {
-          g_overrides.emplace_back(&p, value);
-          found = true;
-        }
-      }
+      bool found = g_filter_overrides.parse(kv);
       for (const auto& p : kArrayParams) {
         if (key == p.name) {
           g_array_overrides.emplace_back(&p, value);
-          found = true;
-        }
-      }
-      for (const auto& p : kSwitchingParams) {
-        if (key == p.name) {
-          g_switching_overrides.emplace_back(&p, value);
           found = true;
         }
       }
