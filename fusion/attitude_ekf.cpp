@@ -3,28 +3,12 @@
 #include <algorithm>
 #include <cmath>
 
+#include "fusion/fast_math.hpp"
+
 namespace imu::fusion {
 namespace {
 
 constexpr double kPiD = 3.14159265358979323846;
-
-// Exp map of a rotation vector to a unit quaternion. Below 0.1 rad (every gyro step and
-// every correction in practice) the Taylor series of cos(a/2) and sin(a/2)/a in a² up to a⁸
-// is exact to rounding (the first omitted term is < 3e-20 relative) and costs a few
-// multiplies instead of a sqrt, a division and sincos; it also needs no division by a tiny angle.
-Quat quat_exp(const Vec3& v) {
-  const double a2 = v.squaredNorm();
-  if (a2 < 1e-2) {
-    const double c =
-        1.0 - a2 * (1.0 / 8.0) * (1.0 - a2 * (1.0 / 48.0) * (1.0 - a2 * (1.0 / 120.0) * (1.0 - a2 * (1.0 / 224.0))));
-    const double s =
-        0.5 * (1.0 - a2 * (1.0 / 24.0) * (1.0 - a2 * (1.0 / 80.0) * (1.0 - a2 * (1.0 / 168.0) * (1.0 - a2 * (1.0 / 288.0)))));
-    return Quat(c, s * v.x(), s * v.y(), s * v.z());
-  }
-  const double a = std::sqrt(a2);
-  const double s = std::sin(0.5 * a) / a;
-  return Quat(std::cos(0.5 * a), s * v.x(), s * v.y(), s * v.z());
-}
 
 double wrap_pi(double a) {
   if (a > kPiD || a <= -kPiD) a = std::remainder(a, 2.0 * kPiD);
@@ -32,19 +16,6 @@ double wrap_pi(double a) {
 }
 
 bool finite3(const Vec3& v) { return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z()); }
-
-// atan2(y, x) in (−π, π]. Innovations are small: for |y| < x/10 the odd series of atan in
-// t = y/x up to t¹⁵ is exact to rounding (the first omitted term is < 1e-17 relative) and
-// costs one division and a few multiplies instead of a libm atan2.
-double atan2_near_zero(double y, double x) {
-  if (x > 0.0 && std::abs(y) < 0.1 * x) {
-    const double t = y / x;
-    const double t2 = t * t;
-    return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (1.0 / 5.0 - t2 * (1.0 / 7.0 - t2 * (1.0 / 9.0 - t2 * (1.0 / 11.0 -
-                    t2 * (1.0 / 13.0 - t2 * (1.0 / 15.0))))))));
-  }
-  return std::atan2(y, x);
-}
 
 // Rotation by `angle` about the world z axis.
 Quat quat_about_z(double angle_rad) { return Quat(std::cos(0.5 * angle_rad), 0.0, 0.0, std::sin(0.5 * angle_rad)); }
@@ -265,7 +236,7 @@ void AttitudeEkf::apply_correction(const EkfVec& dx) {
   } else {
     s.lin_dir += dx.segment<2>(6);
   }
-  s.q_enu_from_board = (quat_exp(dx.head<3>()) * s.q_enu_from_board).normalized();
+  s.q_enu_from_board = renormalized(quat_exp(dx.head<3>()) * s.q_enu_from_board);
   s.gyro_bias_radps += dx.segment<3>(3);
   const double lim = params_.max_bias_radps;
   s.gyro_bias_radps = s.gyro_bias_radps.cwiseMax(-lim).cwiseMin(lim);
@@ -322,7 +293,7 @@ void AttitudeEkf::update_rest_gyro(const Vec3& gyro_radps, double dt_s, double n
     const double innov = gyro_radps[i] - (s.gyro_bias_radps[i] + dx[j]);
     const double S = s.P(j, j) + r;
     const EkfVec p = s.P.col(j);
-    const EkfVec k = p / S;
+    const EkfVec k = p * (1.0 / S);  // one division, not one per state
     dx += k * innov;
     subtract_symmetric<1>(s.P, k, p, used_states());
   }
@@ -373,7 +344,7 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   s.last_gyro_radps = gyro_radps;
   s.last_gyro_valid = true;
   const Vec3 dtheta = interval_rate * dt_s;
-  s.q_enu_from_board = (s.q_enu_from_board * quat_exp(dtheta)).normalized();
+  s.q_enu_from_board = renormalized(s.q_enu_from_board * quat_exp(dtheta));
 
   // Error dynamics in the world frame: dtheta' = dtheta - R·dbias·dt. With M = R·dt and
   // P = [A B; B^T C]: A' = A - M B^T - B M^T + M C M^T + Qa, B' = B - M C, C' = C + Qb.
@@ -706,7 +677,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
     ++s.reset_counter;  // the heading snaps to the field: the output jumps
     return false;
   }
-  const double dip = std::atan2(-m_w.z(), h);
+  const double dip = atan2_nonnegative_x(-m_w.z(), h);
   if (!s.mag_lp_valid) {
     s.mag_norm_lp_uT = norm;
     s.mag_dip_lp_rad = dip;
@@ -821,7 +792,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   s.mag_gated_s = 0.0;
   // Gain restricted to heading and bias (Schmidt-style); the Joseph form keeps P right for
   // the suboptimal gain: P' = P - k p^T - p k^T + S k k^T, p = P·H^T.
-  EkfVec k = p / S;
+  EkfVec k = p * (1.0 / S);  // one division, not one per state
   k[0] = 0.0;
   k[1] = 0.0;
   k[6] = 0.0;
