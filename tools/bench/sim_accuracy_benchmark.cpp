@@ -417,16 +417,21 @@ int main(int argc, char** argv) {
       const std::string kv = argv[++i];
       const auto eq = kv.find('=');
       const std::string key = kv.substr(0, eq);
-      const double value = eq == std::string::npos ? 0.0 : std::strtod(kv.c_str() + eq + 1, nullptr);
+      const char* text = eq == std::string::npos ? "" : kv.c_str() + eq + 1;
+      char* end = nullptr;
+      const double value = std::strtod(text, &end);
+      const bool number = end != text && *end == '\0';
       bool found = g_filter_overrides.parse(kv);
       for (const auto& p : kArrayParams) {
-        if (key == p.name) {
+        if (number && key == p.name) {
           g_array_overrides.emplace_back(&p, value);
           found = true;
         }
       }
-      if (!found || eq == std::string::npos) {
-        std::fprintf(stderr, "--set NAME=VALUE: unknown parameter '%s'\n", key.c_str());
+      if (!found) {
+        std::fprintf(stderr,
+                     "--set %s: expected NAME=NUMBER, NAME a filter parameter (accuracy_benchmark --list-params) "
+                     "or array.NAME\n", kv.c_str());
         return 2;
       }
     } else if (a == "--motion-start" && i + 1 < argc) {
