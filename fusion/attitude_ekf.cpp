@@ -4,14 +4,13 @@
 #include <cmath>
 
 #include "fusion/fast_math.hpp"
+#include "fusion/rotation.hpp"  // kPi
 
 namespace imu::fusion {
 namespace {
 
-constexpr double kPiD = 3.14159265358979323846;
-
 double wrap_pi(double a) {
-  if (a > kPiD || a <= -kPiD) a = std::remainder(a, 2.0 * kPiD);
+  if (a > kPi || a <= -kPi) a = std::remainder(a, 2.0 * kPi);
   return a;
 }
 
@@ -74,7 +73,7 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
   s.P.setZero();
   s.P(0, 0) = tilt_var;
   s.P(1, 1) = tilt_var;
-  s.P(2, 2) = relearn ? heading_var : kPiD * kPiD;  // unknown until a field is seen
+  s.P(2, 2) = relearn ? heading_var : kPi * kPi;  // unknown until a field is seen
   s.P.block<3, 3>(3, 3) = P_bb;
   s.lin_dir.setZero();
   if (params_.bounded_motion) {
@@ -172,8 +171,8 @@ Vec3 AttitudeEkf::lowpass_accel(const Vec3& x, double dt_s) {
   AttitudeEkfState& s = state_;
   if (std::abs(dt_s - s.acc_lp_dt_s) > 1e-4 * s.acc_lp_dt_s) {  // timestamps jitter: reuse within 0.01 %
     // Bilinear-transform Butterworth, cutoff sqrt(2)/(2·pi·tau) as in VQF.
-    const double fc = std::sqrt(2.0) / (2.0 * kPiD * params_.accel_lp_tau_s);
-    const double w = std::tan(kPiD * std::min(fc * dt_s, 0.45));
+    const double fc = std::sqrt(2.0) / (2.0 * kPi * params_.accel_lp_tau_s);
+    const double w = std::tan(kPi * std::min(fc * dt_s, 0.45));
     const double d = 1.0 + std::sqrt(2.0) * w + w * w;
     s.acc_lp_b0 = w * w / d;
     s.acc_lp_b1 = 2.0 * s.acc_lp_b0;

@@ -13,9 +13,9 @@ namespace {
 using imu::fusion::Quat;
 using imu::fusion::Vec3;
 
-// Distance in units of the last place of `expected` (at least the smallest normal's).
+// Distance in units of the last place of `expected` (the spacing above it; never zero).
 double ulps(double got, double expected) {
-  const double ulp = std::max(std::abs(std::nextafter(expected, 2.0 * expected + 1.0) - expected),
+  const double ulp = std::max(std::abs(std::nextafter(expected, std::numeric_limits<double>::infinity()) - expected),
                               std::numeric_limits<double>::denorm_min());
   return std::abs(got - expected) / ulp;
 }
