@@ -1,5 +1,5 @@
 // Replacements for libm on the filter's per-sample path, each exact to rounding in the range
-// where it is used (tests/fusion/fast_math_test.cpp holds them to std:: within 2 ulp): the
+// where it is used (tests/fusion/fast_math_test.cpp holds them to libm: 2 ulp, or 4.5e-16 near zero): the
 // updates run at the sensor rate, and sincos, sqrt, division and atan2 were the dearest
 // instructions of a sample.
 #pragma once

@@ -104,18 +104,26 @@ inline constexpr NamedSwitchingNumber kSwitchingNumbers[] = {
     {"travel_hold_s", &fusion::MotionSwitchingParams::travel_hold_s},
 };
 
+// NAME=NUMBER split into its name and its value; false for a missing '=' or a value that is not
+// wholly a number. Every --set of the benchmarks goes through it.
+inline bool split_name_number(const std::string& name_equals_value, std::string& name, double& value) {
+  const auto eq = name_equals_value.find('=');
+  if (eq == std::string::npos) return false;
+  name = name_equals_value.substr(0, eq);
+  const char* text = name_equals_value.c_str() + eq + 1;
+  char* end = nullptr;
+  value = std::strtod(text, &end);
+  return end != text && *end == '\0';
+}
+
 // The overrides given so far, applied in the order given.
 class FilterOverrides {
  public:
   // NAME=VALUE; false (and nothing kept) for an unknown name or a missing or malformed value.
   bool parse(const std::string& name_equals_value) {
-    const auto eq = name_equals_value.find('=');
-    if (eq == std::string::npos) return false;
-    const std::string name = name_equals_value.substr(0, eq);
-    const char* text = name_equals_value.c_str() + eq + 1;
-    char* end = nullptr;
-    const double value = std::strtod(text, &end);
-    if (end == text || *end != '\0') return false;
+    std::string name;
+    double value = 0.0;
+    if (!split_name_number(name_equals_value, name, value)) return false;
     for (const auto& p : kEkfNumbers)
       if (name == p.name) return numbers_.emplace_back(p.member, value), true;
     for (const auto& p : kEkfSwitches)

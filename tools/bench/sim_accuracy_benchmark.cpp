@@ -415,12 +415,9 @@ int main(int argc, char** argv) {
       duration_s = std::max(kSkip_s + 5.0, std::atof(argv[++i]));
     } else if (a == "--set" && i + 1 < argc) {
       const std::string kv = argv[++i];
-      const auto eq = kv.find('=');
-      const std::string key = kv.substr(0, eq);
-      const char* text = eq == std::string::npos ? "" : kv.c_str() + eq + 1;
-      char* end = nullptr;
-      const double value = std::strtod(text, &end);
-      const bool number = end != text && *end == '\0';
+      std::string key;
+      double value = 0.0;
+      const bool number = imu::tools::bench::split_name_number(kv, key, value);
       bool found = g_filter_overrides.parse(kv);
       for (const auto& p : kArrayParams) {
         if (number && key == p.name) {
