@@ -143,11 +143,12 @@ fusion:
   # What the filter may assume about the board's linear motion. free: nothing (it may drive away);
   # linear acceleration is told from gravity by a low-pass. bounded: its horizontal velocity and
   # position stay near zero (hand-held, on a gimbal or a swaying mast): sway is told from tilt by
-  # the velocity and displacement it would build up. auto: both run, and the output follows
-  # bounded until the motion goes beyond travel_sigma, then free for travel_hold_s (twice the
-  # filter's cost). On the simulated board bounded and auto more than halve the error in moderate
-  # motion; in slow travel bounded is worse than free and auto as good. See
-  # fusion/motion_switching_ekf.hpp. Default: auto. Allowed: free, bounded, auto.
+  # the velocity and displacement it would build up. auto: the output follows bounded until the
+  # motion goes beyond travel_sigma, then free for travel_hold_s (one filter's cost a sample while
+  # bounded is followed, two while free is: travel_replay_s). On the simulated board bounded and
+  # auto more than halve the error in moderate motion; in slow travel bounded is worse than free
+  # and auto as good. See fusion/motion_switching_ekf.hpp. Default: auto. Allowed: free, bounded,
+  # auto.
   motion_model: auto
   # With motion_model bounded or auto: how far the horizontal velocity strays from zero (1 sigma).
   # Under bounded, a velocity beyond 8 sigma is taken for travel, not sway, and forgotten. Unit:
@@ -164,6 +165,11 @@ fusion:
   # With motion_model auto: after travel, the output follows the free model until this long has
   # passed without more. Unit: s. Default: 60. Allowed: 0 to 86400.
   travel_hold_s: 60
+  # With motion_model auto: while the output follows bounded, the free model does not run; at
+  # travel it starts from bounded's state of between this and twice this long before and catches
+  # up on the samples since (kept in memory: 2 x this x rate_hz). 0: both models run on every
+  # sample, twice the cost. Unit: s. Default: 30. Allowed: 0 to 60.
+  travel_replay_s: 30
   # Gyroscope white-noise density of one sensor (MPU-9250 datasheet: 0.01). Unit: deg/s/sqrt(Hz).
   # Default: 0.01. Allowed: > 0 and <= 1.
   gyro_noise_density_dps_rthz: 0.01

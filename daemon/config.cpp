@@ -1313,8 +1313,9 @@ void describe_fusion(V& v, FusionConfig& f) {
                                 "drive away); linear acceleration is told from gravity by a low-pass. bounded: its "
                                 "horizontal velocity and position stay near zero (hand-held, on a gimbal or a swaying "
                                 "mast): sway is told from tilt by the velocity and displacement it would build up. "
-                                "auto: both run, and the output follows bounded until the motion goes beyond "
-                                "travel_sigma, then free for travel_hold_s (twice the filter's cost). On the simulated "
+                                "auto: the output follows bounded until the motion goes beyond travel_sigma, then "
+                                "free for travel_hold_s (one filter's cost a sample while bounded is followed, two "
+                                "while free is: travel_replay_s). On the simulated "
                                 "board bounded and auto more than halve the error in moderate motion; in slow travel "
                                 "bounded is worse than free and auto as good. See fusion/motion_switching_ekf.hpp."},
            f.motion_model, kMotionModels);
@@ -1333,6 +1334,11 @@ void describe_fusion(V& v, FusionConfig& f) {
   v.real({"travel_hold_s", "s", "With motion_model auto: after travel, the output follows the free model until "
                                 "this long has passed without more."},
          f.travel_hold_s, closed(0.0, 86400.0));
+  v.real({"travel_replay_s", "s", "With motion_model auto: while the output follows bounded, the free model does "
+                                  "not run; at travel it starts from bounded's state of between this and twice this "
+                                  "long before and catches up on the samples since (kept in memory: 2 x this x "
+                                  "rate_hz). 0: both models run on every sample, twice the cost."},
+         f.travel_replay_s, closed(0.0, 60.0));
   v.real({"gyro_noise_density_dps_rthz", "deg/s/sqrt(Hz)", "Gyroscope white-noise density of one sensor (MPU-9250 "
                                                            "datasheet: 0.01)."},
          f.gyro_noise_density_dps_rthz, positive(1.0));

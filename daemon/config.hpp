@@ -151,6 +151,7 @@ struct FusionConfig {
   double bounded_position_sigma_m = 0.5;           // motion_model bounded/auto: 1 sigma of the position
   double travel_sigma = 3.0;                       // motion_model auto: beyond this many sigma it is travel
   double travel_hold_s = 60.0;                     // motion_model auto: the free model this long after travel
+  double travel_replay_s = 30.0;                   // motion_model auto: the free model's restart point before travel
   double gyro_noise_density_dps_rthz = 0.01;       // MPU-9250 datasheet
   double accel_noise_density_ug_rthz = 300.0;      // MPU-9250 datasheet
   double mag_noise_uT = 0.6;                       // AK8963, 1 sigma per sample

@@ -166,6 +166,10 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
       p.switch_motion_model = true;
       p.motion_switching.travel_sigma = f.travel_sigma;
       p.motion_switching.travel_hold_s = f.travel_hold_s;
+      p.motion_switching.free_replay_window_s = f.travel_replay_s;
+      // Two windows at the loop's rate, and some room for its jitter.
+      p.motion_switching.free_replay_capacity =
+          static_cast<int>(std::ceil(2.0 * f.travel_replay_s * f.rate_hz * 1.05)) + 16;
       break;
   }
   return p;

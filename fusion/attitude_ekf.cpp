@@ -9,6 +9,9 @@
 namespace imu::fusion {
 namespace {
 
+// Below this the low-pass's start-up share is exactly 0 (lowpass_accel).
+constexpr double kNegligibleShare = 1e-30;
+
 double wrap_pi(double a) {
   if (a > kPi || a <= -kPi) a = std::remainder(a, 2.0 * kPi);
   return a;
@@ -202,6 +205,14 @@ Vec3 AttitudeEkf::lowpass_accel(const Vec3& x, double dt_s) {
   s.acc_lp_share = s.acc_lp_b0 * x_share + s.acc_lp_share_s1;
   s.acc_lp_share_s1 = s.acc_lp_b1 * x_share - s.acc_lp_a1 * s.acc_lp_share + s.acc_lp_share_s2;
   s.acc_lp_share_s2 = s.acc_lp_b2 * x_share - s.acc_lp_a2 * s.acc_lp_share;
+  // The share decays geometrically and would end in the subnormal range, where it stays (the
+  // smallest subnormal times the decay rounds back to itself) and makes every sample's
+  // arithmetic on it slow: ~50 ns a sample after 12 min at 100 Hz on x86. Far below any term it
+  // is added to (a variance of 1e-64 rad² next to ≥ 1e-6), it is exactly 0 from then on.
+  if (std::abs(s.acc_lp_share) < kNegligibleShare && std::abs(s.acc_lp_share_s1) < kNegligibleShare &&
+      std::abs(s.acc_lp_share_s2) < kNegligibleShare) {
+    s.acc_lp_share = s.acc_lp_share_s1 = s.acc_lp_share_s2 = 0.0;
+  }
   return y;
 }
 
@@ -564,6 +575,19 @@ void AttitudeEkf::take_over_from(const AttitudeEkf& other) {
   state_.bias_bound_hits = bias_bound_hits;
   // States 6-9 mean something else in a free filter (the linear-acceleration direction).
   if (params_.bounded_motion && !other.params_.bounded_motion) restart_motion();
+  if (!params_.bounded_motion && other.params_.bounded_motion) restart_linear_acceleration();
+}
+
+void AttitudeEkf::restart_linear_acceleration() {
+  AttitudeEkfState& s = state_;
+  s.lin_dir.setZero();
+  s.P.middleRows<4>(6).setZero();
+  s.P.middleCols<4>(6).setZero();
+  const double lin_std = params_.accel_lin_floor_mps2 / params_.gravity_mps2;
+  s.P(6, 6) = lin_std * lin_std;
+  s.P(7, 7) = lin_std * lin_std;
+  s.acc_lp_valid = false;
+  s.acc_lin_valid = false;
 }
 
 bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt, double var) {

@@ -506,6 +506,7 @@ class AttitudeEkf {
   // Velocity and position back to zero with their prior covariance, uncorrelated with the rest
   // (at initialisation, and when a motion is not sway).
   void restart_motion();
+  void restart_linear_acceleration();
   // The position (states 8, 9) is tracked only in the bounded-motion model with a position bound.
   bool tracks_position() const { return params_.bounded_motion && params_.bounded_position_std_m > 0.0; }
   // States in use. The position's rows of P stay zero when it is not tracked, and the updates

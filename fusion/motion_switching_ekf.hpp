@@ -19,11 +19,24 @@
 // so that the switch back does not move the output. The switch to the free filter may: it
 // counts in reset_counter.
 //
-// Both filters run on every sample: twice the filter's cost.
+// The free filter runs only while it is followed (free_replay_window_s > 0, the default).
+// While the bounded one is followed the pair keeps two checkpoints of the bounded filter's
+// state, free_replay_window_s apart, and every sample since the older one. At a refusal the
+// free filter starts from the older checkpoint (between one and two windows back: before the
+// travel began, which the twin takes 0.75 s to refuse in the drive-off test and 22–38 s in
+// slow simulated travel) and
+// catches up on the kept samples, free_catch_up_samples of them per new sample; the output
+// switches to it once it has caught up (0.5 s after the refusal at most, with the defaults).
+// So a sample costs one filter update while the bounded filter is followed, two while the
+// free one is, and at most free_catch_up_samples + 1 more while it catches up. The free
+// filter then starts from the bounded model's better attitude instead of its own; on BROAD and
+// on the simulated regimes the figures are those of running it on every sample within 0.03°
+// (the README's Results). free_replay_window_s = 0: both run on every sample.
 #pragma once
 
 #include <cstdint>
 #include <variant>
+#include <vector>
 
 #include "fusion/attitude_ekf.hpp"
 #include "fusion/types.hpp"
@@ -33,6 +46,12 @@ namespace imu::fusion {
 struct MotionSwitchingParams {
   double travel_sigma = 3.0;    // the bounded twin's bounded_motion_reset_sigma
   double travel_hold_s = 60.0;  // after the last refusal, follow the free filter this long
+  // The free filter waits while the bounded one is followed (above); 0: it runs on every sample.
+  double free_replay_window_s = 30.0;
+  int free_catch_up_samples = 128;  // kept samples the catching-up free filter sees per new one
+  // Samples kept, allocated at construction: two windows at 300 Hz. A faster input keeps
+  // windows of free_replay_capacity / 2 samples instead (the daemon sizes it for its rate).
+  int free_replay_capacity = 18000;
 };
 
 // The bounded-motion twin of a free filter's parameters, as motion_model: bounded runs it: the
@@ -52,8 +71,23 @@ class MotionSwitchingEkf {
   AttitudeEstimate estimate() const;
   const AttitudeEkf& followed() const { return following_bounded_ ? bounded_ : free_; }
   bool following_bounded() const { return following_bounded_; }
+  // The free filter (while the bounded one is followed, its state is that of its last use).
+  const AttitudeEkf& free_filter() const { return free_; }
+  bool catching_up() const { return catching_up_; }
 
  private:
+  bool free_waits() const { return !ring_.empty(); }
+  // Keeps the sample for a later catch-up, after moving the checkpoints on where due.
+  void keep_for_replay(const BoardSample& sample);
+  // The newer checkpoint becomes the older (the samples before it are dropped), the bounded
+  // filter's state now the newer.
+  void rotate_checkpoints(double t_s);
+  // Both checkpoints the bounded filter's state now, no sample kept.
+  void restart_replay(double t_s);
+  // Feeds the free filter up to max_samples kept samples; true once it has seen them all.
+  bool catch_up_free(std::size_t max_samples);
+  void switch_to_free(double t_s);
+
   MotionSwitchingParams params_;
   AttitudeEkf free_;
   AttitudeEkf bounded_;
@@ -65,6 +99,18 @@ class MotionSwitchingEkf {
   std::uint32_t reset_counter_ = 0;
   std::uint32_t seen_free_resets_ = 0;
   std::uint32_t seen_bounded_resets_ = 0;
+  // The waiting free filter's start: the bounded filter at two checkpoints, and the samples
+  // since the older one in a ring (empty when the free filter runs on every sample).
+  AttitudeEkf older_checkpoint_;
+  AttitudeEkf newer_checkpoint_;
+  double newer_checkpoint_t_s_ = 0.0;
+  bool checkpoint_time_known_ = false;  // false until the first sample after a (re)start
+  std::vector<BoardSample> ring_;
+  std::size_t ring_begin_ = 0;
+  std::size_t ring_size_ = 0;
+  std::size_t newer_offset_ = 0;   // kept samples before the newer checkpoint
+  bool catching_up_ = false;
+  std::size_t catch_up_next_ = 0;  // the next kept sample the catching-up free filter is to see
 };
 
 // The attitude filter that fusion.motion_model names: one AttitudeEkf (free, or bounded with

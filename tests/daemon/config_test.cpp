@@ -459,13 +459,18 @@ TEST(ConfigErrors, CrossKeyRules) {
   EXPECT_EQ(defaults.fusion.motion_model, MotionModel::automatic);
   EXPECT_EQ(defaults.fusion.travel_sigma, 3.0);
   EXPECT_EQ(defaults.fusion.travel_hold_s, 60.0);
+  EXPECT_EQ(defaults.fusion.travel_replay_s, 30.0);
   EXPECT_EQ(parse_config(three_sensors("", "fusion:\n  motion_model: free\n"), "t.yaml").fusion.motion_model,
             MotionModel::free);
   const Config automatic =
-      parse_config(three_sensors("", "fusion:\n  motion_model: auto\n  travel_sigma: 4\n  travel_hold_s: 0\n"), "t.yaml");
+      parse_config(three_sensors("", "fusion:\n  motion_model: auto\n  travel_sigma: 4\n  travel_hold_s: 0\n"
+                                     "  travel_replay_s: 0\n"), "t.yaml");
   EXPECT_EQ(automatic.fusion.motion_model, MotionModel::automatic);
   EXPECT_EQ(automatic.fusion.travel_sigma, 4.0);
   EXPECT_EQ(automatic.fusion.travel_hold_s, 0.0);
+  EXPECT_EQ(automatic.fusion.travel_replay_s, 0.0);
+  EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  travel_replay_s: 61\n")).what(),
+              HasSubstr("fusion.travel_replay_s: 61 is out of range"));
   EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  travel_sigma: 0.5\n")).what(),
               HasSubstr("fusion.travel_sigma: 0.5 is out of range"));
   EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  travel_hold_s: -1\n")).what(),

@@ -115,12 +115,18 @@ TEST(EstimatorParams, AutoMotionRunsTheFreeFilterWithItsBoundedTwin) {
   const fusion::MotionSwitchingParams own;
   EXPECT_EQ(by_default.motion_switching.travel_sigma, own.travel_sigma);
   EXPECT_EQ(by_default.motion_switching.travel_hold_s, own.travel_hold_s);
+  EXPECT_EQ(by_default.motion_switching.free_replay_window_s, own.free_replay_window_s);
+  // Two 30 s windows at 100 Hz, and 5 % for jitter.
+  EXPECT_GE(by_default.motion_switching.free_replay_capacity, 6300);
+  EXPECT_LT(by_default.motion_switching.free_replay_capacity, 6400);
   c.fusion.travel_sigma = 4.5;
   c.fusion.travel_hold_s = 12.0;
+  c.fusion.travel_replay_s = 0.0;
   c.fusion.bounded_velocity_sigma_mps = 0.7;
   const fusion::BoardEstimatorParams set = estimator_params_from_config(c);
   EXPECT_EQ(set.motion_switching.travel_sigma, 4.5);
   EXPECT_EQ(set.motion_switching.travel_hold_s, 12.0);
+  EXPECT_EQ(set.motion_switching.free_replay_window_s, 0.0);  // both run on every sample
   EXPECT_EQ(set.ekf.bounded_velocity_std_mps, 0.7);  // the twin's, through bounded_motion_params
   EXPECT_TRUE(fusion::bounded_motion_params(set.ekf).bounded_motion);
 }

@@ -293,7 +293,8 @@ struct DriveOffBoard {
     board.sway_amp_mps2 = 0.0;
     board.gyro_bias_radps.setZero();
   }
-  bool accelerating() const { return board.t_s > 10.0 && board.t_s <= 30.0; }
+  double start_s = 10.0;  // 20 s at 2 m/s² from here, then a cruise
+  bool accelerating() const { return board.t_s > start_s && board.t_s <= start_s + 20.0; }
   BoardSample step() {
     BoardSample s = board.step(0.01);
     if (accelerating()) s.accel_mps2 += board.q_true.conjugate() * Vec3(2.0, 0.0, 0.0);
@@ -370,6 +371,24 @@ TEST(AttitudeEkfMotion, BoundedMotionModelHoldsAStillBoardAndMeasuresZeroVelocit
   EXPECT_LT((ekf.estimate().gyro_bias_radps - board.gyro_bias_radps).norm(), 0.002);
 }
 
+// The accelerometer low-pass's start-up share decays by a constant factor a sample: left alone
+// it reaches the subnormal range after about 70 000 samples (12 min at 100 Hz) and stays there
+// (the smallest subnormal times the factor rounds back to itself), and arithmetic on subnormals
+// is slow on x86 (the free filter's update 341 → 390 ns on this input). It is held at exactly 0
+// once negligible.
+TEST(AttitudeEkfMotion, TheLowPassStartShareEndsAtZeroNotInTheSubnormals) {
+  SwayingBoard board;
+  AttitudeEkf ekf(AttitudeEkfParams{});
+  for (int i = 0; i < 90000; ++i) ekf.update(board.step(i == 0 ? 0.0 : 0.01));
+  const AttitudeEkfState& s = ekf.state();
+  ASSERT_TRUE(s.acc_lp_valid);
+  EXPECT_EQ(s.acc_lp_share, 0.0);
+  EXPECT_EQ(s.acc_lp_share_s1, 0.0);
+  EXPECT_EQ(s.acc_lp_share_s2, 0.0);
+  for (int k = 0; k < kEkfStates * kEkfStates; ++k) EXPECT_NE(std::fpclassify(s.P.data()[k]), FP_SUBNORMAL) << k;
+  EXPECT_LT(rad_to_deg(attitude_error(ekf.estimate().q_world_from_board, board.q_true).total_rad), 2.0);
+}
+
 // ---- fusion.motion_model auto: the free filter and its bounded twin (MotionSwitchingEkf) ----
 
 // Sway within the bounded model's σ (0.5 m/s², so about 0.55 m/s and 0.55 m at most, against
@@ -413,7 +432,9 @@ TEST(MotionSwitchingEkf, FollowsTheBoundedFilterThroughSwayAndGivesExactlyItsOut
 }
 
 // The drive-off: the twin takes the acceleration for travel within a second or two, the
-// output follows the free filter from then on (exactly its output), and once the cruise has
+// output follows the free filter from then on (exactly its output: the refusal comes before the
+// first checkpoint of the waiting free filter is 30 s old, so it catches up from the start and
+// is sample for sample the filter that ran all along), and once the cruise has
 // lasted travel_hold_s the bounded filter again, from the free one's attitude: that switch does
 // not move the output, and the bounded model then clears the tilt the free one kept.
 TEST(MotionSwitchingEkf, FollowsTheFreeFilterOnceTheBoardTravelsAndReturnsWithoutAJump) {
@@ -460,7 +481,7 @@ TEST(MotionSwitchingEkf, FollowsTheFreeFilterOnceTheBoardTravelsAndReturnsWithou
   EXPECT_GT(following_free, 0);
   EXPECT_EQ(identical_to_free, following_free);
   // The twin, restarted from the free filter's tilt (a degree off after the acceleration), still
-  // takes the start of the cruise for travel a few times. Measured: free from 10.75 s, the last
+  // takes the start of the cruise for travel a few times. Measured: free from 10.83 s, the last
   // refusal at 37.55 s, bounded again at 57.55 s.
   EXPECT_GE(switched_back_s, switched_to_free_s + switching.travel_hold_s);
   EXPECT_LT(switched_back_s, 30.0 + 15.0 + switching.travel_hold_s);
@@ -469,6 +490,76 @@ TEST(MotionSwitchingEkf, FollowsTheFreeFilterOnceTheBoardTravelsAndReturnsWithou
   EXPECT_EQ(pair.estimate().reset_counter, resets_before_return);
   EXPECT_GT(resets_before_return, 0u) << "the switch to the free filter may jump: it counts";
   EXPECT_LT(final_pair_deg, 0.5 * final_free_deg);
+}
+
+// The default pair runs the free filter only while it is followed. A drive-off at 75 s: until
+// the refusal the free filter has not run (its clock is the start's); at the refusal it starts
+// from the bounded filter's state of 45 s before (the checkpoints, 30 s apart, were taken at 30
+// and 60 s) and catches up on the 4500 samples kept since, 128 a sample: the output switches to
+// it 36 samples later, and from then on it is exactly its output. A pair whose free filter runs
+// on every sample (free_replay_window_s = 0) switches at the refusal itself; while both follow
+// their free filter the outputs differ by what the later start left (measured: 0.017° of tilt,
+// against 8.5° of tilt that the acceleration gives the free model).
+TEST(MotionSwitchingEkf, AWaitingFreeFilterCatchesUpFromTheCheckpointBeforeTheTravel) {
+  MotionSwitchingParams lazy;
+  lazy.travel_hold_s = 20.0;
+  ASSERT_EQ(lazy.free_replay_window_s, 30.0);
+  ASSERT_EQ(lazy.free_catch_up_samples, 128);
+  MotionSwitchingParams eager = lazy;
+  eager.free_replay_window_s = 0.0;
+  DriveOffBoard drive;
+  drive.start_s = 75.0;
+  MotionSwitchingEkf pair(AttitudeEkfParams{}, lazy);
+  MotionSwitchingEkf both_run(AttitudeEkfParams{}, eager);
+  const BoardSample first = drive.board.step(0.0);
+  pair.update(first);
+  both_run.update(first);
+  long refused_at = -1, switched_at = -1, eager_switched_at = -1, following_free = 0, identical = 0;
+  double max_tilt_gap_deg = 0.0, max_tilt_pair_deg = 0.0, max_tilt_eager_deg = 0.0;
+  for (long i = 1; i <= 15000; ++i) {
+    const BoardSample s = drive.step();
+    const bool was_bounded = pair.following_bounded();
+    const double free_clock_s = pair.free_filter().state().t_s;
+    pair.update(s);
+    both_run.update(s);
+    if (refused_at < 0 && pair.estimate().motion_resets > 0) {
+      refused_at = i;
+      EXPECT_EQ(free_clock_s, 0.0) << "the free filter ran before it was needed";
+      // It starts from the 30 s checkpoint and has seen its first 128 samples.
+      EXPECT_NEAR(pair.free_filter().state().t_s, 30.0 + 1.27, 0.015);
+      EXPECT_TRUE(pair.catching_up());
+    }
+    if (was_bounded && !pair.following_bounded() && switched_at < 0) switched_at = i;
+    if (eager_switched_at < 0 && !both_run.following_bounded()) eager_switched_at = i;
+    if (!pair.following_bounded()) {
+      ++following_free;
+      identical +=
+          pair.estimate().q_world_from_board.coeffs() == pair.free_filter().estimate().q_world_from_board.coeffs() ? 1
+                                                                                                                   : 0;
+    }
+    if (switched_at > 0 && pair.estimate().motion_switches == 1) {  // both follow their free filter
+      const double pair_deg = drive.tilt_deg(pair.estimate().q_world_from_board);
+      const double eager_deg = drive.tilt_deg(both_run.estimate().q_world_from_board);
+      max_tilt_gap_deg = std::max(max_tilt_gap_deg, std::abs(pair_deg - eager_deg));
+      max_tilt_pair_deg = std::max(max_tilt_pair_deg, pair_deg);
+      max_tilt_eager_deg = std::max(max_tilt_eager_deg, eager_deg);
+    }
+  }
+  std::printf("drive-off at 75 s: refusal at sample %ld, switch %ld samples later (both running: at %ld); while "
+              "free is followed max tilt %.4f deg (both running %.4f deg), gap at most %.4f deg\n",
+              refused_at, switched_at - refused_at, eager_switched_at, max_tilt_pair_deg, max_tilt_eager_deg,
+              max_tilt_gap_deg);
+  ASSERT_GT(refused_at, 7500);
+  ASSERT_LT(refused_at, 7800);
+  EXPECT_EQ(eager_switched_at, refused_at);
+  // 4500 + n kept samples seen at 128 a sample: n = ceil(4500 / 127) ± the samples about 75 s.
+  EXPECT_GE(switched_at - refused_at, 33);
+  EXPECT_LE(switched_at - refused_at, 40);
+  EXPECT_GT(following_free, 0);
+  EXPECT_EQ(identical, following_free);
+  EXPECT_LT(max_tilt_gap_deg, 0.05);
+  EXPECT_EQ(pair.estimate().motion_switches, 2u);  // back to the bounded filter after the hold
+  EXPECT_TRUE(pair.following_bounded());
 }
 
 // take_over_from: a bounded filter continuing from a free one has its attitude, bias and

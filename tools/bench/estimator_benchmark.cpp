@@ -51,6 +51,11 @@ BoardEstimatorParams params_for(int sensors) {
 }
 
 // A board turning about all axes with MPU-9250-like noise; every sensor gets its own noise.
+// Yaw, pitch and roll are sines whose periods divide the input loop (3, 5 and 7 per loop), so
+// the attitude at the loop's end is the one at its start and the replayed input never jumps
+// (a jump at each restart, as the loop had until 2026-12-23, was taken for travel by motion
+// model auto's bounded twin: the pair followed its free filter 99 % of the time). Peak rates
+// about 0.55, 0.38 and 0.64 rad/s; the gyro reads the rotation of each interval.
 std::vector<ImuSample> moving_board_samples(int sensors, int cycles) {
   std::mt19937 rng(7);
   std::normal_distribution<double> gyro_noise(0.0, 0.0017);
@@ -59,13 +64,20 @@ std::vector<ImuSample> moving_board_samples(int sensors, int cycles) {
   const Vec3 gravity_world(0.0, 0.0, 9.80665);
   const Vec3 field_world_uT(0.0, 21.5, -44.0);
   std::vector<ImuSample> out(static_cast<std::size_t>(sensors * cycles));
-  Quat q = Quat::Identity();
   const double dt = 1.0 / kRateHz;
+  const double loop_rad_per_s = 2.0 * imu::fusion::kPi / (cycles * dt);
+  auto attitude = [&](double t) {
+    const double yaw = 1.2 * std::sin(3.0 * loop_rad_per_s * t);
+    const double pitch = 0.5 * std::sin(5.0 * loop_rad_per_s * t + 1.0);
+    const double roll = 0.6 * std::sin(7.0 * loop_rad_per_s * t + 2.0);
+    return Quat(Eigen::AngleAxisd(yaw, Vec3::UnitZ()) * Eigen::AngleAxisd(pitch, Vec3::UnitY()) *
+                Eigen::AngleAxisd(roll, Vec3::UnitX()));
+  };
   for (int c = 0; c < cycles; ++c) {
     const double t = c * dt;
-    const Vec3 omega(0.6 * std::sin(0.7 * t), 0.4 * std::cos(0.5 * t), 0.8 * std::sin(0.3 * t));
-    const double angle = omega.norm() * dt;
-    if (angle > 0.0) q = (q * Quat(Eigen::AngleAxisd(angle, omega / omega.norm()))).normalized();
+    const Quat q = attitude(t);
+    const Eigen::AngleAxisd step(attitude(t - dt).conjugate() * q);  // the interval's rotation
+    const Vec3 omega = step.axis() * (step.angle() / dt);
     const Mat3 R_board_from_world = q.toRotationMatrix().transpose();
     for (int k = 0; k < sensors; ++k) {
       ImuSample& s = out[static_cast<std::size_t>(c * sensors + k)];
@@ -112,18 +124,67 @@ void BM_BoardEstimatorUpdate(benchmark::State& state) {
 }
 BENCHMARK(BM_BoardEstimatorUpdate)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
 
-// The same under the daemon's default fusion.motion_model, auto: the free filter and its
-// bounded twin both run (fusion/motion_switching_ekf.hpp).
+// The same under the daemon's default fusion.motion_model, auto, on this board that does not
+// travel: the bounded filter is followed and the free one waits (fusion/motion_switching_ekf.hpp);
+// following_free is the share of updates that followed the free filter.
 void BM_BoardEstimatorUpdateAutoMotion(benchmark::State& state) {
   const int sensors = static_cast<int>(state.range(0));
   BoardEstimatorParams params = params_for(sensors);
   params.switch_motion_model = true;
   BoardEstimator estimator(params);
+  std::int64_t following_free = 0;
+  run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
+    benchmark::DoNotOptimize(estimator.update(cycle));
+    following_free += estimator.estimate().motion_bounded ? 0 : 1;
+  });
+  state.counters["following_free"] =
+      static_cast<double>(following_free) / static_cast<double>(std::max<std::int64_t>(state.iterations(), 1));
+  state.counters["motion_resets"] = estimator.estimate().motion_resets;
+}
+BENCHMARK(BM_BoardEstimatorUpdateAutoMotion)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
+
+// auto after travel: the output follows the free filter and both filters run, the dearer case
+// (until travel_hold_s without another refusal). Before the timed loop the input's loop runs
+// once, ending where the timed one starts, with 3 m/s² of horizontal push for its first 5 s:
+// the bounded twin takes it for travel, and a hold without end keeps the free filter followed.
+void BM_BoardEstimatorUpdateAutoMotionTravelling(benchmark::State& state) {
+  const int sensors = static_cast<int>(state.range(0));
+  BoardEstimatorParams params = params_for(sensors);
+  params.switch_motion_model = true;
+  params.motion_switching.travel_hold_s = 1e9;
+  BoardEstimator estimator(params);
+  std::vector<ImuSample> lead_in = moving_board_samples(sensors, kCycles);
+  for (int c = 0; c < kCycles; ++c) {
+    ImuSample* row = &lead_in[static_cast<std::size_t>(c * sensors)];
+    for (int k = 0; k < sensors; ++k) {
+      row[k].t_s -= kCycles / kRateHz;
+      if (c < 500) row[k].accel_mps2 += Vec3(3.0, 0.0, 0.0);  // board axes: enough for the twin
+    }
+    estimator.update(std::span<const ImuSample>(row, static_cast<std::size_t>(sensors)));
+  }
+  if (estimator.estimate().motion_bounded) state.SkipWithError("the lead-in was not taken for travel");
+  std::int64_t following_free = 0;
+  run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
+    benchmark::DoNotOptimize(estimator.update(cycle));
+    following_free += estimator.estimate().motion_bounded ? 0 : 1;
+  });
+  state.counters["following_free"] =
+      static_cast<double>(following_free) / static_cast<double>(std::max<std::int64_t>(state.iterations(), 1));
+}
+BENCHMARK(BM_BoardEstimatorUpdateAutoMotionTravelling)->Arg(1)->Arg(4);
+
+// fusion.motion_model bounded: the bounded-motion filter alone (its velocity and position
+// states make it the dearer of the two that auto runs).
+void BM_BoardEstimatorUpdateBoundedMotion(benchmark::State& state) {
+  const int sensors = static_cast<int>(state.range(0));
+  BoardEstimatorParams params = params_for(sensors);
+  params.ekf = imu::fusion::bounded_motion_params(params.ekf);
+  BoardEstimator estimator(params);
   run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
     benchmark::DoNotOptimize(estimator.update(cycle));
   });
 }
-BENCHMARK(BM_BoardEstimatorUpdateAutoMotion)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
+BENCHMARK(BM_BoardEstimatorUpdateBoundedMotion)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
 
 // One update after everything it uses has left the caches. The loops above run it back to
 // back, so its code and data stay in L1 and L2; a 100 Hz service runs it once every 10 ms,

@@ -102,6 +102,7 @@ inline constexpr NamedEkfSwitch kEkfSwitches[] = {
 inline constexpr NamedSwitchingNumber kSwitchingNumbers[] = {
     {"travel_sigma", &fusion::MotionSwitchingParams::travel_sigma},
     {"travel_hold_s", &fusion::MotionSwitchingParams::travel_hold_s},
+    {"free_replay_window_s", &fusion::MotionSwitchingParams::free_replay_window_s},
 };
 
 // NAME=NUMBER split into its name and its value; false for a missing '=' or a value that is not
