@@ -378,7 +378,10 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   s.P.block<3, 3>(3, 3).diagonal().array() += q_bias;
   // Linear-acceleration direction: first-order Gauss–Markov, d' = φ·d + w, with the
   // stationary variance the measured linear-acceleration level gives.
-  if (dt_s != s.lin_phi_dt_s) {  // the sample period rarely changes: exp only when it does
+  // The sample period rarely changes: exp only when it does (and never under bounded motion,
+  // which does not use it; lin_phi and lin_phi_dt_s change together, so a free filter that
+  // takes over this state still finds a φ that belongs to its dt).
+  if (!params_.bounded_motion && dt_s != s.lin_phi_dt_s) {
     s.lin_phi = std::exp(-dt_s / std::max(params_.accel_lin_corr_s, 1e-3));
     s.lin_phi_dt_s = dt_s;
   }

@@ -58,7 +58,7 @@ void MotionSwitchingEkf::restart_replay(double t_s) {
 }
 
 void MotionSwitchingEkf::rotate_checkpoints(double t_s) {
-  ring_begin_ = (ring_begin_ + newer_offset_) % ring_.size();
+  ring_begin_ = ring_index(newer_offset_);
   ring_size_ -= newer_offset_;
   older_checkpoint_ = newer_checkpoint_;
   newer_checkpoint_ = bounded_;
@@ -78,13 +78,13 @@ void MotionSwitchingEkf::keep_for_replay(const BoardSample& sample) {
              2 * (ring_size_ - newer_offset_) >= ring_.size()) {
     rotate_checkpoints(sample.t_s);  // a window gone by, or half the ring since the newer one
   }
-  ring_[(ring_begin_ + ring_size_) % ring_.size()] = sample;
+  ring_[ring_index(ring_size_)] = sample;
   ++ring_size_;
 }
 
 bool MotionSwitchingEkf::catch_up_free(std::size_t max_samples) {
   const std::size_t end = std::min(ring_size_, catch_up_next_ + max_samples);
-  for (; catch_up_next_ < end; ++catch_up_next_) free_.update(ring_[(ring_begin_ + catch_up_next_) % ring_.size()]);
+  for (; catch_up_next_ < end; ++catch_up_next_) free_.update(ring_[ring_index(catch_up_next_)]);
   seen_free_resets_ = free_.state().reset_counter;  // its jumps before it is followed are not the output's
   return catch_up_next_ == ring_size_;
 }

@@ -77,6 +77,12 @@ class MotionSwitchingEkf {
 
  private:
   bool free_waits() const { return !ring_.empty(); }
+  // The ring position of the kept sample `offset` after the oldest (offset <= ring size; a
+  // subtraction, not the division of %).
+  std::size_t ring_index(std::size_t offset) const {
+    const std::size_t i = ring_begin_ + offset;
+    return i >= ring_.size() ? i - ring_.size() : i;
+  }
   // Keeps the sample for a later catch-up, after moving the checkpoints on where due.
   void keep_for_replay(const BoardSample& sample);
   // The newer checkpoint becomes the older (the samples before it are dropped), the bounded

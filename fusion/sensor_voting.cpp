@@ -25,6 +25,17 @@ bool weighted_mean(std::span<const VoteCandidate> candidates, std::uint32_t mask
                    WeightedMean& out) noexcept {
   out = WeightedMean{};
   const std::size_t n = candidate_count(candidates);
+  if (mask != 0u && (mask & (mask - 1u)) == 0u) {
+    // One candidate: its own value and variance, exactly ((w·v)/w and 1/(1/var) round; and
+    // their divisions are the time of a lone sensor's cycle).
+    const auto k = static_cast<std::size_t>(std::countr_zero(mask));
+    if (k >= n) return false;
+    out.weight_sum = 1.0 / candidates[k].var;
+    if (!(out.weight_sum > 0.0)) return false;
+    out.mean = candidates[k].value;
+    out.var = candidates[k].var;
+    return true;
+  }
   Vec3 sum = Vec3::Zero();
   for (std::size_t k = 0; k < n; ++k) {
     if ((mask & (1u << k)) == 0u) continue;

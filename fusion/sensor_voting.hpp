@@ -70,7 +70,8 @@ struct VoteResult {
   double ambiguity_var = 0.0;     // extra per-axis variance of an unresolved disagreement
 };
 
-// Inverse-variance mean of the candidates in `mask`; false if the mask is empty.
+// Inverse-variance mean of the candidates in `mask` (one candidate: its value and variance,
+// exactly); false if the mask is empty.
 struct WeightedMean {
   Vec3 mean = Vec3::Zero();
   double var = 0.0;
