@@ -562,6 +562,56 @@ TEST(MotionSwitchingEkf, AWaitingFreeFilterCatchesUpFromTheCheckpointBeforeTheTr
   EXPECT_TRUE(pair.following_bounded());
 }
 
+// A ring far too small for two windows (64 samples against 6000) and a catch-up of 2 kept
+// samples a sample: the checkpoints move on every 32 samples instead of every 30 s, and the
+// catch-up, gaining one sample a sample, finds the ring full and takes the rest at once: the
+// switch comes within the ring's length, no sample is lost (ASan watches the indices), the
+// output is the free filter's. A reset while it catches up starts everything afresh (the
+// filters initialise again, under the push), and the travel is taken again the same way.
+TEST(MotionSwitchingEkf, ASmallReplayRingStillSwitchesAndAResetWhileCatchingUpStartsAfresh) {
+  MotionSwitchingParams tiny;
+  tiny.travel_hold_s = 20.0;
+  tiny.free_replay_capacity = 64;
+  tiny.free_catch_up_samples = 2;
+  for (const bool reset_while_catching_up : {false, true}) {
+    SCOPED_TRACE(reset_while_catching_up ? "reset while catching up" : "no reset");
+    DriveOffBoard drive;
+    drive.start_s = 75.0;
+    MotionSwitchingEkf pair(AttitudeEkfParams{}, tiny);
+    pair.update(drive.board.step(0.0));
+    long refused_at = -1, switched_at = -1, following_free = 0, identical = 0, resets = 0;
+    for (long i = 1; i <= 12000; ++i) {
+      const bool was_bounded = pair.following_bounded();
+      pair.update(drive.step());
+      if (refused_at < 0 && pair.estimate().motion_resets > 0) refused_at = i;
+      if (reset_while_catching_up && resets == 0 && pair.catching_up()) {
+        pair.reset();
+        ++resets;
+        EXPECT_FALSE(pair.catching_up());
+        EXPECT_TRUE(pair.following_bounded());
+        EXPECT_EQ(pair.estimate().motion_resets, 0u);
+        refused_at = -1;  // the reset filter, initialised under the push, takes it again
+        continue;
+      }
+      if (was_bounded && !pair.following_bounded() && switched_at < 0) switched_at = i;
+      if (!pair.following_bounded()) {
+        ++following_free;
+        identical +=
+            pair.estimate().q_world_from_board.coeffs() == pair.free_filter().estimate().q_world_from_board.coeffs()
+                ? 1
+                : 0;
+      }
+    }
+    ASSERT_GT(refused_at, 7500);
+    ASSERT_GT(switched_at, refused_at);
+    EXPECT_LE(switched_at - refused_at, 64);
+    EXPECT_GT(following_free, 1000);
+    EXPECT_EQ(identical, following_free);
+    // Without the reset the filters had the still start to learn the tilt from.
+    if (!reset_while_catching_up) EXPECT_LT(drive.tilt_deg(pair.estimate().q_world_from_board), 1.0);
+  }
+}
+
 // take_over_from: a bounded filter continuing from a free one has its attitude, bias and
 // covariance of them, a velocity and position that start afresh, and its own counters.
 TEST(MotionSwitchingEkf, TakingOverKeepsTheAttitudeAndBiasAndRestartsTheMotionStates) {
