@@ -163,7 +163,7 @@ struct AttitudeEkfParams {
   // heading error follows the tilt, which this model finds slowly, and would feed the bias. One
   // gyro tumbling fast then learns its bias slowly (fast, 1 sensor, above). Off by default in
   // this filter: the service's users include vehicles, and BROAD's hand-held real data do better
-  // without it. The daemon's default (fusion.motion_model: auto) runs both models and follows
+  // without it. The daemon's default (fusion.motion_model: auto) has both models and follows
   // the one the motion fits (fusion/motion_switching_ekf.hpp).
   bool bounded_motion = false;
   double bounded_velocity_std_mps = 0.5;

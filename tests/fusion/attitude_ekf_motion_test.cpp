@@ -608,7 +608,9 @@ TEST(MotionSwitchingEkf, ASmallReplayRingStillSwitchesAndAResetWhileCatchingUpSt
     EXPECT_GT(following_free, 1000);
     EXPECT_EQ(identical, following_free);
     // Without the reset the filters had the still start to learn the tilt from.
-    if (!reset_while_catching_up) EXPECT_LT(drive.tilt_deg(pair.estimate().q_world_from_board), 1.0);
+    if (!reset_while_catching_up) {
+      EXPECT_LT(drive.tilt_deg(pair.estimate().q_world_from_board), 1.0);
+    }
   }
 }
 

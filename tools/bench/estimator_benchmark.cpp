@@ -124,14 +124,9 @@ void BM_BoardEstimatorUpdate(benchmark::State& state) {
 }
 BENCHMARK(BM_BoardEstimatorUpdate)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
 
-// The same under the daemon's default fusion.motion_model, auto, on this board that does not
-// travel: the bounded filter is followed and the free one waits (fusion/motion_switching_ekf.hpp);
-// following_free is the share of updates that followed the free filter.
-void BM_BoardEstimatorUpdateAutoMotion(benchmark::State& state) {
-  const int sensors = static_cast<int>(state.range(0));
-  BoardEstimatorParams params = params_for(sensors);
-  params.switch_motion_model = true;
-  BoardEstimator estimator(params);
+// The moving board through a motion_model auto estimator; counters: the share of updates that
+// followed the free filter, and the refusals of the run.
+void run_switching_estimator(benchmark::State& state, int sensors, BoardEstimator& estimator) {
   std::int64_t following_free = 0;
   run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
     benchmark::DoNotOptimize(estimator.update(cycle));
@@ -140,6 +135,17 @@ void BM_BoardEstimatorUpdateAutoMotion(benchmark::State& state) {
   state.counters["following_free"] =
       static_cast<double>(following_free) / static_cast<double>(std::max<std::int64_t>(state.iterations(), 1));
   state.counters["motion_resets"] = estimator.estimate().motion_resets;
+}
+
+// BM_BoardEstimatorUpdate under the daemon's default fusion.motion_model, auto, on this board
+// that does not travel: the bounded filter is followed and the free one waits
+// (fusion/motion_switching_ekf.hpp).
+void BM_BoardEstimatorUpdateAutoMotion(benchmark::State& state) {
+  const int sensors = static_cast<int>(state.range(0));
+  BoardEstimatorParams params = params_for(sensors);
+  params.switch_motion_model = true;
+  BoardEstimator estimator(params);
+  run_switching_estimator(state, sensors, estimator);
 }
 BENCHMARK(BM_BoardEstimatorUpdateAutoMotion)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
 
@@ -163,13 +169,7 @@ void BM_BoardEstimatorUpdateAutoMotionTravelling(benchmark::State& state) {
     estimator.update(std::span<const ImuSample>(row, static_cast<std::size_t>(sensors)));
   }
   if (estimator.estimate().motion_bounded) state.SkipWithError("the lead-in was not taken for travel");
-  std::int64_t following_free = 0;
-  run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
-    benchmark::DoNotOptimize(estimator.update(cycle));
-    following_free += estimator.estimate().motion_bounded ? 0 : 1;
-  });
-  state.counters["following_free"] =
-      static_cast<double>(following_free) / static_cast<double>(std::max<std::int64_t>(state.iterations(), 1));
+  run_switching_estimator(state, sensors, estimator);
 }
 BENCHMARK(BM_BoardEstimatorUpdateAutoMotionTravelling)->Arg(1)->Arg(4);
 
