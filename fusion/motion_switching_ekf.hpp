@@ -24,14 +24,14 @@
 // state, free_replay_window_s apart, and every sample since the older one. At a refusal the
 // free filter starts from the older checkpoint (between one and two windows back: before the
 // travel began, which the twin takes 0.75 s to refuse in the drive-off test and 22–38 s in
-// slow simulated travel) and
-// catches up on the kept samples, free_catch_up_samples of them per new sample; the output
-// switches to it once it has caught up (0.5 s after the refusal at most, with the defaults).
-// So a sample costs one filter update while the bounded filter is followed, two while the
-// free one is, and at most free_catch_up_samples + 1 more while it catches up. The free
-// filter then starts from the bounded model's better attitude instead of its own; on BROAD and
-// on the simulated regimes the figures are those of running it on every sample within 0.03°
-// (the README's Results). free_replay_window_s = 0: both run on every sample.
+// slow simulated travel) and catches up on the kept samples, free_catch_up_samples of them
+// per new sample; the output switches to it once it has caught up (0.5 s after the refusal at
+// most, with the defaults). So a sample costs one filter update while the bounded filter is
+// followed, two while the free one is, and up to free_catch_up_samples + 1 while the free one
+// catches up. The free filter then starts from the bounded model's better attitude instead of
+// its own; on BROAD and on the simulated regimes the figures are those of running it on every
+// sample within 0.03° (the README's Results). free_replay_window_s = 0: both run on every
+// sample.
 #pragma once
 
 #include <cstdint>

@@ -9,7 +9,7 @@
 // loop only, data preloaded). --set overrides a parameter for experiments; the defaults in
 // fusion/attitude_ekf.hpp are what the product ships. --motion-model is fusion.motion_model's
 // choice, auto by default as in the daemon: the free filter with these parameters and its
-// bounded twin (fusion/motion_switching_ekf.hpp; --set travel_sigma=, travel_hold_s= for its
+// bounded twin (fusion/motion_switching_ekf.hpp; --set travel_sigma=, travel_hold_s=, free_replay_window_s= for its
 // switching). The resets column counts the output's jumps;
 // under auto the travel column counts the motions the bounded twin took for travel.
 #include <algorithm>
@@ -68,7 +68,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> filters;
   AttitudeEkfParams params;
   std::string motion_model = "auto";
-  imu::fusion::MotionSwitchingParams switching_params;  // --set travel_sigma=, travel_hold_s=
+  imu::fusion::MotionSwitchingParams switching_params;  // --set travel_sigma=, travel_hold_s=, free_replay_window_s=
   imu::tools::bench::FilterOverrides overrides;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
