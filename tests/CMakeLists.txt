@@ -35,9 +35,10 @@ endif()
 # stalls: they run alone, so that the suite's other processes on a 2-core machine are not
 # what they measure.
 set(IMU_SERIAL_TEST_EXECUTABLES daemon_process_test)
-# Kept out of the area executables (IMU_MERGE_TESTS): the serial ones, and the two that replace
+# Kept out of the area executables (IMU_MERGE_TESTS): the serial ones, and the three that replace
 # the global operator new to count allocations.
-set(IMU_STANDALONE_TEST_EXECUTABLES ${IMU_SERIAL_TEST_EXECUTABLES} board_physics_test imu_array_reader_test)
+set(IMU_STANDALONE_TEST_EXECUTABLES ${IMU_SERIAL_TEST_EXECUTABLES} board_physics_test imu_array_reader_test
+  board_estimator_allocation_test)
 
 function(imu_add_test_executable name area sources libs)
   add_executable(${name} ${sources})
