@@ -4,35 +4,19 @@
 // and after a reset. Replaces the global operator new to count (a test executable of its own).
 #include <gtest/gtest.h>
 
-#include <atomic>
-#include <cstdlib>
-#include <new>
 #include <random>
 #include <vector>
 
 #include "fusion/board_estimator.hpp"
 #include "fusion/motion_switching_ekf.hpp"
+#include "tests/support/allocation_counter.hpp"
 #include "tests/support/random_draws.hpp"
-
-namespace {
-std::atomic<long> g_allocations{0};
-std::atomic<bool> g_counting{false};
-}  // namespace
-
-// GCC pairs malloc/free with the replaced operators it inlines and warns falsely.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t size) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(size != 0 ? size : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-#pragma GCC diagnostic pop
 
 namespace imu::fusion {
 namespace {
+
+using test::g_allocations;
+using test::g_counting;
 
 enum class Model { free, bounded, automatic };
 

@@ -18,24 +18,7 @@
 #include "hal/sleeper.hpp"
 #include "hal/tca9548a.hpp"
 #include "tests/hal/test_signal_source.hpp"
-
-// ---- allocation counter for the real-time check -----------------------------------------
-namespace {
-std::atomic<long> g_allocations{0};
-std::atomic<bool> g_counting{false};
-}  // namespace
-
-// GCC pairs malloc/free with the replaced operators it inlines and warns falsely.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t size) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(size != 0 ? size : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-#pragma GCC diagnostic pop
+#include "tests/support/allocation_counter.hpp"
 
 namespace imu::hal {
 namespace {
@@ -43,6 +26,8 @@ namespace {
 using fusion::Vec3;
 using sim::FaultKind;
 using sim::FaultSpec;
+using ::imu::test::g_allocations;
+using ::imu::test::g_counting;
 
 // Reads the bus's accumulated wire time: a clock in which only the bus takes time.
 class WireClock final : public Clock {
