@@ -72,8 +72,15 @@ void MotionSwitchingEkf::keep_for_replay(const BoardSample& sample) {
     checkpoint_time_known_ = true;
   }
   if (catching_up_) {
-    // Every kept sample is still to come for the free filter: none may be dropped.
-    if (ring_size_ == ring_.size()) catch_up_free(ring_size_);
+    // Every kept sample is still to come for the free filter: none may be dropped. A full ring
+    // is taken at once; all seen, the ring starts empty again (ring_size_ stays <= its size).
+    if (ring_size_ == ring_.size()) {
+      catch_up_free(ring_size_);
+      ring_begin_ = 0;
+      ring_size_ = 0;
+      newer_offset_ = 0;
+      catch_up_next_ = 0;
+    }
   } else if (sample.t_s - newer_checkpoint_t_s_ >= params_.free_replay_window_s ||
              2 * (ring_size_ - newer_offset_) >= ring_.size()) {
     rotate_checkpoints(sample.t_s);  // a window gone by, or half the ring since the newer one
