@@ -30,7 +30,7 @@
 // followed, two while the free one is, and up to free_catch_up_samples + 1 while the free one
 // catches up. The free filter then starts from the bounded model's better attitude instead of
 // its own; on BROAD and on the simulated regimes the figures are those of running it on every
-// sample within 0.03° (the README's Results). free_replay_window_s = 0: both run on every
+// sample within 0.02° (the README's Results). free_replay_window_s = 0: both run on every
 // sample.
 #pragma once
 
