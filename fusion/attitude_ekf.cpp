@@ -899,12 +899,18 @@ void AttitudeEkf::update(const BoardSample& sample) {
   if (fuses_field) update_mag(sample.field_uT, sample.field_noise_var_uT2);
 }
 
-AttitudeEstimate AttitudeEkf::estimate() const {
+void AttitudeEkf::estimate(AttitudeEstimate& e) const {
   const AttitudeEkfState& s = state_;
-  AttitudeEstimate e;
+  e = AttitudeEstimate{};
   e.q_world_from_board = to_world_frame(s.q_enu_from_board, params_.world_frame);
   e.angular_velocity_radps = s.rate_radps;
-  e.attitude_covariance_rad2 = covariance_to_world_frame(s.P.topLeftCorner<3, 3>(), params_.world_frame);
+  if (params_.world_frame == WorldFrame::enu) {
+    // Straight from P: through the Mat3 the conversion returns, the copy stalled on store
+    // forwarding (half of this function's time).
+    e.attitude_covariance_rad2 = s.P.topLeftCorner<3, 3>();
+  } else {
+    e.attitude_covariance_rad2 = covariance_to_world_frame(s.P.topLeftCorner<3, 3>(), params_.world_frame);
+  }
   e.gyro_bias_radps = s.gyro_bias_radps;
   e.gyro_bias_std_radps = s.P.block<3, 3>(3, 3).diagonal().cwiseMax(0.0).cwiseSqrt();
   e.initialised = s.initialised && !s.lost;
@@ -918,7 +924,6 @@ AttitudeEstimate AttitudeEkf::estimate() const {
   e.motion_resets = s.motion_resets;
   e.motion_bounded = params_.bounded_motion;
   e.accel_recoveries = s.accel_recoveries;
-  return e;
 }
 
 }  // namespace imu::fusion

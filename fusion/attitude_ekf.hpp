@@ -473,7 +473,15 @@ class AttitudeEkf {
   // One combined sample: dt from the timestamps, then gyro, accel, mag as flagged.
   void update(const BoardSample& sample);
 
-  AttitudeEstimate estimate() const;
+  AttitudeEstimate estimate() const {
+    AttitudeEstimate e;
+    estimate(e);
+    return e;
+  }
+  // The same into `out` (every field written): a cycle that keeps the estimate (BoardEstimator)
+  // writes it once, where a returned one was copied right after its stores, a copy that stalled
+  // on store forwarding.
+  void estimate(AttitudeEstimate& out) const;
   const AttitudeEkfState& state() const { return state_; }
   void set_state(const AttitudeEkfState& state) { state_ = state; }
   // Continues from another filter's state on the same board (MotionSwitchingEkf): its attitude,

@@ -35,33 +35,6 @@ bool symmetric_pivots(const Mat3& a, Vec3& d) {
 
 }  // namespace
 
-RateDerivative backward_derivative(std::span<const Vec3> values, std::span<const double> t_s,
-                                   double var) noexcept {
-  RateDerivative out;
-  const std::size_t n = std::min(values.size(), t_s.size());
-  if (n < 2) return out;
-  if (n == 2) {
-    const double h = t_s[1] - t_s[0];
-    if (!(h > 0.0)) return out;
-    out.value = (values[1] - values[0]) / h;
-    out.var = 2.0 * var / (h * h);
-    out.valid = true;
-    return out;
-  }
-  // The newest three: f'(t2) ≈ c0 f0 + c1 f1 + c2 f2, exact for quadratics.
-  const std::size_t i = n - 3;
-  const double h1 = t_s[i + 1] - t_s[i];
-  const double h2 = t_s[i + 2] - t_s[i + 1];
-  if (!(h1 > 0.0) || !(h2 > 0.0)) return out;
-  const double c0 = h2 / (h1 * (h1 + h2));
-  const double c1 = -(h1 + h2) / (h1 * h2);
-  const double c2 = (h1 + 2.0 * h2) / (h2 * (h1 + h2));
-  out.value = c0 * values[i] + c1 * values[i + 1] + c2 * values[i + 2];
-  out.var = var * (c0 * c0 + c1 * c1 + c2 * c2);
-  out.valid = true;
-  return out;
-}
-
 OriginForceSolution solve_origin_specific_force(std::span<const Vec3> z_mps2,
                                                 std::span<const Vec3> position_m,
                                                 std::span<const double> var_mps2sq,

@@ -10,6 +10,7 @@
 // Pure functions, no allocation.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <span>
 
@@ -35,8 +36,34 @@ struct RateDerivative {
   double var = 0.0;  // per axis
   bool valid = false;
 };
-RateDerivative backward_derivative(std::span<const Vec3> values, std::span<const double> t_s,
-                                   double var) noexcept;
+// Inline: returned through memory from another translation unit, the result was read back
+// before its stores had retired (a store-forwarding stall that cost 5 % of a one-sensor cycle).
+inline RateDerivative backward_derivative(std::span<const Vec3> values, std::span<const double> t_s,
+                                          double var) noexcept {
+  RateDerivative out;
+  const std::size_t n = std::min(values.size(), t_s.size());
+  if (n < 2) return out;
+  if (n == 2) {
+    const double h = t_s[1] - t_s[0];
+    if (!(h > 0.0)) return out;
+    out.value = (values[1] - values[0]) / h;
+    out.var = 2.0 * var / (h * h);
+    out.valid = true;
+    return out;
+  }
+  // The newest three: f'(t2) ≈ c0 f0 + c1 f1 + c2 f2, exact for quadratics.
+  const std::size_t i = n - 3;
+  const double h1 = t_s[i + 1] - t_s[i];
+  const double h2 = t_s[i + 2] - t_s[i + 1];
+  if (!(h1 > 0.0) || !(h2 > 0.0)) return out;
+  const double c0 = h2 / (h1 * (h1 + h2));
+  const double c1 = -(h1 + h2) / (h1 * h2);
+  const double c2 = (h1 + 2.0 * h2) / (h2 * (h1 + h2));
+  out.value = c0 * values[i] + c1 * values[i + 1] + c2 * values[i + 2];
+  out.var = var * (c0 * c0 + c1 * c1 + c2 * c2);
+  out.valid = true;
+  return out;
+}
 
 // Weighted least squares for the origin's specific force f and the angular acceleration α from
 // accelerometers whose centripetal term is already removed:

@@ -149,13 +149,12 @@ void MotionSwitchingEkf::update(const BoardSample& sample) {
   }
 }
 
-AttitudeEstimate MotionSwitchingEkf::estimate() const {
-  AttitudeEstimate e = followed().estimate();
+void MotionSwitchingEkf::estimate(AttitudeEstimate& e) const {
+  followed().estimate(e);
   e.reset_counter = reset_counter_;
   e.motion_resets = bounded_.state().motion_resets;
   e.motion_bounded = following_bounded_;
   e.motion_switches = switches_;
-  return e;
 }
 
 }  // namespace imu::fusion

@@ -68,7 +68,12 @@ class MotionSwitchingEkf {
   void update(const BoardSample& sample);
 
   // The followed filter's estimate, with the pair's own reset counter and switch count.
-  AttitudeEstimate estimate() const;
+  AttitudeEstimate estimate() const {
+    AttitudeEstimate e;
+    estimate(e);
+    return e;
+  }
+  void estimate(AttitudeEstimate& out) const;  // into `out`, as AttitudeEkf::estimate(out)
   const AttitudeEkf& followed() const { return following_bounded_ ? bounded_ : free_; }
   bool following_bounded() const { return following_bounded_; }
   // The free filter (while the bounded one is followed, its state is that of its last use).
@@ -136,6 +141,9 @@ class MotionModelEkf {
   }
   AttitudeEstimate estimate() const {
     return std::visit([](const auto& f) { return f.estimate(); }, filter_);
+  }
+  void estimate(AttitudeEstimate& out) const {
+    std::visit([&out](const auto& f) { f.estimate(out); }, filter_);
   }
   // The filter the output comes from (with switching, the one followed now).
   const AttitudeEkf& followed() const {

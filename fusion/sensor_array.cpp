@@ -136,35 +136,6 @@ const char* validate(const SensorArrayParams& p) {
 
 // ---- Per-quantity processing ----------------------------------------------------------------
 
-// raw and board are read only where present is set (and only below sensor_count), so they are
-// left unset: combine() fills one of these per quantity, and zeroing 2 x 8 vectors each time
-// cost a tenth of a one-sensor cycle.
-struct SensorArray::QuantityInput {
-  std::array<bool, kMaxSensors> present{};
-  std::array<Vec3, kMaxSensors> raw;    // as delivered (sensor axes): the stuck test
-  std::array<Vec3, kMaxSensors> board;  // board frame (accel: at the origin), before β
-  std::array<double, kMaxSensors> var{};  // per-axis variance used by the vote; 0 where absent
-  bool learn_allowed = true;              // tracking, after the first warmup samples
-  bool learn_blocked = false;             // no learning at all (accel: ω or ω̇ unknown)
-
-  // Ready for the next quantity: nothing present, no variance, learning free. (Whole fixed-size
-  // arrays: a loop to sensor_count becomes two memset calls, dearer than the stores.)
-  void clear() noexcept {
-    present.fill(false);
-    var.fill(0.0);
-    learn_allowed = true;
-    learn_blocked = false;
-  }
-};
-
-struct SensorArray::QuantityOutput {
-  std::array<VoteCandidate, kMaxSensors> candidates{};
-  VoteResult vote;
-  bool valid = false;
-  Vec3 value = Vec3::Zero();
-  double var = 0.0;  // reported: consensus variance · noise scale + ambiguity
-};
-
 SensorArray::SensorArray(const SensorArrayParams& params) : params_(params) {
   params_.sensor_count = std::clamp(params_.sensor_count, 1, kMaxSensors);
   reset();
@@ -553,15 +524,13 @@ bool SensorArray::lone_sensor_steady_state(std::size_t qi, const QuantityInput& 
   v.eligible = true;  // not stuck and ok; not suspect; jump_chi2 unknown (read by two only)
   if (!(v.var > 0.0) || !std::isfinite(v.var) || !v.value.allFinite()) return false;  // vote's usable()
 
-  // 3. The vote of one usable candidate.
+  // 3. The vote of one usable candidate: its weighted mean is its value and variance, exactly
+  //    (weighted_mean's one-candidate case; calling it cost a store-forwarding stall a quantity).
   VoteResult& result = out.vote;
   result = VoteResult{};
   result.outcome[0] = VoteOutcome::included;
-  WeightedMean wm;
-  if (weighted_mean(std::span<const VoteCandidate>(out.candidates.data(), 1), 1u, wm)) {
-    result.consensus = wm.mean;
-    result.consensus_var = wm.var;
-  }
+  result.consensus = v.value;
+  result.consensus_var = v.var;
   result.included_mask = 1u;
   result.included_count = 1;
 
@@ -627,10 +596,10 @@ void SensorArray::update_angular_accel(double t_s, const Vec3& rate_radps, doubl
 
 // ---- The cycle -------------------------------------------------------------------------------
 
-BoardSample SensorArray::combine(std::span<const ImuSample> samples) noexcept {
+void SensorArray::combine(std::span<const ImuSample> samples, BoardSample& out) noexcept {
   const int n = count();
   const auto given = static_cast<int>(std::min(samples.size(), static_cast<std::size_t>(n)));
-  BoardSample out;
+  out = BoardSample{};
 
   // Cycle time.
   double t_sum = 0.0, t_latest = -kInf;
@@ -669,8 +638,8 @@ BoardSample SensorArray::combine(std::span<const ImuSample> samples) noexcept {
   };
 
   // ---- Gyro.
-  QuantityInput in;
-  QuantityOutput res;
+  QuantityInput& in = scratch_input_;
+  QuantityOutput& res = scratch_output_;
   in.clear();
   for (int k = 0; k < n; ++k) {
     in.present[uk(k)] = present(k, Quantity::gyro);
@@ -813,7 +782,6 @@ BoardSample SensorArray::combine(std::span<const ImuSample> samples) noexcept {
     out.field_noise_var_uT2 = res.var;
     out.mag_sensor_mask = res.vote.included_mask;
   }
-  return out;
 }
 
 // ---- Queries ---------------------------------------------------------------------------------

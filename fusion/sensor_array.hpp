@@ -55,6 +55,7 @@
 #include <span>
 
 #include "fusion/rotation.hpp"
+#include "fusion/sensor_voting.hpp"
 #include "fusion/types.hpp"
 
 namespace imu::fusion {
@@ -298,7 +299,14 @@ class SensorArray {
   // shorter span means the rest are missing, entries beyond sensor_count are ignored). The
   // cycle's time is the mean t_s of the samples that carry anything; with none, the latest
   // t_s given (callers should stamp absent samples too, so dropout timers advance).
-  BoardSample combine(std::span<const ImuSample> samples) noexcept;
+  BoardSample combine(std::span<const ImuSample> samples) noexcept {
+    BoardSample out;
+    combine(samples, out);
+    return out;
+  }
+  // The same into `out` (every field written): BoardEstimator's cycle, which kept a returned
+  // sample and so copied it right after its stores, a copy that stalled on store forwarding.
+  void combine(std::span<const ImuSample> samples, BoardSample& out) noexcept;
 
   const SensorArrayParams& params() const { return params_; }
   const SensorArrayState& state() const { return state_; }
@@ -316,8 +324,35 @@ class SensorArray {
   Vec3 angular_accel_radps2() const { return state_.angular_accel_radps2; }
 
  private:
-  struct QuantityInput;
-  struct QuantityOutput;
+  // raw and board are read only where present is set (and only below sensor_count), so they are
+  // left unset: combine() fills one of these per quantity, and zeroing 2 x 8 vectors each time
+  // cost a tenth of a one-sensor cycle.
+  struct QuantityInput {
+    std::array<bool, kMaxSensors> present{};
+    std::array<Vec3, kMaxSensors> raw;    // as delivered (sensor axes): the stuck test
+    std::array<Vec3, kMaxSensors> board;  // board frame (accel: at the origin), before β
+    std::array<double, kMaxSensors> var{};  // per-axis variance used by the vote; 0 where absent
+    bool learn_allowed = true;              // tracking, after the first warmup samples
+    bool learn_blocked = false;             // no learning at all (accel: ω or ω̇ unknown)
+
+    // Ready for the next quantity: nothing present, no variance, learning free. (Whole fixed-size
+    // arrays: a loop to sensor_count becomes two memset calls, dearer than the stores.)
+    void clear() noexcept {
+      present.fill(false);
+      var.fill(0.0);
+      learn_allowed = true;
+      learn_blocked = false;
+    }
+  };
+
+  struct QuantityOutput {
+    std::array<VoteCandidate, kMaxSensors> candidates;  // written for k < sensor_count before use
+    VoteResult vote;
+    bool valid = false;
+    Vec3 value = Vec3::Zero();
+    double var = 0.0;  // reported: consensus variance · noise scale + ambiguity
+  };
+
   void process_quantity(Quantity q, const QuantityInput& in, double t_s, double dt_s,
                         QuantityOutput& out) noexcept;
   bool lone_sensor_steady_state(std::size_t qi, const QuantityInput& in, double t_s, double scale,
@@ -340,6 +375,10 @@ class SensorArray {
     Vec3 r_bar = Vec3::Zero();     // their inverse-variance centroid
   };
   AccelGeometryCache accel_geometry_;
+  // combine()'s per-quantity scratch, kept so that a cycle does not construct (and zero) eight
+  // vote candidates: 5 to 8 ns of a one-sensor cycle. Nothing in it outlives a quantity.
+  QuantityInput scratch_input_;
+  QuantityOutput scratch_output_;
 };
 
 }  // namespace imu::fusion

@@ -23,12 +23,4 @@ bool is_usable(const SensorCalibration& c) {
          well_conditioned(c.soft_iron);
 }
 
-ImuSample apply_calibration(const SensorCalibration& calibration, const ImuSample& raw) {
-  ImuSample out = raw;
-  if (raw.has_gyro) out.gyro_radps = calibrate_gyro(calibration, raw.gyro_radps);
-  if (raw.has_accel) out.accel_mps2 = calibrate_accel(calibration, raw.accel_mps2);
-  if (raw.has_mag) out.field_uT = calibrate_field(calibration, raw.field_uT);
-  return out;
-}
-
 }  // namespace imu::fusion

@@ -25,10 +25,6 @@ struct SensorCalibration {
 // singular): a calibration worth loading. A singular correction would collapse a direction.
 bool is_usable(const SensorCalibration& calibration);
 
-// The corrected sample. Only quantities the sample carries (has_*) are touched; the rest,
-// time and temperature are copied. No allocation.
-ImuSample apply_calibration(const SensorCalibration& calibration, const ImuSample& raw);
-
 // Single-quantity forms, for callers that hold bare vectors.
 inline Vec3 calibrate_gyro(const SensorCalibration& c, const Vec3& gyro_raw_radps) {
   return gyro_raw_radps - c.gyro_bias_radps;
@@ -38,6 +34,17 @@ inline Vec3 calibrate_accel(const SensorCalibration& c, const Vec3& accel_raw_mp
 }
 inline Vec3 calibrate_field(const SensorCalibration& c, const Vec3& field_raw_uT) {
   return c.soft_iron * (field_raw_uT - c.hard_iron_uT);
+}
+
+// The corrected sample. Only quantities the sample carries (has_*) are touched; the rest,
+// time and temperature are copied. No allocation. Inline: from another translation unit the
+// sample came back through memory and was copied again, a copy that stalled on store forwarding.
+inline ImuSample apply_calibration(const SensorCalibration& calibration, const ImuSample& raw) {
+  ImuSample out = raw;
+  if (raw.has_gyro) out.gyro_radps = calibrate_gyro(calibration, raw.gyro_radps);
+  if (raw.has_accel) out.accel_mps2 = calibrate_accel(calibration, raw.accel_mps2);
+  if (raw.has_mag) out.field_uT = calibrate_field(calibration, raw.field_uT);
+  return out;
 }
 
 }  // namespace imu::fusion
