@@ -29,14 +29,22 @@ double field_heading(const Vec3& field_world) { return std::atan2(field_world.x(
 // only the upper triangle is computed and mirrored, which halves the work and keeps P
 // exactly symmetric without a separate symmetrisation pass. Only the first `states` rows and
 // columns: the states beyond them are unused (zero rows of P, so zero rows of U and V).
+// Column by column down to the diagonal, where P and U are contiguous (packed arithmetic; a
+// row-wise dot per entry was four fifths of a two-row update's instructions), then the column is
+// mirrored into its row. The sum is the dot's, in the dot's order.
 template <int N>
 void subtract_symmetric(EkfMat& P, const Eigen::Matrix<double, kEkfStates, N>& U,
                         const Eigen::Matrix<double, kEkfStates, N>& V, int states) {
   for (int j = 0; j < states; ++j) {
+    double* column = &P(0, j);
+    double v[N];
+    for (int n = 0; n < N; ++n) v[n] = V(j, n);
     for (int i = 0; i <= j; ++i) {
-      P(i, j) -= U.row(i).dot(V.row(j));
-      P(j, i) = P(i, j);
+      double d = U(i, 0) * v[0];
+      for (int n = 1; n < N; ++n) d += U(i, n) * v[n];
+      column[i] -= d;
     }
+    for (int i = 0; i < j; ++i) P(j, i) = column[i];
   }
 }
 
