@@ -608,21 +608,23 @@ bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt,
   // d(velocity error)/dt = dtheta × f (world-frame attitude error): F, the rows x and y of −[f]×.
   Eigen::Matrix<double, 2, 3> F;
   F << 0.0, f.z(), -f.y(), -f.z(), 0.0, f.x();
-  // Propagate over the interval: P' = T·P·Tᵀ + Q with T = I + (rows 6, 7 += dt·F on the attitude).
+  // Propagate over the interval: P' = T·P·Tᵀ + Q with T = I except rows 6, 7 (+= dt·F on the
+  // attitude) and, with the position, rows 8, 9 (+= dt on the velocity). Only rows and columns 6-9
+  // change. Their columns first, P·Tᵀ (contiguous in P: packed arithmetic), then the 4×4 block
+  // takes T from the left; the columns are mirrored into the rows (row-wise updates of the
+  // column-major P were half of this function's instructions).
   const bool with_position = tracks_position();
-  if (with_position) {
-    s.P.middleRows<2>(8) += dt * s.P.middleRows<2>(6);
-    s.P.middleCols<2>(8) += dt * s.P.middleCols<2>(6);
-    s.position_xy_m += dt * s.velocity_xy_mps;
-  }
+  if (with_position) s.position_xy_m += dt * s.velocity_xy_mps;
   const Eigen::Matrix<double, 2, 3> F_dt = F * dt;
-  s.P.middleRows<2>(6) += F_dt * s.P.topRows<3>();
-  s.P.middleCols<2>(6) += s.P.leftCols<3>() * F_dt.transpose();
-  {  // equal in exact arithmetic; the sums above round in different orders
-    const Eigen::Matrix<double, 4, kEkfStates> rows = 0.5 * (s.P.middleRows<4>(6) + s.P.middleCols<4>(6).transpose());
-    s.P.middleRows<4>(6) = rows;
-    s.P.middleCols<4>(6) = rows.transpose();
-  }
+  Eigen::Matrix<double, kEkfStates, 4> cols = s.P.middleCols<4>(6);
+  cols.leftCols<2>() += s.P.leftCols<3>() * F_dt.transpose();
+  if (with_position) cols.rightCols<2>() += dt * s.P.middleCols<2>(6);
+  Eigen::Matrix4d block = cols.middleRows<4>(6);
+  block.topRows<2>() += F_dt * cols.topRows<3>();
+  if (with_position) block.bottomRows<2>() += dt * cols.middleRows<2>(6);
+  cols.middleRows<4>(6) = 0.5 * (block + block.transpose());  // equal in exact arithmetic
+  s.P.middleCols<4>(6) = cols;
+  s.P.middleRows<4>(6) = cols.transpose();
   s.P(6, 6) += var * dt * dt;
   s.P(7, 7) += var * dt * dt;
   s.velocity_xy_mps += Eigen::Vector2d(f.x(), f.y()) * dt;  // gravity has no horizontal part
