@@ -364,26 +364,14 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   const Vec3 dtheta = interval_rate * dt_s;
   s.q_enu_from_board = renormalized(s.q_enu_from_board * quat_exp(dtheta));
 
-  // Error dynamics in the world frame: dtheta' = dtheta - R·dbias·dt. With M = R·dt and
-  // P = [A B; B^T C]: A' = A - M B^T - B M^T + M C M^T + Qa, B' = B - M C, C' = C + Qb.
+  // Error dynamics in the world frame: dtheta' = dtheta − M·dbias (M = R·dt) and, in the free
+  // model, lin_dir' = φ·lin_dir: P' = Φ·P·Φᵀ + Q. Only rows and columns 0-2 (and 6-7 by φ)
+  // change. Columns 0-2 of P·Φᵀ first (contiguous in P: packed arithmetic), then Φ from the
+  // left on their attitude rows; mirrored into rows 0-2. (Block by block with transposed stores
+  // it cost twice the instructions.) With P = [A B; Bᵀ C]: A' = A − M·Bᵀ − B·Mᵀ + M·C·Mᵀ + Qa,
+  // B' = B − M·C, C' = C + Qb.
   const Mat3 M = s.q_enu_from_board.toRotationMatrix() * dt_s;
   if (params_.accel_lp_tau_s > 0.0) s.acc_G += M;
-  const Mat3 C = s.P.block<3, 3>(3, 3);
-  const Mat3 B = s.P.block<3, 3>(0, 3);
-  const Mat3 MC = M * C;
-  const Mat3 MBt = M * B.transpose();
-  Mat3 A = s.P.topLeftCorner<3, 3>();
-  A -= MBt + MBt.transpose();
-  A.noalias() += MC * M.transpose();
-  const double k_rot = params_.gyro_rotation_noise_rad_rtrad;
-  const double q_att = var * dt_s * dt_s + k_rot * k_rot * s.rate_norm_radps * dt_s;
-  A.diagonal().array() += q_att;
-  const Mat3 B_new = B - MC;
-  s.P.topLeftCorner<3, 3>() = 0.5 * (A + A.transpose());
-  s.P.block<3, 3>(0, 3) = B_new;
-  s.P.block<3, 3>(3, 0) = B_new.transpose();
-  const double q_bias = params_.gyro_bias_random_walk_radps_rts * params_.gyro_bias_random_walk_radps_rts * dt_s;
-  s.P.block<3, 3>(3, 3).diagonal().array() += q_bias;
   // Linear-acceleration direction: first-order Gauss–Markov, d' = φ·d + w, with the
   // stationary variance the measured linear-acceleration level gives.
   // The sample period rarely changes: exp only when it does (and never under bounded motion,
@@ -393,29 +381,32 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
     s.lin_phi = std::exp(-dt_s / std::max(params_.accel_lin_corr_s, 1e-3));
     s.lin_phi_dt_s = dt_s;
   }
-  // Bounded motion: its prior acts in update_accel_bounded_motion, so no decay here.
+  Eigen::Matrix<double, kEkfStates, 3> X = s.P.leftCols<3>();  // columns 0-2 of P·Φᵀ
+  X.noalias() -= s.P.middleCols<3>(3) * M.transpose();
+  Mat3 A = X.topRows<3>();
+  A.noalias() -= M * X.middleRows<3>(3);
+  const double k_rot = params_.gyro_rotation_noise_rad_rtrad;
+  const double q_att = var * dt_s * dt_s + k_rot * k_rot * s.rate_norm_radps * dt_s;
+  A.diagonal().array() += q_att;
+  X.topRows<3>() = 0.5 * (A + A.transpose());
+  // Bounded motion: its prior acts in update_accel_bounded_motion, so no decay here (φ = 1).
   const double phi = params_.bounded_motion ? 1.0 : s.lin_phi;
-  const double g = params_.gravity_mps2;
-  const double lin_var =
-      params_.bounded_motion
-          ? 0.0
-          : (params_.accel_lin_floor_mps2 * params_.accel_lin_floor_mps2 +
-             (s.acc_lin_valid ? params_.accel_lin_gain * params_.accel_lin_gain * s.acc_lin_var_mps2sq / 3.0 : 0.0)) /
-                (g * g);
-  const Eigen::Matrix<double, 3, 2> Pad = s.P.block<3, 2>(0, 6);
-  const Eigen::Matrix<double, 3, 2> Pbd = s.P.block<3, 2>(3, 6);
-  const Eigen::Matrix<double, 3, 2> Pad_new = phi * (Pad - M * Pbd);
-  s.P.block<3, 2>(0, 6) = Pad_new;
-  s.P.block<2, 3>(6, 0) = Pad_new.transpose();
-  s.P.block<3, 2>(3, 6) = phi * Pbd;
-  s.P.block<2, 3>(6, 3) = phi * Pbd.transpose();
-  s.P.block<2, 2>(6, 6) *= phi * phi;
-  s.P.block<2, 2>(6, 6).diagonal().array() += lin_var * (1.0 - phi * phi);
-  if (!params_.bounded_motion) s.lin_dir *= phi;
-  if (tracks_position()) {
-    const Eigen::Matrix<double, 3, 2> Pap_new = s.P.block<3, 2>(0, 8) - M * s.P.block<3, 2>(3, 8);
-    s.P.block<3, 2>(0, 8) = Pap_new;
-    s.P.block<2, 3>(8, 0) = Pap_new.transpose();
+  if (!params_.bounded_motion) X.middleRows<2>(6) *= phi;
+  s.P.leftCols<3>() = X;
+  s.P.topRows<3>() = X.transpose();
+  const double q_bias = params_.gyro_bias_random_walk_radps_rts * params_.gyro_bias_random_walk_radps_rts * dt_s;
+  s.P.block<3, 3>(3, 3).diagonal().array() += q_bias;
+  if (!params_.bounded_motion) {
+    const double g = params_.gravity_mps2;
+    const double lin_var =
+        (params_.accel_lin_floor_mps2 * params_.accel_lin_floor_mps2 +
+         (s.acc_lin_valid ? params_.accel_lin_gain * params_.accel_lin_gain * s.acc_lin_var_mps2sq / 3.0 : 0.0)) /
+        (g * g);
+    s.P.block<3, 2>(3, 6) *= phi;
+    s.P.block<2, 3>(6, 3) *= phi;
+    s.P.block<2, 2>(6, 6) *= phi * phi;
+    s.P.block<2, 2>(6, 6).diagonal().array() += lin_var * (1.0 - phi * phi);
+    s.lin_dir *= phi;
   }
 
   update_rest_gyro(gyro_radps, dt_s, var);
