@@ -1165,6 +1165,49 @@ TEST(SensorArrayOneSensor, ShortPathGivesTheGeneralPathsResultsBitForBit) {
   EXPECT_LT(fused_cycles, 1200);
 }
 
+TEST(SensorArrayState, CombiningIntoAUsedSampleGivesTheReturnedOne) {
+  // BoardEstimator keeps its board sample and has combine() write into it: every field must be
+  // written, those of the quantities absent this cycle too, so that nothing of an earlier cycle
+  // (here: a sample full of other values to start with) survives.
+  for (const int sensors : {1, 4}) {
+    Rig rig(thesis_board(sensors), smooth_motion(0.8, 0.4), 5);
+    SensorArray into(rig.board().params);
+    BoardSample kept;
+    kept.t_s = -7.0;
+    kept.gyro_radps = kept.accel_mps2 = kept.field_uT = Vec3(1e3, -2e3, 3e3);
+    kept.gyro_noise_var_radps2 = kept.accel_noise_var_mps2sq = kept.field_noise_var_uT2 = 42.0;
+    kept.has_gyro = kept.has_accel = kept.has_mag = true;
+    kept.gyro_sensor_mask = kept.accel_sensor_mask = kept.mag_sensor_mask = 0xffu;
+    int without_mag = 0, without_gyro = 0;
+    for (int i = 0; i < 400; ++i) {
+      const BoardSample returned = rig.step([](int c, Rig::Samples& s) {
+        if (c % 5 != 0)
+          for (auto& x : s) x.has_mag = false;  // a slower magnetometer
+        if (c >= 200 && c < 260)
+          for (auto& x : s) x.has_gyro = x.has_accel = false;  // a dropout
+      });
+      into.combine(std::span<const ImuSample>(rig.samples().data(), static_cast<std::size_t>(sensors)), kept);
+      without_mag += returned.has_mag ? 0 : 1;
+      without_gyro += returned.has_gyro ? 0 : 1;
+      ASSERT_EQ(kept.t_s, returned.t_s) << i;
+      ASSERT_EQ(std::memcmp(&kept.gyro_radps, &returned.gyro_radps, sizeof(Vec3)), 0) << i;
+      ASSERT_EQ(std::memcmp(&kept.accel_mps2, &returned.accel_mps2, sizeof(Vec3)), 0) << i;
+      ASSERT_EQ(std::memcmp(&kept.field_uT, &returned.field_uT, sizeof(Vec3)), 0) << i;
+      ASSERT_EQ(kept.gyro_noise_var_radps2, returned.gyro_noise_var_radps2) << i;
+      ASSERT_EQ(kept.accel_noise_var_mps2sq, returned.accel_noise_var_mps2sq) << i;
+      ASSERT_EQ(kept.field_noise_var_uT2, returned.field_noise_var_uT2) << i;
+      ASSERT_EQ(kept.has_gyro, returned.has_gyro) << i;
+      ASSERT_EQ(kept.has_accel, returned.has_accel) << i;
+      ASSERT_EQ(kept.has_mag, returned.has_mag) << i;
+      ASSERT_EQ(kept.gyro_sensor_mask, returned.gyro_sensor_mask) << i;
+      ASSERT_EQ(kept.accel_sensor_mask, returned.accel_sensor_mask) << i;
+      ASSERT_EQ(kept.mag_sensor_mask, returned.mag_sensor_mask) << i;
+    }
+    EXPECT_GT(without_mag, 250) << sensors;  // the absent quantities were exercised
+    EXPECT_GE(without_gyro, 60) << sensors;
+  }
+}
+
 TEST(SensorArrayMag, SlowMagnetometerWithRelativeOffsets) {
   // Magnetometers deliver every 5th cycle, sensor 2's misses half of them; residual hard-iron
   // differences of a few µT are learned, so the output does not step with the mask.
