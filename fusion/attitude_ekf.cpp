@@ -365,8 +365,8 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   s.q_enu_from_board = renormalized(s.q_enu_from_board * quat_exp(dtheta));
 
   // Error dynamics in the world frame: dtheta' = dtheta − M·dbias (M = R·dt) and, in the free
-  // model, lin_dir' = φ·lin_dir: P' = Φ·P·Φᵀ + Q. Only rows and columns 0-2 (and 6-7 by φ)
-  // change. Columns 0-2 of P·Φᵀ first (contiguous in P: packed arithmetic), then Φ from the
+  // model, lin_dir' = φ·lin_dir: P' = Φ·P·Φᵀ + Q. Φ changes rows and columns 0-2 only (and
+  // scales 6-7 by φ). Columns 0-2 of P·Φᵀ first (contiguous in P: packed arithmetic), then Φ from the
   // left on their attitude rows; mirrored into rows 0-2. (Block by block with transposed stores
   // it cost twice the instructions.) With P = [A B; Bᵀ C]: A' = A − M·Bᵀ − B·Mᵀ + M·C·Mᵀ + Qa,
   // B' = B − M·C, C' = C + Qb.
