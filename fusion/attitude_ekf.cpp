@@ -389,8 +389,9 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   const double q_att = var * dt_s * dt_s + k_rot * k_rot * s.rate_norm_radps * dt_s;
   A.diagonal().array() += q_att;
   X.topRows<3>() = 0.5 * (A + A.transpose());
-  // Bounded motion: its prior acts in update_accel_bounded_motion, so no decay here (φ = 1).
-  const double phi = params_.bounded_motion ? 1.0 : s.lin_phi;
+  // The free model's decay; bounded motion has none here (its prior acts in
+  // update_accel_bounded_motion), so its rows and columns 6-7 are left as they are.
+  const double phi = s.lin_phi;
   if (!params_.bounded_motion) X.middleRows<2>(6) *= phi;
   s.P.leftCols<3>() = X;
   s.P.topRows<3>() = X.transpose();
