@@ -34,18 +34,6 @@ std::int64_t realtime_of(double monotonic_s, const hal::Clock& clock) {
   return realtime_ns() - static_cast<std::int64_t>((clock.now_s() - monotonic_s) * 1e9);
 }
 
-hal::DlpfBandwidth dlpf_from_hz(int hz) {
-  switch (hz) {
-    case 250: return hal::DlpfBandwidth::hz250;
-    case 184: return hal::DlpfBandwidth::hz184;
-    case 92: return hal::DlpfBandwidth::hz92;
-    case 41: return hal::DlpfBandwidth::hz41;
-    case 20: return hal::DlpfBandwidth::hz20;
-    case 10: return hal::DlpfBandwidth::hz10;
-    default: return hal::DlpfBandwidth::hz5;
-  }
-}
-
 std::string flags_text(std::uint32_t flags) {
   std::string out;
   const std::pair<std::uint32_t, const char*> names[] = {
@@ -59,121 +47,6 @@ std::string flags_text(std::uint32_t flags) {
 }
 
 }  // namespace
-
-hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz, bool paced_by_data_ready) {
-  hal::Mpu9250Config chip;
-  chip.gyro_range_dps = sensor.gyro_range_dps;
-  chip.accel_range_g = sensor.accel_range_g;
-  chip.dlpf = dlpf_from_hz(sensor.dlpf_hz);
-  chip.magnetometer = sensor.magnetometer;
-  // On the timer: 1 kHz output data rate (divider 0) whatever the loop rate, so every read
-  // finds a sample younger than 1 ms and the timestamp taken at the read is within 1 ms of the
-  // measurement. Paced by data-ready: the chip's rate is the loop's (one edge a cycle), which
-  // validate() has checked is 1 kHz / (1 + divider).
-  chip.sample_rate_divider =
-      paced_by_data_ready ? static_cast<std::uint8_t>(std::lround(hal::mpu9250::kDlpfInternalRateHz / rate_hz) - 1) : 0;
-  return chip;
-}
-
-SamplerOptions sampler_options_from_config(const Config& config) {
-  SamplerOptions options;
-  options.rate_hz = config.fusion.rate_hz;
-  options.realtime = {config.sampler.realtime_priority, config.sampler.lock_memory, config.sampler.cpu};
-  const FaultDetectionConfig& fd = config.fusion.fault_detection;
-  options.error_limit = fd.error_limit;
-  options.frozen_read_limit = fd.frozen_read_limit;
-  options.retry_period_s = fd.retry_period_s;
-  options.retry_max_s = fd.retry_max_s;
-  options.retry_stable_s = fd.retry_stable_s;
-  options.ring_every_cycle = config.sampler.publisher_wake == PublisherWake::every_cycle;
-  return options;
-}
-
-fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) {
-  fusion::BoardEstimatorParams p;
-  const auto& f = config.fusion;
-  const int n = static_cast<int>(config.board.sensors.size());
-  p.array.sensor_count = n;
-  double gyro_delay_sum_s = 0.0;
-  for (int k = 0; k < n; ++k) {
-    const SensorConfig& s = config.board.sensors[static_cast<std::size_t>(k)];
-    const auto ku = static_cast<std::size_t>(k);
-    p.array.geometry[ku].position_m = position_m(s);
-    p.array.geometry[ku].R_board_from_sensor = R_board_from_sensor(s);
-    const hal::Mpu9250Config chip = chip_config_from(s, f.rate_hz);
-    gyro_delay_sum_s += hal::gyro_group_delay_s(chip);
-    const double gyro_density = s.noise.gyro_noise_density_dps_rthz.value_or(f.gyro_noise_density_dps_rthz);
-    const double accel_density = s.noise.accel_noise_density_ug_rthz.value_or(f.accel_noise_density_ug_rthz);
-    const double mag_noise = s.noise.mag_noise_uT.value_or(f.mag_noise_uT);
-    // The noise a sample carries is set by the chip's low-pass, capped by what the loop's
-    // sampling can see (Nyquist of the read rate).
-    const double nyquist = 0.5 * f.rate_hz;
-    p.array.noise[ku] = fusion::sensor_noise_from_density(
-        gyro_density, accel_density, mag_noise, std::min(hal::gyro_bandwidth_hz(chip), nyquist),
-        std::min(hal::accel_bandwidth_hz(chip), nyquist));
-  }
-  const auto& fd = f.fault_detection;
-  p.array.gyro.min_residual = fusion::deg_to_rad(fd.gyro_tolerance_dps);
-  p.array.accel.min_residual = fd.accel_tolerance_mps2;
-  p.array.mag.min_residual = fd.mag_tolerance_uT;
-  p.array.gyro.stuck_samples = p.array.accel.stuck_samples = fd.stuck_sample_count;
-  p.array.readmit_s = fd.recovery_time_s;
-  constexpr double kNever = std::numeric_limits<double>::infinity();  // a threshold never crossed
-  if (!fd.enabled) {
-    // No vote: every sensor that delivers is fused (a dead one still drops out as missing).
-    for (fusion::ChannelParams* c : {&p.array.gyro, &p.array.accel, &p.array.mag}) {
-      c->reject_chi2 = kNever;
-      c->step_chi2 = kNever;
-      c->stuck_samples = std::numeric_limits<int>::max();
-    }
-  }
-
-  p.ekf.world_frame = f.world_frame;
-  // How old the combined gyro reading is: the chips' DLPF group delay (their mean, should the
-  // sensors differ). The simulated chips latch the truth of the latch instant: no delay.
-  p.ekf.gyro_delay_s = config.board.kind == BoardKind::simulated || n == 0 ? 0.0 : gyro_delay_sum_s / n;
-  // How old the combined field is when it is read. The AK8963 runs free at 100 Hz and is read at
-  // instants unrelated to its own: half a period on average (each sensor has its own phase).
-  // A real chip adds its conversion and the read (the EKF's default, 10 ms, close to what
-  // BROAD's IMU shows); the simulated chips latch the truth as a measurement completes, so
-  // half a period is their whole age (sim_accuracy_benchmark --diagnose: the combined field
-  // of four sensors is closest to the truth 4 ms back, the sensors' own at 0, 3, 6 and 9 ms).
-  if (config.board.kind == BoardKind::simulated) p.ekf.mag_delay_s = 0.5 / hal::ak8963::kModeContinuous2Hz;
-  p.ekf.bounded_velocity_std_mps = f.bounded_velocity_sigma_mps;
-  p.ekf.bounded_position_std_m = f.bounded_position_sigma_m;
-  p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);
-  p.ekf.init_bias_std_radps = fusion::deg_to_rad(f.gyro_bias_initial_sigma_dps);
-  p.ekf.use_magnetometer = f.use_magnetometer;
-  const MagneticRejectionConfig& mr = f.magnetic_rejection;
-  p.ekf.mag_norm_threshold = mr.enabled ? mr.norm_tolerance_percent / 100.0 : kNever;
-  p.ekf.mag_dip_threshold_rad = mr.enabled ? fusion::deg_to_rad(mr.dip_tolerance_deg) : kNever;
-  p.ekf.mag_min_undisturbed_s = mr.min_undisturbed_time_s;
-  p.ekf.mag_new_field_s = mr.max_rejection_time_s;
-  if (!mr.enabled) p.ekf.mag_gate_chi2 = kNever;
-  const AccelRejectionConfig& ar = f.accel_rejection;
-  p.ekf.accel_reject_mps2 = ar.enabled ? ar.norm_tolerance_mps2 : kNever;
-  if (!ar.enabled) p.ekf.accel_gate_chi2 = kNever;
-  p.ekf.accel_recovery_s = ar.max_rejection_time_s;
-  const RestDetectionConfig& rd = f.rest_detection;
-  p.ekf.rest_gyro_threshold_radps = fusion::deg_to_rad(rd.gyro_threshold_dps);
-  p.ekf.rest_accel_threshold_mps2 = rd.accel_threshold_mps2;
-  p.ekf.rest_min_time_s = rd.enabled ? rd.min_duration_s : kNever;
-  // Last, as it derives the bounded filter's parameters from all of the above.
-  switch (f.motion_model) {
-    case MotionModel::free: break;
-    case MotionModel::bounded: p.ekf = fusion::bounded_motion_params(p.ekf); break;
-    case MotionModel::automatic:
-      p.switch_motion_model = true;
-      p.motion_switching.travel_sigma = f.travel_sigma;
-      p.motion_switching.travel_hold_s = f.travel_hold_s;
-      p.motion_switching.free_replay_window_s = f.travel_replay_s;
-      // Two windows at the loop's rate, and some room for its jitter.
-      p.motion_switching.free_replay_capacity =
-          static_cast<int>(std::ceil(2.0 * f.travel_replay_s * f.rate_hz * 1.05)) + 16;
-      break;
-  }
-  return p;
-}
 
 std::string bus_budget_problem(const Config& config) {
   int magnetometers = 0;
@@ -221,19 +94,6 @@ Service::~Service() {
   if (sampler_) sampler_->stop();
   if (sampler_) sampler_->doorbell().ring();  // a parked publisher sees stopping_ now, not at its timeout
   if (publisher_thread_.joinable()) publisher_thread_.join();
-}
-
-std::vector<hal::ArraySensorConfig> array_sensor_configs(const Config& config) {
-  std::vector<hal::ArraySensorConfig> sensors;
-  for (const SensorConfig& s : config.board.sensors) {
-    hal::ArraySensorConfig a;
-    a.name = s.name;
-    a.mux_channel = config.board.mux.enabled ? s.mux_channel : -1;
-    a.address = static_cast<std::uint16_t>(s.address);
-    a.chip = chip_config_from(s, config.fusion.rate_hz, config.sampler.data_ready_mode);
-    sensors.push_back(a);
-  }
-  return sensors;
 }
 
 std::unique_ptr<hal::sim::SimulatedBoard> make_simulated_board(const Config& config, hal::sim::SignalSource& physics,

@@ -26,6 +26,7 @@
 #include "daemon/dds_publisher.hpp"
 #include "daemon/jitter_histogram.hpp"
 #include "daemon/logging.hpp"
+#include "daemon/pipeline_params.hpp"
 #include "daemon/sampler.hpp"
 #include "daemon/systemd_notify.hpp"
 #include "fusion/board_estimator.hpp"
@@ -46,17 +47,6 @@ class ServiceConfigError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// Estimator parameters from the config: one place maps config-domain values to the
-// algorithms' own parameter structs (also used by imuctl replay).
-fusion::BoardEstimatorParams estimator_params_from_config(const Config& config);
-// The sampling thread's options from the config, all but the data-ready line (the service's
-// own GPIO object).
-SamplerOptions sampler_options_from_config(const Config& config);
-// The chip settings of one sensor; paced_by_data_ready (sampler.data_ready_mode) sets its
-// output rate to rate_hz, so that its data-ready edges pace the loop.
-hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz, bool paced_by_data_ready = false);
-// What the array reader reads, in config order (mux channel -1 when the mux is off).
-std::vector<hal::ArraySensorConfig> array_sensor_configs(const Config& config);
 // The config's board on the register-level simulated bus, driven by `physics` (the daemon,
 // `imuctl simulate` and the offline runs build it the same way).
 std::unique_ptr<hal::sim::SimulatedBoard> make_simulated_board(const Config& config, hal::sim::SignalSource& physics,

@@ -1,0 +1,27 @@
+// The configuration mapped onto the algorithms' parameter structs: unit conversions and the
+// chip-derived figures (DLPF delay and bandwidth, noise from densities), nothing else. One place,
+// used by the daemon, `imuctl replay`, `imuctl simulate` and the benchmarks alike.
+#pragma once
+
+#include <vector>
+
+#include "daemon/config.hpp"
+#include "daemon/sampler.hpp"
+#include "fusion/board_estimator.hpp"
+#include "hal/imu_array_reader.hpp"
+#include "hal/mpu9250.hpp"
+
+namespace imu::daemon {
+
+// Estimator parameters from the config.
+fusion::BoardEstimatorParams estimator_params_from_config(const Config& config);
+// The sampling thread's options from the config, all but the data-ready line (the service's
+// own GPIO object).
+SamplerOptions sampler_options_from_config(const Config& config);
+// The chip settings of one sensor; paced_by_data_ready (sampler.data_ready_mode) sets its
+// output rate to rate_hz, so that its data-ready edges pace the loop.
+hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz, bool paced_by_data_ready = false);
+// What the array reader reads, in config order (mux channel -1 when the mux is off).
+std::vector<hal::ArraySensorConfig> array_sensor_configs(const Config& config);
+
+}  // namespace imu::daemon
