@@ -83,7 +83,7 @@ endfunction()
 imu_add_test_area(fusion imu_fusion)
 imu_add_test_area(hal imu_hal_sim imu_hal)
 imu_add_test_area(daemon imu_daemon_core)
-imu_add_test_area(tools imu_daemon_core)
+imu_add_test_area(tools imu_offline imu_daemon_core)
 
 if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/fuzz/CMakeLists.txt")
   add_subdirectory(fuzz)

@@ -2,18 +2,18 @@
 // read by the real drivers and the daemon's sampler with a manual clock, estimated by the
 // daemon's BoardEstimator (tools/imuctl/offline_run.hpp, the code behind `imuctl simulate`).
 //
-//   sim_accuracy_benchmark [--seeds N] [--duration S] [--motion-model free|bounded|auto]
-//                          [--set NAME=VALUE ...] [--bias DPS]
+//   sim_accuracy_benchmark [--config FILE] [--set KEY=VALUE ...] [--seeds N] [--duration S]
+//                          [--motion-model free|bounded|auto] [--bias DPS] [--motion-start S]
 //                          [--diagnose MOTION SENSORS SEED | --quick MOTION[,MOTION...]]
 //
 // MOTION is a preset (rest, moderate, fast, tumble) or KIND:MAX_RATE_DPS:MAX_ACCEL_MPS2:
 // BANDWIDTH_HZ[:RAMP_S] with KIND one of sim.motion.kind's (e.g. combined:30:1:0.05:40, slow
 // and large as a vehicle's motion; --duration 120 to see it).
-// --motion-model replaces the config's fusion.motion_model (default: the config's, auto).
-// --set overrides an EKF parameter (with motion model auto: of the free filter, from which the
-// bounded twin's are derived) or auto's travel_sigma, travel_hold_s or free_replay_window_s, by the names of
-// tools/bench/filter_overrides.hpp (accuracy_benchmark --list-params), or an array one as
-// array.NAME (experiments; the defaults are what ships). --quick prints only the per-seed totals of 1 and 4 sensors for the listed
+// --config and --set are imu-fusiond's (daemon/config.hpp: the file, then KEY=VALUE overrides,
+// validated with the daemon's errors, exit 78); without them every key has its default. The
+// scenario sets its own board.kind, sensor count, sim.seed, sim.motion, sim.errors and
+// sim.faults per case; every other key (fusion.*, the sensors' settings) is the config's.
+// --motion-model M is --set fusion.motion_model=M. --quick prints only the per-seed totals of 1 and 4 sensors for the listed
 // motions; --bias changes the turn-on gyro bias of --quick and --diagnose (default 2.5 dps). --diagnose
 // runs one case and prints each stage (array gyro and accelerometer, ω̇, EKF bias, tilt and
 // heading, voting counters) against the physics' truth instead of the tables; its trace
@@ -46,13 +46,13 @@
 #include <vector>
 
 #include "daemon/config.hpp"
+#include "daemon/pipeline_params.hpp"
 #include "fusion/attitude_error.hpp"
 #include "fusion/board_estimator.hpp"
 #include "fusion/mag_calibration.hpp"
 #include "fusion/rotation.hpp"
 #include "fusion/sensor_calibration.hpp"
 #include "hal/sim/simulation_params.hpp"
-#include "tools/bench/filter_overrides.hpp"
 #include "tools/imuctl/offline_run.hpp"
 
 namespace {
@@ -66,34 +66,6 @@ using imu::hal::sim::FaultSpec;
 using imu::tools::SimulatedDaemonRun;
 
 constexpr double kSkip_s = 15.0;
-
-// --set NAME=VALUE: filter and switching parameter overrides for experiments (the defaults are
-// what ships; tools/bench/filter_overrides.hpp), and the array's below.
-imu::tools::bench::FilterOverrides g_filter_overrides;
-
-// --set array.NAME=VALUE: array parameter overrides (experiments).
-struct NamedArrayParam {
-  const char* name;
-  void (*apply)(imu::fusion::SensorArrayParams&, double);
-};
-constexpr NamedArrayParam kArrayParams[] = {
-    {"array.gyro_bias_time_constant_s", [](imu::fusion::SensorArrayParams& a, double v) { a.gyro.bias_time_constant_s = v; }},
-    {"array.accel_bias_time_constant_s", [](imu::fusion::SensorArrayParams& a, double v) { a.accel.bias_time_constant_s = v; }},
-    {"array.mag_bias_time_constant_s", [](imu::fusion::SensorArrayParams& a, double v) { a.mag.bias_time_constant_s = v; }},
-    {"array.learn_gyro_bias", [](imu::fusion::SensorArrayParams& a, double v) { a.gyro.learn_relative_bias = v != 0.0; }},
-    {"array.learn_accel_bias", [](imu::fusion::SensorArrayParams& a, double v) { a.accel.learn_relative_bias = v != 0.0; }},
-    {"array.learn_mag_bias", [](imu::fusion::SensorArrayParams& a, double v) { a.mag.learn_relative_bias = v != 0.0; }},
-    {"array.angular_accel_method", [](imu::fusion::SensorArrayParams& a, double v) {
-       a.angular_accel_method = static_cast<imu::fusion::AngularAccelMethod>(static_cast<int>(v)); }},
-    {"array.warmup_samples", [](imu::fusion::SensorArrayParams& a, double v) { a.warmup_samples = static_cast<int>(v); }},
-    {"array.noise_scale_time_constant_s", [](imu::fusion::SensorArrayParams& a, double v) { a.noise_scale_time_constant_s = v; }},
-};
-std::vector<std::pair<const NamedArrayParam*, double>> g_array_overrides;
-
-void tune(imu::fusion::BoardEstimatorParams& p) {
-  g_filter_overrides.apply(p.ekf, p.motion_switching);
-  for (const auto& [param, value] : g_array_overrides) param->apply(p.array, value);
-}
 
 double thread_cpu_s() {
   timespec ts{};
@@ -127,11 +99,14 @@ std::optional<imu::hal::sim::MotionParams> motion_from_spec(const std::string& s
   return m;
 }
 
-std::optional<imu::daemon::MotionModel> g_motion_model;  // --motion-model
+// The config every case starts from: --config FILE (default: every key's default) with the
+// --set KEY=VALUE assignments applied, as imu-fusiond reads its own.
+Config g_config = imu::daemon::default_config();
 
+// A case: g_config with the scenario's own keys (the simulated board, the sensor count, seed,
+// motion, error preset, faults); the rest (fusion.*, the sensors' settings) is the config's.
 Config base_config(int sensors, const std::string& motion, std::uint64_t seed, double turn_on_bias_dps) {
-  Config c = imu::daemon::default_config();
-  if (g_motion_model) c.fusion.motion_model = *g_motion_model;
+  Config c = g_config;
   c.board.kind = imu::daemon::BoardKind::simulated;
   c.board.sensors.resize(static_cast<std::size_t>(sensors));
   c.storage.state_directory = "/nonexistent";  // nothing is loaded or saved
@@ -189,7 +164,7 @@ Config with_delayed_motion(Config c) {
 
 RunResult run(const Config& config_in, double duration_s, bool keep_samples = false) {
   const Config config = with_delayed_motion(config_in);
-  SimulatedDaemonRun sim(config, tune);
+  SimulatedDaemonRun sim(config);
   delay_motion(sim, config_in);
   RunResult out;
   out.calibrations = calibrate_accel_and_mag(sim);
@@ -233,7 +208,7 @@ double g_bias_dps = 2.5;  // --bias: turn-on gyro bias for --quick and --diagnos
 int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double duration_s) {
   const Config c_in = base_config(sensors, motion, seed, g_bias_dps);
   const Config c = with_delayed_motion(c_in);
-  SimulatedDaemonRun sim(c, tune);
+  SimulatedDaemonRun sim(c);
   delay_motion(sim, c_in);
   calibrate_accel_and_mag(sim);
   const long cycles = static_cast<long>(duration_s * c.fusion.rate_hz);
@@ -407,41 +382,22 @@ int main(int argc, char** argv) {
   std::string quick, diagnose_motion;  // options act after all of them are read
   int diagnose_sensors = 1;
   std::uint64_t diagnose_seed = 101;
+  std::string config_path;
+  std::vector<std::string> assignments;  // --set KEY=VALUE, in command-line order
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--seeds" && i + 1 < argc) {
       seeds = std::max(1, std::atoi(argv[++i]));
     } else if (a == "--duration" && i + 1 < argc) {
       duration_s = std::max(kSkip_s + 5.0, std::atof(argv[++i]));
+    } else if (a == "--config" && i + 1 < argc) {
+      config_path = argv[++i];
     } else if (a == "--set" && i + 1 < argc) {
-      const std::string kv = argv[++i];
-      std::string key;
-      double value = 0.0;
-      const bool number = imu::tools::bench::split_name_number(kv, key, value);
-      bool found = g_filter_overrides.parse(kv);
-      for (const auto& p : kArrayParams) {
-        if (number && key == p.name) {
-          g_array_overrides.emplace_back(&p, value);
-          found = true;
-        }
-      }
-      if (!found) {
-        std::fprintf(stderr,
-                     "--set %s: expected NAME=NUMBER, NAME a filter parameter (accuracy_benchmark --list-params) "
-                     "or array.NAME\n", kv.c_str());
-        return 2;
-      }
+      assignments.emplace_back(argv[++i]);
     } else if (a == "--motion-start" && i + 1 < argc) {
       g_motion_start_s = std::atof(argv[++i]);
     } else if (a == "--motion-model" && i + 1 < argc) {
-      const std::string name = argv[++i];
-      using imu::daemon::MotionModel;
-      for (MotionModel m : {MotionModel::free, MotionModel::bounded, MotionModel::automatic})
-        if (name == imu::daemon::motion_model_name(m)) g_motion_model = m;
-      if (!g_motion_model) {
-        std::fprintf(stderr, "--motion-model %s: expected free, bounded or auto\n", name.c_str());
-        return 2;
-      }
+      assignments.push_back(std::string("fusion.motion_model=") + argv[++i]);  // validated with --set's
     } else if (a == "--bias" && i + 1 < argc) {
       g_bias_dps = std::atof(argv[++i]);
     } else if (a == "--quick" && i + 1 < argc) {
@@ -452,9 +408,16 @@ int main(int argc, char** argv) {
       diagnose_seed = static_cast<std::uint64_t>(std::atoll(argv[i + 3]));
       i += 3;
     } else {
-      std::fprintf(stderr, "usage: sim_accuracy_benchmark [--seeds N] [--duration S] [--motion-model free|bounded|auto] [--set NAME=VALUE ...] [--bias DPS] [--diagnose MOTION SENSORS SEED | --quick MOTION[,MOTION...]]\n");
+      std::fprintf(stderr, "usage: sim_accuracy_benchmark [--config FILE] [--set KEY=VALUE ...] [--seeds N] [--duration S] [--motion-model free|bounded|auto] [--bias DPS] [--motion-start S] [--diagnose MOTION SENSORS SEED | --quick MOTION[,MOTION...]]\n");
       return 2;
     }
+  }
+  try {
+    if (!config_path.empty()) g_config = imu::daemon::load_config(config_path);
+    g_config = imu::daemon::with_overrides(g_config, assignments);
+  } catch (const imu::daemon::ConfigError& e) {
+    std::fprintf(stderr, "sim_accuracy_benchmark: %s\n", e.what());
+    return imu::daemon::kExitConfig;
   }
   if (!quick.empty()) {
     // Experiments: per-seed totals of 1 and 4 sensors for the listed motions, nothing else.
@@ -536,8 +499,7 @@ int main(int argc, char** argv) {
   for (int n : {1, 4}) {
     const Config c = base_config(n, "moderate", 101, 2.5);
     const RunResult r = run(c, duration_s, true);
-    imu::fusion::BoardEstimatorParams params = imu::daemon::estimator_params_from_config(c);
-    tune(params);
+    const imu::fusion::BoardEstimatorParams params = imu::daemon::estimator_params_from_config(c);
     // Each repetition on a fresh estimator: a reset filter would still leave the array with the
     // last repetition's clock, and the samples' time starts over. The run's calibration too: raw
     // samples into an identity calibration read the hard iron as a disturbed field, and the

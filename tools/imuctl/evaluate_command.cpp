@@ -5,7 +5,8 @@
 // Both files hold t,qw,qx,qy,qz (q_world_from_board; more columns ignored; plain or gzip).
 // The rule is BROAD's own (fusion/attitude_error.hpp, Laidig et al. 2021): per truth sample
 // e = q_est ⊗ q_true⁻¹, total 2·acos|e_w|, heading 2·atan|e_z/e_w|, inclination
-// 2·acos√(e_w²+e_z²); RMS in degrees over the scored samples. BROAD has no alignment step:
+// 2·acos√(e_w²+e_z²); RMS in degrees over the scored samples (tools::score_estimate, the
+// scoring of accuracy_benchmark too). BROAD has no alignment step:
 // the estimate is paired with the truth by time only (the estimate row nearest to each truth
 // row, within half the estimate's mean sample period), and no heading offset is removed.
 // Scored: truth rows with a quaternion, movement = 1 when the truth has a `movement` column
@@ -24,6 +25,7 @@
 #include "fusion/attitude_error.hpp"
 #include "hal/recording/replay_csv.hpp"
 #include "tools/imuctl/command_registry.hpp"
+#include "tools/imuctl/offline_run.hpp"
 
 namespace imu::tools {
 namespace {
@@ -50,24 +52,10 @@ int run_evaluate(const EvaluateOptions& o) {
     std::fprintf(stderr, "imuctl evaluate: %s has no rows\n", (est.t_s.empty() ? o.output : o.truth).c_str());
     return kExitDataError;
   }
-  // Leave out the first skip_s seconds of the truth.
-  const double t_from = truth.t_s.front() + o.skip_s;
-  const std::size_t first =
-      static_cast<std::size_t>(std::lower_bound(truth.t_s.begin(), truth.t_s.end(), t_from) - truth.t_s.begin());
-  const std::size_t n_truth = truth.t_s.size() - first;
-  const std::span<const double> truth_t(truth.t_s.data() + first, n_truth);
-  const std::span<const fusion::Quat> truth_q(truth.q.data() + first, n_truth);
-  const std::span<const double> truth_movement =
-      truth.movement.empty() ? std::span<const double>() : std::span<const double>(truth.movement.data() + first, n_truth);
-
-  double max_offset_s = o.max_offset_s;
-  if (max_offset_s < 0.0) {
-    max_offset_s = est.t_s.size() > 1
-                       ? 0.5 * (est.t_s.back() - est.t_s.front()) / static_cast<double>(est.t_s.size() - 1)
-                       : 1e-3;
-  }
-  const fusion::AttitudeScore score =
-      fusion::score_attitude(est.t_s, est.q, truth_t, truth_q, truth_movement, max_offset_s);
+  const EstimateScore scored = score_estimate(est.t_s, est.q, truth, o.skip_s, o.max_offset_s);
+  const fusion::AttitudeScore& score = scored.score;
+  const std::size_t n_truth = scored.truth_rows;
+  const double max_offset_s = scored.max_offset_s;
   if (score.rmse.samples == 0) {
     std::fprintf(stderr,
                  "imuctl evaluate: no truth sample to score (%zu truth rows after the first %.3g s, %zu without an "

@@ -1,6 +1,10 @@
 // The offline forms of the daemon's pipeline, shared by `imuctl replay`, `imuctl simulate`,
-// the simulated-accuracy benchmark and the tools tests (header-only: imuctl, the benchmarks
-// and the tests are separate executables that all link imu_daemon_core).
+// the accuracy benchmarks and the tools tests (library imu_offline).
+//
+// OfflineReplay is what `imuctl replay` runs per input row: the BoardEstimator built by
+// daemon::estimator_params_from_config, fed one cycle's samples, its estimate turned into the
+// estimate CSV's row. run_replay() runs a whole recording through it; accuracy_benchmark
+// scores BROAD with it, so the benchmark and `imuctl replay` are one evaluation path.
 //
 // SimulatedDaemonRun is the daemon's sampling path with the wall clock replaced by a
 // ManualClock: the register-level SimulatedBoard (hal/sim) behind the config's mux, read by
@@ -15,29 +19,30 @@
 #pragma once
 
 #include <array>
-#include <cmath>
 #include <cstdint>
-#include <functional>
 #include <memory>
 #include <span>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
-#include "ImuFusion.h"
-#include "daemon/accounting_bus.hpp"
 #include "daemon/config.hpp"
 #include "daemon/cycle_record.hpp"
-#include "daemon/sampler.hpp"
-#include "daemon/service.hpp"
 #include "fusion/board_estimator.hpp"
-#include "fusion/rotation.hpp"
+#include "fusion/attitude_error.hpp"
 #include "hal/clock.hpp"
 #include "hal/imu_array_reader.hpp"
+#include "hal/recording/replay_csv.hpp"
 #include "hal/sim/board_physics.hpp"
 #include "hal/sim/simulated_board.hpp"
 #include "hal/sleeper.hpp"
-#include "hal/tca9548a.hpp"
+
+namespace imu::daemon {
+class AccountingBus;
+class Sampler;
+}  // namespace imu::daemon
+namespace imu::hal {
+class Tca9548a;
+}  // namespace imu::hal
 
 namespace imu::tools {
 
@@ -49,30 +54,96 @@ namespace imu::tools {
 // disturbance, 8 magnetometer unused, 16 accelerometer rejected, 32 degraded = a configured
 // sensor's gyro not fused), the reset counter, the common gyro bias (board axes) and the mask
 // of sensors whose gyro was fused.
-inline std::vector<std::string> estimate_columns() {
-  return {"yaw_deg",          "pitch_deg",        "roll_deg",         "flags",        "reset_counter",
-          "gyro_bias_x_radps", "gyro_bias_y_radps", "gyro_bias_z_radps", "sensors_used"};
-}
+std::vector<std::string> estimate_columns();
 inline constexpr std::size_t kEstimateColumnCount = 9;
+using EstimateExtras = std::array<double, kEstimateColumnCount>;
 
-inline std::uint32_t estimate_flags(const fusion::AttitudeEstimate& e, const fusion::BoardSample& b,
-                                    int sensor_count) {
-  return daemon::attitude_flags(e, b, sensor_count);
-}
+std::uint32_t estimate_flags(const fusion::AttitudeEstimate& e, const fusion::BoardSample& b, int sensor_count);
+EstimateExtras estimate_extras(const fusion::AttitudeEstimate& e, const fusion::BoardSample& b, int sensor_count);
 
-inline std::array<double, kEstimateColumnCount> estimate_extras(const fusion::AttitudeEstimate& e,
-                                                               const fusion::BoardSample& b, int sensor_count) {
-  const fusion::YawPitchRoll ypr = fusion::yaw_pitch_roll_from(e.q_world_from_board);
-  return {fusion::rad_to_deg(ypr.yaw_rad),
-          fusion::rad_to_deg(ypr.pitch_rad),
-          fusion::rad_to_deg(ypr.roll_rad),
-          static_cast<double>(estimate_flags(e, b, sensor_count)),
-          static_cast<double>(e.reset_counter),
-          e.gyro_bias_radps.x(),
-          e.gyro_bias_radps.y(),
-          e.gyro_bias_radps.z(),
-          static_cast<double>(b.gyro_sensor_mask)};
-}
+// ---- Replay ---------------------------------------------------------------------------------
+
+// One row of the estimate CSV: the row's time, q_world_from_board (normalised, as written)
+// and the columns of estimate_columns().
+struct EstimateRow {
+  double t_s = 0.0;
+  fusion::Quat q_world_from_board = fusion::Quat::Identity();
+  EstimateExtras extras{};
+};
+
+// A whole replay CSV in memory: row i's samples are samples[i*sensor_count ...+sensor_count).
+struct ReplayRecording {
+  std::string path;
+  int sensor_count = 0;
+  std::vector<double> t_s;
+  std::vector<fusion::ImuSample> samples;
+  std::size_t rows() const { return t_s.size(); }
+  std::span<const fusion::ImuSample> row(std::size_t i) const {
+    const auto n = static_cast<std::size_t>(sensor_count);
+    return {samples.data() + i * n, n};
+  }
+};
+// Reads `path` (hal::ReplayCsvReader's rules) for sensors 0..sensor_count-1. Throws
+// hal::ReplayCsvError.
+ReplayRecording read_replay_recording(const std::string& path, int sensor_count);
+
+// The daemon's estimator on recorded cycles, one update() per input row. Calibrations are
+// identity until estimator().set_calibration() is called.
+class OfflineReplay {
+ public:
+  explicit OfflineReplay(const daemon::Config& config);
+  const EstimateRow& update(double t_s, std::span<const fusion::ImuSample> samples);
+  fusion::BoardEstimator& estimator() { return *estimator_; }
+  const fusion::BoardEstimator& estimator() const { return *estimator_; }
+  int sensor_count() const { return sensor_count_; }
+
+ private:
+  std::unique_ptr<fusion::BoardEstimator> estimator_;
+  int sensor_count_ = 0;
+  EstimateRow row_;
+};
+
+// Every row of `recording` through an OfflineReplay of `config` (its sensor count must be the
+// recording's; else std::invalid_argument). `calibrations[k]`, where given, is sensor k's.
+struct OfflineReplayResult {
+  std::vector<EstimateRow> rows;
+  fusion::AttitudeEstimate last;  // the estimate after the last row (counters)
+};
+OfflineReplayResult run_replay(const daemon::Config& config, const ReplayRecording& recording,
+                               std::span<const fusion::SensorCalibration> calibrations = {});
+
+// A dataset's config for one of its recordings: `dataset` (the IMU: rate, noise, chip settings,
+// fusion.*) with the recording's sensors placed as `recording` says (each sensor's name,
+// position_m and rotation_deg; its other settings are the dataset's sensor k, or its last
+// one when the dataset lists fewer).
+daemon::Config config_for_recording(const daemon::Config& dataset, const daemon::Config& recording);
+
+// ---- Scoring (the rule of `imuctl evaluate`) ----------------------------------------------
+
+// An estimate scored against a truth by fusion::score_attitude (the BROAD rule): truth rows
+// from the first truth t + skip_s on, each paired with the nearest estimate row within
+// max_offset_s (< 0: half the estimate's mean period).
+struct EstimateScore {
+  fusion::AttitudeScore score;
+  std::size_t truth_rows = 0;  // after the skip
+  double max_offset_s = 0.0;   // the one used
+};
+EstimateScore score_estimate(std::span<const double> est_t_s, std::span<const fusion::Quat> est_q,
+                             const hal::QuaternionSeries& truth, double skip_s = 0.0, double max_offset_s = -1.0);
+
+// A replayed recording scored against its truth, with what the filter did (accuracy_benchmark's
+// per-trial row). The fractions are of the rows (the field's: of the rows carrying a field).
+struct ReplayScore {
+  EstimateScore scored;
+  std::size_t rows = 0;
+  double mag_used_fraction = 0.0;       // flags bit 8 clear where a field came in
+  double accel_rejected_fraction = 0.0; // flags bit 16
+  double rest_fraction = 0.0;           // flags bit 2
+  std::uint32_t resets = 0;             // reset_counter at the end: the output's jumps
+  std::uint32_t travel = 0;             // motion_resets at the end: motions taken for travel
+};
+ReplayScore score_replay(const ReplayRecording& recording, const OfflineReplayResult& replay,
+                         const hal::QuaternionSeries& truth);
 
 // ---- The simulated daemon ------------------------------------------------------------------
 
@@ -81,64 +152,20 @@ class SimulatedDaemonRun {
   // `config.sim.params` (motion, seed, errors, faults) defines the run; board.kind is not
   // looked at (this is always the simulated board). No calibration is loaded: the estimator
   // starts with identity calibrations, like a daemon without a calibration store, until
-  // set_calibration() is called. `tune`, when given, may change the estimator's parameters
-  // after they are derived from the config (experiments in the benchmarks). Throws
-  // std::runtime_error when the board cannot be built.
-  explicit SimulatedDaemonRun(const daemon::Config& config,
-                              const std::function<void(fusion::BoardEstimatorParams&)>& tune = {})
-      : config_(config),
-        physics_(daemon::simulation_params(config_)),
-        sleeper_(clock_) {
-    const daemon::BoardConfig& board = config_.board;
-    std::vector<hal::ArraySensorConfig> sensors = daemon::array_sensor_configs(config_);
-    board_ = daemon::make_simulated_board(config_, physics_, clock_);  // as the daemon builds it
-    bus_ = std::make_unique<daemon::AccountingBus>(board_->bus(), static_cast<double>(board.bus_speed_hz));
-    // The mux RESET line is wired as in the daemon, so a mux_hang fault recovers the same way.
-    if (board.mux.enabled)
-      mux_ = std::make_unique<hal::Tca9548a>(*bus_, static_cast<std::uint16_t>(board.mux.address),
-                                             &board_->mux_reset_line());
-    reader_ = std::make_unique<hal::ImuArrayReader>(*bus_, mux_.get(), std::move(sensors));
-    init_results_ = reader_->initialise(sleeper_);  // advances the manual clock by the chips' waits
-    fusion::BoardEstimatorParams estimator_params = daemon::estimator_params_from_config(config_);
-    if (tune) tune(estimator_params);
-    estimator_ = std::make_unique<fusion::BoardEstimator>(estimator_params);
-    daemon::SamplerOptions so;
-    so.rate_hz = config_.fusion.rate_hz;
-    so.error_limit = config_.fusion.fault_detection.error_limit;
-    so.retry_period_s = config_.fusion.fault_detection.retry_period_s;
-    sampler_ = std::make_unique<daemon::Sampler>(*reader_, *bus_, *estimator_, clock_, sleeper_, so);
-    period_s_ = 1.0 / config_.fusion.rate_hz;
-  }
+  // set_calibration() is called. Throws std::runtime_error when the board cannot be built.
+  explicit SimulatedDaemonRun(const daemon::Config& config);
+  ~SimulatedDaemonRun();
+  SimulatedDaemonRun(const SimulatedDaemonRun&) = delete;
+  SimulatedDaemonRun& operator=(const SimulatedDaemonRun&) = delete;
 
   // Advances the clock by one period and runs one daemon cycle. The returned record holds the
   // estimate and, per sensor, the sample as read (in the sensor's axes, with the estimator's
   // calibration applied: the raw reading while the calibration is identity).
-  const daemon::CycleRecord& step() {
-    clock_.advance(period_s_);
-    cycle_start_s_ = clock_.now_s();
-    sampler_->run_cycles_for_test(1);
-    daemon::CycleRecord r;
-    while (sampler_->records().try_pop(r)) record_ = r;  // exactly one per cycle
-    return record_;
-  }
+  const daemon::CycleRecord& step();
 
   // The samples of the last cycle as the estimator received them (absent ones with has_*
   // false), rebuilt from the record (sensor axes, time = the cycle's read time).
-  std::array<fusion::ImuSample, fusion::kMaxSensors> last_samples() const {
-    std::array<fusion::ImuSample, fusion::kMaxSensors> out{};
-    for (int k = 0; k < record_.sensor_count; ++k) {
-      const daemon::SensorCycleData& s = record_.sensors[static_cast<std::size_t>(k)];
-      fusion::ImuSample& o = out[static_cast<std::size_t>(k)];
-      o.t_s = cycle_start_s_;
-      o.has_gyro = s.has_gyro;
-      o.has_accel = s.has_accel;
-      o.has_mag = s.has_mag;
-      o.gyro_radps = fusion::Vec3(s.gyro_radps[0], s.gyro_radps[1], s.gyro_radps[2]);
-      o.accel_mps2 = fusion::Vec3(s.accel_mps2[0], s.accel_mps2[1], s.accel_mps2[2]);
-      o.field_uT = fusion::Vec3(s.field_uT[0], s.field_uT[1], s.field_uT[2]);
-    }
-    return out;
-  }
+  std::array<fusion::ImuSample, fusion::kMaxSensors> last_samples() const;
 
   // When the last cycle read the sensors (= every sample's t_s), seconds of simulation time.
   double cycle_time_s() const { return cycle_start_s_; }

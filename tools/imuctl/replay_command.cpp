@@ -5,7 +5,8 @@
 //
 // The estimator is the daemon's: fusion::BoardEstimator with the params that
 // daemon::estimator_params_from_config makes of the same config (sensors, geometry, noise,
-// fault detection, world frame). Each input row is one sampling cycle; a quantity a row does
+// fault detection, world frame), run row by row by tools::OfflineReplay (offline_run.hpp),
+// the code accuracy_benchmark scores BROAD with. Each input row is one sampling cycle; a quantity a row does
 // not carry (empty or `nan` cells: a slower magnetometer, a dropout) is absent for that cycle,
 // exactly as the sampler hands a missing sample to the estimator. Calibrations are identity
 // unless given: --calibration takes the daemon's store (looked up by the config's sensor
@@ -25,7 +26,6 @@
 
 #include "daemon/calibration_store.hpp"
 #include "daemon/config.hpp"
-#include "daemon/service.hpp"
 #include "fusion/board_estimator.hpp"
 #include "hal/recording/replay_csv.hpp"
 #include "tools/imuctl/command_registry.hpp"
@@ -108,8 +108,8 @@ int run_replay(const ReplayOptions& o) {
     }
   }
   const int n = static_cast<int>(config.board.sensors.size());
-  fusion::BoardEstimator estimator(daemon::estimator_params_from_config(config));
-  if (const int rc = load_calibrations(o, config, estimator); rc != kExitOk) return rc;
+  OfflineReplay replay(config);
+  if (const int rc = load_calibrations(o, config, replay.estimator()); rc != kExitOk) return rc;
 
   std::unique_ptr<hal::ReplayCsvReader> reader;
   try {
@@ -130,10 +130,9 @@ int run_replay(const ReplayOptions& o) {
   hal::ReplayRow row;
   try {
     while (reader->next(row)) {
-      const fusion::AttitudeEstimate& e =
-          estimator.update(std::span<const fusion::ImuSample>(row.sensors.data(), static_cast<std::size_t>(n)));
-      const auto extras = estimate_extras(e, estimator.board_sample(), n);
-      writer->write_row(row.t_s, e.q_world_from_board.normalized(), extras);
+      const EstimateRow& e =
+          replay.update(row.t_s, std::span<const fusion::ImuSample>(row.sensors.data(), static_cast<std::size_t>(n)));
+      writer->write_row(e.t_s, e.q_world_from_board, e.extras);
       ++rows;
     }
   } catch (const hal::ReplayCsvError& e) {

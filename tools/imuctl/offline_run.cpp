@@ -1,0 +1,203 @@
+#include "tools/imuctl/offline_run.hpp"
+
+#include <algorithm>
+#include <stdexcept>
+#include <utility>
+
+#include "daemon/accounting_bus.hpp"
+#include "daemon/pipeline_params.hpp"
+#include "daemon/sampler.hpp"
+#include "daemon/service.hpp"
+#include "fusion/rotation.hpp"
+#include "hal/recording/replay_csv.hpp"
+#include "hal/tca9548a.hpp"
+
+namespace imu::tools {
+
+// ---- Estimate output columns -------------------------------------------------------------
+
+std::vector<std::string> estimate_columns() {
+  return {"yaw_deg",          "pitch_deg",        "roll_deg",         "flags",        "reset_counter",
+          "gyro_bias_x_radps", "gyro_bias_y_radps", "gyro_bias_z_radps", "sensors_used"};
+}
+
+std::uint32_t estimate_flags(const fusion::AttitudeEstimate& e, const fusion::BoardSample& b, int sensor_count) {
+  return daemon::attitude_flags(e, b, sensor_count);
+}
+
+EstimateExtras estimate_extras(const fusion::AttitudeEstimate& e, const fusion::BoardSample& b, int sensor_count) {
+  const fusion::YawPitchRoll ypr = fusion::yaw_pitch_roll_from(e.q_world_from_board);
+  return {fusion::rad_to_deg(ypr.yaw_rad),
+          fusion::rad_to_deg(ypr.pitch_rad),
+          fusion::rad_to_deg(ypr.roll_rad),
+          static_cast<double>(estimate_flags(e, b, sensor_count)),
+          static_cast<double>(e.reset_counter),
+          e.gyro_bias_radps.x(),
+          e.gyro_bias_radps.y(),
+          e.gyro_bias_radps.z(),
+          static_cast<double>(b.gyro_sensor_mask)};
+}
+
+// ---- Replay ---------------------------------------------------------------------------------
+
+ReplayRecording read_replay_recording(const std::string& path, int sensor_count) {
+  ReplayRecording rec;
+  rec.path = path;
+  rec.sensor_count = sensor_count;
+  hal::ReplayCsvReader reader(path, sensor_count);
+  hal::ReplayRow row;
+  const auto n = static_cast<std::size_t>(sensor_count);
+  while (reader.next(row)) {
+    rec.t_s.push_back(row.t_s);
+    rec.samples.insert(rec.samples.end(), row.sensors.begin(), row.sensors.begin() + static_cast<std::ptrdiff_t>(n));
+  }
+  return rec;
+}
+
+OfflineReplay::OfflineReplay(const daemon::Config& config)
+    : estimator_(std::make_unique<fusion::BoardEstimator>(daemon::estimator_params_from_config(config))),
+      sensor_count_(static_cast<int>(config.board.sensors.size())) {}
+
+const EstimateRow& OfflineReplay::update(double t_s, std::span<const fusion::ImuSample> samples) {
+  const fusion::AttitudeEstimate& e = estimator_->update(samples);
+  row_.t_s = t_s;
+  row_.q_world_from_board = e.q_world_from_board.normalized();
+  row_.extras = estimate_extras(e, estimator_->board_sample(), sensor_count_);
+  return row_;
+}
+
+OfflineReplayResult run_replay(const daemon::Config& config, const ReplayRecording& recording,
+                               std::span<const fusion::SensorCalibration> calibrations) {
+  OfflineReplay replay(config);
+  if (replay.sensor_count() != recording.sensor_count)
+    throw std::invalid_argument("run_replay: the config has " + std::to_string(replay.sensor_count()) +
+                                " sensor(s), the recording " + std::to_string(recording.sensor_count));
+  for (std::size_t k = 0; k < calibrations.size() && k < static_cast<std::size_t>(replay.sensor_count()); ++k)
+    replay.estimator().set_calibration(static_cast<int>(k), calibrations[k]);
+  OfflineReplayResult out;
+  out.rows.reserve(recording.rows());
+  for (std::size_t i = 0; i < recording.rows(); ++i) out.rows.push_back(replay.update(recording.t_s[i], recording.row(i)));
+  out.last = replay.estimator().estimate();
+  return out;
+}
+
+daemon::Config config_for_recording(const daemon::Config& dataset, const daemon::Config& recording) {
+  daemon::Config c = dataset;
+  c.board.sensors.clear();
+  for (std::size_t k = 0; k < recording.board.sensors.size(); ++k) {
+    const daemon::SensorConfig& placed = recording.board.sensors[k];
+    daemon::SensorConfig s = dataset.board.sensors.empty()
+                                 ? placed
+                                 : dataset.board.sensors[std::min(k, dataset.board.sensors.size() - 1)];
+    s.name = placed.name;
+    s.position_m = placed.position_m;
+    s.rotation_deg = placed.rotation_deg;
+    c.board.sensors.push_back(s);
+  }
+  return c;
+}
+
+// ---- Scoring --------------------------------------------------------------------------------
+
+EstimateScore score_estimate(std::span<const double> est_t_s, std::span<const fusion::Quat> est_q,
+                             const hal::QuaternionSeries& truth, double skip_s, double max_offset_s) {
+  EstimateScore out;
+  const double t_from = truth.t_s.empty() ? 0.0 : truth.t_s.front() + skip_s;
+  const auto first =
+      static_cast<std::size_t>(std::lower_bound(truth.t_s.begin(), truth.t_s.end(), t_from) - truth.t_s.begin());
+  out.truth_rows = truth.t_s.size() - first;
+  const std::span<const double> truth_t(truth.t_s.data() + first, out.truth_rows);
+  const std::span<const fusion::Quat> truth_q(truth.q.data() + first, out.truth_rows);
+  const std::span<const double> truth_movement =
+      truth.movement.empty() ? std::span<const double>()
+                             : std::span<const double>(truth.movement.data() + first, out.truth_rows);
+  out.max_offset_s = max_offset_s;
+  if (out.max_offset_s < 0.0) {
+    out.max_offset_s = est_t_s.size() > 1 ? 0.5 * (est_t_s.back() - est_t_s.front()) / static_cast<double>(est_t_s.size() - 1)
+                                          : 1e-3;
+  }
+  out.score = fusion::score_attitude(est_t_s, est_q, truth_t, truth_q, truth_movement, out.max_offset_s);
+  return out;
+}
+
+ReplayScore score_replay(const ReplayRecording& recording, const OfflineReplayResult& replay,
+                         const hal::QuaternionSeries& truth) {
+  ReplayScore out;
+  out.rows = replay.rows.size();
+  std::vector<double> t_s(out.rows);
+  std::vector<fusion::Quat> q(out.rows);
+  std::size_t mag_seen = 0, mag_used = 0, accel_rejected = 0, at_rest = 0;
+  for (std::size_t i = 0; i < out.rows; ++i) {
+    const EstimateRow& r = replay.rows[i];
+    t_s[i] = r.t_s;
+    q[i] = r.q_world_from_board;
+    const auto flags = static_cast<std::uint32_t>(r.extras[3]);
+    bool has_mag = false;
+    if (i < recording.rows())
+      for (const fusion::ImuSample& s : recording.row(i)) has_mag = has_mag || s.has_mag;
+    mag_seen += has_mag ? 1u : 0u;
+    mag_used += (has_mag && (flags & 8u) == 0u) ? 1u : 0u;
+    accel_rejected += (flags & 16u) != 0u ? 1u : 0u;
+    at_rest += (flags & 2u) != 0u ? 1u : 0u;
+  }
+  const double n = static_cast<double>(std::max<std::size_t>(out.rows, 1));
+  out.mag_used_fraction = static_cast<double>(mag_used) / static_cast<double>(std::max<std::size_t>(mag_seen, 1));
+  out.accel_rejected_fraction = static_cast<double>(accel_rejected) / n;
+  out.rest_fraction = static_cast<double>(at_rest) / n;
+  out.resets = replay.last.reset_counter;
+  out.travel = replay.last.motion_resets;
+  out.scored = score_estimate(t_s, q, truth);
+  return out;
+}
+
+// ---- The simulated daemon ------------------------------------------------------------------
+
+SimulatedDaemonRun::SimulatedDaemonRun(const daemon::Config& config)
+    : config_(config), physics_(daemon::simulation_params(config_)), sleeper_(clock_) {
+  const daemon::BoardConfig& board = config_.board;
+  std::vector<hal::ArraySensorConfig> sensors = daemon::array_sensor_configs(config_);
+  board_ = daemon::make_simulated_board(config_, physics_, clock_);  // as the daemon builds it
+  bus_ = std::make_unique<daemon::AccountingBus>(board_->bus(), static_cast<double>(board.bus_speed_hz));
+  // The mux RESET line is wired as in the daemon, so a mux_hang fault recovers the same way.
+  if (board.mux.enabled)
+    mux_ = std::make_unique<hal::Tca9548a>(*bus_, static_cast<std::uint16_t>(board.mux.address),
+                                           &board_->mux_reset_line());
+  reader_ = std::make_unique<hal::ImuArrayReader>(*bus_, mux_.get(), std::move(sensors));
+  init_results_ = reader_->initialise(sleeper_);  // advances the manual clock by the chips' waits
+  estimator_ = std::make_unique<fusion::BoardEstimator>(daemon::estimator_params_from_config(config_));
+  daemon::SamplerOptions so;
+  so.rate_hz = config_.fusion.rate_hz;
+  so.error_limit = config_.fusion.fault_detection.error_limit;
+  so.retry_period_s = config_.fusion.fault_detection.retry_period_s;
+  sampler_ = std::make_unique<daemon::Sampler>(*reader_, *bus_, *estimator_, clock_, sleeper_, so);
+  period_s_ = 1.0 / config_.fusion.rate_hz;
+}
+
+SimulatedDaemonRun::~SimulatedDaemonRun() = default;
+
+const daemon::CycleRecord& SimulatedDaemonRun::step() {
+  clock_.advance(period_s_);
+  cycle_start_s_ = clock_.now_s();
+  sampler_->run_cycles_for_test(1);
+  daemon::CycleRecord r;
+  while (sampler_->records().try_pop(r)) record_ = r;  // exactly one per cycle
+  return record_;
+}
+
+std::array<fusion::ImuSample, fusion::kMaxSensors> SimulatedDaemonRun::last_samples() const {
+  std::array<fusion::ImuSample, fusion::kMaxSensors> out{};
+  for (int k = 0; k < record_.sensor_count; ++k) {
+    const daemon::SensorCycleData& s = record_.sensors[static_cast<std::size_t>(k)];
+    fusion::ImuSample& o = out[static_cast<std::size_t>(k)];
+    o.t_s = cycle_start_s_;
+    o.has_gyro = s.has_gyro;
+    o.has_accel = s.has_accel;
+    o.has_mag = s.has_mag;
+    o.gyro_radps = fusion::Vec3(s.gyro_radps[0], s.gyro_radps[1], s.gyro_radps[2]);
+    o.accel_mps2 = fusion::Vec3(s.accel_mps2[0], s.accel_mps2[1], s.accel_mps2[2]);
+    o.field_uT = fusion::Vec3(s.field_uT[0], s.field_uT[1], s.field_uT[2]);
+  }
+  return out;
+}
+
+}  // namespace imu::tools
