@@ -1,49 +1,39 @@
-// Accuracy of the attitude EKF on the 17 BROAD trials (shared/data/broad), scored by the
-// benchmark's own rule (fusion/attitude_error.hpp), with ONE default parameter set.
+// Accuracy of the daemon's estimator on the 17 BROAD trials (shared/data/broad): each trial
+// replayed through the code of `imuctl replay` (tools::run_replay, tools/imuctl/offline_run.hpp)
+// and scored by the rule of `imuctl evaluate` (tools::score_estimate, BROAD's own).
 //
-//   accuracy_benchmark [--data DIR] [--trial SUBSTRING] [--motion-model free|bounded|auto]
-//                      [--set NAME=VALUE ...] [--list-params]
+//   accuracy_benchmark [--data DIR] [--trial SUBSTRING ...] [--config FILE] [--set KEY=VALUE ...]
 //
-// Prints per-trial total/heading/inclination RMSE, the means over all trials, undisturbed
-// (01–21) and disturbed (24–36), and the filter's cost per sample (ns, timed over the filter
-// loop only, data preloaded). --set overrides a parameter for experiments; the defaults in
-// fusion/attitude_ekf.hpp are what the product ships. --motion-model is fusion.motion_model's
-// choice, auto by default as in the daemon: the free filter with these parameters and its
-// bounded twin (fusion/motion_switching_ekf.hpp; --set travel_sigma=, travel_hold_s=, free_replay_window_s= for its
-// switching). The resets column counts the output's jumps;
-// under auto the travel column counts the motions the bounded twin took for travel.
-#include <algorithm>
+// The config is the dataset's IMU, config/broad.yaml by default (--config to change), with each
+// trial's sensors placed as its own config.yaml says (tools::config_for_recording); --set
+// applies imu-fusiond's KEY=VALUE overrides after that (daemon/config.hpp: validated with the
+// daemon's errors, exit 78). Nothing else sets a parameter: a figure printed here is what
+//   imuctl replay --config CONFIG --input TRIAL/input.csv.gz --output OUT.csv
+//   imuctl evaluate --output OUT.csv --truth TRIAL/truth.csv.gz
+// gives for the same config.
+// Prints per-trial total/heading/inclination RMSE, the share of field samples the heading used,
+// of accelerometer samples rejected and of rest, the output's jumps (resets) and the motions
+// the bounded model took for travel; the means over all trials, undisturbed (01-21) and
+// disturbed (24-36); and the replay's CPU time per sample (thread CPU time, data preloaded).
 #include <time.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
-#include <cstdint>
-#include <cstring>
 #include <filesystem>
 #include <string>
-#include <utility>
 #include <vector>
 
-#include "fusion/attitude_ekf.hpp"
-#include "fusion/attitude_error.hpp"
-#include "fusion/motion_switching_ekf.hpp"
+#include "daemon/config.hpp"
 #include "hal/recording/replay_csv.hpp"
-#include "tools/bench/filter_overrides.hpp"
+#include "tools/imuctl/offline_run.hpp"
 
 namespace {
 
-using imu::fusion::AttitudeEkfParams;
-
 struct TrialResult {
   std::string name;
-  imu::fusion::AttitudeRmseDeg rmse;
-  std::size_t samples = 0;
-  double filter_s = 0.0;
-  std::uint32_t resets = 0;
-  std::uint32_t travel = 0;
-  double mag_used_fraction = 0.0;
-  double accel_rejected_fraction = 0.0;
-  double rest_fraction = 0.0;
+  imu::tools::ReplayScore score;
+  double replay_cpu_s = 0.0;
 };
 
 // CPU time of this thread: the figure stays meaningful on a machine shared with builds.
@@ -55,138 +45,68 @@ double thread_cpu_s() {
 
 int usage() {
   std::fprintf(stderr,
-               "usage: accuracy_benchmark [--data DIR] [--trial SUBSTRING] [--set NAME=VALUE ...] "
-               "[--motion-model free|bounded|auto] [--mag-corrects-bias 0|1] [--mag-tilt-in-model 0|1] "
-               "[--list-params]\n");
+               "usage: accuracy_benchmark [--data DIR] [--trial SUBSTRING ...] [--config FILE] "
+               "[--set KEY=VALUE ...]\n");
   return 2;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+struct Options {
   std::string data_dir = std::string(IMU_SHARED_DIR) + "/data/broad";
-  std::vector<std::string> filters;
-  AttitudeEkfParams params;
-  std::string motion_model = "auto";
-  imu::fusion::MotionSwitchingParams switching_params;  // --set travel_sigma=, travel_hold_s=, free_replay_window_s=
-  imu::tools::bench::FilterOverrides overrides;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg == "--data" && i + 1 < argc) {
-      data_dir = argv[++i];
-    } else if (arg == "--trial" && i + 1 < argc) {
-      filters.emplace_back(argv[++i]);
-    } else if (arg == "--list-params") {
-      imu::tools::bench::print_filter_params(params, switching_params);
-      return 0;
-    } else if (arg == "--mag-corrects-bias" && i + 1 < argc) {
-      params.mag_corrects_bias = std::atoi(argv[++i]) != 0;
-    } else if (arg == "--motion-model" && i + 1 < argc) {
-      motion_model = argv[++i];
-      if (motion_model != "free" && motion_model != "bounded" && motion_model != "auto") return usage();
-    } else if (arg == "--mag-tilt-in-model" && i + 1 < argc) {
-      params.mag_tilt_in_model = std::atoi(argv[++i]) != 0;
-    } else if (arg == "--set" && i + 1 < argc) {
-      if (!overrides.parse(argv[++i])) {
-        std::fprintf(stderr, "--set %s: expected NAME=NUMBER with a NAME of --list-params\n", argv[i]);
-        return 2;
-      }
-    } else {
-      return usage();
-    }
-  }
+  std::string config_path = std::string(IMU_SOURCE_DIR) + "/config/broad.yaml";
+  std::vector<std::string> trial_filters;
+  std::vector<std::string> assignments;  // --set, in command-line order
+};
 
-  overrides.apply(params, switching_params);  // after the flags: --set has the last word
-
+std::vector<std::filesystem::path> find_trials(const Options& o) {
   std::vector<std::filesystem::path> trials;
   std::error_code ec;
-  for (const auto& entry : std::filesystem::directory_iterator(data_dir, ec)) {
+  for (const auto& entry : std::filesystem::directory_iterator(o.data_dir, ec)) {
     if (!entry.is_directory() || !std::filesystem::exists(entry.path() / "input.csv.gz")) continue;
     const std::string name = entry.path().filename().string();
-    bool keep = filters.empty();
-    for (const auto& f : filters) keep = keep || name.find(f) != std::string::npos;
+    bool keep = o.trial_filters.empty();
+    for (const auto& f : o.trial_filters) keep = keep || name.find(f) != std::string::npos;
     if (keep) trials.push_back(entry.path());
   }
-  if (ec || trials.empty()) {
-    std::fprintf(stderr, "accuracy_benchmark: no BROAD trials under %s\n", data_dir.c_str());
-    return 1;
-  }
   std::sort(trials.begin(), trials.end());
+  return trials;
+}
 
-  std::vector<TrialResult> results;
-  std::vector<imu::fusion::BoardSample> samples;
-  std::vector<imu::fusion::Quat> estimates;
-  std::printf("%-46s %8s %8s %8s   %6s %6s %6s %6s %6s\n", "trial", "total", "heading", "incl.", "mag%", "accrj%",
-              "rest%", "resets", "travel");
-  for (const auto& dir : trials) {
-    TrialResult res;
-    res.name = dir.filename().string();
-    try {
-      samples.clear();
-      imu::hal::ReplayCsvReader reader((dir / "input.csv.gz").string(), 1);
-      imu::hal::ReplayRow row;
-      std::vector<double> t_s;
-      while (reader.next(row)) {
-        const auto& in = row.sensors[0];  // config.yaml: one sensor, identity mounting
-        imu::fusion::BoardSample s;
-        s.t_s = row.t_s;
-        s.gyro_radps = in.gyro_radps;
-        s.accel_mps2 = in.accel_mps2;
-        s.field_uT = in.field_uT;
-        s.has_gyro = in.has_gyro;
-        s.has_accel = in.has_accel;
-        s.has_mag = in.has_mag;
-        samples.push_back(s);
-        t_s.push_back(row.t_s);
-      }
-      const auto truth = imu::hal::read_quaternion_csv((dir / "truth.csv.gz").string());
+// One trial through the replay; throws daemon::ConfigError, hal::ReplayCsvError.
+TrialResult run_trial(const imu::daemon::Config& dataset, const std::vector<std::string>& assignments,
+                      const std::filesystem::path& dir) {
+  TrialResult res;
+  res.name = dir.filename().string();
+  const imu::daemon::Config trial = imu::daemon::load_config((dir / "config.yaml").string());
+  const imu::daemon::Config config =
+      imu::daemon::with_overrides(imu::tools::config_for_recording(dataset, trial), assignments);
+  const imu::tools::ReplayRecording recording = imu::tools::read_replay_recording(
+      (dir / "input.csv.gz").string(), static_cast<int>(config.board.sensors.size()));
+  const imu::hal::QuaternionSeries truth = imu::hal::read_quaternion_csv((dir / "truth.csv.gz").string());
+  const double c0 = thread_cpu_s();
+  const imu::tools::OfflineReplayResult replay = imu::tools::run_replay(config, recording);
+  res.replay_cpu_s = thread_cpu_s() - c0;
+  res.score = imu::tools::score_replay(recording, replay, truth);
+  return res;
+}
 
-      // fusion.motion_model's filter, as BoardEstimator runs it.
-      imu::fusion::MotionModelEkf filter(motion_model == "bounded" ? imu::fusion::bounded_motion_params(params) : params,
-                                         motion_model == "auto", switching_params);
-      estimates.resize(samples.size());
-      const double c0 = thread_cpu_s();
-      std::size_t mag_used = 0, mag_seen = 0, accel_rejected = 0, at_rest = 0;
-      for (std::size_t i = 0; i < samples.size(); ++i) {
-        filter.update(samples[i]);
-        const auto& st = filter.followed().state();
-        estimates[i] = st.q_enu_from_board;
-        mag_seen += samples[i].has_mag ? 1u : 0u;
-        mag_used += (samples[i].has_mag && st.mag_used) ? 1u : 0u;
-        accel_rejected += st.accel_rejected ? 1u : 0u;
-        at_rest += st.at_rest ? 1u : 0u;
-      }
-      const double c1 = thread_cpu_s();
-      const double n_samples = static_cast<double>(std::max<std::size_t>(samples.size(), 1));
-      const imu::fusion::AttitudeEstimate end = filter.estimate();
-      res.resets = end.reset_counter;
-      res.travel = end.motion_resets;
-      res.mag_used_fraction = static_cast<double>(mag_used) / static_cast<double>(std::max<std::size_t>(mag_seen, 1));
-      res.accel_rejected_fraction = static_cast<double>(accel_rejected) / n_samples;
-      res.rest_fraction = static_cast<double>(at_rest) / n_samples;
-      res.filter_s = c1 - c0;
-      res.samples = samples.size();
-      const double half_period = samples.size() > 1 ? 0.5 * (t_s.back() - t_s.front()) / static_cast<double>(samples.size() - 1) : 1e-3;
-      const auto score = imu::fusion::score_attitude(t_s, estimates, truth.t_s, truth.q, truth.movement, half_period);
-      res.rmse = score.rmse;
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "%s: %s\n", res.name.c_str(), e.what());
-      return 1;
-    }
-    std::printf("%-46s %8.3f %8.3f %8.3f   %6.1f %6.1f %6.1f %6u %6u\n", res.name.c_str(), res.rmse.total_deg,
-                res.rmse.heading_deg, res.rmse.inclination_deg, 100.0 * res.mag_used_fraction,
-                100.0 * res.accel_rejected_fraction, 100.0 * res.rest_fraction, res.resets, res.travel);
-    results.push_back(res);
-  }
+void print_trial(const TrialResult& r) {
+  const imu::tools::ReplayScore& s = r.score;
+  const imu::fusion::AttitudeRmseDeg& e = s.scored.score.rmse;
+  std::printf("%-46s %8.3f %8.3f %8.3f   %6.1f %6.1f %6.1f %6u %6u\n", r.name.c_str(), e.total_deg, e.heading_deg,
+              e.inclination_deg, 100.0 * s.mag_used_fraction, 100.0 * s.accel_rejected_fraction,
+              100.0 * s.rest_fraction, s.resets, s.travel);
+}
 
+void print_means(const std::vector<TrialResult>& results) {
   auto mean_of = [&](auto pred, const char* label) {
     double t = 0, h = 0, inc = 0;
     int n = 0;
     for (const auto& r : results) {
       if (!pred(r.name)) continue;
-      t += r.rmse.total_deg;
-      h += r.rmse.heading_deg;
-      inc += r.rmse.inclination_deg;
+      const imu::fusion::AttitudeRmseDeg& e = r.score.scored.score.rmse;
+      t += e.total_deg;
+      h += e.heading_deg;
+      inc += e.inclination_deg;
       ++n;
     }
     if (n > 0) std::printf("%-46s %8.3f %8.3f %8.3f\n", label, t / n, h / n, inc / n);
@@ -196,13 +116,63 @@ int main(int argc, char** argv) {
   mean_of([](const std::string&) { return true; }, "mean, all trials");
   mean_of([&](const std::string& n) { return trial_number(n) <= 21; }, "mean, undisturbed (01-21)");
   mean_of([&](const std::string& n) { return trial_number(n) >= 24; }, "mean, disturbed (24-36)");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--data" && i + 1 < argc) {
+      o.data_dir = argv[++i];
+    } else if (arg == "--trial" && i + 1 < argc) {
+      o.trial_filters.emplace_back(argv[++i]);
+    } else if (arg == "--config" && i + 1 < argc) {
+      o.config_path = argv[++i];
+    } else if (arg == "--set" && i + 1 < argc) {
+      o.assignments.emplace_back(argv[++i]);
+    } else {
+      return usage();
+    }
+  }
+  imu::daemon::Config dataset;
+  try {
+    dataset = imu::daemon::load_config(o.config_path);
+    (void)imu::daemon::with_overrides(dataset, o.assignments);  // a bad --set is refused before any trial
+  } catch (const imu::daemon::ConfigError& e) {
+    std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
+    return imu::daemon::kExitConfig;
+  }
+  const std::vector<std::filesystem::path> trials = find_trials(o);
+  if (trials.empty()) {
+    std::fprintf(stderr, "accuracy_benchmark: no BROAD trials under %s\n", o.data_dir.c_str());
+    return 1;
+  }
+
+  std::vector<TrialResult> results;
+  std::printf("%-46s %8s %8s %8s   %6s %6s %6s %6s %6s\n", "trial", "total", "heading", "incl.", "mag%", "accrj%",
+              "rest%", "resets", "travel");
+  for (const auto& dir : trials) {
+    try {
+      results.push_back(run_trial(dataset, o.assignments, dir));
+    } catch (const imu::daemon::ConfigError& e) {
+      std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
+      return imu::daemon::kExitConfig;
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "accuracy_benchmark: %s: %s\n", dir.filename().string().c_str(), e.what());
+      return 1;
+    }
+    print_trial(results.back());
+  }
+  print_means(results);
   double total_s = 0;
   std::size_t total_n = 0;
   for (const auto& r : results) {
-    total_s += r.filter_s;
-    total_n += r.samples;
+    total_s += r.replay_cpu_s;
+    total_n += r.score.rows;
   }
-  std::printf("filter cost: %.1f ns CPU time per sample (predict + accel + mag update), %zu samples\n",
+  std::printf("filter cost: %.1f ns CPU time per sample (the replay: estimator update and output row), %zu samples\n",
               1e9 * total_s / static_cast<double>(std::max<std::size_t>(total_n, 1)), total_n);
   return 0;
 }

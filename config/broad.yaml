@@ -1,0 +1,29 @@
+# The IMU of the BROAD dataset (shared/data/broad: Laidig et al. 2021, one myon aktos-t at
+# 285.714 Hz), as imu-fusiond's config: what accuracy_benchmark replays every BROAD trial with
+# (each trial's own config.yaml gives only the sensors' placement), and what
+#   imuctl replay --config config/broad.yaml --input TRIAL/input.csv.gz --output OUT.csv
+# runs. Every key not written here has its default (config/README.md).
+#
+# Noise: measured on the first 3 s of the trials (the board rests there): per-sample 1 sigma
+# per axis gyro 1.65e-3 rad/s, accelerometer 0.054 m/s^2, field 0.69 uT (trials 02, 05 and
+# 28 agree within 3 %). The densities below give those figures through the filter's noise
+# bandwidth (the 92 Hz DLPF setting: gyro 92 Hz, accelerometer 99 Hz; both under the 143 Hz
+# Nyquist frequency of the rate): gyro 0.0946 deg/s / sqrt(92 Hz), accel 5.51e-3 g / sqrt(99 Hz).
+
+board:
+  sensors:
+    - name: imu0
+      position_m: [0, 0, 0]
+      rotation_deg: [0, 0, 0]
+      # The aktos-t is not an MPU-9250: its DLPF setting stands for the noise bandwidth above
+      # and for the gyro's delay, the chip table's 3.9 ms at 92 Hz, the nearest to the 3.5 ms
+      # measured on BROAD by cross-correlation (until board.timing.gyro_delay_s below exists).
+      dlpf_hz: 92
+  # TODO(lead): board.timing.gyro_delay_s: 0.0035
+
+fusion:
+  rate_hz: 285.714286
+  world_frame: enu
+  gyro_noise_density_dps_rthz: 0.00986
+  accel_noise_density_ug_rthz: 553
+  mag_noise_uT: 0.69
