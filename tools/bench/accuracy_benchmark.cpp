@@ -3,11 +3,13 @@
 // and scored by the rule of `imuctl evaluate` (tools::score_estimate, BROAD's own).
 //
 //   accuracy_benchmark [--data DIR] [--trial SUBSTRING ...] [--config FILE] [--set KEY=VALUE ...]
+//                      [--motion-model free|bounded|auto]
 //
 // The config is the dataset's IMU, config/broad.yaml by default (--config to change), with each
 // trial's sensors placed as its own config.yaml says (tools::config_for_recording); --set
 // applies imu-fusiond's KEY=VALUE overrides after that (daemon/config.hpp: validated with the
-// daemon's errors, exit 78). Nothing else sets a parameter: a figure printed here is what
+// daemon's errors, exit 78); --motion-model M is --set fusion.motion_model=M. Nothing else
+// sets a parameter: a figure printed here is what
 //   imuctl replay --config CONFIG --input TRIAL/input.csv.gz --output OUT.csv
 //   imuctl evaluate --output OUT.csv --truth TRIAL/truth.csv.gz
 // gives for the same config.
@@ -46,7 +48,7 @@ double thread_cpu_s() {
 int usage() {
   std::fprintf(stderr,
                "usage: accuracy_benchmark [--data DIR] [--trial SUBSTRING ...] [--config FILE] "
-               "[--set KEY=VALUE ...]\n");
+               "[--set KEY=VALUE ...] [--motion-model free|bounded|auto]\n");
   return 2;
 }
 
@@ -132,6 +134,8 @@ int main(int argc, char** argv) {
       o.config_path = argv[++i];
     } else if (arg == "--set" && i + 1 < argc) {
       o.assignments.emplace_back(argv[++i]);
+    } else if (arg == "--motion-model" && i + 1 < argc) {
+      o.assignments.push_back(std::string("fusion.motion_model=") + argv[++i]);  // validated with --set's
     } else {
       return usage();
     }
