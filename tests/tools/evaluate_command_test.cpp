@@ -77,6 +77,42 @@ TEST_F(EvaluateCommand, PlantedTiltErrorIsPureInclination) {
   EXPECT_NEAR(j["inclination_deg"].get<double>(), 3.0, 1e-6);
 }
 
+TEST_F(EvaluateCommand, SigmaRatioIsTheErrorOverTheReportedSigmaPerWorldAxis) {
+  // Each row's error is a world-frame rotation vector of exactly twice its reported sigma on
+  // every axis (signs varying, magnitudes changing row by row): every ratio is 2.
+  std::string truth = "t,qw,qx,qy,qz\n";
+  std::string out = "t,qw,qx,qy,qz,att_sigma_x_deg,att_sigma_y_deg,att_sigma_z_deg\n";
+  char buf[512];
+  for (int i = 0; i < 1000; ++i) {
+    const double t = 0.01 * i;
+    const Quat q_true = Quat(Eigen::AngleAxisd(0.7 * t, Vec3::UnitZ()) * Eigen::AngleAxisd(0.3 * std::sin(t), Vec3::UnitX()));
+    const Vec3 sigma_deg(0.5 + 0.2 * std::sin(0.1 * i), 1.0 + 0.5 * std::cos(0.07 * i), 2.0 + std::sin(0.03 * i));
+    const Vec3 sign((i % 2) ? 1.0 : -1.0, (i % 3) ? 1.0 : -1.0, (i % 5) ? -1.0 : 1.0);
+    const Vec3 error_rad = fusion::deg_to_rad(1.0) * 2.0 * sigma_deg.cwiseProduct(sign);
+    const Quat e(Eigen::AngleAxisd(error_rad.norm(), error_rad.normalized()));
+    const Quat q_est = (e * q_true).normalized();
+    std::snprintf(buf, sizeof buf, "%.17g,%.17g,%.17g,%.17g,%.17g\n", t, q_true.w(), q_true.x(), q_true.y(), q_true.z());
+    truth += buf;
+    std::snprintf(buf, sizeof buf, "%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n", t, q_est.w(), q_est.x(),
+                  q_est.y(), q_est.z(), sigma_deg.x(), sigma_deg.y(), sigma_deg.z());
+    out += buf;
+  }
+  write_text(path("out.csv"), out);
+  write_text(path("truth.csv"), truth);
+  const auto j = score();
+  ASSERT_TRUE(j.contains("sigma_ratio")) << j.dump();
+  for (const char* axis : {"x", "y", "z", "total"}) EXPECT_NEAR(j["sigma_ratio"][axis].get<double>(), 2.0, 1e-9) << axis;
+  EXPECT_EQ(j["sigma_ratio"]["samples"].get<int>(), 1000);
+  // The text output carries it too.
+  const RunResult text = run("evaluate --output " + path("out.csv") + " --truth " + path("truth.csv"));
+  EXPECT_NE(text.out.find("total 2.000"), std::string::npos) << text.out;
+}
+
+TEST_F(EvaluateCommand, NoSigmaColumnsNoSigmaRatio) {
+  write_pair(path("out.csv"), path("truth.csv"), about(Vec3::UnitZ(), 2.0), about(Vec3::UnitZ(), 2.0));
+  EXPECT_FALSE(score().contains("sigma_ratio"));
+}
+
 TEST_F(EvaluateCommand, SkipLeavesOutTheStart) {
   // 10 deg of heading error for the first 5 s, 1 deg after: all rows give
   // sqrt((500·100 + 1500·1)/2000) = 5.074 deg; skipping 5 s leaves the 1 deg.

@@ -93,6 +93,36 @@ TEST_F(ReplayCommand, ReproducesTheDaemonPathRowByRow) {
   EXPECT_EQ(lines[0].rfind("t,qw,qx,qy,qz,yaw_deg,pitch_deg,roll_deg,flags", 0), 0u) << lines[0];
 }
 
+TEST_F(ReplayCommand, WritesTheReportedAttitudeSigmaAboutTheWorldAxes) {
+  simulate(10.0);
+  const RunResult r = run("replay --config " + path("c.yaml") + " --input " + path("sim/input.csv") + " --output " +
+                          path("replay.csv"));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const testing_support::Csv csv = testing_support::read_csv(path("replay.csv"));
+  const int flags = csv.column("flags");
+  const int sx = csv.column("att_sigma_x_deg");
+  ASSERT_GE(flags, 0);
+  ASSERT_GE(sx, 0);
+  EXPECT_EQ(csv.column("att_sigma_y_deg"), sx + 1);
+  EXPECT_EQ(csv.column("att_sigma_z_deg"), sx + 2);
+  std::size_t initialised = 0;
+  for (const auto& row : csv.rows) {
+    if ((static_cast<int>(row[static_cast<std::size_t>(flags)]) & 1) == 0) continue;  // not initialised yet
+    ++initialised;
+    for (int a = 0; a < 3; ++a) {
+      const double sigma_deg = row[static_cast<std::size_t>(sx + a)];
+      ASSERT_TRUE(std::isfinite(sigma_deg)) << "row " << initialised << " axis " << a;
+      ASSERT_GT(sigma_deg, 0.0) << "row " << initialised << " axis " << a;
+      ASSERT_LT(sigma_deg, 180.0) << "row " << initialised << " axis " << a;
+    }
+  }
+  EXPECT_GT(initialised, csv.rows.size() / 2);
+  // evaluate reports the error over that sigma.
+  const auto j = evaluate(path("replay.csv"));
+  ASSERT_TRUE(j.contains("sigma_ratio")) << j.dump();
+  EXPECT_GT(j["sigma_ratio"]["total"].get<double>(), 0.0);
+}
+
 TEST_F(ReplayCommand, AbsentCellsAreNoSampleAndUnknownColumnsAreIgnored) {
   simulate(2.0);
   // Reorder nothing but add an unknown column and blank every magnetometer cell of sensor 0

@@ -16,10 +16,14 @@
 // Prints per-trial total/heading/inclination RMSE, the share of field samples the heading used,
 // of accelerometer samples rejected and of rest, the output's jumps (resets) and the motions
 // the bounded model took for travel; the means over all trials, undisturbed (01-21) and
-// disturbed (24-36); and the replay's CPU time per sample (thread CPU time, data preloaded).
+// disturbed (24-36); the covariance's honesty (r_x, r_y, r_z, r_tot: RMS error over RMS reported
+// 1 sigma about the world axes, tools::sigma_ratio, as `imuctl evaluate` reports it; 1 = honest)
+// and its mean over the trials; and the replay's CPU time per sample (thread CPU time, data
+// preloaded).
 #include <time.h>
 
 #include <algorithm>
+#include <array>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -94,9 +98,10 @@ TrialResult run_trial(const imu::daemon::Config& dataset, const std::vector<std:
 void print_trial(const TrialResult& r) {
   const imu::tools::ReplayScore& s = r.score;
   const imu::fusion::AttitudeRmseDeg& e = s.scored.score.rmse;
-  std::printf("%-46s %8.3f %8.3f %8.3f   %6.1f %6.1f %6.1f %6u %6u\n", r.name.c_str(), e.total_deg, e.heading_deg,
-              e.inclination_deg, 100.0 * s.mag_used_fraction, 100.0 * s.accel_rejected_fraction,
-              100.0 * s.rest_fraction, s.resets, s.travel);
+  std::printf("%-46s %8.3f %8.3f %8.3f   %6.1f %6.1f %6.1f %6u %6u   %5.2f %5.2f %5.2f %5.2f\n", r.name.c_str(),
+              e.total_deg, e.heading_deg, e.inclination_deg, 100.0 * s.mag_used_fraction,
+              100.0 * s.accel_rejected_fraction, 100.0 * s.rest_fraction, s.resets, s.travel, s.sigma.axis[0],
+              s.sigma.axis[1], s.sigma.axis[2], s.sigma.total);
 }
 
 void print_means(const std::vector<TrialResult>& results) {
@@ -118,6 +123,14 @@ void print_means(const std::vector<TrialResult>& results) {
   mean_of([](const std::string&) { return true; }, "mean, all trials");
   mean_of([&](const std::string& n) { return trial_number(n) <= 21; }, "mean, undisturbed (01-21)");
   mean_of([&](const std::string& n) { return trial_number(n) >= 24; }, "mean, disturbed (24-36)");
+  std::array<double, 4> ratio{};
+  for (const auto& r : results) {
+    for (std::size_t a = 0; a < 3; ++a) ratio[a] += r.score.sigma.axis[a];
+    ratio[3] += r.score.sigma.total;
+  }
+  for (double& x : ratio) x /= static_cast<double>(std::max<std::size_t>(results.size(), 1));
+  std::printf("RMS error / RMS reported sigma (r_*, world axes), mean of the trials: x %.2f y %.2f z %.2f total %.2f\n",
+              ratio[0], ratio[1], ratio[2], ratio[3]);
 }
 
 }  // namespace
@@ -155,8 +168,8 @@ int main(int argc, char** argv) {
   }
 
   std::vector<TrialResult> results;
-  std::printf("%-46s %8s %8s %8s   %6s %6s %6s %6s %6s\n", "trial", "total", "heading", "incl.", "mag%", "accrj%",
-              "rest%", "resets", "travel");
+  std::printf("%-46s %8s %8s %8s   %6s %6s %6s %6s %6s   %5s %5s %5s %5s\n", "trial", "total", "heading", "incl.",
+              "mag%", "accrj%", "rest%", "resets", "travel", "r_x", "r_y", "r_z", "r_tot");
   for (const auto& dir : trials) {
     try {
       results.push_back(run_trial(dataset, o.assignments, dir));

@@ -12,6 +12,10 @@
 // Scored: truth rows with a quaternion, movement = 1 when the truth has a `movement` column
 // (BROAD), and t >= first truth t + S (S = --skip-s, default 0: the simulated figures of
 // issue 3 use 15 to leave out the start-up).
+// When the estimate has the columns att_sigma_{x,y,z}_deg (imuctl replay and simulate write
+// them: the filter's reported 1 sigma about the world axes), the honesty of that covariance
+// too: RMS of the error's rotation vector over RMS of the reported sigma, per world axis and
+// in total (tools::sigma_ratio; 1 = honest, above 1 = overconfident), over the same pairs.
 // Exit status: 0 scored, 2 usage, 65 bad or unscorable input (naming file, line, column).
 #include <algorithm>
 #include <cmath>
@@ -41,9 +45,11 @@ struct EvaluateOptions {
 int run_evaluate(const EvaluateOptions& o) {
   hal::QuaternionSeries est;
   hal::QuaternionSeries truth;
+  std::vector<fusion::Vec3> sigma_deg;
   try {
     est = hal::read_quaternion_csv(o.output);
     truth = hal::read_quaternion_csv(o.truth);
+    sigma_deg = read_sigma_columns(o.output);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "imuctl evaluate: %s\n", e.what());
     return kExitDataError;
@@ -63,8 +69,11 @@ int run_evaluate(const EvaluateOptions& o) {
                  n_truth, o.skip_s, score.unmatched, max_offset_s);
     return kExitDataError;
   }
+  // The covariance's honesty, when the estimate reports its sigma (imuctl replay and simulate do).
+  SigmaRatio ratio;
+  if (sigma_deg.size() == est.t_s.size()) ratio = sigma_ratio(est.t_s, est.q, sigma_deg, truth, o.skip_s, max_offset_s);
   if (o.json) {
-    const nlohmann::json j = {{"total_deg", score.rmse.total_deg},
+    nlohmann::json j = {{"total_deg", score.rmse.total_deg},
                               {"heading_deg", score.rmse.heading_deg},
                               {"inclination_deg", score.rmse.inclination_deg},
                               {"samples", score.rmse.samples},
@@ -73,12 +82,18 @@ int run_evaluate(const EvaluateOptions& o) {
                               {"max_time_offset_s", max_offset_s},
                               {"output", o.output},
                               {"truth", o.truth}};
+    if (ratio.samples > 0)
+      j["sigma_ratio"] = {{"x", ratio.axis[0]}, {"y", ratio.axis[1]}, {"z", ratio.axis[2]},
+                          {"total", ratio.total}, {"samples", ratio.samples}};
     std::printf("%s\n", j.dump().c_str());
   } else {
     std::printf("RMSE (BROAD rule) of %s against %s, %zu samples after %.3g s:\n", o.output.c_str(),
                 o.truth.c_str(), score.rmse.samples, o.skip_s);
     std::printf("  total        %.4f deg\n  heading      %.4f deg\n  inclination  %.4f deg\n", score.rmse.total_deg,
                 score.rmse.heading_deg, score.rmse.inclination_deg);
+    if (ratio.samples > 0)
+      std::printf("  RMS error / RMS reported sigma (world axes): x %.3f  y %.3f  z %.3f  total %.3f (%zu samples)\n",
+                  ratio.axis[0], ratio.axis[1], ratio.axis[2], ratio.total, ratio.samples);
     if (score.unmatched > 0)
       std::printf("  (%zu truth samples had no estimate within %.3g s and were left out)\n", score.unmatched,
                   max_offset_s);

@@ -1,6 +1,12 @@
 #include "tools/imuctl/offline_run.hpp"
 
+#include <zlib.h>
+
 #include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <limits>
+#include <sstream>
 #include <stdexcept>
 #include <utility>
 
@@ -18,7 +24,8 @@ namespace imu::tools {
 
 std::vector<std::string> estimate_columns() {
   return {"yaw_deg",          "pitch_deg",        "roll_deg",         "flags",        "reset_counter",
-          "gyro_bias_x_radps", "gyro_bias_y_radps", "gyro_bias_z_radps", "sensors_used"};
+          "gyro_bias_x_radps", "gyro_bias_y_radps", "gyro_bias_z_radps", "sensors_used",
+          "att_sigma_x_deg",   "att_sigma_y_deg",   "att_sigma_z_deg"};
 }
 
 std::uint32_t estimate_flags(const fusion::AttitudeEstimate& e, const fusion::BoardSample& b, int sensor_count) {
@@ -27,6 +34,10 @@ std::uint32_t estimate_flags(const fusion::AttitudeEstimate& e, const fusion::Bo
 
 EstimateExtras estimate_extras(const fusion::AttitudeEstimate& e, const fusion::BoardSample& b, int sensor_count) {
   const fusion::YawPitchRoll ypr = fusion::yaw_pitch_roll_from(e.q_world_from_board);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  auto sigma_deg = [&](int i) {
+    return e.initialised ? fusion::rad_to_deg(std::sqrt(std::max(e.attitude_covariance_rad2(i, i), 0.0))) : nan;
+  };
   return {fusion::rad_to_deg(ypr.yaw_rad),
           fusion::rad_to_deg(ypr.pitch_rad),
           fusion::rad_to_deg(ypr.roll_rad),
@@ -35,7 +46,10 @@ EstimateExtras estimate_extras(const fusion::AttitudeEstimate& e, const fusion::
           e.gyro_bias_radps.x(),
           e.gyro_bias_radps.y(),
           e.gyro_bias_radps.z(),
-          static_cast<double>(b.gyro_sensor_mask)};
+          static_cast<double>(b.gyro_sensor_mask),
+          sigma_deg(0),
+          sigma_deg(1),
+          sigma_deg(2)};
 }
 
 // ---- Replay ---------------------------------------------------------------------------------
@@ -120,17 +134,122 @@ EstimateScore score_estimate(std::span<const double> est_t_s, std::span<const fu
   return out;
 }
 
+namespace {
+
+// The rotation vector (rad) of q: axis times angle, the angle in [0, pi].
+fusion::Vec3 rotation_vector(const fusion::Quat& q_in) {
+  const fusion::Quat q = q_in.w() < 0.0 ? fusion::Quat(-q_in.w(), -q_in.x(), -q_in.y(), -q_in.z()) : q_in;
+  const double s = q.vec().norm();
+  if (!(s > 0.0)) return fusion::Vec3::Zero();
+  return (2.0 * std::atan2(s, q.w()) / s) * q.vec();
+}
+
+}  // namespace
+
+SigmaRatio sigma_ratio(std::span<const double> est_t_s, std::span<const fusion::Quat> est_q,
+                       std::span<const fusion::Vec3> est_sigma_deg, const hal::QuaternionSeries& truth,
+                       double skip_s, double max_offset_s) {
+  SigmaRatio out;
+  const std::size_t n_est = std::min({est_t_s.size(), est_q.size(), est_sigma_deg.size()});
+  if (max_offset_s < 0.0)
+    max_offset_s = n_est > 1 ? 0.5 * (est_t_s[n_est - 1] - est_t_s[0]) / static_cast<double>(n_est - 1) : 1e-3;
+  const double t_from = truth.t_s.empty() ? 0.0 : truth.t_s.front() + skip_s;
+  std::array<double, 3> error_sq{}, sigma_sq{};
+  std::size_t j = 0;  // the pairing of fusion::score_attitude: one forward walk
+  for (std::size_t i = 0; i < truth.t_s.size() && i < truth.q.size(); ++i) {
+    const double t = truth.t_s[i];
+    if (t < t_from) continue;
+    if (!truth.movement.empty() && (i >= truth.movement.size() || !(truth.movement[i] == 1.0))) continue;
+    if (!truth.q[i].coeffs().allFinite()) continue;
+    while (j + 1 < n_est && std::abs(est_t_s[j + 1] - t) <= std::abs(est_t_s[j] - t)) ++j;
+    if (n_est == 0 || !(std::abs(est_t_s[j] - t) <= max_offset_s)) continue;
+    if (!est_q[j].coeffs().allFinite() || !est_sigma_deg[j].allFinite()) continue;
+    const fusion::Vec3 error_deg =
+        fusion::rad_to_deg(1.0) * rotation_vector(est_q[j].normalized() * truth.q[i].normalized().conjugate());
+    for (int a = 0; a < 3; ++a) {
+      error_sq[static_cast<std::size_t>(a)] += error_deg[a] * error_deg[a];
+      sigma_sq[static_cast<std::size_t>(a)] += est_sigma_deg[j][a] * est_sigma_deg[j][a];
+    }
+    ++out.samples;
+  }
+  if (out.samples == 0) return out;
+  for (std::size_t a = 0; a < 3; ++a) out.axis[a] = std::sqrt(error_sq[a] / sigma_sq[a]);
+  out.total = std::sqrt((error_sq[0] + error_sq[1] + error_sq[2]) / (sigma_sq[0] + sigma_sq[1] + sigma_sq[2]));
+  return out;
+}
+
+std::vector<fusion::Vec3> read_sigma_columns(const std::string& path) {
+  gzFile file = gzopen(path.c_str(), "rb");
+  if (file == nullptr) throw hal::ReplayCsvError(path + ": cannot open", 0, "");
+  std::string text;
+  std::array<char, 1 << 16> buf{};
+  int got = 0;
+  while ((got = gzread(file, buf.data(), static_cast<unsigned>(buf.size()))) > 0)
+    text.append(buf.data(), static_cast<std::size_t>(got));
+  const bool failed = got < 0;
+  gzclose(file);
+  if (failed) throw hal::ReplayCsvError(path + ": read error", 0, "");
+
+  std::vector<fusion::Vec3> out;
+  std::istringstream lines(text);
+  std::string line;
+  if (!std::getline(lines, line)) return out;
+  auto cells_of = [](const std::string& l) {
+    std::vector<std::string> cells;
+    std::size_t start = 0;
+    while (true) {
+      const std::size_t comma = l.find(',', start);
+      std::string cell = l.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+      while (!cell.empty() && (cell.back() == '\r' || cell.back() == ' ')) cell.pop_back();
+      while (!cell.empty() && cell.front() == ' ') cell.erase(cell.begin());
+      cells.push_back(cell);
+      if (comma == std::string::npos) return cells;
+      start = comma + 1;
+    }
+  };
+  const std::vector<std::string> header = cells_of(line);
+  std::array<std::size_t, 3> col{};
+  const char* names[3] = {"att_sigma_x_deg", "att_sigma_y_deg", "att_sigma_z_deg"};
+  for (std::size_t a = 0; a < 3; ++a) {
+    const auto it = std::find(header.begin(), header.end(), names[a]);
+    if (it == header.end()) return out;
+    col[a] = static_cast<std::size_t>(it - header.begin());
+  }
+  std::size_t line_number = 1;
+  while (std::getline(lines, line)) {
+    ++line_number;
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;  // blank, as the reader skips
+    const std::vector<std::string> cells = cells_of(line);
+    fusion::Vec3 v = fusion::Vec3::Constant(std::numeric_limits<double>::quiet_NaN());
+    for (std::size_t a = 0; a < 3; ++a) {
+      const std::string cell = col[a] < cells.size() ? cells[col[a]] : "";
+      if (cell.empty() || cell == "nan" || cell == "NaN") continue;
+      double x = 0.0;
+      const auto r = std::from_chars(cell.data(), cell.data() + cell.size(), x);
+      if (r.ec != std::errc() || r.ptr != cell.data() + cell.size())
+        throw hal::ReplayCsvError(path + ":" + std::to_string(line_number) + ": column '" + names[a] +
+                                      "': not a number: '" + cell + "'",
+                                  line_number, names[a]);
+      v[static_cast<Eigen::Index>(a)] = x;
+    }
+    out.push_back(v);
+  }
+  return out;
+}
+
 ReplayScore score_replay(const ReplayRecording& recording, const OfflineReplayResult& replay,
                          const hal::QuaternionSeries& truth) {
   ReplayScore out;
   out.rows = replay.rows.size();
   std::vector<double> t_s(out.rows);
   std::vector<fusion::Quat> q(out.rows);
+  std::vector<fusion::Vec3> sigma_deg(out.rows);
   std::size_t mag_seen = 0, mag_used = 0, accel_rejected = 0, at_rest = 0;
   for (std::size_t i = 0; i < out.rows; ++i) {
     const EstimateRow& r = replay.rows[i];
     t_s[i] = r.t_s;
     q[i] = r.q_world_from_board;
+    sigma_deg[i] = fusion::Vec3(r.extras[kSigmaColumn], r.extras[kSigmaColumn + 1], r.extras[kSigmaColumn + 2]);
     const auto flags = static_cast<std::uint32_t>(r.extras[3]);
     bool has_mag = false;
     if (i < recording.rows())
@@ -147,6 +266,7 @@ ReplayScore score_replay(const ReplayRecording& recording, const OfflineReplayRe
   out.resets = replay.last.reset_counter;
   out.travel = replay.last.motion_resets;
   out.scored = score_estimate(t_s, q, truth);
+  out.sigma = sigma_ratio(t_s, q, sigma_deg, truth);
   return out;
 }
 

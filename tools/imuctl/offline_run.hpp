@@ -52,10 +52,13 @@ namespace imu::tools {
 // q_world_from_board in the configured world frame), the status flags with the bits of the
 // DDS Attitude message (imu_fusion_msg_ATTITUDE_*: 1 initialised, 2 at rest, 4 magnetic
 // disturbance, 8 magnetometer unused, 16 accelerometer rejected, 32 degraded = a configured
-// sensor's gyro not fused), the reset counter, the common gyro bias (board axes) and the mask
-// of sensors whose gyro was fused.
+// sensor's gyro not fused), the reset counter, the common gyro bias (board axes), the mask
+// of sensors whose gyro was fused, and the attitude error's 1 sigma about the world axes x, y,
+// z in degrees (the filter's own covariance, AttitudeEstimate::attitude_covariance_rad2, the
+// one rt/imu/data publishes as orientation_covariance; empty while not initialised).
 std::vector<std::string> estimate_columns();
-inline constexpr std::size_t kEstimateColumnCount = 9;
+inline constexpr std::size_t kEstimateColumnCount = 12;
+inline constexpr std::size_t kSigmaColumn = 9;  // extras[9..11]: att_sigma_{x,y,z}_deg
 using EstimateExtras = std::array<double, kEstimateColumnCount>;
 
 std::uint32_t estimate_flags(const fusion::AttitudeEstimate& e, const fusion::BoardSample& b, int sensor_count);
@@ -131,10 +134,29 @@ struct EstimateScore {
 EstimateScore score_estimate(std::span<const double> est_t_s, std::span<const fusion::Quat> est_q,
                              const hal::QuaternionSeries& truth, double skip_s = 0.0, double max_offset_s = -1.0);
 
+// How honest the reported covariance is: RMS of the attitude error (rotation vector of
+// q_est ⊗ q_true⁻¹, world axes) over RMS of the reported 1 sigma, per world axis and in total
+// (sqrt of the summed squares' ratio), over the rows score_estimate pairs with a truth that
+// also carry a finite sigma. 1 = honest; > 1 = the filter claims more than it knows.
+struct SigmaRatio {
+  std::array<double, 3> axis{};  // x, y, z of the world frame
+  double total = 0.0;
+  std::size_t samples = 0;
+};
+// est_sigma_deg[i]: row i's att_sigma_{x,y,z}_deg (NaN where absent).
+SigmaRatio sigma_ratio(std::span<const double> est_t_s, std::span<const fusion::Quat> est_q,
+                       std::span<const fusion::Vec3> est_sigma_deg, const hal::QuaternionSeries& truth,
+                       double skip_s = 0.0, double max_offset_s = -1.0);
+// The att_sigma_{x,y,z}_deg cells of an estimate CSV (plain or gzip), one entry per data row
+// (NaN for empty cells); empty when the file has none of those columns. Throws
+// hal::ReplayCsvError for an unreadable file or a cell that is not a number.
+std::vector<fusion::Vec3> read_sigma_columns(const std::string& path);
+
 // A replayed recording scored against its truth, with what the filter did (accuracy_benchmark's
 // per-trial row). The fractions are of the rows (the field's: of the rows carrying a field).
 struct ReplayScore {
   EstimateScore scored;
+  SigmaRatio sigma;  // error over reported sigma
   std::size_t rows = 0;
   double mag_used_fraction = 0.0;       // flags bit 8 clear where a field came in
   double accel_rejected_fraction = 0.0; // flags bit 16
