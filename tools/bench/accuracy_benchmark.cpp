@@ -3,7 +3,7 @@
 // and scored by the rule of `imuctl evaluate` (tools::score_estimate, BROAD's own).
 //
 //   accuracy_benchmark [--data DIR] [--trial SUBSTRING ...] [--config FILE] [--set KEY=VALUE ...]
-//                      [--motion-model free|bounded|auto]
+//                      [--motion-model free|bounded|auto] [--folds K --fit KEY=V1,V2,... ...]
 //
 // The config is the dataset's IMU, config/broad.yaml by default (--config to change), with each
 // trial's sensors placed as its own config.yaml says (tools::config_for_recording); --set
@@ -20,6 +20,12 @@
 // 1 sigma about the world axes, tools::sigma_ratio, as `imuctl evaluate` reports it; 1 = honest)
 // and its mean over the trials; and the replay's CPU time per sample (thread CPU time, data
 // preloaded).
+// --fit KEY=V1,V2,... (repeatable: every combination) chooses config values held out instead:
+// for each of --folds K folds (default 5; trial i, in name order, in fold i mod K) the grid
+// point with the lowest mean total RMSE on the other folds' trials, scored on the fold's own;
+// printed per trial and as the mean held-out figure next to the in-sample one (the best point
+// on all trials), and for the undisturbed -> disturbed split (chosen on 01-21, scored on 24-36)
+// and its reverse. The values are --set's (scalars: a value holds no comma).
 #include <time.h>
 
 #include <algorithm>
@@ -52,7 +58,7 @@ double thread_cpu_s() {
 int usage() {
   std::fprintf(stderr,
                "usage: accuracy_benchmark [--data DIR] [--trial SUBSTRING ...] [--config FILE] "
-               "[--set KEY=VALUE ...] [--motion-model free|bounded|auto]\n");
+               "[--set KEY=VALUE ...] [--motion-model free|bounded|auto] [--folds K] [--fit KEY=V1,V2,... ...]\n");
   return 2;
 }
 
@@ -61,6 +67,8 @@ struct Options {
   std::string config_path = std::string(IMU_SOURCE_DIR) + "/config/broad.yaml";
   std::vector<std::string> trial_filters;
   std::vector<std::string> assignments;  // --set, in command-line order
+  int folds = 5;                         // --folds
+  std::vector<std::string> fits;         // --fit KEY=V1,V2,...
 };
 
 std::vector<std::filesystem::path> find_trials(const Options& o) {
@@ -77,21 +85,37 @@ std::vector<std::filesystem::path> find_trials(const Options& o) {
   return trials;
 }
 
-// One trial through the replay; throws daemon::ConfigError, hal::ReplayCsvError.
+// A trial's files, read once.
+struct LoadedTrial {
+  std::string name;
+  imu::daemon::Config placement;  // its config.yaml: the sensors' placement
+  imu::tools::ReplayRecording recording;
+  imu::hal::QuaternionSeries truth;
+};
+
+// Throws daemon::ConfigError, hal::ReplayCsvError.
+LoadedTrial load_trial(const std::filesystem::path& dir) {
+  LoadedTrial t;
+  t.name = dir.filename().string();
+  t.placement = imu::daemon::load_config((dir / "config.yaml").string());
+  t.recording = imu::tools::read_replay_recording((dir / "input.csv.gz").string(),
+                                                  static_cast<int>(t.placement.board.sensors.size()));
+  t.truth = imu::hal::read_quaternion_csv((dir / "truth.csv.gz").string());
+  return t;
+}
+
+// One trial through the replay with the dataset's config and `assignments`; throws
+// daemon::ConfigError.
 TrialResult run_trial(const imu::daemon::Config& dataset, const std::vector<std::string>& assignments,
-                      const std::filesystem::path& dir) {
+                      const LoadedTrial& trial) {
   TrialResult res;
-  res.name = dir.filename().string();
-  const imu::daemon::Config trial = imu::daemon::load_config((dir / "config.yaml").string());
+  res.name = trial.name;
   const imu::daemon::Config config =
-      imu::daemon::with_overrides(imu::tools::config_for_recording(dataset, trial), assignments);
-  const imu::tools::ReplayRecording recording = imu::tools::read_replay_recording(
-      (dir / "input.csv.gz").string(), static_cast<int>(config.board.sensors.size()));
-  const imu::hal::QuaternionSeries truth = imu::hal::read_quaternion_csv((dir / "truth.csv.gz").string());
+      imu::daemon::with_overrides(imu::tools::config_for_recording(dataset, trial.placement), assignments);
   const double c0 = thread_cpu_s();
-  const imu::tools::OfflineReplayResult replay = imu::tools::run_replay(config, recording);
+  const imu::tools::OfflineReplayResult replay = imu::tools::run_replay(config, trial.recording);
   res.replay_cpu_s = thread_cpu_s() - c0;
-  res.score = imu::tools::score_replay(recording, replay, truth);
+  res.score = imu::tools::score_replay(trial.recording, replay, trial.truth);
   return res;
 }
 
@@ -133,6 +157,123 @@ void print_means(const std::vector<TrialResult>& results) {
               ratio[0], ratio[1], ratio[2], ratio[3]);
 }
 
+// The ordinary report: every trial with the config, the means, the cost.
+int print_table(const imu::daemon::Config& dataset, const Options& o, const std::vector<LoadedTrial>& trials) {
+  std::vector<TrialResult> results;
+  std::printf("%-46s %8s %8s %8s   %6s %6s %6s %6s %6s   %5s %5s %5s %5s\n", "trial", "total", "heading", "incl.",
+              "mag%", "accrj%", "rest%", "resets", "travel", "r_x", "r_y", "r_z", "r_tot");
+  for (const LoadedTrial& t : trials) {
+    results.push_back(run_trial(dataset, o.assignments, t));
+    print_trial(results.back());
+  }
+  print_means(results);
+  double total_s = 0;
+  std::size_t total_n = 0;
+  for (const auto& r : results) {
+    total_s += r.replay_cpu_s;
+    total_n += r.score.rows;
+  }
+  std::printf("filter cost: %.1f ns CPU time per sample (the replay: estimator update and output row), %zu samples\n",
+              1e9 * total_s / static_cast<double>(std::max<std::size_t>(total_n, 1)), total_n);
+  return 0;
+}
+
+// --fit KEY=v1,v2,...: the grid's points, each a list of KEY=VALUE (every combination of the
+// fits' values, the first fit varying slowest). Empty when a fit has no '=' or no value.
+std::vector<std::vector<std::string>> grid_points(const std::vector<std::string>& fits) {
+  std::vector<std::vector<std::string>> points{{}};
+  for (const std::string& fit : fits) {
+    const auto eq = fit.find('=');
+    if (eq == std::string::npos || eq == 0 || eq + 1 >= fit.size()) return {};
+    const std::string key = fit.substr(0, eq);
+    std::vector<std::string> values;
+    for (std::size_t start = eq + 1; start <= fit.size();) {
+      const std::size_t comma = std::min(fit.find(',', start), fit.size());
+      if (comma == start) return {};
+      values.push_back(fit.substr(start, comma - start));
+      start = comma + 1;
+    }
+    std::vector<std::vector<std::string>> next;
+    for (const auto& p : points)
+      for (const std::string& v : values) {
+        next.push_back(p);
+        next.back().push_back(key + "=" + v);
+      }
+    points = std::move(next);
+  }
+  return points;
+}
+
+std::string describe(const std::vector<std::string>& point) {
+  std::string text;
+  for (const std::string& a : point) text += (text.empty() ? "" : " ") + a;
+  return text;
+}
+
+double mean_over(const std::vector<double>& v, const std::vector<bool>& use) {
+  double sum = 0.0;
+  int n = 0;
+  for (std::size_t i = 0; i < v.size(); ++i)
+    if (use[i]) sum += v[i], ++n;
+  return n > 0 ? sum / n : 0.0;
+}
+
+// Trained on the trials `train` selects, scored on the others: the chosen point's mean there,
+// next to the best point's on those trials themselves.
+void print_split(const char* label, const std::vector<std::vector<double>>& total,
+                 const std::vector<std::vector<std::string>>& points, const std::vector<bool>& train) {
+  std::vector<bool> test(train.size());
+  for (std::size_t t = 0; t < train.size(); ++t) test[t] = !train[t];
+  if (std::find(train.begin(), train.end(), true) == train.end() || std::find(test.begin(), test.end(), true) == test.end())
+    return;
+  const std::size_t chosen = imu::tools::best_point(total, train);
+  const std::size_t own = imu::tools::best_point(total, test);
+  std::printf("%-28s held out %8.3f (%s)   in-sample %8.3f (%s)\n", label, mean_over(total[chosen], test),
+              describe(points[chosen]).c_str(), mean_over(total[own], test), describe(points[own]).c_str());
+}
+
+// --folds K --fit ...: held-out choice of the fitted keys (trial i, in name order, is in fold
+// i mod K).
+int run_folds(const imu::daemon::Config& dataset, const Options& o, const std::vector<LoadedTrial>& trials) {
+  const std::vector<std::vector<std::string>> points = grid_points(o.fits);
+  if (points.empty()) {
+    std::fprintf(stderr, "accuracy_benchmark: --fit expects KEY=V1,V2,... with no empty value\n");
+    return 2;
+  }
+  const int folds = std::clamp(o.folds, 1, static_cast<int>(trials.size()));
+  std::vector<int> fold_of(trials.size());
+  for (std::size_t t = 0; t < trials.size(); ++t) fold_of[t] = static_cast<int>(t % static_cast<std::size_t>(folds));
+  std::vector<std::vector<double>> total(points.size(), std::vector<double>(trials.size()));
+  for (std::size_t g = 0; g < points.size(); ++g) {
+    std::vector<std::string> assignments = o.assignments;
+    assignments.insert(assignments.end(), points[g].begin(), points[g].end());
+    for (std::size_t t = 0; t < trials.size(); ++t)
+      total[g][t] = run_trial(dataset, assignments, trials[t]).score.scored.score.rmse.total_deg;
+    std::fprintf(stderr, "grid point %zu of %zu: %s\n", g + 1, points.size(), describe(points[g]).c_str());
+  }
+  const imu::tools::HeldOutChoice choice = imu::tools::choose_held_out(total, fold_of);
+  std::printf("held-out choice of %s over %zu grid point(s), %d folds (trial i in fold i mod %d); total RMSE, deg\n",
+              describe(o.fits).c_str(), points.size(), folds, folds);
+  std::printf("%-46s %4s %9s %9s   %s\n", "trial", "fold", "held-out", "in-sample", "point chosen without the trial");
+  for (std::size_t t = 0; t < trials.size(); ++t) {
+    const std::size_t g = choice.chosen_point[static_cast<std::size_t>(fold_of[t])];
+    std::printf("%-46s %4d %9.3f %9.3f   %s\n", trials[t].name.c_str(), fold_of[t], choice.held_out[t],
+                total[choice.in_sample_point][t], describe(points[g]).c_str());
+  }
+  const std::vector<bool> all(trials.size(), true);
+  std::printf("%s\n", std::string(73, '-').c_str());
+  std::printf("%-28s held out %8.3f (%d folds)   in-sample %8.3f (%s)\n", "mean, all trials",
+              mean_over(choice.held_out, all), folds, mean_over(total[choice.in_sample_point], all),
+              describe(points[choice.in_sample_point]).c_str());
+  std::vector<bool> undisturbed(trials.size());
+  for (std::size_t t = 0; t < trials.size(); ++t) undisturbed[t] = std::atoi(trials[t].name.c_str()) <= 21;
+  std::vector<bool> disturbed(trials.size());
+  for (std::size_t t = 0; t < trials.size(); ++t) disturbed[t] = !undisturbed[t];
+  print_split("undisturbed -> disturbed", total, points, undisturbed);
+  print_split("disturbed -> undisturbed", total, points, disturbed);
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -149,6 +290,11 @@ int main(int argc, char** argv) {
       o.assignments.emplace_back(argv[++i]);
     } else if (arg == "--motion-model" && i + 1 < argc) {
       o.assignments.push_back(std::string("fusion.motion_model=") + argv[++i]);  // validated with --set's
+    } else if (arg == "--folds" && i + 1 < argc) {
+      o.folds = std::atoi(argv[++i]);
+      if (o.folds < 2) return usage();
+    } else if (arg == "--fit" && i + 1 < argc) {
+      o.fits.emplace_back(argv[++i]);
     } else {
       return usage();
     }
@@ -157,39 +303,29 @@ int main(int argc, char** argv) {
   try {
     dataset = imu::daemon::load_config(o.config_path);
     (void)imu::daemon::with_overrides(dataset, o.assignments);  // a bad --set is refused before any trial
+    for (const auto& point : grid_points(o.fits)) {              // and so is a bad --fit value
+      std::vector<std::string> a = o.assignments;
+      a.insert(a.end(), point.begin(), point.end());
+      (void)imu::daemon::with_overrides(dataset, a);
+    }
   } catch (const imu::daemon::ConfigError& e) {
     std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
     return imu::daemon::kExitConfig;
   }
-  const std::vector<std::filesystem::path> trials = find_trials(o);
-  if (trials.empty()) {
+  const std::vector<std::filesystem::path> dirs = find_trials(o);
+  if (dirs.empty()) {
     std::fprintf(stderr, "accuracy_benchmark: no BROAD trials under %s\n", o.data_dir.c_str());
     return 1;
   }
-
-  std::vector<TrialResult> results;
-  std::printf("%-46s %8s %8s %8s   %6s %6s %6s %6s %6s   %5s %5s %5s %5s\n", "trial", "total", "heading", "incl.",
-              "mag%", "accrj%", "rest%", "resets", "travel", "r_x", "r_y", "r_z", "r_tot");
-  for (const auto& dir : trials) {
-    try {
-      results.push_back(run_trial(dataset, o.assignments, dir));
-    } catch (const imu::daemon::ConfigError& e) {
-      std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
-      return imu::daemon::kExitConfig;
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "accuracy_benchmark: %s: %s\n", dir.filename().string().c_str(), e.what());
-      return 1;
-    }
-    print_trial(results.back());
+  std::vector<LoadedTrial> trials;
+  try {
+    for (const auto& dir : dirs) trials.push_back(load_trial(dir));
+    return o.fits.empty() ? print_table(dataset, o, trials) : run_folds(dataset, o, trials);
+  } catch (const imu::daemon::ConfigError& e) {
+    std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
+    return imu::daemon::kExitConfig;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
+    return 1;
   }
-  print_means(results);
-  double total_s = 0;
-  std::size_t total_n = 0;
-  for (const auto& r : results) {
-    total_s += r.replay_cpu_s;
-    total_n += r.score.rows;
-  }
-  std::printf("filter cost: %.1f ns CPU time per sample (the replay: estimator update and output row), %zu samples\n",
-              1e9 * total_s / static_cast<double>(std::max<std::size_t>(total_n, 1)), total_n);
-  return 0;
 }

@@ -270,6 +270,48 @@ ReplayScore score_replay(const ReplayRecording& recording, const OfflineReplayRe
   return out;
 }
 
+// ---- Held-out parameter choice -----------------------------------------------------------
+
+std::size_t best_point(const std::vector<std::vector<double>>& score, const std::vector<bool>& use) {
+  if (score.empty()) throw std::invalid_argument("best_point: an empty grid");
+  std::size_t best = 0;
+  double best_mean = std::numeric_limits<double>::infinity();
+  for (std::size_t g = 0; g < score.size(); ++g) {
+    if (score[g].size() != use.size()) throw std::invalid_argument("best_point: a grid row of the wrong size");
+    double sum = 0.0;
+    std::size_t n = 0;
+    for (std::size_t t = 0; t < use.size(); ++t) {
+      if (!use[t]) continue;
+      sum += score[g][t];
+      ++n;
+    }
+    const double mean = n > 0 ? sum / static_cast<double>(n) : 0.0;
+    if (mean < best_mean) {
+      best_mean = mean;
+      best = g;
+    }
+  }
+  return best;
+}
+
+HeldOutChoice choose_held_out(const std::vector<std::vector<double>>& score, const std::vector<int>& fold_of_trial) {
+  HeldOutChoice out;
+  const std::size_t trials = fold_of_trial.size();
+  out.in_sample_point = best_point(score, std::vector<bool>(trials, true));
+  const int folds = trials == 0 ? 0 : *std::max_element(fold_of_trial.begin(), fold_of_trial.end()) + 1;
+  out.chosen_point.assign(static_cast<std::size_t>(std::max(folds, 0)), 0);
+  out.held_out.assign(trials, std::numeric_limits<double>::quiet_NaN());
+  for (int f = 0; f < folds; ++f) {
+    std::vector<bool> train(trials);
+    for (std::size_t t = 0; t < trials; ++t) train[t] = fold_of_trial[t] != f;
+    const std::size_t g = best_point(score, train);
+    out.chosen_point[static_cast<std::size_t>(f)] = g;
+    for (std::size_t t = 0; t < trials; ++t)
+      if (!train[t]) out.held_out[t] = score[g][t];
+  }
+  return out;
+}
+
 // ---- The simulated daemon ------------------------------------------------------------------
 
 SimulatedDaemonRun::SimulatedDaemonRun(const daemon::Config& config)

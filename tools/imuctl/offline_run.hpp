@@ -167,6 +167,22 @@ struct ReplayScore {
 ReplayScore score_replay(const ReplayRecording& recording, const OfflineReplayResult& replay,
                          const hal::QuaternionSeries& truth);
 
+// ---- Held-out parameter choice (accuracy_benchmark --folds/--fit) -------------------------
+
+// score[g][t]: trial t's figure (lower is better) with grid point g. fold_of_trial[t]: the fold
+// trial t is held out in. For each fold the grid point with the lowest mean over the other
+// folds' trials is chosen (the first of equals); held_out[t] is trial t's figure with the point
+// chosen without it. in_sample_point is the best point on all trials. Throws
+// std::invalid_argument for an empty grid or a row whose size is not the trials'.
+struct HeldOutChoice {
+  std::vector<std::size_t> chosen_point;  // per fold
+  std::vector<double> held_out;           // per trial
+  std::size_t in_sample_point = 0;
+};
+HeldOutChoice choose_held_out(const std::vector<std::vector<double>>& score, const std::vector<int>& fold_of_trial);
+// The grid point with the lowest mean over the trials `use` selects (the first of equals).
+std::size_t best_point(const std::vector<std::vector<double>>& score, const std::vector<bool>& use);
+
 // ---- The simulated daemon ------------------------------------------------------------------
 
 class SimulatedDaemonRun {
