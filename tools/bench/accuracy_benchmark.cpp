@@ -1,49 +1,51 @@
-// Accuracy of the attitude EKF on the 17 BROAD trials (shared/data/broad), scored by the
-// benchmark's own rule (fusion/attitude_error.hpp), with ONE default parameter set.
+// Accuracy of the daemon's estimator on the 17 BROAD trials (shared/data/broad): each trial
+// replayed through the code of `imuctl replay` (tools::run_replay, tools/imuctl/offline_run.hpp)
+// and scored by the rule of `imuctl evaluate` (tools::score_estimate, BROAD's own).
 //
-//   accuracy_benchmark [--data DIR] [--trial SUBSTRING] [--motion-model free|bounded|auto]
-//                      [--set NAME=VALUE ...] [--list-params]
+//   accuracy_benchmark [--data DIR] [--trial SUBSTRING ...] [--config FILE] [--set KEY=VALUE ...]
+//                      [--motion-model free|bounded|auto] [--folds K --fit KEY=V1,V2,... ...]
 //
-// Prints per-trial total/heading/inclination RMSE, the means over all trials, undisturbed
-// (01–21) and disturbed (24–36), and the filter's cost per sample (ns, timed over the filter
-// loop only, data preloaded). --set overrides a parameter for experiments; the defaults in
-// fusion/attitude_ekf.hpp are what the product ships. --motion-model is fusion.motion_model's
-// choice, auto by default as in the daemon: the free filter with these parameters and its
-// bounded twin (fusion/motion_switching_ekf.hpp; --set travel_sigma=, travel_hold_s=, free_replay_window_s= for its
-// switching). The resets column counts the output's jumps;
-// under auto the travel column counts the motions the bounded twin took for travel.
-#include <algorithm>
+// The config is the dataset's IMU, config/broad.yaml by default (--config to change), with each
+// trial's sensors placed as its own config.yaml says (tools::config_for_recording); --set
+// applies imu-fusiond's KEY=VALUE overrides after that (daemon/config.hpp: validated with the
+// daemon's errors, exit 78); --motion-model M is --set fusion.motion_model=M. Nothing else
+// sets a parameter: a figure printed here is what
+//   imuctl replay --config CONFIG --input TRIAL/input.csv.gz --output OUT.csv
+//   imuctl evaluate --output OUT.csv --truth TRIAL/truth.csv.gz
+// gives for the same config.
+// Prints per-trial total/heading/inclination RMSE, the share of field samples the heading used,
+// of accelerometer samples rejected and of rest, the output's jumps (resets) and the motions
+// the bounded model took for travel; the means over all trials, undisturbed (01-21) and
+// disturbed (24-36); the covariance's honesty (r_x, r_y, r_z, r_tot: RMS error over RMS reported
+// 1 sigma about the world axes, tools::sigma_ratio, as `imuctl evaluate` reports it; 1 = honest)
+// and its mean over the trials; and the replay's CPU time per sample (thread CPU time, data
+// preloaded).
+// --fit KEY=V1,V2,... (repeatable: every combination) chooses config values held out instead:
+// for each of --folds K folds (default 5; trial i, in name order, in fold i mod K) the grid
+// point with the lowest mean total RMSE on the other folds' trials, scored on the fold's own;
+// printed per trial and as the mean held-out figure next to the in-sample one (the best point
+// on all trials), and for the undisturbed -> disturbed split (chosen on 01-21, scored on 24-36)
+// and its reverse. The values are --set's (scalars: a value holds no comma).
 #include <time.h>
 
+#include <algorithm>
+#include <array>
 #include <cstdio>
 #include <cstdlib>
-#include <cstdint>
-#include <cstring>
 #include <filesystem>
 #include <string>
-#include <utility>
 #include <vector>
 
-#include "fusion/attitude_ekf.hpp"
-#include "fusion/attitude_error.hpp"
-#include "fusion/motion_switching_ekf.hpp"
+#include "daemon/config.hpp"
 #include "hal/recording/replay_csv.hpp"
-#include "tools/bench/filter_overrides.hpp"
+#include "tools/imuctl/offline_run.hpp"
 
 namespace {
 
-using imu::fusion::AttitudeEkfParams;
-
 struct TrialResult {
   std::string name;
-  imu::fusion::AttitudeRmseDeg rmse;
-  std::size_t samples = 0;
-  double filter_s = 0.0;
-  std::uint32_t resets = 0;
-  std::uint32_t travel = 0;
-  double mag_used_fraction = 0.0;
-  double accel_rejected_fraction = 0.0;
-  double rest_fraction = 0.0;
+  imu::tools::ReplayScore score;
+  double replay_cpu_s = 0.0;
 };
 
 // CPU time of this thread: the figure stays meaningful on a machine shared with builds.
@@ -55,138 +57,87 @@ double thread_cpu_s() {
 
 int usage() {
   std::fprintf(stderr,
-               "usage: accuracy_benchmark [--data DIR] [--trial SUBSTRING] [--set NAME=VALUE ...] "
-               "[--motion-model free|bounded|auto] [--mag-corrects-bias 0|1] [--mag-tilt-in-model 0|1] "
-               "[--list-params]\n");
+               "usage: accuracy_benchmark [--data DIR] [--trial SUBSTRING ...] [--config FILE] "
+               "[--set KEY=VALUE ...] [--motion-model free|bounded|auto] [--folds K] [--fit KEY=V1,V2,... ...]\n");
   return 2;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+struct Options {
   std::string data_dir = std::string(IMU_SHARED_DIR) + "/data/broad";
-  std::vector<std::string> filters;
-  AttitudeEkfParams params;
-  std::string motion_model = "auto";
-  imu::fusion::MotionSwitchingParams switching_params;  // --set travel_sigma=, travel_hold_s=, free_replay_window_s=
-  imu::tools::bench::FilterOverrides overrides;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg == "--data" && i + 1 < argc) {
-      data_dir = argv[++i];
-    } else if (arg == "--trial" && i + 1 < argc) {
-      filters.emplace_back(argv[++i]);
-    } else if (arg == "--list-params") {
-      imu::tools::bench::print_filter_params(params, switching_params);
-      return 0;
-    } else if (arg == "--mag-corrects-bias" && i + 1 < argc) {
-      params.mag_corrects_bias = std::atoi(argv[++i]) != 0;
-    } else if (arg == "--motion-model" && i + 1 < argc) {
-      motion_model = argv[++i];
-      if (motion_model != "free" && motion_model != "bounded" && motion_model != "auto") return usage();
-    } else if (arg == "--mag-tilt-in-model" && i + 1 < argc) {
-      params.mag_tilt_in_model = std::atoi(argv[++i]) != 0;
-    } else if (arg == "--set" && i + 1 < argc) {
-      if (!overrides.parse(argv[++i])) {
-        std::fprintf(stderr, "--set %s: expected NAME=NUMBER with a NAME of --list-params\n", argv[i]);
-        return 2;
-      }
-    } else {
-      return usage();
-    }
-  }
+  std::string config_path = std::string(IMU_SOURCE_DIR) + "/config/broad.yaml";
+  std::vector<std::string> trial_filters;
+  std::vector<std::string> assignments;  // --set, in command-line order
+  int folds = 5;                         // --folds
+  std::vector<std::string> fits;         // --fit KEY=V1,V2,...
+};
 
-  overrides.apply(params, switching_params);  // after the flags: --set has the last word
-
+std::vector<std::filesystem::path> find_trials(const Options& o) {
   std::vector<std::filesystem::path> trials;
   std::error_code ec;
-  for (const auto& entry : std::filesystem::directory_iterator(data_dir, ec)) {
+  for (const auto& entry : std::filesystem::directory_iterator(o.data_dir, ec)) {
     if (!entry.is_directory() || !std::filesystem::exists(entry.path() / "input.csv.gz")) continue;
     const std::string name = entry.path().filename().string();
-    bool keep = filters.empty();
-    for (const auto& f : filters) keep = keep || name.find(f) != std::string::npos;
+    bool keep = o.trial_filters.empty();
+    for (const auto& f : o.trial_filters) keep = keep || name.find(f) != std::string::npos;
     if (keep) trials.push_back(entry.path());
   }
-  if (ec || trials.empty()) {
-    std::fprintf(stderr, "accuracy_benchmark: no BROAD trials under %s\n", data_dir.c_str());
-    return 1;
-  }
   std::sort(trials.begin(), trials.end());
+  return trials;
+}
 
-  std::vector<TrialResult> results;
-  std::vector<imu::fusion::BoardSample> samples;
-  std::vector<imu::fusion::Quat> estimates;
-  std::printf("%-46s %8s %8s %8s   %6s %6s %6s %6s %6s\n", "trial", "total", "heading", "incl.", "mag%", "accrj%",
-              "rest%", "resets", "travel");
-  for (const auto& dir : trials) {
-    TrialResult res;
-    res.name = dir.filename().string();
-    try {
-      samples.clear();
-      imu::hal::ReplayCsvReader reader((dir / "input.csv.gz").string(), 1);
-      imu::hal::ReplayRow row;
-      std::vector<double> t_s;
-      while (reader.next(row)) {
-        const auto& in = row.sensors[0];  // config.yaml: one sensor, identity mounting
-        imu::fusion::BoardSample s;
-        s.t_s = row.t_s;
-        s.gyro_radps = in.gyro_radps;
-        s.accel_mps2 = in.accel_mps2;
-        s.field_uT = in.field_uT;
-        s.has_gyro = in.has_gyro;
-        s.has_accel = in.has_accel;
-        s.has_mag = in.has_mag;
-        samples.push_back(s);
-        t_s.push_back(row.t_s);
-      }
-      const auto truth = imu::hal::read_quaternion_csv((dir / "truth.csv.gz").string());
+// A trial's files, read once.
+struct LoadedTrial {
+  std::string name;
+  imu::daemon::Config placement;  // its config.yaml: the sensors' placement
+  imu::tools::ReplayRecording recording;
+  imu::hal::QuaternionSeries truth;
+};
 
-      // fusion.motion_model's filter, as BoardEstimator runs it.
-      imu::fusion::MotionModelEkf filter(motion_model == "bounded" ? imu::fusion::bounded_motion_params(params) : params,
-                                         motion_model == "auto", switching_params);
-      estimates.resize(samples.size());
-      const double c0 = thread_cpu_s();
-      std::size_t mag_used = 0, mag_seen = 0, accel_rejected = 0, at_rest = 0;
-      for (std::size_t i = 0; i < samples.size(); ++i) {
-        filter.update(samples[i]);
-        const auto& st = filter.followed().state();
-        estimates[i] = st.q_enu_from_board;
-        mag_seen += samples[i].has_mag ? 1u : 0u;
-        mag_used += (samples[i].has_mag && st.mag_used) ? 1u : 0u;
-        accel_rejected += st.accel_rejected ? 1u : 0u;
-        at_rest += st.at_rest ? 1u : 0u;
-      }
-      const double c1 = thread_cpu_s();
-      const double n_samples = static_cast<double>(std::max<std::size_t>(samples.size(), 1));
-      const imu::fusion::AttitudeEstimate end = filter.estimate();
-      res.resets = end.reset_counter;
-      res.travel = end.motion_resets;
-      res.mag_used_fraction = static_cast<double>(mag_used) / static_cast<double>(std::max<std::size_t>(mag_seen, 1));
-      res.accel_rejected_fraction = static_cast<double>(accel_rejected) / n_samples;
-      res.rest_fraction = static_cast<double>(at_rest) / n_samples;
-      res.filter_s = c1 - c0;
-      res.samples = samples.size();
-      const double half_period = samples.size() > 1 ? 0.5 * (t_s.back() - t_s.front()) / static_cast<double>(samples.size() - 1) : 1e-3;
-      const auto score = imu::fusion::score_attitude(t_s, estimates, truth.t_s, truth.q, truth.movement, half_period);
-      res.rmse = score.rmse;
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "%s: %s\n", res.name.c_str(), e.what());
-      return 1;
-    }
-    std::printf("%-46s %8.3f %8.3f %8.3f   %6.1f %6.1f %6.1f %6u %6u\n", res.name.c_str(), res.rmse.total_deg,
-                res.rmse.heading_deg, res.rmse.inclination_deg, 100.0 * res.mag_used_fraction,
-                100.0 * res.accel_rejected_fraction, 100.0 * res.rest_fraction, res.resets, res.travel);
-    results.push_back(res);
-  }
+// Throws daemon::ConfigError, hal::ReplayCsvError.
+LoadedTrial load_trial(const std::filesystem::path& dir) {
+  LoadedTrial t;
+  t.name = dir.filename().string();
+  t.placement = imu::daemon::load_config((dir / "config.yaml").string());
+  t.recording = imu::tools::read_replay_recording((dir / "input.csv.gz").string(),
+                                                  static_cast<int>(t.placement.board.sensors.size()));
+  t.truth = imu::hal::read_quaternion_csv((dir / "truth.csv.gz").string());
+  return t;
+}
 
+// One trial through the replay with the dataset's config and `assignments`; throws
+// daemon::ConfigError.
+TrialResult run_trial(const imu::daemon::Config& dataset, const std::vector<std::string>& assignments,
+                      const LoadedTrial& trial) {
+  TrialResult res;
+  res.name = trial.name;
+  const imu::daemon::Config config =
+      imu::daemon::with_overrides(imu::tools::config_for_recording(dataset, trial.placement), assignments);
+  const double c0 = thread_cpu_s();
+  const imu::tools::OfflineReplayResult replay = imu::tools::run_replay(config, trial.recording);
+  res.replay_cpu_s = thread_cpu_s() - c0;
+  res.score = imu::tools::score_replay(trial.recording, replay, trial.truth);
+  return res;
+}
+
+void print_trial(const TrialResult& r) {
+  const imu::tools::ReplayScore& s = r.score;
+  const imu::fusion::AttitudeRmseDeg& e = s.scored.score.rmse;
+  std::printf("%-46s %8.3f %8.3f %8.3f   %6.1f %6.1f %6.1f %6u %6u   %5.2f %5.2f %5.2f %5.2f\n", r.name.c_str(),
+              e.total_deg, e.heading_deg, e.inclination_deg, 100.0 * s.mag_used_fraction,
+              100.0 * s.accel_rejected_fraction, 100.0 * s.rest_fraction, s.resets, s.travel, s.sigma.axis[0],
+              s.sigma.axis[1], s.sigma.axis[2], s.sigma.total);
+}
+
+void print_means(const std::vector<TrialResult>& results) {
   auto mean_of = [&](auto pred, const char* label) {
     double t = 0, h = 0, inc = 0;
     int n = 0;
     for (const auto& r : results) {
       if (!pred(r.name)) continue;
-      t += r.rmse.total_deg;
-      h += r.rmse.heading_deg;
-      inc += r.rmse.inclination_deg;
+      const imu::fusion::AttitudeRmseDeg& e = r.score.scored.score.rmse;
+      t += e.total_deg;
+      h += e.heading_deg;
+      inc += e.inclination_deg;
       ++n;
     }
     if (n > 0) std::printf("%-46s %8.3f %8.3f %8.3f\n", label, t / n, h / n, inc / n);
@@ -196,13 +147,185 @@ int main(int argc, char** argv) {
   mean_of([](const std::string&) { return true; }, "mean, all trials");
   mean_of([&](const std::string& n) { return trial_number(n) <= 21; }, "mean, undisturbed (01-21)");
   mean_of([&](const std::string& n) { return trial_number(n) >= 24; }, "mean, disturbed (24-36)");
+  std::array<double, 4> ratio{};
+  for (const auto& r : results) {
+    for (std::size_t a = 0; a < 3; ++a) ratio[a] += r.score.sigma.axis[a];
+    ratio[3] += r.score.sigma.total;
+  }
+  for (double& x : ratio) x /= static_cast<double>(std::max<std::size_t>(results.size(), 1));
+  std::printf("RMS error / RMS reported sigma (r_*, world axes), mean of the trials: x %.2f y %.2f z %.2f total %.2f\n",
+              ratio[0], ratio[1], ratio[2], ratio[3]);
+}
+
+// The ordinary report: every trial with the config, the means, the cost.
+int print_table(const imu::daemon::Config& dataset, const Options& o, const std::vector<LoadedTrial>& trials) {
+  std::vector<TrialResult> results;
+  std::printf("%-46s %8s %8s %8s   %6s %6s %6s %6s %6s   %5s %5s %5s %5s\n", "trial", "total", "heading", "incl.",
+              "mag%", "accrj%", "rest%", "resets", "travel", "r_x", "r_y", "r_z", "r_tot");
+  for (const LoadedTrial& t : trials) {
+    results.push_back(run_trial(dataset, o.assignments, t));
+    print_trial(results.back());
+  }
+  print_means(results);
   double total_s = 0;
   std::size_t total_n = 0;
   for (const auto& r : results) {
-    total_s += r.filter_s;
-    total_n += r.samples;
+    total_s += r.replay_cpu_s;
+    total_n += r.score.rows;
   }
-  std::printf("filter cost: %.1f ns CPU time per sample (predict + accel + mag update), %zu samples\n",
+  std::printf("filter cost: %.1f ns CPU time per sample (the replay: estimator update and output row), %zu samples\n",
               1e9 * total_s / static_cast<double>(std::max<std::size_t>(total_n, 1)), total_n);
   return 0;
+}
+
+// --fit KEY=v1,v2,...: the grid's points, each a list of KEY=VALUE (every combination of the
+// fits' values, the first fit varying slowest). Empty when a fit has no '=' or no value.
+std::vector<std::vector<std::string>> grid_points(const std::vector<std::string>& fits) {
+  std::vector<std::vector<std::string>> points{{}};
+  for (const std::string& fit : fits) {
+    const auto eq = fit.find('=');
+    if (eq == std::string::npos || eq == 0 || eq + 1 >= fit.size()) return {};
+    const std::string key = fit.substr(0, eq);
+    std::vector<std::string> values;
+    for (std::size_t start = eq + 1; start <= fit.size();) {
+      const std::size_t comma = std::min(fit.find(',', start), fit.size());
+      if (comma == start) return {};
+      values.push_back(fit.substr(start, comma - start));
+      start = comma + 1;
+    }
+    std::vector<std::vector<std::string>> next;
+    for (const auto& p : points)
+      for (const std::string& v : values) {
+        next.push_back(p);
+        next.back().push_back(key + "=" + v);
+      }
+    points = std::move(next);
+  }
+  return points;
+}
+
+std::string describe(const std::vector<std::string>& point) {
+  std::string text;
+  for (const std::string& a : point) text += (text.empty() ? "" : " ") + a;
+  return text;
+}
+
+double mean_over(const std::vector<double>& v, const std::vector<bool>& use) {
+  double sum = 0.0;
+  int n = 0;
+  for (std::size_t i = 0; i < v.size(); ++i)
+    if (use[i]) sum += v[i], ++n;
+  return n > 0 ? sum / n : 0.0;
+}
+
+// Trained on the trials `train` selects, scored on the others: the chosen point's mean there,
+// next to the best point's on those trials themselves.
+void print_split(const char* label, const std::vector<std::vector<double>>& total,
+                 const std::vector<std::vector<std::string>>& points, const std::vector<bool>& train) {
+  std::vector<bool> test(train.size());
+  for (std::size_t t = 0; t < train.size(); ++t) test[t] = !train[t];
+  if (std::find(train.begin(), train.end(), true) == train.end() || std::find(test.begin(), test.end(), true) == test.end())
+    return;
+  const std::size_t chosen = imu::tools::best_point(total, train);
+  const std::size_t own = imu::tools::best_point(total, test);
+  std::printf("%-28s held out %8.3f (%s)   in-sample %8.3f (%s)\n", label, mean_over(total[chosen], test),
+              describe(points[chosen]).c_str(), mean_over(total[own], test), describe(points[own]).c_str());
+}
+
+// --folds K --fit ...: held-out choice of the fitted keys (trial i, in name order, is in fold
+// i mod K).
+int run_folds(const imu::daemon::Config& dataset, const Options& o, const std::vector<LoadedTrial>& trials) {
+  const std::vector<std::vector<std::string>> points = grid_points(o.fits);
+  if (points.empty()) {
+    std::fprintf(stderr, "accuracy_benchmark: --fit expects KEY=V1,V2,... with no empty value\n");
+    return 2;
+  }
+  const int folds = std::clamp(o.folds, 1, static_cast<int>(trials.size()));
+  std::vector<int> fold_of(trials.size());
+  for (std::size_t t = 0; t < trials.size(); ++t) fold_of[t] = static_cast<int>(t % static_cast<std::size_t>(folds));
+  std::vector<std::vector<double>> total(points.size(), std::vector<double>(trials.size()));
+  for (std::size_t g = 0; g < points.size(); ++g) {
+    std::vector<std::string> assignments = o.assignments;
+    assignments.insert(assignments.end(), points[g].begin(), points[g].end());
+    for (std::size_t t = 0; t < trials.size(); ++t)
+      total[g][t] = run_trial(dataset, assignments, trials[t]).score.scored.score.rmse.total_deg;
+    std::fprintf(stderr, "grid point %zu of %zu: %s\n", g + 1, points.size(), describe(points[g]).c_str());
+  }
+  const imu::tools::HeldOutChoice choice = imu::tools::choose_held_out(total, fold_of);
+  std::printf("held-out choice of %s over %zu grid point(s), %d folds (trial i in fold i mod %d); total RMSE, deg\n",
+              describe(o.fits).c_str(), points.size(), folds, folds);
+  std::printf("%-46s %4s %9s %9s   %s\n", "trial", "fold", "held-out", "in-sample", "point chosen without the trial");
+  for (std::size_t t = 0; t < trials.size(); ++t) {
+    const std::size_t g = choice.chosen_point[static_cast<std::size_t>(fold_of[t])];
+    std::printf("%-46s %4d %9.3f %9.3f   %s\n", trials[t].name.c_str(), fold_of[t], choice.held_out[t],
+                total[choice.in_sample_point][t], describe(points[g]).c_str());
+  }
+  const std::vector<bool> all(trials.size(), true);
+  std::printf("%s\n", std::string(73, '-').c_str());
+  std::printf("%-28s held out %8.3f (%d folds)   in-sample %8.3f (%s)\n", "mean, all trials",
+              mean_over(choice.held_out, all), folds, mean_over(total[choice.in_sample_point], all),
+              describe(points[choice.in_sample_point]).c_str());
+  std::vector<bool> undisturbed(trials.size());
+  for (std::size_t t = 0; t < trials.size(); ++t) undisturbed[t] = std::atoi(trials[t].name.c_str()) <= 21;
+  std::vector<bool> disturbed(trials.size());
+  for (std::size_t t = 0; t < trials.size(); ++t) disturbed[t] = !undisturbed[t];
+  print_split("undisturbed -> disturbed", total, points, undisturbed);
+  print_split("disturbed -> undisturbed", total, points, disturbed);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--data" && i + 1 < argc) {
+      o.data_dir = argv[++i];
+    } else if (arg == "--trial" && i + 1 < argc) {
+      o.trial_filters.emplace_back(argv[++i]);
+    } else if (arg == "--config" && i + 1 < argc) {
+      o.config_path = argv[++i];
+    } else if (arg == "--set" && i + 1 < argc) {
+      o.assignments.emplace_back(argv[++i]);
+    } else if (arg == "--motion-model" && i + 1 < argc) {
+      o.assignments.push_back(std::string("fusion.motion_model=") + argv[++i]);  // validated with --set's
+    } else if (arg == "--folds" && i + 1 < argc) {
+      o.folds = std::atoi(argv[++i]);
+      if (o.folds < 2) return usage();
+    } else if (arg == "--fit" && i + 1 < argc) {
+      o.fits.emplace_back(argv[++i]);
+    } else {
+      return usage();
+    }
+  }
+  imu::daemon::Config dataset;
+  try {
+    dataset = imu::daemon::load_config(o.config_path);
+    (void)imu::daemon::with_overrides(dataset, o.assignments);  // a bad --set is refused before any trial
+    for (const auto& point : grid_points(o.fits)) {              // and so is a bad --fit value
+      std::vector<std::string> a = o.assignments;
+      a.insert(a.end(), point.begin(), point.end());
+      (void)imu::daemon::with_overrides(dataset, a);
+    }
+  } catch (const imu::daemon::ConfigError& e) {
+    std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
+    return imu::daemon::kExitConfig;
+  }
+  const std::vector<std::filesystem::path> dirs = find_trials(o);
+  if (dirs.empty()) {
+    std::fprintf(stderr, "accuracy_benchmark: no BROAD trials under %s\n", o.data_dir.c_str());
+    return 1;
+  }
+  std::vector<LoadedTrial> trials;
+  try {
+    for (const auto& dir : dirs) trials.push_back(load_trial(dir));
+    return o.fits.empty() ? print_table(dataset, o, trials) : run_folds(dataset, o, trials);
+  } catch (const imu::daemon::ConfigError& e) {
+    std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
+    return imu::daemon::kExitConfig;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
+    return 1;
+  }
 }
