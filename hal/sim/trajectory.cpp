@@ -158,6 +158,162 @@ double highest_omega(const MotionSegment& seg) {
   return hi;
 }
 
+bool rotating_kind(const MotionParams& m) {
+  return m.kind == MotionKind::rotation || m.kind == MotionKind::combined;
+}
+bool translating_kind(const MotionParams& m) {
+  return m.kind == MotionKind::translation || m.kind == MotionKind::combined;
+}
+
+// A segment with its parameters, start time and start attitude (and position), no motion yet.
+MotionSegment segment_start(const MotionParams& motion, double t_start_s, const Kinematics& start,
+                            bool first) {
+  MotionSegment seg;
+  seg.params = motion;
+  seg.t_start_s = t_start_s;
+  if (first) {
+    const double deg = fusion::kPi / 180.0;
+    seg.q_start = Quat(fusion::rotation_from_yaw_pitch_roll(motion.initial_ypr_deg[0] * deg,
+                                                            motion.initial_ypr_deg[1] * deg,
+                                                            motion.initial_ypr_deg[2] * deg));
+  } else {
+    seg.q_start = start.q_world_from_board;
+    seg.position_start_world_m = start.position_world_m;
+  }
+  seg.q_start.normalize();
+  return seg;
+}
+
+// Hand-over: the rate and velocity the board had at the switch fade out over the ramp.
+void add_hand_over(MotionSegment& seg, const Kinematics& start) {
+  if (!(seg.params.ramp_s > 0.0)) return;
+  const double w0 = start.angular_velocity_board_radps.norm();
+  if (w0 > 1e-12) {
+    RotationElement& h = seg.rotations[seg.rotation_count++];
+    h.axis = start.angular_velocity_board_radps / w0;
+    h.angle_rad.linear_rate = w0;
+    h.angle_rad.warped_rate = -w0;
+  }
+  const Vec3 v0 = start.velocity_world_mps;
+  if (v0.norm() > 1e-12) {
+    seg.translating = true;
+    for (int axis = 0; axis < 3; ++axis) {
+      seg.translation_m[axis].linear_rate = v0[axis];
+      seg.translation_m[axis].warped_rate = -v0[axis];
+    }
+  }
+}
+
+// The motion's own rotations (random tones, a tumble or a spin), after any hand-over.
+void add_rotations(MotionSegment& seg, Rng& rng, const Vec3& field_hint_world) {
+  const MotionParams& motion = seg.params;
+  const bool handed_over = seg.rotation_count > 0;
+  const std::array<Vec3, 3> axes{Vec3::UnitZ(), Vec3::UnitY(), Vec3::UnitX()};
+  if (rotating_kind(motion) && motion.max_rate_dps > 0.0 && motion.bandwidth_hz > 0.0) {
+    for (std::size_t i = 0; i < 3; ++i) {
+      RotationElement& el = seg.rotations[seg.rotation_count++];
+      el.axis = axes[i];
+      el.angle_rad = random_tones(rng, motion.bandwidth_hz, 1);
+    }
+  } else if (motion.kind == MotionKind::tumble && motion.tumble_period_s > 0.0) {
+    // Designed in world axes so that the coverage does not depend on where the board starts:
+    // after the hand-over, q(τ) = R_flip(w)·R_spin(w)·q_ref, q_ref being the attitude the
+    // hand-over leaves; as a body chain each world axis a becomes q_ref⁻¹·a.
+    Quat q_ref = seg.q_start;
+    if (handed_over) {
+      const RotationElement& h = seg.rotations[0];
+      q_ref = q_ref * Quat(Eigen::AngleAxisd(h.angle_rad.linear_rate * 0.5 * motion.ramp_s, h.axis));
+    }
+    Vec3 flip_axis_world = Vec3::UnitZ().cross(field_hint_world);
+    flip_axis_world = flip_axis_world.norm() > 1e-9 ? flip_axis_world.normalized() : Vec3::UnitX();
+    const double base = kTwoPi / motion.tumble_period_s;
+    const double flip_sign = rng.uniform() < 0.5 ? -1.0 : 1.0;  // senses, from the seed
+    const double spin_sign = rng.uniform() < 0.5 ? -1.0 : 1.0;
+    RotationElement& flip = seg.rotations[seg.rotation_count++];
+    flip.axis = q_ref.conjugate() * flip_axis_world;
+    flip.angle_rad.warped_rate = flip_sign * base * kTumbleFlipTurns;
+    RotationElement& spin = seg.rotations[seg.rotation_count++];
+    spin.axis = q_ref.conjugate() * Vec3::UnitZ();
+    spin.angle_rad.warped_rate = spin_sign * base * kTumbleSpinTurns;
+  } else if (motion.kind == MotionKind::spin && motion.max_rate_dps > 0.0) {
+    const Vec3 axis = motion.spin_axis_board;
+    RotationElement& el = seg.rotations[seg.rotation_count++];
+    el.axis = axis.allFinite() && axis.norm() > 1e-12 ? Vec3(axis.normalized()) : Vec3(Vec3::UnitZ());
+    el.angle_rad.warped_rate = motion.max_rate_dps * fusion::kPi / 180.0;
+  }
+}
+
+// The segment's own rotations (from first_new_rotation on), alone: the probe the peaks are
+// scanned on.
+MotionSegment new_rotations_probe(const MotionSegment& seg, int first_new_rotation) {
+  MotionSegment probe;
+  probe.params = seg.params;
+  for (int i = first_new_rotation; i < seg.rotation_count; ++i) {
+    probe.rotations[probe.rotation_count++] = seg.rotations[i];
+  }
+  return probe;
+}
+
+// Scales the random rotation tones so that the steady peak rate equals max_rate_dps. The rate
+// of a chain is nearly linear in the amplitudes, so a few fixed-point steps converge.
+void scale_rotations_to_peak(MotionSegment& seg, int first_new_rotation) {
+  const MotionParams& motion = seg.params;
+  MotionSegment probe = new_rotations_probe(seg, first_new_rotation);
+  if (rotating_kind(motion) && probe.rotation_count > 0) {
+    double bound = 0.0;  // Σ|A ω|: an upper bound of the rate, the first guess
+    for (int i = 0; i < probe.rotation_count; ++i) {
+      const ScalarMotion& m = probe.rotations[i].angle_rad;
+      for (int j = 0; j < m.tone_count; ++j) {
+        bound += m.amplitude[j] * m.omega_radps[j];
+      }
+    }
+    const double target = motion.max_rate_dps * fusion::kPi / 180.0;
+    double factor = target / bound;
+    for (int i = 0; i < probe.rotation_count; ++i) scale_tones(probe.rotations[i].angle_rad, factor);
+    const double om_hi = highest_omega(probe);
+    for (int iteration = 0; iteration < 8; ++iteration) {
+      const double peak = scan_peaks(probe, om_hi).rate_radps;
+      if (peak <= 0.0) break;
+      const double step = target / peak;
+      if (std::abs(step - 1.0) < 1e-3) break;
+      for (int i = 0; i < probe.rotation_count; ++i) scale_tones(probe.rotations[i].angle_rad, step);
+    }
+  }
+  for (int i = 0; i < probe.rotation_count; ++i) {
+    seg.rotations[first_new_rotation + i] = probe.rotations[i];
+  }
+}
+
+// Adds the position tones scaled so that the steady peak acceleration equals max_accel_mps2
+// (linear in the amplitudes: one scan suffices), on top of any hand-over velocity.
+void add_scaled_translation(MotionSegment& seg, const std::array<ScalarMotion, 3>& position_tones) {
+  MotionSegment tprobe;
+  tprobe.params = seg.params;
+  tprobe.translating = true;
+  tprobe.translation_m = position_tones;
+  const double peak = scan_peaks(tprobe, highest_omega(tprobe)).accel_mps2;
+  const double factor = peak > 0.0 ? seg.params.max_accel_mps2 / peak : 0.0;
+  for (std::size_t axis = 0; axis < 3; ++axis) {
+    ScalarMotion& dst = seg.translation_m[axis];
+    ScalarMotion tones = position_tones[axis];
+    scale_tones(tones, factor);
+    dst.tone_count = tones.tone_count;
+    dst.amplitude = tones.amplitude;
+    dst.omega_radps = tones.omega_radps;
+    dst.phase_rad = tones.phase_rad;
+    dst.offset = tones.offset;
+  }
+  seg.translating = true;
+}
+
+// Steady peaks of the segment's own rotations with its whole translation.
+Peaks scan_peaks_of_new_motion(const MotionSegment& seg, int first_new_rotation) {
+  MotionSegment probe = new_rotations_probe(seg, first_new_rotation);
+  probe.translating = seg.translating;
+  probe.translation_m = seg.translation_m;
+  return scan_peaks(probe, highest_omega(probe));
+}
+
 }  // namespace
 
 Kinematics evaluate_segment(const MotionSegment& seg, double tau_s, bool steady) {
@@ -255,140 +411,21 @@ bool Trajectory::set_motion(const MotionParams& motion, double t_switch_s) {
 void Trajectory::build_segment(int index, const MotionParams& motion_in, double t_start_s,
                                const Kinematics& start, bool first) {
   const MotionParams motion = sanitised(motion_in);
-  MotionSegment seg;
-  seg.params = motion;
-  seg.t_start_s = t_start_s;
-  if (first) {
-    const double deg = fusion::kPi / 180.0;
-    seg.q_start = Quat(fusion::rotation_from_yaw_pitch_roll(motion.initial_ypr_deg[0] * deg,
-                                                            motion.initial_ypr_deg[1] * deg,
-                                                            motion.initial_ypr_deg[2] * deg));
-  } else {
-    seg.q_start = start.q_world_from_board;
-    seg.position_start_world_m = start.position_world_m;
-  }
-  seg.q_start.normalize();
-
+  MotionSegment seg = segment_start(motion, t_start_s, start, first);
   Rng rng(derive_seed(seed_, 0x7261'6A00ULL + static_cast<std::uint64_t>(index)));
-
-  // Hand-over: the rate and velocity the board had at the switch fade out over the ramp.
-  const double w0 = start.angular_velocity_board_radps.norm();
-  if (!first && motion.ramp_s > 0.0 && w0 > 1e-12) {
-    RotationElement& h = seg.rotations[seg.rotation_count++];
-    h.axis = start.angular_velocity_board_radps / w0;
-    h.angle_rad.linear_rate = w0;
-    h.angle_rad.warped_rate = -w0;
-  }
-  const Vec3 v0 = start.velocity_world_mps;
-  if (!first && motion.ramp_s > 0.0 && v0.norm() > 1e-12) {
-    seg.translating = true;
-    for (int axis = 0; axis < 3; ++axis) {
-      seg.translation_m[axis].linear_rate = v0[axis];
-      seg.translation_m[axis].warped_rate = -v0[axis];
-    }
-  }
+  if (!first) add_hand_over(seg, start);
   const int first_new_rotation = seg.rotation_count;
-
-  const bool rotating = motion.kind == MotionKind::rotation || motion.kind == MotionKind::combined;
-  const bool translating =
-      motion.kind == MotionKind::translation || motion.kind == MotionKind::combined;
-
-  const std::array<Vec3, 3> axes{Vec3::UnitZ(), Vec3::UnitY(), Vec3::UnitX()};
-  if (rotating && motion.max_rate_dps > 0.0 && motion.bandwidth_hz > 0.0) {
-    for (std::size_t i = 0; i < 3; ++i) {
-      RotationElement& el = seg.rotations[seg.rotation_count++];
-      el.axis = axes[i];
-      el.angle_rad = random_tones(rng, motion.bandwidth_hz, 1);
-    }
-  } else if (motion.kind == MotionKind::tumble && motion.tumble_period_s > 0.0) {
-    // Designed in world axes so that the coverage does not depend on where the board starts:
-    // after the hand-over, q(τ) = R_flip(w)·R_spin(w)·q_ref, q_ref being the attitude the
-    // hand-over leaves; as a body chain each world axis a becomes q_ref⁻¹·a.
-    Quat q_ref = seg.q_start;
-    if (first_new_rotation > 0) {
-      const RotationElement& h = seg.rotations[0];
-      q_ref = q_ref * Quat(Eigen::AngleAxisd(h.angle_rad.linear_rate * 0.5 * motion.ramp_s, h.axis));
-    }
-    Vec3 flip_axis_world = Vec3::UnitZ().cross(field_hint_world_);
-    flip_axis_world = flip_axis_world.norm() > 1e-9 ? flip_axis_world.normalized() : Vec3::UnitX();
-    const double base = kTwoPi / motion.tumble_period_s;
-    const double flip_sign = rng.uniform() < 0.5 ? -1.0 : 1.0;  // senses, from the seed
-    const double spin_sign = rng.uniform() < 0.5 ? -1.0 : 1.0;
-    RotationElement& flip = seg.rotations[seg.rotation_count++];
-    flip.axis = q_ref.conjugate() * flip_axis_world;
-    flip.angle_rad.warped_rate = flip_sign * base * kTumbleFlipTurns;
-    RotationElement& spin = seg.rotations[seg.rotation_count++];
-    spin.axis = q_ref.conjugate() * Vec3::UnitZ();
-    spin.angle_rad.warped_rate = spin_sign * base * kTumbleSpinTurns;
-  } else if (motion.kind == MotionKind::spin && motion.max_rate_dps > 0.0) {
-    const Vec3 axis = motion.spin_axis_board;
-    RotationElement& el = seg.rotations[seg.rotation_count++];
-    el.axis = axis.allFinite() && axis.norm() > 1e-12 ? Vec3(axis.normalized()) : Vec3(Vec3::UnitZ());
-    el.angle_rad.warped_rate = motion.max_rate_dps * fusion::kPi / 180.0;
-  }
+  add_rotations(seg, rng, field_hint_world_);
   std::array<ScalarMotion, 3> position_tones{};
-  if (translating && motion.max_accel_mps2 > 0.0 && motion.bandwidth_hz > 0.0) {
+  if (translating_kind(motion) && motion.max_accel_mps2 > 0.0 && motion.bandwidth_hz > 0.0) {
     for (auto& axis : position_tones) axis = random_tones(rng, motion.bandwidth_hz, 2);
   }
-
-  // Scale the random amplitudes so that the steady peaks equal the requested figures. The
-  // acceleration is linear in the amplitudes (one scan suffices); the rate of a chain nearly
-  // so, so a few fixed-point steps converge.
-  MotionSegment probe;
-  probe.params = motion;
-  for (int i = first_new_rotation; i < seg.rotation_count; ++i) {
-    probe.rotations[probe.rotation_count++] = seg.rotations[i];
+  // Scale the random amplitudes so that the steady peaks equal the requested figures.
+  scale_rotations_to_peak(seg, first_new_rotation);
+  if (translating_kind(motion) && position_tones[0].tone_count > 0) {
+    add_scaled_translation(seg, position_tones);
   }
-  if (rotating && probe.rotation_count > 0) {
-    double bound = 0.0;  // Σ|A ω|: an upper bound of the rate, the first guess
-    for (int i = 0; i < probe.rotation_count; ++i) {
-      const ScalarMotion& m = probe.rotations[i].angle_rad;
-      for (int j = 0; j < m.tone_count; ++j) {
-        bound += m.amplitude[j] * m.omega_radps[j];
-      }
-    }
-    const double target = motion.max_rate_dps * fusion::kPi / 180.0;
-    double factor = target / bound;
-    for (int i = 0; i < probe.rotation_count; ++i) scale_tones(probe.rotations[i].angle_rad, factor);
-    const double om_hi = highest_omega(probe);
-    for (int iteration = 0; iteration < 8; ++iteration) {
-      const double peak = scan_peaks(probe, om_hi).rate_radps;
-      if (peak <= 0.0) break;
-      const double step = target / peak;
-      if (std::abs(step - 1.0) < 1e-3) break;
-      for (int i = 0; i < probe.rotation_count; ++i) scale_tones(probe.rotations[i].angle_rad, step);
-    }
-  }
-  for (int i = 0; i < probe.rotation_count; ++i) {
-    seg.rotations[first_new_rotation + i] = probe.rotations[i];
-  }
-
-  if (translating && position_tones[0].tone_count > 0) {
-    MotionSegment tprobe;
-    tprobe.params = motion;
-    tprobe.translating = true;
-    tprobe.translation_m = position_tones;
-    const double peak = scan_peaks(tprobe, highest_omega(tprobe)).accel_mps2;
-    const double factor = peak > 0.0 ? motion.max_accel_mps2 / peak : 0.0;
-    for (std::size_t axis = 0; axis < 3; ++axis) {
-      ScalarMotion& dst = seg.translation_m[axis];
-      ScalarMotion tones = position_tones[axis];
-      scale_tones(tones, factor);
-      dst.tone_count = tones.tone_count;
-      dst.amplitude = tones.amplitude;
-      dst.omega_radps = tones.omega_radps;
-      dst.phase_rad = tones.phase_rad;
-      dst.offset = tones.offset;
-    }
-    seg.translating = true;
-  }
-
-  probe.translating = seg.translating;
-  probe.translation_m = seg.translation_m;
-  for (int i = 0; i < probe.rotation_count; ++i) {
-    probe.rotations[i] = seg.rotations[first_new_rotation + i];
-  }
-  const Peaks peaks = scan_peaks(probe, highest_omega(probe));
+  const Peaks peaks = scan_peaks_of_new_motion(seg, first_new_rotation);
   peak_rate_[index] = peaks.rate_radps;
   peak_accel_[index] = peaks.accel_mps2;
   segments_[index] = seg;
