@@ -28,6 +28,7 @@ constexpr double kDefaultDisturbance_uT = 20.0;
 constexpr std::uint64_t kTurnOnStream = 0x7452'4E00ULL;
 constexpr std::uint64_t kNoiseStream = 0x4E6F'6900ULL;
 constexpr std::uint64_t kFaultStream = 0x4661'7500ULL;
+constexpr std::uint64_t kMagClockStream = 0x4D43'6C00ULL;
 
 double positive_or(double value, double fallback) {
   return std::isfinite(value) && value > 0.0 ? value : fallback;
@@ -103,6 +104,14 @@ BoardPhysics::BoardPhysics(const SimulationParams& params)
     s.soft_iron_distortion = distortion;
     s.gyro_tempco_radps_per_degC =
         rng.symmetric3(non_negative(e.gyro_bias_tempco_dps_per_degC) * kDegToRad);
+
+    if (k < params_.sensor_mag_clock_error_percent.size() &&
+        std::isfinite(params_.sensor_mag_clock_error_percent[k])) {
+      s.mag_clock_error = params_.sensor_mag_clock_error_percent[k] * 1e-2;
+    } else {
+      Rng clock_rng(derive_seed(params_.seed, kMagClockStream + k));
+      s.mag_clock_error = clock_rng.symmetric(non_negative(e.mag_clock_error_percent) * 1e-2);
+    }
 
     s.noise_rng.reseed(derive_seed(params_.seed, kNoiseStream + k));
     s.fault_rng.reseed(derive_seed(params_.seed, kFaultStream + k));
@@ -259,6 +268,15 @@ TransducerOutput BoardPhysics::sample(int sensor_index, double t_s, double gyro_
   out.accel_mps2 = accel;
   out.field_uT = field;
   out.temperature_degC = temperature;
+  return out;
+}
+
+ChipTimingParams BoardPhysics::chip_timing(int sensor_index) const {
+  ChipTimingParams out;
+  out.timing = params_.chip_timing;
+  if (sensor_index >= 0 && sensor_index < sensor_count()) {
+    out.mag_clock_error = sensors_[static_cast<std::size_t>(sensor_index)].mag_clock_error;
+  }
   return out;
 }
 

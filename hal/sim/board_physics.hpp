@@ -16,7 +16,10 @@
 // white noise n of standard deviation density·sqrt(bandwidth). The bandwidth is the one the
 // register model passes (its DLPF setting), used as the equivalent noise bandwidth; every call
 // draws a fresh, independent value, so samples taken at the ODR ticks are white with that
-// variance whatever the spacing of the calls. The magnetometer noise is per sample.
+// variance whatever the spacing of the calls (with the datasheet chip timing the model calls at
+// its internal rate and filters; see docs/design/simulated-board.md). The magnetometer noise is
+// per sample. chip_timing() hands the run's ChipTiming and each AK8963's clock error to the
+// register models.
 //
 // Faults (SimulationParams::faults, active for start_s <= t < end_s, sensor -1 = all):
 //   spikes           with the given probability per call, an outlier of `magnitude` rad/s on
@@ -93,6 +96,8 @@ class BoardPhysics final : public SignalSource {
   // SignalSource. An index out of range gives an all-zero output.
   TransducerOutput sample(int sensor_index, double t_s, double gyro_bandwidth_hz,
                           double accel_bandwidth_hz) override;
+  // params.chip_timing, and sensor k's AK8963 frequency error (drawn at construction).
+  ChipTimingParams chip_timing(int sensor_index) const override;
 
   BoardTruth truth(double t_s) const;
   // What sensor k would output without any sensor error, noise or signal fault (the physical
@@ -136,6 +141,7 @@ class BoardPhysics final : public SignalSource {
     fusion::Mat3 accel_transform = fusion::Mat3::Identity();
     fusion::Vec3 hard_iron_uT = fusion::Vec3::Zero();
     fusion::Mat3 soft_iron_distortion = fusion::Mat3::Identity();
+    double mag_clock_error = 0.0;  // fraction
     // Evolving state.
     fusion::Vec3 gyro_walk_radps = fusion::Vec3::Zero();
     fusion::Vec3 accel_walk_mps2 = fusion::Vec3::Zero();

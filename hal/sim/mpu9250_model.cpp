@@ -16,6 +16,9 @@ namespace {
 
 // A tick at exactly t must count as reached despite rounding in (t - epoch) * rate.
 constexpr double kTickEpsilon = 1e-9;
+// Datasheet timing: after a longer gap between transfers only this much of the internal
+// clock is simulated (the slowest DLPF row forgets its past within a tenth of it).
+constexpr double kMaxCatchUpS = 1.0;
 
 std::int16_t quantise(double value, double lsb_per_unit) {
   const double counts = std::nearbyint(value * lsb_per_unit);
@@ -61,8 +64,8 @@ double Ak8963Model::sensitivity_adjustment(int axis) const {
 }
 
 double Ak8963Model::period_s() const {
-  if (mode_ == ak::kModeContinuous1) return 1.0 / ak::kModeContinuous1Hz;
-  if (mode_ == ak::kModeContinuous2) return 1.0 / ak::kModeContinuous2Hz;
+  if (mode_ == ak::kModeContinuous1) return 1.0 / (ak::kModeContinuous1Hz * (1.0 + clock_error_));
+  if (mode_ == ak::kModeContinuous2) return 1.0 / (ak::kModeContinuous2Hz * (1.0 + clock_error_));
   return 0.0;
 }
 
@@ -76,11 +79,13 @@ Ak8963Model::Due Ak8963Model::due(double t_s) const {
       d.index = n;
       d.t_s = mode_epoch_s_ + static_cast<double>(n) * period;
     }
-  } else if (mode_ == ak::kModeSingle && last_index_ == 0 &&
-             t_s + kTickEpsilon >= mode_epoch_s_ + ak::kSingleMeasurementTimeS) {
-    d.due = true;
-    d.index = 1;
-    d.t_s = mode_epoch_s_ + ak::kSingleMeasurementTimeS;
+  } else if (mode_ == ak::kModeSingle && last_index_ == 0) {
+    const double measurement_s = ak::kSingleMeasurementTimeS / (1.0 + clock_error_);
+    if (t_s + kTickEpsilon >= mode_epoch_s_ + measurement_s) {
+      d.due = true;
+      d.index = 1;
+      d.t_s = mode_epoch_s_ + measurement_s;
+    }
   }
   return d;
 }
@@ -180,6 +185,8 @@ std::uint8_t Ak8963Model::read_byte() {
 Mpu9250Model::Mpu9250Model(SignalSource& source, const Mpu9250ModelOptions& options)
     : source_(source), options_(options) {
   if (options_.who_am_i != reg::kWhoAmIMpu6500) ak_.emplace(options_.ak_fuse_rom);
+  timing_ = source_.chip_timing(options_.sensor_index);
+  if (ak_ && timing_.timing == ChipTiming::datasheet) ak_->set_clock_error(timing_.mag_clock_error);
   power_on_reset();
 }
 
@@ -197,6 +204,7 @@ void Mpu9250Model::hardware_reset(double t_s) {
   target_ = Target::none;
   pointer_ = 0;
   last_tick_ = -1;
+  last_master_tick_ = -1;
   // The AK8963 is a separate die: H_RESET leaves it running, but bypass is now off.
 }
 
@@ -234,13 +242,36 @@ void Mpu9250Model::restart_sampling(double t_s) {
   // sample taken so far, which keeps the source's time monotonic).
   odr_epoch_s_ = t_s;
   last_tick_ = -1;
+  if (timing_.timing == ChipTiming::datasheet) configure_filters();
+}
+
+void Mpu9250Model::configure_filters() {
+  const DlpfRow gyro_row = gyro_dlpf_row(regs_[reg::kGyroConfig], regs_[reg::kConfig]);
+  const DlpfRow accel_row = accel_dlpf_row(regs_[reg::kAccelConfig2]);
+  const DlpfDesign gyro = design_dlpf(gyro_row);
+  const DlpfDesign accel = design_dlpf(accel_row);
+  gyro_filter_.configure(gyro);
+  accel_filter_.configure(accel);
+  // The internal rates are 1, 4, 8 or 32 kHz: the slower divides the faster.
+  master_rate_hz_ = std::max(gyro_row.internal_rate_hz, accel_row.internal_rate_hz);
+  gyro_every_ = std::max<std::int64_t>(1, std::llround(master_rate_hz_ / gyro_row.internal_rate_hz));
+  accel_every_ = std::max<std::int64_t>(1, std::llround(master_rate_hz_ / accel_row.internal_rate_hz));
+  latch_every_ = std::max<std::int64_t>(1, std::llround(master_rate_hz_ / output_data_rate_hz()));
+  gyro_noise_bandwidth_hz_ = gyro_row.bandwidth_hz / gyro.noise_power_gain;
+  accel_noise_bandwidth_hz_ = accel_row.bandwidth_hz / accel.noise_power_gain;
+  last_master_tick_ = -1;
 }
 
 TransducerOutput Mpu9250Model::sample_source(double t_s) {
+  return sample_source(t_s, gyro_bandwidth_hz(), accel_bandwidth_hz());
+}
+
+TransducerOutput Mpu9250Model::sample_source(double t_s, double gyro_noise_bandwidth_hz,
+                                             double accel_noise_bandwidth_hz) {
   const double t = std::max(t_s, last_source_t_s_);
   last_source_t_s_ = t;
   ++source_calls_;
-  return source_.sample(options_.sensor_index, t, gyro_bandwidth_hz(), accel_bandwidth_hz());
+  return source_.sample(options_.sensor_index, t, gyro_noise_bandwidth_hz, accel_noise_bandwidth_hz);
 }
 
 void Mpu9250Model::latch(const TransducerOutput& out, double t_s) {
@@ -257,7 +288,54 @@ void Mpu9250Model::latch(const TransducerOutput& out, double t_s) {
   ++latched_;
 }
 
+void Mpu9250Model::internal_tick(std::int64_t n, double t_s) {
+  const TransducerOutput in = sample_source(t_s, gyro_noise_bandwidth_hz_, accel_noise_bandwidth_hz_);
+  if (n % gyro_every_ == 0) gyro_filter_.step(in.gyro_radps);
+  if (n % accel_every_ == 0) accel_filter_.step(in.accel_mps2);
+  temperature_degC_ = in.temperature_degC;
+  if (n % latch_every_ != 0) return;
+  TransducerOutput filtered;
+  filtered.gyro_radps = gyro_filter_.output();
+  filtered.accel_mps2 = accel_filter_.output();
+  filtered.temperature_degC = temperature_degC_;
+  latch(filtered, t_s);
+}
+
+void Mpu9250Model::update_datasheet(double t_s) {
+  if (t_s < busy_until_s_ || faults().frozen) return;  // frozen: nothing changes, even DRDY
+  const Ak8963Model::Due ak_due = ak_ ? ak_->due(t_s) : Ak8963Model::Due{};
+  bool ak_pending = ak_due.due;
+  const auto measure_field = [&] {
+    ak_->complete(ak_due, sample_source(ak_due.t_s, gyro_noise_bandwidth_hz_, accel_noise_bandwidth_hz_).field_uT);
+    ak_pending = false;
+  };
+  if (!asleep()) {
+    const auto n_now = static_cast<std::int64_t>(std::floor((t_s - odr_epoch_s_) * master_rate_hz_ + kTickEpsilon));
+    if (n_now >= 0 && n_now > last_master_tick_) {
+      std::int64_t first = last_master_tick_ + 1;
+      const auto cap = static_cast<std::int64_t>(master_rate_hz_ * kMaxCatchUpS);
+      if (n_now - first > cap) {
+        // Start on a tick where both filters step, so that each is primed by a real input.
+        const std::int64_t align = std::max(gyro_every_, accel_every_);
+        const std::int64_t late = n_now - cap;
+        first = late - late % align > last_master_tick_ ? late - late % align : late;
+      }
+      for (std::int64_t n = first; n <= n_now; ++n) {
+        const double t_n = odr_epoch_s_ + static_cast<double>(n) / master_rate_hz_;
+        if (ak_pending && ak_due.t_s < t_n) measure_field();
+        internal_tick(n, t_n);
+      }
+      last_master_tick_ = n_now;
+    }
+  }
+  if (ak_pending) measure_field();
+}
+
 void Mpu9250Model::update(double t_s) {
+  if (timing_.timing == ChipTiming::datasheet) {
+    update_datasheet(t_s);
+    return;
+  }
   if (t_s < busy_until_s_ || faults().frozen) return;  // frozen: nothing changes, even DRDY
 
   bool mpu_due = false;

@@ -3,6 +3,9 @@
 // their registers up to the transfer's time by sampling the SignalSource at the latest
 // output-data-rate tick (and the latest magnetometer measurement) before it, then quantise
 // and saturate at the configured full scale. Time only ever moves forward for the source.
+// With the datasheet chip timing (SignalSource::chip_timing) the MPU-9250 instead samples the
+// source at its internal rate, runs each DLPF row as a digital filter (DlpfFilter) and latches
+// the filtered value at the ODR ticks; the AK8963 measures on its own, mistuned oscillator.
 #pragma once
 
 #include <array>
@@ -10,6 +13,7 @@
 #include <optional>
 
 #include "fusion/types.hpp"
+#include "hal/sim/dlpf_filter.hpp"
 #include "hal/sim/signal_source.hpp"
 #include "hal/sim/simulated_i2c_bus.hpp"
 
@@ -48,9 +52,13 @@ class Ak8963Model {
   bool output_16bit() const { return bit16_; }
   double sensitivity_adjustment(int axis) const;
   std::uint64_t measurements() const { return measurements_; }  // written to the registers
+  // The oscillator's frequency error (fraction): measurements come every nominal period
+  // / (1 + error). 0 = on the nominal rate.
+  void set_clock_error(double fraction) { clock_error_ = fraction; }
+  double clock_error() const { return clock_error_; }
+  double period_s() const;  // of the current continuous mode; 0 otherwise
 
  private:
-  double period_s() const;
 
   std::array<std::uint8_t, 3> fuse_rom_;
   std::array<std::uint8_t, 0x13> regs_{};
@@ -64,6 +72,7 @@ class Ak8963Model {
   std::uint8_t pointer_ = 0;
   bool expect_pointer_ = false;
   std::uint64_t measurements_ = 0;
+  double clock_error_ = 0.0;
 };
 
 struct Mpu9250ModelOptions {
@@ -101,6 +110,10 @@ class Mpu9250Model final : public I2cDeviceModel {
   std::uint64_t source_calls() const { return source_calls_; }
   std::uint64_t latched_samples() const { return latched_; }
   double last_latch_time_s() const { return last_latch_t_s_; }
+  const ChipTimingParams& chip_timing() const { return timing_; }
+  // Datasheet timing: the filters as configured now (meaningless with instantaneous timing).
+  const DlpfFilter& gyro_filter() const { return gyro_filter_; }
+  const DlpfFilter& accel_filter() const { return accel_filter_; }
 
   // Brings the registers up to t_s (the bus does this on every address byte).
   void update(double t_s);
@@ -113,6 +126,12 @@ class Mpu9250Model final : public I2cDeviceModel {
   void write_mpu(std::uint8_t reg, std::uint8_t value, double t_s);
   void latch(const TransducerOutput& out, double t_s);
   TransducerOutput sample_source(double t_s);
+  TransducerOutput sample_source(double t_s, double gyro_noise_bandwidth_hz,
+                                 double accel_noise_bandwidth_hz);
+  // Datasheet timing.
+  void configure_filters();
+  void update_datasheet(double t_s);
+  void internal_tick(std::int64_t n, double t_s);
 
   SignalSource& source_;
   Mpu9250ModelOptions options_;
@@ -129,6 +148,21 @@ class Mpu9250Model final : public I2cDeviceModel {
   double last_latch_t_s_ = 0.0;
   std::uint64_t source_calls_ = 0;
   std::uint64_t latched_ = 0;
+  // Datasheet timing: the internal clock runs at master_rate_hz_ from odr_epoch_s_; the gyro
+  // filter steps every gyro_every_ ticks, the accel filter every accel_every_, the registers
+  // latch every latch_every_. The source's white noise is sized so that the filter output
+  // carries density·sqrt(bandwidth) (noise bandwidth = bandwidth / Σh²).
+  ChipTimingParams timing_;
+  DlpfFilter gyro_filter_;
+  DlpfFilter accel_filter_;
+  double master_rate_hz_ = 1000.0;
+  std::int64_t gyro_every_ = 1;
+  std::int64_t accel_every_ = 1;
+  std::int64_t latch_every_ = 1;
+  std::int64_t last_master_tick_ = -1;
+  double gyro_noise_bandwidth_hz_ = 0.0;
+  double accel_noise_bandwidth_hz_ = 0.0;
+  double temperature_degC_ = 25.0;
 };
 
 }  // namespace imu::hal::sim

@@ -5,6 +5,7 @@
 #pragma once
 
 #include "fusion/types.hpp"
+#include "hal/sim/chip_timing.hpp"
 
 namespace imu::hal::sim {
 
@@ -20,10 +21,17 @@ class SignalSource {
  public:
   virtual ~SignalSource() = default;
   // Output of sensor `sensor_index` at simulation time t_s. Calls for one sensor come with
-  // non-decreasing t_s; `bandwidth_hz` is the low-pass bandwidth the chip is configured for
-  // (it sets how much white noise a sample carries).
+  // non-decreasing t_s; the bandwidths set how much white noise a sample carries (density ·
+  // sqrt(bandwidth)): the configured DLPF bandwidth, or with datasheet timing the noise
+  // bandwidth the filter's input needs (docs/design/simulated-board.md).
   virtual TransducerOutput sample(int sensor_index, double t_s, double gyro_bandwidth_hz,
                                   double accel_bandwidth_hz) = 0;
+  // How sensor `sensor_index`'s chips behave in time; asked once, when its register model is
+  // built. The default is the instantaneous timing.
+  virtual ChipTimingParams chip_timing(int sensor_index) const {
+    (void)sensor_index;
+    return {};
+  }
 };
 
 }  // namespace imu::hal::sim

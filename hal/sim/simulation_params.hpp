@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "fusion/types.hpp"
+#include "hal/sim/chip_timing.hpp"
 
 namespace imu::hal::sim {
 
@@ -80,6 +81,9 @@ struct SensorErrorParams {
   // Additions beyond the original figures (all off by default):
   double accel_bias_random_walk_mps2_rts = 0.0;      // m/s^2/sqrt(s)
   double gyro_bias_tempco_dps_per_degC = 0.0;        // uniform +- per axis, times (T - 25 degC)
+  // AK8963 oscillator frequency error, %, uniform +- per sensor (used by the datasheet
+  // chip timing only; SimulationParams::sensor_mag_clock_error_percent overrides it).
+  double mag_clock_error_percent = 3.0;
 };
 
 // Datasheet tolerances of the MPU-9250 (PS-MPU-9250A-01 rev 1.1, typical/max columns) and a
@@ -156,6 +160,12 @@ struct SimulationParams {
   SensorErrorParams errors;
   std::vector<SensorPlacement> sensors;  // board geometry, in config order (empty: the thesis board)
   std::vector<FaultSpec> faults;
+  // How the chips behave in time: instantaneous (ideal) or datasheet (DLPF group delay, AK8963
+  // on its own oscillator); see chip_timing.hpp.
+  ChipTiming chip_timing = ChipTiming::instantaneous;
+  // Sensor k's AK8963 frequency error, % (entry k, sensors order); sensors beyond the list
+  // get a draw within +-errors.mag_clock_error_percent.
+  std::vector<double> sensor_mag_clock_error_percent;
 };
 
 // The thesis board: a 2x2 grid, one inch by 1.4 inch, all sensors aligned with the board.
