@@ -17,6 +17,7 @@
 #include "hal/sim/board_physics.hpp"
 #include "hal/sim/dlpf_filter.hpp"
 #include "hal/sim/mpu9250_model.hpp"
+#include "hal/sim/simulated_board.hpp"
 #include "hal/sim/simulated_i2c_bus.hpp"
 
 namespace imu::hal::sim {
@@ -298,6 +299,21 @@ TEST_F(ChipFixture, FastRowsRunThePhysicsAtTheirInternalRate) {
   EXPECT_DOUBLE_EQ(model->accel_filter().design().row.internal_rate_hz, 4000.0);
 }
 
+TEST_F(ChipFixture, ALongGapBetweenTransfersSimulatesOnlyTheLastSecond) {
+  build();
+  wr(kMpu, 0x6B, 0x01);
+  wr(kMpu, 0x1A, 6);  // the slowest row, 5 Hz
+  source.gyro_start = Vec3::Constant(0.5);
+  const double t0 = clock.now_s();
+  const std::uint64_t calls0 = source.calls;
+  clock.set(t0 + 30.0);
+  const double gyro = fusion::deg_to_rad(rd16be(0x43) / 131.0);
+  EXPECT_LE(source.calls - calls0, 1002U);
+  EXPECT_GE(source.calls - calls0, 999U);
+  EXPECT_NEAR(gyro, 0.5, 2e-4);  // primed by a real input: no start-up transient
+  EXPECT_NEAR(model->last_latch_time_s(), t0 + 30.0, 1.5e-3);
+}
+
 TEST_F(ChipFixture, InstantaneousTimingKeepsTheOdrSamplingAndTheNominalMagnetometerClock) {
   source.timing = ChipTimingParams{ChipTiming::instantaneous, 0.03};
   build();
@@ -490,6 +506,13 @@ TEST(ChipTimingParams, BoardPhysicsDrawsEachChipsClockErrorWithinTheBoundOrTakes
   EXPECT_DOUBLE_EQ(given.chip_timing(0).mag_clock_error, 0.015);
   EXPECT_NE(given.chip_timing(1).mag_clock_error, 0.015);
   EXPECT_EQ(SimulationParams{}.chip_timing, ChipTiming::instantaneous);
+  // The board's register models take the physics' timing and each chip's clock error.
+  ManualClock clock;
+  SimulatedBoard board(thesis_board_wiring(), a, clock);
+  for (int k = 0; k < board.sensor_count(); ++k) {
+    EXPECT_EQ(board.sensor(k).chip_timing().timing, ChipTiming::datasheet);
+    EXPECT_EQ(board.sensor(k).magnetometer()->clock_error(), a.chip_timing(k).mag_clock_error);
+  }
   EXPECT_EQ(chip_timing_from_string("datasheet").value_or(ChipTiming::instantaneous), ChipTiming::datasheet);
   EXPECT_EQ(chip_timing_from_string("instantaneous").value_or(ChipTiming::datasheet), ChipTiming::instantaneous);
   EXPECT_FALSE(chip_timing_from_string("ideal").has_value());
