@@ -33,7 +33,9 @@ set(IMU_PACKAGE_COPYRIGHT_HOLDER "the imu-fusiond authors" CACHE STRING "Copyrig
 # lintian wants a year in the notice (copyright-without-copyright-notice otherwise).
 string(TIMESTAMP imu_year "%Y" UTC)  # honours SOURCE_DATE_EPOCH
 set(IMU_PACKAGE_COPYRIGHT "${imu_year} ${IMU_PACKAGE_COPYRIGHT_HOLDER}")
-set(IMU_PACKAGE_LICENSE "all-rights-reserved" CACHE STRING "License short name in the package's copyright file")
+# The project's license (LICENSE at the top of the tree), as a Debian/SPDX short name; the
+# copyright file's License paragraph (debian/copyright.in) carries its standard notice.
+set(IMU_PACKAGE_LICENSE Apache-2.0)
 
 # Installs FILE as DIR/NAME where DIR is USR_DIR under the prefix /usr and PREFIX/REL_DIR
 # otherwise. Decided when installing, not when configuring: cpack installs with the prefix /usr

@@ -124,6 +124,9 @@ check "tmpfiles.d entry" cmp -s "$root/usr/lib/tmpfiles.d/imu-fusiond.conf" "$sr
 for doc in copyright changelog.gz configuration.md; do
   check "doc $doc" test -s "$root/usr/share/doc/imu-fusiond/$doc"
 done
+check "the copyright file names the license of LICENSE (Apache-2.0)" \
+  bash -c "grep -qx 'License: Apache-2.0' '$root/usr/share/doc/imu-fusiond/copyright' &&
+           grep -q 'Apache License' '$src/LICENSE' && grep -q 'Version 2.0' '$src/LICENSE'"
 check "the config is a registered conffile" \
   bash -c "dpkg-query --admindir='$root/var/lib/dpkg' -W -f='\${Conffiles}' imu-fusiond | grep -q '/etc/imu-fusion/imu-fusiond.yaml [0-9a-f]\{32\}'"
 check "the installed daemon accepts the installed config" \
