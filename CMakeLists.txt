@@ -17,6 +17,9 @@ option(IMU_BUILD_TESTS "Build the test suite" ON)
 option(IMU_BUILD_BENCHMARKS "Build the benchmarks" ON)
 option(IMU_UNITY_BUILD "Compile imuctl and the daemon library in two batches of files each (a third of their build time); OFF checks that every file compiles alone" ON)
 option(IMU_MERGE_TESTS "One test executable per area (tests/<area>), compiled in batches of files, instead of one per file" ON)
+# Reference data outside the repository (data/broad/: the BROAD recordings). The benchmarks read
+# it; the tests that need it are skipped when the folder is absent.
+set(IMU_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "Folder with the reference data (data/broad/)")
 
 # Compiles TARGET's sources as a unity build in BATCHES batches of about equal numbers of files
 # (IMU_UNITY_BUILD, IMU_MERGE_TESTS): shared heavy headers are compiled once per batch.

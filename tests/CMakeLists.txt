@@ -14,7 +14,7 @@ target_link_libraries(imu_test_main PUBLIC GTest::gtest GTest::gmock PRIVATE imu
 target_compile_definitions(imu_test_main PRIVATE
   "IMU_TEST_CYCLONEDDS_URI=\"${IMU_LOOPBACK_DDS_URI}\""
   "IMU_TEST_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\""
-  "IMU_TEST_SHARED_DIR=\"${PROJECT_SOURCE_DIR}/../shared\""
+  "IMU_TEST_SHARED_DIR=\"${IMU_SHARED_DIR}\""
   "IMU_TEST_BINARY_DIR=\"${PROJECT_BINARY_DIR}\""
   "IMU_TEST_FUSIOND=\"$<TARGET_FILE:imu-fusiond>\""
   "IMU_TEST_IMUCTL=\"$<TARGET_FILE:imuctl>\"")

@@ -20,7 +20,7 @@ if(IMU_BUILD_BENCHMARKS)
     add_executable(${name} ${src})
     target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
     target_link_libraries(${name} PRIVATE imu_daemon_core benchmark::benchmark imu_warnings)
-    target_compile_definitions(${name} PRIVATE IMU_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+    target_compile_definitions(${name} PRIVATE IMU_SHARED_DIR="${IMU_SHARED_DIR}"
       IMU_SOURCE_DIR="${PROJECT_SOURCE_DIR}" IMU_FUSIOND_PATH="$<TARGET_FILE:imu-fusiond>")
   endforeach()
 endif()

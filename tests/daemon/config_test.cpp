@@ -141,7 +141,7 @@ TEST(ConfigContract, MuxChannelDefaultsFollowTheThesisBoard) {
 
 TEST(ConfigContract, BroadConfigsLoad) {
   const std::filesystem::path broad = std::filesystem::path(shared_dir()) / "data" / "broad";
-  ASSERT_TRUE(std::filesystem::is_directory(broad)) << broad;
+  if (!std::filesystem::is_directory(broad)) GTEST_SKIP() << "no BROAD data at " << broad << " (cmake -DIMU_SHARED_DIR=...)";
   int loaded = 0;
   for (const auto& dir : std::filesystem::directory_iterator(broad)) {
     const auto file = dir.path() / "config.yaml";

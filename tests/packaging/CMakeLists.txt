@@ -29,7 +29,7 @@ elseif(CMAKE_CROSSCOMPILING_EMULATOR AND Python3_Interpreter_FOUND)
     COMMAND "${CMAKE_CURRENT_SOURCE_DIR}/cross_replay_test.sh"
             --emulator "${imu_emulator}" --target-imuctl "$<TARGET_FILE:imuctl>"
             --host-imuctl "${IMU_HOST_IMUCTL}"
-            --recording "${PROJECT_SOURCE_DIR}/../shared/data/broad/01_undisturbed_slow_rotation_A"
+            --recording "${IMU_SHARED_DIR}/data/broad/01_undisturbed_slow_rotation_A"
             --rows 20000 --tolerance-deg 1e-6)
   # DDS domain 91 (this folder's range is 90-99).
   add_test(NAME cross.daemon_to_host
