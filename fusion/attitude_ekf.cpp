@@ -150,21 +150,13 @@ Eigen::Vector2d AttitudeEkf::heading_tilt_coupling(const Vec3& m_w) const {
 
 void AttitudeEkf::set_snapped_heading_covariance(const Vec3& field_world_uT, double heading_noise_var) {
   // The heading was just set from the field through the estimated tilt, so its error is the
-  // tilt error seen through the field, −h·δθ_tilt, plus the field's own noise. Said in P
-  // (mag_tilt_in_model), the next heading update sees only noise, and a tilt correction
-  // corrects the heading with it. Otherwise: independent, with the tilt variance added.
+  // tilt error seen through the field plus the field's own noise: taken as independent of
+  // the tilt, with the tilt variance added.
   AttitudeEkfState& s = state_;
   const Eigen::Vector2d h = heading_tilt_coupling(field_world_uT);
   s.P.row(2).setZero();
   s.P.col(2).setZero();
-  if (params_.mag_tilt_in_model) {
-    const EkfVec row = -(h.x() * s.P.col(0) + h.y() * s.P.col(1));
-    s.P.col(2) = row;
-    s.P.row(2) = row.transpose();
-    s.P(2, 2) = heading_noise_var + h.dot(s.P.topLeftCorner<2, 2>() * h);
-  } else {
-    s.P(2, 2) = heading_noise_var + h.squaredNorm() * mean_tilt_var();
-  }
+  s.P(2, 2) = heading_noise_var + h.squaredNorm() * mean_tilt_var();
 }
 
 void AttitudeEkf::set_rate(const Vec3& rate_radps) {
@@ -399,10 +391,7 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   s.P.block<3, 3>(3, 3).diagonal().array() += q_bias;
   if (!params_.bounded_motion) {
     const double g = params_.gravity_mps2;
-    const double lin_var =
-        (params_.accel_lin_floor_mps2 * params_.accel_lin_floor_mps2 +
-         (s.acc_lin_valid ? params_.accel_lin_gain * params_.accel_lin_gain * s.acc_lin_var_mps2sq / 3.0 : 0.0)) /
-        (g * g);
+    const double lin_var = (params_.accel_lin_floor_mps2 * params_.accel_lin_floor_mps2) / (g * g);
     s.P.block<3, 2>(3, 6) *= phi;
     s.P.block<2, 3>(6, 3) *= phi;
     s.P.block<2, 2>(6, 6) *= phi * phi;
@@ -480,18 +469,6 @@ bool AttitudeEkf::fuse_accel(const Vec3& accel_mps2, double accel_noise_var_mps2
     s.acc_J.setZero();
     s.acc_G.setZero();
   }
-  if ((params_.accel_lin_gain > 0.0 || params_.accel_lin_noise_gain > 0.0) && dt > 0.0) {
-    const Vec3 lin = v - Vec3(0.0, 0.0, g);  // low-passed linear acceleration + g × tilt error
-    if (!s.acc_lin_valid) {
-      s.acc_lin_mean_mps2 = lin;
-      s.acc_lin_var_mps2sq = 0.0;
-      s.acc_lin_valid = true;
-    }
-    const double a_lin = dt / (params_.accel_lin_tau_s + dt);
-    const Vec3 dev = lin - s.acc_lin_mean_mps2;
-    s.acc_lin_mean_mps2 += a_lin * dev;
-    s.acc_lin_var_mps2sq += a_lin * (dev.squaredNorm() - s.acc_lin_var_mps2sq);
-  }
   const double n_lp = v.norm();
   const double dnorm = std::abs(n_lp - g);
   if (dnorm > params_.accel_reject_mps2 || n_lp < 1e-6) {
@@ -514,14 +491,10 @@ bool AttitudeEkf::fuse_accel(const Vec3& accel_mps2, double accel_noise_var_mps2
   const double S01 = PHt(6, 1) - PHt(1, 1) - j1.dot(PHt.block<3, 1>(3, 1));
   const double S10 = PHt(7, 0) + PHt(0, 0) + j0.dot(PHt.block<3, 1>(3, 0));
   const Eigen::Vector2d nu = Eigen::Vector2d(u.x(), u.y()) - s.lin_dir;
-  const double gain = params_.accel_norm_error_gain * dnorm / g;
   const double rate_std = params_.accel_rate_std_rad_per_radps * s.rate_norm_radps;
   const double start_std = lowpassed ? s.acc_lp_share * params_.accel_start_std_rad : 0.0;
-  const double lin_noise_var = s.acc_lin_valid ? params_.accel_lin_noise_gain * params_.accel_lin_noise_gain *
-                                                     s.acc_lin_var_mps2sq / (3.0 * g * g)
-                                               : 0.0;
-  const double r = var / (g * g) + params_.accel_motion_std_rad * params_.accel_motion_std_rad + gain * gain +
-                   rate_std * rate_std + start_std * start_std + lin_noise_var;
+  const double r = var / (g * g) + params_.accel_motion_std_rad * params_.accel_motion_std_rad +
+                   rate_std * rate_std + start_std * start_std;
   Eigen::Matrix2d S;
   S(0, 0) = PHt(6, 0) - PHt(1, 0) - j1.dot(PHt.block<3, 1>(3, 0)) + r;
   S(1, 1) = PHt(7, 1) + PHt(0, 1) + j0.dot(PHt.block<3, 1>(3, 1)) + r;
@@ -590,7 +563,6 @@ void AttitudeEkf::restart_linear_acceleration() {
   s.P(6, 6) = lin_std * lin_std;
   s.P(7, 7) = lin_std * lin_std;
   s.acc_lp_valid = false;
-  s.acc_lin_valid = false;
 }
 
 bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt, double var) {
@@ -779,8 +751,6 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
     const double excess = std::max(0.0, s.mag_dev_ms - 2.0 * var / (norm * norm));
     s.mag_model_std_now_rad = std::clamp(params_.mag_model_gain * std::sqrt(excess), params_.mag_model_min_std_rad,
                                          std::max(params_.mag_model_std_rad, params_.mag_model_min_std_rad));
-    const bool steady = !s.mag_disturbed && s.mag_model_std_now_rad <= params_.mag_bias_max_model_std_rad;
-    s.mag_steady_s = steady ? s.mag_steady_s + dt : 0.0;
   }
   if (s.mag_disturbed || s.mag_undisturbed_s < params_.mag_min_undisturbed_s) return false;
 
@@ -791,18 +761,11 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   const double timing_std = params_.mag_timing_s * s.rate_norm_radps;
   const double model_std = s.mag_model_std_now_rad;
   double r = var / (h_safe * h_safe) + model_std * model_std + timing_std * timing_std;
-  // Tilt errors leak into the horizontal projection by tan(dip): H = [h_x, h_y, 1, 0…].
+  // Tilt errors leak into the horizontal projection by tan(dip): their variance is added.
   const Eigen::Vector2d coupling = heading_tilt_coupling(m_w);
-  double h_x = 0.0, h_y = 0.0;
-  EkfVec p = s.P.col(2);  // P·Hᵀ
-  if (params_.mag_tilt_in_model) {
-    h_x = coupling.x();
-    h_y = coupling.y();
-    p.noalias() += h_x * s.P.col(0) + h_y * s.P.col(1);
-  } else {
-    r += coupling.squaredNorm() * mean_tilt_var();  // tan²(dip), capped
-  }
-  const double S = p[2] + h_x * p[0] + h_y * p[1] + r;
+  const EkfVec p = s.P.col(2);  // P·Hᵀ, H = [0, 0, 1, 0…]
+  r += coupling.squaredNorm() * mean_tilt_var();  // tan²(dip), capped
+  const double S = p[2] + r;
   if (innov * innov > params_.mag_gate_chi2 * S) {
     s.mag_gated_s += dt;
     if (s.mag_gated_s > params_.mag_reacquire_s) {
@@ -827,17 +790,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   k[7] = 0.0;
   k[8] = 0.0;
   k[9] = 0.0;
-  if (!params_.mag_corrects_bias) {
-    if (params_.mag_corrects_vertical_bias_when_steady && s.mag_steady_s >= params_.mag_bias_steady_s) {
-      // Only the bias component about the world vertical (board axes: Rᵀ·z): heading is
-      // what the field measures, and a steady field makes its long-term drift trustworthy.
-      const Vec3 up_board = s.q_enu_from_board.conjugate() * Vec3::UnitZ();
-      const Vec3 kb = k.segment<3>(3);
-      k.segment<3>(3) = up_board * up_board.dot(kb);
-    } else {
-      k.segment<3>(3).setZero();
-    }
-  }
+  if (!params_.mag_corrects_bias) k.segment<3>(3).setZero();
   if (k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0) {
     // The Joseph form below is exact for any gain: bounding the bias rows needs nothing else.
     k.segment<3>(3) = k.segment<3>(3).cwiseProduct(bias_gain_scale(k.segment<3>(3) * innov));

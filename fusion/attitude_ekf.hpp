@@ -93,9 +93,6 @@ struct AttitudeEkfParams {
   // White direction noise (rad) per low-passed sample on top of the sensor noise: what the
   // linear-acceleration state below does not describe (hand-held jitter, vibration).
   double accel_motion_std_rad = 0.05;
-  // Extra direction variance per unit of |a|−g: a norm away from g is linear acceleration.
-  // R_dir += (gain · (|a|−g)/g)².
-  double accel_norm_error_gain = 0.0;
   // Direction noise per rad/s of rotation: during fast turns the accelerometer also reads
   // centripetal/tangential acceleration of the hand-held body (~0.1 m/s² per rad/s).
   double accel_rate_std_rad_per_radps = 0.01;
@@ -114,26 +111,6 @@ struct AttitudeEkfParams {
   //     mean (velocity stays bounded), gravity has: the filter learns tilt from the
   //     accelerometer's long-term mean while holding the attitude on the gyro over the sway,
   //     instead of averaging thousands of correlated samples as if they were independent.
-  // Measured level: the world-frame low-passed specific force minus gravity fluctuates
-  // about its own mean over accel_lin_tau_s (a running variance: a slowly varying tilt
-  // error drops out, so a wrong tilt never lowers the trust in the accelerometer that would
-  // correct it). Per horizontal axis, σ_lin² = floor² + accel_lin_gain²·var/3.
-  // Measured (accuracy_benchmark, sim_accuracy_benchmark --seeds 3): gain 2 → BROAD 3.86°,
-  // sim moderate 5.8°; 0.5 → 2.18°, 4.9°; 0 → 1.64°, 3.7° (mag model fixed at 0.3 rad). With
-  // a σ_lin from the measured level the state takes too much of the tilt and the bias is
-  // learned too slowly (the Gauss–Markov model has a long-term mean of zero but allows a
-  // random-walk velocity, so it discounts the accelerometer's long-term mean far more than
-  // bounded real motion deserves). The bounded-motion model below is such a model (opt-in);
-  // here the state runs at the floor only; the Jacobian J (point 1) is what fixed the bias
-  // divergence.
-  double accel_lin_gain = 0.0;
-  // The same measured level as white direction noise instead of a state: each low-passed
-  // sample's direction variance grows by (accel_lin_noise_gain · σ_lin / g)², σ_lin the
-  // per-axis linear-acceleration std measured over accel_lin_tau_s. The low-pass lets
-  // through sway correlated over seconds; at 100 samples/s the filter would otherwise
-  // average it as if independent and learn it as tilt and, through J, as gyro bias.
-  double accel_lin_noise_gain = 0.0;
-  double accel_lin_tau_s = 2.0;
   double accel_lin_corr_s = 2.0;
   double accel_lin_floor_mps2 = 0.02;
   // Bounded-motion model (off by default). The model above makes no assumption about where
@@ -206,32 +183,6 @@ struct AttitudeEkfParams {
   // Timing uncertainty between magnetometer and gyro (the AK8963 samples at 100 Hz and is
   // read late): a heading error of rate·this during turns.
   double mag_timing_s = 0.01;
-  // The heading a tilted estimate reads from the field is off by tan(dip) times the tilt error
-  // along the horizontal field. true: that dependence is in H (−m_x·m_z/h², −m_y·m_z/h², 1), so
-  // P learns how heading and tilt errors go together and a later tilt correction carries the
-  // heading with it (the gain on tilt stays zero: the field never corrects tilt). false: the
-  // tilt variance is added to the noise instead (tan²dip·(P_xx + P_yy)/2).
-  // Measured (2026-12-15): BROAD 1.705° → 1.612° (heading 1.482° → 1.352°), simulated 4-sensor
-  // board rest/moderate/fast 0.027/1.005/1.091° → 0.035/0.990/1.081°; with gyro_delay_s: BROAD
-  // 1.633° → 1.527°, simulated 0.027/0.993/0.506° → 0.036/0.915/0.435°. But a static board started
-  // from its first sample shows a 5–8° transient in the first 1.5 s (test
-  // AttitudeEkf.StaticBoardIsRightFromTheFirstSampleAndStays), so it stays off. Why (traced
-  // 2026-12-15 on the test's static boards): with tilt in H the heading update sees the tilt
-  // about the horizontal field's axis, and the bias through it. Level, field north and down:
-  // p_b = P(b,θz) + h_y·P(b,θy) ≈ (4.5 − 8.7)e-4 after 0.2 s, a gain of −0.3 (rad/s)/rad, so
-  // the field's noise (0.5 µT of 21.5 µT horizontal: 0.023 rad) moves the bias by up to
-  // 0.005 rad/s a sample. The gain's tilt rows are zero, so what the field says about the tilt
-  // offset is dropped at every step and never builds up: P_bb hardly shrinks (0.050 → 0.049
-  // rad/s in 0.2 s) while the estimate random-walks inside it, to the 0.087 rad/s bound within
-  // 0.7 s on the (45, −60, 10) board, and the tilt follows at 5°/s. Within 2σ of P, but
-  // learning nothing. A tighter start (init_tilt_std 0.3°) or an accelerometer trusted from the
-  // start (accel_start_std 0.02) leaves it as it is; a bias gain from P(b,θz) alone makes P
-  // grow. What would fix it: a state in which the field's tilt information can accumulate
-  // without steering the output's tilt. Not a world-frame tilt offset of the field (tried the
-  // same day as a ninth state: it enters the heading innovation with a constant tan(dip), as the
-  // heading does, so the two cannot be told apart; simulated 4-sensor moderate 2.09°). It
-  // would have to be a board-frame misalignment, which the board's turning makes observable.
-  bool mag_tilt_in_model = false;
   // Age of a magnetometer sample relative to the gyro sample it arrives with: the field is
   // rotated back by rate·delay before use. The AK8963 in an MPU-9250 measures at 100 Hz on its
   // own clock and is read at unrelated instants (sample-and-hold: mean age 5 ms), plus its
@@ -253,15 +204,6 @@ struct AttitudeEkfParams {
   // moderate,fast --seeds 10`, 1/4 sensors): false → moderate 2.41/2.21°, fast 1.22/1.22°;
   // true → 1.47/1.28°, 1.14/1.10°. BROAD 1.694° → 1.705°.
   bool mag_corrects_bias = true;
-  // With mag_corrects_bias off, an exception: while the field has been steady (model std at most
-  // mag_bias_max_model_std_rad) for mag_bias_steady_s, a heading update may correct the
-  // world-VERTICAL component of the bias, the one the accelerometer can never see while
-  // the board keeps its vertical axis (vehicles, a board on a table turning).
-  // Off by default: measured with the rest of this model, neutral to slightly worse
-  // (sim 4 sensors moderate 2.07° -> 2.11°, fast 1.90° -> 2.04°; BROAD 1.744° -> 1.741°).
-  bool mag_corrects_vertical_bias_when_steady = false;
-  double mag_bias_steady_s = 5.0;
-  double mag_bias_max_model_std_rad = 0.03;
   // Disturbance detection against the learned reference field (Earth: 25–65 µT, dip known
   // to a few degrees locally): |norm − ref| > fraction · ref or |dip − ref| > threshold.
   double mag_norm_threshold = 0.06;
@@ -355,11 +297,6 @@ struct AttitudeEkfState {
   Vec3 acc_lp_s1 = Vec3::Zero();
   Vec3 acc_lp_s2 = Vec3::Zero();
   bool acc_lp_valid = false;
-  // Linear-acceleration level (adaptive accelerometer noise): running mean and variance of
-  // the world-frame specific force minus gravity.
-  Vec3 acc_lin_mean_mps2 = Vec3::Zero();
-  double acc_lin_var_mps2sq = 0.0;
-  bool acc_lin_valid = false;
   // Bias Jacobian of the low-passed direction: G = ∫R dt (re-centred to 0 after each
   // accelerometer update), the same low-pass run on G (3x3 states), and J = G − LP[G].
   Mat3 acc_G = Mat3::Zero();
@@ -407,11 +344,10 @@ struct AttitudeEkfState {
   bool mag_lp_valid = false;
   double mag_undisturbed_s = 0.0;
   // Field steadiness: running mean square of the relative norm and dip deviations from the
-  // reference, and how long the resulting model std has been small.
+  // reference.
   double mag_dev_ms = 0.0;
   bool mag_dev_valid = false;
   double mag_model_std_now_rad = 0.0;
-  double mag_steady_s = 0.0;
   double mag_gated_s = 0.0;
   // Candidate for a new reference field while disturbed.
   double mag_cand_norm_uT = 0.0;

@@ -56,7 +56,7 @@ double thread_cpu_s() {
 int usage() {
   std::fprintf(stderr,
                "usage: accuracy_benchmark [--data DIR] [--trial SUBSTRING] [--set NAME=VALUE ...] "
-               "[--motion-model free|bounded|auto] [--mag-corrects-bias 0|1] [--mag-tilt-in-model 0|1] "
+               "[--motion-model free|bounded|auto] [--mag-corrects-bias 0|1] "
                "[--list-params]\n");
   return 2;
 }
@@ -84,8 +84,6 @@ int main(int argc, char** argv) {
     } else if (arg == "--motion-model" && i + 1 < argc) {
       motion_model = argv[++i];
       if (motion_model != "free" && motion_model != "bounded" && motion_model != "auto") return usage();
-    } else if (arg == "--mag-tilt-in-model" && i + 1 < argc) {
-      params.mag_tilt_in_model = std::atoi(argv[++i]) != 0;
     } else if (arg == "--set" && i + 1 < argc) {
       if (!overrides.parse(argv[++i])) {
         std::fprintf(stderr, "--set %s: expected NAME=NUMBER with a NAME of --list-params\n", argv[i]);

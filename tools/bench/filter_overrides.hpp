@@ -45,11 +45,7 @@ inline constexpr NamedEkfNumber kEkfNumbers[] = {
     {"accel_noise_std_mps2", &Ekf::accel_noise_std_mps2},
     {"accel_lp_tau_s", &Ekf::accel_lp_tau_s},
     {"accel_motion_std_rad", &Ekf::accel_motion_std_rad},
-    {"accel_norm_error_gain", &Ekf::accel_norm_error_gain},
     {"accel_rate_std_rad_per_radps", &Ekf::accel_rate_std_rad_per_radps},
-    {"accel_lin_gain", &Ekf::accel_lin_gain},
-    {"accel_lin_noise_gain", &Ekf::accel_lin_noise_gain},
-    {"accel_lin_tau_s", &Ekf::accel_lin_tau_s},
     {"accel_lin_corr_s", &Ekf::accel_lin_corr_s},
     {"accel_lin_floor_mps2", &Ekf::accel_lin_floor_mps2},
     {"accel_start_std_rad", &Ekf::accel_start_std_rad},
@@ -68,8 +64,6 @@ inline constexpr NamedEkfNumber kEkfNumbers[] = {
     {"mag_steady_tau_s", &Ekf::mag_steady_tau_s},
     {"mag_timing_s", &Ekf::mag_timing_s},
     {"mag_delay_s", &Ekf::mag_delay_s},
-    {"mag_bias_steady_s", &Ekf::mag_bias_steady_s},
-    {"mag_bias_max_model_std_rad", &Ekf::mag_bias_max_model_std_rad},
     {"mag_norm_threshold", &Ekf::mag_norm_threshold},
     {"mag_dip_threshold_rad", &Ekf::mag_dip_threshold_rad},
     {"mag_current_tau_s", &Ekf::mag_current_tau_s},
@@ -94,10 +88,8 @@ inline constexpr NamedEkfNumber kEkfNumbers[] = {
 inline constexpr NamedEkfSwitch kEkfSwitches[] = {
     {"bounded_motion", &Ekf::bounded_motion},
     {"use_magnetometer", &Ekf::use_magnetometer},
-    {"mag_tilt_in_model", &Ekf::mag_tilt_in_model},
     {"mag_skip_repeated", &Ekf::mag_skip_repeated},
     {"mag_corrects_bias", &Ekf::mag_corrects_bias},
-    {"mag_corrects_vertical_bias_when_steady", &Ekf::mag_corrects_vertical_bias_when_steady},
 };
 inline constexpr NamedSwitchingNumber kSwitchingNumbers[] = {
     {"travel_sigma", &fusion::MotionSwitchingParams::travel_sigma},
