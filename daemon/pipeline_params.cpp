@@ -96,33 +96,33 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   p.ekf.world_frame = f.world_frame;
   // How old the combined gyro reading is: the chips' DLPF group delay (their mean, should the
   // sensors differ). The simulated chips latch the truth of the latch instant: no delay.
-  p.ekf.gyro_delay_s = config.board.kind == BoardKind::simulated || n == 0 ? 0.0 : gyro_delay_sum_s / n;
+  p.ekf.gyro.delay_s = config.board.kind == BoardKind::simulated || n == 0 ? 0.0 : gyro_delay_sum_s / n;
   // How old the combined field is when it is read. The AK8963 runs free at 100 Hz and is read at
   // instants unrelated to its own: half a period on average (each sensor has its own phase).
   // A real chip adds its conversion and the read (the EKF's default, 10 ms, close to what
   // BROAD's IMU shows); the simulated chips latch the truth as a measurement completes, so
   // half a period is their whole age (sim_accuracy_benchmark --diagnose: the combined field
   // of four sensors is closest to the truth 4 ms back, the sensors' own at 0, 3, 6 and 9 ms).
-  if (config.board.kind == BoardKind::simulated) p.ekf.mag_delay_s = 0.5 / hal::ak8963::kModeContinuous2Hz;
-  p.ekf.bounded_velocity_std_mps = f.bounded_velocity_sigma_mps;
-  p.ekf.bounded_position_std_m = f.bounded_position_sigma_m;
-  p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);
-  p.ekf.init_bias_std_radps = fusion::deg_to_rad(f.gyro_bias_initial_sigma_dps);
+  if (config.board.kind == BoardKind::simulated) p.ekf.mag.delay_s = 0.5 / hal::ak8963::kModeContinuous2Hz;
+  p.ekf.bounded.velocity_sigma_mps = f.bounded_velocity_sigma_mps;
+  p.ekf.bounded.position_sigma_m = f.bounded_position_sigma_m;
+  p.ekf.gyro.bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);
+  p.ekf.gyro.bias_initial_sigma_radps = fusion::deg_to_rad(f.gyro_bias_initial_sigma_dps);
   p.ekf.use_magnetometer = f.use_magnetometer;
   const MagneticRejectionConfig& mr = f.magnetic_rejection;
-  p.ekf.mag_norm_threshold = mr.enabled ? mr.norm_tolerance_percent / 100.0 : kNever;
-  p.ekf.mag_dip_threshold_rad = mr.enabled ? fusion::deg_to_rad(mr.dip_tolerance_deg) : kNever;
-  p.ekf.mag_min_undisturbed_s = mr.min_undisturbed_time_s;
-  p.ekf.mag_new_field_s = mr.max_rejection_time_s;
-  if (!mr.enabled) p.ekf.mag_gate_chi2 = kNever;
+  p.ekf.mag.norm_tolerance = mr.enabled ? mr.norm_tolerance_percent / 100.0 : kNever;
+  p.ekf.mag.dip_tolerance_rad = mr.enabled ? fusion::deg_to_rad(mr.dip_tolerance_deg) : kNever;
+  p.ekf.mag.min_undisturbed_time_s = mr.min_undisturbed_time_s;
+  p.ekf.mag.max_rejection_time_s = mr.max_rejection_time_s;
+  if (!mr.enabled) p.ekf.mag.gate_chi2 = kNever;
   const AccelRejectionConfig& ar = f.accel_rejection;
-  p.ekf.accel_reject_mps2 = ar.enabled ? ar.norm_tolerance_mps2 : kNever;
-  if (!ar.enabled) p.ekf.accel_gate_chi2 = kNever;
-  p.ekf.accel_recovery_s = ar.max_rejection_time_s;
+  p.ekf.accel.norm_tolerance_mps2 = ar.enabled ? ar.norm_tolerance_mps2 : kNever;
+  if (!ar.enabled) p.ekf.accel.gate_chi2 = kNever;
+  p.ekf.accel.max_rejection_time_s = ar.max_rejection_time_s;
   const RestDetectionConfig& rd = f.rest_detection;
-  p.ekf.rest_gyro_threshold_radps = fusion::deg_to_rad(rd.gyro_threshold_dps);
-  p.ekf.rest_accel_threshold_mps2 = rd.accel_threshold_mps2;
-  p.ekf.rest_min_time_s = rd.enabled ? rd.min_duration_s : kNever;
+  p.ekf.rest.gyro_threshold_radps = fusion::deg_to_rad(rd.gyro_threshold_dps);
+  p.ekf.rest.accel_threshold_mps2 = rd.accel_threshold_mps2;
+  p.ekf.rest.min_duration_s = rd.enabled ? rd.min_duration_s : kNever;
   // Last, as it derives the bounded filter's parameters from all of the above.
   switch (f.motion_model) {
     case MotionModel::free: break;
@@ -131,7 +131,7 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
       p.switch_motion_model = true;
       p.motion_switching.travel_sigma = f.travel_sigma;
       p.motion_switching.travel_hold_s = f.travel_hold_s;
-      p.motion_switching.free_replay_window_s = f.travel_replay_s;
+      p.motion_switching.travel_replay_s = f.travel_replay_s;
       // Two windows at the loop's rate, and some room for its jitter.
       p.motion_switching.free_replay_capacity =
           static_cast<int>(std::ceil(2.0 * f.travel_replay_s * f.rate_hz * 1.05)) + 16;

@@ -20,7 +20,7 @@ const AttitudeEstimate& BoardEstimator::update(std::span<const ImuSample> raw_sa
   array_.combine(std::span<const ImuSample>(calibrated_.data(), static_cast<std::size_t>(sensor_count_)), board_sample_);
   ekf_.update(board_sample_);
   const std::uint32_t resets_before = estimate_.reset_counter;
-  ekf_.estimate(estimate_);
+  estimate_ = ekf_.estimate();
   estimate_.reset_counter += filter_resets_;
   // The counter never goes backwards, whatever the filter's own bookkeeping does.
   if (estimate_.reset_counter < resets_before) estimate_.reset_counter = resets_before;

@@ -5,8 +5,8 @@
 namespace imu::fusion {
 
 AttitudeEkfParams bounded_motion_params(AttitudeEkfParams free) {
-  free.bounded_motion = true;
-  free.mag_corrects_bias = false;
+  free.bounded.enabled = true;
+  free.mag.corrects_bias = false;
   return free;
 }
 
@@ -14,7 +14,7 @@ namespace {
 
 AttitudeEkfParams travel_detecting_twin(const AttitudeEkfParams& free, const MotionSwitchingParams& params) {
   AttitudeEkfParams p = bounded_motion_params(free);
-  p.bounded_motion_reset_sigma = params.travel_sigma;
+  p.bounded.reset_sigma = params.travel_sigma;
   return p;
 }
 
@@ -27,7 +27,7 @@ MotionSwitchingEkf::MotionSwitchingEkf(const AttitudeEkfParams& free, const Moti
       older_checkpoint_(bounded_),
       newer_checkpoint_(bounded_) {
   params_.free_catch_up_samples = std::max(params_.free_catch_up_samples, 2);  // it must gain on the input
-  if (params_.free_replay_window_s > 0.0 && params_.free_replay_capacity >= 4)
+  if (params_.travel_replay_s > 0.0 && params_.free_replay_capacity >= 4)
     ring_.resize(static_cast<std::size_t>(params_.free_replay_capacity));
 }
 
@@ -40,7 +40,7 @@ void MotionSwitchingEkf::reset() {
   }
   if (!following_bounded_) ++switches_;
   following_bounded_ = true;
-  seen_motion_resets_ = bounded_.state().motion_resets;
+  seen_motion_resets_ = bounded_.state().motion.motion_resets;
   seen_free_resets_ = free_.state().reset_counter;
   seen_bounded_resets_ = bounded_.state().reset_counter;
   ++reset_counter_;
@@ -81,7 +81,7 @@ void MotionSwitchingEkf::keep_for_replay(const BoardSample& sample) {
       newer_offset_ = 0;
       catch_up_next_ = 0;
     }
-  } else if (sample.t_s - newer_checkpoint_t_s_ >= params_.free_replay_window_s ||
+  } else if (sample.t_s - newer_checkpoint_t_s_ >= params_.travel_replay_s ||
              2 * (ring_size_ - newer_offset_) >= ring_.size()) {
     rotate_checkpoints(sample.t_s);  // a window gone by, or half the ring since the newer one
   }
@@ -121,8 +121,8 @@ void MotionSwitchingEkf::update(const BoardSample& sample) {
   // Both filters keep the sample clock (they advance only with the samples' timestamps).
   const double t_s = bounded_.state().t_s;
   // Travel: the bounded filter's attitude has been pulled by a motion its model refuses.
-  const bool refused = bounded_.state().motion_resets != seen_motion_resets_;
-  seen_motion_resets_ = bounded_.state().motion_resets;
+  const bool refused = bounded_.state().motion.motion_resets != seen_motion_resets_;
+  seen_motion_resets_ = bounded_.state().motion.motion_resets;
   if (!free_runs) {
     if (refused && !catching_up_) {
       free_.take_over_from(older_checkpoint_);
@@ -149,12 +149,13 @@ void MotionSwitchingEkf::update(const BoardSample& sample) {
   }
 }
 
-void MotionSwitchingEkf::estimate(AttitudeEstimate& e) const {
-  followed().estimate(e);
+AttitudeEstimate MotionSwitchingEkf::estimate() const {
+  AttitudeEstimate e = followed().estimate();
   e.reset_counter = reset_counter_;
-  e.motion_resets = bounded_.state().motion_resets;
+  e.motion_resets = bounded_.state().motion.motion_resets;
   e.motion_bounded = following_bounded_;
   e.motion_switches = switches_;
+  return e;
 }
 
 }  // namespace imu::fusion

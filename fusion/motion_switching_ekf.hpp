@@ -1,7 +1,7 @@
 // fusion.motion_model: auto. Two attitude filters on the same samples, one per motion model,
 // and an output that follows the one whose assumption holds.
 //
-// The bounded-motion model (AttitudeEkfParams::bounded_motion) tells sway from tilt by the
+// The bounded-motion model (AttitudeEkfParams::bounded.enabled) tells sway from tilt by the
 // velocity that sway would build up, which the free model cannot: on the simulated board it
 // more than halves the error in moderate motion. A board that travels breaks its assumption,
 // and there it is worse than the free model (slow, large motion). The bounded filter itself
@@ -19,9 +19,9 @@
 // so that the switch back does not move the output. The switch to the free filter may: it
 // counts in reset_counter.
 //
-// The free filter runs only while it is followed (free_replay_window_s > 0, the default).
+// The free filter runs only while it is followed (travel_replay_s > 0, the default).
 // While the bounded one is followed the pair keeps two checkpoints of the bounded filter's
-// state, free_replay_window_s apart, and every sample since the older one. At a refusal the
+// state, travel_replay_s apart, and every sample since the older one. At a refusal the
 // free filter starts from the older checkpoint (between one and two windows back: before the
 // travel began, which the twin takes 0.75 s to refuse in the drive-off test and 22–38 s in
 // slow simulated travel) and catches up on the kept samples, free_catch_up_samples of them
@@ -30,7 +30,7 @@
 // followed, two while the free one is, and up to free_catch_up_samples + 1 while the free one
 // catches up. The free filter then starts from the bounded model's better attitude instead of
 // its own; on BROAD and on the simulated regimes the figures are those of running it on every
-// sample within 0.02° (the README's Results). free_replay_window_s = 0: both run on every
+// sample within 0.02° (the README's Results). travel_replay_s = 0: both run on every
 // sample.
 #pragma once
 
@@ -47,7 +47,7 @@ struct MotionSwitchingParams {
   double travel_sigma = 3.0;    // the bounded twin's bounded_motion_reset_sigma
   double travel_hold_s = 60.0;  // after the last refusal, follow the free filter this long
   // The free filter waits while the bounded one is followed (above); 0: it runs on every sample.
-  double free_replay_window_s = 30.0;
+  double travel_replay_s = 30.0;
   int free_catch_up_samples = 128;  // kept samples the catching-up free filter sees per new one
   // Samples kept, allocated at construction: two windows at 300 Hz. A faster input keeps
   // windows of free_replay_capacity / 2 samples instead (the daemon sizes it for its rate).
@@ -68,12 +68,7 @@ class MotionSwitchingEkf {
   void update(const BoardSample& sample);
 
   // The followed filter's estimate, with the pair's own reset counter and switch count.
-  AttitudeEstimate estimate() const {
-    AttitudeEstimate e;
-    estimate(e);
-    return e;
-  }
-  void estimate(AttitudeEstimate& out) const;  // into `out`, as AttitudeEkf::estimate(out)
+  AttitudeEstimate estimate() const;
   const AttitudeEkf& followed() const { return following_bounded_ ? bounded_ : free_; }
   bool following_bounded() const { return following_bounded_; }
   // The free filter (while the bounded one is followed, its state is that of its last use).
@@ -141,9 +136,6 @@ class MotionModelEkf {
   }
   AttitudeEstimate estimate() const {
     return std::visit([](const auto& f) { return f.estimate(); }, filter_);
-  }
-  void estimate(AttitudeEstimate& out) const {
-    std::visit([&out](const auto& f) { f.estimate(out); }, filter_);
   }
   // The filter the output comes from (with switching, the one followed now).
   const AttitudeEkf& followed() const {

@@ -60,45 +60,45 @@ TEST(SamplerOptionsFromConfig, EveryFaultDetectionAndSamplerKeyReachesTheSamplin
 
 TEST(EstimatorParams, GyroDelayIsTheDatasheetGroupDelayOfTheConfiguredDlpf) {
   // MPU-9250 register map, CONFIG: DLPF_CFG 3 (41 Hz) 5.9 ms, 2 (92 Hz) 3.9 ms, 5 (10 Hz) 17.85 ms.
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf.gyro_delay_s, 5.9e-3);
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 92)).ekf.gyro_delay_s, 3.9e-3);
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 10)).ekf.gyro_delay_s, 17.85e-3);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf.gyro.delay_s, 5.9e-3);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 92)).ekf.gyro.delay_s, 3.9e-3);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 10)).ekf.gyro.delay_s, 17.85e-3);
   // Sensors set differently: their mean.
   Config mixed = board_with_dlpf(BoardKind::linux_i2c, 41);
   mixed.board.sensors[0].dlpf_hz = 92;
-  EXPECT_NEAR(estimator_params_from_config(mixed).ekf.gyro_delay_s, (3.9e-3 + 3 * 5.9e-3) / 4, 1e-15);
+  EXPECT_NEAR(estimator_params_from_config(mixed).ekf.gyro.delay_s, (3.9e-3 + 3 * 5.9e-3) / 4, 1e-15);
 }
 
 TEST(EstimatorParams, SimulatedChipsHaveNoGyroDelay) {
   // The simulated MPU-9250 latches the truth of the latch instant, whatever its DLPF.
-  EXPECT_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.gyro_delay_s, 0.0);
-  EXPECT_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 5)).ekf.gyro_delay_s, 0.0);
+  EXPECT_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.gyro.delay_s, 0.0);
+  EXPECT_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 5)).ekf.gyro.delay_s, 0.0);
 }
 
 TEST(EstimatorParams, TheFieldIsHalfAMagnetometerPeriodOldOnTheSimulatedChips) {
   // The AK8963 runs free at 100 Hz and is read at unrelated instants: 5 ms old on average. The
   // simulated chips have no conversion time on top; real ones keep the filter's default, which
   // allows for it (and the read).
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.mag_delay_s, 0.005);
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf.mag_delay_s,
-                   fusion::AttitudeEkfParams{}.mag_delay_s);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.mag.delay_s, 0.005);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf.mag.delay_s,
+                   fusion::AttitudeEkfParams{}.mag.delay_s);
 }
 
 TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCorrectionOff) {
   Config c = board_with_dlpf(BoardKind::simulated, 41);
   c.fusion.motion_model = MotionModel::free;
   const fusion::BoardEstimatorParams free_model = estimator_params_from_config(c);
-  EXPECT_FALSE(free_model.ekf.bounded_motion);
-  EXPECT_TRUE(free_model.ekf.mag_corrects_bias);
+  EXPECT_FALSE(free_model.ekf.bounded.enabled);
+  EXPECT_TRUE(free_model.ekf.mag.corrects_bias);
   EXPECT_FALSE(free_model.switch_motion_model);
   c.fusion.motion_model = MotionModel::bounded;
   c.fusion.bounded_velocity_sigma_mps = 0.8;
   c.fusion.bounded_position_sigma_m = 0.3;
   const fusion::AttitudeEkfParams bounded = estimator_params_from_config(c).ekf;
-  EXPECT_TRUE(bounded.bounded_motion);
-  EXPECT_EQ(bounded.bounded_velocity_std_mps, 0.8);
-  EXPECT_EQ(bounded.bounded_position_std_m, 0.3);
-  EXPECT_FALSE(bounded.mag_corrects_bias);
+  EXPECT_TRUE(bounded.bounded.enabled);
+  EXPECT_EQ(bounded.bounded.velocity_sigma_mps, 0.8);
+  EXPECT_EQ(bounded.bounded.position_sigma_m, 0.3);
+  EXPECT_FALSE(bounded.mag.corrects_bias);
   EXPECT_FALSE(estimator_params_from_config(c).switch_motion_model);
 }
 
@@ -110,12 +110,12 @@ TEST(EstimatorParams, AutoMotionRunsTheFreeFilterWithItsBoundedTwin) {
   ASSERT_EQ(c.fusion.motion_model, MotionModel::automatic);
   const fusion::BoardEstimatorParams by_default = estimator_params_from_config(c);
   EXPECT_TRUE(by_default.switch_motion_model);
-  EXPECT_FALSE(by_default.ekf.bounded_motion);
-  EXPECT_TRUE(by_default.ekf.mag_corrects_bias);
+  EXPECT_FALSE(by_default.ekf.bounded.enabled);
+  EXPECT_TRUE(by_default.ekf.mag.corrects_bias);
   const fusion::MotionSwitchingParams own;
   EXPECT_EQ(by_default.motion_switching.travel_sigma, own.travel_sigma);
   EXPECT_EQ(by_default.motion_switching.travel_hold_s, own.travel_hold_s);
-  EXPECT_EQ(by_default.motion_switching.free_replay_window_s, own.free_replay_window_s);
+  EXPECT_EQ(by_default.motion_switching.travel_replay_s, own.travel_replay_s);
   // Two 30 s windows at 100 Hz, and 5 % for jitter.
   EXPECT_GE(by_default.motion_switching.free_replay_capacity, 6300);
   EXPECT_LT(by_default.motion_switching.free_replay_capacity, 6400);
@@ -126,9 +126,9 @@ TEST(EstimatorParams, AutoMotionRunsTheFreeFilterWithItsBoundedTwin) {
   const fusion::BoardEstimatorParams set = estimator_params_from_config(c);
   EXPECT_EQ(set.motion_switching.travel_sigma, 4.5);
   EXPECT_EQ(set.motion_switching.travel_hold_s, 12.0);
-  EXPECT_EQ(set.motion_switching.free_replay_window_s, 0.0);  // both run on every sample
-  EXPECT_EQ(set.ekf.bounded_velocity_std_mps, 0.7);  // the twin's, through bounded_motion_params
-  EXPECT_TRUE(fusion::bounded_motion_params(set.ekf).bounded_motion);
+  EXPECT_EQ(set.motion_switching.travel_replay_s, 0.0);  // both run on every sample
+  EXPECT_EQ(set.ekf.bounded.velocity_sigma_mps, 0.7);  // the twin's, through bounded_motion_params
+  EXPECT_TRUE(fusion::bounded_motion_params(set.ekf).bounded.enabled);
 }
 
 // On the timer the chips run at 1 kHz whatever the loop's rate (a read finds a sample younger
@@ -151,17 +151,17 @@ TEST(EstimatorParams, TheDefaultConfigGivesTheFilterItsOwnDefaults) {
   const fusion::AttitudeEkfParams ekf = estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf;
   const fusion::AttitudeEkfParams own;
   EXPECT_EQ(ekf.use_magnetometer, own.use_magnetometer);
-  EXPECT_DOUBLE_EQ(ekf.accel_reject_mps2, own.accel_reject_mps2);
-  EXPECT_DOUBLE_EQ(ekf.accel_gate_chi2, own.accel_gate_chi2);
-  EXPECT_DOUBLE_EQ(ekf.accel_recovery_s, own.accel_recovery_s);
-  EXPECT_DOUBLE_EQ(ekf.mag_norm_threshold, own.mag_norm_threshold);
-  EXPECT_NEAR(ekf.mag_dip_threshold_rad, own.mag_dip_threshold_rad, 1e-4);  // 10 deg
-  EXPECT_DOUBLE_EQ(ekf.mag_gate_chi2, own.mag_gate_chi2);
-  EXPECT_DOUBLE_EQ(ekf.mag_min_undisturbed_s, own.mag_min_undisturbed_s);
-  EXPECT_DOUBLE_EQ(ekf.mag_new_field_s, own.mag_new_field_s);
-  EXPECT_NEAR(ekf.rest_gyro_threshold_radps, own.rest_gyro_threshold_radps, 2e-4);  // 2 deg/s
-  EXPECT_DOUBLE_EQ(ekf.rest_accel_threshold_mps2, own.rest_accel_threshold_mps2);
-  EXPECT_DOUBLE_EQ(ekf.rest_min_time_s, own.rest_min_time_s);
+  EXPECT_DOUBLE_EQ(ekf.accel.norm_tolerance_mps2, own.accel.norm_tolerance_mps2);
+  EXPECT_DOUBLE_EQ(ekf.accel.gate_chi2, own.accel.gate_chi2);
+  EXPECT_DOUBLE_EQ(ekf.accel.max_rejection_time_s, own.accel.max_rejection_time_s);
+  EXPECT_DOUBLE_EQ(ekf.mag.norm_tolerance, own.mag.norm_tolerance);
+  EXPECT_NEAR(ekf.mag.dip_tolerance_rad, own.mag.dip_tolerance_rad, 1e-4);  // 10 deg
+  EXPECT_DOUBLE_EQ(ekf.mag.gate_chi2, own.mag.gate_chi2);
+  EXPECT_DOUBLE_EQ(ekf.mag.min_undisturbed_time_s, own.mag.min_undisturbed_time_s);
+  EXPECT_DOUBLE_EQ(ekf.mag.max_rejection_time_s, own.mag.max_rejection_time_s);
+  EXPECT_NEAR(ekf.rest.gyro_threshold_radps, own.rest.gyro_threshold_radps, 2e-4);  // 2 deg/s
+  EXPECT_DOUBLE_EQ(ekf.rest.accel_threshold_mps2, own.rest.accel_threshold_mps2);
+  EXPECT_DOUBLE_EQ(ekf.rest.min_duration_s, own.rest.min_duration_s);
 }
 
 TEST(EstimatorParams, EveryRejectionAndDetectionKeyReachesTheFilter) {
@@ -179,15 +179,15 @@ TEST(EstimatorParams, EveryRejectionAndDetectionKeyReachesTheFilter) {
   f.rest_detection.min_duration_s = 3.0;
   const fusion::AttitudeEkfParams ekf = estimator_params_from_config(c).ekf;
   EXPECT_FALSE(ekf.use_magnetometer);
-  EXPECT_DOUBLE_EQ(ekf.mag_norm_threshold, 0.09);
-  EXPECT_DOUBLE_EQ(ekf.mag_dip_threshold_rad, 20.0 * std::acos(-1.0) / 180.0);
-  EXPECT_DOUBLE_EQ(ekf.mag_min_undisturbed_s, 2.0);
-  EXPECT_DOUBLE_EQ(ekf.mag_new_field_s, 45.0);
-  EXPECT_DOUBLE_EQ(ekf.accel_reject_mps2, 1.5);
-  EXPECT_DOUBLE_EQ(ekf.accel_recovery_s, 4.0);
-  EXPECT_DOUBLE_EQ(ekf.rest_gyro_threshold_radps, std::acos(-1.0) / 180.0);
-  EXPECT_DOUBLE_EQ(ekf.rest_accel_threshold_mps2, 0.2);
-  EXPECT_DOUBLE_EQ(ekf.rest_min_time_s, 3.0);
+  EXPECT_DOUBLE_EQ(ekf.mag.norm_tolerance, 0.09);
+  EXPECT_DOUBLE_EQ(ekf.mag.dip_tolerance_rad, 20.0 * std::acos(-1.0) / 180.0);
+  EXPECT_DOUBLE_EQ(ekf.mag.min_undisturbed_time_s, 2.0);
+  EXPECT_DOUBLE_EQ(ekf.mag.max_rejection_time_s, 45.0);
+  EXPECT_DOUBLE_EQ(ekf.accel.norm_tolerance_mps2, 1.5);
+  EXPECT_DOUBLE_EQ(ekf.accel.max_rejection_time_s, 4.0);
+  EXPECT_DOUBLE_EQ(ekf.rest.gyro_threshold_radps, std::acos(-1.0) / 180.0);
+  EXPECT_DOUBLE_EQ(ekf.rest.accel_threshold_mps2, 0.2);
+  EXPECT_DOUBLE_EQ(ekf.rest.min_duration_s, 3.0);
 }
 
 TEST(EstimatorParams, SwitchedOffRejectionsFuseEverySampleAndNoRestIsDetected) {
@@ -197,12 +197,12 @@ TEST(EstimatorParams, SwitchedOffRejectionsFuseEverySampleAndNoRestIsDetected) {
   c.fusion.rest_detection.enabled = false;
   const fusion::AttitudeEkfParams ekf = estimator_params_from_config(c).ekf;
   constexpr double kInf = std::numeric_limits<double>::infinity();
-  EXPECT_EQ(ekf.mag_norm_threshold, kInf);
-  EXPECT_EQ(ekf.mag_dip_threshold_rad, kInf);
-  EXPECT_EQ(ekf.mag_gate_chi2, kInf);
-  EXPECT_EQ(ekf.accel_reject_mps2, kInf);
-  EXPECT_EQ(ekf.accel_gate_chi2, kInf);
-  EXPECT_EQ(ekf.rest_min_time_s, kInf);
+  EXPECT_EQ(ekf.mag.norm_tolerance, kInf);
+  EXPECT_EQ(ekf.mag.dip_tolerance_rad, kInf);
+  EXPECT_EQ(ekf.mag.gate_chi2, kInf);
+  EXPECT_EQ(ekf.accel.norm_tolerance_mps2, kInf);
+  EXPECT_EQ(ekf.accel.gate_chi2, kInf);
+  EXPECT_EQ(ekf.rest.min_duration_s, kInf);
 }
 
 // fault_detection.enabled false: a sensor far from the others is fused all the same (it is

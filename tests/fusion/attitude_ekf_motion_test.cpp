@@ -117,7 +117,7 @@ TEST(AttitudeEkfMotion, BiasConvergesWithAndWithoutTheLowPass) {
   // (re-centring, retro-rotation of the low-pass on bias corrections): a wrong sign or a
   // missing J diverges under this rotation (bias error above the turn-on bias).
   AttitudeEkfParams raw;
-  raw.accel_lp_tau_s = 0.0;
+  raw.accel.lp_tau_s = 0.0;
   const MotionResult with_lp = run_swaying(AttitudeEkfParams{}, 90.0);
   const MotionResult without = run_swaying(raw, 90.0);
   std::printf("bias error: low-passed %.5f rad/s, raw %.5f rad/s\n", with_lp.bias_err_final_radps,
@@ -132,8 +132,8 @@ TEST(AttitudeEkfMotion, BiasConvergesWithAndWithoutTheLowPass) {
 // low-passed "up" leans by share·δ, which the state's low-pass output shows directly.
 TEST(AttitudeEkfMotion, FirstSampleShareIsTheLowPassResponse) {
   AttitudeEkfParams p;
-  p.accel_noise_std_mps2 = 1e6;  // no correction: the low-pass sees the raw samples only
-  p.accel_motion_std_rad = 1e3;
+  p.accel.noise_sigma_mps2 = 1e6;  // no correction: the low-pass sees the raw samples only
+  p.accel.motion_sigma_rad = 1e3;
   AttitudeEkf ekf(p);
   const double delta = 1e-3;
   auto sample = [&](double t, const Vec3& accel) {
@@ -198,9 +198,9 @@ BoundedRun run_tilted_start(const AttitudeEkfParams& params, const Vec3& true_bi
 TEST(AttitudeEkfMotion, BiasStaysWithinThePhysicalBoundAndConverges) {
   AttitudeEkfParams bounded;
   AttitudeEkfParams unbounded;
-  unbounded.gyro_bias_bound_radps = 0.0;
+  unbounded.gyro.bias_bound_radps = 0.0;
   const Vec3 bias(0.03, -0.025, 0.02);
-  const double bound = bounded.gyro_bias_bound_radps;
+  const double bound = bounded.gyro.bias_bound_radps;
   const BoundedRun with = run_tilted_start(bounded, bias, deg_to_rad(20.0));
   const BoundedRun without = run_tilted_start(unbounded, bias, deg_to_rad(20.0));
   std::printf("20° tilted start: max |bias| bounded %.4f rad/s (%u refusals), unbounded %.4f; final bias error "
@@ -220,7 +220,7 @@ TEST(AttitudeEkfMotion, BoundDoesNotSlowHonestBiasLearning) {
   // the refused corrections must not learn the bias worse than the unbounded filter, also
   // for a true bias of 3.4 °/s close to the 5 °/s bound.
   AttitudeEkfParams unbounded;
-  unbounded.gyro_bias_bound_radps = 0.0;
+  unbounded.gyro.bias_bound_radps = 0.0;
   for (const Vec3& bias : {Vec3(0.03, -0.025, 0.02), Vec3(0.06, -0.02, 0.03)}) {
     const BoundedRun with = run_tilted_start(AttitudeEkfParams{}, bias, 0.0);
     const BoundedRun without = run_tilted_start(unbounded, bias, 0.0);
@@ -228,7 +228,7 @@ TEST(AttitudeEkfMotion, BoundDoesNotSlowHonestBiasLearning) {
                 "%u refusals\n",
                 bias.norm(), with.bias_err_final_radps, without.bias_err_final_radps, with.max_abs_bias_radps,
                 without.max_abs_bias_radps, with.bound_hits);
-    EXPECT_LE(with.max_abs_bias_radps, AttitudeEkfParams{}.gyro_bias_bound_radps + 1e-12);
+    EXPECT_LE(with.max_abs_bias_radps, AttitudeEkfParams{}.gyro.bias_bound_radps + 1e-12);
     EXPECT_LE(with.bias_err_final_radps, without.bias_err_final_radps);  // measured 0.0058 vs 0.0059, 0.0061 vs 0.0063
     EXPECT_LT(with.bias_err_final_radps, 0.01);
   }
@@ -242,13 +242,13 @@ TEST(AttitudeEkfMotion, MagModelNoiseFollowsFieldSteadiness) {
     board.gyro_bias_radps.setZero();
     board.field_wobble = wobble;
     AttitudeEkfParams p;
-    p.mag_norm_threshold = 0.2;  // the wobble must not count as a disturbance here
+    p.mag.norm_tolerance = 0.2;  // the wobble must not count as a disturbance here
     AttitudeEkf ekf(p);
     ekf.update(board.step(0.0));
     for (int i = 0; i < 1000; ++i) ekf.update(board.step(0.01));
-    const double model_std = ekf.state().mag_model_std_now_rad;
+    const double model_std = ekf.state().mag_model_sigma_rad;
     if (wobble == 0.0) {
-      EXPECT_LT(model_std, 2.0 * p.mag_model_min_std_rad) << "clean field";
+      EXPECT_LT(model_std, 2.0 * p.mag.model_min_sigma_rad) << "clean field";
       EXPECT_LT(rad_to_deg(attitude_error(ekf.estimate().q_world_from_board, board.q_true).heading_rad), 0.3);
     } else {
       // RMS of an 8 % sine is 5.7 %: gain 5 puts it at the 0.3 rad ceiling.
@@ -322,8 +322,8 @@ TEST(AttitudeEkfMotion, BoundedMotionModelLetsGoOfAVelocityThatIsNotSway) {
   const DriveOffRun low_pass = run_drive_off(AttitudeEkfParams{});
   const DriveOffRun bounded = run_drive_off(bounded_motion_params());
   AttitudeEkfParams never_forgets = bounded_motion_params();
-  never_forgets.bounded_motion_reset_sigma = 1e9;
-  never_forgets.accel_recovery_s = 0.0;  // the tilt recovery would rescue it later: forgetting alone
+  never_forgets.bounded.reset_sigma = 1e9;
+  never_forgets.accel.max_rejection_time_s = 0.0;  // the tilt recovery would rescue it later: forgetting alone
   const DriveOffRun held = run_drive_off(never_forgets);
   std::printf("20 s at 2 m/s^2: max tilt low-pass %.2f, bounded %.2f (%u resets), never forgetting %.2f deg; 20 s "
               "later %.3f / %.3f / %.3f deg\n",
@@ -365,7 +365,7 @@ TEST(AttitudeEkfMotion, BoundedMotionModelHoldsAStillBoardAndMeasuresZeroVelocit
   }
   std::printf("still board, after 2.5 s: max tilt %.3f deg (low-pass %.3f)\n", max_tilt_deg, max_tilt_low_pass_deg);
   EXPECT_TRUE(ekf.estimate().at_rest);
-  EXPECT_LT(ekf.state().velocity_xy_mps.norm(), 0.01);
+  EXPECT_LT(ekf.state().motion.velocity_xy_mps.norm(), 0.01);
   EXPECT_LT(max_tilt_deg, 0.1);
   EXPECT_LT(max_tilt_deg, max_tilt_low_pass_deg);
   EXPECT_LT((ekf.estimate().gyro_bias_radps - board.gyro_bias_radps).norm(), 0.002);
@@ -399,7 +399,7 @@ TEST(MotionSwitchingEkf, FollowsTheBoundedFilterThroughSwayAndGivesExactlyItsOut
   board.sway_amp_mps2 = 0.5;
   const MotionSwitchingParams switching;
   AttitudeEkfParams twin = fusion::bounded_motion_params(AttitudeEkfParams{});
-  twin.bounded_motion_reset_sigma = switching.travel_sigma;
+  twin.bounded.reset_sigma = switching.travel_sigma;
   MotionSwitchingEkf pair(AttitudeEkfParams{}, switching);
   AttitudeEkf bounded(twin);
   AttitudeEkf free_model(AttitudeEkfParams{});
@@ -497,16 +497,16 @@ TEST(MotionSwitchingEkf, FollowsTheFreeFilterOnceTheBoardTravelsAndReturnsWithou
 // from the bounded filter's state of 45 s before (the checkpoints, 30 s apart, were taken at 30
 // and 60 s) and catches up on the 4500 samples kept since, 128 a sample: the output switches to
 // it 36 samples later, and from then on it is exactly its output. A pair whose free filter runs
-// on every sample (free_replay_window_s = 0) switches at the refusal itself; while both follow
+// on every sample (travel_replay_s = 0) switches at the refusal itself; while both follow
 // their free filter the outputs differ by what the later start left (measured: 0.017° of tilt,
 // against 8.5° of tilt that the acceleration gives the free model).
 TEST(MotionSwitchingEkf, AWaitingFreeFilterCatchesUpFromTheCheckpointBeforeTheTravel) {
   MotionSwitchingParams lazy;
   lazy.travel_hold_s = 20.0;
-  ASSERT_EQ(lazy.free_replay_window_s, 30.0);
+  ASSERT_EQ(lazy.travel_replay_s, 30.0);
   ASSERT_EQ(lazy.free_catch_up_samples, 128);
   MotionSwitchingParams eager = lazy;
-  eager.free_replay_window_s = 0.0;
+  eager.travel_replay_s = 0.0;
   DriveOffBoard drive;
   drive.start_s = 75.0;
   MotionSwitchingEkf pair(AttitudeEkfParams{}, lazy);
@@ -685,7 +685,7 @@ TEST(MotionSwitchingEkf, TakingOverKeepsTheAttitudeAndBiasAndRestartsTheMotionSt
     bounded.update(s);
   }
   const std::uint32_t own_resets = bounded.state().reset_counter;
-  ASSERT_GT(bounded.state().velocity_xy_mps.norm(), 0.0);
+  ASSERT_GT(bounded.state().motion.velocity_xy_mps.norm(), 0.0);
   bounded.take_over_from(free_model);
   const AttitudeEkfState& b = bounded.state();
   const AttitudeEkfState& f = free_model.state();

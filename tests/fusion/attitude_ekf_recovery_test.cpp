@@ -1,5 +1,5 @@
 // The attitude EKF's rest detector against slow turns, and its recovery from a tilt it is
-// sure of and wrong about (AttitudeEkfParams::accel_recovery_s,
+// sure of and wrong about (AttitudeEkfParams::accel.max_rejection_time_s,
 // fusion.accel_rejection.max_rejection_time_s).
 //
 // The failure it mends, found on the simulated board in slow, large motion
@@ -87,14 +87,14 @@ SlowTurnRun run_slow_turn(const AttitudeEkfParams& params, double turn_s, double
 
 // The rest detector as it was: only the gyro rate and the accelerometer's jitter.
 AttitudeEkfParams without_drift_check(AttitudeEkfParams p) {
-  p.rest_accel_drift_mps2 = std::numeric_limits<double>::infinity();
-  p.rest_field_drift_uT = std::numeric_limits<double>::infinity();
+  p.rest.accel_drift_mps2 = std::numeric_limits<double>::infinity();
+  p.rest.field_drift_uT = std::numeric_limits<double>::infinity();
   return p;
 }
 
 TEST(AttitudeEkfRestDetection, DoesNotTakeATurnSlowerThanItsGyroThresholdForRest) {
   AttitudeEkfParams no_recovery;
-  no_recovery.accel_recovery_s = 0.0;  // the detector alone
+  no_recovery.accel.max_rejection_time_s = 0.0;  // the detector alone
   const SlowTurnRun fooled = run_slow_turn(without_drift_check(no_recovery), 90.0, 0.0);
   const SlowTurnRun steady = run_slow_turn(no_recovery, 90.0, 0.0);
   std::printf("90 s turn at 1.7 deg/s: rest detector without the drift check worst tilt %.1f deg (end %.1f); with "
@@ -111,7 +111,7 @@ TEST(AttitudeEkfRestDetection, DoesNotTakeATurnSlowerThanItsGyroThresholdForRest
 // after 60 s without, 0.069° with (one recovery).
 TEST(AttitudeEkfRecovery, RelearnsATiltThatGravityHasContradictedForTheRecoveryTime) {
   AttitudeEkfParams no_recovery;
-  no_recovery.accel_recovery_s = 0.0;
+  no_recovery.accel.max_rejection_time_s = 0.0;
   const SlowTurnRun stuck = run_slow_turn(without_drift_check(no_recovery), 20.0, 60.0, 0.2);
   const SlowTurnRun recovered = run_slow_turn(without_drift_check(AttitudeEkfParams{}), 20.0, 60.0, 0.2);
   std::printf("20 s slow turn taken for rest, then 60 s turning at 0.2 rad/s: without recovery worst %.1f, at the end %.1f deg; "
@@ -143,7 +143,7 @@ TEST(AttitudeEkfRecovery, WaitsOutAManoeuvreShorterThanTheRecoveryTime) {
   };
   int refused = 0, refused_without = 0;
   AttitudeEkfParams no_recovery;
-  no_recovery.accel_recovery_s = 0.0;
+  no_recovery.accel.max_rejection_time_s = 0.0;
   const AttitudeEstimate with = run(AttitudeEkfParams{}, &refused);
   const AttitudeEstimate without = run(no_recovery, &refused_without);
   std::printf("5 s at 5 m/s^2: %d of 500 samples refused\n", refused);

@@ -159,7 +159,7 @@ TEST(AttitudeEkf, StartedUnderAccelerationLearnsTheTrueDipAndHeading) {
   EXPECT_LT(deg(error_of(ekf, board.q_true).heading_rad), 2.0);
   EXPECT_FALSE(ekf.estimate().mag_disturbed);
   const double true_dip = std::atan2(-kFieldEnu_uT.z(), std::hypot(kFieldEnu_uT.x(), kFieldEnu_uT.y()));
-  EXPECT_NEAR(deg(ekf.state().mag_home_dip_rad), deg(true_dip), 1.0);
+  EXPECT_NEAR(deg(ekf.state().mag.home_dip_rad), deg(true_dip), 1.0);
 }
 
 TEST(AttitudeEkf, GyroBiasConvergesAtRest) {
@@ -214,7 +214,7 @@ TEST(AttitudeEkf, ChangingRateIsIntegratedAtTheMiddleOfEachStepForTheReadingsAge
   // Worst attitude error over 2 s, readings `age_s` old at their timestamps.
   auto worst_error_deg = [&](double age_s, double assumed_delay_s) {
     AttitudeEkfParams p;
-    p.gyro_delay_s = assumed_delay_s;
+    p.gyro.delay_s = assumed_delay_s;
     AttitudeEkf ekf(p);
     const Vec3 accel(0.0, 0.0, kG);
     ekf.initialise(accel, &kFieldEnu_uT);

@@ -9,7 +9,7 @@
 // loop only, data preloaded). --set overrides a parameter for experiments; the defaults in
 // fusion/attitude_ekf.hpp are what the product ships. --motion-model is fusion.motion_model's
 // choice, auto by default as in the daemon: the free filter with these parameters and its
-// bounded twin (fusion/motion_switching_ekf.hpp; --set travel_sigma=, travel_hold_s=, free_replay_window_s= for its
+// bounded twin (fusion/motion_switching_ekf.hpp; --set travel_sigma=, travel_hold_s=, travel_replay_s= for its
 // switching). The resets column counts the output's jumps;
 // under auto the travel column counts the motions the bounded twin took for travel.
 #include <algorithm>
@@ -68,7 +68,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> filters;
   AttitudeEkfParams params;
   std::string motion_model = "auto";
-  imu::fusion::MotionSwitchingParams switching_params;  // --set travel_sigma=, travel_hold_s=, free_replay_window_s=
+  imu::fusion::MotionSwitchingParams switching_params;  // --set travel_sigma=, travel_hold_s=, travel_replay_s=
   imu::tools::bench::FilterOverrides overrides;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
@@ -80,7 +80,7 @@ int main(int argc, char** argv) {
       imu::tools::bench::print_filter_params(params, switching_params);
       return 0;
     } else if (arg == "--mag-corrects-bias" && i + 1 < argc) {
-      params.mag_corrects_bias = std::atoi(argv[++i]) != 0;
+      params.mag.corrects_bias = std::atoi(argv[++i]) != 0;
     } else if (arg == "--motion-model" && i + 1 < argc) {
       motion_model = argv[++i];
       if (motion_model != "free" && motion_model != "bounded" && motion_model != "auto") return usage();
@@ -152,7 +152,7 @@ int main(int argc, char** argv) {
         mag_seen += samples[i].has_mag ? 1u : 0u;
         mag_used += (samples[i].has_mag && st.mag_used) ? 1u : 0u;
         accel_rejected += st.accel_rejected ? 1u : 0u;
-        at_rest += st.at_rest ? 1u : 0u;
+        at_rest += st.rest.at_rest ? 1u : 0u;
       }
       const double c1 = thread_cpu_s();
       const double n_samples = static_cast<double>(std::max<std::size_t>(samples.size(), 1));

@@ -17,84 +17,84 @@
 
 namespace imu::tools::bench {
 
+using Ekf = fusion::AttitudeEkfParams;
 struct NamedEkfNumber {
   const char* name;
-  double fusion::AttitudeEkfParams::*member;
+  double& (*member)(Ekf&);  // the parameter in a set of parameters
 };
 struct NamedEkfSwitch {  // --set NAME=0|1 (any non-zero value is true)
   const char* name;
-  bool fusion::AttitudeEkfParams::*member;
+  bool& (*member)(Ekf&);
 };
 struct NamedSwitchingNumber {
   const char* name;
   double fusion::MotionSwitchingParams::*member;
 };
 
-using Ekf = fusion::AttitudeEkfParams;
 inline constexpr NamedEkfNumber kEkfNumbers[] = {
-    {"declination_rad", &Ekf::declination_rad},
-    {"gravity_mps2", &Ekf::gravity_mps2},
-    {"gyro_noise_std_radps", &Ekf::gyro_noise_std_radps},
-    {"gyro_bias_random_walk_radps_rts", &Ekf::gyro_bias_random_walk_radps_rts},
-    {"gyro_rotation_noise_rad_rtrad", &Ekf::gyro_rotation_noise_rad_rtrad},
-    {"gyro_delay_s", &Ekf::gyro_delay_s},
-    {"init_bias_std_radps", &Ekf::init_bias_std_radps},
-    {"max_bias_radps", &Ekf::max_bias_radps},
-    {"gyro_bias_bound_radps", &Ekf::gyro_bias_bound_radps},
-    {"max_gap_s", &Ekf::max_gap_s},
-    {"accel_noise_std_mps2", &Ekf::accel_noise_std_mps2},
-    {"accel_lp_tau_s", &Ekf::accel_lp_tau_s},
-    {"accel_motion_std_rad", &Ekf::accel_motion_std_rad},
-    {"accel_rate_std_rad_per_radps", &Ekf::accel_rate_std_rad_per_radps},
-    {"accel_lin_corr_s", &Ekf::accel_lin_corr_s},
-    {"accel_lin_floor_mps2", &Ekf::accel_lin_floor_mps2},
-    {"accel_start_std_rad", &Ekf::accel_start_std_rad},
-    {"accel_reject_mps2", &Ekf::accel_reject_mps2},
-    {"accel_gate_chi2", &Ekf::accel_gate_chi2},
-    {"accel_recovery_s", &Ekf::accel_recovery_s},
-    {"bounded_velocity_std_mps", &Ekf::bounded_velocity_std_mps},
-    {"bounded_velocity_corr_s", &Ekf::bounded_velocity_corr_s},
-    {"bounded_motion_reset_sigma", &Ekf::bounded_motion_reset_sigma},
-    {"bounded_position_std_m", &Ekf::bounded_position_std_m},
-    {"rest_velocity_std_mps", &Ekf::rest_velocity_std_mps},
-    {"mag_noise_std_uT", &Ekf::mag_noise_std_uT},
-    {"mag_model_std_rad", &Ekf::mag_model_std_rad},
-    {"mag_model_min_std_rad", &Ekf::mag_model_min_std_rad},
-    {"mag_model_gain", &Ekf::mag_model_gain},
-    {"mag_steady_tau_s", &Ekf::mag_steady_tau_s},
-    {"mag_timing_s", &Ekf::mag_timing_s},
-    {"mag_delay_s", &Ekf::mag_delay_s},
-    {"mag_norm_threshold", &Ekf::mag_norm_threshold},
-    {"mag_dip_threshold_rad", &Ekf::mag_dip_threshold_rad},
-    {"mag_current_tau_s", &Ekf::mag_current_tau_s},
-    {"mag_ref_tau_s", &Ekf::mag_ref_tau_s},
-    {"mag_min_undisturbed_s", &Ekf::mag_min_undisturbed_s},
-    {"mag_new_field_s", &Ekf::mag_new_field_s},
-    {"mag_gate_chi2", &Ekf::mag_gate_chi2},
-    {"mag_reacquire_s", &Ekf::mag_reacquire_s},
-    {"mag_reacquire_std_rad", &Ekf::mag_reacquire_std_rad},
-    {"rest_gyro_threshold_radps", &Ekf::rest_gyro_threshold_radps},
-    {"rest_accel_threshold_mps2", &Ekf::rest_accel_threshold_mps2},
-    {"rest_accel_drift_mps2", &Ekf::rest_accel_drift_mps2},
-    {"rest_field_drift_uT", &Ekf::rest_field_drift_uT},
-    {"rest_filter_tau_s", &Ekf::rest_filter_tau_s},
-    {"rest_min_time_s", &Ekf::rest_min_time_s},
-    {"rest_bias_noise_factor", &Ekf::rest_bias_noise_factor},
-    {"init_tilt_std_rad", &Ekf::init_tilt_std_rad},
-    {"init_tilt_std_per_radps", &Ekf::init_tilt_std_per_radps},
-    {"init_tilt_max_std_rad", &Ekf::init_tilt_max_std_rad},
-    {"init_heading_std_rad", &Ekf::init_heading_std_rad},
+    {"declination_rad", [](Ekf& e) -> double& { return e.declination_rad; }},
+    {"gravity_mps2", [](Ekf& e) -> double& { return e.gravity_mps2; }},
+    {"gyro.noise_sigma_radps", [](Ekf& e) -> double& { return e.gyro.noise_sigma_radps; }},
+    {"gyro.bias_random_walk_radps_rts", [](Ekf& e) -> double& { return e.gyro.bias_random_walk_radps_rts; }},
+    {"gyro.rotation_noise_rad_rtrad", [](Ekf& e) -> double& { return e.gyro.rotation_noise_rad_rtrad; }},
+    {"gyro.delay_s", [](Ekf& e) -> double& { return e.gyro.delay_s; }},
+    {"gyro.bias_initial_sigma_radps", [](Ekf& e) -> double& { return e.gyro.bias_initial_sigma_radps; }},
+    {"gyro.max_bias_radps", [](Ekf& e) -> double& { return e.gyro.max_bias_radps; }},
+    {"gyro.bias_bound_radps", [](Ekf& e) -> double& { return e.gyro.bias_bound_radps; }},
+    {"max_gap_s", [](Ekf& e) -> double& { return e.max_gap_s; }},
+    {"accel.noise_sigma_mps2", [](Ekf& e) -> double& { return e.accel.noise_sigma_mps2; }},
+    {"accel.lp_tau_s", [](Ekf& e) -> double& { return e.accel.lp_tau_s; }},
+    {"accel.motion_sigma_rad", [](Ekf& e) -> double& { return e.accel.motion_sigma_rad; }},
+    {"accel.rate_sigma_rad_per_radps", [](Ekf& e) -> double& { return e.accel.rate_sigma_rad_per_radps; }},
+    {"accel.lin_corr_s", [](Ekf& e) -> double& { return e.accel.lin_corr_s; }},
+    {"accel.lin_floor_mps2", [](Ekf& e) -> double& { return e.accel.lin_floor_mps2; }},
+    {"accel.start_sigma_rad", [](Ekf& e) -> double& { return e.accel.start_sigma_rad; }},
+    {"accel.norm_tolerance_mps2", [](Ekf& e) -> double& { return e.accel.norm_tolerance_mps2; }},
+    {"accel.gate_chi2", [](Ekf& e) -> double& { return e.accel.gate_chi2; }},
+    {"accel.max_rejection_time_s", [](Ekf& e) -> double& { return e.accel.max_rejection_time_s; }},
+    {"bounded.velocity_sigma_mps", [](Ekf& e) -> double& { return e.bounded.velocity_sigma_mps; }},
+    {"bounded.velocity_corr_s", [](Ekf& e) -> double& { return e.bounded.velocity_corr_s; }},
+    {"bounded.reset_sigma", [](Ekf& e) -> double& { return e.bounded.reset_sigma; }},
+    {"bounded.position_sigma_m", [](Ekf& e) -> double& { return e.bounded.position_sigma_m; }},
+    {"bounded.rest_velocity_sigma_mps", [](Ekf& e) -> double& { return e.bounded.rest_velocity_sigma_mps; }},
+    {"mag.noise_sigma_uT", [](Ekf& e) -> double& { return e.mag.noise_sigma_uT; }},
+    {"mag.model_max_sigma_rad", [](Ekf& e) -> double& { return e.mag.model_max_sigma_rad; }},
+    {"mag.model_min_sigma_rad", [](Ekf& e) -> double& { return e.mag.model_min_sigma_rad; }},
+    {"mag.model_gain", [](Ekf& e) -> double& { return e.mag.model_gain; }},
+    {"mag.steady_tau_s", [](Ekf& e) -> double& { return e.mag.steady_tau_s; }},
+    {"mag.timing_s", [](Ekf& e) -> double& { return e.mag.timing_s; }},
+    {"mag.delay_s", [](Ekf& e) -> double& { return e.mag.delay_s; }},
+    {"mag.norm_tolerance", [](Ekf& e) -> double& { return e.mag.norm_tolerance; }},
+    {"mag.dip_tolerance_rad", [](Ekf& e) -> double& { return e.mag.dip_tolerance_rad; }},
+    {"mag.current_tau_s", [](Ekf& e) -> double& { return e.mag.current_tau_s; }},
+    {"mag.reference_tau_s", [](Ekf& e) -> double& { return e.mag.reference_tau_s; }},
+    {"mag.min_undisturbed_time_s", [](Ekf& e) -> double& { return e.mag.min_undisturbed_time_s; }},
+    {"mag.max_rejection_time_s", [](Ekf& e) -> double& { return e.mag.max_rejection_time_s; }},
+    {"mag.gate_chi2", [](Ekf& e) -> double& { return e.mag.gate_chi2; }},
+    {"mag.reacquire_s", [](Ekf& e) -> double& { return e.mag.reacquire_s; }},
+    {"mag.reacquire_sigma_rad", [](Ekf& e) -> double& { return e.mag.reacquire_sigma_rad; }},
+    {"rest.gyro_threshold_radps", [](Ekf& e) -> double& { return e.rest.gyro_threshold_radps; }},
+    {"rest.accel_threshold_mps2", [](Ekf& e) -> double& { return e.rest.accel_threshold_mps2; }},
+    {"rest.accel_drift_mps2", [](Ekf& e) -> double& { return e.rest.accel_drift_mps2; }},
+    {"rest.field_drift_uT", [](Ekf& e) -> double& { return e.rest.field_drift_uT; }},
+    {"rest.filter_tau_s", [](Ekf& e) -> double& { return e.rest.filter_tau_s; }},
+    {"rest.min_duration_s", [](Ekf& e) -> double& { return e.rest.min_duration_s; }},
+    {"rest.bias_noise_factor", [](Ekf& e) -> double& { return e.rest.bias_noise_factor; }},
+    {"init.tilt_sigma_rad", [](Ekf& e) -> double& { return e.init.tilt_sigma_rad; }},
+    {"init.tilt_sigma_per_radps", [](Ekf& e) -> double& { return e.init.tilt_sigma_per_radps; }},
+    {"init.tilt_max_sigma_rad", [](Ekf& e) -> double& { return e.init.tilt_max_sigma_rad; }},
+    {"init.heading_sigma_rad", [](Ekf& e) -> double& { return e.init.heading_sigma_rad; }},
 };
 inline constexpr NamedEkfSwitch kEkfSwitches[] = {
-    {"bounded_motion", &Ekf::bounded_motion},
-    {"use_magnetometer", &Ekf::use_magnetometer},
-    {"mag_skip_repeated", &Ekf::mag_skip_repeated},
-    {"mag_corrects_bias", &Ekf::mag_corrects_bias},
+    {"bounded.enabled", [](Ekf& e) -> bool& { return e.bounded.enabled; }},
+    {"use_magnetometer", [](Ekf& e) -> bool& { return e.use_magnetometer; }},
+    {"mag.skip_repeated", [](Ekf& e) -> bool& { return e.mag.skip_repeated; }},
+    {"mag.corrects_bias", [](Ekf& e) -> bool& { return e.mag.corrects_bias; }},
 };
 inline constexpr NamedSwitchingNumber kSwitchingNumbers[] = {
     {"travel_sigma", &fusion::MotionSwitchingParams::travel_sigma},
     {"travel_hold_s", &fusion::MotionSwitchingParams::travel_hold_s},
-    {"free_replay_window_s", &fusion::MotionSwitchingParams::free_replay_window_s},
+    {"travel_replay_s", &fusion::MotionSwitchingParams::travel_replay_s},
 };
 
 // NAME=NUMBER split into its name and its value; false for a missing '=' or a value that is not
@@ -127,21 +127,22 @@ class FilterOverrides {
   }
 
   void apply(fusion::AttitudeEkfParams& ekf, fusion::MotionSwitchingParams& switching) const {
-    for (const auto& [member, value] : numbers_) ekf.*member = value;
-    for (const auto& [member, value] : switches_) ekf.*member = value;
+    for (const auto& [member, value] : numbers_) member(ekf) = value;
+    for (const auto& [member, value] : switches_) member(ekf) = value;
     for (const auto& [member, value] : switching_) switching.*member = value;
   }
 
  private:
-  std::vector<std::pair<double fusion::AttitudeEkfParams::*, double>> numbers_;
-  std::vector<std::pair<bool fusion::AttitudeEkfParams::*, bool>> switches_;
+  std::vector<std::pair<double& (*)(Ekf&), double>> numbers_;
+  std::vector<std::pair<bool& (*)(Ekf&), bool>> switches_;
   std::vector<std::pair<double fusion::MotionSwitchingParams::*, double>> switching_;
 };
 
 // Every name --set takes, with its value in `ekf` and `switching` (NAME=VALUE, one a line).
 inline void print_filter_params(const fusion::AttitudeEkfParams& ekf, const fusion::MotionSwitchingParams& switching) {
-  for (const auto& p : kEkfNumbers) std::printf("%s=%g\n", p.name, ekf.*p.member);
-  for (const auto& p : kEkfSwitches) std::printf("%s=%d\n", p.name, ekf.*p.member ? 1 : 0);
+  Ekf copy = ekf;
+  for (const auto& p : kEkfNumbers) std::printf("%s=%g\n", p.name, p.member(copy));
+  for (const auto& p : kEkfSwitches) std::printf("%s=%d\n", p.name, p.member(copy) ? 1 : 0);
   for (const auto& p : kSwitchingNumbers) std::printf("%s=%g\n", p.name, switching.*p.member);
 }
 

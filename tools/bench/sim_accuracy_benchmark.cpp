@@ -11,7 +11,7 @@
 // and large as a vehicle's motion; --duration 120 to see it).
 // --motion-model replaces the config's fusion.motion_model (default: the config's, auto).
 // --set overrides an EKF parameter (with motion model auto: of the free filter, from which the
-// bounded twin's are derived) or auto's travel_sigma, travel_hold_s or free_replay_window_s, by the names of
+// bounded twin's are derived) or auto's travel_sigma, travel_hold_s or travel_replay_s, by the names of
 // tools/bench/filter_overrides.hpp (accuracy_benchmark --list-params), or an array one as
 // array.NAME (experiments; the defaults are what ships). --quick prints only the per-seed totals of 1 and 4 sensors for the listed
 // motions; --bias changes the turn-on gyro bias of --quick and --diagnose (default 2.5 dps). --diagnose

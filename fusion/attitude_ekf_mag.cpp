@@ -1,0 +1,131 @@
+// Heading update of the attitude filter: the magnetometer as a heading pseudo-measurement
+// whose gain is restricted to heading and bias, against the reference that
+// fusion/mag_disturbance_detector.hpp keeps, with an adaptive model std, a gate and
+// re-acquisition. docs/design/attitude-filter.md derives the model.
+#include <algorithm>
+#include <cmath>
+
+#include "fusion/attitude_ekf.hpp"
+#include "fusion/attitude_ekf_math.hpp"
+#include "fusion/fast_math.hpp"
+#include "fusion/rotation.hpp"
+
+namespace imu::fusion {
+
+bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
+  AttitudeEkfState& s = state_;
+  s.mag_used = false;
+  if (!finite3(field_uT) || !s.initialised || s.lost) return false;
+  if (params_.mag.skip_repeated && field_uT == s.mag_last_field_uT) return false;
+  s.mag_last_field_uT = field_uT;
+  const double dt = s.dt_since_mag_s;
+  s.dt_since_mag_s = 0.0;
+  rest_detector::update_field(params_.rest, s.rest, field_uT, dt);
+  const double var =
+      field_noise_var_uT2 > 0.0 ? field_noise_var_uT2 : params_.mag.noise_sigma_uT * params_.mag.noise_sigma_uT;
+  // The field was measured mag.delay_s ago: express it with the attitude of that instant.
+  const Vec3 m_w = params_.mag.delay_s != 0.0
+                       ? Vec3((s.q_enu_from_board * quat_exp(-params_.mag.delay_s * s.rate_radps)) * field_uT)
+                       : Vec3(s.q_enu_from_board * field_uT);
+  const double norm = m_w.norm();
+  const double h = std::sqrt(m_w.x() * m_w.x() + m_w.y() * m_w.y());  // µT: no overflow to guard against
+  if (norm < 1.0) return false;  // no field worth the name (a dead sensor reads zeros)
+  if (!s.heading_initialised) {
+    initialise_heading(m_w);
+    ++s.reset_counter;  // the heading snaps to the field: the output jumps
+    return false;
+  }
+  const double dip = atan2_nonnegative_x(-m_w.z(), h);
+  const bool clean = mag_disturbance::update(params_.mag, s.mag, m_w, norm, dip, dt, params_.declination_rad);
+  update_mag_model_sigma(norm, dip, var, dt);
+  if (!clean) return false;
+  if (!fuse_heading(m_w, h, var, dt)) return false;
+  mag_disturbance::learn(params_.mag, s.mag, norm, dip, dt, std::sqrt(std::max(0.0, mean_tilt_var())));
+  s.mag_used = true;
+  return true;
+}
+
+void AttitudeEkf::update_mag_model_sigma(double norm, double dip, double var, double dt) {
+  // A distortion that bends the heading by ε also moves the relative norm and the dip by ~ε.
+  AttitudeEkfState& s = state_;
+  const double dn = (norm - s.mag.ref_norm_uT) / std::max(s.mag.ref_norm_uT, 1.0);
+  const double dd = wrap_pi(dip - s.mag.ref_dip_rad);
+  const double dev2 = dn * dn + dd * dd;
+  if (!s.mag_dev_valid) {
+    s.mag_dev_ms = dev2;
+    s.mag_dev_valid = true;
+  }
+  const double a_dev = dt / (params_.mag.steady_tau_s + dt);
+  s.mag_dev_ms += a_dev * (dev2 - s.mag_dev_ms);
+  // Sensor noise alone: var/|m|² in the relative norm and about the same in the dip.
+  const double excess = std::max(0.0, s.mag_dev_ms - 2.0 * var / (norm * norm));
+  s.mag_model_sigma_rad = std::clamp(params_.mag.model_gain * std::sqrt(excess), params_.mag.model_min_sigma_rad,
+                                     std::max(params_.mag.model_max_sigma_rad, params_.mag.model_min_sigma_rad));
+}
+
+bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt) {
+  AttitudeEkfState& s = state_;
+  // field_heading(m_w) − reference, as the heading of the field turned back by the reference.
+  const double innov = atan2_near_zero(m_w.x() * s.mag.ref_heading_cos - m_w.y() * s.mag.ref_heading_sin,
+                                       m_w.y() * s.mag.ref_heading_cos + m_w.x() * s.mag.ref_heading_sin);
+  const double h_safe = std::max(h, 1.0);
+  const double timing_std = params_.mag.timing_s * s.rate_norm_radps;
+  const double model_std = s.mag_model_sigma_rad;
+  double r = var / (h_safe * h_safe) + model_std * model_std + timing_std * timing_std;
+  // Tilt errors leak into the horizontal projection by tan(dip): their variance is added.
+  const Eigen::Vector2d coupling = heading_tilt_coupling(m_w);
+  const EkfVec p = s.P.col(2);  // P·Hᵀ, H = [0, 0, 1, 0…]
+  r += coupling.squaredNorm() * mean_tilt_var();  // tan²(dip), capped
+  const double S = p[2] + r;
+  if (innov * innov > params_.mag.gate_chi2 * S) {
+    s.mag_gated_s += dt;
+    if (s.mag_gated_s > params_.mag.reacquire_s) {
+      // A clean field (right norm and dip) refused for this long: the heading is what is
+      // wrong. Re-acquire it from the field against the current reference; a counted jump.
+      const double delta = innov;
+      s.q_enu_from_board = (quat_about_z(delta) * s.q_enu_from_board).normalized();
+      set_snapped_heading_covariance(quat_about_z(delta) * m_w,
+                                     params_.mag.reacquire_sigma_rad * params_.mag.reacquire_sigma_rad);
+      s.mag_gated_s = 0.0;
+      ++s.reset_counter;
+    }
+    return false;
+  }
+  s.mag_gated_s = 0.0;
+  apply_heading_update(p, S, innov);
+  return true;
+}
+
+void AttitudeEkf::apply_heading_update(const EkfVec& p, double S, double innov) {
+  AttitudeEkfState& s = state_;
+  // Gain restricted to heading and bias (Schmidt-style); the Joseph form keeps P right for
+  // the suboptimal gain: P' = P - k p^T - p k^T + S k k^T, p = P·H^T.
+  EkfVec k = p * (1.0 / S);
+  k[0] = 0.0;
+  k[1] = 0.0;
+  k[6] = 0.0;
+  k[7] = 0.0;
+  k[8] = 0.0;
+  k[9] = 0.0;
+  if (!params_.mag.corrects_bias) k.segment<3>(3).setZero();
+  if (k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0) {
+    // The Joseph form below is exact for any gain: bounding the bias rows needs nothing else.
+    k.segment<3>(3) = k.segment<3>(3).cwiseProduct(bias_gain_scale(k.segment<3>(3) * innov));
+  }
+  // k is zero outside heading (2) and bias (3..5), and outside heading alone without a bias
+  // gain: only the rows (and mirrored columns) of the non-zero entries change. Each entry is
+  // written in a form symmetric in (i, j), so P stays exactly symmetric.
+  const bool bias_gain = k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0;
+  const int last_row = bias_gain ? 5 : 2;
+  const int states = motion_model_.used_states();
+  for (int i = 2; i <= last_row; ++i) {
+    for (int j = 0; j < states; ++j) {
+      if (j >= 2 && j < i) continue;  // done as row j
+      s.P(i, j) -= k[i] * p[j] + p[i] * k[j] - S * (k[i] * k[j]);
+      s.P(j, i) = s.P(i, j);
+    }
+  }
+  apply_correction(k * innov);
+}
+
+}  // namespace imu::fusion

@@ -1,0 +1,44 @@
+// Small helpers shared by the attitude filter's source files (fusion/attitude_ekf*.cpp and
+// its detectors). Not part of the filter's interface.
+#pragma once
+
+#include <cmath>
+
+#include "fusion/rotation.hpp"  // kPi
+#include "fusion/types.hpp"
+
+namespace imu::fusion {
+
+inline double wrap_pi(double a) {
+  if (a > kPi || a <= -kPi) a = std::remainder(a, 2.0 * kPi);
+  return a;
+}
+
+inline bool finite3(const Vec3& v) { return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z()); }
+
+// Rotation by `angle` about the world z axis.
+inline Quat quat_about_z(double angle_rad) {
+  return Quat(std::cos(0.5 * angle_rad), 0.0, 0.0, std::sin(0.5 * angle_rad));
+}
+
+// P −= U·Vᵀ for a product that is symmetric in exact arithmetic (U = P·Hᵀ·S⁻¹, V = P·Hᵀ):
+// only the upper triangle is computed and mirrored into the lower, so P stays exactly
+// symmetric. Only the first `states` rows and columns (the states beyond them are unused:
+// zero rows of P, so zero rows of U and V). Each entry's sum is taken in the order n = 0..N-1.
+template <int States, int N>
+void subtract_symmetric(Eigen::Matrix<double, States, States>& P, const Eigen::Matrix<double, States, N>& U,
+                        const Eigen::Matrix<double, States, N>& V, int states) {
+  for (int j = 0; j < states; ++j) {
+    double* column = &P(0, j);
+    double v[N];
+    for (int n = 0; n < N; ++n) v[n] = V(j, n);
+    for (int i = 0; i <= j; ++i) {
+      double d = U(i, 0) * v[0];
+      for (int n = 1; n < N; ++n) d += U(i, n) * v[n];
+      column[i] -= d;
+    }
+    for (int i = 0; i < j; ++i) P(j, i) = column[i];
+  }
+}
+
+}  // namespace imu::fusion

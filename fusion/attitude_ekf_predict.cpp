@@ -1,0 +1,78 @@
+// Gyro propagation of the attitude filter: the nominal attitude and the error covariance.
+#include <algorithm>
+#include <cmath>
+
+#include "fusion/attitude_ekf.hpp"
+#include "fusion/attitude_ekf_math.hpp"
+#include "fusion/fast_math.hpp"
+#include "fusion/rotation.hpp"
+
+namespace imu::fusion {
+
+bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise_var_radps2) {
+  AttitudeEkfState& s = state_;
+  if (!(dt_s > 0.0) || !std::isfinite(dt_s) || !finite3(gyro_radps)) return false;
+  const double var = gyro_noise_var_radps2 > 0.0 ? gyro_noise_var_radps2
+                                                 : params_.gyro.noise_sigma_radps * params_.gyro.noise_sigma_radps;
+  s.dt_since_accel_s += dt_s;
+  s.dt_since_mag_s += dt_s;
+  if (dt_s > params_.max_gap_s && s.initialised) {
+    s.lost = true;
+    s.last_gyro_valid = false;
+    rest_detector::interrupt(s.rest);
+    return false;
+  }
+  const bool tracking = s.initialised && !s.lost;
+  set_rate(gyro_radps - s.gyro_bias_radps);  // untracked: for initialise(), is the board turning?
+  if (tracking) {
+    Vec3 interval_rate = s.rate_radps;
+    if (params_.gyro.delay_s >= 0.0 && s.last_gyro_valid) {
+      // The reading is the rate gyro.delay_s before its timestamp; the step needs the rate at
+      // the middle of (t − dt, t]: along the line through the last two readings (extrapolated
+      // by at most one step, for a delay far beyond the sample period).
+      const double f = std::clamp((params_.gyro.delay_s - 0.5 * dt_s) / dt_s, -0.5, 1.0);
+      interval_rate += f * (gyro_radps - s.last_gyro_radps);
+    }
+    s.last_gyro_radps = gyro_radps;
+    s.last_gyro_valid = true;
+    const Vec3 dtheta = interval_rate * dt_s;
+    s.q_enu_from_board = renormalized(s.q_enu_from_board * quat_exp(dtheta));
+    const Mat3 M = s.q_enu_from_board.toRotationMatrix() * dt_s;
+    if (params_.accel.lp_tau_s > 0.0) s.acc_G += M;
+    propagate_covariance(M, dt_s, var);
+  } else {
+    s.last_gyro_valid = false;
+  }
+  const double bias_std = std::sqrt(std::max(0.0, s.P.block<3, 3>(3, 3).diagonal().maxCoeff()));
+  if (rest_detector::update_gyro(params_.rest, s.rest, gyro_radps, dt_s, s.gyro_bias_radps, bias_std) &&
+      s.initialised) {
+    update_rest_bias(gyro_radps, var);
+  }
+  return tracking;
+}
+
+void AttitudeEkf::propagate_covariance(const Mat3& M, double dt_s, double var) {
+  // Error dynamics in the world frame: dtheta' = dtheta − M·dbias (M = R·dt) and, in the free
+  // model, lin_dir' = φ·lin_dir: P' = Φ·P·Φᵀ + Q. Φ changes rows and columns 0-2 only (and
+  // scales 6-7 by φ). With P = [A B; Bᵀ C]: A' = A − M·Bᵀ − B·Mᵀ + M·C·Mᵀ + Qa, B' = B − M·C,
+  // C' = C + Qb. Columns 0-2 of P·Φᵀ first, then Φ from the left on their attitude rows;
+  // mirrored into rows 0-2.
+  AttitudeEkfState& s = state_;
+  motion_model_.update_transition(dt_s, s.motion);
+  Eigen::Matrix<double, kEkfStates, 3> X = s.P.leftCols<3>();  // columns 0-2 of P·Φᵀ
+  X.noalias() -= s.P.middleCols<3>(3) * M.transpose();
+  Mat3 A = X.topRows<3>();
+  A.noalias() -= M * X.middleRows<3>(3);
+  const double k_rot = params_.gyro.rotation_noise_rad_rtrad;
+  const double q_att = var * dt_s * dt_s + k_rot * k_rot * s.rate_norm_radps * dt_s;
+  A.diagonal().array() += q_att;
+  X.topRows<3>() = 0.5 * (A + A.transpose());
+  motion_model_.decay_attitude_columns(X, s.motion);
+  s.P.leftCols<3>() = X;
+  s.P.topRows<3>() = X.transpose();
+  const double q_bias = params_.gyro.bias_random_walk_radps_rts * params_.gyro.bias_random_walk_radps_rts * dt_s;
+  s.P.block<3, 3>(3, 3).diagonal().array() += q_bias;
+  motion_model_.decay(s.P, s.motion);
+}
+
+}  // namespace imu::fusion

@@ -1,0 +1,77 @@
+// The attitude filter's error-state layout, and what its states 6-9 mean under each motion
+// model (docs/design/attitude-filter.md):
+//   0-2  attitude error, world-frame rotation vector (rad)
+//   3-5  gyro bias error, board axes (rad/s)
+//   free model:    6-7 horizontal linear acceleration / g left in the low-passed
+//                  accelerometer direction (first-order Gauss–Markov); 8-9 unused
+//   bounded model: 6-7 horizontal world velocity (m/s); 8-9 horizontal world position (m)
+// MotionStateModel is the one place that knows which: the filter asks it to start, correct,
+// propagate and hand over those states.
+#pragma once
+
+#include <cstdint>
+
+#include "fusion/types.hpp"
+
+namespace imu::fusion {
+
+inline constexpr int kEkfStates = 10;
+using EkfMat = Eigen::Matrix<double, kEkfStates, kEkfStates>;
+using EkfVec = Eigen::Matrix<double, kEkfStates, 1>;
+
+// Nominal values of states 6-9.
+struct MotionStates {
+  // Free model: horizontal world-frame linear acceleration / g in the low-passed direction.
+  Eigen::Vector2d lin_dir = Eigen::Vector2d::Zero();
+  // Bounded model: horizontal world velocity and position (from where the model last started).
+  Eigen::Vector2d velocity_xy_mps = Eigen::Vector2d::Zero();
+  Eigen::Vector2d position_xy_m = Eigen::Vector2d::Zero();
+  std::uint32_t motion_resets = 0;  // motions the bounded model refused as not sway
+  // Gauss–Markov transition exp(−dt/lin_corr_s) for the last dt (recomputed when dt changes).
+  double lin_phi_dt_s = 0.0;
+  double lin_phi = 1.0;
+};
+
+class MotionStateModel {
+ public:
+  // bounded: the bounded-motion model with these priors (position_sigma_m 0: velocity only);
+  // otherwise the free model's linear-acceleration state with this floor and correlation time.
+  MotionStateModel(bool bounded, double velocity_sigma_mps, double position_sigma_m, double lin_floor_mps2,
+                   double lin_corr_s, double gravity_mps2)
+      : bounded_(bounded),
+        velocity_sigma_mps_(velocity_sigma_mps),
+        position_sigma_m_(position_sigma_m),
+        lin_floor_mps2_(lin_floor_mps2),
+        lin_corr_s_(lin_corr_s),
+        gravity_mps2_(gravity_mps2) {}
+
+  bool bounded() const { return bounded_; }
+  // The position (states 8, 9) is tracked only in the bounded model with a position bound.
+  bool tracks_position() const { return bounded_ && position_sigma_m_ > 0.0; }
+  // States in use: the position's rows of P stay zero when it is not tracked, and the updates
+  // skip them.
+  int used_states() const { return tracks_position() ? kEkfStates : kEkfStates - 2; }
+
+  // States 6-9 back to zero with their prior covariance, uncorrelated with the rest (at
+  // initialisation, after a motion that is not sway, when taking over another model's state).
+  void restart(EkfMat& P, MotionStates& m) const;
+  // Adds the correction dx's states 6-9.
+  void correct(const EkfVec& dx, MotionStates& m) const;
+  // Propagation over dt_s, in three steps the covariance propagation interleaves: the
+  // transition φ for dt_s; its decay of columns 0-2 of P·Φᵀ (rows 6-7 of X); its decay of
+  // the rest of rows and columns 6-7 and the process noise. The bounded model does nothing
+  // here: its prior acts in its accelerometer update.
+  void update_transition(double dt_s, MotionStates& m) const;
+  void decay_attitude_columns(Eigen::Matrix<double, kEkfStates, 3>& X, const MotionStates& m) const;
+  void decay(EkfMat& P, MotionStates& m) const;
+
+ private:
+  bool bounded_;
+  double velocity_sigma_mps_;
+  double position_sigma_m_;
+  double lin_floor_mps2_;
+  double lin_corr_s_;
+  double gravity_mps2_;
+};
+
+}  // namespace imu::fusion
