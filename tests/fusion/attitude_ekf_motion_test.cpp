@@ -616,65 +616,6 @@ TEST(MotionSwitchingEkf, ASmallReplayRingStillSwitchesAndAResetWhileCatchingUpSt
 
 // take_over_from: a bounded filter continuing from a free one has its attitude, bias and
 // covariance of them, a velocity and position that start afresh, and its own counters.
-// Every field of two estimates, exactly.
-void expect_same_estimate(const AttitudeEstimate& a, const AttitudeEstimate& b, int i) {
-  EXPECT_EQ(a.q_world_from_board.coeffs(), b.q_world_from_board.coeffs()) << i;
-  EXPECT_EQ(a.angular_velocity_radps, b.angular_velocity_radps) << i;
-  EXPECT_EQ(a.attitude_covariance_rad2, b.attitude_covariance_rad2) << i;
-  EXPECT_EQ(a.gyro_bias_radps, b.gyro_bias_radps) << i;
-  EXPECT_EQ(a.gyro_bias_std_radps, b.gyro_bias_std_radps) << i;
-  EXPECT_EQ(a.initialised, b.initialised) << i;
-  EXPECT_EQ(a.at_rest, b.at_rest) << i;
-  EXPECT_EQ(a.mag_disturbed, b.mag_disturbed) << i;
-  EXPECT_EQ(a.mag_unused, b.mag_unused) << i;
-  EXPECT_EQ(a.accel_rejected, b.accel_rejected) << i;
-  EXPECT_EQ(a.bias_bounded, b.bias_bounded) << i;
-  EXPECT_EQ(a.bias_bound_hits, b.bias_bound_hits) << i;
-  EXPECT_EQ(a.reset_counter, b.reset_counter) << i;
-  EXPECT_EQ(a.motion_resets, b.motion_resets) << i;
-  EXPECT_EQ(a.motion_bounded, b.motion_bounded) << i;
-  EXPECT_EQ(a.motion_switches, b.motion_switches) << i;
-  EXPECT_EQ(a.accel_recoveries, b.accel_recoveries) << i;
-}
-
-// An estimate full of other values, as one kept from another filter or an earlier cycle.
-AttitudeEstimate stale_estimate() {
-  AttitudeEstimate e;
-  e.q_world_from_board = Quat(0.5, 0.5, 0.5, 0.5);
-  e.angular_velocity_radps = e.gyro_bias_radps = e.gyro_bias_std_radps = Vec3(9.0, -9.0, 9.0);
-  e.attitude_covariance_rad2 = 7.0 * Mat3::Ones();
-  e.initialised = false;
-  e.at_rest = e.mag_disturbed = e.accel_rejected = e.bias_bounded = e.motion_bounded = true;
-  e.mag_unused = false;
-  e.bias_bound_hits = e.reset_counter = e.motion_resets = e.motion_switches = e.accel_recoveries = 77u;
-  return e;
-}
-
-TEST(MotionSwitchingEkf, AnEstimateWrittenIntoAStaleOneIsTheReturnedOne) {
-  // BoardEstimator keeps its estimate and has the filter write into it (estimate(out)): every
-  // field is written, for a lone filter and for the pair, following either of its filters.
-  MotionSwitchingParams switching;
-  switching.travel_hold_s = 20.0;
-  DriveOffBoard drive;
-  MotionSwitchingEkf pair(AttitudeEkfParams{}, switching);
-  AttitudeEkf free_model(AttitudeEkfParams{});
-  int compared_following_free = 0, compared_following_bounded = 0;
-  for (int i = 0; i < 6000; ++i) {
-    const BoardSample s = i == 0 ? drive.board.step(0.0) : drive.step();
-    pair.update(s);
-    free_model.update(s);
-    if (i % 100 != 0) continue;
-    AttitudeEstimate into_pair = stale_estimate(), into_free = stale_estimate();
-    pair.estimate(into_pair);
-    free_model.estimate(into_free);
-    expect_same_estimate(into_pair, pair.estimate(), i);
-    expect_same_estimate(into_free, free_model.estimate(), i);
-    (pair.following_bounded() ? compared_following_bounded : compared_following_free) += 1;
-  }
-  EXPECT_GT(compared_following_free, 5);
-  EXPECT_GT(compared_following_bounded, 5);
-}
-
 TEST(MotionSwitchingEkf, TakingOverKeepsTheAttitudeAndBiasAndRestartsTheMotionStates) {
   SwayingBoard board;
   AttitudeEkf free_model(AttitudeEkfParams{});
@@ -692,11 +633,11 @@ TEST(MotionSwitchingEkf, TakingOverKeepsTheAttitudeAndBiasAndRestartsTheMotionSt
   EXPECT_EQ(b.q_enu_from_board.coeffs(), f.q_enu_from_board.coeffs());
   EXPECT_EQ(b.gyro_bias_radps, f.gyro_bias_radps);
   EXPECT_TRUE((b.P.topLeftCorner<6, 6>() == f.P.topLeftCorner<6, 6>()));
-  EXPECT_EQ(b.velocity_xy_mps.norm(), 0.0);
-  EXPECT_EQ(b.position_xy_m.norm(), 0.0);
+  EXPECT_EQ(b.motion.velocity_xy_mps.norm(), 0.0);
+  EXPECT_EQ(b.motion.position_xy_m.norm(), 0.0);
   EXPECT_EQ((b.P.block<6, 4>(0, 6).norm()), 0.0);
-  EXPECT_DOUBLE_EQ(b.P(6, 6), 0.25);  // bounded_velocity_std_mps²
-  EXPECT_DOUBLE_EQ(b.P(8, 8), 0.25);  // bounded_position_std_m²
+  EXPECT_DOUBLE_EQ(b.P(6, 6), 0.25);  // bounded.velocity_sigma_mps²
+  EXPECT_DOUBLE_EQ(b.P(8, 8), 0.25);  // bounded.position_sigma_m²
   EXPECT_EQ(b.reset_counter, own_resets);
 }
 

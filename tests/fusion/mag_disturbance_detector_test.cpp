@@ -1,0 +1,112 @@
+// The magnetic-disturbance detector on its own (fusion/mag_disturbance_detector.hpp): a field
+// whose norm or dip leaves the tolerance is disturbed; one that stays off but stable for
+// max_rejection_time_s becomes the new reference; the home field is taken back when seen again.
+#include "fusion/mag_disturbance_detector.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace imu::fusion {
+namespace {
+
+constexpr double kDt = 0.01;
+
+struct Field {
+  Vec3 world_uT;
+  double norm_uT;
+  double dip_rad;
+};
+Field field(double horizontal_uT, double down_uT) {
+  const Vec3 m(0.0, horizontal_uT, -down_uT);
+  return {m, m.norm(), std::atan2(down_uT, horizontal_uT)};
+}
+
+const Field kHome = field(21.0, 43.0);
+
+MagDisturbanceState started(const MagDisturbanceParams& p) {
+  MagDisturbanceState s;
+  mag_disturbance::start(p, s, kHome.norm_uT, kHome.dip_rad, 0.0, 0.0);
+  return s;
+}
+
+bool feed(const MagDisturbanceParams& p, MagDisturbanceState& s, const Field& f) {
+  return mag_disturbance::update(p, s, f.world_uT, f.norm_uT, f.dip_rad, kDt, 0.0);
+}
+
+TEST(MagDisturbanceDetector, TheHomeFieldIsCleanAndUsable) {
+  const MagDisturbanceParams p;
+  MagDisturbanceState s = started(p);
+  for (int i = 0; i < 100; ++i) EXPECT_TRUE(feed(p, s, kHome)) << i;
+  EXPECT_FALSE(s.disturbed);
+}
+
+TEST(MagDisturbanceDetector, ANormChangeBeyondTheToleranceIsDisturbedAndWithinItIsNot) {
+  const MagDisturbanceParams p;
+  const double scale_out = 1.0 + 2.0 * p.norm_tolerance;
+  const double scale_in = 1.0 + 0.5 * p.norm_tolerance;
+  MagDisturbanceState out = started(p), in = started(p);
+  for (int i = 0; i < 100; ++i) {
+    feed(p, out, field(21.0 * scale_out, 43.0 * scale_out));
+    feed(p, in, field(21.0 * scale_in, 43.0 * scale_in));
+  }
+  EXPECT_TRUE(out.disturbed);
+  EXPECT_FALSE(in.disturbed);
+}
+
+TEST(MagDisturbanceDetector, ADipChangeBeyondTheToleranceIsDisturbed) {
+  const MagDisturbanceParams p;
+  MagDisturbanceState s = started(p);
+  const double dip = kHome.dip_rad + 2.0 * p.dip_tolerance_rad;  // same norm
+  for (int i = 0; i < 100; ++i) feed(p, s, field(kHome.norm_uT * std::cos(dip), kHome.norm_uT * std::sin(dip)));
+  EXPECT_TRUE(s.disturbed);
+}
+
+TEST(MagDisturbanceDetector, AStableNewFieldIsAcceptedAfterTheMaximumRejectionTime) {
+  const MagDisturbanceParams p;
+  MagDisturbanceState s = started(p);
+  const Field moved = field(21.0 * 1.3, 43.0 * 1.3);
+  const int steps = static_cast<int>(std::ceil(p.max_rejection_time_s / kDt));
+  // The norm's low-pass takes a few samples to leave the tolerance.
+  int first_disturbed = -1;
+  for (int i = 0; i < 100 && first_disturbed < 0; ++i) {
+    feed(p, s, moved);
+    if (s.disturbed) first_disturbed = i;
+  }
+  ASSERT_GE(first_disturbed, 0);
+  int first_usable = -1;
+  for (int i = 0; i < 2 * steps && first_usable < 0; ++i) {
+    if (feed(p, s, moved)) first_usable = i;
+  }
+  ASSERT_GE(first_usable, 0);
+  // Taken as the new reference after max_rejection_time_s, then clean for min_undisturbed_time_s.
+  EXPECT_GE(first_usable * kDt, p.max_rejection_time_s - 0.1);
+  EXPECT_LE(first_usable * kDt, p.max_rejection_time_s + p.min_undisturbed_time_s + 0.5);
+  EXPECT_FALSE(s.ref_is_home);
+  EXPECT_NEAR(s.ref_norm_uT, moved.norm_uT, 0.01 * moved.norm_uT);
+}
+
+TEST(MagDisturbanceDetector, BackHomeTheHomeReferenceIsTakenAgain) {
+  const MagDisturbanceParams p;
+  MagDisturbanceState s = started(p);
+  const Field moved = field(21.0 * 1.3, 43.0 * 1.3);
+  for (int i = 0; i < static_cast<int>(1.5 * p.max_rejection_time_s / kDt); ++i) feed(p, s, moved);
+  ASSERT_FALSE(s.ref_is_home);
+  for (int i = 0; i < 100; ++i) feed(p, s, kHome);
+  EXPECT_TRUE(s.ref_is_home);
+  EXPECT_FALSE(s.disturbed);
+}
+
+TEST(MagDisturbanceDetector, AfterADisturbanceTheFieldMustBeCleanForTheMinimumTime) {
+  const MagDisturbanceParams p;
+  MagDisturbanceState s = started(p);
+  for (int i = 0; i < 50; ++i) feed(p, s, field(30.0, 60.0));  // a magnet passes
+  ASSERT_TRUE(s.disturbed);
+  int clean_steps = 0;
+  while (!feed(p, s, kHome) && clean_steps < 1000) ++clean_steps;
+  EXPECT_GE((clean_steps + 1) * kDt, p.min_undisturbed_time_s - 1e-9);
+  EXPECT_LE(clean_steps * kDt, p.min_undisturbed_time_s + 0.5);
+}
+
+}  // namespace
+}  // namespace imu::fusion
