@@ -1,37 +1,9 @@
 // fusion.motion_model: auto. Two attitude filters on the same samples, one per motion model,
-// and an output that follows the one whose assumption holds.
-//
-// The bounded-motion model (AttitudeEkfParams::bounded.enabled) tells sway from tilt by the
-// velocity that sway would build up, which the free model cannot: on the simulated board it
-// more than halves the error in moderate motion. A board that travels breaks its assumption,
-// and there it is worse than the free model (slow, large motion). The bounded filter itself
-// says when that happens: it refuses a velocity or displacement beyond
-// bounded_motion_reset_sigma · σ as travel (motion_resets). Its twin here refuses from
-// travel_sigma σ on (3 σ, below the 8 σ of motion_model: bounded). The simulated sway regimes
-// (10 seeds each, one and four sensors) never reach that, and BROAD's hand-held trials reach it
-// only where the bounded model loses to the free one; every slow-travel regime reaches it
-// within seconds.
-//
-// So the output follows the bounded filter until it refuses a motion, then the free filter,
-// which the travel did not mislead, until travel_hold_s have gone by without another refusal.
-// At each refusal the bounded filter takes over the free one's attitude, bias, covariance and
-// detectors (its velocity and position start afresh), and again when it is followed once more,
-// so that the switch back does not move the output. The switch to the free filter may: it
-// counts in reset_counter.
-//
-// The free filter runs only while it is followed (travel_replay_s > 0, the default).
-// While the bounded one is followed the pair keeps two checkpoints of the bounded filter's
-// state, travel_replay_s apart, and every sample since the older one. At a refusal the
-// free filter starts from the older checkpoint (between one and two windows back: before the
-// travel began, which the twin takes 0.75 s to refuse in the drive-off test and 22–38 s in
-// slow simulated travel) and catches up on the kept samples, free_catch_up_samples of them
-// per new sample; the output switches to it once it has caught up (0.5 s after the refusal at
-// most, with the defaults). So a sample costs one filter update while the bounded filter is
-// followed, two while the free one is, and up to free_catch_up_samples + 1 while the free one
-// catches up. The free filter then starts from the bounded model's better attitude instead of
-// its own; on BROAD and on the simulated regimes the figures are those of running it on every
-// sample within 0.02° (the README's Results). travel_replay_s = 0: both run on every
-// sample.
+// and an output that follows the one whose assumption holds: the bounded-motion filter until it
+// refuses a motion as travel (a velocity or displacement beyond travel_sigma σ), then the free
+// filter until travel_hold_s have passed without another refusal. The free filter runs only
+// while followed, catching up from a checkpoint kept before the travel began.
+// docs/design/attitude-filter.md ("Motion-model switching") has the details.
 #pragma once
 
 #include <cstdint>
@@ -44,9 +16,10 @@
 namespace imu::fusion {
 
 struct MotionSwitchingParams {
-  double travel_sigma = 3.0;    // the bounded twin's bounded_motion_reset_sigma
-  double travel_hold_s = 60.0;  // after the last refusal, follow the free filter this long
-  // The free filter waits while the bounded one is followed (above); 0: it runs on every sample.
+  double travel_sigma = 3.0;    // config travel_sigma: the bounded twin's bounded.reset_sigma
+  double travel_hold_s = 60.0;  // config travel_hold_s: follow the free filter this long after
+  // Config travel_replay_s: checkpoint spacing of the waiting free filter, s; 0: both filters
+  // run on every sample.
   double travel_replay_s = 30.0;
   int free_catch_up_samples = 128;  // kept samples the catching-up free filter sees per new one
   // Samples kept, allocated at construction: two windows at 300 Hz. A faster input keeps
@@ -55,9 +28,8 @@ struct MotionSwitchingParams {
 };
 
 // The bounded-motion twin of a free filter's parameters, as motion_model: bounded runs it: the
-// same sensors and noise, the velocity model on, and the field kept out of the bias. The
-// field's heading error follows the tilt, which the bounded model finds slowly, and would feed
-// the bias (simulated board, moderate motion, 10 seeds: 1.007° with it, 0.546° without).
+// same sensors and noise, bounded.enabled, and mag.corrects_bias off (the field's heading error
+// follows the tilt, which the bounded model finds slowly, and would feed the bias).
 AttitudeEkfParams bounded_motion_params(AttitudeEkfParams free);
 
 class MotionSwitchingEkf {
@@ -77,8 +49,7 @@ class MotionSwitchingEkf {
 
  private:
   bool free_waits() const { return !ring_.empty(); }
-  // The ring position of the kept sample `offset` after the oldest (offset <= ring size; a
-  // subtraction, not the division of %).
+  // The ring position of the kept sample `offset` after the oldest (offset <= ring size).
   std::size_t ring_index(std::size_t offset) const {
     const std::size_t i = ring_begin_ + offset;
     return i >= ring_.size() ? i - ring_.size() : i;

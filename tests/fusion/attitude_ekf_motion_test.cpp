@@ -67,7 +67,7 @@ TEST(AttitudeEkfMotion, BiasIsLearnedUnderRotationAndSwayAndTiltStaysSmall) {
   const MotionResult r = run_swaying(AttitudeEkfParams{}, 90.0);
   std::printf("swaying board: tilt RMS after 30 s %.3f deg, bias error %.5f rad/s (start %.4f)\n", r.tilt_rms_deg,
               r.bias_err_final_radps, r.bias_err_start_radps);
-  EXPECT_LT(r.tilt_rms_deg, 4.0);  // measured 3.94° (2.78° before accel_start_std_rad)
+  EXPECT_LT(r.tilt_rms_deg, 4.0);  // measured 3.94° (2.78° without accel.start_sigma_rad)
   EXPECT_LT(r.bias_err_final_radps, 0.01);  // measured 0.0038 rad/s from 0.044
 }
 
@@ -87,7 +87,7 @@ TEST(AttitudeEkfMotion, BiasConvergesWithAndWithoutTheLowPass) {
 }
 
 // The share is the low-pass's own response: started on x0 and fed zeros, the low-pass output
-// is share·x0 (accel_start_std_rad weights the start-up by it). Checked through the filter: a first sample tilted by a small angle δ about x,
+// is share·x0 (accel.start_sigma_rad weights the start-up by it). Checked through the filter: a first sample tilted by a small angle δ about x,
 // the rest exact; with the attitude held (accelerometer updates off by a huge noise) the
 // low-passed "up" leans by share·δ, which the state's low-pass output shows directly.
 TEST(AttitudeEkfMotion, FirstSampleShareIsTheLowPassResponse) {
