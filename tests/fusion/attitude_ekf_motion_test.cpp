@@ -15,6 +15,7 @@
 #include "fusion/attitude_error.hpp"
 #include "fusion/motion_switching_ekf.hpp"
 #include "fusion/rotation.hpp"
+#include "tests/fusion/motion_boards.hpp"
 #include "tests/support/random_draws.hpp"
 #include "tests/support/rotation_vector.hpp"
 #include "tests/support/sensor_constants.hpp"
@@ -22,47 +23,6 @@
 namespace imu::fusion {
 namespace {
 
-const Vec3 kMotionFieldEnu_uT(0.0, 21.5, -44.0);  // 49 µT, dip 64°
-using test::kG;
-constexpr double kTwoPi = 6.283185307179586;
-
-using test::quat_from_rotation_vector;
-
-// A swaying, turning board at 100 Hz: rate (board axes) and linear acceleration (world)
-// are sums of slow tones, so velocity and position stay bounded as on a real body.
-struct SwayingBoard {
-  double rate_amp_radps = 1.0;
-  double sway_amp_mps2 = 2.0;
-  double field_wobble = 0.0;  // relative norm fluctuation of the field (a magnet nearby)
-  Vec3 gyro_bias_radps{0.03, -0.025, 0.02};
-  Quat q_true = Quat::Identity();
-  double t_s = 0.0;
-  std::mt19937 rng{7};
-  std::normal_distribution<double> n01{0.0, 1.0};
-
-  Vec3 noise(double sigma) { return sigma * imu::test::draw_vec3(n01, rng); }
-  Vec3 rate(double t) const {
-    return rate_amp_radps * Vec3(std::sin(kTwoPi * 0.21 * t), std::sin(kTwoPi * 0.13 * t + 1.0),
-                                 std::sin(kTwoPi * 0.31 * t + 2.0));
-  }
-  Vec3 lin_world(double t) const {
-    return sway_amp_mps2 * Vec3(std::sin(kTwoPi * 0.15 * t), std::cos(kTwoPi * 0.25 * t),
-                                0.3 * std::sin(kTwoPi * 0.2 * t));
-  }
-  BoardSample step(double dt) {
-    const Vec3 w = rate(t_s + 0.5 * dt);
-    q_true = (q_true * quat_from_rotation_vector(w * dt)).normalized();
-    t_s += dt;
-    BoardSample s;
-    s.t_s = t_s;
-    s.gyro_radps = w + gyro_bias_radps + noise(0.0017);
-    s.accel_mps2 = q_true.conjugate() * (Vec3(0, 0, kG) + lin_world(t_s)) + noise(0.03);
-    const double wobble = 1.0 + field_wobble * std::sin(kTwoPi * 0.7 * t_s);
-    s.field_uT = q_true.conjugate() * (wobble * kMotionFieldEnu_uT) + noise(0.5);
-    s.has_gyro = s.has_accel = s.has_mag = true;
-    return s;
-  }
-};
 
 struct MotionResult {
   double tilt_rms_deg = 0.0;      // after 30 s
@@ -107,7 +67,7 @@ TEST(AttitudeEkfMotion, BiasIsLearnedUnderRotationAndSwayAndTiltStaysSmall) {
   const MotionResult r = run_swaying(AttitudeEkfParams{}, 90.0);
   std::printf("swaying board: tilt RMS after 30 s %.3f deg, bias error %.5f rad/s (start %.4f)\n", r.tilt_rms_deg,
               r.bias_err_final_radps, r.bias_err_start_radps);
-  EXPECT_LT(r.tilt_rms_deg, 4.0);  // measured 3.94° (2.78° before accel_start_std_rad)
+  EXPECT_LT(r.tilt_rms_deg, 4.0);  // measured 3.94° (2.78° without accel.start_sigma_rad)
   EXPECT_LT(r.bias_err_final_radps, 0.01);  // measured 0.0038 rad/s from 0.044
 }
 
@@ -117,7 +77,7 @@ TEST(AttitudeEkfMotion, BiasConvergesWithAndWithoutTheLowPass) {
   // (re-centring, retro-rotation of the low-pass on bias corrections): a wrong sign or a
   // missing J diverges under this rotation (bias error above the turn-on bias).
   AttitudeEkfParams raw;
-  raw.accel_lp_tau_s = 0.0;
+  raw.accel.lp_tau_s = 0.0;
   const MotionResult with_lp = run_swaying(AttitudeEkfParams{}, 90.0);
   const MotionResult without = run_swaying(raw, 90.0);
   std::printf("bias error: low-passed %.5f rad/s, raw %.5f rad/s\n", with_lp.bias_err_final_radps,
@@ -127,13 +87,13 @@ TEST(AttitudeEkfMotion, BiasConvergesWithAndWithoutTheLowPass) {
 }
 
 // The share is the low-pass's own response: started on x0 and fed zeros, the low-pass output
-// is share·x0 (accel_start_std_rad weights the start-up by it). Checked through the filter: a first sample tilted by a small angle δ about x,
+// is share·x0 (accel.start_sigma_rad weights the start-up by it). Checked through the filter: a first sample tilted by a small angle δ about x,
 // the rest exact; with the attitude held (accelerometer updates off by a huge noise) the
 // low-passed "up" leans by share·δ, which the state's low-pass output shows directly.
 TEST(AttitudeEkfMotion, FirstSampleShareIsTheLowPassResponse) {
   AttitudeEkfParams p;
-  p.accel_noise_std_mps2 = 1e6;  // no correction: the low-pass sees the raw samples only
-  p.accel_motion_std_rad = 1e3;
+  p.accel.noise_sigma_mps2 = 1e6;  // no correction: the low-pass sees the raw samples only
+  p.accel.motion_sigma_rad = 1e3;
   AttitudeEkf ekf(p);
   const double delta = 1e-3;
   auto sample = [&](double t, const Vec3& accel) {
@@ -198,9 +158,9 @@ BoundedRun run_tilted_start(const AttitudeEkfParams& params, const Vec3& true_bi
 TEST(AttitudeEkfMotion, BiasStaysWithinThePhysicalBoundAndConverges) {
   AttitudeEkfParams bounded;
   AttitudeEkfParams unbounded;
-  unbounded.gyro_bias_bound_radps = 0.0;
+  unbounded.gyro.bias_bound_radps = 0.0;
   const Vec3 bias(0.03, -0.025, 0.02);
-  const double bound = bounded.gyro_bias_bound_radps;
+  const double bound = bounded.gyro.bias_bound_radps;
   const BoundedRun with = run_tilted_start(bounded, bias, deg_to_rad(20.0));
   const BoundedRun without = run_tilted_start(unbounded, bias, deg_to_rad(20.0));
   std::printf("20° tilted start: max |bias| bounded %.4f rad/s (%u refusals), unbounded %.4f; final bias error "
@@ -220,7 +180,7 @@ TEST(AttitudeEkfMotion, BoundDoesNotSlowHonestBiasLearning) {
   // the refused corrections must not learn the bias worse than the unbounded filter, also
   // for a true bias of 3.4 °/s close to the 5 °/s bound.
   AttitudeEkfParams unbounded;
-  unbounded.gyro_bias_bound_radps = 0.0;
+  unbounded.gyro.bias_bound_radps = 0.0;
   for (const Vec3& bias : {Vec3(0.03, -0.025, 0.02), Vec3(0.06, -0.02, 0.03)}) {
     const BoundedRun with = run_tilted_start(AttitudeEkfParams{}, bias, 0.0);
     const BoundedRun without = run_tilted_start(unbounded, bias, 0.0);
@@ -228,7 +188,7 @@ TEST(AttitudeEkfMotion, BoundDoesNotSlowHonestBiasLearning) {
                 "%u refusals\n",
                 bias.norm(), with.bias_err_final_radps, without.bias_err_final_radps, with.max_abs_bias_radps,
                 without.max_abs_bias_radps, with.bound_hits);
-    EXPECT_LE(with.max_abs_bias_radps, AttitudeEkfParams{}.gyro_bias_bound_radps + 1e-12);
+    EXPECT_LE(with.max_abs_bias_radps, AttitudeEkfParams{}.gyro.bias_bound_radps + 1e-12);
     EXPECT_LE(with.bias_err_final_radps, without.bias_err_final_radps);  // measured 0.0058 vs 0.0059, 0.0061 vs 0.0063
     EXPECT_LT(with.bias_err_final_radps, 0.01);
   }
@@ -242,13 +202,13 @@ TEST(AttitudeEkfMotion, MagModelNoiseFollowsFieldSteadiness) {
     board.gyro_bias_radps.setZero();
     board.field_wobble = wobble;
     AttitudeEkfParams p;
-    p.mag_norm_threshold = 0.2;  // the wobble must not count as a disturbance here
+    p.mag.norm_tolerance = 0.2;  // the wobble must not count as a disturbance here
     AttitudeEkf ekf(p);
     ekf.update(board.step(0.0));
     for (int i = 0; i < 1000; ++i) ekf.update(board.step(0.01));
-    const double model_std = ekf.state().mag_model_std_now_rad;
+    const double model_std = ekf.state().mag_model_sigma_rad;
     if (wobble == 0.0) {
-      EXPECT_LT(model_std, 2.0 * p.mag_model_min_std_rad) << "clean field";
+      EXPECT_LT(model_std, 2.0 * p.mag.model_min_sigma_rad) << "clean field";
       EXPECT_LT(rad_to_deg(attitude_error(ekf.estimate().q_world_from_board, board.q_true).heading_rad), 0.3);
     } else {
       // RMS of an 8 % sine is 5.7 %: gain 5 puts it at the 0.3 rad ceiling.
@@ -285,23 +245,6 @@ struct DriveOffRun {
   std::uint32_t motion_resets = 0;
 };
 
-// The level board of the drive-off: 10 s still, 20 s at 2 m/s² along x, then the cruise.
-struct DriveOffBoard {
-  SwayingBoard board;
-  DriveOffBoard() {
-    board.rate_amp_radps = 0.0;
-    board.sway_amp_mps2 = 0.0;
-    board.gyro_bias_radps.setZero();
-  }
-  double start_s = 10.0;  // 20 s at 2 m/s² from here, then a cruise
-  bool accelerating() const { return board.t_s > start_s && board.t_s <= start_s + 20.0; }
-  BoardSample step() {
-    BoardSample s = board.step(0.01);
-    if (accelerating()) s.accel_mps2 += board.q_true.conjugate() * Vec3(2.0, 0.0, 0.0);
-    return s;
-  }
-  double tilt_deg(const Quat& q) const { return rad_to_deg(attitude_error(q, board.q_true).inclination_rad); }
-};
 
 DriveOffRun run_drive_off(const AttitudeEkfParams& params) {
   DriveOffBoard drive;
@@ -322,8 +265,8 @@ TEST(AttitudeEkfMotion, BoundedMotionModelLetsGoOfAVelocityThatIsNotSway) {
   const DriveOffRun low_pass = run_drive_off(AttitudeEkfParams{});
   const DriveOffRun bounded = run_drive_off(bounded_motion_params());
   AttitudeEkfParams never_forgets = bounded_motion_params();
-  never_forgets.bounded_motion_reset_sigma = 1e9;
-  never_forgets.accel_recovery_s = 0.0;  // the tilt recovery would rescue it later: forgetting alone
+  never_forgets.bounded.reset_sigma = 1e9;
+  never_forgets.accel.max_rejection_time_s = 0.0;  // the tilt recovery would rescue it later: forgetting alone
   const DriveOffRun held = run_drive_off(never_forgets);
   std::printf("20 s at 2 m/s^2: max tilt low-pass %.2f, bounded %.2f (%u resets), never forgetting %.2f deg; 20 s "
               "later %.3f / %.3f / %.3f deg\n",
@@ -365,7 +308,7 @@ TEST(AttitudeEkfMotion, BoundedMotionModelHoldsAStillBoardAndMeasuresZeroVelocit
   }
   std::printf("still board, after 2.5 s: max tilt %.3f deg (low-pass %.3f)\n", max_tilt_deg, max_tilt_low_pass_deg);
   EXPECT_TRUE(ekf.estimate().at_rest);
-  EXPECT_LT(ekf.state().velocity_xy_mps.norm(), 0.01);
+  EXPECT_LT(ekf.state().motion.velocity_xy_mps.norm(), 0.01);
   EXPECT_LT(max_tilt_deg, 0.1);
   EXPECT_LT(max_tilt_deg, max_tilt_low_pass_deg);
   EXPECT_LT((ekf.estimate().gyro_bias_radps - board.gyro_bias_radps).norm(), 0.002);
@@ -387,317 +330,6 @@ TEST(AttitudeEkfMotion, TheLowPassStartShareEndsAtZeroNotInTheSubnormals) {
   EXPECT_EQ(s.acc_lp_share_s2, 0.0);
   for (int k = 0; k < kEkfStates * kEkfStates; ++k) EXPECT_NE(std::fpclassify(s.P.data()[k]), FP_SUBNORMAL) << k;
   EXPECT_LT(rad_to_deg(attitude_error(ekf.estimate().q_world_from_board, board.q_true).total_rad), 2.0);
-}
-
-// ---- fusion.motion_model auto: the free filter and its bounded twin (MotionSwitchingEkf) ----
-
-// Sway within the bounded model's σ (0.5 m/s², so about 0.55 m/s and 0.55 m at most, against
-// the 3 σ = 1.5 m/s and 1.5 m at which the twin takes it for travel): the pair follows the
-// bounded filter all along, sample for sample what that filter alone would give.
-TEST(MotionSwitchingEkf, FollowsTheBoundedFilterThroughSwayAndGivesExactlyItsOutput) {
-  SwayingBoard board;
-  board.sway_amp_mps2 = 0.5;
-  const MotionSwitchingParams switching;
-  AttitudeEkfParams twin = fusion::bounded_motion_params(AttitudeEkfParams{});
-  twin.bounded_motion_reset_sigma = switching.travel_sigma;
-  MotionSwitchingEkf pair(AttitudeEkfParams{}, switching);
-  AttitudeEkf bounded(twin);
-  AttitudeEkf free_model(AttitudeEkfParams{});
-  double sum_pair = 0.0, sum_free = 0.0;
-  long n = 0, identical = 0, steps = 0;
-  for (int i = 0; i < 9000; ++i) {
-    const BoardSample s = board.step(i == 0 ? 0.0 : 0.01);
-    pair.update(s);
-    bounded.update(s);
-    free_model.update(s);
-    ++steps;
-    identical += pair.estimate().q_world_from_board.coeffs() == bounded.estimate().q_world_from_board.coeffs() ? 1 : 0;
-    if (board.t_s < 30.0) continue;
-    const double e_pair = attitude_error(pair.estimate().q_world_from_board, board.q_true).inclination_rad;
-    const double e_free = attitude_error(free_model.estimate().q_world_from_board, board.q_true).inclination_rad;
-    sum_pair += e_pair * e_pair;
-    sum_free += e_free * e_free;
-    ++n;
-  }
-  const double pair_deg = rad_to_deg(std::sqrt(sum_pair / static_cast<double>(n)));
-  const double free_deg = rad_to_deg(std::sqrt(sum_free / static_cast<double>(n)));
-  std::printf("gentle sway: tilt RMS after 30 s pair %.3f deg, free %.3f deg; %ld of %ld outputs the bounded filter's\n",
-              pair_deg, free_deg, identical, steps);
-  EXPECT_TRUE(pair.following_bounded());
-  EXPECT_EQ(pair.estimate().motion_resets, 0u);
-  EXPECT_EQ(pair.estimate().motion_switches, 0u);
-  EXPECT_TRUE(pair.estimate().motion_bounded);
-  EXPECT_EQ(identical, steps);
-  EXPECT_LT(pair_deg, free_deg);
-}
-
-// The drive-off: the twin takes the acceleration for travel within a second or two, the
-// output follows the free filter from then on (exactly its output: the refusal comes before the
-// first checkpoint of the waiting free filter is 30 s old, so it catches up from the start and
-// is sample for sample the filter that ran all along), and once the cruise has
-// lasted travel_hold_s the bounded filter again, from the free one's attitude: that switch does
-// not move the output, and the bounded model then clears the tilt the free one kept.
-TEST(MotionSwitchingEkf, FollowsTheFreeFilterOnceTheBoardTravelsAndReturnsWithoutAJump) {
-  MotionSwitchingParams switching;
-  switching.travel_hold_s = 20.0;
-  DriveOffBoard drive;
-  MotionSwitchingEkf pair(AttitudeEkfParams{}, switching);
-  AttitudeEkf free_model(AttitudeEkfParams{});
-  const BoardSample first = drive.board.step(0.0);
-  pair.update(first);
-  free_model.update(first);
-  double switched_to_free_s = -1.0, switched_back_s = -1.0, jump_at_return_deg = -1.0;
-  long following_free = 0, identical_to_free = 0;
-  std::uint32_t resets_before_return = 0;
-  for (int i = 0; i < 9000; ++i) {
-    const std::uint32_t resets_before = pair.estimate().reset_counter;
-    const bool was_bounded = pair.following_bounded();
-    const BoardSample s = drive.step();
-    pair.update(s);
-    free_model.update(s);
-    if (was_bounded && !pair.following_bounded() && switched_to_free_s < 0.0) switched_to_free_s = drive.board.t_s;
-    if (!was_bounded && pair.following_bounded() && switched_back_s < 0.0) {
-      switched_back_s = drive.board.t_s;
-      // The free filter's attitude of this very sample: the output moves only as the free one does.
-      jump_at_return_deg = rad_to_deg(
-          attitude_error(pair.estimate().q_world_from_board, free_model.estimate().q_world_from_board).total_rad);
-      resets_before_return = resets_before;
-      EXPECT_EQ(pair.estimate().reset_counter, resets_before) << "the return must not count as a jump";
-    }
-    if (!pair.following_bounded()) {
-      ++following_free;
-      identical_to_free +=
-          pair.estimate().q_world_from_board.coeffs() == free_model.estimate().q_world_from_board.coeffs() ? 1 : 0;
-    }
-  }
-  const double final_pair_deg = drive.tilt_deg(pair.estimate().q_world_from_board);
-  const double final_free_deg = drive.tilt_deg(free_model.estimate().q_world_from_board);
-  std::printf("drive-off: free from %.2f s, bounded again at %.2f s (jump %.5f deg); travel taken %u times; final tilt "
-              "pair %.3f deg, free %.3f deg\n",
-              switched_to_free_s, switched_back_s, jump_at_return_deg, pair.estimate().motion_resets, final_pair_deg,
-              final_free_deg);
-  EXPECT_GT(switched_to_free_s, 10.0);
-  EXPECT_LT(switched_to_free_s, 13.0);
-  EXPECT_GT(following_free, 0);
-  EXPECT_EQ(identical_to_free, following_free);
-  // The twin, restarted from the free filter's tilt (a degree off after the acceleration), still
-  // takes the start of the cruise for travel a few times. Measured: free from 10.83 s, the last
-  // refusal at 37.55 s, bounded again at 57.55 s.
-  EXPECT_GE(switched_back_s, switched_to_free_s + switching.travel_hold_s);
-  EXPECT_LT(switched_back_s, 30.0 + 15.0 + switching.travel_hold_s);
-  EXPECT_EQ(jump_at_return_deg, 0.0);
-  EXPECT_EQ(pair.estimate().motion_switches, 2u);
-  EXPECT_EQ(pair.estimate().reset_counter, resets_before_return);
-  EXPECT_GT(resets_before_return, 0u) << "the switch to the free filter may jump: it counts";
-  EXPECT_LT(final_pair_deg, 0.5 * final_free_deg);
-}
-
-// The default pair runs the free filter only while it is followed. A drive-off at 75 s: until
-// the refusal the free filter has not run (its clock is the start's); at the refusal it starts
-// from the bounded filter's state of 45 s before (the checkpoints, 30 s apart, were taken at 30
-// and 60 s) and catches up on the 4500 samples kept since, 128 a sample: the output switches to
-// it 36 samples later, and from then on it is exactly its output. A pair whose free filter runs
-// on every sample (free_replay_window_s = 0) switches at the refusal itself; while both follow
-// their free filter the outputs differ by what the later start left (measured: 0.017° of tilt,
-// against 8.5° of tilt that the acceleration gives the free model).
-TEST(MotionSwitchingEkf, AWaitingFreeFilterCatchesUpFromTheCheckpointBeforeTheTravel) {
-  MotionSwitchingParams lazy;
-  lazy.travel_hold_s = 20.0;
-  ASSERT_EQ(lazy.free_replay_window_s, 30.0);
-  ASSERT_EQ(lazy.free_catch_up_samples, 128);
-  MotionSwitchingParams eager = lazy;
-  eager.free_replay_window_s = 0.0;
-  DriveOffBoard drive;
-  drive.start_s = 75.0;
-  MotionSwitchingEkf pair(AttitudeEkfParams{}, lazy);
-  MotionSwitchingEkf both_run(AttitudeEkfParams{}, eager);
-  const BoardSample first = drive.board.step(0.0);
-  pair.update(first);
-  both_run.update(first);
-  long refused_at = -1, switched_at = -1, eager_switched_at = -1, following_free = 0, identical = 0;
-  double max_tilt_gap_deg = 0.0, max_tilt_pair_deg = 0.0, max_tilt_eager_deg = 0.0;
-  for (long i = 1; i <= 15000; ++i) {
-    const BoardSample s = drive.step();
-    const bool was_bounded = pair.following_bounded();
-    const double free_clock_s = pair.free_filter().state().t_s;
-    pair.update(s);
-    both_run.update(s);
-    if (refused_at < 0 && pair.estimate().motion_resets > 0) {
-      refused_at = i;
-      EXPECT_EQ(free_clock_s, 0.0) << "the free filter ran before it was needed";
-      // It starts from the 30 s checkpoint and has seen its first 128 samples.
-      EXPECT_NEAR(pair.free_filter().state().t_s, 30.0 + 1.27, 0.015);
-      EXPECT_TRUE(pair.catching_up());
-    }
-    if (was_bounded && !pair.following_bounded() && switched_at < 0) switched_at = i;
-    if (eager_switched_at < 0 && !both_run.following_bounded()) eager_switched_at = i;
-    if (!pair.following_bounded()) {
-      ++following_free;
-      identical +=
-          pair.estimate().q_world_from_board.coeffs() == pair.free_filter().estimate().q_world_from_board.coeffs() ? 1
-                                                                                                                   : 0;
-    }
-    if (switched_at > 0 && pair.estimate().motion_switches == 1) {  // both follow their free filter
-      const double pair_deg = drive.tilt_deg(pair.estimate().q_world_from_board);
-      const double eager_deg = drive.tilt_deg(both_run.estimate().q_world_from_board);
-      max_tilt_gap_deg = std::max(max_tilt_gap_deg, std::abs(pair_deg - eager_deg));
-      max_tilt_pair_deg = std::max(max_tilt_pair_deg, pair_deg);
-      max_tilt_eager_deg = std::max(max_tilt_eager_deg, eager_deg);
-    }
-  }
-  std::printf("drive-off at 75 s: refusal at sample %ld, switch %ld samples later (both running: at %ld); while "
-              "free is followed max tilt %.4f deg (both running %.4f deg), gap at most %.4f deg\n",
-              refused_at, switched_at - refused_at, eager_switched_at, max_tilt_pair_deg, max_tilt_eager_deg,
-              max_tilt_gap_deg);
-  ASSERT_GT(refused_at, 7500);
-  ASSERT_LT(refused_at, 7800);
-  EXPECT_EQ(eager_switched_at, refused_at);
-  // 4500 + n kept samples seen at 128 a sample: n = ceil(4500 / 127) ± the samples about 75 s.
-  EXPECT_GE(switched_at - refused_at, 33);
-  EXPECT_LE(switched_at - refused_at, 40);
-  EXPECT_GT(following_free, 0);
-  EXPECT_EQ(identical, following_free);
-  EXPECT_LT(max_tilt_gap_deg, 0.05);
-  EXPECT_EQ(pair.estimate().motion_switches, 2u);  // back to the bounded filter after the hold
-  EXPECT_TRUE(pair.following_bounded());
-}
-
-// A ring far too small for two windows (64 samples against 6000) and a catch-up of 2 kept
-// samples a sample: the checkpoints move on every 32 samples instead of every 30 s, and the
-// catch-up, gaining one sample a sample, finds the ring full and takes the rest at once: the
-// switch comes within the ring's length, no sample is lost (ASan watches the indices), the
-// output is the free filter's. A reset while it catches up starts everything afresh (the
-// filters initialise again, under the push), and the travel is taken again the same way.
-TEST(MotionSwitchingEkf, ASmallReplayRingStillSwitchesAndAResetWhileCatchingUpStartsAfresh) {
-  MotionSwitchingParams tiny;
-  tiny.travel_hold_s = 20.0;
-  tiny.free_replay_capacity = 64;
-  tiny.free_catch_up_samples = 2;
-  for (const bool reset_while_catching_up : {false, true}) {
-    SCOPED_TRACE(reset_while_catching_up ? "reset while catching up" : "no reset");
-    DriveOffBoard drive;
-    drive.start_s = 75.0;
-    MotionSwitchingEkf pair(AttitudeEkfParams{}, tiny);
-    pair.update(drive.board.step(0.0));
-    long refused_at = -1, switched_at = -1, following_free = 0, identical = 0, resets = 0;
-    for (long i = 1; i <= 12000; ++i) {
-      const bool was_bounded = pair.following_bounded();
-      pair.update(drive.step());
-      if (refused_at < 0 && pair.estimate().motion_resets > 0) refused_at = i;
-      if (reset_while_catching_up && resets == 0 && pair.catching_up()) {
-        pair.reset();
-        ++resets;
-        EXPECT_FALSE(pair.catching_up());
-        EXPECT_TRUE(pair.following_bounded());
-        EXPECT_EQ(pair.estimate().motion_resets, 0u);
-        refused_at = -1;  // the reset filter, initialised under the push, takes it again
-        continue;
-      }
-      if (was_bounded && !pair.following_bounded() && switched_at < 0) switched_at = i;
-      if (!pair.following_bounded()) {
-        ++following_free;
-        identical +=
-            pair.estimate().q_world_from_board.coeffs() == pair.free_filter().estimate().q_world_from_board.coeffs()
-                ? 1
-                : 0;
-      }
-    }
-    ASSERT_GT(refused_at, 7500);
-    ASSERT_GT(switched_at, refused_at);
-    EXPECT_LE(switched_at - refused_at, 64);
-    EXPECT_GT(following_free, 1000);
-    EXPECT_EQ(identical, following_free);
-    // Without the reset the filters had the still start to learn the tilt from.
-    if (!reset_while_catching_up) {
-      EXPECT_LT(drive.tilt_deg(pair.estimate().q_world_from_board), 1.0);
-    }
-  }
-}
-
-// take_over_from: a bounded filter continuing from a free one has its attitude, bias and
-// covariance of them, a velocity and position that start afresh, and its own counters.
-// Every field of two estimates, exactly.
-void expect_same_estimate(const AttitudeEstimate& a, const AttitudeEstimate& b, int i) {
-  EXPECT_EQ(a.q_world_from_board.coeffs(), b.q_world_from_board.coeffs()) << i;
-  EXPECT_EQ(a.angular_velocity_radps, b.angular_velocity_radps) << i;
-  EXPECT_EQ(a.attitude_covariance_rad2, b.attitude_covariance_rad2) << i;
-  EXPECT_EQ(a.gyro_bias_radps, b.gyro_bias_radps) << i;
-  EXPECT_EQ(a.gyro_bias_std_radps, b.gyro_bias_std_radps) << i;
-  EXPECT_EQ(a.initialised, b.initialised) << i;
-  EXPECT_EQ(a.at_rest, b.at_rest) << i;
-  EXPECT_EQ(a.mag_disturbed, b.mag_disturbed) << i;
-  EXPECT_EQ(a.mag_unused, b.mag_unused) << i;
-  EXPECT_EQ(a.accel_rejected, b.accel_rejected) << i;
-  EXPECT_EQ(a.bias_bounded, b.bias_bounded) << i;
-  EXPECT_EQ(a.bias_bound_hits, b.bias_bound_hits) << i;
-  EXPECT_EQ(a.reset_counter, b.reset_counter) << i;
-  EXPECT_EQ(a.motion_resets, b.motion_resets) << i;
-  EXPECT_EQ(a.motion_bounded, b.motion_bounded) << i;
-  EXPECT_EQ(a.motion_switches, b.motion_switches) << i;
-  EXPECT_EQ(a.accel_recoveries, b.accel_recoveries) << i;
-}
-
-// An estimate full of other values, as one kept from another filter or an earlier cycle.
-AttitudeEstimate stale_estimate() {
-  AttitudeEstimate e;
-  e.q_world_from_board = Quat(0.5, 0.5, 0.5, 0.5);
-  e.angular_velocity_radps = e.gyro_bias_radps = e.gyro_bias_std_radps = Vec3(9.0, -9.0, 9.0);
-  e.attitude_covariance_rad2 = 7.0 * Mat3::Ones();
-  e.initialised = false;
-  e.at_rest = e.mag_disturbed = e.accel_rejected = e.bias_bounded = e.motion_bounded = true;
-  e.mag_unused = false;
-  e.bias_bound_hits = e.reset_counter = e.motion_resets = e.motion_switches = e.accel_recoveries = 77u;
-  return e;
-}
-
-TEST(MotionSwitchingEkf, AnEstimateWrittenIntoAStaleOneIsTheReturnedOne) {
-  // BoardEstimator keeps its estimate and has the filter write into it (estimate(out)): every
-  // field is written, for a lone filter and for the pair, following either of its filters.
-  MotionSwitchingParams switching;
-  switching.travel_hold_s = 20.0;
-  DriveOffBoard drive;
-  MotionSwitchingEkf pair(AttitudeEkfParams{}, switching);
-  AttitudeEkf free_model(AttitudeEkfParams{});
-  int compared_following_free = 0, compared_following_bounded = 0;
-  for (int i = 0; i < 6000; ++i) {
-    const BoardSample s = i == 0 ? drive.board.step(0.0) : drive.step();
-    pair.update(s);
-    free_model.update(s);
-    if (i % 100 != 0) continue;
-    AttitudeEstimate into_pair = stale_estimate(), into_free = stale_estimate();
-    pair.estimate(into_pair);
-    free_model.estimate(into_free);
-    expect_same_estimate(into_pair, pair.estimate(), i);
-    expect_same_estimate(into_free, free_model.estimate(), i);
-    (pair.following_bounded() ? compared_following_bounded : compared_following_free) += 1;
-  }
-  EXPECT_GT(compared_following_free, 5);
-  EXPECT_GT(compared_following_bounded, 5);
-}
-
-TEST(MotionSwitchingEkf, TakingOverKeepsTheAttitudeAndBiasAndRestartsTheMotionStates) {
-  SwayingBoard board;
-  AttitudeEkf free_model(AttitudeEkfParams{});
-  AttitudeEkf bounded(bounded_motion_params());
-  for (int i = 0; i < 2000; ++i) {
-    const BoardSample s = board.step(i == 0 ? 0.0 : 0.01);
-    free_model.update(s);
-    bounded.update(s);
-  }
-  const std::uint32_t own_resets = bounded.state().reset_counter;
-  ASSERT_GT(bounded.state().velocity_xy_mps.norm(), 0.0);
-  bounded.take_over_from(free_model);
-  const AttitudeEkfState& b = bounded.state();
-  const AttitudeEkfState& f = free_model.state();
-  EXPECT_EQ(b.q_enu_from_board.coeffs(), f.q_enu_from_board.coeffs());
-  EXPECT_EQ(b.gyro_bias_radps, f.gyro_bias_radps);
-  EXPECT_TRUE((b.P.topLeftCorner<6, 6>() == f.P.topLeftCorner<6, 6>()));
-  EXPECT_EQ(b.velocity_xy_mps.norm(), 0.0);
-  EXPECT_EQ(b.position_xy_m.norm(), 0.0);
-  EXPECT_EQ((b.P.block<6, 4>(0, 6).norm()), 0.0);
-  EXPECT_DOUBLE_EQ(b.P(6, 6), 0.25);  // bounded_velocity_std_mps²
-  EXPECT_DOUBLE_EQ(b.P(8, 8), 0.25);  // bounded_position_std_m²
-  EXPECT_EQ(b.reset_counter, own_resets);
 }
 
 }  // namespace
