@@ -224,45 +224,57 @@ const char* to_string(AccelFitStatus status) {
   return "unknown";
 }
 
-AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses,
-                                     const AccelCalibrationParams& params) {
-  AccelFitResult r;
-  const double g = params.gravity_mps2;
-  std::vector<PoseTerm> terms;
-  std::vector<StaticPose> usable;
+namespace {
+
+// The poses the fit can use (finite, non-zero, with samples), each with its face, and their
+// indices into the poses given; fills the result's pose, orientation and face counts.
+struct UsablePoses {
+  std::vector<StaticPose> poses;
   std::vector<int> given_index;
-  terms.reserve(poses.size());
-  usable.reserve(poses.size());
-  given_index.reserve(poses.size());
+};
+
+UsablePoses usable_poses(std::span<const StaticPose> poses, const AccelCalibrationParams& params,
+                         AccelFitResult& r) {
+  UsablePoses u;
+  u.poses.reserve(poses.size());
+  u.given_index.reserve(poses.size());
   for (std::size_t i = 0; i < poses.size(); ++i) {
     const StaticPose& p = poses[i];
     if (!p.accel_mean_mps2.allFinite() || p.samples <= 0 || !(p.accel_mean_mps2.norm() > 0.0))
       continue;
-    given_index.push_back(static_cast<int>(i));
+    u.given_index.push_back(static_cast<int>(i));
     StaticPose q = p;
     q.face = face_of(p.accel_mean_mps2, params.face_tolerance_deg);
-    usable.push_back(q);
+    u.poses.push_back(q);
     if (q.face >= 0) r.faces_seen = static_cast<FaceMask>(r.faces_seen | (1U << q.face));
   }
-  r.poses = static_cast<int>(usable.size());
-  r.distinct_orientations = count_distinct_orientations(usable, params.distinct_deg);
+  r.poses = static_cast<int>(u.poses.size());
+  r.distinct_orientations = count_distinct_orientations(u.poses, params.distinct_deg);
+  return u;
+}
 
+// All six faces and enough distinct orientations; false (status and message set) if not.
+bool enough_poses(const AccelCalibrationParams& params, AccelFitResult& r) {
   if (r.faces_seen != kAllFaces) {
     r.status = AccelFitStatus::kMissingFaces;
     r.message = "accelerometer calibration needs the board still on all six faces; missing: " +
                 describe_missing_faces(r.faces_seen);
-    return r;
+    return false;
   }
   if (r.distinct_orientations < params.min_distinct_orientations) {
     r.status = AccelFitStatus::kTooFewOrientations;
     r.message = "only " + std::to_string(r.distinct_orientations) +
                 " distinct orientations; need at least " +
                 std::to_string(params.min_distinct_orientations);
-    return r;
+    return false;
   }
+  return true;
+}
 
-  // Initial guess: [C | t] [a; 1] = g u over the face poses, linear least squares
-  // (the classic six-position method), then b = -C^-1 t.
+// Initial guess: [C | t] [a; 1] = g u over the face poses, linear least squares (the classic
+// six-position method), then b = -C^-1 t. False (status and message set) when singular.
+bool six_position_guess(std::span<const StaticPose> usable, double g, Vec3& b0, Mat3& C0,
+                        AccelFitResult& r) {
   Eigen::Matrix4d AAt = Eigen::Matrix4d::Zero();
   Eigen::Matrix<double, 3, 4> GAt = Eigen::Matrix<double, 3, 4>::Zero();
   for (const StaticPose& p : usable) {
@@ -276,18 +288,27 @@ AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses,
   if (!lu.isInvertible()) {
     r.status = AccelFitStatus::kIllConditioned;
     r.message = "the face poses do not determine the calibration (degenerate readings)";
-    return r;
+    return false;
   }
   const Eigen::Matrix<double, 3, 4> X = GAt * lu.inverse();
-  const Mat3 C0 = X.leftCols<3>();
+  C0 = X.leftCols<3>();
   const Eigen::FullPivLU<Mat3> c_lu(C0);
   if (!c_lu.isInvertible()) {
     r.status = AccelFitStatus::kIllConditioned;
     r.message = "the six-position solution is singular";
-    return r;
+    return false;
   }
-  const Vec3 b0 = -c_lu.solve(X.col(3));
+  b0 = -c_lu.solve(X.col(3));
+  return true;
+}
 
+// Levenberg-Marquardt on the norm (all poses) and direction (face poses) residuals from the
+// initial guess; sets bias, correction, the iterations and the scaled normal matrix's condition.
+void refine_fit(std::span<const StaticPose> usable, const AccelCalibrationParams& params,
+                const Vec3& b0, const Mat3& C0, AccelFitResult& r) {
+  const double g = params.gravity_mps2;
+  std::vector<PoseTerm> terms;
+  terms.reserve(usable.size());
   for (const StaticPose& p : usable) {
     PoseTerm t;
     t.accel = p.accel_mean_mps2;
@@ -319,19 +340,22 @@ AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses,
   const double lo = es.eigenvalues().minCoeff();
   r.condition_number =
       lo > 0.0 ? es.eigenvalues().maxCoeff() / lo : std::numeric_limits<double>::infinity();
+}
 
+// The calibrated poses against gravity: RMS and worst norm residual, RMS face angle.
+void fill_residuals(const UsablePoses& usable, double g, AccelFitResult& r) {
   double ss = 0.0;
   double worst = 0.0;
   double ss_angle = 0.0;
   int n_face = 0;
-  for (std::size_t i = 0; i < usable.size(); ++i) {
-    const StaticPose& p = usable[i];
+  for (std::size_t i = 0; i < usable.poses.size(); ++i) {
+    const StaticPose& p = usable.poses[i];
     const Vec3 a = r.correction * (p.accel_mean_mps2 - r.bias_mps2);
     const double e = a.norm() - g;
     ss += e * e;
     if (std::abs(e) > worst) {
       worst = std::abs(e);
-      r.worst_pose = given_index[i];
+      r.worst_pose = usable.given_index[i];
     }
     if (p.face >= 0) {
       const double ang = angle_deg(a, face_up_axis(p.face));
@@ -339,17 +363,21 @@ AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses,
       ++n_face;
     }
   }
-  r.residual_mps2 = std::sqrt(ss / static_cast<double>(usable.size()));
+  r.residual_mps2 = std::sqrt(ss / static_cast<double>(usable.poses.size()));
   r.max_abs_residual_mps2 = worst;
   r.face_residual_deg = n_face > 0 ? std::sqrt(ss_angle / n_face) : 0.0;
+}
 
+// The quality gates: status ok, or what failed and what to do.
+void judge_fit(std::span<const StaticPose> poses, const AccelCalibrationParams& params,
+               AccelFitResult& r) {
   if (!r.bias_mps2.allFinite() || !r.correction.allFinite() || !(r.condition_number < 1e12)) {
     r.status = AccelFitStatus::kIllConditioned;
     char buf[96];
     std::snprintf(buf, sizeof buf, "fit ill-conditioned (condition number %.3g)",
                   r.condition_number);
     r.message = buf;
-    return r;
+    return;
   }
   if (!(r.max_abs_residual_mps2 <= params.max_pose_residual_mps2)) {
     r.status = AccelFitStatus::kResidualTooLarge;
@@ -362,7 +390,7 @@ AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses,
                   r.worst_pose, a.x(), a.y(), a.z(), r.max_abs_residual_mps2,
                   params.max_pose_residual_mps2);
     r.message = buf;
-    return r;
+    return;
   }
   if (!(r.face_residual_deg <= params.max_face_residual_deg)) {
     r.status = AccelFitStatus::kResidualTooLarge;
@@ -372,7 +400,7 @@ AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses,
                   "poses contradict the faces; were the faces flat and every pose still?",
                   r.face_residual_deg, params.max_face_residual_deg);
     r.message = buf;
-    return r;
+    return;
   }
   if (!(r.residual_mps2 <= params.max_residual_mps2)) {
     r.status = AccelFitStatus::kResidualTooLarge;
@@ -380,11 +408,26 @@ AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses,
     std::snprintf(buf, sizeof buf,
                   "calibrated poses disagree with gravity by %.3f m/s^2 RMS (limit %.3f): was "
                   "every pose still, and is gravity %.5f m/s^2 here?",
-                  r.residual_mps2, params.max_residual_mps2, g);
+                  r.residual_mps2, params.max_residual_mps2, params.gravity_mps2);
     r.message = buf;
-    return r;
+    return;
   }
   r.status = AccelFitStatus::kOk;
+}
+
+}  // namespace
+
+AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses,
+                                     const AccelCalibrationParams& params) {
+  AccelFitResult r;
+  const UsablePoses usable = usable_poses(poses, params, r);
+  if (!enough_poses(params, r)) return r;
+  Vec3 b0 = Vec3::Zero();
+  Mat3 C0 = Mat3::Identity();
+  if (!six_position_guess(usable.poses, params.gravity_mps2, b0, C0, r)) return r;
+  refine_fit(usable.poses, params, b0, C0, r);
+  fill_residuals(usable, params.gravity_mps2, r);
+  judge_fit(poses, params, r);
   return r;
 }
 

@@ -518,6 +518,95 @@ MagFitResult refine_mag_calibration(std::span<const Vec3> field_uT, const MagFit
 
 // ---- Pipeline -----------------------------------------------------------------------------------
 
+namespace {
+
+// Before any fit, whether the data can determine an ellipsoid at all: coverage about the
+// min/max centre (cheap). False (status and message set) if not.
+bool enough_coverage_to_fit(std::span<const Vec3> m, const MagFitParams& params, MagFitResult& r) {
+  const CoverageReport pre =
+      measure_coverage(m, robust_midrange(m), Mat3::Identity(), params.min_samples_per_region);
+  r.coverage = pre;
+  if (pre.out_of_plane_spread < params.min_out_of_plane_spread) {
+    r.status = MagFitStatus::kInsufficientCoverage;
+    r.message = "insufficient orientation coverage: " + one_axis_message(pre) + "; " +
+                coverage_advice(pre);
+    return false;
+  }
+  if (pre.fraction < params.min_coverage) {
+    r.status = MagFitStatus::kInsufficientCoverage;
+    r.message = "insufficient orientation coverage: " + std::to_string(pre.regions_hit) +
+                " of " + std::to_string(kCoverageRegions) + " field-direction regions seen (" +
+                format("%.0f %%, need %.0f %%", 100.0 * pre.fraction, 100.0 * params.min_coverage) +
+                "); " + coverage_advice(pre);
+    return false;
+  }
+  return true;
+}
+
+// The samples within outlier_sigma robust standard deviations (median absolute deviation) of
+// the fitted sphere's radius.
+std::vector<Vec3> inliers_of(std::span<const Vec3> m, const MagFitResult& r, double outlier_sigma) {
+  std::vector<double> res(m.size());
+  for (std::size_t i = 0; i < m.size(); ++i)
+    res[i] = (r.soft_iron * (m[i] - r.hard_iron_uT)).norm() - r.field_norm_uT;
+  std::vector<double> tmp = res;
+  const double med = median_of(tmp);
+  for (double& e : tmp) e = std::abs(e - med);  // same values, order irrelevant
+  const double sigma = 1.4826 * median_of(tmp);
+  const double limit = std::max(outlier_sigma * sigma, 1e-6 * r.field_norm_uT);
+  std::vector<Vec3> inliers;
+  inliers.reserve(m.size());
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    if (std::abs(res[i] - med) <= limit) inliers.push_back(m[i]);
+  }
+  return inliers;
+}
+
+// The calibrated field's coverage, conditioning and shape; status ok or what failed.
+void judge_fit(std::span<const Vec3> kept, const MagFitParams& params, MagFitResult& r) {
+  r.coverage = measure_coverage(kept, r.hard_iron_uT, r.soft_iron, params.min_samples_per_region);
+  if (r.coverage.out_of_plane_spread < params.min_out_of_plane_spread) {
+    r.status = MagFitStatus::kInsufficientCoverage;
+    r.message = "insufficient orientation coverage after calibration: " +
+                one_axis_message(r.coverage) + "; " + coverage_advice(r.coverage);
+    return;
+  }
+  if (r.coverage.fraction < params.min_coverage) {
+    r.status = MagFitStatus::kInsufficientCoverage;
+    r.message = "insufficient orientation coverage: " + std::to_string(r.coverage.regions_hit) +
+                " of " + std::to_string(kCoverageRegions) +
+                " calibrated field-direction regions seen (" +
+                format("%.0f %%, need %.0f %%", 100.0 * r.coverage.fraction,
+                       100.0 * params.min_coverage) +
+                "); " + coverage_advice(r.coverage);
+    return;
+  }
+  if (!(r.condition_number <= params.max_condition_number) ||
+      !(r.soft_iron_sigma <= params.max_soft_iron_sigma)) {
+    r.status = MagFitStatus::kIllConditioned;
+    r.message = "fit ill-conditioned: the soft iron is determined only to +-" +
+                format("%.2f %% (limit %.2f %%), condition number %.3g", 100.0 * r.soft_iron_sigma,
+                       100.0 * params.max_soft_iron_sigma, r.condition_number) +
+                "; the orientations seen leave the ellipsoid's shape open (e.g. turns about two "
+                "axes only). " + coverage_advice(r.coverage);
+    return;
+  }
+  const Eigen::SelfAdjointEigenSolver<Mat3> es(r.soft_iron, Eigen::EigenvaluesOnly);
+  const double ratio = es.eigenvalues().maxCoeff() / es.eigenvalues().minCoeff();
+  if (!(ratio <= params.max_axis_ratio)) {
+    r.status = MagFitStatus::kImplausible;
+    r.message = "implausible soft iron: the ellipsoid's axes differ " +
+                format("%.2f:1 (limit %.2f:1)", ratio, params.max_axis_ratio) +
+                "; the field was probably not constant during the recording (a magnet, a "
+                "motor, steel nearby, or a moving vehicle)";
+    return;
+  }
+  r.status = MagFitStatus::kOk;
+  r.message.clear();
+}
+
+}  // namespace
+
 MagFitResult fit_mag_calibration(std::span<const Vec3> field_uT, const MagFitParams& params) {
   std::vector<Vec3> m;
   m.reserve(field_uT.size());
@@ -533,54 +622,24 @@ MagFitResult fit_mag_calibration(std::span<const Vec3> field_uT, const MagFitPar
                 std::to_string(need) + " spread over all orientations";
     return r;
   }
+  if (!enough_coverage_to_fit(m, params, r)) return r;
 
-  // 1. Coverage about the min/max centre: cheap, and decides before any fit whether the
-  //    data can determine an ellipsoid at all.
-  const CoverageReport pre =
-      measure_coverage(m, robust_midrange(m), Mat3::Identity(), params.min_samples_per_region);
-  r.coverage = pre;
-  if (pre.out_of_plane_spread < params.min_out_of_plane_spread) {
-    r.status = MagFitStatus::kInsufficientCoverage;
-    r.message = "insufficient orientation coverage: " + one_axis_message(pre) + "; " +
-                coverage_advice(pre);
-    return r;
-  }
-  if (pre.fraction < params.min_coverage) {
-    r.status = MagFitStatus::kInsufficientCoverage;
-    r.message = "insufficient orientation coverage: " + std::to_string(pre.regions_hit) +
-                " of " + std::to_string(kCoverageRegions) + " field-direction regions seen (" +
-                format("%.0f %%, need %.0f %%", 100.0 * pre.fraction, 100.0 * params.min_coverage) +
-                "); " + coverage_advice(pre);
-    return r;
-  }
-
-  // 2. Algebraic fit.
+  // Algebraic fit.
   MagFitResult alg = fit_ellipsoid_algebraic(m);
   if (!alg.ok()) {
-    alg.coverage = pre;
+    alg.coverage = r.coverage;
     return alg;
   }
   r = alg;
   std::span<const Vec3> kept(m);
   std::vector<Vec3> inliers;
 
-  // 3. Refinement, one pass of outlier rejection, refinement again.
+  // Refinement, one pass of outlier rejection, refinement again.
   if (params.refine) {
     r = refine_mag_calibration(kept, alg, params.lm);
     if (!r.ok()) return r;
     if (params.outlier_sigma > 0.0) {
-      std::vector<double> res(m.size());
-      for (std::size_t i = 0; i < m.size(); ++i)
-        res[i] = (r.soft_iron * (m[i] - r.hard_iron_uT)).norm() - r.field_norm_uT;
-      std::vector<double> tmp = res;
-      const double med = median_of(tmp);
-      for (double& e : tmp) e = std::abs(e - med);  // same values, order irrelevant
-      const double sigma = 1.4826 * median_of(tmp);
-      const double limit = std::max(params.outlier_sigma * sigma, 1e-6 * r.field_norm_uT);
-      inliers.reserve(m.size());
-      for (std::size_t i = 0; i < m.size(); ++i) {
-        if (std::abs(res[i] - med) <= limit) inliers.push_back(m[i]);
-      }
+      inliers = inliers_of(m, r, params.outlier_sigma);
       if (inliers.size() < m.size() && inliers.size() >= need) {
         const MagFitResult again = refine_mag_calibration(inliers, r, params.lm);
         if (again.ok()) {
@@ -602,47 +661,7 @@ MagFitResult fit_mag_calibration(std::span<const Vec3> field_uT, const MagFitPar
   r.samples = m.size();
   r.outliers_rejected = m.size() - kept.size();
   fill_residuals(kept, r);
-
-  // 5. Quality gates.
-  r.coverage = measure_coverage(kept, r.hard_iron_uT, r.soft_iron, params.min_samples_per_region);
-  if (r.coverage.out_of_plane_spread < params.min_out_of_plane_spread) {
-    r.status = MagFitStatus::kInsufficientCoverage;
-    r.message = "insufficient orientation coverage after calibration: " +
-                one_axis_message(r.coverage) + "; " + coverage_advice(r.coverage);
-    return r;
-  }
-  if (r.coverage.fraction < params.min_coverage) {
-    r.status = MagFitStatus::kInsufficientCoverage;
-    r.message = "insufficient orientation coverage: " + std::to_string(r.coverage.regions_hit) +
-                " of " + std::to_string(kCoverageRegions) +
-                " calibrated field-direction regions seen (" +
-                format("%.0f %%, need %.0f %%", 100.0 * r.coverage.fraction,
-                       100.0 * params.min_coverage) +
-                "); " + coverage_advice(r.coverage);
-    return r;
-  }
-  if (!(r.condition_number <= params.max_condition_number) ||
-      !(r.soft_iron_sigma <= params.max_soft_iron_sigma)) {
-    r.status = MagFitStatus::kIllConditioned;
-    r.message = "fit ill-conditioned: the soft iron is determined only to +-" +
-                format("%.2f %% (limit %.2f %%), condition number %.3g", 100.0 * r.soft_iron_sigma,
-                       100.0 * params.max_soft_iron_sigma, r.condition_number) +
-                "; the orientations seen leave the ellipsoid's shape open (e.g. turns about two "
-                "axes only). " + coverage_advice(r.coverage);
-    return r;
-  }
-  const Eigen::SelfAdjointEigenSolver<Mat3> es(r.soft_iron, Eigen::EigenvaluesOnly);
-  const double ratio = es.eigenvalues().maxCoeff() / es.eigenvalues().minCoeff();
-  if (!(ratio <= params.max_axis_ratio)) {
-    r.status = MagFitStatus::kImplausible;
-    r.message = "implausible soft iron: the ellipsoid's axes differ " +
-                format("%.2f:1 (limit %.2f:1)", ratio, params.max_axis_ratio) +
-                "; the field was probably not constant during the recording (a magnet, a "
-                "motor, steel nearby, or a moving vehicle)";
-    return r;
-  }
-  r.status = MagFitStatus::kOk;
-  r.message.clear();
+  judge_fit(kept, params, r);
   return r;
 }
 

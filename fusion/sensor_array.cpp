@@ -134,6 +134,97 @@ const char* validate(const SensorArrayParams& p) {
   return nullptr;
 }
 
+// ---- Working data of a cycle ----------------------------------------------------------------
+
+// One quantity's values as the array sees them. raw and board are read only where present is
+// set (and only below sensor_count).
+struct SensorArray::QuantityInput {
+  std::array<bool, kMaxSensors> present{};
+  std::array<Vec3, kMaxSensors> raw;      // as delivered (sensor axes): the stuck test
+  std::array<Vec3, kMaxSensors> board;    // board frame (accel: at the origin), before β
+  std::array<double, kMaxSensors> var{};  // per-axis variance used by the vote; 0 where absent
+  bool learn_allowed = true;              // tracking, after the first warmup samples
+  bool learn_blocked = false;             // no learning at all (accel: ω or ω̇ unknown)
+};
+
+struct SensorArray::QuantityOutput {
+  std::array<VoteCandidate, kMaxSensors> candidates;  // written for k < sensor_count before use
+  VoteResult vote;
+  bool valid = false;
+  Vec3 value = Vec3::Zero();
+  double var = 0.0;  // reported: consensus variance · noise scale + ambiguity
+};
+
+// The figures one quantity's steps share within a cycle.
+struct SensorArray::QuantityCycle {
+  std::size_t qi = 0;
+  const ChannelParams* cp = nullptr;
+  int n = 1;
+  std::uint32_t warmup = 1;  // params' warmup_samples
+  bool warm = false;         // still in the warmup: no vote, every present sensor fused
+  double scale = 1.0;        // measured noise scale
+  double reject_chi2 = 0.0;  // per-sample threshold, scaled
+  double step_chi2 = 0.0;    // bias-step threshold, scaled
+  double t_s = 0.0;
+  double dt_s = 0.0;
+  std::array<bool, kMaxSensors> has_ref{};    // a fused other sensor to compare with
+  std::array<double, kMaxSensors> chi2{};     // residual χ² (not divided by the scale)
+  std::array<double, kMaxSensors> step{};     // bias-step χ² of the residual mean
+  std::array<double, kMaxSensors> ref_var{};  // per-axis variance of the residual
+};
+
+// The samples and the clock of one combine().
+struct SensorArray::Cycle {
+  std::span<const ImuSample> samples;
+  int given = 0;  // samples used: min(size, sensor_count)
+  double t_s = 0.0;
+  double dt_s = 0.0;  // 0 when there is no usable previous cycle
+};
+
+// The accelerometers' values with the centripetal term removed, and the gyro's ω̇.
+struct SensorArray::AccelTransport {
+  std::array<Vec3, kMaxSensors> z;    // centripetal removed, β not yet (present ones)
+  std::array<Vec3, kMaxSensors> pos;  // positions, board frame
+  bool alpha_known = false;
+  Vec3 alpha_gyro = Vec3::Zero();
+  double alpha_var = kUnknownAngularAccelVar;
+};
+
+namespace {
+
+// Sample k carries a usable value of q.
+bool present(std::span<const ImuSample> samples, int given, int k, Quantity q) {
+  if (k >= given) return false;
+  const ImuSample& s = samples[uk(k)];
+  switch (q) {
+    case Quantity::gyro: return s.has_gyro && s.gyro_radps.allFinite();
+    case Quantity::accel: return s.has_accel && s.accel_mps2.allFinite();
+    case Quantity::mag: return s.has_mag && s.field_uT.allFinite();
+  }
+  return false;
+}
+
+void count_agreement(ChannelHealth& h, double t_s) {
+  if (h.consecutive_agreements == 0) h.agree_since_t_s = t_s;
+  ++h.consecutive_agreements;
+}
+
+// Counts the run of bit-identical raw values and sets c.stuck.
+void track_repeats(ChannelState& c, const Vec3& raw, const ChannelParams& cp, double t_s) {
+  if (c.has_last_raw && raw == c.last_raw) {
+    ++c.identical_count;
+  } else {
+    c.identical_count = 1;
+    c.identical_since_t_s = t_s;
+  }
+  c.last_raw = raw;
+  c.has_last_raw = true;
+  c.stuck = cp.stuck_samples >= 2 && c.identical_count >= static_cast<std::uint32_t>(cp.stuck_samples) &&
+            t_s - c.identical_since_t_s >= cp.stuck_min_duration_s;
+}
+
+}  // namespace
+
 // ---- Per-quantity processing ----------------------------------------------------------------
 
 SensorArray::SensorArray(const SensorArrayParams& params) : params_(params) {
@@ -145,23 +236,63 @@ void SensorArray::reset() { state_ = SensorArrayState{}; }
 
 void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t_s, double dt_s,
                                    QuantityOutput& out) noexcept {
-  const ChannelParams& cp =
-      q == Quantity::gyro ? params_.gyro : (q == Quantity::accel ? params_.accel : params_.mag);
-  const std::size_t qi = idx(q);
-  const int n = count();
-  // The vote and the residuals look at the existing sensors only (entries beyond n are never
-  // eligible, so the result is the same; scanning them cost more than the one sensor itself).
-  const std::span<const VoteCandidate> voters(out.candidates.data(), uk(n));
-  const bool warm = state_.warmup_cycles[qi] < static_cast<std::uint32_t>(params_.warmup_samples);
-  const double scale = state_.noise_scale[qi];
-  const double reject_chi2 = cp.reject_chi2 * scale;
-  const double step_chi2 = cp.step_chi2 * scale;
-  const auto warmup = static_cast<std::uint32_t>(params_.warmup_samples);
-  bool any_present = false;
+  QuantityCycle cy = begin_quantity(q, t_s, dt_s);
+  const bool any_present = update_presence(in, cy);
+  build_candidates(in, cy, out);
+  vote_quantity(in, cy, out);
+  measure_residuals(in, cy, out);
+  attribute_bias_step(in, cy, out);
+  update_health(in, cy, out);
+  // Learning and the noise scale use residuals only: without any (one sensor, or one left)
+  // there is nothing to learn from.
+  bool any_ref = false;
+  for (int k = 0; k < cy.n; ++k) any_ref = any_ref || cy.has_ref[uk(k)];
+  if (any_ref) {
+    learn_relative_biases(in, cy, out);
+    update_noise_scale(cy, out);
+  }
+  recenter_relative_biases(in, cy);
+  // Own history (two-sensor attribution).
+  for (int k = 0; k < cy.n; ++k) {
+    if (in.present[uk(k)])
+      push_history(state_.channel[uk(k)][cy.qi], out.candidates[uk(k)].value, t_s, params_.max_gap_s);
+  }
+  if (cy.warm && any_present) end_warmup(cy);
+  const VoteResult& result = out.vote;
+  out.valid = result.included_count > 0;
+  if (out.valid) {
+    out.value = result.consensus;
+    out.var = result.consensus_var * cy.scale + result.ambiguity_var;
+  }
+}
 
-  // 1. Presence, dropout, stuck.
-  for (int k = 0; k < n; ++k) {
-    ChannelState& c = state_.channel[uk(k)][qi];
+SensorArray::QuantityCycle SensorArray::begin_quantity(Quantity q, double t_s, double dt_s) const noexcept {
+  QuantityCycle cy;
+  cy.qi = idx(q);
+  cy.cp = q == Quantity::gyro ? &params_.gyro : (q == Quantity::accel ? &params_.accel : &params_.mag);
+  cy.n = count();
+  cy.warmup = static_cast<std::uint32_t>(params_.warmup_samples);
+  cy.warm = state_.warmup_cycles[cy.qi] < cy.warmup;
+  cy.scale = state_.noise_scale[cy.qi];
+  cy.reject_chi2 = cy.cp->reject_chi2 * cy.scale;
+  cy.step_chi2 = cy.cp->step_chi2 * cy.scale;
+  cy.t_s = t_s;
+  cy.dt_s = dt_s;
+  return cy;
+}
+
+std::span<const VoteCandidate> SensorArray::voters(const QuantityCycle& cy, const QuantityOutput& out) {
+  // The existing sensors only: entries beyond n are never eligible.
+  return {out.candidates.data(), uk(cy.n)};
+}
+
+// Presence, dropout, stuck: the checks of a sensor's own samples.
+bool SensorArray::update_presence(const QuantityInput& in, const QuantityCycle& cy) noexcept {
+  const ChannelParams& cp = *cy.cp;
+  const double t_s = cy.t_s;
+  bool any_present = false;
+  for (int k = 0; k < cy.n; ++k) {
+    ChannelState& c = state_.channel[uk(k)][cy.qi];
     ChannelHealth& h = c.health;
     h.fused = false;
     if (!in.present[uk(k)]) {
@@ -172,19 +303,10 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
       continue;
     }
     any_present = true;
-    if (c.has_last_raw && in.raw[uk(k)] == c.last_raw) {
-      ++c.identical_count;
-    } else {
-      c.identical_count = 1;
-      c.identical_since_t_s = t_s;
-    }
-    c.last_raw = in.raw[uk(k)];
-    c.has_last_raw = true;
-    c.stuck = cp.stuck_samples >= 2 && c.identical_count >= static_cast<std::uint32_t>(cp.stuck_samples) &&
-              t_s - c.identical_since_t_s >= cp.stuck_min_duration_s;
+    track_repeats(c, in.raw[uk(k)], cp, t_s);
     if (!h.seen) {
       h.seen = true;
-      if (warm) enter_state(h, SensorState::ok, FaultKind::none, t_s);
+      if (cy.warm) enter_state(h, SensorState::ok, FaultKind::none, t_s);
       else enter_state(h, SensorState::excluded, FaultKind::learning, t_s);
     } else if (h.state == SensorState::missing) {
       enter_state(h, SensorState::excluded, FaultKind::dropout, t_s);
@@ -194,159 +316,173 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
       exclude(h, FaultKind::stuck, t_s);
     h.last_sample_t_s = t_s;
   }
+  return any_present;
+}
 
-  // A lone sensor in its steady state takes the short way (same result, a third of the work).
-  if (n == 1 && !warm && in.present[0] && params_.recenter_time_constant_s <= 0.0 &&
-      lone_sensor_steady_state(qi, in, t_s, scale, out))
-    return;
-
-  // 2. Candidates: the corrected values of the sensors allowed to vote.
-  auto& cand = out.candidates;
-  for (int k = 0; k < n; ++k) {
-    const ChannelState& c = state_.channel[uk(k)][qi];
-    VoteCandidate& v = cand[uk(k)];
+// The corrected values of the sensors, and which of them may vote.
+void SensorArray::build_candidates(const QuantityInput& in, const QuantityCycle& cy,
+                                   QuantityOutput& out) noexcept {
+  for (int k = 0; k < cy.n; ++k) {
+    const ChannelState& c = state_.channel[uk(k)][cy.qi];
+    VoteCandidate& v = out.candidates[uk(k)];
     v = VoteCandidate{};
     if (!in.present[uk(k)]) continue;
     v.value = in.board[uk(k)] - c.relative_bias;
     v.var = in.var[uk(k)];
     const SensorState s = c.health.state;
-    v.eligible = !c.stuck && (warm || s == SensorState::ok || s == SensorState::suspect);
+    v.eligible = !c.stuck && (cy.warm || s == SensorState::ok || s == SensorState::suspect);
     v.suspect = s == SensorState::suspect && c.health.episode_rejections > 0;
     // Only a two-way disagreement reads it, and one sensor never has one.
-    if (n >= 2) v.jump_chi2 = jump_chi2(c, v.value, v.var, t_s);
+    if (cy.n >= 2) v.jump_chi2 = jump_chi2(c, v.value, v.var, cy.t_s);
   }
+}
 
-  // 3. The vote (none while warming up: every present sensor is fused).
-  VoteParams vp{reject_chi2, cp.min_residual, params_.attribution_ratio};
-  if (warm) vp.reject_chi2 = kInf;
+// The vote (none while warming up: every present sensor is fused).
+void SensorArray::vote_quantity(const QuantityInput& in, const QuantityCycle& cy,
+                                QuantityOutput& out) noexcept {
+  VoteParams vp{cy.reject_chi2, cy.cp->min_residual, params_.attribution_ratio};
+  if (cy.warm) vp.reject_chi2 = kInf;
+  out.vote = vote(voters(cy, out), vp);
+  if (out.vote.included_count == 0 && !cy.warm) take_back_returning(in, cy, vp, out);
+}
+
+// Nothing left to fuse: take back sensors excluded only for having been away or new — better
+// unverified data than none (a single sensor after a dropout).
+void SensorArray::take_back_returning(const QuantityInput& in, const QuantityCycle& cy,
+                                      const VoteParams& vp, QuantityOutput& out) noexcept {
+  bool any = false;
+  for (int k = 0; k < cy.n; ++k) {
+    const ChannelState& c = state_.channel[uk(k)][cy.qi];
+    if (in.present[uk(k)] && !c.stuck && c.health.state == SensorState::excluded &&
+        (c.health.fault == FaultKind::dropout || c.health.fault == FaultKind::learning)) {
+      out.candidates[uk(k)].eligible = true;
+      any = true;
+    }
+  }
+  if (!any) return;
+  out.vote = vote(voters(cy, out), vp);
+  for (int k = 0; k < cy.n; ++k) {
+    if (!fused(out.vote.outcome[uk(k)])) continue;
+    ChannelHealth& h = state_.channel[uk(k)][cy.qi].health;
+    enter_state(h, SensorState::ok, FaultKind::none, cy.t_s);
+    h.episode_rejections = 0;
+  }
+}
+
+// Residual of sensor k against the fused others; none when no other sensor is fused (always so
+// for one sensor), which is what residual_against_others() would answer.
+VoteResidual SensorArray::residual_of(int k, QuantityCycle& cy, const QuantityOutput& out) noexcept {
+  ChannelState& c = state_.channel[uk(k)][cy.qi];
+  VoteResidual r;
+  cy.has_ref[uk(k)] = (out.vote.included_mask & ~(1u << k)) != 0u &&
+                      residual_against_others(voters(cy, out), out.vote, k, r);
+  cy.ref_var[uk(k)] = r.var;
+  c.health.residual = r.residual;
+  cy.chi2[uk(k)] = cy.has_ref[uk(k)] ? r.residual.squaredNorm() / r.var : 0.0;
+  return r;
+}
+
+// Residuals against the others and the bias-step means.
+void SensorArray::measure_residuals(const QuantityInput& in, QuantityCycle& cy,
+                                    const QuantityOutput& out) noexcept {
+  const double a_step = std::clamp(cy.dt_s / cy.cp->step_time_constant_s, 0.0, 1.0);
+  for (int k = 0; k < cy.n; ++k) {
+    if (!in.present[uk(k)]) continue;
+    ChannelState& c = state_.channel[uk(k)][cy.qi];
+    const VoteResidual r = residual_of(k, cy, out);
+    cy.step[uk(k)] = 0.0;
+    if (cy.has_ref[uk(k)] && a_step > 0.0) {
+      c.step_mean += a_step * (clipped(r.residual, cy.reject_chi2 * r.var) - c.step_mean);
+      cy.step[uk(k)] = c.step_mean.squaredNorm() / (r.var * a_step / (2.0 - a_step));
+    }
+  }
+}
+
+// Bias-step attribution among the fused: the largest step mean, if it fails.
+void SensorArray::attribute_bias_step(const QuantityInput& in, QuantityCycle& cy,
+                                      QuantityOutput& out) noexcept {
+  if (cy.warm) return;
+  const int worst = largest_failing_step(cy, out);
+  if (worst < 0) return;
+  int blamed = -1;
+  if (out.vote.included_count >= 3) blamed = worst;
+  else if (out.vote.included_count == 2) blamed = blame_one_of_two(cy, out);
+  if (blamed >= 0) exclude_for_bias_step(blamed, in, cy, out);
+}
+
+int SensorArray::largest_failing_step(const QuantityCycle& cy, const QuantityOutput& out) const noexcept {
+  int worst = -1;
+  for (int k = 0; k < cy.n; ++k) {
+    if (!fused(out.vote.outcome[uk(k)]) || !cy.has_ref[uk(k)]) continue;
+    const ChannelState& c = state_.channel[uk(k)][cy.qi];
+    if (cy.step[uk(k)] > cy.step_chi2 && c.step_mean.norm() > cy.cp->min_residual &&
+        (worst < 0 || cy.step[uk(k)] > cy.step[uk(worst)]))
+      worst = k;
+  }
+  return worst;
+}
+
+// Two fused sensors, one step mean failing: the one with a record of rejections is blamed;
+// otherwise both become ambiguous and the output's variance covers either being wrong.
+int SensorArray::blame_one_of_two(const QuantityCycle& cy, QuantityOutput& out) const noexcept {
   VoteResult& result = out.vote;
-  result = vote(voters, vp);
+  const auto& cand = out.candidates;
+  const int a = std::countr_zero(result.included_mask);
+  const int b = 31 - std::countl_zero(result.included_mask);
+  const bool sa = cand[uk(a)].suspect, sb = cand[uk(b)].suspect;
+  if (sa != sb) return sa ? a : b;
+  result.outcome[uk(a)] = VoteOutcome::ambiguous;
+  result.outcome[uk(b)] = VoteOutcome::ambiguous;
+  const double wa = cand[uk(b)].var / (cand[uk(a)].var + cand[uk(b)].var);
+  const double wb = 1.0 - wa;
+  const Vec3& m = state_.channel[uk(a)][cy.qi].step_mean;
+  result.ambiguity_var = std::max(result.ambiguity_var, 0.5 * (wa * wa + wb * wb) * m.squaredNorm() / 3.0);
+  return -1;
+}
 
-  // 4. Nothing left to fuse: take back sensors excluded only for having been away or new —
-  //    better unverified data than none (a single sensor after a dropout).
-  if (result.included_count == 0 && !warm) {
-    bool any = false;
-    for (int k = 0; k < n; ++k) {
-      const ChannelState& c = state_.channel[uk(k)][qi];
-      if (in.present[uk(k)] && !c.stuck && c.health.state == SensorState::excluded &&
-          (c.health.fault == FaultKind::dropout || c.health.fault == FaultKind::learning)) {
-        cand[uk(k)].eligible = true;
-        any = true;
-      }
-    }
-    if (any) {
-      result = vote(voters, vp);
-      for (int k = 0; k < n; ++k) {
-        if (!fused(result.outcome[uk(k)])) continue;
-        ChannelHealth& h = state_.channel[uk(k)][qi].health;
-        enter_state(h, SensorState::ok, FaultKind::none, t_s);
-        h.episode_rejections = 0;
-      }
-    }
+void SensorArray::exclude_for_bias_step(int blamed, const QuantityInput& in, QuantityCycle& cy,
+                                        QuantityOutput& out) noexcept {
+  VoteResult& result = out.vote;
+  ChannelState& c = state_.channel[uk(blamed)][cy.qi];
+  exclude(c.health, FaultKind::bias_step, cy.t_s);
+  result.outcome[uk(blamed)] = VoteOutcome::not_eligible;
+  result.included_mask &= ~(1u << blamed);
+  result.included_count = mask_count(result.included_mask);
+  WeightedMean wm;
+  if (weighted_mean(voters(cy, out), result.included_mask, wm)) {
+    result.consensus = wm.mean;
+    result.consensus_var = wm.var;
   }
+  // The others' means carry the blamed sensor's share; start them afresh.
+  for (int k = 0; k < cy.n; ++k) {
+    if (!fused(result.outcome[uk(k)])) continue;
+    state_.channel[uk(k)][cy.qi].step_mean.setZero();
+    cy.step[uk(k)] = 0.0;
+  }
+  for (int k = 0; k < cy.n; ++k) {
+    if (in.present[uk(k)]) residual_of(k, cy, out);
+  }
+  cy.step[uk(blamed)] = 0.0;
+}
 
-  // 5. Residuals against the others and the bias-step means.
-  const double a_step = std::clamp(dt_s / cp.step_time_constant_s, 0.0, 1.0);
-  std::array<bool, kMaxSensors> has_ref{};
-  std::array<double, kMaxSensors> chi2{};
-  std::array<double, kMaxSensors> step{};
-  std::array<double, kMaxSensors> ref_var{};
-  auto residuals = [&](int k) {
-    ChannelState& c = state_.channel[uk(k)][qi];
-    VoteResidual r;
-    // No other sensor fused (always so for one sensor): nothing to compare with, which is what
-    // residual_against_others() would answer (false, zero residual and variance).
-    has_ref[uk(k)] = (result.included_mask & ~(1u << k)) != 0u &&
-                     residual_against_others(voters, result, k, r);
-    ref_var[uk(k)] = r.var;
-    c.health.residual = r.residual;
-    chi2[uk(k)] = has_ref[uk(k)] ? r.residual.squaredNorm() / r.var : 0.0;
-    return r;
-  };
-  for (int k = 0; k < n; ++k) {
+// Health from the vote's outcome: rejections, suspect episodes, agreement runs.
+void SensorArray::update_health(const QuantityInput& in, const QuantityCycle& cy,
+                                const QuantityOutput& out) noexcept {
+  const ChannelParams& cp = *cy.cp;
+  const double t_s = cy.t_s;
+  for (int k = 0; k < cy.n; ++k) {
     if (!in.present[uk(k)]) continue;
-    ChannelState& c = state_.channel[uk(k)][qi];
-    const VoteResidual r = residuals(k);
-    step[uk(k)] = 0.0;
-    if (has_ref[uk(k)] && a_step > 0.0) {
-      c.step_mean += a_step * (clipped(r.residual, reject_chi2 * r.var) - c.step_mean);
-      step[uk(k)] = c.step_mean.squaredNorm() / (r.var * a_step / (2.0 - a_step));
-    }
-  }
-
-  // 6. Bias-step attribution among the fused: the largest step mean, if it fails.
-  if (!warm) {
-    int worst = -1;
-    for (int k = 0; k < n; ++k) {
-      if (!fused(result.outcome[uk(k)]) || !has_ref[uk(k)]) continue;
-      const ChannelState& c = state_.channel[uk(k)][qi];
-      if (step[uk(k)] > step_chi2 && c.step_mean.norm() > cp.min_residual &&
-          (worst < 0 || step[uk(k)] > step[uk(worst)]))
-        worst = k;
-    }
-    if (worst >= 0) {
-      int blamed = -1;
-      if (result.included_count >= 3) {
-        blamed = worst;
-      } else if (result.included_count == 2) {
-        const int a = std::countr_zero(result.included_mask);
-        const int b = 31 - std::countl_zero(result.included_mask);
-        const bool sa = cand[uk(a)].suspect, sb = cand[uk(b)].suspect;
-        if (sa != sb) {
-          blamed = sa ? a : b;
-        } else {
-          result.outcome[uk(a)] = VoteOutcome::ambiguous;
-          result.outcome[uk(b)] = VoteOutcome::ambiguous;
-          const double wa = cand[uk(b)].var / (cand[uk(a)].var + cand[uk(b)].var);
-          const double wb = 1.0 - wa;
-          const Vec3& m = state_.channel[uk(a)][qi].step_mean;
-          result.ambiguity_var =
-              std::max(result.ambiguity_var, 0.5 * (wa * wa + wb * wb) * m.squaredNorm() / 3.0);
-        }
-      }
-      if (blamed >= 0) {
-        ChannelState& c = state_.channel[uk(blamed)][qi];
-        exclude(c.health, FaultKind::bias_step, t_s);
-        result.outcome[uk(blamed)] = VoteOutcome::not_eligible;
-        result.included_mask &= ~(1u << blamed);
-        result.included_count = mask_count(result.included_mask);
-        WeightedMean wm;
-        if (weighted_mean(voters, result.included_mask, wm)) {
-          result.consensus = wm.mean;
-          result.consensus_var = wm.var;
-        }
-        // The others' means carry the blamed sensor's share; start them afresh.
-        for (int k = 0; k < n; ++k) {
-          if (!fused(result.outcome[uk(k)])) continue;
-          state_.channel[uk(k)][qi].step_mean.setZero();
-          step[uk(k)] = 0.0;
-        }
-        for (int k = 0; k < n; ++k) {
-          if (in.present[uk(k)]) residuals(k);
-        }
-        step[uk(blamed)] = 0.0;
-      }
-    }
-  }
-
-  // 7. Health.
-  for (int k = 0; k < n; ++k) {
-    if (!in.present[uk(k)]) continue;
-    ChannelState& c = state_.channel[uk(k)][qi];
+    ChannelState& c = state_.channel[uk(k)][cy.qi];
     ChannelHealth& h = c.health;
-    const VoteOutcome o = result.outcome[uk(k)];
+    const VoteOutcome o = out.vote.outcome[uk(k)];
     h.fused = fused(o);
-    h.residual_chi2 = chi2[uk(k)] / scale;
-    h.step_chi2 = step[uk(k)] / scale;
-    if (warm) continue;
+    h.residual_chi2 = cy.chi2[uk(k)] / cy.scale;
+    h.step_chi2 = cy.step[uk(k)] / cy.scale;
+    if (cy.warm) continue;
     const bool agree =
-        !c.stuck && (!has_ref[uk(k)] ||
-                     ((chi2[uk(k)] <= reject_chi2 || h.residual.norm() <= cp.min_residual) &&
-                      (step[uk(k)] <= step_chi2 || c.step_mean.norm() <= cp.min_residual)));
-    auto count_agreement = [&] {
-      if (h.consecutive_agreements == 0) h.agree_since_t_s = t_s;
-      ++h.consecutive_agreements;
-    };
+        !c.stuck && (!cy.has_ref[uk(k)] ||
+                     ((cy.chi2[uk(k)] <= cy.reject_chi2 || h.residual.norm() <= cp.min_residual) &&
+                      (cy.step[uk(k)] <= cy.step_chi2 || c.step_mean.norm() <= cp.min_residual)));
     switch (o) {
       case VoteOutcome::rejected:
         ++h.rejections;
@@ -364,7 +500,7 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
         break;
       case VoteOutcome::included:
         if (agree) {
-          count_agreement();
+          count_agreement(h, t_s);
           if (h.state == SensorState::suspect && t_s - h.agree_since_t_s >= params_.suspect_clear_s) {
             enter_state(h, SensorState::ok, FaultKind::none, t_s);
             h.episode_rejections = 0;
@@ -374,182 +510,127 @@ void SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t
         }
         break;
       case VoteOutcome::not_eligible:
-        if (h.state != SensorState::excluded) break;
-        // With nothing fused to compare with (a lone sensor), its own checks (not stuck) are
-        // all the agreement there can be.
-        if (agree) {
-          count_agreement();
-          const bool learned = !cp.learn_relative_bias || c.learn_count >= warmup || !has_ref[uk(k)];
-          if (learned && t_s - h.agree_since_t_s >= params_.readmit_s) {
-            enter_state(h, SensorState::ok, FaultKind::none, t_s);
-            h.episode_rejections = 0;
-            c.step_mean.setZero();
-            c.relearning = false;
-          }
-        } else {
-          h.consecutive_agreements = 0;
-        }
-        if (h.state == SensorState::excluded && !c.stuck && !c.relearning &&
-            h.fault != FaultKind::learning && params_.relearn_after_s > 0.0 &&
-            t_s - h.state_since_t_s >= params_.relearn_after_s) {
-          c.relearning = true;
-          c.learn_count = 0;
-        }
+        if (h.state == SensorState::excluded) readmit_or_relearn(k, agree, cy);
         break;
     }
   }
+}
 
-  // Steps 8 and 9 learn from residuals only: without any (one sensor, or one left) they do nothing.
-  bool any_ref = false;
-  for (int k = 0; k < n; ++k) any_ref = any_ref || has_ref[uk(k)];
-
-  // 8. Relative biases. Fused sensors: a projected update that keeps the weighted mean of
-  //    their β (hence the output) where it is. Excluded ones being (re)learned: free.
-  if (any_ref && cp.learn_relative_bias && !in.learn_blocked && result.included_count > 0) {
-    std::array<Vec3, kMaxSensors> delta;  // set below for every k < n
-    Vec3 weighted_delta = Vec3::Zero();
-    double weight_sum = 0.0;
-    const double g_track = std::clamp(dt_s / cp.bias_time_constant_s, 0.0, 1.0);
-    for (int k = 0; k < n; ++k) {
-      delta[uk(k)].setZero();
-      if (!in.present[uk(k)] || !has_ref[uk(k)] || state_.channel[uk(k)][qi].stuck) continue;
-      ChannelState& c = state_.channel[uk(k)][qi];
-      const VoteOutcome o = result.outcome[uk(k)];
-      const bool early = c.learn_count < warmup;
-      const Vec3 e = cand[uk(k)].value - result.consensus;
-      const double g = std::max(1.0 / (static_cast<double>(c.learn_count) + 1.0), g_track);
-      if (fused(o)) {
-        const double w = 1.0 / cand[uk(k)].var;
-        weight_sum += w;
-        const bool ok_sample = warm || (o == VoteOutcome::included && chi2[uk(k)] <= reject_chi2 &&
-                                        step[uk(k)] <= step_chi2);
-        if (ok_sample && (in.learn_allowed || early)) {
-          delta[uk(k)] = g * (early ? e : clipped(e, reject_chi2 * ref_var[uk(k)]));
-          weighted_delta += w * delta[uk(k)];
-          ++c.learn_count;
-        }
-      } else if (c.health.state == SensorState::excluded &&
-                 (c.relearning || c.health.fault == FaultKind::learning)) {
-        c.relative_bias += g * (early ? e : clipped(e, reject_chi2 * ref_var[uk(k)]));
-        ++c.learn_count;
-      }
+// An excluded sensor: readmitted after agreeing for readmit_s (with nothing fused to compare
+// with, its own checks are all the agreement there can be); after relearn_after_s excluded, its
+// β is learned afresh.
+void SensorArray::readmit_or_relearn(int k, bool agree, const QuantityCycle& cy) noexcept {
+  ChannelState& c = state_.channel[uk(k)][cy.qi];
+  ChannelHealth& h = c.health;
+  const double t_s = cy.t_s;
+  if (agree) {
+    count_agreement(h, t_s);
+    const bool learned = !cy.cp->learn_relative_bias || c.learn_count >= cy.warmup || !cy.has_ref[uk(k)];
+    if (learned && t_s - h.agree_since_t_s >= params_.readmit_s) {
+      enter_state(h, SensorState::ok, FaultKind::none, t_s);
+      h.episode_rejections = 0;
+      c.step_mean.setZero();
+      c.relearning = false;
     }
-    if (weight_sum > 0.0) {
-      const Vec3 mean_delta = weighted_delta / weight_sum;
-      for (int k = 0; k < n; ++k) {
-        if (fused(result.outcome[uk(k)]))
-          state_.channel[uk(k)][qi].relative_bias += delta[uk(k)] - mean_delta;
-      }
-    }
+  } else {
+    h.consecutive_agreements = 0;
   }
-
-  // 9. Noise scale: how the fused sensors' residuals compare with their noise figures.
-  if (any_ref && !warm && params_.noise_scale_time_constant_s > 0.0 && dt_s > 0.0) {
-    double sum = 0.0;
-    int used = 0;
-    for (int k = 0; k < n; ++k) {
-      if (result.outcome[uk(k)] != VoteOutcome::included || !has_ref[uk(k)]) continue;
-      sum += std::min(chi2[uk(k)], reject_chi2) / 3.0;
-      ++used;
-    }
-    if (used >= 2) {
-      double& m = state_.noise_scale_mean[qi];
-      m += std::clamp(dt_s / params_.noise_scale_time_constant_s, 0.0, 1.0) *
-           (sum / static_cast<double>(used) - m);
-      state_.noise_scale[qi] = std::clamp(m, 1.0, params_.max_noise_scale);
-    }
-  }
-
-  // 10. Recentre: the weighted mean of the fused set's β drifts back to zero.
-  if (!warm && cp.learn_relative_bias && params_.recenter_time_constant_s > 0.0 && dt_s > 0.0) {
-    Vec3 sum = Vec3::Zero();
-    double weight_sum = 0.0;
-    for (int k = 0; k < n; ++k) {
-      const ChannelState& c = state_.channel[uk(k)][qi];
-      const SensorState s = c.health.state;
-      if (!c.health.seen || (s != SensorState::ok && s != SensorState::suspect)) continue;
-      const double w = 1.0 / std::max(in.var[uk(k)], std::numeric_limits<double>::min());
-      sum += w * c.relative_bias;
-      weight_sum += w;
-    }
-    if (weight_sum > 0.0) {
-      const Vec3 shift =
-          std::clamp(dt_s / params_.recenter_time_constant_s, 0.0, 1.0) * (sum / weight_sum);
-      for (int k = 0; k < n; ++k) state_.channel[uk(k)][qi].relative_bias -= shift;
-    }
-  }
-
-  // 11. Own history (two-sensor attribution).
-  for (int k = 0; k < n; ++k) {
-    if (in.present[uk(k)]) push_history(state_.channel[uk(k)][qi], cand[uk(k)].value, t_s, params_.max_gap_s);
-  }
-
-  // 12. End of the warmup: sensors that hardly took part go on learning while excluded.
-  if (warm && any_present) {
-    ++state_.warmup_cycles[qi];
-    if (state_.warmup_cycles[qi] >= warmup) {
-      for (int k = 0; k < n; ++k) {
-        ChannelState& c = state_.channel[uk(k)][qi];
-        if (c.health.seen && c.learn_count < (warmup + 1) / 2 && cp.learn_relative_bias &&
-            c.health.state != SensorState::missing && !c.stuck)
-          exclude(c.health, FaultKind::learning, t_s);
-      }
-    }
-  }
-
-  // 13. Output.
-  out.valid = result.included_count > 0;
-  if (out.valid) {
-    out.value = result.consensus;
-    out.var = result.consensus_var * scale + result.ambiguity_var;
+  if (h.state == SensorState::excluded && !c.stuck && !c.relearning && h.fault != FaultKind::learning &&
+      params_.relearn_after_s > 0.0 && t_s - h.state_since_t_s >= params_.relearn_after_s) {
+    c.relearning = true;
+    c.learn_count = 0;
   }
 }
 
-// The steps 2-13 above for the case that dominates a one-sensor board: one sensor, present,
-// not stuck, ok, after the warmup, no recentring. Nothing to vote with, so its value is the
-// output: the vote includes it (when usable), it has no residual (so no bias-step test and
-// nothing to learn from in steps 8 and 9), it counts one more agreement. Every expression
-// that reaches the state or the output is the one the general path evaluates, so the result
-// is bit for bit the same. Anything else (unusable value, suspect/excluded/missing, warmup)
-// returns false before touching the state, and the general path runs.
-bool SensorArray::lone_sensor_steady_state(std::size_t qi, const QuantityInput& in, double t_s,
-                                           double scale, QuantityOutput& out) noexcept {
-  ChannelState& c = state_.channel[0][qi];
-  ChannelHealth& h = c.health;
-  if (c.stuck || h.state != SensorState::ok) return false;
-  VoteCandidate& v = out.candidates[0];
-  v = VoteCandidate{};
-  v.value = in.board[0] - c.relative_bias;
-  v.var = in.var[0];
-  v.eligible = true;  // not stuck and ok; not suspect; jump_chi2 unknown (read by two only)
-  if (!(v.var > 0.0) || !std::isfinite(v.var) || !v.value.allFinite()) return false;  // vote's usable()
+// Relative biases. Fused sensors: a projected update that keeps the weighted mean of their β
+// (hence the output) where it is. Excluded ones being (re)learned: free.
+void SensorArray::learn_relative_biases(const QuantityInput& in, const QuantityCycle& cy,
+                                        const QuantityOutput& out) noexcept {
+  const ChannelParams& cp = *cy.cp;
+  const VoteResult& result = out.vote;
+  if (!cp.learn_relative_bias || in.learn_blocked || result.included_count <= 0) return;
+  std::array<Vec3, kMaxSensors> delta;  // set below for every k < n
+  Vec3 weighted_delta = Vec3::Zero();
+  double weight_sum = 0.0;
+  const double g_track = std::clamp(cy.dt_s / cp.bias_time_constant_s, 0.0, 1.0);
+  for (int k = 0; k < cy.n; ++k) {
+    delta[uk(k)].setZero();
+    if (!in.present[uk(k)] || !cy.has_ref[uk(k)] || state_.channel[uk(k)][cy.qi].stuck) continue;
+    ChannelState& c = state_.channel[uk(k)][cy.qi];
+    const VoteOutcome o = result.outcome[uk(k)];
+    const bool early = c.learn_count < cy.warmup;
+    const Vec3 e = out.candidates[uk(k)].value - result.consensus;
+    const double g = std::max(1.0 / (static_cast<double>(c.learn_count) + 1.0), g_track);
+    const double clip = cy.reject_chi2 * cy.ref_var[uk(k)];
+    if (fused(o)) {
+      const double w = 1.0 / out.candidates[uk(k)].var;
+      weight_sum += w;
+      const bool ok_sample = cy.warm || (o == VoteOutcome::included && cy.chi2[uk(k)] <= cy.reject_chi2 &&
+                                         cy.step[uk(k)] <= cy.step_chi2);
+      if (ok_sample && (in.learn_allowed || early)) {
+        delta[uk(k)] = g * (early ? e : clipped(e, clip));
+        weighted_delta += w * delta[uk(k)];
+        ++c.learn_count;
+      }
+    } else if (c.health.state == SensorState::excluded &&
+               (c.relearning || c.health.fault == FaultKind::learning)) {
+      c.relative_bias += g * (early ? e : clipped(e, clip));
+      ++c.learn_count;
+    }
+  }
+  if (weight_sum > 0.0) {
+    const Vec3 mean_delta = weighted_delta / weight_sum;
+    for (int k = 0; k < cy.n; ++k) {
+      if (fused(result.outcome[uk(k)])) state_.channel[uk(k)][cy.qi].relative_bias += delta[uk(k)] - mean_delta;
+    }
+  }
+}
 
-  // 3. The vote of one usable candidate: its weighted mean is its value and variance, exactly
-  //    (weighted_mean's one-candidate case; calling it cost a store-forwarding stall a quantity).
-  VoteResult& result = out.vote;
-  result = VoteResult{};
-  result.outcome[0] = VoteOutcome::included;
-  result.consensus = v.value;
-  result.consensus_var = v.var;
-  result.included_mask = 1u;
-  result.included_count = 1;
+// Noise scale: how the fused sensors' residuals compare with their noise figures.
+void SensorArray::update_noise_scale(const QuantityCycle& cy, const QuantityOutput& out) noexcept {
+  if (cy.warm || !(params_.noise_scale_time_constant_s > 0.0) || !(cy.dt_s > 0.0)) return;
+  double sum = 0.0;
+  int used = 0;
+  for (int k = 0; k < cy.n; ++k) {
+    if (out.vote.outcome[uk(k)] != VoteOutcome::included || !cy.has_ref[uk(k)]) continue;
+    sum += std::min(cy.chi2[uk(k)], cy.reject_chi2) / 3.0;
+    ++used;
+  }
+  if (used < 2) return;
+  double& m = state_.noise_scale_mean[cy.qi];
+  m += std::clamp(cy.dt_s / params_.noise_scale_time_constant_s, 0.0, 1.0) * (sum / static_cast<double>(used) - m);
+  state_.noise_scale[cy.qi] = std::clamp(m, 1.0, params_.max_noise_scale);
+}
 
-  // 5. No other sensor: no residual, no bias-step mean.
-  h.residual = Vec3::Zero();
-  // 7. Health: fused, agrees (not stuck, nothing to disagree with), stays ok.
-  h.fused = true;
-  h.residual_chi2 = 0.0 / scale;
-  h.step_chi2 = 0.0 / scale;
-  if (h.consecutive_agreements == 0) h.agree_since_t_s = t_s;
-  ++h.consecutive_agreements;
-  // 8-10: nothing to learn from, no noise scale with one sensor, recentring is off.
-  // 11. Own history.
-  push_history(c, v.value, t_s, params_.max_gap_s);
-  // 13. Output.
-  out.valid = true;
-  out.value = result.consensus;
-  out.var = result.consensus_var * scale + result.ambiguity_var;
-  return true;
+// Recentre: the weighted mean of the fused set's β drifts back to zero (off by default).
+void SensorArray::recenter_relative_biases(const QuantityInput& in, const QuantityCycle& cy) noexcept {
+  if (cy.warm || !cy.cp->learn_relative_bias || !(params_.recenter_time_constant_s > 0.0) || !(cy.dt_s > 0.0))
+    return;
+  Vec3 sum = Vec3::Zero();
+  double weight_sum = 0.0;
+  for (int k = 0; k < cy.n; ++k) {
+    const ChannelState& c = state_.channel[uk(k)][cy.qi];
+    const SensorState s = c.health.state;
+    if (!c.health.seen || (s != SensorState::ok && s != SensorState::suspect)) continue;
+    const double w = 1.0 / std::max(in.var[uk(k)], std::numeric_limits<double>::min());
+    sum += w * c.relative_bias;
+    weight_sum += w;
+  }
+  if (!(weight_sum > 0.0)) return;
+  const Vec3 shift = std::clamp(cy.dt_s / params_.recenter_time_constant_s, 0.0, 1.0) * (sum / weight_sum);
+  for (int k = 0; k < cy.n; ++k) state_.channel[uk(k)][cy.qi].relative_bias -= shift;
+}
+
+// End of the warmup: sensors that hardly took part go on learning while excluded.
+void SensorArray::end_warmup(const QuantityCycle& cy) noexcept {
+  ++state_.warmup_cycles[cy.qi];
+  if (state_.warmup_cycles[cy.qi] < cy.warmup) return;
+  for (int k = 0; k < cy.n; ++k) {
+    ChannelState& c = state_.channel[uk(k)][cy.qi];
+    if (c.health.seen && c.learn_count < (cy.warmup + 1) / 2 && cy.cp->learn_relative_bias &&
+        c.health.state != SensorState::missing && !c.stuck)
+      exclude(c.health, FaultKind::learning, cy.t_s);
+  }
 }
 
 // ---- Angular acceleration from the combined gyro ---------------------------------------------
@@ -596,16 +677,27 @@ void SensorArray::update_angular_accel(double t_s, const Vec3& rate_radps, doubl
 
 // ---- The cycle -------------------------------------------------------------------------------
 
-void SensorArray::combine(std::span<const ImuSample> samples, BoardSample& out) noexcept {
-  const int n = count();
-  const auto given = static_cast<int>(std::min(samples.size(), static_cast<std::size_t>(n)));
-  out = BoardSample{};
+BoardSample SensorArray::combine(std::span<const ImuSample> samples) noexcept {
+  BoardSample out{};
+  Cycle cycle;
+  cycle.samples = samples;
+  cycle.given = static_cast<int>(std::min(samples.size(), static_cast<std::size_t>(count())));
+  advance_clock(cycle);
+  out.t_s = cycle.t_s;
+  bool gyro_valid = false;
+  const Vec3 omega = combine_gyro(cycle, out, gyro_valid);
+  combine_accel(cycle, omega, gyro_valid, out);
+  combine_mag(cycle, out);
+  return out;
+}
 
-  // Cycle time.
+// The cycle's time: the mean t_s of the samples that carry anything (else the latest t_s
+// given, else the last cycle's), never before the last cycle; dt 0 across a gap.
+void SensorArray::advance_clock(Cycle& cycle) noexcept {
   double t_sum = 0.0, t_latest = -kInf;
   int t_count = 0;
-  for (int k = 0; k < given; ++k) {
-    const ImuSample& s = samples[uk(k)];
+  for (int k = 0; k < cycle.given; ++k) {
+    const ImuSample& s = cycle.samples[uk(k)];
     if (!std::isfinite(s.t_s)) continue;
     t_latest = std::max(t_latest, s.t_s);
     if (s.has_gyro || s.has_accel || s.has_mag) {
@@ -624,164 +716,149 @@ void SensorArray::combine(std::span<const ImuSample> samples, BoardSample& out) 
   state_.last_t_s = t;
   state_.has_time = true;
   ++state_.cycles;
-  out.t_s = t;
+  cycle.t_s = t;
+  cycle.dt_s = dt;
+}
 
-  auto present = [&](int k, Quantity q) {
-    if (k >= given) return false;
-    const ImuSample& s = samples[uk(k)];
-    switch (q) {
-      case Quantity::gyro: return s.has_gyro && s.gyro_radps.allFinite();
-      case Quantity::accel: return s.has_accel && s.accel_mps2.allFinite();
-      case Quantity::mag: return s.has_mag && s.field_uT.allFinite();
-    }
-    return false;
-  };
-
-  // ---- Gyro.
-  QuantityInput& in = scratch_input_;
-  QuantityOutput& res = scratch_output_;
-  in.clear();
-  for (int k = 0; k < n; ++k) {
-    in.present[uk(k)] = present(k, Quantity::gyro);
+// Gyro or magnetometer: each sensor's value turned into board axes.
+SensorArray::QuantityInput SensorArray::rotated_input(const Cycle& cycle, Quantity q) const noexcept {
+  QuantityInput in;
+  for (int k = 0; k < count(); ++k) {
+    in.present[uk(k)] = present(cycle.samples, cycle.given, k, q);
     if (!in.present[uk(k)]) continue;
-    in.raw[uk(k)] = samples[uk(k)].gyro_radps;
+    const ImuSample& s = cycle.samples[uk(k)];
+    const SensorNoise& noise = params_.noise[uk(k)];
+    in.raw[uk(k)] = q == Quantity::gyro ? s.gyro_radps : s.field_uT;
     in.board[uk(k)] = params_.geometry[uk(k)].R_board_from_sensor * in.raw[uk(k)];
-    in.var[uk(k)] = params_.noise[uk(k)].gyro_var_radps2;
+    in.var[uk(k)] = q == Quantity::gyro ? noise.gyro_var_radps2 : noise.field_var_uT2;
   }
-  process_quantity(Quantity::gyro, in, t, dt, res);
-  Vec3 omega = state_.has_last_rate ? state_.last_rate_radps : Vec3::Zero();
-  if (res.valid) {
-    out.has_gyro = true;
-    out.gyro_radps = res.value;
-    out.gyro_noise_var_radps2 = res.var;
-    out.gyro_sensor_mask = res.vote.included_mask;
-    omega = res.value;
-    state_.last_rate_radps = omega;
-    state_.has_last_rate = true;
-    update_angular_accel(t, omega, res.var);
-  }
+  return in;
+}
 
-  // ---- Accelerometer: centripetal removed with ω, tangential with the gyro's ω̇ (for the
-  //      vote), then the chosen solution for the origin.
-  const bool alpha_known = state_.angular_accel_gyro_valid;
-  const Vec3 alpha_gyro = alpha_known ? state_.angular_accel_gyro_radps2 : Vec3::Zero();
-  const double alpha_var = alpha_known ? state_.angular_accel_gyro_var : kUnknownAngularAccelVar;
-  // Per sensor, written for k < n where read (z: present ones; zc: fused ones), so not zeroed.
-  std::array<Vec3, kMaxSensors> z;  // centripetal removed, β not yet
-  std::array<Vec3, kMaxSensors> pos;
-  in.clear();
-  std::uint32_t accel_present = 0;
-  for (int k = 0; k < n; ++k) {
-    in.present[uk(k)] = present(k, Quantity::accel);
-    pos[uk(k)] = params_.geometry[uk(k)].position_m;
-    if (in.present[uk(k)]) accel_present |= 1u << k;
-  }
-  // The present sensors' weighted centroid depends on the params and on which sensors are
-  // present only: computed again when that set changes, not every cycle.
-  AccelGeometryCache& geo = accel_geometry_;
-  if (!geo.centroid_valid || geo.present_mask != accel_present) {
-    Vec3 centroid = Vec3::Zero();
-    double w_sum = 0.0;
-    for (int k = 0; k < n; ++k) {
-      if (!in.present[uk(k)]) continue;
-      const double w = 1.0 / params_.noise[uk(k)].accel_var_mps2sq;
-      centroid += w * pos[uk(k)];
-      w_sum += w;
-    }
-    if (w_sum > 0.0) centroid /= w_sum;
-    geo.centroid = centroid;
-    geo.present_mask = accel_present;
-    geo.centroid_valid = true;
-  }
-  const Vec3& centroid = geo.centroid;
-  for (int k = 0; k < n; ++k) {
-    if (!in.present[uk(k)]) continue;
-    in.raw[uk(k)] = samples[uk(k)].accel_mps2;
-    z[uk(k)] = params_.geometry[uk(k)].R_board_from_sensor * in.raw[uk(k)] -
-               centripetal_accel_mps2(omega, pos[uk(k)]);
-    in.board[uk(k)] = z[uk(k)] - alpha_gyro.cross(pos[uk(k)]);
-    // The vote compares sensors; a common ω̇ error enters their differences through the
-    // spread of the positions.
-    in.var[uk(k)] = params_.noise[uk(k)].accel_var_mps2sq +
-                    (2.0 / 3.0) * alpha_var * (pos[uk(k)] - centroid).squaredNorm();
-  }
+// Returns ω for the accelerometers' lever arms: this cycle's, else the last one known, else 0.
+Vec3 SensorArray::combine_gyro(const Cycle& cycle, BoardSample& out, bool& valid) noexcept {
+  const QuantityInput in = rotated_input(cycle, Quantity::gyro);
+  QuantityOutput res;
+  process_quantity(Quantity::gyro, in, cycle.t_s, cycle.dt_s, res);
+  valid = res.valid;
+  if (!res.valid) return state_.has_last_rate ? state_.last_rate_radps : Vec3::Zero();
+  out.has_gyro = true;
+  out.gyro_radps = res.value;
+  out.gyro_noise_var_radps2 = res.var;
+  out.gyro_sensor_mask = res.vote.included_mask;
+  state_.last_rate_radps = res.value;
+  state_.has_last_rate = true;
+  update_angular_accel(cycle.t_s, res.value, res.var);
+  return res.value;
+}
+
+// Magnetometer: a uniform field over the board.
+void SensorArray::combine_mag(const Cycle& cycle, BoardSample& out) noexcept {
+  const QuantityInput in = rotated_input(cycle, Quantity::mag);
+  QuantityOutput res;
+  process_quantity(Quantity::mag, in, cycle.t_s, cycle.dt_s, res);
+  if (!res.valid) return;
+  out.has_mag = true;
+  out.field_uT = res.value;
+  out.field_noise_var_uT2 = res.var;
+  out.mag_sensor_mask = res.vote.included_mask;
+}
+
+// Accelerometer: centripetal removed with ω, tangential with the gyro's ω̇ (for the vote),
+// then the chosen solution for the origin.
+void SensorArray::combine_accel(const Cycle& cycle, const Vec3& omega, bool gyro_valid,
+                                BoardSample& out) noexcept {
+  AccelTransport tr;
+  tr.alpha_known = state_.angular_accel_gyro_valid;
+  tr.alpha_gyro = tr.alpha_known ? state_.angular_accel_gyro_radps2 : Vec3::Zero();
+  tr.alpha_var = tr.alpha_known ? state_.angular_accel_gyro_var : kUnknownAngularAccelVar;
+  QuantityInput in = accel_input(cycle, omega, tr);
   in.learn_allowed = omega.norm() < params_.accel_bias_max_rate_radps;
   // Without ω̇ the transported values carry α×r_k, a per-sensor pattern that would be
   // learned as relative biases.
-  in.learn_blocked = !res.valid || !alpha_known;
-  process_quantity(Quantity::accel, in, t, dt, res);
-  if (res.valid) {
-    const std::uint32_t mask = res.vote.included_mask;
-    const double scale = state_.noise_scale[idx(Quantity::accel)];
-    // Variance of the plain combination (noise figures only) and its centroid.
-    std::array<Vec3, kMaxSensors> zc;
-    std::array<double, kMaxSensors> var{};
-    for (int k = 0; k < n; ++k) {
-      var[uk(k)] = params_.noise[uk(k)].accel_var_mps2sq * scale;
-      if ((mask & (1u << k)) == 0u) continue;
-      zc[uk(k)] = z[uk(k)] - state_.channel[uk(k)][idx(Quantity::accel)].relative_bias;
-    }
-    // Depends on the fused set and the noise scale only (the scale is fixed with one sensor).
-    if (!geo.fused_valid || geo.fused_mask != mask || geo.fused_scale != scale) {
-      double info = 0.0;
-      Vec3 r_bar = Vec3::Zero();
-      for (int k = 0; k < n; ++k) {
-        if ((mask & (1u << k)) == 0u) continue;
-        info += 1.0 / var[uk(k)];
-        r_bar += pos[uk(k)] / var[uk(k)];
-      }
-      r_bar /= info;
-      geo.info = info;
-      geo.r_bar = r_bar;
-      geo.fused_mask = mask;
-      geo.fused_scale = scale;
-      geo.fused_valid = true;
-    }
-    const double info = geo.info;
-    const Vec3& r_bar = geo.r_bar;
-    bool solved = false;
-    // One accelerometer cannot see ω̇ (the 6x6 solve would return the gyro prior at ~1 µs a
-    // cycle): the joint solve needs two or more.
-    if (params_.angular_accel_method != AngularAccelMethod::gyro_derivative && mask_count(mask) >= 2) {
-      const double prior_var = params_.angular_accel_method == AngularAccelMethod::joint
-                                   ? alpha_var + params_.angular_accel_model_var_radps2sq
-                                   : 1e6 * (alpha_var + params_.angular_accel_model_var_radps2sq);
-      const OriginForceSolution sol = solve_origin_specific_force(
-          std::span<const Vec3>(zc.data(), uk(n)), std::span<const Vec3>(pos.data(), uk(n)),
-          std::span<const double>(var.data(), uk(n)), mask, alpha_gyro, prior_var);
-      if (sol.valid) {
-        out.accel_mps2 = sol.specific_force_mps2;
-        out.accel_noise_var_mps2sq = sol.specific_force_cov.trace() / 3.0 + res.vote.ambiguity_var;
-        state_.angular_accel_radps2 = sol.angular_accel_radps2;
-        solved = true;
-      }
-    }
-    if (!solved) {
-      out.accel_mps2 = res.value;
-      out.accel_noise_var_mps2sq =
-          1.0 / info + (2.0 / 3.0) * alpha_var * r_bar.squaredNorm() + res.vote.ambiguity_var;
-      state_.angular_accel_radps2 = alpha_gyro;
-    }
-    out.has_accel = true;
-    out.accel_sensor_mask = mask;
-  }
+  in.learn_blocked = !gyro_valid || !tr.alpha_known;
+  QuantityOutput res;
+  process_quantity(Quantity::accel, in, cycle.t_s, cycle.dt_s, res);
+  if (!res.valid) return;
+  accel_at_origin(tr, res, out);
+  out.has_accel = true;
+  out.accel_sensor_mask = res.vote.included_mask;
+}
 
-  // ---- Magnetometer: a uniform field over the board.
-  in.clear();
+SensorArray::QuantityInput SensorArray::accel_input(const Cycle& cycle, const Vec3& omega,
+                                                    AccelTransport& tr) const noexcept {
+  const int n = count();
+  QuantityInput in;
   for (int k = 0; k < n; ++k) {
-    in.present[uk(k)] = present(k, Quantity::mag);
+    in.present[uk(k)] = present(cycle.samples, cycle.given, k, Quantity::accel);
+    tr.pos[uk(k)] = params_.geometry[uk(k)].position_m;
+  }
+  // The present sensors' inverse-variance centroid.
+  Vec3 centroid = Vec3::Zero();
+  double w_sum = 0.0;
+  for (int k = 0; k < n; ++k) {
     if (!in.present[uk(k)]) continue;
-    in.raw[uk(k)] = samples[uk(k)].field_uT;
-    in.board[uk(k)] = params_.geometry[uk(k)].R_board_from_sensor * in.raw[uk(k)];
-    in.var[uk(k)] = params_.noise[uk(k)].field_var_uT2;
+    const double w = 1.0 / params_.noise[uk(k)].accel_var_mps2sq;
+    centroid += w * tr.pos[uk(k)];
+    w_sum += w;
   }
-  process_quantity(Quantity::mag, in, t, dt, res);
-  if (res.valid) {
-    out.has_mag = true;
-    out.field_uT = res.value;
-    out.field_noise_var_uT2 = res.var;
-    out.mag_sensor_mask = res.vote.included_mask;
+  if (w_sum > 0.0) centroid /= w_sum;
+  for (int k = 0; k < n; ++k) {
+    if (!in.present[uk(k)]) continue;
+    in.raw[uk(k)] = cycle.samples[uk(k)].accel_mps2;
+    tr.z[uk(k)] = params_.geometry[uk(k)].R_board_from_sensor * in.raw[uk(k)] -
+                  centripetal_accel_mps2(omega, tr.pos[uk(k)]);
+    in.board[uk(k)] = tr.z[uk(k)] - tr.alpha_gyro.cross(tr.pos[uk(k)]);
+    // The vote compares sensors; a common ω̇ error enters their differences through the
+    // spread of the positions.
+    in.var[uk(k)] = params_.noise[uk(k)].accel_var_mps2sq +
+                    (2.0 / 3.0) * tr.alpha_var * (tr.pos[uk(k)] - centroid).squaredNorm();
   }
+  return in;
+}
+
+// The specific force at the origin from the fused accelerometers: the joint (or accelerometer)
+// least squares for f and ω̇ with two or more, else the vote's consensus with the gyro's ω̇.
+void SensorArray::accel_at_origin(const AccelTransport& tr, const QuantityOutput& res,
+                                  BoardSample& out) noexcept {
+  const int n = count();
+  const std::uint32_t mask = res.vote.included_mask;
+  const double scale = state_.noise_scale[idx(Quantity::accel)];
+  // Variance of the plain combination (noise figures only) and its centroid.
+  std::array<Vec3, kMaxSensors> zc;  // written for the fused ones, read only for them
+  std::array<double, kMaxSensors> var{};
+  for (int k = 0; k < n; ++k) {
+    var[uk(k)] = params_.noise[uk(k)].accel_var_mps2sq * scale;
+    if ((mask & (1u << k)) == 0u) continue;
+    zc[uk(k)] = tr.z[uk(k)] - state_.channel[uk(k)][idx(Quantity::accel)].relative_bias;
+  }
+  // One accelerometer cannot see ω̇: the joint solve needs two or more.
+  if (params_.angular_accel_method != AngularAccelMethod::gyro_derivative && mask_count(mask) >= 2) {
+    const double prior_var = params_.angular_accel_method == AngularAccelMethod::joint
+                                 ? tr.alpha_var + params_.angular_accel_model_var_radps2sq
+                                 : 1e6 * (tr.alpha_var + params_.angular_accel_model_var_radps2sq);
+    const OriginForceSolution sol = solve_origin_specific_force(
+        std::span<const Vec3>(zc.data(), uk(n)), std::span<const Vec3>(tr.pos.data(), uk(n)),
+        std::span<const double>(var.data(), uk(n)), mask, tr.alpha_gyro, prior_var);
+    if (sol.valid) {
+      out.accel_mps2 = sol.specific_force_mps2;
+      out.accel_noise_var_mps2sq = sol.specific_force_cov.trace() / 3.0 + res.vote.ambiguity_var;
+      state_.angular_accel_radps2 = sol.angular_accel_radps2;
+      return;
+    }
+  }
+  double info = 0.0;
+  Vec3 r_bar = Vec3::Zero();
+  for (int k = 0; k < n; ++k) {
+    if ((mask & (1u << k)) == 0u) continue;
+    info += 1.0 / var[uk(k)];
+    r_bar += tr.pos[uk(k)] / var[uk(k)];
+  }
+  r_bar /= info;
+  out.accel_mps2 = res.value;
+  out.accel_noise_var_mps2sq =
+      1.0 / info + (2.0 / 3.0) * tr.alpha_var * r_bar.squaredNorm() + res.vote.ambiguity_var;
+  state_.angular_accel_radps2 = tr.alpha_gyro;
 }
 
 // ---- Queries ---------------------------------------------------------------------------------

@@ -299,14 +299,7 @@ class SensorArray {
   // shorter span means the rest are missing, entries beyond sensor_count are ignored). The
   // cycle's time is the mean t_s of the samples that carry anything; with none, the latest
   // t_s given (callers should stamp absent samples too, so dropout timers advance).
-  BoardSample combine(std::span<const ImuSample> samples) noexcept {
-    BoardSample out;
-    combine(samples, out);
-    return out;
-  }
-  // The same into `out` (every field written): BoardEstimator's cycle, which kept a returned
-  // sample and so copied it right after its stores, a copy that stalled on store forwarding.
-  void combine(std::span<const ImuSample> samples, BoardSample& out) noexcept;
+  BoardSample combine(std::span<const ImuSample> samples) noexcept;
 
   const SensorArrayParams& params() const { return params_; }
   const SensorArrayState& state() const { return state_; }
@@ -324,61 +317,50 @@ class SensorArray {
   Vec3 angular_accel_radps2() const { return state_.angular_accel_radps2; }
 
  private:
-  // raw and board are read only where present is set (and only below sensor_count), so they are
-  // left unset: combine() fills one of these per quantity, and zeroing 2 x 8 vectors each time
-  // cost a tenth of a one-sensor cycle.
-  struct QuantityInput {
-    std::array<bool, kMaxSensors> present{};
-    std::array<Vec3, kMaxSensors> raw;    // as delivered (sensor axes): the stuck test
-    std::array<Vec3, kMaxSensors> board;  // board frame (accel: at the origin), before β
-    std::array<double, kMaxSensors> var{};  // per-axis variance used by the vote; 0 where absent
-    bool learn_allowed = true;              // tracking, after the first warmup samples
-    bool learn_blocked = false;             // no learning at all (accel: ω or ω̇ unknown)
+  struct Cycle;           // the samples and the clock of one combine()
+  struct QuantityInput;   // one quantity's values as the vote sees them
+  struct QuantityOutput;  // its candidates, vote and combined value
+  struct QuantityCycle;   // the figures one quantity's steps share
+  struct AccelTransport;  // the accelerometers' lever-arm terms
 
-    // Ready for the next quantity: nothing present, no variance, learning free. (Whole fixed-size
-    // arrays: a loop to sensor_count becomes two memset calls, dearer than the stores.)
-    void clear() noexcept {
-      present.fill(false);
-      var.fill(0.0);
-      learn_allowed = true;
-      learn_blocked = false;
-    }
-  };
+  // The cycle, quantity by quantity.
+  void advance_clock(Cycle& cycle) noexcept;
+  QuantityInput rotated_input(const Cycle& cycle, Quantity q) const noexcept;
+  Vec3 combine_gyro(const Cycle& cycle, BoardSample& out, bool& valid) noexcept;
+  void update_angular_accel(double t_s, const Vec3& rate_radps, double rate_var) noexcept;
+  void combine_accel(const Cycle& cycle, const Vec3& omega, bool gyro_valid, BoardSample& out) noexcept;
+  QuantityInput accel_input(const Cycle& cycle, const Vec3& omega, AccelTransport& tr) const noexcept;
+  void accel_at_origin(const AccelTransport& tr, const QuantityOutput& res, BoardSample& out) noexcept;
+  void combine_mag(const Cycle& cycle, BoardSample& out) noexcept;
 
-  struct QuantityOutput {
-    std::array<VoteCandidate, kMaxSensors> candidates;  // written for k < sensor_count before use
-    VoteResult vote;
-    bool valid = false;
-    Vec3 value = Vec3::Zero();
-    double var = 0.0;  // reported: consensus variance · noise scale + ambiguity
-  };
-
+  // One quantity: its own checks, the vote, attribution, health, learning, in that order.
   void process_quantity(Quantity q, const QuantityInput& in, double t_s, double dt_s,
                         QuantityOutput& out) noexcept;
-  bool lone_sensor_steady_state(std::size_t qi, const QuantityInput& in, double t_s, double scale,
-                                QuantityOutput& out) noexcept;
-  void update_angular_accel(double t_s, const Vec3& rate_radps, double rate_var) noexcept;
+  QuantityCycle begin_quantity(Quantity q, double t_s, double dt_s) const noexcept;
+  static std::span<const VoteCandidate> voters(const QuantityCycle& cy, const QuantityOutput& out);
+  bool update_presence(const QuantityInput& in, const QuantityCycle& cy) noexcept;
+  void build_candidates(const QuantityInput& in, const QuantityCycle& cy, QuantityOutput& out) noexcept;
+  void vote_quantity(const QuantityInput& in, const QuantityCycle& cy, QuantityOutput& out) noexcept;
+  void take_back_returning(const QuantityInput& in, const QuantityCycle& cy, const VoteParams& vp,
+                           QuantityOutput& out) noexcept;
+  VoteResidual residual_of(int k, QuantityCycle& cy, const QuantityOutput& out) noexcept;
+  void measure_residuals(const QuantityInput& in, QuantityCycle& cy, const QuantityOutput& out) noexcept;
+  void attribute_bias_step(const QuantityInput& in, QuantityCycle& cy, QuantityOutput& out) noexcept;
+  int largest_failing_step(const QuantityCycle& cy, const QuantityOutput& out) const noexcept;
+  int blame_one_of_two(const QuantityCycle& cy, QuantityOutput& out) const noexcept;
+  void exclude_for_bias_step(int blamed, const QuantityInput& in, QuantityCycle& cy,
+                             QuantityOutput& out) noexcept;
+  void update_health(const QuantityInput& in, const QuantityCycle& cy, const QuantityOutput& out) noexcept;
+  void readmit_or_relearn(int k, bool agree, const QuantityCycle& cy) noexcept;
+  void learn_relative_biases(const QuantityInput& in, const QuantityCycle& cy,
+                             const QuantityOutput& out) noexcept;
+  void update_noise_scale(const QuantityCycle& cy, const QuantityOutput& out) noexcept;
+  void recenter_relative_biases(const QuantityInput& in, const QuantityCycle& cy) noexcept;
+  void end_warmup(const QuantityCycle& cy) noexcept;
   int count() const { return params_.sensor_count; }
 
   SensorArrayParams params_;
   SensorArrayState state_;
-  // Accelerometer figures that follow from the params and the set of sensors taking part
-  // (not from the samples): kept until that set (or the noise scale) changes.
-  struct AccelGeometryCache {
-    bool centroid_valid = false;
-    std::uint32_t present_mask = 0;
-    Vec3 centroid = Vec3::Zero();  // inverse-variance centroid of the present positions
-    bool fused_valid = false;
-    std::uint32_t fused_mask = 0;
-    double fused_scale = 0.0;
-    double info = 0.0;             // Σ 1/(var_k · scale) over the fused
-    Vec3 r_bar = Vec3::Zero();     // their inverse-variance centroid
-  };
-  AccelGeometryCache accel_geometry_;
-  // combine()'s per-quantity scratch, kept so that a cycle does not construct (and zero) eight
-  // vote candidates: 5 to 8 ns of a one-sensor cycle. Nothing in it outlives a quantity.
-  QuantityInput scratch_input_;
-  QuantityOutput scratch_output_;
 };
 
 }  // namespace imu::fusion

@@ -8,7 +8,6 @@
 #include <bit>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <functional>
 #include <initializer_list>
 #include <random>
@@ -1109,103 +1108,6 @@ TEST(SensorArrayOneSensor, StuckIsStillDetected) {
   EXPECT_EQ(r.health[kFaultStart + 9].channel[0].fault, FaultKind::stuck);
   EXPECT_FALSE(r.out[600 + static_cast<int>(0.9 / kDt)].has_gyro);  // readmit_s of good values first
   EXPECT_TRUE(r.out[600 + static_cast<int>(1.05 / kDt)].has_gyro);
-}
-
-TEST(SensorArrayOneSensor, ShortPathGivesTheGeneralPathsResultsBitForBit) {
-  // A lone sensor in its steady state skips the vote (SensorArray::lone_sensor_steady_state);
-  // recentring on sends every cycle through the general path instead, and with one sensor it
-  // changes nothing (its β is zero). Both must agree exactly, through dropouts, a stuck
-  // sensor, spikes and readmissions, in every output value and health field.
-  Board fast = thesis_board(1);
-  Board general = fast;
-  general.params.recenter_time_constant_s = 5.0;
-  auto fault = [](int c, Rig::Samples& s) {
-    if (c >= 300 && c < 340) s[0].has_gyro = s[0].has_accel = s[0].has_mag = false;
-    if (c >= 500 && c < 560) s[0].gyro_radps = Vec3(0.1, 0.2, 0.3);
-    if (c >= 700 && c < 800 && c % 7 == 0) s[0].accel_mps2.x() += 50.0;
-    if (c >= 900 && c < 905) s[0].has_mag = false;
-    if (c == 950) s[0].gyro_radps.x() = std::nan("");
-  };
-  Rig a(fast, smooth_motion(0.8, 0.4), 9);
-  Rig b(general, smooth_motion(0.8, 0.4), 9);
-  int fused_cycles = 0;
-  for (int i = 0; i < 1200; ++i) {
-    const BoardSample oa = a.step(fault);
-    const BoardSample ob = b.step(fault);
-    ASSERT_EQ(oa.has_gyro, ob.has_gyro) << i;
-    ASSERT_EQ(oa.has_accel, ob.has_accel) << i;
-    ASSERT_EQ(oa.has_mag, ob.has_mag) << i;
-    fused_cycles += oa.has_gyro ? 1 : 0;
-    // Bitwise: the same expressions on the same inputs.
-    ASSERT_EQ(std::memcmp(&oa.gyro_radps, &ob.gyro_radps, sizeof(Vec3)), 0) << i;
-    ASSERT_EQ(std::memcmp(&oa.accel_mps2, &ob.accel_mps2, sizeof(Vec3)), 0) << i;
-    ASSERT_EQ(std::memcmp(&oa.field_uT, &ob.field_uT, sizeof(Vec3)), 0) << i;
-    ASSERT_EQ(oa.gyro_noise_var_radps2, ob.gyro_noise_var_radps2) << i;
-    ASSERT_EQ(oa.accel_noise_var_mps2sq, ob.accel_noise_var_mps2sq) << i;
-    ASSERT_EQ(oa.field_noise_var_uT2, ob.field_noise_var_uT2) << i;
-    ASSERT_EQ(oa.gyro_sensor_mask | oa.accel_sensor_mask << 8 | oa.mag_sensor_mask << 16,
-              ob.gyro_sensor_mask | ob.accel_sensor_mask << 8 | ob.mag_sensor_mask << 16) << i;
-    const SensorHealth ha = a.array().health(0), hb = b.array().health(0);
-    ASSERT_EQ(ha.state, hb.state) << i;
-    for (std::size_t q = 0; q < 3; ++q) {
-      const ChannelHealth &x = ha.channel[q], &y = hb.channel[q];
-      ASSERT_EQ(x.state, y.state) << i;
-      ASSERT_EQ(x.fault, y.fault) << i;
-      ASSERT_EQ(x.last_fault, y.last_fault) << i;
-      ASSERT_EQ(x.fused, y.fused) << i;
-      ASSERT_EQ(x.rejections + 1000 * x.exclusions, y.rejections + 1000 * y.exclusions) << i;
-      ASSERT_EQ(x.consecutive_agreements, y.consecutive_agreements) << i;
-      ASSERT_EQ(x.residual_chi2, y.residual_chi2) << i;
-      ASSERT_EQ(x.agree_since_t_s, y.agree_since_t_s) << i;
-      ASSERT_EQ(x.state_since_t_s, y.state_since_t_s) << i;
-    }
-  }
-  // The faults did take the sensor out and the steady state did dominate.
-  EXPECT_GT(fused_cycles, 1000);
-  EXPECT_LT(fused_cycles, 1200);
-}
-
-TEST(SensorArrayState, CombiningIntoAUsedSampleGivesTheReturnedOne) {
-  // BoardEstimator keeps its board sample and has combine() write into it: every field must be
-  // written, those of the quantities absent this cycle too, so that nothing of an earlier cycle
-  // (here: a sample full of other values to start with) survives.
-  for (const int sensors : {1, 4}) {
-    Rig rig(thesis_board(sensors), smooth_motion(0.8, 0.4), 5);
-    SensorArray into(rig.board().params);
-    BoardSample kept;
-    kept.t_s = -7.0;
-    kept.gyro_radps = kept.accel_mps2 = kept.field_uT = Vec3(1e3, -2e3, 3e3);
-    kept.gyro_noise_var_radps2 = kept.accel_noise_var_mps2sq = kept.field_noise_var_uT2 = 42.0;
-    kept.has_gyro = kept.has_accel = kept.has_mag = true;
-    kept.gyro_sensor_mask = kept.accel_sensor_mask = kept.mag_sensor_mask = 0xffu;
-    int without_mag = 0, without_gyro = 0;
-    for (int i = 0; i < 400; ++i) {
-      const BoardSample returned = rig.step([](int c, Rig::Samples& s) {
-        if (c % 5 != 0)
-          for (auto& x : s) x.has_mag = false;  // a slower magnetometer
-        if (c >= 200 && c < 260)
-          for (auto& x : s) x.has_gyro = x.has_accel = false;  // a dropout
-      });
-      into.combine(std::span<const ImuSample>(rig.samples().data(), static_cast<std::size_t>(sensors)), kept);
-      without_mag += returned.has_mag ? 0 : 1;
-      without_gyro += returned.has_gyro ? 0 : 1;
-      ASSERT_EQ(kept.t_s, returned.t_s) << i;
-      ASSERT_EQ(std::memcmp(&kept.gyro_radps, &returned.gyro_radps, sizeof(Vec3)), 0) << i;
-      ASSERT_EQ(std::memcmp(&kept.accel_mps2, &returned.accel_mps2, sizeof(Vec3)), 0) << i;
-      ASSERT_EQ(std::memcmp(&kept.field_uT, &returned.field_uT, sizeof(Vec3)), 0) << i;
-      ASSERT_EQ(kept.gyro_noise_var_radps2, returned.gyro_noise_var_radps2) << i;
-      ASSERT_EQ(kept.accel_noise_var_mps2sq, returned.accel_noise_var_mps2sq) << i;
-      ASSERT_EQ(kept.field_noise_var_uT2, returned.field_noise_var_uT2) << i;
-      ASSERT_EQ(kept.has_gyro, returned.has_gyro) << i;
-      ASSERT_EQ(kept.has_accel, returned.has_accel) << i;
-      ASSERT_EQ(kept.has_mag, returned.has_mag) << i;
-      ASSERT_EQ(kept.gyro_sensor_mask, returned.gyro_sensor_mask) << i;
-      ASSERT_EQ(kept.accel_sensor_mask, returned.accel_sensor_mask) << i;
-      ASSERT_EQ(kept.mag_sensor_mask, returned.mag_sensor_mask) << i;
-    }
-    EXPECT_GT(without_mag, 250) << sensors;  // the absent quantities were exercised
-    EXPECT_GE(without_gyro, 60) << sensors;
-  }
 }
 
 TEST(SensorArrayMag, SlowMagnetometerWithRelativeOffsets) {
