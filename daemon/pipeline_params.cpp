@@ -78,18 +78,18 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
         std::min(hal::accel_bandwidth_hz(chip), nyquist));
   }
   const auto& fd = f.fault_detection;
-  p.array.gyro.min_residual = fusion::deg_to_rad(fd.gyro_tolerance_dps);
-  p.array.accel.min_residual = fd.accel_tolerance_mps2;
-  p.array.mag.min_residual = fd.mag_tolerance_uT;
-  p.array.gyro.stuck_samples = p.array.accel.stuck_samples = fd.stuck_sample_count;
-  p.array.readmit_s = fd.recovery_time_s;
+  p.array.gyro.tolerance = fusion::deg_to_rad(fd.gyro_tolerance_dps);
+  p.array.accel.tolerance = fd.accel_tolerance_mps2;
+  p.array.mag.tolerance = fd.mag_tolerance_uT;
+  p.array.gyro.stuck_sample_count = p.array.accel.stuck_sample_count = fd.stuck_sample_count;
+  p.array.recovery_time_s = fd.recovery_time_s;
   constexpr double kNever = std::numeric_limits<double>::infinity();  // a threshold never crossed
   if (!fd.enabled) {
     // No vote: every sensor that delivers is fused (a dead one still drops out as missing).
     for (fusion::ChannelParams* c : {&p.array.gyro, &p.array.accel, &p.array.mag}) {
       c->reject_chi2 = kNever;
       c->step_chi2 = kNever;
-      c->stuck_samples = std::numeric_limits<int>::max();
+      c->stuck_sample_count = std::numeric_limits<int>::max();
     }
   }
 

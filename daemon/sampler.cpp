@@ -264,7 +264,7 @@ void Sampler::update_sensor_health(double now_s) {
     }
     const double after_s = clock_.now_s();
     if (recovered) {
-      // Back on the bus; the array's probation (agreement for readmit_s) decides when it is
+      // Back on the bus; the array's probation (agreement for recovery_time_s) decides when it is
       // fused again, and a frozen chip that is still frozen fails again within frozen_read_limit.
       h.state = SensorState::ok;
       h.consecutive_failures = 0;

@@ -116,7 +116,7 @@ const char* validate(const SensorArrayParams& p) {
   for (const ChannelParams* c : {&p.gyro, &p.accel, &p.mag}) {
     if (!finite_positive(c->reject_chi2) || !finite_positive(c->step_chi2))
       return "reject_chi2 and step_chi2 must be positive";
-    if (!(c->min_residual >= 0.0)) return "min_residual must be >= 0";
+    if (!(c->tolerance >= 0.0)) return "tolerance must be >= 0";
     if (!finite_positive(c->step_time_constant_s) || !finite_positive(c->missing_timeout_s) ||
         !finite_positive(c->bias_time_constant_s))
       return "time constants and timeouts must be positive";
@@ -124,7 +124,7 @@ const char* validate(const SensorArrayParams& p) {
   }
   if (p.warmup_samples < 1) return "warmup_samples must be >= 1";
   if (p.exclude_after_rejections < 1) return "exclude_after_rejections must be >= 1";
-  if (!(p.suspect_clear_s >= 0.0) || !(p.readmit_s >= 0.0)) return "suspect/readmit times must be >= 0";
+  if (!(p.suspect_clear_s >= 0.0) || !(p.recovery_time_s >= 0.0)) return "suspect/readmit times must be >= 0";
   if (!finite_positive(p.max_gap_s)) return "max_gap_s must be positive";
   if (!(p.angular_accel_lowpass_hz >= 0.0) || !(p.angular_accel_model_var_radps2sq >= 0.0))
     return "angular-acceleration settings must be >= 0";
@@ -219,7 +219,7 @@ void track_repeats(ChannelState& c, const Vec3& raw, const ChannelParams& cp, do
   }
   c.last_raw = raw;
   c.has_last_raw = true;
-  c.stuck = cp.stuck_samples >= 2 && c.identical_count >= static_cast<std::uint32_t>(cp.stuck_samples) &&
+  c.stuck = cp.stuck_sample_count >= 2 && c.identical_count >= static_cast<std::uint32_t>(cp.stuck_sample_count) &&
             t_s - c.identical_since_t_s >= cp.stuck_min_duration_s;
 }
 
@@ -340,7 +340,7 @@ void SensorArray::build_candidates(const QuantityInput& in, const QuantityCycle&
 // The vote (none while warming up: every present sensor is fused).
 void SensorArray::vote_quantity(const QuantityInput& in, const QuantityCycle& cy,
                                 QuantityOutput& out) noexcept {
-  VoteParams vp{cy.reject_chi2, cy.cp->min_residual, params_.attribution_ratio};
+  VoteParams vp{cy.reject_chi2, cy.cp->tolerance, params_.attribution_ratio};
   if (cy.warm) vp.reject_chi2 = kInf;
   out.vote = vote(voters(cy, out), vp);
   if (out.vote.included_count == 0 && !cy.warm) take_back_returning(in, cy, vp, out);
@@ -415,7 +415,7 @@ int SensorArray::largest_failing_step(const QuantityCycle& cy, const QuantityOut
   for (int k = 0; k < cy.n; ++k) {
     if (!fused(out.vote.outcome[uk(k)]) || !cy.has_ref[uk(k)]) continue;
     const ChannelState& c = state_.channel[uk(k)][cy.qi];
-    if (cy.step[uk(k)] > cy.step_chi2 && c.step_mean.norm() > cy.cp->min_residual &&
+    if (cy.step[uk(k)] > cy.step_chi2 && c.step_mean.norm() > cy.cp->tolerance &&
         (worst < 0 || cy.step[uk(k)] > cy.step[uk(worst)]))
       worst = k;
   }
@@ -481,8 +481,8 @@ void SensorArray::update_health(const QuantityInput& in, const QuantityCycle& cy
     if (cy.warm) continue;
     const bool agree =
         !c.stuck && (!cy.has_ref[uk(k)] ||
-                     ((cy.chi2[uk(k)] <= cy.reject_chi2 || h.residual.norm() <= cp.min_residual) &&
-                      (cy.step[uk(k)] <= cy.step_chi2 || c.step_mean.norm() <= cp.min_residual)));
+                     ((cy.chi2[uk(k)] <= cy.reject_chi2 || h.residual.norm() <= cp.tolerance) &&
+                      (cy.step[uk(k)] <= cy.step_chi2 || c.step_mean.norm() <= cp.tolerance)));
     switch (o) {
       case VoteOutcome::rejected:
         ++h.rejections;
@@ -516,7 +516,7 @@ void SensorArray::update_health(const QuantityInput& in, const QuantityCycle& cy
   }
 }
 
-// An excluded sensor: readmitted after agreeing for readmit_s (with nothing fused to compare
+// An excluded sensor: readmitted after agreeing for recovery_time_s (with nothing fused to compare
 // with, its own checks are all the agreement there can be); after relearn_after_s excluded, its
 // β is learned afresh.
 void SensorArray::readmit_or_relearn(int k, bool agree, const QuantityCycle& cy) noexcept {
@@ -526,7 +526,7 @@ void SensorArray::readmit_or_relearn(int k, bool agree, const QuantityCycle& cy)
   if (agree) {
     count_agreement(h, t_s);
     const bool learned = !cy.cp->learn_relative_bias || c.learn_count >= cy.warmup || !cy.has_ref[uk(k)];
-    if (learned && t_s - h.agree_since_t_s >= params_.readmit_s) {
+    if (learned && t_s - h.agree_since_t_s >= params_.recovery_time_s) {
       enter_state(h, SensorState::ok, FaultKind::none, t_s);
       h.episode_rejections = 0;
       c.step_mean.setZero();

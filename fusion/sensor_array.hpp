@@ -21,14 +21,14 @@
 //     (LeverArm.*) for the comparison.
 //  4. Voting (fusion/sensor_voting.hpp): leave-one-out χ² against the inverse-variance mean of
 //     the others; outliers are rejected per sample. Besides, each sensor is watched for
-//       stuck      bit-identical values for stuck_samples samples and stuck_min_duration_s
+//       stuck      bit-identical values for stuck_sample_count samples and stuck_min_duration_s
 //       bias step  a fast exponential mean of its residual (time constant step_time_constant_s)
 //                  whose χ² exceeds step_chi2: sub-threshold steps that no single sample shows
 //       dropout    no sample for missing_timeout_s
 //     A sensor whose samples are rejected becomes suspect; exclude_after_rejections
 //     rejections before suspect_clear_s of clean samples exclude it. Stuck and bias-step
 //     sensors are excluded at once. An excluded sensor is readmitted after agreeing with the
-//     fused set for readmit_s; after relearn_after_s excluded, its β is learned afresh (a bias
+//     fused set for recovery_time_s; after relearn_after_s excluded, its β is learned afresh (a bias
 //     step that stays for good is learned, then readmitted). A sensor back from a long dropout
 //     serves the same probation.
 //  5. Combination: inverse-variance weights; the reported variance is 1/Σ(1/σ_k²) (σ²/N for N
@@ -127,12 +127,12 @@ struct ChannelParams {
   double reject_chi2 = 25.0;
   // And the residual's norm must exceed this (units of the quantity; 0 = χ² alone). Lets a
   // config's absolute tolerance act as a floor.
-  double min_residual = 0.0;
+  double tolerance = 0.0;
   // Bias-step test on the exponential mean of the residual (χ² of that mean, 3 dof).
   double step_chi2 = 25.0;
   double step_time_constant_s = 0.2;
   // Stuck: this many consecutive bit-identical samples spanning at least this long.
-  int stuck_samples = 10;
+  int stuck_sample_count = 10;
   double stuck_min_duration_s = 0.0;
   // Health turns `missing` after no sample for this long (the mask drops it at once).
   double missing_timeout_s = 0.1;
@@ -156,7 +156,7 @@ struct SensorArrayParams {
   ChannelParams accel{.bias_time_constant_s = 30.0};
   // The AK8963 may run slower than the gyro (8 Hz, upsampled by a reader): a longer stuck
   // span and dropout timeout.
-  ChannelParams mag{.stuck_samples = 25, .stuck_min_duration_s = 0.3, .missing_timeout_s = 0.5,
+  ChannelParams mag{.stuck_sample_count = 25, .stuck_min_duration_s = 0.3, .missing_timeout_s = 0.5,
                     .bias_time_constant_s = 30.0};
 
   // The accelerometers' relative biases are tracked (after the warmup) only while the board
@@ -176,7 +176,7 @@ struct SensorArrayParams {
   int warmup_samples = 50;  // cycles of bias learning, without voting, at the start
   int exclude_after_rejections = 3;
   double suspect_clear_s = 0.5;   // clean samples this long end a suspect episode
-  double readmit_s = 1.0;         // agreement this long readmits an excluded sensor
+  double recovery_time_s = 1.0;         // agreement this long readmits an excluded sensor
   double relearn_after_s = 20.0;  // excluded this long: learn its β afresh (<= 0: never)
   double attribution_ratio = 4.0; // two-sensor jump rule, see fusion/sensor_voting.hpp
 
@@ -200,7 +200,7 @@ const char* validate(const SensorArrayParams& params);
 enum class SensorState : std::uint8_t {
   ok,        // fused
   suspect,   // fused, but rejected recently or in an unresolved two-sensor disagreement
-  excluded,  // not fused until it agrees again for readmit_s
+  excluded,  // not fused until it agrees again for recovery_time_s
   missing,   // no sample for missing_timeout_s (or never any)
 };
 

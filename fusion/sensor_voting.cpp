@@ -16,7 +16,7 @@ bool usable(const VoteCandidate& c) {
 }
 
 bool exceeds(const Vec3& d, double chi2, const VoteParams& p) {
-  return chi2 > p.reject_chi2 && d.norm() > p.min_residual;
+  return chi2 > p.reject_chi2 && d.norm() > p.tolerance;
 }
 
 }  // namespace

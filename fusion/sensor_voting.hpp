@@ -57,7 +57,7 @@ enum class VoteOutcome : std::uint8_t {
 
 struct VoteParams {
   double reject_chi2 = 25.0;       // per-sample test (3 dof: p ≈ 1.7e-5 for Gaussian noise)
-  double min_residual = 0.0;       // and |y_k − ȳ_{−k}| must also exceed this (units of y)
+  double tolerance = 0.0;       // and |y_k − ȳ_{−k}| must also exceed this (units of y)
   double attribution_ratio = 4.0;  // rule 1: the jumping one must jump this much more (χ²)
 };
 

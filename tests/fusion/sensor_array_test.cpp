@@ -128,7 +128,7 @@ class Rig {
 
   // Noise-free values of a steady motion repeat exactly: the stuck test would (rightly) fire.
   static Board without_stuck_test_if_noise_free(Board b) {
-    if (!b.noise) b.params.gyro.stuck_samples = b.params.accel.stuck_samples = b.params.mag.stuck_samples = 0;
+    if (!b.noise) b.params.gyro.stuck_sample_count = b.params.accel.stuck_sample_count = b.params.mag.stuck_sample_count = 0;
     return b;
   }
 
@@ -727,7 +727,7 @@ TEST(SensorVoting, OutlierAmongFourIsDroppedAndTheRestKept) {
   EXPECT_EQ(r5.included_mask, 0x7u);
   // A floor on the residual keeps a statistically large but physically small one in.
   VoteParams floor;
-  floor.min_residual = 20.0;
+  floor.tolerance = 20.0;
   EXPECT_EQ(vote(c, floor).included_mask, 0xFu);
 }
 
@@ -1106,7 +1106,7 @@ TEST(SensorArrayOneSensor, StuckIsStillDetected) {
   });
   EXPECT_FALSE(r.out[kFaultStart + 9].has_gyro);
   EXPECT_EQ(r.health[kFaultStart + 9].channel[0].fault, FaultKind::stuck);
-  EXPECT_FALSE(r.out[600 + static_cast<int>(0.9 / kDt)].has_gyro);  // readmit_s of good values first
+  EXPECT_FALSE(r.out[600 + static_cast<int>(0.9 / kDt)].has_gyro);  // recovery_time_s of good values first
   EXPECT_TRUE(r.out[600 + static_cast<int>(1.05 / kDt)].has_gyro);
 }
 
