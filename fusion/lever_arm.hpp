@@ -7,7 +7,7 @@
 // solved from the accelerometers themselves when their positions span the board (no lag,
 // but noisy: the lever arms are centimetres). solve_origin_specific_force() does the joint
 // weighted least squares with the gyro derivative as a prior, which contains both extremes.
-// Pure functions, no allocation.
+// Derivations: docs/design/sensor-array.md ("Lever arms and ω̇"). Pure functions, no allocation.
 #pragma once
 
 #include <algorithm>
@@ -37,7 +37,7 @@ struct RateDerivative {
   bool valid = false;
 };
 // Inline: returned through memory from another translation unit, the result was read back
-// before its stores had retired (a store-forwarding stall that cost 5 % of a one-sensor cycle).
+// before its stores had retired (a store-forwarding stall).
 inline RateDerivative backward_derivative(std::span<const Vec3> values, std::span<const double> t_s,
                                           double var) noexcept {
   RateDerivative out;

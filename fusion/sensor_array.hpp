@@ -1,49 +1,13 @@
 // The multi-IMU combination: N calibrated samples (each in its own sensor's axes) become one
 // virtual sensor at the board origin, in board axes, plus the health of every sensor.
 //
-// Per sampling cycle, for each quantity (gyro, then accelerometer, then magnetometer):
-//  1. Geometry: y_k = R_board_from_sensor_k · x_k.
-//  2. Relative biases: y_k −= β_k. β_k is what sensor k reads on top of the others (all
-//     sensors of a rigid board see one ω and one field; at rest, one specific force). It is
-//     learned from y_k − consensus with a gain 1/n that becomes 1/(rate·τ) (a running mean
-//     that turns into a slow tracker). The update is projected so that the weighted mean of
-//     the β over the fused set never changes: it starts at zero, so the combined output keeps
-//     the plain weighted average's bias — the common bias the EKF estimates — and the two never
-//     fight. The per-sensor bias is then R_kᵀ(common bias + β_k) (gyro_bias_sensor_radps()).
-//     Because each y_k is corrected, ANY subset of the sensors gives the same expected value:
-//     a sensor leaving or rejoining the fused set (fault, dropout, magnetometer rates) does not
-//     step the output.
-//  3. Lever arms (accelerometer): the centripetal ω×(ω×r_k) with the combined ω is removed,
-//     and the tangential ω̇×r_k with ω̇ from the gyro (second-order backward difference of the
-//     combined ω; AngularAccelMethod::gyro_derivative), from the accelerometers' own least
-//     squares (accel_least_squares), or both in one weighted least squares with the gyro
-//     derivative as a prior (joint, the default). See tests/fusion/sensor_array_test.cpp
-//     (LeverArm.*) for the comparison.
-//  4. Voting (fusion/sensor_voting.hpp): leave-one-out χ² against the inverse-variance mean of
-//     the others; outliers are rejected per sample. Besides, each sensor is watched for
-//       stuck      bit-identical values for stuck_sample_count samples and stuck_min_duration_s
-//       bias step  a fast exponential mean of its residual (time constant step_time_constant_s)
-//                  whose χ² exceeds step_chi2: sub-threshold steps that no single sample shows
-//       dropout    no sample for missing_timeout_s
-//     A sensor whose samples are rejected becomes suspect; exclude_after_rejections
-//     rejections before suspect_clear_s of clean samples exclude it. Stuck and bias-step
-//     sensors are excluded at once. An excluded sensor is readmitted after agreeing with the
-//     fused set for recovery_time_s; after relearn_after_s excluded, its β is learned afresh (a bias
-//     step that stays for good is learned, then readmitted). A sensor back from a long dropout
-//     serves the same probation.
-//  5. Combination: inverse-variance weights; the reported variance is 1/Σ(1/σ_k²) (σ²/N for N
-//     equal sensors) times the measured noise scale (how much larger the inter-sensor residuals
-//     are than the noise figures say; never below 1), plus the ω̇ error's share for the
-//     accelerometer, plus the ambiguity variance of an unresolved two-sensor disagreement.
-//
-// Two sensors: see fusion/sensor_voting.hpp — a disagreement is attributed only by a jump in
-// one sensor's own history or by one sensor's record of recent rejections; otherwise both
-// stay fused, both are reported suspect (fault `disagreement`) and the output's variance grows
-// by the disagreement. One sensor: nothing to vote with; stuck and dropout are still detected.
-//
-// The first warmup_samples cycles of a quantity learn the relative biases with no voting
-// (every present sensor is fused), so uncalibrated turn-on biases are not taken for faults.
-// A sensor first seen after that learns while excluded and then serves the readmission time.
+// Per cycle and quantity (gyro, accelerometer, magnetometer): rotate into board axes, remove
+// each sensor's relative bias β_k (and, for the accelerometers, the lever-arm terms), vote the
+// sensors against each other (fusion/sensor_voting.hpp), watch each for stuck values, bias
+// steps and dropouts, and combine the fused ones by inverse-variance weights. One sensor runs
+// the same steps with nothing to compare with. The derivations (lever arms and ω̇, noise
+// weighting, relative-bias learning, the vote and its χ² gates, stuck/spike/step detection,
+// readmission) are in docs/design/sensor-array.md.
 //
 // Real-time: combine() does no allocation, throws nothing and has no clock: time comes from
 // the samples' t_s. Params, State and the health records are plain values.
@@ -125,13 +89,14 @@ struct ChannelParams {
   // Per-sample outlier test, χ² with 3 dof of the residual against the others. 25: a
   // Gaussian sample fails once in 60 000.
   double reject_chi2 = 25.0;
-  // And the residual's norm must exceed this (units of the quantity; 0 = χ² alone). Lets a
-  // config's absolute tolerance act as a floor.
+  // And the residual's norm must exceed this (rad/s, m/s², µT; 0 = χ² alone): the config's
+  // fusion.fault_detection.{gyro,accel,mag}_tolerance_*, an absolute floor under the χ² tests.
   double tolerance = 0.0;
   // Bias-step test on the exponential mean of the residual (χ² of that mean, 3 dof).
   double step_chi2 = 25.0;
   double step_time_constant_s = 0.2;
-  // Stuck: this many consecutive bit-identical samples spanning at least this long.
+  // Stuck: this many consecutive bit-identical samples spanning at least this long (config
+  // fusion.fault_detection.stuck_sample_count for the gyro and accelerometer).
   int stuck_sample_count = 10;
   double stuck_min_duration_s = 0.0;
   // Health turns `missing` after no sample for this long (the mask drops it at once).
@@ -165,7 +130,7 @@ struct SensorArrayParams {
 
   AngularAccelMethod angular_accel_method = AngularAccelMethod::joint;
   // Optional first-order low-pass of the gyro derivative (0 = off). Off by default: its lag
-  // costs more than its noise reduction saves once the board turns (see the tests).
+  // costs more than its noise reduction saves once the board turns.
   double angular_accel_lowpass_hz = 0.0;
   // Added to the gyro derivative's noise variance in the joint solve: what the backward
   // difference's truncation (≈ ω⃛·dt²/3) may add under brisk motion.
@@ -175,20 +140,18 @@ struct SensorArrayParams {
 
   int warmup_samples = 50;  // cycles of bias learning, without voting, at the start
   int exclude_after_rejections = 3;
-  double suspect_clear_s = 0.5;   // clean samples this long end a suspect episode
-  double recovery_time_s = 1.0;         // agreement this long readmits an excluded sensor
-  double relearn_after_s = 20.0;  // excluded this long: learn its β afresh (<= 0: never)
-  double attribution_ratio = 4.0; // two-sensor jump rule, see fusion/sensor_voting.hpp
+  double suspect_clear_s = 0.5;    // clean samples this long end a suspect episode
+  double recovery_time_s = 1.0;    // agreement this long readmits an excluded sensor (config key)
+  double relearn_after_s = 20.0;   // excluded this long: learn its β afresh (<= 0: never)
+  double attribution_ratio = 4.0;  // two-sensor jump rule, see fusion/sensor_voting.hpp
 
   // Measured noise scale: exponential mean of χ²/3 of the fused sensors' residuals (1 when
   // the noise figures are right). Scales the thresholds and the reported variances.
   double noise_scale_time_constant_s = 10.0;  // <= 0: fixed at 1
   double max_noise_scale = 100.0;
 
-  // Optionally pulls the weighted mean of the fused sensors' β back to zero after the fused
-  // set changed for good. Off by default: the projected learning already keeps the output's
-  // bias where it was (the mean over the set it was defined on), and recentring would move
-  // the output by up to |β_k|/(N−1) — the very step the relative biases avoid, only slower.
+  // Optionally pulls the weighted mean of the fused sensors' β back to zero. Off by default:
+  // it moves the output by up to |β_k|/(N−1), the step the relative biases avoid.
   double recenter_time_constant_s = 0.0;  // <= 0: never
 };
 

@@ -1,22 +1,11 @@
 // Consistency voting among redundant sensors of one quantity: which of the candidate values,
 // all of them estimates of one board-frame vector, are fused and which are outliers.
 //
-// Method (fault detection and exclusion, as in receiver autonomous integrity monitoring):
-// every candidate is compared with the inverse-variance mean of the OTHERS,
-//   χ²_k = |y_k − ȳ_{−k}|² / (var_k + var(ȳ_{−k})),   3 degrees of freedom,
-// the candidate with the largest χ² is dropped while that χ² exceeds the threshold and at
-// least three remain. Comparing with the others (not with a mean that contains the candidate)
-// keeps a large outlier from dragging the reference towards itself; removing one at a time
-// keeps the good sensors, whose leave-one-out residual a single outlier inflates too, in.
-//
-// Two candidates that disagree cannot be told apart by the vote. They are attributed only by
-// evidence from their own history, in this order:
-//   1. a jump: the candidate's value left its own linear extrapolation (a spike, the onset of
-//      a bias step) clearly more than the other's did (jump_chi2 > threshold and more than
-//      attribution_ratio times the other's);
-//   2. a record: one is already suspect (rejected recently), the other is not.
-// Otherwise both stay fused and marked ambiguous, and the result carries the extra variance
-// of not knowing which one is right.
+// Leave-one-out χ² of each candidate against the inverse-variance mean of the others; the
+// worst is dropped while it fails and three or more remain. Two that disagree are attributed
+// only by a jump in one's own history or by one's record of rejections; otherwise both stay
+// fused, marked ambiguous, and the result carries the variance of not knowing which is right.
+// The derivation and the thresholds: docs/design/sensor-array.md ("The vote and its χ² gates").
 // Pure functions over fixed-size arrays; no allocation.
 #pragma once
 
