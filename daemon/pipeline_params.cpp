@@ -65,6 +65,8 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
     const auto ku = static_cast<std::size_t>(k);
     p.array.geometry[ku].position_m = position_m(s);
     p.array.geometry[ku].R_board_from_sensor = R_board_from_sensor(s);
+    p.array.range[ku].gyro_range_radps = fusion::deg_to_rad(s.gyro_range_dps);
+    p.array.range[ku].accel_range_mps2 = s.accel_range_g * fusion::kStandardGravity_mps2;
     const hal::Mpu9250Config chip = chip_config_from(s, f.rate_hz);
     gyro_delay_sum_s += hal::gyro_group_delay_s(chip);
     const double gyro_density = s.noise.gyro_noise_density_dps_rthz.value_or(f.gyro_noise_density_dps_rthz);

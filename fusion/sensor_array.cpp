@@ -112,6 +112,10 @@ const char* validate(const SensorArrayParams& p) {
     if (!finite_positive(n.gyro_var_radps2) || !finite_positive(n.accel_var_mps2sq) ||
         !finite_positive(n.field_var_uT2))
       return "noise variances must be positive and finite";
+    const SensorRange& r = p.range[uk(k)];
+    if (!finite_positive(r.gyro_range_radps) || !finite_positive(r.accel_range_mps2) ||
+        !finite_positive(r.field_lsb_uT))
+      return "sensor ranges must be positive and finite";
   }
   for (const ChannelParams* c : {&p.gyro, &p.accel, &p.mag}) {
     if (!finite_positive(c->reject_chi2) || !finite_positive(c->step_chi2))
@@ -209,18 +213,47 @@ void count_agreement(ChannelHealth& h, double t_s) {
   ++h.consecutive_agreements;
 }
 
-// Counts the run of bit-identical raw values and sets c.stuck.
+// A long run of repeats is stuck only when a working chip would have changed meanwhile: when
+// the chips' values change in most samples (noise above the LSB: the others' change rate now,
+// else the sensor's own when the run began) ...
+constexpr double kNoisyChangeRate = 0.5;
+// ... or when the others' mean moved by more than this many LSB during the run (one LSB of
+// true change, and the others' own quantisation at both ends).
+constexpr double kStuckMotionLsb = 3.0;
+
+// Counts the run of bit-identical raw values and the rate of changes; a new run ends a stuck one.
 void track_repeats(ChannelState& c, const Vec3& raw, const ChannelParams& cp, double t_s) {
-  if (c.has_last_raw && raw == c.last_raw) {
+  const bool same = c.has_last_raw && raw == c.last_raw;
+  if (same) {
     ++c.identical_count;
   } else {
     c.identical_count = 1;
     c.identical_since_t_s = t_s;
+    c.stuck = false;
   }
+  if (c.has_last_raw && cp.stuck_sample_count >= 2) {
+    const double gain = 1.0 / static_cast<double>(cp.stuck_sample_count);
+    c.change_rate += gain * ((same ? 0.0 : 1.0) - c.change_rate);
+  }
+  if (!same) c.change_rate_at_run_start = c.change_rate;
   c.last_raw = raw;
   c.has_last_raw = true;
-  c.stuck = cp.stuck_sample_count >= 2 && c.identical_count >= static_cast<std::uint32_t>(cp.stuck_sample_count) &&
-            t_s - c.identical_since_t_s >= cp.stuck_min_duration_s;
+}
+
+// One step of the chip's output (sensor axes).
+double lsb_of(const SensorRange& r, Quantity q) {
+  switch (q) {
+    case Quantity::gyro: return r.gyro_range_radps / kFullScaleCounts;
+    case Quantity::accel: return r.accel_range_mps2 / kFullScaleCounts;
+    case Quantity::mag: return r.field_lsb_uT;
+  }
+  return 0.0;
+}
+
+// Long enough a run of repeats to be looked at.
+bool long_run(const ChannelState& c, const ChannelParams& cp, double t_s) {
+  return cp.stuck_sample_count >= 2 && c.identical_count >= static_cast<std::uint32_t>(cp.stuck_sample_count) &&
+         t_s - c.identical_since_t_s >= cp.stuck_min_duration_s;
 }
 
 }  // namespace
@@ -292,6 +325,12 @@ bool SensorArray::update_presence(const QuantityInput& in, const QuantityCycle& 
   const double t_s = cy.t_s;
   bool any_present = false;
   for (int k = 0; k < cy.n; ++k) {
+    if (!in.present[uk(k)]) continue;
+    any_present = true;
+    track_repeats(state_.channel[uk(k)][cy.qi], in.raw[uk(k)], cp, t_s);
+  }
+  if (any_present) detect_stuck(in, cy);
+  for (int k = 0; k < cy.n; ++k) {
     ChannelState& c = state_.channel[uk(k)][cy.qi];
     ChannelHealth& h = c.health;
     h.fused = false;
@@ -302,8 +341,6 @@ bool SensorArray::update_presence(const QuantityInput& in, const QuantityCycle& 
       }
       continue;
     }
-    any_present = true;
-    track_repeats(c, in.raw[uk(k)], cp, t_s);
     if (!h.seen) {
       h.seen = true;
       if (cy.warm) enter_state(h, SensorState::ok, FaultKind::none, t_s);
@@ -317,6 +354,58 @@ bool SensorArray::update_presence(const QuantityInput& in, const QuantityCycle& 
     h.last_sample_t_s = t_s;
   }
   return any_present;
+}
+
+// Stuck: a long run of bit-identical values that neither quantisation nor stillness explains
+// (see kNoisyChangeRate, kStuckMotionLsb). Sensors that all repeat together agree with each
+// other: none of them is stuck.
+void SensorArray::detect_stuck(const QuantityInput& in, const QuantityCycle& cy) noexcept {
+  const ChannelParams& cp = *cy.cp;
+  const Quantity q = static_cast<Quantity>(cy.qi);
+  // The others' mean is of their board values before β: the relative biases, still being
+  // learned, would move it; a constant offset cancels in its change over the run.
+  double lsb = 0.0;  // the coarsest present sensor's
+  for (int k = 0; k < cy.n; ++k) {
+    if (in.present[uk(k)]) lsb = std::max(lsb, lsb_of(params_.range[uk(k)], q));
+  }
+  int present_count = 0, stuck_count = 0;
+  for (int k = 0; k < cy.n; ++k) {
+    if (!in.present[uk(k)]) continue;
+    ChannelState& c = state_.channel[uk(k)][cy.qi];
+    Vec3 ref = Vec3::Zero();
+    double w_sum = 0.0, rate_sum = 0.0;
+    int others = 0;
+    std::uint32_t mask = 0;
+    for (int j = 0; j < cy.n; ++j) {
+      if (j == k || !in.present[uk(j)] || !(in.var[uk(j)] > 0.0)) continue;
+      ref += in.board[uk(j)] / in.var[uk(j)];
+      w_sum += 1.0 / in.var[uk(j)];
+      rate_sum += state_.channel[uk(j)][cy.qi].change_rate;
+      mask |= 1u << j;
+      ++others;
+    }
+    if (others > 0) ref /= w_sum;
+    // A new run, or other sensors than at its start: the motion is measured from here.
+    if (c.identical_count == 1 || mask != c.run_reference_mask) {
+      c.run_reference = ref;
+      c.run_reference_mask = mask;
+    }
+    ++present_count;
+    if (!c.stuck && long_run(c, cp, cy.t_s)) {
+      const double rate = others > 0 ? rate_sum / others : c.change_rate_at_run_start;
+      const bool noisy = rate >= kNoisyChangeRate;
+      bool others_moved = false;
+      if (others > 0) {
+        const Vec3 moved = params_.geometry[uk(k)].R_board_from_sensor.transpose() * (ref - c.run_reference);
+        others_moved = moved.cwiseAbs().maxCoeff() > kStuckMotionLsb * lsb;
+      }
+      c.stuck = noisy || others_moved;
+    }
+    if (c.stuck) ++stuck_count;
+  }
+  if (present_count >= 2 && stuck_count == present_count) {
+    for (int k = 0; k < cy.n; ++k) state_.channel[uk(k)][cy.qi].stuck = false;
+  }
 }
 
 // The corrected values of the sensors, and which of them may vote.

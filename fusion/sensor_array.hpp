@@ -82,6 +82,15 @@ constexpr std::array<SensorNoise, kMaxSensors> same_noise_for_all(const SensorNo
   return all;
 }
 
+// Full scale of a chip's outputs, for the stuck test's quantisation step: one LSB is
+// range / kFullScaleCounts (16-bit gyro and accelerometer); the AK8963's is fixed.
+inline constexpr double kFullScaleCounts = 32768.0;
+struct SensorRange {
+  double gyro_range_radps = deg_to_rad(2000.0);           // config: the sensor's gyro_range_dps
+  double accel_range_mps2 = 8.0 * kStandardGravity_mps2;  // config: the sensor's accel_range_g
+  double field_lsb_uT = 0.15;                             // AK8963, 16-bit output
+};
+
 // ---- Parameters ----------------------------------------------------------------------------
 
 // Detection and learning figures of one quantity (the same for every sensor).
@@ -116,6 +125,7 @@ struct SensorArrayParams {
   int sensor_count = 1;  // 1..kMaxSensors; sensor k = k-th config entry
   std::array<SensorGeometry, kMaxSensors> geometry{};
   std::array<SensorNoise, kMaxSensors> noise = same_noise_for_all(kMpu9250Noise);
+  std::array<SensorRange, kMaxSensors> range{};  // MPU-9250 at 2000 °/s and 8 g by default
 
   ChannelParams gyro{};
   ChannelParams accel{.bias_time_constant_s = 30.0};
@@ -221,6 +231,10 @@ struct ChannelState {
   bool has_last_raw = false;
   std::uint32_t identical_count = 1;  // length of the current run of identical samples
   double identical_since_t_s = 0.0;
+  double change_rate = 0.0;              // mean fraction of samples that differ from the last
+  double change_rate_at_run_start = 0.0;  // its value when the current run began
+  Vec3 run_reference = Vec3::Zero();      // the others' mean (board, before β) when the run
+  std::uint32_t run_reference_mask = 0;   // began, and which others it is of (0: none)
   // The sensor's own recent corrected values, oldest first (two-sensor attribution).
   std::array<Vec3, 2> history = zero_vectors<2>();
   std::array<double, 2> history_t_s{};
@@ -302,6 +316,7 @@ class SensorArray {
   QuantityCycle begin_quantity(Quantity q, double t_s, double dt_s) const noexcept;
   static std::span<const VoteCandidate> voters(const QuantityCycle& cy, const QuantityOutput& out);
   bool update_presence(const QuantityInput& in, const QuantityCycle& cy) noexcept;
+  void detect_stuck(const QuantityInput& in, const QuantityCycle& cy) noexcept;
   void build_candidates(const QuantityInput& in, const QuantityCycle& cy, QuantityOutput& out) noexcept;
   void vote_quantity(const QuantityInput& in, const QuantityCycle& cy, QuantityOutput& out) noexcept;
   void take_back_returning(const QuantityInput& in, const QuantityCycle& cy, const VoteParams& vp,

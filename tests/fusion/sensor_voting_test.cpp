@@ -2,10 +2,13 @@
 // attribution, each injected into a synthetic board and timed against the injection.
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
 #include <initializer_list>
+#include <vector>
 
 #include "fusion/sensor_array.hpp"
 #include "fusion/sensor_voting.hpp"
@@ -313,6 +316,152 @@ TEST(SensorArrayTwoSensors, SlowDriftIsAmbiguousAndWidensTheVariance) {
   }
   EXPECT_GT(r.gyro_error(1999).norm(), 0.01);
   EXPECT_LT(worst_nees, 12.0);
+}
+
+
+// ---- Quantised chips without white noise ---------------------------------------------------
+
+// What chips whose noise is under one LSB deliver: the truth (with each sensor's biases) in the
+// sensor's axes, rounded to its LSB.
+Rig::Samples quantised(const Board& b, const Truth& tr) {
+  Rig::Samples s{};
+  auto round_to = [](const Vec3& v, double lsb) { return Vec3(((v / lsb).array().round() * lsb).matrix()); };
+  for (int k = 0; k < b.params.sensor_count; ++k) {
+    const auto uk = static_cast<std::size_t>(k);
+    const SensorGeometry& g = b.params.geometry[uk];
+    const SensorRange& r = b.params.range[uk];
+    const Mat3 Rt = g.R_board_from_sensor.transpose();
+    const Vec3 f = tr.f_origin_mps2 + lever_arm_accel_mps2(tr.omega_radps, tr.alpha_radps2, g.position_m);
+    s[uk].t_s = tr.t_s;
+    s[uk].gyro_radps = round_to(Rt * tr.omega_radps + b.gyro_bias[uk], r.gyro_range_radps / kFullScaleCounts);
+    s[uk].accel_mps2 = round_to(Rt * f + b.accel_bias[uk], r.accel_range_mps2 / kFullScaleCounts);
+    s[uk].field_uT = round_to(Rt * tr.field_uT + b.mag_bias[uk], r.field_lsb_uT);
+    s[uk].has_gyro = s[uk].has_accel = s[uk].has_mag = true;
+  }
+  return s;
+}
+
+struct QuantisedRun {
+  std::vector<BoardSample> out;
+  std::vector<std::array<ChannelHealth, 4>> gyro;  // per cycle, per sensor
+  std::uint32_t longest_gyro_run = 0;              // identical gyro values in a row, any sensor
+};
+
+QuantisedRun run_quantised(const Board& b, const MotionFn& motion, int cycles, const Rig::Fault& fault = {}) {
+  SensorArray array(b.params);
+  QuantisedRun r;
+  Rig::Samples last{};
+  std::array<std::uint32_t, 4> run{};
+  for (int i = 0; i < cycles; ++i) {
+    Rig::Samples s = quantised(b, motion(static_cast<double>(i) * kDt));
+    if (fault) fault(i, s);
+    std::array<ChannelHealth, 4> h{};
+    r.out.push_back(array.combine(std::span<const ImuSample>(s.data(), 4)));
+    for (std::size_t k = 0; k < 4; ++k) {
+      run[k] = i > 0 && s[k].gyro_radps == last[k].gyro_radps ? run[k] + 1 : 1;
+      r.longest_gyro_run = std::max(r.longest_gyro_run, run[k]);
+      h[k] = array.health(static_cast<int>(k)).channel[0];
+    }
+    r.gyro.push_back(h);
+    last = s;
+  }
+  return r;
+}
+
+TEST(SensorArrayQuantised, StillBoardReadingConstantValuesKeepsEverySensorFused) {
+  // A still board: every chip repeats its reading from the first sample on. The four agree
+  // with each other and quantisation explains the repeats: none is stuck.
+  const Board b = biased_board();
+  const QuantisedRun r = run_quantised(b, at_rest(), 1500);
+  EXPECT_EQ(r.longest_gyro_run, 1500u);
+  for (std::size_t i = 0; i < r.out.size(); ++i) {
+    ASSERT_EQ(r.out[i].gyro_sensor_mask, 0xFu) << i;
+    ASSERT_EQ(r.out[i].accel_sensor_mask, 0xFu) << i;
+    ASSERT_EQ(r.out[i].mag_sensor_mask, 0xFu) << i;
+  }
+  for (const ChannelHealth& h : r.gyro.back()) EXPECT_EQ(h.state, SensorState::ok);
+}
+
+TEST(SensorArrayQuantised, SlowTurnBelowOneLsbPerSampleKeepsEverySensorFused) {
+  // The board turns to and fro about z at under 0.1 LSB of gyro change per sample: each chip
+  // repeats for tens of samples, then steps one LSB, each at its own time.
+  const double w = 2.0 * kPi * 0.05, amp = 0.02;
+  const MotionFn slow = [=](double t) {
+    Truth tr = at_rest()(t);
+    tr.omega_radps = Vec3(0.0, 0.0, amp * std::sin(w * t));
+    tr.alpha_radps2 = Vec3(0.0, 0.0, amp * w * std::cos(w * t));
+    const double heading = amp / w * (1.0 - std::cos(w * t));
+    tr.field_uT = Eigen::AngleAxisd(-heading, Vec3::UnitZ()) * tr.field_uT;
+    return tr;
+  };
+  const Board b = biased_board();
+  const double lsb = b.params.range[0].gyro_range_radps / kFullScaleCounts;
+  ASSERT_LT(amp * w * kDt, 0.1 * lsb);
+  const QuantisedRun r = run_quantised(b, slow, 2000);
+  EXPECT_GE(r.longest_gyro_run, 2u * static_cast<std::uint32_t>(b.params.gyro.stuck_sample_count));
+  for (std::size_t i = 0; i < r.out.size(); ++i) {
+    ASSERT_EQ(r.out[i].gyro_sensor_mask, 0xFu) << i;
+    ASSERT_EQ(r.out[i].accel_sensor_mask, 0xFu) << i;
+    ASSERT_EQ(r.out[i].mag_sensor_mask, 0xFu) << i;
+  }
+  for (const ChannelHealth& h : r.gyro.back()) EXPECT_EQ(h.state, SensorState::ok);
+}
+
+TEST(SensorArrayQuantised, SensorFrozenWhileTheOthersMoveIsVotedOut) {
+  // Still for 3 s, then the board turns; 1 s later sensor 2's gyro freezes.
+  const MotionFn motion = [](double t) {
+    Truth tr = at_rest()(t);
+    if (t < 3.0) return tr;
+    const double w = 2.0 * kPi * 0.5, u = t - 3.0;
+    tr.omega_radps = Vec3(0.3 * std::sin(w * u), 0.2 * std::sin(1.3 * w * u), 0.4 * std::sin(0.7 * w * u));
+    tr.alpha_radps2 = Vec3(0.3 * w * std::cos(w * u), 0.26 * w * std::cos(1.3 * w * u), 0.28 * w * std::cos(0.7 * w * u));
+    return tr;
+  };
+  constexpr int kFreeze = 400;
+  Vec3 frozen = Vec3::Zero();
+  const Board b = biased_board();
+  const QuantisedRun r = run_quantised(b, motion, 700, [&](int c, Rig::Samples& s) {
+    if (c == kFreeze) frozen = s[2].gyro_radps;
+    if (c >= kFreeze) s[2].gyro_radps = frozen;
+  });
+  for (int i = 0; i < kFreeze; ++i) ASSERT_EQ(r.out[static_cast<std::size_t>(i)].gyro_sensor_mask, 0xFu) << i;
+  int excluded = -1;
+  for (int i = kFreeze; i < 700 && excluded < 0; ++i) {
+    const ChannelHealth& h = r.gyro[static_cast<std::size_t>(i)][2];
+    if (h.state == SensorState::excluded && h.fault == FaultKind::stuck) excluded = i;
+  }
+  ASSERT_GE(excluded, 0);
+  EXPECT_LE(excluded - kFreeze, b.params.gyro.stuck_sample_count - 1);
+  for (int i = excluded; i < 700; ++i) ASSERT_EQ(r.out[static_cast<std::size_t>(i)].gyro_sensor_mask, 0xBu) << i;
+  for (const std::size_t k : {0u, 1u, 3u}) EXPECT_EQ(r.gyro.back()[k].state, SensorState::ok) << k;
+}
+
+TEST(SensorArrayFaults, NothingFusedIsSaidInTheSameCycle) {
+  // All gyros absent for one cycle, then a lone sensor excluded as stuck: the output has no
+  // gyro and an empty mask in that very cycle (the estimator then holds its last rate).
+  Rig rig(biased_board(), smooth_motion(0.5, 0.3), 3);
+  for (int i = 0; i < 300; ++i) ASSERT_TRUE(rig.step().has_gyro);
+  const BoardSample gone = rig.step([](int, Rig::Samples& s) {
+    for (auto& x : s) x.has_gyro = false;
+  });
+  EXPECT_FALSE(gone.has_gyro);
+  EXPECT_EQ(gone.gyro_sensor_mask, 0u);
+  EXPECT_TRUE(gone.has_accel);
+  EXPECT_EQ(gone.accel_sensor_mask, 0xFu);
+  EXPECT_EQ(rig.step().gyro_sensor_mask, 0xFu);  // back at once: it was never excluded
+
+  Vec3 frozen = Vec3::Zero();
+  const FaultRun lone = run_fault(thesis_board(1), smooth_motion(0.5, 0.3), 700, 0, [&](int c, Rig::Samples& s) {
+    if (c == kFaultStart) frozen = s[0].gyro_radps;
+    if (c >= kFaultStart) s[0].gyro_radps = frozen;
+  });
+  const int excluded = lone.first(kFaultStart, [&](int i) {
+    return lone.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::excluded;
+  });
+  ASSERT_GE(excluded, 0);
+  EXPECT_FALSE(lone.out[static_cast<std::size_t>(excluded)].has_gyro);
+  EXPECT_EQ(lone.out[static_cast<std::size_t>(excluded)].gyro_sensor_mask, 0u);
+  EXPECT_TRUE(lone.out[static_cast<std::size_t>(excluded - 1)].has_gyro);
 }
 
 }  // namespace
