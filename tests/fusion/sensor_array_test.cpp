@@ -63,6 +63,10 @@ TEST(SensorArrayGeometry, ValidateRefusesBadParams) {
   p.noise[1].gyro_var_radps2 = 0.0;
   EXPECT_NE(validate(p), nullptr);
   p.noise[1] = kMpu9250Noise;
+  p.range[1].gyro_range_radps = 0.0;  // no quantisation step
+  EXPECT_NE(validate(p), nullptr);
+  p.range[1] = SensorRange{};
+  EXPECT_EQ(validate(p), nullptr);
   p.accel.reject_chi2 = -1.0;
   EXPECT_NE(validate(p), nullptr);
 }
