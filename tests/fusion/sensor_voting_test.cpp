@@ -436,6 +436,20 @@ TEST(SensorArrayQuantised, SensorFrozenWhileTheOthersMoveIsVotedOut) {
   for (const std::size_t k : {0u, 1u, 3u}) EXPECT_EQ(r.gyro.back()[k].state, SensorState::ok) << k;
 }
 
+TEST(SensorArrayQuantised, SensorsThatAllFreezeTogetherAreNotAllExcluded) {
+  // Every gyro repeats its last value from one cycle on (a reader that stopped updating): the
+  // four agree with each other, and nothing says which is wrong; none is voted out.
+  const MotionFn motion = smooth_motion(0.5, 0.3);
+  std::array<Vec3, 4> frozen{};
+  const QuantisedRun r = run_quantised(biased_board(), motion, 900, [&](int c, Rig::Samples& s) {
+    for (std::size_t k = 0; k < 4; ++k) {
+      if (c == 500) frozen[k] = s[k].gyro_radps;
+      if (c >= 500) s[k].gyro_radps = frozen[k];
+    }
+  });
+  for (std::size_t i = 0; i < r.out.size(); ++i) ASSERT_EQ(r.out[i].gyro_sensor_mask, 0xFu) << i;
+}
+
 TEST(SensorArrayFaults, NothingFusedIsSaidInTheSameCycle) {
   // All gyros absent for one cycle, then a lone sensor excluded as stuck: the output has no
   // gyro and an empty mask in that very cycle (the estimator then holds its last rate).
