@@ -1,49 +1,13 @@
 // The multi-IMU combination: N calibrated samples (each in its own sensor's axes) become one
 // virtual sensor at the board origin, in board axes, plus the health of every sensor.
 //
-// Per sampling cycle, for each quantity (gyro, then accelerometer, then magnetometer):
-//  1. Geometry: y_k = R_board_from_sensor_k · x_k.
-//  2. Relative biases: y_k −= β_k. β_k is what sensor k reads on top of the others (all
-//     sensors of a rigid board see one ω and one field; at rest, one specific force). It is
-//     learned from y_k − consensus with a gain 1/n that becomes 1/(rate·τ) (a running mean
-//     that turns into a slow tracker). The update is projected so that the weighted mean of
-//     the β over the fused set never changes: it starts at zero, so the combined output keeps
-//     the plain weighted average's bias — the common bias the EKF estimates — and the two never
-//     fight. The per-sensor bias is then R_kᵀ(common bias + β_k) (gyro_bias_sensor_radps()).
-//     Because each y_k is corrected, ANY subset of the sensors gives the same expected value:
-//     a sensor leaving or rejoining the fused set (fault, dropout, magnetometer rates) does not
-//     step the output.
-//  3. Lever arms (accelerometer): the centripetal ω×(ω×r_k) with the combined ω is removed,
-//     and the tangential ω̇×r_k with ω̇ from the gyro (second-order backward difference of the
-//     combined ω; AngularAccelMethod::gyro_derivative), from the accelerometers' own least
-//     squares (accel_least_squares), or both in one weighted least squares with the gyro
-//     derivative as a prior (joint, the default). See tests/fusion/sensor_array_test.cpp
-//     (LeverArm.*) for the comparison.
-//  4. Voting (fusion/sensor_voting.hpp): leave-one-out χ² against the inverse-variance mean of
-//     the others; outliers are rejected per sample. Besides, each sensor is watched for
-//       stuck      bit-identical values for stuck_samples samples and stuck_min_duration_s
-//       bias step  a fast exponential mean of its residual (time constant step_time_constant_s)
-//                  whose χ² exceeds step_chi2: sub-threshold steps that no single sample shows
-//       dropout    no sample for missing_timeout_s
-//     A sensor whose samples are rejected becomes suspect; exclude_after_rejections
-//     rejections before suspect_clear_s of clean samples exclude it. Stuck and bias-step
-//     sensors are excluded at once. An excluded sensor is readmitted after agreeing with the
-//     fused set for readmit_s; after relearn_after_s excluded, its β is learned afresh (a bias
-//     step that stays for good is learned, then readmitted). A sensor back from a long dropout
-//     serves the same probation.
-//  5. Combination: inverse-variance weights; the reported variance is 1/Σ(1/σ_k²) (σ²/N for N
-//     equal sensors) times the measured noise scale (how much larger the inter-sensor residuals
-//     are than the noise figures say; never below 1), plus the ω̇ error's share for the
-//     accelerometer, plus the ambiguity variance of an unresolved two-sensor disagreement.
-//
-// Two sensors: see fusion/sensor_voting.hpp — a disagreement is attributed only by a jump in
-// one sensor's own history or by one sensor's record of recent rejections; otherwise both
-// stay fused, both are reported suspect (fault `disagreement`) and the output's variance grows
-// by the disagreement. One sensor: nothing to vote with; stuck and dropout are still detected.
-//
-// The first warmup_samples cycles of a quantity learn the relative biases with no voting
-// (every present sensor is fused), so uncalibrated turn-on biases are not taken for faults.
-// A sensor first seen after that learns while excluded and then serves the readmission time.
+// Per cycle and quantity (gyro, accelerometer, magnetometer): rotate into board axes, remove
+// each sensor's relative bias β_k (and, for the accelerometers, the lever-arm terms), vote the
+// sensors against each other (fusion/sensor_voting.hpp), watch each for stuck values, bias
+// steps and dropouts, and combine the fused ones by inverse-variance weights. One sensor runs
+// the same steps with nothing to compare with. The derivations (lever arms and ω̇, noise
+// weighting, relative-bias learning, the vote and its χ² gates, stuck/spike/step detection,
+// readmission) are in docs/design/sensor-array.md.
 //
 // Real-time: combine() does no allocation, throws nothing and has no clock: time comes from
 // the samples' t_s. Params, State and the health records are plain values.
@@ -118,6 +82,15 @@ constexpr std::array<SensorNoise, kMaxSensors> same_noise_for_all(const SensorNo
   return all;
 }
 
+// Full scale of a chip's outputs, for the stuck test's quantisation step: one LSB is
+// range / kFullScaleCounts (16-bit gyro and accelerometer); the AK8963's is fixed.
+inline constexpr double kFullScaleCounts = 32768.0;
+struct SensorRange {
+  double gyro_range_radps = deg_to_rad(2000.0);           // config: the sensor's gyro_range_dps
+  double accel_range_mps2 = 8.0 * kStandardGravity_mps2;  // config: the sensor's accel_range_g
+  double field_lsb_uT = 0.15;                             // AK8963, 16-bit output
+};
+
 // ---- Parameters ----------------------------------------------------------------------------
 
 // Detection and learning figures of one quantity (the same for every sensor).
@@ -125,14 +98,15 @@ struct ChannelParams {
   // Per-sample outlier test, χ² with 3 dof of the residual against the others. 25: a
   // Gaussian sample fails once in 60 000.
   double reject_chi2 = 25.0;
-  // And the residual's norm must exceed this (units of the quantity; 0 = χ² alone). Lets a
-  // config's absolute tolerance act as a floor.
-  double min_residual = 0.0;
+  // And the residual's norm must exceed this (rad/s, m/s², µT; 0 = χ² alone): the config's
+  // fusion.fault_detection.{gyro,accel,mag}_tolerance_*, an absolute floor under the χ² tests.
+  double tolerance = 0.0;
   // Bias-step test on the exponential mean of the residual (χ² of that mean, 3 dof).
   double step_chi2 = 25.0;
   double step_time_constant_s = 0.2;
-  // Stuck: this many consecutive bit-identical samples spanning at least this long.
-  int stuck_samples = 10;
+  // Stuck: this many consecutive bit-identical samples spanning at least this long (config
+  // fusion.fault_detection.stuck_sample_count for the gyro and accelerometer).
+  int stuck_sample_count = 10;
   double stuck_min_duration_s = 0.0;
   // Health turns `missing` after no sample for this long (the mask drops it at once).
   double missing_timeout_s = 0.1;
@@ -151,12 +125,13 @@ struct SensorArrayParams {
   int sensor_count = 1;  // 1..kMaxSensors; sensor k = k-th config entry
   std::array<SensorGeometry, kMaxSensors> geometry{};
   std::array<SensorNoise, kMaxSensors> noise = same_noise_for_all(kMpu9250Noise);
+  std::array<SensorRange, kMaxSensors> range{};  // MPU-9250 at 2000 °/s and 8 g by default
 
   ChannelParams gyro{};
   ChannelParams accel{.bias_time_constant_s = 30.0};
   // The AK8963 may run slower than the gyro (8 Hz, upsampled by a reader): a longer stuck
   // span and dropout timeout.
-  ChannelParams mag{.stuck_samples = 25, .stuck_min_duration_s = 0.3, .missing_timeout_s = 0.5,
+  ChannelParams mag{.stuck_sample_count = 25, .stuck_min_duration_s = 0.3, .missing_timeout_s = 0.5,
                     .bias_time_constant_s = 30.0};
 
   // The accelerometers' relative biases are tracked (after the warmup) only while the board
@@ -165,7 +140,7 @@ struct SensorArrayParams {
 
   AngularAccelMethod angular_accel_method = AngularAccelMethod::joint;
   // Optional first-order low-pass of the gyro derivative (0 = off). Off by default: its lag
-  // costs more than its noise reduction saves once the board turns (see the tests).
+  // costs more than its noise reduction saves once the board turns.
   double angular_accel_lowpass_hz = 0.0;
   // Added to the gyro derivative's noise variance in the joint solve: what the backward
   // difference's truncation (≈ ω⃛·dt²/3) may add under brisk motion.
@@ -175,20 +150,18 @@ struct SensorArrayParams {
 
   int warmup_samples = 50;  // cycles of bias learning, without voting, at the start
   int exclude_after_rejections = 3;
-  double suspect_clear_s = 0.5;   // clean samples this long end a suspect episode
-  double readmit_s = 1.0;         // agreement this long readmits an excluded sensor
-  double relearn_after_s = 20.0;  // excluded this long: learn its β afresh (<= 0: never)
-  double attribution_ratio = 4.0; // two-sensor jump rule, see fusion/sensor_voting.hpp
+  double suspect_clear_s = 0.5;    // clean samples this long end a suspect episode
+  double recovery_time_s = 1.0;    // agreement this long readmits an excluded sensor (config key)
+  double relearn_after_s = 20.0;   // excluded this long: learn its β afresh (<= 0: never)
+  double attribution_ratio = 4.0;  // two-sensor jump rule, see fusion/sensor_voting.hpp
 
   // Measured noise scale: exponential mean of χ²/3 of the fused sensors' residuals (1 when
   // the noise figures are right). Scales the thresholds and the reported variances.
   double noise_scale_time_constant_s = 10.0;  // <= 0: fixed at 1
   double max_noise_scale = 100.0;
 
-  // Optionally pulls the weighted mean of the fused sensors' β back to zero after the fused
-  // set changed for good. Off by default: the projected learning already keeps the output's
-  // bias where it was (the mean over the set it was defined on), and recentring would move
-  // the output by up to |β_k|/(N−1) — the very step the relative biases avoid, only slower.
+  // Optionally pulls the weighted mean of the fused sensors' β back to zero. Off by default:
+  // it moves the output by up to |β_k|/(N−1), the step the relative biases avoid.
   double recenter_time_constant_s = 0.0;  // <= 0: never
 };
 
@@ -200,7 +173,7 @@ const char* validate(const SensorArrayParams& params);
 enum class SensorState : std::uint8_t {
   ok,        // fused
   suspect,   // fused, but rejected recently or in an unresolved two-sensor disagreement
-  excluded,  // not fused until it agrees again for readmit_s
+  excluded,  // not fused until it agrees again for recovery_time_s
   missing,   // no sample for missing_timeout_s (or never any)
 };
 
@@ -258,6 +231,10 @@ struct ChannelState {
   bool has_last_raw = false;
   std::uint32_t identical_count = 1;  // length of the current run of identical samples
   double identical_since_t_s = 0.0;
+  double change_rate = 0.0;              // mean fraction of samples that differ from the last
+  double change_rate_at_run_start = 0.0;  // its value when the current run began
+  Vec3 run_reference = Vec3::Zero();      // the others' mean (board, before β) when the run
+  std::uint32_t run_reference_mask = 0;   // began, and which others it is of (0: none)
   // The sensor's own recent corrected values, oldest first (two-sensor attribution).
   std::array<Vec3, 2> history = zero_vectors<2>();
   std::array<double, 2> history_t_s{};
@@ -299,14 +276,7 @@ class SensorArray {
   // shorter span means the rest are missing, entries beyond sensor_count are ignored). The
   // cycle's time is the mean t_s of the samples that carry anything; with none, the latest
   // t_s given (callers should stamp absent samples too, so dropout timers advance).
-  BoardSample combine(std::span<const ImuSample> samples) noexcept {
-    BoardSample out;
-    combine(samples, out);
-    return out;
-  }
-  // The same into `out` (every field written): BoardEstimator's cycle, which kept a returned
-  // sample and so copied it right after its stores, a copy that stalled on store forwarding.
-  void combine(std::span<const ImuSample> samples, BoardSample& out) noexcept;
+  BoardSample combine(std::span<const ImuSample> samples) noexcept;
 
   const SensorArrayParams& params() const { return params_; }
   const SensorArrayState& state() const { return state_; }
@@ -324,61 +294,51 @@ class SensorArray {
   Vec3 angular_accel_radps2() const { return state_.angular_accel_radps2; }
 
  private:
-  // raw and board are read only where present is set (and only below sensor_count), so they are
-  // left unset: combine() fills one of these per quantity, and zeroing 2 x 8 vectors each time
-  // cost a tenth of a one-sensor cycle.
-  struct QuantityInput {
-    std::array<bool, kMaxSensors> present{};
-    std::array<Vec3, kMaxSensors> raw;    // as delivered (sensor axes): the stuck test
-    std::array<Vec3, kMaxSensors> board;  // board frame (accel: at the origin), before β
-    std::array<double, kMaxSensors> var{};  // per-axis variance used by the vote; 0 where absent
-    bool learn_allowed = true;              // tracking, after the first warmup samples
-    bool learn_blocked = false;             // no learning at all (accel: ω or ω̇ unknown)
+  struct Cycle;           // the samples and the clock of one combine()
+  struct QuantityInput;   // one quantity's values as the vote sees them
+  struct QuantityOutput;  // its candidates, vote and combined value
+  struct QuantityCycle;   // the figures one quantity's steps share
+  struct AccelTransport;  // the accelerometers' lever-arm terms
 
-    // Ready for the next quantity: nothing present, no variance, learning free. (Whole fixed-size
-    // arrays: a loop to sensor_count becomes two memset calls, dearer than the stores.)
-    void clear() noexcept {
-      present.fill(false);
-      var.fill(0.0);
-      learn_allowed = true;
-      learn_blocked = false;
-    }
-  };
+  // The cycle, quantity by quantity.
+  void advance_clock(Cycle& cycle) noexcept;
+  QuantityInput rotated_input(const Cycle& cycle, Quantity q) const noexcept;
+  Vec3 combine_gyro(const Cycle& cycle, BoardSample& out, bool& valid) noexcept;
+  void update_angular_accel(double t_s, const Vec3& rate_radps, double rate_var) noexcept;
+  void combine_accel(const Cycle& cycle, const Vec3& omega, bool gyro_valid, BoardSample& out) noexcept;
+  QuantityInput accel_input(const Cycle& cycle, const Vec3& omega, AccelTransport& tr) const noexcept;
+  void accel_at_origin(const AccelTransport& tr, const QuantityOutput& res, BoardSample& out) noexcept;
+  void combine_mag(const Cycle& cycle, BoardSample& out) noexcept;
 
-  struct QuantityOutput {
-    std::array<VoteCandidate, kMaxSensors> candidates;  // written for k < sensor_count before use
-    VoteResult vote;
-    bool valid = false;
-    Vec3 value = Vec3::Zero();
-    double var = 0.0;  // reported: consensus variance · noise scale + ambiguity
-  };
-
+  // One quantity: its own checks, the vote, attribution, health, learning, in that order.
   void process_quantity(Quantity q, const QuantityInput& in, double t_s, double dt_s,
                         QuantityOutput& out) noexcept;
-  bool lone_sensor_steady_state(std::size_t qi, const QuantityInput& in, double t_s, double scale,
-                                QuantityOutput& out) noexcept;
-  void update_angular_accel(double t_s, const Vec3& rate_radps, double rate_var) noexcept;
+  QuantityCycle begin_quantity(Quantity q, double t_s, double dt_s) const noexcept;
+  static std::span<const VoteCandidate> voters(const QuantityCycle& cy, const QuantityOutput& out);
+  bool update_presence(const QuantityInput& in, const QuantityCycle& cy) noexcept;
+  void detect_stuck(const QuantityInput& in, const QuantityCycle& cy) noexcept;
+  void build_candidates(const QuantityInput& in, const QuantityCycle& cy, QuantityOutput& out) noexcept;
+  void vote_quantity(const QuantityInput& in, const QuantityCycle& cy, QuantityOutput& out) noexcept;
+  void take_back_returning(const QuantityInput& in, const QuantityCycle& cy, const VoteParams& vp,
+                           QuantityOutput& out) noexcept;
+  VoteResidual residual_of(int k, QuantityCycle& cy, const QuantityOutput& out) noexcept;
+  void measure_residuals(const QuantityInput& in, QuantityCycle& cy, const QuantityOutput& out) noexcept;
+  void attribute_bias_step(const QuantityInput& in, QuantityCycle& cy, QuantityOutput& out) noexcept;
+  int largest_failing_step(const QuantityCycle& cy, const QuantityOutput& out) const noexcept;
+  int blame_one_of_two(const QuantityCycle& cy, QuantityOutput& out) const noexcept;
+  void exclude_for_bias_step(int blamed, const QuantityInput& in, QuantityCycle& cy,
+                             QuantityOutput& out) noexcept;
+  void update_health(const QuantityInput& in, const QuantityCycle& cy, const QuantityOutput& out) noexcept;
+  void readmit_or_relearn(int k, bool agree, const QuantityCycle& cy) noexcept;
+  void learn_relative_biases(const QuantityInput& in, const QuantityCycle& cy,
+                             const QuantityOutput& out) noexcept;
+  void update_noise_scale(const QuantityCycle& cy, const QuantityOutput& out) noexcept;
+  void recenter_relative_biases(const QuantityInput& in, const QuantityCycle& cy) noexcept;
+  void end_warmup(const QuantityCycle& cy) noexcept;
   int count() const { return params_.sensor_count; }
 
   SensorArrayParams params_;
   SensorArrayState state_;
-  // Accelerometer figures that follow from the params and the set of sensors taking part
-  // (not from the samples): kept until that set (or the noise scale) changes.
-  struct AccelGeometryCache {
-    bool centroid_valid = false;
-    std::uint32_t present_mask = 0;
-    Vec3 centroid = Vec3::Zero();  // inverse-variance centroid of the present positions
-    bool fused_valid = false;
-    std::uint32_t fused_mask = 0;
-    double fused_scale = 0.0;
-    double info = 0.0;             // Σ 1/(var_k · scale) over the fused
-    Vec3 r_bar = Vec3::Zero();     // their inverse-variance centroid
-  };
-  AccelGeometryCache accel_geometry_;
-  // combine()'s per-quantity scratch, kept so that a cycle does not construct (and zero) eight
-  // vote candidates: 5 to 8 ns of a one-sensor cycle. Nothing in it outlives a quantity.
-  QuantityInput scratch_input_;
-  QuantityOutput scratch_output_;
 };
 
 }  // namespace imu::fusion
