@@ -25,7 +25,7 @@ namespace imu::fusion {
 namespace {
 
 using test::kG;
-const Vec3 kFieldEnu_uT(0.0, 21.5, -44.0);
+const Vec3 kRecoveryFieldEnu_uT(0.0, 21.5, -44.0);
 
 // A board at 100 Hz turning at `rate_board_radps` (constant within a phase) with an extra
 // linear acceleration in the world frame, its gyro carrying a constant bias.
@@ -43,7 +43,7 @@ struct Board {
     s.t_s = t_s;
     s.gyro_radps = rate_board_radps + gyro_bias_radps + 0.0017 * test::draw_vec3(n01, rng);
     s.accel_mps2 = q_true.conjugate() * (Vec3(0, 0, kG) + lin_world_mps2) + 0.03 * test::draw_vec3(n01, rng);
-    s.field_uT = q_true.conjugate() * kFieldEnu_uT + 0.5 * test::draw_vec3(n01, rng);
+    s.field_uT = q_true.conjugate() * kRecoveryFieldEnu_uT + 0.5 * test::draw_vec3(n01, rng);
     s.has_gyro = s.has_accel = s.has_mag = true;
     return s;
   }

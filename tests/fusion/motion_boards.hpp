@@ -16,7 +16,6 @@
 namespace imu::fusion {
 
 inline const Vec3 kMotionFieldEnu_uT(0.0, 21.5, -44.0);  // 49 µT, dip 64°
-inline constexpr double kG = test::kG;
 inline constexpr double kTwoPi = 6.283185307179586;
 
 using test::quat_from_rotation_vector;
@@ -49,7 +48,7 @@ struct SwayingBoard {
     BoardSample s;
     s.t_s = t_s;
     s.gyro_radps = w + gyro_bias_radps + noise(0.0017);
-    s.accel_mps2 = q_true.conjugate() * (Vec3(0, 0, kG) + lin_world(t_s)) + noise(0.03);
+    s.accel_mps2 = q_true.conjugate() * (Vec3(0, 0, test::kG) + lin_world(t_s)) + noise(0.03);
     const double wobble = 1.0 + field_wobble * std::sin(kTwoPi * 0.7 * t_s);
     s.field_uT = q_true.conjugate() * (wobble * kMotionFieldEnu_uT) + noise(0.5);
     s.has_gyro = s.has_accel = s.has_mag = true;
