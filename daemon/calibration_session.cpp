@@ -349,31 +349,4 @@ nlohmann::json CalibrationSession::result_json() const {
           {"sensors", sensors}};
 }
 
-std::optional<double> schedule_faces_tour(hal::sim::BoardPhysics& physics, double from_s, double hold_s) {
-  hal::sim::MotionParams rest;
-  rest.kind = hal::sim::MotionKind::rest;
-  rest.ramp_s = 0.0;
-  std::optional<double> at = physics.set_motion(rest, from_s);
-  if (!at) return std::nullopt;
-  const double start = *at;
-  double t = start + hold_s;
-  const auto turn = [&](const fusion::Vec3& axis, double degrees) {
-    hal::sim::MotionParams spin;
-    spin.kind = hal::sim::MotionKind::spin;
-    spin.ramp_s = 0.0;
-    spin.max_rate_dps = 90.0;
-    spin.spin_axis_board = axis;
-    const std::optional<double> spun = physics.set_motion(spin, t);
-    if (!spun) return false;
-    const std::optional<double> stopped = physics.set_motion(rest, *spun + degrees / 90.0);
-    if (!stopped) return false;
-    t = *stopped + hold_s;
-    return true;
-  };
-  for (int i = 0; i < 4; ++i)
-    if (!turn(fusion::Vec3::UnitX(), 90.0)) return std::nullopt;
-  if (!turn(fusion::Vec3::UnitY(), 90.0) || !turn(fusion::Vec3::UnitY(), 180.0)) return std::nullopt;
-  return t - start;
-}
-
 }  // namespace imu::daemon

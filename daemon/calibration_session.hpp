@@ -30,7 +30,6 @@
 #include "fusion/gyro_bias_calibration.hpp"
 #include "fusion/mag_calibration.hpp"
 #include "fusion/sensor_calibration.hpp"
-#include "hal/sim/board_physics.hpp"
 
 namespace imu::daemon {
 
@@ -120,12 +119,5 @@ class CalibrationSession {
   std::thread fit_thread_;
   std::atomic<bool> applied_{false};
 };
-
-// The simulated board's accelerometer calibration motion: from a board resting on one face,
-// four quarter turns about x (four faces, back to the first), then a quarter and a half turn
-// about y (the two x faces), each face held still for hold_s. Each quarter turn is a 90 dps
-// spin for exactly 1 s (no ramp). Returns the tour's duration, or nullopt when the trajectory
-// cannot take that many motion changes.
-std::optional<double> schedule_faces_tour(hal::sim::BoardPhysics& physics, double from_s, double hold_s);
 
 }  // namespace imu::daemon

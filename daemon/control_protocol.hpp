@@ -15,6 +15,12 @@ namespace imu::daemon {
 
 inline constexpr int kControlProtocolVersion = 1;
 
+// Thrown by a handler (or a request's from_json) to answer with an error reply.
+struct ControlFailure {
+  std::string code;
+  std::string message;
+};
+
 struct ControlError {
   std::string code;
   std::string message;

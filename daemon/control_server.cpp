@@ -63,10 +63,6 @@ ControlServer::ControlServer(ControlServerOptions options) : options_(std::move(
 
 ControlServer::~ControlServer() { stop(); }
 
-void ControlServer::add_handler(const std::string& command, Handler handler) {
-  handlers_[command] = std::move(handler);
-}
-
 void ControlServer::start() {
   const sockaddr_un addr = make_address(options_.socket_path);
   listen_fd_ = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
@@ -129,25 +125,10 @@ std::string ControlServer::handle_line(const std::string& line) {
     rejected_.fetch_add(1);
     return make_control_error(nullptr, error).dump() + "\n";
   }
-  const nlohmann::json id = request.value("id", nlohmann::json());
-  const std::string command = request["cmd"].get<std::string>();
-  const auto it = handlers_.find(command);
-  if (it == handlers_.end()) {
-    rejected_.fetch_add(1);
-    std::string known;
-    for (const auto& [name, handler] : handlers_) known += (known.empty() ? "" : ", ") + name;
-    return make_control_error(id, {"unknown_command", "unknown command '" + command + "'; known: " + known}).dump() +
-           "\n";
-  }
-  try {
-    return make_control_reply(id, it->second(request)).dump() + "\n";
-  } catch (const ControlFailure& failure) {
-    rejected_.fetch_add(1);
-    return make_control_error(id, {failure.code, failure.message}).dump() + "\n";
-  } catch (const std::exception& e) {
-    rejected_.fetch_add(1);
-    return make_control_error(id, {"failed", e.what()}).dump() + "\n";
-  }
+  bool failed = false;
+  const nlohmann::json reply = commands_.dispatch(request, &failed);
+  if (failed) rejected_.fetch_add(1);
+  return reply.dump() + "\n";
 }
 
 void ControlServer::run() {

@@ -11,13 +11,10 @@
 
 #include <nlohmann/json.hpp>
 
-namespace imu::daemon {
+#include "daemon/command_table.hpp"
+#include "daemon/control_protocol.hpp"
 
-// Thrown by a handler to answer with an error reply.
-struct ControlFailure {
-  std::string code;
-  std::string message;
-};
+namespace imu::daemon {
 
 struct ControlServerOptions {
   std::string socket_path = "/run/imu-fusion/control.sock";
@@ -30,7 +27,7 @@ struct ControlServerOptions {
 
 class ControlServer {
  public:
-  using Handler = std::function<nlohmann::json(const nlohmann::json& request)>;
+  using Handler = CommandTable::Handler;
 
   explicit ControlServer(ControlServerOptions options);
   ~ControlServer();
@@ -38,7 +35,8 @@ class ControlServer {
   ControlServer& operator=(const ControlServer&) = delete;
 
   // Register before start().
-  void add_handler(const std::string& command, Handler handler);
+  void add_handler(const std::string& command, Handler handler) { commands_.add(command, std::move(handler)); }
+  const CommandTable& commands() const { return commands_; }
   // Binds (replacing a stale socket file), applies mode and group, starts the thread.
   // Throws std::runtime_error with the path and errno text.
   void start();
@@ -51,7 +49,7 @@ class ControlServer {
   std::string handle_line(const std::string& line);
 
   ControlServerOptions options_;
-  std::map<std::string, Handler> handlers_;
+  CommandTable commands_;
   int listen_fd_ = -1;
   int wake_pipe_[2] = {-1, -1};
   std::thread thread_;

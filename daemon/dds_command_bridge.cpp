@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "ImuFusion.h"
+#include "daemon/command_table.hpp"
 #include "daemon/control_protocol.hpp"
 #include "daemon/control_server.hpp"
 #include "daemon/realtime.hpp"
@@ -54,7 +55,9 @@ DdsCommandBridge::~DdsCommandBridge() {
 nlohmann::json DdsCommandBridge::reply_to(const std::string& request_id, const std::string& command,
                                           const std::string& arguments_json) {
   const nlohmann::json id = request_id;
-  if (std::find(options_.allow.begin(), options_.allow.end(), command) == options_.allow.end()) {
+  const CommandSpec* spec = find_control_command(command);
+  if (spec == nullptr || !spec->over_dds ||
+      std::find(options_.allow.begin(), options_.allow.end(), command) == options_.allow.end()) {
     refused_.fetch_add(1);
     std::string allowed;
     for (const std::string& a : options_.allow) allowed += (allowed.empty() ? "" : ", ") + a;

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "hal/sim/board_physics.hpp"
+
 namespace imu::hal::sim {
 
 std::vector<SensorWiring> thesis_board_wiring() {
@@ -142,6 +144,54 @@ void SimulatedBoard::before_transfer(double t_s) {
     }
     models_[k]->faults() = state;
   }
+}
+
+std::optional<double> SimulatedBoardControl::change_motion(const MotionRequest& request) {
+  const double at_s = board_.sim_time_s() + 0.02;  // a little ahead of the sampling thread
+  if (request.motion == BoardMotion::faces) return schedule_faces_tour(physics_, at_s, request.hold_s);
+  MotionParams params;
+  params.ramp_s = request.ramp_s;
+  switch (request.motion) {
+    case BoardMotion::rest: params.kind = MotionKind::rest; break;
+    case BoardMotion::tumble:
+      params.kind = MotionKind::tumble;
+      params.tumble_period_s = request.tumble_period_s;
+      break;
+    case BoardMotion::rotation:
+      params.kind = MotionKind::rotation;
+      params.max_rate_dps = request.max_rate_dps;
+      break;
+    case BoardMotion::faces: break;
+  }
+  if (!physics_.set_motion(params, at_s)) return std::nullopt;
+  return 0.0;
+}
+
+std::optional<double> schedule_faces_tour(BoardPhysics& physics, double from_s, double hold_s) {
+  MotionParams rest;
+  rest.kind = MotionKind::rest;
+  rest.ramp_s = 0.0;
+  std::optional<double> at = physics.set_motion(rest, from_s);
+  if (!at) return std::nullopt;
+  const double start = *at;
+  double t = start + hold_s;
+  const auto turn = [&](const fusion::Vec3& axis, double degrees) {
+    MotionParams spin;
+    spin.kind = MotionKind::spin;
+    spin.ramp_s = 0.0;
+    spin.max_rate_dps = 90.0;
+    spin.spin_axis_board = axis;
+    const std::optional<double> spun = physics.set_motion(spin, t);
+    if (!spun) return false;
+    const std::optional<double> stopped = physics.set_motion(rest, *spun + degrees / 90.0);
+    if (!stopped) return false;
+    t = *stopped + hold_s;
+    return true;
+  };
+  for (int i = 0; i < 4; ++i)
+    if (!turn(fusion::Vec3::UnitX(), 90.0)) return std::nullopt;
+  if (!turn(fusion::Vec3::UnitY(), 90.0) || !turn(fusion::Vec3::UnitY(), 180.0)) return std::nullopt;
+  return t - start;
 }
 
 }  // namespace imu::hal::sim

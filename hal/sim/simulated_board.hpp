@@ -10,9 +10,11 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "hal/board_controls.hpp"
 #include "hal/bus_timing.hpp"
 #include "hal/clock.hpp"
 #include "hal/gpio_line.hpp"
@@ -24,6 +26,8 @@
 #include "hal/sim/tca9548a_model.hpp"
 
 namespace imu::hal::sim {
+
+class BoardPhysics;
 
 // Where one sensor is wired, and which chip it is. Sensor k samples SignalSource sensor k.
 struct SensorWiring {
@@ -50,7 +54,7 @@ struct SimulatedBoardOptions {
   double default_clock_step_s = 3600.0;
 };
 
-class SimulatedBoard final : private TransferObserver {
+class SimulatedBoard final : public WallClock, private TransferObserver {
  public:
   // Throws std::invalid_argument for a channel out of range, a channel without a mux, or
   // more than fusion::kMaxSensors sensors.
@@ -87,7 +91,7 @@ class SimulatedBoard final : private TransferObserver {
   // The board's wall clock: CLOCK_REALTIME plus the clock_step faults begun by now. Only
   // header stamps may use it; nothing that feeds the filter.
   double wall_clock_offset_s() const;
-  std::int64_t wall_time_ns() const;
+  std::int64_t wall_time_ns() const override;
 
   std::uint64_t stalls() const { return stalls_; }        // stall faults that blocked the bus
   std::uint64_t mux_hangs() const { return mux_hangs_; }  // mux_hang faults that struck
@@ -112,5 +116,24 @@ class SimulatedBoard final : private TransferObserver {
   ThreadSleeper thread_sleeper_;
   FakeGpioOutput mux_reset_;
 };
+
+// The simulated board's controls: motion changes on the physics that drives `board`, from
+// a little ahead of the board's simulation time (the sampling thread reads on).
+class SimulatedBoardControl final : public SimulationControl {
+ public:
+  SimulatedBoardControl(const SimulatedBoard& board, BoardPhysics& physics) : board_(board), physics_(physics) {}
+  std::optional<double> change_motion(const MotionRequest& request) override;
+
+ private:
+  const SimulatedBoard& board_;
+  BoardPhysics& physics_;
+};
+
+// The accelerometer calibration motion: from a board resting on one face, four quarter turns
+// about x (four faces, back to the first), then a quarter and a half turn about y (the two x
+// faces), each face held still for hold_s. Each quarter turn is a 90 dps spin for exactly 1 s
+// (no ramp). Returns the tour's duration, or nullopt when the trajectory cannot take that
+// many motion changes.
+std::optional<double> schedule_faces_tour(BoardPhysics& physics, double from_s, double hold_s);
 
 }  // namespace imu::hal::sim

@@ -19,6 +19,7 @@
 #include "fusion/rotation.hpp"
 #include "fusion/sensor_calibration.hpp"
 #include "hal/sim/board_physics.hpp"
+#include "hal/sim/simulated_board.hpp"
 
 namespace {
 
@@ -173,7 +174,7 @@ TEST(CalibrationSession, AccelFacesTourRecoversBiasAndScaleAndCountsFaces) {
                                             "sim.errors.accel_scale_error=0.02"});
   hal::sim::BoardPhysics physics(daemon::simulation_params(config));
   const int n = physics.sensor_count();
-  const std::optional<double> tour_s = daemon::schedule_faces_tour(physics, 0.5, 2.5);
+  const std::optional<double> tour_s = hal::sim::schedule_faces_tour(physics, 0.5, 2.5);
   ASSERT_TRUE(tour_s.has_value());
   std::vector<fusion::SensorCalibration> in_force(static_cast<std::size_t>(n));
   CalibrationSession session(options_for(CalibrationKind::accel, n, 60.0, in_force));

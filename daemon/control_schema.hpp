@@ -1,0 +1,141 @@
+// The control protocol's requests and replies as types, shared by the daemon and imuctl:
+// nlohmann to_json/from_json for each, so a field exists on both sides or on neither. The
+// keys on the wire are the members' names. A request's from_json throws ControlFailure
+// {"bad_request", ...} naming the field when a field has the wrong type.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "daemon/control_protocol.hpp"
+#include "daemon/status_report.hpp"
+
+namespace imu::daemon {
+
+// --- version, reset_filter, reload ---
+struct VersionReply {
+  std::string version;
+  int protocol = kControlProtocolVersion;
+  bool operator==(const VersionReply&) const = default;
+};
+struct ResetFilterReply {
+  bool reset = true;
+  bool operator==(const ResetFilterReply&) const = default;
+};
+struct ReloadReply {
+  bool reloaded = false;
+  std::string file;
+  std::vector<std::string> applied;        // sent when reloaded
+  std::vector<std::string> needs_restart;  // sent when reloaded
+  std::string error;                       // sent when not reloaded
+  bool operator==(const ReloadReply&) const = default;
+};
+
+// --- calibrate ---
+struct CalibrateRequest {
+  std::string action;  // start, progress, cancel, result, apply
+  std::string kind;    // start: gyro, accel, mag
+  // start: every sensor (no "sensor", or "all"), else the index given; -1 when "sensor" is
+  // neither (refused with the board's range).
+  bool all_sensors = true;
+  int sensor = -1;
+  std::optional<double> duration_s;
+};
+struct CalibrateStartReply {
+  int session = 0;
+  std::string kind;
+  std::vector<std::string> sensors;
+  double duration_s = 0.0;
+  std::string instructions;
+  bool operator==(const CalibrateStartReply&) const = default;
+};
+struct CalibrateCancelReply {
+  int session = 0;
+  bool cancelled = false;
+  std::string state = "cancelled";
+  bool operator==(const CalibrateCancelReply&) const = default;
+};
+struct CalibrateSkipped {
+  std::string name;
+  std::string error;
+  bool operator==(const CalibrateSkipped&) const = default;
+};
+struct CalibrateApplyReply {
+  std::vector<std::string> applied;
+  std::vector<CalibrateSkipped> skipped;
+  std::string file;
+  int session = 0;
+  bool operator==(const CalibrateApplyReply&) const = default;
+};
+
+// --- sim_motion ---
+struct SimMotionRequest {
+  std::string motion;  // rest, tumble, rotation, faces
+  std::optional<double> ramp_s, tumble_period_s, max_rate_dps, hold_s;
+};
+struct SimMotionReply {
+  std::string motion;
+  std::optional<double> tumble_period_s;  // tumble
+  std::optional<double> max_rate_dps;     // rotation
+  std::optional<double> duration_s;       // faces
+  std::optional<double> hold_s;           // faces
+  bool operator==(const SimMotionReply&) const = default;
+};
+
+void to_json(nlohmann::json& j, const VersionReply& r);
+void from_json(const nlohmann::json& j, VersionReply& r);
+void to_json(nlohmann::json& j, const ResetFilterReply& r);
+void from_json(const nlohmann::json& j, ResetFilterReply& r);
+void to_json(nlohmann::json& j, const ReloadReply& r);
+void from_json(const nlohmann::json& j, ReloadReply& r);
+void to_json(nlohmann::json& j, const CalibrateRequest& r);
+void from_json(const nlohmann::json& j, CalibrateRequest& r);
+void to_json(nlohmann::json& j, const CalibrateStartReply& r);
+void from_json(const nlohmann::json& j, CalibrateStartReply& r);
+void to_json(nlohmann::json& j, const CalibrateCancelReply& r);
+void from_json(const nlohmann::json& j, CalibrateCancelReply& r);
+void to_json(nlohmann::json& j, const CalibrateSkipped& r);
+void from_json(const nlohmann::json& j, CalibrateSkipped& r);
+void to_json(nlohmann::json& j, const CalibrateApplyReply& r);
+void from_json(const nlohmann::json& j, CalibrateApplyReply& r);
+void to_json(nlohmann::json& j, const SimMotionRequest& r);
+void from_json(const nlohmann::json& j, SimMotionRequest& r);
+void to_json(nlohmann::json& j, const SimMotionReply& r);
+void from_json(const nlohmann::json& j, SimMotionReply& r);
+
+void to_json(nlohmann::json& j, const StatusReport::Sensor& r);
+void from_json(const nlohmann::json& j, StatusReport::Sensor& r);
+void to_json(nlohmann::json& j, const StatusReport::Filter& r);
+void from_json(const nlohmann::json& j, StatusReport::Filter& r);
+void to_json(nlohmann::json& j, const StatusReport::Loop& r);
+void from_json(const nlohmann::json& j, StatusReport::Loop& r);
+void to_json(nlohmann::json& j, const StatusReport::Faults& r);
+void from_json(const nlohmann::json& j, StatusReport::Faults& r);
+void to_json(nlohmann::json& j, const StatusReport::Subscribers& r);
+void from_json(const nlohmann::json& j, StatusReport::Subscribers& r);
+void to_json(nlohmann::json& j, const StatusReport::Dds& r);
+void from_json(const nlohmann::json& j, StatusReport::Dds& r);
+void to_json(nlohmann::json& j, const StatusReport::Calibration& r);
+void from_json(const nlohmann::json& j, StatusReport::Calibration& r);
+void to_json(nlohmann::json& j, const StatusReport& r);
+void from_json(const nlohmann::json& j, StatusReport& r);
+
+// An optional number of a request in [lo, hi] (fallback when absent); throws bad_request
+// with the range.
+double request_number_in(const std::optional<double>& value, const char* key, double fallback, double lo, double hi);
+
+// A request's typed form; a field of the wrong type throws ControlFailure bad_request.
+template <typename Request>
+Request parse_request(const nlohmann::json& request) {
+  try {
+    return request.get<Request>();
+  } catch (const nlohmann::json::exception& e) {
+    throw ControlFailure{"bad_request", std::string("malformed request: ") + e.what()};
+  }
+}
+
+}  // namespace imu::daemon
