@@ -84,8 +84,8 @@ nlohmann::json CalibrationManager::handle(const CalibrateRequest& request) {
   if (!session) throw ControlFailure{"failed", "no calibration has been started (action start)"};
   if (request.action == "progress") {
     session->poll(clock_.now_s());
-    nlohmann::json p = session->progress(clock_.now_s());
-    p["session"] = id;
+    CalibrateProgressReply p = session->progress_report(clock_.now_s());
+    p.session = id;
     return p;
   }
   if (request.action == "cancel") {
@@ -97,13 +97,13 @@ nlohmann::json CalibrationManager::handle(const CalibrateRequest& request) {
   }
   if (request.action == "result") {
     session->poll(clock_.now_s());
-    nlohmann::json r = session->result_json();
-    r["session"] = id;
+    CalibrateResultReply r = session->result();
+    r.session = id;
     return r;
   }
   if (request.action == "apply") {
-    nlohmann::json r = apply(*session);
-    r["session"] = id;
+    CalibrateApplyReply r = apply(*session);
+    r.session = id;
     return r;
   }
   throw ControlFailure{"bad_request",
@@ -157,7 +157,7 @@ nlohmann::json CalibrationManager::start(const CalibrateRequest& request,
 
 std::map<std::string, StoredCalibration> CalibrationManager::entries_with(
     const CalibrationSession& session, const std::vector<CalibrationSession::SensorOutcome>& outcomes,
-    nlohmann::json& applied, nlohmann::json& skipped) {
+    CalibrateApplyReply& reply) {
   std::map<std::string, StoredCalibration> entries;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -165,7 +165,7 @@ std::map<std::string, StoredCalibration> CalibrationManager::entries_with(
   }
   for (const auto& o : outcomes) {
     if (!o.ok) {
-      skipped.push_back(CalibrateSkipped{o.name, o.message});
+      reply.skipped.push_back(CalibrateSkipped{o.name, o.message});
       continue;
     }
     const std::string key = sensor_key(o.index);
@@ -186,7 +186,7 @@ std::map<std::string, StoredCalibration> CalibrationManager::entries_with(
         e.mag_coverage = o.mag_coverage;
         break;
     }
-    applied.push_back(o.name);
+    reply.applied.push_back(o.name);
   }
   return entries;
 }
@@ -211,17 +211,17 @@ void CalibrationManager::hand_to_sampler(const CalibrationSession& session,
   }
 }
 
-nlohmann::json CalibrationManager::apply(CalibrationSession& session) {
+CalibrateApplyReply CalibrationManager::apply(CalibrationSession& session) {
   if (session.state() != CalibrationSession::State::done)
     throw ControlFailure{"failed", "the calibration has not finished (state " +
-                                       session.progress(clock_.now_s())["state"].get<std::string>() +
+                                       session.progress_report(clock_.now_s()).state +
                                        "); wait for state done"};
   if (session.applied()) throw ControlFailure{"failed", "this calibration has already been applied"};
   const std::vector<CalibrationSession::SensorOutcome> outcomes = session.outcomes();
   std::lock_guard<std::mutex> store_lock(store_mutex_);
-  nlohmann::json applied = nlohmann::json::array(), skipped = nlohmann::json::array();
-  const std::map<std::string, StoredCalibration> entries = entries_with(session, outcomes, applied, skipped);
-  if (applied.empty()) throw ControlFailure{"failed", "no sensor's fit succeeded; nothing applied (see action result)"};
+  CalibrateApplyReply reply;
+  const std::map<std::string, StoredCalibration> entries = entries_with(session, outcomes, reply);
+  if (reply.applied.empty()) throw ControlFailure{"failed", "no sensor's fit succeeded; nothing applied (see action result)"};
   // Persist first: a calibration in force that the next start would not load is worse than
   // one refused now.
   std::error_code ec;
@@ -242,9 +242,10 @@ nlohmann::json CalibrationManager::apply(CalibrationSession& session) {
   }
   session.mark_applied();
   changed_ = true;
-  spdlog::info("calibration: {} calibration applied to {} and saved to {}", to_string(session.kind()), applied.dump(),
-               path_);
-  return {{"applied", applied}, {"skipped", skipped}, {"file", path_}};
+  spdlog::info("calibration: {} calibration applied to {} and saved to {}", to_string(session.kind()),
+               nlohmann::json(reply.applied).dump(), path_);
+  reply.file = path_;
+  return reply;
 }
 
 void CalibrationManager::save_learned_biases(const char* why, const CycleRecord& latest) {

@@ -66,10 +66,11 @@ class CalibrationManager {
  private:
   std::string sensor_key(int k) const;
   nlohmann::json start(const CalibrateRequest& request, const std::shared_ptr<CalibrationSession>& previous);
-  nlohmann::json apply(CalibrationSession& session);
+  CalibrateApplyReply apply(CalibrationSession& session);
+  // The stored entries with the session's usable fits in; the reply says which went in.
   std::map<std::string, StoredCalibration> entries_with(const CalibrationSession& session,
                                                         const std::vector<CalibrationSession::SensorOutcome>& outcomes,
-                                                        nlohmann::json& applied, nlohmann::json& skipped);
+                                                        CalibrateApplyReply& reply);
   void hand_to_sampler(const CalibrationSession& session,
                        const std::vector<CalibrationSession::SensorOutcome>& outcomes);
 

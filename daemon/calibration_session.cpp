@@ -266,65 +266,75 @@ const char* CalibrationSession::state_name(State state) {
   return "?";
 }
 
-nlohmann::json CalibrationSession::progress(double now_s) const {
+CalibrationSensorProgress CalibrationSession::sensor_progress_locked(const PerSensor& p, double time_fraction) const {
+  CalibrationSensorProgress s;
+  s.index = p.sensor.index;
+  s.name = p.sensor.name;
+  s.samples = p.samples;
+  switch (options_.kind) {
+    case CalibrationKind::gyro: {
+      const fusion::GyroBiasEstimate e = p.gyro->estimate();
+      s.still_samples = e.still_samples;
+      s.still_fraction = e.still_fraction;
+      s.ready = e.ready;
+      s.percent = 100.0 * time_fraction;
+      break;
+    }
+    case CalibrationKind::accel: {
+      fusion::AccelPoseCollector copy;
+      copy.restore(p.accel->state());
+      const bool holding = copy.holding_pose();
+      copy.finish();
+      const fusion::FaceMask seen = copy.faces_seen();
+      std::vector<std::string> done;
+      for (int f = 0; f < fusion::kAccelFaces; ++f)
+        if ((seen & (1u << f)) != 0) done.push_back(fusion::face_name(f));
+      s.percent = 100.0 * static_cast<double>(done.size()) / fusion::kAccelFaces;
+      s.faces_done = std::move(done);
+      s.faces_missing = split_list(fusion::describe_missing_faces(seen));
+      s.holding_still = holding;
+      s.poses = copy.poses().size();
+      break;
+    }
+    case CalibrationKind::mag: {
+      const fusion::CoverageReport c = p.mag->coverage();
+      s.coverage = c.fraction;
+      s.regions_hit = c.regions_hit;
+      s.regions = fusion::kCoverageRegions;
+      s.missing = split_list(fusion::describe_missing_regions(c));
+      s.ready = p.mag->ready();
+      s.percent = std::min(100.0, 100.0 * c.fraction / options_.mag_target_coverage);
+      break;
+    }
+  }
+  return s;
+}
+
+CalibrateProgressReply CalibrationSession::progress_report(double now_s) const {
   std::lock_guard<std::mutex> lock(mutex_);
   const double t = state_ == State::collecting ? std::max(last_record_s_, std::min(now_s, last_record_s_ + 1.0)) : end_s_;
   const double elapsed = std::max(0.0, t - options_.start_s);
   const double time_fraction = std::clamp(elapsed / options_.duration_s, 0.0, 1.0);
-  nlohmann::json sensors = nlohmann::json::array();
-  double percent = 100.0;
+  CalibrateProgressReply reply;
+  reply.percent = 100.0;
   for (const auto& p : sensors_) {
-    nlohmann::json s{{"index", p->sensor.index}, {"name", p->sensor.name}, {"samples", p->samples}};
-    double sensor_percent = 0.0;
-    switch (options_.kind) {
-      case CalibrationKind::gyro: {
-        const fusion::GyroBiasEstimate e = p->gyro->estimate();
-        s["still_samples"] = e.still_samples;
-        s["still_fraction"] = e.still_fraction;
-        s["ready"] = e.ready;
-        sensor_percent = 100.0 * time_fraction;
-        break;
-      }
-      case CalibrationKind::accel: {
-        fusion::AccelPoseCollector copy;
-        copy.restore(p->accel->state());
-        const bool holding = copy.holding_pose();
-        copy.finish();
-        const fusion::FaceMask seen = copy.faces_seen();
-        nlohmann::json done = nlohmann::json::array();
-        for (int f = 0; f < fusion::kAccelFaces; ++f)
-          if ((seen & (1u << f)) != 0) done.push_back(fusion::face_name(f));
-        s["faces_done"] = done;
-        s["faces_missing"] = split_list(fusion::describe_missing_faces(seen));
-        s["holding_still"] = holding;
-        s["poses"] = copy.poses().size();
-        sensor_percent = 100.0 * static_cast<double>(done.size()) / fusion::kAccelFaces;
-        break;
-      }
-      case CalibrationKind::mag: {
-        const fusion::CoverageReport c = p->mag->coverage();
-        s["coverage"] = c.fraction;
-        s["regions_hit"] = c.regions_hit;
-        s["regions"] = fusion::kCoverageRegions;
-        s["missing"] = split_list(fusion::describe_missing_regions(c));
-        s["ready"] = p->mag->ready();
-        sensor_percent = std::min(100.0, 100.0 * c.fraction / options_.mag_target_coverage);
-        break;
-      }
-    }
-    s["percent"] = sensor_percent;
-    percent = std::min(percent, sensor_percent);
-    sensors.push_back(std::move(s));
+    reply.sensors.push_back(sensor_progress_locked(*p, time_fraction));
+    reply.percent = std::min(reply.percent, reply.sensors.back().percent);
   }
-  if (sensors_.empty()) percent = 0.0;
-  if (state_ != State::collecting) percent = 100.0;
-  return {{"state", state_name(state_)},
-          {"kind", to_string(options_.kind)},
-          {"elapsed_s", elapsed},
-          {"duration_s", options_.duration_s},
-          {"time_left_s", std::max(0.0, options_.duration_s - elapsed)},
-          {"percent", percent},
-          {"sensors", sensors}};
+  if (sensors_.empty()) reply.percent = 0.0;
+  if (state_ != State::collecting) reply.percent = 100.0;
+  reply.state = state_name(state_);
+  reply.kind = to_string(options_.kind);
+  reply.elapsed_s = elapsed;
+  reply.duration_s = options_.duration_s;
+  reply.time_left_s = std::max(0.0, options_.duration_s - elapsed);
+  return reply;
+}
+
+nlohmann::json CalibrationSession::progress(double now_s) const {
+  nlohmann::json j = progress_report(now_s);
+  j.erase("session");  // the manager's numbering
+  return j;
 }
 
 std::vector<CalibrationSession::SensorOutcome> CalibrationSession::outcomes() const {
@@ -332,21 +342,27 @@ std::vector<CalibrationSession::SensorOutcome> CalibrationSession::outcomes() co
   return outcomes_;
 }
 
-nlohmann::json CalibrationSession::result_json() const {
+CalibrateResultReply CalibrationSession::result() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  nlohmann::json sensors = nlohmann::json::array();
+  CalibrateResultReply reply;
   bool all_ok = !outcomes_.empty();
   for (const SensorOutcome& o : outcomes_) {
     all_ok = all_ok && o.ok;
-    nlohmann::json s{{"index", o.index}, {"name", o.name}, {"ok", o.ok}, {"quality", o.quality}};
-    if (!o.ok) s["error"] = o.message;
-    sensors.push_back(std::move(s));
+    CalibrationSensorResult s{o.index, o.name, o.ok, o.quality, std::nullopt};
+    if (!o.ok) s.error = o.message;
+    reply.sensors.push_back(std::move(s));
   }
-  return {{"state", state_name(state_)},
-          {"kind", to_string(options_.kind)},
-          {"ok", state_ == State::done && all_ok},
-          {"applied", applied_.load()},
-          {"sensors", sensors}};
+  reply.state = state_name(state_);
+  reply.kind = to_string(options_.kind);
+  reply.ok = state_ == State::done && all_ok;
+  reply.applied = applied_.load();
+  return reply;
+}
+
+nlohmann::json CalibrationSession::result_json() const {
+  nlohmann::json j = result();
+  j.erase("session");
+  return j;
 }
 
 }  // namespace imu::daemon

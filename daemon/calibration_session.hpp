@@ -25,6 +25,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "daemon/control_schema.hpp"
 #include "daemon/cycle_record.hpp"
 #include "fusion/accel_calibration.hpp"
 #include "fusion/gyro_bias_calibration.hpp"
@@ -91,10 +92,12 @@ class CalibrationSession {
 
   State state() const;
   CalibrationKind kind() const { return options_.kind; }
-  nlohmann::json progress(double now_s) const;
+  CalibrateProgressReply progress_report(double now_s) const;
+  nlohmann::json progress(double now_s) const;  // progress_report() without the session number
   // The outcome per sensor (state done only); `all_ok` when every sensor's fit succeeded.
   std::vector<SensorOutcome> outcomes() const;
-  nlohmann::json result_json() const;
+  CalibrateResultReply result() const;
+  nlohmann::json result_json() const;  // result() without the session number
   bool applied() const { return applied_; }
   void mark_applied() { applied_ = true; }
   // Blocks until a started fit has finished (tests).
@@ -103,6 +106,7 @@ class CalibrationSession {
  private:
   struct PerSensor;
   void add_sample_locked(PerSensor& sensor, const SensorCycleData& data);
+  CalibrationSensorProgress sensor_progress_locked(const PerSensor& sensor, double time_fraction) const;
   bool collection_complete_locked(double now_s) const;
   void finish_collection_locked();
   void run_fits();

@@ -45,6 +45,8 @@ double request_number_in(const std::optional<double>& value, const char* key, do
   return *value;
 }
 
+void to_json(nlohmann::json& j, const ControlErrorBody& r) { IMU_PUT(code) IMU_PUT(message) }
+void from_json(const nlohmann::json& j, ControlErrorBody& r) { IMU_GET(code) IMU_GET(message) }
 void to_json(nlohmann::json& j, const VersionReply& r) { IMU_PUT(version) IMU_PUT(protocol) }
 void from_json(const nlohmann::json& j, VersionReply& r) { IMU_GET(version) IMU_GET(protocol) }
 void to_json(nlohmann::json& j, const ResetFilterReply& r) { IMU_PUT(reset) }
@@ -67,7 +69,8 @@ void from_json(const nlohmann::json& j, ReloadReply& r) {
 
 void to_json(nlohmann::json& j, const CalibrateRequest& r) {
   j = nlohmann::json{{"action", r.action}};
-  if (!r.kind.empty()) j["kind"] = r.kind;
+  if (r.action != "start") return;  // the others take no arguments
+  j["kind"] = r.kind;
   if (r.all_sensors) {
     j["sensor"] = "all";
   } else {
@@ -106,6 +109,41 @@ void to_json(nlohmann::json& j, const CalibrateApplyReply& r) {
 }
 void from_json(const nlohmann::json& j, CalibrateApplyReply& r) {
   IMU_GET(applied) IMU_GET(skipped) IMU_GET(file) IMU_GET(session)
+}
+
+#define IMU_PROGRESS_OPTIONAL(X)                                                                              \
+  X(still_samples) X(still_fraction) X(ready) X(faces_done) X(faces_missing) X(holding_still) X(poses) X(coverage) \
+  X(regions_hit) X(regions) X(missing)
+#define IMU_PUT_IF(field) put_if(j, #field, r.field);
+#define IMU_GET_IF(field) get_if(j, #field, r.field);
+
+void to_json(nlohmann::json& j, const CalibrationSensorProgress& r) {
+  IMU_PUT(index) IMU_PUT(name) IMU_PUT(samples) IMU_PUT(percent)
+  IMU_PROGRESS_OPTIONAL(IMU_PUT_IF)
+}
+void from_json(const nlohmann::json& j, CalibrationSensorProgress& r) {
+  IMU_GET(index) IMU_GET(name) IMU_GET(samples) IMU_GET(percent)
+  IMU_PROGRESS_OPTIONAL(IMU_GET_IF)
+}
+void to_json(nlohmann::json& j, const CalibrateProgressReply& r) {
+  IMU_PUT(state) IMU_PUT(kind) IMU_PUT(elapsed_s) IMU_PUT(duration_s) IMU_PUT(time_left_s) IMU_PUT(percent)
+  IMU_PUT(sensors) IMU_PUT(session)
+}
+void from_json(const nlohmann::json& j, CalibrateProgressReply& r) {
+  IMU_GET(state) IMU_GET(kind) IMU_GET(elapsed_s) IMU_GET(duration_s) IMU_GET(time_left_s) IMU_GET(percent)
+  IMU_GET(sensors) IMU_GET(session)
+}
+void to_json(nlohmann::json& j, const CalibrationSensorResult& r) {
+  IMU_PUT(index) IMU_PUT(name) IMU_PUT(ok) IMU_PUT(quality) IMU_PUT_IF(error)
+}
+void from_json(const nlohmann::json& j, CalibrationSensorResult& r) {
+  IMU_GET(index) IMU_GET(name) IMU_GET(ok) IMU_GET(quality) IMU_GET_IF(error)
+}
+void to_json(nlohmann::json& j, const CalibrateResultReply& r) {
+  IMU_PUT(state) IMU_PUT(kind) IMU_PUT(ok) IMU_PUT(applied) IMU_PUT(sensors) IMU_PUT(session)
+}
+void from_json(const nlohmann::json& j, CalibrateResultReply& r) {
+  IMU_GET(state) IMU_GET(kind) IMU_GET(ok) IMU_GET(applied) IMU_GET(sensors) IMU_GET(session)
 }
 
 void to_json(nlohmann::json& j, const SimMotionRequest& r) {

@@ -16,6 +16,13 @@
 
 namespace imu::daemon {
 
+// The error of a refused request: {"ok": false, "error": {code, message}}.
+struct ControlErrorBody {
+  std::string code;
+  std::string message;
+  bool operator==(const ControlErrorBody&) const = default;
+};
+
 // --- version, reset_filter, reload ---
 struct VersionReply {
   std::string version;
@@ -72,6 +79,54 @@ struct CalibrateApplyReply {
   bool operator==(const CalibrateApplyReply&) const = default;
 };
 
+// calibrate progress: per sensor, the fields of the session's kind.
+struct CalibrationSensorProgress {
+  int index = 0;
+  std::string name;
+  std::uint64_t samples = 0;
+  double percent = 0.0;
+  std::optional<std::int64_t> still_samples;               // gyro
+  std::optional<double> still_fraction;                    // gyro
+  std::optional<bool> ready;                               // gyro, mag
+  std::optional<std::vector<std::string>> faces_done;      // accel
+  std::optional<std::vector<std::string>> faces_missing;   // accel
+  std::optional<bool> holding_still;                       // accel
+  std::optional<std::uint64_t> poses;                      // accel
+  std::optional<double> coverage;                          // mag: fraction of the sphere
+  std::optional<int> regions_hit;                          // mag
+  std::optional<int> regions;                              // mag
+  std::optional<std::vector<std::string>> missing;         // mag: regions not yet seen
+  bool operator==(const CalibrationSensorProgress&) const = default;
+};
+struct CalibrateProgressReply {
+  std::string state;  // collecting, fitting, done, failed, cancelled
+  std::string kind;
+  double elapsed_s = 0.0;
+  double duration_s = 0.0;
+  double time_left_s = 0.0;
+  double percent = 0.0;  // the sensor furthest behind
+  std::vector<CalibrationSensorProgress> sensors;
+  int session = 0;
+  bool operator==(const CalibrateProgressReply&) const = default;
+};
+struct CalibrationSensorResult {
+  int index = 0;
+  std::string name;
+  bool ok = false;
+  nlohmann::json quality;             // the fit's figures (daemon/calibration_quality.hpp)
+  std::optional<std::string> error;   // when not ok
+  bool operator==(const CalibrationSensorResult&) const = default;
+};
+struct CalibrateResultReply {
+  std::string state;
+  std::string kind;
+  bool ok = false;  // done and every sensor's fit usable
+  bool applied = false;
+  std::vector<CalibrationSensorResult> sensors;
+  int session = 0;
+  bool operator==(const CalibrateResultReply&) const = default;
+};
+
 // --- sim_motion ---
 struct SimMotionRequest {
   std::string motion;  // rest, tumble, rotation, faces
@@ -86,6 +141,8 @@ struct SimMotionReply {
   bool operator==(const SimMotionReply&) const = default;
 };
 
+void to_json(nlohmann::json& j, const ControlErrorBody& r);
+void from_json(const nlohmann::json& j, ControlErrorBody& r);
 void to_json(nlohmann::json& j, const VersionReply& r);
 void from_json(const nlohmann::json& j, VersionReply& r);
 void to_json(nlohmann::json& j, const ResetFilterReply& r);
@@ -102,6 +159,14 @@ void to_json(nlohmann::json& j, const CalibrateSkipped& r);
 void from_json(const nlohmann::json& j, CalibrateSkipped& r);
 void to_json(nlohmann::json& j, const CalibrateApplyReply& r);
 void from_json(const nlohmann::json& j, CalibrateApplyReply& r);
+void to_json(nlohmann::json& j, const CalibrationSensorProgress& r);
+void from_json(const nlohmann::json& j, CalibrationSensorProgress& r);
+void to_json(nlohmann::json& j, const CalibrateProgressReply& r);
+void from_json(const nlohmann::json& j, CalibrateProgressReply& r);
+void to_json(nlohmann::json& j, const CalibrationSensorResult& r);
+void from_json(const nlohmann::json& j, CalibrationSensorResult& r);
+void to_json(nlohmann::json& j, const CalibrateResultReply& r);
+void from_json(const nlohmann::json& j, CalibrateResultReply& r);
 void to_json(nlohmann::json& j, const SimMotionRequest& r);
 void from_json(const nlohmann::json& j, SimMotionRequest& r);
 void to_json(nlohmann::json& j, const SimMotionReply& r);

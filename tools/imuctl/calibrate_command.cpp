@@ -37,6 +37,7 @@
 
 #include "daemon/calibration_quality.hpp"
 #include "daemon/calibration_store.hpp"
+#include "daemon/control_schema.hpp"
 #include "fusion/accel_calibration.hpp"
 #include "fusion/gyro_bias_calibration.hpp"
 #include "fusion/mag_calibration.hpp"
@@ -389,50 +390,54 @@ class InterruptGuard {
   struct sigaction old_term_ {};
 };
 
-std::string join(const nlohmann::json& list, const char* separator, std::size_t max_items) {
+std::string join(const std::vector<std::string>& list, const char* separator, std::size_t max_items) {
   std::string out;
   std::size_t n = 0;
-  for (const auto& item : list) {
+  for (const std::string& item : list) {
     if (n == max_items) {
       out += std::string(separator) + "...";
       break;
     }
-    out += (n++ == 0 ? "" : separator) + item.get<std::string>();
+    out += (n++ == 0 ? "" : separator) + item;
   }
   return out;
 }
 
 // The coverage part of a progress line: the sensor furthest behind.
-std::string coverage_text(Kind kind, const nlohmann::json& progress) {
-  const nlohmann::json* worst = nullptr;
-  for (const auto& s : progress["sensors"])
-    if (worst == nullptr || s.value("percent", 0.0) < worst->value("percent", 0.0)) worst = &s;
+std::string coverage_text(Kind kind, const daemon::CalibrateProgressReply& progress) {
+  const daemon::CalibrationSensorProgress* worst = nullptr;
+  for (const auto& s : progress.sensors)
+    if (worst == nullptr || s.percent < worst->percent) worst = &s;
   if (worst == nullptr) return "";
-  const nlohmann::json& s = *worst;
+  const daemon::CalibrationSensorProgress& s = *worst;
+  const std::vector<std::string> none;
   char text[512];
   switch (kind) {
     case Kind::kGyro:
-      std::snprintf(text, sizeof text, "still %.0f %%", 100.0 * s.value("still_fraction", 0.0));
+      std::snprintf(text, sizeof text, "still %.0f %%", 100.0 * s.still_fraction.value_or(0.0));
       return text;
-    case Kind::kAccel:
-      std::snprintf(text, sizeof text, "faces %zu/6%s%s%s", s["faces_done"].size(),
-                    s.value("holding_still", false) ? " (holding)" : "",
-                    s["faces_missing"].empty() ? "" : "  missing: ", join(s["faces_missing"], ", ", 6).c_str());
+    case Kind::kAccel: {
+      const std::vector<std::string>& missing = s.faces_missing ? *s.faces_missing : none;
+      std::snprintf(text, sizeof text, "faces %zu/6%s%s%s", s.faces_done ? s.faces_done->size() : 0,
+                    s.holding_still.value_or(false) ? " (holding)" : "", missing.empty() ? "" : "  missing: ",
+                    join(missing, ", ", 6).c_str());
       return text;
-    case Kind::kMag:
-      std::snprintf(text, sizeof text, "sphere %d/%d regions%s%s", s.value("regions_hit", 0), s.value("regions", 32),
-                    s["missing"].empty() ? "" : "  missing: ", join(s["missing"], ", ", 4).c_str());
+    }
+    case Kind::kMag: {
+      const std::vector<std::string>& missing = s.missing ? *s.missing : none;
+      std::snprintf(text, sizeof text, "sphere %d/%d regions%s%s", s.regions_hit.value_or(0), s.regions.value_or(32),
+                    missing.empty() ? "" : "  missing: ", join(missing, ", ", 4).c_str());
       return text;
+    }
   }
   return "";
 }
 
-std::uint64_t min_samples(const nlohmann::json& progress) {
+std::uint64_t min_samples(const daemon::CalibrateProgressReply& progress) {
   std::uint64_t least = 0;
   bool first = true;
-  for (const auto& s : progress["sensors"]) {
-    const auto n = s.value("samples", std::uint64_t{0});
-    least = first ? n : std::min(least, n);
+  for (const auto& s : progress.sensors) {
+    least = first ? s.samples : std::min(least, s.samples);
     first = false;
   }
   return least;
@@ -441,8 +446,8 @@ std::uint64_t min_samples(const nlohmann::json& progress) {
 class ProgressView {
  public:
   explicit ProgressView(Kind kind) : kind_(kind), terminal_(is_terminal(STDERR_FILENO)) {}
-  void show(const nlohmann::json& p) {
-    const double percent = p.value("percent", 0.0);
+  void show(const daemon::CalibrateProgressReply& p) {
+    const double percent = p.percent;
     const std::string coverage = coverage_text(kind_, p);
     char line[768];
     if (terminal_) {
@@ -451,7 +456,7 @@ class ProgressView {
       std::string bar(static_cast<std::size_t>(filled), '#');
       bar.resize(kWidth, '-');
       std::snprintf(line, sizeof line, "\r[%s] %3.0f %%  %6llu samples  %3.0f s left  %s", bar.c_str(), percent,
-                    static_cast<unsigned long long>(min_samples(p)), p.value("time_left_s", 0.0), coverage.c_str());
+                    static_cast<unsigned long long>(min_samples(p)), p.time_left_s, coverage.c_str());
       std::string text = line;
       if (text.size() > 150) text.resize(150);
       std::fprintf(stderr, "%s\033[K", text.c_str());
@@ -465,7 +470,7 @@ class ProgressView {
     last_coverage_ = coverage;
     last_line_ = now;
     std::fprintf(stderr, "progress %3.0f %%  %llu samples  %.0f s left  %s\n", percent,
-                 static_cast<unsigned long long>(min_samples(p)), p.value("time_left_s", 0.0), coverage.c_str());
+                 static_cast<unsigned long long>(min_samples(p)), p.time_left_s, coverage.c_str());
   }
   void end() {
     if (terminal_ && drawn_) std::fprintf(stderr, "\n");
@@ -480,11 +485,11 @@ class ProgressView {
   std::chrono::steady_clock::time_point last_line_{};
 };
 
-void print_quality(Kind kind, const nlohmann::json& sensor) {
-  const nlohmann::json& q = sensor["quality"];
-  const std::string name = sensor.value("name", "?");
-  if (!sensor.value("ok", false)) {
-    std::fprintf(stderr, "  %-6s refused: %s\n", name.c_str(), sensor.value("error", std::string("?")).c_str());
+void print_quality(Kind kind, const daemon::CalibrationSensorResult& sensor) {
+  const nlohmann::json& q = sensor.quality;
+  const std::string& name = sensor.name;
+  if (!sensor.ok) {
+    std::fprintf(stderr, "  %-6s refused: %s\n", name.c_str(), sensor.error.value_or("?").c_str());
     return;
   }
   auto v = [&](const char* key, std::size_t i, double scale) {
@@ -525,55 +530,81 @@ bool ask_to_apply() {
   return answer[0] == 'y' || answer[0] == 'Y';
 }
 
-int run_live(const CalibrateOptions& o, Kind kind) {
-  const std::string prog = std::string("imuctl calibrate ") + kind_name(kind);
-  if (!o.output.empty()) {
-    std::fprintf(stderr, "%s: --output is for the offline form (with --input); the daemon keeps its own store\n",
-                 prog.c_str());
-    return kExitUsage;
-  }
-  bool sensor_given = false;
-  for (const CLI::Option* opt : o.sensor_options) sensor_given = sensor_given || (opt != nullptr && opt->count() > 0);
-  const DaemonConnection& c = o.connection;
-  // Reply or exit code: prints the daemon's error.
-  auto call = [&](nlohmann::json body, nlohmann::json& result) -> int {
-    body["v"] = 1;
-    const nlohmann::json reply = c.request(body);
-    if (reply.is_null()) return kExitUnavailable;
-    if (!reply.value("ok", false)) {
-      const auto& e = reply["error"];
-      std::fprintf(stderr, "%s: the daemon refused: %s (%s)\n", prog.c_str(),
-                   e.value("message", std::string("?")).c_str(), e.value("code", std::string("?")).c_str());
+// One live run's talk with the daemon, in the control schema's types.
+struct LiveSession {
+  const CalibrateOptions& o;
+  Kind kind;
+  std::string prog;
+
+  // Sends one request and reads its result into `reply`; prints the daemon's refusal.
+  template <typename Reply>
+  int call(nlohmann::json body, Reply& reply) const {
+    body["v"] = daemon::kControlProtocolVersion;
+    const nlohmann::json answer = o.connection.request(body);
+    if (answer.is_null()) return kExitUnavailable;
+    try {
+      if (!answer.value("ok", false)) {
+        const auto e = answer.at("error").get<daemon::ControlErrorBody>();
+        std::fprintf(stderr, "%s: the daemon refused: %s (%s)\n", prog.c_str(), e.message.c_str(), e.code.c_str());
+        return kExitFailure;
+      }
+      reply = answer.at("result").get<Reply>();
+    } catch (const nlohmann::json::exception& e) {
+      std::fprintf(stderr, "%s: the daemon's reply does not match this imuctl's (%s)\n", prog.c_str(), e.what());
       return kExitFailure;
     }
-    result = reply["result"];
     return kExitOk;
-  };
-  nlohmann::json result;
-  if (o.sim_motion) {
-    nlohmann::json motion{{"cmd", "sim_motion"}};
-    motion["motion"] = kind == Kind::kGyro ? "rest" : (kind == Kind::kAccel ? "faces" : "tumble");
-    if (kind == Kind::kMag) motion["tumble_period_s"] = o.sim_tumble_period_s;
-    if (const int rc = call(motion, result); rc != kExitOk) return rc;
   }
-  nlohmann::json start{{"cmd", "calibrate"}, {"action", "start"}, {"kind", kind_name(kind)}};
-  if (sensor_given && !o.all) start["sensor"] = o.sensor; else start["sensor"] = "all";
-  if (o.duration_s > 0) start["duration_s"] = o.duration_s;
-  InterruptGuard guard;
-  if (const int rc = call(start, result); rc != kExitOk) return rc;
-  const double duration = result.value("duration_s", 60.0);
-  std::fprintf(stderr, "%s: %s\n  sensors: %s; at most %.0f s. Ctrl-C cancels (the old calibration stays).\n",
-               prog.c_str(), result.value("instructions", std::string()).c_str(),
-               join(result["sensors"], ", ", 8).c_str(), duration);
+  template <typename Reply>
+  int calibrate(const std::string& action, Reply& reply) const {
+    daemon::CalibrateRequest request;
+    request.action = action;
+    nlohmann::json body = request;
+    body["cmd"] = "calibrate";
+    return call(body, reply);
+  }
+};
 
+// --sim-motion: has the daemon move its simulated board as the kind needs.
+int move_simulated_board(const LiveSession& live) {
+  daemon::SimMotionRequest motion;
+  motion.motion = live.kind == Kind::kGyro ? "rest" : (live.kind == Kind::kAccel ? "faces" : "tumble");
+  if (live.kind == Kind::kMag) motion.tumble_period_s = live.o.sim_tumble_period_s;
+  nlohmann::json body = motion;
+  body["cmd"] = "sim_motion";
+  daemon::SimMotionReply moved;
+  return live.call(body, moved);
+}
+
+int start_live(const LiveSession& live, daemon::CalibrateStartReply& started) {
+  const CalibrateOptions& o = live.o;
+  bool sensor_given = false;
+  for (const CLI::Option* opt : o.sensor_options) sensor_given = sensor_given || (opt != nullptr && opt->count() > 0);
+  daemon::CalibrateRequest start;
+  start.action = "start";
+  start.kind = kind_name(live.kind);
+  start.all_sensors = !sensor_given || o.all;
+  start.sensor = o.sensor;
+  if (o.duration_s > 0) start.duration_s = o.duration_s;
+  nlohmann::json body = start;
+  body["cmd"] = "calibrate";
+  if (const int rc = live.call(body, started); rc != kExitOk) return rc;
+  std::fprintf(stderr, "%s: %s\n  sensors: %s; at most %.0f s. Ctrl-C cancels (the old calibration stays).\n",
+               live.prog.c_str(), started.instructions.c_str(), join(started.sensors, ", ", 8).c_str(),
+               started.duration_s);
+  return kExitOk;
+}
+
+// Shows progress until the session has finished; kExitOk once it is done.
+int wait_until_done(const LiveSession& live, double duration_s) {
   auto cancel = [&](const char* why) {
-    nlohmann::json ignored;
-    call({{"cmd", "calibrate"}, {"action", "cancel"}}, ignored);
-    std::fprintf(stderr, "%s: %s: cancelled; the old calibration stays in force\n", prog.c_str(), why);
+    daemon::CalibrateCancelReply ignored;
+    live.calibrate("cancel", ignored);
+    std::fprintf(stderr, "%s: %s: cancelled; the old calibration stays in force\n", live.prog.c_str(), why);
     return kExitInterrupted;
   };
-  ProgressView view(kind);
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration + 60.0);
+  ProgressView view(live.kind);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(duration_s + 60.0);
   std::string state = "collecting";
   while (state == "collecting" || state == "fitting") {
     if (g_interrupted) {
@@ -585,62 +616,83 @@ int run_live(const CalibrateOptions& o, Kind kind) {
       cancel("no result in time");
       return kExitFailure;
     }
-    nlohmann::json progress;
-    if (const int rc = call({{"cmd", "calibrate"}, {"action", "progress"}}, progress); rc != kExitOk) {
+    daemon::CalibrateProgressReply progress;
+    if (const int rc = live.calibrate("progress", progress); rc != kExitOk) {
       view.end();
       return rc;
     }
-    state = progress.value("state", std::string("?"));
+    state = progress.state;
     view.show(progress);
     if (state == "collecting" || state == "fitting") std::this_thread::sleep_for(std::chrono::milliseconds(250));
   }
   view.end();
   if (state != "done") {
-    std::fprintf(stderr, "%s: the run ended as '%s' (another client may have cancelled it)\n", prog.c_str(),
+    std::fprintf(stderr, "%s: the run ended as '%s' (another client may have cancelled it)\n", live.prog.c_str(),
                  state.c_str());
     return kExitFailure;
   }
-  nlohmann::json outcome;
-  if (const int rc = call({{"cmd", "calibrate"}, {"action", "result"}}, outcome); rc != kExitOk) return rc;
-  std::fprintf(stderr, "%s: result\n", prog.c_str());
-  bool any_ok = false;
-  for (const auto& s : outcome["sensors"]) {
-    print_quality(kind, s);
-    any_ok = any_ok || s.value("ok", false);
-  }
-  nlohmann::json report{{"kind", kind_name(kind)}, {"result", outcome}, {"applied", false}};
-  auto finish = [&](int rc) {
-    if (o.json) std::printf("%s\n", report.dump().c_str());
-    return rc;
-  };
-  if (!any_ok) {
-    std::fprintf(stderr, "%s: no usable fit; nothing applied, the old calibration stays in force\n", prog.c_str());
-    return finish(kExitDataError);
-  }
+  return kExitOk;
+}
+
+// Asks (unless --yes) and applies; `report` gets the apply reply.
+int apply_live(const LiveSession& live, nlohmann::json& report) {
+  const CalibrateOptions& o = live.o;
   bool apply = o.yes;
   if (!apply) {
     if (!is_terminal(STDIN_FILENO)) {
       std::fprintf(stderr, "%s: not applied (no terminal to ask on); run with --yes to apply without asking\n",
-                   prog.c_str());
-      return finish(kExitFailure);
+                   live.prog.c_str());
+      return kExitFailure;
     }
     apply = ask_to_apply();
-    if (g_interrupted) return finish(kExitInterrupted);
+    if (g_interrupted) return kExitInterrupted;
     if (!apply) {
-      std::fprintf(stderr, "%s: not applied; the old calibration stays in force\n", prog.c_str());
-      return finish(kExitFailure);
+      std::fprintf(stderr, "%s: not applied; the old calibration stays in force\n", live.prog.c_str());
+      return kExitFailure;
     }
   }
-  nlohmann::json applied;
-  if (const int rc = call({{"cmd", "calibrate"}, {"action", "apply"}}, applied); rc != kExitOk) return finish(rc);
+  daemon::CalibrateApplyReply applied;
+  if (const int rc = live.calibrate("apply", applied); rc != kExitOk) return rc;
   report["applied"] = true;
   report["apply"] = applied;
-  std::fprintf(stderr, "%s: applied to %s and saved in %s\n", prog.c_str(), join(applied["applied"], ", ", 8).c_str(),
-               applied.value("file", std::string("?")).c_str());
-  for (const auto& skipped : applied["skipped"])
-    std::fprintf(stderr, "  %s not changed: %s\n", skipped.value("name", std::string("?")).c_str(),
-                 skipped.value("error", std::string("?")).c_str());
-  return finish(kExitOk);
+  std::fprintf(stderr, "%s: applied to %s and saved in %s\n", live.prog.c_str(), join(applied.applied, ", ", 8).c_str(),
+               applied.file.c_str());
+  for (const daemon::CalibrateSkipped& skipped : applied.skipped)
+    std::fprintf(stderr, "  %s not changed: %s\n", skipped.name.c_str(), skipped.error.c_str());
+  return kExitOk;
+}
+
+int run_live(const CalibrateOptions& o, Kind kind) {
+  const LiveSession live{o, kind, std::string("imuctl calibrate ") + kind_name(kind)};
+  if (!o.output.empty()) {
+    std::fprintf(stderr, "%s: --output is for the offline form (with --input); the daemon keeps its own store\n",
+                 live.prog.c_str());
+    return kExitUsage;
+  }
+  if (o.sim_motion)
+    if (const int rc = move_simulated_board(live); rc != kExitOk) return rc;
+  InterruptGuard guard;
+  daemon::CalibrateStartReply started;
+  if (const int rc = start_live(live, started); rc != kExitOk) return rc;
+  if (const int rc = wait_until_done(live, started.duration_s); rc != kExitOk) return rc;
+  daemon::CalibrateResultReply outcome;
+  if (const int rc = live.calibrate("result", outcome); rc != kExitOk) return rc;
+  std::fprintf(stderr, "%s: result\n", live.prog.c_str());
+  bool any_ok = false;
+  for (const auto& s : outcome.sensors) {
+    print_quality(kind, s);
+    any_ok = any_ok || s.ok;
+  }
+  nlohmann::json report{{"kind", kind_name(kind)}, {"result", outcome}, {"applied", false}};
+  int rc = kExitOk;
+  if (!any_ok) {
+    std::fprintf(stderr, "%s: no usable fit; nothing applied, the old calibration stays in force\n", live.prog.c_str());
+    rc = kExitDataError;
+  } else {
+    rc = apply_live(live, report);
+  }
+  if (o.json) std::printf("%s\n", report.dump().c_str());
+  return rc;
 }
 
 int run(const CalibrateOptions& o, Kind kind) {

@@ -7,6 +7,7 @@
 #include <string>
 #include <thread>
 
+#include "daemon/control_schema.hpp"
 #include "tools/imuctl/command_registry.hpp"
 #include "tools/imuctl/daemon_connection.hpp"
 #include "tools/imuctl/terminal.hpp"
@@ -22,64 +23,63 @@ struct StatusOptions {
   int count = 0;  // --watch iterations, 0 = until Ctrl-C
 };
 
-double element(const nlohmann::json& array, std::size_t index) {
-  return array.is_array() && index < array.size() && array[index].is_number() ? array[index].get<double>() : 0.0;
+void print_header(const daemon::StatusReport& s, const char* bold, const char* reset) {
+  std::printf("%simu-fusiond %s%s  state %s  uptime %.0f s  board %s\n", bold, s.version.c_str(), reset,
+              s.state.c_str(), s.uptime_s, s.board.c_str());
+  const daemon::StatusReport::Loop& loop = s.loop;
+  std::printf("loop   rate %.2f Hz (target %.0f)  jitter p50 %.0f us  p99 %.0f us  max %.0f us  overruns %llu  "
+              "queue drops %llu  bus %.0f us/cycle\n",
+              loop.rate_hz, loop.target_rate_hz, loop.jitter_p50_us, loop.jitter_p99_us, loop.jitter_max_us,
+              static_cast<unsigned long long>(loop.overruns), static_cast<unsigned long long>(loop.queue_drops),
+              loop.bus_time_us);
+  const daemon::StatusReport::Filter& f = s.filter;
+  std::printf("filter yaw %+.2f  pitch %+.2f  roll %+.2f deg  bias [%+.4f %+.4f %+.4f] deg/s  resets %u  flags %s\n",
+              f.yaw_deg, f.pitch_deg, f.roll_deg, f.gyro_bias_dps[0], f.gyro_bias_dps[1], f.gyro_bias_dps[2],
+              f.reset_counter, f.flags_text.c_str());
+  if (f.motion_model == "bounded") {
+    std::printf("motion model bounded (%u motions forgotten as travel)", f.motion_resets);
+  } else if (f.motion_model == "auto") {
+    std::printf("motion model auto, following %s (%u switches, %u motions taken for travel)",
+                f.motion_followed.c_str(), f.motion_switches, f.motion_resets);
+  } else {
+    std::printf("motion model %s", f.motion_model.c_str());
+  }
+  std::printf(", %u tilts relearned after the accelerometer was refused too long\n", f.accel_recoveries);
 }
 
-void print_table(const nlohmann::json& s, bool colour) {
+void print_table(const daemon::StatusReport& s, bool colour) {
   const char* bold = colour ? "\033[1m" : "";
   const char* reset = colour ? "\033[0m" : "";
   const char* green = colour ? "\033[32m" : "";
   const char* red = colour ? "\033[31m" : "";
-  std::printf("%simu-fusiond %s%s  state %s  uptime %.0f s  board %s\n", bold,
-              s.value("version", "?").c_str(), reset, s.value("state", "?").c_str(), s.value("uptime_s", 0.0),
-              s.value("board", "?").c_str());
-  const auto& loop = s["loop"];
-  std::printf("loop   rate %.2f Hz (target %.0f)  jitter p50 %.0f us  p99 %.0f us  max %.0f us  overruns %llu  "
-              "queue drops %llu  bus %.0f us/cycle\n",
-              loop.value("rate_hz", 0.0), loop.value("target_rate_hz", 0.0), loop.value("jitter_p50_us", 0.0),
-              loop.value("jitter_p99_us", 0.0), loop.value("jitter_max_us", 0.0),
-              static_cast<unsigned long long>(loop.value("overruns", 0ULL)),
-              static_cast<unsigned long long>(loop.value("queue_drops", 0ULL)), loop.value("bus_time_us", 0.0));
-  const auto& f = s["filter"];
-  std::printf("filter yaw %+.2f  pitch %+.2f  roll %+.2f deg  bias [%+.4f %+.4f %+.4f] deg/s  resets %u  flags %s\n",
-              f.value("yaw_deg", 0.0), f.value("pitch_deg", 0.0), f.value("roll_deg", 0.0),
-              element(f["gyro_bias_dps"], 0), element(f["gyro_bias_dps"], 1), element(f["gyro_bias_dps"], 2),
-              f.value("reset_counter", 0u), f.value("flags_text", std::string("")).c_str());
-  const std::string motion_model = f.value("motion_model", std::string("free"));
-  if (motion_model == "bounded") {
-    std::printf("motion model bounded (%u motions forgotten as travel)", f.value("motion_resets", 0u));
-  } else if (motion_model == "auto") {
-    std::printf("motion model auto, following %s (%u switches, %u motions taken for travel)",
-                f.value("motion_followed", std::string("?")).c_str(), f.value("motion_switches", 0u),
-                f.value("motion_resets", 0u));
-  } else {
-    std::printf("motion model %s", motion_model.c_str());
-  }
-  std::printf(", %u tilts relearned after the accelerometer was refused too long\n", f.value("accel_recoveries", 0u));
+  print_header(s, bold, reset);
   std::printf("\n%-8s %-9s %4s %5s %10s %8s %8s %8s  %-24s %s\n", "sensor", "state", "chan", "addr", "samples",
               "errors", "rejects", "mag ovf", "gyro bias [deg/s]", "calibration");
-  for (const auto& sensor : s["sensors"]) {
-    const std::string state = sensor.value("state", "?");
-    const char* c = state == "ok" ? green : red;
+  for (const daemon::StatusReport::Sensor& sensor : s.sensors) {
+    const char* c = sensor.state == "ok" ? green : red;
     std::printf("%-8s %s%-9s%s %4d  0x%02x %10llu %8llu %8llu %8llu  [%+6.3f %+6.3f %+6.3f]  %s\n",
-                sensor.value("name", "?").c_str(), c, state.c_str(), reset, sensor.value("mux_channel", 0),
-                sensor.value("address", 0), static_cast<unsigned long long>(sensor.value("samples", 0ULL)),
-                static_cast<unsigned long long>(sensor.value("read_errors", 0ULL)),
-                static_cast<unsigned long long>(sensor.value("rejections", 0ULL)),
-                static_cast<unsigned long long>(sensor.value("mag_overflows", 0ULL)),
-                element(sensor["gyro_bias_dps"], 0), element(sensor["gyro_bias_dps"], 1),
-                element(sensor["gyro_bias_dps"], 2), sensor.value("calibration", std::string("")).c_str());
+                sensor.name.c_str(), c, sensor.state.c_str(), reset, sensor.mux_channel, sensor.address,
+                static_cast<unsigned long long>(sensor.samples), static_cast<unsigned long long>(sensor.read_errors),
+                static_cast<unsigned long long>(sensor.rejections),
+                static_cast<unsigned long long>(sensor.mag_overflows), sensor.gyro_bias_dps[0],
+                sensor.gyro_bias_dps[1], sensor.gyro_bias_dps[2], sensor.calibration.c_str());
   }
-  if (s.contains("dds")) {
-    const auto& d = s["dds"];
-    std::printf("\nDDS domain %d  subscribers: imu %d  attitude %d  mag %d  raw %d  health %d\n",
-                d.value("domain_id", 0), d["subscribers"].value("imu", 0), d["subscribers"].value("attitude", 0),
-                d["subscribers"].value("mag", 0), d["subscribers"].value("raw", 0), d["subscribers"].value("health", 0));
-  }
-  if (s.contains("calibration")) {
-    std::printf("calibration %s (%s)\n", s["calibration"].value("state", "?").c_str(),
-                s["calibration"].value("file", "").c_str());
+  const daemon::StatusReport::Subscribers& subscribers = s.dds.subscribers;
+  std::printf("\nDDS domain %d  subscribers: imu %u  attitude %u  mag %u  raw %u  health %u\n", s.dds.domain_id,
+              subscribers.imu, subscribers.attitude, subscribers.mag, subscribers.raw, subscribers.health);
+  std::printf("calibration %s (%s)\n", s.calibration.state.c_str(), s.calibration.file.c_str());
+}
+
+// The reply's result as the shared StatusReport; a result this imuctl cannot read is refused
+// with what did not match.
+bool read_report(const nlohmann::json& result, daemon::StatusReport& report) {
+  try {
+    report = result.get<daemon::StatusReport>();
+    return true;
+  } catch (const nlohmann::json::exception& e) {
+    std::fprintf(stderr, "imuctl status: the daemon's status does not match this imuctl's (%s); is it another "
+                 "version?\n", e.what());
+    return false;
   }
 }
 
@@ -96,17 +96,20 @@ const RegisterCommand kStatus{"status", 10, [](CLI::App& app) -> CommandRunner {
   return [o]() -> int {
     const bool tty = ::isatty(STDOUT_FILENO) == 1;
     for (int i = 0; o->count == 0 || i < o->count; ++i) {
-      const nlohmann::json reply = o->connection.request({{"v", 1}, {"cmd", "status"}});
+      const nlohmann::json reply = o->connection.request({{"v", daemon::kControlProtocolVersion}, {"cmd", "status"}});
       if (reply.is_null()) return kExitUnavailable;
       if (!reply.value("ok", false)) {
-        std::fprintf(stderr, "imuctl status: %s\n", reply["error"].value("message", "failed").c_str());
+        const auto error = reply.value("error", nlohmann::json::object());
+        std::fprintf(stderr, "imuctl status: %s\n", error.value("message", std::string("failed")).c_str());
         return kExitFailure;
       }
+      daemon::StatusReport report;
+      if (!read_report(reply["result"], report)) return kExitFailure;
       if (o->json) {
-        std::printf("%s\n", reply["result"].dump().c_str());
+        std::printf("%s\n", nlohmann::json(report).dump().c_str());
       } else {
         if (o->watch && tty) std::printf("\033[H\033[2J");
-        print_table(reply["result"], colour_allowed(STDOUT_FILENO));
+        print_table(report, colour_allowed(STDOUT_FILENO));
       }
       std::fflush(stdout);
       if (!o->watch) break;
