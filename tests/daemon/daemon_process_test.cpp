@@ -176,6 +176,13 @@ TEST(DaemonProcess, CancelKeepsTheOldCalibration) {
             "bad_request");
   EXPECT_EQ(daemon.request({{"cmd", "calibrate"}, {"action", "start"}, {"kind", "gyro"}, {"sensor", 9}})["error"]["code"],
             "bad_request");
+  // A field of the wrong type is the request's fault too, not a failure of the daemon.
+  for (const json& mistyped : {json{{"cmd", "calibrate"}, {"action", "start"}, {"kind", 7}},
+                               json{{"cmd", "calibrate"}, {"action", "start"}, {"kind", "gyro"}, {"duration_s", "10"}},
+                               json{{"cmd", "sim_motion"}, {"motion", "rest"}, {"ramp_s", "fast"}}}) {
+    const json reply = daemon.request(mistyped);
+    EXPECT_EQ(reply["error"].value("code", ""), "bad_request") << mistyped.dump() << " -> " << reply.dump();
+  }
   EXPECT_EQ(daemon.terminate(), 0);
 }
 
