@@ -1,8 +1,9 @@
 // The control commands: one list of names, help texts and whether DDS may carry them
 // (control_commands()), and the table that maps each name to its handler. The control
 // socket dispatches every request through a CommandTable; DDS requests reach the same table
-// through the socket (dds_command_bridge.hpp); the config's dds.commands.allow is checked
-// against the same list.
+// through the socket (dds_command_bridge.hpp), which refuses those not marked over_dds. The
+// names dds.commands.allow accepts (config's control_command_names()) are these; a test
+// holds the two equal.
 #pragma once
 
 #include <functional>

@@ -34,10 +34,11 @@ Service::Service(Config config) : config_(std::move(config)) {
 
 Service::~Service() { stop_threads(); }
 
+// The publisher last: it takes the sampler's final records before it sees stopping_.
 void Service::stop_threads() {
-  stopping_ = true;
   if (control_) control_->stop();
   if (sampler_) sampler_->stop();
+  stopping_ = true;
   if (sampler_) sampler_->doorbell().ring();  // a parked publisher sees stopping_ now, not at its timeout
   if (publisher_thread_.joinable()) publisher_thread_.join();
 }
