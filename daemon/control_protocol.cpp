@@ -1,5 +1,7 @@
 #include "daemon/control_protocol.hpp"
 
+#include "daemon/control_schema.hpp"
+
 namespace imu::daemon {
 
 bool parse_control_request(const std::string& line, nlohmann::json& request, ControlError& error) {
@@ -40,9 +42,8 @@ nlohmann::json make_control_reply(const nlohmann::json& id, const nlohmann::json
 }
 
 nlohmann::json make_control_error(const nlohmann::json& id, const ControlError& error) {
-  nlohmann::json reply = {{"v", kControlProtocolVersion},
-                          {"ok", false},
-                          {"error", {{"code", error.code}, {"message", error.message}}}};
+  nlohmann::json reply = {
+      {"v", kControlProtocolVersion}, {"ok", false}, {"error", ControlErrorBody{error.code, error.message}}};
   if (!id.is_null()) reply["id"] = id;
   return reply;
 }

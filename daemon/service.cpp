@@ -169,22 +169,22 @@ SimMotionReply Service::handle_sim_motion(const nlohmann::json& json_request) {
     throw ControlFailure{"failed", "sim_motion is only available on a simulated board (board.kind: simulated)"};
   const SimMotionRequest request = parse_request<SimMotionRequest>(json_request);
   hal::MotionRequest motion;
-  motion.ramp_s = request_number_in(request.ramp_s, "ramp_s", 0.5, 0.0, 60.0);
+  motion.ramp_s = request_number_in(request.ramp_s, "ramp_s", motion.ramp_s, 0.0, 60.0);
   SimMotionReply reply;
   reply.motion = request.motion;
   if (request.motion == "rest") {
     motion.motion = hal::BoardMotion::rest;
   } else if (request.motion == "tumble") {
     motion.motion = hal::BoardMotion::tumble;
-    motion.tumble_period_s = request_number_in(request.tumble_period_s, "tumble_period_s", 60.0, 5.0, 3600.0);
+    motion.tumble_period_s = request_number_in(request.tumble_period_s, "tumble_period_s", motion.tumble_period_s, 5.0, 3600.0);
     reply.tumble_period_s = motion.tumble_period_s;
   } else if (request.motion == "rotation") {
     motion.motion = hal::BoardMotion::rotation;
-    motion.max_rate_dps = request_number_in(request.max_rate_dps, "max_rate_dps", 45.0, 0.0, 2000.0);
+    motion.max_rate_dps = request_number_in(request.max_rate_dps, "max_rate_dps", motion.max_rate_dps, 0.0, 2000.0);
     reply.max_rate_dps = motion.max_rate_dps;
   } else if (request.motion == "faces") {
     motion.motion = hal::BoardMotion::faces;
-    motion.hold_s = request_number_in(request.hold_s, "hold_s", 2.5, 1.5, 60.0);
+    motion.hold_s = request_number_in(request.hold_s, "hold_s", motion.hold_s, 1.5, 60.0);
   } else {
     throw ControlFailure{"bad_request", "'motion' must be rest, tumble, rotation or faces"};
   }
