@@ -25,12 +25,12 @@
 
 #include <nlohmann/json.hpp>
 
+#include "daemon/control_schema.hpp"
 #include "daemon/cycle_record.hpp"
 #include "fusion/accel_calibration.hpp"
 #include "fusion/gyro_bias_calibration.hpp"
 #include "fusion/mag_calibration.hpp"
 #include "fusion/sensor_calibration.hpp"
-#include "hal/sim/board_physics.hpp"
 
 namespace imu::daemon {
 
@@ -92,10 +92,12 @@ class CalibrationSession {
 
   State state() const;
   CalibrationKind kind() const { return options_.kind; }
-  nlohmann::json progress(double now_s) const;
+  CalibrateProgressReply progress_report(double now_s) const;
+  nlohmann::json progress(double now_s) const;  // progress_report() without the session number
   // The outcome per sensor (state done only); `all_ok` when every sensor's fit succeeded.
   std::vector<SensorOutcome> outcomes() const;
-  nlohmann::json result_json() const;
+  CalibrateResultReply result() const;
+  nlohmann::json result_json() const;  // result() without the session number
   bool applied() const { return applied_; }
   void mark_applied() { applied_ = true; }
   // Blocks until a started fit has finished (tests).
@@ -104,6 +106,7 @@ class CalibrationSession {
  private:
   struct PerSensor;
   void add_sample_locked(PerSensor& sensor, const SensorCycleData& data);
+  CalibrationSensorProgress sensor_progress_locked(const PerSensor& sensor, double time_fraction) const;
   bool collection_complete_locked(double now_s) const;
   void finish_collection_locked();
   void run_fits();
@@ -120,12 +123,5 @@ class CalibrationSession {
   std::thread fit_thread_;
   std::atomic<bool> applied_{false};
 };
-
-// The simulated board's accelerometer calibration motion: from a board resting on one face,
-// four quarter turns about x (four faces, back to the first), then a quarter and a half turn
-// about y (the two x faces), each face held still for hold_s. Each quarter turn is a 90 dps
-// spin for exactly 1 s (no ramp). Returns the tour's duration, or nullopt when the trajectory
-// cannot take that many motion changes.
-std::optional<double> schedule_faces_tour(hal::sim::BoardPhysics& physics, double from_s, double hold_s);
 
 }  // namespace imu::daemon
