@@ -5,7 +5,8 @@
 //
 // A bad file is refused with a ConfigError whose what() reads
 //   FILE:LINE:COLUMN: key.path: what is wrong; what is allowed
-// (LINE/COLUMN 1-based; COLUMN omitted where unknown). The daemon maps it to exit 78.
+// (LINE/COLUMN 1-based; COLUMN omitted where unknown). The daemon maps it to exit kExitConfig
+// (daemon/exit_status.hpp).
 // The key reference (every key, unit, default, allowed values) is config/README.md, and
 // default_config_yaml() prints the same as a commented file.
 #pragma once
@@ -14,6 +15,7 @@
 #include <cstdint>
 #include <iosfwd>
 #include <map>
+#include <memory>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -21,11 +23,12 @@
 
 #include "fusion/types.hpp"
 #include "fusion/world_frame.hpp"
-#include "hal/sim/simulation_params.hpp"
+
+namespace imu::hal::sim {
+struct SimulationParams;  // hal/sim/simulation_params.hpp, brought in by daemon/sim_config.hpp
+}  // namespace imu::hal::sim
 
 namespace imu::daemon {
-
-inline constexpr int kExitConfig = 78;  // EX_CONFIG, the status for any ConfigError
 
 // ---- Errors -----------------------------------------------------------------------------------
 
@@ -239,8 +242,20 @@ struct LoggingConfig {
 
 // The simulated board (used when board.kind is simulated). params.sensors is derived from
 // board.sensors by the loader (see simulation_params()); everything else maps sim.* keys.
-struct SimConfig {
-  hal::sim::SimulationParams params;
+// The simulator's types are complete in daemon/sim_config.hpp only: params lives on the heap,
+// so this header does not depend on the simulator. Copies are deep.
+class SimConfig {
+ public:
+  SimConfig();
+  SimConfig(const SimConfig& other);
+  SimConfig& operator=(const SimConfig& other);
+  ~SimConfig();
+
+ private:
+  std::unique_ptr<hal::sim::SimulationParams> storage_;  // declared first: params refers to it
+
+ public:
+  hal::sim::SimulationParams& params;  // *storage_, for as long as this SimConfig lives
 };
 
 struct Config {
@@ -314,8 +329,7 @@ std::vector<std::string> reload_differences(const Config& running, const Config&
 
 fusion::Mat3 R_board_from_sensor(const SensorConfig& sensor);
 fusion::Vec3 position_m(const SensorConfig& sensor);
-// sim.params with sensors filled from board.sensors (name, position, R_board_from_sensor).
-hal::sim::SimulationParams simulation_params(const Config& config);
+// simulation_params(config), the simulated board's parameters: daemon/sim_config.hpp.
 // storage.calibration_file resolved against storage.state_directory.
 std::string calibration_path(const StorageConfig& storage);
 

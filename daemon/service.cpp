@@ -15,6 +15,7 @@
 #include "daemon/control_protocol.hpp"
 #include "daemon/publisher_pacer.hpp"
 #include "daemon/realtime.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/rotation.hpp"
 #include "hal/bus_timing.hpp"
 #include "hal/mpu9250_registers.hpp"

@@ -16,6 +16,7 @@
 #include <thread>
 
 #include "daemon/config.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/rotation.hpp"
 #include "fusion/sensor_calibration.hpp"
 #include "hal/sim/board_physics.hpp"

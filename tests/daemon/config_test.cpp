@@ -3,6 +3,7 @@
 // the key path and what is allowed, the shipped files load and stay in sync with the code, and
 // reload changes are classified.
 #include "daemon/config.hpp"
+#include "daemon/sim_config.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>

@@ -29,6 +29,7 @@
 #include "daemon/control_server.hpp"
 #include "daemon/dds_entities.hpp"
 #include "daemon/dds_reader.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/rotation.hpp"
 #include "hal/sim/board_physics.hpp"
 #include "tests/support/daemon_process.hpp"

@@ -15,6 +15,7 @@
 #include "daemon/config.hpp"
 #include "daemon/sampler.hpp"
 #include "daemon/service.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/board_estimator.hpp"
 #include "hal/clock.hpp"
 #include "hal/gpio_line.hpp"

@@ -19,6 +19,7 @@
 #include "daemon/config.hpp"
 #include "daemon/sampler.hpp"
 #include "daemon/service.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/board_estimator.hpp"
 #include "hal/clock.hpp"
 #include "hal/imu_array_reader.hpp"

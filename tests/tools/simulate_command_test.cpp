@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "daemon/config.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/rotation.hpp"
 #include "fusion/types.hpp"
 #include "hal/recording/replay_csv.hpp"

@@ -68,6 +68,7 @@
 #include "daemon/publisher_pacer.hpp"
 #include "daemon/realtime.hpp"
 #include "daemon/service.hpp"
+#include "daemon/sim_config.hpp"
 #include "daemon/spsc_queue.hpp"
 #include "hal/bus_timing.hpp"
 #include "hal/clock.hpp"

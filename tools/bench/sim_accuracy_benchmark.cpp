@@ -46,6 +46,7 @@
 #include <vector>
 
 #include "daemon/config.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/attitude_error.hpp"
 #include "fusion/board_estimator.hpp"
 #include "fusion/mag_calibration.hpp"

@@ -29,6 +29,7 @@
 #include "daemon/config.hpp"
 #include "daemon/cycle_record.hpp"
 #include "daemon/sampler.hpp"
+#include "daemon/sim_config.hpp"
 #include "daemon/service.hpp"
 #include "fusion/board_estimator.hpp"
 #include "fusion/rotation.hpp"

@@ -27,6 +27,7 @@
 #include <vector>
 
 #include "daemon/config.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/attitude_error.hpp"
 #include "fusion/world_frame.hpp"
 #include "hal/recording/replay_csv.hpp"
