@@ -9,12 +9,13 @@
 #include <iostream>
 
 #include "daemon/config.hpp"
+#include "daemon/exit_status.hpp"
 #include "daemon/logging.hpp"
 #include "daemon/service.hpp"
 
 namespace {
-constexpr int kExitConfig = 78;  // EX_CONFIG: systemd's RestartPreventExitStatus
-constexpr int kExitSoftware = 70;
+using imu::kExitConfig;  // systemd's RestartPreventExitStatus
+using imu::kExitSoftware;
 }  // namespace
 
 int main(int argc, char** argv) {

@@ -8,17 +8,19 @@
 #include <string>
 #include <vector>
 
+#include "daemon/exit_status.hpp"
+
 namespace imu::tools {
 
-// Exit codes shared by every subcommand (sysexits where one fits).
-inline constexpr int kExitOk = 0;
-inline constexpr int kExitFailure = 1;
-inline constexpr int kExitUsage = 2;
-inline constexpr int kExitDataError = 65;      // EX_DATAERR: bad input file
-inline constexpr int kExitNoInput = 66;        // EX_NOINPUT: input file missing or unreadable
-inline constexpr int kExitUnavailable = 69;    // EX_UNAVAILABLE: daemon not reachable
-inline constexpr int kExitCantCreate = 73;     // EX_CANTCREAT: output not writable
-inline constexpr int kExitConfig = 78;         // EX_CONFIG
+// Exit codes shared by every subcommand, and with the daemon (daemon/exit_status.hpp).
+using imu::kExitCantCreate;
+using imu::kExitConfig;
+using imu::kExitDataError;
+using imu::kExitFailure;
+using imu::kExitNoInput;
+using imu::kExitOk;
+using imu::kExitUnavailable;
+using imu::kExitUsage;
 
 // A command adds its CLI11 subcommand to `app` and returns the function that runs it once
 // parsing succeeded; that function returns the process exit code.
