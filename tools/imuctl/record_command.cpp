@@ -127,13 +127,13 @@ class Recorder {
   std::size_t rows_written_ = 0;
 };
 
-int run_record(RecordOptions o) {
-  std::vector<bool> magnetometer;
-  int sensor_count = o.sensors;
+// With --config: the sensor count and which sensors have a magnetometer, from the daemon's
+// config. Returns the exit status when the config is unusable for recording.
+std::optional<int> read_sensor_layout(RecordOptions& o, int* sensor_count, std::vector<bool>* magnetometer) {
   try {
     if (const std::optional<daemon::Config> config = resolve_dds_target(o.dds)) {
-      sensor_count = static_cast<int>(config->board.sensors.size());
-      for (const daemon::SensorConfig& s : config->board.sensors) magnetometer.push_back(s.magnetometer);
+      *sensor_count = static_cast<int>(config->board.sensors.size());
+      for (const daemon::SensorConfig& s : config->board.sensors) magnetometer->push_back(s.magnetometer);
       if (!config->dds.publish_raw) {
         std::fprintf(stderr, "imuctl record: %s: dds.publish_raw is false, so the daemon publishes no per-sensor "
                              "samples; set it to true and restart imu-fusiond\n", o.dds.config.c_str());
@@ -144,116 +144,159 @@ int run_record(RecordOptions o) {
     std::fprintf(stderr, "imuctl record: %s\n", e.what());
     return kExitConfig;
   }
-  try {
-    const daemon::TopicNames names{o.dds.prefix};
-    const daemon::DdsEntity participant = daemon::make_participant(o.dds.domain_id, o.dds.security, "imuctl record");
-    dds_qos_t* qos = daemon::make_stream_reader_qos(true, 400);
-    std::vector<std::unique_ptr<daemon::DdsReader<sensor_msgs_msg_dds__Imu_>>> raw;
-    for (int k = 0; k < sensor_count; ++k)
-      raw.push_back(std::make_unique<daemon::DdsReader<sensor_msgs_msg_dds__Imu_>>(
-          &sensor_msgs_msg_dds__Imu__desc, names.raw(k), qos, o.dds.domain_id, participant.get()));
-    std::vector<std::unique_ptr<daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_>>> raw_mag;
-    for (int k = 0; k < sensor_count; ++k)
-      raw_mag.push_back(std::make_unique<daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_>>(
-          &sensor_msgs_msg_dds__MagneticField__desc, names.raw_mag(k), qos, o.dds.domain_id, participant.get()));
-    daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_> mag(&sensor_msgs_msg_dds__MagneticField__desc, names.mag(),
-                                                               qos, o.dds.domain_id, participant.get());
-    daemon::DdsReader<imu_fusion_msg_Attitude> attitude(&imu_fusion_msg_Attitude_desc, names.attitude(), qos,
-                                                        o.dds.domain_id, participant.get());
-    dds_delete_qos(qos);
-    Recorder recorder(o, sensor_count, magnetometer);
+  return std::nullopt;
+}
 
+// The topics recorded, one reader each (declared after the participant: deleted before it).
+struct Subscriptions {
+  daemon::DdsEntity participant;
+  std::vector<std::unique_ptr<daemon::DdsReader<sensor_msgs_msg_dds__Imu_>>> raw;
+  std::vector<std::unique_ptr<daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_>>> raw_mag;
+  std::unique_ptr<daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_>> mag;
+  std::unique_ptr<daemon::DdsReader<imu_fusion_msg_Attitude>> attitude;
+};
+
+Subscriptions subscribe(const RecordOptions& o, int sensor_count) {
+  const daemon::TopicNames names{o.dds.prefix};
+  Subscriptions subs;
+  subs.participant = daemon::make_participant(o.dds.domain_id, o.dds.security, "imuctl record");
+  dds_qos_t* qos = daemon::make_stream_reader_qos(true, 400);
+  const dds_entity_t participant = subs.participant.get();
+  for (int k = 0; k < sensor_count; ++k)
+    subs.raw.push_back(std::make_unique<daemon::DdsReader<sensor_msgs_msg_dds__Imu_>>(
+        &sensor_msgs_msg_dds__Imu__desc, names.raw(k), qos, o.dds.domain_id, participant));
+  for (int k = 0; k < sensor_count; ++k)
+    subs.raw_mag.push_back(std::make_unique<daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_>>(
+        &sensor_msgs_msg_dds__MagneticField__desc, names.raw_mag(k), qos, o.dds.domain_id, participant));
+  subs.mag = std::make_unique<daemon::DdsReader<sensor_msgs_msg_dds__MagneticField_>>(
+      &sensor_msgs_msg_dds__MagneticField__desc, names.mag(), qos, o.dds.domain_id, participant);
+  subs.attitude = std::make_unique<daemon::DdsReader<imu_fusion_msg_Attitude>>(
+      &imu_fusion_msg_Attitude_desc, names.attitude(), qos, o.dds.domain_id, participant);
+  dds_delete_qos(qos);
+  return subs;
+}
+
+constexpr std::int64_t kMatchWindowNs = 500000000;  // a topic's sample may come this much later
+
+// Which samples go into the recording. Rows up to first + duration are kept. The recording runs
+// on until the match window has passed beyond that stamp too, so the last rows get their other
+// topics exactly as the middle ones do (the topics of one cycle arrive one after another).
+struct StampWindow {
+  std::int64_t duration_ns = 0;
+  std::int64_t first = -1;  // the first stamp received; -1 = nothing yet
+  std::int64_t newest = 0;
+  std::size_t late = 0;     // samples whose row had been written already
+  std::chrono::steady_clock::time_point last_sample;
+
+  // Notes a sample stamped `stamp`; whether it is recorded.
+  bool seen(std::int64_t stamp, const Recorder& recorder) {
+    last_sample = std::chrono::steady_clock::now();
+    if (first < 0) first = stamp;
+    newest = std::max(newest, stamp);
+    if (stamp - first > duration_ns) return false;  // after the end: not recorded, not late
+    if (!recorder.accepts(stamp)) {
+      ++late;
+      return false;
+    }
+    return true;
+  }
+  bool complete() const { return first >= 0 && newest - first >= duration_ns + kMatchWindowNs; }
+};
+
+// Moves every sample waiting on any topic into its row; whether there was any.
+bool take_waiting(Subscriptions& subs, int sensor_count, StampWindow& window, Recorder& recorder) {
+  bool any = false;
+  for (int k = 0; k < sensor_count; ++k) {
+    const auto ku = static_cast<std::size_t>(k);
+    while (const sensor_msgs_msg_dds__Imu_* m = subs.raw[ku]->take(std::chrono::milliseconds(0))) {
+      any = true;
+      const std::int64_t s = stamp_ns(m->header.stamp);
+      if (!window.seen(s, recorder)) continue;
+      Row& r = recorder.row(s);
+      r.has_imu[ku] = true;
+      r.gyro_radps[ku] = {m->angular_velocity.x, m->angular_velocity.y, m->angular_velocity.z};
+      r.accel_mps2[ku] = {m->linear_acceleration.x, m->linear_acceleration.y, m->linear_acceleration.z};
+    }
+  }
+  for (int k = 0; k < sensor_count; ++k) {
+    const auto ku = static_cast<std::size_t>(k);
+    while (const sensor_msgs_msg_dds__MagneticField_* m = subs.raw_mag[ku]->take(std::chrono::milliseconds(0))) {
+      any = true;
+      const std::int64_t s = stamp_ns(m->header.stamp);
+      if (!window.seen(s, recorder)) continue;
+      Row& r = recorder.row(s);
+      r.has_mag[ku] = true;
+      r.field_uT[ku] = fusion::Vec3(m->magnetic_field.x, m->magnetic_field.y, m->magnetic_field.z) * 1e6;
+    }
+  }
+  while (const sensor_msgs_msg_dds__MagneticField_* m = subs.mag->take(std::chrono::milliseconds(0))) {
+    any = true;
+    const std::int64_t s = stamp_ns(m->header.stamp);
+    if (!window.seen(s, recorder)) continue;
+    Row& r = recorder.row(s);
+    r.has_field = true;
+    r.field_board_uT = fusion::Vec3(m->magnetic_field.x, m->magnetic_field.y, m->magnetic_field.z) * 1e6;
+  }
+  while (const imu_fusion_msg_Attitude* a = subs.attitude->take(std::chrono::milliseconds(0))) {
+    any = true;
+    const std::int64_t s = a->stamp_realtime_ns;
+    if (!window.seen(s, recorder)) continue;
+    Row& r = recorder.row(s);
+    r.has_q = true;
+    for (int i = 0; i < 4; ++i) r.q[i] = a->q_world_from_board[i];
+  }
+  return any;
+}
+
+// Records until the duration (of data, once data flow), Ctrl-C or the timeout. Returns the exit
+// status when nothing came at all; otherwise the rows are in `recorder`, not all written yet.
+std::optional<int> record_until_done(const RecordOptions& o, Subscriptions& subs, int sensor_count, bool progress,
+                                     StampWindow& window, Recorder& recorder) {
+  auto last_progress = window.last_sample;
+  while (!stop_requested()) {
+    const bool any = take_waiting(subs, sensor_count, window, recorder);
+    const auto now = std::chrono::steady_clock::now();
+    if (window.complete()) break;
+    if (!any && now - window.last_sample > std::chrono::duration<double>(o.timeout_s)) {
+      if (window.first < 0) {
+        std::fprintf(stderr,
+                     "imuctl record: nothing received on %simu{k}/data_raw (domain %d) within %.1f s; is imu-fusiond running "
+                     "with dds.publish_raw? (start it with: imu-fusiond --config FILE; pass the same --config "
+                     "here or --domain N)\n",
+                     o.dds.prefix.c_str(), o.dds.domain_id, o.timeout_s);
+        return kExitUnavailable;
+      }
+      std::fprintf(stderr, "imuctl record: the daemon stopped publishing; keeping the %.1f s recorded\n",
+                   recorder.seconds_written());
+      break;
+    }
+    recorder.flush(window.newest - kMatchWindowNs);
+    if (progress && now - last_progress > std::chrono::milliseconds(250)) {
+      last_progress = now;
+      const double got = window.first >= 0
+                             ? static_cast<double>(std::min(window.newest - window.first, window.duration_ns)) * 1e-9
+                             : 0.0;
+      std::fprintf(stderr, "\rrecording %6.1f / %.1f s  %zu rows ", got, o.duration_s, recorder.rows_written());
+      std::fflush(stderr);
+    }
+    if (!any) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return std::nullopt;
+}
+
+int run_record(RecordOptions o) {
+  std::vector<bool> magnetometer;
+  int sensor_count = o.sensors;
+  if (const std::optional<int> rc = read_sensor_layout(o, &sensor_count, &magnetometer)) return *rc;
+  try {
+    Subscriptions subs = subscribe(o, sensor_count);
+    Recorder recorder(o, sensor_count, magnetometer);
     install_stop_handlers();
     const bool progress = !o.quiet && is_terminal(2);
-    const auto start = std::chrono::steady_clock::now();
-    auto last_sample = start;
-    auto last_progress = start;
-    std::int64_t newest = 0;
-    std::int64_t first = -1;
-    std::size_t late = 0;
-    constexpr std::int64_t kMatchWindowNs = 500000000;  // a topic's sample may come this much later
-    const auto duration_ns = static_cast<std::int64_t>(std::llround(o.duration_s * 1e9));
-    // Rows up to first + duration are kept. The loop runs on until the match window has passed
-    // beyond that stamp too, so the last rows get their other topics exactly as the middle ones do
-    // (the topics of one cycle arrive one after another, not at once).
-    const auto seen = [&](std::int64_t stamp) {
-      last_sample = std::chrono::steady_clock::now();
-      if (first < 0) first = stamp;
-      newest = std::max(newest, stamp);
-      if (stamp - first > duration_ns) return false;  // after the end: not recorded, not late
-      if (!recorder.accepts(stamp)) {
-        ++late;
-        return false;
-      }
-      return true;
-    };
-    // Bounded: stops at the duration (of data, once data flow) or the timeout.
-    while (!stop_requested()) {
-      bool any = false;
-      for (int k = 0; k < sensor_count; ++k) {
-        while (const sensor_msgs_msg_dds__Imu_* m = raw[static_cast<std::size_t>(k)]->take(std::chrono::milliseconds(0))) {
-          any = true;
-          const std::int64_t s = stamp_ns(m->header.stamp);
-          if (!seen(s)) continue;
-          Row& r = recorder.row(s);
-          const auto ku = static_cast<std::size_t>(k);
-          r.has_imu[ku] = true;
-          r.gyro_radps[ku] = {m->angular_velocity.x, m->angular_velocity.y, m->angular_velocity.z};
-          r.accel_mps2[ku] = {m->linear_acceleration.x, m->linear_acceleration.y, m->linear_acceleration.z};
-        }
-      }
-      for (int k = 0; k < sensor_count; ++k) {
-        while (const sensor_msgs_msg_dds__MagneticField_* m =
-                   raw_mag[static_cast<std::size_t>(k)]->take(std::chrono::milliseconds(0))) {
-          any = true;
-          const std::int64_t s = stamp_ns(m->header.stamp);
-          if (!seen(s)) continue;
-          Row& r = recorder.row(s);
-          const auto ku = static_cast<std::size_t>(k);
-          r.has_mag[ku] = true;
-          r.field_uT[ku] = fusion::Vec3(m->magnetic_field.x, m->magnetic_field.y, m->magnetic_field.z) * 1e6;
-        }
-      }
-      while (const sensor_msgs_msg_dds__MagneticField_* m = mag.take(std::chrono::milliseconds(0))) {
-        any = true;
-        const std::int64_t s = stamp_ns(m->header.stamp);
-        if (!seen(s)) continue;
-        Row& r = recorder.row(s);
-        r.has_field = true;
-        r.field_board_uT = fusion::Vec3(m->magnetic_field.x, m->magnetic_field.y, m->magnetic_field.z) * 1e6;
-      }
-      while (const imu_fusion_msg_Attitude* a = attitude.take(std::chrono::milliseconds(0))) {
-        any = true;
-        const std::int64_t s = a->stamp_realtime_ns;
-        if (!seen(s)) continue;
-        Row& r = recorder.row(s);
-        r.has_q = true;
-        for (int i = 0; i < 4; ++i) r.q[i] = a->q_world_from_board[i];
-      }
-      const auto now = std::chrono::steady_clock::now();
-      if (first >= 0 && newest - first >= duration_ns + kMatchWindowNs) break;
-      if (!any && now - last_sample > std::chrono::duration<double>(o.timeout_s)) {
-        if (first < 0) {
-          std::fprintf(stderr,
-                       "imuctl record: nothing received on %simu{k}/data_raw (domain %d) within %.1f s; is imu-fusiond running "
-                       "with dds.publish_raw? (start it with: imu-fusiond --config FILE; pass the same --config "
-                       "here or --domain N)\n",
-                       o.dds.prefix.c_str(), o.dds.domain_id, o.timeout_s);
-          return kExitUnavailable;
-        }
-        std::fprintf(stderr, "imuctl record: the daemon stopped publishing; keeping the %.1f s recorded\n",
-                     recorder.seconds_written());
-        break;
-      }
-      recorder.flush(newest - kMatchWindowNs);
-      if (progress && now - last_progress > std::chrono::milliseconds(250)) {
-        last_progress = now;
-        const double got = first >= 0 ? static_cast<double>(std::min(newest - first, duration_ns)) * 1e-9 : 0.0;
-        std::fprintf(stderr, "\rrecording %6.1f / %.1f s  %zu rows ", got, o.duration_s, recorder.rows_written());
-        std::fflush(stderr);
-      }
-      if (!any) std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
+    StampWindow window;
+    window.duration_ns = static_cast<std::int64_t>(std::llround(o.duration_s * 1e9));
+    window.last_sample = std::chrono::steady_clock::now();
+    if (const std::optional<int> rc = record_until_done(o, subs, sensor_count, progress, window, recorder)) return *rc;
     // Everything left is within the duration and has had its match window (or the recording
     // ended early: Ctrl-C, or the daemon stopped).
     recorder.flush(std::numeric_limits<std::int64_t>::max());
@@ -262,7 +305,8 @@ int run_record(RecordOptions o) {
     if (!o.quiet)
       std::fprintf(stderr, "imuctl record: wrote %s: %zu rows, %.2f s%s\n", o.output.c_str(), recorder.rows_written(),
                    recorder.seconds_written(),
-                   late > 0 ? (", " + std::to_string(late) + " samples arrived too late to match").c_str() : "");
+                   window.late > 0 ? (", " + std::to_string(window.late) + " samples arrived too late to match").c_str()
+                                   : "");
     return kExitOk;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "imuctl record: %s\n", e.what());
