@@ -40,6 +40,24 @@ board:
     chip: gpiochip0
     # Line offset on the chip; -1 = not connected. Default: -1. Allowed: -1 to 1023.
     line: -1
+  # How old each sample is at its timestamp, for every sensor (a sensor's own timing overrides
+  # it). The estimator allows for these ages; set them for a recording from another IMU, or one
+  # whose timestamps are taken elsewhere. To find a recording's delay: cross-correlate the
+  # gyroscope against the truth's angular rate (the lag of the peak), or the accelerometer's tilt
+  # against the gyro-integrated tilt.
+  timing:
+    # Age of a gyroscope sample at its timestamp: the DLPF's group delay for an MPU-9250. null =
+    # the datasheet's for board.sensors[].dlpf_hz (5.9 ms at 41 Hz; 0 on the simulated board).
+    # Unit: s. Default: null. Allowed: 0 to 0.5, or null.
+    gyro_delay_s: null
+    # Age of an accelerometer sample at its timestamp (its A_DLPF group delay). null = the
+    # datasheet's for board.sensors[].dlpf_hz (4.88 ms at 41 Hz, the accelerometer's 44.8 Hz row;
+    # 0 on the simulated board). Unit: s. Default: null. Allowed: 0 to 0.5, or null.
+    accel_delay_s: null
+    # Age of a magnetometer sample when it is read. null = 10 ms for a real AK8963 (half its 100
+    # Hz period, its conversion and the read), 5 ms (half the period) on the simulated board.
+    # Unit: s. Default: null. Allowed: 0 to 0.5, or null.
+    mag_age_s: null
   # The sensors, in order: sensor k is the k-th entry (0-based). Required. Allowed: 1 to 8
   # entries.
   sensors:
@@ -89,6 +107,24 @@ board:
         # Magnetometer noise per sample (1 sigma). Unit: uT. Default: null. Allowed: > 0 and <=
         # 100, or null.
         mag_noise_uT: null
+      # This sensor's sample ages, replacing board.timing (e.g. for a recording from another IMU);
+      # null = use board.timing.
+      timing:
+        # Age of a gyroscope sample at its timestamp: the DLPF's group delay for an MPU-9250. null
+        # = board.timing's, and where that is null too the datasheet's for board.sensors[].dlpf_hz
+        # (5.9 ms at 41 Hz; 0 on the simulated board). Unit: s. Default: null. Allowed: 0 to 0.5,
+        # or null.
+        gyro_delay_s: null
+        # Age of an accelerometer sample at its timestamp (its A_DLPF group delay). null =
+        # board.timing's, and where that is null too the datasheet's for board.sensors[].dlpf_hz
+        # (4.88 ms at 41 Hz, the accelerometer's 44.8 Hz row; 0 on the simulated board). Unit: s.
+        # Default: null. Allowed: 0 to 0.5, or null.
+        accel_delay_s: null
+        # Age of a magnetometer sample when it is read. null = board.timing's, and where that is
+        # null too 10 ms for a real AK8963 (half its 100 Hz period, its conversion and the read),
+        # 5 ms (half the period) on the simulated board. Unit: s. Default: null. Allowed: 0 to
+        # 0.5, or null.
+        mag_age_s: null
     - name: imu1
       position_m: [0.0254, 0, 0]
       rotation_deg: [0, 0, 0]
@@ -102,6 +138,10 @@ board:
         gyro_noise_density_dps_rthz: null
         accel_noise_density_ug_rthz: null
         mag_noise_uT: null
+      timing:
+        gyro_delay_s: null
+        accel_delay_s: null
+        mag_age_s: null
     - name: imu2
       position_m: [0, 0.03556, 0]
       rotation_deg: [0, 0, 0]
@@ -115,6 +155,10 @@ board:
         gyro_noise_density_dps_rthz: null
         accel_noise_density_ug_rthz: null
         mag_noise_uT: null
+      timing:
+        gyro_delay_s: null
+        accel_delay_s: null
+        mag_age_s: null
     - name: imu3
       position_m: [0.0254, 0.03556, 0]
       rotation_deg: [0, 0, 0]
@@ -128,6 +172,10 @@ board:
         gyro_noise_density_dps_rthz: null
         accel_noise_density_ug_rthz: null
         mag_noise_uT: null
+      timing:
+        gyro_delay_s: null
+        accel_delay_s: null
+        mag_age_s: null
 
 # The estimator: rate, frame, noise figures and disturbance handling.
 fusion:

@@ -77,6 +77,14 @@ struct SensorNoiseOverrides {
   std::optional<double> mag_noise_uT;
 };
 
+// How old a sample is at its timestamp, in seconds; unset = implied (see resolved_timing() in
+// daemon/pipeline_params.hpp: the chip's DLPF group delay, the magnetometer's read age).
+struct TimingConfig {
+  std::optional<double> gyro_delay_s;   // the gyroscope's (its DLPF group delay)
+  std::optional<double> accel_delay_s;  // the accelerometer's (its A_DLPF group delay)
+  std::optional<double> mag_age_s;      // the magnetometer's when it is read
+};
+
 struct SensorConfig {
   std::string name;                              // required, unique
   std::array<double, 3> position_m{0, 0, 0};     // board frame
@@ -88,6 +96,7 @@ struct SensorConfig {
   int accel_range_g = 8;                         // 2 | 4 | 8 | 16
   int dlpf_hz = 41;                              // 5 | 10 | 20 | 41 | 92 | 184 | 250
   SensorNoiseOverrides noise;
+  TimingConfig timing;                           // this sensor's, replacing board.timing
 };
 
 struct BoardConfig {
@@ -96,6 +105,7 @@ struct BoardConfig {
   int bus_speed_hz = 400000;                     // 100000 | 400000
   MuxConfig mux;
   GpioLineConfig data_ready_gpio;                // MPU-9250 INT of the sensors (wired-OR); -1 = none
+  TimingConfig timing;                           // every sensor's, unless its own says otherwise
   std::vector<SensorConfig> sensors;             // 1..8, sensor k = k-th entry
 };
 

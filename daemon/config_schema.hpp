@@ -29,6 +29,24 @@ void describe_gpio(V& v, GpioLineConfig& g) {
             IntStyle::decimal);
 }
 
+// The keys of board.timing and board.sensors[].timing; `scope` says what an unset key means.
+template <class V>
+void describe_timing(V& v, TimingConfig& t, const char* scope) {
+  const std::string unset = scope;
+  const std::string gyro = "Age of a gyroscope sample at its timestamp: the DLPF's group delay for an "
+                           "MPU-9250. " + unset + " the datasheet's for board.sensors[].dlpf_hz (5.9 ms at 41 "
+                           "Hz; 0 on the simulated board).";
+  const std::string accel = "Age of an accelerometer sample at its timestamp (its A_DLPF group delay). " +
+                            unset + " the datasheet's for board.sensors[].dlpf_hz (4.88 ms at 41 Hz, the "
+                            "accelerometer's 44.8 Hz row; 0 on the simulated board).";
+  const std::string mag = "Age of a magnetometer sample when it is read. " + unset + " 10 ms for a real "
+                          "AK8963 (half its 100 Hz period, its conversion and the read), 5 ms (half the "
+                          "period) on the simulated board.";
+  v.optional_real({"gyro_delay_s", "s", gyro.c_str()}, t.gyro_delay_s, closed(0.0, 0.5));
+  v.optional_real({"accel_delay_s", "s", accel.c_str()}, t.accel_delay_s, closed(0.0, 0.5));
+  v.optional_real({"mag_age_s", "s", mag.c_str()}, t.mag_age_s, closed(0.0, 0.5));
+}
+
 template <class V>
 void describe_sensor(V& v, SensorConfig& s) {
   v.text({"name", "", "Name of the sensor in status, logs and health topics; unique on the board.", true}, s.name,
@@ -70,6 +88,9 @@ void describe_sensor(V& v, SensorConfig& s) {
               v.optional_real({"mag_noise_uT", "uT", "Magnetometer noise per sample (1 sigma)."}, s.noise.mag_noise_uT,
                               positive(100.0));
             });
+  v.section({"timing", "", "This sensor's sample ages, replacing board.timing (e.g. for a recording from "
+                           "another IMU); null = use board.timing."},
+            [&] { describe_timing(v, s.timing, "null = board.timing's, and where that is null too"); });
 }
 
 template <class V>
@@ -95,6 +116,12 @@ void describe_board(V& v, BoardConfig& b) {
   v.section({"data_ready_gpio", "", "GPIO wired to the sensors' INT (data ready) output; needed by "
                                     "sampler.data_ready_mode."},
             [&] { describe_gpio(v, b.data_ready_gpio); });
+  v.section({"timing", "", "How old each sample is at its timestamp, for every sensor (a sensor's own timing "
+                          "overrides it). The estimator allows for these ages; set them for a recording from "
+                          "another IMU, or one whose timestamps are taken elsewhere. To find a recording's "
+                          "delay: cross-correlate the gyroscope against the truth's angular rate (the lag of "
+                          "the peak), or the accelerometer's tilt against the gyro-integrated tilt."},
+            [&] { describe_timing(v, b.timing, "null ="); });
   v.list({"sensors", "", "The sensors, in order: sensor k is the k-th entry (0-based).", true}, b.sensors, std::size_t{1},
          static_cast<std::size_t>(fusion::kMaxSensors),
          [](std::size_t i) { return default_sensor(static_cast<int>(i)); },

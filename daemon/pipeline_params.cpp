@@ -23,7 +23,31 @@ hal::DlpfBandwidth dlpf_from_hz(int hz) {
   }
 }
 
+// The combined reading's age: the sensors' (their mean, should they differ).
+double combined_age_s(double sum_s, int n) { return n == 0 ? 0.0 : sum_s / n; }
+
 }  // namespace
+
+SensorTiming resolved_timing(const Config& config, int sensor) {
+  const SensorConfig& s = config.board.sensors.at(static_cast<std::size_t>(sensor));
+  const TimingConfig& board = config.board.timing;
+  const bool simulated = config.board.kind == BoardKind::simulated;
+  const hal::Mpu9250Config chip = chip_config_from(s, config.fusion.rate_hz);
+  // A real AK8963 runs free at 100 Hz and is read at instants unrelated to its own: half a
+  // period on average, plus its conversion and the read (the EKF's default, 10 ms, close to
+  // what BROAD's IMU shows). The simulated chips latch the truth as a measurement completes, so
+  // half a period is their whole age (sim_accuracy_benchmark --diagnose: the combined field of
+  // four sensors is closest to the truth 4 ms back, the sensors' own at 0, 3, 6 and 9 ms).
+  const double implied_mag_age_s =
+      simulated ? 0.5 / hal::ak8963::kModeContinuous2Hz : fusion::AttitudeEkfParams{}.mag_delay_s;
+  SensorTiming t;
+  t.gyro_delay_s = s.timing.gyro_delay_s.value_or(
+      board.gyro_delay_s.value_or(simulated ? 0.0 : hal::gyro_group_delay_s(chip)));
+  t.accel_delay_s = s.timing.accel_delay_s.value_or(
+      board.accel_delay_s.value_or(simulated ? 0.0 : hal::accel_group_delay_s(chip)));
+  t.mag_age_s = s.timing.mag_age_s.value_or(board.mag_age_s.value_or(implied_mag_age_s));
+  return t;
+}
 
 hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz, bool paced_by_data_ready) {
   hal::Mpu9250Config chip;
@@ -60,13 +84,20 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   const int n = static_cast<int>(config.board.sensors.size());
   p.array.sensor_count = n;
   double gyro_delay_sum_s = 0.0;
+  double mag_age_sum_s = 0.0;
+  double mag_age_first_s = 0.0;
+  bool mag_ages_equal = true;  // then the combined age is their common value, exactly
   for (int k = 0; k < n; ++k) {
     const SensorConfig& s = config.board.sensors[static_cast<std::size_t>(k)];
     const auto ku = static_cast<std::size_t>(k);
     p.array.geometry[ku].position_m = position_m(s);
     p.array.geometry[ku].R_board_from_sensor = R_board_from_sensor(s);
     const hal::Mpu9250Config chip = chip_config_from(s, f.rate_hz);
-    gyro_delay_sum_s += hal::gyro_group_delay_s(chip);
+    const SensorTiming timing = resolved_timing(config, k);
+    gyro_delay_sum_s += timing.gyro_delay_s;
+    mag_age_sum_s += timing.mag_age_s;
+    if (k == 0) mag_age_first_s = timing.mag_age_s;
+    mag_ages_equal = mag_ages_equal && timing.mag_age_s == mag_age_first_s;
     const double gyro_density = s.noise.gyro_noise_density_dps_rthz.value_or(f.gyro_noise_density_dps_rthz);
     const double accel_density = s.noise.accel_noise_density_ug_rthz.value_or(f.accel_noise_density_ug_rthz);
     const double mag_noise = s.noise.mag_noise_uT.value_or(f.mag_noise_uT);
@@ -94,16 +125,10 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   }
 
   p.ekf.world_frame = f.world_frame;
-  // How old the combined gyro reading is: the chips' DLPF group delay (their mean, should the
-  // sensors differ). The simulated chips latch the truth of the latch instant: no delay.
-  p.ekf.gyro_delay_s = config.board.kind == BoardKind::simulated || n == 0 ? 0.0 : gyro_delay_sum_s / n;
-  // How old the combined field is when it is read. The AK8963 runs free at 100 Hz and is read at
-  // instants unrelated to its own: half a period on average (each sensor has its own phase).
-  // A real chip adds its conversion and the read (the EKF's default, 10 ms, close to what
-  // BROAD's IMU shows); the simulated chips latch the truth as a measurement completes, so
-  // half a period is their whole age (sim_accuracy_benchmark --diagnose: the combined field
-  // of four sensors is closest to the truth 4 ms back, the sensors' own at 0, 3, 6 and 9 ms).
-  if (config.board.kind == BoardKind::simulated) p.ekf.mag_delay_s = 0.5 / hal::ak8963::kModeContinuous2Hz;
+  // How old the combined readings are (resolved_timing(): board.timing, or the chips' implied
+  // figures).
+  p.ekf.gyro_delay_s = combined_age_s(gyro_delay_sum_s, n);
+  if (n > 0) p.ekf.mag_delay_s = mag_ages_equal ? mag_age_first_s : combined_age_s(mag_age_sum_s, n);
   p.ekf.bounded_velocity_std_mps = f.bounded_velocity_sigma_mps;
   p.ekf.bounded_position_std_m = f.bounded_position_sigma_m;
   p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);

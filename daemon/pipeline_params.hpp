@@ -24,4 +24,15 @@ hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz, 
 // What the array reader reads, in config order (mux channel -1 when the mux is off).
 std::vector<hal::ArraySensorConfig> array_sensor_configs(const Config& config);
 
+// How old sensor k's samples are at their timestamps, in seconds.
+struct SensorTiming {
+  double gyro_delay_s = 0.0;
+  double accel_delay_s = 0.0;
+  double mag_age_s = 0.0;
+};
+// board.sensors[sensor].timing.*, else board.timing.*, else implied: the MPU-9250's DLPF group
+// delays for its dlpf_hz (gyro and accelerometer), the EKF's default field age (mag); on the
+// simulated board 0 and half the AK8963's period (its chips latch the truth, no filter delay).
+SensorTiming resolved_timing(const Config& config, int sensor);
+
 }  // namespace imu::daemon

@@ -62,6 +62,13 @@ double accel_bandwidth_hz(const Mpu9250Config& config) {
   return reg::kAccelDlpfBandwidthHz[static_cast<unsigned>(config.dlpf) & 7U];
 }
 
+double accel_group_delay_s(const Mpu9250Config& config) {
+  // Per A_DLPF_CFG 0..7 (bandwidths 218.1, 218.1, 99, 44.8, 21.2, 10.2, 5.05, 420 Hz).
+  static constexpr double kAccelDlpfDelayS[8] = {1.88e-3, 1.88e-3,  2.88e-3,  4.88e-3,
+                                                 8.87e-3, 16.83e-3, 32.48e-3, 1.38e-3};
+  return kAccelDlpfDelayS[static_cast<unsigned>(config.dlpf) & 7U];
+}
+
 std::int16_t Mpu9250::be16(const std::uint8_t* bytes) {
   return static_cast<std::int16_t>(static_cast<std::uint16_t>((bytes[0] << 8) | bytes[1]));
 }

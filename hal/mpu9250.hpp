@@ -63,6 +63,9 @@ double gyro_bandwidth_hz(const Mpu9250Config& config);
 double accel_bandwidth_hz(const Mpu9250Config& config);
 // Age of a gyro reading at its latch instant (the DLPF's group delay, datasheet figure).
 double gyro_group_delay_s(const Mpu9250Config& config);
+// Age of an accelerometer reading at its latch instant (the A_DLPF's group delay, register
+// map ACCEL_CONFIG 2 table, ACCEL_FCHOICE_B = 0; A_DLPF_CFG follows config.dlpf).
+double accel_group_delay_s(const Mpu9250Config& config);
 
 // What one read produced, besides the values.
 struct Mpu9250Status {
