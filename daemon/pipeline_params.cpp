@@ -23,8 +23,23 @@ hal::DlpfBandwidth dlpf_from_hz(int hz) {
   }
 }
 
-// The combined reading's age: the sensors' (their mean, should they differ).
-double combined_age_s(double sum_s, int n) { return n == 0 ? 0.0 : sum_s / n; }
+// The combined reading's age: the sensors' common age, or their mean should they differ.
+class CombinedAge {
+ public:
+  void add(double age_s) {
+    equal_ = equal_ && (n_ == 0 || age_s == first_s_);
+    if (n_ == 0) first_s_ = age_s;
+    sum_s_ += age_s;
+    ++n_;
+  }
+  double value_s() const { return n_ == 0 ? 0.0 : equal_ ? first_s_ : sum_s_ / n_; }
+
+ private:
+  double sum_s_ = 0.0;
+  double first_s_ = 0.0;
+  bool equal_ = true;
+  int n_ = 0;
+};
 
 }  // namespace
 
@@ -83,10 +98,7 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   const auto& f = config.fusion;
   const int n = static_cast<int>(config.board.sensors.size());
   p.array.sensor_count = n;
-  double gyro_delay_sum_s = 0.0;
-  double mag_age_sum_s = 0.0;
-  double mag_age_first_s = 0.0;
-  bool mag_ages_equal = true;  // then the combined age is their common value, exactly
+  CombinedAge gyro_delay, mag_age;
   for (int k = 0; k < n; ++k) {
     const SensorConfig& s = config.board.sensors[static_cast<std::size_t>(k)];
     const auto ku = static_cast<std::size_t>(k);
@@ -94,10 +106,8 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
     p.array.geometry[ku].R_board_from_sensor = R_board_from_sensor(s);
     const hal::Mpu9250Config chip = chip_config_from(s, f.rate_hz);
     const SensorTiming timing = resolved_timing(config, k);
-    gyro_delay_sum_s += timing.gyro_delay_s;
-    mag_age_sum_s += timing.mag_age_s;
-    if (k == 0) mag_age_first_s = timing.mag_age_s;
-    mag_ages_equal = mag_ages_equal && timing.mag_age_s == mag_age_first_s;
+    gyro_delay.add(timing.gyro_delay_s);
+    mag_age.add(timing.mag_age_s);
     const double gyro_density = s.noise.gyro_noise_density_dps_rthz.value_or(f.gyro_noise_density_dps_rthz);
     const double accel_density = s.noise.accel_noise_density_ug_rthz.value_or(f.accel_noise_density_ug_rthz);
     const double mag_noise = s.noise.mag_noise_uT.value_or(f.mag_noise_uT);
@@ -127,8 +137,8 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   p.ekf.world_frame = f.world_frame;
   // How old the combined readings are (resolved_timing(): board.timing, or the chips' implied
   // figures).
-  p.ekf.gyro_delay_s = combined_age_s(gyro_delay_sum_s, n);
-  if (n > 0) p.ekf.mag_delay_s = mag_ages_equal ? mag_age_first_s : combined_age_s(mag_age_sum_s, n);
+  p.ekf.gyro_delay_s = gyro_delay.value_s();
+  if (n > 0) p.ekf.mag_delay_s = mag_age.value_s();
   p.ekf.bounded_velocity_std_mps = f.bounded_velocity_sigma_mps;
   p.ekf.bounded_position_std_m = f.bounded_position_sigma_m;
   p.ekf.gyro_bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);

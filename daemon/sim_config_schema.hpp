@@ -12,12 +12,13 @@
 
 namespace imu::daemon::config_detail {
 
-inline constexpr std::array<Named<hal::sim::MotionKind>, 6> kMotionKinds{{{hal::sim::MotionKind::rest, "rest"},
-                                                                          {hal::sim::MotionKind::rotation, "rotation"},
-                                                                          {hal::sim::MotionKind::translation, "translation"},
-                                                                          {hal::sim::MotionKind::combined, "combined"},
-                                                                          {hal::sim::MotionKind::tumble, "tumble"},
-                                                                          {hal::sim::MotionKind::spin, "spin"}}};
+inline constexpr std::array<Named<hal::sim::MotionKind>, 6> kMotionKinds{
+    {{hal::sim::MotionKind::rest, "rest"},
+     {hal::sim::MotionKind::rotation, "rotation"},
+     {hal::sim::MotionKind::translation, "translation"},
+     {hal::sim::MotionKind::combined, "combined"},
+     {hal::sim::MotionKind::tumble, "tumble"},
+     {hal::sim::MotionKind::spin, "spin"}}};
 inline constexpr std::array<Named<hal::sim::FaultKind>, 10> kFaultKinds{
     {{hal::sim::FaultKind::disconnect, "disconnect"},
      {hal::sim::FaultKind::stuck, "stuck"},

@@ -3,6 +3,7 @@
 // the key path and what is allowed, the shipped files load and stay in sync with the code, and
 // reload changes are classified.
 #include "daemon/config.hpp"
+#include "daemon/pipeline_params.hpp"
 #include "daemon/sim_config.hpp"
 
 #include <gmock/gmock.h>
@@ -129,6 +130,45 @@ TEST(ConfigContract, MinimalExampleLoadsWithMpu9250Defaults) {
   // The simulated sensors are the board's.
   ASSERT_EQ(c.sim.params.sensors.size(), 1u);
   EXPECT_EQ(c.sim.params.sensors[0].name, "imu0");
+}
+
+TEST(ConfigContract, TimingKeysParsedAndASensorsOwnWins) {
+  const Config c = parse_config(R"(board:
+  timing:
+    gyro_delay_s: 0.004
+    mag_age_s: 0.02
+  sensors:
+    - name: a
+    - name: b
+      mux_channel: 3
+      timing: {gyro_delay_s: 0.0015, accel_delay_s: 0.003}
+)", "test.yaml");
+  EXPECT_EQ(c.board.timing.gyro_delay_s, 0.004);
+  EXPECT_FALSE(c.board.timing.accel_delay_s.has_value());
+  EXPECT_EQ(c.board.timing.mag_age_s, 0.02);
+  EXPECT_FALSE(c.board.sensors[0].timing.gyro_delay_s.has_value());
+  EXPECT_EQ(c.board.sensors[1].timing.gyro_delay_s, 0.0015);
+  EXPECT_EQ(c.board.sensors[1].timing.accel_delay_s, 0.003);
+  EXPECT_EQ(resolved_timing(c, 0).gyro_delay_s, 0.004);   // the board's
+  EXPECT_EQ(resolved_timing(c, 1).gyro_delay_s, 0.0015);  // the sensor's own wins
+  EXPECT_EQ(resolved_timing(c, 1).mag_age_s, 0.02);
+  // The contract's minimal sensors leave every age to the chips.
+  const Config minimal = parse_config(kContractExample, "test.yaml");
+  EXPECT_FALSE(minimal.board.timing.gyro_delay_s.has_value());
+  EXPECT_FALSE(minimal.board.sensors[0].timing.mag_age_s.has_value());
+}
+
+TEST(ConfigErrors, TimingOutOfRangeIsLocated) {
+  const ConfigError board = expect_config_error("board:\n  timing:\n    accel_delay_s: -0.001\n  sensors:\n"
+                                                "    - name: a\n");
+  EXPECT_THAT(board.what(), StartsWith(where(3, 20) + "board.timing.accel_delay_s: -0.001 is out of range; "
+                                                      "allowed: 0 to 0.5 s"));
+  const ConfigError sensor = expect_config_error("board:\n  sensors:\n    - name: a\n      timing:\n"
+                                                 "        mag_age_s: 2\n");
+  EXPECT_THAT(sensor.what(), StartsWith(where(5, 20) + "board.sensors[0].timing.mag_age_s: 2 is out of range; "
+                                                       "allowed: 0 to 0.5 s"));
+  const ConfigError text = expect_config_error("board:\n  timing: {gyro_delay_s: soon}\n  sensors:\n    - name: a\n");
+  EXPECT_THAT(text.what(), StartsWith(where(2, 26) + "board.timing.gyro_delay_s: expected a number (s), got 'soon'"));
 }
 
 TEST(ConfigContract, MuxChannelDefaultsFollowTheThesisBoard) {

@@ -1,0 +1,80 @@
+// What the timing keys tell the estimator: a written age reaches its parameters exactly, a
+// sensor's own timing wins over the board's, and without the keys the ages are those the
+// MPU-9250 datasheet gives for the DLPF setting (and the field age the EKF assumes).
+#include <gtest/gtest.h>
+
+#include "daemon/config.hpp"
+#include "daemon/pipeline_params.hpp"
+#include "fusion/attitude_ekf.hpp"
+#include "hal/mpu9250_registers.hpp"
+
+namespace imu::daemon {
+namespace {
+
+Config real_board(int dlpf_hz) {
+  Config c = default_config();
+  c.board.kind = BoardKind::linux_i2c;
+  for (SensorConfig& s : c.board.sensors) s.dlpf_hz = dlpf_hz;
+  return c;
+}
+
+TEST(TimingConfig, WrittenGyroDelayReachesTheEstimatorExactly) {
+  const Config c = parse_config(R"(board:
+  kind: linux_i2c
+  timing: {gyro_delay_s: 0.0037, mag_age_s: 0.0123}
+  sensors:
+    - {name: a}
+    - {name: b, mux_channel: 3}
+    - {name: c, mux_channel: 5}
+)", "timing.yaml");
+  const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
+  EXPECT_EQ(p.ekf.gyro_delay_s, 0.0037);
+  EXPECT_EQ(p.ekf.mag_delay_s, 0.0123);
+}
+
+TEST(TimingConfig, AbsentKeysGiveTheDatasheetDelaysOfTheDlpf) {
+  const Config c = real_board(41);
+  for (int k = 0; k < static_cast<int>(c.board.sensors.size()); ++k) {
+    const SensorTiming t = resolved_timing(c, k);
+    EXPECT_EQ(t.gyro_delay_s, 5.9e-3) << k;    // register map, CONFIG: DLPF_CFG 3 (41 Hz)
+    EXPECT_EQ(t.accel_delay_s, 4.88e-3) << k;  // ACCEL_CONFIG 2: A_DLPF_CFG 3 (44.8 Hz)
+    EXPECT_EQ(t.mag_age_s, fusion::AttitudeEkfParams{}.mag_delay_s) << k;
+  }
+  const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
+  EXPECT_EQ(p.ekf.gyro_delay_s, 5.9e-3);
+  EXPECT_EQ(p.ekf.mag_delay_s, fusion::AttitudeEkfParams{}.mag_delay_s);
+  // Another bandwidth, another row: 92 Hz is DLPF_CFG 2.
+  EXPECT_EQ(resolved_timing(real_board(92), 0).gyro_delay_s, 3.9e-3);
+  EXPECT_EQ(resolved_timing(real_board(92), 0).accel_delay_s, 2.88e-3);
+}
+
+TEST(TimingConfig, SimulatedChipsHaveNoFilterDelayAndHalfAPeriodFieldAge) {
+  Config c = default_config();
+  c.board.kind = BoardKind::simulated;
+  const SensorTiming t = resolved_timing(c, 0);
+  EXPECT_EQ(t.gyro_delay_s, 0.0);
+  EXPECT_EQ(t.accel_delay_s, 0.0);
+  EXPECT_EQ(t.mag_age_s, 0.5 / hal::ak8963::kModeContinuous2Hz);
+  const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
+  EXPECT_EQ(p.ekf.gyro_delay_s, 0.0);
+  EXPECT_EQ(p.ekf.mag_delay_s, 0.5 / hal::ak8963::kModeContinuous2Hz);
+}
+
+TEST(TimingConfig, SensorTimingWinsOverTheBoardsAndAgesDifferingAreAveraged) {
+  Config c = real_board(41);
+  c.board.sensors.resize(2);
+  c.board.timing.gyro_delay_s = 0.004;
+  c.board.timing.accel_delay_s = 0.006;
+  c.board.sensors[1].timing.gyro_delay_s = 0.002;
+  c.board.sensors[1].timing.mag_age_s = 0.03;
+  EXPECT_EQ(resolved_timing(c, 0).gyro_delay_s, 0.004);
+  EXPECT_EQ(resolved_timing(c, 1).gyro_delay_s, 0.002);
+  EXPECT_EQ(resolved_timing(c, 1).accel_delay_s, 0.006);  // the board's, not the datasheet's
+  EXPECT_EQ(resolved_timing(c, 1).mag_age_s, 0.03);
+  const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
+  EXPECT_EQ(p.ekf.gyro_delay_s, (0.004 + 0.002) / 2);
+  EXPECT_EQ(p.ekf.mag_delay_s, (fusion::AttitudeEkfParams{}.mag_delay_s + 0.03) / 2);
+}
+
+}  // namespace
+}  // namespace imu::daemon
