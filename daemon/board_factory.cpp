@@ -1,5 +1,7 @@
 #include "daemon/board_factory.hpp"
 
+#include "daemon/sim_config.hpp"
+
 #include <cstdio>
 
 #include "daemon/logging.hpp"

@@ -23,7 +23,46 @@ hal::DlpfBandwidth dlpf_from_hz(int hz) {
   }
 }
 
+// The combined reading's age: the sensors' common age, or their mean should they differ.
+class CombinedAge {
+ public:
+  void add(double age_s) {
+    equal_ = equal_ && (n_ == 0 || age_s == first_s_);
+    if (n_ == 0) first_s_ = age_s;
+    sum_s_ += age_s;
+    ++n_;
+  }
+  double value_s() const { return n_ == 0 ? 0.0 : equal_ ? first_s_ : sum_s_ / n_; }
+
+ private:
+  double sum_s_ = 0.0;
+  double first_s_ = 0.0;
+  bool equal_ = true;
+  int n_ = 0;
+};
+
 }  // namespace
+
+SensorTiming resolved_timing(const Config& config, int sensor) {
+  const SensorConfig& s = config.board.sensors.at(static_cast<std::size_t>(sensor));
+  const TimingConfig& board = config.board.timing;
+  const bool simulated = config.board.kind == BoardKind::simulated;
+  const hal::Mpu9250Config chip = chip_config_from(s, config.fusion.rate_hz);
+  // A real AK8963 runs free at 100 Hz and is read at instants unrelated to its own: half a
+  // period on average, plus its conversion and the read (the EKF's default, 10 ms, close to
+  // what BROAD's IMU shows). The simulated chips latch the truth as a measurement completes, so
+  // half a period is their whole age (sim_accuracy_benchmark --diagnose: the combined field of
+  // four sensors is closest to the truth 4 ms back, the sensors' own at 0, 3, 6 and 9 ms).
+  const double implied_mag_age_s =
+      simulated ? 0.5 / hal::ak8963::kModeContinuous2Hz : fusion::AttitudeEkfParams{}.mag_delay_s;
+  SensorTiming t;
+  t.gyro_delay_s = s.timing.gyro_delay_s.value_or(
+      board.gyro_delay_s.value_or(simulated ? 0.0 : hal::gyro_group_delay_s(chip)));
+  t.accel_delay_s = s.timing.accel_delay_s.value_or(
+      board.accel_delay_s.value_or(simulated ? 0.0 : hal::accel_group_delay_s(chip)));
+  t.mag_age_s = s.timing.mag_age_s.value_or(board.mag_age_s.value_or(implied_mag_age_s));
+  return t;
+}
 
 hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz, bool paced_by_data_ready) {
   hal::Mpu9250Config chip;
@@ -59,7 +98,7 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   const auto& f = config.fusion;
   const int n = static_cast<int>(config.board.sensors.size());
   p.array.sensor_count = n;
-  double gyro_delay_sum_s = 0.0;
+  CombinedAge gyro_delay, mag_age;
   for (int k = 0; k < n; ++k) {
     const SensorConfig& s = config.board.sensors[static_cast<std::size_t>(k)];
     const auto ku = static_cast<std::size_t>(k);
@@ -68,7 +107,9 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
     p.array.range[ku].gyro_range_radps = fusion::deg_to_rad(s.gyro_range_dps);
     p.array.range[ku].accel_range_mps2 = s.accel_range_g * fusion::kStandardGravity_mps2;
     const hal::Mpu9250Config chip = chip_config_from(s, f.rate_hz);
-    gyro_delay_sum_s += hal::gyro_group_delay_s(chip);
+    const SensorTiming timing = resolved_timing(config, k);
+    gyro_delay.add(timing.gyro_delay_s);
+    mag_age.add(timing.mag_age_s);
     const double gyro_density = s.noise.gyro_noise_density_dps_rthz.value_or(f.gyro_noise_density_dps_rthz);
     const double accel_density = s.noise.accel_noise_density_ug_rthz.value_or(f.accel_noise_density_ug_rthz);
     const double mag_noise = s.noise.mag_noise_uT.value_or(f.mag_noise_uT);
@@ -96,16 +137,10 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   }
 
   p.ekf.world_frame = f.world_frame;
-  // How old the combined gyro reading is: the chips' DLPF group delay (their mean, should the
-  // sensors differ). The simulated chips latch the truth of the latch instant: no delay.
-  p.ekf.gyro.delay_s = config.board.kind == BoardKind::simulated || n == 0 ? 0.0 : gyro_delay_sum_s / n;
-  // How old the combined field is when it is read. The AK8963 runs free at 100 Hz and is read at
-  // instants unrelated to its own: half a period on average (each sensor has its own phase).
-  // A real chip adds its conversion and the read (the EKF's default, 10 ms, close to what
-  // BROAD's IMU shows); the simulated chips latch the truth as a measurement completes, so
-  // half a period is their whole age (sim_accuracy_benchmark --diagnose: the combined field
-  // of four sensors is closest to the truth 4 ms back, the sensors' own at 0, 3, 6 and 9 ms).
-  if (config.board.kind == BoardKind::simulated) p.ekf.mag.delay_s = 0.5 / hal::ak8963::kModeContinuous2Hz;
+  // How old the combined readings are (resolved_timing(): board.timing, or the chips' implied
+  // figures).
+  p.ekf.gyro.delay_s = gyro_delay.value_s();
+  if (n > 0) p.ekf.mag.delay_s = mag_age.value_s();
   p.ekf.bounded.velocity_sigma_mps = f.bounded_velocity_sigma_mps;
   p.ekf.bounded.position_sigma_m = f.bounded_position_sigma_m;
   p.ekf.gyro.bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);

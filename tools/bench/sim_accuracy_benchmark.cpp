@@ -47,6 +47,7 @@
 
 #include "daemon/config.hpp"
 #include "daemon/pipeline_params.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/attitude_error.hpp"
 #include "fusion/board_estimator.hpp"
 #include "fusion/mag_calibration.hpp"

@@ -27,6 +27,7 @@
 
 #include "daemon/config.hpp"
 #include "daemon/cycle_record.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/board_estimator.hpp"
 #include "fusion/attitude_error.hpp"
 #include "hal/clock.hpp"
