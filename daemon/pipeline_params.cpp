@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "daemon/sim_config.hpp"
 #include "fusion/rotation.hpp"
 #include "hal/bus_timing.hpp"
 #include "hal/mpu9250_registers.hpp"
@@ -47,19 +48,21 @@ SensorTiming resolved_timing(const Config& config, int sensor) {
   const SensorConfig& s = config.board.sensors.at(static_cast<std::size_t>(sensor));
   const TimingConfig& board = config.board.timing;
   const bool simulated = config.board.kind == BoardKind::simulated;
+  // Simulated chips with sim.chip_timing instantaneous latch the truth of the latch instant: no
+  // DLPF delay. With datasheet timing they delay as a real chip does.
+  const bool no_dlpf_delay = simulated && config.sim.params.chip_timing == hal::sim::ChipTiming::instantaneous;
   const hal::Mpu9250Config chip = chip_config_from(s, config.fusion.rate_hz);
   // A real AK8963 runs free at 100 Hz and is read at instants unrelated to its own: half a
-  // period on average, plus its conversion and the read (the EKF's default, 10 ms, close to
-  // what BROAD's IMU shows). The simulated chips latch the truth as a measurement completes, so
-  // half a period is their whole age (sim_accuracy_benchmark --diagnose: the combined field of
-  // four sensors is closest to the truth 4 ms back, the sensors' own at 0, 3, 6 and 9 ms).
+  // period on average, plus its conversion and the read (the EKF's default, close to what
+  // BROAD's IMU shows). The simulated chips measure the truth of the instant a measurement
+  // completes, so half a period is their whole age.
   const double implied_mag_age_s =
-      simulated ? 0.5 / hal::ak8963::kModeContinuous2Hz : fusion::AttitudeEkfParams{}.mag_delay_s;
+      simulated ? 0.5 / hal::ak8963::kModeContinuous2Hz : fusion::AttitudeEkfMagParams{}.age_s;
   SensorTiming t;
   t.gyro_delay_s = s.timing.gyro_delay_s.value_or(
-      board.gyro_delay_s.value_or(simulated ? 0.0 : hal::gyro_group_delay_s(chip)));
+      board.gyro_delay_s.value_or(no_dlpf_delay ? 0.0 : hal::gyro_group_delay_s(chip)));
   t.accel_delay_s = s.timing.accel_delay_s.value_or(
-      board.accel_delay_s.value_or(simulated ? 0.0 : hal::accel_group_delay_s(chip)));
+      board.accel_delay_s.value_or(no_dlpf_delay ? 0.0 : hal::accel_group_delay_s(chip)));
   t.mag_age_s = s.timing.mag_age_s.value_or(board.mag_age_s.value_or(implied_mag_age_s));
   return t;
 }
@@ -98,7 +101,7 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   const auto& f = config.fusion;
   const int n = static_cast<int>(config.board.sensors.size());
   p.array.sensor_count = n;
-  CombinedAge gyro_delay, mag_age;
+  CombinedAge gyro_delay, accel_delay, mag_age;
   for (int k = 0; k < n; ++k) {
     const SensorConfig& s = config.board.sensors[static_cast<std::size_t>(k)];
     const auto ku = static_cast<std::size_t>(k);
@@ -109,6 +112,7 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
     const hal::Mpu9250Config chip = chip_config_from(s, f.rate_hz);
     const SensorTiming timing = resolved_timing(config, k);
     gyro_delay.add(timing.gyro_delay_s);
+    accel_delay.add(timing.accel_delay_s);
     mag_age.add(timing.mag_age_s);
     const double gyro_density = s.noise.gyro_noise_density_dps_rthz.value_or(f.gyro_noise_density_dps_rthz);
     const double accel_density = s.noise.accel_noise_density_ug_rthz.value_or(f.accel_noise_density_ug_rthz);
@@ -140,7 +144,8 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   // How old the combined readings are (resolved_timing(): board.timing, or the chips' implied
   // figures).
   p.ekf.gyro.delay_s = gyro_delay.value_s();
-  if (n > 0) p.ekf.mag.delay_s = mag_age.value_s();
+  p.ekf.accel.delay_s = accel_delay.value_s();
+  if (n > 0) p.ekf.mag.age_s = mag_age.value_s();
   p.ekf.bounded.velocity_sigma_mps = f.bounded_velocity_sigma_mps;
   p.ekf.bounded.position_sigma_m = f.bounded_position_sigma_m;
   p.ekf.gyro.bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);

@@ -73,6 +73,10 @@ struct AttitudeEkfAccelParams {
   // Extra direction std while the low-pass still repeats its first sample, scaled by that
   // sample's share of the output (so the repeats do not count as new measurements).
   double start_sigma_rad = 0.2;
+  // Age of a reading at its timestamp (the DLPF group delay), s (config
+  // board.timing.accel_delay_s): the specific force is turned into the world with the attitude
+  // of that earlier instant. 0: the attitude of the timestamp.
+  double delay_s = 0.0;
 };
 
 struct AttitudeEkfMagParams : MagDisturbanceParams {
@@ -86,8 +90,9 @@ struct AttitudeEkfMagParams : MagDisturbanceParams {
   double steady_tau_s = 2.0;
   // Timing uncertainty against the gyro, s: a heading error of rate·this during turns.
   double timing_s = 0.01;
-  // Age of the field relative to the gyro sample it arrives with, s (BROAD's IMU: 10-12 ms).
-  double delay_s = 0.01;
+  // Age of the field at its timestamp, s (config board.timing.mag_age_s; BROAD's IMU: 10-12 ms):
+  // the field is compared with the attitude of that earlier instant.
+  double age_s = 0.01;
   // A reading identical on all axes to the previous one is a re-sent old sample: skip it.
   bool skip_repeated = true;
   // Whether a heading update may also correct the gyro bias (needed for the vertical bias
@@ -292,6 +297,10 @@ class AttitudeEkf {
                        const Eigen::Matrix2d& S_inv);
   void initialise_heading(const Vec3& field_world_uT);
   void set_rate(const Vec3& rate_radps);
+  // A board-frame vector measured age_s before the current time, in the world: turned with the
+  // attitude of that instant (the current one turned back along the current rate). age_s = 0:
+  // the current attitude.
+  Vec3 to_world_at_age(const Vec3& v_board, double age_s) const;
   // (∂heading/∂tilt_x, ∂heading/∂tilt_y) of the field heading for the world field m_w.
   Eigen::Vector2d heading_tilt_coupling(const Vec3& field_world_uT) const;
   // Row and column 2 of P after the heading has been set from the field.

@@ -68,7 +68,7 @@ bool AttitudeEkf::fuse_accel(const Vec3& accel_mps2, double accel_noise_var_mps2
     return false;
   }
   if (motion_model_.bounded()) return update_accel_bounded_motion(accel_mps2, dt, var);
-  Vec3 v = s.q_enu_from_board * accel_mps2;  // specific force in the world
+  Vec3 v = to_world_at_age(accel_mps2, params_.accel.delay_s);  // specific force in the world
   const bool lowpassed = params_.accel.lp_tau_s > 0.0 && dt > 0.0;
   if (lowpassed) {
     v = lowpass_accel(v, dt);

@@ -8,7 +8,7 @@ namespace imu::fusion {
 bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt, double var) {
   AttitudeEkfState& s = state_;
   if (!(dt > 0.0)) return false;
-  const Vec3 f = s.q_enu_from_board * accel_mps2;  // specific force in the world
+  const Vec3 f = to_world_at_age(accel_mps2, params_.accel.delay_s);  // specific force in the world
   // d(velocity error)/dt = dtheta × f (world-frame attitude error): F, the rows x and y of −[f]×.
   Eigen::Matrix<double, 2, 3> F;
   F << 0.0, f.z(), -f.y(), -f.z(), 0.0, f.x();

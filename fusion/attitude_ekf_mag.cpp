@@ -23,10 +23,8 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   rest_detector::update_field(params_.rest, s.rest, field_uT, dt);
   const double var =
       field_noise_var_uT2 > 0.0 ? field_noise_var_uT2 : params_.mag.noise_sigma_uT * params_.mag.noise_sigma_uT;
-  // The field was measured mag.delay_s ago: express it with the attitude of that instant.
-  const Vec3 m_w = params_.mag.delay_s != 0.0
-                       ? Vec3((s.q_enu_from_board * quat_exp(-params_.mag.delay_s * s.rate_radps)) * field_uT)
-                       : Vec3(s.q_enu_from_board * field_uT);
+  // The field was measured mag.age_s ago: express it with the attitude of that instant.
+  const Vec3 m_w = to_world_at_age(field_uT, params_.mag.age_s);
   const double norm = m_w.norm();
   const double h = std::sqrt(m_w.x() * m_w.x() + m_w.y() * m_w.y());  // µT: no overflow to guard against
   if (norm < 1.0) return false;  // no field worth the name (a dead sensor reads zeros)

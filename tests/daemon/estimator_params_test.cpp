@@ -10,6 +10,7 @@
 
 #include "daemon/config.hpp"
 #include "daemon/service.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/sensor_array.hpp"
 
 namespace imu::daemon {
@@ -69,19 +70,23 @@ TEST(EstimatorParams, GyroDelayIsTheDatasheetGroupDelayOfTheConfiguredDlpf) {
   EXPECT_NEAR(estimator_params_from_config(mixed).ekf.gyro.delay_s, (3.9e-3 + 3 * 5.9e-3) / 4, 1e-15);
 }
 
-TEST(EstimatorParams, SimulatedChipsHaveNoGyroDelay) {
-  // The simulated MPU-9250 latches the truth of the latch instant, whatever its DLPF.
-  EXPECT_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.gyro.delay_s, 0.0);
-  EXPECT_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 5)).ekf.gyro.delay_s, 0.0);
+TEST(EstimatorParams, SimulatedChipsDelayAsTheirDlpfRowUnlessInstantaneous) {
+  // With datasheet timing (the default) the simulated MPU-9250 delays as a real one; with
+  // instantaneous timing it latches the truth of the latch instant, whatever its DLPF.
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.gyro.delay_s, 5.9e-3);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 5)).ekf.gyro.delay_s, 33.48e-3);
+  Config instantaneous = board_with_dlpf(BoardKind::simulated, 41);
+  instantaneous.sim.params.chip_timing = hal::sim::ChipTiming::instantaneous;
+  EXPECT_EQ(estimator_params_from_config(instantaneous).ekf.gyro.delay_s, 0.0);
 }
 
 TEST(EstimatorParams, TheFieldIsHalfAMagnetometerPeriodOldOnTheSimulatedChips) {
   // The AK8963 runs free at 100 Hz and is read at unrelated instants: 5 ms old on average. The
   // simulated chips have no conversion time on top; real ones keep the filter's default, which
   // allows for it (and the read).
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.mag.delay_s, 0.005);
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf.mag.delay_s,
-                   fusion::AttitudeEkfParams{}.mag.delay_s);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.mag.age_s, 0.005);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf.mag.age_s,
+                   fusion::AttitudeEkfParams{}.mag.age_s);
 }
 
 TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCorrectionOff) {

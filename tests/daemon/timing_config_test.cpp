@@ -5,6 +5,7 @@
 
 #include "daemon/config.hpp"
 #include "daemon/pipeline_params.hpp"
+#include "daemon/sim_config.hpp"
 #include "fusion/attitude_ekf.hpp"
 #include "hal/mpu9250_registers.hpp"
 
@@ -28,8 +29,8 @@ TEST(TimingConfig, WrittenGyroDelayReachesTheEstimatorExactly) {
     - {name: c, mux_channel: 5}
 )", "timing.yaml");
   const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
-  EXPECT_EQ(p.ekf.gyro_delay_s, 0.0037);
-  EXPECT_EQ(p.ekf.mag_delay_s, 0.0123);
+  EXPECT_EQ(p.ekf.gyro.delay_s, 0.0037);
+  EXPECT_EQ(p.ekf.mag.age_s, 0.0123);
 }
 
 TEST(TimingConfig, AbsentKeysGiveTheDatasheetDelaysOfTheDlpf) {
@@ -38,26 +39,42 @@ TEST(TimingConfig, AbsentKeysGiveTheDatasheetDelaysOfTheDlpf) {
     const SensorTiming t = resolved_timing(c, k);
     EXPECT_EQ(t.gyro_delay_s, 5.9e-3) << k;    // register map, CONFIG: DLPF_CFG 3 (41 Hz)
     EXPECT_EQ(t.accel_delay_s, 4.88e-3) << k;  // ACCEL_CONFIG 2: A_DLPF_CFG 3 (44.8 Hz)
-    EXPECT_EQ(t.mag_age_s, fusion::AttitudeEkfParams{}.mag_delay_s) << k;
+    EXPECT_EQ(t.mag_age_s, fusion::AttitudeEkfParams{}.mag.age_s) << k;
   }
   const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
-  EXPECT_EQ(p.ekf.gyro_delay_s, 5.9e-3);
-  EXPECT_EQ(p.ekf.mag_delay_s, fusion::AttitudeEkfParams{}.mag_delay_s);
+  EXPECT_EQ(p.ekf.gyro.delay_s, 5.9e-3);
+  EXPECT_EQ(p.ekf.mag.age_s, fusion::AttitudeEkfParams{}.mag.age_s);
   // Another bandwidth, another row: 92 Hz is DLPF_CFG 2.
   EXPECT_EQ(resolved_timing(real_board(92), 0).gyro_delay_s, 3.9e-3);
   EXPECT_EQ(resolved_timing(real_board(92), 0).accel_delay_s, 2.88e-3);
 }
 
-TEST(TimingConfig, SimulatedChipsHaveNoFilterDelayAndHalfAPeriodFieldAge) {
+TEST(TimingConfig, SimulatedChipsWithDatasheetTimingDelayAsTheirDlpfRow) {
+  Config c = default_config();  // DLPF 41 Hz
+  c.board.kind = BoardKind::simulated;
+  ASSERT_EQ(c.sim.params.chip_timing, hal::sim::ChipTiming::datasheet);
+  const SensorTiming t = resolved_timing(c, 0);
+  EXPECT_EQ(t.gyro_delay_s, 5.9e-3);
+  EXPECT_EQ(t.accel_delay_s, 4.88e-3);
+  EXPECT_EQ(t.mag_age_s, 0.5 / hal::ak8963::kModeContinuous2Hz);
+  const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
+  EXPECT_EQ(p.ekf.gyro.delay_s, 5.9e-3);
+  EXPECT_EQ(p.ekf.accel.delay_s, 4.88e-3);
+  EXPECT_EQ(p.ekf.mag.age_s, 0.5 / hal::ak8963::kModeContinuous2Hz);
+}
+
+TEST(TimingConfig, InstantaneousSimulatedChipsHaveNoFilterDelayAndHalfAPeriodFieldAge) {
   Config c = default_config();
   c.board.kind = BoardKind::simulated;
+  c.sim.params.chip_timing = hal::sim::ChipTiming::instantaneous;
   const SensorTiming t = resolved_timing(c, 0);
   EXPECT_EQ(t.gyro_delay_s, 0.0);
   EXPECT_EQ(t.accel_delay_s, 0.0);
   EXPECT_EQ(t.mag_age_s, 0.5 / hal::ak8963::kModeContinuous2Hz);
   const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
-  EXPECT_EQ(p.ekf.gyro_delay_s, 0.0);
-  EXPECT_EQ(p.ekf.mag_delay_s, 0.5 / hal::ak8963::kModeContinuous2Hz);
+  EXPECT_EQ(p.ekf.gyro.delay_s, 0.0);
+  EXPECT_EQ(p.ekf.accel.delay_s, 0.0);
+  EXPECT_EQ(p.ekf.mag.age_s, 0.5 / hal::ak8963::kModeContinuous2Hz);
 }
 
 TEST(TimingConfig, SensorTimingWinsOverTheBoardsAndAgesDifferingAreAveraged) {
@@ -72,8 +89,8 @@ TEST(TimingConfig, SensorTimingWinsOverTheBoardsAndAgesDifferingAreAveraged) {
   EXPECT_EQ(resolved_timing(c, 1).accel_delay_s, 0.006);  // the board's, not the datasheet's
   EXPECT_EQ(resolved_timing(c, 1).mag_age_s, 0.03);
   const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
-  EXPECT_EQ(p.ekf.gyro_delay_s, (0.004 + 0.002) / 2);
-  EXPECT_EQ(p.ekf.mag_delay_s, (fusion::AttitudeEkfParams{}.mag_delay_s + 0.03) / 2);
+  EXPECT_EQ(p.ekf.gyro.delay_s, (0.004 + 0.002) / 2);
+  EXPECT_EQ(p.ekf.mag.age_s, (fusion::AttitudeEkfParams{}.mag.age_s + 0.03) / 2);
 }
 
 }  // namespace

@@ -91,6 +91,46 @@ TEST(AttitudeEkf, StaticBoardIsRightFromTheFirstSampleAndStays) {
   }
 }
 
+// RMS inclination error over the last half of 30 s of a board rolling at 2 rad/s about its x
+// axis whose accelerometer reading is 10 ms old (one sample), fused with accel.delay_s.
+double rolling_board_tilt_error_deg(double accel_delay_s) {
+  AttitudeEkfParams params;
+  params.use_magnetometer = false;
+  params.gyro.delay_s = 0.0;
+  params.accel.delay_s = accel_delay_s;
+  AttitudeEkf ekf(params);
+  const double dt = 0.01;
+  const Vec3 rate(2.0, 0.0, 0.0);
+  Quat q_true = Quat::Identity();
+  Quat q_before = q_true;  // the attitude one sample earlier, when the accelerometer measured
+  double sum_sq = 0.0;
+  int count = 0;
+  for (int i = 0; i < 3000; ++i) {
+    BoardSample s;
+    s.t_s = i * dt;
+    s.gyro_radps = rate;
+    s.accel_mps2 = q_before.conjugate() * Vec3(0, 0, kG);
+    s.has_gyro = s.has_accel = true;
+    ekf.update(s);
+    if (i >= 1500) {
+      sum_sq += std::pow(error_of(ekf, q_true).inclination_rad, 2);
+      ++count;
+    }
+    q_before = q_true;
+    q_true = (q_true * quat_from_rotation_vector(rate * dt)).normalized();
+  }
+  return deg(std::sqrt(sum_sq / count));
+}
+
+TEST(AttitudeEkf, AnAccelerometerDelayTheFilterIsToldOfCostsNoTilt) {
+  // Told nothing, the filter compares each specific force with the attitude one sample too
+  // late: 2 rad/s x 10 ms = 1.15 deg of direction error, part of which it learns as tilt.
+  const double untold_deg = rolling_board_tilt_error_deg(0.0);
+  const double told_deg = rolling_board_tilt_error_deg(0.01);
+  EXPECT_GT(untold_deg, 0.2);
+  EXPECT_LT(told_deg, 0.25 * untold_deg);
+}
+
 TEST(AttitudeEkf, WrongHeadingIsCorrectedByTheMagnetometer) {
   for (double wrong_deg : {30.0, 90.0, 179.0, -120.0}) {
     SyntheticBoard board;
