@@ -15,11 +15,16 @@ board:
     - name: imu0
       position_m: [0, 0, 0]
       rotation_deg: [0, 0, 0]
-      # The aktos-t is not an MPU-9250: its DLPF setting stands for the noise bandwidth above
-      # and for the gyro's delay, the chip table's 3.9 ms at 92 Hz, the nearest to the 3.5 ms
-      # measured on BROAD by cross-correlation (until board.timing.gyro_delay_s below exists).
+      # The aktos-t is not an MPU-9250: its DLPF setting stands for the noise bandwidth above;
+      # its delays are written below.
       dlpf_hz: 92
-  # TODO(lead): board.timing.gyro_delay_s: 0.0035
+  timing:
+    # Measured: the gyro lags the optical truth's rate by 3.5-4.0 ms (cross-correlation over
+    # trials 02, 07 and 21). The accelerometer is taken to share the gyro's sampling chain.
+    gyro_delay_s: 0.0035
+    accel_delay_s: 0.0035
+    # The field's age against the gyro: 10-12 ms on the same trials.
+    mag_age_s: 0.01
 
 fusion:
   rate_hz: 285.714286

@@ -447,6 +447,12 @@ sim:
   # Seed of every random process of the simulation (motion, noise, turn-on errors); the same seed
   # gives the same run. Default: 1. Allowed: 0 to 9223372036854775807.
   seed: 1
+  # datasheet: the chips time their samples as real ones do (the MPU-9250's gyroscope and
+  # accelerometer through their DLPF at the internal rate, with each row's bandwidth and group
+  # delay; the AK8963 on its own oscillator, errors.mag_clock_error_percent off). instantaneous:
+  # every sample is the truth of the instant it is latched. Default: datasheet. Allowed:
+  # datasheet, instantaneous.
+  chip_timing: datasheet
   # How the simulated board moves.
   motion:
     # rest: still at initial_ypr_deg; rotation: smooth random rotation peaking at max_rate_dps;
@@ -524,6 +530,10 @@ sim:
     # Gyroscope bias temperature coefficient, uniform in +-this per axis, times (T - 25 degC).
     # Unit: deg/s/degC. Default: 0. Allowed: 0 to 1.
     gyro_bias_tempco_dps_per_degC: 0
+    # Frequency error of each AK8963's own oscillator, uniform in +-this per chip (chip_timing
+    # datasheet only): the age of the field the host reads drifts. Unit: %. Default: 3. Allowed: 0
+    # to 20.
+    mag_clock_error_percent: 3
   # Injected faults, each {sensor, kind, start_s, end_s, ...}; e.g. - {sensor: 2, kind: spikes,
   # start_s: 30, end_s: 40}. Allowed: 0 to 64 entries.
   # Each entry (keys shown with their defaults):

@@ -1,11 +1,10 @@
 #include "daemon/board_factory.hpp"
 
-#include "daemon/sim_config.hpp"
-
 #include <cstdio>
 
 #include "daemon/logging.hpp"
 #include "daemon/pipeline_params.hpp"
+#include "daemon/sim_config.hpp"
 #include "hal/bus_timing.hpp"
 #include "hal/linux_i2c_bus.hpp"
 #include "hal/sim/board_physics.hpp"

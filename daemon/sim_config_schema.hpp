@@ -19,6 +19,8 @@ inline constexpr std::array<Named<hal::sim::MotionKind>, 6> kMotionKinds{
      {hal::sim::MotionKind::combined, "combined"},
      {hal::sim::MotionKind::tumble, "tumble"},
      {hal::sim::MotionKind::spin, "spin"}}};
+inline constexpr std::array<Named<hal::sim::ChipTiming>, 2> kChipTimings{
+    {{hal::sim::ChipTiming::datasheet, "datasheet"}, {hal::sim::ChipTiming::instantaneous, "instantaneous"}}};
 inline constexpr std::array<Named<hal::sim::FaultKind>, 10> kFaultKinds{
     {{hal::sim::FaultKind::disconnect, "disconnect"},
      {hal::sim::FaultKind::stuck, "stuck"},
@@ -77,6 +79,11 @@ void describe_sim(V& v, hal::sim::SimulationParams& p) {
   v.integer({"seed", "", "Seed of every random process of the simulation (motion, noise, turn-on errors); the same "
                          "seed gives the same run."},
             p.seed, IntLimits{0, std::numeric_limits<long long>::max()}, IntStyle::decimal);
+  v.choice({"chip_timing", "", "datasheet: the chips time their samples as real ones do (the MPU-9250's gyroscope and "
+                               "accelerometer through their DLPF at the internal rate, with each row's bandwidth and "
+                               "group delay; the AK8963 on its own oscillator, errors.mag_clock_error_percent off). "
+                               "instantaneous: every sample is the truth of the instant it is latched."},
+           p.chip_timing, kChipTimings);
   v.section({"motion", "", "How the simulated board moves."}, [&] {
     auto& m = p.motion;
     v.choice({"kind", "", "rest: still at initial_ypr_deg; rotation: smooth random rotation peaking at "
@@ -147,6 +154,10 @@ void describe_sim(V& v, hal::sim::SimulationParams& p) {
                                                                      "uniform in +-this per axis, times (T - 25 "
                                                                      "degC)."},
                      r.gyro_bias_tempco_dps_per_degC, closed(0.0, 1.0));
+              v.real({"mag_clock_error_percent", "%", "Frequency error of each AK8963's own oscillator, uniform in "
+                                                      "+-this per chip (chip_timing datasheet only): the age of the "
+                                                      "field the host reads drifts."},
+                     r.mag_clock_error_percent, closed(0.0, 20.0));
             });
   v.list({"faults", "", "Injected faults, each {sensor, kind, start_s, end_s, ...}; e.g. - {sensor: 2, kind: "
                         "spikes, start_s: 30, end_s: 40}."},

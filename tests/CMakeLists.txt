@@ -88,3 +88,14 @@ imu_add_test_area(tools imu_offline imu_daemon_core)
 if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/fuzz/CMakeLists.txt")
   add_subdirectory(fuzz)
 endif()
+
+# Change indication (tools/bench/change-indication): the estimator's outputs on fixed inputs
+# against the files committed in tests/change_indication/. Needs the Release benchmarks, so it
+# runs in the main build only (the sanitizer and arm64 builds have no benchmarks).
+if(IMU_BUILD_BENCHMARKS)
+  add_test(NAME ChangeIndication.EstimatorOutputsAreTheCommittedOnes
+           COMMAND ${PROJECT_SOURCE_DIR}/tools/bench/change-indication ${PROJECT_BINARY_DIR})
+  set_tests_properties(ChangeIndication.EstimatorOutputsAreTheCommittedOnes PROPERTIES
+    LABELS golden SKIP_RETURN_CODE 77 TIMEOUT 300
+    ENVIRONMENT "${IMU_TEST_ENVIRONMENT};IMU_SHARED_DIR=${IMU_SHARED_DIR}")
+endif()

@@ -162,7 +162,7 @@ struct SimulationParams {
   std::vector<FaultSpec> faults;
   // How the chips behave in time: instantaneous (ideal) or datasheet (DLPF group delay, AK8963
   // on its own oscillator); see chip_timing.hpp.
-  ChipTiming chip_timing = ChipTiming::instantaneous;
+  ChipTiming chip_timing = ChipTiming::datasheet;
   // Sensor k's AK8963 frequency error, % (entry k, sensors order); sensors beyond the list
   // get a draw within +-errors.mag_clock_error_percent.
   std::vector<double> sensor_mag_clock_error_percent;

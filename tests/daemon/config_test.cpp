@@ -716,7 +716,7 @@ TEST(ConfigFiles, ReadmeHoldsTheGeneratedKeyReference) {
 // A field added to the simulator's parameters must be given a key (describe_sim in config.cpp).
 TEST(ConfigFiles, EverySimulationParameterHasAKey) {
   // Mirrors of the simulator's structs as mapped; a size mismatch means a field without a key.
-  struct Errors { double f[13]; };
+  struct Errors { double f[14]; };
   struct Motion {
     hal::sim::MotionKind kind;
     std::array<double, 3> ypr;
@@ -741,7 +741,8 @@ sim:
   errors: {gyro_noise_density_dps_rthz: 0.011, gyro_turn_on_bias_dps: 1.1, gyro_bias_random_walk_dps_rts: 0.0011,
            gyro_scale_error: 0.011, accel_noise_density_ug_rthz: 111, accel_bias_mps2: 0.11, accel_scale_error: 0.012,
            misalignment_rad: 0.013, mag_noise_uT: 0.14, mag_hard_iron_uT: 15, mag_soft_iron: 0.016,
-           accel_bias_random_walk_mps2_rts: 0.0017, gyro_bias_tempco_dps_per_degC: 0.018}
+           accel_bias_random_walk_mps2_rts: 0.0017, gyro_bias_tempco_dps_per_degC: 0.018,
+           mag_clock_error_percent: 1.9}
   motion: {kind: tumble, initial_ypr_deg: [1, 2, 3], max_rate_dps: 17, max_accel_mps2: 1.8, bandwidth_hz: 0.19,
            ramp_s: 2.5, tumble_period_s: 45, spin_axis_board: [0, 1, 1]}
   environment: {field_world_uT: [1, 2, -3], gravity_mps2: 9.79, temperature_degC: 31, temperature_warmup_degC: 4,
@@ -775,6 +776,7 @@ sim:
   EXPECT_EQ(m.spin_axis_board, fusion::Vec3(0, 1, 1));
   EXPECT_EQ(e.accel_bias_random_walk_mps2_rts, 0.0017);
   EXPECT_EQ(e.gyro_bias_tempco_dps_per_degC, 0.018);
+  EXPECT_EQ(e.mag_clock_error_percent, 1.9);
   const auto& env = c.sim.params.environment;
   EXPECT_EQ(env.field_world_uT, fusion::Vec3(1, 2, -3));
   EXPECT_EQ(env.gravity_mps2, 9.79);

@@ -505,7 +505,7 @@ TEST(ChipTimingParams, BoardPhysicsDrawsEachChipsClockErrorWithinTheBoundOrTakes
   BoardPhysics given(p);
   EXPECT_DOUBLE_EQ(given.chip_timing(0).mag_clock_error, 0.015);
   EXPECT_NE(given.chip_timing(1).mag_clock_error, 0.015);
-  EXPECT_EQ(SimulationParams{}.chip_timing, ChipTiming::instantaneous);
+  EXPECT_EQ(SimulationParams{}.chip_timing, ChipTiming::datasheet);  // the default: a real chip's timing
   // The board's register models take the physics' timing and each chip's clock error.
   ManualClock clock;
   SimulatedBoard board(thesis_board_wiring(), a, clock);

@@ -37,6 +37,7 @@
 #include <vector>
 
 #include "daemon/config.hpp"
+#include "daemon/exit_status.hpp"
 #include "hal/recording/replay_csv.hpp"
 #include "tools/imuctl/offline_run.hpp"
 
@@ -310,7 +311,7 @@ int main(int argc, char** argv) {
     }
   } catch (const imu::daemon::ConfigError& e) {
     std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
-    return imu::daemon::kExitConfig;
+    return imu::kExitConfig;
   }
   const std::vector<std::filesystem::path> dirs = find_trials(o);
   if (dirs.empty()) {
@@ -323,7 +324,7 @@ int main(int argc, char** argv) {
     return o.fits.empty() ? print_table(dataset, o, trials) : run_folds(dataset, o, trials);
   } catch (const imu::daemon::ConfigError& e) {
     std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
-    return imu::daemon::kExitConfig;
+    return imu::kExitConfig;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "accuracy_benchmark: %s\n", e.what());
     return 1;

@@ -46,6 +46,7 @@
 #include <vector>
 
 #include "daemon/config.hpp"
+#include "daemon/exit_status.hpp"
 #include "daemon/pipeline_params.hpp"
 #include "daemon/sim_config.hpp"
 #include "fusion/attitude_error.hpp"
@@ -228,7 +229,7 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
   const double skip_s = skip_env != nullptr ? std::atof(skip_env) : kSkip_s;
   long partial_gyro = 0, partial_accel = 0, scored = 0;
   // Combined and per-sensor calibrated field against the truth some delay before the cycle:
-  // the delay with the least error is the field's real age (the EKF assumes mag_delay_s).
+  // the delay with the least error is the field's real age (the EKF assumes mag.age_s).
   constexpr int kDelays = 11;  // 0, 2, ..., 20 ms
   std::array<Rms, kDelays> field_err_delay{};
   std::vector<std::array<Rms, kDelays>> sensor_field_delay(static_cast<std::size_t>(sensors));
@@ -418,7 +419,7 @@ int main(int argc, char** argv) {
     g_config = imu::daemon::with_overrides(g_config, assignments);
   } catch (const imu::daemon::ConfigError& e) {
     std::fprintf(stderr, "sim_accuracy_benchmark: %s\n", e.what());
-    return imu::daemon::kExitConfig;
+    return imu::kExitConfig;
   }
   if (!quick.empty()) {
     // Experiments: per-seed totals of 1 and 4 sensors for the listed motions, nothing else.
