@@ -63,7 +63,7 @@ std::string bus_budget_problem(const Config& config) {
 }
 
 std::unique_ptr<hal::sim::SimulatedBoard> make_simulated_board(const Config& config, hal::sim::SignalSource& physics,
-                                                              const hal::Clock& clock) {
+                                                               const hal::Clock& clock) {
   const BoardConfig& board = config.board;
   const std::vector<hal::ArraySensorConfig> sensors = array_sensor_configs(config);
   std::vector<hal::sim::SensorWiring> wiring;
@@ -80,9 +80,8 @@ std::unique_ptr<hal::sim::SimulatedBoard> make_simulated_board(const Config& con
   options.has_mux = board.mux.enabled;
   options.mux_address = static_cast<std::uint16_t>(board.mux.address);
   options.seed = config.sim.params.seed;
-  return std::make_unique<hal::sim::SimulatedBoard>(std::move(wiring), physics, clock,
-                                                    static_cast<double>(board.bus_speed_hz), config.sim.params.faults,
-                                                    options);
+  return std::make_unique<hal::sim::SimulatedBoard>(
+      std::move(wiring), physics, clock, static_cast<double>(board.bus_speed_hz), config.sim.params.faults, options);
 }
 
 namespace {
@@ -96,9 +95,9 @@ hal::I2cBus& open_linux_board(const Config& config, Board::Parts& parts) {
                              " (is the i2c-dev module loaded and the service in the i2c group?)");
   if (board.mux.reset_gpio.line >= 0) {
     std::error_code gpio_error;
-    parts.mux_reset = hal::LibgpiodOutput::open(board.mux.reset_gpio.chip,
-                                                static_cast<unsigned>(board.mux.reset_gpio.line), true,
-                                                "imu-fusiond mux reset", gpio_error);
+    parts.mux_reset =
+        hal::LibgpiodOutput::open(board.mux.reset_gpio.chip, static_cast<unsigned>(board.mux.reset_gpio.line), true,
+                                  "imu-fusiond mux reset", gpio_error);
     if (!parts.mux_reset)
       throw ServiceConfigError(config.source_path + ": board.mux.reset_gpio: cannot request line " +
                                std::to_string(board.mux.reset_gpio.line) + " of " + board.mux.reset_gpio.chip + ": " +
@@ -106,9 +105,9 @@ hal::I2cBus& open_linux_board(const Config& config, Board::Parts& parts) {
   }
   if (config.sampler.data_ready_mode && board.data_ready_gpio.line >= 0) {
     std::error_code gpio_error;
-    parts.data_ready = hal::LibgpiodEdgeInput::open(board.data_ready_gpio.chip,
-                                                    static_cast<unsigned>(board.data_ready_gpio.line),
-                                                    "imu-fusiond data ready", gpio_error);
+    parts.data_ready =
+        hal::LibgpiodEdgeInput::open(board.data_ready_gpio.chip, static_cast<unsigned>(board.data_ready_gpio.line),
+                                     "imu-fusiond data ready", gpio_error);
     if (!parts.data_ready)
       throw ServiceConfigError(config.source_path + ": board.data_ready_gpio: " + gpio_error.message());
   }
@@ -147,13 +146,14 @@ std::unique_ptr<Board> build_board(const Config& config, const hal::Clock& clock
   const BoardConfig& board = config.board;
   auto parts = std::make_unique<Board::Parts>();
   hal::I2cBus& raw_bus = board.kind == BoardKind::simulated ? build_simulated_board(config, clock, *parts)
-                                                              : open_linux_board(config, *parts);
+                                                            : open_linux_board(config, *parts);
   parts->bus = std::make_unique<AccountingBus>(raw_bus, static_cast<double>(board.bus_speed_hz));
   if (board.mux.enabled) {
     // The simulated board has its own RESET line into the mux model, so a hung mux is
     // recovered the same way as on hardware.
     hal::GpioOutput* reset_line = parts->sim_board ? &parts->sim_board->mux_reset_line() : parts->mux_reset.get();
-    parts->mux = std::make_unique<hal::Tca9548a>(*parts->bus, static_cast<std::uint16_t>(board.mux.address), reset_line);
+    parts->mux =
+        std::make_unique<hal::Tca9548a>(*parts->bus, static_cast<std::uint16_t>(board.mux.address), reset_line);
   }
   parts->reader = std::make_unique<hal::ImuArrayReader>(*parts->bus, parts->mux.get(), array_sensor_configs(config));
   initialise_sensors(config, sleeper, *parts);

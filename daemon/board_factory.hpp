@@ -35,7 +35,7 @@ class ServiceConfigError : public std::runtime_error {
 // The config's board on the register-level simulated bus, driven by `physics` (the daemon,
 // `imuctl simulate` and the offline runs build it the same way).
 std::unique_ptr<hal::sim::SimulatedBoard> make_simulated_board(const Config& config, hal::sim::SignalSource& physics,
-                                                              const hal::Clock& clock);
+                                                               const hal::Clock& clock);
 // "4 sensors x (...) = N us per cycle at 100 kHz; 100 Hz allows 10000 us" or "" when it fits.
 std::string bus_budget_problem(const Config& config);
 

@@ -128,7 +128,8 @@ nlohmann::json CalibrationManager::start(const CalibrateRequest& request,
   }
   CalibrationSessionOptions options;
   options.kind = *kind;
-  options.duration_s = request_number_in(request.duration_s, "duration_s", default_calibration_duration_s(*kind), 1.0, 600.0);
+  options.duration_s =
+      request_number_in(request.duration_s, "duration_s", default_calibration_duration_s(*kind), 1.0, 600.0);
   options.rate_hz = config_.fusion.rate_hz;
   options.start_s = clock_.now_s();
   {
@@ -214,14 +215,14 @@ void CalibrationManager::hand_to_sampler(const CalibrationSession& session,
 CalibrateApplyReply CalibrationManager::apply(CalibrationSession& session) {
   if (session.state() != CalibrationSession::State::done)
     throw ControlFailure{"failed", "the calibration has not finished (state " +
-                                       session.progress_report(clock_.now_s()).state +
-                                       "); wait for state done"};
+                                       session.progress_report(clock_.now_s()).state + "); wait for state done"};
   if (session.applied()) throw ControlFailure{"failed", "this calibration has already been applied"};
   const std::vector<CalibrationSession::SensorOutcome> outcomes = session.outcomes();
   std::lock_guard<std::mutex> store_lock(store_mutex_);
   CalibrateApplyReply reply;
   const std::map<std::string, StoredCalibration> entries = entries_with(session, outcomes, reply);
-  if (reply.applied.empty()) throw ControlFailure{"failed", "no sensor's fit succeeded; nothing applied (see action result)"};
+  if (reply.applied.empty())
+    throw ControlFailure{"failed", "no sensor's fit succeeded; nothing applied (see action result)"};
   // Persist first: a calibration in force that the next start would not load is worse than
   // one refused now.
   std::error_code ec;

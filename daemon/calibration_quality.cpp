@@ -22,9 +22,8 @@ std::vector<std::string> split_list(const std::string& text) {
 }
 
 nlohmann::json gyro_fit_quality(const fusion::GyroBiasEstimate& e) {
-  nlohmann::json q = {{"still_samples", e.still_samples},
-                      {"total_samples", e.total_samples},
-                      {"still_fraction", e.still_fraction}};
+  nlohmann::json q = {
+      {"still_samples", e.still_samples}, {"total_samples", e.total_samples}, {"still_fraction", e.still_fraction}};
   if (!e.ready) return q;
   q["gyro_bias_radps"] = json_vec(e.bias_radps);
   q["gyro_std_radps"] = json_vec(e.std_radps);

@@ -312,7 +312,8 @@ CalibrationSensorProgress CalibrationSession::sensor_progress_locked(const PerSe
 
 CalibrateProgressReply CalibrationSession::progress_report(double now_s) const {
   std::lock_guard<std::mutex> lock(mutex_);
-  const double t = state_ == State::collecting ? std::max(last_record_s_, std::min(now_s, last_record_s_ + 1.0)) : end_s_;
+  const double t =
+      state_ == State::collecting ? std::max(last_record_s_, std::min(now_s, last_record_s_ + 1.0)) : end_s_;
   const double elapsed = std::max(0.0, t - options_.start_s);
   const double time_fraction = std::clamp(elapsed / options_.duration_s, 0.0, 1.0);
   CalibrateProgressReply reply;

@@ -52,7 +52,7 @@ struct CalibrationSessionOptions {
   std::vector<Sensor> sensors;
   double duration_s = 10.0;  // collection ends after this at the latest
   double rate_hz = 100.0;
-  double start_s = 0.0;      // monotonic time of the start
+  double start_s = 0.0;  // monotonic time of the start
   // Records older than start_s + settle_s are ignored: a calibration applied just before the
   // start reaches the sampler at its next cycle, and the queue may still hold older records.
   double settle_s = 0.1;

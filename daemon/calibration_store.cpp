@@ -54,7 +54,8 @@ fusion::Mat3 read_mat3(const YAML::Node& node, const std::string& key, const std
     if (!row.IsSequence() || row.size() != 3)
       throw std::runtime_error(file + ":" + where(row) + ": '" + key + "' row " + std::to_string(r) +
                                " must have 3 numbers");
-    for (std::size_t c = 0; c < 3; ++c) out(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = read_as<double>(row[c], key, file);
+    for (std::size_t c = 0; c < 3; ++c)
+      out(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = read_as<double>(row[c], key, file);
   }
   return out;
 }
@@ -92,7 +93,8 @@ StoredCalibration parse_entry(const YAML::Node& node, const std::string& file) {
   }
   if (node["mag_residual_uT"]) e.mag_residual_uT = read_as<double>(node["mag_residual_uT"], "mag_residual_uT", file);
   if (node["mag_coverage"]) e.mag_coverage = read_as<double>(node["mag_coverage"], "mag_coverage", file);
-  if (node["accel_residual_mps2"]) e.accel_residual_mps2 = read_as<double>(node["accel_residual_mps2"], "accel_residual_mps2", file);
+  if (node["accel_residual_mps2"])
+    e.accel_residual_mps2 = read_as<double>(node["accel_residual_mps2"], "accel_residual_mps2", file);
   return e;
 }
 
@@ -117,8 +119,7 @@ const char* to_string(CalibrationFileState state) {
   return "unknown";
 }
 
-std::string calibration_key(const std::string& bus, bool mux_enabled, int mux_address, int mux_channel,
-                            int address) {
+std::string calibration_key(const std::string& bus, bool mux_enabled, int mux_address, int mux_channel, int address) {
   char buffer[128];
   if (mux_enabled) {
     std::snprintf(buffer, sizeof buffer, "%s:mux0x%02x:ch%d:0x%02x", bus.c_str(), mux_address, mux_channel, address);
@@ -130,7 +131,7 @@ std::string calibration_key(const std::string& bus, bool mux_enabled, int mux_ad
 
 CalibrationLoadResult load_calibration_store(const std::string& path) {
   CalibrationLoadResult result;
-  struct stat st{};
+  struct stat st {};
   if (::stat(path.c_str(), &st) != 0) {
     result.state = CalibrationFileState::missing;
     result.message = path + ": no calibration file yet (" + std::strerror(errno) + "); using identity";
@@ -159,8 +160,8 @@ CalibrationLoadResult load_calibration_store(const std::string& path) {
   } catch (const YAML::Exception& e) {
     result.state = CalibrationFileState::corrupt;
     result.entries.clear();
-    result.message = path + ":" + std::to_string(e.mark.line + 1) + ": corrupt calibration file (" + e.msg +
-                     "); using identity";
+    result.message =
+        path + ":" + std::to_string(e.mark.line + 1) + ": corrupt calibration file (" + e.msg + "); using identity";
   } catch (const std::exception& e) {
     result.state = CalibrationFileState::corrupt;
     result.entries.clear();
@@ -212,7 +213,8 @@ std::string write_file_atomically(const std::string& path, const std::string& te
 std::string save_calibration_store(const std::string& path, const std::map<std::string, StoredCalibration>& entries) {
   YAML::Emitter out;
   out.SetDoublePrecision(17);
-  out << YAML::Comment("imu-fusiond calibration store: written by the daemon, atomically. m_cal = soft_iron * (m_raw - hard_iron)");
+  out << YAML::Comment(
+      "imu-fusiond calibration store: written by the daemon, atomically. m_cal = soft_iron * (m_raw - hard_iron)");
   out << YAML::BeginMap;
   out << YAML::Key << "format" << YAML::Value << kFormat;
   out << YAML::Key << "version" << YAML::Value << kVersion;

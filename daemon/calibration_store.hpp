@@ -30,12 +30,11 @@ const char* to_string(CalibrationFileState state);
 
 struct CalibrationLoadResult {
   CalibrationFileState state = CalibrationFileState::missing;
-  std::string message;  // why corrupt/unusable, with the file and line where known
+  std::string message;                               // why corrupt/unusable, with the file and line where known
   std::map<std::string, StoredCalibration> entries;  // by key
 };
 
-std::string calibration_key(const std::string& bus, bool mux_enabled, int mux_address, int mux_channel,
-                            int address);
+std::string calibration_key(const std::string& bus, bool mux_enabled, int mux_address, int mux_channel, int address);
 
 // Never throws: a missing, truncated, corrupt or inconsistent file gives state != loaded and
 // a message; individual unusable entries (non-finite, singular) are dropped and reported.

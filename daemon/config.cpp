@@ -44,8 +44,7 @@ ConfigError::ConfigError(std::string file, int line, int column, std::string key
       detail_(std::move(detail)) {}
 
 const std::vector<std::string>& control_command_names() {
-  static const std::vector<std::string> names{"calibrate", "reload", "reset_filter", "sim_motion", "status",
-                                              "version"};
+  static const std::vector<std::string> names{"calibrate", "reload", "reset_filter", "sim_motion", "status", "version"};
   return names;
 }
 
@@ -60,10 +59,8 @@ SensorConfig default_sensor(int index) {
 Config default_config() {
   Config c;
   c.source_path = "<defaults>";
-  const std::array<std::array<double, 3>, 4> positions{{{0.0, 0.0, 0.0},
-                                                        {0.0254, 0.0, 0.0},
-                                                        {0.0, 0.03556, 0.0},
-                                                        {0.0254, 0.03556, 0.0}}};
+  const std::array<std::array<double, 3>, 4> positions{
+      {{0.0, 0.0, 0.0}, {0.0254, 0.0, 0.0}, {0.0, 0.03556, 0.0}, {0.0254, 0.03556, 0.0}}};
   for (std::size_t i = 0; i < positions.size(); ++i) {
     SensorConfig s = default_sensor(static_cast<int>(i));
     s.position_m = positions[i];

@@ -64,8 +64,8 @@ struct GpioLineConfig {
 
 // TCA9548A multiplexer in front of the sensors.
 struct MuxConfig {
-  bool enabled = true;      // false: all sensors on the bus directly (then addresses must differ)
-  int address = 0x70;       // 0x70..0x77 (A0..A2 straps)
+  bool enabled = true;        // false: all sensors on the bus directly (then addresses must differ)
+  int address = 0x70;         // 0x70..0x77 (A0..A2 straps)
   GpioLineConfig reset_gpio;  // active-low RESET of the mux; -1 = not wired
 };
 
@@ -86,37 +86,37 @@ struct TimingConfig {
 };
 
 struct SensorConfig {
-  std::string name;                              // required, unique
-  std::array<double, 3> position_m{0, 0, 0};     // board frame
-  std::array<double, 3> rotation_deg{0, 0, 0};   // [yaw, pitch, roll], R = Rz·Ry·Rx
-  int mux_channel = 2;                           // 0..7; default by index, see default_sensor()
-  int address = 0x68;                            // 0x68 (AD0 low) or 0x69
-  bool magnetometer = true;                      // read the AK8963
-  int gyro_range_dps = 2000;                     // 250 | 500 | 1000 | 2000
-  int accel_range_g = 8;                         // 2 | 4 | 8 | 16
-  int dlpf_hz = 41;                              // 5 | 10 | 20 | 41 | 92 | 184 | 250
+  std::string name;                             // required, unique
+  std::array<double, 3> position_m{0, 0, 0};    // board frame
+  std::array<double, 3> rotation_deg{0, 0, 0};  // [yaw, pitch, roll], R = Rz·Ry·Rx
+  int mux_channel = 2;                          // 0..7; default by index, see default_sensor()
+  int address = 0x68;                           // 0x68 (AD0 low) or 0x69
+  bool magnetometer = true;                     // read the AK8963
+  int gyro_range_dps = 2000;                    // 250 | 500 | 1000 | 2000
+  int accel_range_g = 8;                        // 2 | 4 | 8 | 16
+  int dlpf_hz = 41;                             // 5 | 10 | 20 | 41 | 92 | 184 | 250
   SensorNoiseOverrides noise;
-  TimingConfig timing;                           // this sensor's, replacing board.timing
+  TimingConfig timing;  // this sensor's, replacing board.timing
 };
 
 struct BoardConfig {
   BoardKind kind = BoardKind::linux_i2c;
   std::string i2c_device = "/dev/i2c-1";
-  int bus_speed_hz = 400000;                     // 100000 | 400000
+  int bus_speed_hz = 400000;  // 100000 | 400000
   MuxConfig mux;
-  GpioLineConfig data_ready_gpio;                // MPU-9250 INT of the sensors (wired-OR); -1 = none
-  TimingConfig timing;                           // every sensor's, unless its own says otherwise
-  std::vector<SensorConfig> sensors;             // 1..8, sensor k = k-th entry
+  GpioLineConfig data_ready_gpio;     // MPU-9250 INT of the sensors (wired-OR); -1 = none
+  TimingConfig timing;                // every sensor's, unless its own says otherwise
+  std::vector<SensorConfig> sensors;  // 1..8, sensor k = k-th entry
 };
 
 // ---- fusion -----------------------------------------------------------------------------------
 
 struct MagneticRejectionConfig {
   bool enabled = true;
-  double norm_tolerance_percent = 6.0; // |m| may differ this much from the learned field norm
-  double dip_tolerance_deg = 10.0;     // the dip angle may differ this much from the learned one
-  double min_undisturbed_time_s = 0.5; // the field must look clean this long before it is used again
-  double max_rejection_time_s = 20.0;  // a new field steady this long is accepted as the reference
+  double norm_tolerance_percent = 6.0;  // |m| may differ this much from the learned field norm
+  double dip_tolerance_deg = 10.0;      // the dip angle may differ this much from the learned one
+  double min_undisturbed_time_s = 0.5;  // the field must look clean this long before it is used again
+  double max_rejection_time_s = 20.0;   // a new field steady this long is accepted as the reference
 };
 
 struct AccelRejectionConfig {
@@ -127,23 +127,23 @@ struct AccelRejectionConfig {
 
 struct RestDetectionConfig {
   bool enabled = true;
-  double gyro_threshold_dps = 2.0;     // |w| below this (after bias removal) ...
-  double accel_threshold_mps2 = 0.5;   // ... and a deviating this little from its mean ...
-  double min_duration_s = 1.5;         // ... for this long = at rest (gyro bias observable directly)
+  double gyro_threshold_dps = 2.0;    // |w| below this (after bias removal) ...
+  double accel_threshold_mps2 = 0.5;  // ... and a deviating this little from its mean ...
+  double min_duration_s = 1.5;        // ... for this long = at rest (gyro bias observable directly)
 };
 
 struct FaultDetectionConfig {
   bool enabled = true;
-  double gyro_tolerance_dps = 3.0;     // a sensor this far from the consensus is excluded
-  double accel_tolerance_mps2 = 1.0;   // after lever-arm correction
+  double gyro_tolerance_dps = 3.0;    // a sensor this far from the consensus is excluded
+  double accel_tolerance_mps2 = 1.0;  // after lever-arm correction
   double mag_tolerance_uT = 15.0;
-  int stuck_sample_count = 10;         // this many bit-identical gyro+accel samples = stuck
-  int error_limit = 3;                 // consecutive failed transfers before a sensor is failed
-  int frozen_read_limit = 4;           // identical 14-byte bursts in a row = frozen registers
-  double retry_period_s = 1.0;         // first re-initialisation of a failed sensor
-  double retry_max_s = 30.0;           // the doubling back-off stops here
-  double retry_stable_s = 10.0;        // back this long = not flapping: back-off starts over
-  double recovery_time_s = 1.0;        // consistent this long before an excluded sensor is fused again
+  int stuck_sample_count = 10;   // this many bit-identical gyro+accel samples = stuck
+  int error_limit = 3;           // consecutive failed transfers before a sensor is failed
+  int frozen_read_limit = 4;     // identical 14-byte bursts in a row = frozen registers
+  double retry_period_s = 1.0;   // first re-initialisation of a failed sensor
+  double retry_max_s = 30.0;     // the doubling back-off stops here
+  double retry_stable_s = 10.0;  // back this long = not flapping: back-off starts over
+  double recovery_time_s = 1.0;  // consistent this long before an excluded sensor is fused again
 };
 
 // What the filter may assume about the board's linear motion (fusion::AttitudeEkfParams).
@@ -156,20 +156,20 @@ enum class MotionModel {
 };
 
 struct FusionConfig {
-  double rate_hz = 100.0;                          // 50..1000; fractional rates allowed (replay)
+  double rate_hz = 100.0;  // 50..1000; fractional rates allowed (replay)
   fusion::WorldFrame world_frame = fusion::WorldFrame::enu;
-  bool use_magnetometer = true;                    // false: 6-axis, heading drifts freely
+  bool use_magnetometer = true;  // false: 6-axis, heading drifts freely
   MotionModel motion_model = MotionModel::automatic;
-  double bounded_velocity_sigma_mps = 0.5;         // motion_model bounded/auto: 1 sigma of the velocity
-  double bounded_position_sigma_m = 0.5;           // motion_model bounded/auto: 1 sigma of the position
-  double travel_sigma = 3.0;                       // motion_model auto: beyond this many sigma it is travel
-  double travel_hold_s = 60.0;                     // motion_model auto: the free model this long after travel
-  double travel_replay_s = 30.0;                   // motion_model auto: the free model's restart point before travel
-  double gyro_noise_density_dps_rthz = 0.01;       // MPU-9250 datasheet
-  double accel_noise_density_ug_rthz = 300.0;      // MPU-9250 datasheet
-  double mag_noise_uT = 0.6;                       // AK8963, 1 sigma per sample
-  double gyro_bias_random_walk_dps_rts = 0.0005;   // bias process noise, deg/s/sqrt(s)
-  double gyro_bias_initial_sigma_dps = 3.0;        // 1 sigma of the turn-on bias (+-5 dps uniform)
+  double bounded_velocity_sigma_mps = 0.5;        // motion_model bounded/auto: 1 sigma of the velocity
+  double bounded_position_sigma_m = 0.5;          // motion_model bounded/auto: 1 sigma of the position
+  double travel_sigma = 3.0;                      // motion_model auto: beyond this many sigma it is travel
+  double travel_hold_s = 60.0;                    // motion_model auto: the free model this long after travel
+  double travel_replay_s = 30.0;                  // motion_model auto: the free model's restart point before travel
+  double gyro_noise_density_dps_rthz = 0.01;      // MPU-9250 datasheet
+  double accel_noise_density_ug_rthz = 300.0;     // MPU-9250 datasheet
+  double mag_noise_uT = 0.6;                      // AK8963, 1 sigma per sample
+  double gyro_bias_random_walk_dps_rts = 0.0005;  // bias process noise, deg/s/sqrt(s)
+  double gyro_bias_initial_sigma_dps = 3.0;       // 1 sigma of the turn-on bias (+-5 dps uniform)
   MagneticRejectionConfig magnetic_rejection;
   AccelRejectionConfig accel_rejection;
   RestDetectionConfig rest_detection;
@@ -185,12 +185,12 @@ struct FusionConfig {
 enum class PublisherWake { paced, every_cycle };
 
 struct SamplerConfig {
-  int realtime_priority = 50;   // SCHED_FIFO 1..99; 0 = normal scheduling
-  int publisher_priority = 0;   // SCHED_FIFO of the DDS publishing thread (below the sampler's); 0 = normal
-  bool lock_memory = true;      // mlockall
-  int cpu = -1;                 // pin the sampling thread; -1 = any
-  int publisher_cpu = -1;       // pin the DDS publishing thread; -1 = any
-  bool data_ready_mode = false; // wake on board.data_ready_gpio instead of a timer
+  int realtime_priority = 50;    // SCHED_FIFO 1..99; 0 = normal scheduling
+  int publisher_priority = 0;    // SCHED_FIFO of the DDS publishing thread (below the sampler's); 0 = normal
+  bool lock_memory = true;       // mlockall
+  int cpu = -1;                  // pin the sampling thread; -1 = any
+  int publisher_cpu = -1;        // pin the DDS publishing thread; -1 = any
+  bool data_ready_mode = false;  // wake on board.data_ready_gpio instead of a timer
   PublisherWake publisher_wake = PublisherWake::paced;
 };
 
@@ -199,20 +199,20 @@ struct SamplerConfig {
 // paths usable as they are.
 struct DdsSecurityConfig {
   bool enabled = false;
-  std::string identity_ca;            // PEM, the CA that signed every trusted identity
-  std::string identity_certificate;   // PEM, this participant's identity
-  std::string private_key;            // PEM, its key
-  std::string permissions_ca;         // PEM, the CA that signed governance and permissions
-  std::string governance;             // S/MIME signed governance XML
-  std::string permissions;            // S/MIME signed permissions XML
-  std::string plugin_directory;       // "" = found at run time next to libddsc (libddsc0debian/)
+  std::string identity_ca;           // PEM, the CA that signed every trusted identity
+  std::string identity_certificate;  // PEM, this participant's identity
+  std::string private_key;           // PEM, its key
+  std::string permissions_ca;        // PEM, the CA that signed governance and permissions
+  std::string governance;            // S/MIME signed governance XML
+  std::string permissions;           // S/MIME signed permissions XML
+  std::string plugin_directory;      // "" = found at run time next to libddsc (libddsc0debian/)
 };
 
 // Requests over DDS (<prefix>imu_fusion/command -> command_reply), run like control-socket
 // requests but only for the allow-listed commands.
 struct DdsCommandsConfig {
-  bool enabled = false;                        // false: no command reader exists at all
-  std::vector<std::string> allow{"status"};    // control commands a DDS request may run
+  bool enabled = false;                      // false: no command reader exists at all
+  std::vector<std::string> allow{"status"};  // control commands a DDS request may run
 };
 
 // The control commands the service knows (the handler table of the control socket), which
@@ -232,8 +232,8 @@ struct DdsConfig {
 
 struct ControlConfig {
   std::string socket_path = "/run/imu-fusion/control.sock";
-  std::string socket_group;           // "" = the service's own group
-  int socket_mode = 0660;             // permission bits, written in octal in YAML
+  std::string socket_group;  // "" = the service's own group
+  int socket_mode = 0660;    // permission bits, written in octal in YAML
   int max_request_bytes = 65536;
 };
 
@@ -247,7 +247,7 @@ enum class LogLevel { trace, debug, info, warn, error };
 
 struct LoggingConfig {
   LogLevel level = LogLevel::info;
-  int rate_limit_per_s = 5;           // repeats of one message per second; 0 = unlimited
+  int rate_limit_per_s = 5;  // repeats of one message per second; 0 = unlimited
 };
 
 // The simulated board (used when board.kind is simulated). params.sensors is derived from
@@ -321,7 +321,7 @@ struct ConfigChange {
   std::string key;        // key path, e.g. "fusion.magnetic_rejection.dip_tolerance_deg"
   std::string old_value;  // canonical text; "(absent)" when the key did not exist (a list grew)
   std::string new_value;
-  bool live = false;      // SIGHUP may apply it to the running service
+  bool live = false;  // SIGHUP may apply it to the running service
 };
 
 // Whether a change to this key can be applied on SIGHUP: logging.level, dds.health_period_s,
@@ -346,6 +346,6 @@ std::string calibration_path(const StorageConfig& storage);
 const char* to_string(BoardKind kind);
 const char* to_string(LogLevel level);
 const char* world_frame_name(fusion::WorldFrame frame);  // "enu" | "ned"
-const char* motion_model_name(MotionModel model);         // "free" | "bounded" | "auto"
+const char* motion_model_name(MotionModel model);        // "free" | "bounded" | "auto"
 
 }  // namespace imu::daemon

@@ -86,8 +86,7 @@ std::map<std::string, std::string> flatten_config(const Config& config) {
 bool is_live_reloadable(const std::string& key_path) {
   // Only what Service::reload() applies. The filter's parameters belong to the sampling thread's
   // estimator, built at start: they need a restart.
-  return key_path == "logging.level" || key_path == "dds.health_period_s" ||
-         key_path == "storage.bias_save_period_s";
+  return key_path == "logging.level" || key_path == "dds.health_period_s" || key_path == "storage.bias_save_period_s";
 }
 
 std::vector<ConfigChange> config_changes(const Config& running, const Config& reloaded) {
@@ -119,8 +118,10 @@ std::vector<std::string> reload_differences(const Config& running, const Config&
   std::vector<std::string> live;
   for (const auto& ch : config_changes(running, reloaded)) {
     std::string line = ch.key + ": " + ch.old_value + " -> " + ch.new_value;
-    if (ch.live) live.push_back(std::move(line));
-    else if (needs_restart) needs_restart->push_back(std::move(line));
+    if (ch.live)
+      live.push_back(std::move(line));
+    else if (needs_restart)
+      needs_restart->push_back(std::move(line));
   }
   return live;
 }

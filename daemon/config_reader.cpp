@@ -36,8 +36,8 @@ std::size_t edit_distance(std::string_view a, std::string_view b) {
     row[0] = i;
     for (std::size_t j = 1; j <= b.size(); ++j) {
       const std::size_t up = row[j];
-      const bool same = std::tolower(static_cast<unsigned char>(a[i - 1])) ==
-                        std::tolower(static_cast<unsigned char>(b[j - 1]));
+      const bool same =
+          std::tolower(static_cast<unsigned char>(a[i - 1])) == std::tolower(static_cast<unsigned char>(b[j - 1]));
       row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (same ? 0 : 1)});
       diag = up;
     }
@@ -177,8 +177,9 @@ class Reader {
     const std::string expected = std::string("a list of 3 numbers ") + labels + unit_note(k.unit);
     if (!e->value.IsSequence()) fail(path, e->key_loc, "expected " + expected + ", got " + kind_of(e->value));
     if (e->value.size() != 3)
-      fail(path, e->key_loc, "expected " + expected + ", got " + std::to_string(e->value.size()) +
-                                 (e->value.size() == 1 ? " element" : " elements"));
+      fail(path, e->key_loc,
+           "expected " + expected + ", got " + std::to_string(e->value.size()) +
+               (e->value.size() == 1 ? " element" : " elements"));
     std::array<double, 3> v{};
     for (std::size_t i = 0; i < 3; ++i) {
       const YAML::Node item = e->value[i];
@@ -202,8 +203,10 @@ class Reader {
   void optional_real(const Key& k, std::optional<double>& x, const RealLimits&) {
     Entry* e = take(k);
     if (!e) return;
-    if (e->value.IsNull()) x.reset();  // null = not overridden
-    else x = real_value(*e, k);
+    if (e->value.IsNull())
+      x.reset();  // null = not overridden
+    else
+      x = real_value(*e, k);
   }
 
   void names(const Key& k, std::vector<std::string>& xs, const std::vector<std::string>& allowed) {
@@ -213,8 +216,8 @@ class Reader {
     std::vector<std::string> out;
     if (!e->value.IsNull()) {  // `key:` with nothing: the empty list
       if (!e->value.IsSequence())
-        fail(path, value_loc(*e), "expected a list of names (" + allowed_names_of(allowed) + "), got " +
-                                      kind_of(e->value));
+        fail(path, value_loc(*e),
+             "expected a list of names (" + allowed_names_of(allowed) + "), got " + kind_of(e->value));
       for (std::size_t i = 0; i < e->value.size(); ++i) {
         const YAML::Node item = e->value[i];
         const std::string item_path = path + "[" + std::to_string(i) + "]";
@@ -321,8 +324,7 @@ class Reader {
       const std::string key = it->first.Scalar();
       for (const Entry& prev : entries)
         if (prev.key == key)
-          fail(join_path(path, key), kl,
-               "duplicate key; first given at line " + std::to_string(prev.key_loc.line));
+          fail(join_path(path, key), kl, "duplicate key; first given at line " + std::to_string(prev.key_loc.line));
       entries.push_back({key, kl, it->second, false});
     }
     return entries;
@@ -345,8 +347,7 @@ class Reader {
   }
 
   // The scalar of an entry, or an error naming what was expected instead.
-  std::string scalar_text(const Entry& e, const std::string& path, const std::string& expected,
-                          bool quoted_ok) const {
+  std::string scalar_text(const Entry& e, const std::string& path, const std::string& expected, bool quoted_ok) const {
     if (!e.value.IsScalar()) fail(path, value_loc(e), "expected " + expected + ", got " + kind_of(e.value));
     if (!quoted_ok && e.value.Tag() == "!")
       fail(path, value_loc(e), "expected " + expected + ", got the quoted text \"" + e.value.Scalar() + "\"");
@@ -373,8 +374,10 @@ class Reader {
           const std::string parent = dot == std::string::npos ? "" : p.substr(0, dot);
           if (last == e.key && parent != here) elsewhere.push_back("'" + p + "'");
         }
-        if (elsewhere.size() == 1) detail += "; did you mean " + elsewhere[0] + "?";
-        else if (elsewhere.size() == 2) detail += "; did you mean " + elsewhere[0] + " or " + elsewhere[1] + "?";
+        if (elsewhere.size() == 1)
+          detail += "; did you mean " + elsewhere[0] + "?";
+        else if (elsewhere.size() == 2)
+          detail += "; did you mean " + elsewhere[0] + " or " + elsewhere[1] + "?";
       }
       std::string known;
       for (std::size_t i = 0; i < f.known.size(); ++i) known += (i ? ", " : "") + f.known[i];
@@ -532,7 +535,8 @@ Config with_overrides(const Config& base, const std::vector<std::string>& assign
         const auto close = path.find(']', i);
         const auto n = close == std::string::npos ? std::nullopt
                                                   : parse_integer(path.substr(i + 1, close - i - 1), IntStyle::decimal);
-        if (!n || *n < 0 || steps.empty()) throw ConfigError(source, 0, 0, path, "a list index must follow a key, as key[N]");
+        if (!n || *n < 0 || steps.empty())
+          throw ConfigError(source, 0, 0, path, "a list index must follow a key, as key[N]");
         steps.push_back({"", static_cast<std::size_t>(*n)});
         i = close + 1;
         if (i < path.size() && path[i] == '.') ++i;
@@ -570,8 +574,10 @@ Config with_overrides(const Config& base, const std::vector<std::string>& assign
           throw ConfigError(source, 0, 0, walked,
                             "is past the end of a list of " + std::to_string(cur.size()) + " entries (use [" +
                                 std::to_string(cur.size()) + "] to append one)");
-        if (st.index == cur.size()) cur.push_back(last ? value : YAML::Node(YAML::NodeType::Map));
-        else if (last) cur[st.index] = value;
+        if (st.index == cur.size())
+          cur.push_back(last ? value : YAML::Node(YAML::NodeType::Map));
+        else if (last)
+          cur[st.index] = value;
         if (!last) {
           YAML::Node next = cur[st.index];
           cur.reset(next);

@@ -55,8 +55,7 @@ class Checker {
   }
   void triple(const Key& k, const std::array<double, 3>& x, const RealLimits& lim, const char*) {
     for (std::size_t i = 0; i < 3; ++i)
-      if (auto err = check_real(x[i], lim, k.unit))
-        at_.fail(child(k.name) + "[" + std::to_string(i) + "]", *err);
+      if (auto err = check_real(x[i], lim, k.unit)) at_.fail(child(k.name) + "[" + std::to_string(i) + "]", *err);
   }
   void triple(const Key& k, const fusion::Vec3& x, const RealLimits& lim, const char* labels) {
     triple(k, std::array<double, 3>{x.x(), x.y(), x.z()}, lim, labels);
@@ -100,8 +99,8 @@ void check_sensors(const Config& c, const Locator& at) {
   for (std::size_t j = 0; j < sensors.size(); ++j) {
     for (std::size_t i = 0; i < j; ++i) {
       if (sensors[i].name == sensors[j].name)
-        at.fail(sensor_path(j) + ".name", "'" + sensors[j].name + "' is already the name of " + sensor_path(i) +
-                                              "; sensor names must be unique");
+        at.fail(sensor_path(j) + ".name",
+                "'" + sensors[j].name + "' is already the name of " + sensor_path(i) + "; sensor names must be unique");
       if (c.board.mux.enabled && sensors[i].mux_channel == sensors[j].mux_channel)
         at.fail(sensor_path(j) + ".mux_channel",
                 "channel " + std::to_string(sensors[j].mux_channel) + " is already used by " + sensor_path(i) + " (" +
@@ -109,8 +108,9 @@ void check_sensors(const Config& c, const Locator& at) {
       if (!c.board.mux.enabled && sensors[i].address == sensors[j].address)
         at.fail(sensor_path(j) + ".address",
                 format_int(sensors[j].address, IntStyle::hex) + " is already used by " + sensor_path(i) + " (" +
-                    sensors[i].name + "); without the multiplexer (board.mux.enabled: false) sensors are told "
-                                      "apart by address alone, allowed: 0x68, 0x69");
+                    sensors[i].name +
+                    "); without the multiplexer (board.mux.enabled: false) sensors are told "
+                    "apart by address alone, allowed: 0x68, 0x69");
     }
   }
 }
@@ -121,23 +121,25 @@ void check_fusion_and_sampler(const Config& c, const Locator& at) {
   const auto sensor_path = [](std::size_t i) { return "board.sensors[" + std::to_string(i) + "]"; };
   const FaultDetectionConfig& fd = c.fusion.fault_detection;
   if (fd.retry_max_s < fd.retry_period_s)
-    at.fail("fusion.fault_detection.retry_max_s", format_real(fd.retry_max_s) +
-                                                      " is below fusion.fault_detection.retry_period_s (" +
-                                                      format_real(fd.retry_period_s) + "); allowed: " +
-                                                      format_real(fd.retry_period_s) + " to 86400");
+    at.fail("fusion.fault_detection.retry_max_s",
+            format_real(fd.retry_max_s) + " is below fusion.fault_detection.retry_period_s (" +
+                format_real(fd.retry_period_s) + "); allowed: " + format_real(fd.retry_period_s) + " to 86400");
   if (c.sampler.publisher_priority > 0 && c.sampler.realtime_priority > 0 &&
       c.sampler.publisher_priority >= c.sampler.realtime_priority)
     at.fail("sampler.publisher_priority", std::to_string(c.sampler.publisher_priority) +
                                               " is not below sampler.realtime_priority (" +
                                               std::to_string(c.sampler.realtime_priority) +
                                               "): the publisher would delay the sampling; allowed: 0 (normal "
-                                              "scheduling) or 1 to " + std::to_string(c.sampler.realtime_priority - 1));
+                                              "scheduling) or 1 to " +
+                                              std::to_string(c.sampler.realtime_priority - 1));
   if (c.sampler.data_ready_mode && c.board.data_ready_gpio.line < 0)
-    at.fail("sampler.data_ready_mode", "true needs the interrupt line: set board.data_ready_gpio.line (now -1 = "
-                                       "not connected)");
+    at.fail("sampler.data_ready_mode",
+            "true needs the interrupt line: set board.data_ready_gpio.line (now -1 = "
+            "not connected)");
   if (c.sampler.data_ready_mode && c.board.kind != BoardKind::linux_i2c)
-    at.fail("sampler.data_ready_mode", "true needs board.kind linux_i2c: the simulated board has no interrupt line "
-                                       "(its loop runs on the timer)");
+    at.fail("sampler.data_ready_mode",
+            "true needs board.kind linux_i2c: the simulated board has no interrupt line "
+            "(its loop runs on the timer)");
   if (c.sampler.data_ready_mode) {
     // One edge a cycle: the chips' output rate must be the loop's, 1 kHz / (1 + SMPLRT_DIV).
     const double divisor = hal::mpu9250::kDlpfInternalRateHz / c.fusion.rate_hz;
@@ -150,8 +152,9 @@ void check_fusion_and_sampler(const Config& c, const Locator& at) {
     }
     for (std::size_t i = 0; i < sensors.size(); ++i) {
       if (sensors[i].dlpf_hz == 250)
-        at.fail(sensor_path(i) + ".dlpf_hz", "250 bypasses the chip's rate divider (8 kHz output): with "
-                                              "sampler.data_ready_mode allowed: 5, 10, 20, 41, 92, 184");
+        at.fail(sensor_path(i) + ".dlpf_hz",
+                "250 bypasses the chip's rate divider (8 kHz output): with "
+                "sampler.data_ready_mode allowed: 5, 10, 20, 41, 92, 184");
     }
   }
 }
@@ -160,14 +163,15 @@ void check_security(const Config& c, const Locator& at) {
   const DdsSecurityConfig& s = c.dds.security;
   if (!s.enabled) return;
   const std::pair<const char*, const std::string*> files[] = {
-      {"identity_ca", &s.identity_ca},   {"identity_certificate", &s.identity_certificate},
-      {"private_key", &s.private_key},   {"permissions_ca", &s.permissions_ca},
-      {"governance", &s.governance},     {"permissions", &s.permissions}};
+      {"identity_ca", &s.identity_ca}, {"identity_certificate", &s.identity_certificate},
+      {"private_key", &s.private_key}, {"permissions_ca", &s.permissions_ca},
+      {"governance", &s.governance},   {"permissions", &s.permissions}};
   for (const auto& [key, value] : files) {
     const std::string path = std::string("dds.security.") + key;
     if (value->empty())
-      at.fail(path, "dds.security.enabled is true but no file is given; allowed: the path of a readable file "
-                    "(relative = next to the config file)");
+      at.fail(path,
+              "dds.security.enabled is true but no file is given; allowed: the path of a readable file "
+              "(relative = next to the config file)");
     std::error_code ec;
     const auto status = std::filesystem::status(*value, ec);
     if (ec || !std::filesystem::exists(status))

@@ -94,7 +94,7 @@ bool iequals(std::string_view a, std::string_view b) {
 // Text as a YAML scalar: plain when that reads back as the same text, else double-quoted.
 std::string format_text(const std::string& s) {
   static constexpr std::array<std::string_view, 11> kSpecial{"true", "false", "yes", "no", "on", "off",
-                                                             "null", "y", "n", "~", ""};
+                                                             "null", "y",     "n",   "~",  ""};
   bool plain = !s.empty() && (std::isalpha(static_cast<unsigned char>(s[0])) || s[0] == '_' || s[0] == '/');
   for (char c : s)
     if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '/' || c == '.' || c == '-')) plain = false;
@@ -117,9 +117,7 @@ std::string format_text(const std::string& s) {
   return out + "\"";
 }
 
-std::string with_unit(const std::string& text, const char* unit) {
-  return (unit && *unit) ? text + " " + unit : text;
-}
+std::string with_unit(const std::string& text, const char* unit) { return (unit && *unit) ? text + " " + unit : text; }
 
 std::string allowed_real(const RealLimits& lim) {
   const bool no_min = lim.min <= -std::numeric_limits<double>::max();
@@ -168,8 +166,7 @@ std::optional<std::string> check_real(double x, const RealLimits& lim, const cha
     return format_real(x) + " is not allowed; allowed: " + with_unit(allowed_real(lim), unit);
   if (std::isinf(x)) return std::nullopt;
   const bool low = lim.min_open ? !(x > lim.min) : x < lim.min;
-  if (low || x > lim.max)
-    return format_real(x) + " is out of range; allowed: " + with_unit(allowed_real(lim), unit);
+  if (low || x > lim.max) return format_real(x) + " is out of range; allowed: " + with_unit(allowed_real(lim), unit);
   return std::nullopt;
 }
 

@@ -60,8 +60,8 @@ struct Named {
   const char* name;
 };
 
-inline constexpr std::array<Named<BoardKind>, 2> kBoardKinds{{{BoardKind::simulated, "simulated"},
-                                                              {BoardKind::linux_i2c, "linux_i2c"}}};
+inline constexpr std::array<Named<BoardKind>, 2> kBoardKinds{
+    {{BoardKind::simulated, "simulated"}, {BoardKind::linux_i2c, "linux_i2c"}}};
 inline constexpr std::array<Named<fusion::WorldFrame>, 2> kWorldFrames{
     {{fusion::WorldFrame::enu, "enu"}, {fusion::WorldFrame::ned, "ned"}}};
 inline constexpr std::array<Named<LogLevel>, 5> kLogLevels{{{LogLevel::trace, "trace"},

@@ -25,9 +25,13 @@ struct Facts {
   std::string allowed;
 };
 
-Facts facts_real(const RealLimits& lim) { return {lim.allow_infinity ? "number or .inf" : "number", allowed_real(lim)}; }
+Facts facts_real(const RealLimits& lim) {
+  return {lim.allow_infinity ? "number or .inf" : "number", allowed_real(lim)};
+}
 Facts facts_int(const IntLimits& lim, IntStyle style) {
-  return {style == IntStyle::octal ? "octal integer" : style == IntStyle::hex ? "integer (hex)" : "integer",
+  return {style == IntStyle::octal ? "octal integer"
+          : style == IntStyle::hex ? "integer (hex)"
+                                   : "integer",
           allowed_int(lim, style)};
 }
 Facts facts_choice(std::span<const int> values, IntStyle style) {
@@ -69,7 +73,9 @@ class Emitter {
     scalar(k, format_int(x, style), facts_choice(values, style));
   }
   void boolean(const Key& k, const bool& x) { scalar(k, x ? "true" : "false", {"boolean", "true, false"}); }
-  void text(const Key& k, const std::string& x, TextRule rule) { scalar(k, format_text(x), {"text", allowed_text(rule)}); }
+  void text(const Key& k, const std::string& x, TextRule rule) {
+    scalar(k, format_text(x), {"text", allowed_text(rule)});
+  }
   template <class E, std::size_t N>
   void choice(const Key& k, const E& x, const std::array<Named<E>, N>& names) {
     scalar(k, name_of(x, names), {"enum", allowed_names(names)});
@@ -156,8 +162,10 @@ class Emitter {
     std::string text = k.doc;
     if (facts) {
       if (k.unit && *k.unit) text += " Unit: " + std::string(k.unit) + ".";
-      if (k.required) text += " Required.";
-      else if (defaults_ && !value.empty()) text += " Default: " + value + ".";
+      if (k.required)
+        text += " Required.";
+      else if (defaults_ && !value.empty())
+        text += " Default: " + value + ".";
       text += " Allowed: " + facts->allowed + ".";
     }
     const int used = column() + 2 + (comment_base_ < 0 ? 0 : 2);
@@ -177,8 +185,10 @@ class Emitter {
 std::string md_escape(const std::string& s) {
   std::string out;
   for (char c : s) {
-    if (c == '|') out += "\\|";
-    else out += c;
+    if (c == '|')
+      out += "\\|";
+    else
+      out += c;
   }
   return out;
 }

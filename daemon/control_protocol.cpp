@@ -21,9 +21,8 @@ bool parse_control_request(const std::string& line, nlohmann::json& request, Con
       return false;
     }
     if (v->get<long long>() != kControlProtocolVersion) {
-      error = {"unsupported_version",
-               "protocol version " + v->dump() + " not supported; this daemon speaks v" +
-                   std::to_string(kControlProtocolVersion)};
+      error = {"unsupported_version", "protocol version " + v->dump() + " not supported; this daemon speaks v" +
+                                          std::to_string(kControlProtocolVersion)};
       return false;
     }
   }

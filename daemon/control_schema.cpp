@@ -40,8 +40,8 @@ std::string request_string(const nlohmann::json& j, const char* key, const std::
 double request_number_in(const std::optional<double>& value, const char* key, double fallback, double lo, double hi) {
   if (!value) return fallback;
   if (*value < lo || *value > hi)
-    throw ControlFailure{"bad_request", std::string("'") + key + "' must be a number in [" + std::to_string(lo) +
-                                            ", " + std::to_string(hi) + "]"};
+    throw ControlFailure{"bad_request", std::string("'") + key + "' must be a number in [" + std::to_string(lo) + ", " +
+                                            std::to_string(hi) + "]"};
   return *value;
 }
 
@@ -53,16 +53,13 @@ void to_json(nlohmann::json& j, const ResetFilterReply& r) { IMU_PUT(reset) }
 void from_json(const nlohmann::json& j, ResetFilterReply& r) { IMU_GET(reset) }
 
 void to_json(nlohmann::json& j, const ReloadReply& r) {
-  IMU_PUT(reloaded) IMU_PUT(file)
-  if (r.reloaded) {
-    IMU_PUT(applied) IMU_PUT(needs_restart)
-  } else if (!r.error.empty()) {
+  IMU_PUT(reloaded) IMU_PUT(file) if (r.reloaded) { IMU_PUT(applied) IMU_PUT(needs_restart) }
+  else if (!r.error.empty()) {
     IMU_PUT(error)
   }
 }
 void from_json(const nlohmann::json& j, ReloadReply& r) {
-  IMU_GET(reloaded) IMU_GET(file)
-  r.applied = j.value("applied", std::vector<std::string>{});
+  IMU_GET(reloaded) IMU_GET(file) r.applied = j.value("applied", std::vector<std::string>{});
   r.needs_restart = j.value("needs_restart", std::vector<std::string>{});
   r.error = j.value("error", std::string());
 }
@@ -111,27 +108,28 @@ void from_json(const nlohmann::json& j, CalibrateApplyReply& r) {
   IMU_GET(applied) IMU_GET(skipped) IMU_GET(file) IMU_GET(session)
 }
 
-#define IMU_PROGRESS_OPTIONAL(X)                                                                              \
-  X(still_samples) X(still_fraction) X(ready) X(faces_done) X(faces_missing) X(holding_still) X(poses) X(coverage) \
-  X(regions_hit) X(regions) X(missing)
+#define IMU_PROGRESS_OPTIONAL(X)                                                                                 \
+  X(still_samples)                                                                                               \
+  X(still_fraction) X(ready) X(faces_done) X(faces_missing) X(holding_still) X(poses) X(coverage) X(regions_hit) \
+      X(regions) X(missing)
 #define IMU_PUT_IF(field) put_if(j, #field, r.field);
 #define IMU_GET_IF(field) get_if(j, #field, r.field);
 
 void to_json(nlohmann::json& j, const CalibrationSensorProgress& r) {
-  IMU_PUT(index) IMU_PUT(name) IMU_PUT(samples) IMU_PUT(percent)
-  IMU_PROGRESS_OPTIONAL(IMU_PUT_IF)
+  IMU_PUT(index) IMU_PUT(name) IMU_PUT(samples) IMU_PUT(percent) IMU_PROGRESS_OPTIONAL(IMU_PUT_IF)
 }
 void from_json(const nlohmann::json& j, CalibrationSensorProgress& r) {
-  IMU_GET(index) IMU_GET(name) IMU_GET(samples) IMU_GET(percent)
-  IMU_PROGRESS_OPTIONAL(IMU_GET_IF)
+  IMU_GET(index) IMU_GET(name) IMU_GET(samples) IMU_GET(percent) IMU_PROGRESS_OPTIONAL(IMU_GET_IF)
 }
 void to_json(nlohmann::json& j, const CalibrateProgressReply& r) {
-  IMU_PUT(state) IMU_PUT(kind) IMU_PUT(elapsed_s) IMU_PUT(duration_s) IMU_PUT(time_left_s) IMU_PUT(percent)
-  IMU_PUT(sensors) IMU_PUT(session)
+  IMU_PUT(state)
+  IMU_PUT(kind) IMU_PUT(elapsed_s) IMU_PUT(duration_s) IMU_PUT(time_left_s) IMU_PUT(percent) IMU_PUT(sensors)
+      IMU_PUT(session)
 }
 void from_json(const nlohmann::json& j, CalibrateProgressReply& r) {
-  IMU_GET(state) IMU_GET(kind) IMU_GET(elapsed_s) IMU_GET(duration_s) IMU_GET(time_left_s) IMU_GET(percent)
-  IMU_GET(sensors) IMU_GET(session)
+  IMU_GET(state)
+  IMU_GET(kind) IMU_GET(elapsed_s) IMU_GET(duration_s) IMU_GET(time_left_s) IMU_GET(percent) IMU_GET(sensors)
+      IMU_GET(session)
 }
 void to_json(nlohmann::json& j, const CalibrationSensorResult& r) {
   IMU_PUT(index) IMU_PUT(name) IMU_PUT(ok) IMU_PUT(quality) IMU_PUT_IF(error)
@@ -175,27 +173,30 @@ void from_json(const nlohmann::json& j, SimMotionReply& r) {
   get_if(j, "hold_s", r.hold_s);
 }
 
-#define IMU_SENSOR_FIELDS(X)                                                                                  \
-  X(name) X(state) X(mux_channel) X(address) X(samples) X(read_errors) X(rejections) X(mag_overflows)         \
-  X(last_errno) X(temperature_degC) X(gyro_bias_dps) X(calibration)
-#define IMU_FILTER_FIELDS(X)                                                                                  \
-  X(initialised) X(q_world_from_board) X(yaw_deg) X(pitch_deg) X(roll_deg) X(gyro_bias_dps) X(flags)          \
-  X(flags_text) X(reset_counter) X(sensors_used_mask) X(world_frame) X(motion_model) X(motion_followed)       \
-  X(motion_switches) X(motion_resets) X(accel_recoveries)
-#define IMU_LOOP_FIELDS(X)                                                                                    \
-  X(target_rate_hz) X(rate_hz) X(cycles) X(overruns) X(queue_drops) X(publisher_wakeups) X(jitter_p50_us)     \
-  X(jitter_p99_us) X(jitter_max_us) X(bus_time_us) X(realtime) X(memory_locked)
-#define IMU_FAULTS_FIELDS(X)                                                                                  \
-  X(sensor_failures) X(sensor_retries) X(sensor_recoveries) X(sensor_resumes) X(mux_hangs) X(mux_resets)      \
-  X(mux_reset_failures)
+#define IMU_SENSOR_FIELDS(X)                                                                                \
+  X(name)                                                                                                   \
+  X(state) X(mux_channel) X(address) X(samples) X(read_errors) X(rejections) X(mag_overflows) X(last_errno) \
+      X(temperature_degC) X(gyro_bias_dps) X(calibration)
+#define IMU_FILTER_FIELDS(X)                                                                                         \
+  X(initialised)                                                                                                     \
+  X(q_world_from_board) X(yaw_deg) X(pitch_deg) X(roll_deg) X(gyro_bias_dps) X(flags) X(flags_text) X(reset_counter) \
+      X(sensors_used_mask) X(world_frame) X(motion_model) X(motion_followed) X(motion_switches) X(motion_resets)     \
+          X(accel_recoveries)
+#define IMU_LOOP_FIELDS(X)                                                                               \
+  X(target_rate_hz)                                                                                      \
+  X(rate_hz) X(cycles) X(overruns) X(queue_drops) X(publisher_wakeups) X(jitter_p50_us) X(jitter_p99_us) \
+      X(jitter_max_us) X(bus_time_us) X(realtime) X(memory_locked)
+#define IMU_FAULTS_FIELDS(X) \
+  X(sensor_failures)         \
+  X(sensor_retries) X(sensor_recoveries) X(sensor_resumes) X(mux_hangs) X(mux_resets) X(mux_reset_failures)
 #define IMU_SUBSCRIBERS_FIELDS(X) X(imu) X(attitude) X(mag) X(raw) X(health) X(calibration)
 #define IMU_DDS_FIELDS(X) X(domain_id) X(topic_prefix) X(subscribers)
 #define IMU_CALIBRATION_FIELDS(X) X(state) X(ok) X(message) X(file)
-#define IMU_STATUS_FIELDS(X)                                                                                  \
+#define IMU_STATUS_FIELDS(X) \
   X(version) X(state) X(uptime_s) X(board) X(sensors) X(filter) X(loop) X(faults) X(dds) X(calibration)
 
-#define IMU_SCHEMA(Type, FIELDS)                                                     \
-  void to_json(nlohmann::json& j, const Type& r) { FIELDS(IMU_PUT) }                 \
+#define IMU_SCHEMA(Type, FIELDS)                                     \
+  void to_json(nlohmann::json& j, const Type& r) { FIELDS(IMU_PUT) } \
   void from_json(const nlohmann::json& j, Type& r) { FIELDS(IMU_GET) }
 
 IMU_SCHEMA(StatusReport::Sensor, IMU_SENSOR_FIELDS)

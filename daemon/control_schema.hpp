@@ -85,17 +85,17 @@ struct CalibrationSensorProgress {
   std::string name;
   std::uint64_t samples = 0;
   double percent = 0.0;
-  std::optional<std::int64_t> still_samples;               // gyro
-  std::optional<double> still_fraction;                    // gyro
-  std::optional<bool> ready;                               // gyro, mag
-  std::optional<std::vector<std::string>> faces_done;      // accel
-  std::optional<std::vector<std::string>> faces_missing;   // accel
-  std::optional<bool> holding_still;                       // accel
-  std::optional<std::uint64_t> poses;                      // accel
-  std::optional<double> coverage;                          // mag: fraction of the sphere
-  std::optional<int> regions_hit;                          // mag
-  std::optional<int> regions;                              // mag
-  std::optional<std::vector<std::string>> missing;         // mag: regions not yet seen
+  std::optional<std::int64_t> still_samples;              // gyro
+  std::optional<double> still_fraction;                   // gyro
+  std::optional<bool> ready;                              // gyro, mag
+  std::optional<std::vector<std::string>> faces_done;     // accel
+  std::optional<std::vector<std::string>> faces_missing;  // accel
+  std::optional<bool> holding_still;                      // accel
+  std::optional<std::uint64_t> poses;                     // accel
+  std::optional<double> coverage;                         // mag: fraction of the sphere
+  std::optional<int> regions_hit;                         // mag
+  std::optional<int> regions;                             // mag
+  std::optional<std::vector<std::string>> missing;        // mag: regions not yet seen
   bool operator==(const CalibrationSensorProgress&) const = default;
 };
 struct CalibrateProgressReply {
@@ -113,8 +113,8 @@ struct CalibrationSensorResult {
   int index = 0;
   std::string name;
   bool ok = false;
-  nlohmann::json quality;             // the fit's figures (daemon/calibration_quality.hpp)
-  std::optional<std::string> error;   // when not ok
+  nlohmann::json quality;            // the fit's figures (daemon/calibration_quality.hpp)
+  std::optional<std::string> error;  // when not ok
   bool operator==(const CalibrationSensorResult&) const = default;
 };
 struct CalibrateResultReply {

@@ -68,7 +68,7 @@ void ControlServer::start() {
   listen_fd_ = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
   if (listen_fd_ < 0) throw errno_failure("control socket");
   // A socket file left by a previous run that died: remove it only if nobody answers on it.
-  struct stat st{};
+  struct stat st {};
   if (::lstat(options_.socket_path.c_str(), &st) == 0) {
     if (!S_ISSOCK(st.st_mode))
       throw std::runtime_error("control socket path exists and is not a socket: " + options_.socket_path);
@@ -173,9 +173,9 @@ void ControlServer::run() {
         std::string reply;
         if (!client.rate.admit(std::chrono::steady_clock::now(), options_.max_requests_per_second)) {
           rejected_.fetch_add(1);
-          reply = make_control_error(nullptr, {"rate_limited", "more than " +
-                                                                   std::to_string(options_.max_requests_per_second) +
-                                                                   " requests per second"})
+          reply = make_control_error(nullptr,
+                                     {"rate_limited", "more than " + std::to_string(options_.max_requests_per_second) +
+                                                          " requests per second"})
                       .dump() +
                   "\n";
         } else if (line.size() > options_.max_request_bytes) {
@@ -192,8 +192,8 @@ void ControlServer::run() {
       if (client.buffer.size() > options_.max_request_bytes) {
         rejected_.fetch_add(1);
         write_all(client.fd, make_control_error(nullptr, {"too_large", "request exceeds " +
-                                                                          std::to_string(options_.max_request_bytes) +
-                                                                          " bytes without a newline"})
+                                                                           std::to_string(options_.max_request_bytes) +
+                                                                           " bytes without a newline"})
                                      .dump() +
                                  "\n");
         client.close_after_write = true;
@@ -231,7 +231,8 @@ nlohmann::json control_request(const std::string& socket_path, const nlohmann::j
   std::string buffer;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
   while (buffer.find('\n') == std::string::npos) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) {
       ::close(fd);
       throw ControlUnavailable{"no reply from " + socket_path + " within " + std::to_string(timeout_ms) + " ms"};

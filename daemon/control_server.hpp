@@ -19,10 +19,10 @@ namespace imu::daemon {
 struct ControlServerOptions {
   std::string socket_path = "/run/imu-fusion/control.sock";
   unsigned mode = 0660;
-  std::string group;                    // "" = the process's group
+  std::string group;  // "" = the process's group
   std::size_t max_request_bytes = 65536;
   int max_clients = 16;
-  int max_requests_per_second = 50;     // per client; excess requests get rate_limited
+  int max_requests_per_second = 50;  // per client; excess requests get rate_limited
 };
 
 class ControlServer {
@@ -63,7 +63,6 @@ class ControlServer {
 struct ControlUnavailable {
   std::string message;
 };
-nlohmann::json control_request(const std::string& socket_path, const nlohmann::json& request,
-                               int timeout_ms = 5000);
+nlohmann::json control_request(const std::string& socket_path, const nlohmann::json& request, int timeout_ms = 5000);
 
 }  // namespace imu::daemon

@@ -34,27 +34,27 @@ struct SensorCycleData {
   bool has_accel = false;
   bool has_mag = false;  // a fresh magnetometer sample this cycle
   SensorState state = SensorState::absent;
-  std::uint64_t samples = 0;       // cumulative counters since start
+  std::uint64_t samples = 0;  // cumulative counters since start
   std::uint64_t read_errors = 0;
   std::uint64_t mag_overflows = 0;
   std::uint64_t rejections = 0;
   int last_errno = 0;
-  double gyro_bias_radps[3]{};     // this sensor's bias estimate, sensor axes
+  double gyro_bias_radps[3]{};  // this sensor's bias estimate, sensor axes
 };
 
 struct LoopStatistics {
   std::uint64_t cycles = 0;
-  std::uint64_t overruns = 0;          // cycles that started after their deadline + a period
-  std::uint64_t queue_drops = 0;       // records the publisher could not take in time
-  double period_error_us = 0.0;        // this cycle's wake-up lateness
-  double bus_time_us = 0.0;            // time spent in bus transfers this cycle
-  double cycle_time_us = 0.0;          // wake-up to hand-off
-  double handoff_s = 0.0;              // monotonic time the cycle ended and was handed off (the publisher's pacing)
+  std::uint64_t overruns = 0;     // cycles that started after their deadline + a period
+  std::uint64_t queue_drops = 0;  // records the publisher could not take in time
+  double period_error_us = 0.0;   // this cycle's wake-up lateness
+  double bus_time_us = 0.0;       // time spent in bus transfers this cycle
+  double cycle_time_us = 0.0;     // wake-up to hand-off
+  double handoff_s = 0.0;         // monotonic time the cycle ended and was handed off (the publisher's pacing)
 };
 
 struct CycleRecord {
   std::uint64_t cycle = 0;
-  double t_s = 0.0;                    // monotonic time of the newest sample fused
+  double t_s = 0.0;  // monotonic time of the newest sample fused
   // Estimate
   bool initialised = false;
   double q_world_from_board[4]{1, 0, 0, 0};  // w, x, y, z

@@ -18,20 +18,17 @@ constexpr int kTakeBatch = 8;
 
 }  // namespace
 
-DdsCommandBridge::DdsCommandBridge(dds_entity_t participant, const TopicNames& names,
-                                   DdsCommandBridgeOptions options)
+DdsCommandBridge::DdsCommandBridge(dds_entity_t participant, const TopicNames& names, DdsCommandBridgeOptions options)
     : options_(std::move(options)) {
   const DdsQos qos(make_command_qos());
-  const dds_entity_t request_topic =
-      dds_check(dds_create_topic(participant, &imu_fusion_msg_CommandRequest_desc, names.command().c_str(), nullptr,
-                                 nullptr),
-                "create topic " + names.command());
-  const dds_entity_t reply_topic =
-      dds_check(dds_create_topic(participant, &imu_fusion_msg_CommandReply_desc, names.command_reply().c_str(),
-                                 nullptr, nullptr),
-                "create topic " + names.command_reply());
-  reader_ = dds_check(dds_create_reader(participant, request_topic, qos.get(), nullptr),
-                      "create reader " + names.command());
+  const dds_entity_t request_topic = dds_check(
+      dds_create_topic(participant, &imu_fusion_msg_CommandRequest_desc, names.command().c_str(), nullptr, nullptr),
+      "create topic " + names.command());
+  const dds_entity_t reply_topic = dds_check(
+      dds_create_topic(participant, &imu_fusion_msg_CommandReply_desc, names.command_reply().c_str(), nullptr, nullptr),
+      "create topic " + names.command_reply());
+  reader_ =
+      dds_check(dds_create_reader(participant, request_topic, qos.get(), nullptr), "create reader " + names.command());
   writer_ = dds_check(dds_create_writer(participant, reply_topic, qos.get(), nullptr),
                       "create writer " + names.command_reply());
   waitset_ = dds_check(dds_create_waitset(participant), "create waitset");
@@ -61,13 +58,15 @@ nlohmann::json DdsCommandBridge::reply_to(const std::string& request_id, const s
     refused_.fetch_add(1);
     std::string allowed;
     for (const std::string& a : options_.allow) allowed += (allowed.empty() ? "" : ", ") + a;
-    return make_control_error(id, {"not_allowed", "command '" + command + "' is not allowed over DDS (dds.commands."
-                                                  "allow: " + (allowed.empty() ? "none" : allowed) + ")"});
+    return make_control_error(id, {"not_allowed", "command '" + command +
+                                                      "' is not allowed over DDS (dds.commands."
+                                                      "allow: " +
+                                                      (allowed.empty() ? "none" : allowed) + ")"});
   }
   if (arguments_json.size() > options_.max_request_bytes) {
     refused_.fetch_add(1);
-    return make_control_error(id, {"too_large", "arguments_json exceeds " + std::to_string(options_.max_request_bytes) +
-                                                    " bytes"});
+    return make_control_error(
+        id, {"too_large", "arguments_json exceeds " + std::to_string(options_.max_request_bytes) + " bytes"});
   }
   if (!rate_.admit(std::chrono::steady_clock::now(), options_.max_requests_per_second)) {
     refused_.fetch_add(1);

@@ -45,8 +45,7 @@ class DdsCommandBridge {
   std::uint64_t refused() const { return refused_.load(); }    // not allowed / malformed
 
   // The reply to one request, without DDS (what the thread publishes); for tests.
-  nlohmann::json reply_to(const std::string& request_id, const std::string& command,
-                          const std::string& arguments_json);
+  nlohmann::json reply_to(const std::string& request_id, const std::string& command, const std::string& arguments_json);
 
  private:
   void run();

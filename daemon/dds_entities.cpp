@@ -45,16 +45,16 @@ DdsEntity make_participant(int domain_id, const DdsSecurityConfig& security, con
   const std::lock_guard<std::mutex> lock(g_creation_mutex);
   LogCapture capture;
   dds_set_log_sink(&LogCapture::sink, &capture);
-  const dds_entity_t participant =
-      dds_create_participant(static_cast<dds_domainid_t>(domain_id), qos.get(), nullptr);
+  const dds_entity_t participant = dds_create_participant(static_cast<dds_domainid_t>(domain_id), qos.get(), nullptr);
   dds_set_log_sink(nullptr, nullptr);  // back to Cyclone's default sink
   if (participant < 0) {
     std::string text = "DDS: create participant for " + who + " (domain " + std::to_string(domain_id) +
                        (security.enabled ? ", DDS Security on" : "") + "): " + dds_strretcode(participant);
     for (const std::string& line : capture.lines) text += "; " + line;
     if (security.enabled && capture.lines.empty())
-      text += "; check dds.security (certificates signed by identity_ca, key matching identity_certificate, "
-              "governance/permissions signed by permissions_ca)";
+      text +=
+          "; check dds.security (certificates signed by identity_ca, key matching identity_certificate, "
+          "governance/permissions signed by permissions_ca)";
     throw std::runtime_error(text);
   }
   return DdsEntity(participant);

@@ -14,8 +14,8 @@ namespace {
 
 constexpr double kTeslaPerMicrotesla = 1e-6;
 
-dds_entity_t make_writer(dds_entity_t participant, const dds_topic_descriptor_t* type,
-                         const std::string& name, const dds_qos_t* qos) {
+dds_entity_t make_writer(dds_entity_t participant, const dds_topic_descriptor_t* type, const std::string& name,
+                         const dds_qos_t* qos) {
   const dds_entity_t topic =
       dds_check(dds_create_topic(participant, type, name.c_str(), nullptr, nullptr), "create topic " + name);
   return dds_check(dds_create_writer(participant, topic, qos, nullptr), "create writer " + name);
@@ -49,12 +49,11 @@ DdsPublisher::DdsPublisher(const DdsPublisherOptions& options) : options_(option
     mag_ = make_stream_writer(&sensor_msgs_msg_dds__MagneticField__desc, names.mag(), stream_qos.get());
   attitude_ = make_stream_writer(&imu_fusion_msg_Attitude_desc, names.attitude(), stream_qos.get());
   health_writer_ = make_writer(p, &imu_fusion_msg_Health_desc, names.health(), state_qos.get());
-  calibration_writer_ =
-      make_writer(p, &imu_fusion_msg_Calibration_desc, names.calibration(), state_qos.get());
+  calibration_writer_ = make_writer(p, &imu_fusion_msg_Calibration_desc, names.calibration(), state_qos.get());
   if (options.publish_raw) {
     for (std::size_t k = 0; k < options.sensor_names.size(); ++k)
-      raw_.push_back(make_stream_writer(&sensor_msgs_msg_dds__Imu__desc, names.raw(static_cast<int>(k)),
-                                        stream_qos.get()));
+      raw_.push_back(
+          make_stream_writer(&sensor_msgs_msg_dds__Imu__desc, names.raw(static_cast<int>(k)), stream_qos.get()));
     if (options.publish_mag) {
       for (std::size_t k = 0; k < options.sensor_names.size(); ++k)
         raw_mag_.push_back(make_stream_writer(&sensor_msgs_msg_dds__MagneticField__desc,
@@ -75,8 +74,8 @@ std::unique_ptr<DdsPublisher::StreamWriter> DdsPublisher::make_stream_writer(con
                                                                              const std::string& name,
                                                                              const dds_qos_t* qos) {
   auto w = std::make_unique<StreamWriter>();
-  const dds_entity_t topic = dds_check(dds_create_topic(participant_.get(), type, name.c_str(), nullptr, nullptr),
-                                       "create topic " + name);
+  const dds_entity_t topic =
+      dds_check(dds_create_topic(participant_.get(), type, name.c_str(), nullptr, nullptr), "create topic " + name);
   dds_listener_t* listener = dds_create_listener(w.get());
   dds_lset_publication_matched(listener, [](dds_entity_t, const dds_publication_matched_status_t status, void* arg) {
     static_cast<StreamWriter*>(arg)->readers.store(status.current_count, std::memory_order_relaxed);
@@ -156,8 +155,7 @@ void DdsPublisher::publish_cycle(const CycleRecord& r, std::int64_t realtime_ns)
     mag.header = header;
     mag.magnetic_field = {r.field_uT[0] * kTeslaPerMicrotesla, r.field_uT[1] * kTeslaPerMicrotesla,
                           r.field_uT[2] * kTeslaPerMicrotesla};
-    fill_diagonal(mag.magnetic_field_covariance,
-                  r.field_noise_var_uT2 * kTeslaPerMicrotesla * kTeslaPerMicrotesla);
+    fill_diagonal(mag.magnetic_field_covariance, r.field_noise_var_uT2 * kTeslaPerMicrotesla * kTeslaPerMicrotesla);
     write(mag_->handle, &mag);
   }
 
@@ -191,8 +189,7 @@ void DdsPublisher::publish_cycle(const CycleRecord& r, std::int64_t realtime_ns)
 }
 
 void DdsPublisher::publish_health(const CycleRecord& latest, const HealthInfo& info,
-                                  const std::vector<SensorHealthInfo>& sensors,
-                                  std::int64_t realtime_ns) {
+                                  const std::vector<SensorHealthInfo>& sensors, std::int64_t realtime_ns) {
   std::vector<imu_fusion_msg_SensorHealth> items(sensors.size());
   for (std::size_t k = 0; k < sensors.size(); ++k) {
     const SensorCycleData& s = latest.sensors[k];

@@ -69,8 +69,8 @@ class DdsPublisher {
 
   // rt/imu/data, the attitude topic, and (when present) rt/imu/mag and rt/imu{k}/data_raw.
   void publish_cycle(const CycleRecord& record, std::int64_t realtime_ns);
-  void publish_health(const CycleRecord& latest, const HealthInfo& info,
-                      const std::vector<SensorHealthInfo>& sensors, std::int64_t realtime_ns);
+  void publish_health(const CycleRecord& latest, const HealthInfo& info, const std::vector<SensorHealthInfo>& sensors,
+                      std::int64_t realtime_ns);
   void publish_calibration(const CalibrationInfo& info, std::int64_t realtime_ns);
 
   // Matched subscriptions per topic, for status.

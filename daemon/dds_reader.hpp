@@ -17,19 +17,18 @@ class DdsReader {
  public:
   // Creates its own participant on `domain_id` (CYCLONEDDS_URI applies; without security)
   // unless `participant` is given — make one with make_participant() to apply dds.security.
-  DdsReader(const dds_topic_descriptor_t* type, const std::string& topic_name, const dds_qos_t* qos,
-            int domain_id, dds_entity_t participant = 0)
+  DdsReader(const dds_topic_descriptor_t* type, const std::string& topic_name, const dds_qos_t* qos, int domain_id,
+            dds_entity_t participant = 0)
       : type_(type) {
     if (participant <= 0) {
       own_participant_ = make_participant(domain_id, DdsSecurityConfig{}, "reader of " + topic_name);
       participant = own_participant_.get();
     }
-    const dds_entity_t topic = dds_check(
-        dds_create_topic(participant, type, topic_name.c_str(), nullptr, nullptr), "create topic " + topic_name);
+    const dds_entity_t topic = dds_check(dds_create_topic(participant, type, topic_name.c_str(), nullptr, nullptr),
+                                         "create topic " + topic_name);
     reader_ = dds_check(dds_create_reader(participant, topic, qos, nullptr), "create reader " + topic_name);
     waitset_ = dds_check(dds_create_waitset(participant), "create waitset");
-    const dds_entity_t condition =
-        dds_check(dds_create_readcondition(reader_, DDS_ANY_STATE), "create read condition");
+    const dds_entity_t condition = dds_check(dds_create_readcondition(reader_, DDS_ANY_STATE), "create read condition");
     dds_check(dds_waitset_attach(waitset_, condition, reader_), "attach read condition");
   }
   ~DdsReader() { release(); }  // the participant's deletion frees the entities

@@ -25,8 +25,9 @@ void apply_dds_security(dds_qos_t* qos, const DdsSecurityConfig& security) {
   if (!security.enabled) return;
   const std::string dir = security_plugin_directory(security);
   if (dir.empty())
-    throw std::runtime_error("DDS Security: cannot find the directory of libddsc to locate the security plugins; "
-                             "set dds.security.plugin_directory");
+    throw std::runtime_error(
+        "DDS Security: cannot find the directory of libddsc to locate the security plugins; "
+        "set dds.security.plugin_directory");
   struct Plugin {
     const char* prefix;  // property prefix
     const char* file;

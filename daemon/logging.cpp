@@ -27,9 +27,7 @@ class JournalPriorityFlag final : public spdlog::custom_flag_formatter {
     const char text[4] = {'<', static_cast<char>('0' + priority), '>', '\0'};
     dest.append(text, text + 3);
   }
-  std::unique_ptr<custom_flag_formatter> clone() const override {
-    return std::make_unique<JournalPriorityFlag>();
-  }
+  std::unique_ptr<custom_flag_formatter> clone() const override { return std::make_unique<JournalPriorityFlag>(); }
 };
 
 }  // namespace
@@ -66,8 +64,7 @@ bool RateLimitedLog::admit(const std::string& key, spdlog::level::level_enum lev
   Window& w = windows_[key];
   if (w.count == 0 && w.suppressed == 0) w.start = now;
   if (now - w.start >= period_) {
-    if (w.suppressed > 0)
-      spdlog::log(level, "{}: {} similar messages suppressed", key, w.suppressed);
+    if (w.suppressed > 0) spdlog::log(level, "{}: {} similar messages suppressed", key, w.suppressed);
     w.start = now;
     w.count = 0;
     w.suppressed = 0;

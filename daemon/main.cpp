@@ -25,8 +25,8 @@ int main(int argc, char** argv) {
   std::vector<std::string> overrides;
   bool print_default = false;
   auto* config_opt = app.add_option("--config", config_path, "Configuration file (YAML)")->type_name("FILE");
-  auto* check_opt = app.add_option("--check-config", check_path, "Validate FILE and exit 0, or 78 with the error")
-                        ->type_name("FILE");
+  auto* check_opt =
+      app.add_option("--check-config", check_path, "Validate FILE and exit 0, or 78 with the error")->type_name("FILE");
   auto* print_opt = app.add_flag("--print-default-config", print_default, "Print the complete default config");
   app.add_option("--set", overrides, "Override one key, e.g. --set sim.motion.kind=rest")->type_name("KEY=VALUE");
   app.add_option("--state-directory", state_directory, "Override storage.state_directory")->type_name("DIR");
@@ -62,8 +62,7 @@ int main(int argc, char** argv) {
     return kExitConfig;
   }
   if (!check_path.empty()) {
-    std::printf("%s: configuration valid (%zu sensors, %s board, %.0f Hz)\n", path.c_str(),
-                config.board.sensors.size(),
+    std::printf("%s: configuration valid (%zu sensors, %s board, %.0f Hz)\n", path.c_str(), config.board.sensors.size(),
                 config.board.kind == imu::daemon::BoardKind::simulated ? "simulated" : "linux i2c",
                 config.fusion.rate_hz);
     return 0;

@@ -59,8 +59,8 @@ SensorTiming resolved_timing(const Config& config, int sensor) {
   const double implied_mag_age_s =
       simulated ? 0.5 / hal::ak8963::kModeContinuous2Hz : fusion::AttitudeEkfMagParams{}.age_s;
   SensorTiming t;
-  t.gyro_delay_s = s.timing.gyro_delay_s.value_or(
-      board.gyro_delay_s.value_or(no_dlpf_delay ? 0.0 : hal::gyro_group_delay_s(chip)));
+  t.gyro_delay_s =
+      s.timing.gyro_delay_s.value_or(board.gyro_delay_s.value_or(no_dlpf_delay ? 0.0 : hal::gyro_group_delay_s(chip)));
   t.accel_delay_s = s.timing.accel_delay_s.value_or(
       board.accel_delay_s.value_or(no_dlpf_delay ? 0.0 : hal::accel_group_delay_s(chip)));
   t.mag_age_s = s.timing.mag_age_s.value_or(board.mag_age_s.value_or(implied_mag_age_s));
@@ -120,9 +120,9 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
     // The noise a sample carries is set by the chip's low-pass, capped by what the loop's
     // sampling can see (Nyquist of the read rate).
     const double nyquist = 0.5 * f.rate_hz;
-    p.array.noise[ku] = fusion::sensor_noise_from_density(
-        gyro_density, accel_density, mag_noise, std::min(hal::gyro_bandwidth_hz(chip), nyquist),
-        std::min(hal::accel_bandwidth_hz(chip), nyquist));
+    p.array.noise[ku] = fusion::sensor_noise_from_density(gyro_density, accel_density, mag_noise,
+                                                          std::min(hal::gyro_bandwidth_hz(chip), nyquist),
+                                                          std::min(hal::accel_bandwidth_hz(chip), nyquist));
   }
   const auto& fd = f.fault_detection;
   p.array.gyro.tolerance = fusion::deg_to_rad(fd.gyro_tolerance_dps);

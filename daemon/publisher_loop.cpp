@@ -123,8 +123,9 @@ void PublisherLoop::log_state_changes(const CycleRecord& record) {
     if (state == last_state_[i]) continue;
     const auto level = state == SensorState::ok ? spdlog::level::info : spdlog::level::warn;
     const int error_number = record.sensors[i].last_errno;
-    const std::string cause =
-        state == SensorState::ok || error_number == 0 ? std::string() : " (" + std::string(std::strerror(error_number)) + ")";
+    const std::string cause = state == SensorState::ok || error_number == 0
+                                  ? std::string()
+                                  : " (" + std::string(std::strerror(error_number)) + ")";
     static const std::string unnamed = "?";
     const std::string& name = i < sensor_info_.size() ? sensor_info_[i].name : unnamed;
     limited_.log("sensor " + name, level, "sensor {}: {} -> {}{}", name, to_string(last_state_[i]), to_string(state),

@@ -17,8 +17,7 @@ void PublisherPacer::on_record(double handoff_s) {
       // Stochastic quantile: up by step·q when above, down by step·(1 − q) when not.
       lateness_quantile_s_ += lateness > lateness_quantile_s_ ? params_.quantile_step_s * params_.quantile
                                                               : -params_.quantile_step_s * (1.0 - params_.quantile);
-      lateness_quantile_s_ =
-          std::clamp(lateness_quantile_s_, 0.0, params_.max_margin_fraction * nominal_period_s_);
+      lateness_quantile_s_ = std::clamp(lateness_quantile_s_, 0.0, params_.max_margin_fraction * nominal_period_s_);
       period_s_ += params_.period_smoothing * (interval - period_s_);
     }
   }

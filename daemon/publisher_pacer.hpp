@@ -10,10 +10,10 @@
 namespace imu::daemon {
 
 struct PublisherPacerParams {
-  double quantile = 0.95;          // of the lateness the margin follows
-  double quantile_step_s = 5e-6;   // per record: up by step·quantile, down by step·(1 − quantile)
-  double period_smoothing = 0.02;  // weight of each in-rhythm interval in the measured period
-  double guard_s = 20e-6;          // added to the margin: timer wake-ups are a little late too
+  double quantile = 0.95;            // of the lateness the margin follows
+  double quantile_step_s = 5e-6;     // per record: up by step·quantile, down by step·(1 − quantile)
+  double period_smoothing = 0.02;    // weight of each in-rhythm interval in the measured period
+  double guard_s = 20e-6;            // added to the margin: timer wake-ups are a little late too
   double max_margin_fraction = 0.5;  // the margin stays below this share of the period
 };
 

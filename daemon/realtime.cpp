@@ -52,7 +52,8 @@ bool pin_current_thread(int cpu, const std::string& role, std::vector<std::strin
   CPU_SET(static_cast<unsigned>(cpu), &set);
   const int rc = pthread_setaffinity_np(pthread_self(), sizeof set, &set);
   if (rc == 0) return true;
-  warnings.push_back("cannot pin the " + role + " thread to CPU " + std::to_string(cpu) + " (" + std::strerror(rc) + ")");
+  warnings.push_back("cannot pin the " + role + " thread to CPU " + std::to_string(cpu) + " (" + std::strerror(rc) +
+                     ")");
   return false;
 }
 

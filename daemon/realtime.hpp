@@ -12,7 +12,7 @@ namespace imu::daemon {
 struct RealtimeRequest {
   int fifo_priority = 50;  // 0: keep SCHED_OTHER
   bool lock_memory = true;
-  int cpu = -1;            // -1: any CPU
+  int cpu = -1;  // -1: any CPU
 };
 
 struct RealtimeOutcome {

@@ -66,9 +66,7 @@ Sampler::Sampler(hal::ImuArrayReader& reader, AccountingBus& bus, fusion::BoardE
   }
 }
 
-Sampler::~Sampler() {
-  stop();
-}
+Sampler::~Sampler() { stop(); }
 
 void Sampler::start() {
   stop_requested_ = false;
@@ -99,8 +97,8 @@ void Sampler::thread_main() {
       if (!ec) {
         // The kernel's edge timestamp (CLOCK_MONOTONIC) when it is plausible, else the wake.
         const std::int64_t now_ns = monotonic_ns();
-        const bool stamp_ok = event.timestamp_ns > 0 && event.timestamp_ns <= now_ns &&
-                              now_ns - event.timestamp_ns < 2 * period_ns;
+        const bool stamp_ok =
+            event.timestamp_ns > 0 && event.timestamp_ns <= now_ns && now_ns - event.timestamp_ns < 2 * period_ns;
         deadline_ns = stamp_ok ? event.timestamp_ns : now_ns;
       } else {
         missed_edges_.fetch_add(1, std::memory_order_relaxed);
@@ -137,7 +135,9 @@ void Sampler::apply_commands() {
   for (int i = 0; i < static_cast<int>(kCommandQueueCapacity) && commands_.try_pop(command); ++i) {
     switch (command.kind) {
       case SamplerCommand::Kind::reset_filter: estimator_.reset_filter(); break;
-      case SamplerCommand::Kind::set_calibration: estimator_.set_calibration(command.sensor, command.calibration); break;
+      case SamplerCommand::Kind::set_calibration:
+        estimator_.set_calibration(command.sensor, command.calibration);
+        break;
     }
   }
 }
@@ -153,8 +153,9 @@ void Sampler::run_one_cycle(double wake_s, double deadline_s) {
     SensorHealthState& h = health_[ku];
     fusion::ImuSample& sample = samples_[ku];
     // Frozen registers still read "successfully": the same bytes over and over.
-    const bool frozen = !reading.error && reading.status.data_valid &&
-                        reader_.device(k).consecutive_stale_reads() >= static_cast<std::uint32_t>(options_.frozen_read_limit);
+    const bool frozen =
+        !reading.error && reading.status.data_valid &&
+        reader_.device(k).consecutive_stale_reads() >= static_cast<std::uint32_t>(options_.frozen_read_limit);
     const bool good = !reading.error && reading.status.data_valid && !frozen;
     if (good) {
       h.consecutive_failures = 0;
@@ -213,7 +214,8 @@ void Sampler::recover_mux(double now_s) {
   const int routed = reader_.last_cycle_mux_sensors();
   if (routed == 0 || reader_.last_cycle_mux_failures() < routed) {
     // Some channel could be selected: the mux answers.
-    if (mux_failed_cycles_ > 0 && reader_.last_cycle_mux_failures() == 0) mux_reset_interval_s_ = options_.retry_period_s;
+    if (mux_failed_cycles_ > 0 && reader_.last_cycle_mux_failures() == 0)
+      mux_reset_interval_s_ = options_.retry_period_s;
     if (routed > 0 && reader_.last_cycle_mux_failures() == 0) mux_failed_cycles_ = 0;
     return;
   }

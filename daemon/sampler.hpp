@@ -25,12 +25,12 @@ namespace imu::daemon {
 struct SamplerOptions {
   double rate_hz = 100.0;
   RealtimeRequest realtime;
-  int error_limit = 3;            // consecutive failed cycles before a sensor is failed
+  int error_limit = 3;  // consecutive failed cycles before a sensor is failed
   // Consecutive reads returning the very same 14 bytes before a sensor is failed as frozen
   // (at a 1 kHz output rate, noise makes two equal bursts practically impossible): 4 cycles
   // mark it within 50 ms at 100 Hz. A frozen sensor is re-initialised (reset), not resumed.
   int frozen_read_limit = 4;
-  double retry_period_s = 1.0;    // first retry of a failed sensor; doubles up to retry_max_s
+  double retry_period_s = 1.0;  // first retry of a failed sensor; doubles up to retry_max_s
   double retry_max_s = 30.0;
   // A sensor that fails again within this time of coming back keeps its longer retry
   // interval (a flapping connector backs off); ok this long, it starts from retry_period_s.
@@ -44,13 +44,13 @@ struct SamplerOptions {
 // Fault handling events since start, for health and status. Written by the sampling thread
 // only (relaxed atomics: any thread may read them at any time, none ever blocks).
 struct SamplerEvents {
-  std::uint64_t sensor_failures = 0;    // a sensor marked failed (errors, NACKs, frozen)
-  std::uint64_t sensor_retries = 0;     // attempts to bring a failed sensor back
-  std::uint64_t sensor_recoveries = 0;  // attempts that succeeded
-  std::uint64_t sensor_resumes = 0;     // of which without re-initialisation
-  std::uint64_t mux_hangs = 0;          // runs of error_limit cycles with no mux channel selectable
-  std::uint64_t mux_resets = 0;         // RESET pulses that went out
-  std::uint64_t mux_reset_failures = 0; // RESET impossible (no line, GPIO error)
+  std::uint64_t sensor_failures = 0;     // a sensor marked failed (errors, NACKs, frozen)
+  std::uint64_t sensor_retries = 0;      // attempts to bring a failed sensor back
+  std::uint64_t sensor_recoveries = 0;   // attempts that succeeded
+  std::uint64_t sensor_resumes = 0;      // of which without re-initialisation
+  std::uint64_t mux_hangs = 0;           // runs of error_limit cycles with no mux channel selectable
+  std::uint64_t mux_resets = 0;          // RESET pulses that went out
+  std::uint64_t mux_reset_failures = 0;  // RESET impossible (no line, GPIO error)
 };
 
 // What other threads may ask of the sampler; executed at the start of the next cycle.
@@ -67,8 +67,8 @@ class Sampler {
   using RecordQueue = SpscQueue<CycleRecord, kRecordQueueCapacity>;
   using CommandQueue = SpscQueue<SamplerCommand, kCommandQueueCapacity>;
 
-  Sampler(hal::ImuArrayReader& reader, AccountingBus& bus, fusion::BoardEstimator& estimator,
-          const hal::Clock& clock, hal::Sleeper& recovery_sleeper, SamplerOptions options);
+  Sampler(hal::ImuArrayReader& reader, AccountingBus& bus, fusion::BoardEstimator& estimator, const hal::Clock& clock,
+          hal::Sleeper& recovery_sleeper, SamplerOptions options);
   ~Sampler();
   Sampler(const Sampler&) = delete;
   Sampler& operator=(const Sampler&) = delete;
@@ -102,13 +102,13 @@ class Sampler {
     std::uint32_t consecutive_failures = 0;
     double next_retry_s = 0.0;
     double retry_interval_s = 1.0;
-    double ok_since_s = -1e300;  // when it last came back
-    bool needs_reset = false;    // failed frozen: only a re-initialisation brings it back
-    bool reinitialising = false; // a phased re-initialisation is waiting for the chip
+    double ok_since_s = -1e300;   // when it last came back
+    bool needs_reset = false;     // failed frozen: only a re-initialisation brings it back
+    bool reinitialising = false;  // a phased re-initialisation is waiting for the chip
   };
   struct AtomicEvents {
-    std::atomic<std::uint64_t> sensor_failures{0}, sensor_retries{0}, sensor_recoveries{0},
-        sensor_resumes{0}, mux_hangs{0}, mux_resets{0}, mux_reset_failures{0};
+    std::atomic<std::uint64_t> sensor_failures{0}, sensor_retries{0}, sensor_recoveries{0}, sensor_resumes{0},
+        mux_hangs{0}, mux_resets{0}, mux_reset_failures{0};
   };
 
   void thread_main();

@@ -73,11 +73,12 @@ void Service::build_publisher() {
   sink_ = std::make_unique<DdsPublishSink>(*publisher_);
   hal::ImuArrayReader& reader = board_->reader();
   std::vector<bool> failed_at_start;
-  for (int k = 0; k < reader.sensor_count(); ++k) failed_at_start.push_back(static_cast<bool>(reader.init_result(k).error));
+  for (int k = 0; k < reader.sensor_count(); ++k)
+    failed_at_start.push_back(static_cast<bool>(reader.init_result(k).error));
   RecordSource source{sampler_->records(), sampler_->doorbell(), [this] { return sampler_->events(); },
                       std::move(failed_at_start)};
-  publisher_loop_ = std::make_unique<PublisherLoop>(config_, std::move(source), *sink_, clock_, board_->wall_clock(),
-                                                    *calibration_);
+  publisher_loop_ =
+      std::make_unique<PublisherLoop>(config_, std::move(source), *sink_, clock_, board_->wall_clock(), *calibration_);
 }
 
 void Service::build_control() {
@@ -176,7 +177,8 @@ SimMotionReply Service::handle_sim_motion(const nlohmann::json& json_request) {
     motion.motion = hal::BoardMotion::rest;
   } else if (request.motion == "tumble") {
     motion.motion = hal::BoardMotion::tumble;
-    motion.tumble_period_s = request_number_in(request.tumble_period_s, "tumble_period_s", motion.tumble_period_s, 5.0, 3600.0);
+    motion.tumble_period_s =
+        request_number_in(request.tumble_period_s, "tumble_period_s", motion.tumble_period_s, 5.0, 3600.0);
     reply.tumble_period_s = motion.tumble_period_s;
   } else if (request.motion == "rotation") {
     motion.motion = hal::BoardMotion::rotation;

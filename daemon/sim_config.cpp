@@ -41,17 +41,21 @@ void config_detail::check_sim_faults(const Config& c, const Locator& at) {
     const auto& f = faults[i];
     if (f.sensor < -1 || (f.sensor >= 0 && static_cast<std::size_t>(f.sensor) >= sensors.size()))
       at.fail(path + ".sensor", "sensor " + std::to_string(f.sensor) + " does not exist; allowed: 0 to " +
-                                    std::to_string(static_cast<int>(sensors.size()) - 1) + ", or -1 = every sensor "
-                                    "(board.sensors has " + std::to_string(sensors.size()) + " entries)");
+                                    std::to_string(static_cast<int>(sensors.size()) - 1) +
+                                    ", or -1 = every sensor "
+                                    "(board.sensors has " +
+                                    std::to_string(sensors.size()) + " entries)");
     if (!(f.end_s > f.start_s))
       at.fail(path + ".end_s", format_real(f.end_s) + " is not after start_s (" + format_real(f.start_s) +
                                    "); allowed: > start_s, or .inf");
     if (f.magnitude < 0.0 && f.kind != hal::sim::FaultKind::clock_step)
-      at.fail(path + ".magnitude", format_real(f.magnitude) + " is out of range; allowed: 0 to " + format_real(1e6) + " (0 = the "
-                                                              "kind's default); only clock_step may step backwards");
+      at.fail(path + ".magnitude", format_real(f.magnitude) + " is out of range; allowed: 0 to " + format_real(1e6) +
+                                       " (0 = the "
+                                       "kind's default); only clock_step may step backwards");
     if (f.kind == hal::sim::FaultKind::bus_errors && !(f.magnitude >= 0.0 && f.magnitude <= 1.0))
-      at.fail(path + ".magnitude", format_real(f.magnitude) + " is out of range; for bus_errors it is the failure "
-                                                              "rate, allowed: 0 to 1 (0 = the default rate)");
+      at.fail(path + ".magnitude", format_real(f.magnitude) +
+                                       " is out of range; for bus_errors it is the failure "
+                                       "rate, allowed: 0 to 1 (0 = the default rate)");
   }
 }
 

@@ -95,8 +95,8 @@ StatusReport::Faults faults_report(const SamplerEvents& e) {
 std::string attitude_flags_text(std::uint32_t flags) {
   std::string out;
   const std::pair<std::uint32_t, const char*> names[] = {
-      {imu_fusion_msg_ATTITUDE_INITIALISED, "initialised"}, {imu_fusion_msg_ATTITUDE_AT_REST, "at_rest"},
-      {imu_fusion_msg_ATTITUDE_MAG_DISTURBED, "mag_disturbed"}, {imu_fusion_msg_ATTITUDE_MAG_UNUSED, "mag_unused"},
+      {imu_fusion_msg_ATTITUDE_INITIALISED, "initialised"},       {imu_fusion_msg_ATTITUDE_AT_REST, "at_rest"},
+      {imu_fusion_msg_ATTITUDE_MAG_DISTURBED, "mag_disturbed"},   {imu_fusion_msg_ATTITUDE_MAG_UNUSED, "mag_unused"},
       {imu_fusion_msg_ATTITUDE_ACCEL_REJECTED, "accel_rejected"}, {imu_fusion_msg_ATTITUDE_DEGRADED, "degraded"},
       {imu_fusion_msg_ATTITUDE_BIAS_BOUNDED, "bias_bounded"}};
   for (const auto& [bit, name] : names) {
@@ -111,9 +111,8 @@ StatusReport make_status_report(const StatusSources& in) {
   const CycleRecord& r = in.published.latest;
   StatusReport report;
   report.version = IMU_VERSION;
-  report.state = !in.published.have_latest
-                     ? "starting"
-                     : ((r.flags & imu_fusion_msg_ATTITUDE_DEGRADED) ? "degraded" : "running");
+  report.state =
+      !in.published.have_latest ? "starting" : ((r.flags & imu_fusion_msg_ATTITUDE_DEGRADED) ? "degraded" : "running");
   report.uptime_s = in.uptime_s;
   report.board = in.config.board.kind == BoardKind::simulated ? "simulated" : in.config.board.i2c_device;
   report.sensors = sensor_reports(in);

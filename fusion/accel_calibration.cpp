@@ -18,9 +18,7 @@ namespace {
 using Vec12 = Eigen::Matrix<double, 12, 1>;
 using Mat12 = Eigen::Matrix<double, 12, 12>;
 
-double angle_deg(const Vec3& a, const Vec3& b) {
-  return rad_to_deg(std::atan2(a.cross(b).norm(), a.dot(b)));
-}
+double angle_deg(const Vec3& a, const Vec3& b) { return rad_to_deg(std::atan2(a.cross(b).norm(), a.dot(b))); }
 
 // One pose as the fit sees it.
 struct PoseTerm {
@@ -56,8 +54,7 @@ struct AccelProblem {
           const Vec3 u = y / n;
           Vec12 j;
           j.head<3>() = -t.norm_weight * (C.transpose() * u);
-          for (int row = 0; row < 3; ++row)
-            j.segment<3>(3 + 3 * row) = t.norm_weight * u(row) * d;
+          for (int row = 0; row < 3; ++row) j.segment<3>(3 + 3 * row) = t.norm_weight * u(row) * d;
           jtj->selfadjointView<Eigen::Lower>().rankUpdate(j);
           *jtr += r * j;
         }
@@ -91,19 +88,17 @@ Vec3 face_up_axis(int face) {
 }
 
 const char* face_name(int face) {
-  static const char* const names[kAccelFaces] = {"+x up", "-x up", "+y up",
-                                                  "-y up", "+z up", "-z up"};
+  static const char* const names[kAccelFaces] = {"+x up", "-x up", "+y up", "-y up", "+z up", "-z up"};
   return (face >= 0 && face < kAccelFaces) ? names[face] : "no face";
 }
 
 const char* face_instruction(int face) {
-  static const char* const text[kAccelFaces] = {
-      "stand the board on its -x edge, +x axis pointing up",
-      "stand the board on its +x edge, -x axis pointing up",
-      "stand the board on its -y edge, +y axis pointing up",
-      "stand the board on its +y edge, -y axis pointing up",
-      "lay the board flat, +z axis pointing up",
-      "lay the board upside down, -z axis pointing up"};
+  static const char* const text[kAccelFaces] = {"stand the board on its -x edge, +x axis pointing up",
+                                                "stand the board on its +x edge, -x axis pointing up",
+                                                "stand the board on its -y edge, +y axis pointing up",
+                                                "stand the board on its +y edge, -y axis pointing up",
+                                                "lay the board flat, +z axis pointing up",
+                                                "lay the board upside down, -z axis pointing up"};
   return (face >= 0 && face < kAccelFaces) ? text[face] : "";
 }
 
@@ -181,8 +176,7 @@ void AccelPoseCollector::add(const ImuSample& sample) {
     close_pose();
     return;
   }
-  if (state_.holding &&
-      angle_deg(block.accel_mean_mps2, state_.current.accel_mean_mps2) <= params_.pose_merge_deg) {
+  if (state_.holding && angle_deg(block.accel_mean_mps2, state_.current.accel_mean_mps2) <= params_.pose_merge_deg) {
     state_.current.merge(block);
     return;
   }
@@ -233,15 +227,13 @@ struct UsablePoses {
   std::vector<int> given_index;
 };
 
-UsablePoses usable_poses(std::span<const StaticPose> poses, const AccelCalibrationParams& params,
-                         AccelFitResult& r) {
+UsablePoses usable_poses(std::span<const StaticPose> poses, const AccelCalibrationParams& params, AccelFitResult& r) {
   UsablePoses u;
   u.poses.reserve(poses.size());
   u.given_index.reserve(poses.size());
   for (std::size_t i = 0; i < poses.size(); ++i) {
     const StaticPose& p = poses[i];
-    if (!p.accel_mean_mps2.allFinite() || p.samples <= 0 || !(p.accel_mean_mps2.norm() > 0.0))
-      continue;
+    if (!p.accel_mean_mps2.allFinite() || p.samples <= 0 || !(p.accel_mean_mps2.norm() > 0.0)) continue;
     u.given_index.push_back(static_cast<int>(i));
     StaticPose q = p;
     q.face = face_of(p.accel_mean_mps2, params.face_tolerance_deg);
@@ -263,8 +255,7 @@ bool enough_poses(const AccelCalibrationParams& params, AccelFitResult& r) {
   }
   if (r.distinct_orientations < params.min_distinct_orientations) {
     r.status = AccelFitStatus::kTooFewOrientations;
-    r.message = "only " + std::to_string(r.distinct_orientations) +
-                " distinct orientations; need at least " +
+    r.message = "only " + std::to_string(r.distinct_orientations) + " distinct orientations; need at least " +
                 std::to_string(params.min_distinct_orientations);
     return false;
   }
@@ -273,8 +264,7 @@ bool enough_poses(const AccelCalibrationParams& params, AccelFitResult& r) {
 
 // Initial guess: [C | t] [a; 1] = g u over the face poses, linear least squares (the classic
 // six-position method), then b = -C^-1 t. False (status and message set) when singular.
-bool six_position_guess(std::span<const StaticPose> usable, double g, Vec3& b0, Mat3& C0,
-                        AccelFitResult& r) {
+bool six_position_guess(std::span<const StaticPose> usable, double g, Vec3& b0, Mat3& C0, AccelFitResult& r) {
   Eigen::Matrix4d AAt = Eigen::Matrix4d::Zero();
   Eigen::Matrix<double, 3, 4> GAt = Eigen::Matrix<double, 3, 4>::Zero();
   for (const StaticPose& p : usable) {
@@ -304,8 +294,8 @@ bool six_position_guess(std::span<const StaticPose> usable, double g, Vec3& b0, 
 
 // Levenberg-Marquardt on the norm (all poses) and direction (face poses) residuals from the
 // initial guess; sets bias, correction, the iterations and the scaled normal matrix's condition.
-void refine_fit(std::span<const StaticPose> usable, const AccelCalibrationParams& params,
-                const Vec3& b0, const Mat3& C0, AccelFitResult& r) {
+void refine_fit(std::span<const StaticPose> usable, const AccelCalibrationParams& params, const Vec3& b0,
+                const Mat3& C0, AccelFitResult& r) {
   const double g = params.gravity_mps2;
   std::vector<PoseTerm> terms;
   terms.reserve(usable.size());
@@ -313,15 +303,13 @@ void refine_fit(std::span<const StaticPose> usable, const AccelCalibrationParams
     PoseTerm t;
     t.accel = p.accel_mean_mps2;
     const double n = static_cast<double>(std::max<std::int64_t>(p.samples, 1));
-    const double sigma =
-        std::max(params.norm_noise_floor_mps2, p.accel_std_mps2.norm() / std::sqrt(3.0 * n));
+    const double sigma = std::max(params.norm_noise_floor_mps2, p.accel_std_mps2.norm() / std::sqrt(3.0 * n));
     t.norm_weight = 1.0 / sigma;
     t.on_face = p.face >= 0;
     t.up = face_up_axis(p.face);
     terms.push_back(t);
   }
-  const double face_sigma =
-      g * std::sin(deg_to_rad(std::max(params.face_alignment_deg, 1e-3)));
+  const double face_sigma = g * std::sin(deg_to_rad(std::max(params.face_alignment_deg, 1e-3)));
   const AccelProblem problem{terms, g, 1.0 / face_sigma};
   Vec12 x0;
   x0.head<3>() = b0;
@@ -338,8 +326,7 @@ void refine_fit(std::span<const StaticPose> usable, const AccelCalibrationParams
   const Mat12 Hs = s.asDiagonal() * lm.normal_matrix * s.asDiagonal();
   const Eigen::SelfAdjointEigenSolver<Mat12> es(Hs, Eigen::EigenvaluesOnly);
   const double lo = es.eigenvalues().minCoeff();
-  r.condition_number =
-      lo > 0.0 ? es.eigenvalues().maxCoeff() / lo : std::numeric_limits<double>::infinity();
+  r.condition_number = lo > 0.0 ? es.eigenvalues().maxCoeff() / lo : std::numeric_limits<double>::infinity();
 }
 
 // The calibrated poses against gravity: RMS and worst norm residual, RMS face angle.
@@ -369,13 +356,11 @@ void fill_residuals(const UsablePoses& usable, double g, AccelFitResult& r) {
 }
 
 // The quality gates: status ok, or what failed and what to do.
-void judge_fit(std::span<const StaticPose> poses, const AccelCalibrationParams& params,
-               AccelFitResult& r) {
+void judge_fit(std::span<const StaticPose> poses, const AccelCalibrationParams& params, AccelFitResult& r) {
   if (!r.bias_mps2.allFinite() || !r.correction.allFinite() || !(r.condition_number < 1e12)) {
     r.status = AccelFitStatus::kIllConditioned;
     char buf[96];
-    std::snprintf(buf, sizeof buf, "fit ill-conditioned (condition number %.3g)",
-                  r.condition_number);
+    std::snprintf(buf, sizeof buf, "fit ill-conditioned (condition number %.3g)", r.condition_number);
     r.message = buf;
     return;
   }
@@ -387,8 +372,7 @@ void judge_fit(std::span<const StaticPose> poses, const AccelCalibrationParams& 
                   "pose %d (raw %.2f, %.2f, %.2f m/s^2) disagrees with gravity by %.3f m/s^2 "
                   "after calibration (limit %.3f): the board was probably moving or touched; "
                   "repeat that pose",
-                  r.worst_pose, a.x(), a.y(), a.z(), r.max_abs_residual_mps2,
-                  params.max_pose_residual_mps2);
+                  r.worst_pose, a.x(), a.y(), a.z(), r.max_abs_residual_mps2, params.max_pose_residual_mps2);
     r.message = buf;
     return;
   }
@@ -417,8 +401,7 @@ void judge_fit(std::span<const StaticPose> poses, const AccelCalibrationParams& 
 
 }  // namespace
 
-AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses,
-                                     const AccelCalibrationParams& params) {
+AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses, const AccelCalibrationParams& params) {
   AccelFitResult r;
   const UsablePoses usable = usable_poses(poses, params, r);
   if (!enough_poses(params, r)) return r;

@@ -34,8 +34,8 @@ inline constexpr int kAccelFaces = 6;
 using FaceMask = std::uint8_t;  // bit f: face f
 inline constexpr FaceMask kAllFaces = 0x3F;
 
-Vec3 face_up_axis(int face);          // unit vector in sensor axes
-const char* face_name(int face);      // "+x up"
+Vec3 face_up_axis(int face);             // unit vector in sensor axes
+const char* face_name(int face);         // "+x up"
 const char* face_instruction(int face);  // how to put the board in that pose
 // The face `accel_mps2` rests on, or -1 when it is further than tolerance_deg from every axis.
 int face_of(const Vec3& accel_mps2, double tolerance_deg);
@@ -47,7 +47,7 @@ struct StaticPose {
   Vec3 accel_mean_mps2 = Vec3::Zero();  // raw, sensor axes
   Vec3 accel_std_mps2 = Vec3::Zero();   // spread of the samples, per axis
   std::int64_t samples = 0;
-  int face = -1;                        // face_of(mean), -1 for a tilted pose
+  int face = -1;  // face_of(mean), -1 for a tilted pose
 };
 
 struct AccelCalibrationParams {
@@ -139,10 +139,10 @@ struct AccelFitResult {
   Vec3 bias_mps2 = Vec3::Zero();
   Mat3 correction = Mat3::Identity();
 
-  double residual_mps2 = 0.0;          // RMS over the poses of |a_cal| - g
+  double residual_mps2 = 0.0;  // RMS over the poses of |a_cal| - g
   double max_abs_residual_mps2 = 0.0;
-  int worst_pose = -1;                 // index (into the poses given) of the largest |residual|
-  double face_residual_deg = 0.0;      // RMS angle between calibrated faces and their axes
+  int worst_pose = -1;             // index (into the poses given) of the largest |residual|
+  double face_residual_deg = 0.0;  // RMS angle between calibrated faces and their axes
   double condition_number = 0.0;
   int poses = 0;
   int distinct_orientations = 0;
@@ -157,7 +157,6 @@ struct AccelFitResult {
   }
 };
 
-AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses,
-                                     const AccelCalibrationParams& params = {});
+AccelFitResult fit_accel_calibration(std::span<const StaticPose> poses, const AccelCalibrationParams& params = {});
 
 }  // namespace imu::fusion

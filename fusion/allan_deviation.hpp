@@ -28,8 +28,8 @@ namespace imu::fusion {
 
 struct AllanPoint {
   double tau_s = 0.0;
-  double adev = 0.0;        // Allan deviation, unit of the rate signal
-  std::size_t clusters = 0; // N / m: roughly the number of independent clusters
+  double adev = 0.0;         // Allan deviation, unit of the rate signal
+  std::size_t clusters = 0;  // N / m: roughly the number of independent clusters
 };
 
 struct AllanCurve {
@@ -47,8 +47,7 @@ std::vector<std::size_t> log_spaced_cluster_sizes(std::size_t samples, int per_d
 // non-positive period give an empty curve. O(samples) per cluster size, via the running sum.
 AllanCurve overlapping_allan_deviation(std::span<const double> rate, double sample_period_s,
                                        std::span<const std::size_t> cluster_sizes);
-AllanCurve overlapping_allan_deviation(std::span<const double> rate, double sample_period_s,
-                                       int per_decade = 10);
+AllanCurve overlapping_allan_deviation(std::span<const double> rate, double sample_period_s, int per_decade = 10);
 
 struct NoiseTerm {
   bool observed = false;  // the slope was seen on the curve (else value is 0)
@@ -58,11 +57,11 @@ struct NoiseTerm {
 };
 
 struct NoiseParameters {
-  NoiseTerm white_noise_density;   // N: unit/sqrt(Hz); slope -1/2 line at tau = 1 s
-  NoiseTerm bias_instability;      // B: unit; min sigma / 0.664
+  NoiseTerm white_noise_density;  // N: unit/sqrt(Hz); slope -1/2 line at tau = 1 s
+  NoiseTerm bias_instability;     // B: unit; min sigma / 0.664
   double bias_instability_tau_s = 0.0;
   bool bias_instability_is_bound = false;  // the curve still falls at its end: B is an upper bound
-  NoiseTerm rate_random_walk;      // K: unit/sqrt(s); slope +1/2 line at tau = 3 s
+  NoiseTerm rate_random_walk;              // K: unit/sqrt(s); slope +1/2 line at tau = 3 s
 };
 
 struct NoiseReadingOptions {

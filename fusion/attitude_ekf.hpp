@@ -125,7 +125,7 @@ struct AttitudeEkfBoundedParams {
   bool enabled = false;
   double velocity_sigma_mps = 0.5;  // config bounded_velocity_sigma_mps
   double velocity_corr_s = 0.5;
-  double position_sigma_m = 0.5;    // config bounded_position_sigma_m; 0: velocity only
+  double position_sigma_m = 0.5;  // config bounded_position_sigma_m; 0: velocity only
   // A velocity or position beyond this many σ is not sway: both restart (motion_resets).
   double reset_sigma = 8.0;
   double rest_velocity_sigma_mps = 0.01;  // zero-velocity update at rest
@@ -154,8 +154,8 @@ struct AttitudeEkfParams {
 struct AttitudeEkfState {
   Quat q_enu_from_board = Quat::Identity();
   Vec3 gyro_bias_radps = Vec3::Zero();
-  EkfMat P = EkfMat::Zero();  // error covariance, layout in fusion/bounded_motion_states.hpp
-  MotionStates motion;        // nominal states 6-9
+  EkfMat P = EkfMat::Zero();            // error covariance, layout in fusion/bounded_motion_states.hpp
+  MotionStates motion;                  // nominal states 6-9
   Vec3 rate_radps = Vec3::Zero();       // last bias-corrected rate, board axes
   Vec3 last_gyro_radps = Vec3::Zero();  // the reading predict() last integrated
   bool last_gyro_valid = false;
@@ -211,7 +211,7 @@ struct AttitudeEkfState {
 
 struct AttitudeEstimate {
   Quat q_world_from_board = Quat::Identity();
-  Vec3 angular_velocity_radps = Vec3::Zero();  // board axes, bias corrected
+  Vec3 angular_velocity_radps = Vec3::Zero();        // board axes, bias corrected
   Mat3 attitude_covariance_rad2 = Mat3::Identity();  // world-frame rotation-vector error
   Vec3 gyro_bias_radps = Vec3::Zero();
   Vec3 gyro_bias_std_radps = Vec3::Zero();
@@ -223,8 +223,8 @@ struct AttitudeEstimate {
   // The last indirect correction had its bias part limited by the physical bound.
   bool bias_bounded = false;
   std::uint32_t bias_bound_hits = 0;  // how often that happened since start
-  std::uint32_t reset_counter = 0;  // increments whenever the output may jump
-  std::uint32_t motion_resets = 0;  // bounded-motion model: motions refused as not sway
+  std::uint32_t reset_counter = 0;    // increments whenever the output may jump
+  std::uint32_t motion_resets = 0;    // bounded-motion model: motions refused as not sway
   // The output assumes bounded motion (motion_model bounded, or auto while the motion is sway),
   // and how often motion_model auto changed the model it follows (MotionSwitchingEkf).
   bool motion_bounded = false;
@@ -286,8 +286,8 @@ class AttitudeEkf {
   // A 2-row update of the bounded-motion model (gated as the accelerometer's), for the only
   // shape its measurements have: H = [H_attitude, 0 (bias), h_velocity·I2, h_position·I2].
   // P·Hᵀ is assembled from the columns H selects.
-  void apply_bounded_motion_update(const Eigen::Matrix<double, 2, 3>& H_attitude, double h_velocity,
-                                   double h_position, const Eigen::Vector2d& nu, double noise_var);
+  void apply_bounded_motion_update(const Eigen::Matrix<double, 2, 3>& H_attitude, double h_velocity, double h_position,
+                                   const Eigen::Vector2d& nu, double noise_var);
   // The end of a 2-row update from P·Hᵀ and S = H·P·Hᵀ + R: the innovation gate (χ², Huber-like,
   // counted in accel_rejected), the gain, P, the physical bias bound and the correction.
   void gated_update(const Eigen::Matrix<double, kEkfStates, 2>& PHt, const Eigen::Matrix2d& S,

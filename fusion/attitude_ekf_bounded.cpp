@@ -49,9 +49,10 @@ bool AttitudeEkf::update_accel_bounded_motion(const Vec3& accel_mps2, double dt,
       with_position ? sigma * sigma / (params_.bounded.position_sigma_m * params_.bounded.position_sigma_m) : 0.0;
   const double rate_std = params_.accel.rate_sigma_rad_per_radps * s.rate_norm_radps * params_.gravity_mps2;
   const double r = 2.0 * sigma * sigma / (tau * dt) + var + rate_std * rate_std;
-  const Eigen::Vector2d h = Eigen::Vector2d(f.x(), f.y()) + s.motion.velocity_xy_mps / tau + w0sq * s.motion.position_xy_m;
+  const Eigen::Vector2d h =
+      Eigen::Vector2d(f.x(), f.y()) + s.motion.velocity_xy_mps / tau + w0sq * s.motion.position_xy_m;
   apply_bounded_motion_update(F, 1.0 / tau, w0sq, -h, r);  // H = [F, 0, I2/τ, ω0²·I2]
-  if (s.rest.at_rest) {  // zero-velocity update: H = [0, 0, I2, 0]
+  if (s.rest.at_rest) {                                    // zero-velocity update: H = [0, 0, I2, 0]
     const double r_rest = params_.bounded.rest_velocity_sigma_mps * params_.bounded.rest_velocity_sigma_mps;
     apply_bounded_motion_update(Eigen::Matrix<double, 2, 3>::Zero(), 1.0, 0.0, -s.motion.velocity_xy_mps, r_rest);
   }

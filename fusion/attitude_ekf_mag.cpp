@@ -72,7 +72,7 @@ bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt)
   double r = var / (h_safe * h_safe) + model_std * model_std + timing_std * timing_std;
   // Tilt errors leak into the horizontal projection by tan(dip): their variance is added.
   const Eigen::Vector2d coupling = heading_tilt_coupling(m_w);
-  const EkfVec p = s.P.col(2);  // P·Hᵀ, H = [0, 0, 1, 0…]
+  const EkfVec p = s.P.col(2);                    // P·Hᵀ, H = [0, 0, 1, 0…]
   r += coupling.squaredNorm() * mean_tilt_var();  // tan²(dip), capped
   const double S = p[2] + r;
   if (innov * innov > params_.mag.gate_chi2 * S) {

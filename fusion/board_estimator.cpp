@@ -17,7 +17,8 @@ const AttitudeEstimate& BoardEstimator::update(std::span<const ImuSample> raw_sa
   const std::size_t n = std::min(raw_samples.size(), static_cast<std::size_t>(sensor_count_));
   for (std::size_t k = 0; k < n; ++k) calibrated_[k] = apply_calibration(calibrations_[k], raw_samples[k]);
   for (std::size_t k = n; k < static_cast<std::size_t>(sensor_count_); ++k) calibrated_[k] = ImuSample{};
-  board_sample_ = array_.combine(std::span<const ImuSample>(calibrated_.data(), static_cast<std::size_t>(sensor_count_)));
+  board_sample_ =
+      array_.combine(std::span<const ImuSample>(calibrated_.data(), static_cast<std::size_t>(sensor_count_)));
   ekf_.update(board_sample_);
   const std::uint32_t resets_before = estimate_.reset_counter;
   estimate_ = ekf_.estimate();

@@ -95,7 +95,8 @@ inline void MotionStateModel::update_transition(double dt_s, MotionStates& m) co
   }
 }
 
-inline void MotionStateModel::decay_attitude_columns(Eigen::Matrix<double, kEkfStates, 3>& X, const MotionStates& m) const {
+inline void MotionStateModel::decay_attitude_columns(Eigen::Matrix<double, kEkfStates, 3>& X,
+                                                     const MotionStates& m) const {
   if (!bounded_) X.middleRows<2>(6) *= m.lin_phi;
 }
 

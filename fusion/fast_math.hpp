@@ -21,7 +21,8 @@ inline Quat quat_exp(const Vec3& v) {
     const double c =
         1.0 - a2 * (1.0 / 8.0) * (1.0 - a2 * (1.0 / 48.0) * (1.0 - a2 * (1.0 / 120.0) * (1.0 - a2 * (1.0 / 224.0))));
     const double s =
-        0.5 * (1.0 - a2 * (1.0 / 24.0) * (1.0 - a2 * (1.0 / 80.0) * (1.0 - a2 * (1.0 / 168.0) * (1.0 - a2 * (1.0 / 288.0)))));
+        0.5 *
+        (1.0 - a2 * (1.0 / 24.0) * (1.0 - a2 * (1.0 / 80.0) * (1.0 - a2 * (1.0 / 168.0) * (1.0 - a2 * (1.0 / 288.0)))));
     return Quat(c, s * v.x(), s * v.y(), s * v.z());
   }
   const double a = std::sqrt(a2);
@@ -45,8 +46,10 @@ inline double atan2_near_zero(double y, double x) {
   if (x > 0.0 && std::abs(y) < 0.1 * x) {
     const double t = y / x;
     const double t2 = t * t;
-    return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (1.0 / 5.0 - t2 * (1.0 / 7.0 - t2 * (1.0 / 9.0 - t2 * (1.0 / 11.0 -
-                    t2 * (1.0 / 13.0 - t2 * (1.0 / 15.0))))))));
+    return t * (1.0 - t2 * (1.0 / 3.0 -
+                            t2 * (1.0 / 5.0 -
+                                  t2 * (1.0 / 7.0 - t2 * (1.0 / 9.0 - t2 * (1.0 / 11.0 -
+                                                                            t2 * (1.0 / 13.0 - t2 * (1.0 / 15.0))))))));
   }
   return std::atan2(y, x);
 }
@@ -57,9 +60,15 @@ inline double atan2_near_zero(double y, double x) {
 // s = (t − c) / (1 + t·c), |s| ≤ 1/16, where the odd series to s¹³ is exact to rounding (the
 // first term left out is below 1e-19).
 inline double atan2_nonnegative_x(double y, double x) {
-  static constexpr double kAtanEighths[9] = {0.0, 0.12435499454676144, 0.24497866312686414, 0.35877067027057225,
-                                             0.4636476090008061, 0.5585993153435624, 0.6435011087932844,
-                                             0.7188299996216245, 0.7853981633974483};  // atan(j/8)
+  static constexpr double kAtanEighths[9] = {0.0,
+                                             0.12435499454676144,
+                                             0.24497866312686414,
+                                             0.35877067027057225,
+                                             0.4636476090008061,
+                                             0.5585993153435624,
+                                             0.6435011087932844,
+                                             0.7188299996216245,
+                                             0.7853981633974483};  // atan(j/8)
   const double ay = std::abs(y);
   if (!(ay > 0.0)) return ay == 0.0 ? std::copysign(0.0, y) : std::atan2(y, x);  // 0, or NaN as libm
   if (!(x >= 0.0) || !std::isfinite(x) || !std::isfinite(ay)) return std::atan2(y, x);
@@ -71,8 +80,9 @@ inline double atan2_nonnegative_x(double y, double x) {
   const double u = sr * sr;
   const double u2 = u * u;
   // s·(1 − u/3 + u²/5 − u³/7 + u⁴/9 − u⁵/11 + u⁶/13), grouped (Estrin) for a short dependency chain.
-  const double series = sr * ((1.0 - u * (1.0 / 3.0)) + u2 * ((1.0 / 5.0 - u * (1.0 / 7.0)) +
-                                                              u2 * ((1.0 / 9.0 - u * (1.0 / 11.0)) + u2 * (1.0 / 13.0))));
+  const double series =
+      sr * ((1.0 - u * (1.0 / 3.0)) +
+            u2 * ((1.0 / 5.0 - u * (1.0 / 7.0)) + u2 * ((1.0 / 9.0 - u * (1.0 / 11.0)) + u2 * (1.0 / 13.0))));
   const double a = kAtanEighths[j] + series;
   return std::copysign(steep ? 0.5 * kPi - a : a, y);
 }

@@ -16,8 +16,7 @@ void welford_add(std::int64_t& n, Vec3& mean, Vec3& m2, const Vec3& x) {
 }
 
 // Chan et al.'s exact merge of two partial means and squared-deviation sums.
-void chan_merge(std::int64_t& n, Vec3& mean, Vec3& m2, std::int64_t n_b, const Vec3& mean_b,
-                const Vec3& m2_b) {
+void chan_merge(std::int64_t& n, Vec3& mean, Vec3& m2, std::int64_t n_b, const Vec3& mean_b, const Vec3& m2_b) {
   if (n_b == 0) return;
   if (n == 0) {
     n = n_b;
@@ -47,10 +46,8 @@ void SampleStatistics::add(const ImuSample& sample) {
 }
 
 void SampleStatistics::merge(const SampleStatistics& other) {
-  chan_merge(gyro_samples, gyro_mean_radps, gyro_m2, other.gyro_samples, other.gyro_mean_radps,
-             other.gyro_m2);
-  chan_merge(accel_samples, accel_mean_mps2, accel_m2, other.accel_samples,
-             other.accel_mean_mps2, other.accel_m2);
+  chan_merge(gyro_samples, gyro_mean_radps, gyro_m2, other.gyro_samples, other.gyro_mean_radps, other.gyro_m2);
+  chan_merge(accel_samples, accel_mean_mps2, accel_m2, other.accel_samples, other.accel_mean_mps2, other.accel_m2);
 }
 
 Vec3 SampleStatistics::gyro_std_radps() const { return sample_std(gyro_samples, gyro_m2); }
@@ -86,8 +83,7 @@ bool StillnessDetector::add(const ImuSample& sample) {
   return true;
 }
 
-GyroBiasCalibrator::GyroBiasCalibrator(const GyroBiasParams& params)
-    : params_(params), detector_(params.still) {}
+GyroBiasCalibrator::GyroBiasCalibrator(const GyroBiasParams& params) : params_(params), detector_(params.still) {}
 
 void GyroBiasCalibrator::add(const ImuSample& sample) {
   if (!detector_.add(sample)) return;
@@ -108,9 +104,8 @@ GyroBiasEstimate GyroBiasCalibrator::estimate() const {
   e.total_samples = total_samples_;
   e.still_blocks = still_blocks_;
   e.total_blocks = total_blocks_;
-  e.still_fraction = total_samples_ > 0 ? static_cast<double>(e.still_samples) /
-                                              static_cast<double>(total_samples_)
-                                        : 0.0;
+  e.still_fraction =
+      total_samples_ > 0 ? static_cast<double>(e.still_samples) / static_cast<double>(total_samples_) : 0.0;
   const double need = static_cast<double>(std::max<std::int64_t>(params_.min_still_samples, 1));
   e.progress = std::min(1.0, static_cast<double>(e.still_samples) / need);
   e.ready = e.still_samples >= std::max<std::int64_t>(params_.min_still_samples, 2);
@@ -136,8 +131,7 @@ void GyroBiasCalibrator::restore(const State& state) {
 
 void GyroBiasCalibrator::reset() { restore(State{}); }
 
-GyroBiasEstimate estimate_gyro_bias(std::span<const ImuSample> samples,
-                                    const GyroBiasParams& params) {
+GyroBiasEstimate estimate_gyro_bias(std::span<const ImuSample> samples, const GyroBiasParams& params) {
   GyroBiasCalibrator calibrator(params);
   for (const ImuSample& s : samples) calibrator.add(s);
   return calibrator.estimate();

@@ -90,12 +90,12 @@ struct GyroBiasEstimate {
   Vec3 std_radps = Vec3::Zero();             // spread of those samples, per axis
   Vec3 standard_error_radps = Vec3::Zero();  // std / sqrt(still_samples)
   std::int64_t still_samples = 0;
-  std::int64_t total_samples = 0;            // gyro samples in completed blocks
+  std::int64_t total_samples = 0;  // gyro samples in completed blocks
   std::int64_t still_blocks = 0;
   std::int64_t total_blocks = 0;
-  double still_fraction = 0.0;               // still_samples / total_samples
-  double progress = 0.0;                     // 0..1: still_samples / min_still_samples
-  bool ready = false;                        // enough still samples for a trustworthy bias
+  double still_fraction = 0.0;  // still_samples / total_samples
+  double progress = 0.0;        // 0..1: still_samples / min_still_samples
+  bool ready = false;           // enough still samples for a trustworthy bias
 };
 
 class GyroBiasCalibrator {
@@ -128,7 +128,6 @@ class GyroBiasCalibrator {
 };
 
 // Batch form over a recording.
-GyroBiasEstimate estimate_gyro_bias(std::span<const ImuSample> samples,
-                                    const GyroBiasParams& params = {});
+GyroBiasEstimate estimate_gyro_bias(std::span<const ImuSample> samples, const GyroBiasParams& params = {});
 
 }  // namespace imu::fusion

@@ -35,11 +35,9 @@ bool symmetric_pivots(const Mat3& a, Vec3& d) {
 
 }  // namespace
 
-OriginForceSolution solve_origin_specific_force(std::span<const Vec3> z_mps2,
-                                                std::span<const Vec3> position_m,
-                                                std::span<const double> var_mps2sq,
-                                                std::uint32_t mask, const Vec3& alpha_prior_radps2,
-                                                double alpha_prior_var) noexcept {
+OriginForceSolution solve_origin_specific_force(std::span<const Vec3> z_mps2, std::span<const Vec3> position_m,
+                                                std::span<const double> var_mps2sq, std::uint32_t mask,
+                                                const Vec3& alpha_prior_radps2, double alpha_prior_var) noexcept {
   // The normal equations of z_k = [I, -[r_k]x] [f; α] have the blocks
   //   [ s·I      -[m]x ] [f]   [Σ w z        ]      s = Σ w_k, m = Σ w_k r_k, w_k = 1/var_k,
   //   [ [m]x      C    ] [α] = [Σ w r×z + p  ],     C = Σ w (|r|² I − r rᵀ) + prior·I.
@@ -50,8 +48,7 @@ OriginForceSolution solve_origin_specific_force(std::span<const Vec3> z_mps2,
   // the 6x6 factorisation and inverse (which cost a third of a two-sensor update). Centring
   // first also keeps the common 1 g out of the cross products.
   OriginForceSolution out;
-  const std::size_t n = std::min({z_mps2.size(), position_m.size(), var_mps2sq.size(),
-                                  static_cast<std::size_t>(32)});
+  const std::size_t n = std::min({z_mps2.size(), position_m.size(), var_mps2sq.size(), static_cast<std::size_t>(32)});
   std::uint32_t used = 0;
   double s = 0.0;
   Vec3 m = Vec3::Zero();

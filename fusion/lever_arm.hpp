@@ -19,8 +19,7 @@
 namespace imu::fusion {
 
 // ω̇×r + ω×(ω×r): what an accelerometer at r reads on top of the origin's specific force.
-inline Vec3 lever_arm_accel_mps2(const Vec3& omega_radps, const Vec3& angular_accel_radps2,
-                                 const Vec3& position_m) {
+inline Vec3 lever_arm_accel_mps2(const Vec3& omega_radps, const Vec3& angular_accel_radps2, const Vec3& position_m) {
   return angular_accel_radps2.cross(position_m) + omega_radps.cross(omega_radps.cross(position_m));
 }
 
@@ -79,10 +78,8 @@ struct OriginForceSolution {
   Mat3 angular_accel_cov = Mat3::Zero();   // (rad/s²)²
   bool valid = false;
 };
-OriginForceSolution solve_origin_specific_force(std::span<const Vec3> z_mps2,
-                                                std::span<const Vec3> position_m,
-                                                std::span<const double> var_mps2sq,
-                                                std::uint32_t mask, const Vec3& alpha_prior_radps2,
-                                                double alpha_prior_var) noexcept;
+OriginForceSolution solve_origin_specific_force(std::span<const Vec3> z_mps2, std::span<const Vec3> position_m,
+                                                std::span<const double> var_mps2sq, std::uint32_t mask,
+                                                const Vec3& alpha_prior_radps2, double alpha_prior_var) noexcept;
 
 }  // namespace imu::fusion

@@ -95,8 +95,7 @@ Mat3 symmetric_from(const Eigen::Ref<const Eigen::Matrix<double, 6, 1>>& l) {
 
 Eigen::Matrix<double, 6, 1> six_from(const Mat3& L) {
   Eigen::Matrix<double, 6, 1> l;
-  l << L(0, 0), L(1, 1), L(2, 2), 0.5 * (L(0, 1) + L(1, 0)), 0.5 * (L(0, 2) + L(2, 0)),
-      0.5 * (L(1, 2) + L(2, 1));
+  l << L(0, 0), L(1, 1), L(2, 2), 0.5 * (L(0, 1) + L(1, 0)), 0.5 * (L(0, 2) + L(2, 0)), 0.5 * (L(1, 2) + L(2, 1));
   return l;
 }
 
@@ -124,8 +123,7 @@ void fill_residuals(std::span<const Vec3> m, MagFitResult& r) {
 }
 
 // From the normalised-space unit-sphere parameters (b', L') to the magcal form.
-bool finish_from_normalised(const Normalisation& nz, const Vec3& b_n, const Mat3& L_n,
-                            MagFitResult& r) {
+bool finish_from_normalised(const Normalisation& nz, const Vec3& b_n, const Mat3& L_n, MagFitResult& r) {
   const Mat3 L = L_n / nz.scale;  // |L (m - b)| = 1 on the fitted ellipsoid, physical units
   const double det = L.determinant();
   if (!(det > 0.0) || !std::isfinite(det)) return false;
@@ -231,8 +229,7 @@ void fill_uncertainty(const RefineOutcome& ro, std::size_t n, double scale, MagF
   // soft_iron = (R / s) L': an entry of L' is uncertain relative to its size like the soft
   // iron entry relative to 1.
   const double l_scale = std::cbrt(std::abs(ro.L_n.determinant()));
-  r.soft_iron_sigma = l_scale > 0.0 ? sd.tail<6>().maxCoeff() / l_scale
-                                    : std::numeric_limits<double>::infinity();
+  r.soft_iron_sigma = l_scale > 0.0 ? sd.tail<6>().maxCoeff() / l_scale : std::numeric_limits<double>::infinity();
 }
 
 // Per axis, the middle of the 2nd and 98th percentiles: the min/max centre of the thesis,
@@ -273,9 +270,10 @@ std::string coverage_advice(const CoverageReport& c) {
 }
 
 std::string one_axis_message(const CoverageReport& c) {
-  return "the field directions lie in one plane or cone (spread out of it " +
-         format("%.3f", c.out_of_plane_spread) + "): the board was turned about one axis only, "
-         "near sensor " + describe_direction(c.thinnest_axis) +
+  return "the field directions lie in one plane or cone (spread out of it " + format("%.3f", c.out_of_plane_spread) +
+         "): the board was turned about one axis only, "
+         "near sensor " +
+         describe_direction(c.thinnest_axis) +
          "; also tilt it about two other axes (point +x, +y and +z up and down in turn)";
 }
 
@@ -322,8 +320,8 @@ std::string describe_direction(const Vec3& direction) {
   return s;
 }
 
-CoverageReport measure_coverage(std::span<const Vec3> field_uT, const Vec3& centre_uT,
-                                const Mat3& soft_iron, int min_samples_per_region) {
+CoverageReport measure_coverage(std::span<const Vec3> field_uT, const Vec3& centre_uT, const Mat3& soft_iron,
+                                int min_samples_per_region) {
   CoverageReport c;
   Vec3 sum = Vec3::Zero();
   Mat3 outer = Mat3::Zero();
@@ -399,8 +397,8 @@ MagFitResult fit_ellipsoid_algebraic(std::span<const Vec3> field_uT) {
   for (const Vec3& m : field_uT) {
     const Vec3 p = (m - nz.mean) / nz.scale;
     Vec10 row;
-    row << p.x() * p.x(), p.y() * p.y(), p.z() * p.z(), 2 * p.y() * p.z(), 2 * p.x() * p.z(),
-        2 * p.x() * p.y(), 2 * p.x(), 2 * p.y(), 2 * p.z(), 1.0;
+    row << p.x() * p.x(), p.y() * p.y(), p.z() * p.z(), 2 * p.y() * p.z(), 2 * p.x() * p.z(), 2 * p.x() * p.y(),
+        2 * p.x(), 2 * p.y(), 2 * p.z(), 1.0;
     S.selfadjointView<Eigen::Lower>().rankUpdate(row);
   }
   S = S.selfadjointView<Eigen::Lower>();
@@ -523,21 +521,19 @@ namespace {
 // Before any fit, whether the data can determine an ellipsoid at all: coverage about the
 // min/max centre (cheap). False (status and message set) if not.
 bool enough_coverage_to_fit(std::span<const Vec3> m, const MagFitParams& params, MagFitResult& r) {
-  const CoverageReport pre =
-      measure_coverage(m, robust_midrange(m), Mat3::Identity(), params.min_samples_per_region);
+  const CoverageReport pre = measure_coverage(m, robust_midrange(m), Mat3::Identity(), params.min_samples_per_region);
   r.coverage = pre;
   if (pre.out_of_plane_spread < params.min_out_of_plane_spread) {
     r.status = MagFitStatus::kInsufficientCoverage;
-    r.message = "insufficient orientation coverage: " + one_axis_message(pre) + "; " +
-                coverage_advice(pre);
+    r.message = "insufficient orientation coverage: " + one_axis_message(pre) + "; " + coverage_advice(pre);
     return false;
   }
   if (pre.fraction < params.min_coverage) {
     r.status = MagFitStatus::kInsufficientCoverage;
-    r.message = "insufficient orientation coverage: " + std::to_string(pre.regions_hit) +
-                " of " + std::to_string(kCoverageRegions) + " field-direction regions seen (" +
-                format("%.0f %%, need %.0f %%", 100.0 * pre.fraction, 100.0 * params.min_coverage) +
-                "); " + coverage_advice(pre);
+    r.message = "insufficient orientation coverage: " + std::to_string(pre.regions_hit) + " of " +
+                std::to_string(kCoverageRegions) + " field-direction regions seen (" +
+                format("%.0f %%, need %.0f %%", 100.0 * pre.fraction, 100.0 * params.min_coverage) + "); " +
+                coverage_advice(pre);
     return false;
   }
   return true;
@@ -547,8 +543,7 @@ bool enough_coverage_to_fit(std::span<const Vec3> m, const MagFitParams& params,
 // the fitted sphere's radius.
 std::vector<Vec3> inliers_of(std::span<const Vec3> m, const MagFitResult& r, double outlier_sigma) {
   std::vector<double> res(m.size());
-  for (std::size_t i = 0; i < m.size(); ++i)
-    res[i] = (r.soft_iron * (m[i] - r.hard_iron_uT)).norm() - r.field_norm_uT;
+  for (std::size_t i = 0; i < m.size(); ++i) res[i] = (r.soft_iron * (m[i] - r.hard_iron_uT)).norm() - r.field_norm_uT;
   std::vector<double> tmp = res;
   const double med = median_of(tmp);
   for (double& e : tmp) e = std::abs(e - med);  // same values, order irrelevant
@@ -567,28 +562,26 @@ void judge_fit(std::span<const Vec3> kept, const MagFitParams& params, MagFitRes
   r.coverage = measure_coverage(kept, r.hard_iron_uT, r.soft_iron, params.min_samples_per_region);
   if (r.coverage.out_of_plane_spread < params.min_out_of_plane_spread) {
     r.status = MagFitStatus::kInsufficientCoverage;
-    r.message = "insufficient orientation coverage after calibration: " +
-                one_axis_message(r.coverage) + "; " + coverage_advice(r.coverage);
+    r.message = "insufficient orientation coverage after calibration: " + one_axis_message(r.coverage) + "; " +
+                coverage_advice(r.coverage);
     return;
   }
   if (r.coverage.fraction < params.min_coverage) {
     r.status = MagFitStatus::kInsufficientCoverage;
-    r.message = "insufficient orientation coverage: " + std::to_string(r.coverage.regions_hit) +
-                " of " + std::to_string(kCoverageRegions) +
-                " calibrated field-direction regions seen (" +
-                format("%.0f %%, need %.0f %%", 100.0 * r.coverage.fraction,
-                       100.0 * params.min_coverage) +
-                "); " + coverage_advice(r.coverage);
+    r.message = "insufficient orientation coverage: " + std::to_string(r.coverage.regions_hit) + " of " +
+                std::to_string(kCoverageRegions) + " calibrated field-direction regions seen (" +
+                format("%.0f %%, need %.0f %%", 100.0 * r.coverage.fraction, 100.0 * params.min_coverage) + "); " +
+                coverage_advice(r.coverage);
     return;
   }
-  if (!(r.condition_number <= params.max_condition_number) ||
-      !(r.soft_iron_sigma <= params.max_soft_iron_sigma)) {
+  if (!(r.condition_number <= params.max_condition_number) || !(r.soft_iron_sigma <= params.max_soft_iron_sigma)) {
     r.status = MagFitStatus::kIllConditioned;
     r.message = "fit ill-conditioned: the soft iron is determined only to +-" +
                 format("%.2f %% (limit %.2f %%), condition number %.3g", 100.0 * r.soft_iron_sigma,
                        100.0 * params.max_soft_iron_sigma, r.condition_number) +
                 "; the orientations seen leave the ellipsoid's shape open (e.g. turns about two "
-                "axes only). " + coverage_advice(r.coverage);
+                "axes only). " +
+                coverage_advice(r.coverage);
     return;
   }
   const Eigen::SelfAdjointEigenSolver<Mat3> es(r.soft_iron, Eigen::EigenvaluesOnly);
@@ -618,8 +611,8 @@ MagFitResult fit_mag_calibration(std::span<const Vec3> field_uT, const MagFitPar
   const std::size_t need = std::max<std::size_t>(params.min_samples, 10);
   if (m.size() < need) {
     r.status = MagFitStatus::kTooFewSamples;
-    r.message = "only " + std::to_string(m.size()) + " magnetometer samples; need at least " +
-                std::to_string(need) + " spread over all orientations";
+    r.message = "only " + std::to_string(m.size()) + " magnetometer samples; need at least " + std::to_string(need) +
+                " spread over all orientations";
     return r;
   }
   if (!enough_coverage_to_fit(m, params, r)) return r;
@@ -668,9 +661,7 @@ MagFitResult fit_mag_calibration(std::span<const Vec3> field_uT, const MagFitPar
 // ---- Collector ----------------------------------------------------------------------------------
 
 MagCalibrationCollector::MagCalibrationCollector(const MagCollectorParams& params)
-    : params_(params),
-      samples_(std::max<std::size_t>(params.capacity, 16)),
-      region_(samples_.size(), 0) {}
+    : params_(params), samples_(std::max<std::size_t>(params.capacity, 16)), region_(samples_.size(), 0) {}
 
 void MagCalibrationCollector::reset() {
   size_ = 0;
@@ -716,12 +707,9 @@ bool MagCalibrationCollector::add(const Vec3& field_uT) {
     // unless the new sample's region is about as crowded.
     int crowded = 0;
     for (int i = 1; i < kCoverageRegions; ++i) {
-      if (region_count_[static_cast<std::size_t>(i)] >
-          region_count_[static_cast<std::size_t>(crowded)])
-        crowded = i;
+      if (region_count_[static_cast<std::size_t>(i)] > region_count_[static_cast<std::size_t>(crowded)]) crowded = i;
     }
-    if (region_count_[static_cast<std::size_t>(region)] + 1 >=
-        region_count_[static_cast<std::size_t>(crowded)])
+    if (region_count_[static_cast<std::size_t>(region)] + 1 >= region_count_[static_cast<std::size_t>(crowded)])
       return false;
     slot = samples_.size();
     for (std::size_t k = 0; k < samples_.size(); ++k) {
@@ -745,16 +733,14 @@ bool MagCalibrationCollector::add(const Vec3& field_uT) {
 }
 
 CoverageReport MagCalibrationCollector::coverage() const {
-  return measure_coverage(samples(), reference_centre(),
-                          have_reference_ ? reference_soft_iron_ : Mat3::Identity(),
+  return measure_coverage(samples(), reference_centre(), have_reference_ ? reference_soft_iron_ : Mat3::Identity(),
                           params_.fit.min_samples_per_region);
 }
 
 bool MagCalibrationCollector::ready() const {
   if (size_ < std::max<std::size_t>(params_.fit.min_samples, 10)) return false;
   const CoverageReport c = coverage();
-  return c.fraction >= params_.fit.min_coverage &&
-         c.out_of_plane_spread >= params_.fit.min_out_of_plane_spread;
+  return c.fraction >= params_.fit.min_coverage && c.out_of_plane_spread >= params_.fit.min_out_of_plane_spread;
 }
 
 double MagCalibrationCollector::progress_percent() const {

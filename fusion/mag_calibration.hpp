@@ -121,7 +121,7 @@ LmOutcome<N> levenberg_marquardt(const Problem& problem, const Eigen::Matrix<dou
 inline constexpr int kCoverageRegions = 32;
 using RegionMask = std::uint32_t;  // bit i: region i
 
-Vec3 coverage_region_direction(int region);  // unit vector, sensor axes
+Vec3 coverage_region_direction(int region);     // unit vector, sensor axes
 int coverage_region_of(const Vec3& direction);  // any non-zero vector
 
 // Names a direction for an operator: the nearest axis and the tilt away from it, e.g. "+z",
@@ -132,7 +132,7 @@ struct CoverageReport {
   std::array<std::int32_t, kCoverageRegions> samples_per_region{};
   RegionMask hit_mask = 0;  // regions with at least min_samples_per_region samples
   int regions_hit = 0;
-  double fraction = 0.0;    // regions_hit / kCoverageRegions
+  double fraction = 0.0;  // regions_hit / kCoverageRegions
   // Spread of the unit directions out of their best plane: sqrt of the smallest eigenvalue
   // of their covariance. 0 for a turn about one axis (a plane or a cone of directions),
   // 1/sqrt(3) = 0.577 for the whole sphere.
@@ -142,8 +142,8 @@ struct CoverageReport {
 };
 
 // Coverage of the directions soft_iron * (m - centre). Allocation-free.
-CoverageReport measure_coverage(std::span<const Vec3> field_uT, const Vec3& centre_uT,
-                                const Mat3& soft_iron, int min_samples_per_region = 3);
+CoverageReport measure_coverage(std::span<const Vec3> field_uT, const Vec3& centre_uT, const Mat3& soft_iron,
+                                int min_samples_per_region = 3);
 
 // "+z; +z 32 deg towards +y; ..." for every region not hit.
 std::string describe_missing_regions(const CoverageReport& coverage);
@@ -152,13 +152,13 @@ std::string describe_missing_regions(const CoverageReport& coverage);
 
 struct MagFitParams {
   std::size_t min_samples = 150;
-  double min_coverage = 0.5;                // share of the 32 regions that must be hit
-  int min_samples_per_region = 3;           // a region counts as hit with this many samples
+  double min_coverage = 0.5;       // share of the 32 regions that must be hit
+  int min_samples_per_region = 3;  // a region counts as hit with this many samples
   // A turn about one axis leaves the directions in a plane or cone (spread ~ noise/field);
   // three turns about orthogonal axes give ~0.4, a full tumble 0.577.
   double min_out_of_plane_spread = 0.2;
-  bool refine = true;                       // run Levenberg-Marquardt after the algebraic fit
-  double outlier_sigma = 5.0;               // drop samples beyond this many robust sigmas (0: off)
+  bool refine = true;          // run Levenberg-Marquardt after the algebraic fit
+  double outlier_sigma = 5.0;  // drop samples beyond this many robust sigmas (0: off)
   // Refuse a soft iron whose ellipsoid is more elongated than this: board iron distorts by
   // tens of percent, a 2:1 ellipsoid means the data are not a rotating constant field.
   double max_axis_ratio = 2.0;
@@ -188,7 +188,7 @@ struct MagFitResult {
   Mat3 soft_iron = Mat3::Identity();  // symmetric positive definite, det = 1
   double field_norm_uT = 0.0;         // R: |m_cal| on the fitted sphere
 
-  double residual_uT = 0.0;            // RMS of |m_cal| - R over the samples kept
+  double residual_uT = 0.0;  // RMS of |m_cal| - R over the samples kept
   double max_abs_residual_uT = 0.0;
   double algebraic_residual_uT = 0.0;  // same figure for the algebraic fit alone
   double soft_iron_sigma = 0.0;        // largest one-sigma uncertainty of a soft-iron entry
@@ -261,8 +261,8 @@ class MagCalibrationCollector {
   Vec3 reference_centre() const;
 
   MagCollectorParams params_;
-  std::vector<Vec3> samples_;          // capacity fixed at construction
-  std::vector<std::uint8_t> region_;   // region of each kept sample when it was kept
+  std::vector<Vec3> samples_;         // capacity fixed at construction
+  std::vector<std::uint8_t> region_;  // region of each kept sample when it was kept
   std::array<std::int32_t, kCoverageRegions> region_count_{};
   std::size_t size_ = 0;
   std::size_t offered_ = 0;

@@ -29,9 +29,9 @@ struct MagDisturbanceState {
   bool ref_valid = false;
   double ref_norm_uT = 0.0;
   double ref_dip_rad = 0.0;
-  double ref_heading_rad = 0.0;  // direction of the horizontal field, clockwise from y
+  double ref_heading_rad = 0.0;                         // direction of the horizontal field, clockwise from y
   double ref_heading_sin = 0.0, ref_heading_cos = 1.0;  // of ref_heading_rad
-  bool ref_is_home = true;  // the reference the heading was initialised on
+  bool ref_is_home = true;                              // the reference the heading was initialised on
   double home_norm_uT = 0.0;
   double home_dip_rad = 0.0;
   // The home dip is seen through the estimated tilt: its uncertainty, the tilt's when it was

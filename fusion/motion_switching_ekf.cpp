@@ -108,8 +108,10 @@ void MotionSwitchingEkf::switch_to_free(double t_s) {
 
 void MotionSwitchingEkf::update(const BoardSample& sample) {
   const bool free_runs = !free_waits() || !following_bounded_;
-  if (free_runs) free_.update(sample);
-  else keep_for_replay(sample);
+  if (free_runs)
+    free_.update(sample);
+  else
+    keep_for_replay(sample);
   bounded_.update(sample);
   // The followed filter's own jumps (initialisation, recovery, a new field) are the output's.
   const std::uint32_t free_resets = free_.state().reset_counter;

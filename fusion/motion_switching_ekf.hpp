@@ -85,7 +85,7 @@ class MotionSwitchingEkf {
   std::vector<BoardSample> ring_;
   std::size_t ring_begin_ = 0;
   std::size_t ring_size_ = 0;
-  std::size_t newer_offset_ = 0;   // kept samples before the newer checkpoint
+  std::size_t newer_offset_ = 0;  // kept samples before the newer checkpoint
   bool catching_up_ = false;
   std::size_t catch_up_next_ = 0;  // the next kept sample the catching-up free filter is to see
 };

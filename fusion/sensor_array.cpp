@@ -58,8 +58,8 @@ double jump_chi2(const ChannelState& c, const Vec3& value, double var, double t_
 }
 
 void push_history(ChannelState& c, const Vec3& value, double t_s, double max_gap_s) {
-  if (c.history_count > 0 && !(t_s - c.history_t_s[uk(c.history_count - 1)] <= max_gap_s &&
-                               t_s > c.history_t_s[uk(c.history_count - 1)])) {
+  if (c.history_count > 0 &&
+      !(t_s - c.history_t_s[uk(c.history_count - 1)] <= max_gap_s && t_s > c.history_t_s[uk(c.history_count - 1)])) {
     c.history_count = 0;
   }
   if (c.history_count == 2) {
@@ -103,8 +103,7 @@ const char* validate(const SensorArrayParams& p) {
   if (p.sensor_count < 1 || p.sensor_count > kMaxSensors) return "sensor_count must be 1..8";
   for (int k = 0; k < p.sensor_count; ++k) {
     const SensorGeometry& g = p.geometry[uk(k)];
-    if (!g.position_m.allFinite() || !g.R_board_from_sensor.allFinite())
-      return "sensor geometry must be finite";
+    if (!g.position_m.allFinite() || !g.R_board_from_sensor.allFinite()) return "sensor geometry must be finite";
     const Mat3& R = g.R_board_from_sensor;
     if ((R.transpose() * R - Mat3::Identity()).cwiseAbs().maxCoeff() > 1e-6 || R.determinant() < 0.0)
       return "R_board_from_sensor must be a rotation";
@@ -343,8 +342,10 @@ bool SensorArray::update_presence(const QuantityInput& in, const QuantityCycle& 
     }
     if (!h.seen) {
       h.seen = true;
-      if (cy.warm) enter_state(h, SensorState::ok, FaultKind::none, t_s);
-      else enter_state(h, SensorState::excluded, FaultKind::learning, t_s);
+      if (cy.warm)
+        enter_state(h, SensorState::ok, FaultKind::none, t_s);
+      else
+        enter_state(h, SensorState::excluded, FaultKind::learning, t_s);
     } else if (h.state == SensorState::missing) {
       enter_state(h, SensorState::excluded, FaultKind::dropout, t_s);
       h.consecutive_agreements = 0;
@@ -409,8 +410,7 @@ void SensorArray::detect_stuck(const QuantityInput& in, const QuantityCycle& cy)
 }
 
 // The corrected values of the sensors, and which of them may vote.
-void SensorArray::build_candidates(const QuantityInput& in, const QuantityCycle& cy,
-                                   QuantityOutput& out) noexcept {
+void SensorArray::build_candidates(const QuantityInput& in, const QuantityCycle& cy, QuantityOutput& out) noexcept {
   for (int k = 0; k < cy.n; ++k) {
     const ChannelState& c = state_.channel[uk(k)][cy.qi];
     VoteCandidate& v = out.candidates[uk(k)];
@@ -427,8 +427,7 @@ void SensorArray::build_candidates(const QuantityInput& in, const QuantityCycle&
 }
 
 // The vote (none while warming up: every present sensor is fused).
-void SensorArray::vote_quantity(const QuantityInput& in, const QuantityCycle& cy,
-                                QuantityOutput& out) noexcept {
+void SensorArray::vote_quantity(const QuantityInput& in, const QuantityCycle& cy, QuantityOutput& out) noexcept {
   VoteParams vp{cy.reject_chi2, cy.cp->tolerance, params_.attribution_ratio};
   if (cy.warm) vp.reject_chi2 = kInf;
   out.vote = vote(voters(cy, out), vp);
@@ -437,8 +436,8 @@ void SensorArray::vote_quantity(const QuantityInput& in, const QuantityCycle& cy
 
 // Nothing left to fuse: take back sensors excluded only for having been away or new — better
 // unverified data than none (a single sensor after a dropout).
-void SensorArray::take_back_returning(const QuantityInput& in, const QuantityCycle& cy,
-                                      const VoteParams& vp, QuantityOutput& out) noexcept {
+void SensorArray::take_back_returning(const QuantityInput& in, const QuantityCycle& cy, const VoteParams& vp,
+                                      QuantityOutput& out) noexcept {
   bool any = false;
   for (int k = 0; k < cy.n; ++k) {
     const ChannelState& c = state_.channel[uk(k)][cy.qi];
@@ -463,8 +462,8 @@ void SensorArray::take_back_returning(const QuantityInput& in, const QuantityCyc
 VoteResidual SensorArray::residual_of(int k, QuantityCycle& cy, const QuantityOutput& out) noexcept {
   ChannelState& c = state_.channel[uk(k)][cy.qi];
   VoteResidual r;
-  cy.has_ref[uk(k)] = (out.vote.included_mask & ~(1u << k)) != 0u &&
-                      residual_against_others(voters(cy, out), out.vote, k, r);
+  cy.has_ref[uk(k)] =
+      (out.vote.included_mask & ~(1u << k)) != 0u && residual_against_others(voters(cy, out), out.vote, k, r);
   cy.ref_var[uk(k)] = r.var;
   c.health.residual = r.residual;
   cy.chi2[uk(k)] = cy.has_ref[uk(k)] ? r.residual.squaredNorm() / r.var : 0.0;
@@ -472,8 +471,7 @@ VoteResidual SensorArray::residual_of(int k, QuantityCycle& cy, const QuantityOu
 }
 
 // Residuals against the others and the bias-step means.
-void SensorArray::measure_residuals(const QuantityInput& in, QuantityCycle& cy,
-                                    const QuantityOutput& out) noexcept {
+void SensorArray::measure_residuals(const QuantityInput& in, QuantityCycle& cy, const QuantityOutput& out) noexcept {
   const double a_step = std::clamp(cy.dt_s / cy.cp->step_time_constant_s, 0.0, 1.0);
   for (int k = 0; k < cy.n; ++k) {
     if (!in.present[uk(k)]) continue;
@@ -488,14 +486,15 @@ void SensorArray::measure_residuals(const QuantityInput& in, QuantityCycle& cy,
 }
 
 // Bias-step attribution among the fused: the largest step mean, if it fails.
-void SensorArray::attribute_bias_step(const QuantityInput& in, QuantityCycle& cy,
-                                      QuantityOutput& out) noexcept {
+void SensorArray::attribute_bias_step(const QuantityInput& in, QuantityCycle& cy, QuantityOutput& out) noexcept {
   if (cy.warm) return;
   const int worst = largest_failing_step(cy, out);
   if (worst < 0) return;
   int blamed = -1;
-  if (out.vote.included_count >= 3) blamed = worst;
-  else if (out.vote.included_count == 2) blamed = blame_one_of_two(cy, out);
+  if (out.vote.included_count >= 3)
+    blamed = worst;
+  else if (out.vote.included_count == 2)
+    blamed = blame_one_of_two(cy, out);
   if (blamed >= 0) exclude_for_bias_step(blamed, in, cy, out);
 }
 
@@ -555,8 +554,7 @@ void SensorArray::exclude_for_bias_step(int blamed, const QuantityInput& in, Qua
 }
 
 // Health from the vote's outcome: rejections, suspect episodes, agreement runs.
-void SensorArray::update_health(const QuantityInput& in, const QuantityCycle& cy,
-                                const QuantityOutput& out) noexcept {
+void SensorArray::update_health(const QuantityInput& in, const QuantityCycle& cy, const QuantityOutput& out) noexcept {
   const ChannelParams& cp = *cy.cp;
   const double t_s = cy.t_s;
   for (int k = 0; k < cy.n; ++k) {
@@ -569,9 +567,8 @@ void SensorArray::update_health(const QuantityInput& in, const QuantityCycle& cy
     h.step_chi2 = cy.step[uk(k)] / cy.scale;
     if (cy.warm) continue;
     const bool agree =
-        !c.stuck && (!cy.has_ref[uk(k)] ||
-                     ((cy.chi2[uk(k)] <= cy.reject_chi2 || h.residual.norm() <= cp.tolerance) &&
-                      (cy.step[uk(k)] <= cy.step_chi2 || c.step_mean.norm() <= cp.tolerance)));
+        !c.stuck && (!cy.has_ref[uk(k)] || ((cy.chi2[uk(k)] <= cy.reject_chi2 || h.residual.norm() <= cp.tolerance) &&
+                                            (cy.step[uk(k)] <= cy.step_chi2 || c.step_mean.norm() <= cp.tolerance)));
     switch (o) {
       case VoteOutcome::rejected:
         ++h.rejections;
@@ -654,15 +651,14 @@ void SensorArray::learn_relative_biases(const QuantityInput& in, const QuantityC
     if (fused(o)) {
       const double w = 1.0 / out.candidates[uk(k)].var;
       weight_sum += w;
-      const bool ok_sample = cy.warm || (o == VoteOutcome::included && cy.chi2[uk(k)] <= cy.reject_chi2 &&
-                                         cy.step[uk(k)] <= cy.step_chi2);
+      const bool ok_sample =
+          cy.warm || (o == VoteOutcome::included && cy.chi2[uk(k)] <= cy.reject_chi2 && cy.step[uk(k)] <= cy.step_chi2);
       if (ok_sample && (in.learn_allowed || early)) {
         delta[uk(k)] = g * (early ? e : clipped(e, clip));
         weighted_delta += w * delta[uk(k)];
         ++c.learn_count;
       }
-    } else if (c.health.state == SensorState::excluded &&
-               (c.relearning || c.health.fault == FaultKind::learning)) {
+    } else if (c.health.state == SensorState::excluded && (c.relearning || c.health.fault == FaultKind::learning)) {
       c.relative_bias += g * (early ? e : clipped(e, clip));
       ++c.learn_count;
     }
@@ -693,8 +689,7 @@ void SensorArray::update_noise_scale(const QuantityCycle& cy, const QuantityOutp
 
 // Recentre: the weighted mean of the fused set's β drifts back to zero (off by default).
 void SensorArray::recenter_relative_biases(const QuantityInput& in, const QuantityCycle& cy) noexcept {
-  if (cy.warm || !cy.cp->learn_relative_bias || !(params_.recenter_time_constant_s > 0.0) || !(cy.dt_s > 0.0))
-    return;
+  if (cy.warm || !cy.cp->learn_relative_bias || !(params_.recenter_time_constant_s > 0.0) || !(cy.dt_s > 0.0)) return;
   Vec3 sum = Vec3::Zero();
   double weight_sum = 0.0;
   for (int k = 0; k < cy.n; ++k) {
@@ -744,8 +739,7 @@ void SensorArray::update_angular_accel(double t_s, const Vec3& rate_radps, doubl
   ++s.rate_history_count;
   const auto cnt = uk(s.rate_history_count);
   const RateDerivative d = backward_derivative(std::span<const Vec3>(s.rate_history.data(), cnt),
-                                               std::span<const double>(s.rate_history_t_s.data(), cnt),
-                                               rate_var);
+                                               std::span<const double>(s.rate_history_t_s.data(), cnt), rate_var);
   if (!d.valid) {
     s.angular_accel_gyro_valid = false;
     s.angular_accel_gyro_radps2.setZero();
@@ -855,8 +849,7 @@ void SensorArray::combine_mag(const Cycle& cycle, BoardSample& out) noexcept {
 
 // Accelerometer: centripetal removed with ω, tangential with the gyro's ω̇ (for the vote),
 // then the chosen solution for the origin.
-void SensorArray::combine_accel(const Cycle& cycle, const Vec3& omega, bool gyro_valid,
-                                BoardSample& out) noexcept {
+void SensorArray::combine_accel(const Cycle& cycle, const Vec3& omega, bool gyro_valid, BoardSample& out) noexcept {
   AccelTransport tr;
   tr.alpha_known = state_.angular_accel_gyro_valid;
   tr.alpha_gyro = tr.alpha_known ? state_.angular_accel_gyro_radps2 : Vec3::Zero();
@@ -895,21 +888,20 @@ SensorArray::QuantityInput SensorArray::accel_input(const Cycle& cycle, const Ve
   for (int k = 0; k < n; ++k) {
     if (!in.present[uk(k)]) continue;
     in.raw[uk(k)] = cycle.samples[uk(k)].accel_mps2;
-    tr.z[uk(k)] = params_.geometry[uk(k)].R_board_from_sensor * in.raw[uk(k)] -
-                  centripetal_accel_mps2(omega, tr.pos[uk(k)]);
+    tr.z[uk(k)] =
+        params_.geometry[uk(k)].R_board_from_sensor * in.raw[uk(k)] - centripetal_accel_mps2(omega, tr.pos[uk(k)]);
     in.board[uk(k)] = tr.z[uk(k)] - tr.alpha_gyro.cross(tr.pos[uk(k)]);
     // The vote compares sensors; a common ω̇ error enters their differences through the
     // spread of the positions.
-    in.var[uk(k)] = params_.noise[uk(k)].accel_var_mps2sq +
-                    (2.0 / 3.0) * tr.alpha_var * (tr.pos[uk(k)] - centroid).squaredNorm();
+    in.var[uk(k)] =
+        params_.noise[uk(k)].accel_var_mps2sq + (2.0 / 3.0) * tr.alpha_var * (tr.pos[uk(k)] - centroid).squaredNorm();
   }
   return in;
 }
 
 // The specific force at the origin from the fused accelerometers: the joint (or accelerometer)
 // least squares for f and ω̇ with two or more, else the vote's consensus with the gyro's ω̇.
-void SensorArray::accel_at_origin(const AccelTransport& tr, const QuantityOutput& res,
-                                  BoardSample& out) noexcept {
+void SensorArray::accel_at_origin(const AccelTransport& tr, const QuantityOutput& res, BoardSample& out) noexcept {
   const int n = count();
   const std::uint32_t mask = res.vote.included_mask;
   const double scale = state_.noise_scale[idx(Quantity::accel)];
@@ -945,8 +937,7 @@ void SensorArray::accel_at_origin(const AccelTransport& tr, const QuantityOutput
   }
   r_bar /= info;
   out.accel_mps2 = res.value;
-  out.accel_noise_var_mps2sq =
-      1.0 / info + (2.0 / 3.0) * tr.alpha_var * r_bar.squaredNorm() + res.vote.ambiguity_var;
+  out.accel_noise_var_mps2sq = 1.0 / info + (2.0 / 3.0) * tr.alpha_var * r_bar.squaredNorm() + res.vote.ambiguity_var;
   state_.angular_accel_radps2 = tr.alpha_gyro;
 }
 
@@ -975,10 +966,14 @@ SensorHealth SensorArray::health(int sensor) const {
     return out;
   }
   if (mag.seen && (mag.state == SensorState::suspect || down(mag))) suspect = true;
-  if (all_primary_missing) out.state = SensorState::missing;
-  else if (primary_down) out.state = SensorState::excluded;
-  else if (suspect) out.state = SensorState::suspect;
-  else out.state = SensorState::ok;
+  if (all_primary_missing)
+    out.state = SensorState::missing;
+  else if (primary_down)
+    out.state = SensorState::excluded;
+  else if (suspect)
+    out.state = SensorState::suspect;
+  else
+    out.state = SensorState::ok;
   return out;
 }
 

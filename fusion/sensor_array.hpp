@@ -39,16 +39,14 @@ std::array<Vec3, N> zero_vectors() {
 // ---- Geometry and noise figures ------------------------------------------------------------
 
 struct SensorGeometry {
-  Vec3 position_m = Vec3::Zero();              // board frame, from the board origin
+  Vec3 position_m = Vec3::Zero();               // board frame, from the board origin
   Mat3 R_board_from_sensor = Mat3::Identity();  // v_board = R · v_sensor
 };
 
 // From the config's position_m and rotation_deg [yaw, pitch, roll]: R = Rz(yaw)·Ry(pitch)·Rx(roll).
-inline SensorGeometry sensor_geometry(const Vec3& position_m, double yaw_deg, double pitch_deg,
-                                      double roll_deg) {
-  return SensorGeometry{position_m, rotation_from_yaw_pitch_roll(deg_to_rad(yaw_deg),
-                                                                 deg_to_rad(pitch_deg),
-                                                                 deg_to_rad(roll_deg))};
+inline SensorGeometry sensor_geometry(const Vec3& position_m, double yaw_deg, double pitch_deg, double roll_deg) {
+  return SensorGeometry{position_m,
+                        rotation_from_yaw_pitch_roll(deg_to_rad(yaw_deg), deg_to_rad(pitch_deg), deg_to_rad(roll_deg))};
 }
 
 // Per-axis white-noise variance of one sample.
@@ -60,21 +58,19 @@ struct SensorNoise {
 
 // Datasheet densities turned into per-sample variances: σ² = density² · bandwidth (the
 // digital low-pass's bandwidth stands for the noise-equivalent bandwidth).
-constexpr SensorNoise sensor_noise_from_density(double gyro_density_dps_rthz,
-                                                double accel_density_ug_rthz, double mag_noise_uT,
-                                                double gyro_bandwidth_hz,
+constexpr SensorNoise sensor_noise_from_density(double gyro_density_dps_rthz, double accel_density_ug_rthz,
+                                                double mag_noise_uT, double gyro_bandwidth_hz,
                                                 double accel_bandwidth_hz) {
   const double g = deg_to_rad(gyro_density_dps_rthz);
   const double a = accel_density_ug_rthz * 1e-6 * kStandardGravity_mps2;
-  return SensorNoise{g * g * gyro_bandwidth_hz, a * a * accel_bandwidth_hz,
-                     mag_noise_uT * mag_noise_uT};
+  return SensorNoise{g * g * gyro_bandwidth_hz, a * a * accel_bandwidth_hz, mag_noise_uT * mag_noise_uT};
 }
 
 // MPU-9250 (gyro 0.01 °/s/√Hz, accel 300 µg/√Hz) with the DLPF at 41 Hz, AK8963 0.6 µT:
 // gyro 1.25e-6 (rad/s)² (σ 1.1e-3 rad/s), accel 3.55e-4 (m/s²)² (σ 0.019 m/s²), mag 0.36 µT².
 inline constexpr double kMpu9250DefaultBandwidth_hz = 41.0;
-inline constexpr SensorNoise kMpu9250Noise = sensor_noise_from_density(
-    0.01, 300.0, 0.6, kMpu9250DefaultBandwidth_hz, kMpu9250DefaultBandwidth_hz);
+inline constexpr SensorNoise kMpu9250Noise =
+    sensor_noise_from_density(0.01, 300.0, 0.6, kMpu9250DefaultBandwidth_hz, kMpu9250DefaultBandwidth_hz);
 
 constexpr std::array<SensorNoise, kMaxSensors> same_noise_for_all(const SensorNoise& noise) {
   std::array<SensorNoise, kMaxSensors> all{};
@@ -131,8 +127,8 @@ struct SensorArrayParams {
   ChannelParams accel{.bias_time_constant_s = 30.0};
   // The AK8963 may run slower than the gyro (8 Hz, upsampled by a reader): a longer stuck
   // span and dropout timeout.
-  ChannelParams mag{.stuck_sample_count = 25, .stuck_min_duration_s = 0.3, .missing_timeout_s = 0.5,
-                    .bias_time_constant_s = 30.0};
+  ChannelParams mag{
+      .stuck_sample_count = 25, .stuck_min_duration_s = 0.3, .missing_timeout_s = 0.5, .bias_time_constant_s = 30.0};
 
   // The accelerometers' relative biases are tracked (after the warmup) only while the board
   // turns slower than this: the lever-arm model's errors grow with ω² and ω̇.
@@ -200,13 +196,13 @@ struct ChannelHealth {
   std::uint32_t episode_rejections = 0;    // in the current suspect episode
   std::uint32_t exclusions = 0;            // times excluded
   std::uint32_t consecutive_agreements = 0;
-  double residual_chi2 = 0.0;              // latest per-sample χ² / noise scale (0: no reference)
-  double step_chi2 = 0.0;                  // latest bias-step χ² / noise scale
-  Vec3 residual = Vec3::Zero();            // latest y_k − mean of the others, board frame
+  double residual_chi2 = 0.0;    // latest per-sample χ² / noise scale (0: no reference)
+  double step_chi2 = 0.0;        // latest bias-step χ² / noise scale
+  Vec3 residual = Vec3::Zero();  // latest y_k − mean of the others, board frame
   double last_sample_t_s = 0.0;
   double state_since_t_s = 0.0;
-  double fault_t_s = 0.0;                  // when last_fault was raised
-  double agree_since_t_s = 0.0;            // start of the current agreement run
+  double fault_t_s = 0.0;        // when last_fault was raised
+  double agree_since_t_s = 0.0;  // start of the current agreement run
 };
 
 struct SensorHealth {
@@ -227,11 +223,11 @@ struct ChannelState {
   std::uint32_t learn_count = 0;      // samples in the running mean of β
   bool relearning = false;
   bool stuck = false;
-  Vec3 last_raw = Vec3::Zero();       // sensor axes, for the stuck test
+  Vec3 last_raw = Vec3::Zero();  // sensor axes, for the stuck test
   bool has_last_raw = false;
   std::uint32_t identical_count = 1;  // length of the current run of identical samples
   double identical_since_t_s = 0.0;
-  double change_rate = 0.0;              // mean fraction of samples that differ from the last
+  double change_rate = 0.0;               // mean fraction of samples that differ from the last
   double change_rate_at_run_start = 0.0;  // its value when the current run began
   Vec3 run_reference = Vec3::Zero();      // the others' mean (board, before β) when the run
   std::uint32_t run_reference_mask = 0;   // began, and which others it is of (0: none)
@@ -253,7 +249,7 @@ struct SensorArrayState {
   Vec3 angular_accel_gyro_radps2 = Vec3::Zero();  // from the gyro (filtered if configured)
   double angular_accel_gyro_var = 0.0;            // per axis; 0 = unknown
   bool angular_accel_gyro_valid = false;
-  Vec3 angular_accel_radps2 = Vec3::Zero();       // as used for the last accelerometer output
+  Vec3 angular_accel_radps2 = Vec3::Zero();  // as used for the last accelerometer output
   Vec3 last_rate_radps = Vec3::Zero();
   bool has_last_rate = false;
   double last_t_s = 0.0;
@@ -311,8 +307,7 @@ class SensorArray {
   void combine_mag(const Cycle& cycle, BoardSample& out) noexcept;
 
   // One quantity: its own checks, the vote, attribution, health, learning, in that order.
-  void process_quantity(Quantity q, const QuantityInput& in, double t_s, double dt_s,
-                        QuantityOutput& out) noexcept;
+  void process_quantity(Quantity q, const QuantityInput& in, double t_s, double dt_s, QuantityOutput& out) noexcept;
   QuantityCycle begin_quantity(Quantity q, double t_s, double dt_s) const noexcept;
   static std::span<const VoteCandidate> voters(const QuantityCycle& cy, const QuantityOutput& out);
   bool update_presence(const QuantityInput& in, const QuantityCycle& cy) noexcept;
@@ -326,12 +321,10 @@ class SensorArray {
   void attribute_bias_step(const QuantityInput& in, QuantityCycle& cy, QuantityOutput& out) noexcept;
   int largest_failing_step(const QuantityCycle& cy, const QuantityOutput& out) const noexcept;
   int blame_one_of_two(const QuantityCycle& cy, QuantityOutput& out) const noexcept;
-  void exclude_for_bias_step(int blamed, const QuantityInput& in, QuantityCycle& cy,
-                             QuantityOutput& out) noexcept;
+  void exclude_for_bias_step(int blamed, const QuantityInput& in, QuantityCycle& cy, QuantityOutput& out) noexcept;
   void update_health(const QuantityInput& in, const QuantityCycle& cy, const QuantityOutput& out) noexcept;
   void readmit_or_relearn(int k, bool agree, const QuantityCycle& cy) noexcept;
-  void learn_relative_biases(const QuantityInput& in, const QuantityCycle& cy,
-                             const QuantityOutput& out) noexcept;
+  void learn_relative_biases(const QuantityInput& in, const QuantityCycle& cy, const QuantityOutput& out) noexcept;
   void update_noise_scale(const QuantityCycle& cy, const QuantityOutput& out) noexcept;
   void recenter_relative_biases(const QuantityInput& in, const QuantityCycle& cy) noexcept;
   void end_warmup(const QuantityCycle& cy) noexcept;

@@ -18,9 +18,8 @@ bool well_conditioned(const Mat3& m) {
 }  // namespace
 
 bool is_usable(const SensorCalibration& c) {
-  return c.gyro_bias_radps.allFinite() && c.accel_bias_mps2.allFinite() &&
-         c.hard_iron_uT.allFinite() && well_conditioned(c.accel_correction) &&
-         well_conditioned(c.soft_iron);
+  return c.gyro_bias_radps.allFinite() && c.accel_bias_mps2.allFinite() && c.hard_iron_uT.allFinite() &&
+         well_conditioned(c.accel_correction) && well_conditioned(c.soft_iron);
 }
 
 }  // namespace imu::fusion

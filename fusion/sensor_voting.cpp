@@ -11,18 +11,13 @@ std::size_t candidate_count(std::span<const VoteCandidate> candidates) {
   return std::min(candidates.size(), static_cast<std::size_t>(kMaxSensors));
 }
 
-bool usable(const VoteCandidate& c) {
-  return c.eligible && c.var > 0.0 && std::isfinite(c.var) && c.value.allFinite();
-}
+bool usable(const VoteCandidate& c) { return c.eligible && c.var > 0.0 && std::isfinite(c.var) && c.value.allFinite(); }
 
-bool exceeds(const Vec3& d, double chi2, const VoteParams& p) {
-  return chi2 > p.reject_chi2 && d.norm() > p.tolerance;
-}
+bool exceeds(const Vec3& d, double chi2, const VoteParams& p) { return chi2 > p.reject_chi2 && d.norm() > p.tolerance; }
 
 }  // namespace
 
-bool weighted_mean(std::span<const VoteCandidate> candidates, std::uint32_t mask,
-                   WeightedMean& out) noexcept {
+bool weighted_mean(std::span<const VoteCandidate> candidates, std::uint32_t mask, WeightedMean& out) noexcept {
   out = WeightedMean{};
   const std::size_t n = candidate_count(candidates);
   if (mask != 0u && (mask & (mask - 1u)) == 0u) {
@@ -96,8 +91,10 @@ VoteResult vote(std::span<const VoteCandidate> candidates, const VoteParams& par
       int blamed = -1;
       const double ja = ca.jump_chi2, jb = cb.jump_chi2;
       if (ja >= 0.0 && jb >= 0.0) {
-        if (ja > params.reject_chi2 && ja > params.attribution_ratio * jb) blamed = a;
-        else if (jb > params.reject_chi2 && jb > params.attribution_ratio * ja) blamed = b;
+        if (ja > params.reject_chi2 && ja > params.attribution_ratio * jb)
+          blamed = a;
+        else if (jb > params.reject_chi2 && jb > params.attribution_ratio * ja)
+          blamed = b;
       }
       if (blamed < 0 && ca.suspect != cb.suspect) blamed = ca.suspect ? a : b;
       if (blamed >= 0) {
@@ -124,8 +121,8 @@ VoteResult vote(std::span<const VoteCandidate> candidates, const VoteParams& par
   return result;
 }
 
-bool residual_against_others(std::span<const VoteCandidate> candidates, const VoteResult& result,
-                             int k, VoteResidual& out) noexcept {
+bool residual_against_others(std::span<const VoteCandidate> candidates, const VoteResult& result, int k,
+                             VoteResidual& out) noexcept {
   out = VoteResidual{};
   if (k < 0 || static_cast<std::size_t>(k) >= candidate_count(candidates)) return false;
   const VoteCandidate& c = candidates[static_cast<std::size_t>(k)];

@@ -46,7 +46,7 @@ enum class VoteOutcome : std::uint8_t {
 
 struct VoteParams {
   double reject_chi2 = 25.0;       // per-sample test (3 dof: p ≈ 1.7e-5 for Gaussian noise)
-  double tolerance = 0.0;       // and |y_k − ȳ_{−k}| must also exceed this (units of y)
+  double tolerance = 0.0;          // and |y_k − ȳ_{−k}| must also exceed this (units of y)
   double attribution_ratio = 4.0;  // rule 1: the jumping one must jump this much more (χ²)
 };
 
@@ -66,8 +66,7 @@ struct WeightedMean {
   double var = 0.0;
   double weight_sum = 0.0;  // Σ 1/var_k
 };
-bool weighted_mean(std::span<const VoteCandidate> candidates, std::uint32_t mask,
-                   WeightedMean& out) noexcept;
+bool weighted_mean(std::span<const VoteCandidate> candidates, std::uint32_t mask, WeightedMean& out) noexcept;
 
 // The vote described above, over candidates[0..min(size, kMaxSensors)). Pass only the
 // sensors that exist: every candidate is visited in each round.
@@ -79,7 +78,7 @@ struct VoteResidual {
   Vec3 residual = Vec3::Zero();  // y_k − ȳ_others
   double var = 0.0;              // per axis: var_k + var(ȳ_others)
 };
-bool residual_against_others(std::span<const VoteCandidate> candidates, const VoteResult& result,
-                             int k, VoteResidual& out) noexcept;
+bool residual_against_others(std::span<const VoteCandidate> candidates, const VoteResult& result, int k,
+                             VoteResidual& out) noexcept;
 
 }  // namespace imu::fusion

@@ -39,13 +39,13 @@ struct BoardSample {
   Vec3 gyro_radps = Vec3::Zero();
   Vec3 accel_mps2 = Vec3::Zero();
   Vec3 field_uT = Vec3::Zero();
-  double gyro_noise_var_radps2 = 0.0;    // (rad/s)^2
-  double accel_noise_var_mps2sq = 0.0;   // (m/s^2)^2
-  double field_noise_var_uT2 = 0.0;      // uT^2
+  double gyro_noise_var_radps2 = 0.0;   // (rad/s)^2
+  double accel_noise_var_mps2sq = 0.0;  // (m/s^2)^2
+  double field_noise_var_uT2 = 0.0;     // uT^2
   bool has_gyro = false;
   bool has_accel = false;
   bool has_mag = false;
-  std::uint32_t gyro_sensor_mask = 0;    // bit k: sensor k contributed to the gyro
+  std::uint32_t gyro_sensor_mask = 0;  // bit k: sensor k contributed to the gyro
   std::uint32_t accel_sensor_mask = 0;
   std::uint32_t mag_sensor_mask = 0;
 };

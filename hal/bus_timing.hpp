@@ -27,17 +27,15 @@ inline constexpr double kFastModeHz = 400'000.0;
 inline constexpr std::uint32_t kClocksPerByte = 9;  // 8 data bits and the ACK/NACK bit
 inline constexpr std::uint32_t kStartClocks = 1;
 inline constexpr std::uint32_t kRepeatedStartClocks = 1;
-inline constexpr std::uint32_t kStopClocks = 1;     // STOP plus the bus-free time after it
+inline constexpr std::uint32_t kStopClocks = 1;  // STOP plus the bus-free time after it
 
 // The bytes of the per-sensor read sequence (the drivers use these same constants).
-inline constexpr std::uint16_t kMuxSelectBytes = 1;             // TCA9548A control register
-inline constexpr std::uint16_t kAccelTempGyroBurstBytes = 14;   // ACCEL_XOUT_H..GYRO_ZOUT_L
-inline constexpr std::uint16_t kMagnetometerBurstBytes = 8;     // AK8963 ST1, HXL..HZH, ST2
+inline constexpr std::uint16_t kMuxSelectBytes = 1;            // TCA9548A control register
+inline constexpr std::uint16_t kAccelTempGyroBurstBytes = 14;  // ACCEL_XOUT_H..GYRO_ZOUT_L
+inline constexpr std::uint16_t kMagnetometerBurstBytes = 8;    // AK8963 ST1, HXL..HZH, ST2
 
 // One message: its address byte and its data bytes (no START/STOP).
-constexpr std::uint32_t message_clocks(std::uint32_t data_bytes) {
-  return kClocksPerByte * (1U + data_bytes);
-}
+constexpr std::uint32_t message_clocks(std::uint32_t data_bytes) { return kClocksPerByte * (1U + data_bytes); }
 
 // A whole transfer as one ioctl(I2C_RDWR) puts it on the wire.
 constexpr std::uint32_t transfer_clocks(std::span<const I2cMessage> messages) {
@@ -52,8 +50,7 @@ constexpr std::uint32_t transfer_clocks(std::span<const I2cMessage> messages) {
 
 // A transfer that stopped at message `failed_index` (its address byte was NACKed or the bus
 // failed there): the messages before it, that address byte, then the STOP.
-constexpr std::uint32_t aborted_transfer_clocks(std::span<const I2cMessage> messages,
-                                                std::size_t failed_index) {
+constexpr std::uint32_t aborted_transfer_clocks(std::span<const I2cMessage> messages, std::size_t failed_index) {
   std::uint32_t clocks = kStartClocks + kStopClocks;
   for (std::size_t i = 0; i < messages.size() && i < failed_index; ++i) {
     if (i > 0) clocks += kRepeatedStartClocks;
@@ -77,14 +74,11 @@ constexpr std::uint32_t write_clocks(std::uint32_t data_bytes) {
 }
 
 // Register write as one message: address, register pointer, `value_bytes` values.
-constexpr std::uint32_t register_write_clocks(std::uint32_t value_bytes) {
-  return write_clocks(1U + value_bytes);
-}
+constexpr std::uint32_t register_write_clocks(std::uint32_t value_bytes) { return write_clocks(1U + value_bytes); }
 
 // Register read: pointer write, repeated START, `bytes` read.
 constexpr std::uint32_t register_read_clocks(std::uint32_t bytes) {
-  return kStartClocks + message_clocks(1U) + kRepeatedStartClocks + message_clocks(bytes) +
-         kStopClocks;
+  return kStartClocks + message_clocks(1U) + kRepeatedStartClocks + message_clocks(bytes) + kStopClocks;
 }
 
 // What one sampling cycle puts on the bus.
@@ -119,11 +113,11 @@ constexpr double max_cycle_rate_hz(const CycleShape& shape, double bus_hz) {
 }
 
 struct CycleBudget {
-  double wire_time_s = 0.0;   // one cycle on the wire
-  double period_s = 0.0;      // 1 / rate_hz
-  double max_rate_hz = 0.0;   // at 100 % bus use
-  double utilisation = 0.0;   // wire_time / period
-  bool fits = false;          // utilisation <= max_utilisation
+  double wire_time_s = 0.0;  // one cycle on the wire
+  double period_s = 0.0;     // 1 / rate_hz
+  double max_rate_hz = 0.0;  // at 100 % bus use
+  double utilisation = 0.0;  // wire_time / period
+  bool fits = false;         // utilisation <= max_utilisation
 };
 
 // Whether `rate_hz` is achievable; `max_utilisation` < 1 keeps room for the software gaps

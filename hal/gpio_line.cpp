@@ -45,9 +45,8 @@ LibgpiodOutput::~LibgpiodOutput() {
   }
 }
 
-std::unique_ptr<LibgpiodOutput> LibgpiodOutput::open(const std::string& chip, unsigned int offset,
-                                                     bool active_low, const std::string& consumer,
-                                                     std::error_code& error) {
+std::unique_ptr<LibgpiodOutput> LibgpiodOutput::open(const std::string& chip, unsigned int offset, bool active_low,
+                                                     const std::string& consumer, std::error_code& error) {
   error.clear();
   try {
     auto impl = std::make_unique<Impl>();
@@ -93,10 +92,8 @@ LibgpiodEdgeInput::~LibgpiodEdgeInput() {
   }
 }
 
-std::unique_ptr<LibgpiodEdgeInput> LibgpiodEdgeInput::open(const std::string& chip,
-                                                           unsigned int offset,
-                                                           const std::string& consumer,
-                                                           std::error_code& error) {
+std::unique_ptr<LibgpiodEdgeInput> LibgpiodEdgeInput::open(const std::string& chip, unsigned int offset,
+                                                           const std::string& consumer, std::error_code& error) {
   error.clear();
   try {
     auto impl = std::make_unique<Impl>();
@@ -114,8 +111,7 @@ std::unique_ptr<LibgpiodEdgeInput> LibgpiodEdgeInput::open(const std::string& ch
   }
 }
 
-std::error_code LibgpiodEdgeInput::wait_edge(std::chrono::nanoseconds timeout,
-                                             GpioEdgeEvent& event) {
+std::error_code LibgpiodEdgeInput::wait_edge(std::chrono::nanoseconds timeout, GpioEdgeEvent& event) {
   try {
     if (!impl_->line.event_wait(timeout)) return std::make_error_code(std::errc::timed_out);
     const gpiod::line_event e = impl_->line.event_read();

@@ -40,9 +40,8 @@ class LibgpiodOutput final : public GpioOutput {
  public:
   // Requests line `offset` of `chip` ("gpiochip0", "/dev/gpiochip0", or a label) as an
   // output, initially inactive. nullptr with `error` set when the chip or line is unavailable.
-  static std::unique_ptr<LibgpiodOutput> open(const std::string& chip, unsigned int offset,
-                                              bool active_low, const std::string& consumer,
-                                              std::error_code& error);
+  static std::unique_ptr<LibgpiodOutput> open(const std::string& chip, unsigned int offset, bool active_low,
+                                              const std::string& consumer, std::error_code& error);
   ~LibgpiodOutput() override;
   std::error_code set_active(bool active) override;
 
@@ -56,8 +55,7 @@ class LibgpiodEdgeInput final : public GpioEdgeInput {
  public:
   // Requests line `offset` for rising-edge events (the MPU-9250 INT pin is active high).
   static std::unique_ptr<LibgpiodEdgeInput> open(const std::string& chip, unsigned int offset,
-                                                 const std::string& consumer,
-                                                 std::error_code& error);
+                                                 const std::string& consumer, std::error_code& error);
   ~LibgpiodEdgeInput() override;
   std::error_code wait_edge(std::chrono::nanoseconds timeout, GpioEdgeEvent& event) override;
 

@@ -33,9 +33,7 @@ class I2cBus {
   virtual std::error_code transfer(std::span<I2cMessage> messages) = 0;
 };
 
-inline std::error_code errno_error(int errno_value) {
-  return {errno_value, std::generic_category()};
-}
+inline std::error_code errno_error(int errno_value) { return {errno_value, std::generic_category()}; }
 
 // True for the errors Linux adapters report when the addressed device did not acknowledge.
 inline bool is_nack(const std::error_code& ec) {
@@ -47,8 +45,7 @@ inline bool is_nack(const std::error_code& ec) {
 // ---- Register access as most sensors speak it (allocation-free helpers) ----------------
 
 // Writes one register: a single message [reg, value].
-inline std::error_code write_register(I2cBus& bus, std::uint16_t address, std::uint8_t reg,
-                                      std::uint8_t value) {
+inline std::error_code write_register(I2cBus& bus, std::uint16_t address, std::uint8_t reg, std::uint8_t value) {
   std::uint8_t bytes[2] = {reg, value};
   I2cMessage message{address, false, bytes, 2};
   return bus.transfer(std::span<I2cMessage>(&message, 1));
@@ -67,8 +64,7 @@ inline std::error_code read_registers(I2cBus& bus, std::uint16_t address, std::u
   return bus.transfer(messages);
 }
 
-inline std::error_code read_register(I2cBus& bus, std::uint16_t address, std::uint8_t reg,
-                                     std::uint8_t& value) {
+inline std::error_code read_register(I2cBus& bus, std::uint16_t address, std::uint8_t reg, std::uint8_t& value) {
   return read_registers(bus, address, reg, std::span<std::uint8_t>(&value, 1));
 }
 

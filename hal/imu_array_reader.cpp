@@ -18,15 +18,13 @@ std::vector<ArraySensorConfig> thesis_board_sensors(const Mpu9250Config& chip) {
 ImuArrayReader::ImuArrayReader(I2cBus& bus, Tca9548a* mux, std::vector<ArraySensorConfig> sensors)
     : bus_(bus), mux_(mux) {
   if (sensors.size() > static_cast<std::size_t>(fusion::kMaxSensors)) {
-    throw std::invalid_argument("ImuArrayReader: more than " +
-                                std::to_string(fusion::kMaxSensors) + " sensors");
+    throw std::invalid_argument("ImuArrayReader: more than " + std::to_string(fusion::kMaxSensors) + " sensors");
   }
   for (std::size_t i = 0; i < sensors.size(); ++i) {
     const ArraySensorConfig& a = sensors[i];
     const std::string who = "ImuArrayReader: sensor " + std::to_string(i) + " (" + a.name + "): ";
     if (a.mux_channel < -1 || a.mux_channel >= Tca9548a::kChannelCount) {
-      throw std::invalid_argument(who + "mux channel " + std::to_string(a.mux_channel) +
-                                  " out of range 0..7");
+      throw std::invalid_argument(who + "mux channel " + std::to_string(a.mux_channel) + " out of range 0..7");
     }
     if (a.mux_channel >= 0 && mux_ == nullptr) {
       throw std::invalid_argument(who + "has a mux channel but the board has no mux");
@@ -37,16 +35,14 @@ ImuArrayReader::ImuArrayReader(I2cBus& bus, Tca9548a* mux, std::vector<ArraySens
     // devices on every channel; devices on one channel clash with each other.
     for (std::size_t j = 0; j < i; ++j) {
       const ArraySensorConfig& b = sensors[j];
-      const bool same_segment =
-          a.mux_channel == b.mux_channel || a.mux_channel < 0 || b.mux_channel < 0;
+      const bool same_segment = a.mux_channel == b.mux_channel || a.mux_channel < 0 || b.mux_channel < 0;
       if (!same_segment) continue;
       if (a.address == b.address) {
-        throw std::invalid_argument(who + "same address as sensor " + std::to_string(j) +
-                                    " on a shared bus segment");
+        throw std::invalid_argument(who + "same address as sensor " + std::to_string(j) + " on a shared bus segment");
       }
       if (a.chip.magnetometer && b.chip.magnetometer) {
-        throw std::invalid_argument(who + "its AK8963 (0x0C) would clash with sensor " +
-                                    std::to_string(j) + "'s on a shared bus segment");
+        throw std::invalid_argument(who + "its AK8963 (0x0C) would clash with sensor " + std::to_string(j) +
+                                    "'s on a shared bus segment");
       }
     }
   }

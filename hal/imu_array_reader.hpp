@@ -45,17 +45,17 @@ struct SensorReading {
 };
 
 struct SensorCounters {
-  std::uint64_t cycles = 0;        // read_cycle() calls that covered this sensor
-  std::uint64_t good_reads = 0;    // cycles with data_valid
-  std::uint64_t errors = 0;        // failed transfers of any kind (mux, burst, magnetometer)
-  std::uint64_t nacks = 0;         // of which ENXIO/EREMOTEIO
-  std::uint64_t timeouts = 0;      // of which ETIMEDOUT
-  std::uint64_t mux_errors = 0;    // of which the channel select
-  std::uint64_t mag_errors = 0;    // of which the magnetometer read
+  std::uint64_t cycles = 0;      // read_cycle() calls that covered this sensor
+  std::uint64_t good_reads = 0;  // cycles with data_valid
+  std::uint64_t errors = 0;      // failed transfers of any kind (mux, burst, magnetometer)
+  std::uint64_t nacks = 0;       // of which ENXIO/EREMOTEIO
+  std::uint64_t timeouts = 0;    // of which ETIMEDOUT
+  std::uint64_t mux_errors = 0;  // of which the channel select
+  std::uint64_t mag_errors = 0;  // of which the magnetometer read
   std::uint64_t stale_reads = 0;
-  std::uint64_t mag_samples = 0;   // fresh field measurements delivered
+  std::uint64_t mag_samples = 0;  // fresh field measurements delivered
   std::uint64_t mag_overflows = 0;
-  std::uint64_t skipped = 0;       // cycles skipped because the sensor is not initialised
+  std::uint64_t skipped = 0;               // cycles skipped because the sensor is not initialised
   std::uint32_t consecutive_failures = 0;  // cycles in a row without valid data
   int last_errno = 0;
 };
@@ -103,7 +103,9 @@ class ImuArrayReader {
   int read_cycle(std::span<SensorReading> out, const Clock& clock);
 
   int sensor_count() const { return static_cast<int>(sensors_.size()); }
-  const ArraySensorConfig& sensor_config(int sensor) const { return sensors_.at(static_cast<std::size_t>(sensor)).config; }
+  const ArraySensorConfig& sensor_config(int sensor) const {
+    return sensors_.at(static_cast<std::size_t>(sensor)).config;
+  }
   bool sensor_ready(int sensor) const { return sensors_.at(static_cast<std::size_t>(sensor)).ready; }
   const SensorInitResult& init_result(int sensor) const { return sensors_.at(static_cast<std::size_t>(sensor)).init; }
   const SensorCounters& counters(int sensor) const { return sensors_.at(static_cast<std::size_t>(sensor)).counters; }

@@ -38,8 +38,7 @@ std::error_code validate(const Mpu9250Config& config) {
   if (reg::gyro_fs_sel(config.gyro_range_dps) < 0) return errno_error(EINVAL);
   if (reg::accel_fs_sel(config.accel_range_g) < 0) return errno_error(EINVAL);
   if (static_cast<unsigned>(config.dlpf) > 6U) return errno_error(EINVAL);
-  if (!(config.reset_wait_s >= 0.0) || !(config.wake_wait_s >= 0.0) ||
-      !(config.mag_mode_wait_s >= 0.0)) {
+  if (!(config.reset_wait_s >= 0.0) || !(config.wake_wait_s >= 0.0) || !(config.mag_mode_wait_s >= 0.0)) {
     return errno_error(EINVAL);
   }
   return {};
@@ -141,19 +140,16 @@ std::error_code Mpu9250::continue_initialise(double now_s, Sleeper& sleeper) {
     // Registers 0x19..0x1D in order: SMPLRT_DIV, CONFIG, GYRO_CONFIG, ACCEL_CONFIG, ACCEL_CONFIG2.
     const std::uint8_t wanted[5] = {
         config.sample_rate_divider,
-        dlpf_cfg,                                                      // FIFO off, no FSYNC
+        dlpf_cfg,                                                       // FIFO off, no FSYNC
         static_cast<std::uint8_t>(gyro_fs << reg::kGyroConfigFsShift),  // FCHOICE_B = 00: DLPF on
         static_cast<std::uint8_t>(accel_fs << reg::kAccelConfigFsShift),
-        dlpf_cfg,                                                      // ACCEL_FCHOICE_B = 0
+        dlpf_cfg,  // ACCEL_FCHOICE_B = 0
     };
     const std::uint8_t writes[][2] = {
         {reg::kPwrMgmt2, 0x00},  // every axis on
-        {reg::kSmplrtDiv, wanted[0]},
-        {reg::kConfig, wanted[1]},
-        {reg::kGyroConfig, wanted[2]},
-        {reg::kAccelConfig, wanted[3]},
-        {reg::kAccelConfig2, wanted[4]},
-        {reg::kIntEnable, reg::kIntEnableRawRdy},  // INT pin pulses on data ready
+        {reg::kSmplrtDiv, wanted[0]},    {reg::kConfig, wanted[1]},
+        {reg::kGyroConfig, wanted[2]},   {reg::kAccelConfig, wanted[3]},
+        {reg::kAccelConfig2, wanted[4]}, {reg::kIntEnable, reg::kIntEnableRawRdy},  // INT pin pulses on data ready
     };
     for (const auto& w : writes) {
       if (const std::error_code ec = write_register(bus_, address_, w[0], w[1])) return ec;
@@ -258,8 +254,7 @@ std::error_code Mpu9250::read_accel_gyro(fusion::ImuSample& sample, Mpu9250Statu
   const double a = accel_mps2_per_lsb_;
   const double g = gyro_radps_per_lsb_;
   sample.accel_mps2 = fusion::Vec3(a * be16(raw + 0), a * be16(raw + 2), a * be16(raw + 4));
-  sample.temperature_degC =
-      static_cast<double>(be16(raw + 6)) / reg::kTempSensitivityLsbPerDegC + reg::kTempOffsetDegC;
+  sample.temperature_degC = static_cast<double>(be16(raw + 6)) / reg::kTempSensitivityLsbPerDegC + reg::kTempOffsetDegC;
   sample.gyro_radps = fusion::Vec3(g * be16(raw + 8), g * be16(raw + 10), g * be16(raw + 12));
   sample.has_accel = sample.has_gyro = sample.has_temperature = true;
   status.data_valid = true;
@@ -296,8 +291,7 @@ std::error_code Mpu9250::read_magnetometer(fusion::ImuSample& sample, Mpu9250Sta
   return {};
 }
 
-std::error_code Mpu9250::read(fusion::ImuSample& sample, Mpu9250Status& status,
-                              const Clock& clock) {
+std::error_code Mpu9250::read(fusion::ImuSample& sample, Mpu9250Status& status, const Clock& clock) {
   const std::error_code burst = read_accel_gyro(sample, status);
   sample.t_s = clock.now_s();
   if (burst) {

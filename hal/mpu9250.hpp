@@ -24,9 +24,7 @@ enum class ChipKind : std::uint8_t {
 const char* to_string(ChipKind kind);
 // The kind a WHO_AM_I value means; unknown for any other value.
 ChipKind chip_kind_from_who_am_i(std::uint8_t who_am_i);
-inline bool has_magnetometer(ChipKind kind) {
-  return kind == ChipKind::mpu9250 || kind == ChipKind::mpu9255;
-}
+inline bool has_magnetometer(ChipKind kind) { return kind == ChipKind::mpu9250 || kind == ChipKind::mpu9255; }
 
 // Gyro DLPF bandwidth (CONFIG.DLPF_CFG); the accelerometer gets the nearest of its own
 // bandwidths (ACCEL_CONFIG2.A_DLPF_CFG with the same index).

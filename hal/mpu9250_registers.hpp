@@ -22,7 +22,7 @@ inline constexpr std::uint8_t kIntEnable = 0x38;
 inline constexpr std::uint8_t kIntStatus = 0x3A;
 inline constexpr std::uint8_t kAccelXoutH = 0x3B;  // ..0x40, then TEMP_OUT 0x41..0x42
 inline constexpr std::uint8_t kTempOutH = 0x41;
-inline constexpr std::uint8_t kGyroXoutH = 0x43;   // ..0x48
+inline constexpr std::uint8_t kGyroXoutH = 0x43;  // ..0x48
 inline constexpr std::uint8_t kUserCtrl = 0x6A;
 inline constexpr std::uint8_t kPwrMgmt1 = 0x6B;
 inline constexpr std::uint8_t kPwrMgmt2 = 0x6C;
@@ -86,14 +86,11 @@ inline constexpr int kAccelRangeG[4] = {2, 4, 8, 16};
 
 // Gyro/temperature bandwidth (Hz) per DLPF_CFG with FCHOICE_B = 00, and the accelerometer
 // bandwidth per A_DLPF_CFG with ACCEL_FCHOICE_B = 0.
-inline constexpr double kGyroDlpfBandwidthHz[8] = {250.0, 184.0, 92.0, 41.0,
-                                                   20.0,  10.0,  5.0,  3600.0};
-inline constexpr double kAccelDlpfBandwidthHz[8] = {218.1, 218.1, 99.0, 44.8,
-                                                    21.2,  10.2,  5.05, 420.0};
+inline constexpr double kGyroDlpfBandwidthHz[8] = {250.0, 184.0, 92.0, 41.0, 20.0, 10.0, 5.0, 3600.0};
+inline constexpr double kAccelDlpfBandwidthHz[8] = {218.1, 218.1, 99.0, 44.8, 21.2, 10.2, 5.05, 420.0};
 // Gyro group delay (s) per DLPF_CFG with FCHOICE_B = 00 (register map, CONFIG table): how
 // old a gyro reading is when it is latched.
-inline constexpr double kGyroDlpfDelayS[8] = {0.97e-3, 2.9e-3,  3.9e-3,   5.9e-3,
-                                              9.9e-3,  17.85e-3, 33.48e-3, 0.17e-3};
+inline constexpr double kGyroDlpfDelayS[8] = {0.97e-3, 2.9e-3, 3.9e-3, 5.9e-3, 9.9e-3, 17.85e-3, 33.48e-3, 0.17e-3};
 
 }  // namespace imu::hal::mpu9250
 
@@ -125,7 +122,7 @@ inline constexpr std::uint8_t kModeSingle = 0x01;
 inline constexpr std::uint8_t kModeContinuous1 = 0x02;  // 8 Hz
 inline constexpr std::uint8_t kModeContinuous2 = 0x06;  // 100 Hz
 inline constexpr double kModeContinuous1Hz = 8.0;
-inline constexpr double kModeContinuous2Hz = 100.0;     // the rate the driver runs it at
+inline constexpr double kModeContinuous2Hz = 100.0;  // the rate the driver runs it at
 inline constexpr std::uint8_t kModeExternalTrigger = 0x04;
 inline constexpr std::uint8_t kModeSelfTest = 0x08;
 inline constexpr std::uint8_t kModeFuseRom = 0x0F;

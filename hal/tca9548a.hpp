@@ -19,8 +19,7 @@ class Tca9548a {
   static constexpr int kChannelCount = 8;
 
   // `reset_line` (optional, not owned) drives the active-low RESET pin.
-  explicit Tca9548a(I2cBus& bus, std::uint16_t address = kDefaultAddress,
-                    GpioOutput* reset_line = nullptr);
+  explicit Tca9548a(I2cBus& bus, std::uint16_t address = kDefaultAddress, GpioOutput* reset_line = nullptr);
 
   // Connects exactly `channel` (0..7) downstream. No transfer when it is already selected.
   // EINVAL for a channel out of range. Real-time safe.

@@ -136,8 +136,8 @@ std::unordered_map<std::string, int> read_header(LineSource& src, const std::str
                                                  std::vector<std::string>& names) {
   std::string line;
   if (!src.next(line)) throw ReplayCsvError(path + ":1: empty file, expected a header row", 1, "");
-  if (line.size() >= 3 && static_cast<unsigned char>(line[0]) == 0xEF &&
-      static_cast<unsigned char>(line[1]) == 0xBB && static_cast<unsigned char>(line[2]) == 0xBF) {
+  if (line.size() >= 3 && static_cast<unsigned char>(line[0]) == 0xEF && static_cast<unsigned char>(line[1]) == 0xBB &&
+      static_cast<unsigned char>(line[2]) == 0xBF) {
     line.erase(0, 3);  // UTF-8 byte-order mark from spreadsheet exports
   }
   std::vector<std::string_view> cells;
@@ -194,16 +194,15 @@ struct ReplayCsvReader::Impl {
 
   [[noreturn]] void fail(std::size_t at_line, int col, const std::string& what) const {
     const std::string name = col >= 0 && col < static_cast<int>(names.size()) ? names[col] : "";
-    throw ReplayCsvError(path + ":" + std::to_string(at_line) + ": column '" + name + "': " + what,
-                         at_line, name);
+    throw ReplayCsvError(path + ":" + std::to_string(at_line) + ": column '" + name + "': " + what, at_line, name);
   }
 };
 
 ReplayCsvReader::ReplayCsvReader(const std::string& path, int sensor_count) {
   if (sensor_count < 1 || sensor_count > fusion::kMaxSensors) {
-    throw ReplayCsvError(path + ": sensor count " + std::to_string(sensor_count) +
-                             " outside 1.." + std::to_string(fusion::kMaxSensors),
-                         0, "");
+    throw ReplayCsvError(
+        path + ": sensor count " + std::to_string(sensor_count) + " outside 1.." + std::to_string(fusion::kMaxSensors),
+        0, "");
   }
   impl_ = std::make_unique<Impl>(path, sensor_count);
   Impl& m = *impl_;
@@ -228,8 +227,7 @@ ReplayCsvReader::ReplayCsvReader(const std::string& path, int sensor_count) {
       }
       // Gyro and accel are mandatory; a magnetometer is all-or-nothing.
       if ((q < 2 && found != 3) || (q == 2 && found != 0 && found != 3)) {
-        throw ReplayCsvError(path + ":1: column '" + first_missing + "': missing column", 1,
-                             first_missing);
+        throw ReplayCsvError(path + ":1: column '" + first_missing + "': missing column", 1, first_missing);
       }
       if (q == 2) m.mag_present[k] = found == 3;
     }
@@ -248,17 +246,17 @@ bool ReplayCsvReader::next(ReplayRow& row) {
   }
   split_cells(m.text, m.cells);
   if (static_cast<int>(m.cells.size()) < m.needed_cells) {
-    m.fail(m.line, static_cast<int>(m.cells.size()),
-           "short row: " + std::to_string(m.cells.size()) + " cells, expected at least " +
-               std::to_string(m.needed_cells));
+    m.fail(
+        m.line, static_cast<int>(m.cells.size()),
+        "short row: " + std::to_string(m.cells.size()) + " cells, expected at least " + std::to_string(m.needed_cells));
   }
   double t = 0.0;
   const CellKind tk = parse_cell(m.cells[m.t_col], t);
   if (tk == CellKind::bad) m.fail(m.line, m.t_col, "not a number: '" + std::string(m.cells[m.t_col]) + "'");
   if (tk == CellKind::absent) m.fail(m.line, m.t_col, "time is missing");
   if (m.have_prev_t && !(t > m.prev_t)) {
-    m.fail(m.line, m.t_col, "t does not increase (" + std::string(m.cells[m.t_col]) + " after " +
-                                std::to_string(m.prev_t) + ")");
+    m.fail(m.line, m.t_col,
+           "t does not increase (" + std::string(m.cells[m.t_col]) + " after " + std::to_string(m.prev_t) + ")");
   }
   m.have_prev_t = true;
   m.prev_t = t;
@@ -315,8 +313,7 @@ QuaternionSeries read_quaternion_csv(const std::string& path) {
 
   auto fail = [&](std::size_t line, int col, const std::string& what) {
     const std::string name = col >= 0 && col < static_cast<int>(names.size()) ? names[col] : "";
-    throw ReplayCsvError(path + ":" + std::to_string(line) + ": column '" + name + "': " + what, line,
-                         name);
+    throw ReplayCsvError(path + ":" + std::to_string(line) + ": column '" + name + "': " + what, line, name);
   };
 
   QuaternionSeries out;
@@ -328,8 +325,8 @@ QuaternionSeries read_quaternion_csv(const std::string& path) {
     if (is_blank(text)) continue;
     split_cells(text, cells);
     if (static_cast<int>(cells.size()) < needed) {
-      fail(line, static_cast<int>(cells.size()), "short row: " + std::to_string(cells.size()) +
-                                                     " cells, expected at least " + std::to_string(needed));
+      fail(line, static_cast<int>(cells.size()),
+           "short row: " + std::to_string(cells.size()) + " cells, expected at least " + std::to_string(needed));
     }
     double t = 0.0;
     const CellKind tk = parse_cell(cells[t_col], t);
@@ -359,9 +356,7 @@ QuaternionSeries read_quaternion_csv(const std::string& path) {
 // ---------------------------------------------------------------------------------------
 namespace {
 
-[[noreturn]] void throw_errno(const std::string& what) {
-  throw std::runtime_error(what + ": " + std::strerror(errno));
-}
+[[noreturn]] void throw_errno(const std::string& what) { throw std::runtime_error(what + ": " + std::strerror(errno)); }
 
 void append_number(std::string& out, double v) {
   if (!std::isfinite(v)) return;  // empty cell = no value

@@ -66,8 +66,8 @@ class ReplayCsvReader {
 // empty quaternion cells = no value, returned as NaN). Throws ReplayCsvError.
 struct QuaternionSeries {
   std::vector<double> t_s;
-  std::vector<fusion::Quat> q;       // NaN components where absent
-  std::vector<double> movement;      // the `movement` column if present, else empty
+  std::vector<fusion::Quat> q;   // NaN components where absent
+  std::vector<double> movement;  // the `movement` column if present, else empty
 };
 QuaternionSeries read_quaternion_csv(const std::string& path);
 

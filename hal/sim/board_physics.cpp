@@ -30,9 +30,7 @@ constexpr std::uint64_t kNoiseStream = 0x4E6F'6900ULL;
 constexpr std::uint64_t kFaultStream = 0x4661'7500ULL;
 constexpr std::uint64_t kMagClockStream = 0x4D43'6C00ULL;
 
-double positive_or(double value, double fallback) {
-  return std::isfinite(value) && value > 0.0 ? value : fallback;
-}
+double positive_or(double value, double fallback) { return std::isfinite(value) && value > 0.0 ? value : fallback; }
 double non_negative(double value) { return std::isfinite(value) && value > 0.0 ? value : 0.0; }
 
 Vec3 unit_or_x(const Vec3& v) {
@@ -64,17 +62,15 @@ Vec3 dipole_shape(const Vec3& moment, const Vec3& d) {
 }  // namespace
 
 BoardPhysics::BoardPhysics(const SimulationParams& params)
-    : params_(params),
-      trajectory_(params.motion, params.seed, params.environment.field_world_uT) {
+    : params_(params), trajectory_(params.motion, params.seed, params.environment.field_world_uT) {
   if (params_.sensors.empty()) params_.sensors = thesis_board_sensors();
   if (static_cast<int>(params_.sensors.size()) > fusion::kMaxSensors) {
-    throw std::invalid_argument("simulated board: " + std::to_string(params_.sensors.size()) +
-                                " sensors, at most " + std::to_string(fusion::kMaxSensors));
+    throw std::invalid_argument("simulated board: " + std::to_string(params_.sensors.size()) + " sensors, at most " +
+                                std::to_string(fusion::kMaxSensors));
   }
   const SensorErrorParams& e = params_.errors;
   gyro_density_radps_rthz_ = non_negative(e.gyro_noise_density_dps_rthz) * kDegToRad;
-  accel_density_mps2_rthz_ =
-      non_negative(e.accel_noise_density_ug_rthz) * 1e-6 * fusion::kStandardGravity_mps2;
+  accel_density_mps2_rthz_ = non_negative(e.accel_noise_density_ug_rthz) * 1e-6 * fusion::kStandardGravity_mps2;
   gyro_walk_radps_rts_ = non_negative(e.gyro_bias_random_walk_dps_rts) * kDegToRad;
   accel_walk_mps2_rts_ = non_negative(e.accel_bias_random_walk_mps2_rts);
   gravity_world_mps2_ = Vec3(0.0, 0.0, -params_.environment.gravity_mps2);
@@ -102,11 +98,9 @@ BoardPhysics::BoardPhysics(const SimulationParams& params)
       }
     }
     s.soft_iron_distortion = distortion;
-    s.gyro_tempco_radps_per_degC =
-        rng.symmetric3(non_negative(e.gyro_bias_tempco_dps_per_degC) * kDegToRad);
+    s.gyro_tempco_radps_per_degC = rng.symmetric3(non_negative(e.gyro_bias_tempco_dps_per_degC) * kDegToRad);
 
-    if (k < params_.sensor_mag_clock_error_percent.size() &&
-        std::isfinite(params_.sensor_mag_clock_error_percent[k])) {
+    if (k < params_.sensor_mag_clock_error_percent.size() && std::isfinite(params_.sensor_mag_clock_error_percent[k])) {
       s.mag_clock_error = params_.sensor_mag_clock_error_percent[k] * 1e-2;
     } else {
       Rng clock_rng(derive_seed(params_.seed, kMagClockStream + k));
@@ -129,12 +123,8 @@ BoardPhysics::BoardPhysics(const SimulationParams& params)
           fx.accel_magnitude_mps2 = positive_or(f.accel_magnitude_mps2, kDefaultSpikeAccel_mps2);
           fx.probability = std::min(1.0, positive_or(f.probability, kDefaultSpikeProbability));
           break;
-        case FaultKind::bias_step:
-          fx.magnitude = positive_or(f.magnitude, kDefaultBiasStep_radps);
-          break;
-        case FaultKind::saturation:
-          fx.magnitude = positive_or(f.magnitude, kDefaultSaturation_radps);
-          break;
+        case FaultKind::bias_step: fx.magnitude = positive_or(f.magnitude, kDefaultBiasStep_radps); break;
+        case FaultKind::saturation: fx.magnitude = positive_or(f.magnitude, kDefaultSaturation_radps); break;
         case FaultKind::mag_disturbance: {
           const double magnitude_uT = positive_or(f.magnitude, kDefaultDisturbance_uT);
           if (f.source_position_m.allFinite() && f.source_position_m.norm() > 1e-6) {
@@ -152,12 +142,10 @@ BoardPhysics::BoardPhysics(const SimulationParams& params)
         }
         case FaultKind::disconnect:
         case FaultKind::stuck:
-        case FaultKind::bus_errors:
-          continue;  // register level
+        case FaultKind::bus_errors: continue;  // register level
         case FaultKind::mux_hang:
         case FaultKind::stall:
-        case FaultKind::clock_step:
-          continue;  // board level (SimulatedBoard)
+        case FaultKind::clock_step: continue;  // board level (SimulatedBoard)
       }
       s.faults.push_back(fx);
     }
@@ -171,8 +159,7 @@ double BoardPhysics::temperature_degC(double t_s) const {
   }
   if (!(env.temperature_warmup_tau_s > 0.0)) return env.temperature_degC + env.temperature_warmup_degC;
   const double elapsed = std::max(0.0, t_s);
-  return env.temperature_degC +
-         env.temperature_warmup_degC * (1.0 - std::exp(-elapsed / env.temperature_warmup_tau_s));
+  return env.temperature_degC + env.temperature_warmup_degC * (1.0 - std::exp(-elapsed / env.temperature_warmup_tau_s));
 }
 
 const Kinematics& BoardPhysics::kinematics_at(double t_s) {
@@ -190,8 +177,8 @@ BoardPhysics::Physical BoardPhysics::physical(const SensorState& s, const Kinema
   const Vec3& w = k.angular_velocity_board_radps;
   const Vec3& w_dot = k.angular_acceleration_board_radps2;
   const Vec3& r = s.position_board_m;
-  const Vec3 specific_force_board = R_board_from_world * (k.acceleration_world_mps2 - gravity_world_mps2_) +
-                                    w_dot.cross(r) + w.cross(w.cross(r));
+  const Vec3 specific_force_board =
+      R_board_from_world * (k.acceleration_world_mps2 - gravity_world_mps2_) + w_dot.cross(r) + w.cross(w.cross(r));
   Vec3 field_world = params_.environment.field_world_uT;
   Vec3 field_board_extra = Vec3::Zero();
   for (const FaultEffect& f : s.faults) {
@@ -251,14 +238,9 @@ TransducerOutput BoardPhysics::sample(int sensor_index, double t_s, double gyro_
           accel += s.fault_rng.unit3() * f.accel_magnitude_mps2;
         }
         break;
-      case FaultKind::bias_step:
-        fault_bias += f.direction * f.magnitude;
-        break;
-      case FaultKind::saturation:
-        gyro += f.direction * f.magnitude;
-        break;
-      default:
-        break;  // mag_disturbance is physical (above); the rest are register level
+      case FaultKind::bias_step: fault_bias += f.direction * f.magnitude; break;
+      case FaultKind::saturation: gyro += f.direction * f.magnitude; break;
+      default: break;  // mag_disturbance is physical (above); the rest are register level
     }
   }
   gyro += fault_bias;
@@ -326,8 +308,7 @@ SensorErrorState BoardPhysics::error_state(int sensor_index) const {
   out.gyro_turn_on_bias_radps = s.gyro_turn_on_bias_radps;
   out.gyro_bias_tempco_radps_per_degC = s.gyro_tempco_radps_per_degC;
   out.gyro_bias_radps = s.gyro_turn_on_bias_radps + s.gyro_walk_radps +
-                        s.gyro_tempco_radps_per_degC *
-                            (temperature_degC(s.last_t_s) - kReferenceTemperature_degC);
+                        s.gyro_tempco_radps_per_degC * (temperature_degC(s.last_t_s) - kReferenceTemperature_degC);
   out.gyro_fault_bias_radps = s.last_fault_bias_radps;
   out.gyro_transform = s.gyro_transform;
   out.accel_bias_mps2 = s.accel_turn_on_bias_mps2 + s.accel_walk_mps2;

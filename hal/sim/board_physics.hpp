@@ -73,8 +73,8 @@ struct SensorErrorState {
   fusion::Vec3 gyro_turn_on_bias_radps = fusion::Vec3::Zero();
   fusion::Vec3 gyro_fault_bias_radps = fusion::Vec3::Zero();
   fusion::Vec3 gyro_bias_tempco_radps_per_degC = fusion::Vec3::Zero();
-  fusion::Mat3 gyro_transform = fusion::Mat3::Identity();  // T_g
-  fusion::Vec3 accel_bias_mps2 = fusion::Vec3::Zero();     // as of the last sample()
+  fusion::Mat3 gyro_transform = fusion::Mat3::Identity();   // T_g
+  fusion::Vec3 accel_bias_mps2 = fusion::Vec3::Zero();      // as of the last sample()
   fusion::Mat3 accel_transform = fusion::Mat3::Identity();  // T_a
   fusion::Vec3 hard_iron_uT = fusion::Vec3::Zero();
   // field_meas = soft_iron_distortion·field + hard_iron. The ideal calibration in the
@@ -94,8 +94,7 @@ class BoardPhysics final : public SignalSource {
   explicit BoardPhysics(const SimulationParams& params);
 
   // SignalSource. An index out of range gives an all-zero output.
-  TransducerOutput sample(int sensor_index, double t_s, double gyro_bandwidth_hz,
-                          double accel_bandwidth_hz) override;
+  TransducerOutput sample(int sensor_index, double t_s, double gyro_bandwidth_hz, double accel_bandwidth_hz) override;
   // params.chip_timing, and sensor k's AK8963 frequency error (drawn at construction).
   ChipTimingParams chip_timing(int sensor_index) const override;
 
@@ -121,12 +120,12 @@ class BoardPhysics final : public SignalSource {
     FaultKind kind = FaultKind::spikes;
     double start_s = 0.0;
     double end_s = 0.0;
-    double magnitude = 0.0;             // gyro rad/s, or uT at the board origin
-    double accel_magnitude_mps2 = 0.0;  // spikes
-    double probability = 0.0;           // spikes
-    fusion::Vec3 direction = fusion::Vec3::UnitX();       // normalised; sensor axes (gyro)
-    bool uniform_world = true;                             // mag_disturbance
-    fusion::Vec3 field_uT = fusion::Vec3::Zero();          // world (uniform) or board (dipole)
+    double magnitude = 0.0;                          // gyro rad/s, or uT at the board origin
+    double accel_magnitude_mps2 = 0.0;               // spikes
+    double probability = 0.0;                        // spikes
+    fusion::Vec3 direction = fusion::Vec3::UnitX();  // normalised; sensor axes (gyro)
+    bool uniform_world = true;                       // mag_disturbance
+    fusion::Vec3 field_uT = fusion::Vec3::Zero();    // world (uniform) or board (dipole)
     bool active(double t_s) const { return t_s >= start_s && t_s < end_s; }
   };
 

@@ -29,11 +29,11 @@ DlpfRow accel_dlpf_row(std::uint8_t accel_config2);
 // bandwidth is the low-pass's alone. docs/design/simulated-board.md derives it.
 struct DlpfDesign {
   DlpfRow row;
-  double pole_gain = 1.0;            // a; the low-pass's own delay is (1 − a)/a samples
-  int delay_samples = 0;             // whole samples of pure delay
-  double allpass_coefficient = 0.0;  // η = (1 − d)/(1 + d) for a fractional delay d
+  double pole_gain = 1.0;              // a; the low-pass's own delay is (1 − a)/a samples
+  int delay_samples = 0;               // whole samples of pure delay
+  double allpass_coefficient = 0.0;    // η = (1 − d)/(1 + d) for a fractional delay d
   double allpass_delay_samples = 0.0;  // d
-  double noise_power_gain = 1.0;     // Σh² = a/(2 − a): output variance per input variance
+  double noise_power_gain = 1.0;       // Σh² = a/(2 − a): output variance per input variance
 };
 
 DlpfDesign design_dlpf(const DlpfRow& row);

@@ -43,9 +43,7 @@ void put_le16(std::uint8_t* p, std::int16_t v) {
 
 // ==== AK8963 ==============================================================================
 
-Ak8963Model::Ak8963Model(std::array<std::uint8_t, 3> fuse_rom) : fuse_rom_(fuse_rom) {
-  power_on_reset();
-}
+Ak8963Model::Ak8963Model(std::array<std::uint8_t, 3> fuse_rom) : fuse_rom_(fuse_rom) { power_on_reset(); }
 
 void Ak8963Model::power_on_reset() {
   regs_.fill(0);
@@ -142,27 +140,21 @@ void Ak8963Model::write_byte(std::uint8_t byte, double t_s) {
       if ((byte & ak::kCntl2Srst) != 0) power_on_reset();
       return;
     case ak::kAstc:
-    case ak::kI2cDis:
-      regs_[r] = byte;
-      return;
-    default:
-      return;  // read-only or reserved
+    case ak::kI2cDis: regs_[r] = byte; return;
+    default: return;  // read-only or reserved
   }
 }
 
 std::uint8_t Ak8963Model::peek(std::uint8_t r) const {
   switch (r) {
-    case ak::kSt1:
-      return static_cast<std::uint8_t>((drdy_ ? ak::kSt1Drdy : 0U) | (dor_ ? ak::kSt1Dor : 0U));
-    case ak::kCntl1:
-      return static_cast<std::uint8_t>(mode_ | (bit16_ ? ak::kCntl1Bit16 : 0U));
+    case ak::kSt1: return static_cast<std::uint8_t>((drdy_ ? ak::kSt1Drdy : 0U) | (dor_ ? ak::kSt1Dor : 0U));
+    case ak::kCntl1: return static_cast<std::uint8_t>(mode_ | (bit16_ ? ak::kCntl1Bit16 : 0U));
     case ak::kAsax:
     case ak::kAsax + 1:
     case ak::kAsax + 2:
       // The fuse ROM is readable only in fuse-ROM access mode.
       return mode_ == ak::kModeFuseRom ? fuse_rom_[static_cast<std::size_t>(r - ak::kAsax)] : 0;
-    default:
-      return r < regs_.size() ? regs_[r] : 0;
+    default: return r < regs_.size() ? regs_[r] : 0;
   }
 }
 
@@ -423,12 +415,9 @@ void Mpu9250Model::write_mpu(std::uint8_t r, std::uint8_t value, double t_s) {
       regs_[r] = value;
       restart_sampling(t_s);
       return;
-    case reg::kUserCtrl:
-      regs_[r] = static_cast<std::uint8_t>(value & ~reg::kUserCtrlSelfClearing);
-      return;
+    case reg::kUserCtrl: regs_[r] = static_cast<std::uint8_t>(value & ~reg::kUserCtrlSelfClearing); return;
     case reg::kIntStatus:
-    case reg::kWhoAmI:
-      return;  // read-only
+    case reg::kWhoAmI: return;  // read-only
     default:
       if (r >= reg::kAccelXoutH && r <= 0x60) return;  // sensor and external sensor data
       regs_[r] = value;

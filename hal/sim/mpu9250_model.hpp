@@ -59,7 +59,6 @@ class Ak8963Model {
   double period_s() const;  // of the current continuous mode; 0 otherwise
 
  private:
-
   std::array<std::uint8_t, 3> fuse_rom_;
   std::array<std::uint8_t, 0x13> regs_{};
   std::uint8_t mode_ = 0;
@@ -76,11 +75,11 @@ class Ak8963Model {
 };
 
 struct Mpu9250ModelOptions {
-  int sensor_index = 0;           // which sensor of the SignalSource it samples
+  int sensor_index = 0;  // which sensor of the SignalSource it samples
   std::uint16_t address = 0x68;
-  std::uint8_t who_am_i = 0x71;   // 0x73 MPU-9255; 0x70 MPU-6500 (no AK8963); anything else
+  std::uint8_t who_am_i = 0x71;  // 0x73 MPU-9255; 0x70 MPU-6500 (no AK8963); anything else
   std::array<std::uint8_t, 3> ak_fuse_rom{176, 180, 166};
-  double reset_busy_s = 0.011;    // NACKs this long after H_RESET (datasheet start-up, typ.)
+  double reset_busy_s = 0.011;  // NACKs this long after H_RESET (datasheet start-up, typ.)
 };
 
 class Mpu9250Model final : public I2cDeviceModel {
@@ -126,8 +125,7 @@ class Mpu9250Model final : public I2cDeviceModel {
   void write_mpu(std::uint8_t reg, std::uint8_t value, double t_s);
   void latch(const TransducerOutput& out, double t_s);
   TransducerOutput sample_source(double t_s);
-  TransducerOutput sample_source(double t_s, double gyro_noise_bandwidth_hz,
-                                 double accel_noise_bandwidth_hz);
+  TransducerOutput sample_source(double t_s, double gyro_noise_bandwidth_hz, double accel_noise_bandwidth_hz);
   // Datasheet timing.
   void configure_filters();
   void update_datasheet(double t_s);

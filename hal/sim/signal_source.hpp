@@ -10,10 +10,10 @@
 namespace imu::hal::sim {
 
 struct TransducerOutput {
-  fusion::Vec3 gyro_radps = fusion::Vec3::Zero();   // sensor (accel/gyro) axes
-  fusion::Vec3 accel_mps2 = fusion::Vec3::Zero();   // sensor axes, specific force
-  fusion::Vec3 field_uT = fusion::Vec3::Zero();     // sensor (accel/gyro) axes; the AK8963
-                                                    // model maps into its own axes
+  fusion::Vec3 gyro_radps = fusion::Vec3::Zero();  // sensor (accel/gyro) axes
+  fusion::Vec3 accel_mps2 = fusion::Vec3::Zero();  // sensor axes, specific force
+  fusion::Vec3 field_uT = fusion::Vec3::Zero();    // sensor (accel/gyro) axes; the AK8963
+                                                   // model maps into its own axes
   double temperature_degC = 25.0;
 };
 

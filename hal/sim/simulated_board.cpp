@@ -25,9 +25,8 @@ bool register_level(FaultKind kind) {
 }
 }  // namespace
 
-SimulatedBoard::SimulatedBoard(std::vector<SensorWiring> sensors, SignalSource& source,
-                               const Clock& clock, double bus_speed_hz,
-                               std::vector<FaultSpec> faults, const SimulatedBoardOptions& options)
+SimulatedBoard::SimulatedBoard(std::vector<SensorWiring> sensors, SignalSource& source, const Clock& clock,
+                               double bus_speed_hz, std::vector<FaultSpec> faults, const SimulatedBoardOptions& options)
     : clock_(clock),
       epoch_s_(clock.now_s()),
       options_(options),
@@ -71,8 +70,8 @@ void SimulatedBoard::set_faults(std::vector<FaultSpec> faults) {
   faults_ = std::move(faults);
   managed_.assign(models_.size(), false);
   fired_.assign(faults_.size(), false);
-  has_board_faults_ = std::any_of(faults_.begin(), faults_.end(),
-                                  [](const FaultSpec& f) { return board_level(f.kind); });
+  has_board_faults_ =
+      std::any_of(faults_.begin(), faults_.end(), [](const FaultSpec& f) { return board_level(f.kind); });
   for (const FaultSpec& f : faults_) {
     if (!register_level(f.kind)) continue;
     for (std::size_t k = 0; k < models_.size(); ++k) {
@@ -95,8 +94,7 @@ double SimulatedBoard::wall_clock_offset_s() const {
 std::int64_t SimulatedBoard::wall_time_ns() const {
   timespec ts{};
   clock_gettime(CLOCK_REALTIME, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec +
-         std::llround(wall_clock_offset_s() * 1e9);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec + std::llround(wall_clock_offset_s() * 1e9);
 }
 
 void SimulatedBoard::apply_board_faults(double t_s) {
@@ -136,8 +134,8 @@ void SimulatedBoard::before_transfer(double t_s) {
         case FaultKind::disconnect: state.disconnected = true; break;
         case FaultKind::stuck: state.frozen = true; break;
         case FaultKind::bus_errors:
-          state.bus_error_rate = std::max(
-              state.bus_error_rate, f.magnitude > 0.0 ? f.magnitude : options_.default_bus_error_rate);
+          state.bus_error_rate =
+              std::max(state.bus_error_rate, f.magnitude > 0.0 ? f.magnitude : options_.default_bus_error_rate);
           break;
         default: break;
       }

@@ -32,7 +32,7 @@ class BoardPhysics;
 // Where one sensor is wired, and which chip it is. Sensor k samples SignalSource sensor k.
 struct SensorWiring {
   std::string name;
-  int mux_channel = -1;          // 0..7 behind the mux; -1 = on the upstream segment
+  int mux_channel = -1;  // 0..7 behind the mux; -1 = on the upstream segment
   std::uint16_t address = 0x68;
   std::uint8_t who_am_i = 0x71;  // 0x73 MPU-9255, 0x70 MPU-6500
   std::array<std::uint8_t, 3> ak_fuse_rom{176, 180, 166};
@@ -44,8 +44,8 @@ std::vector<SensorWiring> thesis_board_wiring();
 struct SimulatedBoardOptions {
   bool has_mux = true;
   std::uint16_t mux_address = 0x70;
-  std::uint64_t seed = 1;              // bus-error draws
-  double reset_busy_s = 0.011;         // MPU silence after H_RESET
+  std::uint64_t seed = 1;                // bus-error draws
+  double reset_busy_s = 0.011;           // MPU silence after H_RESET
   double default_bus_error_rate = 0.05;  // for a bus_errors fault with magnitude 0
   // How a stall fault blocks the bus: null = really wait (a ThreadSleeper); tests with a
   // ManualClock pass a ManualClockSleeper so the stall moves simulated time only.

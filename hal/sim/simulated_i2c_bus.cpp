@@ -7,10 +7,8 @@
 
 namespace imu::hal::sim {
 
-SimulatedI2cBus::SimulatedI2cBus(const Clock& clock, double epoch_s, double bus_speed_hz,
-                                 std::uint64_t seed)
-    : clock_(clock), epoch_s_(epoch_s), bus_speed_hz_(bus_speed_hz),
-      rng_state_(seed ^ 0x6A09E667F3BCC909ULL) {}
+SimulatedI2cBus::SimulatedI2cBus(const Clock& clock, double epoch_s, double bus_speed_hz, std::uint64_t seed)
+    : clock_(clock), epoch_s_(epoch_s), bus_speed_hz_(bus_speed_hz), rng_state_(seed ^ 0x6A09E667F3BCC909ULL) {}
 
 void SimulatedI2cBus::attach_mux(I2cDeviceModel& mux, const MuxRouting& routing) {
   attach(mux, kRootSegment);
@@ -66,8 +64,7 @@ std::error_code SimulatedI2cBus::transfer(std::span<I2cMessage> messages) {
     double error_rate = 0.0;
     for (int d = 0; d < device_count_; ++d) {
       const Attachment& a = devices_[static_cast<std::size_t>(d)];
-      const bool connected =
-          a.segment == kRootSegment || (channels & (1U << static_cast<unsigned>(a.segment))) != 0;
+      const bool connected = a.segment == kRootSegment || (channels & (1U << static_cast<unsigned>(a.segment))) != 0;
       if (!connected || a.device->faults().disconnected) continue;
       if (a.device->on_address(m.address, m.read, t)) {
         acked[static_cast<std::size_t>(n_acked++)] = a.device;

@@ -18,9 +18,9 @@ namespace imu::hal::sim {
 
 // Faults a device carries; the bus applies the first and the last, the device the middle.
 struct DeviceFaults {
-  bool disconnected = false;   // NACKs every address byte
-  bool frozen = false;         // registers stop updating (the device model applies it)
-  double bus_error_rate = 0.0; // chance per transfer reaching it of failing, EIO or ETIMEDOUT
+  bool disconnected = false;    // NACKs every address byte
+  bool frozen = false;          // registers stop updating (the device model applies it)
+  double bus_error_rate = 0.0;  // chance per transfer reaching it of failing, EIO or ETIMEDOUT
 };
 
 // One chip as the bus sees it. Byte-level so that the bus can combine several devices.
@@ -58,14 +58,14 @@ class TransferObserver {
 };
 
 struct BusCounters {
-  std::uint64_t transfers = 0;        // attempted
+  std::uint64_t transfers = 0;  // attempted
   std::uint64_t failed_transfers = 0;
-  std::uint64_t messages = 0;         // messages started
-  std::uint64_t bytes = 0;            // data bytes moved (address bytes not counted)
-  std::uint64_t nacks = 0;            // address not acknowledged (ENXIO)
-  std::uint64_t bus_errors = 0;       // injected EIO / ETIMEDOUT
-  std::uint64_t clocks = 0;           // SCL periods on the wire, bus_timing model
-  double wire_time_s = 0.0;           // clocks / bus speed
+  std::uint64_t messages = 0;    // messages started
+  std::uint64_t bytes = 0;       // data bytes moved (address bytes not counted)
+  std::uint64_t nacks = 0;       // address not acknowledged (ENXIO)
+  std::uint64_t bus_errors = 0;  // injected EIO / ETIMEDOUT
+  std::uint64_t clocks = 0;      // SCL periods on the wire, bus_timing model
+  double wire_time_s = 0.0;      // clocks / bus speed
 };
 
 class SimulatedI2cBus final : public I2cBus {

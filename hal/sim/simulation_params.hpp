@@ -67,20 +67,20 @@ struct EnvironmentParams {
 // Error figures of one MPU-9250; defaults from the datasheet (typical values). Each "uniform
 // +-" figure is drawn once per sensor at power-on from the run's seed (independent per sensor).
 struct SensorErrorParams {
-  double gyro_noise_density_dps_rthz = 0.01;         // 0.01 dps/sqrt(Hz)
-  double gyro_turn_on_bias_dps = 5.0;                // uniform in +-this per axis
-  double gyro_bias_random_walk_dps_rts = 0.0005;     // deg/s/sqrt(s)
-  double gyro_scale_error = 0.0;                     // fraction, uniform +-
-  double accel_noise_density_ug_rthz = 300.0;        // 300 ug/sqrt(Hz)
-  double accel_bias_mps2 = 0.0;                      // uniform +- per axis
+  double gyro_noise_density_dps_rthz = 0.01;      // 0.01 dps/sqrt(Hz)
+  double gyro_turn_on_bias_dps = 5.0;             // uniform in +-this per axis
+  double gyro_bias_random_walk_dps_rts = 0.0005;  // deg/s/sqrt(s)
+  double gyro_scale_error = 0.0;                  // fraction, uniform +-
+  double accel_noise_density_ug_rthz = 300.0;     // 300 ug/sqrt(Hz)
+  double accel_bias_mps2 = 0.0;                   // uniform +- per axis
   double accel_scale_error = 0.0;
-  double misalignment_rad = 0.0;                     // uniform +- per off-diagonal term
-  double mag_noise_uT = 0.6;                         // white, per sample (1 sigma)
-  double mag_hard_iron_uT = 0.0;                     // uniform +- per axis
-  double mag_soft_iron = 0.0;                        // uniform +- per matrix term (symmetric)
+  double misalignment_rad = 0.0;  // uniform +- per off-diagonal term
+  double mag_noise_uT = 0.6;      // white, per sample (1 sigma)
+  double mag_hard_iron_uT = 0.0;  // uniform +- per axis
+  double mag_soft_iron = 0.0;     // uniform +- per matrix term (symmetric)
   // Additions beyond the original figures (all off by default):
-  double accel_bias_random_walk_mps2_rts = 0.0;      // m/s^2/sqrt(s)
-  double gyro_bias_tempco_dps_per_degC = 0.0;        // uniform +- per axis, times (T - 25 degC)
+  double accel_bias_random_walk_mps2_rts = 0.0;  // m/s^2/sqrt(s)
+  double gyro_bias_tempco_dps_per_degC = 0.0;    // uniform +- per axis, times (T - 25 degC)
   // AK8963 oscillator frequency error, %, uniform +- per sensor (used by the datasheet
   // chip timing only; SimulationParams::sensor_mag_clock_error_percent overrides it).
   double mag_clock_error_percent = 3.0;
@@ -90,29 +90,29 @@ struct SensorErrorParams {
 // plausible board-level iron: a harder test than the all-zero defaults above.
 inline SensorErrorParams mpu9250_datasheet_errors() {
   SensorErrorParams e;
-  e.gyro_scale_error = 0.03;      // sensitivity tolerance +-3 %
-  e.accel_bias_mps2 = 0.6;        // zero-g offset +-60 mg (x, y)
-  e.accel_scale_error = 0.03;     // sensitivity tolerance +-3 %
-  e.misalignment_rad = 0.02;      // cross-axis sensitivity +-2 %
-  e.mag_hard_iron_uT = 30.0;      // board and chip offset, tens of uT
-  e.mag_soft_iron = 0.05;         // a few percent of soft-iron distortion
+  e.gyro_scale_error = 0.03;   // sensitivity tolerance +-3 %
+  e.accel_bias_mps2 = 0.6;     // zero-g offset +-60 mg (x, y)
+  e.accel_scale_error = 0.03;  // sensitivity tolerance +-3 %
+  e.misalignment_rad = 0.02;   // cross-axis sensitivity +-2 %
+  e.mag_hard_iron_uT = 30.0;   // board and chip offset, tens of uT
+  e.mag_soft_iron = 0.05;      // a few percent of soft-iron distortion
   return e;
 }
 
 enum class FaultKind {
-  disconnect,  // register level: the sensor NACKs every transfer
-  stuck,       // register level: the registers freeze
-  spikes,      // occasional outliers on gyro and accel
-  bias_step,   // the gyro bias jumps by `magnitude` along `direction`, for the window
-  saturation,  // the gyro is driven beyond full scale
-  bus_errors,  // register level: transfers fail at rate `magnitude`
+  disconnect,       // register level: the sensor NACKs every transfer
+  stuck,            // register level: the registers freeze
+  spikes,           // occasional outliers on gyro and accel
+  bias_step,        // the gyro bias jumps by `magnitude` along `direction`, for the window
+  saturation,       // the gyro is driven beyond full scale
+  bus_errors,       // register level: transfers fail at rate `magnitude`
   mag_disturbance,  // extra magnetic field (uniform in the world, or a dipole on the board)
-  mux_hang,    // board level: the TCA9548A stops answering at start_s (NACKs, channels off)
-               // and stays so until its RESET line is pulsed; end_s is not used
-  stall,       // board level: the bus blocks once, for `magnitude` s (default 0.05), at the
-               // first transfer after start_s: the sampling loop comes late
-  clock_step,  // board level: the wall clock (CLOCK_REALTIME) steps by `magnitude` s (default
-               // 3600) at start_s; the monotonic clock, and so the filter, must not notice
+  mux_hang,         // board level: the TCA9548A stops answering at start_s (NACKs, channels off)
+                    // and stays so until its RESET line is pulsed; end_s is not used
+  stall,            // board level: the bus blocks once, for `magnitude` s (default 0.05), at the
+                    // first transfer after start_s: the sampling loop comes late
+  clock_step,       // board level: the wall clock (CLOCK_REALTIME) steps by `magnitude` s (default
+                    // 3600) at start_s; the monotonic clock, and so the filter, must not notice
 };
 
 // Faults that act on the board as a whole; their `sensor` is ignored.
@@ -121,7 +121,8 @@ inline constexpr bool board_level(FaultKind kind) {
 }
 
 // The physics applies spikes, bias_step, saturation and mag_disturbance; the register models
-// apply disconnect, stuck and bus_errors; the SimulatedBoard applies the board-level ones. A fault is active for start_s <= t < end_s.
+// apply disconnect, stuck and bus_errors; the SimulatedBoard applies the board-level ones. A fault is active for
+// start_s <= t < end_s.
 struct FaultSpec {
   int sensor = 0;  // index in `sensors`; -1 = every sensor (a shock, a magnet near the board)
   FaultKind kind = FaultKind::disconnect;
@@ -262,8 +263,7 @@ inline constexpr std::string_view to_string(MotionKind kind) {
 
 // Whether `fault` is active for sensor `sensor_index` at time t_s.
 inline bool fault_active(const FaultSpec& fault, int sensor_index, double t_s) {
-  return (fault.sensor < 0 || fault.sensor == sensor_index) && t_s >= fault.start_s &&
-         t_s < fault.end_s;
+  return (fault.sensor < 0 || fault.sensor == sensor_index) && t_s >= fault.start_s && t_s < fault.end_s;
 }
 
 }  // namespace imu::hal::sim

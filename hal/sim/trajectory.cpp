@@ -158,24 +158,20 @@ double highest_omega(const MotionSegment& seg) {
   return hi;
 }
 
-bool rotating_kind(const MotionParams& m) {
-  return m.kind == MotionKind::rotation || m.kind == MotionKind::combined;
-}
+bool rotating_kind(const MotionParams& m) { return m.kind == MotionKind::rotation || m.kind == MotionKind::combined; }
 bool translating_kind(const MotionParams& m) {
   return m.kind == MotionKind::translation || m.kind == MotionKind::combined;
 }
 
 // A segment with its parameters, start time and start attitude (and position), no motion yet.
-MotionSegment segment_start(const MotionParams& motion, double t_start_s, const Kinematics& start,
-                            bool first) {
+MotionSegment segment_start(const MotionParams& motion, double t_start_s, const Kinematics& start, bool first) {
   MotionSegment seg;
   seg.params = motion;
   seg.t_start_s = t_start_s;
   if (first) {
     const double deg = fusion::kPi / 180.0;
-    seg.q_start = Quat(fusion::rotation_from_yaw_pitch_roll(motion.initial_ypr_deg[0] * deg,
-                                                            motion.initial_ypr_deg[1] * deg,
-                                                            motion.initial_ypr_deg[2] * deg));
+    seg.q_start = Quat(fusion::rotation_from_yaw_pitch_roll(
+        motion.initial_ypr_deg[0] * deg, motion.initial_ypr_deg[1] * deg, motion.initial_ypr_deg[2] * deg));
   } else {
     seg.q_start = start.q_world_from_board;
     seg.position_start_world_m = start.position_world_m;
@@ -352,8 +348,7 @@ Kinematics evaluate_segment(const MotionSegment& seg, double tau_s, bool steady)
   return k;
 }
 
-Trajectory::Trajectory(const MotionParams& motion, std::uint64_t seed,
-                       const fusion::Vec3& field_hint_world)
+Trajectory::Trajectory(const MotionParams& motion, std::uint64_t seed, const fusion::Vec3& field_hint_world)
     : seed_(seed), field_hint_world_(field_hint_world.allFinite() ? field_hint_world : Vec3::UnitY()) {
   build_segment(0, motion, 0.0, Kinematics{}, true);
   count_.store(1, std::memory_order_release);
@@ -408,8 +403,8 @@ bool Trajectory::set_motion(const MotionParams& motion, double t_switch_s) {
   return true;
 }
 
-void Trajectory::build_segment(int index, const MotionParams& motion_in, double t_start_s,
-                               const Kinematics& start, bool first) {
+void Trajectory::build_segment(int index, const MotionParams& motion_in, double t_start_s, const Kinematics& start,
+                               bool first) {
   const MotionParams motion = sanitised(motion_in);
   MotionSegment seg = segment_start(motion, t_start_s, start, first);
   Rng rng(derive_seed(seed_, 0x7261'6A00ULL + static_cast<std::uint64_t>(index)));

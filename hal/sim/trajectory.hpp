@@ -40,7 +40,7 @@ struct Kinematics {
   fusion::Vec3 angular_acceleration_board_radps2 = fusion::Vec3::Zero();  // dω_b/dt
   fusion::Vec3 position_world_m = fusion::Vec3::Zero();                   // board origin, ENU
   fusion::Vec3 velocity_world_mps = fusion::Vec3::Zero();
-  fusion::Vec3 acceleration_world_mps2 = fusion::Vec3::Zero();            // d²p/dt², no gravity
+  fusion::Vec3 acceleration_world_mps2 = fusion::Vec3::Zero();  // d²p/dt², no gravity
 };
 
 // One scalar coordinate of a segment (a chain angle or a position axis) as a function of the
@@ -114,8 +114,7 @@ class Trajectory {
   double steady_peak_accel_mps2(int index) const { return peak_accel_[index]; }
 
  private:
-  void build_segment(int index, const MotionParams& motion, double t_start_s,
-                     const Kinematics& start, bool first);
+  void build_segment(int index, const MotionParams& motion, double t_start_s, const Kinematics& start, bool first);
 
   std::uint64_t seed_ = 1;
   fusion::Vec3 field_hint_world_ = fusion::Vec3::UnitY();

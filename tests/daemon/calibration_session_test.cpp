@@ -81,7 +81,8 @@ CalibrationSessionOptions options_for(CalibrationKind kind, int sensors, double 
   o.duration_s = duration_s;
   o.rate_hz = kRate;
   o.start_s = kStart;
-  for (int k = 0; k < sensors; ++k) o.sensors.push_back({k, "imu" + std::to_string(k), in_force[static_cast<std::size_t>(k)]});
+  for (int k = 0; k < sensors; ++k)
+    o.sensors.push_back({k, "imu" + std::to_string(k), in_force[static_cast<std::size_t>(k)]});
   return o;
 }
 
@@ -171,8 +172,8 @@ TEST(CalibrationSession, MagTumbleRecoversIronAndReportsMissingRegions) {
 }
 
 TEST(CalibrationSession, AccelFacesTourRecoversBiasAndScaleAndCountsFaces) {
-  const daemon::Config config = sim_config({"sim.motion.kind=rest", "sim.errors.accel_bias_mps2=0.3",
-                                            "sim.errors.accel_scale_error=0.02"});
+  const daemon::Config config =
+      sim_config({"sim.motion.kind=rest", "sim.errors.accel_bias_mps2=0.3", "sim.errors.accel_scale_error=0.02"});
   hal::sim::BoardPhysics physics(daemon::simulation_params(config));
   const int n = physics.sensor_count();
   const std::optional<double> tour_s = hal::sim::schedule_faces_tour(physics, 0.5, 2.5);

@@ -62,7 +62,7 @@ TEST_F(CalibrationStoreTest, RoundTripIsExact) {
   EXPECT_EQ(e.calibration.gyro_bias_radps, entries.at(e.key).calibration.gyro_bias_radps);
   EXPECT_EQ(e.calibration.soft_iron, entries.at(e.key).calibration.soft_iron);
   EXPECT_EQ(e.calibration.hard_iron_uT, entries.at(e.key).calibration.hard_iron_uT);
-  struct stat st{};
+  struct stat st {};
   ASSERT_EQ(::stat(path_.c_str(), &st), 0);
   EXPECT_EQ(st.st_mode & 0777, 0640u);
 }
@@ -93,7 +93,8 @@ TEST_F(CalibrationStoreTest, MissingCorruptTruncatedAndUnusableAreReportedNotFat
   }
   {
     std::ofstream out(path_, std::ios::trunc);
-    out << "format: imu-fusion-calibration\nversion: 1\nsensors:\n  - key: a\n    soft_iron: [[1,0,0],[0,0,0],[0,0,1]]\n";
+    out << "format: imu-fusion-calibration\nversion: 1\nsensors:\n  - key: a\n    soft_iron: "
+           "[[1,0,0],[0,0,0],[0,0,1]]\n";
   }
   const CalibrationLoadResult singular = load_calibration_store(path_);
   EXPECT_EQ(singular.state, CalibrationFileState::unusable);
@@ -162,7 +163,8 @@ TEST_F(CalibrationStoreTest, SurvivesKillDuringSave) {
 }
 
 TEST_F(CalibrationStoreTest, SingleSensorContractFileImports) {
-  std::ofstream(path_) << "hard_iron_uT: [1.5, -2, 30]\nsoft_iron: [[1.1, 0, 0], [0, 0.9, 0], [0, 0, 1]]\nresidual_uT: 0.3\n";
+  std::ofstream(path_)
+      << "hard_iron_uT: [1.5, -2, 30]\nsoft_iron: [[1.1, 0, 0], [0, 0.9, 0], [0, 0, 1]]\nresidual_uT: 0.3\n";
   const StoredCalibration e = load_sensor_calibration_file(path_);
   EXPECT_TRUE(e.has_mag);
   EXPECT_DOUBLE_EQ(e.calibration.hard_iron_uT.z(), 30.0);

@@ -142,7 +142,8 @@ TEST(ConfigContract, TimingKeysParsedAndASensorsOwnWins) {
     - name: b
       mux_channel: 3
       timing: {gyro_delay_s: 0.0015, accel_delay_s: 0.003}
-)", "test.yaml");
+)",
+                                "test.yaml");
   EXPECT_EQ(c.board.timing.gyro_delay_s, 0.004);
   EXPECT_FALSE(c.board.timing.accel_delay_s.has_value());
   EXPECT_EQ(c.board.timing.mag_age_s, 0.02);
@@ -159,12 +160,14 @@ TEST(ConfigContract, TimingKeysParsedAndASensorsOwnWins) {
 }
 
 TEST(ConfigErrors, TimingOutOfRangeIsLocated) {
-  const ConfigError board = expect_config_error("board:\n  timing:\n    accel_delay_s: -0.001\n  sensors:\n"
-                                                "    - name: a\n");
+  const ConfigError board = expect_config_error(
+      "board:\n  timing:\n    accel_delay_s: -0.001\n  sensors:\n"
+      "    - name: a\n");
   EXPECT_THAT(board.what(), StartsWith(where(3, 20) + "board.timing.accel_delay_s: -0.001 is out of range; "
                                                       "allowed: 0 to 0.5 s"));
-  const ConfigError sensor = expect_config_error("board:\n  sensors:\n    - name: a\n      timing:\n"
-                                                 "        mag_age_s: 2\n");
+  const ConfigError sensor = expect_config_error(
+      "board:\n  sensors:\n    - name: a\n      timing:\n"
+      "        mag_age_s: 2\n");
   EXPECT_THAT(sensor.what(), StartsWith(where(5, 20) + "board.sensors[0].timing.mag_age_s: 2 is out of range; "
                                                        "allowed: 0 to 0.5 s"));
   const ConfigError text = expect_config_error("board:\n  timing: {gyro_delay_s: soon}\n  sensors:\n    - name: a\n");
@@ -182,7 +185,8 @@ TEST(ConfigContract, MuxChannelDefaultsFollowTheThesisBoard) {
 
 TEST(ConfigContract, BroadConfigsLoad) {
   const std::filesystem::path broad = std::filesystem::path(shared_dir()) / "data" / "broad";
-  if (!std::filesystem::is_directory(broad)) GTEST_SKIP() << "no BROAD data at " << broad << " (cmake -DIMU_SHARED_DIR=...)";
+  if (!std::filesystem::is_directory(broad))
+    GTEST_SKIP() << "no BROAD data at " << broad << " (cmake -DIMU_SHARED_DIR=...)";
   int loaded = 0;
   for (const auto& dir : std::filesystem::directory_iterator(broad)) {
     const auto file = dir.path() / "config.yaml";
@@ -253,8 +257,9 @@ sim:
   const auto& f = c.sim.params.faults;
   ASSERT_EQ(f.size(), 7u);
   using hal::sim::FaultKind;
-  const std::vector<FaultKind> kinds{FaultKind::disconnect, FaultKind::stuck,      FaultKind::spikes, FaultKind::bias_step,
-                                     FaultKind::saturation, FaultKind::bus_errors, FaultKind::spikes};
+  const std::vector<FaultKind> kinds{FaultKind::disconnect, FaultKind::stuck,      FaultKind::spikes,
+                                     FaultKind::bias_step,  FaultKind::saturation, FaultKind::bus_errors,
+                                     FaultKind::spikes};
   const std::vector<int> sensors{0, 1, 2, 3, 1, 2, 3};
   for (std::size_t i = 0; i < f.size(); ++i) {
     EXPECT_EQ(f[i].kind, kinds[i]) << i;
@@ -277,20 +282,21 @@ sim:
 
 // A board of three sensors used by the error tests; line numbers are 1-based as in an editor.
 std::string three_sensors(const std::string& extra_for_third = "", const std::string& tail = "") {
-  return "board:\n"                          // 1
-         "  sensors:\n"                      // 2
-         "    - name: imu0\n"                // 3
-         "      position_m: [0, 0, 0]\n"     // 4
-         "    - name: imu1\n"                // 5
-         "      position_m: [0.0254, 0, 0]\n"// 6
-         "    - name: imu2\n"                // 7
+  return "board:\n"                             // 1
+         "  sensors:\n"                         // 2
+         "    - name: imu0\n"                   // 3
+         "      position_m: [0, 0, 0]\n"        // 4
+         "    - name: imu1\n"                   // 5
+         "      position_m: [0.0254, 0, 0]\n"   // 6
+         "    - name: imu2\n"                   // 7
          "      position_m: [0, 0.03556, 0]\n"  // 8
-         + extra_for_third +                 // 9...
+         + extra_for_third +                    // 9...
          tail;
 }
 
 TEST(ConfigErrors, SyntaxErrorBecomesConfigErrorWithLineAndColumn) {
-  const ConfigError e = expect_config_error("board:\n  sensors:\n    - name: imu0\nfusion:\n  rate_hz: 100\n   world_frame: enu\n");
+  const ConfigError e =
+      expect_config_error("board:\n  sensors:\n    - name: imu0\nfusion:\n  rate_hz: 100\n   world_frame: enu\n");
   EXPECT_EQ(e.line(), 6);
   EXPECT_GT(e.column(), 0);
   EXPECT_THAT(e.what(), StartsWith("test.yaml:6:"));
@@ -366,15 +372,15 @@ TEST(ConfigErrors, OutOfRangeNamesTheAllowedRangeOrValues) {
   EXPECT_THAT(position.what(), StartsWith(where(9, 25) + "board.sensors[2].rotation_deg[1]: 400 is out of range; "
                                                          "allowed: -360 to 360 deg"));
 
-  const ConfigError socket = expect_config_error(
-      three_sensors("", "control:\n  socket_path: /" + std::string(120, 'x') + "\n"));
+  const ConfigError socket =
+      expect_config_error(three_sensors("", "control:\n  socket_path: /" + std::string(120, 'x') + "\n"));
   EXPECT_THAT(socket.what(), HasSubstr("control.socket_path: "));
   EXPECT_THAT(socket.what(), HasSubstr("allowed: a path of 1 to 107 bytes"));
 }
 
 TEST(ConfigErrors, DuplicateNamesChannelsAndKeysPointAtTheSecondOne) {
-  const ConfigError name = expect_config_error(three_sensors("", "").replace(
-      three_sensors().find("name: imu2"), 10, "name: imu1"));
+  const ConfigError name =
+      expect_config_error(three_sensors("", "").replace(three_sensors().find("name: imu2"), 10, "name: imu1"));
   EXPECT_THAT(name.what(), StartsWith(where(7, 13) + "board.sensors[2].name: 'imu1' is already the name of "
                                                      "board.sensors[1]"));
 
@@ -394,8 +400,8 @@ TEST(ConfigErrors, DuplicateNamesChannelsAndKeysPointAtTheSecondOne) {
 }
 
 TEST(ConfigErrors, WrongListLengths) {
-  const ConfigError triple = expect_config_error(three_sensors().replace(three_sensors().find("[0, 0.03556, 0]"),
-                                                                          15, "[0, 0.03556]"));
+  const ConfigError triple =
+      expect_config_error(three_sensors().replace(three_sensors().find("[0, 0.03556, 0]"), 15, "[0, 0.03556]"));
   EXPECT_THAT(triple.what(), StartsWith(where(8, 7) + "board.sensors[2].position_m: expected a list of 3 numbers [x, "
                                                       "y, z] (m), got 2 elements"));
   EXPECT_EQ(triple.key_path(), "board.sensors[2].position_m");
@@ -422,8 +428,8 @@ TEST(ConfigErrors, MissingRequiredKeys) {
 }
 
 TEST(ConfigErrors, CrossKeyRules) {
-  const ConfigError sensor = expect_config_error(
-      three_sensors("", "sim:\n  faults:\n    - {sensor: 3, kind: stuck, start_s: 1, end_s: 2}\n"));
+  const ConfigError sensor =
+      expect_config_error(three_sensors("", "sim:\n  faults:\n    - {sensor: 3, kind: stuck, start_s: 1, end_s: 2}\n"));
   EXPECT_THAT(sensor.what(), StartsWith(where(11, 16) + "sim.faults[0].sensor: sensor 3 does not exist; allowed: 0 to "
                                                         "2, or -1 = every sensor"));
 
@@ -431,8 +437,8 @@ TEST(ConfigErrors, CrossKeyRules) {
       three_sensors("", "sim:\n  faults:\n    - sensor: 1\n      kind: stuck\n      start_s: 5\n      end_s: 4\n"));
   EXPECT_THAT(order.what(), StartsWith(where(14, 14) + "sim.faults[0].end_s: 4 is not after start_s (5)"));
 
-  const ConfigError kind = expect_config_error(
-      three_sensors("", "sim:\n  faults:\n    - {sensor: 1, kind: melt, start_s: 1}\n"));
+  const ConfigError kind =
+      expect_config_error(three_sensors("", "sim:\n  faults:\n    - {sensor: 1, kind: melt, start_s: 1}\n"));
   EXPECT_THAT(kind.what(), HasSubstr("sim.faults[0].kind: 'melt' is not allowed; allowed values: disconnect, stuck, "
                                      "spikes, bias_step, saturation, bus_errors, mag_disturbance"));
 
@@ -440,8 +446,9 @@ TEST(ConfigErrors, CrossKeyRules) {
       three_sensors("", "sim:\n  faults:\n    - {sensor: 1, kind: bus_errors, start_s: 1, magnitude: 2}\n"));
   EXPECT_THAT(probability.what(), HasSubstr("sim.faults[0].magnitude: 2 is out of range; for bus_errors"));
   // The wall clock may step backwards (an NTP correction); nothing else has a negative size.
-  EXPECT_EQ(parse_config(three_sensors("", "sim:\n  faults:\n    - {sensor: -1, kind: clock_step, start_s: 1, "
-                                           "magnitude: -7200}\n"),
+  EXPECT_EQ(parse_config(three_sensors("",
+                                       "sim:\n  faults:\n    - {sensor: -1, kind: clock_step, start_s: 1, "
+                                       "magnitude: -7200}\n"),
                          "t.yaml")
                 .sim.params.faults[0]
                 .magnitude,
@@ -474,9 +481,10 @@ TEST(ConfigErrors, CrossKeyRules) {
   EXPECT_THAT(simulated.what(), HasSubstr("sampler.data_ready_mode: true needs board.kind linux_i2c"));
 
   // The publisher runs below the sampler, never beside or above it.
-  const ConfigError publisher = expect_config_error(
-      three_sensors("", "sampler:\n  realtime_priority: 30\n  publisher_priority: 30\n"));
-  EXPECT_THAT(publisher.what(), HasSubstr("sampler.publisher_priority: 30 is not below sampler.realtime_priority (30)"));
+  const ConfigError publisher =
+      expect_config_error(three_sensors("", "sampler:\n  realtime_priority: 30\n  publisher_priority: 30\n"));
+  EXPECT_THAT(publisher.what(),
+              HasSubstr("sampler.publisher_priority: 30 is not below sampler.realtime_priority (30)"));
   EXPECT_THAT(publisher.what(), HasSubstr("allowed: 0 (normal scheduling) or 1 to 29"));
   EXPECT_EQ(parse_config(three_sensors("", "sampler:\n  realtime_priority: 30\n  publisher_priority: 29\n"), "t.yaml")
                 .sampler.publisher_priority,
@@ -488,8 +496,9 @@ TEST(ConfigErrors, CrossKeyRules) {
 
   // How the publisher is woken: paced unless asked otherwise, and only the two ways there are.
   EXPECT_EQ(parse_config(three_sensors("", ""), "t.yaml").sampler.publisher_wake, PublisherWake::paced);
-  EXPECT_EQ(parse_config(three_sensors("", "sampler:\n  publisher_wake: every_cycle\n"), "t.yaml").sampler.publisher_wake,
-            PublisherWake::every_cycle);
+  EXPECT_EQ(
+      parse_config(three_sensors("", "sampler:\n  publisher_wake: every_cycle\n"), "t.yaml").sampler.publisher_wake,
+      PublisherWake::every_cycle);
   const ConfigError wake = expect_config_error(three_sensors("", "sampler:\n  publisher_wake: sometimes\n"));
   EXPECT_THAT(wake.what(),
               HasSubstr("sampler.publisher_wake: 'sometimes' is not allowed; allowed values: paced, every_cycle"));
@@ -504,8 +513,10 @@ TEST(ConfigErrors, CrossKeyRules) {
   EXPECT_EQ(parse_config(three_sensors("", "fusion:\n  motion_model: free\n"), "t.yaml").fusion.motion_model,
             MotionModel::free);
   const Config automatic =
-      parse_config(three_sensors("", "fusion:\n  motion_model: auto\n  travel_sigma: 4\n  travel_hold_s: 0\n"
-                                     "  travel_replay_s: 0\n"), "t.yaml");
+      parse_config(three_sensors("",
+                                 "fusion:\n  motion_model: auto\n  travel_sigma: 4\n  travel_hold_s: 0\n"
+                                 "  travel_replay_s: 0\n"),
+                   "t.yaml");
   EXPECT_EQ(automatic.fusion.motion_model, MotionModel::automatic);
   EXPECT_EQ(automatic.fusion.travel_sigma, 4.0);
   EXPECT_EQ(automatic.fusion.travel_hold_s, 0.0);
@@ -516,8 +527,8 @@ TEST(ConfigErrors, CrossKeyRules) {
               HasSubstr("fusion.travel_sigma: 0.5 is out of range"));
   EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  travel_hold_s: -1\n")).what(),
               HasSubstr("fusion.travel_hold_s: -1 is out of range"));
-  const Config bounded =
-      parse_config(three_sensors("", "fusion:\n  motion_model: bounded\n  bounded_velocity_sigma_mps: 0.8\n"), "t.yaml");
+  const Config bounded = parse_config(
+      three_sensors("", "fusion:\n  motion_model: bounded\n  bounded_velocity_sigma_mps: 0.8\n"), "t.yaml");
   EXPECT_EQ(bounded.fusion.motion_model, MotionModel::bounded);
   EXPECT_EQ(bounded.fusion.bounded_velocity_sigma_mps, 0.8);
   EXPECT_THAT(expect_config_error(three_sensors("", "fusion:\n  motion_model: parked\n")).what(),
@@ -533,8 +544,9 @@ TEST(ConfigErrors, CrossKeyRules) {
   EXPECT_EQ(fd.retry_max_s, 30.0);
   EXPECT_EQ(fd.retry_stable_s, 10.0);
   const FaultDetectionConfig set =
-      parse_config(three_sensors("", "fusion:\n  fault_detection:\n    frozen_read_limit: 9\n    retry_period_s: 2\n"
-                                     "    retry_max_s: 2\n    retry_stable_s: 0\n"),
+      parse_config(three_sensors("",
+                                 "fusion:\n  fault_detection:\n    frozen_read_limit: 9\n    retry_period_s: 2\n"
+                                 "    retry_max_s: 2\n    retry_stable_s: 0\n"),
                    "t.yaml")
           .fusion.fault_detection;
   EXPECT_EQ(set.frozen_read_limit, 9);
@@ -655,8 +667,10 @@ TEST(ConfigFiles, AnyConfigRoundTripsThroughYaml) {
   c.logging.level = LogLevel::debug;
   c.sim.params.seed = 987654321;
   c.sim.params.environment.field_world_uT = fusion::Vec3(1.0 / 3.0, 20, -40);
-  c.sim.params.faults.push_back({2, hal::sim::FaultKind::bias_step, 1.5, 2.5, 0.25, 0.0, 0.0, fusion::Vec3(0, -1, 0), fusion::Vec3::Zero()});
-  c.sim.params.faults.push_back({0, hal::sim::FaultKind::stuck, 3.0, hal::sim::FaultSpec{}.end_s, 0.0, 0.0, 0.0, fusion::Vec3::UnitX(), fusion::Vec3::Zero()});
+  c.sim.params.faults.push_back(
+      {2, hal::sim::FaultKind::bias_step, 1.5, 2.5, 0.25, 0.0, 0.0, fusion::Vec3(0, -1, 0), fusion::Vec3::Zero()});
+  c.sim.params.faults.push_back({0, hal::sim::FaultKind::stuck, 3.0, hal::sim::FaultSpec{}.end_s, 0.0, 0.0, 0.0,
+                                 fusion::Vec3::UnitX(), fusion::Vec3::Zero()});
   const Config back = parse_config(config_to_yaml(c, false), "c.yaml");
   EXPECT_EQ(flatten_config(back), flatten_config(c));
   EXPECT_EQ(back.sim.params.environment.field_world_uT.x(), 1.0 / 3.0);  // exactly, not rounded
@@ -716,14 +730,19 @@ TEST(ConfigFiles, ReadmeHoldsTheGeneratedKeyReference) {
 // A field added to the simulator's parameters must be given a key (describe_sim in config.cpp).
 TEST(ConfigFiles, EverySimulationParameterHasAKey) {
   // Mirrors of the simulator's structs as mapped; a size mismatch means a field without a key.
-  struct Errors { double f[14]; };
+  struct Errors {
+    double f[14];
+  };
   struct Motion {
     hal::sim::MotionKind kind;
     std::array<double, 3> ypr;
     double rate, accel, bandwidth, ramp, tumble_period;
     fusion::Vec3 spin_axis;
   };
-  struct Environment { fusion::Vec3 field; double gravity, temperature, warmup, warmup_tau; };
+  struct Environment {
+    fusion::Vec3 field;
+    double gravity, temperature, warmup, warmup_tau;
+  };
   struct Fault {
     int sensor;
     hal::sim::FaultKind kind;
@@ -848,10 +867,11 @@ TEST(ConfigReload, ClassifiesLiveAndRestartChanges) {
   EXPECT_THAT(applied2, ::testing::ElementsAre("dds.health_period_s: 1 -> 5"));
   EXPECT_THAT(restart, ::testing::UnorderedElementsAre(
                            "fusion.gyro_noise_density_dps_rthz: 0.01 -> 0.02",
-                           "fusion.magnetic_rejection.norm_tolerance_percent: 6 -> 8", "logging.rate_limit_per_s: 5 -> 3",
-                           "board.sensors[0].mux_channel: 2 -> 1", "fusion.rate_hz: 100 -> 200", "dds.domain_id: 0 -> 7",
-                           "dds.topic_prefix: rt/ -> lab/", "control.socket_path: /run/imu-fusion/control.sock -> "
-                                                            "/tmp/x.sock",
+                           "fusion.magnetic_rejection.norm_tolerance_percent: 6 -> 8",
+                           "logging.rate_limit_per_s: 5 -> 3", "board.sensors[0].mux_channel: 2 -> 1",
+                           "fusion.rate_hz: 100 -> 200", "dds.domain_id: 0 -> 7", "dds.topic_prefix: rt/ -> lab/",
+                           "control.socket_path: /run/imu-fusion/control.sock -> "
+                           "/tmp/x.sock",
                            "sampler.realtime_priority: 50 -> 10"));
 
   // A sensor added is a board change: restart, with its keys appearing.
@@ -872,10 +892,10 @@ TEST(ConfigReload, ClassifiesLiveAndRestartChanges) {
 
 TEST(ConfigOverrides, AssignAnyKeyAndAreValidated) {
   const Config base = load_config(source_dir() + "/config/sim.yaml");
-  const Config c = with_overrides(base, {"storage.state_directory=/tmp/imu-state", "control.socket_path=/tmp/c.sock",
-                                         "board.sensors[1].position_m=[0.03, 0, 0]", "sim.motion.kind=rest",
-                                         "sim.faults[0]={sensor: 2, kind: spikes, start_s: 1}",
-                                         "fusion.magnetic_rejection.enabled=false"});
+  const Config c = with_overrides(
+      base, {"storage.state_directory=/tmp/imu-state", "control.socket_path=/tmp/c.sock",
+             "board.sensors[1].position_m=[0.03, 0, 0]", "sim.motion.kind=rest",
+             "sim.faults[0]={sensor: 2, kind: spikes, start_s: 1}", "fusion.magnetic_rejection.enabled=false"});
   EXPECT_EQ(c.source_path, base.source_path);
   EXPECT_EQ(c.storage.state_directory, "/tmp/imu-state");
   EXPECT_EQ(c.control.socket_path, "/tmp/c.sock");

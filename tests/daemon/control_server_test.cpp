@@ -15,15 +15,13 @@
 
 namespace {
 
+using imu::daemon::control_request;
 using imu::daemon::ControlFailure;
 using imu::daemon::ControlServer;
 using imu::daemon::ControlServerOptions;
-using imu::daemon::control_request;
 using nlohmann::json;
 
-std::string temp_socket_path() {
-  return "/tmp/imu-control-test-" + std::to_string(::getpid()) + ".sock";
-}
+std::string temp_socket_path() { return "/tmp/imu-control-test-" + std::to_string(::getpid()) + ".sock"; }
 
 // Sends raw bytes and reads one reply line (bounded).
 std::string raw_exchange(const std::string& path, const std::string& bytes) {
@@ -66,7 +64,7 @@ class ControlServerTest : public ::testing::Test {
 };
 
 TEST_F(ControlServerTest, SocketModeIs0660) {
-  struct stat st{};
+  struct stat st {};
   ASSERT_EQ(::stat(path_.c_str(), &st), 0);
   EXPECT_TRUE(S_ISSOCK(st.st_mode));
   EXPECT_EQ(st.st_mode & 0777, 0660u);
@@ -80,9 +78,9 @@ TEST_F(ControlServerTest, ValidRequestGetsResultWithItsId) {
 }
 
 TEST_F(ControlServerTest, MalformedUnknownAndFailingRequestsGetErrorsAndServerCarriesOn) {
-  for (const std::string& bad : {std::string("not json\n"), std::string("[1,2]\n"), std::string("{\"v\":1}\n"),
-                                 std::string("{\"cmd\": 5}\n"), std::string("{\"v\":99,\"cmd\":\"version\"}\n"),
-                                 std::string("\xff\xfe{\n")}) {
+  for (const std::string& bad :
+       {std::string("not json\n"), std::string("[1,2]\n"), std::string("{\"v\":1}\n"), std::string("{\"cmd\": 5}\n"),
+        std::string("{\"v\":99,\"cmd\":\"version\"}\n"), std::string("\xff\xfe{\n")}) {
     const json reply = json::parse(raw_exchange(path_, bad));
     EXPECT_FALSE(reply["ok"].get<bool>()) << bad;
     EXPECT_TRUE(reply["error"]["code"] == "bad_request" || reply["error"]["code"] == "unsupported_version") << bad;
@@ -126,8 +124,7 @@ TEST_F(ControlServerTest, RequestFloodIsRateLimited) {
 }
 
 TEST(ControlClient, UnreachableSocketIsReportedNotCrashed) {
-  EXPECT_THROW(control_request("/tmp/definitely-not-there.sock", {{"cmd", "status"}}),
-               imu::daemon::ControlUnavailable);
+  EXPECT_THROW(control_request("/tmp/definitely-not-there.sock", {{"cmd", "status"}}), imu::daemon::ControlUnavailable);
 }
 
 }  // namespace

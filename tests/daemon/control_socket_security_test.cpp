@@ -78,7 +78,7 @@ class ControlSocketSecurity : public ::testing::Test {
 
 TEST_F(ControlSocketSecurity, UserOutsideTheGroupIsRefusedWithEacces) {
   start("");  // the service's own group: root's here
-  struct stat st{};
+  struct stat st {};
   ASSERT_EQ(::stat(path_.c_str(), &st), 0);
   EXPECT_EQ(st.st_mode & 0777, 0660u);
   EXPECT_EQ(st.st_gid, ::getegid());
@@ -92,7 +92,7 @@ TEST_F(ControlSocketSecurity, MemberOfTheSocketGroupIsLetIn) {
   const group* g = ::getgrgid(kNobody);
   if (g == nullptr) GTEST_SKIP() << "no group with gid 65534 on this system";
   start(g->gr_name);
-  struct stat st{};
+  struct stat st {};
   ASSERT_EQ(::stat(path_.c_str(), &st), 0);
   EXPECT_EQ(st.st_gid, static_cast<gid_t>(kNobody));
   // Same unprivileged uid both times; only the group decides.

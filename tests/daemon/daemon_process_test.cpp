@@ -100,15 +100,14 @@ TEST(DaemonProcess, GyroRecalibrationThroughTheSocketIsAppliedPersistedAndSurviv
   const std::vector<std::string> rest{"sim.motion.kind=rest"};
   // Ground truth: the simulator's turn-on biases, drawn from the config's seed.
   const imu::daemon::Config config =
-      imu::daemon::with_overrides(imu::daemon::load_config(sim_config_path()),
-                                  {"sim.motion.kind=rest"});
+      imu::daemon::with_overrides(imu::daemon::load_config(sim_config_path()), {"sim.motion.kind=rest"});
   imu::hal::sim::BoardPhysics truth(imu::daemon::simulation_params(config));
   std::vector<std::vector<double>> applied;
   {
     Daemon daemon(dir, 72, rest);
     ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
-    const json start = daemon.result({{"cmd", "calibrate"}, {"action", "start"}, {"kind", "gyro"},
-                                      {"sensor", "all"}, {"duration_s", 3.0}});
+    const json start = daemon.result(
+        {{"cmd", "calibrate"}, {"action", "start"}, {"kind", "gyro"}, {"sensor", "all"}, {"duration_s", 3.0}});
     EXPECT_EQ(start["sensors"].size(), 4u);
     // A second start while one runs is refused, and the first carries on.
     EXPECT_EQ(daemon.request({{"cmd", "calibrate"}, {"action", "start"}, {"kind", "mag"}})["error"]["code"], "busy");
@@ -129,8 +128,9 @@ TEST(DaemonProcess, GyroRecalibrationThroughTheSocketIsAppliedPersistedAndSurviv
     ASSERT_EQ(store.entries.size(), 4u);
     for (int k = 0; k < 4; ++k) {
       const json& fitted = result["sensors"][static_cast<std::size_t>(k)]["quality"]["gyro_bias_radps"];
-      const auto key = imu::daemon::calibration_key("sim", true, 0x70, config.board.sensors[static_cast<std::size_t>(k)].mux_channel,
-                                                    config.board.sensors[static_cast<std::size_t>(k)].address);
+      const auto key =
+          imu::daemon::calibration_key("sim", true, 0x70, config.board.sensors[static_cast<std::size_t>(k)].mux_channel,
+                                       config.board.sensors[static_cast<std::size_t>(k)].address);
       ASSERT_TRUE(store.entries.count(key)) << key;
       const imu::fusion::Vec3 saved = store.entries.at(key).calibration.gyro_bias_radps;
       const imu::fusion::Vec3 expected = truth.error_state(k).gyro_turn_on_bias_radps;
@@ -175,8 +175,9 @@ TEST(DaemonProcess, CancelKeepsTheOldCalibration) {
   // Malformed requests get an error and the daemon carries on.
   EXPECT_EQ(daemon.request({{"cmd", "calibrate"}, {"action", "start"}, {"kind", "compass"}})["error"]["code"],
             "bad_request");
-  EXPECT_EQ(daemon.request({{"cmd", "calibrate"}, {"action", "start"}, {"kind", "gyro"}, {"sensor", 9}})["error"]["code"],
-            "bad_request");
+  EXPECT_EQ(
+      daemon.request({{"cmd", "calibrate"}, {"action", "start"}, {"kind", "gyro"}, {"sensor", 9}})["error"]["code"],
+      "bad_request");
   // A field of the wrong type is the request's fault too, not a failure of the daemon.
   for (const json& mistyped : {json{{"cmd", "calibrate"}, {"action", "start"}, {"kind", 7}},
                                json{{"cmd", "calibrate"}, {"action", "start"}, {"kind", "gyro"}, {"duration_s", "10"}},
@@ -332,7 +333,9 @@ TEST(DaemonProcess, CorruptCalibrationFileGivesWarningIdentityAndHealthFlag) {
   TempDir dir("imu-daemon-test");
   // Truncated in the middle of an entry.
   fs::create_directories(dir.file("state"));
-  write_text(dir.file("state/calibration.yaml"), "format: imu-fusion-calibration\nversion: 1\nsensors:\n  - key: sim:mux0x70:ch2:0x68\n    gyro_bias_radps: [0.01, 0.0");
+  write_text(dir.file("state/calibration.yaml"),
+             "format: imu-fusion-calibration\nversion: 1\nsensors:\n  - key: sim:mux0x70:ch2:0x68\n    "
+             "gyro_bias_radps: [0.01, 0.0");
   Daemon daemon(dir, 76);
   ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
   const json status = daemon.result({{"cmd", "status"}});
@@ -373,13 +376,16 @@ TEST(DaemonProcess, SlowReliableSubscriberDoesNotSlowTheLoop) {
   const json after = daemon.result({{"cmd", "status"}});
   const double cycles = after["loop"]["cycles"].get<double>() - before["loop"]["cycles"].get<double>();
   const double uptime = after["uptime_s"].get<double>() - before["uptime_s"].get<double>();
-  const auto overruns = after["loop"]["overruns"].get<std::uint64_t>() - before["loop"]["overruns"].get<std::uint64_t>();
-  const auto drops = after["loop"]["queue_drops"].get<std::uint64_t>() - before["loop"]["queue_drops"].get<std::uint64_t>();
-  std::printf("with a stalled reliable reader: %.1f Hz over %.1f s, %llu overruns (%llu without it), %llu queue "
-              "drops, rate_hz %.1f\n",
-              cycles / uptime, uptime, static_cast<unsigned long long>(overruns),
-              static_cast<unsigned long long>(quiet_overruns), static_cast<unsigned long long>(drops),
-              after["loop"]["rate_hz"].get<double>());
+  const auto overruns =
+      after["loop"]["overruns"].get<std::uint64_t>() - before["loop"]["overruns"].get<std::uint64_t>();
+  const auto drops =
+      after["loop"]["queue_drops"].get<std::uint64_t>() - before["loop"]["queue_drops"].get<std::uint64_t>();
+  std::printf(
+      "with a stalled reliable reader: %.1f Hz over %.1f s, %llu overruns (%llu without it), %llu queue "
+      "drops, rate_hz %.1f\n",
+      cycles / uptime, uptime, static_cast<unsigned long long>(overruns),
+      static_cast<unsigned long long>(quiet_overruns), static_cast<unsigned long long>(drops),
+      after["loop"]["rate_hz"].get<double>());
   EXPECT_GT(cycles / uptime, 95.0);
   EXPECT_GT(after["loop"]["rate_hz"].get<double>(), 95.0);
   EXPECT_LE(overruns, quiet_overruns + 2) << "the loop was late more often with the stalled reader";

@@ -67,17 +67,18 @@ TEST(DdsPublisher, RosImuReachesSensorDataAndDefaultProfileSubscribers) {
 
   dds_qos_t* sensor_qos = make_stream_reader_qos(false, 5);   // ROS sensor-data profile
   dds_qos_t* default_qos = make_stream_reader_qos(true, 10);  // ROS default profile
-  DdsReader<sensor_msgs_msg_dds__Imu_> sensor_reader(&sensor_msgs_msg_dds__Imu__desc, "rt/imu/data",
-                                                     sensor_qos, kDomain);
-  DdsReader<sensor_msgs_msg_dds__Imu_> default_reader(&sensor_msgs_msg_dds__Imu__desc, "rt/imu/data",
-                                                      default_qos, kDomain);
+  DdsReader<sensor_msgs_msg_dds__Imu_> sensor_reader(&sensor_msgs_msg_dds__Imu__desc, "rt/imu/data", sensor_qos,
+                                                     kDomain);
+  DdsReader<sensor_msgs_msg_dds__Imu_> default_reader(&sensor_msgs_msg_dds__Imu__desc, "rt/imu/data", default_qos,
+                                                      kDomain);
   dds_delete_qos(sensor_qos);
   dds_delete_qos(default_qos);
   EXPECT_STREQ(sensor_msgs_msg_dds__Imu__desc.m_typename, "sensor_msgs::msg::dds_::Imu_");
 
   ASSERT_TRUE(publish_until(publisher, [&] { return publisher.subscribers().imu >= 2; }))
       << "both ROS QoS profiles must match the writer";
-  publish_until(publisher, [] { return false; }, 5);
+  publish_until(
+      publisher, [] { return false; }, 5);
 
   for (auto* reader : {&sensor_reader, &default_reader}) {
     const sensor_msgs_msg_dds__Imu_* imu = reader->take(2000ms);
@@ -101,10 +102,9 @@ TEST(DdsPublisher, MagInTeslaRawPerSensorAndAttitude) {
   options.sensor_names = {"imu0", "imu1"};
   DdsPublisher publisher(options);
   dds_qos_t* qos = make_stream_reader_qos(true, 10);
-  DdsReader<sensor_msgs_msg_dds__MagneticField_> mag(&sensor_msgs_msg_dds__MagneticField__desc, "rt/imu/mag",
-                                                     qos, kDomain + 1);
-  DdsReader<sensor_msgs_msg_dds__Imu_> raw1(&sensor_msgs_msg_dds__Imu__desc, "rt/imu1/data_raw", qos,
-                                            kDomain + 1);
+  DdsReader<sensor_msgs_msg_dds__MagneticField_> mag(&sensor_msgs_msg_dds__MagneticField__desc, "rt/imu/mag", qos,
+                                                     kDomain + 1);
+  DdsReader<sensor_msgs_msg_dds__Imu_> raw1(&sensor_msgs_msg_dds__Imu__desc, "rt/imu1/data_raw", qos, kDomain + 1);
   DdsReader<imu_fusion_msg_Attitude> attitude(&imu_fusion_msg_Attitude_desc, "rt/imu_fusion/attitude", qos,
                                               kDomain + 1);
   dds_delete_qos(qos);
@@ -112,7 +112,8 @@ TEST(DdsPublisher, MagInTeslaRawPerSensorAndAttitude) {
     const auto s = publisher.subscribers();
     return s.mag >= 1 && s.raw >= 1 && s.attitude >= 1;
   }));
-  publish_until(publisher, [] { return false; }, 3);
+  publish_until(
+      publisher, [] { return false; }, 3);
 
   const auto* m = mag.take(2000ms);
   ASSERT_NE(m, nullptr);
@@ -145,8 +146,7 @@ TEST(DdsPublisher, LateJoinerReceivesLatestHealth) {
 
   // Subscribes only after the sample was written: transient-local delivers it.
   dds_qos_t* qos = make_state_qos();
-  DdsReader<imu_fusion_msg_Health> health(&imu_fusion_msg_Health_desc, "rt/imu_fusion/health", qos,
-                                          kDomain + 2);
+  DdsReader<imu_fusion_msg_Health> health(&imu_fusion_msg_Health_desc, "rt/imu_fusion/health", qos, kDomain + 2);
   dds_delete_qos(qos);
   const auto* h = health.take(5000ms);
   ASSERT_NE(h, nullptr);

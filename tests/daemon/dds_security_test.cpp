@@ -36,9 +36,9 @@ using namespace std::chrono_literals;
 using imu::daemon::ConfigError;
 using imu::daemon::DdsEntity;
 using imu::daemon::DdsSecurityConfig;
+using imu::test::source_dir;
 using imu::test::TempDir;
 using imu::test::write_text;
-using imu::test::source_dir;
 using nlohmann::json;
 namespace fs = std::filesystem;
 
@@ -121,10 +121,10 @@ class Client {
         &sensor_msgs_msg_dds__Imu__desc, names.imu(), stream.get(), domain, participant_.get());
     replies_ = std::make_unique<imu::daemon::DdsReader<imu_fusion_msg_CommandReply>>(
         &imu_fusion_msg_CommandReply_desc, names.command_reply(), command.get(), domain, participant_.get());
-    const dds_entity_t topic = imu::daemon::dds_check(
-        dds_create_topic(participant_.get(), &imu_fusion_msg_CommandRequest_desc, names.command().c_str(), nullptr,
-                         nullptr),
-        "create command topic");
+    const dds_entity_t topic =
+        imu::daemon::dds_check(dds_create_topic(participant_.get(), &imu_fusion_msg_CommandRequest_desc,
+                                                names.command().c_str(), nullptr, nullptr),
+                               "create command topic");
     writer_ = imu::daemon::dds_check(dds_create_writer(participant_.get(), topic, command.get(), nullptr),
                                      "create command writer");
   }
@@ -166,7 +166,8 @@ class Client {
   json reply(const std::string& id, std::chrono::milliseconds limit) {
     const auto deadline = std::chrono::steady_clock::now() + limit;
     for (int i = 0; i < 1000 && std::chrono::steady_clock::now() < deadline; ++i) {
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+      const auto left =
+          std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
       const imu_fusion_msg_CommandReply* r = replies_->take(std::max(left, 1ms));
       if (r == nullptr) break;
       ++replies_seen;
@@ -240,7 +241,8 @@ class Outsider {
   Outsider(const TempDir& dir, const std::string& role)
       : out_(dir.file(role + ".json")),
         process_({"/proc/self/exe"},
-                 {"IMU_TEST_CHILD=dds_outsider", "IMU_DDS_OUTSIDER=" + role, "IMU_DDS_OUTSIDER_PKI=" + pki().dir(), "IMU_DDS_OUTSIDER_OUT=" + out_},
+                 {"IMU_TEST_CHILD=dds_outsider", "IMU_DDS_OUTSIDER=" + role, "IMU_DDS_OUTSIDER_PKI=" + pki().dir(),
+                  "IMU_DDS_OUTSIDER_OUT=" + out_},
                  dir.file(role + ".log")) {}
   // Its result, once it has ended (bounded).
   json result() {
@@ -273,7 +275,8 @@ TEST(DdsSecurity, OnlyTheCertifiedOperatorReadsAndCommands) {
 
   // The operator: authenticated, allowed to subscribe, gets the data (decrypted).
   ASSERT_TRUE(op.first_imu(20s)) << "the operator received no rt/imu/data\n" << daemon.log();
-  ASSERT_TRUE(op.wait_command_path(15s)) << "the operator's command writer and reply reader never both matched the daemon";
+  ASSERT_TRUE(op.wait_command_path(15s))
+      << "the operator's command writer and reply reader never both matched the daemon";
 
   // An allowed command runs (through the control server) and has its effect.
   const std::uint64_t resets_before = reset_counter(daemon);
@@ -441,9 +444,9 @@ std::string security_yaml(const std::vector<std::string>& lines) {
   return y;
 }
 
-const std::vector<std::string> kAllFiles = {"identity_ca: identity_ca.pem",       "identity_certificate: daemon.pem",
-                                            "private_key: daemon_key.pem",        "permissions_ca: permissions_ca.pem",
-                                            "governance: governance.p7s",         "permissions: permissions.p7s"};
+const std::vector<std::string> kAllFiles = {"identity_ca: identity_ca.pem", "identity_certificate: daemon.pem",
+                                            "private_key: daemon_key.pem",  "permissions_ca: permissions_ca.pem",
+                                            "governance: governance.p7s",   "permissions: permissions.p7s"};
 
 TEST(DdsSecurityConfig, RelativePathsAreNextToTheConfigFile) {
   const PkiFiles& keys = pki();

@@ -132,7 +132,7 @@ TEST(EstimatorParams, AutoMotionRunsTheFreeFilterWithItsBoundedTwin) {
   EXPECT_EQ(set.motion_switching.travel_sigma, 4.5);
   EXPECT_EQ(set.motion_switching.travel_hold_s, 12.0);
   EXPECT_EQ(set.motion_switching.travel_replay_s, 0.0);  // both run on every sample
-  EXPECT_EQ(set.ekf.bounded.velocity_sigma_mps, 0.7);  // the twin's, through bounded_motion_params
+  EXPECT_EQ(set.ekf.bounded.velocity_sigma_mps, 0.7);    // the twin's, through bounded_motion_params
   EXPECT_TRUE(fusion::bounded_motion_params(set.ekf).bounded.enabled);
 }
 

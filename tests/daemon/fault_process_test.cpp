@@ -107,8 +107,9 @@ class FaultProcess : public ::testing::Test {
 };
 
 TEST_F(FaultProcess, ConfiguredFaultsAreSurvivedReportedOnceAndRecovered) {
-  start("    - {sensor: 1, kind: disconnect, start_s: 3, end_s: 5}\n"
-        "    - {sensor: 0, kind: bus_errors, start_s: 2, end_s: 9, magnitude: 0.6}\n");
+  start(
+      "    - {sensor: 1, kind: disconnect, start_s: 3, end_s: 5}\n"
+      "    - {sensor: 0, kind: bus_errors, start_s: 2, end_s: 9, magnitude: 0.6}\n");
   bool saw_failed = false, saw_back = false;
   double min_rate_hz = 1e9;
   std::string states_seen;

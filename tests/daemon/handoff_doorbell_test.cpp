@@ -135,7 +135,7 @@ TEST(HandoffDoorbell, NoRecordIsSleptThrough) {
   while (queue.try_pop(value)) ++received;
   EXPECT_EQ(received, kItems);
   EXPECT_LT(longest_park, std::chrono::milliseconds(1000)) << "a record waited for the park's timeout";
-  EXPECT_GT(parks, 100);  // the race was exercised
+  EXPECT_GT(parks, 100);                                           // the race was exercised
   EXPECT_LE(bell.rings(), static_cast<std::uint64_t>(parks) + 1);  // one ring per park at most, + the last
 }
 

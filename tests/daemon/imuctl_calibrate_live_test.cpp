@@ -120,8 +120,8 @@ class LiveCalibration : public ::testing::Test {
 
 TEST_F(LiveCalibration, GuidedMagCalibrationOnATerminalAsksThenApplies) {
   start_daemon(78, {"sim.motion.kind=rest", "sim.errors.mag_hard_iron_uT=25", "sim.errors.mag_soft_iron=0.05"});
-  PtyProcess imuctl({env_or_empty("IMUCTL"), "calibrate", "mag", "--socket", socket_, "--sim-motion", "--sim-tumble-period",
-                     "15", "--duration", "60"});
+  PtyProcess imuctl({env_or_empty("IMUCTL"), "calibrate", "mag", "--socket", socket_, "--sim-motion",
+                     "--sim-tumble-period", "15", "--duration", "60"});
   ASSERT_TRUE(imuctl.wait_for("Tumble the board", 10s)) << imuctl.output();
   ASSERT_TRUE(imuctl.wait_for("Apply this calibration? [y/N]", 70s)) << imuctl.output();
   const std::string& out = imuctl.output();
@@ -161,8 +161,9 @@ TEST_F(LiveCalibration, CtrlCCancelsAndKeepsTheOldCalibration) {
 
 TEST(LiveCalibrationNoDaemon, UnreachableDaemonExits69WithTheSocketPath) {
   imu::test::TempDir dir("imu-live-cal-nodaemon");
-  imu::test::ChildProcess imuctl({env_or_empty("IMUCTL"), "calibrate", "gyro", "--socket", dir.file("none.sock"), "--yes"}, {},
-                                 dir.file("imuctl.log"));
+  imu::test::ChildProcess imuctl(
+      {env_or_empty("IMUCTL"), "calibrate", "gyro", "--socket", dir.file("none.sock"), "--yes"}, {},
+      dir.file("imuctl.log"));
   ASSERT_TRUE(imuctl.wait_exit(10s));
   EXPECT_EQ(WEXITSTATUS(imuctl.exit_status()), 69);
   const std::string text = imuctl.log();

@@ -5,7 +5,7 @@
 TEST(JitterHistogram, QuantilesOfKnownDistribution) {
   imu::daemon::JitterHistogram h;
   for (int i = 1; i <= 1000; ++i) h.add(static_cast<double>(i % 100));  // 0..99 us uniform
-  h.add(5000.0);                                                         // one 5 ms stall
+  h.add(5000.0);                                                        // one 5 ms stall
   EXPECT_EQ(h.count(), 1001u);
   EXPECT_NEAR(h.quantile_us(0.5), 50.0, 1.0);
   EXPECT_NEAR(h.quantile_us(0.99), 99.0, 1.0);

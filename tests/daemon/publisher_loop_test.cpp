@@ -65,11 +65,7 @@ struct Rig {
   Sampler::RecordQueue records;
   HandoffDoorbell doorbell;
   CalibrationManager calibration{config, clock};
-  PublisherLoop loop{config,
-                     RecordSource{records, doorbell, [] { return SamplerEvents{}; }, {}},
-                     sink,
-                     clock,
-                     wall,
+  PublisherLoop loop{config,     RecordSource{records, doorbell, [] { return SamplerEvents{}; }, {}}, sink, clock, wall,
                      calibration};
   std::atomic<bool> stopping{false};
   std::thread thread{[this] { loop.run(stopping); }};

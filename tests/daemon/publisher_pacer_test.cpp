@@ -15,8 +15,8 @@ namespace {
 using imu::daemon::PublisherPacer;
 
 struct Outcome {
-  double late_fraction = 0.0;   // records handed off after the due time computed before them
-  double mean_wait_s = 0.0;     // due − hand-off, for the records that were on time
+  double late_fraction = 0.0;  // records handed off after the due time computed before them
+  double mean_wait_s = 0.0;    // due − hand-off, for the records that were on time
   double period_s = 0.0;
   double margin_s = 0.0;
 };

@@ -421,7 +421,8 @@ TEST(SamplerFaults, StalledCycleIsMeasuredAndHarmless) {
 // Wall time never reaches the filter: a run whose wall clock steps by an hour (and back by
 // two) gives bit-identical output and timestamps to one without.
 TEST(SamplerFaults, WallClockStepsNeverReachTheFilter) {
-  Rig stepped({fault(-1, FaultKind::clock_step, 3.0, 1e300, 3600.0), fault(-1, FaultKind::clock_step, 5.0, 1e300, -7200.0)});
+  Rig stepped(
+      {fault(-1, FaultKind::clock_step, 3.0, 1e300, 3600.0), fault(-1, FaultKind::clock_step, 5.0, 1e300, -7200.0)});
   Rig plain({});
   std::vector<CycleRecord> a, b;
   stepped.run_until(7.0, [&](const CycleRecord& r, double) { a.push_back(r); });

@@ -27,7 +27,8 @@ TEST(TimingConfig, WrittenGyroDelayReachesTheEstimatorExactly) {
     - {name: a}
     - {name: b, mux_channel: 3}
     - {name: c, mux_channel: 5}
-)", "timing.yaml");
+)",
+                                "timing.yaml");
   const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
   EXPECT_EQ(p.ekf.gyro.delay_s, 0.0037);
   EXPECT_EQ(p.ekf.mag.age_s, 0.0123);

@@ -52,8 +52,7 @@ Sensor random_sensor(std::mt19937_64& rng) {
 Vec3 tilted_up(int face, double tilt_sigma_deg, std::mt19937_64& rng) {
   std::normal_distribution<double> n(0.0, deg_to_rad(tilt_sigma_deg));
   const Vec3 small(n(rng), n(rng), n(rng));
-  return Eigen::AngleAxisd(small.norm(), small.norm() > 0 ? small.normalized() : Vec3::UnitX()) *
-         face_up_axis(face);
+  return Eigen::AngleAxisd(small.norm(), small.norm() > 0 ? small.normalized() : Vec3::UnitX()) * face_up_axis(face);
 }
 
 StaticPose make_pose(const Sensor& s, const Vec3& up, int samples, std::mt19937_64& rng) {
@@ -111,8 +110,10 @@ TEST(AccelCalibration, RecoversPlantedBiasScaleAndMisalignmentFromSixPoses) {
       EXPECT_NEAR(a_cal.norm(), kG, 0.05);
     }
   }
-  std::printf("six poses, 10 trials: worst bias err %.4f m/s^2, scale err %.5f, misalignment err "
-              "%.4f deg\n", worst_bias, worst_scale, rad_to_deg(worst_mis));
+  std::printf(
+      "six poses, 10 trials: worst bias err %.4f m/s^2, scale err %.5f, misalignment err "
+      "%.4f deg\n",
+      worst_bias, worst_scale, rad_to_deg(worst_mis));
 }
 
 TEST(AccelCalibration, ExtraTiltedPosesAreUsed) {
@@ -134,8 +135,7 @@ TEST(AccelCalibration, ExtraTiltedPosesAreUsed) {
 }
 
 // A recording: the board rests on each listed face for 3 s and is turned to the next in 1.5 s.
-std::vector<ImuSample> face_tour(const Sensor& s, const std::vector<int>& faces,
-                                 std::mt19937_64& rng) {
+std::vector<ImuSample> face_tour(const Sensor& s, const std::vector<int>& faces, std::mt19937_64& rng) {
   std::normal_distribution<double> n(0.0, 1.0);
   std::vector<ImuSample> out;
   double t = 0.0;
@@ -259,8 +259,8 @@ TEST(AccelCalibration, RefusesPosesThatDisagreeWithGravity) {
     poses.push_back(p);
   }
   fit = fit_accel_calibration(poses);
-  std::printf("absorbed case: residual %.4f, face residual %.2f deg: %s\n", fit.residual_mps2,
-              fit.face_residual_deg, fit.message.c_str());
+  std::printf("absorbed case: residual %.4f, face residual %.2f deg: %s\n", fit.residual_mps2, fit.face_residual_deg,
+              fit.message.c_str());
   EXPECT_EQ(fit.status, AccelFitStatus::kResidualTooLarge) << fit.message;
 }
 

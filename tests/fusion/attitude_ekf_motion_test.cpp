@@ -23,9 +23,8 @@
 namespace imu::fusion {
 namespace {
 
-
 struct MotionResult {
-  double tilt_rms_deg = 0.0;      // after 30 s
+  double tilt_rms_deg = 0.0;  // after 30 s
   double bias_err_final_radps = 0.0;
   double bias_err_start_radps = 0.0;
 };
@@ -67,7 +66,7 @@ TEST(AttitudeEkfMotion, BiasIsLearnedUnderRotationAndSwayAndTiltStaysSmall) {
   const MotionResult r = run_swaying(AttitudeEkfParams{}, 90.0);
   std::printf("swaying board: tilt RMS after 30 s %.3f deg, bias error %.5f rad/s (start %.4f)\n", r.tilt_rms_deg,
               r.bias_err_final_radps, r.bias_err_start_radps);
-  EXPECT_LT(r.tilt_rms_deg, 4.0);  // measured 3.94° (2.78° without accel.start_sigma_rad)
+  EXPECT_LT(r.tilt_rms_deg, 4.0);           // measured 3.94° (2.78° without accel.start_sigma_rad)
   EXPECT_LT(r.bias_err_final_radps, 0.01);  // measured 0.0038 rad/s from 0.044
 }
 
@@ -87,8 +86,8 @@ TEST(AttitudeEkfMotion, BiasConvergesWithAndWithoutTheLowPass) {
 }
 
 // The share is the low-pass's own response: started on x0 and fed zeros, the low-pass output
-// is share·x0 (accel.start_sigma_rad weights the start-up by it). Checked through the filter: a first sample tilted by a small angle δ about x,
-// the rest exact; with the attitude held (accelerometer updates off by a huge noise) the
+// is share·x0 (accel.start_sigma_rad weights the start-up by it). Checked through the filter: a first sample tilted by
+// a small angle δ about x, the rest exact; with the attitude held (accelerometer updates off by a huge noise) the
 // low-passed "up" leans by share·δ, which the state's low-pass output shows directly.
 TEST(AttitudeEkfMotion, FirstSampleShareIsTheLowPassResponse) {
   AttitudeEkfParams p;
@@ -131,7 +130,7 @@ TEST(AttitudeEkfMotion, FirstSampleShareIsTheLowPassResponse) {
 struct BoundedRun {
   double max_abs_bias_radps = 0.0;  // largest |component| of the estimate after the start
   double bias_err_final_radps = 0.0;
-  double tilt_rms_deg = 0.0;        // after 30 s
+  double tilt_rms_deg = 0.0;  // after 30 s
   std::uint32_t bound_hits = 0;
 };
 
@@ -163,15 +162,16 @@ TEST(AttitudeEkfMotion, BiasStaysWithinThePhysicalBoundAndConverges) {
   const double bound = bounded.gyro.bias_bound_radps;
   const BoundedRun with = run_tilted_start(bounded, bias, deg_to_rad(20.0));
   const BoundedRun without = run_tilted_start(unbounded, bias, deg_to_rad(20.0));
-  std::printf("20° tilted start: max |bias| bounded %.4f rad/s (%u refusals), unbounded %.4f; final bias error "
-              "%.5f / %.5f rad/s; tilt RMS after 30 s %.3f / %.3f deg\n",
-              with.max_abs_bias_radps, with.bound_hits, without.max_abs_bias_radps, with.bias_err_final_radps,
-              without.bias_err_final_radps, with.tilt_rms_deg, without.tilt_rms_deg);
+  std::printf(
+      "20° tilted start: max |bias| bounded %.4f rad/s (%u refusals), unbounded %.4f; final bias error "
+      "%.5f / %.5f rad/s; tilt RMS after 30 s %.3f / %.3f deg\n",
+      with.max_abs_bias_radps, with.bound_hits, without.max_abs_bias_radps, with.bias_err_final_radps,
+      without.bias_err_final_radps, with.tilt_rms_deg, without.tilt_rms_deg);
   EXPECT_GT(without.max_abs_bias_radps, bound) << "the scenario must provoke the runaway the bound is for";
   EXPECT_LE(with.max_abs_bias_radps, bound + 1e-12);
   EXPECT_GT(with.bound_hits, 0u);
   EXPECT_LT(with.bias_err_final_radps, 0.01);  // measured 0.0023 rad/s (unbounded 0.0063)
-  EXPECT_LT(with.tilt_rms_deg, 4.0);            // measured 2.42° (unbounded 5.76°)
+  EXPECT_LT(with.tilt_rms_deg, 4.0);           // measured 2.42° (unbounded 5.76°)
 }
 
 TEST(AttitudeEkfMotion, BoundDoesNotSlowHonestBiasLearning) {
@@ -184,10 +184,11 @@ TEST(AttitudeEkfMotion, BoundDoesNotSlowHonestBiasLearning) {
   for (const Vec3& bias : {Vec3(0.03, -0.025, 0.02), Vec3(0.06, -0.02, 0.03)}) {
     const BoundedRun with = run_tilted_start(AttitudeEkfParams{}, bias, 0.0);
     const BoundedRun without = run_tilted_start(unbounded, bias, 0.0);
-    std::printf("correct start, bias %.3f rad/s: final error %.5f (bounded) / %.5f rad/s, max |bias| %.4f / %.4f, "
-                "%u refusals\n",
-                bias.norm(), with.bias_err_final_radps, without.bias_err_final_radps, with.max_abs_bias_radps,
-                without.max_abs_bias_radps, with.bound_hits);
+    std::printf(
+        "correct start, bias %.3f rad/s: final error %.5f (bounded) / %.5f rad/s, max |bias| %.4f / %.4f, "
+        "%u refusals\n",
+        bias.norm(), with.bias_err_final_radps, without.bias_err_final_radps, with.max_abs_bias_radps,
+        without.max_abs_bias_radps, with.bound_hits);
     EXPECT_LE(with.max_abs_bias_radps, AttitudeEkfParams{}.gyro.bias_bound_radps + 1e-12);
     EXPECT_LE(with.bias_err_final_radps, without.bias_err_final_radps);  // measured 0.0058 vs 0.0059, 0.0061 vs 0.0063
     EXPECT_LT(with.bias_err_final_radps, 0.01);
@@ -217,7 +218,6 @@ TEST(AttitudeEkfMotion, MagModelNoiseFollowsFieldSteadiness) {
   }
 }
 
-
 // The bounded-motion model on the swaying board, whose sway (0.15 and 0.25 Hz, 2 m/s²) the
 // 1 s low-pass lets through: the velocity and position it integrates stay bounded, so the tilt
 // it would take for sway is refused. (The sway here reaches 2 m/s and 2 m, beyond the model's
@@ -227,9 +227,10 @@ AttitudeEkfParams bounded_motion_params() { return fusion::bounded_motion_params
 TEST(AttitudeEkfMotion, BoundedMotionModelRefusesTheSwayTheLowPassTakesForTilt) {
   const MotionResult low_pass = run_swaying(AttitudeEkfParams{}, 90.0);
   const MotionResult bounded = run_swaying(bounded_motion_params(), 90.0);
-  std::printf("swaying board: tilt RMS after 30 s low-pass %.3f deg, bounded motion %.3f deg; bias error %.5f / %.5f "
-              "rad/s\n",
-              low_pass.tilt_rms_deg, bounded.tilt_rms_deg, low_pass.bias_err_final_radps, bounded.bias_err_final_radps);
+  std::printf(
+      "swaying board: tilt RMS after 30 s low-pass %.3f deg, bounded motion %.3f deg; bias error %.5f / %.5f "
+      "rad/s\n",
+      low_pass.tilt_rms_deg, bounded.tilt_rms_deg, low_pass.bias_err_final_radps, bounded.bias_err_final_radps);
   // Measured 1.171° against 2.616° (1.14° against 2.71° before the sixth session's filter
   // changes).
   EXPECT_LT(bounded.tilt_rms_deg, 0.6 * low_pass.tilt_rms_deg);
@@ -244,7 +245,6 @@ struct DriveOffRun {
   double final_tilt_deg = 0.0;  // 20 s into the cruise
   std::uint32_t motion_resets = 0;
 };
-
 
 DriveOffRun run_drive_off(const AttitudeEkfParams& params) {
   DriveOffBoard drive;
@@ -268,10 +268,11 @@ TEST(AttitudeEkfMotion, BoundedMotionModelLetsGoOfAVelocityThatIsNotSway) {
   never_forgets.bounded.reset_sigma = 1e9;
   never_forgets.accel.max_rejection_time_s = 0.0;  // the tilt recovery would rescue it later: forgetting alone
   const DriveOffRun held = run_drive_off(never_forgets);
-  std::printf("20 s at 2 m/s^2: max tilt low-pass %.2f, bounded %.2f (%u resets), never forgetting %.2f deg; 20 s "
-              "later %.3f / %.3f / %.3f deg\n",
-              low_pass.max_tilt_deg, bounded.max_tilt_deg, bounded.motion_resets, held.max_tilt_deg,
-              low_pass.final_tilt_deg, bounded.final_tilt_deg, held.final_tilt_deg);
+  std::printf(
+      "20 s at 2 m/s^2: max tilt low-pass %.2f, bounded %.2f (%u resets), never forgetting %.2f deg; 20 s "
+      "later %.3f / %.3f / %.3f deg\n",
+      low_pass.max_tilt_deg, bounded.max_tilt_deg, bounded.motion_resets, held.max_tilt_deg, low_pass.final_tilt_deg,
+      bounded.final_tilt_deg, held.final_tilt_deg);
   EXPECT_GT(bounded.motion_resets, 0u);
   EXPECT_EQ(low_pass.motion_resets, 0u);
   // Measured: 9.21° (low-pass), 8.76° (9 resets), 7.91° (never forgetting) at most while

@@ -97,9 +97,10 @@ TEST(AttitudeEkfRestDetection, DoesNotTakeATurnSlowerThanItsGyroThresholdForRest
   no_recovery.accel.max_rejection_time_s = 0.0;  // the detector alone
   const SlowTurnRun fooled = run_slow_turn(without_drift_check(no_recovery), 90.0, 0.0);
   const SlowTurnRun steady = run_slow_turn(no_recovery, 90.0, 0.0);
-  std::printf("90 s turn at 1.7 deg/s: rest detector without the drift check worst tilt %.1f deg (end %.1f); with "
-              "it %.3f deg (end %.3f)\n",
-              fooled.worst_tilt_deg, fooled.final_tilt_deg, steady.worst_tilt_deg, steady.final_tilt_deg);
+  std::printf(
+      "90 s turn at 1.7 deg/s: rest detector without the drift check worst tilt %.1f deg (end %.1f); with "
+      "it %.3f deg (end %.3f)\n",
+      fooled.worst_tilt_deg, fooled.final_tilt_deg, steady.worst_tilt_deg, steady.final_tilt_deg);
   EXPECT_LT(steady.tilt_after_rest_deg, 0.5);
   EXPECT_GT(fooled.final_tilt_deg, 10.0) << "the scenario must fool the old detector";
   EXPECT_LT(steady.worst_tilt_deg, 2.0);
@@ -114,10 +115,12 @@ TEST(AttitudeEkfRecovery, RelearnsATiltThatGravityHasContradictedForTheRecoveryT
   no_recovery.accel.max_rejection_time_s = 0.0;
   const SlowTurnRun stuck = run_slow_turn(without_drift_check(no_recovery), 20.0, 60.0, 0.2);
   const SlowTurnRun recovered = run_slow_turn(without_drift_check(AttitudeEkfParams{}), 20.0, 60.0, 0.2);
-  std::printf("20 s slow turn taken for rest, then 60 s turning at 0.2 rad/s: without recovery worst %.1f, at the end %.1f deg; "
-              "with it worst %.1f, at the end %.3f deg (%u recoveries, reset counter %u)\n",
-              stuck.worst_tilt_deg, stuck.final_tilt_deg, recovered.worst_tilt_deg, recovered.final_tilt_deg,
-              recovered.recoveries, recovered.reset_counter);
+  std::printf(
+      "20 s slow turn taken for rest, then 60 s turning at 0.2 rad/s: without recovery worst %.1f, at the end %.1f "
+      "deg; "
+      "with it worst %.1f, at the end %.3f deg (%u recoveries, reset counter %u)\n",
+      stuck.worst_tilt_deg, stuck.final_tilt_deg, recovered.worst_tilt_deg, recovered.final_tilt_deg,
+      recovered.recoveries, recovered.reset_counter);
   EXPECT_GT(stuck.worst_tilt_deg, 10.0) << "the scenario must make the filter sure of a wrong tilt";
   EXPECT_GT(stuck.final_tilt_deg, 1.0);
   EXPECT_EQ(stuck.recoveries, 0u);

@@ -140,7 +140,8 @@ TEST(AttitudeEkf, WrongHeadingIsCorrectedByTheMagnetometer) {
     // Plant a wrong heading with a confident covariance: the gate refuses the field at
     // first, then the filter must admit it is lost and re-acquire.
     AttitudeEkfState st = ekf.state();
-    st.q_enu_from_board = (Quat(Eigen::AngleAxisd(deg_to_rad(wrong_deg), Vec3::UnitZ())) * st.q_enu_from_board).normalized();
+    st.q_enu_from_board =
+        (Quat(Eigen::AngleAxisd(deg_to_rad(wrong_deg), Vec3::UnitZ())) * st.q_enu_from_board).normalized();
     ekf.set_state(st);
     ASSERT_GT(deg(error_of(ekf, board.q_true).heading_rad), std::abs(wrong_deg) - 1.0);
     for (int i = 0; i < 3000; ++i) ekf.update(board.step(0.01));  // 30 s
@@ -307,7 +308,8 @@ TEST(AttitudeEkf, MagnetometerUpdateNeverChangesTilt) {
   ASSERT_NE(ekf.state().P(0, 2), 0.0);
   // A field 5° off in heading: inside the gate, so the update must act.
   const Quat q_before = ekf.state().q_enu_from_board;
-  const Vec3 field_b = board.q_true.conjugate() * (Quat(Eigen::AngleAxisd(deg_to_rad(5.0), Vec3::UnitZ())) * kFieldEnu_uT);
+  const Vec3 field_b =
+      board.q_true.conjugate() * (Quat(Eigen::AngleAxisd(deg_to_rad(5.0), Vec3::UnitZ())) * kFieldEnu_uT);
   const Vec3 up_board_before = q_before.conjugate() * Vec3::UnitZ();
   ASSERT_TRUE(ekf.update_mag(field_b + Vec3(0.01, 0.02, -0.01)));
   const Quat q_after = ekf.state().q_enu_from_board;
@@ -341,8 +343,8 @@ double heading_error_under_disturbance(const std::function<Vec3(const Vec3&)>& d
 
 TEST(AttitudeEkf, HeadingSurvivesANormDisturbance) {
   bool detected = false;
-  const double worst = heading_error_under_disturbance(
-      [](const Vec3& f) { return Vec3(1.3 * f + Vec3(8.0, -5.0, 0.0)); }, &detected);
+  const double worst =
+      heading_error_under_disturbance([](const Vec3& f) { return Vec3(1.3 * f + Vec3(8.0, -5.0, 0.0)); }, &detected);
   EXPECT_TRUE(detected);
   EXPECT_LT(worst, 2.0);
 }

@@ -52,7 +52,7 @@ TEST(FastMath, Atan2NonnegativeXEdgesAreLibms) {
   EXPECT_EQ(atan2_nonnegative_x(0.0, 5.0), 0.0);
   EXPECT_TRUE(std::signbit(atan2_nonnegative_x(-0.0, 5.0)));  // −0, as atan2 gives
   EXPECT_EQ(atan2_nonnegative_x(0.0, 0.0), 0.0);
-  EXPECT_DOUBLE_EQ(atan2_nonnegative_x(3.0, 0.0), 0.5 * imu::fusion::kPi);   // straight down...
+  EXPECT_DOUBLE_EQ(atan2_nonnegative_x(3.0, 0.0), 0.5 * imu::fusion::kPi);    // straight down...
   EXPECT_DOUBLE_EQ(atan2_nonnegative_x(-3.0, 0.0), -0.5 * imu::fusion::kPi);  // ...and up
   EXPECT_DOUBLE_EQ(atan2_nonnegative_x(1.0, inf), std::atan2(1.0, inf));
   EXPECT_DOUBLE_EQ(atan2_nonnegative_x(inf, 1.0), std::atan2(inf, 1.0));

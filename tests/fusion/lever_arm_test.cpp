@@ -18,8 +18,7 @@ using namespace test_rig;
 
 // ---- Lever arms ------------------------------------------------------------------------------
 
-const AngularAccelMethod kMethods[] = {AngularAccelMethod::gyro_derivative,
-                                       AngularAccelMethod::accel_least_squares,
+const AngularAccelMethod kMethods[] = {AngularAccelMethod::gyro_derivative, AngularAccelMethod::accel_least_squares,
                                        AngularAccelMethod::joint};
 
 TEST(SensorArrayLeverArm, ConstantSpinAboutZGivesTheOriginExactly) {
@@ -46,7 +45,8 @@ TEST(SensorArrayLeverArm, ConstantSpinAboutZGivesTheOriginExactly) {
     // Without the correction the average would be off by the centroid's centripetal term.
     Vec3 naive = Vec3::Zero();
     for (int k = 0; k < 4; ++k)
-      naive += b.params.geometry[static_cast<std::size_t>(k)].R_board_from_sensor * rig.samples()[static_cast<std::size_t>(k)].accel_mps2 / 4.0;
+      naive += b.params.geometry[static_cast<std::size_t>(k)].R_board_from_sensor *
+               rig.samples()[static_cast<std::size_t>(k)].accel_mps2 / 4.0;
     EXPECT_GT((naive - rig.truth().f_origin_mps2).norm(), 0.5);
   }
 }
@@ -189,8 +189,8 @@ struct MethodFigure {
   double rms_rest = 0.0, rms_brisk = 0.0, reported_rest = 0.0;
 };
 
-double run_accel_rms(AngularAccelMethod m, double lowpass_hz, const MotionFn& motion, int cycles,
-                     double* reported_var, double* empirical_var) {
+double run_accel_rms(AngularAccelMethod m, double lowpass_hz, const MotionFn& motion, int cycles, double* reported_var,
+                     double* empirical_var) {
   Board b = thesis_board(4);
   b.params.angular_accel_method = m;
   b.params.angular_accel_lowpass_hz = lowpass_hz;
@@ -218,8 +218,8 @@ TEST(SensorArrayLeverArm, CompareAngularAccelerationMethods) {
     double emp = 0.0;
     f.rms_rest = run_accel_rms(f.method, f.lowpass_hz, smooth_motion(0.2, 0.3), 3000, &f.reported_rest, &emp);
     f.rms_brisk = run_accel_rms(f.method, f.lowpass_hz, smooth_motion(3.0, 2.0), 3000, nullptr, nullptr);
-    std::printf("  %-34s rms error slow %.5f  brisk %.5f m/s^2   (sigma/sqrt(4) = %.5f)\n", f.name,
-                f.rms_rest, f.rms_brisk, plain);
+    std::printf("  %-34s rms error slow %.5f  brisk %.5f m/s^2   (sigma/sqrt(4) = %.5f)\n", f.name, f.rms_rest,
+                f.rms_brisk, plain);
   }
   const MethodFigure& deriv = figs[0];
   const MethodFigure& lowpass = figs[1];

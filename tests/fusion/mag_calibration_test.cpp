@@ -56,8 +56,7 @@ std::vector<Vec3> tumble_true_field(std::uint64_t seed, int samples) {
     const double t = i * dt;
     Vec3 w;
     for (int a = 0; a < 3; ++a)
-      w(a) = 1.0 * (std::sin(2 * kPi * f[a][0] * t + p[a][0]) +
-                    std::sin(2 * kPi * f[a][1] * t + p[a][1]));
+      w(a) = 1.0 * (std::sin(2 * kPi * f[a][0] * t + p[a][0]) + std::sin(2 * kPi * f[a][1] * t + p[a][1]));
     const double angle = w.norm() * dt;
     if (angle > 0.0) q_world_from_sensor = q_world_from_sensor * Quat(Eigen::AngleAxisd(angle, w.normalized()));
     q_world_from_sensor.normalize();
@@ -95,8 +94,7 @@ Distortion random_distortion(std::uint64_t seed, double hard_uT, double soft) {
   return d;
 }
 
-std::vector<Vec3> distort(const std::vector<Vec3>& truth, const Distortion& d, double noise_uT,
-                          std::uint64_t seed) {
+std::vector<Vec3> distort(const std::vector<Vec3>& truth, const Distortion& d, double noise_uT, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> n(0.0, noise_uT);
   std::vector<Vec3> raw;
@@ -110,8 +108,7 @@ struct Accuracy {
   double norm_spread = 0.0;  // std / mean of |m_cal|
 };
 
-Accuracy evaluate(const MagFitResult& fit, const std::vector<Vec3>& truth,
-                  const std::vector<Vec3>& raw) {
+Accuracy evaluate(const MagFitResult& fit, const std::vector<Vec3>& truth, const std::vector<Vec3>& raw) {
   Accuracy a;
   double ss = 0.0;
   double sum = 0.0;
@@ -195,10 +192,10 @@ TEST(MagCalibration, RecoversPlantedIronOnAnIndependentRecording) {
     std::printf(
         "trial %d: |b| %.1f uT, dir RMS %.3f deg (noisy %.3f), spread %.3f %% (noisy %.3f %%), "
         "residual %.3f uT (algebraic %.3f), hard-iron err %.3f uT, LM %d it, fit %.1f ms\n",
-        static_cast<int>(trial), d.b_uT.norm(), clean.direction_rms_deg,
-        noisy.direction_rms_deg, 100 * clean.norm_spread, 100 * noisy.norm_spread,
-        fit.residual_uT, fit.algebraic_residual_uT, (fit.hard_iron_uT - d.b_uT).norm(),
-        fit.lm_iterations, std::chrono::duration<double, std::milli>(t1 - t0).count());
+        static_cast<int>(trial), d.b_uT.norm(), clean.direction_rms_deg, noisy.direction_rms_deg,
+        100 * clean.norm_spread, 100 * noisy.norm_spread, fit.residual_uT, fit.algebraic_residual_uT,
+        (fit.hard_iron_uT - d.b_uT).norm(), fit.lm_iterations,
+        std::chrono::duration<double, std::milli>(t1 - t0).count());
   }
   RecordProperty("worst_direction_rms_deg", std::to_string(worst_dir));
   RecordProperty("worst_norm_spread_percent", std::to_string(100 * worst_spread));
@@ -223,9 +220,8 @@ TEST(MagCalibration, LevenbergMarquardtImprovesOnTheAlgebraicFit) {
     const Accuracy acc_alg = evaluate(alg, truth2, clean2);
     const Accuracy acc_lm = evaluate(lm, truth2, clean2);
     EXPECT_LE(acc_lm.norm_spread, acc_alg.norm_spread * 1.05) << "noise " << noise;
-    std::printf("noise %.1f uT: residual algebraic %.4f -> LM %.4f uT, spread %.4f %% -> %.4f %%\n",
-                noise, alg.residual_uT, lm.residual_uT, 100 * acc_alg.norm_spread,
-                100 * acc_lm.norm_spread);
+    std::printf("noise %.1f uT: residual algebraic %.4f -> LM %.4f uT, spread %.4f %% -> %.4f %%\n", noise,
+                alg.residual_uT, lm.residual_uT, 100 * acc_alg.norm_spread, 100 * acc_lm.norm_spread);
 
     // Converges to the same minimum from a crude start (min/max centre, no soft iron).
     Vec3 lo = raw.front(), hi = raw.front();
@@ -316,21 +312,18 @@ TEST(MagCalibration, ThesisThreeTurnsAreEnoughButTwoAreNot) {
   }
   const std::vector<Vec3> raw3 = distort(truth, d, 0.6, 20);
   const MagFitResult three = fit_mag_calibration(raw3);
-  std::printf("three turns: %s coverage %.2f spread %.3f sigma %.4f cond %.3g %s\n",
-              to_string(three.status), three.coverage.fraction,
-              three.coverage.out_of_plane_spread, three.soft_iron_sigma, three.condition_number,
-              three.message.c_str());
+  std::printf("three turns: %s coverage %.2f spread %.3f sigma %.4f cond %.3g %s\n", to_string(three.status),
+              three.coverage.fraction, three.coverage.out_of_plane_spread, three.soft_iron_sigma,
+              three.condition_number, three.message.c_str());
   ASSERT_TRUE(three.ok()) << three.message;
-  const Accuracy acc = evaluate(three, tumble_true_field(21, 3000),
-                                distort(tumble_true_field(21, 3000), d, 0.0, 0));
+  const Accuracy acc = evaluate(three, tumble_true_field(21, 3000), distort(tumble_true_field(21, 3000), d, 0.0, 0));
   EXPECT_LT(acc.direction_rms_deg, 1.0);
 
   // Two turns leave a quadric family through both circles: the shape is undetermined.
   const std::vector<Vec3> two(raw3.begin(), raw3.begin() + 1600);
   const MagFitResult fit2 = fit_mag_calibration(two);
-  std::printf("two turns: %s coverage %.2f spread %.3f sigma %.4f cond %.3g\n",
-              to_string(fit2.status), fit2.coverage.fraction, fit2.coverage.out_of_plane_spread,
-              fit2.soft_iron_sigma, fit2.condition_number);
+  std::printf("two turns: %s coverage %.2f spread %.3f sigma %.4f cond %.3g\n", to_string(fit2.status),
+              fit2.coverage.fraction, fit2.coverage.out_of_plane_spread, fit2.soft_iron_sigma, fit2.condition_number);
   EXPECT_FALSE(fit2.ok());
   EXPECT_FALSE(fit2.message.empty());
 }
@@ -389,8 +382,7 @@ TEST(MagCollector, ProgressCoverageAndBoundedBuffer) {
   EXPECT_EQ(collector.offered(), 200U);
 
   // Turning about z first: progress stalls below 100 %, not ready, the fit refuses.
-  for (const Vec3& m : distort(single_axis_true_field(Vec3::UnitZ(), 3000), d, 0.6, 33))
-    collector.add(m);
+  for (const Vec3& m : distort(single_axis_true_field(Vec3::UnitZ(), 3000), d, 0.6, 33)) collector.add(m);
   const double after_ring = collector.progress_percent();
   EXPECT_FALSE(collector.ready());
   EXPECT_LT(after_ring, 90.0);

@@ -34,12 +34,12 @@ struct SwayingBoard {
 
   Vec3 noise(double sigma) { return sigma * imu::test::draw_vec3(n01, rng); }
   Vec3 rate(double t) const {
-    return rate_amp_radps * Vec3(std::sin(kTwoPi * 0.21 * t), std::sin(kTwoPi * 0.13 * t + 1.0),
-                                 std::sin(kTwoPi * 0.31 * t + 2.0));
+    return rate_amp_radps *
+           Vec3(std::sin(kTwoPi * 0.21 * t), std::sin(kTwoPi * 0.13 * t + 1.0), std::sin(kTwoPi * 0.31 * t + 2.0));
   }
   Vec3 lin_world(double t) const {
-    return sway_amp_mps2 * Vec3(std::sin(kTwoPi * 0.15 * t), std::cos(kTwoPi * 0.25 * t),
-                                0.3 * std::sin(kTwoPi * 0.2 * t));
+    return sway_amp_mps2 *
+           Vec3(std::sin(kTwoPi * 0.15 * t), std::cos(kTwoPi * 0.25 * t), 0.3 * std::sin(kTwoPi * 0.2 * t));
   }
   BoardSample step(double dt) {
     const Vec3 w = rate(t_s + 0.5 * dt);

@@ -47,8 +47,9 @@ TEST(MotionSwitchingEkf, FollowsTheBoundedFilterThroughSwayAndGivesExactlyItsOut
   }
   const double pair_deg = rad_to_deg(std::sqrt(sum_pair / static_cast<double>(n)));
   const double free_deg = rad_to_deg(std::sqrt(sum_free / static_cast<double>(n)));
-  std::printf("gentle sway: tilt RMS after 30 s pair %.3f deg, free %.3f deg; %ld of %ld outputs the bounded filter's\n",
-              pair_deg, free_deg, identical, steps);
+  std::printf(
+      "gentle sway: tilt RMS after 30 s pair %.3f deg, free %.3f deg; %ld of %ld outputs the bounded filter's\n",
+      pair_deg, free_deg, identical, steps);
   EXPECT_TRUE(pair.following_bounded());
   EXPECT_EQ(pair.estimate().motion_resets, 0u);
   EXPECT_EQ(pair.estimate().motion_switches, 0u);
@@ -98,10 +99,11 @@ TEST(MotionSwitchingEkf, FollowsTheFreeFilterOnceTheBoardTravelsAndReturnsWithou
   }
   const double final_pair_deg = drive.tilt_deg(pair.estimate().q_world_from_board);
   const double final_free_deg = drive.tilt_deg(free_model.estimate().q_world_from_board);
-  std::printf("drive-off: free from %.2f s, bounded again at %.2f s (jump %.5f deg); travel taken %u times; final tilt "
-              "pair %.3f deg, free %.3f deg\n",
-              switched_to_free_s, switched_back_s, jump_at_return_deg, pair.estimate().motion_resets, final_pair_deg,
-              final_free_deg);
+  std::printf(
+      "drive-off: free from %.2f s, bounded again at %.2f s (jump %.5f deg); travel taken %u times; final tilt "
+      "pair %.3f deg, free %.3f deg\n",
+      switched_to_free_s, switched_back_s, jump_at_return_deg, pair.estimate().motion_resets, final_pair_deg,
+      final_free_deg);
   EXPECT_GT(switched_to_free_s, 10.0);
   EXPECT_LT(switched_to_free_s, 13.0);
   EXPECT_GT(following_free, 0);
@@ -171,10 +173,10 @@ TEST(MotionSwitchingEkf, AWaitingFreeFilterCatchesUpFromTheCheckpointBeforeTheTr
       max_tilt_eager_deg = std::max(max_tilt_eager_deg, eager_deg);
     }
   }
-  std::printf("drive-off at 75 s: refusal at sample %ld, switch %ld samples later (both running: at %ld); while "
-              "free is followed max tilt %.4f deg (both running %.4f deg), gap at most %.4f deg\n",
-              refused_at, switched_at - refused_at, eager_switched_at, max_tilt_pair_deg, max_tilt_eager_deg,
-              max_tilt_gap_deg);
+  std::printf(
+      "drive-off at 75 s: refusal at sample %ld, switch %ld samples later (both running: at %ld); while "
+      "free is followed max tilt %.4f deg (both running %.4f deg), gap at most %.4f deg\n",
+      refused_at, switched_at - refused_at, eager_switched_at, max_tilt_pair_deg, max_tilt_eager_deg, max_tilt_gap_deg);
   ASSERT_GT(refused_at, 7500);
   ASSERT_LT(refused_at, 7800);
   EXPECT_EQ(eager_switched_at, refused_at);

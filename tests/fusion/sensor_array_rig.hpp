@@ -89,24 +89,23 @@ inline Board thesis_board(int n, bool rotated = true) {
   for (int k = 0; k < n; ++k) {
     const auto& p = kThesisPositions[static_cast<std::size_t>(k % 4)];
     const auto& r = kRotationsDeg[static_cast<std::size_t>(k % 4)];
-    b.params.geometry[static_cast<std::size_t>(k)] =
-        rotated ? sensor_geometry(Vec3(p[0], p[1], p[2]), r[0], r[1], r[2])
-                : sensor_geometry(Vec3(p[0], p[1], p[2]), 0.0, 0.0, 0.0);
+    b.params.geometry[static_cast<std::size_t>(k)] = rotated ? sensor_geometry(Vec3(p[0], p[1], p[2]), r[0], r[1], r[2])
+                                                             : sensor_geometry(Vec3(p[0], p[1], p[2]), 0.0, 0.0, 0.0);
   }
   return b;
 }
 
 // Board-frame relative biases β_k = R_k b_k − Σ w_j R_j b_j (equal weights unless noise differs).
-inline std::array<Vec3, kMaxSensors> board_biases(const Board& b, const std::array<Vec3, kMaxSensors>& bias,
-                                           Quantity q, Vec3* common) {
+inline std::array<Vec3, kMaxSensors> board_biases(const Board& b, const std::array<Vec3, kMaxSensors>& bias, Quantity q,
+                                                  Vec3* common) {
   auto out = zero_vectors<kMaxSensors>();
   Vec3 mean = Vec3::Zero();
   double wsum = 0.0;
   for (int k = 0; k < b.params.sensor_count; ++k) {
     const auto uk = static_cast<std::size_t>(k);
     const SensorNoise& nz = b.params.noise[uk];
-    const double var = q == Quantity::gyro ? nz.gyro_var_radps2
-                                           : (q == Quantity::accel ? nz.accel_var_mps2sq : nz.field_var_uT2);
+    const double var =
+        q == Quantity::gyro ? nz.gyro_var_radps2 : (q == Quantity::accel ? nz.accel_var_mps2sq : nz.field_var_uT2);
     out[uk] = b.params.geometry[uk].R_board_from_sensor * bias[uk];
     mean += out[uk] / var;
     wsum += 1.0 / var;
@@ -120,12 +119,15 @@ inline std::array<Vec3, kMaxSensors> board_biases(const Board& b, const std::arr
 class Rig {
  public:
   Rig(Board board, MotionFn motion, std::uint64_t seed = 1)
-      : board_(without_stuck_test_if_noise_free(std::move(board))), motion_(std::move(motion)),
-        rng_(seed), array_(board_.params) {}
+      : board_(without_stuck_test_if_noise_free(std::move(board))),
+        motion_(std::move(motion)),
+        rng_(seed),
+        array_(board_.params) {}
 
   // Noise-free values of a steady motion repeat exactly: the stuck test would (rightly) fire.
   static Board without_stuck_test_if_noise_free(Board b) {
-    if (!b.noise) b.params.gyro.stuck_sample_count = b.params.accel.stuck_sample_count = b.params.mag.stuck_sample_count = 0;
+    if (!b.noise)
+      b.params.gyro.stuck_sample_count = b.params.accel.stuck_sample_count = b.params.mag.stuck_sample_count = 0;
     return b;
   }
 
@@ -155,8 +157,8 @@ class Rig {
     samples_ = measure(truth_);
     if (fault) fault(cycle_, samples_);
     ++cycle_;
-    last_ = array_.combine(std::span<const ImuSample>(samples_.data(),
-                                                      static_cast<std::size_t>(board_.params.sensor_count)));
+    last_ = array_.combine(
+        std::span<const ImuSample>(samples_.data(), static_cast<std::size_t>(board_.params.sensor_count)));
     return last_;
   }
 
@@ -207,11 +209,10 @@ struct ErrorStats {
   double reported_var() const { return reported_var_sum / n; }
 };
 
-
 inline Board biased_board() {
   Board b = thesis_board(4);
-  b.gyro_bias = vectors({Vec3(0.02, -0.01, 0.005), Vec3(-0.015, 0.03, 0.0), Vec3(0.0, 0.01, -0.02),
-                 Vec3(0.04, 0.0, 0.01)});
+  b.gyro_bias =
+      vectors({Vec3(0.02, -0.01, 0.005), Vec3(-0.015, 0.03, 0.0), Vec3(0.0, 0.01, -0.02), Vec3(0.04, 0.0, 0.01)});
   return b;
 }
 
@@ -252,7 +253,7 @@ struct FaultRun {
 };
 
 inline FaultRun run_fault(Board b, const MotionFn& motion, int cycles, int sensor, const Rig::Fault& fault,
-                   std::uint64_t seed = 17) {
+                          std::uint64_t seed = 17) {
   FaultRun r;
   board_biases(b, b.gyro_bias, Quantity::gyro, &r.common_gyro);
   board_biases(b, b.accel_bias, Quantity::accel, &r.common_accel);
@@ -262,7 +263,8 @@ inline FaultRun run_fault(Board b, const MotionFn& motion, int cycles, int senso
     r.truth.push_back(rig.truth());
     r.health.push_back(rig.array().health(sensor));
     std::array<SensorState, 4> st{};
-    for (int k = 0; k < std::min(4, b.params.sensor_count); ++k) st[static_cast<std::size_t>(k)] = rig.array().sensor_state(k);
+    for (int k = 0; k < std::min(4, b.params.sensor_count); ++k)
+      st[static_cast<std::size_t>(k)] = rig.array().sensor_state(k);
     r.states.push_back(st);
   }
   return r;
@@ -273,8 +275,8 @@ inline constexpr int kFaultEnd = 1500;
 inline constexpr int kCycles = 2200;
 
 inline void print_latency(const char* what, int detect, int exclude, int readmit) {
-  std::printf("  %-22s detected after %d samples, excluded after %d, readmitted %.2f s after recovery\n", what,
-              detect, exclude, readmit < 0 ? -1.0 : readmit * kDt);
+  std::printf("  %-22s detected after %d samples, excluded after %d, readmitted %.2f s after recovery\n", what, detect,
+              exclude, readmit < 0 ? -1.0 : readmit * kDt);
 }
 
 }  // namespace imu::fusion::test_rig

@@ -22,9 +22,12 @@ using namespace test_rig;
 TEST(SensorArrayGeometry, RotationFollowsTheConfigConvention) {
   // R = Rz(yaw)·Ry(pitch)·Rx(roll): yaw 90° puts sensor x on board y, pitch 90° puts it on −z,
   // roll 90° puts sensor y on board z.
-  EXPECT_LT((sensor_geometry(Vec3::Zero(), 90, 0, 0).R_board_from_sensor * Vec3::UnitX() - Vec3::UnitY()).norm(), 1e-12);
-  EXPECT_LT((sensor_geometry(Vec3::Zero(), 0, 90, 0).R_board_from_sensor * Vec3::UnitX() + Vec3::UnitZ()).norm(), 1e-12);
-  EXPECT_LT((sensor_geometry(Vec3::Zero(), 0, 0, 90).R_board_from_sensor * Vec3::UnitY() - Vec3::UnitZ()).norm(), 1e-12);
+  EXPECT_LT((sensor_geometry(Vec3::Zero(), 90, 0, 0).R_board_from_sensor * Vec3::UnitX() - Vec3::UnitY()).norm(),
+            1e-12);
+  EXPECT_LT((sensor_geometry(Vec3::Zero(), 0, 90, 0).R_board_from_sensor * Vec3::UnitX() + Vec3::UnitZ()).norm(),
+            1e-12);
+  EXPECT_LT((sensor_geometry(Vec3::Zero(), 0, 0, 90).R_board_from_sensor * Vec3::UnitY() - Vec3::UnitZ()).norm(),
+            1e-12);
   // Composition order: yaw applied last (outermost).
   const Mat3 R = sensor_geometry(Vec3::Zero(), 90, 0, 90).R_board_from_sensor;
   EXPECT_LT((R * Vec3::UnitY() - Vec3::UnitZ()).norm(), 1e-12);  // Rx: y→z, Rz leaves z
@@ -100,8 +103,9 @@ TEST(SensorArrayNoise, CombinedVarianceIsSigmaSquaredOverN) {
     accel_var[static_cast<std::size_t>(n)] = a.var();
     const double nominal_g = kMpu9250Noise.gyro_var_radps2 / n;
     const double nominal_a = kMpu9250Noise.accel_var_mps2sq / n;
-    std::printf("  N=%d gyro var %.4g (sigma^2/N %.4g, reported %.4g)  accel var %.4g (sigma^2/N %.4g, reported %.4g)\n",
-                n, g.var(), nominal_g, g.reported_var(), a.var(), nominal_a, a.reported_var());
+    std::printf(
+        "  N=%d gyro var %.4g (sigma^2/N %.4g, reported %.4g)  accel var %.4g (sigma^2/N %.4g, reported %.4g)\n", n,
+        g.var(), nominal_g, g.reported_var(), a.var(), nominal_a, a.reported_var());
     EXPECT_NEAR(g.var() / nominal_g, 1.0, 0.04) << n;
     EXPECT_NEAR(g.reported_var() / g.var(), 1.0, 0.04) << n;
     // The accelerometer also carries the ω̇ estimate's share: the output is at the origin
@@ -139,7 +143,6 @@ TEST(SensorArrayNoise, UnequalSensorsAreWeightedByInverseVariance) {
 }
 
 // ---- Per-sensor biases -----------------------------------------------------------------------
-
 
 TEST(SensorArrayBias, RelativeGyroBiasesAreLearnedAndTheOutputAveragesNoise) {
   Board b = biased_board();
@@ -233,13 +236,15 @@ TEST(SensorArrayBias, LargeTurnOnBiasesAreLearnedNotVotedOut) {
 
 TEST(SensorArrayBias, AccelerometerRelativeBiasesAreLearnedAtRest) {
   Board b = thesis_board(4);
-  b.accel_bias = vectors({Vec3(0.05, -0.03, 0.02), Vec3(-0.02, 0.04, -0.06), Vec3(0.0, 0.0, 0.08), Vec3(0.03, 0.01, 0.0)});
+  b.accel_bias =
+      vectors({Vec3(0.05, -0.03, 0.02), Vec3(-0.02, 0.04, -0.06), Vec3(0.0, 0.0, 0.08), Vec3(0.03, 0.01, 0.0)});
   Vec3 common;
   const auto beta = board_biases(b, b.accel_bias, Quantity::accel, &common);
   Rig rig(b, at_rest(), 21);
   for (int i = 0; i < 4000; ++i) rig.step();
   for (int k = 0; k < 4; ++k)
-    EXPECT_LT((rig.array().relative_bias_board(k, Quantity::accel) - beta[static_cast<std::size_t>(k)]).norm(), 1.5e-3) << k;
+    EXPECT_LT((rig.array().relative_bias_board(k, Quantity::accel) - beta[static_cast<std::size_t>(k)]).norm(), 1.5e-3)
+        << k;
   // Dropping a sensor does not move the output: compare means with and without sensor 3.
   ErrorStats all, without;
   for (int i = 0; i < 1000; ++i) {
@@ -264,7 +269,7 @@ TEST(SensorArrayNoise, MeasuredNoiseScaleFollowsNoisierSensors) {
     n.accel_var_mps2sq *= 2.0;
   }
   Rig noisy(truth_board, smooth_motion(0.5, 0.3), 8);  // generates the samples
-  SensorArray array(b.params);                          // believes the datasheet
+  SensorArray array(b.params);                         // believes the datasheet
   ErrorStats g;
   for (int i = 0; i < 6000; ++i) {
     noisy.step();

@@ -74,7 +74,6 @@ TEST(SensorVoting, TwoCandidatesAreOnlyBlamedOnEvidence) {
 
 // ---- Faults ----------------------------------------------------------------------------------
 
-
 TEST(SensorArrayFaults, StuckGyroIsExcludedAndReadmitted) {
   // Registers freeze at the last value while the board keeps moving slowly.
   Board b = biased_board();
@@ -83,12 +82,14 @@ TEST(SensorArrayFaults, StuckGyroIsExcludedAndReadmitted) {
     if (c == kFaultStart - 1) frozen = s[2].gyro_radps;
     if (c >= kFaultStart && c < kFaultEnd) s[2].gyro_radps = frozen;
   });
-  const int detect = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state != SensorState::ok; });
+  const int detect = r.first(
+      kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state != SensorState::ok; });
   const int excluded = r.first(kFaultStart, [&](int i) {
     const ChannelHealth& h = r.health[static_cast<std::size_t>(i)].channel[0];
     return h.state == SensorState::excluded && h.fault == FaultKind::stuck;
   });
-  const int readmit = r.first(kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
+  const int readmit = r.first(
+      kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
   ASSERT_GE(detect, 0);
   ASSERT_GE(excluded, 0);
   ASSERT_GE(readmit, 0);
@@ -111,7 +112,8 @@ TEST(SensorArrayFaults, StuckSensorAtRestIsFoundByRepeats) {
     if (c == kFaultStart) frozen = s[1].accel_mps2;
     if (c >= kFaultStart) s[1].accel_mps2 = frozen;
   });
-  const int excluded = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[1].fault == FaultKind::stuck; });
+  const int excluded = r.first(
+      kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[1].fault == FaultKind::stuck; });
   ASSERT_GE(excluded, 0);
   EXPECT_EQ(excluded - kFaultStart, 9);
   EXPECT_EQ(r.out.back().accel_sensor_mask, 0xDu);
@@ -125,8 +127,11 @@ TEST(SensorArrayFaults, SmallGyroBiasStepIsFoundByTheResidualMean) {
   const FaultRun r = run_fault(b, smooth_motion(1.0, 0.5), kCycles, 1, [&](int c, Rig::Samples& s) {
     if (c >= kFaultStart && c < kFaultEnd) s[1].gyro_radps.y() += step;
   });
-  const int excluded = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::excluded; });
-  const int readmit = r.first(kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
+  const int excluded = r.first(kFaultStart, [&](int i) {
+    return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::excluded;
+  });
+  const int readmit = r.first(
+      kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
   ASSERT_GE(excluded, 0);
   ASSERT_GE(readmit, 0);
   print_latency("small gyro bias step", excluded - kFaultStart, excluded - kFaultStart, readmit - kFaultEnd);
@@ -141,8 +146,10 @@ TEST(SensorArrayFaults, SmallGyroBiasStepIsFoundByTheResidualMean) {
   // steps back by that much at the exclusion (means over the detection window and after).
   const Vec3 during = r.mean_gyro_error(kFaultStart, excluded);
   const double jump = (during - after).norm();
-  std::printf("  small bias step %.2g rad/s: output step at exclusion %.2g rad/s (weight x step %.2g, "
-              "noise sigma/2 %.2g)\n", step, jump, step / 4.0, sigma_gyro() / 2);
+  std::printf(
+      "  small bias step %.2g rad/s: output step at exclusion %.2g rad/s (weight x step %.2g, "
+      "noise sigma/2 %.2g)\n",
+      step, jump, step / 4.0, sigma_gyro() / 2);
   EXPECT_LT(jump, step / 4.0 + 4.0 * sigma_gyro() / 2.0 / std::sqrt(excluded - kFaultStart));
   EXPECT_LT(r.max_gyro_error_sigmas(kFaultStart - 100, kCycles), 5.5);
 }
@@ -152,8 +159,11 @@ TEST(SensorArrayFaults, LargeGyroBiasStepIsRejectedFromItsFirstSample) {
   const FaultRun r = run_fault(b, smooth_motion(1.0, 0.5), kCycles, 3, [&](int c, Rig::Samples& s) {
     if (c >= kFaultStart && c < kFaultEnd) s[3].gyro_radps += Vec3(0.05, -0.03, 0.0);
   });
-  const int excluded = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::excluded; });
-  const int readmit = r.first(kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
+  const int excluded = r.first(kFaultStart, [&](int i) {
+    return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::excluded;
+  });
+  const int readmit = r.first(
+      kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
   ASSERT_GE(excluded, 0);
   ASSERT_GE(readmit, 0);
   print_latency("large gyro bias step", 0, excluded - kFaultStart, readmit - kFaultEnd);
@@ -169,13 +179,17 @@ TEST(SensorArrayFaults, SpikesAreRejectedThenTheSensorExcluded) {
   const FaultRun r = run_fault(b, smooth_motion(1.0, 0.5), kCycles, 0, [&](int c, Rig::Samples& s) {
     if (c >= kFaultStart && c < kFaultEnd && (c - kFaultStart) % 7 == 0) s[0].gyro_radps.z() += 0.3;
   });
-  const int rejected = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].rejections > 0; });
-  const int excluded = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::excluded; });
-  const int readmit = r.first(kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
+  const int rejected =
+      r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].rejections > 0; });
+  const int excluded = r.first(kFaultStart, [&](int i) {
+    return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::excluded;
+  });
+  const int readmit = r.first(
+      kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
   ASSERT_GE(excluded, 0);
   ASSERT_GE(readmit, 0);
   print_latency("gyro spikes (1 in 7)", rejected - kFaultStart, excluded - kFaultStart, readmit - kFaultEnd);
-  EXPECT_EQ(rejected, kFaultStart);  // the first spike itself
+  EXPECT_EQ(rejected, kFaultStart);       // the first spike itself
   EXPECT_EQ(excluded, kFaultStart + 14);  // the third
   EXPECT_EQ(r.health[static_cast<std::size_t>(excluded)].channel[0].fault, FaultKind::outlier);
   EXPECT_LE(readmit - kFaultEnd, static_cast<int>(1.2 / kDt));
@@ -188,13 +202,15 @@ TEST(SensorArrayFaults, DropoutLeavesNoStepEvenWithLargeRelativeBias) {
   const FaultRun r = run_fault(b, smooth_motion(1.0, 0.5), kCycles, 2, [&](int c, Rig::Samples& s) {
     if (c >= kFaultStart && c < kFaultEnd) s[2].has_gyro = s[2].has_accel = s[2].has_mag = false;
   });
-  const int missing = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].state == SensorState::missing; });
-  const int readmit = r.first(kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].state == SensorState::ok; });
+  const int missing =
+      r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].state == SensorState::missing; });
+  const int readmit =
+      r.first(kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].state == SensorState::ok; });
   ASSERT_GE(missing, 0);
   ASSERT_GE(readmit, 0);
   print_latency("dropout", 0, missing - kFaultStart, readmit - kFaultEnd);
-  EXPECT_EQ(r.out[kFaultStart].gyro_sensor_mask, 0xBu);  // out of the mask at once
-  EXPECT_EQ(missing - kFaultStart, 10);                  // missing_timeout_s
+  EXPECT_EQ(r.out[kFaultStart].gyro_sensor_mask, 0xBu);                    // out of the mask at once
+  EXPECT_EQ(missing - kFaultStart, 10);                                    // missing_timeout_s
   EXPECT_EQ(r.health[kFaultEnd].channel[0].state, SensorState::excluded);  // probation
   EXPECT_LE(readmit - kFaultEnd, static_cast<int>(1.1 / kDt));
   // No step at either transition: the mean error over 100 samples either side agrees.
@@ -216,8 +232,12 @@ TEST(SensorArrayFaults, AccelerometerSpikeAndMagnetometerStepOnAMovingBoard) {
       s[1].field_uT.y() += 6.0;
     }
   });
-  const int acc_excl = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[1].state == SensorState::excluded; });
-  const int mag_excl = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[2].state == SensorState::excluded; });
+  const int acc_excl = r.first(kFaultStart, [&](int i) {
+    return r.health[static_cast<std::size_t>(i)].channel[1].state == SensorState::excluded;
+  });
+  const int mag_excl = r.first(kFaultStart, [&](int i) {
+    return r.health[static_cast<std::size_t>(i)].channel[2].state == SensorState::excluded;
+  });
   ASSERT_GE(acc_excl, 0);
   ASSERT_GE(mag_excl, 0);
   EXPECT_EQ(acc_excl, kFaultStart + 10);
@@ -227,8 +247,12 @@ TEST(SensorArrayFaults, AccelerometerSpikeAndMagnetometerStepOnAMovingBoard) {
   double worst_acc = 0.0, worst_mag = 0.0;
   for (int i = kFaultStart - 100; i < kFaultEnd; ++i) {
     const BoardSample& o = r.out[static_cast<std::size_t>(i)];
-    worst_acc = std::max(worst_acc, (o.accel_mps2 - r.truth[static_cast<std::size_t>(i)].f_origin_mps2 - r.common_accel).cwiseAbs().maxCoeff() / std::sqrt(o.accel_noise_var_mps2sq));
-    worst_mag = std::max(worst_mag, (o.field_uT - r.truth[static_cast<std::size_t>(i)].field_uT).cwiseAbs().maxCoeff() / std::sqrt(o.field_noise_var_uT2));
+    worst_acc = std::max(
+        worst_acc,
+        (o.accel_mps2 - r.truth[static_cast<std::size_t>(i)].f_origin_mps2 - r.common_accel).cwiseAbs().maxCoeff() /
+            std::sqrt(o.accel_noise_var_mps2sq));
+    worst_mag = std::max(worst_mag, (o.field_uT - r.truth[static_cast<std::size_t>(i)].field_uT).cwiseAbs().maxCoeff() /
+                                        std::sqrt(o.field_noise_var_uT2));
   }
   EXPECT_LT(worst_acc, 5.0);
   EXPECT_LT(worst_mag, 5.0);
@@ -243,7 +267,8 @@ TEST(SensorArrayFaults, SensorFirstSeenLateLearnsBeforeItIsFused) {
   });
   EXPECT_EQ(r.health[kFaultStart].channel[0].state, SensorState::excluded);
   EXPECT_EQ(r.health[kFaultStart].channel[0].fault, FaultKind::learning);
-  const int fused = r.first(kFaultStart, [&](int i) { return (r.out[static_cast<std::size_t>(i)].gyro_sensor_mask & 0x8u) != 0u; });
+  const int fused =
+      r.first(kFaultStart, [&](int i) { return (r.out[static_cast<std::size_t>(i)].gyro_sensor_mask & 0x8u) != 0u; });
   ASSERT_GE(fused, 0);
   EXPECT_LE(fused - kFaultStart, static_cast<int>(1.6 / kDt));
   const Vec3 d = r.mean_gyro_error(fused, fused + 100) - r.mean_gyro_error(fused - 100, fused);
@@ -256,9 +281,12 @@ TEST(SensorArrayFaults, BiasStepThatStaysIsRelearnedAndReadmitted) {
   const FaultRun r = run_fault(b, smooth_motion(1.0, 0.5), 1500, 1, [&](int c, Rig::Samples& s) {
     if (c >= kFaultStart) s[1].gyro_radps += Vec3(0.0, 0.02, 0.0);
   });
-  const int excluded = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::excluded; });
+  const int excluded = r.first(kFaultStart, [&](int i) {
+    return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::excluded;
+  });
   ASSERT_GE(excluded, 0);
-  const int readmit = r.first(excluded, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
+  const int readmit = r.first(
+      excluded, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
   ASSERT_GE(readmit, 0);
   EXPECT_GE(readmit - excluded, static_cast<int>(3.0 / kDt));
   EXPECT_LE(readmit - excluded, static_cast<int>(5.0 / kDt));
@@ -289,8 +317,11 @@ TEST(SensorArrayTwoSensors, LargeStepIsAttributedAtItsOnsetAndExcluded) {
   const FaultRun r = run_fault(two_sensor_board(), smooth_motion(0.5, 0.3), kCycles, 1, [&](int c, Rig::Samples& s) {
     if (c >= kFaultStart && c < kFaultEnd) s[1].gyro_radps.z() -= 0.05;
   });
-  const int excluded = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::excluded; });
-  const int readmit = r.first(kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
+  const int excluded = r.first(kFaultStart, [&](int i) {
+    return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::excluded;
+  });
+  const int readmit = r.first(
+      kFaultEnd, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].state == SensorState::ok; });
   ASSERT_GE(excluded, 0);
   ASSERT_GE(readmit, 0);
   EXPECT_EQ(excluded, kFaultStart + 2);
@@ -303,7 +334,9 @@ TEST(SensorArrayTwoSensors, SlowDriftIsAmbiguousAndWidensTheVariance) {
   const FaultRun r = run_fault(two_sensor_board(), smooth_motion(0.5, 0.3), 2000, 1, [&](int c, Rig::Samples& s) {
     if (c >= kFaultStart) s[1].gyro_radps.y() += 0.03 * std::min(1.0, (c - kFaultStart) * kDt / 10.0);
   });
-  const int ambiguous = r.first(kFaultStart, [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].fault == FaultKind::disagreement; });
+  const int ambiguous = r.first(kFaultStart, [&](int i) {
+    return r.health[static_cast<std::size_t>(i)].channel[0].fault == FaultKind::disagreement;
+  });
   ASSERT_GE(ambiguous, 0);
   EXPECT_EQ(r.states.back()[0], SensorState::suspect);
   EXPECT_EQ(r.states.back()[1], SensorState::suspect);
@@ -312,12 +345,12 @@ TEST(SensorArrayTwoSensors, SlowDriftIsAmbiguousAndWidensTheVariance) {
   double worst_nees = 0.0;
   for (int i = kFaultStart; i < 2000; ++i) {
     const Vec3 e = r.gyro_error(i);
-    worst_nees = std::max(worst_nees, e.squaredNorm() / (3.0 * r.out[static_cast<std::size_t>(i)].gyro_noise_var_radps2));
+    worst_nees =
+        std::max(worst_nees, e.squaredNorm() / (3.0 * r.out[static_cast<std::size_t>(i)].gyro_noise_var_radps2));
   }
   EXPECT_GT(r.gyro_error(1999).norm(), 0.01);
   EXPECT_LT(worst_nees, 12.0);
 }
-
 
 // ---- Quantised chips without white noise ---------------------------------------------------
 
@@ -414,7 +447,8 @@ TEST(SensorArrayQuantised, SensorFrozenWhileTheOthersMoveIsVotedOut) {
     if (t < 3.0) return tr;
     const double w = 2.0 * kPi * 0.5, u = t - 3.0;
     tr.omega_radps = Vec3(0.3 * std::sin(w * u), 0.2 * std::sin(1.3 * w * u), 0.4 * std::sin(0.7 * w * u));
-    tr.alpha_radps2 = Vec3(0.3 * w * std::cos(w * u), 0.26 * w * std::cos(1.3 * w * u), 0.28 * w * std::cos(0.7 * w * u));
+    tr.alpha_radps2 =
+        Vec3(0.3 * w * std::cos(w * u), 0.26 * w * std::cos(1.3 * w * u), 0.28 * w * std::cos(0.7 * w * u));
     return tr;
   };
   constexpr int kFreeze = 400;

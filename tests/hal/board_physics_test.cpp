@@ -38,10 +38,8 @@ using fusion::Vec3;
 constexpr double kDeg = fusion::kPi / 180.0;
 using ::imu::test::kG;
 
-SensorPlacement placed(const char* name, Vec3 position_m, double yaw_deg, double pitch_deg,
-                       double roll_deg) {
-  return {name, position_m,
-          fusion::rotation_from_yaw_pitch_roll(yaw_deg * kDeg, pitch_deg * kDeg, roll_deg * kDeg)};
+SensorPlacement placed(const char* name, Vec3 position_m, double yaw_deg, double pitch_deg, double roll_deg) {
+  return {name, position_m, fusion::rotation_from_yaw_pitch_roll(yaw_deg * kDeg, pitch_deg * kDeg, roll_deg * kDeg)};
 }
 
 // No errors at all: the outputs are the physics alone.
@@ -52,16 +50,14 @@ SimulationParams ideal_params() {
   p.errors.gyro_bias_random_walk_dps_rts = 0.0;
   p.errors.accel_noise_density_ug_rthz = 0.0;
   p.errors.mag_noise_uT = 0.0;
-  p.sensors = {placed("origin", Vec3::Zero(), 0, 0, 0),
-               placed("lever", Vec3(0.0254, 0.03556, 0.0), 0, 0, 0),
-               placed("upside_down", Vec3::Zero(), 0, 0, 180),
-               placed("yawed", Vec3(0.0254, 0.0, 0.0), 90, 0, 0)};
+  p.sensors = {placed("origin", Vec3::Zero(), 0, 0, 0), placed("lever", Vec3(0.0254, 0.03556, 0.0), 0, 0, 0),
+               placed("upside_down", Vec3::Zero(), 0, 0, 180), placed("yawed", Vec3(0.0254, 0.0, 0.0), 90, 0, 0)};
   return p;
 }
 
 void expect_vec_near(const Vec3& actual, const Vec3& expected, double tol) {
-  EXPECT_NEAR((actual - expected).norm(), 0.0, tol) << "actual " << actual.transpose()
-                                                     << " expected " << expected.transpose();
+  EXPECT_NEAR((actual - expected).norm(), 0.0, tol)
+      << "actual " << actual.transpose() << " expected " << expected.transpose();
 }
 
 TEST(BoardPhysics, AtRestEachSensorReadsGravityUpAndTheFieldInItsOwnAxes) {
@@ -131,7 +127,8 @@ TEST(BoardPhysics, LeverArmTermsFollowTheTruthInArbitraryMotion) {
       const Vec3 r = s.position_m;
       const Mat3 R_sb = s.R_board_from_sensor.transpose();
       const TransducerOutput out = board.sample(k, t, 41, 41);
-      expect_vec_near(out.accel_mps2, R_sb * (truth.specific_force_board_mps2 + wd.cross(r) + w.cross(w.cross(r))), 1e-9);
+      expect_vec_near(out.accel_mps2, R_sb * (truth.specific_force_board_mps2 + wd.cross(r) + w.cross(w.cross(r))),
+                      1e-9);
       expect_vec_near(out.gyro_radps, R_sb * w, 1e-12);
       expect_vec_near(out.field_uT, R_sb * truth.field_board_uT, 1e-9);
       const TransducerOutput ideal = board.sensor_truth(k, t);
@@ -313,7 +310,7 @@ TEST(BoardPhysics, FaultsAppearOnlyInsideTheirWindows) {
   magnet.end_s = 7.0;
   magnet.magnitude = 15.0;
   magnet.direction = Vec3(1.0, 0.0, 0.0);  // east, uniform
-  FaultSpec register_level;  // the register models' business: no signal change
+  FaultSpec register_level;                // the register models' business: no signal change
   register_level.sensor = 3;
   register_level.kind = FaultKind::disconnect;
   register_level.start_s = 0.0;
@@ -409,7 +406,7 @@ TEST(BoardPhysics, SwitchingToTumbleOnCommandKeepsTheAttitudeContinuous) {
   const BoardTruth before = board.truth(3.0 - 1e-9);
   const BoardTruth after = board.truth(3.0 + 1e-9);
   EXPECT_LT(before.q_world_from_board.angularDistance(after.q_world_from_board), 1e-9);
-  EXPECT_GT(board.truth(10.0).angular_velocity_board_radps.norm(), 10.0 * kDeg);  // now tumbling
+  EXPECT_GT(board.truth(10.0).angular_velocity_board_radps.norm(), 10.0 * kDeg);    // now tumbling
   expect_vec_near(board.sample(1, 2.0, 41, 41).accel_mps2, Vec3(0, 0, kG), 1e-12);  // the past is unchanged
 }
 

@@ -21,9 +21,9 @@ TEST(BusTiming, RegisterReadOf14BytesIs156Clocks) {
 }
 
 TEST(BusTiming, MuxSelectAndMagnetometerReadByHand) {
-  EXPECT_EQ(write_clocks(kMuxSelectBytes), 1U + 18U + 1U);                    // 20
+  EXPECT_EQ(write_clocks(kMuxSelectBytes), 1U + 18U + 1U);                                  // 20
   EXPECT_EQ(register_read_clocks(kMagnetometerBurstBytes), 1U + 18U + 1U + 9U + 72U + 1U);  // 102
-  EXPECT_EQ(register_write_clocks(1), 1U + 27U + 1U);  // address, register, value
+  EXPECT_EQ(register_write_clocks(1), 1U + 27U + 1U);                                       // address, register, value
 }
 
 TEST(BusTiming, AbortedTransferCountsUpToTheFailedAddress) {
@@ -84,8 +84,8 @@ TEST(BusTiming, BudgetTableIsMonotonic) {
       double previous = 1e300;
       for (int n = 1; n <= 4; ++n) {
         const double max_hz = max_cycle_rate_hz(board_cycle_shape(n, mag, true), hz);
-        std::printf("sensors=%d mag=%d bus=%3.0f kHz: cycle %.3f ms, max %.1f Hz\n", n, mag ? 1 : 0,
-                    hz / 1e3, 1e3 * cycle_wire_time_s(board_cycle_shape(n, mag, true), hz), max_hz);
+        std::printf("sensors=%d mag=%d bus=%3.0f kHz: cycle %.3f ms, max %.1f Hz\n", n, mag ? 1 : 0, hz / 1e3,
+                    1e3 * cycle_wire_time_s(board_cycle_shape(n, mag, true), hz), max_hz);
         EXPECT_LT(max_hz, previous);
         previous = max_hz;
       }

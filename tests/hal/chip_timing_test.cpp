@@ -40,21 +40,20 @@ struct DatasheetRow {
 
 const std::vector<DatasheetRow>& gyro_rows() {
   static const std::vector<DatasheetRow> rows = {
-      {0, 0, 8000.0, 250.0, 0.97e-3},  {1, 0, 1000.0, 184.0, 2.9e-3},
-      {2, 0, 1000.0, 92.0, 3.9e-3},    {3, 0, 1000.0, 41.0, 5.9e-3},
-      {4, 0, 1000.0, 20.0, 9.9e-3},    {5, 0, 1000.0, 10.0, 17.85e-3},
-      {6, 0, 1000.0, 5.0, 33.48e-3},   {7, 0, 8000.0, 3600.0, 0.17e-3},
-      {0, 1, 32000.0, 8800.0, 0.064e-3}, {0, 2, 32000.0, 3600.0, 0.11e-3},
+      {0, 0, 8000.0, 250.0, 0.97e-3},   {1, 0, 1000.0, 184.0, 2.9e-3},   {2, 0, 1000.0, 92.0, 3.9e-3},
+      {3, 0, 1000.0, 41.0, 5.9e-3},     {4, 0, 1000.0, 20.0, 9.9e-3},    {5, 0, 1000.0, 10.0, 17.85e-3},
+      {6, 0, 1000.0, 5.0, 33.48e-3},    {7, 0, 8000.0, 3600.0, 0.17e-3}, {0, 1, 32000.0, 8800.0, 0.064e-3},
+      {0, 2, 32000.0, 3600.0, 0.11e-3},
   };
   return rows;
 }
 
 const std::vector<DatasheetRow>& accel_rows() {
   static const std::vector<DatasheetRow> rows = {
-      {0, 0, 1000.0, 218.1, 1.88e-3}, {1, 0, 1000.0, 218.1, 1.88e-3},
-      {2, 0, 1000.0, 99.0, 2.88e-3},  {3, 0, 1000.0, 44.8, 4.88e-3},
-      {4, 0, 1000.0, 21.2, 8.87e-3},  {5, 0, 1000.0, 10.2, 16.83e-3},
-      {6, 0, 1000.0, 5.05, 32.48e-3}, {7, 0, 1000.0, 420.0, 1.38e-3},
+      {0, 0, 1000.0, 218.1, 1.88e-3},     {1, 0, 1000.0, 218.1, 1.88e-3},
+      {2, 0, 1000.0, 99.0, 2.88e-3},      {3, 0, 1000.0, 44.8, 4.88e-3},
+      {4, 0, 1000.0, 21.2, 8.87e-3},      {5, 0, 1000.0, 10.2, 16.83e-3},
+      {6, 0, 1000.0, 5.05, 32.48e-3},     {7, 0, 1000.0, 420.0, 1.38e-3},
       {0x08, 0, 4000.0, 1130.0, 0.75e-3},  // ACCEL_FCHOICE_B = 1
   };
   return rows;
@@ -220,8 +219,8 @@ struct ChipFixture : ::testing::Test {
 // Ramp lag through the registers: the latched value is the ramp at t_latch − delay.
 TEST_F(ChipFixture, RegistersCarryEachRowsDelayOnARamp) {
   build();
-  wr(kMpu, 0x6B, 0x01);  // wake
-  source.gyro_rate = Vec3::Constant(2.0);  // rad/s per s; 250 dps range: 7.6 mdps LSB
+  wr(kMpu, 0x6B, 0x01);                     // wake
+  source.gyro_rate = Vec3::Constant(2.0);   // rad/s per s; 250 dps range: 7.6 mdps LSB
   source.accel_rate = Vec3::Constant(8.0);  // m/s^2 per s; 16 g range
   wr(kMpu, 0x1C, 0x18);
   for (int cfg = 1; cfg <= 6; ++cfg) {
@@ -393,15 +392,15 @@ TEST(ChipTimingNoise, WhiteNoisePerSampleStaysDensityTimesRootBandwidth) {
 struct AgeSweep {
   double min_age_s = 1e9;
   double max_age_s = -1e9;
-  int new_reads = 0;   // DRDY set
+  int new_reads = 0;    // DRDY set
   int stale_reads = 0;  // DRDY clear: no new measurement since the last read
-  int overruns = 0;    // DOR set
+  int overruns = 0;     // DOR set
 };
 AgeSweep sweep_ages(ChipFixture& f, int reads, double period_s) {
   AgeSweep out;
   f.source.field_start = Vec3(0.0, -4000.0, 0.0);  // AK x = sensor y
   f.source.field_rate = Vec3(0.0, 1000.0, 0.0);    // uT/s: 0.15 ms per LSB
-  const double t0 = f.clock.now_s() + 0.0137;  // after the first measurement
+  const double t0 = f.clock.now_s() + 0.0137;      // after the first measurement
   for (int i = 0; i < reads; ++i) {
     const double t_read = t0 + period_s * i;
     f.clock.set(t_read);

@@ -24,10 +24,10 @@ namespace imu::hal {
 namespace {
 
 using fusion::Vec3;
-using sim::FaultKind;
-using sim::FaultSpec;
 using ::imu::test::g_allocations;
 using ::imu::test::g_counting;
+using sim::FaultKind;
+using sim::FaultSpec;
 
 // Reads the bus's accumulated wire time: a clock in which only the bus takes time.
 class WireClock final : public Clock {

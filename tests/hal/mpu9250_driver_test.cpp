@@ -26,8 +26,7 @@ constexpr std::array<std::uint8_t, 3> kFuse{0x90, 0xA0, 0x70};  // Hadj/H = 1.06
 
 struct DriverFixture : ::testing::Test {
   explicit DriverFixture(std::uint8_t who_am_i = 0x71)
-      : board({{"imu0", -1, 0x68, who_am_i, kFuse}}, source, clock, kFastModeHz, {},
-              sim::SimulatedBoardOptions{false}),
+      : board({{"imu0", -1, 0x68, who_am_i, kFuse}}, source, clock, kFastModeHz, {}, sim::SimulatedBoardOptions{false}),
         bus(board.bus(), clock),
         imu(bus, 0x68) {}
 
@@ -36,8 +35,10 @@ struct DriverFixture : ::testing::Test {
     clock.advance(dt_s);
     Mpu9250Status st;
     const std::error_code ec = imu.read(s, st, clock);
-    if (ec_out != nullptr) *ec_out = ec;
-    else EXPECT_FALSE(ec) << ec.message();
+    if (ec_out != nullptr)
+      *ec_out = ec;
+    else
+      EXPECT_FALSE(ec) << ec.message();
     return st;
   }
 
@@ -124,7 +125,7 @@ TEST_F(DriverFixture, ScalesToSiAtEveryFullScaleRange) {
     const double a = accel_ranges[i];
     sim::TransducerOutput out;
     out.gyro_radps = Vec3(deg_to_rad(0.8 * r), deg_to_rad(-0.37 * r), deg_to_rad(1.2 * r));  // z clips
-    out.accel_mps2 = kStandardGravity_mps2 * Vec3(0.8 * a, -0.3 * a, -1.3 * a);             // z clips
+    out.accel_mps2 = kStandardGravity_mps2 * Vec3(0.8 * a, -0.3 * a, -1.3 * a);              // z clips
     out.temperature_degC = 31.5;
     source.set(0, out);
     Mpu9250Config cfg;
@@ -135,8 +136,8 @@ TEST_F(DriverFixture, ScalesToSiAtEveryFullScaleRange) {
     const Mpu9250Status st = read_after(0.002, s);
     ASSERT_TRUE(st.data_valid);
     ASSERT_TRUE(s.has_gyro && s.has_accel && s.has_temperature);
-    const double gyro_q = deg_to_rad(1.0 / gyro_lsb[i]);             // one LSB in rad/s
-    const double accel_q = kStandardGravity_mps2 / accel_lsb[i];     // one LSB in m/s^2
+    const double gyro_q = deg_to_rad(1.0 / gyro_lsb[i]);          // one LSB in rad/s
+    const double accel_q = kStandardGravity_mps2 / accel_lsb[i];  // one LSB in m/s^2
     EXPECT_NEAR(s.gyro_radps.x(), out.gyro_radps.x(), 0.51 * gyro_q);
     EXPECT_NEAR(s.gyro_radps.y(), out.gyro_radps.y(), 0.51 * gyro_q);
     EXPECT_NEAR(s.gyro_radps.z(), deg_to_rad(32767.0 / gyro_lsb[i]), 1e-12);  // saturated
@@ -315,8 +316,8 @@ TEST_F(Mpu6500Fixture, DetectedAndRunWithoutMagnetometer) {
   EXPECT_FALSE(s.has_mag);
   EXPECT_EQ(bus.transfers_to(0x0C), 0);  // never looked for an AK8963
   const auto writes = bus.register_writes(0x68);
-  EXPECT_EQ(writes.end(), std::find(writes.begin(), writes.end(),
-                                    std::make_pair(std::uint8_t{0x37}, std::uint8_t{0x02})));
+  EXPECT_EQ(writes.end(),
+            std::find(writes.begin(), writes.end(), std::make_pair(std::uint8_t{0x37}, std::uint8_t{0x02})));
 }
 
 struct Mpu9255Fixture : DriverFixture {

@@ -272,7 +272,7 @@ TEST_F(ModelFixture, ContinuousMode2Delivers100HzWithAdjustmentAndAxisSwap) {
   EXPECT_EQ(le(1), std::lround(34.0 / (0.15 * adj[0])));
   EXPECT_EQ(le(3), std::lround(12.0 / (0.15 * adj[1])));
   EXPECT_EQ(le(5), std::lround(45.0 / (0.15 * adj[2])));
-  EXPECT_EQ(raw[7], 0x10);  // ST2: BITM (16-bit), no HOFL
+  EXPECT_EQ(raw[7], 0x10);             // ST2: BITM (16-bit), no HOFL
   EXPECT_EQ(rd(kAk, 0x02) & 0x01, 0);  // DRDY cleared by the read
   // Two measurements (20 ms, 30 ms) without a read: DRDY and DOR.
   clock.set(0.0301);

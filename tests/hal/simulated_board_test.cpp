@@ -65,8 +65,7 @@ TEST(SimulatedBoard, AppliesRegisterLevelFaultsByTimeWindow) {
   ManualClock clock;
   test::TestSource source;
   SimulatedBoard board(thesis_board_wiring(), source, clock, kFastModeHz,
-                       {FaultSpec{1, FaultKind::disconnect, 0.1, 0.3},
-                        FaultSpec{-1, FaultKind::stuck, 0.2, 0.25},
+                       {FaultSpec{1, FaultKind::disconnect, 0.1, 0.3}, FaultSpec{-1, FaultKind::stuck, 0.2, 0.25},
                         FaultSpec{3, FaultKind::bus_errors, 0.4, 0.5, 0.0},
                         FaultSpec{0, FaultKind::spikes, 0.0, 1.0}});  // physics' business
   std::uint8_t v = 0;
@@ -123,8 +122,7 @@ TEST(SimulatedBoard, RefusesImpossibleWiring) {
   EXPECT_THROW(SimulatedBoard({{"a", 8, 0x68}}, source, clock), std::invalid_argument);
   SimulatedBoardOptions no_mux;
   no_mux.has_mux = false;
-  EXPECT_THROW(SimulatedBoard({{"a", 2, 0x68}}, source, clock, kFastModeHz, {}, no_mux),
-               std::invalid_argument);
+  EXPECT_THROW(SimulatedBoard({{"a", 2, 0x68}}, source, clock, kFastModeHz, {}, no_mux), std::invalid_argument);
   EXPECT_NO_THROW(SimulatedBoard({{"a", -1, 0x68}}, source, clock, kFastModeHz, {}, no_mux));
 }
 

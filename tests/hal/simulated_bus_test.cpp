@@ -118,10 +118,14 @@ TEST_F(SimulatedBus, InjectedBusErrorsAreEioOrEtimedoutAtTheSetRate) {
   std::uint8_t v = 0;
   for (int i = 0; i < 2000; ++i) {
     const std::error_code ec = read_byte(bus, 0x68, v);
-    if (!ec) ++ok;
-    else if (ec.value() == EIO) ++eio;
-    else if (ec.value() == ETIMEDOUT) ++etimedout;
-    else ADD_FAILURE() << "unexpected error " << ec.message();
+    if (!ec)
+      ++ok;
+    else if (ec.value() == EIO)
+      ++eio;
+    else if (ec.value() == ETIMEDOUT)
+      ++etimedout;
+    else
+      ADD_FAILURE() << "unexpected error " << ec.message();
   }
   const double rate = (eio + etimedout) / 2000.0;
   EXPECT_NEAR(rate, 0.3, 0.05);
@@ -148,9 +152,9 @@ TEST_F(SimulatedBus, CountsWireTimeAndBytesAsComputedByHand) {
   std::uint8_t reg = 0x3B;
   std::uint8_t data[14] = {};
   I2cMessage burst[2] = {{0x68, false, &reg, 1}, {0x68, true, data, 14}};
-  ASSERT_FALSE(bus.transfer(burst));          // 156 clocks
+  ASSERT_FALSE(bus.transfer(burst));  // 156 clocks
   std::uint8_t v = 0;
-  EXPECT_TRUE(read_byte(bus, 0x33, v));       // NACK: START, 9, STOP = 11 clocks
+  EXPECT_TRUE(read_byte(bus, 0x33, v));  // NACK: START, 9, STOP = 11 clocks
   const BusCounters& c = bus.counters();
   EXPECT_EQ(c.transfers, 3U);
   EXPECT_EQ(c.failed_transfers, 1U);

@@ -56,8 +56,7 @@ class TestSource final : public sim::SignalSource {
   std::array<fusion::Vec3, kSensors> accel_ramp_per_s{};
   std::array<fusion::Vec3, kSensors> field_ramp_per_s{};
   std::array<std::uint64_t, kSensors> calls{};
-  std::array<double, kSensors> last_t_s{-1e300, -1e300, -1e300, -1e300,
-                                        -1e300, -1e300, -1e300, -1e300};
+  std::array<double, kSensors> last_t_s{-1e300, -1e300, -1e300, -1e300, -1e300, -1e300, -1e300, -1e300};
   int time_reversals = 0;
   double last_gyro_bw_hz = 0.0;
   double last_accel_bw_hz = 0.0;

@@ -63,19 +63,14 @@ void expect_consistent_derivatives(const Trajectory& tr, double t0, double t1, i
     const double wd = k.angular_acceleration_board_radps2.norm();
 
     // q(t+h) = q(t-h)·exp(ω h) up to O(h^3): the body rate is the derivative of q.
-    const Vec3 omega_num =
-        rotation_vector(km.q_world_from_board.conjugate() * kp.q_world_from_board) / (2.0 * h);
-    EXPECT_NEAR((omega_num - k.angular_velocity_board_radps).norm(), 0.0, 1e-6 * (1.0 + w))
-        << "t=" << t;
+    const Vec3 omega_num = rotation_vector(km.q_world_from_board.conjugate() * kp.q_world_from_board) / (2.0 * h);
+    EXPECT_NEAR((omega_num - k.angular_velocity_board_radps).norm(), 0.0, 1e-6 * (1.0 + w)) << "t=" << t;
     // The form in the brief, q(t+h) ≈ q(t)·exp(ω h/2 ...): one-sided, error O(h^2 ω̇).
     const Quat predicted = k.q_world_from_board * exp_quat(k.angular_velocity_board_radps * h);
-    EXPECT_LT(predicted.angularDistance(kp.q_world_from_board), 1e-8 + h * h * (wd + w * w))
-        << "t=" << t;
+    EXPECT_LT(predicted.angularDistance(kp.q_world_from_board), 1e-8 + h * h * (wd + w * w)) << "t=" << t;
 
-    const Vec3 omega_dot_num =
-        (kp.angular_velocity_board_radps - km.angular_velocity_board_radps) / (2.0 * h);
-    EXPECT_NEAR((omega_dot_num - k.angular_acceleration_board_radps2).norm(), 0.0, 1e-5 * (1.0 + wd))
-        << "t=" << t;
+    const Vec3 omega_dot_num = (kp.angular_velocity_board_radps - km.angular_velocity_board_radps) / (2.0 * h);
+    EXPECT_NEAR((omega_dot_num - k.angular_acceleration_board_radps2).norm(), 0.0, 1e-5 * (1.0 + wd)) << "t=" << t;
     const Vec3 v_num = (kp.position_world_m - km.position_world_m) / (2.0 * h);
     EXPECT_NEAR((v_num - k.velocity_world_mps).norm(), 0.0, 1e-6) << "t=" << t;
     const Vec3 a_num = (kp.velocity_world_mps - km.velocity_world_mps) / (2.0 * h);
@@ -85,8 +80,8 @@ void expect_consistent_derivatives(const Trajectory& tr, double t0, double t1, i
 }
 
 TEST(Trajectory, DerivativesAreConsistentForEveryKindAndSeed) {
-  const MotionKind kinds[] = {MotionKind::rest, MotionKind::rotation, MotionKind::translation,
-                              MotionKind::combined, MotionKind::tumble, MotionKind::spin};
+  const MotionKind kinds[] = {MotionKind::rest,     MotionKind::rotation, MotionKind::translation,
+                              MotionKind::combined, MotionKind::tumble,   MotionKind::spin};
   for (MotionKind kind : kinds) {
     for (std::uint64_t seed : {1ULL, 2ULL, 77ULL}) {
       SCOPED_TRACE(testing::Message() << "kind " << to_string(kind) << " seed " << seed);

@@ -151,11 +151,10 @@ TEST_P(FastDdsRosImu, ReceivesTheFusedStreamFromImuFusiond) {
   imu::test::TempDir dir("imu-fastdds-interop");
   const char* source = std::getenv("IMU_SOURCE_DIR");
   ASSERT_NE(source, nullptr);
-  imu::test::ChildProcess daemon(
-      imu::test::fusiond_argv(dir, std::string(source) + "/config/sim.yaml", profile.domain,
-                              {std::string("dds.frame_id=") + kFrameId, "sampler.realtime_priority=0",
-                               "sampler.lock_memory=false"}),
-      {}, dir.file("daemon.log"));
+  imu::test::ChildProcess daemon(imu::test::fusiond_argv(dir, std::string(source) + "/config/sim.yaml", profile.domain,
+                                                         {std::string("dds.frame_id=") + kFrameId,
+                                                          "sampler.realtime_priority=0", "sampler.lock_memory=false"}),
+                                 {}, dir.file("daemon.log"));
 
   FastDdsImuReader reader(profile.domain, profile);
   ASSERT_TRUE(reader.ready()) << "cannot create the Fast DDS participant/reader";
@@ -170,8 +169,7 @@ TEST_P(FastDdsRosImu, ReceivesTheFusedStreamFromImuFusiond) {
     ASSERT_TRUE(first || daemon.running()) << "imu-fusiond ended (" << daemon.describe_status() << "):\n"
                                            << daemon.log();
   }
-  ASSERT_TRUE(first) << "no sample within 30 s (matched writers: " << reader.matched_writers()
-                     << "); daemon log:\n"
+  ASSERT_TRUE(first) << "no sample within 30 s (matched writers: " << reader.matched_writers() << "); daemon log:\n"
                      << daemon.log();
   EXPECT_EQ(reader.matched_writers(), 1);
 
@@ -184,15 +182,14 @@ TEST_P(FastDdsRosImu, ReceivesTheFusedStreamFromImuFusiond) {
     if (!reader.take(msg, 100ms)) continue;
     ++samples;
     const auto& q = msg.orientation();
-    worst_norm_error =
-        std::max(worst_norm_error, std::abs(std::sqrt(q.w() * q.w() + q.x() * q.x() + q.y() * q.y() + q.z() * q.z()) - 1.0));
+    worst_norm_error = std::max(
+        worst_norm_error, std::abs(std::sqrt(q.w() * q.w() + q.x() * q.x() + q.y() * q.y() + q.z() * q.z()) - 1.0));
     frame_ok = frame_ok && msg.header().frame_id() == kFrameId;
     covariances_ok = covariances_ok && covariance_filled(msg.orientation_covariance()) &&
                      covariance_filled(msg.angular_velocity_covariance()) &&
                      covariance_filled(msg.linear_acceleration_covariance());
   }
-  std::printf("Fast DDS %s reader: %d samples in 1 s, worst |q| - 1 = %.1e\n", profile.name, samples,
-              worst_norm_error);
+  std::printf("Fast DDS %s reader: %d samples in 1 s, worst |q| - 1 = %.1e\n", profile.name, samples, worst_norm_error);
   EXPECT_GE(samples, 50) << "expected ~100 samples in 1 s at 100 Hz";
   EXPECT_LT(worst_norm_error, 1e-6);
   EXPECT_TRUE(frame_ok) << "last frame_id: " << msg.header().frame_id();

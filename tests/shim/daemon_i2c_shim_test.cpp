@@ -54,8 +54,8 @@ dds:
 constexpr const char* kYprDeg = "30,10,-20";
 imu::fusion::Quat true_attitude() {
   using imu::fusion::deg_to_rad;
-  return imu::fusion::Quat(imu::fusion::rotation_from_yaw_pitch_roll(deg_to_rad(30.0), deg_to_rad(10.0),
-                                                                     deg_to_rad(-20.0)));
+  return imu::fusion::Quat(
+      imu::fusion::rotation_from_yaw_pitch_roll(deg_to_rad(30.0), deg_to_rad(10.0), deg_to_rad(-20.0)));
 }
 
 std::vector<std::string> shim_environment(const std::string& extra = {}) {
@@ -69,7 +69,8 @@ struct DaemonRun {
   explicit DaemonRun(int domain, const std::string& extra_env = {})
       : dir("imu-shim-daemon"),
         config_path((imu::test::write_text(dir.file("config.yaml"), kConfig), dir.file("config.yaml"))),
-        daemon(imu::test::fusiond_argv(dir, config_path, domain), shim_environment(extra_env), dir.file("daemon.log")) {}
+        daemon(imu::test::fusiond_argv(dir, config_path, domain), shim_environment(extra_env), dir.file("daemon.log")) {
+  }
   TempDir dir;
   std::string config_path;
   ChildProcess daemon;
@@ -122,7 +123,8 @@ TEST(DaemonOnShimmedI2c, PublishesUnitQuaternionsOfTheTrueAttitude) {
     if (samples == 0) first = now;
     ++samples;
     const auto& q = msg->orientation;
-    worst_norm_error = std::max(worst_norm_error, std::abs(std::sqrt(q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z) - 1.0));
+    worst_norm_error =
+        std::max(worst_norm_error, std::abs(std::sqrt(q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z) - 1.0));
     last = imu::fusion::Quat(q.w, q.x, q.y, q.z);
     frame_id = msg->header.frame_id != nullptr ? msg->header.frame_id : "";
     covariance_filled = msg->orientation_covariance[0] > 0.0 && msg->orientation_covariance[4] > 0.0 &&
@@ -141,7 +143,7 @@ TEST(DaemonOnShimmedI2c, PublishesUnitQuaternionsOfTheTrueAttitude) {
 
   const nlohmann::json status = status_json(run.dir);
   ASSERT_TRUE(status.is_object() && status.contains("sensors")) << run.dir.file("status.out") << ":\n"
-                                                                 << imu::test::read_text(run.dir.file("status.out"));
+                                                                << imu::test::read_text(run.dir.file("status.out"));
   ASSERT_EQ(status["sensors"].size(), 4U);
   for (const auto& s : status["sensors"]) EXPECT_EQ(s.value("state", "?"), "ok") << s.dump();
 
@@ -187,8 +189,8 @@ TEST(DaemonOnShimmedI2c, DisconnectedSensorIsReportedWhileTheOthersArePublished)
 TEST(DaemonOnShimmedI2c, AdapterThatCannotBeOpenedIsNamedInTheError) {
   TempDir dir("imu-shim-daemon");
   imu::test::write_text(dir.file("config.yaml"), kConfig);
-  ChildProcess daemon(imu::test::fusiond_argv(dir, dir.file("config.yaml"), 50), shim_environment("IMU_SHIM_OPEN_ERRNO=EACCES"),
-                      dir.file("daemon.log"));
+  ChildProcess daemon(imu::test::fusiond_argv(dir, dir.file("config.yaml"), 50),
+                      shim_environment("IMU_SHIM_OPEN_ERRNO=EACCES"), dir.file("daemon.log"));
   ASSERT_TRUE(daemon.wait_exit(30s)) << daemon.log();
   EXPECT_NE(daemon.describe_status(), "exit 0");
   const std::string log = daemon.log();

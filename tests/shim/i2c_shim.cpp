@@ -116,10 +116,10 @@ struct ShimConfig {
   int open_errno = 0;
 };
 
-constexpr const char* kVariables[] = {
-    "IMU_SHIM_SEED",       "IMU_SHIM_MOTION",     "IMU_SHIM_YPR_DEG", "IMU_SHIM_FIELD_UT",
-    "IMU_SHIM_ERRORS",     "IMU_SHIM_SENSORS",    "IMU_SHIM_FAULTS",  "IMU_SHIM_NACK_ERRNO",
-    "IMU_SHIM_FUNCS",      "IMU_SHIM_OPEN_ERRNO", "IMU_SHIM_BUS_SPEED_HZ"};
+constexpr const char* kVariables[] = {"IMU_SHIM_SEED",       "IMU_SHIM_MOTION",      "IMU_SHIM_YPR_DEG",
+                                      "IMU_SHIM_FIELD_UT",   "IMU_SHIM_ERRORS",      "IMU_SHIM_SENSORS",
+                                      "IMU_SHIM_FAULTS",     "IMU_SHIM_NACK_ERRNO",  "IMU_SHIM_FUNCS",
+                                      "IMU_SHIM_OPEN_ERRNO", "IMU_SHIM_BUS_SPEED_HZ"};
 
 std::optional<std::string> env(const char* name) {
   const char* v = std::getenv(name);
@@ -251,9 +251,12 @@ std::string read_config(ShimConfig& config) {
     }
   }
   if (auto v = env("IMU_SHIM_NACK_ERRNO")) {
-    if (*v == "ENXIO") config.nack_errno = ENXIO;
-    else if (*v == "EREMOTEIO") config.nack_errno = EREMOTEIO;
-    else return bad("IMU_SHIM_NACK_ERRNO", *v, "ENXIO, EREMOTEIO");
+    if (*v == "ENXIO")
+      config.nack_errno = ENXIO;
+    else if (*v == "EREMOTEIO")
+      config.nack_errno = EREMOTEIO;
+    else
+      return bad("IMU_SHIM_NACK_ERRNO", *v, "ENXIO, EREMOTEIO");
   }
   if (auto v = env("IMU_SHIM_FUNCS")) {
     std::uint64_t mask = 0;
@@ -261,15 +264,22 @@ std::string read_config(ShimConfig& config) {
     config.funcs = static_cast<unsigned long>(mask);
   }
   if (auto v = env("IMU_SHIM_OPEN_ERRNO")) {
-    if (*v == "EACCES") config.open_errno = EACCES;
-    else if (*v == "ENOENT") config.open_errno = ENOENT;
-    else if (*v == "EBUSY") config.open_errno = EBUSY;
-    else return bad("IMU_SHIM_OPEN_ERRNO", *v, "EACCES, ENOENT, EBUSY");
+    if (*v == "EACCES")
+      config.open_errno = EACCES;
+    else if (*v == "ENOENT")
+      config.open_errno = ENOENT;
+    else if (*v == "EBUSY")
+      config.open_errno = EBUSY;
+    else
+      return bad("IMU_SHIM_OPEN_ERRNO", *v, "EACCES, ENOENT, EBUSY");
   }
   if (auto v = env("IMU_SHIM_BUS_SPEED_HZ")) {
-    if (*v == "100000") config.bus_speed_hz = 100000.0;
-    else if (*v == "400000") config.bus_speed_hz = 400000.0;
-    else return bad("IMU_SHIM_BUS_SPEED_HZ", *v, "100000, 400000");
+    if (*v == "100000")
+      config.bus_speed_hz = 100000.0;
+    else if (*v == "400000")
+      config.bus_speed_hz = 400000.0;
+    else
+      return bad("IMU_SHIM_BUS_SPEED_HZ", *v, "100000, 400000");
   }
   // The physics' geometry and the bus wiring describe the same (first N) sensors.
   p.sensors = imu::hal::sim::thesis_board_sensors();
@@ -282,8 +292,8 @@ struct Board {
   explicit Board(ShimConfig c)
       : config(std::move(c)),
         physics(config.params),
-        board(wiring(config.sensor_count), physics, clock, config.bus_speed_hz, config.params.faults,
-              options(config)) {}
+        board(wiring(config.sensor_count), physics, clock, config.bus_speed_hz, config.params.faults, options(config)) {
+  }
 
   static std::vector<imu::hal::sim::SensorWiring> wiring(int n) {
     auto w = imu::hal::sim::thesis_board_wiring();
@@ -409,8 +419,7 @@ int adapter_ioctl(int fd, unsigned long request, void* arg) {
       *static_cast<unsigned long*>(arg) = g_board->config.funcs;
       return 0;
     }
-    case I2C_RDWR:
-      return ioctl_rdwr(arg);
+    case I2C_RDWR: return ioctl_rdwr(arg);
     case I2C_SLAVE:
     case I2C_SLAVE_FORCE: {
       const auto address = reinterpret_cast<std::uintptr_t>(arg);  // passed by value
@@ -419,16 +428,12 @@ int adapter_ioctl(int fd, unsigned long request, void* arg) {
       g_slave_address[static_cast<std::size_t>(fd)] = static_cast<std::uint16_t>(address);
       return 0;
     }
-    case I2C_TENBIT:
-      return arg == nullptr ? 0 : fail(EINVAL);  // the board has no 10-bit devices
+    case I2C_TENBIT: return arg == nullptr ? 0 : fail(EINVAL);  // the board has no 10-bit devices
     case I2C_RETRIES:
     case I2C_TIMEOUT:
-    case I2C_PEC:
-      return 0;
-    case I2C_SMBUS:
-      return fail(EOPNOTSUPP);
-    default:
-      return fail(ENOTTY);
+    case I2C_PEC: return 0;
+    case I2C_SMBUS: return fail(EOPNOTSUPP);
+    default: return fail(ENOTTY);
   }
 }
 
@@ -473,13 +478,13 @@ int open_or_pass(const char* path, int flags, Pass&& pass) {
 extern "C" {
 
 // The optional mode of open/openat (only passed with O_CREAT or O_TMPFILE).
-#define IMU_SHIM_MODE_ARG(last)                  \
-  mode_t mode = 0;                               \
-  {                                              \
-    va_list args;                                \
-    va_start(args, last);                        \
-    mode = mode_arg(flags, args);                \
-    va_end(args);                                \
+#define IMU_SHIM_MODE_ARG(last)   \
+  mode_t mode = 0;                \
+  {                               \
+    va_list args;                 \
+    va_start(args, last);         \
+    mode = mode_arg(flags, args); \
+    va_end(args);                 \
   }
 
 IMU_SHIM_EXPORT int open(const char* path, int flags, ...) {

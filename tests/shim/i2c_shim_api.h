@@ -37,9 +37,9 @@ struct imu_i2c_shim_counters {
   uint64_t transfers;         // I2C_RDWR ioctls and read()/write() calls that reached the board
   uint64_t failed_transfers;  // of which failed
   uint64_t nacks;
-  uint64_t bus_errors;        // injected EIO / ETIMEDOUT
-  uint64_t boards_built;      // how often a (re)configuration built a new board
-  int open_descriptors;       // descriptors of the device open now
+  uint64_t bus_errors;    // injected EIO / ETIMEDOUT
+  uint64_t boards_built;  // how often a (re)configuration built a new board
+  int open_descriptors;   // descriptors of the device open now
 };
 
 // 1 while this version of the shim is loaded.

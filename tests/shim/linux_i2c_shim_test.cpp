@@ -89,18 +89,17 @@ class ShimEnvironment {
 
  private:
   static constexpr const char* kAll[] = {
-      "IMU_SHIM_BUS",      "IMU_SHIM_DEVICE",     "IMU_SHIM_SEED",         "IMU_SHIM_MOTION",
-      "IMU_SHIM_YPR_DEG",  "IMU_SHIM_FIELD_UT",   "IMU_SHIM_ERRORS",       "IMU_SHIM_SENSORS",
-      "IMU_SHIM_FAULTS",   "IMU_SHIM_NACK_ERRNO", "IMU_SHIM_FUNCS",        "IMU_SHIM_OPEN_ERRNO",
-      "IMU_SHIM_BUS_SPEED_HZ"};
+      "IMU_SHIM_BUS",      "IMU_SHIM_DEVICE",     "IMU_SHIM_SEED",        "IMU_SHIM_MOTION", "IMU_SHIM_YPR_DEG",
+      "IMU_SHIM_FIELD_UT", "IMU_SHIM_ERRORS",     "IMU_SHIM_SENSORS",     "IMU_SHIM_FAULTS", "IMU_SHIM_NACK_ERRNO",
+      "IMU_SHIM_FUNCS",    "IMU_SHIM_OPEN_ERRNO", "IMU_SHIM_BUS_SPEED_HZ"};
 };
 
 class ShimTest : public ::testing::Test {
  protected:
   void SetUp() override {
     api = ShimApi::find();
-    ASSERT_TRUE(api.loaded()) << "the i2c shim is not preloaded: run through ctest (LD_PRELOAD="
-                              << IMU_I2C_SHIM_PATH << ")";
+    ASSERT_TRUE(api.loaded()) << "the i2c shim is not preloaded: run through ctest (LD_PRELOAD=" << IMU_I2C_SHIM_PATH
+                              << ")";
     ASSERT_EQ(api.version(), 1);
   }
   void TearDown() override {

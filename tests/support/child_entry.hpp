@@ -11,8 +11,8 @@ bool register_child_entry(const char* name, ChildEntry entry);
 
 }  // namespace imu::test
 
-#define IMU_TEST_CHILD_ENTRY(name)                                                        \
-  static int imu_test_child_##name();                                                     \
-  [[maybe_unused]] static const bool imu_test_child_registered_##name =                   \
-      ::imu::test::register_child_entry(#name, &imu_test_child_##name);                   \
+#define IMU_TEST_CHILD_ENTRY(name)                                      \
+  static int imu_test_child_##name();                                   \
+  [[maybe_unused]] static const bool imu_test_child_registered_##name = \
+      ::imu::test::register_child_entry(#name, &imu_test_child_##name); \
   static int imu_test_child_##name()

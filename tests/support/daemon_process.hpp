@@ -64,8 +64,7 @@ class ChildProcess {
  public:
   // `environment`: NAME=VALUE entries added to (or replacing those of) this process's
   // environment; a bare NAME removes the variable.
-  ChildProcess(const std::vector<std::string>& argv, const std::vector<std::string>& environment,
-               std::string log_path)
+  ChildProcess(const std::vector<std::string>& argv, const std::vector<std::string>& environment, std::string log_path)
       : log_path_(std::move(log_path)) {
     std::vector<std::string> env_strings;
     for (char** e = environ; *e != nullptr; ++e) {
@@ -160,10 +159,10 @@ inline std::string fusiond_path() {
 // imu-fusiond --config CONFIG with its state and socket inside `dir`, on `domain_id`.
 inline std::vector<std::string> fusiond_argv(const TempDir& dir, const std::string& config_path, int domain_id,
                                              const std::vector<std::string>& extra_sets = {}) {
-  std::vector<std::string> argv = {fusiond_path(),     "--config", config_path,
-                                   "--state-directory", dir.file("state"), "--socket",
-                                   dir.file("control.sock"), "--set",
-                                   "dds.domain_id=" + std::to_string(domain_id)};
+  std::vector<std::string> argv = {
+      fusiond_path(),           "--config",        config_path,
+      "--state-directory",      dir.file("state"), "--socket",
+      dir.file("control.sock"), "--set",           "dds.domain_id=" + std::to_string(domain_id)};
   for (const std::string& s : extra_sets) {
     argv.push_back("--set");
     argv.push_back(s);

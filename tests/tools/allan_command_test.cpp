@@ -54,7 +54,8 @@ using AllanCommand = AllanOnStillRun<900>;
 using AllanFragment = AllanOnStillRun<120>;
 
 TEST_F(AllanCommand, RecoversTheSimulatorsNoiseDensities) {
-  const RunResult r = run_program(dir_, {imuctl_, "allan", "--input", input(), "--config", source("config/sim.yaml"), "--json"});
+  const RunResult r =
+      run_program(dir_, {imuctl_, "allan", "--input", input(), "--config", source("config/sim.yaml"), "--json"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json j = nlohmann::json::parse(r.out);  // stdout is exactly one JSON object
   ASSERT_EQ(j["sensors"].size(), 4u);
@@ -87,7 +88,8 @@ TEST_F(AllanCommand, RecoversTheSimulatorsNoiseDensities) {
 
 TEST_F(AllanFragment, WritesAConfigFragmentTheDaemonAccepts) {
   const fs::path noise = dir_ / "noise.yaml";
-  const RunResult r = run_program(dir_, {imuctl_, "allan", "--input", input(), "--sensor", "2", "--output", noise.string()});
+  const RunResult r =
+      run_program(dir_, {imuctl_, "allan", "--input", input(), "--sensor", "2", "--output", noise.string()});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("imu2"), std::string::npos);
   EXPECT_EQ(r.out.find("imu1 "), std::string::npos) << "--sensor 2 only";

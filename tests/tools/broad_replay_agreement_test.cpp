@@ -31,8 +31,8 @@ TEST_F(BroadReplayAgreement, BenchmarkAndImuctlReplayPlusEvaluatePrintTheSameFig
   const std::string dataset_yaml = testing_support::source_file("config/broad.yaml").string();
 
   // The benchmark's path.
-  const daemon::Config config = config_for_recording(daemon::load_config(dataset_yaml),
-                                                     daemon::load_config((trial / "config.yaml").string()));
+  const daemon::Config config =
+      config_for_recording(daemon::load_config(dataset_yaml), daemon::load_config((trial / "config.yaml").string()));
   const ReplayRecording recording =
       read_replay_recording((trial / "input.csv.gz").string(), static_cast<int>(config.board.sensors.size()));
   const hal::QuaternionSeries truth = hal::read_quaternion_csv((trial / "truth.csv.gz").string());

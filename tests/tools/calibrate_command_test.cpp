@@ -58,12 +58,10 @@ SensorErrors planted(std::uint64_t seed) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   SensorErrors e;
   const Mat3 Q = Quat(u(rng), u(rng), u(rng), u(rng)).normalized().toRotationMatrix();
-  e.D_mag = Q * Vec3(1 + 0.12 * u(rng), 1 + 0.12 * u(rng), 1 + 0.12 * u(rng)).asDiagonal() *
-            Q.transpose();
+  e.D_mag = Q * Vec3(1 + 0.12 * u(rng), 1 + 0.12 * u(rng), 1 + 0.12 * u(rng)).asDiagonal() * Q.transpose();
   e.hard_iron_uT = Vec3(50 * u(rng), 50 * u(rng), 50 * u(rng));
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j)
-      e.D_accel(i, j) = i == j ? 1 + 0.03 * u(rng) : fusion::deg_to_rad(1.0) * u(rng);
+    for (int j = 0; j < 3; ++j) e.D_accel(i, j) = i == j ? 1 + 0.03 * u(rng) : fusion::deg_to_rad(1.0) * u(rng);
   e.accel_bias = 0.3 * Vec3(u(rng), u(rng), u(rng));
   e.gyro_bias = 0.04 * Vec3(u(rng), u(rng), u(rng));
   return e;
@@ -81,10 +79,8 @@ class Recorder {
     Row r;
     r.t = 0.01 * static_cast<double>(rows.size());
     r.gyro = rate_radps + e_.gyro_bias + noise(1.75e-3);
-    r.accel = e_.D_accel * (kG * (q_world_from_sensor.conjugate() * up_world)) + e_.accel_bias +
-              noise(0.077);
-    r.field = e_.D_mag * (q_world_from_sensor.conjugate() * field_world) + e_.hard_iron_uT +
-              noise(0.6);
+    r.accel = e_.D_accel * (kG * (q_world_from_sensor.conjugate() * up_world)) + e_.accel_bias + noise(0.077);
+    r.field = e_.D_mag * (q_world_from_sensor.conjugate() * field_world) + e_.hard_iron_uT + noise(0.6);
     r.has_field = rows.size() % 2 == 0;
     rows.push_back(r);
   }
@@ -167,9 +163,7 @@ std::string csv_text(const std::vector<Row>& sensor0, const std::vector<Row>& se
   return s.str();
 }
 
-void write_plain(const std::string& p, const std::string& text) {
-  std::ofstream(p) << text;
-}
+void write_plain(const std::string& p, const std::string& text) { std::ofstream(p) << text; }
 
 void write_gzip(const std::string& p, const std::string& text) {
   gzFile f = gzopen(p.c_str(), "wb");
@@ -178,9 +172,7 @@ void write_gzip(const std::string& p, const std::string& text) {
   gzclose(f);
 }
 
-Vec3 yaml_vec(const YAML::Node& n) {
-  return Vec3(n[0].as<double>(), n[1].as<double>(), n[2].as<double>());
-}
+Vec3 yaml_vec(const YAML::Node& n) { return Vec3(n[0].as<double>(), n[1].as<double>(), n[2].as<double>()); }
 Mat3 yaml_mat(const YAML::Node& n) {
   Mat3 m;
   for (int r = 0; r < 3; ++r)
@@ -202,7 +194,8 @@ std::string two_sensor_csv(const SensorErrors& e1, void (*motion)(Recorder&), st
 TEST_F(CalibrateCommand, MagWritesTheContractFileFromAGzipRecording) {
   const SensorErrors e = planted(1);
   const std::string in = path("tumble.csv.gz");
-  write_gzip(in, two_sensor_csv(e, [](Recorder& r) { tumble(r, 4000, 77); }, 10));
+  write_gzip(in, two_sensor_csv(
+                     e, [](Recorder& r) { tumble(r, 4000, 77); }, 10));
   const std::string out = path("imu1.yaml");
   const RunResult r = run("calibrate mag --input '" + in + "' --sensor 1 --output '" + out + "'");
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -229,8 +222,7 @@ TEST_F(CalibrateCommand, MagWritesTheContractFileFromAGzipRecording) {
   // Nothing but the output (and our captured streams) is left in the directory.
   for (const auto& entry : fs::directory_iterator(dir_)) {
     const std::string name = entry.path().filename().string();
-    EXPECT_TRUE(name == "tumble.csv.gz" || name == "imu1.yaml" || name == "run-stdout.txt" ||
-                name == "run-stderr.txt")
+    EXPECT_TRUE(name == "tumble.csv.gz" || name == "imu1.yaml" || name == "run-stdout.txt" || name == "run-stderr.txt")
         << name;
   }
 }
@@ -238,7 +230,8 @@ TEST_F(CalibrateCommand, MagWritesTheContractFileFromAGzipRecording) {
 TEST_F(CalibrateCommand, MagRefusesOneAxisDataAndLeavesTheOutputAlone) {
   const SensorErrors e = planted(2);
   const std::string in = path("flat.csv");
-  write_plain(in, two_sensor_csv(e, [](Recorder& r) { turn_about(r, Vec3::UnitZ(), 3000); }, 20));
+  write_plain(in, two_sensor_csv(
+                      e, [](Recorder& r) { turn_about(r, Vec3::UnitZ(), 3000); }, 20));
   const std::string out = path("keep.yaml");
   write_plain(out, "hard_iron_uT: [1, 2, 3]\nsoft_iron: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n");
   const RunResult r = run("calibrate mag --input '" + in + "' --sensor 1 --output '" + out + "'");
@@ -251,24 +244,32 @@ TEST_F(CalibrateCommand, MagRefusesOneAxisDataAndLeavesTheOutputAlone) {
 TEST_F(CalibrateCommand, GyroAndAccelMergeIntoOneFile) {
   const SensorErrors e = planted(3);
   const std::string mag_in = path("tumble.csv");
-  write_plain(mag_in, two_sensor_csv(e, [](Recorder& r) { tumble(r, 4000, 78); }, 30));
+  write_plain(mag_in, two_sensor_csv(
+                          e, [](Recorder& r) { tumble(r, 4000, 78); }, 30));
   const std::string out = path("imu1.yaml");
   ASSERT_EQ(run("calibrate mag -i '" + mag_in + "' -s 1 -o '" + out + "'").exit_code, 0);
 
   // Gyro: 20 s still, then handled; only the still part counts.
   const std::string gyro_in = path("still.csv");
-  write_plain(gyro_in, two_sensor_csv(e, [](Recorder& r) {
-    for (int i = 0; i < 2000; ++i) r.emit(face_up(4), Vec3::Zero());
-    tumble(r, 1000, 79);
-  }, 31));
-  RunResult r = run("calibrate gyro --input '" + gyro_in + "' --sensor 1 --output '" + out +
-                    "' --merge --json");
+  write_plain(gyro_in, two_sensor_csv(
+                           e,
+                           [](Recorder& r) {
+                             for (int i = 0; i < 2000; ++i) r.emit(face_up(4), Vec3::Zero());
+                             tumble(r, 1000, 79);
+                           },
+                           31));
+  RunResult r = run("calibrate gyro --input '" + gyro_in + "' --sensor 1 --output '" + out + "' --merge --json");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("\"ok\":true"), std::string::npos) << r.out;
 
   // Accel: the six faces.
   const std::string accel_in = path("faces.csv");
-  write_plain(accel_in, two_sensor_csv(e, [](Recorder& rec) { face_tour(rec, {4, 0, 2, 1, 3, 5}); }, 32));
+  write_plain(accel_in, two_sensor_csv(
+                            e,
+                            [](Recorder& rec) {
+                              face_tour(rec, {4, 0, 2, 1, 3, 5});
+                            },
+                            32));
   r = run("calibrate accel --input '" + accel_in + "' --sensor 1 --output '" + out + "' --merge");
   ASSERT_EQ(r.exit_code, 0) << r.err;
 
@@ -294,7 +295,12 @@ TEST_F(CalibrateCommand, GyroAndAccelMergeIntoOneFile) {
 TEST_F(CalibrateCommand, AccelAndGyroRefusalsNameWhatIsMissing) {
   const SensorErrors e = planted(4);
   const std::string in = path("four_faces.csv");
-  write_plain(in, two_sensor_csv(e, [](Recorder& rec) { face_tour(rec, {0, 1, 2, 5}); }, 40));
+  write_plain(in, two_sensor_csv(
+                      e,
+                      [](Recorder& rec) {
+                        face_tour(rec, {0, 1, 2, 5});
+                      },
+                      40));
   RunResult r = run("calibrate accel --input '" + in + "' --sensor 1 --output '" + path("a.yaml") + "'");
   EXPECT_EQ(r.exit_code, 65);
   EXPECT_NE(r.err.find("-y up"), std::string::npos) << r.err;
@@ -303,7 +309,8 @@ TEST_F(CalibrateCommand, AccelAndGyroRefusalsNameWhatIsMissing) {
   EXPECT_FALSE(fs::exists(path("a.yaml")));
 
   const std::string moving = path("moving.csv");
-  write_plain(moving, two_sensor_csv(e, [](Recorder& rec) { tumble(rec, 2000, 80); }, 41));
+  write_plain(moving, two_sensor_csv(
+                          e, [](Recorder& rec) { tumble(rec, 2000, 80); }, 41));
   r = run("calibrate gyro --input '" + moving + "' --sensor 1 --output '" + path("g.yaml") + "'");
   EXPECT_EQ(r.exit_code, 65);
   EXPECT_NE(r.err.find("not still"), std::string::npos) << r.err;

@@ -26,9 +26,10 @@ void write_pair(const std::string& out_path, const std::string& truth_path, cons
   char buf[256];
   for (int i = 0; i < 2000; ++i) {
     const double t = 0.01 * i;
-    const Quat q_true = Quat(Eigen::AngleAxisd(0.7 * t, Vec3::UnitZ()) * Eigen::AngleAxisd(0.4 * std::sin(t), Vec3::UnitY()) *
-                             Eigen::AngleAxisd(0.9 * std::cos(0.5 * t), Vec3::UnitX()))
-                           .normalized();
+    const Quat q_true =
+        Quat(Eigen::AngleAxisd(0.7 * t, Vec3::UnitZ()) * Eigen::AngleAxisd(0.4 * std::sin(t), Vec3::UnitY()) *
+             Eigen::AngleAxisd(0.9 * std::cos(0.5 * t), Vec3::UnitX()))
+            .normalized();
     const Quat q_est = ((t < 5.0 ? early : late) * q_true).normalized();
     if (with_movement) {
       std::snprintf(buf, sizeof buf, "%.17g,%.17g,%.17g,%.17g,%.17g,%d\n", t, q_true.w(), q_true.x(), q_true.y(),
@@ -53,7 +54,8 @@ Quat about(const Vec3& axis, double deg) { return Quat(Eigen::AngleAxisd(fusion:
 class EvaluateCommand : public ImuctlTest {
  protected:
   nlohmann::json score(const std::string& extra = "") {
-    const RunResult r = run("evaluate --output " + path("out.csv") + " --truth " + path("truth.csv") + " --json " + extra);
+    const RunResult r =
+        run("evaluate --output " + path("out.csv") + " --truth " + path("truth.csv") + " --json " + extra);
     EXPECT_EQ(r.exit_code, 0) << r.err;
     return r.exit_code == 0 ? nlohmann::json::parse(r.out) : nlohmann::json::object();
   }
@@ -85,13 +87,15 @@ TEST_F(EvaluateCommand, SigmaRatioIsTheErrorOverTheReportedSigmaPerWorldAxis) {
   char buf[512];
   for (int i = 0; i < 1000; ++i) {
     const double t = 0.01 * i;
-    const Quat q_true = Quat(Eigen::AngleAxisd(0.7 * t, Vec3::UnitZ()) * Eigen::AngleAxisd(0.3 * std::sin(t), Vec3::UnitX()));
+    const Quat q_true =
+        Quat(Eigen::AngleAxisd(0.7 * t, Vec3::UnitZ()) * Eigen::AngleAxisd(0.3 * std::sin(t), Vec3::UnitX()));
     const Vec3 sigma_deg(0.5 + 0.2 * std::sin(0.1 * i), 1.0 + 0.5 * std::cos(0.07 * i), 2.0 + std::sin(0.03 * i));
     const Vec3 sign((i % 2) ? 1.0 : -1.0, (i % 3) ? 1.0 : -1.0, (i % 5) ? -1.0 : 1.0);
     const Vec3 error_rad = fusion::deg_to_rad(1.0) * 2.0 * sigma_deg.cwiseProduct(sign);
     const Quat e(Eigen::AngleAxisd(error_rad.norm(), error_rad.normalized()));
     const Quat q_est = (e * q_true).normalized();
-    std::snprintf(buf, sizeof buf, "%.17g,%.17g,%.17g,%.17g,%.17g\n", t, q_true.w(), q_true.x(), q_true.y(), q_true.z());
+    std::snprintf(buf, sizeof buf, "%.17g,%.17g,%.17g,%.17g,%.17g\n", t, q_true.w(), q_true.x(), q_true.y(),
+                  q_true.z());
     truth += buf;
     std::snprintf(buf, sizeof buf, "%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n", t, q_est.w(), q_est.x(),
                   q_est.y(), q_est.z(), sigma_deg.x(), sigma_deg.y(), sigma_deg.z());
@@ -101,7 +105,8 @@ TEST_F(EvaluateCommand, SigmaRatioIsTheErrorOverTheReportedSigmaPerWorldAxis) {
   write_text(path("truth.csv"), truth);
   const auto j = score();
   ASSERT_TRUE(j.contains("sigma_ratio")) << j.dump();
-  for (const char* axis : {"x", "y", "z", "total"}) EXPECT_NEAR(j["sigma_ratio"][axis].get<double>(), 2.0, 1e-9) << axis;
+  for (const char* axis : {"x", "y", "z", "total"})
+    EXPECT_NEAR(j["sigma_ratio"][axis].get<double>(), 2.0, 1e-9) << axis;
   EXPECT_EQ(j["sigma_ratio"]["samples"].get<int>(), 1000);
   // The text output carries it too.
   const RunResult text = run("evaluate --output " + path("out.csv") + " --truth " + path("truth.csv"));

@@ -100,8 +100,10 @@ std::map<std::string, std::string> subcommand_sections(const std::string& page) 
   while (std::getline(ss, line)) {
     std::smatch m;
     if (line.rfind(".SH", 0) == 0) current.clear();
-    if (std::regex_search(line, m, header)) current = m[1];
-    else if (!current.empty()) sections[current] += line + "\n";
+    if (std::regex_search(line, m, header))
+      current = m[1];
+    else if (!current.empty())
+      sections[current] += line + "\n";
   }
   return sections;
 }
@@ -131,7 +133,8 @@ TEST_F(ImuctlConventions, ManPageDescribesEveryOptionOfEverySubcommand) {
       const std::vector<std::string> options = long_options(text);
       EXPECT_FALSE(options.empty()) << command;
       for (const std::string& option : options)
-        EXPECT_TRUE(names_option(sections.at(name), option)) << "imuctl.1, section " << name << " (" << command << "): " << option;
+        EXPECT_TRUE(names_option(sections.at(name), option))
+            << "imuctl.1, section " << name << " (" << command << "): " << option;
     }
   }
 }
@@ -152,7 +155,8 @@ TEST_F(ImuctlConventions, DaemonManPageDescribesEveryOption) {
 TEST_F(ImuctlConventions, ManPagesRenderWithoutWarnings) {
   if (!fs::exists("/usr/bin/groff")) GTEST_SKIP() << "no groff (Debian package groff-base)";
   for (const char* page : {"tools/imuctl/imuctl.1", "daemon/imu-fusiond.8"}) {
-    const RunResult r = run_program(dir_, {"/usr/bin/groff", "-man", "-Tutf8", "-ww", "-z", source_file(page).string()});
+    const RunResult r =
+        run_program(dir_, {"/usr/bin/groff", "-man", "-Tutf8", "-ww", "-z", source_file(page).string()});
     EXPECT_EQ(r.exit_code, 0) << page;
     EXPECT_TRUE(r.err.empty()) << page << ":\n" << r.err;
   }

@@ -96,8 +96,7 @@ inline RunResult run_program(const fs::path& dir, const std::vector<std::string>
 inline fs::path write_sim_config(const fs::path& dir, int domain, const std::string& extra = "") {
   const fs::path p = dir / "sim-test.yaml";
   std::ofstream out(p);
-  out << slurp(source_file("config/sim.yaml")) << "\ndds:\n  domain_id: " << domain
-      << "\n" << extra;
+  out << slurp(source_file("config/sim.yaml")) << "\ndds:\n  domain_id: " << domain << "\n" << extra;
   return p;
 }
 
@@ -105,8 +104,13 @@ inline fs::path write_sim_config(const fs::path& dir, int domain, const std::str
 class DaemonProcess {
  public:
   DaemonProcess(const fs::path& dir, const fs::path& config, const std::vector<std::string>& sets = {}) {
-    std::vector<std::string> args{env_or_empty("IMU_FUSIOND"), "--config", config.string(), "--state-directory",
-                                  (dir / "state").string(), "--socket", (dir / "ctl.sock").string()};
+    std::vector<std::string> args{env_or_empty("IMU_FUSIOND"),
+                                  "--config",
+                                  config.string(),
+                                  "--state-directory",
+                                  (dir / "state").string(),
+                                  "--socket",
+                                  (dir / "ctl.sock").string()};
     for (const std::string& s : sets) {
       args.push_back("--set");
       args.push_back(s);
@@ -153,8 +157,10 @@ class DaemonProcess {
 inline bool wait_until_publishing(const fs::path& dir, int domain, int timeout_s = 30) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(timeout_s);
   while (std::chrono::steady_clock::now() < deadline) {
-    const RunResult r = run_program(dir, {env_or_empty("IMUCTL"), "echo", "attitude", "--once", "--timeout", "2",
-                                          "--domain", std::to_string(domain)}, 20);
+    const RunResult r = run_program(
+        dir,
+        {env_or_empty("IMUCTL"), "echo", "attitude", "--once", "--timeout", "2", "--domain", std::to_string(domain)},
+        20);
     if (r.exit_code == 0) return true;
   }
   return false;

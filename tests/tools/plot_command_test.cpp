@@ -84,9 +84,9 @@ TEST_F(PlotCommand, AttitudeAnglesOfKnownQuaternionsWithTruth) {
   }
   const fs::path png = dir_ / "attitude.png";
   const fs::path data = dir_ / "data";
-  const RunResult r = run_program(dir_, {imuctl_, "plot", "attitude", "--input", est.string(), "--truth", truth.string(),
-                                         "--output", png.string(), "--width", "800", "--height", "600", "--keep-data",
-                                         data.string()});
+  const RunResult r =
+      run_program(dir_, {imuctl_, "plot", "attitude", "--input", est.string(), "--truth", truth.string(), "--output",
+                         png.string(), "--width", "800", "--height", "600", "--keep-data", data.string()});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(png_size(png), std::make_pair(800, 600));
   const auto rows = read_dat(data / "attitude.dat");
@@ -129,8 +129,8 @@ TEST_F(PlotCommand, MagneticSamplesBeforeAndAfterCalibration) {
     for (int i = 0; i < 2000; ++i) {
       fusion::Vec3 d(u(rng), u(rng), u(rng));
       if (d.norm() < 0.1) d = fusion::Vec3::UnitX();
-      const fusion::Vec3 m = distortion * (49.0 * d.normalized()) + hard +
-                             fusion::Vec3(noise(rng), noise(rng), noise(rng));
+      const fusion::Vec3 m =
+          distortion * (49.0 * d.normalized()) + hard + fusion::Vec3(noise(rng), noise(rng), noise(rng));
       out << i * 0.01 << ",0,0,0,0,0,9.8," << m.x() << "," << m.y() << "," << m.z() << "\n";
     }
   }
@@ -165,8 +165,8 @@ TEST_F(PlotCommand, MagneticSamplesBeforeAndAfterCalibration) {
     std::ofstream out(nomag);
     out << "t,gyr0_x,gyr0_y,gyr0_z,acc0_x,acc0_y,acc0_z\n0,0,0,0,0,0,9.8\n";
   }
-  const RunResult refused = run_program(dir_, {imuctl_, "plot", "mag", "--input", nomag.string(), "--output",
-                                               (dir_ / "no.png").string()});
+  const RunResult refused =
+      run_program(dir_, {imuctl_, "plot", "mag", "--input", nomag.string(), "--output", (dir_ / "no.png").string()});
   EXPECT_EQ(refused.exit_code, 65);
   EXPECT_NE(refused.err.find("mag0"), std::string::npos) << refused.err;
   EXPECT_FALSE(fs::exists(dir_ / "no.png"));
@@ -210,8 +210,8 @@ TEST_F(PlotCommand, AllanDeviationAsFusionComputesIt) {
 TEST_F(PlotCommand, UsageAndInputErrors) {
   EXPECT_EQ(run_program(dir_, {imuctl_, "plot", "pie", "--input", "a", "--output", "b.png"}).exit_code, 2);
   EXPECT_EQ(run_program(dir_, {imuctl_, "plot", "attitude", "--output", "b.png"}).exit_code, 2);
-  const RunResult r = run_program(dir_, {imuctl_, "plot", "attitude", "--input", (dir_ / "none.csv").string(), "--output",
-                                         (dir_ / "b.png").string()});
+  const RunResult r = run_program(dir_, {imuctl_, "plot", "attitude", "--input", (dir_ / "none.csv").string(),
+                                         "--output", (dir_ / "b.png").string()});
   EXPECT_EQ(r.exit_code, 65);
   EXPECT_NE(r.err.find("none.csv"), std::string::npos) << r.err;
 }

@@ -36,8 +36,7 @@ TEST_F(RecordCommand, RecordsAStillBoardInTheReplayFormat) {
   ASSERT_EQ(csv.header.front(), "t");
   for (int k = 0; k < 4; ++k)
     for (const char* q : {"gyr", "acc", "mag"})
-      for (const char* a : {"_x", "_y", "_z"})
-        EXPECT_GE(csv.column(q + std::to_string(k) + a), 0) << q << k << a;
+      for (const char* a : {"_x", "_y", "_z"}) EXPECT_GE(csv.column(q + std::to_string(k) + a), 0) << q << k << a;
   const int qw = csv.column("qw");
   const int bx = csv.column("field_board_x_uT");
   ASSERT_GE(qw, 0);
@@ -64,7 +63,7 @@ TEST_F(RecordCommand, RecordsAStillBoardInTheReplayFormat) {
     }
     if (!is_complete(row)) continue;
     ++complete;
-    const double qn = std::hypot(row[qw], row[qw + 1], row[qw + 2]) ;
+    const double qn = std::hypot(row[qw], row[qw + 1], row[qw + 2]);
     EXPECT_NEAR(std::sqrt(qn * qn + row[qw + 3] * row[qw + 3]), 1.0, 1e-6);
     // Level and still: gravity on +z of every sensor (rotation_deg zero in sim.yaml).
     for (int k = 0; k < 4; ++k) {
@@ -97,7 +96,8 @@ TEST_F(RecordCommand, RecordsAStillBoardInTheReplayFormat) {
 
   // The still recording's white noise is the simulator's (sim.yaml: 0.01 deg/s/sqrt(Hz),
   // 300 ug/sqrt(Hz)) in the daemon's density convention, within 10 %.
-  const RunResult allan = run_program(dir_, {imuctl_, "allan", "--input", out.string(), "--config", config.string(), "--json"});
+  const RunResult allan =
+      run_program(dir_, {imuctl_, "allan", "--input", out.string(), "--config", config.string(), "--json"});
   ASSERT_EQ(allan.exit_code, 0) << allan.err;
   const nlohmann::json j = nlohmann::json::parse(allan.out);
   ASSERT_EQ(j["sensors"].size(), 4u);
@@ -112,8 +112,8 @@ TEST_F(RecordCommand, WithoutConfigRecordsTheSensorsAsked) {
   DaemonProcess daemon(dir_, config);
   ASSERT_TRUE(wait_until_publishing(dir_, kRecordDomain + 1)) << daemon.log();
   const fs::path out = dir_ / "short.csv";
-  const RunResult r = run_program(dir_, {imuctl_, "record", "--domain", std::to_string(kRecordDomain + 1), "--sensors", "2",
-                                         "--duration", "1", "--output", out.string()});
+  const RunResult r = run_program(dir_, {imuctl_, "record", "--domain", std::to_string(kRecordDomain + 1), "--sensors",
+                                         "2", "--duration", "1", "--output", out.string()});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const Csv csv = read_csv(out);
   EXPECT_GE(csv.column("gyr1_x"), 0);
@@ -126,8 +126,8 @@ TEST_F(RecordCommand, WithoutConfigRecordsTheSensorsAsked) {
 
 TEST_F(RecordCommand, NoDaemonExits69AndWritesNothing) {
   const fs::path out = dir_ / "none.csv";
-  const RunResult r = run_program(dir_, {imuctl_, "record", "--domain", "68", "--duration", "5", "--timeout", "1",
-                                         "--output", out.string()});
+  const RunResult r = run_program(
+      dir_, {imuctl_, "record", "--domain", "68", "--duration", "5", "--timeout", "1", "--output", out.string()});
   EXPECT_EQ(r.exit_code, 69);
   EXPECT_NE(r.err.find("imu-fusiond"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("domain 68"), std::string::npos) << r.err;
@@ -138,9 +138,12 @@ TEST_F(RecordCommand, NoDaemonExits69AndWritesNothing) {
 
 TEST_F(RecordCommand, UsageErrorsExit2) {
   EXPECT_EQ(run_program(dir_, {imuctl_, "record", "--output", (dir_ / "x.csv").string()}).exit_code, 2);
-  EXPECT_EQ(run_program(dir_, {imuctl_, "record", "--duration", "-1", "--output", (dir_ / "x.csv").string()}).exit_code, 2);
+  EXPECT_EQ(run_program(dir_, {imuctl_, "record", "--duration", "-1", "--output", (dir_ / "x.csv").string()}).exit_code,
+            2);
   EXPECT_EQ(run_program(dir_, {imuctl_, "record", "--duration", "1", "--output", (dir_ / "x.csv").string(), "--config",
-                               "a.yaml", "--domain", "3"}).exit_code, 2);
+                               "a.yaml", "--domain", "3"})
+                .exit_code,
+            2);
 }
 
 }  // namespace

@@ -76,7 +76,7 @@ TEST_F(SimulateCommand, TruthIsThePhysicsAndTheSamplesMeasureIt) {
     const auto es = physics.error_state(k);
     const Vec3 gyro_mean = gyro_sum[k] / n_imu[k];
     EXPECT_LT((gyro_mean - es.gyro_turn_on_bias_radps).norm(), 3e-4) << k;  // noise/sqrt(N), walk, LSB
-    EXPECT_GT(es.gyro_turn_on_bias_radps.norm(), 1e-3) << k;               // a bias was drawn at all
+    EXPECT_GT(es.gyro_turn_on_bias_radps.norm(), 1e-3) << k;                // a bias was drawn at all
     const Vec3 g_sensor = R_board_from_world * Vec3(0, 0, fusion::kStandardGravity_mps2);
     EXPECT_LT((accel_sum[k] / n_imu[k] - g_sensor).norm(), 0.02) << k;
     const Vec3 field_sensor = R_board_from_world * config.sim.params.environment.field_world_uT;
@@ -89,7 +89,8 @@ TEST_F(SimulateCommand, TruthIsThePhysicsAndTheSamplesMeasureIt) {
   ASSERT_EQ(est.size(), 2001u);
   const auto header = split_csv(est[0]);
   const auto last = split_csv(est.back());
-  const Vec3 true_mean = 0.5 * (physics.error_state(0).gyro_turn_on_bias_radps + physics.error_state(1).gyro_turn_on_bias_radps);
+  const Vec3 true_mean =
+      0.5 * (physics.error_state(0).gyro_turn_on_bias_radps + physics.error_state(1).gyro_turn_on_bias_radps);
   for (int a = 0; a < 3; ++a) {
     const std::string name = std::string("gyro_bias_") + "xyz"[a] + "_radps";
     const auto col = static_cast<std::size_t>(std::find(header.begin(), header.end(), name) - header.begin());
@@ -100,8 +101,7 @@ TEST_F(SimulateCommand, TruthIsThePhysicsAndTheSamplesMeasureIt) {
 
 TEST_F(SimulateCommand, FaultsFromTheConfigApply) {
   // Sensor 1 NACKs every transfer from 5 s to 10 s: its cells are empty there, and only there.
-  const std::string extra =
-      "sim:\n  seed: 5\n  faults:\n    - {sensor: 1, kind: disconnect, start_s: 5, end_s: 10}\n";
+  const std::string extra = "sim:\n  seed: 5\n  faults:\n    - {sensor: 1, kind: disconnect, start_s: 5, end_s: 10}\n";
   write_text(path("c.yaml"), sim_config_yaml(2, extra));
   const RunResult r = run("simulate --config " + path("c.yaml") + " --duration 15 --motion moderate --output-dir " +
                           path("out") + " --quiet");
@@ -148,8 +148,8 @@ TEST_F(SimulateCommand, BoundedAndAutoMotionModelsMoreThanHalveTheErrorInModerat
       write_text(path(name + ".yaml"),
                  sim_config_yaml(4, (models[m] != nullptr ? std::string("  motion_model: ") + models[m] + "\n" : "") +
                                         "sim:\n  seed: " + std::to_string(seed) + "\n"));
-      const RunResult sim = run("simulate --config " + path(name + ".yaml") + " --duration 60 --motion moderate --output-dir " +
-                                path(name));
+      const RunResult sim = run("simulate --config " + path(name + ".yaml") +
+                                " --duration 60 --motion moderate --output-dir " + path(name));
       ASSERT_EQ(sim.exit_code, 0) << sim.err;
       const RunResult score = run("evaluate --output " + path(name + "/estimate.csv") + " --truth " +
                                   path(name + "/truth.csv") + " --skip-s 15 --json");
@@ -182,7 +182,8 @@ TEST_F(SimulateCommand, SlowLargeMotionStartedAbruptlyKeepsTheAttitude) {
                sim_config_yaml(4, "sim:\n  seed: " + std::to_string(seed) +
                                       "\n  motion: {kind: combined, max_rate_dps: 30, max_accel_mps2: 1, bandwidth_hz: "
                                       "0.05, ramp_s: 1}\n  errors: {gyro_turn_on_bias_dps: 2.0}\n"));
-    const RunResult sim = run("simulate --config " + path(name + ".yaml") + " --duration 120 --output-dir " + path(name));
+    const RunResult sim =
+        run("simulate --config " + path(name + ".yaml") + " --duration 120 --output-dir " + path(name));
     ASSERT_EQ(sim.exit_code, 0) << sim.err;
     const RunResult score = run("evaluate --output " + path(name + "/estimate.csv") + " --truth " +
                                 path(name + "/truth.csv") + " --skip-s 15 --json");

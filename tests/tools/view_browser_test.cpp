@@ -56,11 +56,16 @@ std::string base64_decode(const std::string& text) {
   int nbits = 0;
   for (const char ch : text) {
     int v = -1;
-    if (ch >= 'A' && ch <= 'Z') v = ch - 'A';
-    else if (ch >= 'a' && ch <= 'z') v = ch - 'a' + 26;
-    else if (ch >= '0' && ch <= '9') v = ch - '0' + 52;
-    else if (ch == '+') v = 62;
-    else if (ch == '/') v = 63;
+    if (ch >= 'A' && ch <= 'Z')
+      v = ch - 'A';
+    else if (ch >= 'a' && ch <= 'z')
+      v = ch - 'a' + 26;
+    else if (ch >= '0' && ch <= '9')
+      v = ch - '0' + 52;
+    else if (ch == '+')
+      v = 62;
+    else if (ch == '/')
+      v = 63;
     if (v < 0) continue;  // padding, line breaks
     bits = (bits << 6) | static_cast<std::uint32_t>(v);
     nbits += 6;
@@ -328,8 +333,8 @@ class HeadlessChromium {
   }
   // Evaluates `expression` (a JSON.stringify(...) of what the test wants) in the page.
   std::optional<nlohmann::json> evaluate(const std::string& session, const std::string& expression) {
-    const auto r = call("Runtime.evaluate", {{"expression", expression}, {"returnByValue", true}, {"awaitPromise", true}},
-                        session);
+    const auto r = call("Runtime.evaluate",
+                        {{"expression", expression}, {"returnByValue", true}, {"awaitPromise", true}}, session);
     if (!r) return std::nullopt;
     if (r->contains("exceptionDetails")) {
       error_ = "page exception: " + (*r)["exceptionDetails"].dump();
@@ -473,8 +478,7 @@ void load_page(const fs::path& dir, const std::string& url, Shown& shown) {
   ASSERT_TRUE(browser.started()) << "cannot start " << kChromium;
   const auto target = browser.call("Target.createTarget", {{"url", url}}, "", 30000ms);
   ASSERT_TRUE(target) << browser.error() << "\n" << browser.log();
-  const auto attached =
-      browser.call("Target.attachToTarget", {{"targetId", (*target)["targetId"]}, {"flatten", true}});
+  const auto attached = browser.call("Target.attachToTarget", {{"targetId", (*target)["targetId"]}, {"flatten", true}});
   ASSERT_TRUE(attached) << browser.error();
   const std::string session = (*attached)["sessionId"];
   // The layout of docs/images/view.png, whatever the headless window's default size.

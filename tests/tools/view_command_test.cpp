@@ -84,7 +84,8 @@ TEST_F(ViewCommand, ServesTheSelfContainedPageAndLiveEvents) {
   }
   ASSERT_GT(port, 0) << slurp(dir_ / "view.err");
 
-  const std::string page = http_get(port, "/", [](const std::string& t) { return t.find("</html>") != std::string::npos; });
+  const std::string page =
+      http_get(port, "/", [](const std::string& t) { return t.find("</html>") != std::string::npos; });
   ASSERT_EQ(page.rfind("HTTP/1.1 200", 0), 0u) << page.substr(0, 200);
   const std::string body = page.substr(page.find("\r\n\r\n") + 4);
   EXPECT_NE(body.find("<canvas id=\"board\""), std::string::npos);
@@ -97,7 +98,8 @@ TEST_F(ViewCommand, ServesTheSelfContainedPageAndLiveEvents) {
   EXPECT_EQ(body.find("<link"), std::string::npos) << "no external stylesheet or font";
   EXPECT_EQ(body.find("//"), body.find("// ")) << "no protocol-relative URL";
 
-  const std::string missing = http_get(port, "/nothing", [](const std::string& t) { return t.find("\r\n\r\n") != std::string::npos; });
+  const std::string missing =
+      http_get(port, "/nothing", [](const std::string& t) { return t.find("\r\n\r\n") != std::string::npos; });
   EXPECT_EQ(missing.rfind("HTTP/1.1 404", 0), 0u);
 
   const std::string stream = http_get(port, "/events", [](const std::string& t) {
@@ -121,7 +123,9 @@ TEST_F(ViewCommand, ServesTheSelfContainedPageAndLiveEvents) {
   // The simulated board turns (sim.yaml: rotation): the attitude changes over the events.
   const auto& first = attitudes.front()["q"];
   const auto& last = attitudes.back()["q"];
-  EXPECT_GT(std::abs(first[0].get<double>() - last[0].get<double>()) + std::abs(first[3].get<double>() - last[3].get<double>()), 1e-6);
+  EXPECT_GT(std::abs(first[0].get<double>() - last[0].get<double>()) +
+                std::abs(first[3].get<double>() - last[3].get<double>()),
+            1e-6);
   const auto health = events_named(stream, "health");
   ASSERT_FALSE(health.empty());
   ASSERT_EQ(health.front()["sensors"].size(), 4u);

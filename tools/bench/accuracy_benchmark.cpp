@@ -225,7 +225,8 @@ void print_split(const char* label, const std::vector<std::vector<double>>& tota
                  const std::vector<std::vector<std::string>>& points, const std::vector<bool>& train) {
   std::vector<bool> test(train.size());
   for (std::size_t t = 0; t < train.size(); ++t) test[t] = !train[t];
-  if (std::find(train.begin(), train.end(), true) == train.end() || std::find(test.begin(), test.end(), true) == test.end())
+  if (std::find(train.begin(), train.end(), true) == train.end() ||
+      std::find(test.begin(), test.end(), true) == test.end())
     return;
   const std::size_t chosen = imu::tools::best_point(total, train);
   const std::size_t own = imu::tools::best_point(total, test);
@@ -304,7 +305,7 @@ int main(int argc, char** argv) {
   try {
     dataset = imu::daemon::load_config(o.config_path);
     (void)imu::daemon::with_overrides(dataset, o.assignments);  // a bad --set is refused before any trial
-    for (const auto& point : grid_points(o.fits)) {              // and so is a bad --fit value
+    for (const auto& point : grid_points(o.fits)) {             // and so is a bad --fit value
       std::vector<std::string> a = o.assignments;
       a.insert(a.end(), point.begin(), point.end());
       (void)imu::daemon::with_overrides(dataset, a);

@@ -55,8 +55,9 @@ double simulated_cycle_wire_time_s(int sensors, bool magnetometers, double bus_h
 }  // namespace
 
 int main() {
-  std::printf("I2C bus budget per sampling cycle (model = 9 clocks/byte + START/STOP; sim = measured on the\n"
-              "simulated bus with the real drivers, 200 cycles; max = 1/wire time; daemon limit = 80 %% of max)\n\n");
+  std::printf(
+      "I2C bus budget per sampling cycle (model = 9 clocks/byte + START/STOP; sim = measured on the\n"
+      "simulated bus with the real drivers, 200 cycles; max = 1/wire time; daemon limit = 80 %% of max)\n\n");
   std::printf("%7s %4s %8s | %12s %12s | %10s %14s\n", "sensors", "mag", "bus_kHz", "model_us", "sim_us", "max_Hz",
               "daemon_max_Hz");
   for (const double bus_hz : {hal::kStandardModeHz, hal::kFastModeHz}) {

@@ -37,9 +37,7 @@ constexpr double kRateHz = 100.0;
 constexpr int kCycles = 4096;  // one pre-generated input loop, replayed with advancing time
 
 // The thesis grid, repeated at a second height for more than four sensors.
-Vec3 grid_position_m(int k) {
-  return Vec3(0.0254 * (k % 2), 0.03556 * ((k / 2) % 2), 0.01 * (k / 4));
-}
+Vec3 grid_position_m(int k) { return Vec3(0.0254 * (k % 2), 0.03556 * ((k / 2) % 2), 0.01 * (k / 4)); }
 
 BoardEstimatorParams params_for(int sensors) {
   BoardEstimatorParams p;
@@ -110,17 +108,16 @@ void run_moving_board(benchmark::State& state, int sensors, CycleFn&& cycle_fn) 
     }
   }
   state.SetItemsProcessed(state.iterations() * sensors);
-  state.counters["ns_per_sensor_sample"] = benchmark::Counter(
-      static_cast<double>(state.iterations()) * sensors,
-      benchmark::Counter::kIsRate | benchmark::Counter::kInvert, benchmark::Counter::OneK::kIs1000);
+  state.counters["ns_per_sensor_sample"] =
+      benchmark::Counter(static_cast<double>(state.iterations()) * sensors,
+                         benchmark::Counter::kIsRate | benchmark::Counter::kInvert, benchmark::Counter::OneK::kIs1000);
 }
 
 void BM_BoardEstimatorUpdate(benchmark::State& state) {
   const int sensors = static_cast<int>(state.range(0));
   BoardEstimator estimator(params_for(sensors));
-  run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
-    benchmark::DoNotOptimize(estimator.update(cycle));
-  });
+  run_moving_board(state, sensors,
+                   [&](std::span<const ImuSample> cycle) { benchmark::DoNotOptimize(estimator.update(cycle)); });
 }
 BENCHMARK(BM_BoardEstimatorUpdate)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
 
@@ -180,9 +177,8 @@ void BM_BoardEstimatorUpdateBoundedMotion(benchmark::State& state) {
   BoardEstimatorParams params = params_for(sensors);
   params.ekf = imu::fusion::bounded_motion_params(params.ekf);
   BoardEstimator estimator(params);
-  run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
-    benchmark::DoNotOptimize(estimator.update(cycle));
-  });
+  run_moving_board(state, sensors,
+                   [&](std::span<const ImuSample> cycle) { benchmark::DoNotOptimize(estimator.update(cycle)); });
 }
 BENCHMARK(BM_BoardEstimatorUpdateBoundedMotion)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
 
@@ -223,9 +219,8 @@ BENCHMARK(BM_BoardEstimatorUpdateCold)
 void BM_SensorArrayCombine(benchmark::State& state) {
   const int sensors = static_cast<int>(state.range(0));
   imu::fusion::SensorArray array(params_for(sensors).array);
-  run_moving_board(state, sensors, [&](std::span<const ImuSample> cycle) {
-    benchmark::DoNotOptimize(array.combine(cycle));
-  });
+  run_moving_board(state, sensors,
+                   [&](std::span<const ImuSample> cycle) { benchmark::DoNotOptimize(array.combine(cycle)); });
 }
 BENCHMARK(BM_SensorArrayCombine)->Arg(1)->Arg(2)->Arg(4)->Arg(8);
 

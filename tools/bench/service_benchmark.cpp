@@ -172,7 +172,8 @@ double handoff_floor_fraction(double rate_hz, double seconds, int cpu, bool pace
     in >> ns;
     return static_cast<double>(ns) * 1e-9;
   };
-  for (int i = 0; i < 1000 && (tids[0] == 0 || tids[1] == 0); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  for (int i = 0; i < 1000 && (tids[0] == 0 || tids[1] == 0); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   const double c0 = thread_cpu_s(tids[0]) + thread_cpu_s(tids[1]);
   const double t0 = monotonic_s();
@@ -225,17 +226,22 @@ Result measure(const std::string& fusiond, const std::string& config_path, const
                double rate_hz, double seconds, int domain_id) {
   Result res;
   res.rate_hz = rate_hz;
-  const fs::path dir = fs::temp_directory_path() / ("imu-service-bench-" + std::to_string(getpid()) + "-" +
-                                                     std::to_string(domain_id));
+  const fs::path dir =
+      fs::temp_directory_path() / ("imu-service-bench-" + std::to_string(getpid()) + "-" + std::to_string(domain_id));
   fs::create_directories(dir);
   const std::string socket = (dir / "ctl.sock").string();
   const std::string log = (dir / "daemon.log").string();
   std::vector<std::string> args = {fusiond,
-                                   "--config", config_path,
-                                   "--state-directory", dir.string(),
-                                   "--socket", socket,
-                                   "--set", "fusion.rate_hz=" + std::to_string(static_cast<int>(rate_hz)),
-                                   "--set", "dds.domain_id=" + std::to_string(domain_id)};
+                                   "--config",
+                                   config_path,
+                                   "--state-directory",
+                                   dir.string(),
+                                   "--socket",
+                                   socket,
+                                   "--set",
+                                   "fusion.rate_hz=" + std::to_string(static_cast<int>(rate_hz)),
+                                   "--set",
+                                   "dds.domain_id=" + std::to_string(domain_id)};
   for (const std::string& set : sets) {
     args.push_back("--set");
     args.push_back(set);
@@ -265,8 +271,8 @@ Result measure(const std::string& fusiond, const std::string& config_path, const
 
   {
     dds_qos_t* qos = daemon::make_stream_reader_qos(true, 1000);
-    daemon::DdsReader<imu_fusion_msg_Attitude> reader(&imu_fusion_msg_Attitude_desc,
-                                                      daemon::TopicNames{}.attitude(), qos, domain_id);
+    daemon::DdsReader<imu_fusion_msg_Attitude> reader(&imu_fusion_msg_Attitude_desc, daemon::TopicNames{}.attitude(),
+                                                      qos, domain_id);
     dds_delete_qos(qos);
     // Warm-up: first sample, then 3 s for the filter, DDS discovery and the page cache.
     if (reader.take(std::chrono::milliseconds(15000)) == nullptr) {
@@ -318,7 +324,8 @@ Result measure(const std::string& fusiond, const std::string& config_path, const
   }
   kill(pid, SIGTERM);
   int wstatus = 0;
-  for (int i = 0; i < 100 && waitpid(pid, &wstatus, WNOHANG) == 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  for (int i = 0; i < 100 && waitpid(pid, &wstatus, WNOHANG) == 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
   if (waitpid(pid, &wstatus, WNOHANG) == 0) {
     kill(pid, SIGKILL);
     waitpid(pid, &wstatus, 0);
@@ -339,19 +346,27 @@ int main(int argc, char** argv) {
   int repeat = 1;
   const long cpus = sysconf(_SC_NPROCESSORS_ONLN);
   int pinned_cpu = cpus > 1 ? static_cast<int>(cpus - 1) : -1;  // the last CPU; -1: no pinned rows
-  std::vector<std::string> sets;  // --set KEY=VALUE passed on to the daemon
+  std::vector<std::string> sets;                                // --set KEY=VALUE passed on to the daemon
   std::vector<std::string> wakes = {"paced", "every_cycle"};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const bool has_value = i + 1 < argc;
-    if (a == "--seconds" && has_value) seconds = std::atof(argv[++i]);
-    else if (a == "--rate" && has_value) rates.push_back(std::atof(argv[++i]));
-    else if (a == "--fusiond" && has_value) fusiond = argv[++i];
-    else if (a == "--config" && has_value) config_path = argv[++i];
-    else if (a == "--subscriber-priority" && has_value) subscriber_priority = std::atoi(argv[++i]);
-    else if (a == "--set" && has_value) sets.push_back(argv[++i]);
-    else if (a == "--repeat" && has_value) repeat = std::max(1, std::atoi(argv[++i]));
-    else if (a == "--pinned-cpu" && has_value) pinned_cpu = std::atoi(argv[++i]);
+    if (a == "--seconds" && has_value)
+      seconds = std::atof(argv[++i]);
+    else if (a == "--rate" && has_value)
+      rates.push_back(std::atof(argv[++i]));
+    else if (a == "--fusiond" && has_value)
+      fusiond = argv[++i];
+    else if (a == "--config" && has_value)
+      config_path = argv[++i];
+    else if (a == "--subscriber-priority" && has_value)
+      subscriber_priority = std::atoi(argv[++i]);
+    else if (a == "--set" && has_value)
+      sets.push_back(argv[++i]);
+    else if (a == "--repeat" && has_value)
+      repeat = std::max(1, std::atoi(argv[++i]));
+    else if (a == "--pinned-cpu" && has_value)
+      pinned_cpu = std::atoi(argv[++i]);
     else if (a == "--wake" && has_value) {
       wakes.clear();
       std::stringstream list(argv[++i]);
@@ -367,9 +382,10 @@ int main(int argc, char** argv) {
         return 2;
       }
     } else {
-      std::fprintf(stderr, "usage: service_benchmark [--seconds S] [--rate HZ ...] [--fusiond PATH] [--config FILE] "
-                           "[--subscriber-priority 0..99] [--set KEY=VALUE ...] [--repeat N] [--pinned-cpu CPU|-1] "
-                           "[--wake paced,every_cycle]\n");
+      std::fprintf(stderr,
+                   "usage: service_benchmark [--seconds S] [--rate HZ ...] [--fusiond PATH] [--config FILE] "
+                   "[--subscriber-priority 0..99] [--set KEY=VALUE ...] [--repeat N] [--pinned-cpu CPU|-1] "
+                   "[--wake paced,every_cycle]\n");
       return 2;
     }
   }
@@ -398,8 +414,8 @@ int main(int argc, char** argv) {
   std::printf("service_benchmark: %s on %s, %.0f s per rate, 4 simulated MPU-9250 at 400 kHz, subscriber %s\n",
               fusiond.c_str(), config_path.c_str(), seconds, subscriber_scheduling.c_str());
   std::printf("%8s %6s %11s %8s %8s %9s %8s %8s %9s | %9s %9s %9s | %9s %9s %9s | %8s %6s %6s %6s\n", "rate_Hz", "cpus",
-              "wake", "CPU_%", "sim_%", "net_%", "floor_%", "woken_%", "RSS_MiB", "lat_p50", "lat_p99", "lat_max", "jit_p50", "jit_p99", "jit_max", "received",
-              "lost", "drops", "ovrun");
+              "wake", "CPU_%", "sim_%", "net_%", "floor_%", "woken_%", "RSS_MiB", "lat_p50", "lat_p99", "lat_max",
+              "jit_p50", "jit_p99", "jit_max", "received", "lost", "drops", "ovrun");
   int failures = 0;
   int domain = 120;
   // Each rate as configured (threads anywhere) and, with --pinned-cpu, with the sampler and the
@@ -436,11 +452,12 @@ int main(int argc, char** argv) {
           ++failures;
           continue;
         }
-        std::printf("%8.0f %6s %11s %8.2f %8.2f %9.2f %8.2f %8.1f %9.1f | %7.0fus %7.0fus %7.0fus | %7.0fus %7.0fus "
-                    "%7.0fus | %8lld %6lld %6lld %6lld\n",
-                    r.rate_hz, layout.name.c_str(), layout.wake.c_str(), r.cpu_pct, r.sim_pct, r.cpu_pct - r.sim_pct, r.floor_pct,
-                    r.woken_pct, r.rss_mib, r.lat_p50_us, r.lat_p99_us, r.lat_max_us, r.jit_p50_us, r.jit_p99_us, r.jit_max_us,
-                    r.received, r.lost, r.queue_drops, r.overruns);
+        std::printf(
+            "%8.0f %6s %11s %8.2f %8.2f %9.2f %8.2f %8.1f %9.1f | %7.0fus %7.0fus %7.0fus | %7.0fus %7.0fus "
+            "%7.0fus | %8lld %6lld %6lld %6lld\n",
+            r.rate_hz, layout.name.c_str(), layout.wake.c_str(), r.cpu_pct, r.sim_pct, r.cpu_pct - r.sim_pct,
+            r.floor_pct, r.woken_pct, r.rss_mib, r.lat_p50_us, r.lat_p99_us, r.lat_max_us, r.jit_p50_us, r.jit_p99_us,
+            r.jit_max_us, r.received, r.lost, r.queue_drops, r.overruns);
         std::fflush(stdout);
         runs[{rate, layout.name + " " + layout.wake}].push_back(r);
       }
@@ -459,22 +476,24 @@ int main(int argc, char** argv) {
         };
         std::vector<double> net;
         for (const Result& r : rs) net.push_back(r.cpu_pct - r.sim_pct);
-        std::printf("%8.0f %6s %11s  CPU %6.2f %%  net %6.2f %%  floor %6.2f %%  latency p50 %5.0f us p99 %6.0f us  "
-                    "jitter p99 %5.0f us\n",
-                    rate, layout.name.c_str(), layout.wake.c_str(), med(&Result::cpu_pct), quantile(net, 0.5), med(&Result::floor_pct),
-                    med(&Result::lat_p50_us), med(&Result::lat_p99_us), med(&Result::jit_p99_us));
+        std::printf(
+            "%8.0f %6s %11s  CPU %6.2f %%  net %6.2f %%  floor %6.2f %%  latency p50 %5.0f us p99 %6.0f us  "
+            "jitter p99 %5.0f us\n",
+            rate, layout.name.c_str(), layout.wake.c_str(), med(&Result::cpu_pct), quantile(net, 0.5),
+            med(&Result::floor_pct), med(&Result::lat_p50_us), med(&Result::lat_p99_us), med(&Result::jit_p99_us));
       }
     }
   }
-  std::printf("CPU_%% = the daemon's threads' time on a CPU (schedstat, exact), user and kernel, %% of one core.\n"
-              "net_%% = daemon CPU − simulation CPU: what the service costs beyond the simulated chips.\n"
-              "floor_%% = two bare threads doing only the sampler-to-publisher hand-off at that rate, woken\n"
-              "as the wake column says: what any such service pays on this machine before doing any work.\n"
-              "cpus = where the sampler and the publisher run: any (the scheduler's choice), or cpuN (both\n"
-              "pinned there: sampler.cpu and sampler.publisher_cpu); the floor is measured the same way.\n"
-              "wake = sampler.publisher_wake: paced (the publisher's own timer; the sampler wakes it only\n"
-              "for a late record) or every_cycle (the sampler wakes it after every record).\n"
-              "woken_%% = records for which the sampler woke the publisher (status loop.publisher_wakeups\n"
-              "over loop.cycles, the whole run).\n");
+  std::printf(
+      "CPU_%% = the daemon's threads' time on a CPU (schedstat, exact), user and kernel, %% of one core.\n"
+      "net_%% = daemon CPU − simulation CPU: what the service costs beyond the simulated chips.\n"
+      "floor_%% = two bare threads doing only the sampler-to-publisher hand-off at that rate, woken\n"
+      "as the wake column says: what any such service pays on this machine before doing any work.\n"
+      "cpus = where the sampler and the publisher run: any (the scheduler's choice), or cpuN (both\n"
+      "pinned there: sampler.cpu and sampler.publisher_cpu); the floor is measured the same way.\n"
+      "wake = sampler.publisher_wake: paced (the publisher's own timer; the sampler wakes it only\n"
+      "for a late record) or every_cycle (the sampler wakes it after every record).\n"
+      "woken_%% = records for which the sampler woke the publisher (status loop.publisher_wakeups\n"
+      "over loop.cycles, the whole run).\n");
   return failures == 0 ? 0 : 1;
 }

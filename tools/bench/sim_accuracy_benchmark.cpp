@@ -13,12 +13,11 @@
 // validated with the daemon's errors, exit 78); without them every key has its default. The
 // scenario sets its own board.kind, sensor count, sim.seed, sim.motion, sim.errors and
 // sim.faults per case; every other key (fusion.*, the sensors' settings) is the config's.
-// --motion-model M is --set fusion.motion_model=M. --quick prints only the per-seed totals of 1 and 4 sensors for the listed
-// motions; --bias changes the turn-on gyro bias of --quick and --diagnose (default 2.5 dps). --diagnose
-// runs one case and prints each stage (array gyro and accelerometer, ω̇, EKF bias, tilt and
-// heading, voting counters) against the physics' truth instead of the tables; its trace
-// (IMU_DIAG_TRACE) also prints the filter's own tilt and bias sigmas, the NEES of the attitude
-// and of the bias (≈3 each when the covariance is honest) and the count of bias corrections
+// --motion-model M is --set fusion.motion_model=M. --quick prints only the per-seed totals of 1 and 4 sensors for the
+// listed motions; --bias changes the turn-on gyro bias of --quick and --diagnose (default 2.5 dps). --diagnose runs one
+// case and prints each stage (array gyro and accelerometer, ω̇, EKF bias, tilt and heading, voting counters) against the
+// physics' truth instead of the tables; its trace (IMU_DIAG_TRACE) also prints the filter's own tilt and bias sigmas,
+// the NEES of the attitude and of the bias (≈3 each when the covariance is honest) and the count of bias corrections
 // the physical bound refused.
 //
 // Conditions (issue 3): the thesis board (4 MPU-9250 on a 2x2 grid: lever arms), 100 Hz,
@@ -195,13 +194,15 @@ double mean_total(int sensors, const std::string& motion, int seeds, double dura
   return sum / seeds;
 }
 
-
 // ---- Diagnosis: every stage against the physics' truth (--diagnose MOTION SENSORS SEED) -----
 
 struct Rms {
   double sum = 0.0;
   long n = 0;
-  void add(double x) { sum += x * x; ++n; }
+  void add(double x) {
+    sum += x * x;
+    ++n;
+  }
   double value() const { return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0; }
 };
 
@@ -214,7 +215,8 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
   delay_motion(sim, c_in);
   calibrate_accel_and_mag(sim);
   const long cycles = static_cast<long>(duration_s * c.fusion.rate_hz);
-  Rms gyro_err, gyro_err_latch, accel_err, accel_err_latch, bias_err, tilt, heading, rate, alpha_err, horizontal_velocity;
+  Rms gyro_err, gyro_err_latch, accel_err, accel_err_latch, bias_err, tilt, heading, rate, alpha_err,
+      horizontal_velocity;
   // Horizontal position about its mean (the tones' sines start at zero, not at their mean).
   Eigen::Vector2d position_sum_m = Eigen::Vector2d::Zero();
   double position_sumsq_m2 = 0.0;
@@ -249,7 +251,8 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
     int fused = 0;
     for (int k = 0; k < sensors; ++k) {
       const double latch = sim.board().sensor(k).last_latch_time_s();
-      sample_age[static_cast<std::size_t>(k)].add(1e3 * (sim.record().sensors[static_cast<std::size_t>(k)].t_s - latch));
+      sample_age[static_cast<std::size_t>(k)].add(1e3 *
+                                                  (sim.record().sensors[static_cast<std::size_t>(k)].t_s - latch));
       const imu::hal::sim::SensorErrorState es = sim.physics().error_state(k);
       const Vec3 bias_board = sim.physics().placement(k).R_board_from_sensor * es.gyro_bias_radps;
       if ((b.gyro_sensor_mask & (1u << k)) != 0u) {
@@ -259,10 +262,12 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
       }
       const auto st = sim.physics().sensor_truth(k, latch);
       if (samples[static_cast<std::size_t>(k)].has_accel)
-        sensor_accel[static_cast<std::size_t>(k)].add((samples[static_cast<std::size_t>(k)].accel_mps2 - st.accel_mps2).norm());
+        sensor_accel[static_cast<std::size_t>(k)].add(
+            (samples[static_cast<std::size_t>(k)].accel_mps2 - st.accel_mps2).norm());
       if (samples[static_cast<std::size_t>(k)].has_mag) {
         const auto ft = sim.physics().sensor_truth(k, t_cycle - sim.board().epoch_s());
-        sensor_field[static_cast<std::size_t>(k)].add((samples[static_cast<std::size_t>(k)].field_uT - ft.field_uT).norm());
+        sensor_field[static_cast<std::size_t>(k)].add(
+            (samples[static_cast<std::size_t>(k)].field_uT - ft.field_uT).norm());
       }
       if (samples[static_cast<std::size_t>(k)].has_gyro)
         sensor_gyro[static_cast<std::size_t>(k)].add(
@@ -315,25 +320,26 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
           sim.truth_now().q_world_from_board * est.estimate().q_world_from_board.conjugate();
       const Eigen::AngleAxisd aa(q_err.normalized());
       const Vec3 dtheta = aa.angle() > imu::fusion::kPi ? Vec3((aa.angle() - 2.0 * imu::fusion::kPi) * aa.axis())
-                                                          : Vec3(aa.angle() * aa.axis());
+                                                        : Vec3(aa.angle() * aa.axis());
       const Mat3 P_att = est.estimate().attitude_covariance_rad2;
       const Mat3 P_bias = est.ekf().state().P.block<3, 3>(3, 3);
       const double nees_att = dtheta.dot(P_att.ldlt().solve(dtheta));
       const double nees_bias = be.dot(P_bias.ldlt().solve(be));
       const double tilt_sigma = std::sqrt(std::max(0.0, est.ekf().state().P(0, 0) + est.ekf().state().P(1, 1)));
       const double bias_sigma = std::sqrt(std::max(0.0, P_bias.trace()));
-      std::printf("  t %6.1f tilt %7.3f heading %7.3f bias err %8.5f %8.5f %8.5f |w| %.2f |a_lin| %.2f"
-                  " | tilt sd %6.2f bias sd %.4f est %.4f NEES att %8.1f bias %8.1f bounded %u%s\n",
-                  t_cycle, imu::fusion::rad_to_deg(e.inclination_rad), imu::fusion::rad_to_deg(e.heading_rad), be.x(),
-                  be.y(), be.z(), truth_t.angular_velocity_board_radps.norm(), truth_t.acceleration_world_mps2.norm(),
-                  imu::fusion::rad_to_deg(tilt_sigma), bias_sigma, est.estimate().gyro_bias_radps.norm(), nees_att,
-                  nees_bias, est.estimate().bias_bound_hits, est.estimate().accel_rejected ? " gated" : "");
+      std::printf(
+          "  t %6.1f tilt %7.3f heading %7.3f bias err %8.5f %8.5f %8.5f |w| %.2f |a_lin| %.2f"
+          " | tilt sd %6.2f bias sd %.4f est %.4f NEES att %8.1f bias %8.1f bounded %u%s\n",
+          t_cycle, imu::fusion::rad_to_deg(e.inclination_rad), imu::fusion::rad_to_deg(e.heading_rad), be.x(), be.y(),
+          be.z(), truth_t.angular_velocity_board_radps.norm(), truth_t.acceleration_world_mps2.norm(),
+          imu::fusion::rad_to_deg(tilt_sigma), bias_sigma, est.estimate().gyro_bias_radps.norm(), nees_att, nees_bias,
+          est.estimate().bias_bound_hits, est.estimate().accel_rejected ? " gated" : "");
     }
     tilt.add(e.inclination_rad);
     heading.add(e.heading_rad);
   }
-  std::printf("diagnosis: motion %s, %d sensor(s), seed %llu, %.0f s (scored after %.0f s, %ld cycles)\n", motion.c_str(),
-              sensors, static_cast<unsigned long long>(seed), duration_s, skip_s, scored);
+  std::printf("diagnosis: motion %s, %d sensor(s), seed %llu, %.0f s (scored after %.0f s, %ld cycles)\n",
+              motion.c_str(), sensors, static_cast<unsigned long long>(seed), duration_s, skip_s, scored);
   const double position_n = static_cast<double>(std::max(position_count, 1L));
   const double position_var_m2 = position_sumsq_m2 / position_n - (position_sum_m / position_n).squaredNorm();
   std::printf("  truth |omega| RMS %.3f rad/s; per horizontal axis: velocity RMS %.3f m/s, position RMS %.3f m\n",
@@ -343,8 +349,8 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
   std::printf("  combined gyro - true mean bias - truth: at cycle t %.5f rad/s, at mean latch t %.5f rad/s\n",
               gyro_err.value(), gyro_err_latch.value());
   std::printf("  EKF gyro bias - true mean bias: %.5f rad/s RMS\n", bias_err.value());
-  std::printf("  combined accel - truth at origin: at cycle t %.4f m/s^2, at mean latch t %.4f m/s^2\n", accel_err.value(),
-              accel_err_latch.value());
+  std::printf("  combined accel - truth at origin: at cycle t %.4f m/s^2, at mean latch t %.4f m/s^2\n",
+              accel_err.value(), accel_err_latch.value());
   std::printf("  array angular accel - truth: %.3f rad/s^2 RMS\n", alpha_err.value());
   std::printf("  mag used %ld of %ld cycles with a field; at rest %ld cycles; accel gated %ld cycles\n", mag_used,
               mag_samples, at_rest, accel_rejected);
@@ -358,12 +364,15 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
     std::printf(" (%ld samples)\n", sensor_field_delay[static_cast<std::size_t>(k)][0].n);
   }
   const auto& st = sim.estimator().array().state();
-  std::printf("  noise scale: gyro %.2f accel %.2f mag %.2f\n", st.noise_scale[0], st.noise_scale[1], st.noise_scale[2]);
+  std::printf("  noise scale: gyro %.2f accel %.2f mag %.2f\n", st.noise_scale[0], st.noise_scale[1],
+              st.noise_scale[2]);
   for (int k = 0; k < sensors; ++k) {
     const auto h = sim.estimator().array().health(k);
-    std::printf("  sensor %d: read - latch %.3f ms RMS; accel - own truth %.4f m/s^2, gyro - bias - truth %.5f rad/s, field - truth %.3f uT", k,
-                sample_age[static_cast<std::size_t>(k)].value(), sensor_accel[static_cast<std::size_t>(k)].value(),
-                sensor_gyro[static_cast<std::size_t>(k)].value(), sensor_field[static_cast<std::size_t>(k)].value());
+    std::printf(
+        "  sensor %d: read - latch %.3f ms RMS; accel - own truth %.4f m/s^2, gyro - bias - truth %.5f rad/s, field - "
+        "truth %.3f uT",
+        k, sample_age[static_cast<std::size_t>(k)].value(), sensor_accel[static_cast<std::size_t>(k)].value(),
+        sensor_gyro[static_cast<std::size_t>(k)].value(), sensor_field[static_cast<std::size_t>(k)].value());
     for (int q = 0; q < 3; ++q) {
       const auto& ch = h.channel[static_cast<std::size_t>(q)];
       std::printf("; %s rej %u excl %u %s", q == 0 ? "gyro" : (q == 1 ? "accel" : "mag"), ch.rejections, ch.exclusions,
@@ -410,7 +419,10 @@ int main(int argc, char** argv) {
       diagnose_seed = static_cast<std::uint64_t>(std::atoll(argv[i + 3]));
       i += 3;
     } else {
-      std::fprintf(stderr, "usage: sim_accuracy_benchmark [--config FILE] [--set KEY=VALUE ...] [--seeds N] [--duration S] [--motion-model free|bounded|auto] [--bias DPS] [--motion-start S] [--diagnose MOTION SENSORS SEED | --quick MOTION[,MOTION...]]\n");
+      std::fprintf(stderr,
+                   "usage: sim_accuracy_benchmark [--config FILE] [--set KEY=VALUE ...] [--seeds N] [--duration S] "
+                   "[--motion-model free|bounded|auto] [--bias DPS] [--motion-start S] [--diagnose MOTION SENSORS SEED "
+                   "| --quick MOTION[,MOTION...]]\n");
       return 2;
     }
   }
@@ -429,14 +441,18 @@ int main(int argc, char** argv) {
       const std::string motion = list.substr(start, comma - start);
       start = comma + 1;
       if (!motion_from_spec(motion)) {
-        std::fprintf(stderr, "--quick: unknown motion '%s' (rest, moderate, fast, tumble or KIND:RATE_DPS:ACCEL_MPS2:BW_HZ[:RAMP_S])\n", motion.c_str());
+        std::fprintf(
+            stderr,
+            "--quick: unknown motion '%s' (rest, moderate, fast, tumble or KIND:RATE_DPS:ACCEL_MPS2:BW_HZ[:RAMP_S])\n",
+            motion.c_str());
         return 2;
       }
       for (int n : {1, 4}) {
         double sum = 0.0;
         std::printf("%-9s %d sensor(s):", motion.c_str(), n);
         for (int sd = 0; sd < seeds; ++sd) {
-          const double r = run(base_config(n, motion, static_cast<std::uint64_t>(101 + sd), g_bias_dps), duration_s).rmse.total_deg;
+          const double r =
+              run(base_config(n, motion, static_cast<std::uint64_t>(101 + sd), g_bias_dps), duration_s).rmse.total_deg;
           sum += r;
           std::printf(" %7.3f", r);
         }
@@ -452,10 +468,11 @@ int main(int argc, char** argv) {
   }
   if (!diagnose_motion.empty()) return diagnose(diagnose_motion, diagnose_sensors, diagnose_seed, duration_s);
   const double c_start = thread_cpu_s();
-  std::printf("Simulated thesis board, 100 Hz, DLPF 41 Hz, datasheet noise; gyro turn-on bias +-2.5 dps uncalibrated;\n"
-              "accel/mag errors of the datasheet preset, exactly calibrated. Total RMS error after %.0f s, mean of %d "
-              "seeds x %.0f s.\n\n",
-              kSkip_s, seeds, duration_s);
+  std::printf(
+      "Simulated thesis board, 100 Hz, DLPF 41 Hz, datasheet noise; gyro turn-on bias +-2.5 dps uncalibrated;\n"
+      "accel/mag errors of the datasheet preset, exactly calibrated. Total RMS error after %.0f s, mean of %d "
+      "seeds x %.0f s.\n\n",
+      kSkip_s, seeds, duration_s);
 
   // 1 + 2: motions x sensor counts.
   const char* motions[3] = {"rest", "moderate", "fast"};
@@ -474,8 +491,9 @@ int main(int argc, char** argv) {
   // 3: four against one at rest without gyro bias.
   const double one_nb = mean_total(1, "rest", seeds, duration_s, 0.0);
   const double four_nb = mean_total(4, "rest", seeds, duration_s, 0.0);
-  std::printf("\nrest, no gyro bias: 1 sensor %.4f°, 4 sensors %.4f°, ratio %.2f (target <= 0.60, independent limit 0.50) %s\n",
-              one_nb, four_nb, four_nb / one_nb, verdict(four_nb / one_nb <= 0.6));
+  std::printf(
+      "\nrest, no gyro bias: 1 sensor %.4f°, 4 sensors %.4f°, ratio %.2f (target <= 0.60, independent limit 0.50) %s\n",
+      one_nb, four_nb, four_nb / one_nb, verdict(four_nb / one_nb <= 0.6));
 
   // 4: a faulty sensor (imu1) for the middle third of a moderate run.
   std::printf("\none faulty sensor (imu1) from %.0f s to %.0f s, moderate motion, 4 sensors:\n", duration_s / 3.0,
@@ -512,10 +530,12 @@ int main(int argc, char** argv) {
     long mag_fused = 0;
     for (int rep = 0; rep < reps; ++rep) {
       imu::fusion::BoardEstimator est(params);
-      for (std::size_t k = 0; k < r.calibrations.size(); ++k) est.set_calibration(static_cast<int>(k), r.calibrations[k]);
+      for (std::size_t k = 0; k < r.calibrations.size(); ++k)
+        est.set_calibration(static_cast<int>(k), r.calibrations[k]);
       const double c0 = thread_cpu_s();
       for (const auto& s : r.samples) {
-        const imu::fusion::AttitudeEstimate& e = est.update(std::span<const ImuSample>(s.data(), static_cast<std::size_t>(n)));
+        const imu::fusion::AttitudeEstimate& e =
+            est.update(std::span<const ImuSample>(s.data(), static_cast<std::size_t>(n)));
         sink += e.q_world_from_board.w();
         mag_fused += e.mag_unused ? 0 : 1;
       }
@@ -524,9 +544,11 @@ int main(int argc, char** argv) {
     const double updates = static_cast<double>(reps) * static_cast<double>(r.samples.size());
     const double ns = 1e9 * cpu_s / updates;
     // The share of updates that fused the field: the timed work is the accuracy runs' work.
-    std::printf("  %d sensor(s): %7.0f ns per update, %5.0f ns per sensor sample (target <= 500) %s; field fused in %.0f %% of updates%s\n",
-                n, ns, ns / n, verdict(ns / n <= 500.0), 100.0 * static_cast<double>(mag_fused) / updates,
-                sink == 12345.0 ? " " : "");
+    std::printf(
+        "  %d sensor(s): %7.0f ns per update, %5.0f ns per sensor sample (target <= 500) %s; field fused in %.0f %% of "
+        "updates%s\n",
+        n, ns, ns / n, verdict(ns / n <= 500.0), 100.0 * static_cast<double>(mag_fused) / updates,
+        sink == 12345.0 ? " " : "");
   }
 
   // 6: magnetometer calibration on a tumble, checked on a second recording.
@@ -573,13 +595,15 @@ int main(int argc, char** argv) {
     const double dir_rms_deg = imu::fusion::rad_to_deg(std::sqrt(sum_sq / nc));
     const double mean_n = sum_n / nc;
     const double spread = std::sqrt(std::max(0.0, sum_n2 / nc - mean_n * mean_n)) / mean_n;
-    std::printf("\nmagnetometer calibration (tumble 60 s, hard iron |b| = %.1f uT, soft iron up to 15 %%): fit %s, "
-                "residual %.3f uT, coverage %.2f\n",
-                true_hard.norm(), imu::fusion::to_string(fit.status), fit.residual_uT, fit.coverage.fraction);
-    std::printf("  on a second recording (moderate motion, %zu samples%s): direction RMS %.3f° (target <= 0.7°) %s, "
-                "norm spread %.2f %% (target <= 1.2 %%; the AK8963's own 0.6 uT noise alone gives ~%.2f %%) %s\n",
-                count, same_sensor ? "" : ", WARNING: other sensor draws", dir_rms_deg, verdict(dir_rms_deg <= 0.7),
-                100.0 * spread, 100.0 * 0.6 / mean_n, verdict(spread <= 0.012));
+    std::printf(
+        "\nmagnetometer calibration (tumble 60 s, hard iron |b| = %.1f uT, soft iron up to 15 %%): fit %s, "
+        "residual %.3f uT, coverage %.2f\n",
+        true_hard.norm(), imu::fusion::to_string(fit.status), fit.residual_uT, fit.coverage.fraction);
+    std::printf(
+        "  on a second recording (moderate motion, %zu samples%s): direction RMS %.3f° (target <= 0.7°) %s, "
+        "norm spread %.2f %% (target <= 1.2 %%; the AK8963's own 0.6 uT noise alone gives ~%.2f %%) %s\n",
+        count, same_sensor ? "" : ", WARNING: other sensor draws", dir_rms_deg, verdict(dir_rms_deg <= 0.7),
+        100.0 * spread, 100.0 * 0.6 / mean_n, verdict(spread <= 0.012));
   }
   std::printf("\nbenchmark CPU time %.1f s\n", thread_cpu_s() - c_start);
   return 0;

@@ -45,8 +45,8 @@ void print_table(const std::vector<SensorNoise>& sensors) {
     for (std::size_t a = 0; a < 3; ++a) {
       const char axis = static_cast<char>('x' + a);
       const fusion::NoiseParameters& g = s.gyro[a].noise;
-      std::printf("%-8s %-5s %-4c %14s %14s %8.3gs %14s   deg/s/rtHz, deg/s, deg/s/rts\n", s.name.c_str(), "gyro",
-                  axis, cell(g.white_noise_density, fusion::rad_to_deg(1.0), "%.5f").c_str(),
+      std::printf("%-8s %-5s %-4c %14s %14s %8.3gs %14s   deg/s/rtHz, deg/s, deg/s/rts\n", s.name.c_str(), "gyro", axis,
+                  cell(g.white_noise_density, fusion::rad_to_deg(1.0), "%.5f").c_str(),
                   cell(g.bias_instability, fusion::rad_to_deg(1.0), "%.5f").c_str(), g.bias_instability_tau_s,
                   cell(g.rate_random_walk, fusion::rad_to_deg(1.0), "%.6f").c_str());
     }
@@ -58,10 +58,11 @@ void print_table(const std::vector<SensorNoise>& sensors) {
                   cell(n.bias_instability, to_ug(1.0), "%.1f").c_str(), n.bias_instability_tau_s,
                   cell(n.rate_random_walk, to_ug(1.0), "%.2f").c_str());
     }
-    std::printf("%-8s config: gyro_noise_density_dps_rthz %.5f, accel_noise_density_ug_rthz %.1f "
-                "(Allan N x sqrt(%.0f Hz / bandwidth %.1f, %.1f Hz))\n",
-                s.name.c_str(), config_gyro_density_dps_rthz(s), config_accel_density_ug_rthz(s),
-                1.0 / s.sample_period_s, s.gyro_bandwidth_hz, s.accel_bandwidth_hz);
+    std::printf(
+        "%-8s config: gyro_noise_density_dps_rthz %.5f, accel_noise_density_ug_rthz %.1f "
+        "(Allan N x sqrt(%.0f Hz / bandwidth %.1f, %.1f Hz))\n",
+        s.name.c_str(), config_gyro_density_dps_rthz(s), config_accel_density_ug_rthz(s), 1.0 / s.sample_period_s,
+        s.gyro_bandwidth_hz, s.accel_bandwidth_hz);
     if (s.gaps > 0)
       std::printf("%-8s note: %zu gaps (dropped samples) in %zu samples; taken as uniform\n", s.name.c_str(), s.gaps,
                   s.samples);
@@ -109,28 +110,29 @@ int run_allan(const AllanOptions& o) {
   return kExitOk;
 }
 
-const RegisterCommand kAllan{"allan", 60, [](CLI::App& app) -> CommandRunner {
-  auto o = std::make_shared<AllanOptions>();
-  CLI::App* sub = app.add_subcommand(
-      "allan", "Noise of each sensor (white noise, bias instability, rate random walk) from a static recording");
-  sub->add_option("--input,-i", o->input, "Static recording in the replay CSV format (.csv or .csv.gz)")
-      ->required()
-      ->type_name("FILE");
-  sub->add_option("--sensor", o->sensor, "Only this sensor (0-based); default: all")->check(CLI::Range(0, 7));
-  sub->add_option("--output,-o", o->output, "Write the noise figures as a config YAML fragment")->type_name("FILE");
-  sub->add_option("--config,-c", o->config, "The daemon's config, for the sensors' names")->type_name("FILE");
-  sub->add_flag("--json", o->json, "One JSON object on stdout (terms per axis, curves, config values)");
-  sub->add_option("--per-decade", o->per_decade, "Cluster times per decade of tau")
-      ->check(CLI::Range(2, 50))
-      ->capture_default_str();
-  sub->footer(
-      "Example:\n"
-      "  imuctl simulate --config config/sim.yaml --motion rest --duration 1800 --output-dir /tmp/still\n"
-      "  imuctl allan --input /tmp/still/input.csv --output noise.yaml\n"
-      "Units: gyro deg/s/sqrt(Hz), deg/s, deg/s/sqrt(s); accel ug/sqrt(Hz), ug, ug/sqrt(s).\n"
-      "Exit status: 0 ok, 2 usage, 65 bad or too short input, 78 bad --config.");
-  return [o]() { return run_allan(*o); };
-}};
+const RegisterCommand kAllan{
+    "allan", 60, [](CLI::App& app) -> CommandRunner {
+      auto o = std::make_shared<AllanOptions>();
+      CLI::App* sub = app.add_subcommand(
+          "allan", "Noise of each sensor (white noise, bias instability, rate random walk) from a static recording");
+      sub->add_option("--input,-i", o->input, "Static recording in the replay CSV format (.csv or .csv.gz)")
+          ->required()
+          ->type_name("FILE");
+      sub->add_option("--sensor", o->sensor, "Only this sensor (0-based); default: all")->check(CLI::Range(0, 7));
+      sub->add_option("--output,-o", o->output, "Write the noise figures as a config YAML fragment")->type_name("FILE");
+      sub->add_option("--config,-c", o->config, "The daemon's config, for the sensors' names")->type_name("FILE");
+      sub->add_flag("--json", o->json, "One JSON object on stdout (terms per axis, curves, config values)");
+      sub->add_option("--per-decade", o->per_decade, "Cluster times per decade of tau")
+          ->check(CLI::Range(2, 50))
+          ->capture_default_str();
+      sub->footer(
+          "Example:\n"
+          "  imuctl simulate --config config/sim.yaml --motion rest --duration 1800 --output-dir /tmp/still\n"
+          "  imuctl allan --input /tmp/still/input.csv --output noise.yaml\n"
+          "Units: gyro deg/s/sqrt(Hz), deg/s, deg/s/sqrt(s); accel ug/sqrt(Hz), ug, ug/sqrt(s).\n"
+          "Exit status: 0 ok, 2 usage, 65 bad or too short input, 78 bad --config.");
+      return [o]() { return run_allan(*o); };
+    }};
 
 }  // namespace
 }  // namespace imu::tools

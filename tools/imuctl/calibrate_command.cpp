@@ -91,7 +91,7 @@ constexpr int kExitInterrupted = 130;  // 128 + SIGINT, as a shell reports Ctrl-
 // What a finished calibration contributes to the file, plus what to tell the operator.
 struct Outcome {
   bool ok = false;
-  std::string refusal;               // why not, naming what is missing
+  std::string refusal;                   // why not, naming what is missing
   YAML::Node keys{YAML::NodeType::Map};  // top-level keys to write
   nlohmann::json summary = nlohmann::json::object();
 };
@@ -183,8 +183,7 @@ class GyroCollector final : public Collector {
                     "leave the board untouched on a steady surface for at least %.0f s",
                     static_cast<long long>(e.still_samples), 100.0 * e.still_fraction,
                     static_cast<long long>(e.total_samples),
-                    static_cast<long long>(calibrator_.params().min_still_samples),
-                    min_still_s_);
+                    static_cast<long long>(calibrator_.params().min_still_samples), min_still_s_);
       out.refusal = buf;
       return out;
     }
@@ -273,8 +272,8 @@ int read_recording(const CalibrateOptions& o, Kind kind, Collector& collector) {
   try {
     hal::ReplayCsvReader reader(o.input, o.sensor + 1);
     if (kind == Kind::kMag && !reader.has_mag(o.sensor)) {
-      std::fprintf(stderr, "%s: %s has no mag%d_x, mag%d_y, mag%d_z columns\n", prog.c_str(),
-                   o.input.c_str(), o.sensor, o.sensor, o.sensor);
+      std::fprintf(stderr, "%s: %s has no mag%d_x, mag%d_y, mag%d_z columns\n", prog.c_str(), o.input.c_str(), o.sensor,
+                   o.sensor, o.sensor);
       return kExitDataError;
     }
     hal::ReplayRow row;
@@ -287,8 +286,8 @@ int read_recording(const CalibrateOptions& o, Kind kind, Collector& collector) {
     return kExitDataError;
   }
   if (!collector.saw_quantity()) {
-    std::fprintf(stderr, "%s: %s holds no %s samples for sensor %d\n", prog.c_str(),
-                 o.input.c_str(), collector.quantity(), o.sensor);
+    std::fprintf(stderr, "%s: %s holds no %s samples for sensor %d\n", prog.c_str(), o.input.c_str(),
+                 collector.quantity(), o.sensor);
     return kExitDataError;
   }
   return kExitOk;
@@ -318,8 +317,8 @@ int finish_and_write(const CalibrateOptions& o, Kind kind, Collector& collector)
       try {
         root = YAML::LoadFile(o.output);
       } catch (const YAML::Exception& e) {
-        std::fprintf(stderr, "%s: --merge: %s:%d: %s\n", prog.c_str(), o.output.c_str(),
-                     e.mark.line + 1, e.msg.c_str());
+        std::fprintf(stderr, "%s: --merge: %s:%d: %s\n", prog.c_str(), o.output.c_str(), e.mark.line + 1,
+                     e.msg.c_str());
         return kExitDataError;
       }
       if (!root.IsMap()) {
@@ -354,11 +353,9 @@ int finish_and_write(const CalibrateOptions& o, Kind kind, Collector& collector)
   if (o.json) {
     std::printf("%s\n", outcome.summary.dump().c_str());
   } else {
-    std::printf("%s calibration of sensor %d written to %s\n", kind_name(kind), o.sensor,
-                o.output.c_str());
+    std::printf("%s calibration of sensor %d written to %s\n", kind_name(kind), o.sensor, o.output.c_str());
     for (const auto& kv : outcome.keys)
-      std::printf("  %s: %s\n", kv.first.as<std::string>().c_str(),
-                  YAML::Dump(kv.second).c_str());
+      std::printf("  %s: %s\n", kv.first.as<std::string>().c_str(), YAML::Dump(kv.second).c_str());
   }
   return kExitOk;
 }
@@ -419,8 +416,8 @@ std::string coverage_text(Kind kind, const daemon::CalibrateProgressReply& progr
     case Kind::kAccel: {
       const std::vector<std::string>& missing = s.faces_missing ? *s.faces_missing : none;
       std::snprintf(text, sizeof text, "faces %zu/6%s%s%s", s.faces_done ? s.faces_done->size() : 0,
-                    s.holding_still.value_or(false) ? " (holding)" : "", missing.empty() ? "" : "  missing: ",
-                    join(missing, ", ", 6).c_str());
+                    s.holding_still.value_or(false) ? " (holding)" : "",
+                    missing.empty() ? "" : "  missing: ", join(missing, ", ", 6).c_str());
       return text;
     }
     case Kind::kMag: {
@@ -497,7 +494,8 @@ void print_quality(Kind kind, const daemon::CalibrationSensorResult& sensor) {
   };
   switch (kind) {
     case Kind::kGyro:
-      std::fprintf(stderr, "  %-6s bias [%+.4f %+.4f %+.4f] deg/s  (change [%+.4f %+.4f %+.4f])  noise %.4f deg/s  "
+      std::fprintf(stderr,
+                   "  %-6s bias [%+.4f %+.4f %+.4f] deg/s  (change [%+.4f %+.4f %+.4f])  noise %.4f deg/s  "
                    "standard error %.5f deg/s  %lld still samples\n",
                    name.c_str(), v("gyro_bias_radps", 0, 57.29577951308232), v("gyro_bias_radps", 1, 57.29577951308232),
                    v("gyro_bias_radps", 2, 57.29577951308232), v("change_radps", 0, 57.29577951308232),
@@ -506,13 +504,15 @@ void print_quality(Kind kind, const daemon::CalibrationSensorResult& sensor) {
                    q.value("still_samples", 0LL));
       break;
     case Kind::kAccel:
-      std::fprintf(stderr, "  %-6s bias [%+.4f %+.4f %+.4f] m/s^2  residual %.4f m/s^2 (max %.4f)  faces %.2f deg  %d poses\n",
+      std::fprintf(stderr,
+                   "  %-6s bias [%+.4f %+.4f %+.4f] m/s^2  residual %.4f m/s^2 (max %.4f)  faces %.2f deg  %d poses\n",
                    name.c_str(), v("accel_bias_mps2", 0, 1), v("accel_bias_mps2", 1, 1), v("accel_bias_mps2", 2, 1),
-                   q.value("residual_mps2", 0.0), q.value("max_abs_residual_mps2", 0.0), q.value("face_residual_deg", 0.0),
-                   q.value("poses", 0));
+                   q.value("residual_mps2", 0.0), q.value("max_abs_residual_mps2", 0.0),
+                   q.value("face_residual_deg", 0.0), q.value("poses", 0));
       break;
     case Kind::kMag:
-      std::fprintf(stderr, "  %-6s hard iron [%+.2f %+.2f %+.2f] uT  residual %.3f uT (max %.3f)  field %.2f uT  "
+      std::fprintf(stderr,
+                   "  %-6s hard iron [%+.2f %+.2f %+.2f] uT  residual %.3f uT (max %.3f)  field %.2f uT  "
                    "coverage %.0f %%  %lld samples\n",
                    name.c_str(), v("hard_iron_uT", 0, 1), v("hard_iron_uT", 1, 1), v("hard_iron_uT", 2, 1),
                    q.value("residual_uT", 0.0), q.value("max_abs_residual_uT", 0.0), q.value("field_norm_uT", 0.0),
@@ -711,15 +711,17 @@ int run(const CalibrateOptions& o, Kind kind) {
 CLI::App* add_common(CLI::App* sub, CalibrateOptions& o) {
   sub->add_option("--input,-i", o.input, "Recording to calibrate from: replay CSV, plain or gzip");
   CLI::Option* sensor =
-      sub->add_option("--sensor,-s", o.sensor,
-                      "Sensor index K (offline: columns gyr{K}_*, acc{K}_*, mag{K}_*; live: the K-th configured sensor, "
-                      "default all)")
+      sub->add_option(
+             "--sensor,-s", o.sensor,
+             "Sensor index K (offline: columns gyr{K}_*, acc{K}_*, mag{K}_*; live: the K-th configured sensor, "
+             "default all)")
           ->check(CLI::Range(0, fusion::kMaxSensors - 1))
           ->capture_default_str();
   o.sensor_options.push_back(sensor);
   sub->add_flag("--all", o.all, "Live: calibrate every sensor at once (the default)")->excludes(sensor);
   sub->add_option("--output,-o", o.output, "Offline: calibration file to write (atomically)");
-  sub->add_option("--duration", o.duration_s, "Live: collect for at most S seconds (default: gyro 10, accel and mag 120)")
+  sub->add_option("--duration", o.duration_s,
+                  "Live: collect for at most S seconds (default: gyro 10, accel and mag 120)")
       ->check(CLI::Range(1.0, 600.0))
       ->type_name("S");
   sub->add_flag("--yes,-y", o.yes, "Live: apply a successful result without asking");
@@ -734,71 +736,70 @@ CLI::App* add_common(CLI::App* sub, CalibrateOptions& o) {
   return sub;
 }
 
-const RegisterCommand kCalibrate{"calibrate", 20, [](CLI::App& app) -> CommandRunner {
-  auto options = std::make_shared<CalibrateOptions>();
-  CLI::App* cal = app.add_subcommand("calibrate", "Calibrate one sensor's magnetometer, gyro or accelerometer");
-  cal->require_subcommand(1);
-  cal->footer(
-      "Examples (live, through the running daemon):\n"
-      "  imuctl calibrate gyro --all --duration 10\n"
-      "  imuctl calibrate mag --sensor 2 --yes --json\n"
-      "Examples (offline, from a recording):\n"
-      "  imuctl calibrate mag --input tumble.csv.gz --sensor 0 --output imu0.yaml\n"
-      "  imuctl calibrate gyro --input still.csv --sensor 0 --output imu0.yaml --merge\n"
-      "  imuctl calibrate accel --input faces.csv --sensor 0 --output imu0.yaml --merge\n"
-      "Exit status: 0 written/applied, 1 not applied (declined, or no --yes without a terminal), 2 usage, "
-      "65 input or fit refused (what is missing is printed), 66 input unreadable, 69 daemon not reachable, "
-      "73 output not writable, 130 cancelled with Ctrl-C (the old calibration stays in force).");
+const RegisterCommand kCalibrate{
+    "calibrate", 20, [](CLI::App& app) -> CommandRunner {
+      auto options = std::make_shared<CalibrateOptions>();
+      CLI::App* cal = app.add_subcommand("calibrate", "Calibrate one sensor's magnetometer, gyro or accelerometer");
+      cal->require_subcommand(1);
+      cal->footer(
+          "Examples (live, through the running daemon):\n"
+          "  imuctl calibrate gyro --all --duration 10\n"
+          "  imuctl calibrate mag --sensor 2 --yes --json\n"
+          "Examples (offline, from a recording):\n"
+          "  imuctl calibrate mag --input tumble.csv.gz --sensor 0 --output imu0.yaml\n"
+          "  imuctl calibrate gyro --input still.csv --sensor 0 --output imu0.yaml --merge\n"
+          "  imuctl calibrate accel --input faces.csv --sensor 0 --output imu0.yaml --merge\n"
+          "Exit status: 0 written/applied, 1 not applied (declined, or no --yes without a terminal), 2 usage, "
+          "65 input or fit refused (what is missing is printed), 66 input unreadable, 69 daemon not reachable, "
+          "73 output not writable, 130 cancelled with Ctrl-C (the old calibration stays in force).");
 
-  CLI::App* mag = add_common(
-      cal->add_subcommand("mag", "Hard and soft iron from a recording that tumbles the board"),
-      *options);
-  mag->add_option("--min-coverage", options->min_coverage,
-                  "Share of the 32 field-direction regions that must be seen")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
-  mag->add_flag("--no-refine", options->no_refine,
-                "Algebraic ellipsoid fit only (no Levenberg-Marquardt refinement)");
-  mag->add_option("--sim-tumble-period", options->sim_tumble_period_s,
-                  "With --sim-motion: seconds the simulated tumble takes to sweep the sphere")
-      ->check(CLI::Range(5.0, 3600.0))
-      ->capture_default_str();
-  mag->footer(
-      "Turn the board slowly through every orientation (a tumble, or turns about x, y and z "
-      "in turn) away from steel and magnets. Writes hard_iron_uT, soft_iron (m_cal = soft_iron "
-      "* (m_raw - hard_iron_uT)), residual_uT, coverage, field_norm_uT, samples.\n"
-      "Example:\n  imuctl calibrate mag --input tumble.csv.gz --sensor 2 --output imu2.yaml");
+      CLI::App* mag = add_common(
+          cal->add_subcommand("mag", "Hard and soft iron from a recording that tumbles the board"), *options);
+      mag->add_option("--min-coverage", options->min_coverage,
+                      "Share of the 32 field-direction regions that must be seen")
+          ->check(CLI::Range(0.0, 1.0))
+          ->capture_default_str();
+      mag->add_flag("--no-refine", options->no_refine,
+                    "Algebraic ellipsoid fit only (no Levenberg-Marquardt refinement)");
+      mag->add_option("--sim-tumble-period", options->sim_tumble_period_s,
+                      "With --sim-motion: seconds the simulated tumble takes to sweep the sphere")
+          ->check(CLI::Range(5.0, 3600.0))
+          ->capture_default_str();
+      mag->footer(
+          "Turn the board slowly through every orientation (a tumble, or turns about x, y and z "
+          "in turn) away from steel and magnets. Writes hard_iron_uT, soft_iron (m_cal = soft_iron "
+          "* (m_raw - hard_iron_uT)), residual_uT, coverage, field_norm_uT, samples.\n"
+          "Example:\n  imuctl calibrate mag --input tumble.csv.gz --sensor 2 --output imu2.yaml");
 
-  CLI::App* gyro = add_common(
-      cal->add_subcommand("gyro", "Gyro bias from a recording with the board at rest"), *options);
-  gyro->add_option("--min-still", options->min_still_s, "Seconds of stillness needed (at 100 Hz)")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  gyro->footer(
-      "Leave the board untouched for 10 s or more. Writes gyro_bias_radps (w_cal = w_raw - "
-      "gyro_bias_radps), gyro_std_radps, gyro_samples, gyro_still_fraction.\n"
-      "Example:\n  imuctl calibrate gyro --input still.csv --sensor 0 --output imu0.yaml --merge");
+      CLI::App* gyro =
+          add_common(cal->add_subcommand("gyro", "Gyro bias from a recording with the board at rest"), *options);
+      gyro->add_option("--min-still", options->min_still_s, "Seconds of stillness needed (at 100 Hz)")
+          ->check(CLI::PositiveNumber)
+          ->capture_default_str();
+      gyro->footer(
+          "Leave the board untouched for 10 s or more. Writes gyro_bias_radps (w_cal = w_raw - "
+          "gyro_bias_radps), gyro_std_radps, gyro_samples, gyro_still_fraction.\n"
+          "Example:\n  imuctl calibrate gyro --input still.csv --sensor 0 --output imu0.yaml --merge");
 
-  CLI::App* accel = add_common(
-      cal->add_subcommand("accel", "Accelerometer bias, scale and misalignment from six faces"),
-      *options);
-  accel->add_option("--gravity", options->gravity_mps2, "Local gravity [m/s^2]")
-      ->check(CLI::Range(9.7, 9.9))
-      ->capture_default_str();
-  accel->footer(
-      "Rest the board still for 2 s or more on each of its six faces (+x, -x, +y, -y, +z, -z "
-      "up), moving it in between. Writes accel_bias_mps2, accel_correction (a_cal = "
-      "accel_correction * (a_raw - accel_bias_mps2)), accel_residual_mps2, accel_poses.\n"
-      "Example:\n  imuctl calibrate accel --input faces.csv --sensor 0 --output imu0.yaml --merge");
+      CLI::App* accel = add_common(
+          cal->add_subcommand("accel", "Accelerometer bias, scale and misalignment from six faces"), *options);
+      accel->add_option("--gravity", options->gravity_mps2, "Local gravity [m/s^2]")
+          ->check(CLI::Range(9.7, 9.9))
+          ->capture_default_str();
+      accel->footer(
+          "Rest the board still for 2 s or more on each of its six faces (+x, -x, +y, -y, +z, -z "
+          "up), moving it in between. Writes accel_bias_mps2, accel_correction (a_cal = "
+          "accel_correction * (a_raw - accel_bias_mps2)), accel_residual_mps2, accel_poses.\n"
+          "Example:\n  imuctl calibrate accel --input faces.csv --sensor 0 --output imu0.yaml --merge");
 
-  return [options, mag, gyro, accel]() -> int {
-    if (mag->parsed()) return run(*options, Kind::kMag);
-    if (gyro->parsed()) return run(*options, Kind::kGyro);
-    if (accel->parsed()) return run(*options, Kind::kAccel);
-    std::fprintf(stderr, "imuctl calibrate: give mag, gyro or accel; see imuctl calibrate --help\n");
-    return kExitUsage;
-  };
-}};
+      return [options, mag, gyro, accel]() -> int {
+        if (mag->parsed()) return run(*options, Kind::kMag);
+        if (gyro->parsed()) return run(*options, Kind::kGyro);
+        if (accel->parsed()) return run(*options, Kind::kAccel);
+        std::fprintf(stderr, "imuctl calibrate: give mag, gyro or accel; see imuctl calibrate --help\n");
+        return kExitUsage;
+      };
+    }};
 
 }  // namespace
 }  // namespace imu::tools

@@ -8,8 +8,7 @@
 namespace imu::tools {
 
 void DaemonConnection::add_options(CLI::App& sub) {
-  auto* socket = sub.add_option("--socket", socket_path, "Control socket of the daemon")
-                     ->type_name("PATH");
+  auto* socket = sub.add_option("--socket", socket_path, "Control socket of the daemon")->type_name("PATH");
   sub.add_option("--config", config_path, "The daemon's config file (to find its control socket)")
       ->type_name("FILE")
       ->excludes(socket);

@@ -8,7 +8,9 @@ CLI::Option* add_dds_target_options(CLI::App* sub, DdsTarget& target, const std:
       ->check(CLI::Range(0, 232))
       ->excludes(config)
       ->capture_default_str();
-  sub->add_option("--prefix", target.prefix, "Topic prefix (without --config)")->excludes(config)->capture_default_str();
+  sub->add_option("--prefix", target.prefix, "Topic prefix (without --config)")
+      ->excludes(config)
+      ->capture_default_str();
   return config;
 }
 

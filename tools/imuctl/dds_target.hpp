@@ -13,7 +13,7 @@
 namespace imu::tools {
 
 struct DdsTarget {
-  std::string config;                  // the daemon's config file; empty = the options below
+  std::string config;  // the daemon's config file; empty = the options below
   int domain_id = 0;
   std::string prefix = "rt/";
   daemon::DdsSecurityConfig security;  // from --config; off without it

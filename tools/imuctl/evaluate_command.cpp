@@ -74,21 +74,24 @@ int run_evaluate(const EvaluateOptions& o) {
   if (sigma_deg.size() == est.t_s.size()) ratio = sigma_ratio(est.t_s, est.q, sigma_deg, truth, o.skip_s, max_offset_s);
   if (o.json) {
     nlohmann::json j = {{"total_deg", score.rmse.total_deg},
-                              {"heading_deg", score.rmse.heading_deg},
-                              {"inclination_deg", score.rmse.inclination_deg},
-                              {"samples", score.rmse.samples},
-                              {"unmatched", score.unmatched},
-                              {"skip_s", o.skip_s},
-                              {"max_time_offset_s", max_offset_s},
-                              {"output", o.output},
-                              {"truth", o.truth}};
+                        {"heading_deg", score.rmse.heading_deg},
+                        {"inclination_deg", score.rmse.inclination_deg},
+                        {"samples", score.rmse.samples},
+                        {"unmatched", score.unmatched},
+                        {"skip_s", o.skip_s},
+                        {"max_time_offset_s", max_offset_s},
+                        {"output", o.output},
+                        {"truth", o.truth}};
     if (ratio.samples > 0)
-      j["sigma_ratio"] = {{"x", ratio.axis[0]}, {"y", ratio.axis[1]}, {"z", ratio.axis[2]},
-                          {"total", ratio.total}, {"samples", ratio.samples}};
+      j["sigma_ratio"] = {{"x", ratio.axis[0]},
+                          {"y", ratio.axis[1]},
+                          {"z", ratio.axis[2]},
+                          {"total", ratio.total},
+                          {"samples", ratio.samples}};
     std::printf("%s\n", j.dump().c_str());
   } else {
-    std::printf("RMSE (BROAD rule) of %s against %s, %zu samples after %.3g s:\n", o.output.c_str(),
-                o.truth.c_str(), score.rmse.samples, o.skip_s);
+    std::printf("RMSE (BROAD rule) of %s against %s, %zu samples after %.3g s:\n", o.output.c_str(), o.truth.c_str(),
+                score.rmse.samples, o.skip_s);
     std::printf("  total        %.4f deg\n  heading      %.4f deg\n  inclination  %.4f deg\n", score.rmse.total_deg,
                 score.rmse.heading_deg, score.rmse.inclination_deg);
     if (ratio.samples > 0)
@@ -101,24 +104,26 @@ int run_evaluate(const EvaluateOptions& o) {
   return kExitOk;
 }
 
-const RegisterCommand kEvaluate{"evaluate", 45, [](CLI::App& app) -> CommandRunner {
-  auto o = std::make_shared<EvaluateOptions>();
-  CLI::App* sub = app.add_subcommand("evaluate", "Score an estimate against ground truth (BROAD rule)");
-  sub->add_option("--output,-o", o->output, "Estimate CSV (t,qw,qx,qy,qz,...), e.g. from imuctl replay")->required();
-  sub->add_option("--truth,-t", o->truth, "Truth CSV (t,qw,qx,qy,qz[,movement]), e.g. from imuctl simulate")
-      ->required();
-  sub->add_option("--skip-s", o->skip_s, "Leave out the first S seconds of the truth")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
-  sub->add_option("--max-offset-s", o->max_offset_s,
-                  "Largest time difference between paired rows (default: half the estimate's period)");
-  sub->add_flag("--json", o->json, "Print one JSON object");
-  sub->footer(
-      "Errors: total 2*acos|e_w|, heading 2*atan|e_z/e_w|, inclination 2*acos(sqrt(e_w^2+e_z^2)) of "
-      "e = q_est * q_true^-1, RMS in degrees; no alignment step (BROAD).\n"
-      "Example:\n  imuctl evaluate --output estimate.csv --truth truth.csv --skip-s 15");
-  return [o]() { return run_evaluate(*o); };
-}};
+const RegisterCommand kEvaluate{
+    "evaluate", 45, [](CLI::App& app) -> CommandRunner {
+      auto o = std::make_shared<EvaluateOptions>();
+      CLI::App* sub = app.add_subcommand("evaluate", "Score an estimate against ground truth (BROAD rule)");
+      sub->add_option("--output,-o", o->output, "Estimate CSV (t,qw,qx,qy,qz,...), e.g. from imuctl replay")
+          ->required();
+      sub->add_option("--truth,-t", o->truth, "Truth CSV (t,qw,qx,qy,qz[,movement]), e.g. from imuctl simulate")
+          ->required();
+      sub->add_option("--skip-s", o->skip_s, "Leave out the first S seconds of the truth")
+          ->check(CLI::NonNegativeNumber)
+          ->capture_default_str();
+      sub->add_option("--max-offset-s", o->max_offset_s,
+                      "Largest time difference between paired rows (default: half the estimate's period)");
+      sub->add_flag("--json", o->json, "Print one JSON object");
+      sub->footer(
+          "Errors: total 2*acos|e_w|, heading 2*atan|e_z/e_w|, inclination 2*acos(sqrt(e_w^2+e_z^2)) of "
+          "e = q_est * q_true^-1, RMS in degrees; no alignment step (BROAD).\n"
+          "Example:\n  imuctl evaluate --output estimate.csv --truth truth.csv --skip-s 15");
+      return [o]() { return run_evaluate(*o); };
+    }};
 
 }  // namespace
 }  // namespace imu::tools

@@ -104,9 +104,8 @@ std::string quoted(const std::string& s) {
 std::string render_png(const PlotFiles& files, const std::string& body, const std::string& output_png, int width,
                        int height) {
   const fs::path out(output_png);
-  const std::string temp =
-      (out.parent_path().empty() ? fs::path(".") : out.parent_path()).string() + "/." + out.filename().string() +
-      ".tmp-" + std::to_string(::getpid());
+  const std::string temp = (out.parent_path().empty() ? fs::path(".") : out.parent_path()).string() + "/." +
+                           out.filename().string() + ".tmp-" + std::to_string(::getpid());
   const std::string log = (fs::path(files.work_dir) / "gnuplot.log").string();
   std::string status_text;
   for (const char* terminal : {"pngcairo enhanced font 'DejaVu Sans,11'", "png"}) {

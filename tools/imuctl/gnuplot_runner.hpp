@@ -9,8 +9,8 @@
 namespace imu::tools {
 
 struct PlotFiles {
-  std::string work_dir;     // where the .dat and .gp files go
-  bool keep = false;        // false: work_dir is a temporary directory, removed afterwards
+  std::string work_dir;  // where the .dat and .gp files go
+  bool keep = false;     // false: work_dir is a temporary directory, removed afterwards
 };
 
 // Creates `keep_dir` (when not empty) or a temporary directory. Throws std::runtime_error.

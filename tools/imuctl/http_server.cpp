@@ -42,8 +42,8 @@ std::string sse_event(const std::string& event, const std::string& data) {
   return "event: " + event + "\ndata: " + data + "\n\n";
 }
 
-LoopbackHttpServer::LoopbackHttpServer(const std::string& address, int port, std::string events_path,
-                                       Handler handler, std::function<std::string()> on_subscribe)
+LoopbackHttpServer::LoopbackHttpServer(const std::string& address, int port, std::string events_path, Handler handler,
+                                       std::function<std::string()> on_subscribe)
     : events_path_(std::move(events_path)), handler_(std::move(handler)), on_subscribe_(std::move(on_subscribe)) {
   if (!is_loopback_address(address))
     throw std::runtime_error("--bind " + address +
@@ -111,15 +111,17 @@ void LoopbackHttpServer::handle_request(Client& c) {
     if (const std::size_t q = path.find('?'); q != std::string::npos) path.resize(q);
     if (path == events_path_) {
       c.streaming = true;
-      c.out += "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-store\r\n"
-               "Connection: keep-alive\r\n\r\nretry: 1000\n\n";
+      c.out +=
+          "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-store\r\n"
+          "Connection: keep-alive\r\n\r\nretry: 1000\n\n";
       if (on_subscribe_) c.out += on_subscribe_();
       return;
     }
     response = handler_(path);
   }
   c.out += "HTTP/1.1 " + std::to_string(response.status) + " " + reason_phrase(response.status) +
-           "\r\nContent-Type: " + response.content_type + "\r\nContent-Length: " + std::to_string(response.body.size()) +
+           "\r\nContent-Type: " + response.content_type +
+           "\r\nContent-Length: " + std::to_string(response.body.size()) +
            "\r\nCache-Control: no-store\r\nConnection: close\r\n\r\n" + response.body;
   c.close_after_write = true;
 }
@@ -136,8 +138,7 @@ bool LoopbackHttpServer::write_some(Client& c) {
 void LoopbackHttpServer::poll(int timeout_ms) {
   std::vector<pollfd> fds;
   fds.push_back({listen_fd_, POLLIN, 0});
-  for (const Client& c : clients_)
-    fds.push_back({c.fd, static_cast<short>(POLLIN | (c.out.empty() ? 0 : POLLOUT)), 0});
+  for (const Client& c : clients_) fds.push_back({c.fd, static_cast<short>(POLLIN | (c.out.empty() ? 0 : POLLOUT)), 0});
   if (::poll(fds.data(), fds.size(), timeout_ms) <= 0) return;
   std::vector<bool> keep(clients_.size(), true);
   for (std::size_t i = 0; i < clients_.size(); ++i) {

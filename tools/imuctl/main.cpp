@@ -19,8 +19,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
 
   auto& table = command_table();
-  std::sort(table.begin(), table.end(),
-            [](const CommandEntry& a, const CommandEntry& b) { return a.order < b.order; });
+  std::sort(table.begin(), table.end(), [](const CommandEntry& a, const CommandEntry& b) { return a.order < b.order; });
   std::map<const CLI::App*, CommandRunner> runners;
   for (auto& entry : table) {
     CLI::App* sub = nullptr;

@@ -95,7 +95,8 @@ nlohmann::json axis_json(const AxisNoise& a, double scale, const char* n_unit, c
 }  // namespace
 
 double mean_white_density(const std::array<AxisNoise, 3>& axes) {
-  return mean_of(axes, [](const fusion::NoiseParameters& p) -> const fusion::NoiseTerm& { return p.white_noise_density; });
+  return mean_of(axes,
+                 [](const fusion::NoiseParameters& p) -> const fusion::NoiseTerm& { return p.white_noise_density; });
 }
 double mean_rate_random_walk(const std::array<AxisNoise, 3>& axes) {
   return mean_of(axes, [](const fusion::NoiseParameters& p) -> const fusion::NoiseTerm& { return p.rate_random_walk; });
@@ -136,8 +137,8 @@ std::string noise_yaml_fragment(const std::vector<SensorNoise>& sensors, const s
   }
   y += "fusion:\n";
   if (walk_count > 0) {
-    y += "  gyro_bias_random_walk_dps_rts: " + number(to_dps(walk_sum / walk_count)) +
-         "   # mean over " + std::to_string(walk_count) + " sensor(s)\n";
+    y += "  gyro_bias_random_walk_dps_rts: " + number(to_dps(walk_sum / walk_count)) + "   # mean over " +
+         std::to_string(walk_count) + " sensor(s)\n";
   } else {
     y += "  # gyro_bias_random_walk_dps_rts: not seen (no slope +1/2 part: record longer, e.g. 2 h)\n";
   }
@@ -156,19 +157,20 @@ nlohmann::json noise_json(const std::vector<SensorNoise>& sensors, const std::st
     const double gyro_n = config_gyro_density_dps_rthz(s);
     const double accel_n = config_accel_density_ug_rthz(s);
     const double walk = to_dps(mean_rate_random_walk(s.gyro));
-    list.push_back({{"sensor", s.sensor},
-                    {"name", s.name},
-                    {"samples", s.samples},
-                    {"sample_period_s", s.sample_period_s},
-                    {"gaps", s.gaps},
-                    {"gyro_bandwidth_hz", s.gyro_bandwidth_hz},
-                    {"accel_bandwidth_hz", s.accel_bandwidth_hz},
-                    {"gyro", gyro},
-                    {"accel", accel},
-                    {"config",
-                     {{"gyro_noise_density_dps_rthz", std::isfinite(gyro_n) ? nlohmann::json(gyro_n) : nlohmann::json()},
-                      {"accel_noise_density_ug_rthz", std::isfinite(accel_n) ? nlohmann::json(accel_n) : nlohmann::json()},
-                      {"gyro_bias_random_walk_dps_rts", std::isfinite(walk) ? nlohmann::json(walk) : nlohmann::json()}}}});
+    list.push_back(
+        {{"sensor", s.sensor},
+         {"name", s.name},
+         {"samples", s.samples},
+         {"sample_period_s", s.sample_period_s},
+         {"gaps", s.gaps},
+         {"gyro_bandwidth_hz", s.gyro_bandwidth_hz},
+         {"accel_bandwidth_hz", s.accel_bandwidth_hz},
+         {"gyro", gyro},
+         {"accel", accel},
+         {"config",
+          {{"gyro_noise_density_dps_rthz", std::isfinite(gyro_n) ? nlohmann::json(gyro_n) : nlohmann::json()},
+           {"accel_noise_density_ug_rthz", std::isfinite(accel_n) ? nlohmann::json(accel_n) : nlohmann::json()},
+           {"gyro_bias_random_walk_dps_rts", std::isfinite(walk) ? nlohmann::json(walk) : nlohmann::json()}}}});
   }
   return {{"input", source}, {"sensors", list}};
 }

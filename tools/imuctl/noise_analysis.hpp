@@ -25,19 +25,19 @@
 namespace imu::tools {
 
 struct AxisNoise {
-  fusion::AllanCurve curve;       // SI units: rad/s (gyro), m/s^2 (accel)
+  fusion::AllanCurve curve;  // SI units: rad/s (gyro), m/s^2 (accel)
   fusion::NoiseParameters noise;
 };
 
 struct SensorNoise {
   int sensor = 0;
-  std::string name;               // imu{k} unless a config names it
+  std::string name;  // imu{k} unless a config names it
   std::size_t samples = 0;
   double sample_period_s = 0.0;
   std::size_t gaps = 0;           // dropped samples found (spacings > 1.5 periods)
   std::array<AxisNoise, 3> gyro;  // x, y, z in sensor axes
   std::array<AxisNoise, 3> accel;
-  double gyro_bandwidth_hz = 41.0;   // B of the density keys (see above)
+  double gyro_bandwidth_hz = 41.0;  // B of the density keys (see above)
   double accel_bandwidth_hz = 44.8;
 };
 

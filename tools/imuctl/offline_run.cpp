@@ -23,9 +23,9 @@ namespace imu::tools {
 // ---- Estimate output columns -------------------------------------------------------------
 
 std::vector<std::string> estimate_columns() {
-  return {"yaw_deg",          "pitch_deg",        "roll_deg",         "flags",        "reset_counter",
-          "gyro_bias_x_radps", "gyro_bias_y_radps", "gyro_bias_z_radps", "sensors_used",
-          "att_sigma_x_deg",   "att_sigma_y_deg",   "att_sigma_z_deg"};
+  return {"yaw_deg",       "pitch_deg",         "roll_deg",          "flags",
+          "reset_counter", "gyro_bias_x_radps", "gyro_bias_y_radps", "gyro_bias_z_radps",
+          "sensors_used",  "att_sigma_x_deg",   "att_sigma_y_deg",   "att_sigma_z_deg"};
 }
 
 std::uint32_t estimate_flags(const fusion::AttitudeEstimate& e, const fusion::BoardSample& b, int sensor_count) {
@@ -90,7 +90,8 @@ OfflineReplayResult run_replay(const daemon::Config& config, const ReplayRecordi
     replay.estimator().set_calibration(static_cast<int>(k), calibrations[k]);
   OfflineReplayResult out;
   out.rows.reserve(recording.rows());
-  for (std::size_t i = 0; i < recording.rows(); ++i) out.rows.push_back(replay.update(recording.t_s[i], recording.row(i)));
+  for (std::size_t i = 0; i < recording.rows(); ++i)
+    out.rows.push_back(replay.update(recording.t_s[i], recording.row(i)));
   out.last = replay.estimator().estimate();
   return out;
 }
@@ -100,9 +101,8 @@ daemon::Config config_for_recording(const daemon::Config& dataset, const daemon:
   c.board.sensors.clear();
   for (std::size_t k = 0; k < recording.board.sensors.size(); ++k) {
     const daemon::SensorConfig& placed = recording.board.sensors[k];
-    daemon::SensorConfig s = dataset.board.sensors.empty()
-                                 ? placed
-                                 : dataset.board.sensors[std::min(k, dataset.board.sensors.size() - 1)];
+    daemon::SensorConfig s =
+        dataset.board.sensors.empty() ? placed : dataset.board.sensors[std::min(k, dataset.board.sensors.size() - 1)];
     s.name = placed.name;
     s.position_m = placed.position_m;
     s.rotation_deg = placed.rotation_deg;
@@ -127,8 +127,8 @@ EstimateScore score_estimate(std::span<const double> est_t_s, std::span<const fu
                              : std::span<const double>(truth.movement.data() + first, out.truth_rows);
   out.max_offset_s = max_offset_s;
   if (out.max_offset_s < 0.0) {
-    out.max_offset_s = est_t_s.size() > 1 ? 0.5 * (est_t_s.back() - est_t_s.front()) / static_cast<double>(est_t_s.size() - 1)
-                                          : 1e-3;
+    out.max_offset_s =
+        est_t_s.size() > 1 ? 0.5 * (est_t_s.back() - est_t_s.front()) / static_cast<double>(est_t_s.size() - 1) : 1e-3;
   }
   out.score = fusion::score_attitude(est_t_s, est_q, truth_t, truth_q, truth_movement, out.max_offset_s);
   return out;
@@ -147,8 +147,8 @@ fusion::Vec3 rotation_vector(const fusion::Quat& q_in) {
 }  // namespace
 
 SigmaRatio sigma_ratio(std::span<const double> est_t_s, std::span<const fusion::Quat> est_q,
-                       std::span<const fusion::Vec3> est_sigma_deg, const hal::QuaternionSeries& truth,
-                       double skip_s, double max_offset_s) {
+                       std::span<const fusion::Vec3> est_sigma_deg, const hal::QuaternionSeries& truth, double skip_s,
+                       double max_offset_s) {
   SigmaRatio out;
   const std::size_t n_est = std::min({est_t_s.size(), est_q.size(), est_sigma_deg.size()});
   if (max_offset_s < 0.0)
@@ -227,9 +227,9 @@ std::vector<fusion::Vec3> read_sigma_columns(const std::string& path) {
       double x = 0.0;
       const auto r = std::from_chars(cell.data(), cell.data() + cell.size(), x);
       if (r.ec != std::errc() || r.ptr != cell.data() + cell.size())
-        throw hal::ReplayCsvError(path + ":" + std::to_string(line_number) + ": column '" + names[a] +
-                                      "': not a number: '" + cell + "'",
-                                  line_number, names[a]);
+        throw hal::ReplayCsvError(
+            path + ":" + std::to_string(line_number) + ": column '" + names[a] + "': not a number: '" + cell + "'",
+            line_number, names[a]);
       v[static_cast<Eigen::Index>(a)] = x;
     }
     out.push_back(v);

@@ -159,11 +159,11 @@ struct ReplayScore {
   EstimateScore scored;
   SigmaRatio sigma;  // error over reported sigma
   std::size_t rows = 0;
-  double mag_used_fraction = 0.0;       // flags bit 8 clear where a field came in
-  double accel_rejected_fraction = 0.0; // flags bit 16
-  double rest_fraction = 0.0;           // flags bit 2
-  std::uint32_t resets = 0;             // reset_counter at the end: the output's jumps
-  std::uint32_t travel = 0;             // motion_resets at the end: motions taken for travel
+  double mag_used_fraction = 0.0;        // flags bit 8 clear where a field came in
+  double accel_rejected_fraction = 0.0;  // flags bit 16
+  double rest_fraction = 0.0;            // flags bit 2
+  std::uint32_t resets = 0;              // reset_counter at the end: the output's jumps
+  std::uint32_t travel = 0;              // motion_resets at the end: motions taken for travel
 };
 ReplayScore score_replay(const ReplayRecording& recording, const OfflineReplayResult& replay,
                          const hal::QuaternionSeries& truth);

@@ -96,8 +96,12 @@ std::string plot_attitude(const PlotOptions& o, const PlotFiles& files) {
   for (int k = 0; k < 3; ++k) {
     gp << "set ylabel " << gp_string(names[k]) << "\n";
     if (k == 2) gp << "set xlabel 't [s]'\n";
-    if (k == 1) gp << "set yrange [-90:90]\n" << "set ytics 30\n";
-    else gp << "set yrange [-180:180]\n" << "set ytics 60\n";
+    if (k == 1)
+      gp << "set yrange [-90:90]\n"
+         << "set ytics 30\n";
+    else
+      gp << "set yrange [-180:180]\n"
+         << "set ytics 60\n";
     gp << "plot " << gp_string(est_path) << " using 1:" << (k + 2)
        << " with lines lw 1.5 lc rgb '#1f5fbf' title 'estimate'";
     if (!truth_path.empty())
@@ -124,7 +128,8 @@ std::string plot_mag(const PlotOptions& o, const PlotFiles& files) {
   if (!fit.ok())
     throw PlotInputError(o.input + ": sensor " + std::to_string(o.sensor) + ": the field fit failed (" +
                          fusion::to_string(fit.status) + "): " + fit.message);
-  std::string samples = "# raw_x_uT raw_y_uT raw_z_uT cal_x_uT cal_y_uT cal_z_uT  (cal = soft_iron (raw - hard_iron))\n";
+  std::string samples =
+      "# raw_x_uT raw_y_uT raw_z_uT cal_x_uT cal_y_uT cal_z_uT  (cal = soft_iron (raw - hard_iron))\n";
   for (const fusion::Vec3& m : s.field_uT) {
     const fusion::Vec3 c = fit.soft_iron * (m - fit.hard_iron_uT);
     samples += gp_number(m.x()) + " " + gp_number(m.y()) + " " + gp_number(m.z()) + " " + gp_number(c.x()) + " " +
@@ -146,8 +151,8 @@ std::string plot_mag(const PlotOptions& o, const PlotFiles& files) {
     const Eigen::Matrix2d l = shape.llt().matrixL();
     for (int i = 0; i <= kSteps; ++i) {
       const double phi = 2.0 * fusion::kPi * i / kSteps;
-      const Eigen::Vector2d p =
-          Eigen::Vector2d(fit.hard_iron_uT[plane[0]], fit.hard_iron_uT[plane[1]]) + l * Eigen::Vector2d(std::cos(phi), std::sin(phi));
+      const Eigen::Vector2d p = Eigen::Vector2d(fit.hard_iron_uT[plane[0]], fit.hard_iron_uT[plane[1]]) +
+                                l * Eigen::Vector2d(std::cos(phi), std::sin(phi));
       outline += gp_number(p.x()) + " " + gp_number(p.y()) + "\n";
     }
     outline += "\n\n";
@@ -159,10 +164,11 @@ std::string plot_mag(const PlotOptions& o, const PlotFiles& files) {
   const std::string outline_path = write_plot_file(files, "ellipsoid.dat", outline);
   const std::string sphere_path = write_plot_file(files, "sphere.dat", sphere);
   char summary[256];
-  std::snprintf(summary, sizeof summary,
-                "sensor %d: %zu samples, hard iron [%.1f %.1f %.1f] uT, |B| %.1f uT, residual %.2f uT, coverage %.0f %%",
-                o.sensor, s.field_uT.size(), fit.hard_iron_uT.x(), fit.hard_iron_uT.y(), fit.hard_iron_uT.z(),
-                fit.field_norm_uT, fit.residual_uT, 100.0 * fit.coverage.fraction);
+  std::snprintf(
+      summary, sizeof summary,
+      "sensor %d: %zu samples, hard iron [%.1f %.1f %.1f] uT, |B| %.1f uT, residual %.2f uT, coverage %.0f %%",
+      o.sensor, s.field_uT.size(), fit.hard_iron_uT.x(), fit.hard_iron_uT.y(), fit.hard_iron_uT.z(), fit.field_norm_uT,
+      fit.residual_uT, 100.0 * fit.coverage.fraction);
   const std::string title = o.title.empty() ? std::string("Magnetometer calibration, ") + summary : o.title;
   std::ostringstream gp;
   gp << "set multiplot layout 2,3 title " << gp_string(title) << " noenhanced\n"
@@ -180,7 +186,8 @@ std::string plot_mag(const PlotOptions& o, const PlotFiles& files) {
          << "plot " << gp_string(samples_path) << " using " << col_i << ":" << col_j
          << " with points pt 7 ps 0.25 lc rgb '" << (stage == 0 ? "#c03030" : "#1f5fbf") << "' title 'samples', ";
       if (stage == 0)
-        gp << gp_string(outline_path) << " index " << p << " using 1:2 with lines lw 2 lc rgb '#000000' title 'fitted ellipsoid'\n";
+        gp << gp_string(outline_path) << " index " << p
+           << " using 1:2 with lines lw 2 lc rgb '#000000' title 'fitted ellipsoid'\n";
       else
         gp << gp_string(sphere_path) << " using 1:2 with lines lw 2 lc rgb '#000000' title 'fitted sphere'\n";
     }
@@ -225,22 +232,24 @@ std::string plot_allan(const PlotOptions& o, const PlotFiles& files) {
     const double density = quantity == 0 ? gyro_n : accel_n;
     const double walk = quantity == 0 ? gyro_k : accel_k;
     gp << "set title " << gp_string(quantity == 0 ? "gyroscope" : "accelerometer") << "\n"
-       << "set ylabel " << gp_string(quantity == 0 ? "{/Symbol s}({/Symbol t}) [deg/s]" : "{/Symbol s}({/Symbol t}) [m/s^2]")
+       << "set ylabel "
+       << gp_string(quantity == 0 ? "{/Symbol s}({/Symbol t}) [deg/s]" : "{/Symbol s}({/Symbol t}) [m/s^2]")
        << "\nplot ";
     for (int a = 0; a < 3; ++a)
       gp << gp_string(path) << " using 1:" << (2 + 3 * quantity + a) << " with linespoints pt 7 ps 0.5 lw 1.5 lc rgb '"
-         << colours[a] << "' title '" << "xyz"[a] << "', ";
+         << colours[a] << "' title '"
+         << "xyz"[a] << "', ";
     char label[160];
     if (std::isfinite(density)) {
-      std::snprintf(label, sizeof label, quantity == 0 ? "N = %.4g deg/s/{/Symbol \\326}Hz" : "N = %.4g m/s^2/{/Symbol \\326}Hz",
-                    density);
+      std::snprintf(label, sizeof label,
+                    quantity == 0 ? "N = %.4g deg/s/{/Symbol \\326}Hz" : "N = %.4g m/s^2/{/Symbol \\326}Hz", density);
       gp << gp_number(density) << "/sqrt(x) with lines dt 2 lw 1.5 lc rgb '#000000' title " << gp_string(label);
     } else {
       gp << "NaN notitle";
     }
     if (std::isfinite(walk)) {
-      std::snprintf(label, sizeof label, quantity == 0 ? "K = %.4g deg/s/{/Symbol \\326}s" : "K = %.4g m/s^2/{/Symbol \\326}s",
-                    walk);
+      std::snprintf(label, sizeof label,
+                    quantity == 0 ? "K = %.4g deg/s/{/Symbol \\326}s" : "K = %.4g m/s^2/{/Symbol \\326}s", walk);
       gp << ", " << gp_number(walk) << "*sqrt(x/3) with lines dt 3 lw 1.5 lc rgb '#606060' title " << gp_string(label);
     }
     gp << "\n";
@@ -260,9 +269,12 @@ int run_plot(const PlotOptions& o) {
   int rc = kExitOk;
   try {
     std::string body;
-    if (o.kind == "attitude") body = plot_attitude(o, files);
-    else if (o.kind == "mag") body = plot_mag(o, files);
-    else body = plot_allan(o, files);
+    if (o.kind == "attitude")
+      body = plot_attitude(o, files);
+    else if (o.kind == "mag")
+      body = plot_mag(o, files);
+    else
+      body = plot_allan(o, files);
     const std::string error = render_png(files, body, o.output, o.width, o.height);
     if (!error.empty()) {
       std::fprintf(stderr, "imuctl plot: %s\n", error.c_str());
@@ -279,30 +291,35 @@ int run_plot(const PlotOptions& o) {
   return rc;
 }
 
-const RegisterCommand kPlot{"plot", 70, [](CLI::App& app) -> CommandRunner {
-  auto o = std::make_shared<PlotOptions>();
-  CLI::App* sub = app.add_subcommand("plot", "PNG figures: attitude against time, magnetometer calibration, Allan deviation");
-  sub->add_option("kind", o->kind, "What to plot")->required()->check(CLI::IsMember({"attitude", "mag", "allan"}));
-  sub->add_option("--input,-i", o->input,
-                  "attitude: t,qw,qx,qy,qz file (replay/simulate output, record); mag, allan: a recording")
-      ->required()
-      ->type_name("FILE");
-  sub->add_option("--output,-o", o->output, "The PNG to write")->required()->type_name("FILE.png");
-  sub->add_option("--truth", o->truth, "attitude: the truth (t,qw,qx,qy,qz), drawn dashed")->type_name("FILE");
-  sub->add_option("--sensor", o->sensor, "mag, allan: which sensor (0-based)")->check(CLI::Range(0, 7))->capture_default_str();
-  sub->add_option("--width", o->width, "Image width [px]")->check(CLI::Range(200, 8000))->capture_default_str();
-  sub->add_option("--height", o->height, "Image height [px]")->check(CLI::Range(200, 8000))->capture_default_str();
-  sub->add_option("--title", o->title, "Replaces the figure's title");
-  sub->add_option("--keep-data", o->keep_data, "Keep the data files and gnuplot script in this directory")
-      ->type_name("DIR");
-  sub->footer(
-      "Examples:\n"
-      "  imuctl plot attitude --input /tmp/run/replay.csv --truth /tmp/run/truth.csv --output attitude.png\n"
-      "  imuctl plot mag --input tumble.csv --sensor 2 --output mag.png\n"
-      "  imuctl plot allan --input /tmp/still/input.csv --output allan.png\n"
-      "Needs gnuplot (apt-get install gnuplot-nox). Exit status: 0 written, 1 gnuplot failed, 2 usage, 65 bad input.");
-  return [o]() { return run_plot(*o); };
-}};
+const RegisterCommand kPlot{
+    "plot", 70, [](CLI::App& app) -> CommandRunner {
+      auto o = std::make_shared<PlotOptions>();
+      CLI::App* sub =
+          app.add_subcommand("plot", "PNG figures: attitude against time, magnetometer calibration, Allan deviation");
+      sub->add_option("kind", o->kind, "What to plot")->required()->check(CLI::IsMember({"attitude", "mag", "allan"}));
+      sub->add_option("--input,-i", o->input,
+                      "attitude: t,qw,qx,qy,qz file (replay/simulate output, record); mag, allan: a recording")
+          ->required()
+          ->type_name("FILE");
+      sub->add_option("--output,-o", o->output, "The PNG to write")->required()->type_name("FILE.png");
+      sub->add_option("--truth", o->truth, "attitude: the truth (t,qw,qx,qy,qz), drawn dashed")->type_name("FILE");
+      sub->add_option("--sensor", o->sensor, "mag, allan: which sensor (0-based)")
+          ->check(CLI::Range(0, 7))
+          ->capture_default_str();
+      sub->add_option("--width", o->width, "Image width [px]")->check(CLI::Range(200, 8000))->capture_default_str();
+      sub->add_option("--height", o->height, "Image height [px]")->check(CLI::Range(200, 8000))->capture_default_str();
+      sub->add_option("--title", o->title, "Replaces the figure's title");
+      sub->add_option("--keep-data", o->keep_data, "Keep the data files and gnuplot script in this directory")
+          ->type_name("DIR");
+      sub->footer(
+          "Examples:\n"
+          "  imuctl plot attitude --input /tmp/run/replay.csv --truth /tmp/run/truth.csv --output attitude.png\n"
+          "  imuctl plot mag --input tumble.csv --sensor 2 --output mag.png\n"
+          "  imuctl plot allan --input /tmp/still/input.csv --output allan.png\n"
+          "Needs gnuplot (apt-get install gnuplot-nox). Exit status: 0 written, 1 gnuplot failed, 2 usage, 65 bad "
+          "input.");
+      return [o]() { return run_plot(*o); };
+    }};
 
 }  // namespace
 }  // namespace imu::tools

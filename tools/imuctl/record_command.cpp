@@ -75,7 +75,8 @@ class Recorder {
     for (int k = 0; k < sensor_count; ++k)
       has_mag[static_cast<std::size_t>(k)] = magnetometer.empty() || magnetometer[static_cast<std::size_t>(k)];
     has_mag_ = has_mag;
-    columns_ = hal::replay_input_columns(sensor_count, std::span<const bool>(has_mag.data(), static_cast<std::size_t>(sensor_count)));
+    columns_ = hal::replay_input_columns(sensor_count,
+                                         std::span<const bool>(has_mag.data(), static_cast<std::size_t>(sensor_count)));
     for (const char* c : {"qw", "qx", "qy", "qz", "field_board_x_uT", "field_board_y_uT", "field_board_z_uT"})
       columns_.push_back(c);
     writer_ = std::make_unique<hal::AtomicCsvWriter>(o.output, columns_);
@@ -135,8 +136,10 @@ std::optional<int> read_sensor_layout(RecordOptions& o, int* sensor_count, std::
       *sensor_count = static_cast<int>(config->board.sensors.size());
       for (const daemon::SensorConfig& s : config->board.sensors) magnetometer->push_back(s.magnetometer);
       if (!config->dds.publish_raw) {
-        std::fprintf(stderr, "imuctl record: %s: dds.publish_raw is false, so the daemon publishes no per-sensor "
-                             "samples; set it to true and restart imu-fusiond\n", o.dds.config.c_str());
+        std::fprintf(stderr,
+                     "imuctl record: %s: dds.publish_raw is false, so the daemon publishes no per-sensor "
+                     "samples; set it to true and restart imu-fusiond\n",
+                     o.dds.config.c_str());
         return kExitConfig;
       }
     }
@@ -185,7 +188,7 @@ struct StampWindow {
   std::int64_t duration_ns = 0;
   std::int64_t first = -1;  // the first stamp received; -1 = nothing yet
   std::int64_t newest = 0;
-  std::size_t late = 0;     // samples whose row had been written already
+  std::size_t late = 0;  // samples whose row had been written already
   std::chrono::steady_clock::time_point last_sample;
 
   // Notes a sample stamped `stamp`; whether it is recorded.
@@ -259,11 +262,12 @@ std::optional<int> record_until_done(const RecordOptions& o, Subscriptions& subs
     if (window.complete()) break;
     if (!any && now - window.last_sample > std::chrono::duration<double>(o.timeout_s)) {
       if (window.first < 0) {
-        std::fprintf(stderr,
-                     "imuctl record: nothing received on %simu{k}/data_raw (domain %d) within %.1f s; is imu-fusiond running "
-                     "with dds.publish_raw? (start it with: imu-fusiond --config FILE; pass the same --config "
-                     "here or --domain N)\n",
-                     o.dds.prefix.c_str(), o.dds.domain_id, o.timeout_s);
+        std::fprintf(
+            stderr,
+            "imuctl record: nothing received on %simu{k}/data_raw (domain %d) within %.1f s; is imu-fusiond running "
+            "with dds.publish_raw? (start it with: imu-fusiond --config FILE; pass the same --config "
+            "here or --domain N)\n",
+            o.dds.prefix.c_str(), o.dds.domain_id, o.timeout_s);
         return kExitUnavailable;
       }
       std::fprintf(stderr, "imuctl record: the daemon stopped publishing; keeping the %.1f s recorded\n",
@@ -303,10 +307,10 @@ int run_record(RecordOptions o) {
     recorder.commit();
     if (progress) std::fprintf(stderr, "\r\033[K");
     if (!o.quiet)
-      std::fprintf(stderr, "imuctl record: wrote %s: %zu rows, %.2f s%s\n", o.output.c_str(), recorder.rows_written(),
-                   recorder.seconds_written(),
-                   window.late > 0 ? (", " + std::to_string(window.late) + " samples arrived too late to match").c_str()
-                                   : "");
+      std::fprintf(
+          stderr, "imuctl record: wrote %s: %zu rows, %.2f s%s\n", o.output.c_str(), recorder.rows_written(),
+          recorder.seconds_written(),
+          window.late > 0 ? (", " + std::to_string(window.late) + " samples arrived too late to match").c_str() : "");
     return kExitOk;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "imuctl record: %s\n", e.what());
@@ -314,29 +318,35 @@ int run_record(RecordOptions o) {
   }
 }
 
-const RegisterCommand kRecord{"record", 40, [](CLI::App& app) -> CommandRunner {
-  auto o = std::make_shared<RecordOptions>();
-  CLI::App* sub = app.add_subcommand("record", "Record per-sensor samples and the fused attitude to a replay CSV");
-  sub->add_option("--duration,-d", o->duration_s, "Seconds of data to record")->required()->check(CLI::PositiveNumber);
-  sub->add_option("--output,-o", o->output, "The CSV to write (atomically, at the end)")->required()->type_name("FILE.csv");
-  CLI::Option* config =
-      add_dds_target_options(sub, o->dds, "The daemon's config: domain, topic prefix, dds.security, sensors and their rotations");
-  sub->add_option("--sensors", o->sensors, "Number of sensors (without --config)")
-      ->check(CLI::Range(1, fusion::kMaxSensors))
-      ->excludes(config)
-      ->capture_default_str();
-  sub->add_option("--timeout", o->timeout_s, "Give up (exit 69) when nothing arrives for this long [s]")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  sub->add_flag("--quiet,-q", o->quiet, "No summary line");
-  sub->footer(
-      "Example:\n  imuctl record --config /etc/imu-fusion/imu-fusiond.yaml --duration 60 --output field.csv\n"
-      "  imuctl record --domain 5 --sensors 4 --duration 600 --output still.csv   (then: imuctl allan --input still.csv)\n"
-      "Per-sensor gyr/acc/mag are raw (before calibration), in each sensor's own axes.\n"
-      "Ctrl-C ends early and keeps what was recorded.\n"
-      "Exit status: 0 written, 1 write failed, 2 usage, 69 no data (daemon not running), 78 bad --config.");
-  return [o]() { return run_record(*o); };
-}};
+const RegisterCommand kRecord{
+    "record", 40, [](CLI::App& app) -> CommandRunner {
+      auto o = std::make_shared<RecordOptions>();
+      CLI::App* sub = app.add_subcommand("record", "Record per-sensor samples and the fused attitude to a replay CSV");
+      sub->add_option("--duration,-d", o->duration_s, "Seconds of data to record")
+          ->required()
+          ->check(CLI::PositiveNumber);
+      sub->add_option("--output,-o", o->output, "The CSV to write (atomically, at the end)")
+          ->required()
+          ->type_name("FILE.csv");
+      CLI::Option* config = add_dds_target_options(
+          sub, o->dds, "The daemon's config: domain, topic prefix, dds.security, sensors and their rotations");
+      sub->add_option("--sensors", o->sensors, "Number of sensors (without --config)")
+          ->check(CLI::Range(1, fusion::kMaxSensors))
+          ->excludes(config)
+          ->capture_default_str();
+      sub->add_option("--timeout", o->timeout_s, "Give up (exit 69) when nothing arrives for this long [s]")
+          ->check(CLI::PositiveNumber)
+          ->capture_default_str();
+      sub->add_flag("--quiet,-q", o->quiet, "No summary line");
+      sub->footer(
+          "Example:\n  imuctl record --config /etc/imu-fusion/imu-fusiond.yaml --duration 60 --output field.csv\n"
+          "  imuctl record --domain 5 --sensors 4 --duration 600 --output still.csv   (then: imuctl allan --input "
+          "still.csv)\n"
+          "Per-sensor gyr/acc/mag are raw (before calibration), in each sensor's own axes.\n"
+          "Ctrl-C ends early and keeps what was recorded.\n"
+          "Exit status: 0 written, 1 write failed, 2 usage, 69 no data (daemon not running), 78 bad --config.");
+      return [o]() { return run_record(*o); };
+    }};
 
 }  // namespace
 }  // namespace imu::tools

@@ -56,8 +56,7 @@ int load_calibrations(const ReplayOptions& o, const daemon::Config& config, fusi
   if (!o.calibration_store.empty()) {
     const daemon::CalibrationLoadResult store = daemon::load_calibration_store(o.calibration_store);
     if (store.state != daemon::CalibrationFileState::loaded) {
-      std::fprintf(stderr, "imuctl replay: --calibration %s: %s\n", o.calibration_store.c_str(),
-                   store.message.c_str());
+      std::fprintf(stderr, "imuctl replay: --calibration %s: %s\n", o.calibration_store.c_str(), store.message.c_str());
       return kExitDataError;
     }
     for (int k = 0; k < n; ++k) {
@@ -78,8 +77,8 @@ int load_calibrations(const ReplayOptions& o, const daemon::Config& config, fusi
       }
     }
     if (k < 0 || k >= n) {
-      std::fprintf(stderr, "imuctl replay: --sensor-calibration '%s': expected K=FILE with K in 0..%d\n",
-                   spec.c_str(), n - 1);
+      std::fprintf(stderr, "imuctl replay: --sensor-calibration '%s': expected K=FILE with K in 0..%d\n", spec.c_str(),
+                   n - 1);
       return kExitUsage;
     }
     try {
@@ -153,34 +152,33 @@ int run_replay(const ReplayOptions& o) {
     return kExitCantCreate;
   }
   if (!o.quiet) {
-    std::printf("replayed %zu rows of %d sensor(s) from %s into %s\n", rows, n, o.input.c_str(),
-                o.output.c_str());
+    std::printf("replayed %zu rows of %d sensor(s) from %s into %s\n", rows, n, o.input.c_str(), o.output.c_str());
   }
   return kExitOk;
 }
 
-const RegisterCommand kReplay{"replay", 40, [](CLI::App& app) -> CommandRunner {
-  auto o = std::make_shared<ReplayOptions>();
-  CLI::App* sub = app.add_subcommand("replay", "Run a recording through the daemon's estimator offline");
-  sub->add_option("--config,-c", o->config, "Service config (sensors, geometry, fusion settings)")->required();
-  sub->add_option("--input,-i", o->input, "Replay CSV (plain or gzip): t, gyr{k}_*, acc{k}_*, mag{k}_*")
-      ->required();
-  sub->add_option("--output,-o", o->output, "Estimate CSV to write (atomically): t,qw,qx,qy,qz,...")
-      ->required();
-  sub->add_option("--calibration", o->calibration_store,
-                  "The daemon's calibration store to apply (entries matched by sensor location)");
-  sub->add_option("--sensor-calibration", o->sensor_calibrations,
-                  "K=CAL.yaml: sensor K's calibration file from 'imuctl calibrate' (repeatable)");
-  sub->add_flag("--quiet,-q", o->quiet, "Print nothing on success");
-  sub->footer(
-      "Columns may come in any order; unknown columns are ignored; an empty or nan cell means no "
-      "sample of that quantity in that row. Bad input (missing column, a cell that is not a number, "
-      "t not increasing) is refused naming the line and the column.\n"
-      "Example:\n  imuctl replay --config board.yaml --input run.csv.gz --output estimate.csv\n"
-      "Exit status: 0 done, 2 usage, 65 bad input, 66 input unreadable, 73 output not writable, "
-      "78 bad config.");
-  return [o]() { return run_replay(*o); };
-}};
+const RegisterCommand kReplay{
+    "replay", 40, [](CLI::App& app) -> CommandRunner {
+      auto o = std::make_shared<ReplayOptions>();
+      CLI::App* sub = app.add_subcommand("replay", "Run a recording through the daemon's estimator offline");
+      sub->add_option("--config,-c", o->config, "Service config (sensors, geometry, fusion settings)")->required();
+      sub->add_option("--input,-i", o->input, "Replay CSV (plain or gzip): t, gyr{k}_*, acc{k}_*, mag{k}_*")
+          ->required();
+      sub->add_option("--output,-o", o->output, "Estimate CSV to write (atomically): t,qw,qx,qy,qz,...")->required();
+      sub->add_option("--calibration", o->calibration_store,
+                      "The daemon's calibration store to apply (entries matched by sensor location)");
+      sub->add_option("--sensor-calibration", o->sensor_calibrations,
+                      "K=CAL.yaml: sensor K's calibration file from 'imuctl calibrate' (repeatable)");
+      sub->add_flag("--quiet,-q", o->quiet, "Print nothing on success");
+      sub->footer(
+          "Columns may come in any order; unknown columns are ignored; an empty or nan cell means no "
+          "sample of that quantity in that row. Bad input (missing column, a cell that is not a number, "
+          "t not increasing) is refused naming the line and the column.\n"
+          "Example:\n  imuctl replay --config board.yaml --input run.csv.gz --output estimate.csv\n"
+          "Exit status: 0 done, 2 usage, 65 bad input, 66 input unreadable, 73 output not writable, "
+          "78 bad config.");
+      return [o]() { return run_replay(*o); };
+    }};
 
 }  // namespace
 }  // namespace imu::tools

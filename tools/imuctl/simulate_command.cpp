@@ -62,8 +62,7 @@ int run_simulate(const SimulateOptions& o) {
   if (!o.motion.empty()) {
     const auto preset = hal::sim::motion_preset(o.motion);
     if (!preset) {
-      std::fprintf(stderr, "imuctl simulate: --motion '%s': allowed: rest, moderate, fast, tumble\n",
-                   o.motion.c_str());
+      std::fprintf(stderr, "imuctl simulate: --motion '%s': allowed: rest, moderate, fast, tumble\n", o.motion.c_str());
       return kExitUsage;
     }
     hal::sim::MotionParams m = *preset;
@@ -118,8 +117,7 @@ int run_simulate(const SimulateOptions& o) {
       const double w_row[3] = {w.x(), w.y(), w.z()};
       truth.write_row(t, q_true, w_row);
       const fusion::AttitudeEstimate& e = run->estimator().estimate();
-      estimate.write_row(t, e.q_world_from_board.normalized(),
-                         estimate_extras(e, run->estimator().board_sample(), n));
+      estimate.write_row(t, e.q_world_from_board.normalized(), estimate_extras(e, run->estimator().board_sample(), n));
       if (t - t0 >= kScoreSkip_s) daemon_score.add(e.q_world_from_board, q_true);
     }
     input.commit();
@@ -130,10 +128,12 @@ int run_simulate(const SimulateOptions& o) {
     return kExitCantCreate;
   }
   if (!o.quiet) {
-    std::printf("simulated %.3g s (%ld cycles at %.4g Hz) of %d sensor(s), motion %s, seed %llu: %s/{input,truth,estimate}.csv\n",
-                o.duration_s, cycles, config.fusion.rate_hz, n,
-                std::string(hal::sim::to_string(config.sim.params.motion.kind)).c_str(),
-                static_cast<unsigned long long>(config.sim.params.seed), o.output_dir.c_str());
+    std::printf(
+        "simulated %.3g s (%ld cycles at %.4g Hz) of %d sensor(s), motion %s, seed %llu: "
+        "%s/{input,truth,estimate}.csv\n",
+        o.duration_s, cycles, config.fusion.rate_hz, n,
+        std::string(hal::sim::to_string(config.sim.params.motion.kind)).c_str(),
+        static_cast<unsigned long long>(config.sim.params.seed), o.output_dir.c_str());
     const fusion::AttitudeRmseDeg s = daemon_score.result();
     if (s.samples > 0)
       std::printf("daemon-path RMSE after %.0f s: total %.4f deg, heading %.4f deg, inclination %.4f deg\n",
@@ -142,26 +142,29 @@ int run_simulate(const SimulateOptions& o) {
   return kExitOk;
 }
 
-const RegisterCommand kSimulate{"simulate", 41, [](CLI::App& app) -> CommandRunner {
-  auto o = std::make_shared<SimulateOptions>();
-  CLI::App* sub = app.add_subcommand("simulate", "Write a simulated recording with ground truth");
-  sub->add_option("--config,-c", o->config, "Service config (sensors, rate, sim.* motion, errors, faults)")->required();
-  sub->add_option("--duration,-d", o->duration_s, "Seconds of simulation")
-      ->required()
-      ->check(CLI::Range(0.01, 86400.0));
-  sub->add_option("--output-dir,-o", o->output_dir, "Directory for input.csv, truth.csv, estimate.csv")->required();
-  sub->add_option("--motion,-m", o->motion, "Named motion instead of sim.motion")
-      ->check(CLI::IsMember({"rest", "moderate", "fast", "tumble"}));
-  sub->add_option("--seed", o->seed, "Replaces sim.seed (motion, noise and turn-on errors)");
-  sub->add_option("--set", o->overrides, "KEY=VALUE config override, e.g. sim.errors.mag_hard_iron_uT=30 (repeatable)");
-  sub->add_flag("--quiet,-q", o->quiet, "Print nothing on success");
-  sub->footer(
-      "Example:\n  imuctl simulate --config config/sim.yaml --duration 60 --motion moderate --output-dir /tmp/run\n"
-      "  imuctl replay --config config/sim.yaml --input /tmp/run/input.csv --output /tmp/run/replay.csv\n"
-      "  imuctl evaluate --output /tmp/run/replay.csv --truth /tmp/run/truth.csv --skip-s 15\n"
-      "Exit status: 0 written, 2 usage, 73 output not writable, 78 bad config.");
-  return [o]() { return run_simulate(*o); };
-}};
+const RegisterCommand kSimulate{
+    "simulate", 41, [](CLI::App& app) -> CommandRunner {
+      auto o = std::make_shared<SimulateOptions>();
+      CLI::App* sub = app.add_subcommand("simulate", "Write a simulated recording with ground truth");
+      sub->add_option("--config,-c", o->config, "Service config (sensors, rate, sim.* motion, errors, faults)")
+          ->required();
+      sub->add_option("--duration,-d", o->duration_s, "Seconds of simulation")
+          ->required()
+          ->check(CLI::Range(0.01, 86400.0));
+      sub->add_option("--output-dir,-o", o->output_dir, "Directory for input.csv, truth.csv, estimate.csv")->required();
+      sub->add_option("--motion,-m", o->motion, "Named motion instead of sim.motion")
+          ->check(CLI::IsMember({"rest", "moderate", "fast", "tumble"}));
+      sub->add_option("--seed", o->seed, "Replaces sim.seed (motion, noise and turn-on errors)");
+      sub->add_option("--set", o->overrides,
+                      "KEY=VALUE config override, e.g. sim.errors.mag_hard_iron_uT=30 (repeatable)");
+      sub->add_flag("--quiet,-q", o->quiet, "Print nothing on success");
+      sub->footer(
+          "Example:\n  imuctl simulate --config config/sim.yaml --duration 60 --motion moderate --output-dir /tmp/run\n"
+          "  imuctl replay --config config/sim.yaml --input /tmp/run/input.csv --output /tmp/run/replay.csv\n"
+          "  imuctl evaluate --output /tmp/run/replay.csv --truth /tmp/run/truth.csv --skip-s 15\n"
+          "Exit status: 0 written, 2 usage, 73 output not writable, 78 bad config.");
+      return [o]() { return run_simulate(*o); };
+    }};
 
 }  // namespace
 }  // namespace imu::tools

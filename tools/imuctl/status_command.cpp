@@ -27,11 +27,12 @@ void print_header(const daemon::StatusReport& s, const char* bold, const char* r
   std::printf("%simu-fusiond %s%s  state %s  uptime %.0f s  board %s\n", bold, s.version.c_str(), reset,
               s.state.c_str(), s.uptime_s, s.board.c_str());
   const daemon::StatusReport::Loop& loop = s.loop;
-  std::printf("loop   rate %.2f Hz (target %.0f)  jitter p50 %.0f us  p99 %.0f us  max %.0f us  overruns %llu  "
-              "queue drops %llu  bus %.0f us/cycle\n",
-              loop.rate_hz, loop.target_rate_hz, loop.jitter_p50_us, loop.jitter_p99_us, loop.jitter_max_us,
-              static_cast<unsigned long long>(loop.overruns), static_cast<unsigned long long>(loop.queue_drops),
-              loop.bus_time_us);
+  std::printf(
+      "loop   rate %.2f Hz (target %.0f)  jitter p50 %.0f us  p99 %.0f us  max %.0f us  overruns %llu  "
+      "queue drops %llu  bus %.0f us/cycle\n",
+      loop.rate_hz, loop.target_rate_hz, loop.jitter_p50_us, loop.jitter_p99_us, loop.jitter_max_us,
+      static_cast<unsigned long long>(loop.overruns), static_cast<unsigned long long>(loop.queue_drops),
+      loop.bus_time_us);
   const daemon::StatusReport::Filter& f = s.filter;
   std::printf("filter yaw %+.2f  pitch %+.2f  roll %+.2f deg  bias [%+.4f %+.4f %+.4f] deg/s  resets %u  flags %s\n",
               f.yaw_deg, f.pitch_deg, f.roll_deg, f.gyro_bias_dps[0], f.gyro_bias_dps[1], f.gyro_bias_dps[2],
@@ -39,8 +40,8 @@ void print_header(const daemon::StatusReport& s, const char* bold, const char* r
   if (f.motion_model == "bounded") {
     std::printf("motion model bounded (%u motions forgotten as travel)", f.motion_resets);
   } else if (f.motion_model == "auto") {
-    std::printf("motion model auto, following %s (%u switches, %u motions taken for travel)",
-                f.motion_followed.c_str(), f.motion_switches, f.motion_resets);
+    std::printf("motion model auto, following %s (%u switches, %u motions taken for travel)", f.motion_followed.c_str(),
+                f.motion_switches, f.motion_resets);
   } else {
     std::printf("motion model %s", f.motion_model.c_str());
   }
@@ -57,12 +58,12 @@ void print_table(const daemon::StatusReport& s, bool colour) {
               "errors", "rejects", "mag ovf", "gyro bias [deg/s]", "calibration");
   for (const daemon::StatusReport::Sensor& sensor : s.sensors) {
     const char* c = sensor.state == "ok" ? green : red;
-    std::printf("%-8s %s%-9s%s %4d  0x%02x %10llu %8llu %8llu %8llu  [%+6.3f %+6.3f %+6.3f]  %s\n",
-                sensor.name.c_str(), c, sensor.state.c_str(), reset, sensor.mux_channel, sensor.address,
+    std::printf("%-8s %s%-9s%s %4d  0x%02x %10llu %8llu %8llu %8llu  [%+6.3f %+6.3f %+6.3f]  %s\n", sensor.name.c_str(),
+                c, sensor.state.c_str(), reset, sensor.mux_channel, sensor.address,
                 static_cast<unsigned long long>(sensor.samples), static_cast<unsigned long long>(sensor.read_errors),
                 static_cast<unsigned long long>(sensor.rejections),
-                static_cast<unsigned long long>(sensor.mag_overflows), sensor.gyro_bias_dps[0],
-                sensor.gyro_bias_dps[1], sensor.gyro_bias_dps[2], sensor.calibration.c_str());
+                static_cast<unsigned long long>(sensor.mag_overflows), sensor.gyro_bias_dps[0], sensor.gyro_bias_dps[1],
+                sensor.gyro_bias_dps[2], sensor.calibration.c_str());
   }
   const daemon::StatusReport::Subscribers& subscribers = s.dds.subscribers;
   std::printf("\nDDS domain %d  subscribers: imu %u  attitude %u  mag %u  raw %u  health %u\n", s.dds.domain_id,
@@ -77,47 +78,52 @@ bool read_report(const nlohmann::json& result, daemon::StatusReport& report) {
     report = result.get<daemon::StatusReport>();
     return true;
   } catch (const nlohmann::json::exception& e) {
-    std::fprintf(stderr, "imuctl status: the daemon's status does not match this imuctl's (%s); is it another "
-                 "version?\n", e.what());
+    std::fprintf(stderr,
+                 "imuctl status: the daemon's status does not match this imuctl's (%s); is it another "
+                 "version?\n",
+                 e.what());
     return false;
   }
 }
 
-const RegisterCommand kStatus{"status", 10, [](CLI::App& app) -> CommandRunner {
-  auto o = std::make_shared<StatusOptions>();
-  CLI::App* sub = app.add_subcommand("status", "Show the running daemon's sensors, filter, loop and DDS state");
-  sub->footer("Examples:\n  imuctl status\n  imuctl status --json | jq '.sensors[].state'\n"
-              "  imuctl status --watch --socket /tmp/imu.sock");
-  o->connection.add_options(*sub);
-  sub->add_flag("--json", o->json, "One JSON object (contract: sensors[].name/state)");
-  sub->add_flag("--watch", o->watch, "Refresh in place until Ctrl-C");
-  sub->add_option("--interval", o->interval_s, "Refresh period for --watch [s]")->check(CLI::PositiveNumber);
-  sub->add_option("--count", o->count, "Stop --watch after this many refreshes");
-  return [o]() -> int {
-    const bool tty = ::isatty(STDOUT_FILENO) == 1;
-    for (int i = 0; o->count == 0 || i < o->count; ++i) {
-      const nlohmann::json reply = o->connection.request({{"v", daemon::kControlProtocolVersion}, {"cmd", "status"}});
-      if (reply.is_null()) return kExitUnavailable;
-      if (!reply.value("ok", false)) {
-        const auto error = reply.value("error", nlohmann::json::object());
-        std::fprintf(stderr, "imuctl status: %s\n", error.value("message", std::string("failed")).c_str());
-        return kExitFailure;
-      }
-      daemon::StatusReport report;
-      if (!read_report(reply["result"], report)) return kExitFailure;
-      if (o->json) {
-        std::printf("%s\n", nlohmann::json(report).dump().c_str());
-      } else {
-        if (o->watch && tty) std::printf("\033[H\033[2J");
-        print_table(report, colour_allowed(STDOUT_FILENO));
-      }
-      std::fflush(stdout);
-      if (!o->watch) break;
-      std::this_thread::sleep_for(std::chrono::duration<double>(o->interval_s));
-    }
-    return kExitOk;
-  };
-}};
+const RegisterCommand kStatus{
+    "status", 10, [](CLI::App& app) -> CommandRunner {
+      auto o = std::make_shared<StatusOptions>();
+      CLI::App* sub = app.add_subcommand("status", "Show the running daemon's sensors, filter, loop and DDS state");
+      sub->footer(
+          "Examples:\n  imuctl status\n  imuctl status --json | jq '.sensors[].state'\n"
+          "  imuctl status --watch --socket /tmp/imu.sock");
+      o->connection.add_options(*sub);
+      sub->add_flag("--json", o->json, "One JSON object (contract: sensors[].name/state)");
+      sub->add_flag("--watch", o->watch, "Refresh in place until Ctrl-C");
+      sub->add_option("--interval", o->interval_s, "Refresh period for --watch [s]")->check(CLI::PositiveNumber);
+      sub->add_option("--count", o->count, "Stop --watch after this many refreshes");
+      return [o]() -> int {
+        const bool tty = ::isatty(STDOUT_FILENO) == 1;
+        for (int i = 0; o->count == 0 || i < o->count; ++i) {
+          const nlohmann::json reply =
+              o->connection.request({{"v", daemon::kControlProtocolVersion}, {"cmd", "status"}});
+          if (reply.is_null()) return kExitUnavailable;
+          if (!reply.value("ok", false)) {
+            const auto error = reply.value("error", nlohmann::json::object());
+            std::fprintf(stderr, "imuctl status: %s\n", error.value("message", std::string("failed")).c_str());
+            return kExitFailure;
+          }
+          daemon::StatusReport report;
+          if (!read_report(reply["result"], report)) return kExitFailure;
+          if (o->json) {
+            std::printf("%s\n", nlohmann::json(report).dump().c_str());
+          } else {
+            if (o->watch && tty) std::printf("\033[H\033[2J");
+            print_table(report, colour_allowed(STDOUT_FILENO));
+          }
+          std::fflush(stdout);
+          if (!o->watch) break;
+          std::this_thread::sleep_for(std::chrono::duration<double>(o->interval_s));
+        }
+        return kExitOk;
+      };
+    }};
 
 }  // namespace
 }  // namespace imu::tools

@@ -52,11 +52,16 @@ std::string health_json(const imu_fusion_msg_Health& h) {
   nlohmann::json sensors = nlohmann::json::array();
   for (std::uint32_t k = 0; k < h.sensors._length; ++k) {
     const imu_fusion_msg_SensorHealth& s = h.sensors._buffer[k];
-    sensors.push_back({{"name", s.name ? s.name : ""}, {"state", s.state ? s.state : ""}, {"samples", s.samples},
-                       {"read_errors", s.read_errors}, {"rejections", s.rejections}});
+    sensors.push_back({{"name", s.name ? s.name : ""},
+                       {"state", s.state ? s.state : ""},
+                       {"samples", s.samples},
+                       {"read_errors", s.read_errors},
+                       {"rejections", s.rejections}});
   }
-  const nlohmann::json j = {{"state", h.state ? h.state : ""},           {"rate_hz", h.rate_hz},
-                            {"overruns", h.overruns},                     {"cycles", h.cycles},
+  const nlohmann::json j = {{"state", h.state ? h.state : ""},
+                            {"rate_hz", h.rate_hz},
+                            {"overruns", h.overruns},
+                            {"cycles", h.cycles},
                             {"calibration_state", h.calibration_state ? h.calibration_state : ""},
                             {"sensors", sensors}};
   return j.dump();
@@ -137,26 +142,28 @@ int run_view(ViewOptions o) {
   }
 }
 
-const RegisterCommand kView{"view", 80, [](CLI::App& app) -> CommandRunner {
-  auto o = std::make_shared<ViewOptions>();
-  CLI::App* sub = app.add_subcommand("view", "Live attitude page (3D board, horizon, heading, health) on 127.0.0.1");
-  sub->add_option("--port,-p", o->port, "TCP port (0: any free port, printed on stdout)")
-      ->check(CLI::Range(0, 65535))
-      ->capture_default_str();
-  sub->add_option("--bind", o->bind, "Address to listen on; loopback only (127.0.0.1, localhost)")
-      ->capture_default_str();
-  add_dds_target_options(sub, o->dds, "The daemon's config: DDS domain, topic prefix and dds.security");
-  sub->add_option("--rate", o->rate_hz, "Attitude events per second at most")
-      ->check(CLI::Range(1.0, 200.0))
-      ->capture_default_str();
-  sub->add_option("--duration", o->duration_s, "Stop after this many seconds (0: until Ctrl-C)")
-      ->check(CLI::NonNegativeNumber);
-  sub->footer(
-      "Example:\n  imuctl view --config /etc/imu-fusion/imu-fusiond.yaml      then open http://127.0.0.1:8765/\n"
-      "  ssh -L 8765:127.0.0.1:8765 vehicle   to watch a remote board from this machine\n"
-      "Exit status: 0 stopped, 1 failure (port in use), 2 usage (non-loopback --bind), 78 bad --config.");
-  return [o]() { return run_view(*o); };
-}};
+const RegisterCommand kView{
+    "view", 80, [](CLI::App& app) -> CommandRunner {
+      auto o = std::make_shared<ViewOptions>();
+      CLI::App* sub =
+          app.add_subcommand("view", "Live attitude page (3D board, horizon, heading, health) on 127.0.0.1");
+      sub->add_option("--port,-p", o->port, "TCP port (0: any free port, printed on stdout)")
+          ->check(CLI::Range(0, 65535))
+          ->capture_default_str();
+      sub->add_option("--bind", o->bind, "Address to listen on; loopback only (127.0.0.1, localhost)")
+          ->capture_default_str();
+      add_dds_target_options(sub, o->dds, "The daemon's config: DDS domain, topic prefix and dds.security");
+      sub->add_option("--rate", o->rate_hz, "Attitude events per second at most")
+          ->check(CLI::Range(1.0, 200.0))
+          ->capture_default_str();
+      sub->add_option("--duration", o->duration_s, "Stop after this many seconds (0: until Ctrl-C)")
+          ->check(CLI::NonNegativeNumber);
+      sub->footer(
+          "Example:\n  imuctl view --config /etc/imu-fusion/imu-fusiond.yaml      then open http://127.0.0.1:8765/\n"
+          "  ssh -L 8765:127.0.0.1:8765 vehicle   to watch a remote board from this machine\n"
+          "Exit status: 0 stopped, 1 failure (port in use), 2 usage (non-loopback --bind), 78 bad --config.");
+      return [o]() { return run_view(*o); };
+    }};
 
 }  // namespace
 }  // namespace imu::tools
