@@ -273,10 +273,4 @@ AttitudeEstimate AttitudeEkf::estimate() const {
   return e;
 }
 
-Vec3 AttitudeEkf::to_world_at_age(const Vec3& v_board, double age_s) const {
-  const AttitudeEkfState& s = state_;
-  return age_s != 0.0 ? Vec3((s.q_enu_from_board * quat_exp(-age_s * s.rate_radps)) * v_board)
-                      : Vec3(s.q_enu_from_board * v_board);
-}
-
 }  // namespace imu::fusion

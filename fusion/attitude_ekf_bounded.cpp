@@ -2,6 +2,7 @@
 // horizontal velocity and position whose damped-oscillator prior is the measurement
 // (docs/design/attitude-filter.md). States 6-9 as fusion/bounded_motion_states.hpp says.
 #include "fusion/attitude_ekf.hpp"
+#include "fusion/attitude_ekf_math.hpp"
 
 namespace imu::fusion {
 

@@ -4,6 +4,8 @@
 
 #include <cmath>
 
+#include "fusion/attitude_ekf.hpp"
+#include "fusion/fast_math.hpp"
 #include "fusion/rotation.hpp"  // kPi
 #include "fusion/types.hpp"
 
@@ -39,6 +41,12 @@ void subtract_symmetric(Eigen::Matrix<double, States, States>& P, const Eigen::M
     }
     for (int i = 0; i < j; ++i) P(j, i) = column[i];
   }
+}
+
+inline Vec3 AttitudeEkf::to_world_at_age(const Vec3& v_board, double age_s) const {
+  const AttitudeEkfState& s = state_;
+  return age_s != 0.0 ? Vec3((s.q_enu_from_board * quat_exp(-age_s * s.rate_radps)) * v_board)
+                      : Vec3(s.q_enu_from_board * v_board);
 }
 
 }  // namespace imu::fusion

@@ -35,8 +35,6 @@ struct RateDerivative {
   double var = 0.0;  // per axis
   bool valid = false;
 };
-// Inline: returned through memory from another translation unit, the result was read back
-// before its stores had retired (a store-forwarding stall).
 inline RateDerivative backward_derivative(std::span<const Vec3> values, std::span<const double> t_s,
                                           double var) noexcept {
   RateDerivative out;

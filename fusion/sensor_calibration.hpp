@@ -37,8 +37,7 @@ inline Vec3 calibrate_field(const SensorCalibration& c, const Vec3& field_raw_uT
 }
 
 // The corrected sample. Only quantities the sample carries (has_*) are touched; the rest,
-// time and temperature are copied. No allocation. Inline: from another translation unit the
-// sample came back through memory and was copied again, a copy that stalled on store forwarding.
+// time and temperature are copied. No allocation.
 inline ImuSample apply_calibration(const SensorCalibration& calibration, const ImuSample& raw) {
   ImuSample out = raw;
   if (raw.has_gyro) out.gyro_radps = calibrate_gyro(calibration, raw.gyro_radps);
