@@ -170,10 +170,11 @@ struct SensorArray::QuantityCycle {
   double step_chi2 = 0.0;    // bias-step threshold, scaled
   double t_s = 0.0;
   double dt_s = 0.0;
-  std::array<bool, kMaxSensors> has_ref{};    // a fused other sensor to compare with
-  std::array<double, kMaxSensors> chi2{};     // residual χ² (not divided by the scale)
-  std::array<double, kMaxSensors> step{};     // bias-step χ² of the residual mean
-  std::array<double, kMaxSensors> ref_var{};  // per-axis variance of the residual
+  std::array<bool, kMaxSensors> has_ref{};  // a fused other sensor to compare with
+  // Per sensor, entries [0, n) only (begin_quantity clears them; the rest are never read).
+  std::array<double, kMaxSensors> chi2;     // residual χ² (not divided by the scale)
+  std::array<double, kMaxSensors> step;     // bias-step χ² of the residual mean
+  std::array<double, kMaxSensors> ref_var;  // per-axis variance of the residual
 };
 
 // The samples and the clock of one combine().
@@ -310,6 +311,7 @@ SensorArray::QuantityCycle SensorArray::begin_quantity(Quantity q, double t_s, d
   cy.step_chi2 = cy.cp->step_chi2 * cy.scale;
   cy.t_s = t_s;
   cy.dt_s = dt_s;
+  for (int k = 0; k < cy.n; ++k) cy.chi2[uk(k)] = cy.step[uk(k)] = cy.ref_var[uk(k)] = 0.0;
   return cy;
 }
 
