@@ -79,9 +79,9 @@ std::unique_ptr<hal::sim::SimulatedBoard> make_simulated_board(const Config& con
   hal::sim::SimulatedBoardOptions options;
   options.has_mux = board.mux.enabled;
   options.mux_address = static_cast<std::uint16_t>(board.mux.address);
-  options.seed = config.sim.params.seed;
+  options.seed = config.sim.params().seed;
   return std::make_unique<hal::sim::SimulatedBoard>(
-      std::move(wiring), physics, clock, static_cast<double>(board.bus_speed_hz), config.sim.params.faults, options);
+      std::move(wiring), physics, clock, static_cast<double>(board.bus_speed_hz), config.sim.params().faults, options);
 }
 
 namespace {

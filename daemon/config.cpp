@@ -66,7 +66,7 @@ Config default_config() {
     s.position_m = positions[i];
     c.board.sensors.push_back(s);
   }
-  c.sim.params = simulation_params(c);
+  c.sim.params() = simulation_params(c);
   return c;
 }
 

@@ -252,20 +252,19 @@ struct LoggingConfig {
 
 // The simulated board (used when board.kind is simulated). params.sensors is derived from
 // board.sensors by the loader (see simulation_params()); everything else maps sim.* keys.
-// The simulator's types are complete in daemon/sim_config.hpp only: params lives on the heap,
-// so this header does not depend on the simulator. Copies are deep.
+// The simulator's types are complete in daemon/sim_config.hpp only: the params live on the
+// heap, so this header does not depend on the simulator. Copies are deep.
 class SimConfig {
  public:
   SimConfig();
   SimConfig(const SimConfig& other);
   SimConfig& operator=(const SimConfig& other);
   ~SimConfig();
+  hal::sim::SimulationParams& params();
+  const hal::sim::SimulationParams& params() const;
 
  private:
-  std::unique_ptr<hal::sim::SimulationParams> storage_;  // declared first: params refers to it
-
- public:
-  hal::sim::SimulationParams& params;  // *storage_, for as long as this SimConfig lives
+  std::unique_ptr<hal::sim::SimulationParams> storage_;  // never null
 };
 
 struct Config {

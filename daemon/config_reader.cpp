@@ -396,7 +396,7 @@ const std::vector<std::string>& schema_key_paths() {
   static const std::vector<std::string> paths = [] {
     Config c = default_config();
     c.board.sensors.resize(1);
-    c.sim.params.faults.resize(1);
+    c.sim.params().faults.resize(1);
     std::vector<std::string> out;
     for (const auto& entry : flatten_config(c)) {
       std::string p = entry.first;
@@ -436,7 +436,7 @@ Config parse_node(const YAML::Node& root, const std::string& source) {
   reader.end_root();
   resolve_relative_paths(c, source);
   check_config(c, Locator(source, &locs));
-  c.sim.params = simulation_params(c);
+  c.sim.params() = simulation_params(c);
   return c;
 }
 

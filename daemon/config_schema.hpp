@@ -479,7 +479,7 @@ void describe_config(V& v, Config& c) {
   v.section({"storage", "", "Files the service keeps."}, [&] { describe_storage(v, c.storage); });
   v.section({"logging", "", "Log output (to the journal under systemd)."}, [&] { describe_logging(v, c.logging); });
   v.section({"sim", "", "The simulated board, used when board.kind is simulated."},
-            [&] { describe_sim(v, c.sim.params); });
+            [&] { describe_sim(v, c.sim.params()); });
 }
 
 // The ranges of every key (the limits above) and the cross-key rules; throws ConfigError at

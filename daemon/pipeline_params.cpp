@@ -50,7 +50,7 @@ SensorTiming resolved_timing(const Config& config, int sensor) {
   const bool simulated = config.board.kind == BoardKind::simulated;
   // Simulated chips with sim.chip_timing instantaneous latch the truth of the latch instant: no
   // DLPF delay. With datasheet timing they delay as a real chip does.
-  const bool no_dlpf_delay = simulated && config.sim.params.chip_timing == hal::sim::ChipTiming::instantaneous;
+  const bool no_dlpf_delay = simulated && config.sim.params().chip_timing == hal::sim::ChipTiming::instantaneous;
   const hal::Mpu9250Config chip = chip_config_from(s, config.fusion.rate_hz);
   // A real AK8963 runs free at 100 Hz and is read at instants unrelated to its own: half a
   // period on average, plus its conversion and the read (the EKF's default, close to what

@@ -11,17 +11,19 @@ namespace imu::daemon {
 
 using namespace config_detail;
 
-SimConfig::SimConfig() : storage_(std::make_unique<hal::sim::SimulationParams>()), params(*storage_) {}
+SimConfig::SimConfig() : storage_(std::make_unique<hal::sim::SimulationParams>()) {}
 SimConfig::SimConfig(const SimConfig& other)
-    : storage_(std::make_unique<hal::sim::SimulationParams>(other.params)), params(*storage_) {}
+    : storage_(std::make_unique<hal::sim::SimulationParams>(other.params())) {}
 SimConfig& SimConfig::operator=(const SimConfig& other) {
-  params = other.params;
+  *storage_ = other.params();
   return *this;
 }
+hal::sim::SimulationParams& SimConfig::params() { return *storage_; }
+const hal::sim::SimulationParams& SimConfig::params() const { return *storage_; }
 SimConfig::~SimConfig() = default;
 
 hal::sim::SimulationParams simulation_params(const Config& config) {
-  hal::sim::SimulationParams p = config.sim.params;
+  hal::sim::SimulationParams p = config.sim.params();
   p.sensors.clear();
   for (const auto& s : config.board.sensors) {
     hal::sim::SensorPlacement placement;
@@ -35,7 +37,7 @@ hal::sim::SimulationParams simulation_params(const Config& config) {
 
 void config_detail::check_sim_faults(const Config& c, const Locator& at) {
   const auto& sensors = c.board.sensors;
-  const auto& faults = c.sim.params.faults;
+  const auto& faults = c.sim.params().faults;
   for (std::size_t i = 0; i < faults.size(); ++i) {
     const std::string path = "sim.faults[" + std::to_string(i) + "]";
     const auto& f = faults[i];

@@ -1,6 +1,6 @@
 // The simulated board's part of the config (the sim: section): its values are the simulator's
 // own parameter types, so this header, not daemon/config.hpp, brings them in. Include it where
-// config.sim.params is read or written, or where a simulated board is built from a config.
+// config.sim.params() is read or written, or where a simulated board is built from a config.
 #pragma once
 
 #include "daemon/config.hpp"
@@ -8,7 +8,7 @@
 
 namespace imu::daemon {
 
-// sim.params with sensors filled from board.sensors (name, position, R_board_from_sensor).
+// sim.params() with sensors filled from board.sensors (name, position, R_board_from_sensor).
 hal::sim::SimulationParams simulation_params(const Config& config);
 
 }  // namespace imu::daemon

@@ -121,15 +121,15 @@ TEST(ConfigContract, MinimalExampleLoadsWithMpu9250Defaults) {
 
   // The simulation defaults are the simulator's own.
   const hal::sim::SensorErrorParams e{};
-  EXPECT_EQ(c.sim.params.errors.gyro_turn_on_bias_dps, e.gyro_turn_on_bias_dps);
-  EXPECT_EQ(c.sim.params.errors.mag_noise_uT, e.mag_noise_uT);
-  EXPECT_EQ(c.sim.params.motion.kind, hal::sim::MotionKind::rest);
-  EXPECT_EQ(c.sim.params.environment.field_world_uT, hal::sim::EnvironmentParams{}.field_world_uT);
-  EXPECT_EQ(c.sim.params.seed, hal::sim::SimulationParams{}.seed);
-  EXPECT_TRUE(c.sim.params.faults.empty());
+  EXPECT_EQ(c.sim.params().errors.gyro_turn_on_bias_dps, e.gyro_turn_on_bias_dps);
+  EXPECT_EQ(c.sim.params().errors.mag_noise_uT, e.mag_noise_uT);
+  EXPECT_EQ(c.sim.params().motion.kind, hal::sim::MotionKind::rest);
+  EXPECT_EQ(c.sim.params().environment.field_world_uT, hal::sim::EnvironmentParams{}.field_world_uT);
+  EXPECT_EQ(c.sim.params().seed, hal::sim::SimulationParams{}.seed);
+  EXPECT_TRUE(c.sim.params().faults.empty());
   // The simulated sensors are the board's.
-  ASSERT_EQ(c.sim.params.sensors.size(), 1u);
-  EXPECT_EQ(c.sim.params.sensors[0].name, "imu0");
+  ASSERT_EQ(c.sim.params().sensors.size(), 1u);
+  EXPECT_EQ(c.sim.params().sensors[0].name, "imu0");
 }
 
 TEST(ConfigContract, TimingKeysParsedAndASensorsOwnWins) {
@@ -224,10 +224,10 @@ TEST(ConfigContract, RotationDegIsYawPitchRollIntoBoardFrame) {
                                     .toRotationMatrix();
   EXPECT_LT((R_board_from_sensor(c.board.sensors[1]) - expected).norm(), 1e-12);
   // The simulation gets the same geometry.
-  ASSERT_EQ(c.sim.params.sensors.size(), 2u);
-  EXPECT_EQ(c.sim.params.sensors[0].name, "a");
-  EXPECT_LT((c.sim.params.sensors[0].position_m - fusion::Vec3(0.01, -0.02, 0.03)).norm(), 1e-15);
-  EXPECT_LT((c.sim.params.sensors[1].R_board_from_sensor - expected).norm(), 1e-12);
+  ASSERT_EQ(c.sim.params().sensors.size(), 2u);
+  EXPECT_EQ(c.sim.params().sensors[0].name, "a");
+  EXPECT_LT((c.sim.params().sensors[0].position_m - fusion::Vec3(0.01, -0.02, 0.03)).norm(), 1e-15);
+  EXPECT_LT((c.sim.params().sensors[1].R_board_from_sensor - expected).norm(), 1e-12);
 }
 
 TEST(ConfigContract, SimFaultsParsedWithKindsMagnitudesAndOpenEnds) {
@@ -254,7 +254,7 @@ sim:
 )",
                                 "faults.yaml");
   EXPECT_EQ(c.board.kind, BoardKind::simulated);
-  const auto& f = c.sim.params.faults;
+  const auto& f = c.sim.params().faults;
   ASSERT_EQ(f.size(), 7u);
   using hal::sim::FaultKind;
   const std::vector<FaultKind> kinds{FaultKind::disconnect, FaultKind::stuck,      FaultKind::spikes,
@@ -450,7 +450,7 @@ TEST(ConfigErrors, CrossKeyRules) {
                                        "sim:\n  faults:\n    - {sensor: -1, kind: clock_step, start_s: 1, "
                                        "magnitude: -7200}\n"),
                          "t.yaml")
-                .sim.params.faults[0]
+                .sim.params().faults[0]
                 .magnitude,
             -7200.0);
   const ConfigError backwards = expect_config_error(
@@ -633,7 +633,7 @@ sim:
   EXPECT_DOUBLE_EQ(c.board.sensors[0].position_m[2], 3.0);
   EXPECT_EQ(c.control.socket_mode, 0640);  // octal, as chmod reads it
   EXPECT_EQ(c.control.socket_group, "");
-  EXPECT_EQ(c.sim.params.seed, 18446744073u);
+  EXPECT_EQ(c.sim.params().seed, 18446744073u);
 }
 
 // ---- the shipped files and the documentation ------------------------------------------------------
@@ -665,16 +665,16 @@ TEST(ConfigFiles, AnyConfigRoundTripsThroughYaml) {
   c.control.socket_group = "imu";
   c.dds.topic_prefix = "";
   c.logging.level = LogLevel::debug;
-  c.sim.params.seed = 987654321;
-  c.sim.params.environment.field_world_uT = fusion::Vec3(1.0 / 3.0, 20, -40);
-  c.sim.params.faults.push_back(
+  c.sim.params().seed = 987654321;
+  c.sim.params().environment.field_world_uT = fusion::Vec3(1.0 / 3.0, 20, -40);
+  c.sim.params().faults.push_back(
       {2, hal::sim::FaultKind::bias_step, 1.5, 2.5, 0.25, 0.0, 0.0, fusion::Vec3(0, -1, 0), fusion::Vec3::Zero()});
-  c.sim.params.faults.push_back({0, hal::sim::FaultKind::stuck, 3.0, hal::sim::FaultSpec{}.end_s, 0.0, 0.0, 0.0,
+  c.sim.params().faults.push_back({0, hal::sim::FaultKind::stuck, 3.0, hal::sim::FaultSpec{}.end_s, 0.0, 0.0, 0.0,
                                  fusion::Vec3::UnitX(), fusion::Vec3::Zero()});
   const Config back = parse_config(config_to_yaml(c, false), "c.yaml");
   EXPECT_EQ(flatten_config(back), flatten_config(c));
-  EXPECT_EQ(back.sim.params.environment.field_world_uT.x(), 1.0 / 3.0);  // exactly, not rounded
-  EXPECT_EQ(back.sim.params.faults[1].end_s, hal::sim::FaultSpec{}.end_s);
+  EXPECT_EQ(back.sim.params().environment.field_world_uT.x(), 1.0 / 3.0);  // exactly, not rounded
+  EXPECT_EQ(back.sim.params().faults[1].end_s, hal::sim::FaultSpec{}.end_s);
   const Config commented = parse_config(config_to_yaml(c, true), "c.yaml");
   EXPECT_EQ(flatten_config(commented), flatten_config(c));
 }
@@ -692,10 +692,10 @@ TEST(ConfigFiles, SimYamlIsTheThesisBoardOnTheSimulatedBus) {
     EXPECT_EQ(c.board.sensors[k].rotation_deg, (std::array<double, 3>{0, 0, 0}));
   }
   EXPECT_EQ(c.fusion.rate_hz, 100.0);
-  EXPECT_NE(c.sim.params.motion.kind, hal::sim::MotionKind::rest);  // live attitude moves
-  EXPECT_GT(c.sim.params.motion.max_rate_dps, 0.0);
-  EXPECT_GT(c.sim.params.errors.gyro_turn_on_bias_dps, 0.0);  // realistic errors
-  EXPECT_EQ(c.sim.params.sensors.size(), 4u);
+  EXPECT_NE(c.sim.params().motion.kind, hal::sim::MotionKind::rest);  // live attitude moves
+  EXPECT_GT(c.sim.params().motion.max_rate_dps, 0.0);
+  EXPECT_GT(c.sim.params().errors.gyro_turn_on_bias_dps, 0.0);  // realistic errors
+  EXPECT_EQ(c.sim.params().sensors.size(), 4u);
 }
 
 TEST(ConfigFiles, InstalledConfigIsTheCommentedDefaults) {
@@ -772,7 +772,7 @@ sim:
     - {sensor: 0, kind: spikes, start_s: 4, accel_magnitude_mps2: 30, probability: 0.1}
 )",
                                 "sim.yaml");
-  const auto& e = c.sim.params.errors;
+  const auto& e = c.sim.params().errors;
   EXPECT_EQ(e.gyro_noise_density_dps_rthz, 0.011);
   EXPECT_EQ(e.gyro_turn_on_bias_dps, 1.1);
   EXPECT_EQ(e.gyro_bias_random_walk_dps_rts, 0.0011);
@@ -784,7 +784,7 @@ sim:
   EXPECT_EQ(e.mag_noise_uT, 0.14);
   EXPECT_EQ(e.mag_hard_iron_uT, 15.0);
   EXPECT_EQ(e.mag_soft_iron, 0.016);
-  const auto& m = c.sim.params.motion;
+  const auto& m = c.sim.params().motion;
   EXPECT_EQ(m.kind, hal::sim::MotionKind::tumble);
   EXPECT_EQ(m.initial_ypr_deg, (std::array<double, 3>{1, 2, 3}));
   EXPECT_EQ(m.max_rate_dps, 17.0);
@@ -796,13 +796,13 @@ sim:
   EXPECT_EQ(e.accel_bias_random_walk_mps2_rts, 0.0017);
   EXPECT_EQ(e.gyro_bias_tempco_dps_per_degC, 0.018);
   EXPECT_EQ(e.mag_clock_error_percent, 1.9);
-  const auto& env = c.sim.params.environment;
+  const auto& env = c.sim.params().environment;
   EXPECT_EQ(env.field_world_uT, fusion::Vec3(1, 2, -3));
   EXPECT_EQ(env.gravity_mps2, 9.79);
   EXPECT_EQ(env.temperature_degC, 31.0);
   EXPECT_EQ(env.temperature_warmup_degC, 4.0);
   EXPECT_EQ(env.temperature_warmup_tau_s, 120.0);
-  const auto& f = c.sim.params.faults;
+  const auto& f = c.sim.params().faults;
   ASSERT_EQ(f.size(), 2u);
   EXPECT_EQ(f[0].sensor, -1);  // every sensor
   EXPECT_EQ(f[0].kind, hal::sim::FaultKind::mag_disturbance);
@@ -822,15 +822,15 @@ TEST(ConfigFiles, KindNamesAreTheSimulatorsNames) {
                        MotionKind::tumble, MotionKind::spin}) {
     const std::string name(hal::sim::to_string(k));
     const Config c = with_overrides(default_config(), {"sim.motion.kind=" + name});
-    EXPECT_EQ(c.sim.params.motion.kind, k) << name;
+    EXPECT_EQ(c.sim.params().motion.kind, k) << name;
     EXPECT_EQ(hal::sim::motion_kind_from_string(name), k);
   }
   for (FaultKind k : {FaultKind::disconnect, FaultKind::stuck, FaultKind::spikes, FaultKind::bias_step,
                       FaultKind::saturation, FaultKind::bus_errors, FaultKind::mag_disturbance}) {
     const std::string name(hal::sim::to_string(k));
     const Config c = with_overrides(default_config(), {"sim.faults[0]={sensor: 1, kind: " + name + ", start_s: 1}"});
-    ASSERT_EQ(c.sim.params.faults.size(), 1u);
-    EXPECT_EQ(c.sim.params.faults[0].kind, k) << name;
+    ASSERT_EQ(c.sim.params().faults.size(), 1u);
+    EXPECT_EQ(c.sim.params().faults[0].kind, k) << name;
   }
 }
 
@@ -900,10 +900,10 @@ TEST(ConfigOverrides, AssignAnyKeyAndAreValidated) {
   EXPECT_EQ(c.storage.state_directory, "/tmp/imu-state");
   EXPECT_EQ(c.control.socket_path, "/tmp/c.sock");
   EXPECT_EQ(c.board.sensors[1].position_m, (std::array<double, 3>{0.03, 0, 0}));
-  EXPECT_LT((c.sim.params.sensors[1].position_m - fusion::Vec3(0.03, 0, 0)).norm(), 1e-15);
-  EXPECT_EQ(c.sim.params.motion.kind, hal::sim::MotionKind::rest);
-  ASSERT_EQ(c.sim.params.faults.size(), 1u);
-  EXPECT_EQ(c.sim.params.faults[0].kind, hal::sim::FaultKind::spikes);
+  EXPECT_LT((c.sim.params().sensors[1].position_m - fusion::Vec3(0.03, 0, 0)).norm(), 1e-15);
+  EXPECT_EQ(c.sim.params().motion.kind, hal::sim::MotionKind::rest);
+  ASSERT_EQ(c.sim.params().faults.size(), 1u);
+  EXPECT_EQ(c.sim.params().faults[0].kind, hal::sim::FaultKind::spikes);
   EXPECT_FALSE(c.fusion.magnetic_rejection.enabled);
   // Untouched keys keep their values.
   const auto changes = config_changes(base, c);

@@ -76,7 +76,7 @@ TEST(EstimatorParams, SimulatedChipsDelayAsTheirDlpfRowUnlessInstantaneous) {
   EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.gyro.delay_s, 5.9e-3);
   EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 5)).ekf.gyro.delay_s, 33.48e-3);
   Config instantaneous = board_with_dlpf(BoardKind::simulated, 41);
-  instantaneous.sim.params.chip_timing = hal::sim::ChipTiming::instantaneous;
+  instantaneous.sim.params().chip_timing = hal::sim::ChipTiming::instantaneous;
   EXPECT_EQ(estimator_params_from_config(instantaneous).ekf.gyro.delay_s, 0.0);
 }
 

@@ -53,14 +53,14 @@ class Rig {
  public:
   explicit Rig(std::vector<FaultSpec> faults, SamplerOptions options = {}, bool wire_mux_reset = true)
       : config_(sim_config()) {
-    config_.sim.params.faults = std::move(faults);
+    config_.sim.params().faults = std::move(faults);
     physics_ = std::make_unique<hal::sim::BoardPhysics>(simulation_params(config_));
     std::vector<hal::sim::SensorWiring> wiring = hal::sim::thesis_board_wiring();
     hal::sim::SimulatedBoardOptions board_options;
-    board_options.seed = config_.sim.params.seed;
+    board_options.seed = config_.sim.params().seed;
     board_options.stall_sleeper = &sleeper_;
     board_ = std::make_unique<hal::sim::SimulatedBoard>(wiring, *physics_, clock_, hal::kFastModeHz,
-                                                        config_.sim.params.faults, board_options);
+                                                        config_.sim.params().faults, board_options);
     bus_ = std::make_unique<AccountingBus>(board_->bus(), hal::kFastModeHz);
     mux_ = std::make_unique<hal::Tca9548a>(*bus_, hal::Tca9548a::kDefaultAddress,
                                            wire_mux_reset ? &board_->mux_reset_line() : nullptr);

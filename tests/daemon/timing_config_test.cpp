@@ -53,7 +53,7 @@ TEST(TimingConfig, AbsentKeysGiveTheDatasheetDelaysOfTheDlpf) {
 TEST(TimingConfig, SimulatedChipsWithDatasheetTimingDelayAsTheirDlpfRow) {
   Config c = default_config();  // DLPF 41 Hz
   c.board.kind = BoardKind::simulated;
-  ASSERT_EQ(c.sim.params.chip_timing, hal::sim::ChipTiming::datasheet);
+  ASSERT_EQ(c.sim.params().chip_timing, hal::sim::ChipTiming::datasheet);
   const SensorTiming t = resolved_timing(c, 0);
   EXPECT_EQ(t.gyro_delay_s, 5.9e-3);
   EXPECT_EQ(t.accel_delay_s, 4.88e-3);
@@ -67,7 +67,7 @@ TEST(TimingConfig, SimulatedChipsWithDatasheetTimingDelayAsTheirDlpfRow) {
 TEST(TimingConfig, InstantaneousSimulatedChipsHaveNoFilterDelayAndHalfAPeriodFieldAge) {
   Config c = default_config();
   c.board.kind = BoardKind::simulated;
-  c.sim.params.chip_timing = hal::sim::ChipTiming::instantaneous;
+  c.sim.params().chip_timing = hal::sim::ChipTiming::instantaneous;
   const SensorTiming t = resolved_timing(c, 0);
   EXPECT_EQ(t.gyro_delay_s, 0.0);
   EXPECT_EQ(t.accel_delay_s, 0.0);

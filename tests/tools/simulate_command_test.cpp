@@ -79,7 +79,7 @@ TEST_F(SimulateCommand, TruthIsThePhysicsAndTheSamplesMeasureIt) {
     EXPECT_GT(es.gyro_turn_on_bias_radps.norm(), 1e-3) << k;                // a bias was drawn at all
     const Vec3 g_sensor = R_board_from_world * Vec3(0, 0, fusion::kStandardGravity_mps2);
     EXPECT_LT((accel_sum[k] / n_imu[k] - g_sensor).norm(), 0.02) << k;
-    const Vec3 field_sensor = R_board_from_world * config.sim.params.environment.field_world_uT;
+    const Vec3 field_sensor = R_board_from_world * config.sim.params().environment.field_world_uT;
     EXPECT_LT((field_sum[k] / n_mag[k] - field_sensor).norm(), 0.3) << k;
   }
 

@@ -111,7 +111,7 @@ Config base_config(int sensors, const std::string& motion, std::uint64_t seed, d
   c.board.kind = imu::daemon::BoardKind::simulated;
   c.board.sensors.resize(static_cast<std::size_t>(sensors));
   c.storage.state_directory = "/nonexistent";  // nothing is loaded or saved
-  auto& p = c.sim.params;
+  auto& p = c.sim.params();
   p.seed = seed;
   p.motion = *motion_from_spec(motion);
   p.errors = imu::hal::sim::mpu9250_datasheet_errors();
@@ -155,11 +155,11 @@ double g_motion_start_s = -1.0;
 
 void delay_motion(SimulatedDaemonRun& sim, const Config& config) {
   if (g_motion_start_s < 0.0) return;
-  sim.physics().set_motion(config.sim.params.motion, g_motion_start_s);
+  sim.physics().set_motion(config.sim.params().motion, g_motion_start_s);
 }
 
 Config with_delayed_motion(Config c) {
-  if (g_motion_start_s >= 0.0) c.sim.params.motion.kind = imu::hal::sim::MotionKind::rest;
+  if (g_motion_start_s >= 0.0) c.sim.params().motion.kind = imu::hal::sim::MotionKind::rest;
   return c;
 }
 
@@ -188,7 +188,7 @@ double mean_total(int sensors, const std::string& motion, int seeds, double dura
   double sum = 0.0;
   for (int s = 0; s < seeds; ++s) {
     Config c = base_config(sensors, motion, static_cast<std::uint64_t>(101 + s), bias_dps);
-    c.sim.params.faults = faults;
+    c.sim.params().faults = faults;
     sum += run(c, duration_s).rmse.total_deg;
   }
   return sum / seeds;
@@ -554,8 +554,8 @@ int main(int argc, char** argv) {
   // 6: magnetometer calibration on a tumble, checked on a second recording.
   {
     Config c = base_config(1, "tumble", 7, 2.5);
-    c.sim.params.errors.mag_hard_iron_uT = 60.0;
-    c.sim.params.errors.mag_soft_iron = 0.15;
+    c.sim.params().errors.mag_hard_iron_uT = 60.0;
+    c.sim.params().errors.mag_soft_iron = 0.15;
     std::vector<Vec3> fit_field;
     Vec3 true_hard;
     Mat3 true_soft;
@@ -572,7 +572,7 @@ int main(int argc, char** argv) {
     const imu::fusion::MagFitResult fit = imu::fusion::fit_mag_calibration(fit_field);
     // The second recording: the same sensor (same seed: same turn-on draws), other motion.
     Config c2 = c;
-    c2.sim.params.motion = *imu::hal::sim::motion_preset("moderate");
+    c2.sim.params().motion = *imu::hal::sim::motion_preset("moderate");
     SimulatedDaemonRun sim2(c2);
     const bool same_sensor = (sim2.physics().error_state(0).hard_iron_uT - true_hard).norm() < 1e-12;
     double sum_sq = 0.0, sum_n = 0.0, sum_n2 = 0.0;

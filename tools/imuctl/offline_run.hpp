@@ -188,7 +188,7 @@ std::size_t best_point(const std::vector<std::vector<double>>& score, const std:
 
 class SimulatedDaemonRun {
  public:
-  // `config.sim.params` (motion, seed, errors, faults) defines the run; board.kind is not
+  // `config.sim.params()` (motion, seed, errors, faults) defines the run; board.kind is not
   // looked at (this is always the simulated board). No calibration is loaded: the estimator
   // starts with identity calibrations, like a daemon without a calibration store, until
   // set_calibration() is called. Throws std::runtime_error when the board cannot be built.

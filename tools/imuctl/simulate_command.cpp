@@ -66,10 +66,10 @@ int run_simulate(const SimulateOptions& o) {
       return kExitUsage;
     }
     hal::sim::MotionParams m = *preset;
-    m.initial_ypr_deg = config.sim.params.motion.initial_ypr_deg;
-    config.sim.params.motion = m;
+    m.initial_ypr_deg = config.sim.params().motion.initial_ypr_deg;
+    config.sim.params().motion = m;
   }
-  if (o.seed) config.sim.params.seed = *o.seed;
+  if (o.seed) config.sim.params().seed = *o.seed;
 
   std::error_code ec;
   std::filesystem::create_directories(o.output_dir, ec);
@@ -132,8 +132,8 @@ int run_simulate(const SimulateOptions& o) {
         "simulated %.3g s (%ld cycles at %.4g Hz) of %d sensor(s), motion %s, seed %llu: "
         "%s/{input,truth,estimate}.csv\n",
         o.duration_s, cycles, config.fusion.rate_hz, n,
-        std::string(hal::sim::to_string(config.sim.params.motion.kind)).c_str(),
-        static_cast<unsigned long long>(config.sim.params.seed), o.output_dir.c_str());
+        std::string(hal::sim::to_string(config.sim.params().motion.kind)).c_str(),
+        static_cast<unsigned long long>(config.sim.params().seed), o.output_dir.c_str());
     const fusion::AttitudeRmseDeg s = daemon_score.result();
     if (s.samples > 0)
       std::printf("daemon-path RMSE after %.0f s: total %.4f deg, heading %.4f deg, inclination %.4f deg\n",
