@@ -12,8 +12,7 @@ namespace imu::daemon {
 using namespace config_detail;
 
 SimConfig::SimConfig() : storage_(std::make_unique<hal::sim::SimulationParams>()) {}
-SimConfig::SimConfig(const SimConfig& other)
-    : storage_(std::make_unique<hal::sim::SimulationParams>(other.params())) {}
+SimConfig::SimConfig(const SimConfig& other) : storage_(std::make_unique<hal::sim::SimulationParams>(other.params())) {}
 SimConfig& SimConfig::operator=(const SimConfig& other) {
   *storage_ = other.params();
   return *this;

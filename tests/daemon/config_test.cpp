@@ -450,7 +450,8 @@ TEST(ConfigErrors, CrossKeyRules) {
                                        "sim:\n  faults:\n    - {sensor: -1, kind: clock_step, start_s: 1, "
                                        "magnitude: -7200}\n"),
                          "t.yaml")
-                .sim.params().faults[0]
+                .sim.params()
+                .faults[0]
                 .magnitude,
             -7200.0);
   const ConfigError backwards = expect_config_error(
@@ -670,7 +671,7 @@ TEST(ConfigFiles, AnyConfigRoundTripsThroughYaml) {
   c.sim.params().faults.push_back(
       {2, hal::sim::FaultKind::bias_step, 1.5, 2.5, 0.25, 0.0, 0.0, fusion::Vec3(0, -1, 0), fusion::Vec3::Zero()});
   c.sim.params().faults.push_back({0, hal::sim::FaultKind::stuck, 3.0, hal::sim::FaultSpec{}.end_s, 0.0, 0.0, 0.0,
-                                 fusion::Vec3::UnitX(), fusion::Vec3::Zero()});
+                                   fusion::Vec3::UnitX(), fusion::Vec3::Zero()});
   const Config back = parse_config(config_to_yaml(c, false), "c.yaml");
   EXPECT_EQ(flatten_config(back), flatten_config(c));
   EXPECT_EQ(back.sim.params().environment.field_world_uT.x(), 1.0 / 3.0);  // exactly, not rounded
