@@ -5,6 +5,9 @@
 namespace imu::daemon {
 namespace {
 
+// The field lists below are macro calls without separators, which clang-format does not lay
+// out stably: it leaves them as written.
+// clang-format off
 // One key per member, named as the member: the writer and the reader list the same fields.
 #define IMU_PUT(field) j[#field] = r.field;
 #define IMU_GET(field) j.at(#field).get_to(r.field);
@@ -108,10 +111,10 @@ void from_json(const nlohmann::json& j, CalibrateApplyReply& r) {
   IMU_GET(applied) IMU_GET(skipped) IMU_GET(file) IMU_GET(session)
 }
 
-#define IMU_PROGRESS_OPTIONAL(X)                                                                                 \
-  X(still_samples)                                                                                               \
-  X(still_fraction) X(ready) X(faces_done) X(faces_missing) X(holding_still) X(poses) X(coverage) X(regions_hit) \
-      X(regions) X(missing)
+#define IMU_PROGRESS_OPTIONAL(X) \
+  X(still_samples)               \
+  X(still_fraction)              \
+  X(ready) X(faces_done) X(faces_missing) X(holding_still) X(poses) X(coverage) X(regions_hit) X(regions) X(missing)
 #define IMU_PUT_IF(field) put_if(j, #field, r.field);
 #define IMU_GET_IF(field) get_if(j, #field, r.field);
 
@@ -123,13 +126,13 @@ void from_json(const nlohmann::json& j, CalibrationSensorProgress& r) {
 }
 void to_json(nlohmann::json& j, const CalibrateProgressReply& r) {
   IMU_PUT(state)
-  IMU_PUT(kind) IMU_PUT(elapsed_s) IMU_PUT(duration_s) IMU_PUT(time_left_s) IMU_PUT(percent) IMU_PUT(sensors)
-      IMU_PUT(session)
+  IMU_PUT(kind)
+  IMU_PUT(elapsed_s) IMU_PUT(duration_s) IMU_PUT(time_left_s) IMU_PUT(percent) IMU_PUT(sensors) IMU_PUT(session)
 }
 void from_json(const nlohmann::json& j, CalibrateProgressReply& r) {
   IMU_GET(state)
-  IMU_GET(kind) IMU_GET(elapsed_s) IMU_GET(duration_s) IMU_GET(time_left_s) IMU_GET(percent) IMU_GET(sensors)
-      IMU_GET(session)
+  IMU_GET(kind)
+  IMU_GET(elapsed_s) IMU_GET(duration_s) IMU_GET(time_left_s) IMU_GET(percent) IMU_GET(sensors) IMU_GET(session)
 }
 void to_json(nlohmann::json& j, const CalibrationSensorResult& r) {
   IMU_PUT(index) IMU_PUT(name) IMU_PUT(ok) IMU_PUT(quality) IMU_PUT_IF(error)
@@ -173,19 +176,21 @@ void from_json(const nlohmann::json& j, SimMotionReply& r) {
   get_if(j, "hold_s", r.hold_s);
 }
 
-#define IMU_SENSOR_FIELDS(X)                                                                                \
-  X(name)                                                                                                   \
-  X(state) X(mux_channel) X(address) X(samples) X(read_errors) X(rejections) X(mag_overflows) X(last_errno) \
-      X(temperature_degC) X(gyro_bias_dps) X(calibration)
-#define IMU_FILTER_FIELDS(X)                                                                                         \
-  X(initialised)                                                                                                     \
-  X(q_world_from_board) X(yaw_deg) X(pitch_deg) X(roll_deg) X(gyro_bias_dps) X(flags) X(flags_text) X(reset_counter) \
-      X(sensors_used_mask) X(world_frame) X(motion_model) X(motion_followed) X(motion_switches) X(motion_resets)     \
-          X(accel_recoveries)
-#define IMU_LOOP_FIELDS(X)                                                                               \
-  X(target_rate_hz)                                                                                      \
-  X(rate_hz) X(cycles) X(overruns) X(queue_drops) X(publisher_wakeups) X(jitter_p50_us) X(jitter_p99_us) \
-      X(jitter_max_us) X(bus_time_us) X(realtime) X(memory_locked)
+#define IMU_SENSOR_FIELDS(X)                                                                                           \
+  X(name)                                                                                                              \
+  X(state)                                                                                                             \
+  X(mux_channel) X(address) X(samples) X(read_errors) X(rejections) X(mag_overflows) X(last_errno) X(temperature_degC) \
+      X(gyro_bias_dps) X(calibration)
+#define IMU_FILTER_FIELDS(X)                                                                                        \
+  X(initialised)                                                                                                    \
+  X(q_world_from_board)                                                                                             \
+  X(yaw_deg) X(pitch_deg) X(roll_deg) X(gyro_bias_dps) X(flags) X(flags_text) X(reset_counter) X(sensors_used_mask) \
+      X(world_frame) X(motion_model) X(motion_followed) X(motion_switches) X(motion_resets) X(accel_recoveries)
+#define IMU_LOOP_FIELDS(X)                                                                                     \
+  X(target_rate_hz)                                                                                            \
+  X(rate_hz)                                                                                                   \
+  X(cycles) X(overruns) X(queue_drops) X(publisher_wakeups) X(jitter_p50_us) X(jitter_p99_us) X(jitter_max_us) \
+      X(bus_time_us) X(realtime) X(memory_locked)
 #define IMU_FAULTS_FIELDS(X) \
   X(sensor_failures)         \
   X(sensor_retries) X(sensor_recoveries) X(sensor_resumes) X(mux_hangs) X(mux_resets) X(mux_reset_failures)
@@ -207,5 +212,7 @@ IMU_SCHEMA(StatusReport::Subscribers, IMU_SUBSCRIBERS_FIELDS)
 IMU_SCHEMA(StatusReport::Dds, IMU_DDS_FIELDS)
 IMU_SCHEMA(StatusReport::Calibration, IMU_CALIBRATION_FIELDS)
 IMU_SCHEMA(StatusReport, IMU_STATUS_FIELDS)
+
+// clang-format on
 
 }  // namespace imu::daemon

@@ -99,3 +99,11 @@ if(IMU_BUILD_BENCHMARKS)
     LABELS golden SKIP_RETURN_CODE 77 TIMEOUT 300
     ENVIRONMENT "${IMU_TEST_ENVIRONMENT};IMU_SHARED_DIR=${IMU_SHARED_DIR}")
 endif()
+
+# Every C++ source as .clang-format lays it out (skipped without clang-format or outside a git
+# checkout, e.g. in a source package).
+add_test(NAME Style.EveryCppSourceIsClangFormatted
+         COMMAND sh -c "command -v clang-format >/dev/null && git rev-parse --git-dir >/dev/null 2>&1 || exit 77; \
+git ls-files -z '*.cpp' '*.hpp' '*.h' | xargs -0 clang-format --dry-run -Werror"
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(Style.EveryCppSourceIsClangFormatted PROPERTIES LABELS style SKIP_RETURN_CODE 77 TIMEOUT 120)
