@@ -100,10 +100,11 @@ if(IMU_BUILD_BENCHMARKS)
     ENVIRONMENT "${IMU_TEST_ENVIRONMENT};IMU_SHARED_DIR=${IMU_SHARED_DIR}")
 endif()
 
-# Every C++ source as .clang-format lays it out (skipped without clang-format or outside a git
-# checkout, e.g. in a source package).
+# Every C++ source as .clang-format lays it out, by clang-format 14 (Debian bookworm's; other
+# versions lay some lines out differently). Skipped without it or outside a git checkout.
 add_test(NAME Style.EveryCppSourceIsClangFormatted
-         COMMAND sh -c "command -v clang-format >/dev/null && git rev-parse --git-dir >/dev/null 2>&1 || exit 77; \
-git ls-files -z '*.cpp' '*.hpp' '*.h' | xargs -0 clang-format --dry-run -Werror"
+         COMMAND sh -c "cf=$(command -v clang-format-14 || command -v clang-format) && \
+git rev-parse --git-dir >/dev/null 2>&1 || exit 77; \
+git ls-files -z '*.cpp' '*.hpp' '*.h' | xargs -0 \"$cf\" --dry-run -Werror"
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(Style.EveryCppSourceIsClangFormatted PROPERTIES LABELS style SKIP_RETURN_CODE 77 TIMEOUT 120)
