@@ -21,8 +21,7 @@ bool weighted_mean(std::span<const VoteCandidate> candidates, std::uint32_t mask
   out = WeightedMean{};
   const std::size_t n = candidate_count(candidates);
   if (mask != 0u && (mask & (mask - 1u)) == 0u) {
-    // One candidate: its own value and variance, exactly ((w·v)/w and 1/(1/var) round; and
-    // their divisions are the time of a lone sensor's cycle).
+    // One candidate: its own value and variance, exactly ((w·v)/w and 1/(1/var) would round).
     const auto k = static_cast<std::size_t>(std::countr_zero(mask));
     if (k >= n) return false;
     out.weight_sum = 1.0 / candidates[k].var;
