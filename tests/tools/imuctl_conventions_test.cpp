@@ -1,4 +1,4 @@
-// imuctl's conventions (issue 5 item 8): every subcommand has --help with an example, --version
+// imuctl's conventions: every subcommand has --help with an example, --version
 // works, an unknown subcommand is a usage error (2), and a daemon that is not there gives 69
 // with the socket path and how to start the daemon. The manual pages (imuctl.1, imu-fusiond.8)
 // describe every option the programs' --help lists, and render without groff warnings.

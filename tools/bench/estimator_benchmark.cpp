@@ -6,8 +6,9 @@
 //
 //   estimator_benchmark [--benchmark_filter=REGEX] [--benchmark_min_time=0.5]
 //
-// The per-sensor-sample figure (counter "ns_per_sensor_sample") is what issue 7 targets
-// (<= 500 ns). Inputs are generated before the timed loop, so only the estimator is measured.
+// The per-sensor-sample figure (counter "ns_per_sensor_sample") is what the product's
+// cost target is stated in (docs/results.md). Inputs are generated before the timed loop, so only the estimator is
+// measured.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -51,8 +52,8 @@ BoardEstimatorParams params_for(int sensors) {
 // A board turning about all axes with MPU-9250-like noise; every sensor gets its own noise.
 // Yaw, pitch and roll are sines whose periods divide the input loop (3, 5 and 7 per loop), so
 // the attitude at the loop's end is the one at its start and the replayed input never jumps
-// (a jump at each restart, as the loop had until 2026-12-23, was taken for travel by motion
-// model auto's bounded twin: the pair followed its free filter 99 % of the time). Peak rates
+// (a jump at each restart would be taken for travel by motion model auto's bounded twin, and
+// the pair would follow its free filter instead of the default's bounded one). Peak rates
 // about 0.55, 0.38 and 0.64 rad/s; the gyro reads the rotation of each interval.
 std::vector<ImuSample> moving_board_samples(int sensors, int cycles) {
   std::mt19937 rng(7);

@@ -1,4 +1,4 @@
-// What the running service costs (issue 7): imu-fusiond on the simulated four-sensor board
+// What the running service costs: imu-fusiond on the simulated four-sensor board
 // (config/sim.yaml), measured from outside as an integrator would see it.
 //
 //   service_benchmark [--seconds 20] [--rate 100 --rate 280 ...] [--fusiond PATH] [--config FILE]

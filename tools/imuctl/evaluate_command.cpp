@@ -10,8 +10,8 @@
 // the estimate is paired with the truth by time only (the estimate row nearest to each truth
 // row, within half the estimate's mean sample period), and no heading offset is removed.
 // Scored: truth rows with a quaternion, movement = 1 when the truth has a `movement` column
-// (BROAD), and t >= first truth t + S (S = --skip-s, default 0: the simulated figures of
-// issue 3 use 15 to leave out the start-up).
+// (BROAD), and t >= first truth t + S (S = --skip-s, default 0: the simulated benchmarks use
+// 15 to leave out the start-up).
 // When the estimate has the columns att_sigma_{x,y,z}_deg (imuctl replay and simulate write
 // them: the filter's reported 1 sigma about the world axes), the honesty of that covariance
 // too: RMS of the error's rotation vector over RMS of the reported sigma, per world axis and

@@ -38,7 +38,7 @@
 namespace imu::tools {
 namespace {
 
-constexpr double kScoreSkip_s = 15.0;  // issue 3's simulated figures leave out the start-up
+constexpr double kScoreSkip_s = 15.0;  // the simulated benchmarks leave out the start-up
 
 struct SimulateOptions {
   std::string config;
