@@ -34,3 +34,9 @@ fusion:
   mag_noise_uT: 0.69
   # The field's age is measured (10-12 ms above), not implied: known to about 1 ms.
   mag_age_sigma_s: 0.001
+  # What the dataset's calibration and its optical truth's alignment leave unobservable, for
+  # the published covariance only (no estimate changes): chosen on held-out folds of the trials
+  # (accuracy_benchmark --fit ... --fit-score sigma, docs/results.md) as the point whose error /
+  # reported sigma is nearest 1 about every axis.
+  accel_bias_residual_mps2: 0.05
+  mag_heading_residual_deg: 1.5

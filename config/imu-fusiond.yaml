@@ -261,6 +261,17 @@ fusion:
   # free-running AK8963: half its 10 ms period). 0: the age is taken as exact. Unit: s. Default:
   # 0.005. Allowed: 0 to 0.05.
   mag_age_sigma_s: 0.005
+  # What the accelerometer calibration leaves of the combined accelerometer's bias (1 sigma per
+  # axis): a tilt error of this over g that no measurement reveals. It is added to the published
+  # covariance (rt/imu/data orientation_covariance) and changes no estimate. Default: a six-face
+  # calibration and a few degrees C of drift; an uncalibrated MPU-9250 is nearer 0.3. Unit: m/s^2.
+  # Default: 0.03. Allowed: 0 to 10.
+  accel_bias_residual_mps2: 0.03
+  # What the magnetometer calibration and the surroundings leave of the heading error (1 sigma),
+  # systematic, so the filter cannot average it away. Added to the published covariance about the
+  # vertical (not in 6-axis mode); changes no estimate. Default: a residual of about 1 % of the
+  # horizontal field indoors. Unit: deg. Default: 1. Allowed: 0 to 180.
+  mag_heading_residual_deg: 1
   # How fast the gyroscope bias wanders: the process noise of the filter's bias states. Unit:
   # deg/s/sqrt(s). Default: 0.0005. Allowed: 0 to 1.
   gyro_bias_random_walk_dps_rts: 0.0005

@@ -31,6 +31,11 @@ board:
 fusion:
   rate_hz: 100
   world_frame: enu
+  # The simulated chips below are not calibrated: their accelerometer bias (+-0.1 m/s^2 per
+  # axis) and misalignment (5 mrad) leave about 0.04 m/s^2 on the mean of four, and the tilt
+  # error that gives turns into about 0.5 deg of heading through the field's 64 deg dip.
+  accel_bias_residual_mps2: 0.04
+  mag_heading_residual_deg: 0.5
 
 sim:
   seed: 2021

@@ -189,6 +189,8 @@ struct FusionConfig {
   double accel_noise_density_ug_rthz = 300.0;     // MPU-9250 datasheet
   double mag_noise_uT = 0.6;                      // AK8963, 1 sigma per sample
   double mag_age_sigma_s = 0.005;                 // uncertainty of the field's age, learned; 0: exact
+  double accel_bias_residual_mps2 = 0.03;         // calibration residual: published tilt sigma floor
+  double mag_heading_residual_deg = 1.0;          // calibration residual: published heading sigma floor
   double gyro_bias_random_walk_dps_rts = 0.0005;  // bias process noise, deg/s/sqrt(s)
   double gyro_bias_initial_sigma_dps = 3.0;       // 1 sigma of the turn-on bias (+-5 dps uniform)
   MagneticRejectionConfig magnetic_rejection;

@@ -352,6 +352,18 @@ void describe_fusion(V& v, FusionConfig& f) {
           "gyroscope's time: the filter learns the age's error from the heading while the field turns "
           "(a free-running AK8963: half its 10 ms period). 0: the age is taken as exact."},
          f.mag_age_sigma_s, closed(0.0, 0.05));
+  v.real({"accel_bias_residual_mps2", "m/s^2",
+          "What the accelerometer calibration leaves of the combined accelerometer's bias (1 sigma per "
+          "axis): a tilt error of this over g that no measurement reveals. It is added to the published "
+          "covariance (rt/imu/data orientation_covariance) and changes no estimate. Default: a six-face "
+          "calibration and a few degrees C of drift; an uncalibrated MPU-9250 is nearer 0.3."},
+         f.accel_bias_residual_mps2, closed(0.0, 10.0));
+  v.real({"mag_heading_residual_deg", "deg",
+          "What the magnetometer calibration and the surroundings leave of the heading error (1 sigma), "
+          "systematic, so the filter cannot average it away. Added to the published covariance about the "
+          "vertical (not in 6-axis mode); changes no estimate. Default: a residual of about 1 % of the "
+          "horizontal field indoors."},
+         f.mag_heading_residual_deg, closed(0.0, 180.0));
   v.real({"gyro_bias_random_walk_dps_rts", "deg/s/sqrt(s)",
           "How fast the gyroscope bias wanders: the process "
           "noise of the filter's bias states."},

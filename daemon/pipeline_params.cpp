@@ -162,6 +162,8 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   p.ekf.accel.delay_s = accel_delay.value_s();
   if (n > 0) p.ekf.mag.age_s = mag_age.value_s();
   p.ekf.mag.age_sigma_s = f.mag_age_sigma_s;
+  p.ekf.accel.bias_residual_mps2 = f.accel_bias_residual_mps2;
+  p.ekf.mag.heading_residual_rad = fusion::deg_to_rad(f.mag_heading_residual_deg);
   p.ekf.bounded.velocity_sigma_mps = f.bounded_velocity_sigma_mps;
   p.ekf.bounded.position_sigma_m = f.bounded_position_sigma_m;
   p.ekf.gyro.bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);

@@ -248,16 +248,22 @@ void AttitudeEkf::update(const BoardSample& sample) {
   if (fuses_field) update_mag(sample.field_uT, sample.field_noise_var_uT2);
 }
 
+Mat3 AttitudeEkf::consider_covariance_enu() const {
+  // Schmidt "consider" terms: systematic errors no measurement here can reveal. A bias b of the
+  // accelerometer tilts the gravity it reads by b/g about each horizontal axis; the heading
+  // residual is about the vertical (none in 6-axis mode: the heading's drift is in P).
+  const double tilt = params_.accel.bias_residual_mps2 / params_.gravity_mps2;
+  const double heading = params_.use_magnetometer ? params_.mag.heading_residual_rad : 0.0;
+  return Eigen::Vector3d(tilt * tilt, tilt * tilt, heading * heading).asDiagonal();
+}
+
 AttitudeEstimate AttitudeEkf::estimate() const {
   const AttitudeEkfState& s = state_;
   AttitudeEstimate e;
   e.q_world_from_board = to_world_frame(s.q_enu_from_board, params_.world_frame);
   e.angular_velocity_radps = s.rate_radps;
-  if (params_.world_frame == WorldFrame::enu) {
-    e.attitude_covariance_rad2 = s.P.topLeftCorner<3, 3>();
-  } else {
-    e.attitude_covariance_rad2 = covariance_to_world_frame(s.P.topLeftCorner<3, 3>(), params_.world_frame);
-  }
+  e.attitude_covariance_rad2 =
+      covariance_to_world_frame(s.P.topLeftCorner<3, 3>() + consider_covariance_enu(), params_.world_frame);
   e.gyro_bias_radps = s.gyro_bias_radps;
   e.gyro_bias_std_radps = s.P.block<3, 3>(3, 3).diagonal().cwiseMax(0.0).cwiseSqrt();
   e.initialised = s.initialised && !s.lost;

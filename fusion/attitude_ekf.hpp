@@ -78,6 +78,10 @@ struct AttitudeEkfAccelParams {
   // board.timing.accel_delay_s): the specific force is turned into the world with the attitude
   // of that earlier instant. 0: the attitude of the timestamp.
   double delay_s = 0.0;
+  // Residual bias of the combined accelerometer after calibration, 1 σ per axis, m/s² (config
+  // accel_bias_residual_mps2): a tilt error of bias_residual/g the filter cannot observe, added to
+  // the published covariance only. Default: a six-face calibration and a few °C of drift, ~3 mg.
+  double bias_residual_mps2 = 0.03;
 };
 
 struct AttitudeEkfMagParams : MagDisturbanceParams {
@@ -100,6 +104,10 @@ struct AttitudeEkfMagParams : MagDisturbanceParams {
   // random walk, s/√s. 0: age_s is taken as exact.
   double age_sigma_s = 0.005;
   double age_random_walk_s_rts = 1e-4;
+  // Residual heading error of the field's calibration and surroundings, 1 σ, rad (config
+  // mag_heading_residual_deg): systematic, so added to the published covariance only. Default
+  // 1°: a calibration residual of ~1 % of the horizontal field indoors.
+  double heading_residual_rad = 0.0175;
   // A reading identical on all axes to the previous one is a re-sent old sample: skip it.
   bool skip_repeated = true;
   // Whether a heading update may also correct the gyro bias (needed for the vertical bias
@@ -224,8 +232,9 @@ struct AttitudeEkfState {
 
 struct AttitudeEstimate {
   Quat q_world_from_board = Quat::Identity();
-  Vec3 angular_velocity_radps = Vec3::Zero();        // board axes, bias corrected
-  Mat3 attitude_covariance_rad2 = Mat3::Identity();  // world-frame rotation-vector error
+  Vec3 angular_velocity_radps = Vec3::Zero();  // board axes, bias corrected
+  // World-frame rotation-vector error: the filter's covariance and the calibration residuals.
+  Mat3 attitude_covariance_rad2 = Mat3::Identity();
   Vec3 gyro_bias_radps = Vec3::Zero();
   Vec3 gyro_bias_std_radps = Vec3::Zero();
   bool initialised = false;
@@ -267,7 +276,10 @@ class AttitudeEkf {
   // One combined sample: dt from the timestamps, then gyro, accel, mag as flagged.
   void update(const BoardSample& sample);
 
+  // The attitude and its published covariance: the filter's own P plus the systematic
+  // residuals of calibration (consider_covariance_enu).
   AttitudeEstimate estimate() const;
+  Mat3 consider_covariance_enu() const;
   const AttitudeEkfState& state() const { return state_; }
   void set_state(const AttitudeEkfState& state) { state_ = state; }
   // Continues from another filter's state on the same board (MotionSwitchingEkf): its attitude,

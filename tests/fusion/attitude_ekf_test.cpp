@@ -433,6 +433,51 @@ TEST(AttitudeEkf, NedOutputIsTheSameAttitudeInTheOtherFrame) {
   EXPECT_NEAR(field_world.y(), 0.0, 2.0);
 }
 
+TEST(AttitudeEkf, CalibrationResidualsWidenThePublishedCovarianceAndChangeNoEstimate) {
+  // A residual accelerometer bias b tilts the gravity it reads by b/g about each horizontal
+  // axis; the heading residual is about the vertical. Both are added to the filter's own P.
+  SyntheticBoard board_a, board_b;
+  board_a.q_true = board_b.q_true = from_ypr_deg(40, 10, -20);
+  AttitudeEkfParams exact;
+  exact.accel.bias_residual_mps2 = 0.0;
+  exact.mag.heading_residual_rad = 0.0;
+  AttitudeEkfParams residual = exact;
+  residual.accel.bias_residual_mps2 = 0.049;  // 5 mg: 0.005 rad of tilt
+  residual.mag.heading_residual_rad = 0.02;
+  AttitudeEkf a(exact), b(residual);
+  for (int i = 0; i < 500; ++i) {
+    a.update(board_a.step(0.01));
+    b.update(board_b.step(0.01));
+  }
+  const AttitudeEstimate ea = a.estimate(), eb = b.estimate();
+  EXPECT_EQ(ea.q_world_from_board.coeffs(), eb.q_world_from_board.coeffs());
+  const double tilt = 0.049 / residual.gravity_mps2;
+  const Mat3 added = eb.attitude_covariance_rad2 - ea.attitude_covariance_rad2;
+  EXPECT_NEAR(added(0, 0), tilt * tilt, 1e-15);
+  EXPECT_NEAR(added(1, 1), tilt * tilt, 1e-15);
+  EXPECT_NEAR(added(2, 2), 0.02 * 0.02, 1e-15);
+  EXPECT_NEAR(added(0, 1), 0.0, 1e-15);
+  EXPECT_NEAR(added(0, 2), 0.0, 1e-15);
+
+  // NED: the same terms about north, east and down; 6-axis: no heading term (the heading's
+  // drift is the filter's own).
+  AttitudeEkfParams ned = residual;
+  ned.world_frame = WorldFrame::ned;
+  ned.accel.bias_residual_mps2 = 0.0;
+  AttitudeEkfParams ned_exact = ned;
+  ned_exact.mag.heading_residual_rad = 0.0;
+  AttitudeEkf c(ned), d(ned_exact);
+  const BoardSample first = board_a.first_sample();
+  c.update(first);
+  d.update(first);
+  EXPECT_NEAR((c.estimate().attitude_covariance_rad2 - d.estimate().attitude_covariance_rad2)(2, 2), 0.02 * 0.02,
+              1e-15);
+  AttitudeEkfParams six_axis = residual;
+  six_axis.use_magnetometer = false;
+  EXPECT_EQ(AttitudeEkf(six_axis).consider_covariance_enu()(2, 2), 0.0);
+  EXPECT_NEAR(AttitudeEkf(six_axis).consider_covariance_enu()(0, 0), tilt * tilt, 1e-18);
+}
+
 TEST(AttitudeEkf, ResetForgetsAndCounts) {
   SyntheticBoard board;
   AttitudeEkf ekf;

@@ -181,7 +181,9 @@ TEST(AttitudeEkf, ReportedAttitudeCovarianceMatchesTheErrorOnATurningSwayingBoar
   SwayingBoard board;
   board.sway_amp_mps2 = 0.0;
   AttitudeEkfParams params;
-  params.gyro.delay_s = 0.005;  // the board's reading is the rate of the step's middle
+  params.gyro.delay_s = 0.005;            // the board's reading is the rate of the step's middle
+  params.accel.bias_residual_mps2 = 0.0;  // its sensors have no calibration residual
+  params.mag.heading_residual_rad = 0.0;
   AttitudeEkf ekf(params);
   double nees_sum = 0.0;
   int n = 0;
