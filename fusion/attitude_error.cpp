@@ -43,6 +43,33 @@ AttitudeRmseDeg AttitudeRmseAccumulator::result() const {
   return r;
 }
 
+Vec3 rotation_vector(const Quat& q_in) {
+  const Quat q = q_in.w() < 0.0 ? Quat(-q_in.w(), -q_in.x(), -q_in.y(), -q_in.z()) : q_in;
+  const double s = q.vec().norm();
+  if (!(s > 0.0)) return Vec3::Zero();
+  return (2.0 * std::atan2(s, q.w()) / s) * q.vec();
+}
+
+void AttitudeSigmaRatioAccumulator::add(const Quat& q_est, const Quat& q_true, const Vec3& sigma_world_rad) {
+  if (!q_est.coeffs().allFinite() || !q_true.coeffs().allFinite() || !sigma_world_rad.allFinite()) return;
+  if (q_est.squaredNorm() <= 0.0 || q_true.squaredNorm() <= 0.0) return;
+  const Vec3 e = rotation_vector(q_est.normalized() * q_true.normalized().conjugate());
+  for (int a = 0; a < 3; ++a) {
+    error_sq_[static_cast<std::size_t>(a)] += e[a] * e[a];
+    sigma_sq_[static_cast<std::size_t>(a)] += sigma_world_rad[a] * sigma_world_rad[a];
+  }
+  ++n_;
+}
+
+AttitudeSigmaRatio AttitudeSigmaRatioAccumulator::result() const {
+  AttitudeSigmaRatio r;
+  r.samples = n_;
+  if (n_ == 0) return r;
+  for (std::size_t a = 0; a < 3; ++a) r.axis[a] = std::sqrt(error_sq_[a] / sigma_sq_[a]);
+  r.total = std::sqrt((error_sq_[0] + error_sq_[1] + error_sq_[2]) / (sigma_sq_[0] + sigma_sq_[1] + sigma_sq_[2]));
+  return r;
+}
+
 AttitudeScore score_attitude(std::span<const double> est_t_s, std::span<const Quat> est_q,
                              std::span<const double> truth_t_s, std::span<const Quat> truth_q,
                              std::span<const double> truth_movement, double max_time_offset_s) {

@@ -8,6 +8,7 @@
 // A trial's figure is the RMS of each over the scored samples (movement = 1, truth present).
 #pragma once
 
+#include <array>
 #include <cstddef>
 #include <span>
 
@@ -44,6 +45,31 @@ class AttitudeRmseAccumulator {
   double sum_inclination_ = 0.0;
   std::size_t n_ = 0;
 };
+
+// How honest a reported covariance is: the RMS of the attitude error (rotation vector of
+// q_est ⊗ q_true⁻¹, world axes) over the RMS of the reported 1 σ about the same axes, per axis
+// and in total (the square root of the summed squares' ratio). 1: honest; > 1: the filter
+// claims more than it knows; < 1: it claims less.
+struct AttitudeSigmaRatio {
+  std::array<double, 3> axis{};  // world x, y, z
+  double total = 0.0;
+  std::size_t samples = 0;
+};
+
+// Running sums for AttitudeSigmaRatio; add() skips a pair or a σ with a non-finite component.
+class AttitudeSigmaRatioAccumulator {
+ public:
+  void add(const Quat& q_est_world_from_board, const Quat& q_true_world_from_board, const Vec3& sigma_world_rad);
+  AttitudeSigmaRatio result() const;  // zeros with samples = 0 when nothing was added
+
+ private:
+  std::array<double, 3> error_sq_{};
+  std::array<double, 3> sigma_sq_{};
+  std::size_t n_ = 0;
+};
+
+// The rotation vector (rad) of q: axis times angle, the angle in [0, π].
+Vec3 rotation_vector(const Quat& q);
 
 // Scores an estimate series against a truth series by time: every truth sample with
 // movement = 1 (or every sample when `truth_movement` is empty) and a finite quaternion is

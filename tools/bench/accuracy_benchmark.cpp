@@ -25,11 +25,15 @@
 // point with the lowest mean total RMSE on the other folds' trials, scored on the fold's own;
 // printed per trial and as the mean held-out figure next to the in-sample one (the best point
 // on all trials), and for the undisturbed -> disturbed split (chosen on 01-21, scored on 24-36)
-// and its reverse. The values are --set's (scalars: a value holds no comma).
+// and its reverse. The values are --set's (scalars: a value holds no comma). --fit-score sigma
+// chooses by the covariance's honesty instead (the point whose RMS error / RMS reported sigma is
+// closest to 1 about each world axis on the training trials: the mean |ln ratio| least) and
+// prints the total ratio.
 #include <time.h>
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -59,7 +63,8 @@ double thread_cpu_s() {
 int usage() {
   std::fprintf(stderr,
                "usage: accuracy_benchmark [--data DIR] [--trial SUBSTRING ...] [--config FILE] "
-               "[--set KEY=VALUE ...] [--motion-model free|bounded|auto] [--folds K] [--fit KEY=V1,V2,... ...]\n");
+               "[--set KEY=VALUE ...] [--motion-model free|bounded|auto] [--folds K] [--fit KEY=V1,V2,... ...] "
+               "[--fit-score rmse|sigma]\n");
   return 2;
 }
 
@@ -70,6 +75,7 @@ struct Options {
   std::vector<std::string> assignments;  // --set, in command-line order
   int folds = 5;                         // --folds
   std::vector<std::string> fits;         // --fit KEY=V1,V2,...
+  bool fit_sigma = false;                // --fit-score sigma: the covariance's honesty, not the RMSE
 };
 
 std::vector<std::filesystem::path> find_trials(const Options& o) {
@@ -219,19 +225,32 @@ double mean_over(const std::vector<double>& v, const std::vector<bool>& use) {
   return n > 0 ? sum / n : 0.0;
 }
 
+// How far a trial's reported covariance is from honest on every axis: the mean over the world
+// axes of |ln(RMS error / RMS reported sigma)| (0: honest on each).
+double sigma_dishonesty(const imu::tools::SigmaRatio& r) {
+  return (std::abs(std::log(r.axis[0])) + std::abs(std::log(r.axis[1])) + std::abs(std::log(r.axis[2]))) / 3.0;
+}
+
+// A grid's figures: shown[g][t] is trial t's printed figure with grid point g, score[g][t] the
+// one the choice minimises (the same for the RMSE; |ln ratio| for the covariance's honesty).
+struct GridFigures {
+  std::vector<std::vector<double>> shown;
+  std::vector<std::vector<double>> score;
+};
+
 // Trained on the trials `train` selects, scored on the others: the chosen point's mean there,
 // next to the best point's on those trials themselves.
-void print_split(const char* label, const std::vector<std::vector<double>>& total,
-                 const std::vector<std::vector<std::string>>& points, const std::vector<bool>& train) {
+void print_split(const char* label, const GridFigures& grid, const std::vector<std::vector<std::string>>& points,
+                 const std::vector<bool>& train) {
   std::vector<bool> test(train.size());
   for (std::size_t t = 0; t < train.size(); ++t) test[t] = !train[t];
   if (std::find(train.begin(), train.end(), true) == train.end() ||
       std::find(test.begin(), test.end(), true) == test.end())
     return;
-  const std::size_t chosen = imu::tools::best_point(total, train);
-  const std::size_t own = imu::tools::best_point(total, test);
-  std::printf("%-28s held out %8.3f (%s)   in-sample %8.3f (%s)\n", label, mean_over(total[chosen], test),
-              describe(points[chosen]).c_str(), mean_over(total[own], test), describe(points[own]).c_str());
+  const std::size_t chosen = imu::tools::best_point(grid.score, train);
+  const std::size_t own = imu::tools::best_point(grid.score, test);
+  std::printf("%-28s held out %8.3f (%s)   in-sample %8.3f (%s)\n", label, mean_over(grid.shown[chosen], test),
+              describe(points[chosen]).c_str(), mean_over(grid.shown[own], test), describe(points[own]).c_str());
 }
 
 // --folds K --fit ...: held-out choice of the fitted keys (trial i, in name order, is in fold
@@ -245,34 +264,42 @@ int run_folds(const imu::daemon::Config& dataset, const Options& o, const std::v
   const int folds = std::clamp(o.folds, 1, static_cast<int>(trials.size()));
   std::vector<int> fold_of(trials.size());
   for (std::size_t t = 0; t < trials.size(); ++t) fold_of[t] = static_cast<int>(t % static_cast<std::size_t>(folds));
-  std::vector<std::vector<double>> total(points.size(), std::vector<double>(trials.size()));
+  GridFigures grid{std::vector<std::vector<double>>(points.size(), std::vector<double>(trials.size())), {}};
+  grid.score = grid.shown;
   for (std::size_t g = 0; g < points.size(); ++g) {
     std::vector<std::string> assignments = o.assignments;
     assignments.insert(assignments.end(), points[g].begin(), points[g].end());
-    for (std::size_t t = 0; t < trials.size(); ++t)
-      total[g][t] = run_trial(dataset, assignments, trials[t]).score.scored.score.rmse.total_deg;
+    for (std::size_t t = 0; t < trials.size(); ++t) {
+      const imu::tools::ReplayScore r = run_trial(dataset, assignments, trials[t]).score;
+      grid.shown[g][t] = o.fit_sigma ? r.sigma.total : r.scored.score.rmse.total_deg;
+      grid.score[g][t] = o.fit_sigma ? sigma_dishonesty(r.sigma) : grid.shown[g][t];
+    }
     std::fprintf(stderr, "grid point %zu of %zu: %s\n", g + 1, points.size(), describe(points[g]).c_str());
   }
-  const imu::tools::HeldOutChoice choice = imu::tools::choose_held_out(total, fold_of);
-  std::printf("held-out choice of %s over %zu grid point(s), %d folds (trial i in fold i mod %d); total RMSE, deg\n",
-              describe(o.fits).c_str(), points.size(), folds, folds);
+  const imu::tools::HeldOutChoice choice = imu::tools::choose_held_out(grid.score, fold_of);
+  std::vector<double> held_out(trials.size());
+  for (std::size_t t = 0; t < trials.size(); ++t)
+    held_out[t] = grid.shown[choice.chosen_point[static_cast<std::size_t>(fold_of[t])]][t];
+  std::printf("held-out choice of %s over %zu grid point(s), %d folds (trial i in fold i mod %d); %s\n",
+              describe(o.fits).c_str(), points.size(), folds, folds,
+              o.fit_sigma ? "RMS error / RMS reported sigma (total), chosen closest to 1 per axis" : "total RMSE, deg");
   std::printf("%-46s %4s %9s %9s   %s\n", "trial", "fold", "held-out", "in-sample", "point chosen without the trial");
   for (std::size_t t = 0; t < trials.size(); ++t) {
     const std::size_t g = choice.chosen_point[static_cast<std::size_t>(fold_of[t])];
-    std::printf("%-46s %4d %9.3f %9.3f   %s\n", trials[t].name.c_str(), fold_of[t], choice.held_out[t],
-                total[choice.in_sample_point][t], describe(points[g]).c_str());
+    std::printf("%-46s %4d %9.3f %9.3f   %s\n", trials[t].name.c_str(), fold_of[t], held_out[t],
+                grid.shown[choice.in_sample_point][t], describe(points[g]).c_str());
   }
   const std::vector<bool> all(trials.size(), true);
   std::printf("%s\n", std::string(73, '-').c_str());
-  std::printf("%-28s held out %8.3f (%d folds)   in-sample %8.3f (%s)\n", "mean, all trials",
-              mean_over(choice.held_out, all), folds, mean_over(total[choice.in_sample_point], all),
+  std::printf("%-28s held out %8.3f (%d folds)   in-sample %8.3f (%s)\n", "mean, all trials", mean_over(held_out, all),
+              folds, mean_over(grid.shown[choice.in_sample_point], all),
               describe(points[choice.in_sample_point]).c_str());
   std::vector<bool> undisturbed(trials.size());
   for (std::size_t t = 0; t < trials.size(); ++t) undisturbed[t] = std::atoi(trials[t].name.c_str()) <= 21;
   std::vector<bool> disturbed(trials.size());
   for (std::size_t t = 0; t < trials.size(); ++t) disturbed[t] = !undisturbed[t];
-  print_split("undisturbed -> disturbed", total, points, undisturbed);
-  print_split("disturbed -> undisturbed", total, points, disturbed);
+  print_split("undisturbed -> disturbed", grid, points, undisturbed);
+  print_split("disturbed -> undisturbed", grid, points, disturbed);
   return 0;
 }
 
@@ -297,6 +324,10 @@ int main(int argc, char** argv) {
       if (o.folds < 2) return usage();
     } else if (arg == "--fit" && i + 1 < argc) {
       o.fits.emplace_back(argv[++i]);
+    } else if (arg == "--fit-score" && i + 1 < argc) {
+      const std::string score = argv[++i];
+      if (score != "rmse" && score != "sigma") return usage();
+      o.fit_sigma = score == "sigma";
     } else {
       return usage();
     }

@@ -1,4 +1,4 @@
-// Simulated accuracy of the whole daemon path (issue 3): the register-level simulated board
+// Simulated accuracy of the whole daemon path: the register-level simulated board
 // read by the real drivers and the daemon's sampler with a manual clock, estimated by the
 // daemon's BoardEstimator (tools/imuctl/offline_run.hpp, the code behind `imuctl simulate`).
 //
@@ -11,16 +11,18 @@
 // and large as a vehicle's motion; --duration 120 to see it).
 // --config and --set are imu-fusiond's (daemon/config.hpp: the file, then KEY=VALUE overrides,
 // validated with the daemon's errors, exit 78); without them every key has its default. The
-// scenario sets its own board.kind, sensor count, sim.seed, sim.motion, sim.errors and
-// sim.faults per case; every other key (fusion.*, the sensors' settings) is the config's.
+// scenario sets its own board.kind, sensor count, sim.seed, sim.motion, sim.errors,
+// sim.faults and the calibration residuals (fusion.accel_bias_residual_mps2,
+// fusion.mag_heading_residual_deg: 0, the calibration is exact) per case; every other key (fusion.*, the sensors'
+// settings) is the config's.
 // --motion-model M is --set fusion.motion_model=M. --quick prints only the per-seed totals of 1 and 4 sensors for the
-// listed motions; --bias changes the turn-on gyro bias of --quick and --diagnose (default 2.5 dps). --diagnose runs one
-// case and prints each stage (array gyro and accelerometer, ω̇, EKF bias, tilt and heading, voting counters) against the
-// physics' truth instead of the tables; its trace (IMU_DIAG_TRACE) also prints the filter's own tilt and bias sigmas,
-// the NEES of the attitude and of the bias (≈3 each when the covariance is honest) and the count of bias corrections
-// the physical bound refused.
+// listed motions (and their mean error over reported sigma); --bias changes the turn-on gyro bias of --quick and
+// --diagnose (default 2.5 dps). --diagnose runs one case and prints each stage (array gyro and accelerometer, ω̇, EKF
+// bias, tilt and heading, voting counters) against the physics' truth instead of the tables; its trace (IMU_DIAG_TRACE)
+// also prints the filter's own tilt and bias sigmas, the NEES of the attitude and of the bias (≈3 each when the
+// covariance is honest) and the count of bias corrections the physical bound refused.
 //
-// Conditions (issue 3): the thesis board (4 MPU-9250 on a 2x2 grid: lever arms), 100 Hz,
+// Conditions: the thesis board (4 MPU-9250 on a 2x2 grid: lever arms), 100 Hz,
 // DLPF 41 Hz, datasheet noise and quantisation; turn-on gyro bias uniform in +-2.5 deg/s per
 // axis and sensor, NOT calibrated beforehand; accelerometer bias/scale and magnetometer hard
 // and soft iron from the datasheet error preset, removed by their exact calibration (what a
@@ -37,9 +39,11 @@
 #include <time.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -74,7 +78,7 @@ double thread_cpu_s() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
-// The simulated thesis board with issue 3's error figures.
+// The simulated thesis board with the benchmark's error figures.
 // A named motion (motion_preset), or KIND:MAX_RATE_DPS:MAX_ACCEL_MPS2:BANDWIDTH_HZ[:RAMP_S]
 // for other regimes, e.g. combined:30:1:0.05 (slow, large, sustained motion as a vehicle's).
 std::optional<imu::hal::sim::MotionParams> motion_from_spec(const std::string& spec) {
@@ -116,11 +120,15 @@ Config base_config(int sensors, const std::string& motion, std::uint64_t seed, d
   p.motion = *motion_from_spec(motion);
   p.errors = imu::hal::sim::mpu9250_datasheet_errors();
   p.errors.gyro_turn_on_bias_dps = turn_on_bias_dps;
-  // The gyro's own scale and misalignment are not part of the issue's scenario (bias only);
+  // The gyro's own scale and misalignment are not part of the scenario (bias only);
   // misalignment_rad acts on gyro and accelerometer alike, so it is off for both.
   p.errors.gyro_scale_error = 0.0;
   p.errors.misalignment_rad = 0.0;
   p.faults.clear();
+  // The accelerometer and magnetometer are calibrated exactly (calibrate_accel_and_mag): no
+  // residual for the published covariance to carry.
+  c.fusion.accel_bias_residual_mps2 = 0.0;
+  c.fusion.mag_heading_residual_deg = 0.0;
   return c;
 }
 
@@ -143,6 +151,8 @@ std::vector<imu::fusion::SensorCalibration> calibrate_accel_and_mag(SimulatedDae
 
 struct RunResult {
   imu::fusion::AttitudeRmseDeg rmse;
+  imu::fusion::AttitudeSigmaRatio sigma;  // error over the reported 1 sigma (the published covariance)
+  long rows_without_gyro = 0;             // scored cycles in which no sensor's gyro was fused
   // With keep_samples: the samples as the estimator received them (raw: it calibrates them)
   // and the calibration it held, so that the same work can be timed again.
   std::vector<std::array<ImuSample, imu::fusion::kMaxSensors>> samples;
@@ -170,6 +180,7 @@ RunResult run(const Config& config_in, double duration_s, bool keep_samples = fa
   RunResult out;
   out.calibrations = calibrate_accel_and_mag(sim);
   imu::fusion::AttitudeRmseAccumulator acc;
+  imu::fusion::AttitudeSigmaRatioAccumulator sigma;
   const long cycles = static_cast<long>(duration_s * config.fusion.rate_hz);
   double t0 = -1.0;
   for (long i = 0; i < cycles; ++i) {
@@ -177,21 +188,59 @@ RunResult run(const Config& config_in, double duration_s, bool keep_samples = fa
     const double t = sim.cycle_time_s();
     if (t0 < 0.0) t0 = t;
     if (keep_samples) out.samples.push_back(sim.last_samples());
-    if (t - t0 >= kSkip_s) acc.add(sim.estimator().estimate().q_world_from_board, sim.truth_now().q_world_from_board);
+    if (t - t0 < kSkip_s) continue;
+    const imu::fusion::AttitudeEstimate& e = sim.estimator().estimate();
+    const imu::fusion::Quat& q_true = sim.truth_now().q_world_from_board;
+    acc.add(e.q_world_from_board, q_true);
+    sigma.add(e.q_world_from_board, q_true, e.attitude_covariance_rad2.diagonal().cwiseMax(0.0).cwiseSqrt());
+    if (sim.estimator().board_sample().gyro_sensor_mask == 0) ++out.rows_without_gyro;
   }
   out.rmse = acc.result();
+  out.sigma = sigma.result();
   return out;
+}
+
+// The mean over the seeds of a case's figures.
+struct MeanResult {
+  double total_deg = 0.0;
+  double sigma_ratio = 0.0;    // error / reported sigma, total
+  long rows_without_gyro = 0;  // summed over the seeds
+};
+
+MeanResult mean_result(const std::function<Config(std::uint64_t)>& case_config, int seeds, double duration_s) {
+  MeanResult m;
+  for (int s = 0; s < seeds; ++s) {
+    const RunResult r = run(case_config(static_cast<std::uint64_t>(101 + s)), duration_s);
+    m.total_deg += r.rmse.total_deg / seeds;
+    m.sigma_ratio += r.sigma.total / seeds;
+    m.rows_without_gyro += r.rows_without_gyro;
+  }
+  return m;
+}
+
+MeanResult mean_result(int sensors, const std::string& motion, int seeds, double duration_s, double bias_dps,
+                       const std::vector<FaultSpec>& faults = {}) {
+  return mean_result(
+      [&](std::uint64_t seed) {
+        Config c = base_config(sensors, motion, seed, bias_dps);
+        c.sim.params().faults = faults;
+        return c;
+      },
+      seeds, duration_s);
 }
 
 double mean_total(int sensors, const std::string& motion, int seeds, double duration_s, double bias_dps,
                   const std::vector<FaultSpec>& faults = {}) {
-  double sum = 0.0;
-  for (int s = 0; s < seeds; ++s) {
-    Config c = base_config(sensors, motion, static_cast<std::uint64_t>(101 + s), bias_dps);
-    c.sim.params().faults = faults;
-    sum += run(c, duration_s).rmse.total_deg;
-  }
-  return sum / seeds;
+  return mean_result(sensors, motion, seeds, duration_s, bias_dps, faults).total_deg;
+}
+
+// A chip whose white noise is below one LSB: readings quantised only (every other error kept).
+Config without_white_noise(Config c) {
+  auto& e = c.sim.params().errors;
+  e.gyro_noise_density_dps_rthz = 0.0;
+  e.accel_noise_density_ug_rthz = 0.0;
+  e.mag_noise_uT = 0.0;
+  return c;
 }
 
 // ---- Diagnosis: every stage against the physics' truth (--diagnose MOTION SENSORS SEED) -----
@@ -449,14 +498,17 @@ int main(int argc, char** argv) {
       }
       for (int n : {1, 4}) {
         double sum = 0.0;
+        std::array<double, 4> ratio{};  // error / sigma: world x, y, z, total
         std::printf("%-9s %d sensor(s):", motion.c_str(), n);
         for (int sd = 0; sd < seeds; ++sd) {
-          const double r =
-              run(base_config(n, motion, static_cast<std::uint64_t>(101 + sd), g_bias_dps), duration_s).rmse.total_deg;
-          sum += r;
-          std::printf(" %7.3f", r);
+          const RunResult r = run(base_config(n, motion, static_cast<std::uint64_t>(101 + sd), g_bias_dps), duration_s);
+          sum += r.rmse.total_deg;
+          for (std::size_t a = 0; a < 3; ++a) ratio[a] += r.sigma.axis[a] / seeds;
+          ratio[3] += r.sigma.total / seeds;
+          std::printf(" %7.3f", r.rmse.total_deg);
         }
-        std::printf("  mean %.3f°\n", sum / seeds);
+        std::printf("  mean %.3f°  error/sigma x %.2f y %.2f z %.2f total %.2f\n", sum / seeds, ratio[0], ratio[1],
+                    ratio[2], ratio[3]);
         std::fflush(stdout);
       }
     }
@@ -474,19 +526,33 @@ int main(int argc, char** argv) {
       "seeds x %.0f s.\n\n",
       kSkip_s, seeds, duration_s);
 
-  // 1 + 2: motions x sensor counts.
+  // 1 + 2: motions x sensor counts, and how honest the 4 sensors' reported sigma is.
   const char* motions[3] = {"rest", "moderate", "fast"};
-  const double targets[3] = {0.05, 0.4, 0.8};
+  const double targets[3] = {0.03, 0.20, 0.45};
   double four[3] = {0, 0, 0};
-  std::printf("%-10s %10s %10s %10s %10s   %s\n", "motion", "1 sensor", "2 sensors", "3 sensors", "4 sensors",
-              "target (4 sensors)");
+  std::printf("%-10s %10s %10s %10s %10s   %-18s %s\n", "motion", "1 sensor", "2 sensors", "3 sensors", "4 sensors",
+              "target (4 sensors)", "error/sigma (4; 0.7-1.4)");
   for (int m = 0; m < 3; ++m) {
     double r[4];
-    for (int n = 1; n <= 4; ++n) r[n - 1] = mean_total(n, motions[m], seeds, duration_s, 2.5);
+    MeanResult all4;
+    for (int n = 1; n <= 4; ++n) {
+      const MeanResult mr = mean_result(n, motions[m], seeds, duration_s, 2.5);
+      r[n - 1] = mr.total_deg;
+      if (n == 4) all4 = mr;
+    }
     four[m] = r[3];
-    std::printf("%-10s %9.3f° %9.3f° %9.3f° %9.3f°   <= %.2f° %s\n", motions[m], r[0], r[1], r[2], r[3], targets[m],
-                verdict(r[3] <= targets[m]));
+    std::printf("%-10s %9.3f° %9.3f° %9.3f° %9.3f°   <= %.2f° %-9s   %.2f %s\n", motions[m], r[0], r[1], r[2], r[3],
+                targets[m], verdict(r[3] <= targets[m]), all4.sigma_ratio,
+                verdict(all4.sigma_ratio >= 0.7 && all4.sigma_ratio <= 1.4));
   }
+  // Quantised only: identical consecutive readings must not be taken for stuck registers.
+  const MeanResult quiet =
+      mean_result([&](std::uint64_t seed) { return without_white_noise(base_config(4, "moderate", seed, 2.5)); }, seeds,
+                  duration_s);
+  std::printf(
+      "moderate, no white noise (quantised only), 4 sensors: %.3f° (target <= 0.5°) %s, cycles without a "
+      "fused gyro %ld (target 0) %s\n",
+      quiet.total_deg, verdict(quiet.total_deg <= 0.5), quiet.rows_without_gyro, verdict(quiet.rows_without_gyro == 0));
 
   // 3: four against one at rest without gyro bias.
   const double one_nb = mean_total(1, "rest", seeds, duration_s, 0.0);

@@ -134,48 +134,24 @@ EstimateScore score_estimate(std::span<const double> est_t_s, std::span<const fu
   return out;
 }
 
-namespace {
-
-// The rotation vector (rad) of q: axis times angle, the angle in [0, pi].
-fusion::Vec3 rotation_vector(const fusion::Quat& q_in) {
-  const fusion::Quat q = q_in.w() < 0.0 ? fusion::Quat(-q_in.w(), -q_in.x(), -q_in.y(), -q_in.z()) : q_in;
-  const double s = q.vec().norm();
-  if (!(s > 0.0)) return fusion::Vec3::Zero();
-  return (2.0 * std::atan2(s, q.w()) / s) * q.vec();
-}
-
-}  // namespace
-
 SigmaRatio sigma_ratio(std::span<const double> est_t_s, std::span<const fusion::Quat> est_q,
                        std::span<const fusion::Vec3> est_sigma_deg, const hal::QuaternionSeries& truth, double skip_s,
                        double max_offset_s) {
-  SigmaRatio out;
   const std::size_t n_est = std::min({est_t_s.size(), est_q.size(), est_sigma_deg.size()});
   if (max_offset_s < 0.0)
     max_offset_s = n_est > 1 ? 0.5 * (est_t_s[n_est - 1] - est_t_s[0]) / static_cast<double>(n_est - 1) : 1e-3;
   const double t_from = truth.t_s.empty() ? 0.0 : truth.t_s.front() + skip_s;
-  std::array<double, 3> error_sq{}, sigma_sq{};
+  fusion::AttitudeSigmaRatioAccumulator acc;
   std::size_t j = 0;  // the pairing of fusion::score_attitude: one forward walk
   for (std::size_t i = 0; i < truth.t_s.size() && i < truth.q.size(); ++i) {
     const double t = truth.t_s[i];
     if (t < t_from) continue;
     if (!truth.movement.empty() && (i >= truth.movement.size() || !(truth.movement[i] == 1.0))) continue;
-    if (!truth.q[i].coeffs().allFinite()) continue;
     while (j + 1 < n_est && std::abs(est_t_s[j + 1] - t) <= std::abs(est_t_s[j] - t)) ++j;
     if (n_est == 0 || !(std::abs(est_t_s[j] - t) <= max_offset_s)) continue;
-    if (!est_q[j].coeffs().allFinite() || !est_sigma_deg[j].allFinite()) continue;
-    const fusion::Vec3 error_deg =
-        fusion::rad_to_deg(1.0) * rotation_vector(est_q[j].normalized() * truth.q[i].normalized().conjugate());
-    for (int a = 0; a < 3; ++a) {
-      error_sq[static_cast<std::size_t>(a)] += error_deg[a] * error_deg[a];
-      sigma_sq[static_cast<std::size_t>(a)] += est_sigma_deg[j][a] * est_sigma_deg[j][a];
-    }
-    ++out.samples;
+    acc.add(est_q[j], truth.q[i], fusion::deg_to_rad(1.0) * est_sigma_deg[j]);
   }
-  if (out.samples == 0) return out;
-  for (std::size_t a = 0; a < 3; ++a) out.axis[a] = std::sqrt(error_sq[a] / sigma_sq[a]);
-  out.total = std::sqrt((error_sq[0] + error_sq[1] + error_sq[2]) / (sigma_sq[0] + sigma_sq[1] + sigma_sq[2]));
-  return out;
+  return acc.result();
 }
 
 std::vector<fusion::Vec3> read_sigma_columns(const std::string& path) {

@@ -28,6 +28,7 @@
 #include "daemon/config.hpp"
 #include "daemon/cycle_record.hpp"
 #include "daemon/sim_config.hpp"
+#include "fusion/attitude_error.hpp"
 #include "fusion/board_estimator.hpp"
 #include "fusion/attitude_error.hpp"
 #include "hal/clock.hpp"
@@ -135,15 +136,9 @@ struct EstimateScore {
 EstimateScore score_estimate(std::span<const double> est_t_s, std::span<const fusion::Quat> est_q,
                              const hal::QuaternionSeries& truth, double skip_s = 0.0, double max_offset_s = -1.0);
 
-// How honest the reported covariance is: RMS of the attitude error (rotation vector of
-// q_est ⊗ q_true⁻¹, world axes) over RMS of the reported 1 sigma, per world axis and in total
-// (sqrt of the summed squares' ratio), over the rows score_estimate pairs with a truth that
-// also carry a finite sigma. 1 = honest; > 1 = the filter claims more than it knows.
-struct SigmaRatio {
-  std::array<double, 3> axis{};  // x, y, z of the world frame
-  double total = 0.0;
-  std::size_t samples = 0;
-};
+// How honest the reported covariance is (fusion::AttitudeSigmaRatio), over the rows
+// score_estimate pairs with a truth that also carry a finite sigma.
+using SigmaRatio = fusion::AttitudeSigmaRatio;
 // est_sigma_deg[i]: row i's att_sigma_{x,y,z}_deg (NaN where absent).
 SigmaRatio sigma_ratio(std::span<const double> est_t_s, std::span<const fusion::Quat> est_q,
                        std::span<const fusion::Vec3> est_sigma_deg, const hal::QuaternionSeries& truth,
