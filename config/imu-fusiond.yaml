@@ -76,12 +76,13 @@ board:
   # against the gyro-integrated tilt.
   timing:
     # Age of a gyroscope sample at its timestamp: the DLPF's group delay for an MPU-9250. null =
-    # the datasheet's for board.sensors[].dlpf_hz (5.9 ms at 41 Hz; 0 on the simulated board).
-    # Unit: s. Default: null. Allowed: 0 to 0.5, or null.
+    # the datasheet's for board.sensors[].dlpf_hz (5.9 ms at 41 Hz; 0 on a simulated board with
+    # sim.chip_timing instantaneous). Unit: s. Default: null. Allowed: 0 to 0.5, or null.
     gyro_delay_s: null
     # Age of an accelerometer sample at its timestamp (its A_DLPF group delay). null = the
     # datasheet's for board.sensors[].dlpf_hz (4.88 ms at 41 Hz, the accelerometer's 44.8 Hz row;
-    # 0 on the simulated board). Unit: s. Default: null. Allowed: 0 to 0.5, or null.
+    # 0 on a simulated board with sim.chip_timing instantaneous). Unit: s. Default: null. Allowed:
+    # 0 to 0.5, or null.
     accel_delay_s: null
     # Age of a magnetometer sample when it is read. null = 10 ms for a real AK8963 (half its 100
     # Hz period, its conversion and the read), 5 ms (half the period) on the simulated board.
@@ -120,9 +121,9 @@ board:
       accel_range_g: 8
       # Digital low-pass bandwidth of gyroscope and accelerometer (DLPF_CFG and A_DLPF_CFG). Keep
       # it below half of fusion.rate_hz against aliasing: 41 for 100 Hz, 92 for 200 Hz, 184 for
-      # 500 Hz. The estimator allows for the filter's group delay (datasheet: 5.9 ms at 41 Hz);
-      # the simulated chips have none. Unit: Hz. Default: 41. Allowed: 5, 10, 20, 41, 92, 184,
-      # 250.
+      # 500 Hz. The estimator allows for the filter's group delay (datasheet: 5.9 ms at 41 Hz); so
+      # do the simulated chips, unless sim.chip_timing is instantaneous. Unit: Hz. Default: 41.
+      # Allowed: 5, 10, 20, 41, 92, 184, 250.
       dlpf_hz: 41
       # This sensor's noise figures, replacing the fusion.* datasheet values (e.g. measured with
       # imuctl allan); null = use fusion.*.
@@ -141,13 +142,13 @@ board:
       timing:
         # Age of a gyroscope sample at its timestamp: the DLPF's group delay for an MPU-9250. null
         # = board.timing's, and where that is null too the datasheet's for board.sensors[].dlpf_hz
-        # (5.9 ms at 41 Hz; 0 on the simulated board). Unit: s. Default: null. Allowed: 0 to 0.5,
-        # or null.
+        # (5.9 ms at 41 Hz; 0 on a simulated board with sim.chip_timing instantaneous). Unit: s.
+        # Default: null. Allowed: 0 to 0.5, or null.
         gyro_delay_s: null
         # Age of an accelerometer sample at its timestamp (its A_DLPF group delay). null =
         # board.timing's, and where that is null too the datasheet's for board.sensors[].dlpf_hz
-        # (4.88 ms at 41 Hz, the accelerometer's 44.8 Hz row; 0 on the simulated board). Unit: s.
-        # Default: null. Allowed: 0 to 0.5, or null.
+        # (4.88 ms at 41 Hz, the accelerometer's 44.8 Hz row; 0 on a simulated board with
+        # sim.chip_timing instantaneous). Unit: s. Default: null. Allowed: 0 to 0.5, or null.
         accel_delay_s: null
         # Age of a magnetometer sample when it is read. null = board.timing's, and where that is
         # null too 10 ms for a real AK8963 (half its 100 Hz period, its conversion and the read),

@@ -38,10 +38,11 @@ void describe_timing(V& v, TimingConfig& t, const char* scope) {
       "MPU-9250. " +
       unset +
       " the datasheet's for board.sensors[].dlpf_hz (5.9 ms at 41 "
-      "Hz; 0 on the simulated board).";
+      "Hz; 0 on a simulated board with sim.chip_timing instantaneous).";
   const std::string accel = "Age of an accelerometer sample at its timestamp (its A_DLPF group delay). " + unset +
                             " the datasheet's for board.sensors[].dlpf_hz (4.88 ms at 41 Hz, the "
-                            "accelerometer's 44.8 Hz row; 0 on the simulated board).";
+                            "accelerometer's 44.8 Hz row; 0 on a simulated board with sim.chip_timing "
+                            "instantaneous).";
   const std::string mag = "Age of a magnetometer sample when it is read. " + unset +
                           " 10 ms for a real "
                           "AK8963 (half its 100 Hz period, its conversion and the read), 5 ms (half the "
@@ -87,7 +88,8 @@ void describe_sensor(V& v, SensorConfig& s) {
                 "Digital low-pass bandwidth of gyroscope and accelerometer (DLPF_CFG and "
                 "A_DLPF_CFG). Keep it below half of fusion.rate_hz against aliasing: 41 for 100 "
                 "Hz, 92 for 200 Hz, 184 for 500 Hz. The estimator allows for the filter's "
-                "group delay (datasheet: 5.9 ms at 41 Hz); the simulated chips have none."},
+                "group delay (datasheet: 5.9 ms at 41 Hz); so do the simulated chips, unless "
+                "sim.chip_timing is instantaneous."},
                s.dlpf_hz, kDlpfBandwidths, IntStyle::decimal);
   v.section({"noise", "",
              "This sensor's noise figures, replacing the fusion.* datasheet values (e.g. measured "

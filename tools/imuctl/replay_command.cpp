@@ -196,6 +196,13 @@ const RegisterCommand kReplay{
           "Columns may come in any order; unknown columns are ignored; an empty or nan cell means no "
           "sample of that quantity in that row. Bad input (missing column, a cell that is not a number, "
           "t not increasing) is refused naming the line and the column.\n"
+          "Timing: the estimator allows for how old each sample is at its timestamp (board.timing: "
+          "gyro_delay_s, accel_delay_s, mag_age_s; for an MPU-9250 its dlpf_hz implies them). For a "
+          "recording from another IMU, find them and write them in --config: the gyroscope's delay is "
+          "the lag at the peak of the cross-correlation of its rate with a truth's angular rate; the "
+          "accelerometer's, relative to the gyroscope, the lag that best matches its tilt to the tilt "
+          "integrated from the gyroscope (config/README.md, 'Sample timing'). A delay 5 ms wrong costs "
+          "about the turn rate times 5 ms of attitude.\n"
           "Example:\n  imuctl replay --config board.yaml --input run.csv.gz --output estimate.csv\n"
           "Exit status: 0 done, 2 usage (also --output naming a file read: --input, --config, a calibration), 65 bad "
           "input, 66 input unreadable, 73 output not writable, 78 bad config.");
