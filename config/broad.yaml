@@ -39,4 +39,4 @@ fusion:
   # (accuracy_benchmark --fit ... --fit-score sigma, docs/results.md) as the point whose error /
   # reported sigma is nearest 1 about every axis.
   accel_bias_residual_mps2: 0.05
-  mag_heading_residual_deg: 1.5
+  mag_heading_residual_deg: 1.0

@@ -91,14 +91,15 @@ Eigen::Vector2d AttitudeEkf::heading_tilt_coupling(const Vec3& m_w) const {
 }
 
 void AttitudeEkf::set_snapped_heading_covariance(const Vec3& field_world_uT, double heading_noise_var) {
-  // The heading was just set from the field through the estimated tilt, so its error is the
-  // tilt error seen through the field plus the field's own noise: taken as independent of
-  // the tilt, with the tilt variance added.
+  // The heading was just set from the field through the estimated tilt: the field's heading
+  // innovation c·e_tilt + e_heading is zero but for the field's noise, so the heading error is
+  // −c·e_tilt plus that noise, correlated with everything the tilt error is.
   AttitudeEkfState& s = state_;
-  const Eigen::Vector2d h = heading_tilt_coupling(field_world_uT);
-  s.P.row(2).setZero();
-  s.P.col(2).setZero();
-  s.P(2, 2) = heading_noise_var + h.squaredNorm() * mean_tilt_var();
+  const Eigen::Vector2d c = heading_tilt_coupling(field_world_uT);
+  EkfVec row = -(s.P.topRows<2>().transpose() * c);
+  row[2] = c.dot(s.P.topLeftCorner<2, 2>() * c) + heading_noise_var;
+  s.P.row(2) = row.transpose();
+  s.P.col(2) = row;
 }
 
 void AttitudeEkf::set_rate(const Vec3& rate_radps) {
@@ -186,6 +187,12 @@ void AttitudeEkf::update_rest_bias(const Vec3& gyro_radps, double noise_var) {
   // bias block).
   AttitudeEkfState& s = state_;
   const double r = noise_var * params_.rest.bias_noise_factor * params_.rest.bias_noise_factor;
+  // A reading further from the bias than its noise and the bias's uncertainty allow is the
+  // board starting to turn (the detector's low-pass still says rest), not the bias.
+  for (int i = 0; i < 3; ++i) {
+    const double innov = gyro_radps[i] - s.gyro_bias_radps[i];
+    if (innov * innov > params_.rest.bias_gate_chi2 * (s.P(3 + i, 3 + i) + r)) return;
+  }
   EkfVec dx = EkfVec::Zero();
   for (int i = 0; i < 3; ++i) {
     const int j = 3 + i;

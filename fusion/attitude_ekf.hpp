@@ -124,6 +124,9 @@ struct AttitudeEkfMagParams : MagDisturbanceParams {
 struct AttitudeEkfRestParams : RestDetectorParams {
   // Zero-rate update at rest: the gyro's noise inflated by this for non-white noise.
   double bias_noise_factor = 2.0;
+  // Innovation gate of the zero-rate update, χ² with 1 dof per axis (99.9 %): beyond it the
+  // board is starting to move.
+  double bias_gate_chi2 = 10.8;
 };
 
 struct AttitudeEkfInitParams {
@@ -339,8 +342,9 @@ class AttitudeEkf {
   // The heading update proper, once the field is clean (horizontal_uT: its horizontal norm);
   // false if gated.
   bool fuse_heading(const Vec3& field_world_uT, double horizontal_uT, double noise_var, double dt_s);
-  // The Kalman step of fuse_heading with P·Hᵀ = p, innovation variance S.
-  void apply_heading_update(const EkfVec& p, double S, double innov);
+  // The Kalman step of fuse_heading with P·Hᵀ = p, innovation variance S and the gain
+  // gain_basis / S restricted to heading and bias (the Joseph form keeps P exact for it).
+  void apply_heading_update(const EkfVec& p, const EkfVec& gain_basis, double S, double innov);
   // The field's age in use: mag.age_s plus its estimated error.
   double mag_age_in_use_s() const;
   // d(heading innovation)/d(age), rad/s, of the world field m_w while the board turns.

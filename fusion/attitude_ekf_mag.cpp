@@ -71,19 +71,21 @@ bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt)
   const double timing_std = params_.mag.timing_s * g_age;
   const double model_std = s.mag_model_sigma_rad;
   double r = var / (h_safe * h_safe) + model_std * model_std + timing_std * timing_std;
-  // Tilt errors leak into the horizontal projection by tan(dip): their variance is added.
+  // Tilt errors leak into the field's horizontal projection by tan(dip): H's tilt columns.
   const Eigen::Vector2d coupling = heading_tilt_coupling(m_w);
-  // P·Hᵀ with H = [0, 0, 1, h_b, 0…]: the heading at the field's instant, whose error carries the
-  // bias error since then (h_b = row z of bias_jacobian_at_age).
+  // P·Hᵀ with H = [c_x, c_y, 1, h_b, 0…]: the tilt seen through the field (c = coupling), and the
+  // heading at the field's instant, whose error carries the bias error since then (h_b = row z
+  // of bias_jacobian_at_age). With the tilt in H, the correlations the accelerometer built
+  // between tilt, heading and bias decide how much of the innovation is the heading's.
   EkfVec p = s.P.col(2);
-  double hph = p[2];
+  p.noalias() += s.P.leftCols<2>() * coupling;
+  double hph = p[2] + coupling.dot(p.head<2>());
   const double age = mag_age_in_use_s();
   if (age > 0.0) {
     const Vec3 h_b = bias_jacobian_at_age(age).row(2).transpose();
+    hph += 2.0 * h_b.dot(p.segment<3>(3)) + h_b.dot(s.P.block<3, 3>(3, 3) * h_b);
     p.noalias() += s.P.middleCols<3>(3) * h_b;
-    hph = p[2] + h_b.dot(p.segment<3>(3));
   }
-  r += coupling.squaredNorm() * mean_tilt_var();  // tan²(dip), capped
   const double S = hph + r;
   if (innov * innov > params_.mag.gate_chi2 * S) {
     s.mag_gated_s += dt;
@@ -101,7 +103,12 @@ bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt)
   }
   s.mag_gated_s = 0.0;
   update_mag_age(innov, S, g_age, dt);
-  apply_heading_update(p, S, innov);
+  // The bias gain only about the world vertical (in board axes): a horizontal part, through the
+  // bias's correlation with the tilt, would turn the tilt by way of the bias.
+  const Vec3 up_board = s.q_enu_from_board.conjugate() * Vec3::UnitZ();
+  EkfVec gain_basis = p;
+  gain_basis.segment<3>(3) = up_board * up_board.dot(p.segment<3>(3));
+  apply_heading_update(p, gain_basis, S, innov);
   return true;
 }
 
@@ -136,11 +143,11 @@ void AttitudeEkf::update_mag_age(double innov, double S, double g, double dt_s) 
   s.mag_age_offset_var_s2 -= -k * g * s.mag_age_offset_var_s2;
 }
 
-void AttitudeEkf::apply_heading_update(const EkfVec& p, double S, double innov) {
+void AttitudeEkf::apply_heading_update(const EkfVec& p, const EkfVec& gain_basis, double S, double innov) {
   AttitudeEkfState& s = state_;
   // Gain restricted to heading and bias (Schmidt-style); the Joseph form keeps P right for
   // the suboptimal gain: P' = P - k p^T - p k^T + S k k^T, p = P·H^T.
-  EkfVec k = p * (1.0 / S);
+  EkfVec k = gain_basis * (1.0 / S);
   k[0] = 0.0;
   k[1] = 0.0;
   k[6] = 0.0;

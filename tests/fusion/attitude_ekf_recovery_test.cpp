@@ -85,11 +85,26 @@ SlowTurnRun run_slow_turn(const AttitudeEkfParams& params, double turn_s, double
   return r;
 }
 
-// The rest detector as it was: only the gyro rate and the accelerometer's jitter.
+// The rest detector as it was: only the gyro rate and the accelerometer's jitter, and every
+// zero-rate update taken (no innovation gate).
 AttitudeEkfParams without_drift_check(AttitudeEkfParams p) {
   p.rest.accel_drift_mps2 = std::numeric_limits<double>::infinity();
   p.rest.field_drift_uT = std::numeric_limits<double>::infinity();
+  p.rest.bias_gate_chi2 = std::numeric_limits<double>::infinity();
   return p;
+}
+
+TEST(AttitudeEkfRestDetection, TheZeroRateGateAloneKeepsASlowTurnOutOfTheBias) {
+  // The detector without its drift check takes the 1.7 °/s turn for rest; the zero-rate
+  // update's gate refuses readings that far from a learned bias, so the tilt stays.
+  AttitudeEkfParams gate_only;
+  gate_only.accel.max_rejection_time_s = 0.0;
+  gate_only.rest.accel_drift_mps2 = std::numeric_limits<double>::infinity();
+  gate_only.rest.field_drift_uT = std::numeric_limits<double>::infinity();
+  const SlowTurnRun r = run_slow_turn(gate_only, 90.0, 0.0);
+  std::printf("90 s turn at 1.7 deg/s, zero-rate gate only: worst tilt %.3f deg (end %.3f)\n", r.worst_tilt_deg,
+              r.final_tilt_deg);
+  EXPECT_LT(r.worst_tilt_deg, 0.5);
 }
 
 TEST(AttitudeEkfRestDetection, DoesNotTakeATurnSlowerThanItsGyroThresholdForRest) {

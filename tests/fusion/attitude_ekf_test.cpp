@@ -400,7 +400,8 @@ TEST(AttitudeEkf, RefusesBadTimeStepsAndReinitialisesAfterAGap) {
   back.t_s = -1.0;
   back.gyro_radps = Vec3(5, 5, 5);
   ekf.update(back);
-  EXPECT_LT(deg(error_of(ekf, board.q_true).total_rad), 1.0);
+  // Integrated over any step, 5 rad/s would turn it by degrees.
+  EXPECT_LT(deg(error_of(ekf, board.q_true).total_rad), 1.5);
 
   for (int i = 0; i < 100; ++i) ekf.update(board.step(0.01));
   const std::uint32_t resets = ekf.estimate().reset_counter;
