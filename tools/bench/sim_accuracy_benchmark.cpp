@@ -378,11 +378,12 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
       const double bias_sigma = std::sqrt(std::max(0.0, P_bias.trace()));
       std::printf(
           "  t %6.1f tilt %7.3f heading %7.3f bias err %8.5f %8.5f %8.5f |w| %.2f |a_lin| %.2f"
-          " | tilt sd %6.2f bias sd %.4f est %.4f NEES att %8.1f bias %8.1f bounded %u%s\n",
+          " | tilt sd %6.2f bias sd %.4f est %.4f NEES att %8.1f bias %8.1f bound hits %u | %s travel %u%s\n",
           t_cycle, imu::fusion::rad_to_deg(e.inclination_rad), imu::fusion::rad_to_deg(e.heading_rad), be.x(), be.y(),
           be.z(), truth_t.angular_velocity_board_radps.norm(), truth_t.acceleration_world_mps2.norm(),
           imu::fusion::rad_to_deg(tilt_sigma), bias_sigma, est.estimate().gyro_bias_radps.norm(), nees_att, nees_bias,
-          est.estimate().bias_bound_hits, est.estimate().accel_rejected ? " gated" : "");
+          est.estimate().bias_bound_hits, est.estimate().motion_bounded ? "bounded" : "free",
+          est.estimate().motion_resets, est.estimate().accel_rejected ? " gated" : "");
     }
     tilt.add(e.inclination_rad);
     heading.add(e.heading_rad);
