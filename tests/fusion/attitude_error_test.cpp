@@ -93,6 +93,26 @@ TEST(AttitudeRmse, RootMeanSquareOfKnownErrors) {
   EXPECT_NEAR(r.inclination_deg, std::sqrt(16.0 / 2.0), 1e-9);
 }
 
+TEST(AttitudeSigmaRatio, ErrorOverReportedSigmaPerWorldAxisAndInTotal) {
+  // Half the samples 2° off about world x, half 1° off about z (estimate ⊗ truth⁻¹: world axes
+  // whatever the truth), each reported with σ 1° per axis: RMS over σ is x √2, y 0, z √½,
+  // total √(5/6).
+  AttitudeSigmaRatioAccumulator acc;
+  const Vec3 sigma = deg_to_rad(1.0) * Vec3::Ones();
+  for (const Quat& truth : reference_attitudes()) {
+    acc.add(about(Vec3::UnitX(), 2.0) * truth, truth, sigma);
+    acc.add(about(Vec3::UnitZ(), 1.0) * truth, truth, sigma);
+  }
+  acc.add(Quat::Identity(), Quat::Identity(), Vec3(std::numeric_limits<double>::quiet_NaN(), 0, 0));  // skipped
+  const AttitudeSigmaRatio r = acc.result();
+  EXPECT_EQ(r.samples, 2 * reference_attitudes().size());
+  EXPECT_NEAR(r.axis[0], std::sqrt(2.0), 1e-9);  // RMS of 2° and 0° over σ 1°
+  EXPECT_NEAR(r.axis[1], 0.0, 1e-9);
+  EXPECT_NEAR(r.axis[2], std::sqrt(0.5), 1e-9);
+  EXPECT_NEAR(r.total, std::sqrt(5.0 / 6.0), 1e-9);
+  EXPECT_NEAR(rotation_vector(about(Vec3(0, 3, 4), 30.0)).norm(), deg_to_rad(30.0), 1e-12);
+}
+
 TEST(AttitudeRmse, ScoresOnlyMovementSamplesWithTruthAndMatchesByTime) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   // Truth at 10 Hz; estimate at 20 Hz. Errors: 2° heading at t=0.1, 6° at t=0.2,

@@ -1,7 +1,9 @@
 // accuracy_benchmark --folds/--fit's choice (tools::choose_held_out): each fold's point is the
-// best on the other folds' trials and is scored on the fold's own.
+// best on the other folds' trials and is scored on the fold's own; the covariance's score
+// (tools::sigma_dishonesty) that --fit-score sigma chooses by.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <vector>
 
 #include "tools/imuctl/offline_run.hpp"
@@ -38,6 +40,21 @@ TEST(HeldOutFolds, AFoldIsScoredWithThePointBestOnTheOtherTrials) {
 TEST(HeldOutFolds, RefusesAnEmptyGridOrARowOfTheWrongSize) {
   EXPECT_THROW(choose_held_out({}, {0, 1}), std::invalid_argument);
   EXPECT_THROW(choose_held_out({{1.0, 2.0}, {1.0}}, {0, 1}), std::invalid_argument);
+}
+
+TEST(HeldOutFolds, TheCovarianceScoreIsZeroWhenHonestAndEvenInOverAndUnderClaiming) {
+  SigmaRatio honest;
+  honest.axis = {1.0, 1.0, 1.0};
+  EXPECT_DOUBLE_EQ(sigma_dishonesty(honest), 0.0);
+  SigmaRatio tight, loose;
+  tight.axis = {2.0, 1.0, 1.0};  // the x error twice what the filter claims
+  loose.axis = {0.5, 1.0, 1.0};  // half of it
+  EXPECT_NEAR(sigma_dishonesty(tight), std::log(2.0) / 3.0, 1e-12);
+  EXPECT_NEAR(sigma_dishonesty(loose), sigma_dishonesty(tight), 1e-12);
+  // One axis badly off is worse than all a little off.
+  SigmaRatio spread;
+  spread.axis = {1.2, 1.2, 1.2};
+  EXPECT_LT(sigma_dishonesty(spread), sigma_dishonesty(tight));
 }
 
 }  // namespace

@@ -225,12 +225,6 @@ double mean_over(const std::vector<double>& v, const std::vector<bool>& use) {
   return n > 0 ? sum / n : 0.0;
 }
 
-// How far a trial's reported covariance is from honest on every axis: the mean over the world
-// axes of |ln(RMS error / RMS reported sigma)| (0: honest on each).
-double sigma_dishonesty(const imu::tools::SigmaRatio& r) {
-  return (std::abs(std::log(r.axis[0])) + std::abs(std::log(r.axis[1])) + std::abs(std::log(r.axis[2]))) / 3.0;
-}
-
 // A grid's figures: shown[g][t] is trial t's printed figure with grid point g, score[g][t] the
 // one the choice minimises (the same for the RMSE; |ln ratio| for the covariance's honesty).
 struct GridFigures {
@@ -272,7 +266,7 @@ int run_folds(const imu::daemon::Config& dataset, const Options& o, const std::v
     for (std::size_t t = 0; t < trials.size(); ++t) {
       const imu::tools::ReplayScore r = run_trial(dataset, assignments, trials[t]).score;
       grid.shown[g][t] = o.fit_sigma ? r.sigma.total : r.scored.score.rmse.total_deg;
-      grid.score[g][t] = o.fit_sigma ? sigma_dishonesty(r.sigma) : grid.shown[g][t];
+      grid.score[g][t] = o.fit_sigma ? imu::tools::sigma_dishonesty(r.sigma) : grid.shown[g][t];
     }
     std::fprintf(stderr, "grid point %zu of %zu: %s\n", g + 1, points.size(), describe(points[g]).c_str());
   }

@@ -270,6 +270,10 @@ std::size_t best_point(const std::vector<std::vector<double>>& score, const std:
   return best;
 }
 
+double sigma_dishonesty(const SigmaRatio& r) {
+  return (std::abs(std::log(r.axis[0])) + std::abs(std::log(r.axis[1])) + std::abs(std::log(r.axis[2]))) / 3.0;
+}
+
 HeldOutChoice choose_held_out(const std::vector<std::vector<double>>& score, const std::vector<int>& fold_of_trial) {
   HeldOutChoice out;
   const std::size_t trials = fold_of_trial.size();

@@ -178,6 +178,10 @@ struct HeldOutChoice {
 HeldOutChoice choose_held_out(const std::vector<std::vector<double>>& score, const std::vector<int>& fold_of_trial);
 // The grid point with the lowest mean over the trials `use` selects (the first of equals).
 std::size_t best_point(const std::vector<std::vector<double>>& score, const std::vector<bool>& use);
+// How far a reported covariance is from honest on every axis, as a score to choose by: the
+// mean over the world axes of |ln(RMS error / RMS reported sigma)| (0: honest on each; a
+// claim twice too tight or too loose scores the same).
+double sigma_dishonesty(const SigmaRatio& r);
 
 // ---- The simulated daemon ------------------------------------------------------------------
 
