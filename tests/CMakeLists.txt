@@ -35,10 +35,11 @@ endif()
 # stalls: they run alone, so that the suite's other processes on a 2-core machine are not
 # what they measure.
 set(IMU_SERIAL_TEST_EXECUTABLES daemon_process_test)
-# Kept out of the area executables (IMU_MERGE_TESTS): the serial ones, and the three that replace
-# the global operator new to count allocations.
+# Kept out of the area executables (IMU_MERGE_TESTS): the serial ones, the three that replace
+# the global operator new to count allocations, and the sampler's fault tests (the arm64 stage
+# builds them alone, tools/run-arm64-tests).
 set(IMU_STANDALONE_TEST_EXECUTABLES ${IMU_SERIAL_TEST_EXECUTABLES} board_physics_test imu_array_reader_test
-  board_estimator_allocation_test)
+  board_estimator_allocation_test sampler_fault_test)
 
 function(imu_add_test_executable name area sources libs)
   add_executable(${name} ${sources})
