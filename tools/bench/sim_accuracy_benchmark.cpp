@@ -257,6 +257,77 @@ struct Rms {
 
 double g_bias_dps = 2.5;  // --bias: turn-on gyro bias for --quick and --diagnose
 
+constexpr int kDelays = 11;  // field ages tried by --diagnose: 0, 2, ..., 20 ms
+
+// --diagnose's running sums: every stage against the physics' truth.
+struct DiagnosisSums {
+  explicit DiagnosisSums(int sensors)
+      : sensor_accel(static_cast<std::size_t>(sensors)),
+        sensor_gyro(static_cast<std::size_t>(sensors)),
+        sample_age(static_cast<std::size_t>(sensors)),
+        sensor_field(static_cast<std::size_t>(sensors)),
+        sensor_field_delay(static_cast<std::size_t>(sensors)) {}
+  Rms gyro_err, gyro_err_latch, accel_err, accel_err_latch, bias_err, tilt, heading, rate, alpha_err,
+      horizontal_velocity;
+  // Horizontal position about its mean (the tones' sines start at zero, not at their mean).
+  Eigen::Vector2d position_sum_m = Eigen::Vector2d::Zero();
+  double position_sumsq_m2 = 0.0;
+  long position_count = 0;
+  std::vector<Rms> sensor_accel, sensor_gyro, sample_age, sensor_field;
+  long mag_used = 0, mag_samples = 0, at_rest = 0, accel_rejected = 0;
+  long partial_gyro = 0, partial_accel = 0, scored = 0;
+  // Combined and per-sensor calibrated field against the truth some delay before the cycle:
+  // the delay with the least error is the field's real age (the EKF assumes mag.age_s).
+  std::array<Rms, kDelays> field_err_delay{};
+  std::vector<std::array<Rms, kDelays>> sensor_field_delay;
+};
+
+void print_diagnosis(const DiagnosisSums& d, SimulatedDaemonRun& sim, const std::string& motion, int sensors,
+                     std::uint64_t seed, double duration_s, double skip_s) {
+  std::printf("diagnosis: motion %s, %d sensor(s), seed %llu, %.0f s (scored after %.0f s, %ld cycles)\n",
+              motion.c_str(), sensors, static_cast<unsigned long long>(seed), duration_s, skip_s, d.scored);
+  const double position_n = static_cast<double>(std::max(d.position_count, 1L));
+  const double position_var_m2 = d.position_sumsq_m2 / position_n - (d.position_sum_m / position_n).squaredNorm();
+  std::printf("  truth |omega| RMS %.3f rad/s; per horizontal axis: velocity RMS %.3f m/s, position RMS %.3f m\n",
+              d.rate.value(), d.horizontal_velocity.value(), std::sqrt(std::max(0.0, 0.5 * position_var_m2)));
+  std::printf("  attitude RMS: tilt %.3f deg, heading %.3f deg\n", imu::fusion::rad_to_deg(d.tilt.value()),
+              imu::fusion::rad_to_deg(d.heading.value()));
+  std::printf("  combined gyro - true mean bias - truth: at cycle t %.5f rad/s, at mean latch t %.5f rad/s\n",
+              d.gyro_err.value(), d.gyro_err_latch.value());
+  std::printf("  EKF gyro bias - true mean bias: %.5f rad/s RMS\n", d.bias_err.value());
+  std::printf("  combined accel - truth at origin: at cycle t %.4f m/s^2, at mean latch t %.4f m/s^2\n",
+              d.accel_err.value(), d.accel_err_latch.value());
+  std::printf("  array angular accel - truth: %.3f rad/s^2 RMS\n", d.alpha_err.value());
+  std::printf("  mag used %ld of %ld cycles with a field; at rest %ld cycles; accel gated %ld cycles\n", d.mag_used,
+              d.mag_samples, d.at_rest, d.accel_rejected);
+  std::printf("  cycles with a sensor left out: gyro %ld, accel %ld\n", d.partial_gyro, d.partial_accel);
+  std::printf("  field - truth(t - age), uT RMS, age 0..20 ms by 2:\n    combined:");
+  for (const Rms& r : d.field_err_delay) std::printf(" %.2f", r.value());
+  std::printf("\n");
+  for (int k = 0; k < sensors; ++k) {
+    std::printf("    sensor %d:", k);
+    for (const Rms& r : d.sensor_field_delay[static_cast<std::size_t>(k)]) std::printf(" %.2f", r.value());
+    std::printf(" (%ld samples)\n", d.sensor_field_delay[static_cast<std::size_t>(k)][0].n);
+  }
+  const auto& st = sim.estimator().array().state();
+  std::printf("  noise scale: gyro %.2f accel %.2f mag %.2f\n", st.noise_scale[0], st.noise_scale[1],
+              st.noise_scale[2]);
+  for (int k = 0; k < sensors; ++k) {
+    const auto h = sim.estimator().array().health(k);
+    std::printf(
+        "  sensor %d: read - latch %.3f ms RMS; accel - own truth %.4f m/s^2, gyro - bias - truth %.5f rad/s, field - "
+        "truth %.3f uT",
+        k, d.sample_age[static_cast<std::size_t>(k)].value(), d.sensor_accel[static_cast<std::size_t>(k)].value(),
+        d.sensor_gyro[static_cast<std::size_t>(k)].value(), d.sensor_field[static_cast<std::size_t>(k)].value());
+    for (int q = 0; q < 3; ++q) {
+      const auto& ch = h.channel[static_cast<std::size_t>(q)];
+      std::printf("; %s rej %u excl %u %s", q == 0 ? "gyro" : (q == 1 ? "accel" : "mag"), ch.rejections, ch.exclusions,
+                  imu::fusion::to_string(ch.state));
+    }
+    std::printf("\n");
+  }
+}
+
 int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double duration_s) {
   const Config c_in = base_config(sensors, motion, seed, g_bias_dps);
   const Config c = with_delayed_motion(c_in);
@@ -264,33 +335,18 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
   delay_motion(sim, c_in);
   calibrate_accel_and_mag(sim);
   const long cycles = static_cast<long>(duration_s * c.fusion.rate_hz);
-  Rms gyro_err, gyro_err_latch, accel_err, accel_err_latch, bias_err, tilt, heading, rate, alpha_err,
-      horizontal_velocity;
-  // Horizontal position about its mean (the tones' sines start at zero, not at their mean).
-  Eigen::Vector2d position_sum_m = Eigen::Vector2d::Zero();
-  double position_sumsq_m2 = 0.0;
-  long position_count = 0;
-  std::vector<Rms> sensor_accel(static_cast<std::size_t>(sensors)), sensor_gyro(static_cast<std::size_t>(sensors));
-  std::vector<Rms> sample_age(static_cast<std::size_t>(sensors));
-  std::vector<Rms> sensor_field(static_cast<std::size_t>(sensors));
-  long mag_used = 0, mag_samples = 0, at_rest = 0, accel_rejected = 0;
   // IMU_DIAG_TRACE=N prints a line every N cycles; IMU_DIAG_SKIP=S scores (and traces) from S s on.
   const char* trace = std::getenv("IMU_DIAG_TRACE");
   const char* skip_env = std::getenv("IMU_DIAG_SKIP");
   const double skip_s = skip_env != nullptr ? std::atof(skip_env) : kSkip_s;
-  long partial_gyro = 0, partial_accel = 0, scored = 0;
-  // Combined and per-sensor calibrated field against the truth some delay before the cycle:
-  // the delay with the least error is the field's real age (the EKF assumes mag.age_s).
-  constexpr int kDelays = 11;  // 0, 2, ..., 20 ms
-  std::array<Rms, kDelays> field_err_delay{};
-  std::vector<std::array<Rms, kDelays>> sensor_field_delay(static_cast<std::size_t>(sensors));
+  DiagnosisSums d(sensors);
   double t0 = -1.0;
   for (long i = 0; i < cycles; ++i) {
     sim.step();
     const double t_cycle = sim.cycle_time_s();
     if (t0 < 0.0) t0 = t_cycle;
     if (t_cycle - t0 < skip_s) continue;
-    ++scored;
+    ++d.scored;
     const auto& est = sim.estimator();
     const imu::fusion::BoardSample& b = est.board_sample();
     const auto samples = sim.last_samples();
@@ -300,8 +356,8 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
     int fused = 0;
     for (int k = 0; k < sensors; ++k) {
       const double latch = sim.board().sensor(k).last_latch_time_s();
-      sample_age[static_cast<std::size_t>(k)].add(1e3 *
-                                                  (sim.record().sensors[static_cast<std::size_t>(k)].t_s - latch));
+      d.sample_age[static_cast<std::size_t>(k)].add(1e3 *
+                                                    (sim.record().sensors[static_cast<std::size_t>(k)].t_s - latch));
       const imu::hal::sim::SensorErrorState es = sim.physics().error_state(k);
       const Vec3 bias_board = sim.physics().placement(k).R_board_from_sensor * es.gyro_bias_radps;
       if ((b.gyro_sensor_mask & (1u << k)) != 0u) {
@@ -311,56 +367,57 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
       }
       const auto st = sim.physics().sensor_truth(k, latch);
       if (samples[static_cast<std::size_t>(k)].has_accel)
-        sensor_accel[static_cast<std::size_t>(k)].add(
+        d.sensor_accel[static_cast<std::size_t>(k)].add(
             (samples[static_cast<std::size_t>(k)].accel_mps2 - st.accel_mps2).norm());
       if (samples[static_cast<std::size_t>(k)].has_mag) {
         const auto ft = sim.physics().sensor_truth(k, t_cycle - sim.board().epoch_s());
-        sensor_field[static_cast<std::size_t>(k)].add(
+        d.sensor_field[static_cast<std::size_t>(k)].add(
             (samples[static_cast<std::size_t>(k)].field_uT - ft.field_uT).norm());
       }
       if (samples[static_cast<std::size_t>(k)].has_gyro)
-        sensor_gyro[static_cast<std::size_t>(k)].add(
+        d.sensor_gyro[static_cast<std::size_t>(k)].add(
             (samples[static_cast<std::size_t>(k)].gyro_radps - es.gyro_bias_radps - st.gyro_radps).norm());
     }
-    for (int d = 0; d < kDelays; ++d) {
-      const double age = 0.002 * d;
+    for (int di = 0; di < kDelays; ++di) {
+      const double age = 0.002 * di;
       const auto tr = sim.physics().truth(t_cycle - age - sim.board().epoch_s());
-      if (b.has_mag) field_err_delay[static_cast<std::size_t>(d)].add((b.field_uT - tr.field_board_uT).norm());
+      if (b.has_mag) d.field_err_delay[static_cast<std::size_t>(di)].add((b.field_uT - tr.field_board_uT).norm());
       for (int k = 0; k < sensors; ++k) {
         const ImuSample& raw = samples[static_cast<std::size_t>(k)];
         if (!raw.has_mag) continue;
         const Vec3 cal = imu::fusion::calibrate_field(est.calibration(k), raw.field_uT);
         const Vec3 truth_sensor = sim.physics().placement(k).R_board_from_sensor.transpose() * tr.field_board_uT;
-        sensor_field_delay[static_cast<std::size_t>(k)][static_cast<std::size_t>(d)].add((cal - truth_sensor).norm());
+        d.sensor_field_delay[static_cast<std::size_t>(k)][static_cast<std::size_t>(di)].add(
+            (cal - truth_sensor).norm());
       }
     }
     if (fused == 0) continue;
     t_latch /= fused;
     true_bias /= fused;
     const unsigned all = (1u << sensors) - 1u;
-    if ((b.gyro_sensor_mask & all) != all) ++partial_gyro;
-    if ((b.accel_sensor_mask & all) != all) ++partial_accel;
+    if ((b.gyro_sensor_mask & all) != all) ++d.partial_gyro;
+    if ((b.accel_sensor_mask & all) != all) ++d.partial_accel;
     const auto truth_t = sim.physics().truth(b.t_s - sim.board().epoch_s());
     const auto truth_l = sim.physics().truth(t_latch - sim.board().epoch_s());
-    gyro_err.add((b.gyro_radps - true_bias - truth_t.angular_velocity_board_radps).norm());
-    gyro_err_latch.add((b.gyro_radps - true_bias - truth_l.angular_velocity_board_radps).norm());
-    accel_err.add((b.accel_mps2 - truth_t.specific_force_board_mps2).norm());
-    accel_err_latch.add((b.accel_mps2 - truth_l.specific_force_board_mps2).norm());
-    alpha_err.add((est.array().angular_accel_radps2() - truth_l.angular_acceleration_board_radps2).norm());
-    bias_err.add((est.estimate().gyro_bias_radps - true_bias).norm());
-    rate.add(truth_t.angular_velocity_board_radps.norm());
+    d.gyro_err.add((b.gyro_radps - true_bias - truth_t.angular_velocity_board_radps).norm());
+    d.gyro_err_latch.add((b.gyro_radps - true_bias - truth_l.angular_velocity_board_radps).norm());
+    d.accel_err.add((b.accel_mps2 - truth_t.specific_force_board_mps2).norm());
+    d.accel_err_latch.add((b.accel_mps2 - truth_l.specific_force_board_mps2).norm());
+    d.alpha_err.add((est.array().angular_accel_radps2() - truth_l.angular_acceleration_board_radps2).norm());
+    d.bias_err.add((est.estimate().gyro_bias_radps - true_bias).norm());
+    d.rate.add(truth_t.angular_velocity_board_radps.norm());
     // Per horizontal axis (what fusion.bounded_velocity_sigma_mps describes).
-    horizontal_velocity.add(std::sqrt(0.5) * truth_t.velocity_world_mps.head<2>().norm());
-    position_sum_m += truth_t.position_world_m.head<2>();
-    position_sumsq_m2 += truth_t.position_world_m.head<2>().squaredNorm();
-    ++position_count;
+    d.horizontal_velocity.add(std::sqrt(0.5) * truth_t.velocity_world_mps.head<2>().norm());
+    d.position_sum_m += truth_t.position_world_m.head<2>();
+    d.position_sumsq_m2 += truth_t.position_world_m.head<2>().squaredNorm();
+    ++d.position_count;
     const auto e = imu::fusion::attitude_error(est.estimate().q_world_from_board, sim.truth_now().q_world_from_board);
     if (b.has_mag) {
-      ++mag_samples;
-      if (!est.estimate().mag_unused) ++mag_used;
+      ++d.mag_samples;
+      if (!est.estimate().mag_unused) ++d.mag_used;
     }
-    if (est.estimate().at_rest) ++at_rest;
-    if (est.estimate().accel_rejected) ++accel_rejected;
+    if (est.estimate().at_rest) ++d.at_rest;
+    if (est.estimate().accel_rejected) ++d.accel_rejected;
     if (trace != nullptr && i % std::max(1, std::atoi(trace)) == 0) {
       const Vec3 be = est.estimate().gyro_bias_radps - true_bias;
       // Consistency: the world-frame error rotation against what the filter reports (NEES,
@@ -385,55 +442,193 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
           est.estimate().bias_bound_hits, est.estimate().motion_bounded ? "bounded" : "free",
           est.estimate().motion_resets, est.estimate().accel_rejected ? " gated" : "");
     }
-    tilt.add(e.inclination_rad);
-    heading.add(e.heading_rad);
+    d.tilt.add(e.inclination_rad);
+    d.heading.add(e.heading_rad);
   }
-  std::printf("diagnosis: motion %s, %d sensor(s), seed %llu, %.0f s (scored after %.0f s, %ld cycles)\n",
-              motion.c_str(), sensors, static_cast<unsigned long long>(seed), duration_s, skip_s, scored);
-  const double position_n = static_cast<double>(std::max(position_count, 1L));
-  const double position_var_m2 = position_sumsq_m2 / position_n - (position_sum_m / position_n).squaredNorm();
-  std::printf("  truth |omega| RMS %.3f rad/s; per horizontal axis: velocity RMS %.3f m/s, position RMS %.3f m\n",
-              rate.value(), horizontal_velocity.value(), std::sqrt(std::max(0.0, 0.5 * position_var_m2)));
-  std::printf("  attitude RMS: tilt %.3f deg, heading %.3f deg\n", imu::fusion::rad_to_deg(tilt.value()),
-              imu::fusion::rad_to_deg(heading.value()));
-  std::printf("  combined gyro - true mean bias - truth: at cycle t %.5f rad/s, at mean latch t %.5f rad/s\n",
-              gyro_err.value(), gyro_err_latch.value());
-  std::printf("  EKF gyro bias - true mean bias: %.5f rad/s RMS\n", bias_err.value());
-  std::printf("  combined accel - truth at origin: at cycle t %.4f m/s^2, at mean latch t %.4f m/s^2\n",
-              accel_err.value(), accel_err_latch.value());
-  std::printf("  array angular accel - truth: %.3f rad/s^2 RMS\n", alpha_err.value());
-  std::printf("  mag used %ld of %ld cycles with a field; at rest %ld cycles; accel gated %ld cycles\n", mag_used,
-              mag_samples, at_rest, accel_rejected);
-  std::printf("  cycles with a sensor left out: gyro %ld, accel %ld\n", partial_gyro, partial_accel);
-  std::printf("  field - truth(t - age), uT RMS, age 0..20 ms by 2:\n    combined:");
-  for (const Rms& r : field_err_delay) std::printf(" %.2f", r.value());
-  std::printf("\n");
-  for (int k = 0; k < sensors; ++k) {
-    std::printf("    sensor %d:", k);
-    for (const Rms& r : sensor_field_delay[static_cast<std::size_t>(k)]) std::printf(" %.2f", r.value());
-    std::printf(" (%ld samples)\n", sensor_field_delay[static_cast<std::size_t>(k)][0].n);
-  }
-  const auto& st = sim.estimator().array().state();
-  std::printf("  noise scale: gyro %.2f accel %.2f mag %.2f\n", st.noise_scale[0], st.noise_scale[1],
-              st.noise_scale[2]);
-  for (int k = 0; k < sensors; ++k) {
-    const auto h = sim.estimator().array().health(k);
-    std::printf(
-        "  sensor %d: read - latch %.3f ms RMS; accel - own truth %.4f m/s^2, gyro - bias - truth %.5f rad/s, field - "
-        "truth %.3f uT",
-        k, sample_age[static_cast<std::size_t>(k)].value(), sensor_accel[static_cast<std::size_t>(k)].value(),
-        sensor_gyro[static_cast<std::size_t>(k)].value(), sensor_field[static_cast<std::size_t>(k)].value());
-    for (int q = 0; q < 3; ++q) {
-      const auto& ch = h.channel[static_cast<std::size_t>(q)];
-      std::printf("; %s rej %u excl %u %s", q == 0 ? "gyro" : (q == 1 ? "accel" : "mag"), ch.rejections, ch.exclusions,
-                  imu::fusion::to_string(ch.state));
-    }
-    std::printf("\n");
-  }
+  print_diagnosis(d, sim, motion, sensors, seed, duration_s, skip_s);
   return 0;
 }
 
 const char* verdict(bool ok) { return ok ? "ok" : "MISSED"; }
+
+// --quick: per-seed totals of 1 and 4 sensors for the listed motions (comma-separated), and
+// their mean error over reported sigma; nothing else. Returns the exit status.
+int run_quick(const std::string& list, int seeds, double duration_s) {
+  for (std::size_t start = 0; start <= list.size();) {
+    const std::size_t comma = std::min(list.find(',', start), list.size());
+    const std::string motion = list.substr(start, comma - start);
+    start = comma + 1;
+    if (!motion_from_spec(motion)) {
+      std::fprintf(
+          stderr,
+          "--quick: unknown motion '%s' (rest, moderate, fast, tumble or KIND:RATE_DPS:ACCEL_MPS2:BW_HZ[:RAMP_S])\n",
+          motion.c_str());
+      return 2;
+    }
+    for (int n : {1, 4}) {
+      double sum = 0.0;
+      std::array<double, 4> ratio{};  // error / sigma: world x, y, z, total
+      std::printf("%-9s %d sensor(s):", motion.c_str(), n);
+      for (int sd = 0; sd < seeds; ++sd) {
+        const RunResult r = run(base_config(n, motion, static_cast<std::uint64_t>(101 + sd), g_bias_dps), duration_s);
+        sum += r.rmse.total_deg;
+        for (std::size_t a = 0; a < 3; ++a) ratio[a] += r.sigma.axis[a] / seeds;
+        ratio[3] += r.sigma.total / seeds;
+        std::printf(" %7.3f", r.rmse.total_deg);
+      }
+      std::printf("  mean %.3f°  error/sigma x %.2f y %.2f z %.2f total %.2f\n", sum / seeds, ratio[0], ratio[1],
+                  ratio[2], ratio[3]);
+      std::fflush(stdout);
+    }
+  }
+  return 0;
+}
+
+// 1 + 2: the three motions with 1 to 4 sensors against the targets, how honest the 4 sensors'
+// reported sigma is, and the quantised-only run. Returns the 4-sensor means.
+std::array<double, 3> print_motion_table(int seeds, double duration_s) {
+  const char* motions[3] = {"rest", "moderate", "fast"};
+  const double targets[3] = {0.03, 0.20, 0.45};
+  std::array<double, 3> four{};
+  std::printf("%-10s %10s %10s %10s %10s   %-18s %s\n", "motion", "1 sensor", "2 sensors", "3 sensors", "4 sensors",
+              "target (4 sensors)", "error/sigma (4; 0.7-1.4)");
+  for (int m = 0; m < 3; ++m) {
+    double r[4];
+    MeanResult all4;
+    for (int n = 1; n <= 4; ++n) {
+      const MeanResult mr = mean_result(n, motions[m], seeds, duration_s, 2.5);
+      r[n - 1] = mr.total_deg;
+      if (n == 4) all4 = mr;
+    }
+    four[static_cast<std::size_t>(m)] = r[3];
+    std::printf("%-10s %9.3f° %9.3f° %9.3f° %9.3f°   <= %.2f° %-9s   %.2f %s\n", motions[m], r[0], r[1], r[2], r[3],
+                targets[m], verdict(r[3] <= targets[m]), all4.sigma_ratio,
+                verdict(all4.sigma_ratio >= 0.7 && all4.sigma_ratio <= 1.4));
+  }
+  // Quantised only: identical consecutive readings must not be taken for stuck registers.
+  const MeanResult quiet =
+      mean_result([&](std::uint64_t seed) { return without_white_noise(base_config(4, "moderate", seed, 2.5)); }, seeds,
+                  duration_s);
+  std::printf(
+      "moderate, no white noise (quantised only), 4 sensors: %.3f° (target <= 0.5°) %s, cycles without a "
+      "fused gyro %ld (target 0) %s\n",
+      quiet.total_deg, verdict(quiet.total_deg <= 0.5), quiet.rows_without_gyro, verdict(quiet.rows_without_gyro == 0));
+  return four;
+}
+
+// 4: a faulty sensor (imu1) for the middle third of a moderate run, against the clean run.
+void print_faulty_sensor(double clean, int seeds, double duration_s) {
+  std::printf("\none faulty sensor (imu1) from %.0f s to %.0f s, moderate motion, 4 sensors:\n", duration_s / 3.0,
+              2.0 * duration_s / 3.0);
+  const std::pair<FaultKind, const char*> kinds[] = {{FaultKind::bias_step, "bias_step (0.05 rad/s)"},
+                                                     {FaultKind::spikes, "spikes (2 %, 10 rad/s, 50 m/s^2)"},
+                                                     {FaultKind::stuck, "stuck registers"},
+                                                     {FaultKind::disconnect, "disconnect"}};
+  for (const auto& [kind, label] : kinds) {
+    FaultSpec f;
+    f.sensor = 1;
+    f.kind = kind;
+    f.start_s = duration_s / 3.0;
+    f.end_s = 2.0 * duration_s / 3.0;
+    const double with = mean_total(4, "moderate", seeds, duration_s, 2.5, {f});
+    std::printf("  %-34s %8.3f° (clean %.3f°): growth %+.3f° (target < 0.1°) %s\n", label, with, clean, with - clean,
+                verdict(with - clean < 0.1));
+  }
+}
+
+// 5: cost of the filter update, on preloaded samples of a moderate run.
+void print_filter_cost(double duration_s) {
+  std::printf("\nfilter cost (BoardEstimator::update, CPU time, preloaded moderate-motion samples):\n");
+  for (int n : {1, 4}) {
+    const Config c = base_config(n, "moderate", 101, 2.5);
+    const RunResult r = run(c, duration_s, true);
+    const imu::fusion::BoardEstimatorParams params = imu::daemon::estimator_params_from_config(c);
+    // Each repetition on a fresh estimator: a reset filter would still leave the array with the
+    // last repetition's clock, and the samples' time starts over. The run's calibration too: raw
+    // samples into an identity calibration read the hard iron as a disturbed field, and the
+    // estimator timed would skip its magnetometer updates.
+    const int reps = 5;
+    double cpu_s = 0.0;
+    double sink = 0.0;
+    long mag_fused = 0;
+    for (int rep = 0; rep < reps; ++rep) {
+      imu::fusion::BoardEstimator est(params);
+      for (std::size_t k = 0; k < r.calibrations.size(); ++k)
+        est.set_calibration(static_cast<int>(k), r.calibrations[k]);
+      const double c0 = thread_cpu_s();
+      for (const auto& s : r.samples) {
+        const imu::fusion::AttitudeEstimate& e =
+            est.update(std::span<const ImuSample>(s.data(), static_cast<std::size_t>(n)));
+        sink += e.q_world_from_board.w();
+        mag_fused += e.mag_unused ? 0 : 1;
+      }
+      cpu_s += thread_cpu_s() - c0;
+    }
+    const double updates = static_cast<double>(reps) * static_cast<double>(r.samples.size());
+    const double ns = 1e9 * cpu_s / updates;
+    // The share of updates that fused the field: the timed work is the accuracy runs' work.
+    std::printf(
+        "  %d sensor(s): %7.0f ns per update, %5.0f ns per sensor sample (target <= 500) %s; field fused in %.0f %% of "
+        "updates%s\n",
+        n, ns, ns / n, verdict(ns / n <= 500.0), 100.0 * static_cast<double>(mag_fused) / updates,
+        sink == 12345.0 ? " " : "");
+  }
+}
+
+// 6: magnetometer calibration on a tumble, checked on a second recording of the same sensor.
+void print_mag_calibration() {
+  Config c = base_config(1, "tumble", 7, 2.5);
+  c.sim.params().errors.mag_hard_iron_uT = 60.0;
+  c.sim.params().errors.mag_soft_iron = 0.15;
+  std::vector<Vec3> fit_field;
+  Vec3 true_hard;
+  Mat3 true_soft;
+  {
+    SimulatedDaemonRun sim(c);  // identity calibration: the record holds the raw field
+    for (long i = 0; i < static_cast<long>(60.0 * c.fusion.rate_hz); ++i) {
+      sim.step();
+      const auto s = sim.last_samples()[0];
+      if (s.has_mag) fit_field.push_back(s.field_uT);
+    }
+    true_hard = sim.physics().error_state(0).hard_iron_uT;
+    true_soft = sim.physics().error_state(0).soft_iron_correction;
+  }
+  const imu::fusion::MagFitResult fit = imu::fusion::fit_mag_calibration(fit_field);
+  // The second recording: the same sensor (same seed: same turn-on draws), other motion.
+  Config c2 = c;
+  c2.sim.params().motion = *imu::hal::sim::motion_preset("moderate");
+  SimulatedDaemonRun sim2(c2);
+  const bool same_sensor = (sim2.physics().error_state(0).hard_iron_uT - true_hard).norm() < 1e-12;
+  double sum_sq = 0.0, sum_n = 0.0, sum_n2 = 0.0;
+  std::size_t count = 0;
+  for (long i = 0; i < static_cast<long>(60.0 * c.fusion.rate_hz); ++i) {
+    sim2.step();
+    const auto s = sim2.last_samples()[0];
+    if (!s.has_mag || !fit.ok()) continue;
+    // Direction error of the fitted calibration against the exact one on the same reading:
+    // the calibration's own error, free of the sample's timing.
+    const Vec3 m_fit = fit.soft_iron * (s.field_uT - fit.hard_iron_uT);
+    const Vec3 m_true = true_soft * (s.field_uT - true_hard);
+    const double ang = std::atan2(m_fit.cross(m_true).norm(), m_fit.dot(m_true));
+    sum_sq += ang * ang;
+    sum_n += m_fit.norm();
+    sum_n2 += m_fit.squaredNorm();
+    ++count;
+  }
+  const double nc = static_cast<double>(std::max<std::size_t>(count, 1));
+  const double dir_rms_deg = imu::fusion::rad_to_deg(std::sqrt(sum_sq / nc));
+  const double mean_n = sum_n / nc;
+  const double spread = std::sqrt(std::max(0.0, sum_n2 / nc - mean_n * mean_n)) / mean_n;
+  std::printf(
+      "\nmagnetometer calibration (tumble 60 s, hard iron |b| = %.1f uT, soft iron up to 15 %%): fit %s, "
+      "residual %.3f uT, coverage %.2f\n",
+      true_hard.norm(), imu::fusion::to_string(fit.status), fit.residual_uT, fit.coverage.fraction);
+  std::printf(
+      "  on a second recording (moderate motion, %zu samples%s): direction RMS %.3f° (target <= 0.7°) %s, "
+      "norm spread %.2f %% (target <= 1.2 %%; the AK8963's own 0.6 uT noise alone gives ~%.2f %%) %s\n",
+      count, same_sensor ? "" : ", WARNING: other sensor draws", dir_rms_deg, verdict(dir_rms_deg <= 0.7),
+      100.0 * spread, 100.0 * 0.6 / mean_n, verdict(spread <= 0.012));
+}
 
 }  // namespace
 
@@ -483,38 +678,7 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "sim_accuracy_benchmark: %s\n", e.what());
     return imu::kExitConfig;
   }
-  if (!quick.empty()) {
-    // Experiments: per-seed totals of 1 and 4 sensors for the listed motions, nothing else.
-    const std::string list = quick;
-    for (std::size_t start = 0; start <= list.size();) {
-      const std::size_t comma = std::min(list.find(',', start), list.size());
-      const std::string motion = list.substr(start, comma - start);
-      start = comma + 1;
-      if (!motion_from_spec(motion)) {
-        std::fprintf(
-            stderr,
-            "--quick: unknown motion '%s' (rest, moderate, fast, tumble or KIND:RATE_DPS:ACCEL_MPS2:BW_HZ[:RAMP_S])\n",
-            motion.c_str());
-        return 2;
-      }
-      for (int n : {1, 4}) {
-        double sum = 0.0;
-        std::array<double, 4> ratio{};  // error / sigma: world x, y, z, total
-        std::printf("%-9s %d sensor(s):", motion.c_str(), n);
-        for (int sd = 0; sd < seeds; ++sd) {
-          const RunResult r = run(base_config(n, motion, static_cast<std::uint64_t>(101 + sd), g_bias_dps), duration_s);
-          sum += r.rmse.total_deg;
-          for (std::size_t a = 0; a < 3; ++a) ratio[a] += r.sigma.axis[a] / seeds;
-          ratio[3] += r.sigma.total / seeds;
-          std::printf(" %7.3f", r.rmse.total_deg);
-        }
-        std::printf("  mean %.3f°  error/sigma x %.2f y %.2f z %.2f total %.2f\n", sum / seeds, ratio[0], ratio[1],
-                    ratio[2], ratio[3]);
-        std::fflush(stdout);
-      }
-    }
-    return 0;
-  }
+  if (!quick.empty()) return run_quick(quick, seeds, duration_s);
   if (!diagnose_motion.empty() && !motion_from_spec(diagnose_motion)) {
     std::fprintf(stderr, "--diagnose: unknown motion '%s'\n", diagnose_motion.c_str());
     return 2;
@@ -527,33 +691,7 @@ int main(int argc, char** argv) {
       "seeds x %.0f s.\n\n",
       kSkip_s, seeds, duration_s);
 
-  // 1 + 2: motions x sensor counts, and how honest the 4 sensors' reported sigma is.
-  const char* motions[3] = {"rest", "moderate", "fast"};
-  const double targets[3] = {0.03, 0.20, 0.45};
-  double four[3] = {0, 0, 0};
-  std::printf("%-10s %10s %10s %10s %10s   %-18s %s\n", "motion", "1 sensor", "2 sensors", "3 sensors", "4 sensors",
-              "target (4 sensors)", "error/sigma (4; 0.7-1.4)");
-  for (int m = 0; m < 3; ++m) {
-    double r[4];
-    MeanResult all4;
-    for (int n = 1; n <= 4; ++n) {
-      const MeanResult mr = mean_result(n, motions[m], seeds, duration_s, 2.5);
-      r[n - 1] = mr.total_deg;
-      if (n == 4) all4 = mr;
-    }
-    four[m] = r[3];
-    std::printf("%-10s %9.3f° %9.3f° %9.3f° %9.3f°   <= %.2f° %-9s   %.2f %s\n", motions[m], r[0], r[1], r[2], r[3],
-                targets[m], verdict(r[3] <= targets[m]), all4.sigma_ratio,
-                verdict(all4.sigma_ratio >= 0.7 && all4.sigma_ratio <= 1.4));
-  }
-  // Quantised only: identical consecutive readings must not be taken for stuck registers.
-  const MeanResult quiet =
-      mean_result([&](std::uint64_t seed) { return without_white_noise(base_config(4, "moderate", seed, 2.5)); }, seeds,
-                  duration_s);
-  std::printf(
-      "moderate, no white noise (quantised only), 4 sensors: %.3f° (target <= 0.5°) %s, cycles without a "
-      "fused gyro %ld (target 0) %s\n",
-      quiet.total_deg, verdict(quiet.total_deg <= 0.5), quiet.rows_without_gyro, verdict(quiet.rows_without_gyro == 0));
+  const std::array<double, 3> four = print_motion_table(seeds, duration_s);
 
   // 3: four against one at rest without gyro bias.
   const double one_nb = mean_total(1, "rest", seeds, duration_s, 0.0);
@@ -562,116 +700,11 @@ int main(int argc, char** argv) {
       "\nrest, no gyro bias: 1 sensor %.4f°, 4 sensors %.4f°, ratio %.2f (target <= 0.60, independent limit 0.50) %s\n",
       one_nb, four_nb, four_nb / one_nb, verdict(four_nb / one_nb <= 0.6));
 
-  // 4: a faulty sensor (imu1) for the middle third of a moderate run.
-  std::printf("\none faulty sensor (imu1) from %.0f s to %.0f s, moderate motion, 4 sensors:\n", duration_s / 3.0,
-              2.0 * duration_s / 3.0);
-  const double clean = four[1];
-  const std::pair<FaultKind, const char*> kinds[] = {{FaultKind::bias_step, "bias_step (0.05 rad/s)"},
-                                                     {FaultKind::spikes, "spikes (2 %, 10 rad/s, 50 m/s^2)"},
-                                                     {FaultKind::stuck, "stuck registers"},
-                                                     {FaultKind::disconnect, "disconnect"}};
-  for (const auto& [kind, label] : kinds) {
-    FaultSpec f;
-    f.sensor = 1;
-    f.kind = kind;
-    f.start_s = duration_s / 3.0;
-    f.end_s = 2.0 * duration_s / 3.0;
-    const double with = mean_total(4, "moderate", seeds, duration_s, 2.5, {f});
-    std::printf("  %-34s %8.3f° (clean %.3f°): growth %+.3f° (target < 0.1°) %s\n", label, with, clean, with - clean,
-                verdict(with - clean < 0.1));
-  }
+  print_faulty_sensor(four[1], seeds, duration_s);
 
-  // 5: cost of the filter update, on preloaded samples of a moderate run.
-  std::printf("\nfilter cost (BoardEstimator::update, CPU time, preloaded moderate-motion samples):\n");
-  for (int n : {1, 4}) {
-    const Config c = base_config(n, "moderate", 101, 2.5);
-    const RunResult r = run(c, duration_s, true);
-    const imu::fusion::BoardEstimatorParams params = imu::daemon::estimator_params_from_config(c);
-    // Each repetition on a fresh estimator: a reset filter would still leave the array with the
-    // last repetition's clock, and the samples' time starts over. The run's calibration too: raw
-    // samples into an identity calibration read the hard iron as a disturbed field, and the
-    // estimator timed would skip its magnetometer updates.
-    const int reps = 5;
-    double cpu_s = 0.0;
-    double sink = 0.0;
-    long mag_fused = 0;
-    for (int rep = 0; rep < reps; ++rep) {
-      imu::fusion::BoardEstimator est(params);
-      for (std::size_t k = 0; k < r.calibrations.size(); ++k)
-        est.set_calibration(static_cast<int>(k), r.calibrations[k]);
-      const double c0 = thread_cpu_s();
-      for (const auto& s : r.samples) {
-        const imu::fusion::AttitudeEstimate& e =
-            est.update(std::span<const ImuSample>(s.data(), static_cast<std::size_t>(n)));
-        sink += e.q_world_from_board.w();
-        mag_fused += e.mag_unused ? 0 : 1;
-      }
-      cpu_s += thread_cpu_s() - c0;
-    }
-    const double updates = static_cast<double>(reps) * static_cast<double>(r.samples.size());
-    const double ns = 1e9 * cpu_s / updates;
-    // The share of updates that fused the field: the timed work is the accuracy runs' work.
-    std::printf(
-        "  %d sensor(s): %7.0f ns per update, %5.0f ns per sensor sample (target <= 500) %s; field fused in %.0f %% of "
-        "updates%s\n",
-        n, ns, ns / n, verdict(ns / n <= 500.0), 100.0 * static_cast<double>(mag_fused) / updates,
-        sink == 12345.0 ? " " : "");
-  }
+  print_filter_cost(duration_s);
 
-  // 6: magnetometer calibration on a tumble, checked on a second recording.
-  {
-    Config c = base_config(1, "tumble", 7, 2.5);
-    c.sim.params().errors.mag_hard_iron_uT = 60.0;
-    c.sim.params().errors.mag_soft_iron = 0.15;
-    std::vector<Vec3> fit_field;
-    Vec3 true_hard;
-    Mat3 true_soft;
-    {
-      SimulatedDaemonRun sim(c);  // identity calibration: the record holds the raw field
-      for (long i = 0; i < static_cast<long>(60.0 * c.fusion.rate_hz); ++i) {
-        sim.step();
-        const auto s = sim.last_samples()[0];
-        if (s.has_mag) fit_field.push_back(s.field_uT);
-      }
-      true_hard = sim.physics().error_state(0).hard_iron_uT;
-      true_soft = sim.physics().error_state(0).soft_iron_correction;
-    }
-    const imu::fusion::MagFitResult fit = imu::fusion::fit_mag_calibration(fit_field);
-    // The second recording: the same sensor (same seed: same turn-on draws), other motion.
-    Config c2 = c;
-    c2.sim.params().motion = *imu::hal::sim::motion_preset("moderate");
-    SimulatedDaemonRun sim2(c2);
-    const bool same_sensor = (sim2.physics().error_state(0).hard_iron_uT - true_hard).norm() < 1e-12;
-    double sum_sq = 0.0, sum_n = 0.0, sum_n2 = 0.0;
-    std::size_t count = 0;
-    for (long i = 0; i < static_cast<long>(60.0 * c.fusion.rate_hz); ++i) {
-      sim2.step();
-      const auto s = sim2.last_samples()[0];
-      if (!s.has_mag || !fit.ok()) continue;
-      // Direction error of the fitted calibration against the exact one on the same reading:
-      // the calibration's own error, free of the sample's timing.
-      const Vec3 m_fit = fit.soft_iron * (s.field_uT - fit.hard_iron_uT);
-      const Vec3 m_true = true_soft * (s.field_uT - true_hard);
-      const double ang = std::atan2(m_fit.cross(m_true).norm(), m_fit.dot(m_true));
-      sum_sq += ang * ang;
-      sum_n += m_fit.norm();
-      sum_n2 += m_fit.squaredNorm();
-      ++count;
-    }
-    const double nc = static_cast<double>(std::max<std::size_t>(count, 1));
-    const double dir_rms_deg = imu::fusion::rad_to_deg(std::sqrt(sum_sq / nc));
-    const double mean_n = sum_n / nc;
-    const double spread = std::sqrt(std::max(0.0, sum_n2 / nc - mean_n * mean_n)) / mean_n;
-    std::printf(
-        "\nmagnetometer calibration (tumble 60 s, hard iron |b| = %.1f uT, soft iron up to 15 %%): fit %s, "
-        "residual %.3f uT, coverage %.2f\n",
-        true_hard.norm(), imu::fusion::to_string(fit.status), fit.residual_uT, fit.coverage.fraction);
-    std::printf(
-        "  on a second recording (moderate motion, %zu samples%s): direction RMS %.3f° (target <= 0.7°) %s, "
-        "norm spread %.2f %% (target <= 1.2 %%; the AK8963's own 0.6 uT noise alone gives ~%.2f %%) %s\n",
-        count, same_sensor ? "" : ", WARNING: other sensor draws", dir_rms_deg, verdict(dir_rms_deg <= 0.7),
-        100.0 * spread, 100.0 * 0.6 / mean_n, verdict(spread <= 0.012));
-  }
+  print_mag_calibration();
   std::printf("\nbenchmark CPU time %.1f s\n", thread_cpu_s() - c_start);
   return 0;
 }
