@@ -337,6 +337,61 @@ Result measure(const std::string& fusiond, const std::string& config_path, const
 
 }  // namespace
 
+// Where the sampler and publisher threads run in one row of the table, and how the publisher
+// is woken.
+struct Layout {
+  std::string name;  // where the threads run
+  int cpu;
+  std::string wake;  // sampler.publisher_wake
+};
+using RunsByCase = std::map<std::pair<double, std::string>, std::vector<Result>>;  // by rate and name + wake
+
+// The medians of the repeated runs of each case.
+void print_medians(RunsByCase& runs, const std::vector<double>& rates, const std::vector<Layout>& layouts, int repeat) {
+  std::printf("medians of %d runs each:\n", repeat);
+  for (const double rate : rates) {
+    for (const Layout& layout : layouts) {
+      const auto& rs = runs[{rate, layout.name + " " + layout.wake}];
+      if (rs.empty()) continue;
+      auto med = [&](double Result::*field) {
+        std::vector<double> v;
+        for (const Result& r : rs) v.push_back(r.*field);
+        return quantile(v, 0.5);
+      };
+      std::vector<double> net;
+      for (const Result& r : rs) net.push_back(r.cpu_pct - r.sim_pct);
+      std::printf(
+          "%8.0f %6s %11s  CPU %6.2f %%  net %6.2f %%  floor %6.2f %%  latency p50 %5.0f us p99 %6.0f us  "
+          "jitter p99 %5.0f us\n",
+          rate, layout.name.c_str(), layout.wake.c_str(), med(&Result::cpu_pct), quantile(net, 0.5),
+          med(&Result::floor_pct), med(&Result::lat_p50_us), med(&Result::lat_p99_us), med(&Result::jit_p99_us));
+    }
+  }
+}
+
+// SCHED_FIFO at `priority` for this thread (0: none); says what it got.
+std::string schedule_subscriber(int priority) {
+  if (priority <= 0) return "normal scheduling";
+  sched_param param{};
+  param.sched_priority = priority;
+  if (sched_setscheduler(0, SCHED_FIFO, &param) == 0) return "SCHED_FIFO " + std::to_string(priority);
+  return std::string("normal scheduling (SCHED_FIFO refused: ") + std::strerror(errno) + ")";
+}
+
+void print_legend() {
+  std::printf(
+      "CPU_%% = the daemon's threads' time on a CPU (schedstat, exact), user and kernel, %% of one core.\n"
+      "net_%% = daemon CPU − simulation CPU: what the service costs beyond the simulated chips.\n"
+      "floor_%% = two bare threads doing only the sampler-to-publisher hand-off at that rate, woken\n"
+      "as the wake column says: what any such service pays on this machine before doing any work.\n"
+      "cpus = where the sampler and the publisher run: any (the scheduler's choice), or cpuN (both\n"
+      "pinned there: sampler.cpu and sampler.publisher_cpu); the floor is measured the same way.\n"
+      "wake = sampler.publisher_wake: paced (the publisher's own timer; the sampler wakes it only\n"
+      "for a late record) or every_cycle (the sampler wakes it after every record).\n"
+      "woken_%% = records for which the sampler woke the publisher (status loop.publisher_wakeups\n"
+      "over loop.cycles, the whole run).\n");
+}
+
 int main(int argc, char** argv) {
   double seconds = 20.0;
   std::vector<double> rates;
@@ -399,16 +454,7 @@ int main(int argc, char** argv) {
     rates = {100.0, std::floor(daemon::bus_cycle_budget(config).max_rate_hz)};
   }
   // Before any participant exists: Cyclone's threads inherit this thread's policy.
-  std::string subscriber_scheduling = "normal scheduling";
-  if (subscriber_priority > 0) {
-    sched_param param{};
-    param.sched_priority = subscriber_priority;
-    if (sched_setscheduler(0, SCHED_FIFO, &param) == 0) {
-      subscriber_scheduling = "SCHED_FIFO " + std::to_string(subscriber_priority);
-    } else {
-      subscriber_scheduling = std::string("normal scheduling (SCHED_FIFO refused: ") + std::strerror(errno) + ")";
-    }
-  }
+  const std::string subscriber_scheduling = schedule_subscriber(subscriber_priority);
   std::printf("service_benchmark: %s on %s, %.0f s per rate, 4 simulated MPU-9250 at 400 kHz, subscriber %s\n",
               fusiond.c_str(), config_path.c_str(), seconds, subscriber_scheduling.c_str());
   std::printf("%8s %6s %11s %8s %8s %9s %8s %8s %9s | %9s %9s %9s | %9s %9s %9s | %8s %6s %6s %6s\n", "rate_Hz", "cpus",
@@ -419,17 +465,12 @@ int main(int argc, char** argv) {
   // Each rate as configured (threads anywhere) and, with --pinned-cpu, with the sampler and the
   // publisher on one CPU (sampler.cpu = sampler.publisher_cpu); --repeat alternates the two so
   // that both see the same machine, and the medians close the table.
-  struct Layout {
-    std::string name;  // where the threads run
-    int cpu;
-    std::string wake;  // sampler.publisher_wake
-  };
   std::vector<Layout> layouts;
   for (const std::string& wake : wakes) {
     layouts.push_back({"any", -1, wake});
     if (pinned_cpu >= 0) layouts.push_back({"cpu" + std::to_string(pinned_cpu), pinned_cpu, wake});
   }
-  std::map<std::pair<double, std::string>, std::vector<Result>> runs;  // by rate and name + wake
+  RunsByCase runs;
   for (const double rate : rates) {
     const double sim_pct = 100.0 * simulation_cpu_fraction(config, rate);
     for (int k = 0; k < repeat; ++k) {
@@ -461,37 +502,7 @@ int main(int argc, char** argv) {
       }
     }
   }
-  if (repeat > 1) {
-    std::printf("medians of %d runs each:\n", repeat);
-    for (const double rate : rates) {
-      for (const Layout& layout : layouts) {
-        const auto& rs = runs[{rate, layout.name + " " + layout.wake}];
-        if (rs.empty()) continue;
-        auto med = [&](double Result::*field) {
-          std::vector<double> v;
-          for (const Result& r : rs) v.push_back(r.*field);
-          return quantile(v, 0.5);
-        };
-        std::vector<double> net;
-        for (const Result& r : rs) net.push_back(r.cpu_pct - r.sim_pct);
-        std::printf(
-            "%8.0f %6s %11s  CPU %6.2f %%  net %6.2f %%  floor %6.2f %%  latency p50 %5.0f us p99 %6.0f us  "
-            "jitter p99 %5.0f us\n",
-            rate, layout.name.c_str(), layout.wake.c_str(), med(&Result::cpu_pct), quantile(net, 0.5),
-            med(&Result::floor_pct), med(&Result::lat_p50_us), med(&Result::lat_p99_us), med(&Result::jit_p99_us));
-      }
-    }
-  }
-  std::printf(
-      "CPU_%% = the daemon's threads' time on a CPU (schedstat, exact), user and kernel, %% of one core.\n"
-      "net_%% = daemon CPU − simulation CPU: what the service costs beyond the simulated chips.\n"
-      "floor_%% = two bare threads doing only the sampler-to-publisher hand-off at that rate, woken\n"
-      "as the wake column says: what any such service pays on this machine before doing any work.\n"
-      "cpus = where the sampler and the publisher run: any (the scheduler's choice), or cpuN (both\n"
-      "pinned there: sampler.cpu and sampler.publisher_cpu); the floor is measured the same way.\n"
-      "wake = sampler.publisher_wake: paced (the publisher's own timer; the sampler wakes it only\n"
-      "for a late record) or every_cycle (the sampler wakes it after every record).\n"
-      "woken_%% = records for which the sampler woke the publisher (status loop.publisher_wakeups\n"
-      "over loop.cycles, the whole run).\n");
+  if (repeat > 1) print_medians(runs, rates, layouts, repeat);
+  print_legend();
   return failures == 0 ? 0 : 1;
 }
