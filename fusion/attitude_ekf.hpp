@@ -110,9 +110,6 @@ struct AttitudeEkfMagParams : MagDisturbanceParams {
   double heading_residual_rad = 0.0175;
   // A reading identical on all axes to the previous one is a re-sent old sample: skip it.
   bool skip_repeated = true;
-  // Whether a heading update may also correct the gyro bias (needed for the vertical bias
-  // under sustained motion; off in the bounded-motion model).
-  bool corrects_bias = true;
   // Heading innovation gate, χ² with 1 dof (99.9 %).
   double gate_chi2 = 10.8;
   // A clean field refused by the gate this long re-acquires the heading (a counted jump)

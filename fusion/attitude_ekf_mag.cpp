@@ -154,7 +154,6 @@ void AttitudeEkf::apply_heading_update(const EkfVec& p, const EkfVec& gain_basis
   k[7] = 0.0;
   k[8] = 0.0;
   k[9] = 0.0;
-  if (!params_.mag.corrects_bias) k.segment<3>(3).setZero();
   if (k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0) {
     // The Joseph form below is exact for any gain: bounding the bias rows needs nothing else.
     k.segment<3>(3) = k.segment<3>(3).cwiseProduct(bias_gain_scale(k.segment<3>(3) * innov));

@@ -6,7 +6,6 @@ namespace imu::fusion {
 
 AttitudeEkfParams bounded_motion_params(AttitudeEkfParams free) {
   free.bounded.enabled = true;
-  free.mag.corrects_bias = false;
   return free;
 }
 

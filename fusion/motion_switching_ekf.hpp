@@ -28,8 +28,7 @@ struct MotionSwitchingParams {
 };
 
 // The bounded-motion twin of a free filter's parameters, as motion_model: bounded runs it: the
-// same sensors and noise, bounded.enabled, and mag.corrects_bias off (the field's heading error
-// follows the tilt, which the bounded model finds slowly, and would feed the bias).
+// same sensors and noise, with bounded.enabled.
 AttitudeEkfParams bounded_motion_params(AttitudeEkfParams free);
 
 class MotionSwitchingEkf {

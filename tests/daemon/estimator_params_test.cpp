@@ -89,12 +89,11 @@ TEST(EstimatorParams, TheFieldIsHalfAMagnetometerPeriodOldOnTheSimulatedChips) {
                    fusion::AttitudeEkfParams{}.mag.age_s);
 }
 
-TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCorrectionOff) {
+TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOn) {
   Config c = board_with_dlpf(BoardKind::simulated, 41);
   c.fusion.motion_model = MotionModel::free;
   const fusion::BoardEstimatorParams free_model = estimator_params_from_config(c);
   EXPECT_FALSE(free_model.ekf.bounded.enabled);
-  EXPECT_TRUE(free_model.ekf.mag.corrects_bias);
   EXPECT_FALSE(free_model.switch_motion_model);
   c.fusion.motion_model = MotionModel::bounded;
   c.fusion.bounded_velocity_sigma_mps = 0.8;
@@ -103,7 +102,6 @@ TEST(EstimatorParams, BoundedMotionSwitchesTheVelocityModelOnAndTheFieldsBiasCor
   EXPECT_TRUE(bounded.bounded.enabled);
   EXPECT_EQ(bounded.bounded.velocity_sigma_mps, 0.8);
   EXPECT_EQ(bounded.bounded.position_sigma_m, 0.3);
-  EXPECT_FALSE(bounded.mag.corrects_bias);
   EXPECT_FALSE(estimator_params_from_config(c).switch_motion_model);
 }
 
@@ -116,7 +114,6 @@ TEST(EstimatorParams, AutoMotionRunsTheFreeFilterWithItsBoundedTwin) {
   const fusion::BoardEstimatorParams by_default = estimator_params_from_config(c);
   EXPECT_TRUE(by_default.switch_motion_model);
   EXPECT_FALSE(by_default.ekf.bounded.enabled);
-  EXPECT_TRUE(by_default.ekf.mag.corrects_bias);
   const fusion::MotionSwitchingParams own;
   EXPECT_EQ(by_default.motion_switching.travel_sigma, own.travel_sigma);
   EXPECT_EQ(by_default.motion_switching.travel_hold_s, own.travel_hold_s);
