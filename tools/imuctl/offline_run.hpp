@@ -30,7 +30,6 @@
 #include "daemon/sim_config.hpp"
 #include "fusion/attitude_error.hpp"
 #include "fusion/board_estimator.hpp"
-#include "fusion/attitude_error.hpp"
 #include "hal/clock.hpp"
 #include "hal/imu_array_reader.hpp"
 #include "hal/recording/replay_csv.hpp"
