@@ -83,8 +83,9 @@ bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt)
   const double age = mag_age_in_use_s();
   if (age > 0.0) {
     const Vec3 h_b = bias_jacobian_at_age(age).row(2).transpose();
-    hph += 2.0 * h_b.dot(p.segment<3>(3)) + h_b.dot(s.P.block<3, 3>(3, 3) * h_b);
-    p.noalias() += s.P.middleCols<3>(3) * h_b;
+    const EkfVec p_bias = s.P.middleCols<3>(3) * h_b;  // its rows 3-5: P_bb·h_b
+    hph += 2.0 * h_b.dot(p.segment<3>(3)) + h_b.dot(p_bias.segment<3>(3));
+    p += p_bias;
   }
   const double S = hph + r;
   if (innov * innov > params_.mag.gate_chi2 * S) {
