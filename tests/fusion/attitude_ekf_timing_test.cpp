@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <vector>
@@ -187,18 +188,15 @@ TEST(AttitudeEkf, ReportedAttitudeCovarianceNeverClaimsMoreThanTheErrorOnATurnin
   params.accel.bias_residual_mps2 = 0.0;  // its sensors have no calibration residual
   params.mag.heading_residual_rad = 0.0;
   AttitudeEkf ekf(params);
-  Vec3 error_sq = Vec3::Zero(), sigma_sq = Vec3::Zero();
+  AttitudeSigmaRatioAccumulator acc;
   for (int i = 0; i < 24000; ++i) {  // 240 s, scored after the bias is learned (60 s)
     ekf.update(board.step(0.01));
     if (i < 6000) continue;
-    const Quat e = board.q_true * ekf.estimate().q_world_from_board.conjugate();
-    const Eigen::AngleAxisd aa(e.normalized());
-    const Vec3 dtheta = aa.angle() * aa.axis();
-    error_sq += dtheta.cwiseProduct(dtheta);
-    sigma_sq += ekf.estimate().attitude_covariance_rad2.diagonal();
+    const AttitudeEstimate e = ekf.estimate();
+    acc.add(e.q_world_from_board, board.q_true, e.attitude_covariance_rad2.diagonal().cwiseMax(0.0).cwiseSqrt());
   }
-  const Vec3 ratio = error_sq.cwiseQuotient(sigma_sq).cwiseSqrt();
-  std::printf("error / sigma: x %.2f y %.2f z %.2f\n", ratio.x(), ratio.y(), ratio.z());
+  const std::array<double, 3> ratio = acc.result().axis;
+  std::printf("error / sigma: x %.2f y %.2f z %.2f\n", ratio[0], ratio[1], ratio[2]);
   for (int a = 0; a < 3; ++a) {
     EXPECT_LT(ratio[a], 1.4) << a;
     EXPECT_GT(ratio[a], 0.15) << a;  // cautious, not blind: measured 0.19-0.29

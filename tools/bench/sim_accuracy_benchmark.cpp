@@ -422,11 +422,8 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
       const Vec3 be = est.estimate().gyro_bias_radps - true_bias;
       // Consistency: the world-frame error rotation against what the filter reports (NEES,
       // ~3 for the attitude and ~3 for the bias when the covariance is honest).
-      const imu::fusion::Quat q_err =
-          sim.truth_now().q_world_from_board * est.estimate().q_world_from_board.conjugate();
-      const Eigen::AngleAxisd aa(q_err.normalized());
-      const Vec3 dtheta = aa.angle() > imu::fusion::kPi ? Vec3((aa.angle() - 2.0 * imu::fusion::kPi) * aa.axis())
-                                                        : Vec3(aa.angle() * aa.axis());
+      const Vec3 dtheta = imu::fusion::rotation_vector(est.estimate().q_world_from_board.normalized() *
+                                                       sim.truth_now().q_world_from_board.normalized().conjugate());
       const Mat3 P_att = est.estimate().attitude_covariance_rad2;
       const Mat3 P_bias = est.ekf().state().P.block<3, 3>(3, 3);
       const double nees_att = dtheta.dot(P_att.ldlt().solve(dtheta));
