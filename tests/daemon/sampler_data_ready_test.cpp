@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <deque>
 #include <mutex>
@@ -11,6 +12,7 @@
 
 #include "daemon/pipeline_params.hpp"
 #include "daemon/sampler.hpp"
+#include "hal/clock.hpp"
 #include "hal/gpio_line.hpp"
 #include "hal/imu_array_reader.hpp"
 #include "tests/support/simulated_sampler_stack.hpp"
@@ -20,13 +22,16 @@ namespace {
 
 using namespace std::chrono_literals;
 
-// An INT line another thread drives: wait_edge blocks until an edge or the timeout.
+// An INT line another thread drives: wait_edge blocks until an edge or the timeout. Each
+// edge carries its CLOCK_MONOTONIC time of the pulse, as the kernel stamps a real one.
 class ThreadedEdgeLine final : public hal::GpioEdgeInput {
  public:
   void pulse() {
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      pending_.push_back(hal::GpioEdgeEvent{});
+      hal::GpioEdgeEvent edge;
+      edge.timestamp_ns = std::llround(hal::MonotonicClock().now_s() * 1e9);
+      pending_.push_back(edge);
     }
     cv_.notify_one();
   }
@@ -97,18 +102,26 @@ TEST(SamplerDataReady, EdgesPaceTheLoopNotTheTimer) {
     last_edge = now;
     records += rig.drain();
   }
-  // Let the sampler take every edge before stopping it (bounded: 5 s).
-  for (int i = 0; i < 5000; ++i) {
-    if (rig.sampler().progress() - rig.sampler().missed_data_ready_edges() >= kEdges) break;
+  // Every edge either made a cycle or was skipped: a sampler woken late by a loaded machine
+  // finds two queued and takes the latest, so that one cycle follows one period.
+  const auto edges_taken_or_skipped = [&] {
+    return static_cast<int>(rig.sampler().progress() - rig.sampler().missed_data_ready_edges() +
+                            rig.sampler().ignored_data_ready_edges());
+  };
+  // Let the sampler take every edge before stopping it (bounded: 5 s), draining meanwhile.
+  for (int i = 0; i < 5000 && edges_taken_or_skipped() < kEdges; ++i) {
     std::this_thread::sleep_for(1ms);
+    records += rig.drain();
   }
   rig.sampler().stop();
   fallbacks_allowed += fallbacks_allowed_by(Clock::now() - last_edge, kPeriod);
   records += rig.drain();
   const auto missed = static_cast<int>(rig.sampler().missed_data_ready_edges());
+  const auto skipped = static_cast<int>(rig.sampler().ignored_data_ready_edges());
   const auto cycles = static_cast<int>(rig.sampler().progress());
-  // Every cycle is either an edge's or a timer fallback, and each edge made exactly one.
-  EXPECT_EQ(cycles - missed, kEdges) << "cycles " << cycles << ", missed " << missed;
+  // Every cycle is either an edge's or a timer fallback, and each edge made one or was skipped.
+  EXPECT_EQ(cycles - missed + skipped, kEdges)
+      << "cycles " << cycles << ", missed " << missed << ", skipped " << skipped;
   // The timer took over only where an edge really came later than the wait: never while the
   // edges were on time, at most once per period of lateness when they were not.
   EXPECT_LE(missed, fallbacks_allowed) << "cycles " << cycles << ", " << late_gaps << " of " << kEdges
