@@ -61,6 +61,7 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
   s.dt_since_mag_s = 0.0;
   s.accel_rejected = false;
   s.mag_used = false;
+  s.heading_bias_sensitivity_s.setZero();
   if (field_uT != nullptr && finite3(*field_uT) && field_uT->norm() > 1.0) {
     initialise_heading(s.q_enu_from_board * (*field_uT));
   }
@@ -100,6 +101,7 @@ void AttitudeEkf::set_snapped_heading_covariance(const Vec3& field_world_uT, dou
   row[2] = c.dot(s.P.topLeftCorner<2, 2>() * c) + heading_noise_var;
   s.P.row(2) = row.transpose();
   s.P.col(2) = row;
+  s.heading_bias_sensitivity_s.setZero();  // no bias error integrated into the new heading yet
 }
 
 void AttitudeEkf::set_rate(const Vec3& rate_radps) {

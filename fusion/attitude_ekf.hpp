@@ -217,6 +217,9 @@ struct AttitudeEkfState {
   bool mag_dev_valid = false;
   double mag_model_sigma_rad = 0.0;
   double mag_gated_s = 0.0;  // how long the heading gate has refused a clean field
+  // ∂(heading error)/∂(gyro bias error), board axes, s: the board's up integrated over time
+  // since the heading was set, each heading update keeping (1 − its heading gain) of it.
+  Vec3 heading_bias_sensitivity_s = Vec3::Zero();
   // Estimated error of mag.age_s (the field is older by this), s, and its variance, s².
   double mag_age_offset_s = 0.0;
   double mag_age_offset_var_s2 = 0.0;

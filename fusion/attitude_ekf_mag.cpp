@@ -104,12 +104,22 @@ bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt)
   }
   s.mag_gated_s = 0.0;
   update_mag_age(innov, S, g_age, dt);
-  // The bias gain only about the world vertical (in board axes): a horizontal part, through the
-  // bias's correlation with the tilt, would turn the tilt by way of the bias.
-  const Vec3 up_board = s.q_enu_from_board.conjugate() * Vec3::UnitZ();
+  // The bias gain only along the bias direction the heading has integrated: the board's up
+  // over the attitudes since the heading was last fixed (heading_bias_sensitivity_s), which is
+  // the present up only while the board holds its attitude. A part across it, through the bias's
+  // correlation with the tilt, would turn the tilt by way of the bias.
   EkfVec gain_basis = p;
-  gain_basis.segment<3>(3) = up_board * up_board.dot(p.segment<3>(3));
+  const Vec3& sensitivity = s.heading_bias_sensitivity_s;
+  const double sensitivity_norm = sensitivity.norm();
+  if (sensitivity_norm > 0.0) {
+    const Vec3 d = sensitivity / sensitivity_norm;
+    gain_basis.segment<3>(3) = d * d.dot(p.segment<3>(3));
+  } else {
+    gain_basis.segment<3>(3).setZero();
+  }
   apply_heading_update(p, gain_basis, S, innov);
+  // The update removed the share p[2]/S of the heading error, and with it of the bias's imprint.
+  s.heading_bias_sensitivity_s *= std::clamp(1.0 - p[2] / S, 0.0, 1.0);
   return true;
 }
 

@@ -31,12 +31,14 @@ struct MotionResult {
 
 // `steps` cycles of 10 ms: the tilt RMS after t = 30 s and the largest bias component seen.
 struct CyclesRun {
-  double tilt_rms_deg = 0.0;
+  double tilt_rms_deg = 0.0;        // after 30 s
+  double bias_err_rms_radps = 0.0;  // after 30 s
   double max_abs_bias_radps = 0.0;
 };
 CyclesRun run_cycles(SwayingBoard& board, AttitudeEkf& ekf, long steps) {
   CyclesRun r;
   double sum = 0.0;
+  double bias_sum = 0.0;
   long n = 0;
   for (long i = 0; i < steps; ++i) {
     ekf.update(board.step(0.01));
@@ -44,10 +46,12 @@ CyclesRun run_cycles(SwayingBoard& board, AttitudeEkf& ekf, long steps) {
     if (board.t_s >= 30.0) {
       const double tilt = attitude_error(ekf.estimate().q_world_from_board, board.q_true).inclination_rad;
       sum += tilt * tilt;
+      bias_sum += (ekf.estimate().gyro_bias_radps - board.gyro_bias_radps).squaredNorm();
       ++n;
     }
   }
   r.tilt_rms_deg = rad_to_deg(std::sqrt(sum / static_cast<double>(std::max(n, 1L))));
+  r.bias_err_rms_radps = std::sqrt(bias_sum / static_cast<double>(std::max(n, 1L)));
   return r;
 }
 
@@ -130,7 +134,8 @@ TEST(AttitudeEkfMotion, FirstSampleShareIsTheLowPassResponse) {
 struct BoundedRun {
   double max_abs_bias_radps = 0.0;  // largest |component| of the estimate after the start
   double bias_err_final_radps = 0.0;
-  double tilt_rms_deg = 0.0;  // after 30 s
+  double bias_err_rms_radps = 0.0;  // after 30 s
+  double tilt_rms_deg = 0.0;        // after 30 s
   std::uint32_t bound_hits = 0;
 };
 
@@ -149,6 +154,7 @@ BoundedRun run_tilted_start(const AttitudeEkfParams& params, const Vec3& true_bi
   const CyclesRun run = run_cycles(board, ekf, 9000);
   r.max_abs_bias_radps = run.max_abs_bias_radps;
   r.tilt_rms_deg = run.tilt_rms_deg;
+  r.bias_err_rms_radps = run.bias_err_rms_radps;
   r.bias_err_final_radps = (ekf.estimate().gyro_bias_radps - board.gyro_bias_radps).norm();
   r.bound_hits = ekf.estimate().bias_bound_hits;
   return r;
@@ -185,14 +191,14 @@ TEST(AttitudeEkfMotion, BoundDoesNotSlowHonestBiasLearning) {
     const BoundedRun with = run_tilted_start(AttitudeEkfParams{}, bias, 0.0);
     const BoundedRun without = run_tilted_start(unbounded, bias, 0.0);
     std::printf(
-        "correct start, bias %.3f rad/s: final error %.5f (bounded) / %.5f rad/s, max |bias| %.4f / %.4f, "
-        "%u refusals\n",
-        bias.norm(), with.bias_err_final_radps, without.bias_err_final_radps, with.max_abs_bias_radps,
-        without.max_abs_bias_radps, with.bound_hits);
+        "correct start, bias %.3f rad/s: final error %.5f (bounded) / %.5f rad/s, RMS after 30 s %.5f / %.5f, "
+        "max |bias| %.4f / %.4f, %u refusals\n",
+        bias.norm(), with.bias_err_final_radps, without.bias_err_final_radps, with.bias_err_rms_radps,
+        without.bias_err_rms_radps, with.max_abs_bias_radps, without.max_abs_bias_radps, with.bound_hits);
     EXPECT_LE(with.max_abs_bias_radps, AttitudeEkfParams{}.gyro.bias_bound_radps + 1e-12);
-    // Measured 0.0019 vs 0.0016 and 0.0022 vs 0.0017 rad/s: the refusals cost a little, within
-    // the noise of a learned bias.
-    EXPECT_LE(with.bias_err_final_radps, 1.3 * without.bias_err_final_radps);
+    // Over the last minute, not at one instant (a learned bias wanders within its noise): the
+    // refusals may cost a little.
+    EXPECT_LE(with.bias_err_rms_radps, 1.3 * without.bias_err_rms_radps);
     EXPECT_LT(with.bias_err_final_radps, 0.01);
   }
 }
