@@ -32,9 +32,9 @@ if(EXISTS "${CMAKE_CURRENT_SOURCE_DIR}/packaging/CMakeLists.txt")
 endif()
 
 # Executables whose tests measure the daemon's own loop (rate, overruns) while another reader
-# stalls: they run alone, so that the suite's other processes on a 2-core machine are not
-# what they measure.
-set(IMU_SERIAL_TEST_EXECUTABLES daemon_process_test)
+# stalls, or record its live output at rate and check that nothing was lost: they run alone, so
+# that the suite's other processes on a 2-core machine are not what they measure.
+set(IMU_SERIAL_TEST_EXECUTABLES daemon_process_test record_command_test)
 # Kept out of the area executables (IMU_MERGE_TESTS): the serial ones, the three that replace
 # the global operator new to count allocations, and the sampler's fault tests (the arm64 stage
 # builds them alone, tools/run-arm64-tests).
