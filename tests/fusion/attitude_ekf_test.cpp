@@ -319,6 +319,62 @@ TEST(AttitudeEkf, MagnetometerUpdateNeverChangesTilt) {
   EXPECT_LT(attitude_error(q_after, q_before).inclination_rad, 1e-9);
 }
 
+// The bias direction the field corrects along (heading_bias_sensitivity_s): without a heading
+// update, the board's up integrated since the start, ∫ Rx(ωt)ᵀ·e_z dt = (0, (1 − cos ωT)/ω,
+// sin ωT/ω) for a level start turning at ω about board x; held still under heading updates,
+// the present up, and zero again once the heading is snapped from the field.
+TEST(AttitudeEkf, TheFieldCorrectsTheBiasAlongTheUpTheHeadingIntegrated) {
+  constexpr double kRate_radps = 1.0;
+  SyntheticBoard turning;
+  turning.gyro_noise = 0.0;
+  turning.accel_noise = 0.0;
+  turning.rate_radps = [w = kRate_radps](double) { return Vec3(w, 0.0, 0.0); };
+  AttitudeEkf ekf;
+  BoardSample first = turning.first_sample();
+  first.has_mag = false;
+  ekf.update(first);
+  for (int i = 0; i < 200; ++i) {  // 2 s, no field
+    BoardSample s = turning.step(0.01);
+    s.has_mag = false;
+    ekf.update(s);
+  }
+  const double T = turning.t_s;
+  const Vec3 expected(0.0, (1.0 - std::cos(kRate_radps * T)) / kRate_radps, std::sin(kRate_radps * T) / kRate_radps);
+  EXPECT_LT((ekf.state().heading_bias_sensitivity_s - expected).norm(), 0.02 * expected.norm())
+      << ekf.state().heading_bias_sensitivity_s.transpose() << " vs " << expected.transpose();
+
+  SyntheticBoard still;
+  still.q_true = from_ypr_deg(20, 30, -15);
+  AttitudeEkf fused;
+  fused.update(still.first_sample());
+  EXPECT_EQ(fused.state().heading_bias_sensitivity_s, Vec3::Zero()) << "the heading was just snapped";
+  for (int i = 0; i < 1000; ++i) fused.update(still.step(0.01));
+  const Vec3 g = fused.state().heading_bias_sensitivity_s;
+  const Vec3 up_board = fused.state().q_enu_from_board.conjugate() * Vec3::UnitZ();
+  ASSERT_GT(g.norm(), 0.0);
+  EXPECT_LT(g.norm(), 10.0) << "each heading update keeps only part of it";
+  EXPECT_GT(g.normalized().dot(up_board), 1.0 - 1e-6);
+
+  // On a board turning about all axes, a heading update moves the bias along that direction
+  // only, and it is not the present up.
+  SyntheticBoard tumbling;
+  tumbling.q_true = from_ypr_deg(50, 25, -35);
+  tumbling.rate_radps = [](double t) { return Vec3(0.6 * std::sin(t), 0.4, -0.5 * std::cos(2 * t)); };
+  AttitudeEkf turned;
+  turned.update(tumbling.first_sample());
+  for (int i = 0; i < 300; ++i) turned.update(tumbling.step(0.01));
+  const Vec3 d = turned.state().heading_bias_sensitivity_s.normalized();
+  const Vec3 up_now = turned.state().q_enu_from_board.conjugate() * Vec3::UnitZ();
+  EXPECT_LT(d.dot(up_now), 0.99) << "the board has turned since the heading was last fixed";
+  const Vec3 bias_before = turned.state().gyro_bias_radps;
+  const Vec3 field_b =
+      tumbling.q_true.conjugate() * (Quat(Eigen::AngleAxisd(deg_to_rad(3.0), Vec3::UnitZ())) * kFieldEnu_uT);
+  ASSERT_TRUE(turned.update_mag(field_b));
+  const Vec3 dbias = turned.state().gyro_bias_radps - bias_before;
+  ASSERT_GT(dbias.norm(), 0.0) << "the update did correct the bias";
+  EXPECT_LT(dbias.cross(d).norm(), 1e-9 * dbias.norm());
+}
+
 // A disturbance that starts at 10 s and lasts 15 s, on a tilted board that turns slowly.
 double heading_error_under_disturbance(const std::function<Vec3(const Vec3&)>& disturb, bool* detected) {
   SyntheticBoard board;
