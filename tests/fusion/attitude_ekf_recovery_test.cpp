@@ -85,11 +85,17 @@ SlowTurnRun run_slow_turn(const AttitudeEkfParams& params, double turn_s, double
   return r;
 }
 
-// The rest detector as it was: only the gyro rate and the accelerometer's jitter, and every
-// zero-rate update taken (no innovation gate).
+// The rest detector without its drift check: only the gyro rate and the accelerometer's jitter.
 AttitudeEkfParams without_drift_check(AttitudeEkfParams p) {
   p.rest.accel_drift_mps2 = std::numeric_limits<double>::infinity();
   p.rest.field_drift_uT = std::numeric_limits<double>::infinity();
+  return p;
+}
+
+// The rest detection as it was: no drift check, and every zero-rate update taken (no
+// innovation gate).
+AttitudeEkfParams without_drift_check_or_gate(AttitudeEkfParams p) {
+  p = without_drift_check(p);
   p.rest.bias_gate_chi2 = std::numeric_limits<double>::infinity();
   return p;
 }
@@ -97,11 +103,9 @@ AttitudeEkfParams without_drift_check(AttitudeEkfParams p) {
 TEST(AttitudeEkfRestDetection, TheZeroRateGateAloneKeepsASlowTurnOutOfTheBias) {
   // The detector without its drift check takes the 1.7 °/s turn for rest; the zero-rate
   // update's gate refuses readings that far from a learned bias, so the tilt stays.
-  AttitudeEkfParams gate_only;
-  gate_only.accel.max_rejection_time_s = 0.0;
-  gate_only.rest.accel_drift_mps2 = std::numeric_limits<double>::infinity();
-  gate_only.rest.field_drift_uT = std::numeric_limits<double>::infinity();
-  const SlowTurnRun r = run_slow_turn(gate_only, 90.0, 0.0);
+  AttitudeEkfParams no_recovery;
+  no_recovery.accel.max_rejection_time_s = 0.0;
+  const SlowTurnRun r = run_slow_turn(without_drift_check(no_recovery), 90.0, 0.0);
   std::printf("90 s turn at 1.7 deg/s, zero-rate gate only: worst tilt %.3f deg (end %.3f)\n", r.worst_tilt_deg,
               r.final_tilt_deg);
   EXPECT_LT(r.worst_tilt_deg, 0.5);
@@ -110,7 +114,7 @@ TEST(AttitudeEkfRestDetection, TheZeroRateGateAloneKeepsASlowTurnOutOfTheBias) {
 TEST(AttitudeEkfRestDetection, DoesNotTakeATurnSlowerThanItsGyroThresholdForRest) {
   AttitudeEkfParams no_recovery;
   no_recovery.accel.max_rejection_time_s = 0.0;  // the detector alone
-  const SlowTurnRun fooled = run_slow_turn(without_drift_check(no_recovery), 90.0, 0.0);
+  const SlowTurnRun fooled = run_slow_turn(without_drift_check_or_gate(no_recovery), 90.0, 0.0);
   const SlowTurnRun steady = run_slow_turn(no_recovery, 90.0, 0.0);
   std::printf(
       "90 s turn at 1.7 deg/s: rest detector without the drift check worst tilt %.1f deg (end %.1f); with "
@@ -128,8 +132,8 @@ TEST(AttitudeEkfRestDetection, DoesNotTakeATurnSlowerThanItsGyroThresholdForRest
 TEST(AttitudeEkfRecovery, RelearnsATiltThatGravityHasContradictedForTheRecoveryTime) {
   AttitudeEkfParams no_recovery;
   no_recovery.accel.max_rejection_time_s = 0.0;
-  const SlowTurnRun stuck = run_slow_turn(without_drift_check(no_recovery), 20.0, 60.0, 0.2);
-  const SlowTurnRun recovered = run_slow_turn(without_drift_check(AttitudeEkfParams{}), 20.0, 60.0, 0.2);
+  const SlowTurnRun stuck = run_slow_turn(without_drift_check_or_gate(no_recovery), 20.0, 60.0, 0.2);
+  const SlowTurnRun recovered = run_slow_turn(without_drift_check_or_gate(AttitudeEkfParams{}), 20.0, 60.0, 0.2);
   std::printf(
       "20 s slow turn taken for rest, then 60 s turning at 0.2 rad/s: without recovery worst %.1f, at the end %.1f "
       "deg; "
