@@ -335,8 +335,6 @@ Result measure(const std::string& fusiond, const std::string& config_path, const
   return res;
 }
 
-}  // namespace
-
 // Where the sampler and publisher threads run in one row of the table, and how the publisher
 // is woken.
 struct Layout {
@@ -391,6 +389,8 @@ void print_legend() {
       "woken_%% = records for which the sampler woke the publisher (status loop.publisher_wakeups\n"
       "over loop.cycles, the whole run).\n");
 }
+
+}  // namespace
 
 int main(int argc, char** argv) {
   double seconds = 20.0;
