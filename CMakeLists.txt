@@ -40,6 +40,20 @@ if(IMU_SANITIZE)
   add_link_options(-fsanitize=${IMU_SANITIZE})
 endif()
 
+# Link-time optimisation of the filter (GCC, Release). fusion's objects carry GCC's IR beside
+# their machine code. The programs that run the filter every cycle, and the benchmarks that
+# price it, link through imu_link_filter_optimised(): inlining across fusion's files takes 6-8 %
+# off a sample. Every other program links the machine code alone (-fno-lto), as an
+# optimised link costs about 10 s.
+set(IMU_FILTER_LTO OFF)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND NOT IMU_SANITIZE)
+  set(IMU_FILTER_LTO ON)
+  add_link_options("$<$<CONFIG:Release>:$<IF:$<BOOL:$<TARGET_PROPERTY:IMU_FILTER_LTO>>,-flto=auto,-fno-lto>>")
+endif()
+function(imu_link_filter_optimised target)
+  set_target_properties(${target} PROPERTIES IMU_FILTER_LTO ON)
+endfunction()
+
 include(GNUInstallDirs)
 
 # Installs the manual page PAGE of PROGRAM (next to it in the tree, e.g. imuctl/imuctl.1) into

@@ -17,5 +17,6 @@ endif()
 
 add_executable(imu-fusiond main.cpp)
 target_link_libraries(imu-fusiond PRIVATE imu_daemon_core imu_warnings)
+imu_link_filter_optimised(imu-fusiond)
 install(TARGETS imu-fusiond RUNTIME DESTINATION ${CMAKE_INSTALL_SBINDIR})
 imu_install_man_page(imu-fusiond.8 imu-fusiond)
