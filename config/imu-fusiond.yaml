@@ -279,6 +279,12 @@ fusion:
   # Uncertainty (1 sigma) of the gyroscope bias at start before any calibration (the MPU-9250
   # turn-on bias is up to +-5 deg/s). Unit: deg/s. Default: 3. Allowed: > 0 and <= 100.
   gyro_bias_initial_sigma_dps: 3
+  # What the gyroscope's scale-factor and axis errors add to the attitude's uncertainty as the
+  # board turns: a random walk of this times the square root of the angle turned (rad). 0 for a
+  # gyroscope calibrated in scale and axes. Default: a MEMS gyroscope calibrated at the factory
+  # only; a larger value trusts the gyroscope less in fast turns. Unit: rad/sqrt(rad). Default:
+  # 0.001. Allowed: 0 to 1.
+  gyro_rotation_noise_rad_rtrad: 0.001
   # Ignoring magnetometer samples disturbed by nearby iron or magnets, so that heading survives
   # them.
   magnetic_rejection:

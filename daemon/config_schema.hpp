@@ -374,6 +374,12 @@ void describe_fusion(V& v, FusionConfig& f) {
           "Uncertainty (1 sigma) of the gyroscope bias at start before any "
           "calibration (the MPU-9250 turn-on bias is up to +-5 deg/s)."},
          f.gyro_bias_initial_sigma_dps, positive(100.0));
+  v.real({"gyro_rotation_noise_rad_rtrad", "rad/sqrt(rad)",
+          "What the gyroscope's scale-factor and axis errors add to the attitude's uncertainty as the "
+          "board turns: a random walk of this times the square root of the angle turned (rad). 0 for a "
+          "gyroscope calibrated in scale and axes. Default: a MEMS gyroscope calibrated at the factory "
+          "only; a larger value trusts the gyroscope less in fast turns."},
+         f.gyro_rotation_noise_rad_rtrad, closed(0.0, 1.0));
   v.section({"magnetic_rejection", "",
              "Ignoring magnetometer samples disturbed by nearby iron or magnets, so that "
              "heading survives them."},

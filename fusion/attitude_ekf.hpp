@@ -35,8 +35,8 @@ struct AttitudeEkfGyroParams {
   double noise_sigma_radps = 1.7e-3;
   // Bias random walk, rad/s/√s (config gyro_bias_random_walk_dps_rts).
   double bias_random_walk_radps_rts = 5e-5;
-  // Angle error per radian turned (scale factor, misalignment of an uncalibrated MEMS gyro),
-  // rad/√rad: process noise k²·|Δangle|.
+  // Attitude noise from the gyro's scale-factor and axis errors, rad/√rad: process noise
+  // k²·|Δangle| (config gyro_rotation_noise_rad_rtrad; 0: calibrated in scale and axes).
   double rotation_noise_rad_rtrad = 0.001;
   // Age of a reading at its timestamp (the sensor's low-pass group delay), s; < 0: each
   // reading is the rate of the interval ending at it. Default: BROAD's IMU (3.5-4 ms).

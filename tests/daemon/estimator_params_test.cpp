@@ -166,6 +166,13 @@ TEST(EstimatorParams, TheDefaultConfigGivesTheFilterItsOwnDefaults) {
   EXPECT_NEAR(ekf.rest.gyro_threshold_radps, own.rest.gyro_threshold_radps, 2e-4);  // 2 deg/s
   EXPECT_DOUBLE_EQ(ekf.rest.accel_threshold_mps2, own.rest.accel_threshold_mps2);
   EXPECT_DOUBLE_EQ(ekf.rest.min_duration_s, own.rest.min_duration_s);
+  EXPECT_DOUBLE_EQ(ekf.gyro.rotation_noise_rad_rtrad, own.gyro.rotation_noise_rad_rtrad);
+}
+
+TEST(EstimatorParams, TheGyroRotationNoiseKeyReachesTheFilter) {
+  Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
+  c.fusion.gyro_rotation_noise_rad_rtrad = 0.0025;
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(c).ekf.gyro.rotation_noise_rad_rtrad, 0.0025);
 }
 
 TEST(EstimatorParams, EveryRejectionAndDetectionKeyReachesTheFilter) {
