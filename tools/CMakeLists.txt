@@ -37,7 +37,7 @@ if(IMU_BUILD_BENCHMARKS)
     target_link_libraries(${name} PRIVATE imu_offline imu_daemon_core benchmark::benchmark imu_warnings)
     target_compile_definitions(${name} PRIVATE IMU_SHARED_DIR="${IMU_SHARED_DIR}"
       IMU_SOURCE_DIR="${PROJECT_SOURCE_DIR}" IMU_FUSIOND_PATH="$<TARGET_FILE:imu-fusiond>")
-    if(name MATCHES "^(estimator|service)_benchmark$")  # they price the daemon's cycle
+    if(name MATCHES "^(estimator|service|sim_accuracy)_benchmark$")  # they price the daemon's cycle
       imu_link_filter_optimised(${name})
     endif()
   endforeach()

@@ -565,11 +565,12 @@ void print_filter_cost(double duration_s) {
     }
     const double updates = static_cast<double>(reps) * static_cast<double>(r.samples.size());
     const double ns = 1e9 * cpu_s / updates;
+    const double target_ns = n == 1 ? 600.0 : 500.0;  // per sensor sample, as estimator_benchmark's
     // The share of updates that fused the field: the timed work is the accuracy runs' work.
     std::printf(
-        "  %d sensor(s): %7.0f ns per update, %5.0f ns per sensor sample (target <= 500) %s; field fused in %.0f %% of "
-        "updates%s\n",
-        n, ns, ns / n, verdict(ns / n <= 500.0), 100.0 * static_cast<double>(mag_fused) / updates,
+        "  %d sensor(s): %7.0f ns per update, %5.0f ns per sensor sample (target <= %.0f) %s; field fused in %.0f %% "
+        "of updates%s\n",
+        n, ns, ns / n, target_ns, verdict(ns / n <= target_ns), 100.0 * static_cast<double>(mag_fused) / updates,
         sink == 12345.0 ? " " : "");
   }
 }
