@@ -329,15 +329,11 @@ TEST(AttitudeEkf, TheFieldCorrectsTheBiasAlongTheUpTheHeadingIntegrated) {
   turning.gyro_noise = 0.0;
   turning.accel_noise = 0.0;
   turning.rate_radps = [w = kRate_radps](double) { return Vec3(w, 0.0, 0.0); };
-  AttitudeEkf ekf;
-  BoardSample first = turning.first_sample();
-  first.has_mag = false;
-  ekf.update(first);
-  for (int i = 0; i < 200; ++i) {  // 2 s, no field
-    BoardSample s = turning.step(0.01);
-    s.has_mag = false;
-    ekf.update(s);
-  }
+  AttitudeEkfParams six_axis;  // no heading update: the up integrates undisturbed
+  six_axis.use_magnetometer = false;
+  AttitudeEkf ekf(six_axis);
+  ekf.update(turning.first_sample());
+  for (int i = 0; i < 200; ++i) ekf.update(turning.step(0.01));  // 2 s
   const double T = turning.t_s;
   const Vec3 expected(0.0, (1.0 - std::cos(kRate_radps * T)) / kRate_radps, std::sin(kRate_radps * T) / kRate_radps);
   EXPECT_LT((ekf.state().heading_bias_sensitivity_s - expected).norm(), 0.02 * expected.norm())
@@ -367,8 +363,7 @@ TEST(AttitudeEkf, TheFieldCorrectsTheBiasAlongTheUpTheHeadingIntegrated) {
   const Vec3 up_now = turned.state().q_enu_from_board.conjugate() * Vec3::UnitZ();
   EXPECT_LT(d.dot(up_now), 0.99) << "the board has turned since the heading was last fixed";
   const Vec3 bias_before = turned.state().gyro_bias_radps;
-  const Vec3 field_b =
-      tumbling.q_true.conjugate() * (Quat(Eigen::AngleAxisd(deg_to_rad(3.0), Vec3::UnitZ())) * kFieldEnu_uT);
+  const Vec3 field_b = tumbling.q_true.conjugate() * (from_ypr_deg(3.0, 0.0, 0.0) * kFieldEnu_uT);
   ASSERT_TRUE(turned.update_mag(field_b));
   const Vec3 dbias = turned.state().gyro_bias_radps - bias_before;
   ASSERT_GT(dbias.norm(), 0.0) << "the update did correct the bias";
