@@ -34,6 +34,9 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
     const Vec3 x_new = q * Vec3::UnitX();
     const double yaw = std::atan2(x_old.y(), x_old.x()) - std::atan2(x_new.y(), x_new.x());
     q = quat_about_z(yaw) * q;
+    // The home field's dip was seen through the tilt this replaces (as a correction would).
+    const Eigen::AngleAxisd turn(q.normalized() * s.q_enu_from_board.conjugate());
+    mag_disturbance::note_tilt_correction(s.mag, (turn.angle() * turn.axis()).head<2>());
   }
   s.q_enu_from_board = q.normalized();
   // Turning at the start: the first sample's "up" may be off by the linear acceleration.
@@ -119,6 +122,7 @@ void AttitudeEkf::apply_correction(const EkfVec& dx) {
     s.acc_lp_s2 += dtheta.cross(s.acc_lp_s2);
   }
   motion_model_.correct(dx, s.motion);
+  mag_disturbance::note_tilt_correction(s.mag, dx.head<2>());
   s.q_enu_from_board = renormalized(quat_exp(dx.head<3>()) * s.q_enu_from_board);
   s.gyro_bias_radps += dx.segment<3>(3);
   const double lim = params_.gyro.max_bias_radps;

@@ -22,6 +22,7 @@ void start(const MagDisturbanceParams& params, MagDisturbanceState& s, double no
     s.home_norm_uT = norm;
     s.home_dip_rad = dip;
     s.home_dip_sigma_rad = tilt_sigma_rad;
+    s.home_tilt_correction_rad.setZero();
     s.ref_samples = 1.0;
   }
   s.ref_norm_uT = s.home_norm_uT;
@@ -83,21 +84,22 @@ bool update(const MagDisturbanceParams& params, MagDisturbanceState& s, const Ve
 
   const double th_norm = params.norm_tolerance;
   const double th_dip = params.dip_tolerance_rad;
-  auto matches = [&](double ref_norm, double ref_dip, double ref_dip_std) {
+  auto matches = [&](double ref_norm, double ref_dip, double ref_dip_allowance) {
     return std::abs(s.norm_lp_uT - ref_norm) < th_norm * ref_norm &&
-           std::abs(s.dip_lp_rad - ref_dip) < th_dip + 3.0 * ref_dip_std;
+           std::abs(s.dip_lp_rad - ref_dip) < th_dip + ref_dip_allowance;
   };
-  // Only the home reference was learned through a tilt of known uncertainty; a new field's is
-  // taken as it stands.
-  const auto ref_dip_std = [&s] { return s.ref_is_home ? s.home_dip_sigma_rad : 0.0; };
+  // Only the home reference was learned through a tilt of known uncertainty, and since
+  // corrected; a new field's is taken as it stands.
+  const double home_allowance = 3.0 * s.home_dip_sigma_rad + s.home_tilt_correction_rad.norm();
+  const auto allowance_of_ref = [&] { return s.ref_is_home ? home_allowance : 0.0; };
   // Back home: the Earth field the heading was defined on is there again.
-  if (!s.ref_is_home && matches(s.home_norm_uT, s.home_dip_rad, s.home_dip_sigma_rad)) {
+  if (!s.ref_is_home && matches(s.home_norm_uT, s.home_dip_rad, home_allowance)) {
     s.ref_norm_uT = s.home_norm_uT;
     s.ref_dip_rad = s.home_dip_rad;
     set_reference_heading(s, home_heading_rad);
     s.ref_is_home = true;
   }
-  const bool field_ok = matches(s.ref_norm_uT, s.ref_dip_rad, ref_dip_std());
+  const bool field_ok = matches(s.ref_norm_uT, s.ref_dip_rad, allowance_of_ref());
   if (field_ok) {
     s.undisturbed_s += dt;
     s.cand_s = 0.0;
@@ -105,7 +107,7 @@ bool update(const MagDisturbanceParams& params, MagDisturbanceState& s, const Ve
     s.undisturbed_s = 0.0;
     follow_candidate(params, s, m_w, dt);
   }
-  s.disturbed = !matches(s.ref_norm_uT, s.ref_dip_rad, ref_dip_std());
+  s.disturbed = !matches(s.ref_norm_uT, s.ref_dip_rad, allowance_of_ref());
   return !s.disturbed && s.undisturbed_s >= params.min_undisturbed_time_s;
 }
 
@@ -119,6 +121,7 @@ void learn(const MagDisturbanceParams& params, MagDisturbanceState& s, double no
     s.home_norm_uT = s.ref_norm_uT;
     s.home_dip_rad = s.ref_dip_rad;
     s.home_dip_sigma_rad += a_ref * (tilt_sigma_rad - s.home_dip_sigma_rad);
+    s.home_tilt_correction_rad *= 1.0 - a_ref;
   }
 }
 

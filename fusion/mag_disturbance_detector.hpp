@@ -38,6 +38,9 @@ struct MagDisturbanceState {
   // learned. It widens the dip tolerance, so that a home learned through a wrong tilt is
   // corrected by the fields that follow instead of refusing them all.
   double home_dip_sigma_rad = 0.0;
+  // The tilt corrections (world x, y rotation, rad) made since the home dip was learned: the
+  // dip was seen through the tilt before them, so the home's dip tolerance widens by their size.
+  Eigen::Vector2d home_tilt_correction_rad = Eigen::Vector2d::Zero();
   double ref_samples = 0.0;  // for fast early learning (a running mean at first)
   double norm_lp_uT = 0.0;
   double dip_lp_rad = 0.0;
@@ -64,6 +67,10 @@ void start(const MagDisturbanceParams& params, MagDisturbanceState& state, doubl
 // field) and `disturbed`. Returns whether the sample may be fused (clean for long enough).
 bool update(const MagDisturbanceParams& params, MagDisturbanceState& state, const Vec3& field_world_uT, double norm_uT,
             double dip_rad, double dt_s, double home_heading_rad);
+// The filter corrected its tilt by this world-frame rotation (x, y components, rad).
+inline void note_tilt_correction(MagDisturbanceState& state, const Eigen::Vector2d& dtheta_xy_rad) {
+  state.home_tilt_correction_rad += dtheta_xy_rad;
+}
 // Learns the reference from a clean sample that was fused (tilt_sigma_rad: the estimate's).
 void learn(const MagDisturbanceParams& params, MagDisturbanceState& state, double norm_uT, double dip_rad, double dt_s,
            double tilt_sigma_rad);

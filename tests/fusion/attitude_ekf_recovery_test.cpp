@@ -177,3 +177,37 @@ TEST(AttitudeEkfRecovery, WaitsOutAManoeuvreShorterThanTheRecoveryTime) {
 
 }  // namespace
 }  // namespace imu::fusion
+
+namespace imu::fusion {
+namespace {
+
+// Started during a jolt whose specific force has the norm of gravity but points 30° away from
+// it: nothing in the first sample tells it from gravity, so the filter starts 30° off and
+// takes the home field's dip through that tilt. Gravity then corrects the tilt; the field,
+// seen through the corrected tilt, has another dip, and must still be taken for the home field:
+// as a new field it would be fused against the heading the misled start left (130° off).
+TEST(AttitudeEkfRecovery, AFilterStartedDuringAJoltFusesTheFieldOnceGravityCorrectsItsTilt) {
+  Board board;
+  AttitudeEkf ekf{AttitudeEkfParams{}};
+  const Vec3 up(0.0, 0.0, kG);
+  const Vec3 jolt_mps2 = Quat(Eigen::AngleAxisd(deg_to_rad(30.0), Vec3::UnitX())) * up - up;
+  for (int i = 0; i < 50; ++i) ekf.update(board.step(Vec3::Zero(), jolt_mps2));
+  const double tilt_at_start_deg = tilt_error_deg(ekf, board);
+  int fused_in_last_10_s = 0;
+  for (int i = 0; i < 6000; ++i) {
+    ekf.update(board.step(Vec3::Zero(), Vec3::Zero()));
+    if (i >= 5000 && !ekf.estimate().mag_unused) ++fused_in_last_10_s;
+  }
+  const AttitudeErrorRad e = attitude_error(ekf.estimate().q_world_from_board, board.q_true);
+  std::printf(
+      "started in a 30 deg jolt: tilt %.1f deg after it; after 60 s still: tilt %.2f, heading %.2f deg, "
+      "field fused in %d of the last 1000 samples\n",
+      tilt_at_start_deg, rad_to_deg(e.inclination_rad), rad_to_deg(e.heading_rad), fused_in_last_10_s);
+  EXPECT_GT(tilt_at_start_deg, 20.0) << "the jolt must mislead the start";
+  EXPECT_LT(rad_to_deg(e.inclination_rad), 0.5);
+  EXPECT_LT(std::abs(rad_to_deg(e.heading_rad)), 2.0);
+  EXPECT_GT(fused_in_last_10_s, 900);
+}
+
+}  // namespace
+}  // namespace imu::fusion

@@ -7,6 +7,8 @@
 
 #include <cmath>
 
+#include "fusion/rotation.hpp"
+
 namespace imu::fusion {
 namespace {
 
@@ -60,6 +62,30 @@ TEST(MagDisturbanceDetector, ADipChangeBeyondTheToleranceIsDisturbed) {
   const double dip = kHome.dip_rad + 2.0 * p.dip_tolerance_rad;  // same norm
   for (int i = 0; i < 100; ++i) feed(p, s, field(kHome.norm_uT * std::cos(dip), kHome.norm_uT * std::sin(dip)));
   EXPECT_TRUE(s.disturbed);
+}
+
+// The home dip was seen through a tilt that the filter then corrected by 25°: the same field,
+// seen through the corrected tilt, has a dip 25° from the home's and is still the home field.
+TEST(MagDisturbanceDetector, AHomeDipSeenThroughATiltSinceCorrectedStillMatches) {
+  const MagDisturbanceParams p;
+  const double correction_rad = 25.0 * kPi / 180.0;
+  const double dip = kHome.dip_rad + correction_rad;  // same norm
+  const Field seen_now = field(kHome.norm_uT * std::cos(dip), kHome.norm_uT * std::sin(dip));
+  MagDisturbanceState uncorrected = started(p);
+  MagDisturbanceState corrected = started(p);
+  mag_disturbance::note_tilt_correction(corrected, Eigen::Vector2d(correction_rad, 0.0));
+  bool usable = false;
+  for (int i = 0; i < 100; ++i) {
+    feed(p, uncorrected, seen_now);
+    usable = feed(p, corrected, seen_now);
+  }
+  EXPECT_TRUE(uncorrected.disturbed) << "without the correction the dip is beyond the tolerance";
+  EXPECT_FALSE(corrected.disturbed);
+  EXPECT_TRUE(usable);
+  // Learning the home from what it sees again spends the allowance: 20 s at reference_tau_s.
+  for (int i = 0; i < 2000; ++i) mag_disturbance::learn(p, corrected, seen_now.norm_uT, seen_now.dip_rad, kDt, 0.0);
+  EXPECT_NEAR(corrected.home_dip_rad, dip, 0.01);
+  EXPECT_LT(corrected.home_tilt_correction_rad.norm(), 0.01 * correction_rad);
 }
 
 TEST(MagDisturbanceDetector, AStableNewFieldIsAcceptedAfterTheMaximumRejectionTime) {
