@@ -34,6 +34,8 @@ fusion:
   mag_noise_uT: 0.69
   # The field's age is measured (10-12 ms above), not implied: known to about 1 ms.
   mag_age_sigma_s: 0.001
+  # Between its measurements the recording repeats the last field: not new measurements.
+  mag_skip_repeated: true
   # What the dataset's calibration and its optical truth's alignment leave unobservable, for
   # the published covariance only (no estimate changes): chosen on held-out folds of the trials
   # (accuracy_benchmark --fit ... --fit-score sigma, docs/results.md) as the point whose error /

@@ -262,6 +262,11 @@ fusion:
   # free-running AK8963: half its 10 ms period). 0: the age is taken as exact. Unit: s. Default:
   # 0.005. Allowed: 0 to 0.05.
   mag_age_sigma_s: 0.005
+  # Take a field identical on all three axes to the previous one for the last measurement sent
+  # again, and skip it: for recordings of IMUs that repeat their field between measurements.
+  # false: every field is a measurement, as the drivers mark them (the AK8963's data-ready); a
+  # magnetometer quieter than one LSB repeats for real. Default: false. Allowed: true, false.
+  mag_skip_repeated: false
   # What the accelerometer calibration leaves of the combined accelerometer's bias (1 sigma per
   # axis): a tilt error of this over g that no measurement reveals. It is added to the published
   # covariance (rt/imu/data orientation_covariance) and changes no estimate. Default: a six-face
@@ -353,8 +358,9 @@ fusion:
     error_limit: 3
     # This many consecutive reads returning the very same 14 data bytes = the chip's registers are
     # frozen: it is failed and re-initialised (reset), not resumed. Noise makes two equal bursts
-    # practically impossible at the chip's 1 kHz output; 4 = within 50 ms at 100 Hz. Default: 4.
-    # Allowed: 2 to 1000.
+    # practically impossible at the chip's 1 kHz output; 4 = within 50 ms at 100 Hz. Only for a
+    # chip whose bytes changed in most reads before: one quieter than one LSB (at rest) repeats
+    # for real. Default: 4. Allowed: 2 to 1000.
     frozen_read_limit: 4
     # A failed sensor is re-initialised after this long, then after twice as long each time it
     # fails again, up to retry_max_s; also the first back-off of the multiplexer's RESET. Unit: s.

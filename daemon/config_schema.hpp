@@ -267,7 +267,8 @@ void describe_fault_detection(V& v, FaultDetectionConfig& d) {
              "= the chip's registers are frozen: it is failed and re-initialised "
              "(reset), not resumed. Noise makes two equal bursts practically "
              "impossible at the chip's 1 kHz output; 4 = within 50 ms at 100 "
-             "Hz."},
+             "Hz. Only for a chip whose bytes changed in most reads before: one "
+             "quieter than one LSB (at rest) repeats for real."},
             d.frozen_read_limit, IntLimits{2, 1000}, IntStyle::decimal);
   v.real({"retry_period_s", "s",
           "A failed sensor is re-initialised after this long, then after twice as "
@@ -354,6 +355,12 @@ void describe_fusion(V& v, FusionConfig& f) {
           "gyroscope's time: the filter learns the age's error from the heading while the field turns "
           "(a free-running AK8963: half its 10 ms period). 0: the age is taken as exact."},
          f.mag_age_sigma_s, closed(0.0, 0.05));
+  v.boolean({"mag_skip_repeated", "",
+             "Take a field identical on all three axes to the previous one for the last measurement "
+             "sent again, and skip it: for recordings of IMUs that repeat their field between "
+             "measurements. false: every field is a measurement, as the drivers mark them (the "
+             "AK8963's data-ready); a magnetometer quieter than one LSB repeats for real."},
+            f.mag_skip_repeated);
   v.real({"accel_bias_residual_mps2", "m/s^2",
           "What the accelerometer calibration leaves of the combined accelerometer's bias (1 sigma per "
           "axis): a tilt error of this over g that no measurement reveals. It is added to the published "

@@ -248,10 +248,12 @@ void Sampler::run_one_cycle(double wake_s, double deadline_s, double reference_e
     const hal::SensorReading& reading = readings_[ku];
     SensorHealthState& h = health_[ku];
     fusion::ImuSample& sample = samples_[ku];
-    // Frozen registers still read "successfully": the same bytes over and over.
-    const bool frozen =
-        !reading.error && reading.status.data_valid &&
-        reader_.device(k).consecutive_stale_reads() >= static_cast<std::uint32_t>(options_.frozen_read_limit);
+    // Frozen registers still read "successfully": the same bytes over and over, from a chip
+    // whose bytes changed in most reads before (a chip quieter than one LSB repeats for real).
+    const hal::Mpu9250& chip = reader_.device(k);
+    const bool frozen = !reading.error && reading.status.data_valid &&
+                        chip.consecutive_stale_reads() >= static_cast<std::uint32_t>(options_.frozen_read_limit) &&
+                        chip.burst_change_rate_before_run() >= 0.5;
     const bool good = !reading.error && reading.status.data_valid && !frozen;
     if (good) {
       h.consecutive_failures = 0;

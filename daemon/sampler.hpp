@@ -28,7 +28,8 @@ struct SamplerOptions {
   int error_limit = 3;  // consecutive failed cycles before a sensor is failed
   // Consecutive reads returning the very same 14 bytes before a sensor is failed as frozen
   // (at a 1 kHz output rate, noise makes two equal bursts practically impossible): 4 cycles
-  // mark it within 50 ms at 100 Hz. A frozen sensor is re-initialised (reset), not resumed.
+  // mark it within 50 ms at 100 Hz. Only a chip whose bursts changed in most reads before the
+  // run: one quieter than one LSB repeats for real. A frozen sensor is re-initialised, not resumed.
   int frozen_read_limit = 4;
   double retry_period_s = 1.0;  // first retry of a failed sensor; doubles up to retry_max_s
   double retry_max_s = 30.0;

@@ -108,8 +108,10 @@ struct AttitudeEkfMagParams : MagDisturbanceParams {
   // mag_heading_residual_deg): systematic, so added to the published covariance only. Default
   // 1°: a calibration residual of ~1 % of the horizontal field indoors.
   double heading_residual_rad = 0.0175;
-  // A reading identical on all axes to the previous one is a re-sent old sample: skip it.
-  bool skip_repeated = true;
+  // true: a field identical on all axes to the previous one is the last measurement sent again
+  // (config mag_skip_repeated): skipped. false: every field given is a new measurement, as the
+  // drivers mark them (AK8963 data-ready); a magnetometer quieter than one LSB repeats for real.
+  bool skip_repeated = false;
   // Heading innovation gate, χ² with 1 dof (99.9 %).
   double gate_chi2 = 10.8;
   // A clean field refused by the gate this long re-acquires the heading (a counted jump)

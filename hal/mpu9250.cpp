@@ -332,6 +332,11 @@ std::error_code Mpu9250::verify_configuration() {
   return {};
 }
 
+namespace {
+// Gain of burst_change_rate_before_run's exponential mean: about the last 16 bursts.
+constexpr double kBurstChangeRateGain = 1.0 / 16.0;
+}  // namespace
+
 std::error_code Mpu9250::read_accel_gyro(fusion::ImuSample& sample, Mpu9250Status& status) {
   status.chip = chip_;
   status.data_valid = false;
@@ -363,6 +368,10 @@ std::error_code Mpu9250::read_accel_gyro(fusion::ImuSample& sample, Mpu9250Statu
 
   status.stale = have_last_burst_ && std::memcmp(raw, last_burst_.data(), kAccelTempGyroBurstBytes) == 0;
   stale_run_ = status.stale ? stale_run_ + 1U : 0U;
+  if (have_last_burst_) {
+    if (stale_run_ <= 1U) change_rate_at_run_start_ = change_rate_;  // no run, or its first repeat
+    change_rate_ += kBurstChangeRateGain * ((status.stale ? 0.0 : 1.0) - change_rate_);
+  }
   std::memcpy(last_burst_.data(), raw, kAccelTempGyroBurstBytes);
   have_last_burst_ = true;
   return {};

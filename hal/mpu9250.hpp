@@ -178,6 +178,10 @@ class Mpu9250 {
   std::error_code read(fusion::ImuSample& sample, Mpu9250Status& status, const Clock& clock);
 
   std::uint32_t consecutive_stale_reads() const { return stale_run_; }
+  // The share of recent bursts (an exponential mean over about 16) that differed from the one
+  // before, as it was when the current run of repeats began: about 1 for a chip whose noise
+  // spans more than one LSB, low for a quieter one. Kept across re-initialisations; 0 at first.
+  double burst_change_rate_before_run() const { return change_rate_at_run_start_; }
 
   // Decoding, exposed for tests and replay tools: big-endian int16 at `bytes`.
   static std::int16_t be16(const std::uint8_t* bytes);
@@ -210,6 +214,8 @@ class Mpu9250 {
   std::array<std::uint8_t, 14> last_burst_{};
   bool have_last_burst_ = false;
   std::uint32_t stale_run_ = 0;
+  double change_rate_ = 0.0;
+  double change_rate_at_run_start_ = 0.0;
 };
 
 }  // namespace imu::hal

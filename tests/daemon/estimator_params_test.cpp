@@ -175,6 +175,13 @@ TEST(EstimatorParams, TheGyroRotationNoiseKeyReachesTheFilter) {
   EXPECT_DOUBLE_EQ(estimator_params_from_config(c).ekf.gyro.rotation_noise_rad_rtrad, 0.0025);
 }
 
+TEST(EstimatorParams, TheRepeatedFieldKeyReachesTheFilterAndIsOffByDefault) {
+  Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
+  EXPECT_FALSE(estimator_params_from_config(c).ekf.mag.skip_repeated) << "the drivers give new fields only";
+  c.fusion.mag_skip_repeated = true;
+  EXPECT_TRUE(estimator_params_from_config(c).ekf.mag.skip_repeated);
+}
+
 TEST(EstimatorParams, EveryRejectionAndDetectionKeyReachesTheFilter) {
   Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
   FusionConfig& f = c.fusion;

@@ -167,6 +167,36 @@ TEST(SamplerFaults, FrozenRegistersAreFailedWithin50msAndOnlyAResetBringsTheSens
   EXPECT_EQ(rig.last().sensors_used_mask, kAllSensors);
 }
 
+// A board at rest whose chips' noise is below one LSB: every burst repeats the last, on all
+// four chips at once. They agree, so none is failed as frozen, and the board stays fused.
+// (One frozen chip among changing ones is still failed: the tests above and below.)
+TEST(SamplerFaults, AQuietBoardAtRestStaysFused) {
+  test::SimulatedSamplerStackOptions o;
+  o.simulate = [](hal::sim::SimulationParams& p) {
+    p.motion.kind = hal::sim::MotionKind::rest;
+    p.errors.gyro_noise_density_dps_rthz = 0.0;
+    p.errors.accel_noise_density_ug_rthz = 0.0;
+    p.errors.mag_noise_uT = 0.0;
+    p.errors.gyro_bias_random_walk_dps_rts = 0.0;
+    p.errors.accel_bias_random_walk_mps2_rts = 0.0;
+    p.environment.temperature_warmup_degC = 0.0;
+  };
+  test::SimulatedSamplerStack rig(o);
+  double worst_deg = 0.0;
+  int fused_all = 0, counted = 0, repeating = 0;
+  rig.run_until(12.0, [&](const CycleRecord& r, double t) {
+    if (t < 4.0) return;
+    ++counted;
+    worst_deg = std::max(worst_deg, rig.error_deg(r));
+    fused_all += r.sensors_used_mask == kAllSensors ? 1 : 0;
+    repeating += rig.reader().device(0).consecutive_stale_reads() > 0 ? 1 : 0;
+  });
+  EXPECT_GT(repeating, counted / 2) << "the bursts must repeat for the test to mean anything";
+  EXPECT_EQ(rig.sampler().events().sensor_failures, 0u);
+  EXPECT_EQ(fused_all, counted);
+  EXPECT_LT(worst_deg, 1.0);
+}
+
 TEST(SamplerFaults, FrozenReadLimitIsHowManyIdenticalBurstsFailAChip) {
   // A chip frozen from kStart repeats its last burst: the limit-th identical read (counting
   // the last good one) fails it, (limit − 1) cycles in.

@@ -203,6 +203,27 @@ TEST(AttitudeEkf, StartedUnderAccelerationLearnsTheTrueDipAndHeading) {
   EXPECT_NEAR(deg(ekf.state().mag.home_dip_rad), deg(true_dip), 1.0);
 }
 
+// A magnetometer quieter than one LSB on a board that does not turn reads the same field
+// every time: each reading is a measurement (the drivers give only new ones) and is fused. A
+// recording that repeats its last field between measurements says so (mag.skip_repeated), and
+// then only the first of the repeats is.
+TEST(AttitudeEkf, AQuietFieldThatRepeatsIsFusedUnlessTheSourceResendsIt) {
+  for (const bool resends : {false, true}) {
+    SyntheticBoard board;
+    board.mag_noise = 0.0;
+    AttitudeEkfParams params;
+    params.mag.skip_repeated = resends;
+    AttitudeEkf ekf(params);
+    ekf.update(board.first_sample());
+    int fused = 0;
+    for (int i = 0; i < 500; ++i) {
+      ekf.update(board.step(0.01));
+      fused += ekf.estimate().mag_unused ? 0 : 1;
+    }
+    EXPECT_EQ(fused, resends ? 1 : 500) << (resends ? "resends" : "measures");
+  }
+}
+
 TEST(AttitudeEkf, GyroBiasConvergesAtRest) {
   SyntheticBoard board;
   board.q_true = from_ypr_deg(-40, 15, 25);
