@@ -28,8 +28,9 @@
 // and soft iron from the datasheet error preset, removed by their exact calibration (what a
 // good `imuctl calibrate` gives). Figures are total RMS errors (BROAD rule) after the first
 // 15 s, the mean over the seeds. Prints:
-//   1. 4 sensors at rest / moderate / fast against the targets (<= 0.05, 0.4, 0.8 deg)
-//   2. 1, 2, 3, 4 sensors for each motion
+//   1. 4 sensors at rest / moderate / fast against the targets (<= 0.03, 0.20, 0.45 deg)
+//   2. 1, 2, 3, 4 sensors for each motion; then rest, moderate motion and pure translation
+//      without white noise (quantised only), 1 and 4 sensors (<= 0.5 deg, a gyro in every cycle)
 //   3. four sensors against one at rest without gyro bias (ratio, target <= 0.6)
 //   4. one faulty sensor among four during the middle third of a moderate run (growth of the
 //      RMS error against the same run without the fault, target < 0.1 deg)
@@ -483,6 +484,25 @@ int run_quick(const std::string& list, int seeds, double duration_s) {
   return 0;
 }
 
+// Quantised only (no white noise: chips quieter than one LSB): identical consecutive readings
+// must not be taken for frozen registers, stuck channels or re-sent fields. At rest every
+// reading repeats; in pure translation the gyro and the field do.
+void print_quantised_only(int seeds, double duration_s) {
+  std::printf("no white noise (quantised only): RMS error (target <= 0.5°) and cycles without a fused gyro (0)\n");
+  for (const char* motion : {"rest", "moderate", "translation:0:2:0.5"}) {
+    std::printf("  %-20s", motion);
+    bool ok = true;
+    for (const int n : {1, 4}) {
+      const MeanResult quiet =
+          mean_result([&](std::uint64_t seed) { return without_white_noise(base_config(n, motion, seed, 2.5)); }, seeds,
+                      duration_s);
+      std::printf("  %d sensor(s) %.3f° %ld", n, quiet.total_deg, quiet.rows_without_gyro);
+      ok = ok && quiet.total_deg <= 0.5 && quiet.rows_without_gyro == 0;
+    }
+    std::printf("  %s\n", verdict(ok));
+  }
+}
+
 // 1 + 2: the three motions with 1 to 4 sensors against the targets, how honest the 4 sensors'
 // reported sigma is, and the quantised-only run. Returns the 4-sensor means.
 std::array<double, 3> print_motion_table(int seeds, double duration_s) {
@@ -504,14 +524,7 @@ std::array<double, 3> print_motion_table(int seeds, double duration_s) {
                 targets[m], verdict(r[3] <= targets[m]), all4.sigma_ratio,
                 verdict(all4.sigma_ratio >= 0.7 && all4.sigma_ratio <= 1.4));
   }
-  // Quantised only: identical consecutive readings must not be taken for stuck registers.
-  const MeanResult quiet =
-      mean_result([&](std::uint64_t seed) { return without_white_noise(base_config(4, "moderate", seed, 2.5)); }, seeds,
-                  duration_s);
-  std::printf(
-      "moderate, no white noise (quantised only), 4 sensors: %.3f° (target <= 0.5°) %s, cycles without a "
-      "fused gyro %ld (target 0) %s\n",
-      quiet.total_deg, verdict(quiet.total_deg <= 0.5), quiet.rows_without_gyro, verdict(quiet.rows_without_gyro == 0));
+  print_quantised_only(seeds, duration_s);
   return four;
 }
 
