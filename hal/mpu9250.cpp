@@ -150,8 +150,7 @@ std::error_code Mpu9250::begin_initialise(const Mpu9250Config& config, double no
   mag_error_.clear();
   mag_state_ = MagnetometerState::off;
   mag_wia_ = 0;
-  have_last_burst_ = false;
-  stale_run_ = 0;
+  restart_burst_comparison();
   init_phase_ = InitPhase::idle;
   if (const std::error_code ec = validate(config)) return ec;
   config_ = config;
@@ -327,9 +326,16 @@ std::error_code Mpu9250::verify_configuration() {
     if (cntl1 != (ak::kCntl1Bit16 | ak::kModeContinuous2)) return errno_error(EIO);
   }
   // The next burst is compared with a fresh one, not with what was read before the outage.
+  restart_burst_comparison();
+  return {};
+}
+
+void Mpu9250::restart_burst_comparison() {
   have_last_burst_ = false;
   stale_run_ = 0;
-  return {};
+  // The repeats of a run that ended in a reset do not count against the chip's change rate: a
+  // chip still frozen after its reset is frozen again, however many resets it takes.
+  change_rate_ = change_rate_at_run_start_;
 }
 
 namespace {

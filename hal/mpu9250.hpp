@@ -190,6 +190,7 @@ class Mpu9250 {
  private:
   std::error_code init_magnetometer(Sleeper& sleeper);
   std::error_code write_configuration(double now_s);
+  void restart_burst_comparison();
   enum class InitPhase : std::uint8_t { idle, resetting, settling, starting_gyro };
 
   I2cBus& bus_;

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cstdio>
 #include <optional>
 #include <string>
 #include <utility>
@@ -195,6 +196,24 @@ TEST(SamplerFaults, AQuietBoardAtRestStaysFused) {
   EXPECT_EQ(rig.sampler().events().sensor_failures, 0u);
   EXPECT_EQ(fused_all, counted);
   EXPECT_LT(worst_deg, 1.0);
+}
+
+// Frozen for good: every retry re-initialises the chip, finds the same bytes again and fails
+// it again; it is never fused, however many retries (1, 2, 4, 8, 16 s apart) it takes.
+TEST(SamplerFaults, AChipFrozenForGoodIsFailedAgainAfterEveryReset) {
+  constexpr double kStart = 5.0;
+  Rig rig({fault(3, FaultKind::stuck, kStart, 1e300)});
+  int fused_frozen = 0;
+  rig.run_until(40.0, [&](const CycleRecord& r, double t) {
+    if (t >= kStart + 0.05 && (r.sensors_used_mask & 8u) != 0) ++fused_frozen;
+  });
+  const SamplerEvents e = rig.sampler().events();
+  std::printf("frozen for good: %llu failures, %llu re-initialisations\n",
+              static_cast<unsigned long long>(e.sensor_failures), static_cast<unsigned long long>(e.sensor_recoveries));
+  EXPECT_GE(e.sensor_recoveries, 4u) << "the retries must have come";
+  EXPECT_EQ(e.sensor_failures, e.sensor_recoveries + 1) << "each re-initialisation fails again";
+  EXPECT_EQ(rig.last().sensors[3].state, SensorState::failed);
+  EXPECT_EQ(fused_frozen, 0);
 }
 
 TEST(SamplerFaults, FrozenReadLimitIsHowManyIdenticalBurstsFailAChip) {
