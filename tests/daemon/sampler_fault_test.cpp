@@ -168,9 +168,9 @@ TEST(SamplerFaults, FrozenRegistersAreFailedWithin50msAndOnlyAResetBringsTheSens
   EXPECT_EQ(rig.last().sensors_used_mask, kAllSensors);
 }
 
-// A board at rest whose chips' noise is below one LSB: every burst repeats the last, on all
-// four chips at once. They agree, so none is failed as frozen, and the board stays fused.
-// (One frozen chip among changing ones is still failed: the tests above and below.)
+// A board at rest whose chips' noise is below one LSB: every burst repeats the last. The repeats
+// of a chip whose bytes were not changing before are no frozen registers: none is failed, and
+// the board stays fused. (A chip that freezes while it was changing is: the tests around.)
 TEST(SamplerFaults, AQuietBoardAtRestStaysFused) {
   test::SimulatedSamplerStackOptions o;
   o.simulate = [](hal::sim::SimulationParams& p) {
