@@ -175,12 +175,6 @@ TEST(AttitudeEkfRecovery, WaitsOutAManoeuvreShorterThanTheRecoveryTime) {
   EXPECT_EQ(with.q_world_from_board.coeffs(), without.q_world_from_board.coeffs());
 }
 
-}  // namespace
-}  // namespace imu::fusion
-
-namespace imu::fusion {
-namespace {
-
 // Started during a jolt whose specific force has the norm of gravity but points 30° away from
 // it: nothing in the first sample tells it from gravity, so the filter starts 30° off and
 // takes the home field's dip through that tilt. Gravity then corrects the tilt; the field,
