@@ -17,7 +17,7 @@ namespace imu::fusion {
 namespace board_estimator_test {
 namespace {
 
-constexpr double kDt = 0.01;
+using test::kDt;
 const Vec3 kFieldEnu_uT(0.0, 21.5, -44.0);
 
 BoardEstimatorParams thesis_params(int sensors) {

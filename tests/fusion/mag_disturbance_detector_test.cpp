@@ -8,11 +8,12 @@
 #include <cmath>
 
 #include "fusion/rotation.hpp"
+#include "tests/support/sensor_constants.hpp"
 
 namespace imu::fusion {
 namespace {
 
-constexpr double kDt = 0.01;
+using test::kDt;
 
 struct Field {
   Vec3 world_uT;

@@ -6,10 +6,12 @@
 
 #include <cmath>
 
+#include "tests/support/sensor_constants.hpp"
+
 namespace imu::fusion {
 namespace {
 
-constexpr double kDt = 0.01;  // 100 Hz
+using test::kDt;
 const Vec3 kGravity(0.0, 0.0, 9.81);
 const Vec3 kField(0.0, 21.0, -43.0);
 
