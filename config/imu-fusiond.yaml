@@ -267,16 +267,24 @@ fusion:
   # false: every field is a measurement, as the drivers mark them (the AK8963's data-ready); a
   # magnetometer quieter than one LSB repeats for real. Default: false. Allowed: true, false.
   mag_skip_repeated: false
+  # Use the field's dip as a tilt reference: the filter estimates the home field's dip and
+  # corrects the tilt across the field by the dip it measures, while the field is the home field
+  # and undisturbed. Its worth is the calibration's (mag_heading_residual_deg). false: the field
+  # corrects the heading and the gyro bias only, never the tilt. Default: true. Allowed: true,
+  # false.
+  mag_dip_corrects_tilt: true
   # What the accelerometer calibration leaves of the combined accelerometer's bias (1 sigma per
   # axis): a tilt error of this over g that no measurement reveals. It is added to the published
   # covariance (rt/imu/data orientation_covariance) and changes no estimate. Default: a six-face
   # calibration and a few degrees C of drift; an uncalibrated MPU-9250 is nearer 0.3. Unit: m/s^2.
   # Default: 0.03. Allowed: 0 to 10.
   accel_bias_residual_mps2: 0.03
-  # What the magnetometer calibration and the surroundings leave of the heading error (1 sigma),
-  # systematic, so the filter cannot average it away. Added to the published covariance about the
-  # vertical (not in 6-axis mode); changes no estimate. Default: a residual of about 1 % of the
-  # horizontal field indoors. Unit: deg. Default: 1. Allowed: 0 to 180.
+  # What the magnetometer calibration and the surroundings leave of the field's direction error (1
+  # sigma), systematic, so the filter cannot average it away. Added to the published covariance
+  # about the vertical (not in 6-axis mode). It changes with the attitude, so with
+  # mag_dip_corrects_tilt the home dip's error walks by this per square root of a radian turned: 0
+  # (an exact calibration) makes the dip an absolute tilt reference. Default: a residual of about
+  # 1 % of the field indoors. Unit: deg. Default: 1. Allowed: 0 to 180.
   mag_heading_residual_deg: 1
   # How fast the gyroscope bias wanders: the process noise of the filter's bias states. Unit:
   # deg/s/sqrt(s). Default: 0.0005. Allowed: 0 to 1.

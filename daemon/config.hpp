@@ -190,8 +190,9 @@ struct FusionConfig {
   double mag_noise_uT = 0.6;                      // AK8963, 1 sigma per sample
   double mag_age_sigma_s = 0.005;                 // uncertainty of the field's age, learned; 0: exact
   bool mag_skip_repeated = false;                 // a field equal to the last one is a re-send (recordings)
+  bool mag_dip_corrects_tilt = true;              // the home field's dip is a tilt reference
   double accel_bias_residual_mps2 = 0.03;         // calibration residual: published tilt sigma floor
-  double mag_heading_residual_deg = 1.0;          // calibration residual: published heading sigma floor
+  double mag_heading_residual_deg = 1.0;          // calibration residual: heading sigma floor, dip walk
   double gyro_bias_random_walk_dps_rts = 0.0005;  // bias process noise, deg/s/sqrt(s)
   double gyro_bias_initial_sigma_dps = 3.0;       // 1 sigma of the turn-on bias (+-5 dps uniform)
   double gyro_rotation_noise_rad_rtrad = 0.001;   // scale and axis error: attitude noise per sqrt(rad) turned

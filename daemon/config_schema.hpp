@@ -290,20 +290,10 @@ void describe_fault_detection(V& v, FaultDetectionConfig& d) {
          d.recovery_time_s, closed(0.0, 3600.0));
 }
 
+// The fusion keys of the motion model (fusion.motion_model and what it reads), in the fusion
+// section itself.
 template <class V>
-void describe_fusion(V& v, FusionConfig& f) {
-  v.real({"rate_hz", "Hz",
-          "Output rate of the filter, and the rate the sensors are sampled at. Fractional rates "
-          "are fine (a replayed recording's rate)."},
-         f.rate_hz, closed(50.0, 1000.0));
-  v.choice({"world_frame", "",
-            "World frame of the published attitude: enu (x east, y north, z up) or ned (x "
-            "north, y east, z down)."},
-           f.world_frame, kWorldFrames);
-  v.boolean({"use_magnetometer", "",
-             "Fuse the magnetometers. false: 6-axis attitude whose heading drifts freely, "
-             "for places with no usable magnetic field."},
-            f.use_magnetometer);
+void describe_motion_model(V& v, FusionConfig& f) {
   v.choice({"motion_model", "",
             "What the filter may assume about the board's linear motion. free: nothing (it may "
             "drive away); linear acceleration is told from gravity by a low-pass. bounded: its "
@@ -340,6 +330,23 @@ void describe_fusion(V& v, FusionConfig& f) {
           "long before and catches up on the samples since (kept in memory: 2 x this x "
           "rate_hz). 0: both models run on every sample, twice the cost."},
          f.travel_replay_s, closed(0.0, 60.0));
+}
+
+template <class V>
+void describe_fusion(V& v, FusionConfig& f) {
+  v.real({"rate_hz", "Hz",
+          "Output rate of the filter, and the rate the sensors are sampled at. Fractional rates "
+          "are fine (a replayed recording's rate)."},
+         f.rate_hz, closed(50.0, 1000.0));
+  v.choice({"world_frame", "",
+            "World frame of the published attitude: enu (x east, y north, z up) or ned (x "
+            "north, y east, z down)."},
+           f.world_frame, kWorldFrames);
+  v.boolean({"use_magnetometer", "",
+             "Fuse the magnetometers. false: 6-axis attitude whose heading drifts freely, "
+             "for places with no usable magnetic field."},
+            f.use_magnetometer);
+  describe_motion_model(v, f);
   v.real({"gyro_noise_density_dps_rthz", "deg/s/sqrt(Hz)",
           "Gyroscope white-noise density of one sensor (MPU-9250 "
           "datasheet: 0.01)."},
@@ -361,6 +368,12 @@ void describe_fusion(V& v, FusionConfig& f) {
              "measurements. false: every field is a measurement, as the drivers mark them (the "
              "AK8963's data-ready); a magnetometer quieter than one LSB repeats for real."},
             f.mag_skip_repeated);
+  v.boolean({"mag_dip_corrects_tilt", "",
+             "Use the field's dip as a tilt reference: the filter estimates the home field's dip and "
+             "corrects the tilt across the field by the dip it measures, while the field is the home "
+             "field and undisturbed. Its worth is the calibration's (mag_heading_residual_deg). false: "
+             "the field corrects the heading and the gyro bias only, never the tilt."},
+            f.mag_dip_corrects_tilt);
   v.real({"accel_bias_residual_mps2", "m/s^2",
           "What the accelerometer calibration leaves of the combined accelerometer's bias (1 sigma per "
           "axis): a tilt error of this over g that no measurement reveals. It is added to the published "
@@ -368,10 +381,12 @@ void describe_fusion(V& v, FusionConfig& f) {
           "calibration and a few degrees C of drift; an uncalibrated MPU-9250 is nearer 0.3."},
          f.accel_bias_residual_mps2, closed(0.0, 10.0));
   v.real({"mag_heading_residual_deg", "deg",
-          "What the magnetometer calibration and the surroundings leave of the heading error (1 sigma), "
-          "systematic, so the filter cannot average it away. Added to the published covariance about the "
-          "vertical (not in 6-axis mode); changes no estimate. Default: a residual of about 1 % of the "
-          "horizontal field indoors."},
+          "What the magnetometer calibration and the surroundings leave of the field's direction error (1 "
+          "sigma), systematic, so the filter cannot average it away. Added to the published covariance "
+          "about the vertical (not in 6-axis mode). It changes with the attitude, so with "
+          "mag_dip_corrects_tilt the home dip's error walks by this per square root of a radian turned: "
+          "0 (an exact calibration) makes the dip an absolute tilt reference. Default: a residual of "
+          "about 1 % of the field indoors."},
          f.mag_heading_residual_deg, closed(0.0, 180.0));
   v.real({"gyro_bias_random_walk_dps_rts", "deg/s/sqrt(s)",
           "How fast the gyroscope bias wanders: the process "

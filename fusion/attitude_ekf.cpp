@@ -81,6 +81,7 @@ void AttitudeEkf::initialise_heading(const Vec3& field_world_uT) {
   const double norm = m_w.norm();
   const double dip = std::atan2(-m_w.z(), std::hypot(m_w.x(), m_w.y()));
   mag_disturbance::start(params_.mag, s.mag, norm, dip, home_heading, std::sqrt(std::max(0.0, mean_tilt_var())));
+  start_field_dip(m_w);
   s.mag_gated_s = 0.0;
   s.heading_initialised = true;
 }
@@ -125,6 +126,7 @@ void AttitudeEkf::apply_correction(const EkfVec& dx) {
   mag_disturbance::note_tilt_correction(s.mag, dx.head<2>());
   s.q_enu_from_board = renormalized(quat_exp(dx.head<3>()) * s.q_enu_from_board);
   s.gyro_bias_radps += dx.segment<3>(3);
+  s.field_dip_rad += dx[kFieldDipState];
   const double lim = params_.gyro.max_bias_radps;
   s.gyro_bias_radps = s.gyro_bias_radps.cwiseMax(-lim).cwiseMin(lim);
 }
@@ -183,7 +185,7 @@ void AttitudeEkf::gated_update(const Eigen::Matrix<double, kEkfStates, 2>& PHt, 
   // Joseph form for the gain that is optimal for the used S_u = c⁻¹·S (c = 1, or the gate
   // scale): P − K·PHtᵀ − PHt·Kᵀ + K·S_u·Kᵀ = P − c·PHt·S⁻¹·PHtᵀ = P − K·PHtᵀ, a symmetric
   // rank-2 update.
-  subtract_symmetric(s.P, K, PHt, motion_model_.used_states());
+  subtract_symmetric(s.P, K, PHt);
   bound_bias_rows(K, nu, S_inv);
   apply_correction(K * nu);
 }
@@ -207,7 +209,7 @@ void AttitudeEkf::update_rest_bias(const Vec3& gyro_radps, double noise_var) {
     const EkfVec p = s.P.col(j);
     const EkfVec k = p * (1.0 / S);
     dx += k * innov;
-    subtract_symmetric(s.P, k, p, motion_model_.used_states());
+    subtract_symmetric(s.P, k, p);
   }
   apply_correction(dx);
 }

@@ -9,7 +9,7 @@
 //   attitude_ekf_predict.cpp  gyro propagation and covariance
 //   attitude_ekf_accel.cpp    low-passed gravity-direction update, gating, recovery
 //   attitude_ekf_bounded.cpp  the bounded-motion model's accelerometer update
-//   attitude_ekf_mag.cpp      heading update
+//   attitude_ekf_mag.cpp      heading and dip updates
 //   bounded_motion_states.*   error-state layout, states 6-9 per motion model
 //   rest_detector.*, mag_disturbance_detector.*
 #pragma once
@@ -104,14 +104,18 @@ struct AttitudeEkfMagParams : MagDisturbanceParams {
   // random walk, s/√s. 0: age_s is taken as exact.
   double age_sigma_s = 0.005;
   double age_random_walk_s_rts = 1e-4;
-  // Residual heading error of the field's calibration and surroundings, 1 σ, rad (config
-  // mag_heading_residual_deg): systematic, so added to the published covariance only. Default
-  // 1°: a calibration residual of ~1 % of the horizontal field indoors.
+  // Residual direction error of the field's calibration and surroundings, 1 σ, rad (config
+  // mag_heading_residual_deg): systematic, so added to the published heading covariance; it
+  // changes with the attitude, so the home dip's error walks by this per √rad turned. Default
+  // 1°: a calibration residual of ~1 % of the field indoors.
   double heading_residual_rad = 0.0175;
   // true: a field identical on all axes to the previous one is the last measurement sent again
   // (config mag_skip_repeated): skipped. false: every field given is a new measurement, as the
   // drivers mark them (AK8963 data-ready); a magnetometer quieter than one LSB repeats for real.
   bool skip_repeated = false;
+  // true: the home field's dip is a state (10) and the dip each clean field shows corrects the
+  // tilt across the field (config mag_dip_corrects_tilt). false: heading and bias only.
+  bool dip_corrects_tilt = true;
   // Heading innovation gate, χ² with 1 dof (99.9 %).
   double gate_chi2 = 10.8;
   // A clean field refused by the gate this long re-acquires the heading (a counted jump)
@@ -173,6 +177,7 @@ struct AttitudeEkfState {
   Vec3 gyro_bias_radps = Vec3::Zero();
   EkfMat P = EkfMat::Zero();            // error covariance, layout in fusion/bounded_motion_states.hpp
   MotionStates motion;                  // nominal states 6-9
+  double field_dip_rad = 0.0;           // nominal state 10: the home field's dip below the horizon
   Vec3 rate_radps = Vec3::Zero();       // last bias-corrected rate, board axes
   Vec3 last_gyro_radps = Vec3::Zero();  // the reading predict() last integrated
   bool last_gyro_valid = false;
@@ -276,7 +281,8 @@ class AttitudeEkf {
   bool predict(const Vec3& gyro_radps, double dt_s, double gyro_noise_var_radps2 = 0.0);
   // Gravity-direction update; false if the sample was rejected (or used to initialise).
   bool update_accel(const Vec3& accel_mps2, double accel_noise_var_mps2sq = 0.0);
-  // Heading-only update; false if the field was not used (disturbed, gated, ...).
+  // Heading update, then (mag.dip_corrects_tilt) the dip's; false if the field was not used
+  // (disturbed, gated, ...).
   bool update_mag(const Vec3& field_uT, double field_noise_var_uT2 = 0.0);
   // One combined sample: dt from the timestamps, then gyro, accel, mag as flagged.
   void update(const BoardSample& sample);
@@ -344,6 +350,15 @@ class AttitudeEkf {
   // The heading update proper, once the field is clean (horizontal_uT: its horizontal norm);
   // false if gated.
   bool fuse_heading(const Vec3& field_world_uT, double horizontal_uT, double noise_var, double dt_s);
+  // The home field's dip (state 10) as the field shows it now, with the uncertainty and
+  // correlations of the tilt it was seen through.
+  void start_field_dip(const Vec3& field_world_uT);
+  // The dip update, once the heading has taken the field: the dip the field shows (dip_rad)
+  // against the home field's corrects the tilt across the field; false if gated or not the
+  // home field.
+  bool fuse_dip(const Vec3& field_world_uT, double horizontal_uT, double norm_uT, double dip_rad, double noise_var);
+  // d(dip of the world field m_w)/d(age), rad/s, while the board turns.
+  double dip_rate_per_age(const Vec3& field_world_uT) const;
   // The Kalman step of fuse_heading with P·Hᵀ = p, innovation variance S and the gain
   // gain_basis / S restricted to heading and bias (the Joseph form keeps P exact for it).
   void apply_heading_update(const EkfVec& p, const EkfVec& gain_basis, double S, double innov);

@@ -1,7 +1,8 @@
-// Heading update of the attitude filter: the magnetometer as a heading pseudo-measurement
-// whose gain is restricted to heading and bias, against the reference that
+// Magnetometer updates of the attitude filter: the field as a heading pseudo-measurement whose
+// gain is restricted to heading and bias, against the reference that
 // fusion/mag_disturbance_detector.hpp keeps, with an adaptive model std, a gate and
-// re-acquisition. docs/design/attitude-filter.md derives the model.
+// re-acquisition; then its dip against the home field's (state 10), a tilt reference.
+// docs/design/attitude-filter.md derives the model.
 #include <algorithm>
 #include <cmath>
 
@@ -38,6 +39,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   update_mag_model_sigma(norm, dip, var, dt);
   if (!clean) return false;
   if (!fuse_heading(m_w, h, var, dt)) return false;
+  fuse_dip(m_w, h, norm, dip, var);
   mag_disturbance::learn(params_.mag, s.mag, norm, dip, dt, std::sqrt(std::max(0.0, mean_tilt_var())));
   s.mag_used = true;
   return true;
@@ -123,6 +125,74 @@ bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt)
   return true;
 }
 
+void AttitudeEkf::start_field_dip(const Vec3& m_w) {
+  // The dip seen now is the home field's, through the tilt error e: its error is −a·e plus the
+  // field's noise (a: the horizontal axis across the field, fuse_dip).
+  AttitudeEkfState& s = state_;
+  const double h = std::max(std::hypot(m_w.x(), m_w.y()), 1.0);
+  const Vec3 a(m_w.y() / h, -m_w.x() / h, 0.0);
+  s.field_dip_rad = atan2_nonnegative_x(-m_w.z(), std::hypot(m_w.x(), m_w.y()));
+  const double noise_std = params_.mag.noise_sigma_uT / std::max(m_w.norm(), 1.0);
+  EkfVec row = -(s.P.leftCols<3>() * a);
+  row[kFieldDipState] = a.dot(s.P.topLeftCorner<3, 3>() * a) + noise_std * noise_std;
+  s.P.row(kFieldDipState) = row.transpose();
+  s.P.col(kFieldDipState) = row;
+}
+
+bool AttitudeEkf::fuse_dip(const Vec3& m_w, double h, double norm, double dip, double var) {
+  // A tilt error e turns the world field about a = (m_y, −m_x, 0)/h, the horizontal axis across
+  // it, and raises its dip by a·e: innovation = home dip − dip seen = −δdip − a·e, so
+  // H = [−aᵀ, −aᵀ·J_age, 0…, −1] (J_age: the bias error since the field's instant, as for the
+  // heading). Unlike the heading's, the gain is full: the dip is the one the tilt must give.
+  AttitudeEkfState& s = state_;
+  // The state is the home field's dip: another field's says nothing of it.
+  if (!params_.mag.dip_corrects_tilt || !s.mag.ref_is_home) return false;
+  const double h_safe = std::max(h, 1.0);
+  const Eigen::Vector2d a(m_w.y() / h_safe, -m_w.x() / h_safe);  // its z is 0
+  const double innov = wrap_pi(s.field_dip_rad - dip);
+  const double timing_std = params_.mag.timing_s * dip_rate_per_age(m_w);
+  const double model_std = s.mag_model_sigma_rad;
+  const double r = var / (norm * norm) + model_std * model_std + timing_std * timing_std;
+  EkfVec p = -(s.P.leftCols<2>() * a) - s.P.col(kFieldDipState);
+  double hph = -a.dot(p.head<2>()) - p[kFieldDipState];
+  const double age = mag_age_in_use_s();
+  if (age > 0.0) {
+    const Vec3 h_b = -(bias_jacobian_at_age(age).topRows<2>().transpose() * a);
+    const EkfVec p_bias = s.P.middleCols<3>(3) * h_b;
+    hph += 2.0 * h_b.dot(p.segment<3>(3)) + h_b.dot(p_bias.segment<3>(3));
+    p += p_bias;
+  }
+  const double S = hph + r;
+  if (innov * innov > params_.mag.gate_chi2 * S) return false;
+  EkfVec k = p * (1.0 / S);
+  const Vec3 bias_scale = bias_gain_scale(k.segment<3>(3) * innov);
+  if ((bias_scale.array() < 1.0).any()) {
+    // Joseph form, exact for the bias rows the bound scaled:
+    // P − k·pᵀ − p·kᵀ + S·k·kᵀ = P − [k, p]·[p − S·k, k]ᵀ.
+    k.segment<3>(3) = k.segment<3>(3).cwiseProduct(bias_scale);
+    Eigen::Matrix<double, kEkfStates, 2> U;
+    Eigen::Matrix<double, kEkfStates, 2> V;
+    U << k, p;
+    V << p - S * k, k;
+    subtract_symmetric(s.P, U, V);
+  } else {
+    subtract_symmetric(s.P, k, p);
+  }
+  apply_correction(k * innov);
+  return true;
+}
+
+double AttitudeEkf::dip_rate_per_age(const Vec3& m_w) const {
+  // An older instant turns the world field by dm = −ω_w × m_w; the dip atan2(−m_z, h) changes
+  // by (−h·dm_z + m_z·dh)/|m|² with dh = (m_x·dm_x + m_y·dm_y)/h.
+  const AttitudeEkfState& s = state_;
+  const Vec3 w_world = s.q_enu_from_board * s.rate_radps;
+  const Vec3 dm = -w_world.cross(m_w);
+  const double h = std::max(std::hypot(m_w.x(), m_w.y()), 1e-9);
+  const double dh = (m_w.x() * dm.x() + m_w.y() * dm.y()) / h;
+  return (-h * dm.z() + m_w.z() * dh) / std::max(m_w.squaredNorm(), 1.0);
+}
+
 double AttitudeEkf::mag_age_in_use_s() const { return std::max(0.0, params_.mag.age_s + state_.mag_age_offset_s); }
 
 double AttitudeEkf::heading_rate_per_age(const Vec3& m_w) const {
@@ -165,6 +235,7 @@ void AttitudeEkf::apply_heading_update(const EkfVec& p, const EkfVec& gain_basis
   k[7] = 0.0;
   k[8] = 0.0;
   k[9] = 0.0;
+  k[kFieldDipState] = 0.0;
   if (k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0) {
     // The Joseph form below is exact for any gain: bounding the bias rows needs nothing else.
     k.segment<3>(3) = k.segment<3>(3).cwiseProduct(bias_gain_scale(k.segment<3>(3) * innov));
@@ -174,9 +245,8 @@ void AttitudeEkf::apply_heading_update(const EkfVec& p, const EkfVec& gain_basis
   // written in a form symmetric in (i, j), so P stays exactly symmetric.
   const bool bias_gain = k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0;
   const int last_row = bias_gain ? 5 : 2;
-  const int states = motion_model_.used_states();
   for (int i = 2; i <= last_row; ++i) {
-    for (int j = 0; j < states; ++j) {
+    for (int j = 0; j < kEkfStates; ++j) {
       if (j >= 2 && j < i) continue;  // done as row j
       s.P(i, j) -= k[i] * p[j] + p[i] * k[j] - S * (k[i] * k[j]);
       s.P(j, i) = s.P(i, j);

@@ -25,12 +25,11 @@ inline Quat quat_about_z(double angle_rad) {
 
 // P −= U·Vᵀ for a product that is symmetric in exact arithmetic (U = P·Hᵀ·S⁻¹, V = P·Hᵀ):
 // only the upper triangle is computed and mirrored into the lower, so P stays exactly
-// symmetric. Only the first `states` rows and columns (the states beyond them are unused:
-// zero rows of P, so zero rows of U and V). Each entry's sum is taken in the order n = 0..N-1.
+// symmetric. Each entry's sum is taken in the order n = 0..N-1.
 template <int States, int N>
 void subtract_symmetric(Eigen::Matrix<double, States, States>& P, const Eigen::Matrix<double, States, N>& U,
-                        const Eigen::Matrix<double, States, N>& V, int states) {
-  for (int j = 0; j < states; ++j) {
+                        const Eigen::Matrix<double, States, N>& V) {
+  for (int j = 0; j < States; ++j) {
     double* column = &P(0, j);
     double v[N];
     for (int n = 0; n < N; ++n) v[n] = V(j, n);

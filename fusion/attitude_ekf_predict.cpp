@@ -76,6 +76,10 @@ void AttitudeEkf::propagate_covariance(const Mat3& M, double dt_s, double var) {
   s.P.topRows<3>() = X.transpose();
   const double q_bias = params_.gyro.bias_random_walk_radps_rts * params_.gyro.bias_random_walk_radps_rts * dt_s;
   s.P.block<3, 3>(3, 3).diagonal().array() += q_bias;
+  // The field's calibration residual depends on the attitude: turning, the home dip as the
+  // field shows it walks by mag.heading_residual_rad per √rad.
+  const double k_dip = params_.mag.heading_residual_rad;
+  s.P(kFieldDipState, kFieldDipState) += k_dip * k_dip * s.rate_norm_radps * dt_s;
   motion_model_.decay(s.P, s.motion);
 }
 

@@ -5,6 +5,7 @@
 //   free model:    6-7 horizontal linear acceleration / g left in the low-passed
 //                  accelerometer direction (first-order Gauss–Markov); 8-9 unused
 //   bounded model: 6-7 horizontal world velocity (m/s); 8-9 horizontal world position (m)
+//   10   error of the home field's dip below the horizon (rad): the field as a tilt reference
 // MotionStateModel is the one place that knows which: the filter asks it to start, correct,
 // propagate and hand over those states.
 #pragma once
@@ -17,7 +18,8 @@
 
 namespace imu::fusion {
 
-inline constexpr int kEkfStates = 10;
+inline constexpr int kEkfStates = 11;
+inline constexpr int kFieldDipState = 10;
 using EkfMat = Eigen::Matrix<double, kEkfStates, kEkfStates>;
 using EkfVec = Eigen::Matrix<double, kEkfStates, 1>;
 
@@ -48,11 +50,9 @@ class MotionStateModel {
         gravity_mps2_(gravity_mps2) {}
 
   bool bounded() const { return bounded_; }
-  // The position (states 8, 9) is tracked only in the bounded model with a position bound.
+  // The position (states 8, 9) is tracked only in the bounded model with a position bound;
+  // otherwise their rows of P stay zero.
   bool tracks_position() const { return bounded_ && position_sigma_m_ > 0.0; }
-  // States in use: the position's rows of P stay zero when it is not tracked, and the updates
-  // skip them.
-  int used_states() const { return tracks_position() ? kEkfStates : kEkfStates - 2; }
 
   // States 6-9 back to zero with their prior covariance, uncorrelated with the rest (at
   // initialisation, after a motion that is not sway, when taking over another model's state).
@@ -106,8 +106,12 @@ inline void MotionStateModel::decay(EkfMat& P, MotionStates& m) const {
   const double g = gravity_mps2_;
   // Stationary variance of the Gauss–Markov state: the floor.
   const double lin_var = (lin_floor_mps2_ * lin_floor_mps2_) / (g * g);
+  // Rows and columns 6-7 against the bias and the field's dip (the attitude's in
+  // decay_attitude_columns; 8-9 are zero in this model), and the 6-7 block by φ².
   P.block<3, 2>(3, 6) *= phi;
   P.block<2, 3>(6, 3) *= phi;
+  P.block<1, 2>(kFieldDipState, 6) *= phi;
+  P.block<2, 1>(6, kFieldDipState) *= phi;
   P.block<2, 2>(6, 6) *= phi * phi;
   P.block<2, 2>(6, 6).diagonal().array() += lin_var * (1.0 - phi * phi);
   m.lin_dir *= phi;

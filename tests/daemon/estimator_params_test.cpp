@@ -182,6 +182,13 @@ TEST(EstimatorParams, TheRepeatedFieldKeyReachesTheFilterAndIsOffByDefault) {
   EXPECT_TRUE(estimator_params_from_config(c).ekf.mag.skip_repeated);
 }
 
+TEST(EstimatorParams, TheDipKeyReachesTheFilterAndIsOnByDefault) {
+  Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
+  EXPECT_TRUE(estimator_params_from_config(c).ekf.mag.dip_corrects_tilt);
+  c.fusion.mag_dip_corrects_tilt = false;
+  EXPECT_FALSE(estimator_params_from_config(c).ekf.mag.dip_corrects_tilt);
+}
+
 TEST(EstimatorParams, EveryRejectionAndDetectionKeyReachesTheFilter) {
   Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
   FusionConfig& f = c.fusion;

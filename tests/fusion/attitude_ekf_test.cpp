@@ -1,6 +1,6 @@
 // The attitude EKF on synthetic signals generated here (no simulator): known answers for
-// initialisation, integration, bias learning, heading-only magnetometer updates,
-// disturbance rejection, save/restore and timing guards.
+// initialisation, integration, bias learning, heading updates (the dip's are in
+// attitude_ekf_dip_test.cpp), disturbance rejection, save/restore and timing guards.
 #include "fusion/attitude_ekf.hpp"
 
 #include <gtest/gtest.h>
@@ -319,11 +319,15 @@ TEST(AttitudeEkf, TracksRotationWithIrregularTimestamps) {
   EXPECT_LT(rmse.result().total_deg, 1.5);
 }
 
-TEST(AttitudeEkf, MagnetometerUpdateNeverChangesTilt) {
+// The heading update proper: with the dip off (mag.dip_corrects_tilt, attitude_ekf_dip_test.cpp
+// for the dip), the field never moves the tilt.
+TEST(AttitudeEkf, WithoutTheDipTheFieldNeverChangesTilt) {
   SyntheticBoard board;
   board.q_true = from_ypr_deg(50, 25, -35);
   board.rate_radps = [](double t) { return Vec3(0.6 * std::sin(t), 0.4, -0.5 * std::cos(2 * t)); };
-  AttitudeEkf ekf;
+  AttitudeEkfParams heading_only;
+  heading_only.mag.dip_corrects_tilt = false;
+  AttitudeEkf ekf(heading_only);
   ekf.update(board.first_sample());
   for (int i = 0; i < 300; ++i) ekf.update(board.step(0.01));  // fills P with correlations
   ASSERT_NE(ekf.state().P(0, 2), 0.0);
@@ -373,11 +377,13 @@ TEST(AttitudeEkf, TheFieldCorrectsTheBiasAlongTheUpTheHeadingIntegrated) {
   EXPECT_GT(g.normalized().dot(up_board), 1.0 - 1e-6);
 
   // On a board turning about all axes, a heading update moves the bias along that direction
-  // only, and it is not the present up.
+  // only, and it is not the present up (the dip, which corrects tilt and bias too, off).
   SyntheticBoard tumbling;
   tumbling.q_true = from_ypr_deg(50, 25, -35);
   tumbling.rate_radps = [](double t) { return Vec3(0.6 * std::sin(t), 0.4, -0.5 * std::cos(2 * t)); };
-  AttitudeEkf turned;
+  AttitudeEkfParams heading_only;
+  heading_only.mag.dip_corrects_tilt = false;
+  AttitudeEkf turned(heading_only);
   turned.update(tumbling.first_sample());
   for (int i = 0; i < 300; ++i) turned.update(tumbling.step(0.01));
   const Vec3 d = turned.state().heading_bias_sensitivity_s.normalized();
@@ -506,17 +512,17 @@ TEST(AttitudeEkf, NedOutputIsTheSameAttitudeInTheOtherFrame) {
   EXPECT_NEAR(field_world.y(), 0.0, 2.0);
 }
 
-TEST(AttitudeEkf, CalibrationResidualsWidenThePublishedCovarianceAndChangeNoEstimate) {
+TEST(AttitudeEkf, CalibrationResidualsWidenThePublishedCovariance) {
   // A residual accelerometer bias b tilts the gravity it reads by b/g about each horizontal
-  // axis; the heading residual is about the vertical. Both are added to the filter's own P.
+  // axis, and changes no estimate; the heading residual is about the vertical (it also walks
+  // the home dip while the board turns: attitude_ekf_dip_test.cpp). Both are added to the
+  // filter's own P.
   SyntheticBoard board_a, board_b;
   board_a.q_true = board_b.q_true = from_ypr_deg(40, 10, -20);
   AttitudeEkfParams exact;
   exact.accel.bias_residual_mps2 = 0.0;
-  exact.mag.heading_residual_rad = 0.0;
   AttitudeEkfParams residual = exact;
   residual.accel.bias_residual_mps2 = 0.049;  // 5 mg: 0.005 rad of tilt
-  residual.mag.heading_residual_rad = 0.02;
   AttitudeEkf a(exact), b(residual);
   for (int i = 0; i < 500; ++i) {
     a.update(board_a.step(0.01));
@@ -528,7 +534,7 @@ TEST(AttitudeEkf, CalibrationResidualsWidenThePublishedCovarianceAndChangeNoEsti
   const Mat3 added = eb.attitude_covariance_rad2 - ea.attitude_covariance_rad2;
   EXPECT_NEAR(added(0, 0), tilt * tilt, 1e-15);
   EXPECT_NEAR(added(1, 1), tilt * tilt, 1e-15);
-  EXPECT_NEAR(added(2, 2), 0.02 * 0.02, 1e-15);
+  EXPECT_NEAR(added(2, 2), 0.0, 1e-15);
   EXPECT_NEAR(added(0, 1), 0.0, 1e-15);
   EXPECT_NEAR(added(0, 2), 0.0, 1e-15);
 
@@ -537,6 +543,7 @@ TEST(AttitudeEkf, CalibrationResidualsWidenThePublishedCovarianceAndChangeNoEsti
   AttitudeEkfParams ned = residual;
   ned.world_frame = WorldFrame::ned;
   ned.accel.bias_residual_mps2 = 0.0;
+  ned.mag.heading_residual_rad = 0.02;
   AttitudeEkfParams ned_exact = ned;
   ned_exact.mag.heading_residual_rad = 0.0;
   AttitudeEkf c(ned), d(ned_exact);

@@ -25,7 +25,8 @@ using test::quat_from_rotation_vector;
 struct SwayingBoard {
   double rate_amp_radps = 1.0;
   double sway_amp_mps2 = 2.0;
-  double field_wobble = 0.0;  // relative norm fluctuation of the field (a magnet nearby)
+  double field_wobble = 0.0;           // relative norm fluctuation of the field (a magnet nearby)
+  Quat field_turn = Quat::Identity();  // the world field turned by this (a magnet nearby)
   Vec3 gyro_bias_radps{0.03, -0.025, 0.02};
   Quat q_true = Quat::Identity();
   double t_s = 0.0;
@@ -50,7 +51,7 @@ struct SwayingBoard {
     s.gyro_radps = w + gyro_bias_radps + noise(0.0017);
     s.accel_mps2 = q_true.conjugate() * (Vec3(0, 0, test::kG) + lin_world(t_s)) + noise(0.03);
     const double wobble = 1.0 + field_wobble * std::sin(kTwoPi * 0.7 * t_s);
-    s.field_uT = q_true.conjugate() * (wobble * kMotionFieldEnu_uT) + noise(0.5);
+    s.field_uT = q_true.conjugate() * (field_turn * (wobble * kMotionFieldEnu_uT)) + noise(0.5);
     s.has_gyro = s.has_accel = s.has_mag = true;
     return s;
   }

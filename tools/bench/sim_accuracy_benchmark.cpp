@@ -30,7 +30,9 @@
 // 15 s, the mean over the seeds. Prints:
 //   1. 4 sensors at rest / moderate / fast against the targets (<= 0.03, 0.20, 0.45 deg)
 //   2. 1, 2, 3, 4 sensors for each motion; then rest, moderate motion and pure translation
-//      without white noise (quantised only), 1 and 4 sensors (<= 0.5 deg, a gyro in every cycle)
+//      without white noise (quantised only), 1 and 4 sensors (<= 0.5 deg, a gyro in every cycle);
+//      then moderate and fast motion with the field's calibration residual declared 0.25 and 1
+//      deg instead of 0 (the field's dip is a tilt reference only as far as it is exact)
 //   3. four sensors against one at rest without gyro bias (ratio, target <= 0.6)
 //   4. one faulty sensor among four during the middle third of a moderate run (growth of the
 //      RMS error against the same run without the fault, target < 0.1 deg)
@@ -503,6 +505,30 @@ void print_quantised_only(int seeds, double duration_s) {
   }
 }
 
+// The calibration exact, but declared otherwise (fusion.mag_heading_residual_deg): the home dip
+// then walks as the board turns, and the field's dip corrects the tilt only over the short term.
+void print_declared_residual(int seeds, double duration_s) {
+  std::printf("field's calibration residual declared (the tables: 0), 1 / 4 sensors, four against one:\n");
+  for (const double residual_deg : {0.0, 0.25, 1.0}) {
+    std::printf("  %4.2f°", residual_deg);
+    for (const char* motion : {"moderate", "fast"}) {
+      double r[2];
+      for (const int n : {1, 4}) {
+        r[n == 4] = mean_result(
+                        [&](std::uint64_t seed) {
+                          Config c = base_config(n, motion, seed, 2.5);
+                          c.fusion.mag_heading_residual_deg = residual_deg;
+                          return c;
+                        },
+                        seeds, duration_s)
+                        .total_deg;
+      }
+      std::printf("   %-8s %.3f° / %.3f° (%.2f)", motion, r[0], r[1], r[1] / r[0]);
+    }
+    std::printf("\n");
+  }
+}
+
 // 1 + 2: the three motions with 1 to 4 sensors against the targets, how honest the 4 sensors'
 // reported sigma is, and the quantised-only run. Returns the 4-sensor means.
 std::array<double, 3> print_motion_table(int seeds, double duration_s) {
@@ -525,6 +551,7 @@ std::array<double, 3> print_motion_table(int seeds, double duration_s) {
                 verdict(all4.sigma_ratio >= 0.7 && all4.sigma_ratio <= 1.4));
   }
   print_quantised_only(seeds, duration_s);
+  print_declared_residual(seeds, duration_s);
   return four;
 }
 
