@@ -26,7 +26,7 @@ struct SwayingBoard {
   double rate_amp_radps = 1.0;
   double sway_amp_mps2 = 2.0;
   double field_wobble = 0.0;           // relative norm fluctuation of the field (a magnet nearby)
-  Quat field_turn = Quat::Identity();  // the world field turned by this (a magnet nearby)
+  Quat field_turn = Quat::Identity();  // the world field turned by this (iron nearby)
   Vec3 gyro_bias_radps{0.03, -0.025, 0.02};
   Quat q_true = Quat::Identity();
   double t_s = 0.0;

@@ -512,18 +512,16 @@ void print_declared_residual(int seeds, double duration_s) {
   for (const double residual_deg : {0.0, 0.25, 1.0}) {
     std::printf("  %4.2f°", residual_deg);
     for (const char* motion : {"moderate", "fast"}) {
-      double r[2];
-      for (const int n : {1, 4}) {
-        r[n == 4] = mean_result(
-                        [&](std::uint64_t seed) {
-                          Config c = base_config(n, motion, seed, 2.5);
-                          c.fusion.mag_heading_residual_deg = residual_deg;
-                          return c;
-                        },
-                        seeds, duration_s)
-                        .total_deg;
-      }
-      std::printf("   %-8s %.3f° / %.3f° (%.2f)", motion, r[0], r[1], r[1] / r[0]);
+      const auto mean_of = [&](int sensors) {
+        const auto declared = [&](std::uint64_t seed) {
+          Config c = base_config(sensors, motion, seed, 2.5);
+          c.fusion.mag_heading_residual_deg = residual_deg;
+          return c;
+        };
+        return mean_result(declared, seeds, duration_s).total_deg;
+      };
+      const double one = mean_of(1), four = mean_of(4);
+      std::printf("   %-8s %.3f° / %.3f° (%.2f)", motion, one, four, four / one);
     }
     std::printf("\n");
   }
