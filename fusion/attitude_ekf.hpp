@@ -354,14 +354,17 @@ class AttitudeEkf {
   // correlations of the tilt it was seen through.
   void start_field_dip(const Vec3& field_world_uT);
   // The dip update, once the heading has taken the field: the dip the field shows (dip_rad)
-  // against the home field's corrects the tilt across the field; false if gated or not the
-  // home field.
-  bool fuse_dip(const Vec3& field_world_uT, double horizontal_uT, double norm_uT, double dip_rad, double noise_var);
+  // against the home field's corrects the tilt across the field (not when gated or when the
+  // reference is not the home field).
+  void fuse_dip(const Vec3& field_world_uT, double horizontal_uT, double norm_uT, double dip_rad, double noise_var);
   // d(dip of the world field m_w)/d(age), rad/s, while the board turns.
   double dip_rate_per_age(const Vec3& field_world_uT) const;
   // The Kalman step of fuse_heading with P·Hᵀ = p, innovation variance S and the gain
   // gain_basis / S restricted to heading and bias (the Joseph form keeps P exact for it).
   void apply_heading_update(const EkfVec& p, const EkfVec& gain_basis, double S, double innov);
+  // P·Hᵀ = p and H·P·Hᵀ = hph of a field update gain the bias columns h_b of H (the bias error
+  // since the field's instant, h_b = the update's rows of bias_jacobian_at_age).
+  void add_bias_columns(const Vec3& h_b, EkfVec& p, double& hph) const;
   // The field's age in use: mag.age_s plus its estimated error.
   double mag_age_in_use_s() const;
   // d(heading innovation)/d(age), rad/s, of the world field m_w while the board turns.

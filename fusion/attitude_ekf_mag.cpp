@@ -83,12 +83,7 @@ bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt)
   p.noalias() += s.P.leftCols<2>() * coupling;
   double hph = p[2] + coupling.dot(p.head<2>());
   const double age = mag_age_in_use_s();
-  if (age > 0.0) {
-    const Vec3 h_b = bias_jacobian_at_age(age).row(2).transpose();
-    const EkfVec p_bias = s.P.middleCols<3>(3) * h_b;  // its rows 3-5: P_bb·h_b
-    hph += 2.0 * h_b.dot(p.segment<3>(3)) + h_b.dot(p_bias.segment<3>(3));
-    p += p_bias;
-  }
+  if (age > 0.0) add_bias_columns(bias_jacobian_at_age(age).row(2).transpose(), p, hph);
   const double S = hph + r;
   if (innov * innov > params_.mag.gate_chi2 * S) {
     s.mag_gated_s += dt;
@@ -129,26 +124,25 @@ void AttitudeEkf::start_field_dip(const Vec3& m_w) {
   // The dip seen now is the home field's, through the tilt error e: its error is −a·e plus the
   // field's noise (a: the horizontal axis across the field, fuse_dip).
   AttitudeEkfState& s = state_;
-  const double h = std::max(std::hypot(m_w.x(), m_w.y()), 1.0);
-  const Vec3 a(m_w.y() / h, -m_w.x() / h, 0.0);
-  s.field_dip_rad = atan2_nonnegative_x(-m_w.z(), std::hypot(m_w.x(), m_w.y()));
+  const double h = std::hypot(m_w.x(), m_w.y());
+  const Eigen::Vector2d a = axis_across_field(m_w, h);
+  s.field_dip_rad = atan2_nonnegative_x(-m_w.z(), h);
   const double noise_std = params_.mag.noise_sigma_uT / std::max(m_w.norm(), 1.0);
-  EkfVec row = -(s.P.leftCols<3>() * a);
-  row[kFieldDipState] = a.dot(s.P.topLeftCorner<3, 3>() * a) + noise_std * noise_std;
+  EkfVec row = -(s.P.leftCols<2>() * a);
+  row[kFieldDipState] = a.dot(s.P.topLeftCorner<2, 2>() * a) + noise_std * noise_std;
   s.P.row(kFieldDipState) = row.transpose();
   s.P.col(kFieldDipState) = row;
 }
 
-bool AttitudeEkf::fuse_dip(const Vec3& m_w, double h, double norm, double dip, double var) {
+void AttitudeEkf::fuse_dip(const Vec3& m_w, double h, double norm, double dip, double var) {
   // A tilt error e turns the world field about a = (m_y, −m_x, 0)/h, the horizontal axis across
   // it, and raises its dip by a·e: innovation = home dip − dip seen = −δdip − a·e, so
   // H = [−aᵀ, −aᵀ·J_age, 0…, −1] (J_age: the bias error since the field's instant, as for the
   // heading). Unlike the heading's, the gain is full: the dip is the one the tilt must give.
   AttitudeEkfState& s = state_;
   // The state is the home field's dip: another field's says nothing of it.
-  if (!params_.mag.dip_corrects_tilt || !s.mag.ref_is_home) return false;
-  const double h_safe = std::max(h, 1.0);
-  const Eigen::Vector2d a(m_w.y() / h_safe, -m_w.x() / h_safe);  // its z is 0
+  if (!params_.mag.dip_corrects_tilt || !s.mag.ref_is_home) return;
+  const Eigen::Vector2d a = axis_across_field(m_w, h);
   const double innov = wrap_pi(s.field_dip_rad - dip);
   const double timing_std = params_.mag.timing_s * dip_rate_per_age(m_w);
   const double model_std = s.mag_model_sigma_rad;
@@ -156,14 +150,9 @@ bool AttitudeEkf::fuse_dip(const Vec3& m_w, double h, double norm, double dip, d
   EkfVec p = -(s.P.leftCols<2>() * a) - s.P.col(kFieldDipState);
   double hph = -a.dot(p.head<2>()) - p[kFieldDipState];
   const double age = mag_age_in_use_s();
-  if (age > 0.0) {
-    const Vec3 h_b = -(bias_jacobian_at_age(age).topRows<2>().transpose() * a);
-    const EkfVec p_bias = s.P.middleCols<3>(3) * h_b;
-    hph += 2.0 * h_b.dot(p.segment<3>(3)) + h_b.dot(p_bias.segment<3>(3));
-    p += p_bias;
-  }
+  if (age > 0.0) add_bias_columns(-(bias_jacobian_at_age(age).topRows<2>().transpose() * a), p, hph);
   const double S = hph + r;
-  if (innov * innov > params_.mag.gate_chi2 * S) return false;
+  if (innov * innov > params_.mag.gate_chi2 * S) return;
   EkfVec k = p * (1.0 / S);
   const Vec3 bias_scale = bias_gain_scale(k.segment<3>(3) * innov);
   if ((bias_scale.array() < 1.0).any()) {
@@ -179,7 +168,6 @@ bool AttitudeEkf::fuse_dip(const Vec3& m_w, double h, double norm, double dip, d
     subtract_symmetric(s.P, k, p);
   }
   apply_correction(k * innov);
-  return true;
 }
 
 double AttitudeEkf::dip_rate_per_age(const Vec3& m_w) const {
@@ -191,6 +179,12 @@ double AttitudeEkf::dip_rate_per_age(const Vec3& m_w) const {
   const double h = std::max(std::hypot(m_w.x(), m_w.y()), 1e-9);
   const double dh = (m_w.x() * dm.x() + m_w.y() * dm.y()) / h;
   return (-h * dm.z() + m_w.z() * dh) / std::max(m_w.squaredNorm(), 1.0);
+}
+
+void AttitudeEkf::add_bias_columns(const Vec3& h_b, EkfVec& p, double& hph) const {
+  const EkfVec p_bias = state_.P.middleCols<3>(3) * h_b;  // its rows 3-5: P_bb·h_b
+  hph += 2.0 * h_b.dot(p.segment<3>(3)) + h_b.dot(p_bias.segment<3>(3));
+  p += p_bias;
 }
 
 double AttitudeEkf::mag_age_in_use_s() const { return std::max(0.0, params_.mag.age_s + state_.mag_age_offset_s); }
@@ -228,14 +222,8 @@ void AttitudeEkf::apply_heading_update(const EkfVec& p, const EkfVec& gain_basis
   AttitudeEkfState& s = state_;
   // Gain restricted to heading and bias (Schmidt-style); the Joseph form keeps P right for
   // the suboptimal gain: P' = P - k p^T - p k^T + S k k^T, p = P·H^T.
-  EkfVec k = gain_basis * (1.0 / S);
-  k[0] = 0.0;
-  k[1] = 0.0;
-  k[6] = 0.0;
-  k[7] = 0.0;
-  k[8] = 0.0;
-  k[9] = 0.0;
-  k[kFieldDipState] = 0.0;
+  EkfVec k = EkfVec::Zero();
+  k.segment<4>(2) = gain_basis.segment<4>(2) * (1.0 / S);
   if (k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0) {
     // The Joseph form below is exact for any gain: bounding the bias rows needs nothing else.
     k.segment<3>(3) = k.segment<3>(3).cwiseProduct(bias_gain_scale(k.segment<3>(3) * innov));

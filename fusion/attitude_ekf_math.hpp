@@ -2,6 +2,7 @@
 // its detectors). Not part of the filter's interface.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 
 #include "fusion/attitude_ekf.hpp"
@@ -40,6 +41,13 @@ void subtract_symmetric(Eigen::Matrix<double, States, States>& P, const Eigen::M
     }
     for (int i = 0; i < j; ++i) P(j, i) = column[i];
   }
+}
+
+// The horizontal world axis across the world field m_w (horizontal norm floored at 1 µT):
+// a tilt about it changes the field's dip, (m_y, −m_x)/h (its z is 0).
+inline Eigen::Vector2d axis_across_field(const Vec3& field_world_uT, double horizontal_uT) {
+  const double h = std::max(horizontal_uT, 1.0);
+  return Eigen::Vector2d(field_world_uT.y() / h, -field_world_uT.x() / h);
 }
 
 inline Vec3 AttitudeEkf::to_world_at_age(const Vec3& v_board, double age_s) const {
