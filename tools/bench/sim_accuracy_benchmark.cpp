@@ -535,7 +535,8 @@ void print_declared_residual(int seeds, double duration_s) {
 }
 
 // 1 + 2: the three motions with 1 to 4 sensors against the targets, how honest the 4 sensors'
-// reported sigma is, and the quantised-only run. Returns the 4-sensor means.
+// reported sigma is, the quantised-only run and the declared-residual table. Returns the
+// 4-sensor means.
 std::array<double, 3> print_motion_table(int seeds, double duration_s) {
   const char* motions[3] = {"rest", "moderate", "fast"};
   const double targets[3] = {0.03, 0.20, 0.45};
