@@ -47,11 +47,16 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
   const double heading_var = init.heading_sigma_rad * init.heading_sigma_rad;
   const double bias_var = params_.gyro.bias_initial_sigma_radps * params_.gyro.bias_initial_sigma_radps;
   const Mat3 P_bb = relearn ? Mat3(s.P.block<3, 3>(3, 3)) : Mat3(bias_var * Mat3::Identity());
+  // The field's age is the sensor's timing, not the attitude's: kept after a gap as the bias is.
+  const double age_sigma = params_.mag.age_sigma_s;
+  const double age_var = relearn ? s.P(kMagAgeState, kMagAgeState) : age_sigma * age_sigma;
   s.P.setZero();
   s.P(0, 0) = tilt_var;
   s.P(1, 1) = tilt_var;
   s.P(2, 2) = relearn ? heading_var : kPi * kPi;  // unknown until a field is seen
   s.P.block<3, 3>(3, 3) = P_bb;
+  s.P(kMagAgeState, kMagAgeState) = age_var;
+  if (!relearn) s.mag_age_offset_s = 0.0;
   s.motion.lin_dir.setZero();
   motion_model_.restart(s.P, s.motion);
   if (!relearn) s.gyro_bias_radps.setZero();
@@ -127,6 +132,9 @@ void AttitudeEkf::apply_correction(const EkfVec& dx) {
   s.q_enu_from_board = renormalized(quat_exp(dx.head<3>()) * s.q_enu_from_board);
   s.gyro_bias_radps += dx.segment<3>(3);
   s.field_dip_rad += dx[kFieldDipState];
+  // The age error stays within 3 σ of its prior: the chip's own period bounds it.
+  const double age_bound = 3.0 * params_.mag.age_sigma_s;
+  s.mag_age_offset_s = std::clamp(s.mag_age_offset_s + dx[kMagAgeState], -age_bound, age_bound);
   const double lim = params_.gyro.max_bias_radps;
   s.gyro_bias_radps = s.gyro_bias_radps.cwiseMax(-lim).cwiseMin(lim);
 }

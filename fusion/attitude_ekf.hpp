@@ -99,9 +99,9 @@ struct AttitudeEkfMagParams : MagDisturbanceParams {
   // Age of the field at its timestamp, s (config board.timing.mag_age_s; BROAD's IMU: 10-12 ms):
   // the field is compared with the attitude of that earlier instant.
   double age_s = 0.01;
-  // Uncertainty of age_s (1 σ, s): the age's error against the gyro's time is estimated from
-  // the heading innovations while the field turns (a free-running AK8963 ages 0-10 ms); its
-  // random walk, s/√s. 0: age_s is taken as exact.
+  // Uncertainty of age_s (1 σ, s): the age's error against the gyro's time is error state 11,
+  // learned from the field while it turns (a free-running AK8963 ages 0-10 ms), its variance
+  // never above this; its random walk, s/√s. 0: age_s is taken as exact.
   double age_sigma_s = 0.005;
   double age_random_walk_s_rts = 1e-4;
   // Residual direction error of the field's calibration and surroundings, 1 σ, rad (config
@@ -227,10 +227,8 @@ struct AttitudeEkfState {
   // ∂(heading error)/∂(gyro bias error), board axes, s: the board's up integrated over time
   // since the heading was set, each heading update keeping (1 − its heading gain) of it.
   Vec3 heading_bias_sensitivity_s = Vec3::Zero();
-  // Estimated error of mag.age_s (the field is older by this), s, and its variance, s².
+  // Nominal state 11: the estimated error of mag.age_s (the field is older by this), s.
   double mag_age_offset_s = 0.0;
-  double mag_age_offset_var_s2 = 0.0;
-  bool mag_age_offset_valid = false;
   Vec3 mag_last_field_uT = Vec3::Zero();
   bool mag_used = false;
   bool accel_rejected = false;
@@ -311,6 +309,8 @@ class AttitudeEkf {
   Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
   // The covariance propagation of predict() over dt_s with rotation matrix M = R·dt.
   void propagate_covariance(const Mat3& M, double dt_s, double gyro_var);
+  // The field's age error's random walk over dt_s, bounded by its prior.
+  void propagate_age_variance(double dt_s);
   // The tilt error's variance, the mean of its two axes.
   double mean_tilt_var() const { return 0.5 * (state_.P(0, 0) + state_.P(1, 1)); }
   // update_accel() under the bounded-motion model.
@@ -360,17 +360,18 @@ class AttitudeEkf {
   // d(dip of the world field m_w)/d(age), rad/s, while the board turns.
   double dip_rate_per_age(const Vec3& field_world_uT) const;
   // The Kalman step of fuse_heading with P·Hᵀ = p, innovation variance S and the gain
-  // gain_basis / S restricted to heading and bias (the Joseph form keeps P exact for it).
+  // gain_basis / S restricted to heading, bias and the field's age (the Joseph form keeps P
+  // exact for it).
   void apply_heading_update(const EkfVec& p, const EkfVec& gain_basis, double S, double innov);
   // P·Hᵀ = p and H·P·Hᵀ = hph of a field update gain the bias columns h_b of H (the bias error
   // since the field's instant, h_b = the update's rows of bias_jacobian_at_age).
   void add_bias_columns(const Vec3& h_b, EkfVec& p, double& hph) const;
+  // The same for the age error's column h_a of H (state 11).
+  void add_age_column(double h_a, EkfVec& p, double& hph) const;
   // The field's age in use: mag.age_s plus its estimated error.
   double mag_age_in_use_s() const;
   // d(heading innovation)/d(age), rad/s, of the world field m_w while the board turns.
   double heading_rate_per_age(const Vec3& field_world_uT) const;
-  // The age error's scalar update from a heading innovation (S its variance, g the above).
-  void update_mag_age(double innov, double S, double g, double dt_s);
 
   AttitudeEkfParams params_;
   MotionStateModel motion_model_;

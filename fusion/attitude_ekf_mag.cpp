@@ -4,6 +4,7 @@
 // re-acquisition; then its dip against the home field's (state 10), a tilt reference.
 // docs/design/attitude-filter.md derives the model.
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 #include "fusion/attitude_ekf.hpp"
@@ -75,15 +76,18 @@ bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt)
   double r = var / (h_safe * h_safe) + model_std * model_std + timing_std * timing_std;
   // Tilt errors leak into the field's horizontal projection by tan(dip): H's tilt columns.
   const Eigen::Vector2d coupling = heading_tilt_coupling(m_w);
-  // P·Hᵀ with H = [c_x, c_y, 1, h_b, 0…]: the tilt seen through the field (c = coupling), and the
+  // P·Hᵀ with H = [c_x, c_y, 1, h_b, 0…, −g]: the tilt seen through the field (c = coupling), the
   // heading at the field's instant, whose error carries the bias error since then (h_b = row z
-  // of bias_jacobian_at_age). With the tilt in H, the correlations the accelerometer built
-  // between tilt, heading and bias decide how much of the innovation is the heading's.
+  // of bias_jacobian_at_age), and the age's error (a field older than taken for turns the
+  // heading seen by −g per second). With the tilt in H, the correlations the accelerometer built
+  // between tilt, heading and bias decide how much of the innovation is the heading's; with the
+  // age in P, a turn whose rate holds (g constant) leaves heading and age the ambiguity they are.
   EkfVec p = s.P.col(2);
   p.noalias() += s.P.leftCols<2>() * coupling;
   double hph = p[2] + coupling.dot(p.head<2>());
   const double age = mag_age_in_use_s();
   if (age > 0.0) add_bias_columns(bias_jacobian_at_age(age).row(2).transpose(), p, hph);
+  add_age_column(-g_age, p, hph);
   const double S = hph + r;
   if (innov * innov > params_.mag.gate_chi2 * S) {
     s.mag_gated_s += dt;
@@ -100,7 +104,6 @@ bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt)
     return false;
   }
   s.mag_gated_s = 0.0;
-  update_mag_age(innov, S, g_age, dt);
   // The bias gain only along the bias direction the heading has integrated: the board's up
   // over the attitudes since the heading was last fixed (heading_bias_sensitivity_s), which is
   // the present up only while the board holds its attitude. A part across it, through the bias's
@@ -137,20 +140,23 @@ void AttitudeEkf::start_field_dip(const Vec3& m_w) {
 void AttitudeEkf::fuse_dip(const Vec3& m_w, double h, double norm, double dip, double var) {
   // A tilt error e turns the world field about a = (m_y, −m_x, 0)/h, the horizontal axis across
   // it, and raises its dip by a·e: innovation = home dip − dip seen = −δdip − a·e, so
-  // H = [−aᵀ, −aᵀ·J_age, 0…, −1] (J_age: the bias error since the field's instant, as for the
-  // heading). Unlike the heading's, the gain is full: the dip is the one the tilt must give.
+  // H = [−aᵀ, −aᵀ·J_age, 0…, −1, d] (J_age: the bias error since the field's instant, as for the
+  // heading; d: the dip's rate per age, for the age's error). Unlike the heading's, the gain is full: the dip is the
+  // one the tilt must give.
   AttitudeEkfState& s = state_;
   // The state is the home field's dip: another field's says nothing of it.
   if (!params_.mag.dip_corrects_tilt || !s.mag.ref_is_home) return;
   const Eigen::Vector2d a = axis_across_field(m_w, h);
   const double innov = wrap_pi(s.field_dip_rad - dip);
-  const double timing_std = params_.mag.timing_s * dip_rate_per_age(m_w);
+  const double dip_rate = dip_rate_per_age(m_w);
+  const double timing_std = params_.mag.timing_s * dip_rate;
   const double model_std = s.mag_model_sigma_rad;
   const double r = var / (norm * norm) + model_std * model_std + timing_std * timing_std;
   EkfVec p = -(s.P.leftCols<2>() * a) - s.P.col(kFieldDipState);
   double hph = -a.dot(p.head<2>()) - p[kFieldDipState];
   const double age = mag_age_in_use_s();
   if (age > 0.0) add_bias_columns(-(bias_jacobian_at_age(age).topRows<2>().transpose() * a), p, hph);
+  add_age_column(dip_rate, p, hph);  // a field older than taken for shows the dip of that instant
   const double S = hph + r;
   if (innov * innov > params_.mag.gate_chi2 * S) return;
   EkfVec k = p * (1.0 / S);
@@ -187,6 +193,12 @@ void AttitudeEkf::add_bias_columns(const Vec3& h_b, EkfVec& p, double& hph) cons
   p += p_bias;
 }
 
+void AttitudeEkf::add_age_column(double h_a, EkfVec& p, double& hph) const {
+  const EkfMat& P = state_.P;
+  hph += 2.0 * h_a * p[kMagAgeState] + h_a * h_a * P(kMagAgeState, kMagAgeState);
+  p += h_a * P.col(kMagAgeState);
+}
+
 double AttitudeEkf::mag_age_in_use_s() const { return std::max(0.0, params_.mag.age_s + state_.mag_age_offset_s); }
 
 double AttitudeEkf::heading_rate_per_age(const Vec3& m_w) const {
@@ -199,43 +211,26 @@ double AttitudeEkf::heading_rate_per_age(const Vec3& m_w) const {
   return (m_w.y() * dm.x() - m_w.x() * dm.y()) / h2;
 }
 
-void AttitudeEkf::update_mag_age(double innov, double S, double g, double dt_s) {
-  // innov ≈ g·(age in use − true age): a scalar Kalman step on the age error, kept apart from P
-  // (its regressor turns with the motion, so it decorrelates from the heading within a turn).
-  AttitudeEkfState& s = state_;
-  const double sigma0 = params_.mag.age_sigma_s;
-  if (!(sigma0 > 0.0)) return;
-  if (!s.mag_age_offset_valid) {
-    s.mag_age_offset_s = 0.0;
-    s.mag_age_offset_var_s2 = sigma0 * sigma0;
-    s.mag_age_offset_valid = true;
-  }
-  const double rw = params_.mag.age_random_walk_s_rts;
-  s.mag_age_offset_var_s2 = std::min(s.mag_age_offset_var_s2 + rw * rw * dt_s, sigma0 * sigma0);
-  const double pg = s.mag_age_offset_var_s2 * g;
-  const double k = -pg / (g * pg + S);
-  s.mag_age_offset_s = std::clamp(s.mag_age_offset_s + k * innov, -3.0 * sigma0, 3.0 * sigma0);
-  s.mag_age_offset_var_s2 -= -k * g * s.mag_age_offset_var_s2;
-}
-
 void AttitudeEkf::apply_heading_update(const EkfVec& p, const EkfVec& gain_basis, double S, double innov) {
   AttitudeEkfState& s = state_;
-  // Gain restricted to heading and bias (Schmidt-style); the Joseph form keeps P right for
-  // the suboptimal gain: P' = P - k p^T - p k^T + S k k^T, p = P·H^T.
+  // Gain restricted to heading, bias and the field's age (Schmidt-style); the Joseph form keeps
+  // P right for the suboptimal gain: P' = P - k p^T - p k^T + S k k^T, p = P·H^T.
   EkfVec k = EkfVec::Zero();
   k.segment<4>(2) = gain_basis.segment<4>(2) * (1.0 / S);
+  k[kMagAgeState] = gain_basis[kMagAgeState] / S;
   if (k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0) {
     // The Joseph form below is exact for any gain: bounding the bias rows needs nothing else.
     k.segment<3>(3) = k.segment<3>(3).cwiseProduct(bias_gain_scale(k.segment<3>(3) * innov));
   }
-  // k is zero outside heading (2) and bias (3..5), and outside heading alone without a bias
-  // gain: only the rows (and mirrored columns) of the non-zero entries change. Each entry is
-  // written in a form symmetric in (i, j), so P stays exactly symmetric.
-  const bool bias_gain = k[3] != 0.0 || k[4] != 0.0 || k[5] != 0.0;
-  const int last_row = bias_gain ? 5 : 2;
-  for (int i = 2; i <= last_row; ++i) {
+  // An entry of P changes only where k is non-zero in its row or its column: the rows of the
+  // gain's non-zero entries, mirrored into their columns. Each entry is written in a form
+  // symmetric in (i, j), so P stays exactly symmetric.
+  std::array<bool, kEkfStates> gain_row{};
+  for (int i = 0; i < kEkfStates; ++i) gain_row[static_cast<std::size_t>(i)] = k[i] != 0.0;
+  for (int i = 0; i < kEkfStates; ++i) {
+    if (!gain_row[static_cast<std::size_t>(i)]) continue;
     for (int j = 0; j < kEkfStates; ++j) {
-      if (j >= 2 && j < i) continue;  // done as row j
+      if (j < i && gain_row[static_cast<std::size_t>(j)]) continue;  // done as row j
       s.P(i, j) -= k[i] * p[j] + p[i] * k[j] - S * (k[i] * k[j]);
       s.P(j, i) = s.P(i, j);
     }

@@ -203,5 +203,53 @@ TEST(AttitudeEkf, ReportedAttitudeCovarianceNeverClaimsMoreThanTheErrorOnATurnin
   }
 }
 
+TEST(AttitudeEkf, ASteadyTurnLeavesHeadingAndFieldAgeAmbiguousAndTheHeadingSigmaSaysSo) {
+  // A board spinning about the vertical at a steady 2 rad/s, wobbling a little in tilt, whose
+  // field is 12 ms old but said to be 5 ms: a wrong age then turns the field's heading by a
+  // near-constant 14 mrad, which the heading's own error explains as well as the age's. The
+  // filter cannot tell them apart, and its reported heading σ must say so: RMS error over RMS σ
+  // about the vertical at most 1.4 over the last minute of two (an age estimate kept out of P
+  // gave 4.6).
+  std::mt19937 rng(7);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  const auto noise = [&](double sigma) { return Vec3(sigma * test::draw_vec3(n01, rng)); };
+  const auto world_rate = [](double t) {
+    return Vec3(0.2 * std::sin(kTwoPi * 0.3 * t), 0.2 * std::cos(kTwoPi * 0.2 * t), 2.0);
+  };
+  const Vec3 bias_radps(0.01, -0.01, 0.01);
+  AttitudeEkfParams params;
+  params.gyro.delay_s = -1.0;  // each reading is the rate of the interval ending at it
+  params.mag.age_s = 0.005;
+  params.mag.age_sigma_s = 0.005;
+  params.accel.bias_residual_mps2 = 0.0;  // exact sensors: only P is published
+  params.mag.heading_residual_rad = 0.0;
+  AttitudeEkf ekf(params);
+  AttitudeSigmaRatioAccumulator acc;
+  Quat q_true = Quat::Identity();
+  std::vector<Quat> past;
+  for (int i = 0; i < 12000; ++i) {
+    const double t = 0.01 * i;
+    const Vec3 w = world_rate(t + 0.005);
+    const Quat q_before = q_true;
+    q_true = (quat_exp(0.01 * w) * q_true).normalized();
+    past.push_back(q_true);
+    BoardSample s;
+    s.t_s = t + 0.01;
+    s.has_gyro = s.has_accel = s.has_mag = true;
+    s.gyro_radps = q_before.conjugate() * w + bias_radps + noise(0.002);
+    s.accel_mps2 = q_true.conjugate() * Vec3(0.0, 0.0, test::kG) + noise(0.03);
+    const Quat q_field = past.size() >= 3 ? past[past.size() - 2].slerp(0.2, past[past.size() - 3]) : q_true;
+    s.field_uT = q_field.conjugate() * kMotionFieldEnu_uT + noise(0.5);
+    ekf.update(s);
+    if (i < 6000) continue;
+    const AttitudeEstimate e = ekf.estimate();
+    acc.add(e.q_world_from_board, q_true, e.attitude_covariance_rad2.diagonal().cwiseMax(0.0).cwiseSqrt());
+  }
+  const std::array<double, 3> ratio = acc.result().axis;
+  std::printf("error / sigma: x %.2f y %.2f z %.2f\n", ratio[0], ratio[1], ratio[2]);
+  EXPECT_LT(ratio[2], 1.4);
+  EXPECT_GT(ratio[2], 0.1);  // cautious, not blind
+}
+
 }  // namespace
 }  // namespace imu::fusion
