@@ -298,6 +298,19 @@ class AttitudeEkf {
   const AttitudeEkfParams& params() const { return params_; }
 
  private:
+  // One field sample as both field updates see it: turned into the world with the attitude of
+  // its instant (age_s before the state's time), the bias Jacobian of that instant, and how the
+  // world field would turn per second of age (−ω_w × field: the error of a wrong age).
+  struct FieldInWorld {
+    Vec3 field_uT = Vec3::Zero();
+    double norm_uT = 0.0;
+    double horizontal_uT = 0.0;
+    double dip_rad = 0.0;
+    double age_s = 0.0;
+    Mat3 bias_jacobian = Mat3::Zero();  // bias_jacobian_at_age(age_s)
+    Vec3 turn_per_age_uT = Vec3::Zero();
+  };
+
   void apply_correction(const EkfVec& dx);
   // Per-axis factors in [0, 1] for the bias rows of an indirect correction's gain that
   // would change the bias by dbias: 1 inside the physical bound (or moving inward), less
@@ -347,18 +360,19 @@ class AttitudeEkf {
   void set_snapped_heading_covariance(const Vec3& field_world_uT, double heading_noise_var);
   // The heading model's std from the field's steadiness against the reference.
   void update_mag_model_sigma(double norm_uT, double dip_rad, double noise_var, double dt_s);
-  // The heading update proper, once the field is clean (horizontal_uT: its horizontal norm);
-  // false if gated.
-  bool fuse_heading(const Vec3& field_world_uT, double horizontal_uT, double noise_var, double dt_s);
+  // The field sample in the world at its instant (mag_age_in_use_s before now).
+  FieldInWorld field_in_world(const Vec3& field_board_uT) const;
+  // The heading update proper, once the field is clean; false if gated.
+  bool fuse_heading(const FieldInWorld& field, double noise_var, double dt_s);
   // The home field's dip (state 10) as the field shows it now, with the uncertainty and
   // correlations of the tilt it was seen through.
   void start_field_dip(const Vec3& field_world_uT);
-  // The dip update, once the heading has taken the field: the dip the field shows (dip_rad)
-  // against the home field's corrects the tilt across the field (not when gated or when the
-  // reference is not the home field).
-  void fuse_dip(const Vec3& field_world_uT, double horizontal_uT, double norm_uT, double dip_rad, double noise_var);
-  // d(dip of the world field m_w)/d(age), rad/s, while the board turns.
-  double dip_rate_per_age(const Vec3& field_world_uT) const;
+  // The dip update, once the heading has taken the field: the dip the field shows against the
+  // home field's corrects the tilt across the field (not when gated or when the reference is not
+  // the home field).
+  void fuse_dip(const FieldInWorld& field, double noise_var);
+  // d(dip of the world field)/d(age), rad/s, while the board turns.
+  static double dip_rate_per_age(const FieldInWorld& field);
   // The Kalman step of fuse_heading with P·Hᵀ = p, innovation variance S and the gain
   // gain_basis / S restricted to heading, bias and the field's age (the Joseph form keeps P
   // exact for it).
@@ -370,8 +384,8 @@ class AttitudeEkf {
   void add_age_column(double h_a, EkfVec& p, double& hph) const;
   // The field's age in use: mag.age_s plus its estimated error.
   double mag_age_in_use_s() const;
-  // d(heading innovation)/d(age), rad/s, of the world field m_w while the board turns.
-  double heading_rate_per_age(const Vec3& field_world_uT) const;
+  // d(heading innovation)/d(age), rad/s, of the world field while the board turns.
+  static double heading_rate_per_age(const FieldInWorld& field);
 
   AttitudeEkfParams params_;
   MotionStateModel motion_model_;

@@ -25,25 +25,38 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   rest_detector::update_field(params_.rest, s.rest, field_uT, dt);
   const double var =
       field_noise_var_uT2 > 0.0 ? field_noise_var_uT2 : params_.mag.noise_sigma_uT * params_.mag.noise_sigma_uT;
-  // The field was measured mag.age_s ago: express it with the attitude of that instant.
-  const Vec3 m_w = to_world_at_age(field_uT, mag_age_in_use_s());
-  const double norm = m_w.norm();
-  const double h = std::sqrt(m_w.x() * m_w.x() + m_w.y() * m_w.y());  // µT: no overflow to guard against
-  if (norm < 1.0) return false;  // no field worth the name (a dead sensor reads zeros)
+  const FieldInWorld f = field_in_world(field_uT);
+  if (f.norm_uT < 1.0) return false;  // no field worth the name (a dead sensor reads zeros)
   if (!s.heading_initialised) {
-    initialise_heading(m_w);
+    initialise_heading(f.field_uT);
     ++s.reset_counter;  // the heading snaps to the field: the output jumps
     return false;
   }
-  const double dip = atan2_nonnegative_x(-m_w.z(), h);
-  const bool clean = mag_disturbance::update(params_.mag, s.mag, m_w, norm, dip, dt, params_.declination_rad);
-  update_mag_model_sigma(norm, dip, var, dt);
+  const bool clean =
+      mag_disturbance::update(params_.mag, s.mag, f.field_uT, f.norm_uT, f.dip_rad, dt, params_.declination_rad);
+  update_mag_model_sigma(f.norm_uT, f.dip_rad, var, dt);
   if (!clean) return false;
-  if (!fuse_heading(m_w, h, var, dt)) return false;
-  fuse_dip(m_w, h, norm, dip, var);
-  mag_disturbance::learn(params_.mag, s.mag, norm, dip, dt, std::sqrt(std::max(0.0, mean_tilt_var())));
+  if (!fuse_heading(f, var, dt)) return false;
+  fuse_dip(f, var);
+  mag_disturbance::learn(params_.mag, s.mag, f.norm_uT, f.dip_rad, dt, std::sqrt(std::max(0.0, mean_tilt_var())));
   s.mag_used = true;
   return true;
+}
+
+AttitudeEkf::FieldInWorld AttitudeEkf::field_in_world(const Vec3& field_board_uT) const {
+  // The field was measured mag.age_s ago: express it with the attitude of that instant.
+  const AttitudeEkfState& s = state_;
+  FieldInWorld f;
+  f.age_s = mag_age_in_use_s();
+  f.field_uT = to_world_at_age(field_board_uT, f.age_s);
+  const Vec3& m = f.field_uT;
+  f.norm_uT = m.norm();
+  f.horizontal_uT = std::sqrt(m.x() * m.x() + m.y() * m.y());  // µT: no overflow to guard against
+  f.dip_rad = atan2_nonnegative_x(-m.z(), f.horizontal_uT);
+  f.bias_jacobian = bias_jacobian_at_age(f.age_s);
+  // An older instant turns the world field by −ω_w per second.
+  f.turn_per_age_uT = -(s.q_enu_from_board * s.rate_radps).cross(m);
+  return f;
 }
 
 void AttitudeEkf::update_mag_model_sigma(double norm, double dip, double var, double dt) {
@@ -64,13 +77,14 @@ void AttitudeEkf::update_mag_model_sigma(double norm, double dip, double var, do
                                      std::max(params_.mag.model_max_sigma_rad, params_.mag.model_min_sigma_rad));
 }
 
-bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt) {
+bool AttitudeEkf::fuse_heading(const FieldInWorld& f, double var, double dt) {
   AttitudeEkfState& s = state_;
+  const Vec3& m_w = f.field_uT;
   // field_heading(m_w) − reference, as the heading of the field turned back by the reference.
   const double innov = atan2_near_zero(m_w.x() * s.mag.ref_heading_cos - m_w.y() * s.mag.ref_heading_sin,
                                        m_w.y() * s.mag.ref_heading_cos + m_w.x() * s.mag.ref_heading_sin);
-  const double h_safe = std::max(h, 1.0);
-  const double g_age = heading_rate_per_age(m_w);
+  const double h_safe = std::max(f.horizontal_uT, 1.0);
+  const double g_age = heading_rate_per_age(f);
   const double timing_std = params_.mag.timing_s * g_age;
   const double model_std = s.mag_model_sigma_rad;
   double r = var / (h_safe * h_safe) + model_std * model_std + timing_std * timing_std;
@@ -85,8 +99,7 @@ bool AttitudeEkf::fuse_heading(const Vec3& m_w, double h, double var, double dt)
   EkfVec p = s.P.col(2);
   p.noalias() += s.P.leftCols<2>() * coupling;
   double hph = p[2] + coupling.dot(p.head<2>());
-  const double age = mag_age_in_use_s();
-  if (age > 0.0) add_bias_columns(bias_jacobian_at_age(age).row(2).transpose(), p, hph);
+  if (f.age_s > 0.0) add_bias_columns(f.bias_jacobian.row(2).transpose(), p, hph);
   add_age_column(-g_age, p, hph);
   const double S = hph + r;
   if (innov * innov > params_.mag.gate_chi2 * S) {
@@ -137,7 +150,7 @@ void AttitudeEkf::start_field_dip(const Vec3& m_w) {
   s.P.col(kFieldDipState) = row;
 }
 
-void AttitudeEkf::fuse_dip(const Vec3& m_w, double h, double norm, double dip, double var) {
+void AttitudeEkf::fuse_dip(const FieldInWorld& f, double var) {
   // A tilt error e turns the world field about a = (m_y, −m_x, 0)/h, the horizontal axis across
   // it, and raises its dip by a·e: innovation = home dip − dip seen = −δdip − a·e, so
   // H = [−aᵀ, −aᵀ·J_age, 0…, −1, d] (J_age: the bias error since the field's instant, as for the
@@ -146,16 +159,15 @@ void AttitudeEkf::fuse_dip(const Vec3& m_w, double h, double norm, double dip, d
   AttitudeEkfState& s = state_;
   // The state is the home field's dip: another field's says nothing of it.
   if (!params_.mag.dip_corrects_tilt || !s.mag.ref_is_home) return;
-  const Eigen::Vector2d a = axis_across_field(m_w, h);
-  const double innov = wrap_pi(s.field_dip_rad - dip);
-  const double dip_rate = dip_rate_per_age(m_w);
+  const Eigen::Vector2d a = axis_across_field(f.field_uT, f.horizontal_uT);
+  const double innov = wrap_pi(s.field_dip_rad - f.dip_rad);
+  const double dip_rate = dip_rate_per_age(f);
   const double timing_std = params_.mag.timing_s * dip_rate;
   const double model_std = s.mag_model_sigma_rad;
-  const double r = var / (norm * norm) + model_std * model_std + timing_std * timing_std;
+  const double r = var / (f.norm_uT * f.norm_uT) + model_std * model_std + timing_std * timing_std;
   EkfVec p = -(s.P.leftCols<2>() * a) - s.P.col(kFieldDipState);
   double hph = -a.dot(p.head<2>()) - p[kFieldDipState];
-  const double age = mag_age_in_use_s();
-  if (age > 0.0) add_bias_columns(-(bias_jacobian_at_age(age).topRows<2>().transpose() * a), p, hph);
+  if (f.age_s > 0.0) add_bias_columns(-(f.bias_jacobian.topRows<2>().transpose() * a), p, hph);
   add_age_column(dip_rate, p, hph);  // a field older than taken for shows the dip of that instant
   const double S = hph + r;
   if (innov * innov > params_.mag.gate_chi2 * S) return;
@@ -176,15 +188,13 @@ void AttitudeEkf::fuse_dip(const Vec3& m_w, double h, double norm, double dip, d
   apply_correction(k * innov);
 }
 
-double AttitudeEkf::dip_rate_per_age(const Vec3& m_w) const {
-  // An older instant turns the world field by dm = −ω_w × m_w; the dip atan2(−m_z, h) changes
-  // by (−h·dm_z + m_z·dh)/|m|² with dh = (m_x·dm_x + m_y·dm_y)/h.
-  const AttitudeEkfState& s = state_;
-  const Vec3 w_world = s.q_enu_from_board * s.rate_radps;
-  const Vec3 dm = -w_world.cross(m_w);
-  const double h = std::max(std::hypot(m_w.x(), m_w.y()), 1e-9);
-  const double dh = (m_w.x() * dm.x() + m_w.y() * dm.y()) / h;
-  return (-h * dm.z() + m_w.z() * dh) / std::max(m_w.squaredNorm(), 1.0);
+double AttitudeEkf::dip_rate_per_age(const FieldInWorld& f) {
+  // The dip atan2(−m_z, h) changes by (−h·dm_z + m_z·dh)/|m|² with dh = (m_x·dm_x + m_y·dm_y)/h.
+  const Vec3& m = f.field_uT;
+  const Vec3& dm = f.turn_per_age_uT;
+  const double h = std::max(f.horizontal_uT, 1e-9);
+  const double dh = (m.x() * dm.x() + m.y() * dm.y()) / h;
+  return (-h * dm.z() + m.z() * dh) / std::max(m.squaredNorm(), 1.0);
 }
 
 void AttitudeEkf::add_bias_columns(const Vec3& h_b, EkfVec& p, double& hph) const {
@@ -201,14 +211,12 @@ void AttitudeEkf::add_age_column(double h_a, EkfVec& p, double& hph) const {
 
 double AttitudeEkf::mag_age_in_use_s() const { return std::max(0.0, params_.mag.age_s + state_.mag_age_offset_s); }
 
-double AttitudeEkf::heading_rate_per_age(const Vec3& m_w) const {
-  // An older instant turns the world field by −ω_w·dage: dm = −ω_w × m_w; the field heading
-  // atan2(m_x, m_y) changes by (m_y·dm_x − m_x·dm_y)/h².
-  const AttitudeEkfState& s = state_;
-  const Vec3 w_world = s.q_enu_from_board * s.rate_radps;
-  const Vec3 dm = -w_world.cross(m_w);
-  const double h2 = std::max(m_w.x() * m_w.x() + m_w.y() * m_w.y(), 1.0);
-  return (m_w.y() * dm.x() - m_w.x() * dm.y()) / h2;
+double AttitudeEkf::heading_rate_per_age(const FieldInWorld& f) {
+  // The field heading atan2(m_x, m_y) changes by (m_y·dm_x − m_x·dm_y)/h².
+  const Vec3& m = f.field_uT;
+  const Vec3& dm = f.turn_per_age_uT;
+  const double h2 = std::max(m.x() * m.x() + m.y() * m.y(), 1.0);
+  return (m.y() * dm.x() - m.x() * dm.y()) / h2;
 }
 
 void AttitudeEkf::apply_heading_update(const EkfVec& p, const EkfVec& gain_basis, double S, double innov) {
