@@ -258,9 +258,9 @@ fusion:
   # 0.6. Allowed: > 0 and <= 100.
   mag_noise_uT: 0.6
   # Uncertainty (1 sigma) of the magnetometer's age (board.timing.mag_age_s) against the
-  # gyroscope's time: the filter learns the age's error from the heading while the field turns (a
-  # free-running AK8963: half its 10 ms period). 0: the age is taken as exact. Unit: s. Default:
-  # 0.005. Allowed: 0 to 0.05.
+  # gyroscope's time: the filter learns the age's error from the field's heading and dip while the
+  # field turns, and its uncertainty is in the published covariance (a free-running AK8963: half
+  # its 10 ms period). 0: the age is taken as exact. Unit: s. Default: 0.005. Allowed: 0 to 0.05.
   mag_age_sigma_s: 0.005
   # Take a field identical on all three axes to the previous one for the last measurement sent
   # again, and skip it: for recordings of IMUs that repeat their field between measurements.

@@ -359,8 +359,9 @@ void describe_fusion(V& v, FusionConfig& f) {
          f.mag_noise_uT, positive(100.0));
   v.real({"mag_age_sigma_s", "s",
           "Uncertainty (1 sigma) of the magnetometer's age (board.timing.mag_age_s) against the "
-          "gyroscope's time: the filter learns the age's error from the heading while the field turns "
-          "(a free-running AK8963: half its 10 ms period). 0: the age is taken as exact."},
+          "gyroscope's time: the filter learns the age's error from the field's heading and dip while "
+          "the field turns, and its uncertainty is in the published covariance (a free-running "
+          "AK8963: half its 10 ms period). 0: the age is taken as exact."},
          f.mag_age_sigma_s, closed(0.0, 0.05));
   v.boolean({"mag_skip_repeated", "",
              "Take a field identical on all three axes to the previous one for the last measurement "
