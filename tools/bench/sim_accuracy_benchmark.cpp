@@ -28,7 +28,7 @@
 // and soft iron from the datasheet error preset, removed by their exact calibration (what a
 // good `imuctl calibrate` gives). Figures are total RMS errors (BROAD rule) after the first
 // 15 s, the mean over the seeds. Prints:
-//   1. 4 sensors at rest / moderate / fast against the targets (<= 0.03, 0.20, 0.45 deg)
+//   1. 4 sensors at rest / moderate / fast against the targets (<= 0.03, 0.20, 0.45 deg), and tumbling
 //   2. 1, 2, 3, 4 sensors for each motion; then rest, moderate motion and pure translation
 //      without white noise (quantised only), 1 and 4 sensors (<= 0.5 deg, a gyro in every cycle);
 //      then moderate and fast motion with the field's calibration residual declared 0.25 and 1
@@ -534,27 +534,34 @@ void print_declared_residual(int seeds, double duration_s) {
   }
 }
 
-// 1 + 2: the three motions with 1 to 4 sensors against the targets, how honest the 4 sensors'
-// reported sigma is, the quantised-only run and the declared-residual table. Returns the
-// 4-sensor means.
+// 1 + 2: the three motions with 1 to 4 sensors against the targets, and the tumble (no accuracy
+// target: the motion whose heading and field age are hardest to tell apart), how honest the 4
+// sensors' reported sigma is, the quantised-only run and the declared-residual table. Returns the
+// three motions' 4-sensor means.
 std::array<double, 3> print_motion_table(int seeds, double duration_s) {
-  const char* motions[3] = {"rest", "moderate", "fast"};
-  const double targets[3] = {0.03, 0.20, 0.45};
+  struct Row {
+    const char* motion;
+    double target_deg;  // <= 0: none
+  };
+  const Row rows[] = {{"rest", 0.03}, {"moderate", 0.20}, {"fast", 0.45}, {"tumble", 0.0}};
   std::array<double, 3> four{};
   std::printf("%-10s %10s %10s %10s %10s   %-18s %s\n", "motion", "1 sensor", "2 sensors", "3 sensors", "4 sensors",
               "target (4 sensors)", "error/sigma (4; 0.7-1.4)");
-  for (int m = 0; m < 3; ++m) {
+  for (std::size_t m = 0; m < std::size(rows); ++m) {
     double r[4];
     MeanResult all4;
     for (int n = 1; n <= 4; ++n) {
-      const MeanResult mr = mean_result(n, motions[m], seeds, duration_s, 2.5);
+      const MeanResult mr = mean_result(n, rows[m].motion, seeds, duration_s, 2.5);
       r[n - 1] = mr.total_deg;
       if (n == 4) all4 = mr;
     }
-    four[static_cast<std::size_t>(m)] = r[3];
-    std::printf("%-10s %9.3f° %9.3f° %9.3f° %9.3f°   <= %.2f° %-9s   %.2f %s\n", motions[m], r[0], r[1], r[2], r[3],
-                targets[m], verdict(r[3] <= targets[m]), all4.sigma_ratio,
-                verdict(all4.sigma_ratio >= 0.7 && all4.sigma_ratio <= 1.4));
+    if (m < four.size()) four[m] = r[3];
+    char target[32] = "none";
+    if (rows[m].target_deg > 0.0)
+      std::snprintf(target, sizeof target, "<= %.2f° %s", rows[m].target_deg, verdict(r[3] <= rows[m].target_deg));
+    const int width = rows[m].target_deg > 0.0 ? 21 : 20;  // "°" is two bytes
+    std::printf("%-10s %9.3f° %9.3f° %9.3f° %9.3f°   %-*s %.2f %s\n", rows[m].motion, r[0], r[1], r[2], r[3], width,
+                target, all4.sigma_ratio, verdict(all4.sigma_ratio >= 0.7 && all4.sigma_ratio <= 1.4));
   }
   print_quantised_only(seeds, duration_s);
   print_declared_residual(seeds, duration_s);
