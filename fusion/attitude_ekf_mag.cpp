@@ -1,5 +1,5 @@
 // Magnetometer updates of the attitude filter: the field as a heading pseudo-measurement whose
-// gain is restricted to heading and bias, against the reference that
+// gain is restricted to heading, bias and the field's age (state 11), against the reference that
 // fusion/mag_disturbance_detector.hpp keeps, with an adaptive model std, a gate and
 // re-acquisition; then its dip against the home field's (state 10), a tilt reference.
 // docs/design/attitude-filter.md derives the model.
@@ -154,8 +154,8 @@ void AttitudeEkf::fuse_dip(const FieldInWorld& f, double var) {
   // A tilt error e turns the world field about a = (m_y, −m_x, 0)/h, the horizontal axis across
   // it, and raises its dip by a·e: innovation = home dip − dip seen = −δdip − a·e, so
   // H = [−aᵀ, −aᵀ·J_age, 0…, −1, d] (J_age: the bias error since the field's instant, as for the
-  // heading; d: the dip's rate per age, for the age's error). Unlike the heading's, the gain is full: the dip is the
-  // one the tilt must give.
+  // heading; d: the dip's rate per age, for the age's error). Unlike the heading's, the gain is
+  // full: the dip is the one the tilt must give.
   AttitudeEkfState& s = state_;
   // The state is the home field's dip: another field's says nothing of it.
   if (!params_.mag.dip_corrects_tilt || !s.mag.ref_is_home) return;
