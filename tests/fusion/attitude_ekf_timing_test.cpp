@@ -134,6 +134,12 @@ TEST(AttitudeEkf, AnAccelerometerDelayErrorTiltsTheEstimateByTheRateTimesTheErro
   }
 }
 
+// The attitude 12 ms before the newest of `past` (one a 10 ms step): between the attitudes one
+// and two steps back. A field read then is 12 ms old.
+Quat attitude_12ms_before_newest(const std::vector<Quat>& past) {
+  return past[past.size() - 2].slerp(0.2, past[past.size() - 3]);
+}
+
 TEST(AttitudeEkf, LearnsTheFieldsAgeErrorWhileTheFieldTurns) {
   // A board turning at up to 2 rad/s whose field is 12 ms old, fused as 5 ms old: the age error
   // (7 ms) is learned, and the heading error drops by more than half.
@@ -152,11 +158,7 @@ TEST(AttitudeEkf, LearnsTheFieldsAgeErrorWhileTheFieldTurns) {
     for (int i = 0; i < 12000; ++i) {  // 120 s, scored over the last 30 s
       BoardSample s = board.step(0.01);
       past.push_back(board.q_true);
-      // The field of 12 ms ago: between the attitudes one and two steps back.
-      if (past.size() >= 3) {
-        const Quat q12 = past[past.size() - 2].slerp(0.2, past[past.size() - 3]);
-        s.field_uT = q12.conjugate() * kMotionFieldEnu_uT;
-      }
+      if (past.size() >= 3) s.field_uT = attitude_12ms_before_newest(past).conjugate() * kMotionFieldEnu_uT;
       ekf.update(s);
       if (i >= 9000) {
         sum += std::pow(attitude_error(ekf.estimate().q_world_from_board, board.q_true).heading_rad, 2);
@@ -238,7 +240,7 @@ TEST(AttitudeEkf, ASteadyTurnLeavesHeadingAndFieldAgeAmbiguousAndTheHeadingSigma
     s.has_gyro = s.has_accel = s.has_mag = true;
     s.gyro_radps = q_before.conjugate() * w + bias_radps + noise(0.002);
     s.accel_mps2 = q_true.conjugate() * Vec3(0.0, 0.0, test::kG) + noise(0.03);
-    const Quat q_field = past.size() >= 3 ? past[past.size() - 2].slerp(0.2, past[past.size() - 3]) : q_true;
+    const Quat q_field = past.size() >= 3 ? attitude_12ms_before_newest(past) : q_true;
     s.field_uT = q_field.conjugate() * kMotionFieldEnu_uT + noise(0.5);
     ekf.update(s);
     if (i < 6000) continue;
