@@ -364,9 +364,9 @@ class AttitudeEkf {
   FieldInWorld field_in_world(const Vec3& field_board_uT) const;
   // The heading update proper, once the field is clean; false if gated.
   bool fuse_heading(const FieldInWorld& field, double noise_var, double dt_s);
-  // The home field's dip (state 10) as the field shows it now, with the uncertainty and
-  // correlations of the tilt it was seen through.
-  void start_field_dip(const Vec3& field_world_uT);
+  // The home field's dip (state 10) as the field shows it now (dip_rad, of field_world_uT), with
+  // the uncertainty and correlations of the tilt it was seen through.
+  void start_field_dip(const Vec3& field_world_uT, double dip_rad);
   // The dip update, once the heading has taken the field: the dip the field shows against the
   // home field's corrects the tilt across the field (not when gated or when the reference is not
   // the home field).

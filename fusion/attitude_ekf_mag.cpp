@@ -136,13 +136,13 @@ bool AttitudeEkf::fuse_heading(const FieldInWorld& f, double var, double dt) {
   return true;
 }
 
-void AttitudeEkf::start_field_dip(const Vec3& m_w) {
+void AttitudeEkf::start_field_dip(const Vec3& m_w, double dip_rad) {
   // The dip seen now is the home field's, through the tilt error e: its error is −a·e plus the
   // field's noise (a: the horizontal axis across the field, fuse_dip).
   AttitudeEkfState& s = state_;
   const double h = std::hypot(m_w.x(), m_w.y());
   const Eigen::Vector2d a = axis_across_field(m_w, h);
-  s.field_dip_rad = atan2_nonnegative_x(-m_w.z(), h);
+  s.field_dip_rad = dip_rad;
   const double noise_std = params_.mag.noise_sigma_uT / std::max(m_w.norm(), 1.0);
   EkfVec row = -(s.P.leftCols<2>() * a);
   row[kFieldDipState] = a.dot(s.P.topLeftCorner<2, 2>() * a) + noise_std * noise_std;
