@@ -36,6 +36,9 @@ fusion:
   # error that gives turns into about 0.5 deg of heading through the field's 64 deg dip.
   accel_bias_residual_mps2: 0.04
   mag_heading_residual_deg: 0.5
+  # Their gyroscopes' scale (+-1 %) and axis (+-5 mrad) errors, uniform: 0.4 % RMS per entry of
+  # one chip's error matrix (the filter takes the share the mean of four keeps).
+  gyro_scale_residual: 0.004
 
 sim:
   seed: 2021

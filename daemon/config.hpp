@@ -196,6 +196,7 @@ struct FusionConfig {
   double gyro_bias_random_walk_dps_rts = 0.0005;  // bias process noise, deg/s/sqrt(s)
   double gyro_bias_initial_sigma_dps = 3.0;       // 1 sigma of the turn-on bias (+-5 dps uniform)
   double gyro_rotation_noise_rad_rtrad = 0.001;   // scale and axis error: attitude noise per sqrt(rad) turned
+  double gyro_scale_residual = 0.01;              // scale and axis error, 1 sigma: published heading sigma
   MagneticRejectionConfig magnetic_rejection;
   AccelRejectionConfig accel_rejection;
   RestDetectionConfig rest_detection;

@@ -403,6 +403,14 @@ void describe_fusion(V& v, FusionConfig& f) {
           "gyroscope calibrated in scale and axes. Default: a MEMS gyroscope calibrated at the factory "
           "only; a larger value trusts the gyroscope less in fast turns."},
          f.gyro_rotation_noise_rad_rtrad, closed(0.0, 1.0));
+  v.real({"gyro_scale_residual", "",
+          "What the gyroscope's scale-factor and cross-axis errors are, 1 sigma per entry of its error "
+          "matrix, as a fraction (0.01: 1 %). Systematic: the heading they turn while the board turns and "
+          "no field corrects it (a magnetic disturbance, 6-axis mode) grows with the angle turned, and is "
+          "added to the published covariance about the vertical; the estimate is unchanged. 0 for a "
+          "gyroscope calibrated in scale and axes. Default: the MPU-9250 datasheet (+-3 % scale, +-2 % "
+          "cross-axis), which this product does not calibrate."},
+         f.gyro_scale_residual, closed(0.0, 0.2));
   v.section({"magnetic_rejection", "",
              "Ignoring magnetometer samples disturbed by nearby iron or magnets, so that "
              "heading survives them."},

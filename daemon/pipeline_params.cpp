@@ -171,6 +171,7 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   p.ekf.gyro.bias_random_walk_radps_rts = fusion::deg_to_rad(f.gyro_bias_random_walk_dps_rts);
   p.ekf.gyro.bias_initial_sigma_radps = fusion::deg_to_rad(f.gyro_bias_initial_sigma_dps);
   p.ekf.gyro.rotation_noise_rad_rtrad = f.gyro_rotation_noise_rad_rtrad;
+  p.ekf.gyro.scale_residual = f.gyro_scale_residual;
   p.ekf.use_magnetometer = f.use_magnetometer;
   const MagneticRejectionConfig& mr = f.magnetic_rejection;
   p.ekf.mag.norm_tolerance = mr.enabled ? mr.norm_tolerance_percent / 100.0 : kNever;

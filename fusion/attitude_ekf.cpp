@@ -70,6 +70,7 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
   s.accel_rejected = false;
   s.mag_used = false;
   s.heading_bias_sensitivity_s.setZero();
+  s.heading_scale_sensitivity_rad.setZero();
   if (field_uT != nullptr && finite3(*field_uT) && field_uT->norm() > 1.0) {
     initialise_heading(s.q_enu_from_board * (*field_uT));
   }
@@ -111,7 +112,8 @@ void AttitudeEkf::set_snapped_heading_covariance(const Vec3& field_world_uT, dou
   row[2] = c.dot(s.P.topLeftCorner<2, 2>() * c) + heading_noise_var;
   s.P.row(2) = row.transpose();
   s.P.col(2) = row;
-  s.heading_bias_sensitivity_s.setZero();  // no bias error integrated into the new heading yet
+  s.heading_bias_sensitivity_s.setZero();  // no bias or scale error integrated into the new heading yet
+  s.heading_scale_sensitivity_rad.setZero();
 }
 
 void AttitudeEkf::set_rate(const Vec3& rate_radps) {
@@ -275,10 +277,14 @@ void AttitudeEkf::update(const BoardSample& sample) {
 Mat3 AttitudeEkf::consider_covariance_enu() const {
   // Schmidt "consider" terms: systematic errors no measurement here can reveal. A bias b of the
   // accelerometer tilts the gravity it reads by b/g about each horizontal axis; the heading
-  // residual is about the vertical (none in 6-axis mode: the heading's drift is in P).
+  // residual is about the vertical (none in 6-axis mode: the heading's drift is in P). The
+  // gyro's scale and cross-axis errors E turn the heading by Σ E_kj·G_kj since the field last
+  // fixed it (G: heading_scale_sensitivity_rad), variance σ²·|G|² for independent entries.
   const double tilt = params_.accel.bias_residual_mps2 / params_.gravity_mps2;
   const double heading = params_.use_magnetometer ? params_.mag.heading_residual_rad : 0.0;
-  return Eigen::Vector3d(tilt * tilt, tilt * tilt, heading * heading).asDiagonal();
+  const double scale = params_.gyro.scale_residual;
+  const double heading_var = heading * heading + scale * scale * state_.heading_scale_sensitivity_rad.squaredNorm();
+  return Eigen::Vector3d(tilt * tilt, tilt * tilt, heading_var).asDiagonal();
 }
 
 AttitudeEstimate AttitudeEkf::estimate() const {

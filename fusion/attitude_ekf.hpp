@@ -38,6 +38,10 @@ struct AttitudeEkfGyroParams {
   // Attitude noise from the gyro's scale-factor and axis errors, rad/√rad: process noise
   // k²·|Δangle| (config gyro_rotation_noise_rad_rtrad; 0: calibrated in scale and axes).
   double rotation_noise_rad_rtrad = 0.001;
+  // Scale-factor and cross-axis error left in the rates, 1 σ per entry of the error matrix
+  // (config gyro_scale_residual; MPU-9250 datasheet: ±3 % scale, ±2 % cross-axis, untrimmed).
+  // Its heading since the field last fixed it is a consider term of the published covariance.
+  double scale_residual = 0.01;
   // Age of a reading at its timestamp (the sensor's low-pass group delay), s; < 0: each
   // reading is the rate of the interval ending at it. Default: BROAD's IMU (3.5-4 ms).
   double delay_s = 0.0035;
@@ -227,6 +231,9 @@ struct AttitudeEkfState {
   // ∂(heading error)/∂(gyro bias error), board axes, s: the board's up integrated over time
   // since the heading was set, each heading update keeping (1 − its heading gain) of it.
   Vec3 heading_bias_sensitivity_s = Vec3::Zero();
+  // ∂(heading error)/∂(gyro error matrix entry (k, j)), rad: ∫ up_k·ω_j dt (up: the board's up,
+  // ω: the rate), kept by the heading updates as heading_bias_sensitivity_s is.
+  Mat3 heading_scale_sensitivity_rad = Mat3::Zero();
   // Nominal state 11: the estimated error of mag.age_s (the field is older by this), s.
   double mag_age_offset_s = 0.0;
   Vec3 mag_last_field_uT = Vec3::Zero();

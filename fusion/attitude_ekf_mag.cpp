@@ -132,7 +132,9 @@ bool AttitudeEkf::fuse_heading(const FieldInWorld& f, double var, double dt) {
   }
   apply_heading_update(p, gain_basis, S, innov);
   // The update removed the share p[2]/S of the heading error, and with it of the bias's imprint.
-  s.heading_bias_sensitivity_s *= std::clamp(1.0 - p[2] / S, 0.0, 1.0);
+  const double kept = std::clamp(1.0 - p[2] / S, 0.0, 1.0);
+  s.heading_bias_sensitivity_s *= kept;
+  s.heading_scale_sensitivity_rad *= kept;
   return true;
 }
 

@@ -4,7 +4,7 @@
 
 namespace imu::fusion {
 
-double common_gyro_bias_share(const SensorArrayParams& array) {
+double combined_gyro_error_share(const SensorArrayParams& array) {
   const int n = std::clamp(array.sensor_count, 1, kMaxSensors);
   double w_sum = 0.0, w_sq_sum = 0.0;
   for (int k = 0; k < n; ++k) {
@@ -17,10 +17,11 @@ double common_gyro_bias_share(const SensorArrayParams& array) {
   return std::sqrt(w_sq_sum / (w_sum * w_sum));
 }
 
-AttitudeEkfParams common_bias_ekf_params(const BoardEstimatorParams& params) {
+AttitudeEkfParams combined_gyro_ekf_params(const BoardEstimatorParams& params) {
   AttitudeEkfParams ekf = params.ekf;
-  const double share = common_gyro_bias_share(params.array);
+  const double share = combined_gyro_error_share(params.array);
   ekf.gyro.bias_initial_sigma_radps *= share;
+  ekf.gyro.scale_residual *= share;
   return ekf;
 }
 
@@ -28,7 +29,7 @@ BoardEstimator::BoardEstimator(const BoardEstimatorParams& params)
     : params_(params),
       sensor_count_(params.array.sensor_count),
       array_(params.array),
-      ekf_(common_bias_ekf_params(params), params.switch_motion_model, params.motion_switching) {}
+      ekf_(combined_gyro_ekf_params(params), params.switch_motion_model, params.motion_switching) {}
 
 void BoardEstimator::set_calibration(int sensor, const SensorCalibration& calibration) {
   if (sensor < 0 || sensor >= sensor_count_) return;

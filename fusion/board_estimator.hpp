@@ -25,13 +25,15 @@ struct BoardEstimatorParams {
   MotionSwitchingParams motion_switching;
 };
 
-// The share of one sensor's turn-on gyro bias that remains in the array's combined output:
-// the output's bias is the inverse-variance mean of N independent chips' biases, so its
-// standard deviation is σ·√(Σw²)/Σw (1/√N for equal sensors; exactly 1 for one).
-double common_gyro_bias_share(const SensorArrayParams& array);
-// The filter's parameters for the combined output: params.ekf with the gyro-bias prior
-// (gyro.bias_initial_sigma_radps, one chip's) scaled by common_gyro_bias_share().
-AttitudeEkfParams common_bias_ekf_params(const BoardEstimatorParams& params);
+// The share of one chip's independent gyro error (its turn-on bias, its scale and axis errors)
+// that remains in the array's combined output: the output is the inverse-variance mean of N
+// chips' rates, so the error's standard deviation is σ·√(Σw²)/Σw (1/√N for equal sensors;
+// exactly 1 for one).
+double combined_gyro_error_share(const SensorArrayParams& array);
+// The filter's parameters for the combined output: params.ekf with the gyro-bias prior and the
+// scale residual (gyro.bias_initial_sigma_radps, gyro.scale_residual: one chip's) scaled by
+// combined_gyro_error_share().
+AttitudeEkfParams combined_gyro_ekf_params(const BoardEstimatorParams& params);
 
 class BoardEstimator {
  public:

@@ -167,12 +167,19 @@ TEST(EstimatorParams, TheDefaultConfigGivesTheFilterItsOwnDefaults) {
   EXPECT_DOUBLE_EQ(ekf.rest.accel_threshold_mps2, own.rest.accel_threshold_mps2);
   EXPECT_DOUBLE_EQ(ekf.rest.min_duration_s, own.rest.min_duration_s);
   EXPECT_DOUBLE_EQ(ekf.gyro.rotation_noise_rad_rtrad, own.gyro.rotation_noise_rad_rtrad);
+  EXPECT_DOUBLE_EQ(ekf.gyro.scale_residual, own.gyro.scale_residual);
 }
 
 TEST(EstimatorParams, TheGyroRotationNoiseKeyReachesTheFilter) {
   Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
   c.fusion.gyro_rotation_noise_rad_rtrad = 0.0025;
   EXPECT_DOUBLE_EQ(estimator_params_from_config(c).ekf.gyro.rotation_noise_rad_rtrad, 0.0025);
+}
+
+TEST(EstimatorParams, TheGyroScaleResidualKeyReachesTheFilter) {
+  Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
+  c.fusion.gyro_scale_residual = 0.004;
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(c).ekf.gyro.scale_residual, 0.004);
 }
 
 TEST(EstimatorParams, TheRepeatedFieldKeyReachesTheFilterAndIsOffByDefault) {

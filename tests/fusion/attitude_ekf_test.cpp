@@ -558,6 +558,67 @@ TEST(AttitudeEkf, CalibrationResidualsWidenThePublishedCovariance) {
   EXPECT_NEAR(AttitudeEkf(six_axis).consider_covariance_enu()(0, 0), tilt * tilt, 1e-18);
 }
 
+// A level board, still for 3 s with its field, then turning about the vertical at 1 rad/s for
+// turning_s with no field (a magnetometer dropout) or with it; its gyro reads
+// (1 + scale_error)·rate. Returns the filter at the end.
+AttitudeEkf spin_without_field(double scale_error, double scale_residual, bool field_while_turning = false,
+                               double turning_s = 10.0) {
+  AttitudeEkfParams params;
+  params.gyro.delay_s = 0.0;
+  params.gyro.scale_residual = scale_residual;
+  AttitudeEkf ekf(params);
+  SyntheticBoard board;
+  board.gyro_noise = board.accel_noise = board.mag_noise = 0.0;
+  board.rate_radps = [](double t) { return t > 3.0 ? Vec3(0.0, 0.0, 1.0) : Vec3::Zero(); };
+  ekf.update(board.first_sample());
+  const int steps = static_cast<int>(std::lround((3.0 + turning_s) / 0.01));
+  for (int i = 0; i < steps; ++i) {
+    BoardSample s = board.step(0.01);
+    s.gyro_radps *= 1.0 + scale_error;
+    s.has_mag = s.t_s <= 3.0 || field_while_turning;
+    ekf.update(s);
+  }
+  return ekf;
+}
+
+TEST(AttitudeEkf, AGyroScaleResidualWidensTheHeadingSigmaByTheAngleTurnedWithoutAField) {
+  // The heading that a scale or cross-axis error E turns is Σ E_kj·∫up_k·ω_j dt: the angle
+  // turned about the vertical, σ times it unfixed, a consider term (the estimate does not
+  // change). The filter turned 10 rad less half a step (its first step's rate is the mean of
+  // 0 and 1 rad/s).
+  const auto added_variance = [](bool field, double turning_s) {
+    const AttitudeEkf with = spin_without_field(0.0, 0.01, field, turning_s);
+    const AttitudeEkf without = spin_without_field(0.0, 0.0, field, turning_s);
+    EXPECT_EQ(with.estimate().q_world_from_board.coeffs(), without.estimate().q_world_from_board.coeffs());
+    return Mat3(with.estimate().attitude_covariance_rad2 - without.estimate().attitude_covariance_rad2);
+  };
+  const Mat3 added = added_variance(false, 10.0);
+  EXPECT_NEAR(added(2, 2), std::pow(0.01 * (10.0 - 0.005), 2), 1e-12);
+  EXPECT_NEAR(added(0, 0), 0.0, 1e-15);
+  EXPECT_NEAR(added(1, 1), 0.0, 1e-15);
+  EXPECT_NEAR(added_variance(false, 20.0)(2, 2), std::pow(0.01 * (20.0 - 0.005), 2), 1e-12);
+  // With the field while it turns, each heading update takes its share away: the term stays
+  // near where the updates take what the turn adds, instead of growing with the angle (four
+  // times the variance for twice the angle, above).
+  const double with_field = added_variance(true, 10.0)(2, 2);
+  EXPECT_LT(with_field, 0.5 * added(2, 2));
+  EXPECT_LT(added_variance(true, 20.0)(2, 2), 1.5 * with_field);
+}
+
+TEST(AttitudeEkf, AGyroWithAScaleErrorTurningWithoutAFieldIsAsFarOffAsItsHeadingSigmaSays) {
+  // 1 % too much rate for 10 rad: 0.1 rad of heading. Told the residual, the published σ covers
+  // it; told nothing, the filter would claim a few times less than its error.
+  const AttitudeEkf told = spin_without_field(0.01, 0.01), untold = spin_without_field(0.01, 0.0);
+  const Quat q_true(Eigen::AngleAxisd(10.0, Vec3::UnitZ()));  // the board turned 10 rad
+  const double error = error_of(told, q_true).heading_rad;
+  EXPECT_NEAR(error, 0.1, 0.01);
+  const double ratio_told = error / std::sqrt(told.estimate().attitude_covariance_rad2(2, 2));
+  const double ratio_untold = error / std::sqrt(untold.estimate().attitude_covariance_rad2(2, 2));
+  EXPECT_GT(ratio_told, 0.7);
+  EXPECT_LT(ratio_told, 1.4);
+  EXPECT_GT(ratio_untold, 3.0);
+}
+
 TEST(AttitudeEkf, ResetForgetsAndCounts) {
   SyntheticBoard board;
   AttitudeEkf ekf;

@@ -189,6 +189,7 @@ TEST(AttitudeEkf, ReportedAttitudeCovarianceNeverClaimsMoreThanTheErrorOnATurnin
   params.gyro.delay_s = 0.005;            // the board's reading is the rate of the step's middle
   params.accel.bias_residual_mps2 = 0.0;  // its sensors have no calibration residual
   params.mag.heading_residual_rad = 0.0;
+  params.gyro.scale_residual = 0.0;
   AttitudeEkf ekf(params);
   AttitudeSigmaRatioAccumulator acc;
   for (int i = 0; i < 24000; ++i) {  // 240 s, scored after the bias is learned (60 s)
@@ -225,6 +226,7 @@ TEST(AttitudeEkf, ASteadyTurnLeavesHeadingAndFieldAgeAmbiguousAndTheHeadingSigma
   params.mag.age_sigma_s = 0.005;
   params.accel.bias_residual_mps2 = 0.0;  // exact sensors: only P is published
   params.mag.heading_residual_rad = 0.0;
+  params.gyro.scale_residual = 0.0;
   AttitudeEkf ekf(params);
   AttitudeSigmaRatioAccumulator acc;
   Quat q_true = Quat::Identity();

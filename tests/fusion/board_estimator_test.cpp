@@ -28,21 +28,23 @@ BoardEstimatorParams thesis_params(int sensors) {
   return p;
 }
 
-TEST(BoardEstimator, TheFilterPriorOfTheCommonGyroBiasIsThatOfTheWeightedMean) {
-  // One sensor: its own prior, exactly. Four equal ones: the mean of four independent turn-on
-  // biases, σ/2. Unequal ones: σ·√(Σw²)/Σw.
+TEST(BoardEstimator, TheFilterPriorsOfTheCombinedGyrosErrorsAreThoseOfTheWeightedMean) {
+  // One sensor: its own bias prior and scale residual, exactly. Four equal ones: the mean of
+  // four independent chips' errors, σ/2. Unequal ones: σ·√(Σw²)/Σw.
   const BoardEstimatorParams one = thesis_params(1);
-  EXPECT_EQ(common_gyro_bias_share(one.array), 1.0);
+  EXPECT_EQ(combined_gyro_error_share(one.array), 1.0);
   EXPECT_EQ(BoardEstimator(one).ekf().params().gyro.bias_initial_sigma_radps, one.ekf.gyro.bias_initial_sigma_radps);
+  EXPECT_EQ(BoardEstimator(one).ekf().params().gyro.scale_residual, one.ekf.gyro.scale_residual);
 
   const BoardEstimatorParams four = thesis_params(4);
-  EXPECT_NEAR(common_gyro_bias_share(four.array), 0.5, 1e-15);
+  EXPECT_NEAR(combined_gyro_error_share(four.array), 0.5, 1e-15);
   EXPECT_NEAR(BoardEstimator(four).ekf().params().gyro.bias_initial_sigma_radps,
               0.5 * four.ekf.gyro.bias_initial_sigma_radps, 1e-15);
+  EXPECT_NEAR(BoardEstimator(four).ekf().params().gyro.scale_residual, 0.5 * four.ekf.gyro.scale_residual, 1e-15);
 
   BoardEstimatorParams mixed = thesis_params(2);
   mixed.array.noise[1].gyro_var_radps2 = 4.0 * mixed.array.noise[0].gyro_var_radps2;  // weights 1 and 1/4
-  EXPECT_NEAR(common_gyro_bias_share(mixed.array), std::sqrt(1.0 + 1.0 / 16.0) / 1.25, 1e-15);
+  EXPECT_NEAR(combined_gyro_error_share(mixed.array), std::sqrt(1.0 + 1.0 / 16.0) / 1.25, 1e-15);
 }
 
 // Readings of a rigid board turning at `rate` about z (board axes) from level, heading north,

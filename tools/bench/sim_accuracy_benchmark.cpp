@@ -125,10 +125,11 @@ Config base_config(int sensors, const std::string& motion, std::uint64_t seed, d
   p.errors.gyro_turn_on_bias_dps = turn_on_bias_dps;
   // The gyro's own scale and misalignment are not part of the scenario (bias only);
   // misalignment_rad acts on gyro and accelerometer alike, so it is off for both. The filter is
-  // told so: no attitude noise from them.
+  // told so: no attitude noise or heading residual from them.
   p.errors.gyro_scale_error = 0.0;
   p.errors.misalignment_rad = 0.0;
   c.fusion.gyro_rotation_noise_rad_rtrad = 0.0;
+  c.fusion.gyro_scale_residual = 0.0;
   p.faults.clear();
   // The accelerometer and magnetometer are calibrated exactly (calibrate_accel_and_mag): no
   // residual for the published covariance to carry.
