@@ -40,8 +40,9 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
     s.q_enu_from_board = renormalized(s.q_enu_from_board * quat_exp(dtheta));
     s.history.push(dt_s, dtheta);
     const Mat3 M = s.q_enu_from_board.toRotationMatrix() * dt_s;
-    s.heading_bias_sensitivity_s += M.row(2).transpose();  // the board's up, times dt
-    s.heading_scale_sensitivity_rad += M.row(2).transpose() * interval_rate.transpose();
+    const Vec3 up_dt = M.row(2).transpose();  // the board's up, times dt
+    s.heading_bias_sensitivity_s += up_dt;
+    s.heading_scale_sensitivity_rad += up_dt * interval_rate.transpose();
     if (params_.accel.lp_tau_s > 0.0) s.acc_G += M;
     propagate_covariance(M, dt_s, var);
   } else {
