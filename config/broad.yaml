@@ -41,6 +41,6 @@ fusion:
   # (accuracy_benchmark --fit ... --fit-score sigma, docs/results.md) as the point whose error /
   # reported sigma is nearest 1 about every axis.
   accel_bias_residual_mps2: 0.05
-  mag_heading_residual_deg: 1.0
+  mag_heading_residual_deg: 0.5
   # The IMU's gyroscope is calibrated in scale and axes: what is left, on the same folds.
   gyro_scale_residual: 0.001
