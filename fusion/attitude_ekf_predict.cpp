@@ -42,7 +42,7 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
     const Mat3 M = s.q_enu_from_board.toRotationMatrix() * dt_s;
     const Vec3 up_dt = M.row(2).transpose();  // the board's up, times dt
     s.heading_bias_sensitivity_s += up_dt;
-    s.heading_scale_sensitivity_rad += up_dt * interval_rate.transpose();
+    for (int j = 0; j < 3; ++j) s.heading_scale_sensitivity_rad.col(j) += interval_rate[j] * up_dt;  // up·ωᵀ·dt
     if (params_.accel.lp_tau_s > 0.0) s.acc_G += M;
     propagate_covariance(M, dt_s, var);
   } else {
