@@ -302,8 +302,9 @@ fusion:
   # matrix, as a fraction (0.01: 1 %). Systematic: the heading they turn while the board turns and
   # no field corrects it (a magnetic disturbance, 6-axis mode) grows with the angle turned, and is
   # added to the published covariance about the vertical; the estimate is unchanged. 0 for a
-  # gyroscope calibrated in scale and axes. Default: the MPU-9250 datasheet (+-3 % scale, +-2 %
-  # cross-axis), which this product does not calibrate. Default: 0.01. Allowed: 0 to 0.2.
+  # gyroscope calibrated in scale and axes. Default: the MPU-9250 datasheet's tolerances (+-3 %
+  # scale, +-2 % cross-axis) taken as about 3 sigma; this product does not calibrate them.
+  # Default: 0.01. Allowed: 0 to 0.2.
   gyro_scale_residual: 0.01
   # Ignoring magnetometer samples disturbed by nearby iron or magnets, so that heading survives
   # them.

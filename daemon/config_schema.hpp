@@ -408,8 +408,8 @@ void describe_fusion(V& v, FusionConfig& f) {
           "matrix, as a fraction (0.01: 1 %). Systematic: the heading they turn while the board turns and "
           "no field corrects it (a magnetic disturbance, 6-axis mode) grows with the angle turned, and is "
           "added to the published covariance about the vertical; the estimate is unchanged. 0 for a "
-          "gyroscope calibrated in scale and axes. Default: the MPU-9250 datasheet (+-3 % scale, +-2 % "
-          "cross-axis), which this product does not calibrate."},
+          "gyroscope calibrated in scale and axes. Default: the MPU-9250 datasheet's tolerances (+-3 % "
+          "scale, +-2 % cross-axis) taken as about 3 sigma; this product does not calibrate them."},
          f.gyro_scale_residual, closed(0.0, 0.2));
   v.section({"magnetic_rejection", "",
              "Ignoring magnetometer samples disturbed by nearby iron or magnets, so that "

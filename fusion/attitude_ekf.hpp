@@ -38,9 +38,9 @@ struct AttitudeEkfGyroParams {
   // Attitude noise from the gyro's scale-factor and axis errors, rad/√rad: process noise
   // k²·|Δangle| (config gyro_rotation_noise_rad_rtrad; 0: calibrated in scale and axes).
   double rotation_noise_rad_rtrad = 0.001;
-  // Scale-factor and cross-axis error left in the rates, 1 σ per entry of the error matrix
-  // (config gyro_scale_residual; MPU-9250 datasheet: ±3 % scale, ±2 % cross-axis, untrimmed).
-  // Its heading since the field last fixed it is a consider term of the published covariance.
+  // Scale and cross-axis error left in the rates, 1 σ per entry of the error matrix (config
+  // gyro_scale_residual; MPU-9250 tolerances ±3 % / ±2 % as ~3 σ, not calibrated here): its
+  // heading since the field last fixed it is a consider term of the published covariance.
   double scale_residual = 0.01;
   // Age of a reading at its timestamp (the sensor's low-pass group delay), s; < 0: each
   // reading is the rate of the interval ending at it. Default: BROAD's IMU (3.5-4 ms).

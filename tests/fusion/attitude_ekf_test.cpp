@@ -561,8 +561,8 @@ TEST(AttitudeEkf, CalibrationResidualsWidenThePublishedCovariance) {
 // A level board, still for 3 s with its field, then turning about the vertical at 1 rad/s for
 // turning_s with no field (a magnetometer dropout) or with it; its gyro reads
 // (1 + scale_error)·rate. Returns the filter at the end.
-AttitudeEkf spin_without_field(double scale_error, double scale_residual, bool field_while_turning = false,
-                               double turning_s = 10.0) {
+AttitudeEkf spin_about_the_vertical(double scale_error, double scale_residual, bool field_while_turning = false,
+                                    double turning_s = 10.0) {
   AttitudeEkfParams params;
   params.gyro.delay_s = 0.0;
   params.gyro.scale_residual = scale_residual;
@@ -587,8 +587,8 @@ TEST(AttitudeEkf, AGyroScaleResidualWidensTheHeadingSigmaByTheAngleTurnedWithout
   // change). The filter turned 10 rad less half a step (its first step's rate is the mean of
   // 0 and 1 rad/s).
   const auto added_variance = [](bool field, double turning_s) {
-    const AttitudeEkf with = spin_without_field(0.0, 0.01, field, turning_s);
-    const AttitudeEkf without = spin_without_field(0.0, 0.0, field, turning_s);
+    const AttitudeEkf with = spin_about_the_vertical(0.0, 0.01, field, turning_s);
+    const AttitudeEkf without = spin_about_the_vertical(0.0, 0.0, field, turning_s);
     EXPECT_EQ(with.estimate().q_world_from_board.coeffs(), without.estimate().q_world_from_board.coeffs());
     return Mat3(with.estimate().attitude_covariance_rad2 - without.estimate().attitude_covariance_rad2);
   };
@@ -608,7 +608,7 @@ TEST(AttitudeEkf, AGyroScaleResidualWidensTheHeadingSigmaByTheAngleTurnedWithout
 TEST(AttitudeEkf, AGyroWithAScaleErrorTurningWithoutAFieldIsAsFarOffAsItsHeadingSigmaSays) {
   // 1 % too much rate for 10 rad: 0.1 rad of heading. Told the residual, the published σ covers
   // it; told nothing, the filter would claim a few times less than its error.
-  const AttitudeEkf told = spin_without_field(0.01, 0.01), untold = spin_without_field(0.01, 0.0);
+  const AttitudeEkf told = spin_about_the_vertical(0.01, 0.01), untold = spin_about_the_vertical(0.01, 0.0);
   const Quat q_true(Eigen::AngleAxisd(10.0, Vec3::UnitZ()));  // the board turned 10 rad
   const double error = error_of(told, q_true).heading_rad;
   EXPECT_NEAR(error, 0.1, 0.01);
