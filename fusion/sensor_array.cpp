@@ -243,6 +243,12 @@ void track_repeats(ChannelState& c, const Vec3& raw, const ChannelParams& cp, do
   c.has_last_raw = true;
 }
 
+// The bias-step mean starts afresh, and with it the variance its excess added.
+void restart_step_mean(ChannelState& c) {
+  c.step_mean.setZero();
+  c.step_excess_var = 0.0;
+}
+
 // One step of the chip's output (sensor axes).
 double lsb_of(const SensorRange& r, Quantity q) {
   switch (q) {
@@ -274,7 +280,7 @@ void SensorArray::forget_relative_bias(int sensor, Quantity q) noexcept {
   if (sensor < 0 || sensor >= count()) return;
   ChannelState& c = state_.channel[uk(sensor)][idx(q)];
   c.relative_bias.setZero();
-  c.step_mean.setZero();
+  restart_step_mean(c);
 }
 
 SensorArray::QuantityOutput SensorArray::process_quantity(Quantity q, const QuantityInput& in, double t_s,
@@ -432,9 +438,11 @@ void SensorArray::build_candidates(const QuantityInput& in, QuantityCycle& cy) n
     v = VoteCandidate{};
     if (!in.present[uk(k)]) continue;
     v.value = in.board[uk(k)] - c.relative_bias;
-    v.var = in.var[uk(k)];
     const SensorState s = c.health.state;
     v.eligible = !c.stuck && (cy.warm || s == SensorState::ok || s == SensorState::suspect);
+    // A fused sensor whose residual mean the noise does not explain weighs as little as it
+    // deserves (its excluded peers are judged on their noise alone).
+    v.var = in.var[uk(k)] + (v.eligible ? c.step_excess_var : 0.0);
     v.suspect = s == SensorState::suspect && c.health.episode_rejections > 0;
     // Only a two-way disagreement reads it, and one sensor never has one.
     if (cy.n >= 2) v.jump_chi2 = jump_chi2(c, v.value, v.var, cy.t_s);
@@ -508,9 +516,12 @@ void SensorArray::measure_residuals(const QuantityInput& in, QuantityCycle& cy, 
     ChannelState& c = state_.channel[uk(k)][cy.qi];
     const VoteResidual r = residual_of(k, cy, out);
     cy.step[uk(k)] = 0.0;
+    c.step_excess_var = 0.0;
     if (cy.has_ref[uk(k)] && a_step > 0.0) {
       c.step_mean += a_step * (clipped(r.residual, cy.reject_chi2 * r.var) - c.step_mean);
-      cy.step[uk(k)] = c.step_mean.squaredNorm() / (r.var * a_step / (2.0 - a_step));
+      const double mean_var = r.var * a_step / (2.0 - a_step);  // per axis, the mean's own variance
+      cy.step[uk(k)] = c.step_mean.squaredNorm() / mean_var;
+      c.step_excess_var = mean_var * std::max(0.0, cy.step[uk(k)] - cy.step_chi2) / 3.0;
     }
   }
 }
@@ -574,7 +585,7 @@ void SensorArray::exclude_for_bias_step(int blamed, const QuantityInput& in, Qua
   // The others' means carry the blamed sensor's share; start them afresh.
   for (int k = 0; k < cy.n; ++k) {
     if (!fused(result.outcome[uk(k)])) continue;
-    state_.channel[uk(k)][cy.qi].step_mean.setZero();
+    restart_step_mean(state_.channel[uk(k)][cy.qi]);
     cy.step[uk(k)] = 0.0;
   }
   for (int k = 0; k < cy.n; ++k) {
@@ -645,7 +656,7 @@ void SensorArray::readmit_or_relearn(int k, bool agree, const QuantityCycle& cy)
     if (learned && t_s - h.agree_since_t_s >= params_.recovery_time_s) {
       enter_state(h, SensorState::ok, FaultKind::none, t_s);
       h.episode_rejections = 0;
-      c.step_mean.setZero();
+      restart_step_mean(c);
       c.relearning = false;
     }
   } else {
@@ -659,7 +670,8 @@ void SensorArray::readmit_or_relearn(int k, bool agree, const QuantityCycle& cy)
 }
 
 // Relative biases. Fused sensors: a projected update that keeps the weighted mean of their β
-// (hence the output) where it is. Excluded ones being (re)learned: free.
+// (hence the output) where it is; a bias step within the tolerance is drift, and learned so.
+// Excluded ones being (re)learned: free.
 void SensorArray::learn_relative_biases(const QuantityInput& in, const QuantityCycle& cy,
                                         const QuantityOutput& out) noexcept {
   const ChannelParams& cp = *cy.cp;
@@ -681,8 +693,8 @@ void SensorArray::learn_relative_biases(const QuantityInput& in, const QuantityC
     if (fused(o)) {
       const double w = 1.0 / cy.candidates[uk(k)].var;
       weight_sum += w;
-      const bool ok_sample =
-          cy.warm || (o == VoteOutcome::included && cy.chi2[uk(k)] <= cy.reject_chi2 && cy.step[uk(k)] <= cy.step_chi2);
+      const bool step_ok = cy.step[uk(k)] <= cy.step_chi2 || c.step_mean.norm() <= cp.tolerance;
+      const bool ok_sample = cy.warm || (o == VoteOutcome::included && cy.chi2[uk(k)] <= cy.reject_chi2 && step_ok);
       if (ok_sample && (in.learn_allowed || early)) {
         delta[uk(k)] = g * (early ? e : clipped(e, clip));
         weighted_delta += w * delta[uk(k)];

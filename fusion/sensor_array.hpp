@@ -220,7 +220,11 @@ struct ChannelState {
   ChannelHealth health;
   Vec3 relative_bias = Vec3::Zero();  // β, board frame
   Vec3 step_mean = Vec3::Zero();      // fast mean of the (clipped) residual
-  std::uint32_t learn_count = 0;      // samples in the running mean of β
+  // The step mean's square beyond what the step test allows the noise, per axis (the
+  // quantity's unit squared): an error the sensor shows but nothing explains, added to its
+  // variance in the next cycle's weighting. Zero while the step test passes.
+  double step_excess_var = 0.0;
+  std::uint32_t learn_count = 0;  // samples in the running mean of β
   bool relearning = false;
   bool stuck = false;
   Vec3 last_raw = Vec3::Zero();  // sensor axes, for the stuck test

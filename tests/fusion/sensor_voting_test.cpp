@@ -293,6 +293,43 @@ TEST(SensorArrayFaults, BiasStepThatStaysIsRelearnedAndReadmitted) {
   EXPECT_LT(r.max_gyro_error_sigmas(kFaultStart - 100, 1500), 5.0);
 }
 
+TEST(SensorArrayFaults, ABiasStepWithinTheToleranceWeighsTheSensorDownUntilItsBiasIsRelearned) {
+  // 0.05 rad/s is under a 3 °/s tolerance: no fault, the sensor stays fused. Its residual mean,
+  // which the noise cannot explain, takes it out of the weighting instead of a quarter of the
+  // step reaching the output; once its relative bias has absorbed the step it weighs as before.
+  Board b = biased_board();
+  b.params.gyro.tolerance = deg_to_rad(3.0);
+  constexpr int kCyclesLong = 5000;
+  const double step = 0.05;
+  const FaultRun r = run_fault(b, smooth_motion(1.0, 0.5), kCyclesLong, 1, [&](int c, Rig::Samples& s) {
+    if (c >= kFaultStart) s[1].gyro_radps.x() += step;
+  });
+  for (int i = kFaultStart; i < kCyclesLong; ++i) {
+    ASSERT_NE(r.out[static_cast<std::size_t>(i)].gyro_sensor_mask & 0x2u, 0u) << "cycle " << i;
+    ASSERT_EQ(r.health[static_cast<std::size_t>(i)].channel[0].state, SensorState::ok) << "cycle " << i;
+  }
+  auto mean_var = [&](int a, int e) {
+    double v = 0.0;
+    for (int i = a; i < e; ++i) v += r.out[static_cast<std::size_t>(i)].gyro_noise_var_radps2;
+    return v / (e - a);
+  };
+  const int onset = kFaultStart + 50;  // the residual mean's rise: 0.5 s
+  const double during = std::abs(r.mean_gyro_error(onset, onset + 500).x());
+  const double after = std::abs(r.mean_gyro_error(kCyclesLong - 500, kCyclesLong).x());
+  const double var_before = mean_var(kFaultStart - 300, kFaultStart);
+  const double var_during = mean_var(onset, onset + 500);
+  const double var_after = mean_var(kCyclesLong - 500, kCyclesLong);
+  std::printf(
+      "  step within tolerance: mean error %.2g rad/s during, %.2g after (equal weights: %.2g); "
+      "reported var x%.2f during, x%.2f after\n",
+      during, after, step / 4.0, var_during / var_before, var_after / var_before);
+  EXPECT_LT(during, step / 4.0 / 5.0);
+  EXPECT_LT(after, step / 4.0 / 10.0);
+  EXPECT_GT(var_during, 1.2 * var_before);  // three sensors' worth, not four
+  EXPECT_LT(var_after, 1.1 * var_before);
+  EXPECT_LT(r.max_gyro_error_sigmas(onset, kCyclesLong), 6.0);
+}
+
 // ---- Two sensors, one sensor ---------------------------------------------------------------
 
 Board two_sensor_board() {
