@@ -34,6 +34,10 @@ fusion:
   mag_noise_uT: 0.69
   # The field's age is measured (10-12 ms above), not implied: known to about 1 ms.
   mag_age_sigma_s: 0.001
+  # The accelerometer shares the gyro's sampling chain: no delay error between them (the
+  # held-out fit, accuracy_benchmark --fit fusion.accel_delay_sigma_s=0,0.001,0.003,0.005
+  # --folds 5, chose 0 in every fold).
+  accel_delay_sigma_s: 0
   # Between its measurements the recording repeats the last field: not new measurements.
   mag_skip_repeated: true
   # What the dataset's calibration and its optical truth's alignment leave unobservable, for

@@ -262,6 +262,12 @@ fusion:
   # field turns, and its uncertainty is in the published covariance (a free-running AK8963: half
   # its 10 ms period). 0: the age is taken as exact. Unit: s. Default: 0.005. Allowed: 0 to 0.05.
   mag_age_sigma_s: 0.005
+  # Uncertainty (1 sigma) of the accelerometer's delay (board.timing.accel_delay_s) against the
+  # gyroscope's time: in the bounded motion model the filter learns the delay's error from the
+  # velocity that a specific force turned with the attitude of another instant gives. 0.003: a
+  # delay known to its DLPF row, or measured to a few ms. 0: the delay is taken as exact. Unit: s.
+  # Default: 0.003. Allowed: 0 to 0.05.
+  accel_delay_sigma_s: 0.003
   # Take a field identical on all three axes to the previous one for the last measurement sent
   # again, and skip it: for recordings of IMUs that repeat their field between measurements.
   # false: every field is a measurement, as the drivers mark them (the AK8963's data-ready); a

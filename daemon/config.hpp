@@ -189,6 +189,7 @@ struct FusionConfig {
   double accel_noise_density_ug_rthz = 300.0;     // MPU-9250 datasheet
   double mag_noise_uT = 0.6;                      // AK8963, 1 sigma per sample
   double mag_age_sigma_s = 0.005;                 // uncertainty of the field's age, learned; 0: exact
+  double accel_delay_sigma_s = 0.003;             // uncertainty of the accelerometer's delay, learned; 0: exact
   bool mag_skip_repeated = false;                 // a field equal to the last one is a re-send (recordings)
   bool mag_dip_corrects_tilt = true;              // the home field's dip is a tilt reference
   double accel_bias_residual_mps2 = 0.03;         // calibration residual: published tilt sigma floor

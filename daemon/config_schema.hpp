@@ -363,6 +363,13 @@ void describe_fusion(V& v, FusionConfig& f) {
           "the field turns, and its uncertainty is in the published covariance (a free-running "
           "AK8963: half its 10 ms period). 0: the age is taken as exact."},
          f.mag_age_sigma_s, closed(0.0, 0.05));
+  v.real({"accel_delay_sigma_s", "s",
+          "Uncertainty (1 sigma) of the accelerometer's delay (board.timing.accel_delay_s) against the "
+          "gyroscope's time: in the bounded motion model the filter learns the delay's error from "
+          "the velocity that a specific force turned with the attitude of another instant gives. "
+          "0.003: a delay known to its DLPF row, or measured to a few ms. 0: the delay is taken as "
+          "exact."},
+         f.accel_delay_sigma_s, closed(0.0, 0.05));
   v.boolean({"mag_skip_repeated", "",
              "Take a field identical on all three axes to the previous one for the last measurement "
              "sent again, and skip it: for recordings of IMUs that repeat their field between "

@@ -162,6 +162,7 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   p.ekf.accel.delay_s = accel_delay.value_s();
   if (n > 0) p.ekf.mag.age_s = mag_age.value_s();
   p.ekf.mag.age_sigma_s = f.mag_age_sigma_s;
+  p.ekf.accel.delay_sigma_s = f.accel_delay_sigma_s;
   p.ekf.mag.skip_repeated = f.mag_skip_repeated;
   p.ekf.mag.dip_corrects_tilt = f.mag_dip_corrects_tilt;
   p.ekf.accel.bias_residual_mps2 = f.accel_bias_residual_mps2;

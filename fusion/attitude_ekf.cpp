@@ -50,13 +50,17 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
   // The field's age is the sensor's timing, not the attitude's: kept after a gap as the bias is.
   const double age_sigma = params_.mag.age_sigma_s;
   const double age_var = relearn ? s.P(kMagAgeState, kMagAgeState) : age_sigma * age_sigma;
+  const double delay_sigma = params_.accel.delay_sigma_s;
+  const double delay_var = relearn ? s.P(kAccelDelayState, kAccelDelayState) : delay_sigma * delay_sigma;
   s.P.setZero();
   s.P(0, 0) = tilt_var;
   s.P(1, 1) = tilt_var;
   s.P(2, 2) = relearn ? heading_var : kPi * kPi;  // unknown until a field is seen
   s.P.block<3, 3>(3, 3) = P_bb;
   s.P(kMagAgeState, kMagAgeState) = age_var;
+  s.P(kAccelDelayState, kAccelDelayState) = delay_var;
   if (!relearn) s.mag_age_offset_s = 0.0;
+  if (!relearn) s.accel_delay_offset_s = 0.0;
   s.motion.lin_dir.setZero();
   motion_model_.restart(s.P, s.motion);
   if (!relearn) s.gyro_bias_radps.setZero();
@@ -138,6 +142,8 @@ void AttitudeEkf::apply_correction(const EkfVec& dx) {
   // The age error stays within 3 σ of its prior: the chip's own period bounds it.
   const double age_bound = 3.0 * params_.mag.age_sigma_s;
   s.mag_age_offset_s = std::clamp(s.mag_age_offset_s + dx[kMagAgeState], -age_bound, age_bound);
+  const double delay_bound = 3.0 * params_.accel.delay_sigma_s;
+  s.accel_delay_offset_s = std::clamp(s.accel_delay_offset_s + dx[kAccelDelayState], -delay_bound, delay_bound);
   const double lim = params_.gyro.max_bias_radps;
   s.gyro_bias_radps = s.gyro_bias_radps.cwiseMax(-lim).cwiseMin(lim);
 }

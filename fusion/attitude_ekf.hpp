@@ -82,6 +82,11 @@ struct AttitudeEkfAccelParams {
   // board.timing.accel_delay_s): the specific force is turned into the world with the attitude
   // of that earlier instant. 0: the attitude of the timestamp.
   double delay_s = 0.0;
+  // Uncertainty of delay_s (1 σ, s; config accel_delay_sigma_s): its error is state 12, learned
+  // in the bounded model from the velocity a force turned at the wrong instant gives, variance
+  // capped there; random walk s/√s. Default: a delay known to a few ms. 0: taken as exact.
+  double delay_sigma_s = 0.003;
+  double delay_random_walk_s_rts = 1e-4;
   // Residual bias of the combined accelerometer after calibration, 1 σ per axis, m/s² (config
   // accel_bias_residual_mps2): a tilt error of bias_residual/g the filter cannot observe, added to
   // the published covariance only. Default: a six-face calibration and a few °C of drift, ~3 mg.
@@ -236,6 +241,8 @@ struct AttitudeEkfState {
   Mat3 heading_scale_sensitivity_rad = Mat3::Zero();
   // Nominal state 11: the estimated error of mag.age_s (the field is older by this), s.
   double mag_age_offset_s = 0.0;
+  // Nominal state 12: the estimated error of accel.delay_s (the reading is older by this), s.
+  double accel_delay_offset_s = 0.0;
   Vec3 mag_last_field_uT = Vec3::Zero();
   bool mag_used = false;
   bool accel_rejected = false;
@@ -329,8 +336,9 @@ class AttitudeEkf {
   Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
   // The covariance propagation of predict() over dt_s with rotation matrix M = R·dt.
   void propagate_covariance(const Mat3& M, double dt_s, double gyro_var);
-  // The field's age error's random walk over dt_s, bounded by its prior.
-  void propagate_age_variance(double dt_s);
+  // A timing error's random walk over dt_s (state i: the field's age, the accelerometer's
+  // delay), its variance bounded by its prior sigma0_s.
+  void propagate_timing_variance(int i, double sigma0_s, double random_walk_s_rts, double dt_s);
   // The tilt error's variance, the mean of its two axes.
   double mean_tilt_var() const { return 0.5 * (state_.P(0, 0) + state_.P(1, 1)); }
   // update_accel() under the bounded-motion model.
@@ -340,11 +348,11 @@ class AttitudeEkf {
   // Relearns the tilt from this sample (params.accel.max_rejection_time_s).
   void recover_tilt(const Vec3& accel_mps2);
   // A 2-row update of the bounded-motion model (gated as the accelerometer's), for the only
-  // shape its measurements have: H = [H_attitude, H_bias, h_velocity·I2, h_position·I2].
-  // P·Hᵀ is assembled from the columns H selects.
+  // shape its measurements have: H = [H_attitude, H_bias, h_velocity·I2, h_position·I2, 0, 0,
+  // h_delay]. P·Hᵀ is assembled from the columns H selects.
   void apply_bounded_motion_update(const Eigen::Matrix<double, 2, 3>& H_attitude,
                                    const Eigen::Matrix<double, 2, 3>& H_bias, double h_velocity, double h_position,
-                                   const Eigen::Vector2d& nu, double noise_var);
+                                   const Eigen::Vector2d& h_delay, const Eigen::Vector2d& nu, double noise_var);
   // The end of a 2-row update from P·Hᵀ and S = H·P·Hᵀ + R: the innovation gate (χ², Huber-like,
   // counted in accel_rejected), the gain, P, the physical bias bound and the correction.
   void gated_update(const Eigen::Matrix<double, kEkfStates, 2>& PHt, const Eigen::Matrix2d& S,
@@ -391,6 +399,8 @@ class AttitudeEkf {
   void add_age_column(double h_a, EkfVec& p, double& hph) const;
   // The field's age in use: mag.age_s plus its estimated error.
   double mag_age_in_use_s() const;
+  // The accelerometer's delay in use: accel.delay_s plus its estimated error.
+  double accel_delay_in_use_s() const;
   // d(heading innovation)/d(age), rad/s, of the world field while the board turns.
   static double heading_rate_per_age(const FieldInWorld& field);
 

@@ -68,7 +68,8 @@ bool AttitudeEkf::fuse_accel(const Vec3& accel_mps2, double accel_noise_var_mps2
     return false;
   }
   if (motion_model_.bounded()) return update_accel_bounded_motion(accel_mps2, dt, var);
-  Vec3 v = to_world_at_age(accel_mps2, params_.accel.delay_s);  // specific force in the world
+  const double delay = accel_delay_in_use_s();
+  Vec3 v = to_world_at_age(accel_mps2, delay);  // specific force in the world
   const bool lowpassed = params_.accel.lp_tau_s > 0.0 && dt > 0.0;
   if (lowpassed) {
     v = lowpass_accel(v, dt);
@@ -79,7 +80,7 @@ bool AttitudeEkf::fuse_accel(const Vec3& accel_mps2, double accel_noise_var_mps2
   }
   // Every sample in the low-pass was measured accel.delay_s before its step: its attitude error
   // carries the bias error of that span too.
-  if (params_.accel.delay_s > 0.0) s.acc_J += bias_jacobian_at_age(params_.accel.delay_s);
+  if (delay > 0.0) s.acc_J += bias_jacobian_at_age(delay);
   const double n_lp = v.norm();
   const double dnorm = std::abs(n_lp - g);
   if (dnorm > params_.accel.norm_tolerance_mps2 || n_lp < 1e-6) {
@@ -115,6 +116,10 @@ bool AttitudeEkf::fuse_accel(const Vec3& accel_mps2, double accel_noise_var_mps2
   s.bias_bounded = false;
   gated_update(PHt, S, nu);
   return true;
+}
+
+double AttitudeEkf::accel_delay_in_use_s() const {
+  return std::max(0.0, params_.accel.delay_s + state_.accel_delay_offset_s);
 }
 
 Vec3 AttitudeEkf::lowpass_accel(const Vec3& x, double dt_s) {

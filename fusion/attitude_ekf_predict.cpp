@@ -82,24 +82,23 @@ void AttitudeEkf::propagate_covariance(const Mat3& M, double dt_s, double var) {
   // field shows it walks by mag.heading_residual_rad per √rad.
   const double k_dip = params_.mag.heading_residual_rad;
   s.P(kFieldDipState, kFieldDipState) += k_dip * k_dip * s.rate_norm_radps * dt_s;
-  propagate_age_variance(dt_s);
+  propagate_timing_variance(kMagAgeState, params_.mag.age_sigma_s, params_.mag.age_random_walk_s_rts, dt_s);
+  propagate_timing_variance(kAccelDelayState, params_.accel.delay_sigma_s, params_.accel.delay_random_walk_s_rts, dt_s);
   motion_model_.decay(s.P, s.motion);
 }
 
-void AttitudeEkf::propagate_age_variance(double dt_s) {
-  // The field's age error random-walks, its variance never above the prior's (mag.age_sigma_s):
-  // beyond it, row and column 11 are scaled down together, which keeps P positive semi-definite.
+void AttitudeEkf::propagate_timing_variance(int i, double sigma0_s, double random_walk_s_rts, double dt_s) {
+  // A timing error random-walks, its variance never above its prior's: beyond it, row and
+  // column i are scaled down together, which keeps P positive semi-definite.
   AttitudeEkfState& s = state_;
-  const double sigma0 = params_.mag.age_sigma_s;
-  if (!(sigma0 > 0.0)) return;  // the age as told: its row of P stays zero
-  const double rw = params_.mag.age_random_walk_s_rts;
-  double& var = s.P(kMagAgeState, kMagAgeState);
-  var += rw * rw * dt_s;
-  const double var_max = sigma0 * sigma0;
+  if (!(sigma0_s > 0.0)) return;  // the timing as told: its row of P stays zero
+  double& var = s.P(i, i);
+  var += random_walk_s_rts * random_walk_s_rts * dt_s;
+  const double var_max = sigma0_s * sigma0_s;
   if (var <= var_max) return;
   const double c = std::sqrt(var_max / var);
-  s.P.row(kMagAgeState) *= c;
-  s.P.col(kMagAgeState) *= c;
+  s.P.row(i) *= c;
+  s.P.col(i) *= c;
   var = var_max;
 }
 

@@ -7,6 +7,7 @@
 //   bounded model: 6-7 horizontal world velocity (m/s); 8-9 horizontal world position (m)
 //   10   error of the home field's dip below the horizon (rad): the field as a tilt reference
 //   11   error of the field's age in use (s): how much older the field is than the filter takes it for
+//   12   error of the accelerometer's delay in use (s): how much older its reading is than taken for
 // MotionStateModel is the one place that knows which: the filter asks it to start, correct,
 // propagate and hand over those states.
 #pragma once
@@ -19,9 +20,10 @@
 
 namespace imu::fusion {
 
-inline constexpr int kEkfStates = 12;
+inline constexpr int kEkfStates = 13;
 inline constexpr int kFieldDipState = 10;
 inline constexpr int kMagAgeState = 11;
+inline constexpr int kAccelDelayState = 12;
 using EkfMat = Eigen::Matrix<double, kEkfStates, kEkfStates>;
 using EkfVec = Eigen::Matrix<double, kEkfStates, 1>;
 

@@ -182,6 +182,13 @@ TEST(EstimatorParams, TheGyroScaleResidualKeyReachesTheFilter) {
   EXPECT_DOUBLE_EQ(estimator_params_from_config(c).ekf.gyro.scale_residual, 0.004);
 }
 
+TEST(EstimatorParams, TheAccelDelaySigmaKeyReachesTheFilter) {
+  Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(c).ekf.accel.delay_sigma_s, 0.003);
+  c.fusion.accel_delay_sigma_s = 0.0;
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(c).ekf.accel.delay_sigma_s, 0.0);
+}
+
 TEST(EstimatorParams, TheRepeatedFieldKeyReachesTheFilterAndIsOffByDefault) {
   Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
   EXPECT_FALSE(estimator_params_from_config(c).ekf.mag.skip_repeated) << "the drivers give new fields only";

@@ -1,7 +1,8 @@
 // The attitude filter and the age of its readings, on synthetic signals generated here:
 // the kept steps give the attitude of a reading's instant exactly, a delayed reading fused
 // with its age costs nothing, a wrong age costs what the arithmetic says (rate × error), the
-// field's age error is learned, and the reported covariance never claims more than the error.
+// field's age error and the accelerometer's delay error are learned, and the reported
+// covariance never claims more than the error.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -253,6 +254,62 @@ TEST(AttitudeEkf, ASteadyTurnLeavesHeadingAndFieldAgeAmbiguousAndTheHeadingSigma
   std::printf("error / sigma: x %.2f y %.2f z %.2f\n", ratio[0], ratio[1], ratio[2]);
   EXPECT_LT(ratio[2], 1.4);
   EXPECT_GT(ratio[2], 0.1);  // cautious, not blind
+}
+
+// The swaying, turning board (brisk turns, little sway) under the bounded-motion model, its
+// accelerometer read 10 ms after it measured and fused as `told_delay_s` old, that delay's uncertainty `delay_sigma_s`.
+// The RMS tilt error after 20 s, and the delay the filter ends with.
+struct DelayRun {
+  double tilt_rms_deg = 0.0;
+  double delay_in_use_s = 0.0;
+};
+DelayRun swaying_with_delayed_accel(double told_delay_s, double delay_sigma_s) {
+  SwayingBoard board;
+  board.rate_amp_radps = 2.0;
+  board.sway_amp_mps2 = 0.2;
+  AttitudeEkfParams params;
+  params.bounded.enabled = true;
+  params.gyro.delay_s = -1.0;  // each reading the rate of the step that ends at it
+  params.mag.age_s = 0.0;      // the field of the timestamp's instant, as told
+  params.mag.age_sigma_s = 0.0;
+  params.accel.delay_s = told_delay_s;
+  params.accel.delay_sigma_s = delay_sigma_s;
+  AttitudeEkf ekf(params);
+  constexpr double kTrueDelay_s = 0.01;  // one step
+  double sum2 = 0.0;
+  long n = 0;
+  while (board.t_s < 120.0) {
+    const Quat q_then = board.q_true;
+    const Vec3 lin_then = board.lin_world(board.t_s);
+    BoardSample s = board.step(kTrueDelay_s);
+    s.accel_mps2 = q_then.conjugate() * (Vec3(0, 0, test::kG) + lin_then) + board.noise(0.03);
+    ekf.update(s);
+    if (board.t_s < 20.0) continue;
+    const double e = rad_to_deg(attitude_error(ekf.estimate().q_world_from_board, board.q_true).inclination_rad);
+    sum2 += e * e;
+    ++n;
+  }
+  return {std::sqrt(sum2 / static_cast<double>(n)), ekf.state().accel_delay_offset_s + told_delay_s};
+}
+
+TEST(AttitudeEkf, AnAccelerometerDelayToldFiveMillisecondsWrongCostsLittleOnceItsErrorIsAState) {
+  // Turning at up to 2 rad/s with little sway, a force turned with an attitude 5 ms off tilts the
+  // world by up to 0.6°, and the bounded model takes the velocity that gives for tilt. With the
+  // delay's uncertainty declared, its error is a state the same velocity corrects. Measured: RMS
+  // 0.41° / 0.46° declared exact, 0.29° / 0.32° learned (0.28° told right), delay 9.7 / 10.2 ms.
+  const DelayRun right_exact = swaying_with_delayed_accel(0.010, 0.0);
+  const DelayRun right = swaying_with_delayed_accel(0.010, 0.003);
+  std::printf("  delay as it is: tilt RMS %.3f° (declared exact) %.3f° (sigma 3 ms)\n", right_exact.tilt_rms_deg,
+              right.tilt_rms_deg);
+  EXPECT_LT(right.tilt_rms_deg, 1.1 * right_exact.tilt_rms_deg);
+  for (const double told : {0.005, 0.015}) {
+    const DelayRun exact = swaying_with_delayed_accel(told, 0.0);
+    const DelayRun learned = swaying_with_delayed_accel(told, 0.003);
+    std::printf("  told %.0f ms: tilt RMS %.3f° (declared exact) %.3f° (sigma 3 ms), delay in use %.1f ms\n",
+                told * 1e3, exact.tilt_rms_deg, learned.tilt_rms_deg, learned.delay_in_use_s * 1e3);
+    EXPECT_LT(learned.tilt_rms_deg, 0.8 * exact.tilt_rms_deg) << told;
+    EXPECT_LT(std::abs(learned.delay_in_use_s - 0.010), 0.5 * std::abs(told - 0.010)) << told;
+  }
 }
 
 }  // namespace
