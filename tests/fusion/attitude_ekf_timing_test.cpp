@@ -257,8 +257,9 @@ TEST(AttitudeEkf, ASteadyTurnLeavesHeadingAndFieldAgeAmbiguousAndTheHeadingSigma
 }
 
 // The swaying, turning board (brisk turns, little sway) under the bounded-motion model, its
-// accelerometer read 10 ms after it measured and fused as `told_delay_s` old, that delay's uncertainty `delay_sigma_s`.
-// The RMS tilt error after 20 s, and the delay the filter ends with.
+// accelerometer read one 10 ms step after it measured and fused as `told_delay_s` old, with
+// that delay's uncertainty `delay_sigma_s`. The RMS tilt error after 20 s, and the delay the
+// filter ends with.
 struct DelayRun {
   double tilt_rms_deg = 0.0;
   double delay_in_use_s = 0.0;
@@ -275,13 +276,13 @@ DelayRun swaying_with_delayed_accel(double told_delay_s, double delay_sigma_s) {
   params.accel.delay_s = told_delay_s;
   params.accel.delay_sigma_s = delay_sigma_s;
   AttitudeEkf ekf(params);
-  constexpr double kTrueDelay_s = 0.01;  // one step
+  constexpr double kStep_s = 0.01;
   double sum2 = 0.0;
   long n = 0;
   while (board.t_s < 120.0) {
     const Quat q_then = board.q_true;
     const Vec3 lin_then = board.lin_world(board.t_s);
-    BoardSample s = board.step(kTrueDelay_s);
+    BoardSample s = board.step(kStep_s);
     s.accel_mps2 = q_then.conjugate() * (Vec3(0, 0, test::kG) + lin_then) + board.noise(0.03);
     ekf.update(s);
     if (board.t_s < 20.0) continue;
