@@ -78,8 +78,9 @@ bool AttitudeEkf::fuse_accel(const Vec3& accel_mps2, double accel_noise_var_mps2
     s.acc_J.setZero();
     s.acc_G.setZero();
   }
-  // Every sample in the low-pass was measured accel.delay_s before its step: its attitude error
-  // carries the bias error of that span too.
+  // Every sample in the low-pass was measured the delay in use before its step: its attitude
+  // error carries the bias error of that span too. (This model has no column for the delay's
+  // error; the bounded model's filter learns it.)
   if (delay > 0.0) s.acc_J += bias_jacobian_at_age(delay);
   const double n_lp = v.norm();
   const double dnorm = std::abs(n_lp - g);
