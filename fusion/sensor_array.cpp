@@ -540,14 +540,15 @@ void SensorArray::attribute_bias_step(const QuantityInput& in, QuantityCycle& cy
   if (blamed >= 0) exclude_for_bias_step(blamed, in, cy, out);
 }
 
+bool SensorArray::step_within_limits(const QuantityCycle& cy, int k) const noexcept {
+  return cy.step[uk(k)] <= cy.step_chi2 || state_.channel[uk(k)][cy.qi].step_mean.norm() <= cy.cp->tolerance;
+}
+
 int SensorArray::largest_failing_step(const QuantityCycle& cy, const QuantityOutput& out) const noexcept {
   int worst = -1;
   for (int k = 0; k < cy.n; ++k) {
     if (!fused(out.vote.outcome[uk(k)]) || !cy.has_ref[uk(k)]) continue;
-    const ChannelState& c = state_.channel[uk(k)][cy.qi];
-    if (cy.step[uk(k)] > cy.step_chi2 && c.step_mean.norm() > cy.cp->tolerance &&
-        (worst < 0 || cy.step[uk(k)] > cy.step[uk(worst)]))
-      worst = k;
+    if (!step_within_limits(cy, k) && (worst < 0 || cy.step[uk(k)] > cy.step[uk(worst)])) worst = k;
   }
   return worst;
 }
@@ -609,7 +610,7 @@ void SensorArray::update_health(const QuantityInput& in, const QuantityCycle& cy
     if (cy.warm) continue;
     const bool agree =
         !c.stuck && (!cy.has_ref[uk(k)] || ((cy.chi2[uk(k)] <= cy.reject_chi2 || h.residual.norm() <= cp.tolerance) &&
-                                            (cy.step[uk(k)] <= cy.step_chi2 || c.step_mean.norm() <= cp.tolerance)));
+                                            step_within_limits(cy, k)));
     switch (o) {
       case VoteOutcome::rejected:
         ++h.rejections;
@@ -693,8 +694,8 @@ void SensorArray::learn_relative_biases(const QuantityInput& in, const QuantityC
     if (fused(o)) {
       const double w = 1.0 / cy.candidates[uk(k)].var;
       weight_sum += w;
-      const bool step_ok = cy.step[uk(k)] <= cy.step_chi2 || c.step_mean.norm() <= cp.tolerance;
-      const bool ok_sample = cy.warm || (o == VoteOutcome::included && cy.chi2[uk(k)] <= cy.reject_chi2 && step_ok);
+      const bool ok_sample =
+          cy.warm || (o == VoteOutcome::included && cy.chi2[uk(k)] <= cy.reject_chi2 && step_within_limits(cy, k));
       if (ok_sample && (in.learn_allowed || early)) {
         delta[uk(k)] = g * (early ? e : clipped(e, clip));
         weighted_delta += w * delta[uk(k)];

@@ -327,6 +327,8 @@ class SensorArray {
   VoteResidual residual_of(int k, QuantityCycle& cy, const QuantityOutput& out) noexcept;
   void measure_residuals(const QuantityInput& in, QuantityCycle& cy, const QuantityOutput& out) noexcept;
   void attribute_bias_step(const QuantityInput& in, QuantityCycle& cy, QuantityOutput& out) noexcept;
+  // Sensor k's bias-step mean passes: its χ² within the gate, or its norm within the tolerance.
+  bool step_within_limits(const QuantityCycle& cy, int k) const noexcept;
   int largest_failing_step(const QuantityCycle& cy, const QuantityOutput& out) const noexcept;
   int blame_one_of_two(const QuantityCycle& cy, QuantityOutput& out) const noexcept;
   void exclude_for_bias_step(int blamed, const QuantityInput& in, QuantityCycle& cy, QuantityOutput& out) noexcept;
