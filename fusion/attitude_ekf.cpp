@@ -8,6 +8,16 @@
 #include "fusion/rotation.hpp"
 
 namespace imu::fusion {
+namespace {
+
+// A timing error's estimate after a correction dx_s: within 3 σ of its prior, which the sensor's
+// own clock or its DLPF row bounds (0 for a timing taken as exact).
+double corrected_timing_offset(double offset_s, double dx_s, double prior_sigma_s) {
+  const double bound = 3.0 * prior_sigma_s;
+  return std::clamp(offset_s + dx_s, -bound, bound);
+}
+
+}  // namespace
 
 AttitudeEkf::AttitudeEkf(const AttitudeEkfParams& params)
     : params_(params),
@@ -73,8 +83,7 @@ void AttitudeEkf::initialise(const Vec3& accel_mps2, const Vec3* field_uT) {
   s.dt_since_mag_s = 0.0;
   s.accel_rejected = false;
   s.mag_used = false;
-  s.heading_bias_sensitivity_s.setZero();
-  s.heading_scale_sensitivity_rad.setZero();
+  keep_heading_sensitivities(0.0);
   if (field_uT != nullptr && finite3(*field_uT) && field_uT->norm() > 1.0) {
     initialise_heading(s.q_enu_from_board * (*field_uT));
   }
@@ -116,8 +125,12 @@ void AttitudeEkf::set_snapped_heading_covariance(const Vec3& field_world_uT, dou
   row[2] = c.dot(s.P.topLeftCorner<2, 2>() * c) + heading_noise_var;
   s.P.row(2) = row.transpose();
   s.P.col(2) = row;
-  s.heading_bias_sensitivity_s.setZero();  // no bias or scale error integrated into the new heading yet
-  s.heading_scale_sensitivity_rad.setZero();
+  keep_heading_sensitivities(0.0);  // no bias or scale error integrated into the new heading yet
+}
+
+void AttitudeEkf::keep_heading_sensitivities(double share) {
+  state_.heading_bias_sensitivity_s *= share;
+  state_.heading_scale_sensitivity_rad *= share;
 }
 
 void AttitudeEkf::set_rate(const Vec3& rate_radps) {
@@ -139,11 +152,9 @@ void AttitudeEkf::apply_correction(const EkfVec& dx) {
   s.q_enu_from_board = renormalized(quat_exp(dx.head<3>()) * s.q_enu_from_board);
   s.gyro_bias_radps += dx.segment<3>(3);
   s.field_dip_rad += dx[kFieldDipState];
-  // The age error stays within 3 σ of its prior: the chip's own period bounds it.
-  const double age_bound = 3.0 * params_.mag.age_sigma_s;
-  s.mag_age_offset_s = std::clamp(s.mag_age_offset_s + dx[kMagAgeState], -age_bound, age_bound);
-  const double delay_bound = 3.0 * params_.accel.delay_sigma_s;
-  s.accel_delay_offset_s = std::clamp(s.accel_delay_offset_s + dx[kAccelDelayState], -delay_bound, delay_bound);
+  s.mag_age_offset_s = corrected_timing_offset(s.mag_age_offset_s, dx[kMagAgeState], params_.mag.age_sigma_s);
+  s.accel_delay_offset_s =
+      corrected_timing_offset(s.accel_delay_offset_s, dx[kAccelDelayState], params_.accel.delay_sigma_s);
   const double lim = params_.gyro.max_bias_radps;
   s.gyro_bias_radps = s.gyro_bias_radps.cwiseMax(-lim).cwiseMin(lim);
 }

@@ -373,6 +373,9 @@ class AttitudeEkf {
   Eigen::Vector2d heading_tilt_coupling(const Vec3& field_world_uT) const;
   // Row and column 2 of P after the heading has been set from the field.
   void set_snapped_heading_covariance(const Vec3& field_world_uT, double heading_noise_var);
+  // Keeps this share of the bias's and the scale error's imprints on the heading
+  // (heading_*_sensitivity_*): what a heading update left of the heading error; 0 when it is set.
+  void keep_heading_sensitivities(double share);
   // The heading model's std from the field's steadiness against the reference.
   void update_mag_model_sigma(double norm_uT, double dip_rad, double noise_var, double dt_s);
   // The field sample in the world at its instant (mag_age_in_use_s before now).

@@ -133,9 +133,7 @@ bool AttitudeEkf::fuse_heading(const FieldInWorld& f, double var, double dt) {
   apply_heading_update(p, gain_basis, S, innov);
   // The update removed the share p[2]/S of the heading error, and with it of the bias's and the
   // scale error's imprints.
-  const double kept = std::clamp(1.0 - p[2] / S, 0.0, 1.0);
-  s.heading_bias_sensitivity_s *= kept;
-  s.heading_scale_sensitivity_rad *= kept;
+  keep_heading_sensitivities(std::clamp(1.0 - p[2] / S, 0.0, 1.0));
   return true;
 }
 
