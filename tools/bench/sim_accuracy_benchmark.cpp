@@ -19,8 +19,9 @@
 // listed motions (and their mean error over reported sigma); --bias changes the turn-on gyro bias of --quick and
 // --diagnose (default 2.5 dps). --diagnose runs one case and prints each stage (array gyro and accelerometer, ω̇, EKF
 // bias, tilt and heading, voting counters) against the physics' truth instead of the tables; its trace (IMU_DIAG_TRACE)
-// also prints the filter's own tilt and bias sigmas, the NEES of the attitude and of the bias (≈3 each when the
-// covariance is honest), the home dip's error and sigma, and the count of bias corrections the physical bound refused.
+// also prints the filter's own tilt, heading and bias sigmas, the NEES of the attitude and of the bias (≈3 each when
+// the covariance is honest), the home dip's error and sigma, and the count of bias corrections the physical bound
+// refused.
 //
 // Conditions: the thesis board (4 MPU-9250 on a 2x2 grid: lever arms), 100 Hz,
 // DLPF 41 Hz, datasheet noise and quantisation; turn-on gyro bias uniform in +-2.5 deg/s per
@@ -443,11 +444,13 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
           std::sqrt(std::max(0.0, est.ekf().state().P(imu::fusion::kFieldDipState, imu::fusion::kFieldDipState)));
       std::printf(
           "  t %6.1f tilt %7.3f heading %7.3f bias err %8.5f %8.5f %8.5f |w| %.2f |a_lin| %.2f"
-          " | tilt sd %6.2f bias sd %.4f est %.4f NEES att %8.1f bias %8.1f dip err %.3f sd %.3f bound hits %u"
+          " | tilt sd %6.2f heading sd %6.3f bias sd %.4f est %.4f NEES att %8.1f bias %8.1f"
+          " dip err %.3f sd %.3f bound hits %u"
           " | %s travel %u%s\n",
           t_cycle, imu::fusion::rad_to_deg(e.inclination_rad), imu::fusion::rad_to_deg(e.heading_rad), be.x(), be.y(),
           be.z(), truth_t.angular_velocity_board_radps.norm(), truth_t.acceleration_world_mps2.norm(),
-          imu::fusion::rad_to_deg(tilt_sigma), bias_sigma, est.estimate().gyro_bias_radps.norm(), nees_att, nees_bias,
+          imu::fusion::rad_to_deg(tilt_sigma), imu::fusion::rad_to_deg(std::sqrt(P_att(2, 2))), bias_sigma,
+          est.estimate().gyro_bias_radps.norm(), nees_att, nees_bias,
           imu::fusion::rad_to_deg(est.ekf().state().field_dip_rad - true_dip), imu::fusion::rad_to_deg(dip_sigma),
           est.estimate().bias_bound_hits, est.estimate().motion_bounded ? "bounded" : "free",
           est.estimate().motion_resets, est.estimate().accel_rejected ? " gated" : "");
