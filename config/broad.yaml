@@ -48,3 +48,8 @@ fusion:
   mag_heading_residual_deg: 0.5
   # The IMU's gyroscope is calibrated in scale and axes: what is left, on the same folds.
   gyro_scale_residual: 0.001
+  magnetic_rejection:
+    # The fit for an offset fixed to the board (the magnets attached in trials 32-36) with a
+    # memory of 3 s: the held-out fit, accuracy_benchmark --fit
+    # fusion.magnetic_rejection.offset_window_s=0,3,5,10,20 --folds 5, chose 3 in every fold.
+    offset_window_s: 3

@@ -330,6 +330,12 @@ fusion:
     # A disturbed field that stays the same this long is accepted as the new reference (the
     # environment changed). Unit: s. Default: 20. Allowed: > 0 and <= 3600.
     max_rejection_time_s: 20
+    # A refused field is fitted, over the attitudes the gyroscope holds, for an offset fixed to
+    # the board (a magnet, a steel part or a current attached to it: a new hard iron); an offset
+    # that explains the refused field and gives back the Earth field is taken out of every
+    # reading. This is the fit's memory: how long the gyro-held heading is trusted. 0: no offset
+    # is tracked. Unit: s. Default: 10. Allowed: 0 to 600.
+    offset_window_s: 10
   # Ignoring accelerometer samples dominated by linear acceleration (taps, vibration, manoeuvres),
   # so that inclination survives them.
   accel_rejection:

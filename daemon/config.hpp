@@ -137,6 +137,7 @@ struct MagneticRejectionConfig {
   double dip_tolerance_deg = 10.0;      // the dip angle may differ this much from the learned one
   double min_undisturbed_time_s = 0.5;  // the field must look clean this long before it is used again
   double max_rejection_time_s = 20.0;   // a new field steady this long is accepted as the reference
+  double offset_window_s = 10.0;        // memory of the fit for an offset fixed to the board; 0: off
 };
 
 struct AccelRejectionConfig {

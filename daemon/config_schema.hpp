@@ -205,6 +205,14 @@ void describe_magnetic_rejection(V& v, MagneticRejectionConfig& m) {
           "A disturbed field that stays the same this long is accepted as "
           "the new reference (the environment changed)."},
          m.max_rejection_time_s, positive(3600.0));
+  v.real({"offset_window_s", "s",
+          "A refused field is fitted, over the attitudes the gyroscope holds, for "
+          "an offset fixed to the board (a magnet, a steel part or a current "
+          "attached to it: a new hard iron); an offset that explains the "
+          "refused field and gives back the Earth field is taken out of every "
+          "reading. This is the fit's memory: how long the gyro-held heading "
+          "is trusted. 0: no offset is tracked."},
+         m.offset_window_s, closed(0.0, 600.0));
 }
 
 template <class V>

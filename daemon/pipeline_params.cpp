@@ -179,6 +179,7 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
   p.ekf.mag.dip_tolerance_rad = mr.enabled ? fusion::deg_to_rad(mr.dip_tolerance_deg) : kNever;
   p.ekf.mag.min_undisturbed_time_s = mr.min_undisturbed_time_s;
   p.ekf.mag.max_rejection_time_s = mr.max_rejection_time_s;
+  p.ekf.mag.offset.window_s = mr.enabled ? mr.offset_window_s : 0.0;
   if (!mr.enabled) p.ekf.mag.gate_chi2 = kNever;
   const AccelRejectionConfig& ar = f.accel_rejection;
   p.ekf.accel.norm_tolerance_mps2 = ar.enabled ? ar.norm_tolerance_mps2 : kNever;

@@ -20,6 +20,7 @@
 #include "fusion/attitude_ekf_history.hpp"
 #include "fusion/bounded_motion_states.hpp"
 #include "fusion/mag_disturbance_detector.hpp"
+#include "fusion/mag_offset_tracker.hpp"
 #include "fusion/rest_detector.hpp"
 #include "fusion/types.hpp"
 #include "fusion/world_frame.hpp"
@@ -131,6 +132,8 @@ struct AttitudeEkfMagParams : MagDisturbanceParams {
   // with this uncertainty.
   double reacquire_s = 5.0;
   double reacquire_sigma_rad = 0.17;
+  // A refused field is tested for an offset that moves with the board (fusion/mag_offset_tracker.hpp).
+  MagOffsetParams offset;
 };
 
 struct AttitudeEkfRestParams : RestDetectorParams {
@@ -227,6 +230,7 @@ struct AttitudeEkfState {
 
   RestDetectorState rest;
   MagDisturbanceState mag;
+  MagOffsetState mag_offset;  // the field's offset that moves with the board, taken from each reading
   // Field steadiness: running mean square of the relative norm and dip deviations from the
   // reference, and the heading-model std it gives.
   double mag_dev_ms = 0.0;
@@ -376,6 +380,9 @@ class AttitudeEkf {
   // Keeps this share of the bias's and the scale error's imprints on the heading
   // (heading_*_sensitivity_*): what a heading update left of the heading error; 0 when it is set.
   void keep_heading_sensitivities(double share);
+  // Feeds a refused raw reading (age_s old) to the board-fixed offset fit; restarts the fit on a
+  // field clean enough to be fused.
+  void track_field_offset(const Vec3& field_uT, double age_s, double dt_s, bool clean);
   // The heading model's std from the field's steadiness against the reference.
   void update_mag_model_sigma(double norm_uT, double dip_rad, double noise_var, double dt_s);
   // The field sample in the world at its instant (mag_age_in_use_s before now).

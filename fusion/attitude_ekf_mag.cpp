@@ -25,7 +25,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   rest_detector::update_field(params_.rest, s.rest, field_uT, dt);
   const double var =
       field_noise_var_uT2 > 0.0 ? field_noise_var_uT2 : params_.mag.noise_sigma_uT * params_.mag.noise_sigma_uT;
-  const FieldInWorld f = field_in_world(field_uT);
+  const FieldInWorld f = field_in_world(field_uT - s.mag_offset.offset_uT);
   if (f.norm_uT < 1.0) return false;  // no field worth the name (a dead sensor reads zeros)
   if (!s.heading_initialised) {
     initialise_heading(f.field_uT);
@@ -34,6 +34,7 @@ bool AttitudeEkf::update_mag(const Vec3& field_uT, double field_noise_var_uT2) {
   }
   const bool clean =
       mag_disturbance::update(params_.mag, s.mag, f.field_uT, f.norm_uT, f.dip_rad, dt, params_.declination_rad);
+  track_field_offset(field_uT, f.age_s, dt, clean);
   update_mag_model_sigma(f.norm_uT, f.dip_rad, var, dt);
   if (!clean) return false;
   if (!fuse_heading(f, var, dt)) return false;
@@ -57,6 +58,22 @@ AttitudeEkf::FieldInWorld AttitudeEkf::field_in_world(const Vec3& field_board_uT
   // An older instant turns the world field by −ω_w per second.
   f.turn_per_age_uT = -(s.q_enu_from_board * s.rate_radps).cross(m);
   return f;
+}
+
+void AttitudeEkf::track_field_offset(const Vec3& field_uT, double age_s, double dt, bool clean) {
+  // While the field is refused, the raw readings and the gyro-held attitudes of their instants
+  // are fitted for an offset fixed to the board. A field clean enough to be fused ends the fit,
+  // keeping the offset; a moment within the tolerances does not (an offset fixed to the board
+  // moves the field's norm and dip with the attitude, through the tolerances and out again).
+  AttitudeEkfState& s = state_;
+  if (clean) {
+    if (s.mag_offset.weight > 0.0) mag_offset::restart(s.mag_offset);
+    return;
+  }
+  const Quat q_then =
+      age_s > 0.0 ? Quat(s.q_enu_from_board * s.history.then_from_now(age_s, s.rate_radps)) : s.q_enu_from_board;
+  mag_offset::add(params_.mag.offset, s.mag_offset, q_then, field_uT, dt, s.mag.home_norm_uT, s.mag.home_dip_rad,
+                  params_.mag.norm_tolerance, params_.mag.dip_tolerance_rad);
 }
 
 void AttitudeEkf::update_mag_model_sigma(double norm, double dip, double var, double dt) {

@@ -189,6 +189,16 @@ TEST(EstimatorParams, TheAccelDelaySigmaKeyReachesTheFilter) {
   EXPECT_DOUBLE_EQ(estimator_params_from_config(c).ekf.accel.delay_sigma_s, 0.0);
 }
 
+TEST(EstimatorParams, TheFieldOffsetWindowKeyReachesTheFilterAndGoesWithTheRejection) {
+  Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(c).ekf.mag.offset.window_s, 10.0);
+  c.fusion.magnetic_rejection.offset_window_s = 3.0;
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(c).ekf.mag.offset.window_s, 3.0);
+  // Without the rejection no field is refused, so none is fitted for an offset.
+  c.fusion.magnetic_rejection.enabled = false;
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(c).ekf.mag.offset.window_s, 0.0);
+}
+
 TEST(EstimatorParams, TheRepeatedFieldKeyReachesTheFilterAndIsOffByDefault) {
   Config c = board_with_dlpf(BoardKind::linux_i2c, 41);
   EXPECT_FALSE(estimator_params_from_config(c).ekf.mag.skip_repeated) << "the drivers give new fields only";

@@ -441,6 +441,66 @@ TEST(AttitudeEkf, HeadingSurvivesADipDisturbanceOfUnchangedNorm) {
   EXPECT_LT(worst, 2.0);
 }
 
+// A tumbling board that carries a magnet from 20 s to 60 s: an offset of `offset` in board
+// axes. Returns the share of the field used while it is attached (after 25 s), the worst heading
+// error then, and the offset in use at 60 s and at 80 s.
+struct AttachedMagnetRun {
+  double used_share = 0.0;
+  double worst_heading_deg = 0.0;
+  Vec3 offset_attached_uT = Vec3::Zero();
+  Vec3 offset_after_uT = Vec3::Zero();
+  double used_share_after = 0.0;
+};
+AttachedMagnetRun attached_magnet_run(double offset_window_s) {
+  const Vec3 offset(4.0, -2.0, 12.0);
+  SyntheticBoard board;
+  board.q_true = from_ypr_deg(20, 10, -5);
+  board.gyro_bias_radps = Vec3(0.004, -0.003, 0.005);
+  board.rate_radps = [](double t) {
+    return t < 5.0 ? Vec3(0, 0, 0) : Vec3(0.9 * std::sin(1.3 * t), 0.7 * std::sin(0.8 * t + 1.0), 0.5);
+  };
+  AttitudeEkfParams p;
+  p.mag.offset.window_s = offset_window_s;
+  AttitudeEkf ekf(p);
+  ekf.update(board.first_sample());
+  AttachedMagnetRun run;
+  int used = 0, during = 0, used_after = 0, after = 0;
+  for (int i = 0; i < 8000; ++i) {
+    BoardSample s = board.step(0.01);
+    const bool attached = board.t_s > 20.0 && board.t_s < 60.0;
+    if (attached) s.field_uT += offset;
+    ekf.update(s);
+    if (attached && board.t_s > 25.0) {
+      ++during;
+      used += ekf.estimate().mag_unused ? 0 : 1;
+      run.worst_heading_deg = std::max(run.worst_heading_deg, deg(error_of(ekf, board.q_true).heading_rad));
+    }
+    if (board.t_s > 70.0) {
+      ++after;
+      used_after += ekf.estimate().mag_unused ? 0 : 1;
+    }
+    if (i == 5999) run.offset_attached_uT = ekf.state().mag_offset.offset_uT;
+  }
+  run.offset_after_uT = ekf.state().mag_offset.offset_uT;
+  run.used_share = static_cast<double>(used) / during;
+  run.used_share_after = static_cast<double>(used_after) / after;
+  return run;
+}
+
+TEST(AttitudeEkf, AMagnetAttachedToTheBoardIsFittedOutAndItsFieldUsedAgain) {
+  const AttachedMagnetRun tracked = attached_magnet_run(10.0);
+  EXPECT_GT(tracked.used_share, 0.9);
+  EXPECT_LT((tracked.offset_attached_uT - Vec3(4.0, -2.0, 12.0)).norm(), 0.5) << tracked.offset_attached_uT.transpose();
+  EXPECT_LT(tracked.worst_heading_deg, 1.5);
+  // Taken off again: the raw field fits, the offset goes back to zero and the field is used.
+  EXPECT_TRUE(tracked.offset_after_uT.isZero(0.0)) << tracked.offset_after_uT.transpose();
+  EXPECT_GT(tracked.used_share_after, 0.9);
+  // Without the fit the attached magnet's field is refused for as long as it is there.
+  const AttachedMagnetRun untracked = attached_magnet_run(0.0);
+  EXPECT_LT(untracked.used_share, 0.1);
+  EXPECT_GT(untracked.used_share_after, 0.9);
+}
+
 TEST(AttitudeEkf, SaveAndRestoreContinuesBitIdentically) {
   SyntheticBoard board;
   board.q_true = from_ypr_deg(10, 30, -20);
