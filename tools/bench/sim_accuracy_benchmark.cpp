@@ -36,7 +36,8 @@
 //      deg instead of 0 (the field's dip is a tilt reference only as far as it is exact)
 //   3. four sensors against one at rest without gyro bias (ratio, target <= 0.6)
 //   4. one faulty sensor among four during the middle third of a moderate run (growth of the
-//      RMS error against the same run without the fault, target < 0.1 deg)
+//      RMS error against the same run without the fault, target < 0.1 deg); then a magnet fixed
+//      to the board for the same third, with the field's offset fitted out and without
 //   5. CPU ns per filter update (BoardEstimator::update on preloaded samples), 1 and 4 sensors
 //   6. magnetometer calibration on a tumble (hard iron up to 60 uT, soft iron up to 15 %),
 //      scored on a second recording of the same sensor (other motion)
@@ -592,6 +593,36 @@ void print_faulty_sensor(double clean, int seeds, double duration_s) {
   }
 }
 
+// 4b: a magnet fixed to the board (3 cm above the grid's middle, 15 µT at the board's origin;
+// every sensor sees it by its own distance) for the middle third of a moderate run, with the
+// field's offset fitted out (the config's fusion.magnetic_rejection.offset_window_s) and without.
+void print_attached_magnet(double clean, int seeds, double duration_s) {
+  FaultSpec f;
+  f.sensor = -1;
+  f.kind = FaultKind::mag_disturbance;
+  f.start_s = duration_s / 3.0;
+  f.end_s = 2.0 * duration_s / 3.0;
+  f.magnitude = 15.0;
+  f.direction = Vec3(0.3, -0.2, 1.0);
+  f.source_position_m = Vec3(0.0127, 0.0178, 0.03);
+  std::printf(
+      "\na magnet fixed to the board from %.0f s to %.0f s (15 uT at the origin), moderate motion, 4 sensors:\n",
+      f.start_s, f.end_s);
+  const double window_s = g_config.fusion.magnetic_rejection.offset_window_s;
+  for (const double w : {window_s, 0.0}) {
+    const MeanResult m = mean_result(
+        [&](std::uint64_t seed) {
+          Config c = base_config(4, "moderate", seed, 2.5);
+          c.sim.params().faults = {f};
+          c.fusion.magnetic_rejection.offset_window_s = w;
+          return c;
+        },
+        seeds, duration_s);
+    std::printf("  offset_window_s %-5g %8.3f° (clean %.3f°): growth %+.3f°  error/sigma %.2f\n", w, m.total_deg, clean,
+                m.total_deg - clean, m.sigma_ratio);
+  }
+}
+
 // 5: cost of the filter update, on preloaded samples of a moderate run.
 void print_filter_cost(double duration_s) {
   std::printf("\nfilter cost (BoardEstimator::update, CPU time, preloaded moderate-motion samples):\n");
@@ -758,6 +789,7 @@ int main(int argc, char** argv) {
       one_nb, four_nb, four_nb / one_nb, verdict(four_nb / one_nb <= 0.6));
 
   print_faulty_sensor(four[1], seeds, duration_s);
+  print_attached_magnet(four[1], seeds, duration_s);
 
   print_filter_cost(duration_s);
 
