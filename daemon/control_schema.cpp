@@ -200,7 +200,8 @@ void from_json(const nlohmann::json& j, SimMotionReply& r) {
   X(initialised)                                                                                                    \
   X(q_world_from_board)                                                                                             \
   X(yaw_deg) X(pitch_deg) X(roll_deg) X(gyro_bias_dps) X(flags) X(flags_text) X(reset_counter) X(sensors_used_mask) \
-      X(world_frame) X(motion_model) X(motion_followed) X(motion_switches) X(motion_resets) X(accel_recoveries)
+      X(world_frame) X(motion_model) X(motion_followed) X(motion_switches) X(motion_resets) X(accel_recoveries) \
+      X(field_offset_uT)
 #define IMU_LOOP_FIELDS(X)                                                                                     \
   X(target_rate_hz)                                                                                            \
   X(rate_hz)                                                                                                   \

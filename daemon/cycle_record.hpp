@@ -67,6 +67,7 @@ struct CycleRecord {
   bool motion_bounded = false;         // the output assumes bounded motion (bounded, or auto in sway)
   std::uint32_t motion_switches = 0;   // fusion.motion_model auto: changes of the model followed
   std::uint32_t accel_recoveries = 0;  // tilts relearned after the accelerometer was refused too long
+  double field_offset_uT[3]{};         // offset fixed to the board taken out of the field, board axes
   // Combined measurement at the board origin
   double accel_mps2[3]{};
   double field_uT[3]{};

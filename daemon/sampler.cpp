@@ -423,6 +423,7 @@ void Sampler::fill_record(CycleRecord& r, double wake_s, double deadline_s, doub
   r.motion_bounded = e.motion_bounded;
   r.motion_switches = e.motion_switches;
   r.accel_recoveries = e.accel_recoveries;
+  copy3(r.field_offset_uT, e.field_offset_uT);
   copy3(r.accel_mps2, b.accel_mps2);
   copy3(r.field_uT, b.field_uT);
   r.has_field = b.has_mag;

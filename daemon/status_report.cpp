@@ -75,6 +75,7 @@ StatusReport::Filter filter_report(const Config& config, const CycleRecord& r) {
   f.motion_switches = r.motion_switches;
   f.motion_resets = r.motion_resets;
   f.accel_recoveries = r.accel_recoveries;
+  f.field_offset_uT = {r.field_offset_uT[0], r.field_offset_uT[1], r.field_offset_uT[2]};
   return f;
 }
 

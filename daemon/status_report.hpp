@@ -58,6 +58,7 @@ struct StatusReport {
     std::uint32_t motion_switches = 0;
     std::uint32_t motion_resets = 0;
     std::uint32_t accel_recoveries = 0;
+    std::array<double, 3> field_offset_uT{};  // the magnetometer offset fixed to the board taken out, board axes
     bool operator==(const Filter&) const = default;
   };
   struct Loop {

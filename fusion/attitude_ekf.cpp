@@ -324,6 +324,7 @@ AttitudeEstimate AttitudeEkf::estimate() const {
   e.motion_resets = s.motion.motion_resets;
   e.motion_bounded = params_.bounded.enabled;
   e.accel_recoveries = s.accel_recoveries;
+  e.field_offset_uT = s.mag_offset.offset_uT;
   return e;
 }
 

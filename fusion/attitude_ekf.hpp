@@ -278,6 +278,9 @@ struct AttitudeEstimate {
   bool motion_bounded = false;
   std::uint32_t motion_switches = 0;
   std::uint32_t accel_recoveries = 0;  // tilts relearned after accel.max_rejection_time_s refused
+  // The offset fixed to the board taken out of every field reading, board axes, µT
+  // (fusion/mag_offset_tracker.hpp); zero while none is.
+  Vec3 field_offset_uT = Vec3::Zero();
 };
 
 class AttitudeEkf {

@@ -64,6 +64,7 @@ StatusReport every_field_set() {
   f.motion_switches = 19;
   f.motion_resets = 23;
   f.accel_recoveries = 29;
+  f.field_offset_uT = {d(), -d(), d()};
   StatusReport::Loop& l = r.loop;
   l.target_rate_hz = d();
   l.rate_hz = d();

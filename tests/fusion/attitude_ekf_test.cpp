@@ -479,9 +479,9 @@ AttachedMagnetRun attached_magnet_run(double offset_window_s) {
       ++after;
       used_after += ekf.estimate().mag_unused ? 0 : 1;
     }
-    if (i == 5999) run.offset_attached_uT = ekf.state().mag_offset.offset_uT;
+    if (i == 5999) run.offset_attached_uT = ekf.estimate().field_offset_uT;
   }
-  run.offset_after_uT = ekf.state().mag_offset.offset_uT;
+  run.offset_after_uT = ekf.estimate().field_offset_uT;
   run.used_share = static_cast<double>(used) / during;
   run.used_share_after = static_cast<double>(used_after) / after;
   return run;

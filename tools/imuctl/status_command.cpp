@@ -46,6 +46,9 @@ void print_header(const daemon::StatusReport& s, const char* bold, const char* r
     std::printf("motion model %s", f.motion_model.c_str());
   }
   std::printf(", %u tilts relearned after the accelerometer was refused too long\n", f.accel_recoveries);
+  const auto& o = f.field_offset_uT;
+  if (o[0] != 0.0 || o[1] != 0.0 || o[2] != 0.0)
+    std::printf("field  offset fixed to the board taken out [%+.2f %+.2f %+.2f] uT\n", o[0], o[1], o[2]);
 }
 
 void print_bus(const daemon::StatusReport::Bus& b, const char* red, const char* reset) {
