@@ -1,8 +1,9 @@
 // Magnetometer updates of the attitude filter: the field as a heading pseudo-measurement whose
 // gain is restricted to heading, bias and the field's age (state 11), against the reference that
 // fusion/mag_disturbance_detector.hpp keeps, with an adaptive model std, a gate and
-// re-acquisition; then its dip against the home field's (state 10), a tilt reference.
-// docs/design/attitude-filter.md derives the model.
+// re-acquisition; then its dip against the home field's (state 10), a tilt reference. A refused
+// field is fitted for an offset fixed to the board (fusion/mag_offset_tracker.hpp), which every
+// reading then has taken out. docs/design/attitude-filter.md derives the model.
 #include <algorithm>
 #include <array>
 #include <cmath>

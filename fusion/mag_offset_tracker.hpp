@@ -10,6 +10,8 @@
 // its memory).
 #pragma once
 
+#include <cstdint>
+
 #include "fusion/types.hpp"
 
 namespace imu::fusion {
@@ -39,12 +41,12 @@ struct MagOffsetState {
   Vec3 sum_world_uT = Vec3::Zero();  // Σw·R·m
   Vec3 sum_board_uT = Vec3::Zero();  // Σw·m
   double sum_square_uT2 = 0.0;       // Σw·|m|²
-  double refused_s = 0.0;            // how long the field has been refused
+  double refused_s = 0.0;            // refused field in the sums since they were started, s
 };
 
 namespace mag_offset {
 
-// The field is clean again (or tracking restarts): the sums are dropped, the offset kept.
+// The field is clean again, or the sums mix two offsets: they are dropped, the offset kept.
 void restart(MagOffsetState& state);
 
 // One refused field reading m (board axes, raw: before the offset is taken out), read dt_s
