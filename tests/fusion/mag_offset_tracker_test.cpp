@@ -23,6 +23,7 @@ const Vec3 kHomeEnu_uT(0.0, 20.0, -44.0);  // 48 µT, dip 65.6°
 const double kHomeNorm_uT = kHomeEnu_uT.norm();
 const double kHomeDip_rad = std::atan2(44.0, 20.0);
 constexpr double kNormTolerance = 0.06;
+const Vec3 kMagnet_uT(6.0, -3.0, 12.0);  // the offset of a magnet fixed to the board
 const double kDipTolerance_rad = deg_to_rad(10.0);
 
 // A board turning about all three axes (or about its z axis only) at 100 Hz, its field read
@@ -65,25 +66,25 @@ TEST(MagOffsetTracker, AnOffsetFixedToTheBoardIsFittedFromItsTurns) {
   const MagOffsetParams p;
   MagOffsetState s;
   TurningBoard board;
-  const Vec3 offset(6.0, -3.0, 12.0);
-  EXPECT_GE(feed(p, s, board, 5.0, home, offset), 1);
-  EXPECT_LT((s.offset_uT - offset).norm(), 0.3) << s.offset_uT.transpose();
+  EXPECT_GE(feed(p, s, board, 5.0, home, kMagnet_uT), 1);
+  EXPECT_LT((s.offset_uT - kMagnet_uT).norm(), 0.3) << s.offset_uT.transpose();
   EXPECT_GE(s.offsets_taken, 1u);
   // Refitting the same offset changes nothing: the fit is taken only when it explains more.
   const Vec3 taken = s.offset_uT;
   const std::uint32_t count = s.offsets_taken;
-  feed(p, s, board, 5.0, home, offset);
+  feed(p, s, board, 5.0, home, kMagnet_uT);
   EXPECT_EQ(s.offsets_taken, count);
   EXPECT_EQ(s.offset_uT, taken);
 }
 
 TEST(MagOffsetTracker, NothingIsFittedBeforeTheFieldHasBeenRefusedForMinFit) {
   MagOffsetParams p;
-  p.min_fit_s = 3.0;
+  p.min_fit_s = 4.0;  // the board has turned enough by 3.2 s
   MagOffsetState s;
   TurningBoard board;
-  EXPECT_EQ(feed(p, s, board, 2.9, home, Vec3(6.0, -3.0, 12.0)), 0);
+  EXPECT_EQ(feed(p, s, board, 3.9, home, kMagnet_uT), 0);
   EXPECT_TRUE(s.offset_uT.isZero(0.0));
+  EXPECT_EQ(feed(p, s, board, 0.2, home, kMagnet_uT), 1) << "taken once min_fit_s has passed";
 }
 
 TEST(MagOffsetTracker, ABoardTurningAboutOneAxisLeavesTheOffsetUnknown) {
@@ -91,7 +92,7 @@ TEST(MagOffsetTracker, ABoardTurningAboutOneAxisLeavesTheOffsetUnknown) {
   MagOffsetState s;
   TurningBoard board;
   board.about_z_only = true;
-  EXPECT_EQ(feed(p, s, board, 20.0, home, Vec3(6.0, -3.0, 12.0)), 0);
+  EXPECT_EQ(feed(p, s, board, 20.0, home, kMagnet_uT), 0);
   EXPECT_TRUE(s.offset_uT.isZero(0.0));
 }
 
@@ -120,7 +121,7 @@ TEST(MagOffsetTracker, AnOffsetWhoseWorldFieldIsNotTheHomeFieldIsNotTaken) {
   TurningBoard board;
   const Vec3 elsewhere = 1.2 * kHomeEnu_uT;  // an offset and a stronger field at once
   EXPECT_EQ(feed(
-                p, s, board, 10.0, [&](double) { return elsewhere; }, Vec3(6.0, -3.0, 12.0)),
+                p, s, board, 10.0, [&](double) { return elsewhere; }, kMagnet_uT),
             0);
   EXPECT_TRUE(s.offset_uT.isZero(0.0));
 }
@@ -129,7 +130,7 @@ TEST(MagOffsetTracker, AnOffsetThatIsGoneIsDroppedOnceTheRawFieldFitsAgain) {
   const MagOffsetParams p;
   MagOffsetState s;
   TurningBoard board;
-  feed(p, s, board, 5.0, home, Vec3(6.0, -3.0, 12.0));
+  feed(p, s, board, 5.0, home, kMagnet_uT);
   ASSERT_FALSE(s.offset_uT.isZero(0.0));
   // The magnet is taken off: the field read with the offset taken out is refused, and the raw
   // readings fit no offset at all.
@@ -143,7 +144,7 @@ TEST(MagOffsetTracker, AZeroWindowTracksNothing) {
   p.window_s = 0.0;
   MagOffsetState s;
   TurningBoard board;
-  EXPECT_EQ(feed(p, s, board, 5.0, home, Vec3(6.0, -3.0, 12.0)), 0);
+  EXPECT_EQ(feed(p, s, board, 5.0, home, kMagnet_uT), 0);
   EXPECT_EQ(s.weight, 0.0);
 }
 
