@@ -441,9 +441,10 @@ TEST(AttitudeEkf, HeadingSurvivesADipDisturbanceOfUnchangedNorm) {
   EXPECT_LT(worst, 2.0);
 }
 
-// A tumbling board that carries a magnet from 20 s to 60 s: an offset of `offset` in board
-// axes. Returns the share of the field used while it is attached (after 25 s), the worst heading
-// error then, and the offset in use at 60 s and at 80 s.
+// A tumbling board that carries a magnet from 20 s to 60 s: an offset of kAttachedMagnet_uT in
+// board axes. Gives the share of the field used while it is attached (after 25 s), the worst
+// heading error then, the offset in use at 60 s and at 80 s, and the share used after 70 s.
+const Vec3 kAttachedMagnet_uT(4.0, -2.0, 12.0);
 struct AttachedMagnetRun {
   double used_share = 0.0;
   double worst_heading_deg = 0.0;
@@ -452,7 +453,6 @@ struct AttachedMagnetRun {
   double used_share_after = 0.0;
 };
 AttachedMagnetRun attached_magnet_run(double offset_window_s) {
-  const Vec3 offset(4.0, -2.0, 12.0);
   SyntheticBoard board;
   board.q_true = from_ypr_deg(20, 10, -5);
   board.gyro_bias_radps = Vec3(0.004, -0.003, 0.005);
@@ -468,7 +468,7 @@ AttachedMagnetRun attached_magnet_run(double offset_window_s) {
   for (int i = 0; i < 8000; ++i) {
     BoardSample s = board.step(0.01);
     const bool attached = board.t_s > 20.0 && board.t_s < 60.0;
-    if (attached) s.field_uT += offset;
+    if (attached) s.field_uT += kAttachedMagnet_uT;
     ekf.update(s);
     if (attached && board.t_s > 25.0) {
       ++during;
@@ -490,14 +490,15 @@ AttachedMagnetRun attached_magnet_run(double offset_window_s) {
 TEST(AttitudeEkf, AMagnetAttachedToTheBoardIsFittedOutAndItsFieldUsedAgain) {
   const AttachedMagnetRun tracked = attached_magnet_run(10.0);
   EXPECT_GT(tracked.used_share, 0.9);
-  EXPECT_LT((tracked.offset_attached_uT - Vec3(4.0, -2.0, 12.0)).norm(), 0.5) << tracked.offset_attached_uT.transpose();
-  EXPECT_LT(tracked.worst_heading_deg, 1.5);
+  EXPECT_LT((tracked.offset_attached_uT - kAttachedMagnet_uT).norm(), 0.5) << tracked.offset_attached_uT.transpose();
+  EXPECT_LT(tracked.worst_heading_deg, 0.5);
   // Taken off again: the raw field fits, the offset goes back to zero and the field is used.
   EXPECT_TRUE(tracked.offset_after_uT.isZero(0.0)) << tracked.offset_after_uT.transpose();
   EXPECT_GT(tracked.used_share_after, 0.9);
   // Without the fit the attached magnet's field is refused for as long as it is there.
   const AttachedMagnetRun untracked = attached_magnet_run(0.0);
   EXPECT_LT(untracked.used_share, 0.1);
+  EXPECT_GT(untracked.worst_heading_deg, 1.0);
   EXPECT_GT(untracked.used_share_after, 0.9);
 }
 
