@@ -99,7 +99,7 @@ void AttitudeEkf::initialise_heading(const Vec3& field_world_uT) {
   set_snapped_heading_covariance(m_w, params_.init.heading_sigma_rad * params_.init.heading_sigma_rad);
   const double norm = m_w.norm();
   // One dip for the detector's home reference and the dip state, as update_mag computes it.
-  const double dip = atan2_nonnegative_x(-m_w.z(), std::hypot(m_w.x(), m_w.y()));
+  const double dip = mag_disturbance::field_dip(m_w);
   mag_disturbance::start(params_.mag, s.mag, norm, dip, home_heading, std::sqrt(std::max(0.0, mean_tilt_var())));
   start_field_dip(m_w, dip);
   s.mag_gated_s = 0.0;

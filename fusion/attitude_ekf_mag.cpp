@@ -74,7 +74,7 @@ void AttitudeEkf::track_field_offset(const Vec3& field_uT, double age_s, double 
   const Quat q_then =
       age_s > 0.0 ? Quat(s.q_enu_from_board * s.history.then_from_now(age_s, s.rate_radps)) : s.q_enu_from_board;
   mag_offset::add(params_.mag.offset, s.mag_offset, q_then, field_uT, dt, s.mag.home_norm_uT, s.mag.home_dip_rad,
-                  params_.mag.norm_tolerance, params_.mag.dip_tolerance_rad);
+                  params_.mag);
 }
 
 void AttitudeEkf::update_mag_model_sigma(double norm, double dip, double var, double dt) {

@@ -9,6 +9,14 @@ namespace imu::fusion::mag_disturbance {
 
 double field_heading(const Vec3& field_world) { return std::atan2(field_world.x(), field_world.y()); }
 
+double field_dip(const Vec3& m) { return atan2_nonnegative_x(-m.z(), std::hypot(m.x(), m.y())); }
+
+bool matches(const MagDisturbanceParams& params, double norm, double dip, double ref_norm, double ref_dip,
+             double dip_allowance) {
+  return std::abs(norm - ref_norm) < params.norm_tolerance * ref_norm &&
+         std::abs(dip - ref_dip) < params.dip_tolerance_rad + dip_allowance;
+}
+
 void set_reference_heading(MagDisturbanceState& s, double heading_rad) {
   s.ref_heading_rad = heading_rad;
   s.ref_heading_sin = std::sin(heading_rad);
@@ -42,12 +50,11 @@ namespace {
 // A disturbed field: follow a candidate for a new reference (stable norm, dip and gyro-held
 // world direction) and take it once it has held for max_rejection_time_s.
 void follow_candidate(const MagDisturbanceParams& params, MagDisturbanceState& s, const Vec3& m_w, double dt) {
-  const double th_norm = params.norm_tolerance;
   const double th_dip = params.dip_tolerance_rad;
   const double horiz_angle =
       s.cand_s > 0.0 ? std::abs(wrap_pi(field_heading(m_w) - field_heading(s.cand_field_world_uT))) : 0.0;
-  if (s.cand_s > 0.0 && std::abs(s.norm_lp_uT - s.cand_norm_uT) < th_norm * s.cand_norm_uT &&
-      std::abs(s.dip_lp_rad - s.cand_dip_rad) < th_dip && horiz_angle < th_dip) {
+  if (s.cand_s > 0.0 && matches(params, s.norm_lp_uT, s.dip_lp_rad, s.cand_norm_uT, s.cand_dip_rad, 0.0) &&
+      horiz_angle < th_dip) {
     const double beta = dt / (1.0 + dt);  // 1 s smoothing of the candidate
     s.cand_norm_uT += beta * (s.norm_lp_uT - s.cand_norm_uT);
     s.cand_dip_rad += beta * (s.dip_lp_rad - s.cand_dip_rad);
@@ -82,24 +89,21 @@ bool update(const MagDisturbanceParams& params, MagDisturbanceState& s, const Ve
   s.norm_lp_uT += alpha * (norm - s.norm_lp_uT);
   s.dip_lp_rad += alpha * (dip - s.dip_lp_rad);
 
-  const double th_norm = params.norm_tolerance;
-  const double th_dip = params.dip_tolerance_rad;
-  auto matches = [&](double ref_norm, double ref_dip, double ref_dip_allowance) {
-    return std::abs(s.norm_lp_uT - ref_norm) < th_norm * ref_norm &&
-           std::abs(s.dip_lp_rad - ref_dip) < th_dip + ref_dip_allowance;
+  const auto matches_lp = [&](double ref_norm, double ref_dip, double ref_dip_allowance) {
+    return matches(params, s.norm_lp_uT, s.dip_lp_rad, ref_norm, ref_dip, ref_dip_allowance);
   };
   // Only the home reference was learned through a tilt of known uncertainty, and since
   // corrected; a new field's is taken as it stands.
   const double home_allowance = 3.0 * s.home_dip_sigma_rad + s.home_tilt_correction_rad.norm();
   const auto allowance_of_ref = [&] { return s.ref_is_home ? home_allowance : 0.0; };
   // Back home: the Earth field the heading was defined on is there again.
-  if (!s.ref_is_home && matches(s.home_norm_uT, s.home_dip_rad, home_allowance)) {
+  if (!s.ref_is_home && matches_lp(s.home_norm_uT, s.home_dip_rad, home_allowance)) {
     s.ref_norm_uT = s.home_norm_uT;
     s.ref_dip_rad = s.home_dip_rad;
     set_reference_heading(s, home_heading_rad);
     s.ref_is_home = true;
   }
-  const bool field_ok = matches(s.ref_norm_uT, s.ref_dip_rad, allowance_of_ref());
+  const bool field_ok = matches_lp(s.ref_norm_uT, s.ref_dip_rad, allowance_of_ref());
   if (field_ok) {
     s.undisturbed_s += dt;
     s.cand_s = 0.0;
@@ -107,7 +111,7 @@ bool update(const MagDisturbanceParams& params, MagDisturbanceState& s, const Ve
     s.undisturbed_s = 0.0;
     follow_candidate(params, s, m_w, dt);
   }
-  s.disturbed = !matches(s.ref_norm_uT, s.ref_dip_rad, allowance_of_ref());
+  s.disturbed = !matches_lp(s.ref_norm_uT, s.ref_dip_rad, allowance_of_ref());
   return !s.disturbed && s.undisturbed_s >= params.min_undisturbed_time_s;
 }
 

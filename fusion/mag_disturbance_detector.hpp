@@ -58,6 +58,12 @@ namespace mag_disturbance {
 
 // Horizontal field direction, clockwise from the y (north) axis.
 double field_heading(const Vec3& field_world_uT);
+// The field's dip below the horizon, rad.
+double field_dip(const Vec3& field_world_uT);
+// A field of this norm and dip is within the tolerances of a reference (the dip's widened by
+// dip_allowance_rad).
+bool matches(const MagDisturbanceParams& params, double norm_uT, double dip_rad, double ref_norm_uT, double ref_dip_rad,
+             double dip_allowance_rad);
 void set_reference_heading(MagDisturbanceState& state, double heading_rad);
 // The heading has just been set from this field (world frame, norm and dip given): the home
 // reference is learned from it if there is none yet, and becomes the reference.

@@ -23,14 +23,6 @@ double residual_power_uT2(const FitMeans& f, const Vec3& b) {
   return std::max(0.0, f.square_uT2 - 2.0 * b.dot(f.board_uT) + b.squaredNorm() - world_mean.squaredNorm());
 }
 
-bool matches_home(const Vec3& field_world_uT, double home_norm_uT, double home_dip_rad, double norm_tolerance,
-                  double dip_tolerance_rad) {
-  const double norm = field_world_uT.norm();
-  const double dip = std::atan2(-field_world_uT.z(), std::hypot(field_world_uT.x(), field_world_uT.y()));
-  return std::abs(norm - home_norm_uT) < norm_tolerance * home_norm_uT &&
-         std::abs(dip - home_dip_rad) < dip_tolerance_rad;
-}
-
 }  // namespace
 
 void restart(MagOffsetState& s) {
@@ -43,7 +35,7 @@ void restart(MagOffsetState& s) {
 }
 
 bool add(const MagOffsetParams& p, MagOffsetState& s, const Quat& q_world_from_board, const Vec3& field_uT, double dt_s,
-         double home_norm_uT, double home_dip_rad, double norm_tolerance, double dip_tolerance_rad) {
+         double home_norm_uT, double home_dip_rad, const MagDisturbanceParams& tolerances) {
   if (!(p.window_s > 0.0) || !(dt_s >= 0.0) || !(home_norm_uT > 0.0)) return false;
   const double keep = std::exp(-dt_s / p.window_s);
   const Mat3 R = q_world_from_board.toRotationMatrix();
@@ -67,7 +59,7 @@ bool add(const MagOffsetParams& p, MagOffsetState& s, const Quat& q_world_from_b
                       (eigen.eigenvalues().cwiseInverse().asDiagonal() * (eigen.eigenvectors().transpose() * rhs));
 
   const double fitted_power = residual_power_uT2(f, fitted);
-  const double tolerance_uT = norm_tolerance * home_norm_uT;
+  const double tolerance_uT = tolerances.norm_tolerance * home_norm_uT;
   if (fitted_power > 4.0 * tolerance_uT * tolerance_uT) {
     // More than twice the norm's tolerance unexplained: the memory holds more than one offset
     // (one taken off, another put on) or a field disturbed in the world. Start again from here.
@@ -76,19 +68,21 @@ bool add(const MagOffsetParams& p, MagOffsetState& s, const Quat& q_world_from_b
   }
   // No offset is the simpler model: preferred unless the fitted one leaves under half its rest.
   const double zero_power = residual_power_uT2(f, Vec3::Zero());
-  const Vec3 candidate = zero_power <= 2.0 * fitted_power ? Vec3::Zero() : fitted;
+  const bool none = zero_power <= 2.0 * fitted_power;
+  const Vec3 candidate = none ? Vec3::Zero() : fitted;
   if (candidate == s.offset_uT) return false;
-  const double candidate_power = candidate.isZero(0.0) ? zero_power : fitted_power;
+  const double candidate_power = none ? zero_power : fitted_power;
   // Taken when it explains the field to within the norm's tolerance, and much better than the
   // offset in use does.
   if (candidate_power > tolerance_uT * tolerance_uT ||
       candidate_power > p.max_residual_share * residual_power_uT2(f, s.offset_uT))
     return false;
   // The world field it implies must be the Earth field the heading is referred to.
-  if (!matches_home(f.world_uT - f.attitude * candidate, home_norm_uT, home_dip_rad, norm_tolerance, dip_tolerance_rad))
+  const Vec3 world_uT = f.world_uT - f.attitude * candidate;
+  if (!mag_disturbance::matches(tolerances, world_uT.norm(), mag_disturbance::field_dip(world_uT), home_norm_uT,
+                                home_dip_rad, 0.0))
     return false;
   s.offset_uT = candidate;
-  ++s.offsets_taken;
   return true;
 }
 

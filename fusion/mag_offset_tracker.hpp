@@ -10,8 +10,7 @@
 // its memory).
 #pragma once
 
-#include <cstdint>
-
+#include "fusion/mag_disturbance_detector.hpp"
 #include "fusion/types.hpp"
 
 namespace imu::fusion {
@@ -34,7 +33,6 @@ struct MagOffsetParams {
 
 struct MagOffsetState {
   Vec3 offset_uT = Vec3::Zero();  // the offset in use, board axes: taken from each field read
-  std::uint32_t offsets_taken = 0;
   // The fit's sums since the field was last clean, each sample weighted by the memory:
   double weight = 0.0;               // Σw
   Mat3 sum_attitude = Mat3::Zero();  // Σw·R (R: world from board at the field's instant)
@@ -52,10 +50,10 @@ void restart(MagOffsetState& state);
 // One refused field reading m (board axes, raw: before the offset is taken out), read dt_s
 // after the last, at the attitude q_world_from_board of its instant. Returns true when this
 // sample changed the offset in use. home_norm_uT, home_dip_rad: the Earth field the heading is
-// referred to; the fitted world field must match them within the tolerances (a fraction of the
-// norm; rad) for the offset to be taken.
+// referred to; the fitted world field must match them within the disturbance detector's
+// tolerances for the offset to be taken.
 bool add(const MagOffsetParams& params, MagOffsetState& state, const Quat& q_world_from_board, const Vec3& field_uT,
-         double dt_s, double home_norm_uT, double home_dip_rad, double norm_tolerance, double dip_tolerance_rad);
+         double dt_s, double home_norm_uT, double home_dip_rad, const MagDisturbanceParams& tolerances);
 
 }  // namespace mag_offset
 }  // namespace imu::fusion

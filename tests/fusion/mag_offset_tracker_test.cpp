@@ -22,9 +22,8 @@ using test::kDt;
 const Vec3 kHomeEnu_uT(0.0, 20.0, -44.0);  // 48 µT, dip 65.6°
 const double kHomeNorm_uT = kHomeEnu_uT.norm();
 const double kHomeDip_rad = std::atan2(44.0, 20.0);
-constexpr double kNormTolerance = 0.06;
+const MagDisturbanceParams kTolerances;  // the detector's: 6 % of the norm, 10° of dip
 const Vec3 kMagnet_uT(6.0, -3.0, 12.0);  // the offset of a magnet fixed to the board
-const double kDipTolerance_rad = deg_to_rad(10.0);
 
 // A board turning about all three axes (or about its z axis only) at 100 Hz, its field read
 // with 0.5 µT of white noise.
@@ -54,8 +53,7 @@ int feed(const MagOffsetParams& p, MagOffsetState& s, TurningBoard& board, doubl
   for (int i = 0; i < n; ++i) {
     board.step();
     const Vec3 m = board.read(field_world(board.t_s), offset_uT);
-    if (mag_offset::add(p, s, board.q, m, kDt, kHomeNorm_uT, kHomeDip_rad, kNormTolerance, kDipTolerance_rad))
-      ++changes;
+    if (mag_offset::add(p, s, board.q, m, kDt, kHomeNorm_uT, kHomeDip_rad, kTolerances)) ++changes;
   }
   return changes;
 }
@@ -68,12 +66,9 @@ TEST(MagOffsetTracker, AnOffsetFixedToTheBoardIsFittedFromItsTurns) {
   TurningBoard board;
   EXPECT_GE(feed(p, s, board, 5.0, home, kMagnet_uT), 1);
   EXPECT_LT((s.offset_uT - kMagnet_uT).norm(), 0.3) << s.offset_uT.transpose();
-  EXPECT_GE(s.offsets_taken, 1u);
   // Refitting the same offset changes nothing: the fit is taken only when it explains more.
   const Vec3 taken = s.offset_uT;
-  const std::uint32_t count = s.offsets_taken;
-  feed(p, s, board, 5.0, home, kMagnet_uT);
-  EXPECT_EQ(s.offsets_taken, count);
+  EXPECT_EQ(feed(p, s, board, 5.0, home, kMagnet_uT), 0);
   EXPECT_EQ(s.offset_uT, taken);
 }
 
