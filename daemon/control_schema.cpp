@@ -195,7 +195,7 @@ void from_json(const nlohmann::json& j, SimMotionReply& r) {
   X(name)                                                                                                              \
   X(state)                                                                                                             \
   X(mux_channel) X(address) X(samples) X(read_errors) X(rejections) X(mag_overflows) X(last_errno) X(temperature_degC) \
-      X(gyro_bias_dps) X(calibration) X(chip) X(who_am_i) X(chip_warning) X(magnetometer) X(magnetometer_wia)
+      X(gyro_bias_dps) X(fused_share) X(calibration) X(chip) X(who_am_i) X(chip_warning) X(magnetometer) X(magnetometer_wia)
 #define IMU_FILTER_FIELDS(X)                                                                                        \
   X(initialised)                                                                                                    \
   X(q_world_from_board)                                                                                             \

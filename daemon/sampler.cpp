@@ -453,6 +453,7 @@ void Sampler::fill_record(CycleRecord& r, double wake_s, double deadline_s, doub
     s.read_errors = counters.errors;
     s.mag_overflows = counters.mag_overflows;
     s.rejections = estimator_.array().health(k).channel[0].rejections;
+    for (std::size_t i = 0; i < 3; ++i) s.fused_share[i] = estimator_.array().health(k).channel[i].fused_share;
     s.last_errno = counters.last_errno;
     copy3(s.gyro_bias_radps, estimator_.sensor_gyro_bias_radps(k));
   }

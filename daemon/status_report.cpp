@@ -1,7 +1,9 @@
 #include "daemon/status_report.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <iterator>
 #include <utility>
 
 #include "ImuFusion.h"
@@ -47,6 +49,7 @@ std::vector<StatusReport::Sensor> sensor_reports(const StatusSources& in) {
     out.last_errno = d.last_errno;
     out.temperature_degC = d.temperature_degC;
     out.gyro_bias_dps = degrees(d.gyro_bias_radps);
+    std::copy(std::begin(d.fused_share), std::end(d.fused_share), out.fused_share.begin());
     out.calibration = k < in.sensor_calibrations.size() ? in.sensor_calibrations[k] : "identity";
     if (k < in.events.chips.size()) fill_chip(out, in.events.chips[k]);
     sensors.push_back(std::move(out));

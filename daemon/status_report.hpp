@@ -28,7 +28,10 @@ struct StatusReport {
     int last_errno = 0;
     double temperature_degC = 0.0;
     std::array<double, 3> gyro_bias_dps{};  // sensor axes
-    std::string calibration;                // the stored entry's date (and mag residual), or "identity"
+    // Its share of the combined gyro, accelerometer and field, 0-1 (0: not fused): a sensor
+    // fused with less weight than its peers is noisier than they are.
+    std::array<double, 3> fused_share{};
+    std::string calibration;  // the stored entry's date (and mag residual), or "identity"
     // The chip as its driver found it: kind, WHO_AM_I ("0x75"; "" when it never answered)
     // and, for a chip run as another, the warning naming the value ("" for an MPU-9250/9255).
     std::string chip;

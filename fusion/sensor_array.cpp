@@ -600,10 +600,13 @@ void SensorArray::update_health(const QuantityInput& in, const QuantityCycle& cy
   const ChannelParams& cp = *cy.cp;
   const double t_s = cy.t_s;
   for (int k = 0; k < cy.n; ++k) {
-    if (!in.present[uk(k)]) continue;
     ChannelState& c = state_.channel[uk(k)][cy.qi];
     ChannelHealth& h = c.health;
     const VoteOutcome o = out.vote.outcome[uk(k)];
+    // consensus_var = 1 / Σ 1/var_j over the fused: a fused sensor's weight over the sum.
+    const double var = cy.candidates[uk(k)].var;
+    h.fused_share = in.present[uk(k)] && fused(o) && var > 0.0 ? std::min(1.0, out.vote.consensus_var / var) : 0.0;
+    if (!in.present[uk(k)]) continue;
     h.fused = fused(o);
     h.residual_chi2 = cy.chi2[uk(k)] / cy.scale;
     h.step_chi2 = cy.step[uk(k)] / cy.scale;

@@ -55,7 +55,7 @@ double norm4(const geometry_msgs_msg_dds__Quaternion_& q) {
 
 // ---------------------------------------------------------------------------------------------
 
-TEST(DaemonProcess, PublishesImuDataAt100HzAndReportsFourSensorsOk) {
+TEST(DaemonProcess, PublishesImuDataAt100HzAndReportsFourSensorsOkSharingTheCombination) {
   TempDir dir("imu-daemon-test");
   Daemon daemon(dir, 71);
   ASSERT_TRUE(daemon.wait_ready()) << daemon.log();
@@ -89,6 +89,19 @@ TEST(DaemonProcess, PublishesImuDataAt100HzAndReportsFourSensorsOk) {
   const json status = daemon.result({{"cmd", "status"}});
   ASSERT_EQ(status["sensors"].size(), 4u);
   for (const auto& s : status["sensors"]) EXPECT_EQ(s["state"], "ok") << s.dump();
+  // Every sensor is fused, so each has a share of the combined gyro, accelerometer and field,
+  // and the shares add up to one. (They need not be equal: while the gyros' turn-on biases are
+  // still being learned against each other, one whose residual shows more than its noise is
+  // fused with less.)
+  for (std::size_t q = 0; q < 3; ++q) {
+    double sum = 0.0;
+    for (const auto& s : status["sensors"]) {
+      const double share = s["fused_share"][q].get<double>();
+      EXPECT_GT(share, 0.0) << q << " " << s.dump();
+      sum += share;
+    }
+    EXPECT_NEAR(sum, 1.0, 1e-9) << q;
+  }
   EXPECT_EQ(status["calibration"]["state"], "missing");  // a fresh state directory
   EXPECT_TRUE(status["calibration"]["ok"].get<bool>());
   EXPECT_GE(status["dds"]["subscribers"]["imu"].get<int>(), 0);

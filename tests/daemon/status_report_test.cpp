@@ -39,6 +39,7 @@ StatusReport every_field_set() {
     s.last_errno = -5 - k;
     s.temperature_degC = d();
     s.gyro_bias_dps = {d(), -d(), d()};
+    s.fused_share = {0.25 + 0.01 * k, 0.5, 1.0 / 3.0};
     s.calibration = "2026-01-0" + std::to_string(k + 1) + "T00:00:00Z mag 0.42 uT";
     s.chip = k == 0 ? "MPU-9250" : "MPU-925x variant (WHO_AM_I 0x75)";
     s.who_am_i = k == 0 ? "0x71" : "0x75";
@@ -175,12 +176,15 @@ TEST(StatusReport, IsFilledFromThePublishedStateAndSaysStartingBeforeTheFirstRec
   published.latest.flags = imu_fusion_msg_ATTITUDE_DEGRADED | imu_fusion_msg_ATTITUDE_INITIALISED;
   published.latest.gyro_bias_radps[2] = 0.01;
   published.latest.loop.cycles = 1234;
+  published.latest.sensors[1].fused_share[0] = 0.125;  // its share of the combined gyro
+  published.latest.sensors[1].fused_share[2] = 0.5;
   published.rate_hz = 99.5;
   r = imu::daemon::make_status_report(sources);
   EXPECT_EQ(r.state, "degraded");
   EXPECT_EQ(r.filter.flags_text, "initialised,degraded");
   EXPECT_NEAR(r.filter.gyro_bias_dps[2], 0.01 * 180.0 / 3.14159265358979323846, 1e-12);
   EXPECT_EQ(r.loop.cycles, 1234u);
+  EXPECT_EQ(r.sensors[1].fused_share, (std::array<double, 3>{0.125, 0.0, 0.5}));
   EXPECT_EQ(r.loop.rate_hz, 99.5);
   EXPECT_EQ(r.loop.target_rate_hz, config.fusion.rate_hz);
   EXPECT_EQ(r.sensors[0].calibration, "identity");  // nothing stored

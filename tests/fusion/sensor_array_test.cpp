@@ -140,6 +140,39 @@ TEST(SensorArrayNoise, UnequalSensorsAreWeightedByInverseVariance) {
   EXPECT_NEAR(g.var() / expected, 1.0, 0.04);
   EXPECT_NEAR(g.reported_var() / expected, 1.0, 0.03);
   EXPECT_NEAR(m.var() / (0.36 / 1.875), 1.0, 0.04);
+  // Each sensor's share is its weight over the sum: 8, 4, 2 and 1 fifteenths of the gyro and the
+  // field; the accelerometers, alike, a quarter each.
+  for (int k = 0; k < 4; ++k) {
+    const auto& health = rig.array().health(k);
+    const double expected_share = std::pow(0.5, k) / 1.875;
+    EXPECT_NEAR(health.channel[0].fused_share, expected_share, 1e-9) << k;
+    EXPECT_NEAR(health.channel[1].fused_share, 0.25, 1e-9) << k;
+    EXPECT_NEAR(health.channel[2].fused_share, expected_share, 1e-9) << k;
+  }
+}
+
+TEST(SensorArrayNoise, ASensorNotFusedHasNoShareAndTheOthersShareAll) {
+  // Sensor 2's gyro drops out: its share is 0 while it is missing, the other three share the
+  // combined gyro equally; back, it has its quarter again.
+  Board b = thesis_board(4);
+  Rig rig(b, at_rest(), 11);
+  auto shares = [&] {
+    std::array<double, 4> out{};
+    for (int k = 0; k < 4; ++k) out[static_cast<std::size_t>(k)] = rig.array().health(k).channel[0].fused_share;
+    return out;
+  };
+  for (int i = 0; i < 300; ++i) rig.step();
+  for (const double share : shares()) EXPECT_NEAR(share, 0.25, 1e-9);
+  for (int i = 0; i < 50; ++i) {
+    rig.step([](int, Rig::Samples& s) { s[2].has_gyro = false; });
+    const std::array<double, 4> now = shares();
+    EXPECT_EQ(now[2], 0.0) << i;
+    EXPECT_NEAR(now[0] + now[1] + now[3], 1.0, 1e-9) << i;
+    EXPECT_NEAR(now[0], 1.0 / 3.0, 1e-9) << i;
+  }
+  for (int i = 0; i < 300; ++i) rig.step();
+  EXPECT_EQ(rig.array().sensor_state(2), SensorState::ok);
+  for (const double share : shares()) EXPECT_NEAR(share, 0.25, 1e-9);
 }
 
 // ---- Per-sensor biases -----------------------------------------------------------------------

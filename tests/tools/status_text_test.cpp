@@ -1,6 +1,6 @@
-// imuctl status's text shows what the drivers found (a variant chip, a magnetometer refused)
-// and the stuck-bus recovery (an isolated channel), from a control server that answers with a
-// StatusReport as the daemon fills it.
+// imuctl status's text shows what the drivers found (a variant chip, a magnetometer refused),
+// each sensor's share of the combination and the stuck-bus recovery (an isolated channel), from a control server that
+// answers with a StatusReport as the daemon fills it.
 #include <gtest/gtest.h>
 
 #include <string>
@@ -35,6 +35,10 @@ daemon::StatusReport report_with_hardware_findings() {
   r.sensors[1].chip_warning = "WHO_AM_I 0x75: not a documented MPU-9250 value";
   r.sensors[2].magnetometer = "wrong_id";
   r.sensors[2].magnetometer_wia = "0x12";
+  // Shares of the combined gyro, accelerometer and field: imu2's field is not fused.
+  r.sensors[0].fused_share = {0.5, 1.0 / 3.0, 0.5};
+  r.sensors[1].fused_share = {0.25, 1.0 / 3.0, 0.5};
+  r.sensors[2].fused_share = {0.25, 1.0 / 3.0, 0.0};
   r.bus.bus_faults = 7;
   r.bus.checks = 2;
   r.bus.stuck = 1;
@@ -43,7 +47,7 @@ daemon::StatusReport report_with_hardware_findings() {
   return r;
 }
 
-TEST_F(ImuctlStatusText, ShowsTheVariantChipTheRefusedMagnetometerAndTheIsolatedChannel) {
+TEST_F(ImuctlStatusText, ShowsTheVariantChipTheRefusedMagnetometerTheSharesAndTheIsolatedChannel) {
   const std::string socket = path("ctl.sock");
   daemon::ControlServerOptions options;
   options.socket_path = socket;
@@ -59,6 +63,11 @@ TEST_F(ImuctlStatusText, ShowsTheVariantChipTheRefusedMagnetometerAndTheIsolated
             std::string::npos)
       << text.out;
   EXPECT_NE(text.out.find("isolations 1"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("share g/a/m %"), std::string::npos) << text.out;
+  const std::size_t imu2_row = text.out.find("\nimu2 ");
+  ASSERT_NE(imu2_row, std::string::npos) << text.out;
+  const std::string row = text.out.substr(imu2_row + 1, text.out.find('\n', imu2_row + 1) - imu2_row - 1);
+  EXPECT_NE(row.find(" 25  33   0 "), std::string::npos) << row;
   EXPECT_NE(text.out.find("mux channel 4 isolated"), std::string::npos) << text.out;
   EXPECT_EQ(text.out.find("imu0: "), std::string::npos) << "a plain MPU-9250 needs no note\n" << text.out;
 

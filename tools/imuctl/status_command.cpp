@@ -86,17 +86,20 @@ void print_table(const daemon::StatusReport& s, bool colour) {
   const char* red = colour ? "\033[31m" : "";
   print_header(s, bold, reset);
   print_bus(s.bus, red, reset);
-  std::printf("\n%-8s %-9s %4s %5s %4s %-12s %10s %8s %8s %8s  %-24s %s\n", "sensor", "state", "chan", "addr", "id",
-              "magnetometer", "samples", "errors", "rejects", "mag ovf", "gyro bias [deg/s]", "calibration");
+  std::printf("\n%-8s %-9s %4s %5s %4s %-12s %10s %8s %8s %8s  %-24s %-13s %s\n", "sensor", "state", "chan", "addr",
+              "id", "magnetometer", "samples", "errors", "rejects", "mag ovf", "gyro bias [deg/s]", "share g/a/m %",
+              "calibration");
   for (const daemon::StatusReport::Sensor& sensor : s.sensors) {
     const char* c = sensor.state == "ok" ? green : red;
-    std::printf("%-8s %s%-9s%s %4d  0x%02x %4s %-12s %10llu %8llu %8llu %8llu  [%+6.3f %+6.3f %+6.3f]  %s\n",
-                sensor.name.c_str(), c, sensor.state.c_str(), reset, sensor.mux_channel, sensor.address,
-                sensor.who_am_i.empty() ? "-" : sensor.who_am_i.c_str(), sensor.magnetometer.c_str(),
-                static_cast<unsigned long long>(sensor.samples), static_cast<unsigned long long>(sensor.read_errors),
-                static_cast<unsigned long long>(sensor.rejections),
-                static_cast<unsigned long long>(sensor.mag_overflows), sensor.gyro_bias_dps[0], sensor.gyro_bias_dps[1],
-                sensor.gyro_bias_dps[2], sensor.calibration.c_str());
+    std::printf(
+        "%-8s %s%-9s%s %4d  0x%02x %4s %-12s %10llu %8llu %8llu %8llu  [%+6.3f %+6.3f %+6.3f]  %3.0f %3.0f %3.0f   "
+        "%s\n",
+        sensor.name.c_str(), c, sensor.state.c_str(), reset, sensor.mux_channel, sensor.address,
+        sensor.who_am_i.empty() ? "-" : sensor.who_am_i.c_str(), sensor.magnetometer.c_str(),
+        static_cast<unsigned long long>(sensor.samples), static_cast<unsigned long long>(sensor.read_errors),
+        static_cast<unsigned long long>(sensor.rejections), static_cast<unsigned long long>(sensor.mag_overflows),
+        sensor.gyro_bias_dps[0], sensor.gyro_bias_dps[1], sensor.gyro_bias_dps[2], 100.0 * sensor.fused_share[0],
+        100.0 * sensor.fused_share[1], 100.0 * sensor.fused_share[2], sensor.calibration.c_str());
   }
   print_chip_notes(s);
   const daemon::StatusReport::Subscribers& subscribers = s.dds.subscribers;
