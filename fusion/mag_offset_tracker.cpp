@@ -23,6 +23,27 @@ double residual_power_uT2(const FitMeans& f, const Vec3& b) {
   return std::max(0.0, f.square_uT2 - 2.0 * b.dot(f.board_uT) + b.squaredNorm() - world_mean.squaredNorm());
 }
 
+// The world field an offset b implies (the mean of R·(m − b)) is the home field, by the
+// disturbance detector's tolerances on norm and dip.
+bool gives_home_field(const FitMeans& f, const Vec3& b, double home_norm_uT, double home_dip_rad,
+                      const MagDisturbanceParams& tolerances) {
+  const Vec3 world_uT = f.world_uT - f.attitude * b;
+  return mag_disturbance::matches(tolerances, world_uT.norm(), mag_disturbance::field_dip(world_uT), home_norm_uT,
+                                  home_dip_rad, 0.0);
+}
+
+// The offset in use has been taken off: the raw field, with no offset, explains the readings to
+// within the norm's tolerance and is the home field, while the offset in use gives another. No
+// turning is needed to see it (a zero offset fits no parameter), so it is tested before the fit.
+bool offset_is_gone(const FitMeans& f, const Vec3& offset_uT, double home_norm_uT, double home_dip_rad,
+                    const MagDisturbanceParams& tolerances) {
+  if (offset_uT.isZero()) return false;
+  const double tolerance_uT = tolerances.norm_tolerance * home_norm_uT;
+  return residual_power_uT2(f, Vec3::Zero()) <= tolerance_uT * tolerance_uT &&
+         gives_home_field(f, Vec3::Zero(), home_norm_uT, home_dip_rad, tolerances) &&
+         !gives_home_field(f, offset_uT, home_norm_uT, home_dip_rad, tolerances);
+}
+
 }  // namespace
 
 void restart(MagOffsetState& s) {
@@ -49,6 +70,11 @@ bool add(const MagOffsetParams& p, MagOffsetState& s, const Quat& q_world_from_b
 
   const double inv_n = 1.0 / s.weight;
   const FitMeans f{s.sum_attitude * inv_n, s.sum_world_uT * inv_n, s.sum_board_uT * inv_n, s.sum_square_uT2 * inv_n};
+  const double tolerance_uT = tolerances.norm_tolerance * home_norm_uT;
+  if (offset_is_gone(f, s.offset_uT, home_norm_uT, home_dip_rad, tolerances)) {
+    s.offset_uT.setZero();
+    return true;
+  }
   // Normal equations with m_w eliminated: (I − R̄ᵀR̄)·b = mean m − R̄ᵀ·mean R·m.
   const Mat3 N = Mat3::Identity() - f.attitude.transpose() * f.attitude;
   Eigen::SelfAdjointEigenSolver<Mat3> eigen;
@@ -59,7 +85,6 @@ bool add(const MagOffsetParams& p, MagOffsetState& s, const Quat& q_world_from_b
                       (eigen.eigenvalues().cwiseInverse().asDiagonal() * (eigen.eigenvectors().transpose() * rhs));
 
   const double fitted_power = residual_power_uT2(f, fitted);
-  const double tolerance_uT = tolerances.norm_tolerance * home_norm_uT;
   if (fitted_power > 4.0 * tolerance_uT * tolerance_uT) {
     // More than twice the norm's tolerance unexplained: the memory holds more than one offset
     // (one taken off, another put on) or a field disturbed in the world. Start again from here.
@@ -78,10 +103,7 @@ bool add(const MagOffsetParams& p, MagOffsetState& s, const Quat& q_world_from_b
       candidate_power > p.max_residual_share * residual_power_uT2(f, s.offset_uT))
     return false;
   // The world field it implies must be the Earth field the heading is referred to.
-  const Vec3 world_uT = f.world_uT - f.attitude * candidate;
-  if (!mag_disturbance::matches(tolerances, world_uT.norm(), mag_disturbance::field_dip(world_uT), home_norm_uT,
-                                home_dip_rad, 0.0))
-    return false;
+  if (!gives_home_field(f, candidate, home_norm_uT, home_dip_rad, tolerances)) return false;
   s.offset_uT = candidate;
   return true;
 }

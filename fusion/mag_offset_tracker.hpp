@@ -7,7 +7,8 @@
 // no such b and is left to the disturbance detector. An offset is taken when it explains the
 // refused field to within the norm's tolerance and gives back the home field; the fit starts
 // again when more than twice that is left unexplained (an offset put on or taken off within
-// its memory).
+// its memory). An offset taken off is dropped without a fit, and so without turning, once the
+// raw field is the home field and the offset in use is not.
 #pragma once
 
 #include "fusion/mag_disturbance_detector.hpp"

@@ -443,13 +443,15 @@ TEST(AttitudeEkf, HeadingSurvivesADipDisturbanceOfUnchangedNorm) {
 
 // A tumbling board that carries a magnet from 20 s to 60 s: an offset of kAttachedMagnet_uT in
 // board axes. Gives the share of the field used while it is attached (after 25 s), the worst
-// heading error then, the offset in use at 60 s and at 80 s, and the share used after 70 s.
+// heading error then, the offset in use at 60 s and at 80 s, how long after 60 s the offset was
+// dropped, and the share used after 70 s.
 const Vec3 kAttachedMagnet_uT(4.0, -2.0, 12.0);
 struct AttachedMagnetRun {
   double used_share = 0.0;
   double worst_heading_deg = 0.0;
   Vec3 offset_attached_uT = Vec3::Zero();
   Vec3 offset_after_uT = Vec3::Zero();
+  double dropped_after_s = -1.0;  // -1: never
   double used_share_after = 0.0;
 };
 AttachedMagnetRun attached_magnet_run(double offset_window_s) {
@@ -480,6 +482,8 @@ AttachedMagnetRun attached_magnet_run(double offset_window_s) {
       used_after += ekf.estimate().mag_unused ? 0 : 1;
     }
     if (i == 5999) run.offset_attached_uT = ekf.estimate().field_offset_uT;
+    if (board.t_s > 60.0 && run.dropped_after_s < 0.0 && ekf.estimate().field_offset_uT.isZero(0.0))
+      run.dropped_after_s = board.t_s - 60.0;
   }
   run.offset_after_uT = ekf.estimate().field_offset_uT;
   run.used_share = static_cast<double>(used) / during;
@@ -492,7 +496,11 @@ TEST(AttitudeEkf, AMagnetAttachedToTheBoardIsFittedOutAndItsFieldUsedAgain) {
   EXPECT_GT(tracked.used_share, 0.9);
   EXPECT_LT((tracked.offset_attached_uT - kAttachedMagnet_uT).norm(), 0.5) << tracked.offset_attached_uT.transpose();
   EXPECT_LT(tracked.worst_heading_deg, 0.5);
-  // Taken off again: the raw field fits, the offset goes back to zero and the field is used.
+  // Taken off again: the raw field is home, the offset goes back to zero within little more
+  // than min_fit_s of refused field, and the field is used.
+  std::printf("  offset dropped %.2f s after the magnet was taken off\n", tracked.dropped_after_s);
+  EXPECT_GT(tracked.dropped_after_s, 0.0);
+  EXPECT_LT(tracked.dropped_after_s, 1.5);
   EXPECT_TRUE(tracked.offset_after_uT.isZero(0.0)) << tracked.offset_after_uT.transpose();
   EXPECT_GT(tracked.used_share_after, 0.9);
   // Without the fit the attached magnet's field is refused for as long as it is there.

@@ -25,18 +25,20 @@ const double kHomeDip_rad = std::atan2(44.0, 20.0);
 const MagDisturbanceParams kTolerances;  // the detector's: 6 % of the norm, 10° of dip
 const Vec3 kMagnet_uT(6.0, -3.0, 12.0);  // the offset of a magnet fixed to the board
 
-// A board turning about all three axes (or about its z axis only) at 100 Hz, its field read
-// with 0.5 µT of white noise.
+// A board turning about all three axes (or about its z axis only, or holding still) at 100 Hz,
+// its field read with 0.5 µT of white noise.
 struct TurningBoard {
   bool about_z_only = false;
+  bool still = false;
   Quat q = Quat::Identity();
   double t_s = 0.0;
   std::mt19937 rng{3};
   std::normal_distribution<double> n01{0.0, 1.0};
 
   void step() {
-    const Vec3 w =
-        about_z_only ? Vec3(0.0, 0.0, 0.8) : Vec3(0.9 * std::sin(1.3 * t_s), 0.7 * std::sin(0.8 * t_s + 1.0), 0.6);
+    const Vec3 w = still          ? Vec3::Zero()
+                   : about_z_only ? Vec3(0.0, 0.0, 0.8)
+                                  : Vec3(0.9 * std::sin(1.3 * t_s), 0.7 * std::sin(0.8 * t_s + 1.0), 0.6);
     q = (q * test::quat_from_rotation_vector(w * kDt)).normalized();
     t_s += kDt;
   }
@@ -132,6 +134,48 @@ TEST(MagOffsetTracker, AnOffsetThatIsGoneIsDroppedOnceTheRawFieldFitsAgain) {
   mag_offset::restart(s);
   EXPECT_GE(feed(p, s, board, 5.0, home, Vec3::Zero()), 1);
   EXPECT_TRUE(s.offset_uT.isZero(0.0)) << s.offset_uT.transpose();
+}
+
+// kMagnet_uT fitted on the tumbling board, the fit's sums restarted (the corrected field was
+// clean until now), and then the board holding still or turning about its z axis only.
+struct FittedMagnet {
+  MagOffsetState state;
+  TurningBoard board;
+};
+FittedMagnet magnet_fitted_then(const MagOffsetParams& p, bool about_z_only) {
+  FittedMagnet f;
+  feed(p, f.state, f.board, 5.0, home, kMagnet_uT);
+  mag_offset::restart(f.state);
+  f.board.still = !about_z_only;
+  f.board.about_z_only = about_z_only;
+  return f;
+}
+
+TEST(MagOffsetTracker, AnOffsetTakenOffIsDroppedWithoutTurningOnceTheRawFieldIsHome) {
+  // No offset fits no parameter: the raw field read as the home field says the magnet is gone
+  // without the turning a fit needs, as soon as min_fit_s of refused field has been seen.
+  const MagOffsetParams p;
+  for (const bool about_z_only : {false, true}) {
+    FittedMagnet f = magnet_fitted_then(p, about_z_only);
+    ASSERT_FALSE(f.state.offset_uT.isZero(0.0));
+    EXPECT_EQ(feed(p, f.state, f.board, 0.9 * p.min_fit_s, home, Vec3::Zero()), 0) << about_z_only;
+    EXPECT_EQ(feed(p, f.state, f.board, 0.2 * p.min_fit_s, home, Vec3::Zero()), 1) << about_z_only;
+    EXPECT_TRUE(f.state.offset_uT.isZero(0.0)) << about_z_only;
+  }
+}
+
+TEST(MagOffsetTracker, AnOffsetStillThereIsKeptWhileTheBoardHoldsStillOrTurnsAboutOneAxis) {
+  // The same test must not drop a magnet that is still attached (its field refused for another
+  // reason, a moment outside the tolerances): the raw field is then the home field plus the
+  // offset turned into the world, which is not home.
+  const MagOffsetParams p;
+  for (const bool about_z_only : {false, true}) {
+    FittedMagnet f = magnet_fitted_then(p, about_z_only);
+    const Vec3 taken = f.state.offset_uT;
+    ASSERT_FALSE(taken.isZero(0.0));
+    EXPECT_EQ(feed(p, f.state, f.board, 10.0, home, kMagnet_uT), 0) << about_z_only;
+    EXPECT_EQ(f.state.offset_uT, taken) << about_z_only;
+  }
 }
 
 TEST(MagOffsetTracker, AZeroWindowTracksNothing) {
