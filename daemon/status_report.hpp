@@ -28,8 +28,9 @@ struct StatusReport {
     int last_errno = 0;
     double temperature_degC = 0.0;
     std::array<double, 3> gyro_bias_dps{};  // sensor axes
-    // Its share of the combined gyro, accelerometer and field, 0-1 (0: not fused): a sensor
-    // fused with less weight than its peers is noisier than they are.
+    // Its share of the combined gyro, accelerometer and field over about the last second, 0-1
+    // (0: not fused): less than its peers' when it is noisier or differs from them by more than
+    // its noise.
     std::array<double, 3> fused_share{};
     std::string calibration;  // the stored entry's date (and mag residual), or "identity"
     // The chip as its driver found it: kind, WHO_AM_I ("0x75"; "" when it never answered)

@@ -12,6 +12,9 @@ namespace imu::fusion {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+// What an operator reads of a sensor's share of the combination is its mean over about this
+// long, s: an AK8963 read that finds no new measurement leaves it out of one cycle, not of the figure.
+constexpr double kShareAveraging_s = 1.0;
 // Variance standing for "ω̇ unknown" (first samples, after a gap): (10⁴ rad/s²)².
 constexpr double kUnknownAngularAccelVar = 1e8;
 
@@ -603,9 +606,11 @@ void SensorArray::update_health(const QuantityInput& in, const QuantityCycle& cy
     ChannelState& c = state_.channel[uk(k)][cy.qi];
     ChannelHealth& h = c.health;
     const VoteOutcome o = out.vote.outcome[uk(k)];
-    // consensus_var = 1 / Σ 1/var_j over the fused: a fused sensor's weight over the sum.
+    // This cycle's share, its weight over the fused sum (consensus_var = 1 / Σ 1/var_j over the
+    // fused), averaged over kShareAveraging_s; dt 0 (the first cycle, after a gap) takes it as is.
     const double var = cy.candidates[uk(k)].var;
-    h.fused_share = in.present[uk(k)] && fused(o) && var > 0.0 ? std::min(1.0, out.vote.consensus_var / var) : 0.0;
+    const double share = in.present[uk(k)] && fused(o) && var > 0.0 ? std::min(1.0, out.vote.consensus_var / var) : 0.0;
+    h.fused_share += (cy.dt_s > 0.0 ? std::min(1.0, cy.dt_s / kShareAveraging_s) : 1.0) * (share - h.fused_share);
     if (!in.present[uk(k)]) continue;
     h.fused = fused(o);
     h.residual_chi2 = cy.chi2[uk(k)] / cy.scale;

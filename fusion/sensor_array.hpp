@@ -199,8 +199,9 @@ struct ChannelHealth {
   double residual_chi2 = 0.0;    // latest per-sample χ² / noise scale (0: no reference)
   double step_chi2 = 0.0;        // latest bias-step χ² / noise scale
   Vec3 residual = Vec3::Zero();  // latest y_k − mean of the others, board frame
-  // Its share of the latest combined value, 0-1: its inverse-variance weight over the sum of the
-  // fused sensors' (their shares add up to 1; 0 when not fused). A noisy sensor is fused with less.
+  // Its share of the combined value, 0-1, over about the last second: its inverse-variance weight
+  // over the sum of the fused sensors' (0 while not fused; the shares add up to 1 while some are
+  // fused every cycle). A sensor noisier than its peers, or off them by more than its noise, has less.
   double fused_share = 0.0;
   double last_sample_t_s = 0.0;
   double state_since_t_s = 0.0;

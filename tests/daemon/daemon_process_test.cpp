@@ -90,9 +90,10 @@ TEST(DaemonProcess, PublishesImuDataAt100HzAndReportsFourSensorsOkSharingTheComb
   ASSERT_EQ(status["sensors"].size(), 4u);
   for (const auto& s : status["sensors"]) EXPECT_EQ(s["state"], "ok") << s.dump();
   // Every sensor is fused, so each has a share of the combined gyro, accelerometer and field,
-  // and the shares add up to one. (They need not be equal: while the gyros' turn-on biases are
-  // still being learned against each other, one whose residual shows more than its noise is
-  // fused with less.)
+  // and the shares, means over about a second, add up to one (a little less for a second after
+  // a cycle in which no magnetometer had a new measurement). They need not be equal: while the
+  // gyros' turn-on biases are still being learned against each other, one whose residual shows
+  // more than its noise is fused with less.
   for (std::size_t q = 0; q < 3; ++q) {
     double sum = 0.0;
     for (const auto& s : status["sensors"]) {
@@ -100,7 +101,7 @@ TEST(DaemonProcess, PublishesImuDataAt100HzAndReportsFourSensorsOkSharingTheComb
       EXPECT_GT(share, 0.0) << q << " " << s.dump();
       sum += share;
     }
-    EXPECT_NEAR(sum, 1.0, 1e-9) << q;
+    EXPECT_NEAR(sum, 1.0, 0.05) << q;
   }
   EXPECT_EQ(status["calibration"]["state"], "missing");  // a fresh state directory
   EXPECT_TRUE(status["calibration"]["ok"].get<bool>());

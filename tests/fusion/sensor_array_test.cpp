@@ -145,15 +145,16 @@ TEST(SensorArrayNoise, UnequalSensorsAreWeightedByInverseVariance) {
   for (int k = 0; k < 4; ++k) {
     const auto& health = rig.array().health(k);
     const double expected_share = std::pow(0.5, k) / 1.875;
-    EXPECT_NEAR(health.channel[0].fused_share, expected_share, 1e-9) << k;
-    EXPECT_NEAR(health.channel[1].fused_share, 0.25, 1e-9) << k;
-    EXPECT_NEAR(health.channel[2].fused_share, expected_share, 1e-9) << k;
+    EXPECT_NEAR(health.channel[0].fused_share, expected_share, 1e-3) << k;
+    EXPECT_NEAR(health.channel[1].fused_share, 0.25, 1e-3) << k;
+    EXPECT_NEAR(health.channel[2].fused_share, expected_share, 1e-3) << k;
   }
 }
 
-TEST(SensorArrayNoise, ASensorNotFusedHasNoShareAndTheOthersShareAll) {
-  // Sensor 2's gyro drops out: its share is 0 while it is missing, the other three share the
-  // combined gyro equally; back, it has its quarter again.
+TEST(SensorArrayNoise, ASensorNotFusedLosesItsShareToTheOthersWithinSeconds) {
+  // Sensor 2's gyro drops out for 5 s: its share, a mean over about a second, falls to nothing
+  // and the other three take a third each; back, it has its quarter again. In every cycle the
+  // shares add up to one.
   Board b = thesis_board(4);
   Rig rig(b, at_rest(), 11);
   auto shares = [&] {
@@ -161,18 +162,25 @@ TEST(SensorArrayNoise, ASensorNotFusedHasNoShareAndTheOthersShareAll) {
     for (int k = 0; k < 4; ++k) out[static_cast<std::size_t>(k)] = rig.array().health(k).channel[0].fused_share;
     return out;
   };
+  auto sum = [](const std::array<double, 4>& a) { return a[0] + a[1] + a[2] + a[3]; };
   for (int i = 0; i < 300; ++i) rig.step();
-  for (const double share : shares()) EXPECT_NEAR(share, 0.25, 1e-9);
-  for (int i = 0; i < 50; ++i) {
+  for (const double share : shares()) EXPECT_NEAR(share, 0.25, 1e-3);
+  double previous = shares()[2];
+  for (int i = 0; i < 500; ++i) {
     rig.step([](int, Rig::Samples& s) { s[2].has_gyro = false; });
     const std::array<double, 4> now = shares();
-    EXPECT_EQ(now[2], 0.0) << i;
-    EXPECT_NEAR(now[0] + now[1] + now[3], 1.0, 1e-9) << i;
-    EXPECT_NEAR(now[0], 1.0 / 3.0, 1e-9) << i;
+    ASSERT_LT(now[2], previous) << i;  // falling all the while
+    previous = now[2];
+    ASSERT_NEAR(sum(now), 1.0, 1e-9) << i;
   }
-  for (int i = 0; i < 300; ++i) rig.step();
+  EXPECT_LT(shares()[2], 0.01);
+  EXPECT_NEAR(shares()[0], 1.0 / 3.0, 0.01);
+  for (int i = 0; i < 1000; ++i) {
+    rig.step();
+    ASSERT_NEAR(sum(shares()), 1.0, 1e-9) << i;
+  }
   EXPECT_EQ(rig.array().sensor_state(2), SensorState::ok);
-  for (const double share : shares()) EXPECT_NEAR(share, 0.25, 1e-9);
+  for (const double share : shares()) EXPECT_NEAR(share, 0.25, 1e-3);
 }
 
 // ---- Per-sensor biases -----------------------------------------------------------------------

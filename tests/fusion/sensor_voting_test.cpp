@@ -153,10 +153,12 @@ TEST(SensorArrayFaults, SmallGyroBiasStepIsFoundByTheResidualMean) {
   EXPECT_LT(jump, step / 4.0 + 4.0 * sigma_gyro() / 2.0 / std::sqrt(excluded - kFaultStart));
   EXPECT_LT(r.max_gyro_error_sigmas(kFaultStart - 100, kCycles), 5.5);
   // Its share of the output: a quarter until the residual mean fails the step test, which with
-  // three others to blame it excludes it at once (no partial weight); none while excluded.
+  // three others to blame it excludes it at once (no partial weight); then, a mean over about a
+  // second, it falls to nothing while the sensor is excluded.
   auto share = [&](int i) { return r.health[static_cast<std::size_t>(i)].channel[0].fused_share; };
   for (int i = kFaultStart - 100; i < excluded; ++i) ASSERT_NEAR(share(i), 0.25, 1e-9) << i;
-  for (int i = excluded; i < kFaultEnd; ++i) ASSERT_EQ(share(i), 0.0) << i;
+  for (int i = excluded; i < excluded + 300; ++i) ASSERT_LT(share(i + 1), share(i)) << i;
+  EXPECT_LT(share(excluded + 300), 0.25 * 0.06);
 }
 
 TEST(SensorArrayFaults, LargeGyroBiasStepIsRejectedFromItsFirstSample) {
