@@ -40,7 +40,8 @@ struct SensorCycleData {
   std::uint64_t rejections = 0;
   int last_errno = 0;
   double gyro_bias_radps[3]{};  // this sensor's bias estimate, sensor axes
-  // Its share of the combined gyro, accelerometer and field (0-1; fusion ChannelHealth::fused_share).
+  // Its share of the combined gyro, accelerometer and field, 0-1 (fusion's
+  // ChannelHealth::fused_share).
   double fused_share[3]{};
 };
 

@@ -13,7 +13,8 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 // What an operator reads of a sensor's share of the combination is its mean over about this
-// long, s: an AK8963 read that finds no new measurement leaves it out of one cycle, not of the figure.
+// long, s: an AK8963 read that finds no new measurement leaves the sensor out of one cycle's
+// field, not out of the figure.
 constexpr double kShareAveraging_s = 1.0;
 // Variance standing for "ω̇ unknown" (first samples, after a gap): (10⁴ rad/s²)².
 constexpr double kUnknownAngularAccelVar = 1e8;

@@ -201,7 +201,8 @@ struct ChannelHealth {
   Vec3 residual = Vec3::Zero();  // latest y_k − mean of the others, board frame
   // Its share of the combined value, 0-1, over about the last second: its inverse-variance weight
   // over the sum of the fused sensors' (0 while not fused; the shares add up to 1 while some are
-  // fused every cycle). A sensor noisier than its peers, or off them by more than its noise, has less.
+  // fused every cycle). A sensor noisier than its peers, or off them by more than its noise, has
+  // less.
   double fused_share = 0.0;
   double last_sample_t_s = 0.0;
   double state_since_t_s = 0.0;

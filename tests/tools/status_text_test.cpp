@@ -1,6 +1,6 @@
 // imuctl status's text shows what the drivers found (a variant chip, a magnetometer refused),
-// each sensor's share of the combination and the stuck-bus recovery (an isolated channel), from a control server that
-// answers with a StatusReport as the daemon fills it.
+// each sensor's share of the combination and the stuck-bus recovery (an isolated channel), from
+// a control server that answers with a StatusReport as the daemon fills it.
 #include <gtest/gtest.h>
 
 #include <string>
