@@ -1,9 +1,7 @@
 #include "daemon/status_report.hpp"
 
-#include <algorithm>
 #include <chrono>
 #include <cstdio>
-#include <iterator>
 #include <utility>
 
 #include "ImuFusion.h"
@@ -11,6 +9,9 @@
 
 namespace imu::daemon {
 namespace {
+
+// The record's plain triples as the report's arrays.
+std::array<double, 3> triple(const double (&v)[3]) { return {v[0], v[1], v[2]}; }
 
 std::array<double, 3> degrees(const double (&radians)[3]) {
   return {fusion::rad_to_deg(radians[0]), fusion::rad_to_deg(radians[1]), fusion::rad_to_deg(radians[2])};
@@ -49,7 +50,7 @@ std::vector<StatusReport::Sensor> sensor_reports(const StatusSources& in) {
     out.last_errno = d.last_errno;
     out.temperature_degC = d.temperature_degC;
     out.gyro_bias_dps = degrees(d.gyro_bias_radps);
-    std::copy(std::begin(d.fused_share), std::end(d.fused_share), out.fused_share.begin());
+    out.fused_share = triple(d.fused_share);
     out.calibration = k < in.sensor_calibrations.size() ? in.sensor_calibrations[k] : "identity";
     if (k < in.events.chips.size()) fill_chip(out, in.events.chips[k]);
     sensors.push_back(std::move(out));
@@ -78,7 +79,7 @@ StatusReport::Filter filter_report(const Config& config, const CycleRecord& r) {
   f.motion_switches = r.motion_switches;
   f.motion_resets = r.motion_resets;
   f.accel_recoveries = r.accel_recoveries;
-  f.field_offset_uT = {r.field_offset_uT[0], r.field_offset_uT[1], r.field_offset_uT[2]};
+  f.field_offset_uT = triple(r.field_offset_uT);
   return f;
 }
 
