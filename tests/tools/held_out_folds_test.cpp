@@ -37,9 +37,25 @@ TEST(HeldOutFolds, AFoldIsScoredWithThePointBestOnTheOtherTrials) {
   EXPECT_EQ(c.held_out, (std::vector<double>{2.0, 1.0, 2.0, 3.0}));
 }
 
-TEST(HeldOutFolds, RefusesAnEmptyGridOrARowOfTheWrongSize) {
+TEST(HeldOutFolds, OfEqualPointsTheOneKeepingMoreDefaultsIsChosen) {
+  // Trials 0 and 1 do not exercise the key that tells points 0-2 apart (they score alike
+  // there); trial 2 does, and favours point 2. Point 1 keeps every default.
+  const std::vector<std::vector<double>> score = {{1.0, 1.0, 2.0}, {1.0, 1.0, 1.5}, {1.0, 1.0, 0.5}};
+  const std::vector<int> fold_of = {0, 0, 1};
+  const std::vector<int> agreement = {1, 2, 1};
+  const HeldOutChoice c = choose_held_out(score, fold_of, agreement);
+  EXPECT_EQ(c.chosen_point[1], 1u);  // trained on trials 0 and 1: all equal, the defaults kept
+  EXPECT_EQ(c.chosen_point[0], 2u);  // trained on trial 2: best there, defaults or not
+  EXPECT_EQ(c.in_sample_point, 2u);
+  EXPECT_EQ(c.held_out[2], 1.5);
+  // Without the agreement the first of equals is chosen.
+  EXPECT_EQ(choose_held_out(score, fold_of).chosen_point[1], 0u);
+}
+
+TEST(HeldOutFolds, RefusesAnEmptyGridOrARowOrAnAgreementOfTheWrongSize) {
   EXPECT_THROW(choose_held_out({}, {0, 1}), std::invalid_argument);
   EXPECT_THROW(choose_held_out({{1.0, 2.0}, {1.0}}, {0, 1}), std::invalid_argument);
+  EXPECT_THROW(choose_held_out({{1.0, 2.0}, {1.0, 2.0}}, {0, 1}, {1}), std::invalid_argument);
 }
 
 TEST(HeldOutFolds, TheCovarianceScoreIsZeroWhenHonestAndEvenInOverAndUnderClaiming) {

@@ -37,6 +37,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -235,20 +236,43 @@ struct GridFigures {
 // Trained on the trials `train` selects, scored on the others: the chosen point's mean there,
 // next to the best point's on those trials themselves.
 void print_split(const char* label, const GridFigures& grid, const std::vector<std::vector<std::string>>& points,
-                 const std::vector<bool>& train) {
+                 const std::vector<bool>& train, const std::vector<int>& agreement) {
   std::vector<bool> test(train.size());
   for (std::size_t t = 0; t < train.size(); ++t) test[t] = !train[t];
   if (std::find(train.begin(), train.end(), true) == train.end() ||
       std::find(test.begin(), test.end(), true) == test.end())
     return;
-  const std::size_t chosen = imu::tools::best_point(grid.score, train);
-  const std::size_t own = imu::tools::best_point(grid.score, test);
+  const std::size_t chosen = imu::tools::best_point(grid.score, train, agreement);
+  const std::size_t own = imu::tools::best_point(grid.score, test, agreement);
   std::printf("%-28s held out %8.3f (%s)   in-sample %8.3f (%s)\n", label, mean_over(grid.shown[chosen], test),
               describe(points[chosen]).c_str(), mean_over(grid.shown[own], test), describe(points[own]).c_str());
 }
 
+// Per grid point, how many of its KEY=VALUE are the product's defaults (numbers compared as
+// numbers): of equal points the choice keeps the defaults.
+std::vector<int> agreement_with_defaults(const std::vector<std::vector<std::string>>& points) {
+  const std::map<std::string, std::string> defaults = imu::daemon::flatten_config(imu::daemon::default_config());
+  const auto is_default = [&defaults](const std::string& assignment) {
+    const auto eq = assignment.find('=');
+    const auto it = defaults.find(assignment.substr(0, eq));
+    if (it == defaults.end()) return false;
+    const std::string value = assignment.substr(eq + 1);
+    char* end_a = nullptr;
+    char* end_b = nullptr;
+    const double a = std::strtod(value.c_str(), &end_a);
+    const double b = std::strtod(it->second.c_str(), &end_b);
+    const bool numbers = !value.empty() && *end_a == '\0' && !it->second.empty() && *end_b == '\0';
+    return numbers ? a == b : value == it->second;
+  };
+  std::vector<int> agreement;
+  for (const auto& point : points)
+    agreement.push_back(static_cast<int>(std::count_if(point.begin(), point.end(), is_default)));
+  return agreement;
+}
+
 // --folds K --fit ...: held-out choice of the fitted keys (trial i, in name order, is in fold
-// i mod K).
+// i mod K). Of equal points the one with more defaults is chosen: a key the training trials do
+// not exercise keeps the product's default.
 int run_folds(const imu::daemon::Config& dataset, const Options& o, const std::vector<LoadedTrial>& trials) {
   const std::vector<std::vector<std::string>> points = grid_points(o.fits);
   if (points.empty()) {
@@ -270,13 +294,15 @@ int run_folds(const imu::daemon::Config& dataset, const Options& o, const std::v
     }
     std::fprintf(stderr, "grid point %zu of %zu: %s\n", g + 1, points.size(), describe(points[g]).c_str());
   }
-  const imu::tools::HeldOutChoice choice = imu::tools::choose_held_out(grid.score, fold_of);
+  const std::vector<int> agreement = agreement_with_defaults(points);
+  const imu::tools::HeldOutChoice choice = imu::tools::choose_held_out(grid.score, fold_of, agreement);
   std::vector<double> held_out(trials.size());
   for (std::size_t t = 0; t < trials.size(); ++t)
     held_out[t] = grid.shown[choice.chosen_point[static_cast<std::size_t>(fold_of[t])]][t];
   std::printf("held-out choice of %s over %zu grid point(s), %d folds (trial i in fold i mod %d); %s\n",
               describe(o.fits).c_str(), points.size(), folds, folds,
               o.fit_sigma ? "RMS error / RMS reported sigma (total), chosen closest to 1 per axis" : "total RMSE, deg");
+  std::printf("of equal points, the one with more of the product's defaults is chosen\n");
   std::printf("%-46s %4s %9s %9s   %s\n", "trial", "fold", "held-out", "in-sample", "point chosen without the trial");
   for (std::size_t t = 0; t < trials.size(); ++t) {
     const std::size_t g = choice.chosen_point[static_cast<std::size_t>(fold_of[t])];
@@ -292,8 +318,8 @@ int run_folds(const imu::daemon::Config& dataset, const Options& o, const std::v
   for (std::size_t t = 0; t < trials.size(); ++t) undisturbed[t] = std::atoi(trials[t].name.c_str()) <= 21;
   std::vector<bool> disturbed(trials.size());
   for (std::size_t t = 0; t < trials.size(); ++t) disturbed[t] = !undisturbed[t];
-  print_split("undisturbed -> disturbed", grid, points, undisturbed);
-  print_split("disturbed -> undisturbed", grid, points, disturbed);
+  print_split("undisturbed -> disturbed", grid, points, undisturbed, agreement);
+  print_split("disturbed -> undisturbed", grid, points, disturbed, agreement);
   return 0;
 }
 

@@ -248,8 +248,11 @@ ReplayScore score_replay(const ReplayRecording& recording, const OfflineReplayRe
 
 // ---- Held-out parameter choice -----------------------------------------------------------
 
-std::size_t best_point(const std::vector<std::vector<double>>& score, const std::vector<bool>& use) {
+std::size_t best_point(const std::vector<std::vector<double>>& score, const std::vector<bool>& use,
+                       const std::vector<int>& agreement) {
   if (score.empty()) throw std::invalid_argument("best_point: an empty grid");
+  if (!agreement.empty() && agreement.size() != score.size())
+    throw std::invalid_argument("best_point: an agreement of the wrong size");
   std::size_t best = 0;
   double best_mean = std::numeric_limits<double>::infinity();
   for (std::size_t g = 0; g < score.size(); ++g) {
@@ -262,7 +265,8 @@ std::size_t best_point(const std::vector<std::vector<double>>& score, const std:
       ++n;
     }
     const double mean = n > 0 ? sum / static_cast<double>(n) : 0.0;
-    if (mean < best_mean) {
+    const bool agrees_more = !agreement.empty() && agreement[g] > agreement[best];
+    if (mean < best_mean || (mean == best_mean && agrees_more)) {
       best_mean = mean;
       best = g;
     }
@@ -274,17 +278,18 @@ double sigma_dishonesty(const SigmaRatio& r) {
   return (std::abs(std::log(r.axis[0])) + std::abs(std::log(r.axis[1])) + std::abs(std::log(r.axis[2]))) / 3.0;
 }
 
-HeldOutChoice choose_held_out(const std::vector<std::vector<double>>& score, const std::vector<int>& fold_of_trial) {
+HeldOutChoice choose_held_out(const std::vector<std::vector<double>>& score, const std::vector<int>& fold_of_trial,
+                              const std::vector<int>& agreement) {
   HeldOutChoice out;
   const std::size_t trials = fold_of_trial.size();
-  out.in_sample_point = best_point(score, std::vector<bool>(trials, true));
+  out.in_sample_point = best_point(score, std::vector<bool>(trials, true), agreement);
   const int folds = trials == 0 ? 0 : *std::max_element(fold_of_trial.begin(), fold_of_trial.end()) + 1;
   out.chosen_point.assign(static_cast<std::size_t>(std::max(folds, 0)), 0);
   out.held_out.assign(trials, std::numeric_limits<double>::quiet_NaN());
   for (int f = 0; f < folds; ++f) {
     std::vector<bool> train(trials);
     for (std::size_t t = 0; t < trials; ++t) train[t] = fold_of_trial[t] != f;
-    const std::size_t g = best_point(score, train);
+    const std::size_t g = best_point(score, train, agreement);
     out.chosen_point[static_cast<std::size_t>(f)] = g;
     for (std::size_t t = 0; t < trials; ++t)
       if (!train[t]) out.held_out[t] = score[g][t];

@@ -166,17 +166,22 @@ ReplayScore score_replay(const ReplayRecording& recording, const OfflineReplayRe
 
 // score[g][t]: trial t's figure (lower is better) with grid point g. fold_of_trial[t]: the fold
 // trial t is held out in. For each fold the grid point with the lowest mean over the other
-// folds' trials is chosen (the first of equals); held_out[t] is trial t's figure with the point
-// chosen without it. in_sample_point is the best point on all trials. Throws
-// std::invalid_argument for an empty grid or a row whose size is not the trials'.
+// folds' trials is chosen; held_out[t] is trial t's figure with the point chosen without it.
+// in_sample_point is the best point on all trials. Of equals, the one with the most values at
+// their defaults wins (agreement[g]: how many of point g's are; empty: none), then the first:
+// a key the trials do not exercise keeps its default. Throws std::invalid_argument for an empty
+// grid, or a row or an agreement whose size is not the trials' or the grid's.
 struct HeldOutChoice {
   std::vector<std::size_t> chosen_point;  // per fold
   std::vector<double> held_out;           // per trial
   std::size_t in_sample_point = 0;
 };
-HeldOutChoice choose_held_out(const std::vector<std::vector<double>>& score, const std::vector<int>& fold_of_trial);
-// The grid point with the lowest mean over the trials `use` selects (the first of equals).
-std::size_t best_point(const std::vector<std::vector<double>>& score, const std::vector<bool>& use);
+HeldOutChoice choose_held_out(const std::vector<std::vector<double>>& score, const std::vector<int>& fold_of_trial,
+                              const std::vector<int>& agreement = {});
+// The grid point with the lowest mean over the trials `use` selects (of equals, the one with
+// the highest agreement, then the first).
+std::size_t best_point(const std::vector<std::vector<double>>& score, const std::vector<bool>& use,
+                       const std::vector<int>& agreement = {});
 // How far a reported covariance is from honest on every axis, as a score to choose by: the
 // mean over the world axes of |ln(RMS error / RMS reported sigma)| (0: honest on each; a
 // claim twice too tight or too loose scores the same).
