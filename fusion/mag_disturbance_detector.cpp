@@ -17,6 +17,16 @@ bool matches(const MagDisturbanceParams& params, double norm, double dip, double
          std::abs(dip - ref_dip) < params.dip_tolerance_rad + dip_allowance;
 }
 
+namespace {
+// A dip's weight in the reference's first mean: the inverse variance of the tilt it was seen
+// through, 1/rad².
+double dip_weight(double tilt_sigma_rad) {
+  const double sigma = std::max(tilt_sigma_rad, 1e-6);
+  return 1.0 / (sigma * sigma);
+}
+
+}  // namespace
+
 void set_reference_heading(MagDisturbanceState& s, double heading_rad) {
   s.ref_heading_rad = heading_rad;
   s.ref_heading_sin = std::sin(heading_rad);
@@ -32,6 +42,7 @@ void start(const MagDisturbanceParams& params, MagDisturbanceState& s, double no
     s.home_dip_sigma_rad = tilt_sigma_rad;
     s.home_tilt_correction_rad.setZero();
     s.ref_samples = 1.0;
+    s.ref_dip_weight = dip_weight(tilt_sigma_rad);
   }
   s.ref_norm_uT = s.home_norm_uT;
   s.ref_dip_rad = s.home_dip_rad;
@@ -120,12 +131,17 @@ void learn(const MagDisturbanceParams& params, MagDisturbanceState& s, double no
   s.ref_samples = std::min(s.ref_samples + 1.0, 1e9);
   const double a_ref = std::max(dt / params.reference_tau_s, 1.0 / s.ref_samples);
   s.ref_norm_uT += a_ref * (norm - s.ref_norm_uT);
-  s.ref_dip_rad += a_ref * (dip - s.ref_dip_rad);
+  // The dip is seen through the estimated tilt: at first a mean weighted by the tilt's
+  // certainty, so that the tilt errors of the first seconds do not stay in it.
+  const double w = dip_weight(tilt_sigma_rad);
+  s.ref_dip_weight = std::min(s.ref_dip_weight + w, 1e300);
+  const double a_dip = std::max(dt / params.reference_tau_s, w / s.ref_dip_weight);
+  s.ref_dip_rad += a_dip * (dip - s.ref_dip_rad);
   if (s.ref_is_home) {
     s.home_norm_uT = s.ref_norm_uT;
     s.home_dip_rad = s.ref_dip_rad;
-    s.home_dip_sigma_rad += a_ref * (tilt_sigma_rad - s.home_dip_sigma_rad);
-    s.home_tilt_correction_rad *= 1.0 - a_ref;
+    s.home_dip_sigma_rad += a_dip * (tilt_sigma_rad - s.home_dip_sigma_rad);
+    s.home_tilt_correction_rad *= 1.0 - a_dip;
   }
 }
 

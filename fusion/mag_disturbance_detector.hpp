@@ -41,7 +41,8 @@ struct MagDisturbanceState {
   // The tilt corrections (world x, y rotation, rad) made since the home dip was learned: the
   // dip was seen through the tilt before them, so the home's dip tolerance widens by their size.
   Eigen::Vector2d home_tilt_correction_rad = Eigen::Vector2d::Zero();
-  double ref_samples = 0.0;  // for fast early learning (a running mean at first)
+  double ref_samples = 0.0;     // for fast early learning (a running mean at first)
+  double ref_dip_weight = 0.0;  // the dip's: the sum of its samples' weights, 1/rad²
   double norm_lp_uT = 0.0;
   double dip_lp_rad = 0.0;
   bool lp_valid = false;

@@ -89,6 +89,25 @@ TEST(MagDisturbanceDetector, AHomeDipSeenThroughATiltSinceCorrectedStillMatches)
   EXPECT_LT(corrected.home_tilt_correction_rad.norm(), 0.01 * correction_rad);
 }
 
+// The first seconds' dips are seen through a tilt still settling, 5° off; then the tilt is
+// known to 0.3°. The home dip is the one seen through the settled tilt: each dip counts by the
+// certainty of its tilt (a plain running mean would keep 2° of the early error).
+TEST(MagDisturbanceDetector, TheHomeDipLearnedWhileTheTiltSettlesIsTheOneSeenThroughTheSettledTilt) {
+  const MagDisturbanceParams p;
+  MagDisturbanceState s;
+  const double early_error_rad = 5.0 * kPi / 180.0;
+  mag_disturbance::start(p, s, kHome.norm_uT, kHome.dip_rad + early_error_rad, 0.0, 0.2);
+  for (int i = 0; i < 200; ++i) {
+    const double tilt_sigma_rad = 0.2 - 0.15 * i / 200.0;  // 11° settling to 3°
+    mag_disturbance::learn(p, s, kHome.norm_uT, kHome.dip_rad + early_error_rad, kDt, tilt_sigma_rad);
+  }
+  for (int i = 0; i < 300; ++i) mag_disturbance::learn(p, s, kHome.norm_uT, kHome.dip_rad, kDt, 0.005);
+  EXPECT_NEAR(s.ref_dip_rad, kHome.dip_rad, 0.05 * kPi / 180.0);
+  EXPECT_EQ(s.home_dip_rad, s.ref_dip_rad);
+  EXPECT_NEAR(s.home_dip_sigma_rad, 0.005, 0.001);  // the settled tilt's
+  EXPECT_NEAR(s.ref_norm_uT, kHome.norm_uT, 1e-9);
+}
+
 TEST(MagDisturbanceDetector, AStableNewFieldIsAcceptedAfterTheMaximumRejectionTime) {
   const MagDisturbanceParams p;
   MagDisturbanceState s = started(p);
