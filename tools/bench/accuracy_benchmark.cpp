@@ -248,21 +248,22 @@ void print_split(const char* label, const GridFigures& grid, const std::vector<s
               describe(points[chosen]).c_str(), mean_over(grid.shown[own], test), describe(points[own]).c_str());
 }
 
-// Per grid point, how many of its KEY=VALUE are the product's defaults (numbers compared as
-// numbers): of equal points the choice keeps the defaults.
+// Per grid point, how many of its KEY=VALUE are the product's defaults, compared as the config
+// writes them (flatten_config's canonical text): of equal points the choice keeps the defaults.
 std::vector<int> agreement_with_defaults(const std::vector<std::vector<std::string>>& points) {
-  const std::map<std::string, std::string> defaults = imu::daemon::flatten_config(imu::daemon::default_config());
-  const auto is_default = [&defaults](const std::string& assignment) {
-    const auto eq = assignment.find('=');
-    const auto it = defaults.find(assignment.substr(0, eq));
-    if (it == defaults.end()) return false;
-    const std::string value = assignment.substr(eq + 1);
-    char* end_a = nullptr;
-    char* end_b = nullptr;
-    const double a = std::strtod(value.c_str(), &end_a);
-    const double b = std::strtod(it->second.c_str(), &end_b);
-    const bool numbers = !value.empty() && *end_a == '\0' && !it->second.empty() && *end_b == '\0';
-    return numbers ? a == b : value == it->second;
+  const imu::daemon::Config defaults = imu::daemon::default_config();
+  const std::map<std::string, std::string> default_text = imu::daemon::flatten_config(defaults);
+  const auto is_default = [&](const std::string& assignment) {
+    const std::string key = assignment.substr(0, assignment.find('='));
+    std::map<std::string, std::string> set;
+    try {
+      set = imu::daemon::flatten_config(imu::daemon::with_overrides(defaults, {assignment}));
+    } catch (const imu::daemon::ConfigError&) {
+      return false;  // a key of the dataset's board that the default board does not have
+    }
+    const auto it = default_text.find(key);
+    const auto now = set.find(key);
+    return it != default_text.end() && now != set.end() && now->second == it->second;
   };
   std::vector<int> agreement;
   for (const auto& point : points)
