@@ -157,6 +157,8 @@ struct AttitudeEkfInitParams {
 struct AttitudeEkfBoundedParams {
   bool enabled = false;
   double velocity_sigma_mps = 0.5;  // config bounded_velocity_sigma_mps
+  // Correlation time of the sway's velocity, s: with ω0 = velocity_sigma / position_sigma
+  // (1 rad/s at the defaults) the prior is critically damped, ζ = 1/(2·τ·ω0) = 1.
   double velocity_corr_s = 0.5;
   double position_sigma_m = 0.5;  // config bounded_position_sigma_m; 0: velocity only
   // A velocity or position beyond this many σ is not sway: both restart (motion_resets).
