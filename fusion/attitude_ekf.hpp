@@ -343,6 +343,9 @@ class AttitudeEkf {
   void update_rest_bias(const Vec3& gyro_radps, double noise_var);
   void lowpass_rotation_integral();
   Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
+  // The board's turn over the step (t − dt, t] that this reading ends, rad, board axes, from
+  // the bias-corrected rate and the last reading; keeps this one for the next step.
+  Vec3 step_turn(const Vec3& gyro_radps, double dt_s);
   // The covariance propagation of predict() over dt_s with rotation matrix M = R·dt.
   void propagate_covariance(const Mat3& M, double dt_s, double gyro_var);
   // A timing error's random walk over dt_s (state i: the field's age, the accelerometer's

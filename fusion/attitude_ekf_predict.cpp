@@ -26,23 +26,13 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   const bool tracking = s.initialised && !s.lost;
   set_rate(gyro_radps - s.gyro_bias_radps);  // untracked: for initialise(), is the board turning?
   if (tracking) {
-    Vec3 interval_rate = s.rate_radps;
-    if (params_.gyro.delay_s >= 0.0 && s.last_gyro_valid) {
-      // The reading is the rate gyro.delay_s before its timestamp; the step needs the rate at
-      // the middle of (t − dt, t]: along the line through the last two readings (extrapolated
-      // by at most one step, for a delay far beyond the sample period).
-      const double f = std::clamp((params_.gyro.delay_s - 0.5 * dt_s) / dt_s, -0.5, 1.0);
-      interval_rate += f * (gyro_radps - s.last_gyro_radps);
-    }
-    s.last_gyro_radps = gyro_radps;
-    s.last_gyro_valid = true;
-    const Vec3 dtheta = interval_rate * dt_s;
+    const Vec3 dtheta = step_turn(gyro_radps, dt_s);
     s.q_enu_from_board = renormalized(s.q_enu_from_board * quat_exp(dtheta));
     s.history.push(dt_s, dtheta);
     const Mat3 M = s.q_enu_from_board.toRotationMatrix() * dt_s;
     const Vec3 up_dt = M.row(2).transpose();  // the board's up, times dt
     s.heading_bias_sensitivity_s += up_dt;
-    for (int j = 0; j < 3; ++j) s.heading_scale_sensitivity_rad.col(j) += interval_rate[j] * up_dt;  // up·ωᵀ·dt
+    for (int j = 0; j < 3; ++j) s.heading_scale_sensitivity_rad.col(j) += (dtheta[j] / dt_s) * up_dt;  // up·ωᵀ·dt
     if (params_.accel.lp_tau_s > 0.0) s.acc_G += M;
     propagate_covariance(M, dt_s, var);
   } else {
@@ -55,6 +45,28 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
     update_rest_bias(gyro_radps, var);
   }
   return tracking;
+}
+
+Vec3 AttitudeEkf::step_turn(const Vec3& gyro_radps, double dt_s) {
+  AttitudeEkfState& s = state_;
+  // The rate's change over the step, along the line through the last two readings (the bias
+  // cancels in it).
+  const Vec3 rate_change = s.last_gyro_valid ? Vec3(gyro_radps - s.last_gyro_radps) : Vec3::Zero();
+  s.last_gyro_radps = gyro_radps;
+  s.last_gyro_valid = true;
+  Vec3 interval_rate = s.rate_radps;
+  if (params_.gyro.delay_s >= 0.0) {
+    // The reading is the rate gyro.delay_s before its timestamp; the step needs the rate at
+    // the middle of (t − dt, t]: along that line (extrapolated by at most one step, for a
+    // delay far beyond the sample period).
+    const double f = std::clamp((params_.gyro.delay_s - 0.5 * dt_s) / dt_s, -0.5, 1.0);
+    interval_rate += f * rate_change;
+  }
+  // Rotations about changing axes do not commute: a rate ω + (τ/dt)·Δω over the step (τ from
+  // its middle) turns by ω·dt + (dt²/12)·ω × Δω to second order (the Bortz equation; the
+  // coning term). Without it, fast turning about changing axes drifts the attitude as a gyro
+  // bias would.
+  return interval_rate * dt_s + (dt_s * dt_s / 12.0) * interval_rate.cross(rate_change);
 }
 
 void AttitudeEkf::propagate_covariance(const Mat3& M, double dt_s, double var) {

@@ -298,6 +298,41 @@ TEST(AttitudeEkf, ChangingRateIsIntegratedAtTheMiddleOfEachStepForTheReadingsAge
   EXPECT_GT(worst_error_deg(5.9e-3, 0.0), 0.8);  // A·5.9 ms = 1.35°
 }
 
+// Coning: the board's z axis circles a cone of half-angle β at Ω, body rate Ω·(−sinβ·sinΩt,
+// sinβ·cosΩt, cosβ − 1), read at 100 Hz. Rotations about changing axes do not commute: steps
+// of the mean rate times dt drift about z, by about (Ω·dt)²/12 of the cone's own turn. Known
+// answer: a rate linear between the readings, integrated in 100 sub-steps per step; the
+// filter's step, with the second-order (coning) term, leaves what is of third order.
+TEST(AttitudeEkf, ConingMotionIsIntegratedWithoutDrift) {
+  constexpr double kOmega = 2.0 * kPi * 2.0, kBeta = 10.0 * kPi / 180.0, kDt = 0.01;  // 2 Hz, 100 Hz
+  auto rate = [&](double t) -> Vec3 {
+    return kOmega *
+           Vec3(-std::sin(kBeta) * std::sin(kOmega * t), std::sin(kBeta) * std::cos(kOmega * t), std::cos(kBeta) - 1.0);
+  };
+  AttitudeEkfParams p;
+  p.gyro.delay_s = 0.0;  // each reading is the rate at its timestamp
+  AttitudeEkf ekf(p);
+  const Vec3 accel(0.0, 0.0, kG);
+  ekf.initialise(accel, &kFieldEnu_uT);
+  ASSERT_TRUE(ekf.predict(rate(0.0), kDt));  // the first reading: no line yet
+  const Quat q_start = ekf.state().q_enu_from_board;
+  Quat fine = q_start, first_order = q_start;
+  constexpr int kSteps = 1000, kSub = 100;  // 10 s: 20 turns of the cone
+  for (int k = 1; k <= kSteps; ++k) {
+    const Vec3 w_then = rate((k - 1) * kDt), w_now = rate(k * kDt);
+    ASSERT_TRUE(ekf.predict(w_now, kDt));
+    first_order = (first_order * quat_exp(0.5 * (w_then + w_now) * kDt)).normalized();
+    for (int j = 0; j < kSub; ++j) {
+      const double x = (j + 0.5) / kSub;  // sub-step middle, 0..1 across the step
+      fine = (fine * quat_exp(((1.0 - x) * w_then + x * w_now) * (kDt / kSub))).normalized();
+    }
+  }
+  const double first_order_deg = deg(attitude_error(first_order, fine).total_rad);
+  const double filter_deg = deg(attitude_error(ekf.state().q_enu_from_board, fine).total_rad);
+  EXPECT_GT(first_order_deg, 0.2);                // 0.28°
+  EXPECT_LT(filter_deg, 1e-3 * first_order_deg);  // 3e-5°
+}
+
 TEST(AttitudeEkf, TracksRotationWithIrregularTimestamps) {
   SyntheticBoard board;
   board.q_true = from_ypr_deg(0, 10, 0);
