@@ -75,14 +75,19 @@ board:
   # gyroscope against the truth's angular rate (the lag of the peak), or the accelerometer's tilt
   # against the gyro-integrated tilt.
   timing:
-    # Age of a gyroscope sample at its timestamp: the DLPF's group delay for an MPU-9250. null =
-    # the datasheet's for board.sensors[].dlpf_hz (5.9 ms at 41 Hz; 0 on a simulated board with
-    # sim.chip_timing instantaneous). Unit: s. Default: null. Allowed: 0 to 0.5, or null.
+    # Age of a gyroscope sample at its timestamp: for an MPU-9250 its DLPF's group delay plus half
+    # the period the registers hold a sample for (0.5 ms at the 1 kHz output rate the sampler
+    # sets; none for the data-ready reference, read as its sample appears). null = the datasheet's
+    # delay for board.sensors[].dlpf_hz (5.9 ms at 41 Hz, so 6.4 ms; no delay on a simulated board
+    # with sim.chip_timing instantaneous, so 0.5 ms). Unit: s. Default: null. Allowed: 0 to 0.5,
+    # or null.
     gyro_delay_s: null
-    # Age of an accelerometer sample at its timestamp (its A_DLPF group delay). null = the
-    # datasheet's for board.sensors[].dlpf_hz (4.88 ms at 41 Hz, the accelerometer's 44.8 Hz row;
-    # 0 on a simulated board with sim.chip_timing instantaneous). Unit: s. Default: null. Allowed:
-    # 0 to 0.5, or null.
+    # Age of an accelerometer sample at its timestamp: its A_DLPF group delay plus half the period
+    # the registers hold a sample for (0.5 ms at the 1 kHz output rate the sampler sets; none for
+    # the data-ready reference, read as its sample appears). null = the datasheet's delay for
+    # board.sensors[].dlpf_hz (4.88 ms at 41 Hz, the accelerometer's 44.8 Hz row, so 5.38 ms; no
+    # delay on a simulated board with sim.chip_timing instantaneous, so 0.5 ms). Unit: s. Default:
+    # null. Allowed: 0 to 0.5, or null.
     accel_delay_s: null
     # Age of a magnetometer sample when it is read. null = 10 ms for a real AK8963 (half its 100
     # Hz period, its conversion and the read), 5 ms (half the period) on the simulated board.
@@ -140,15 +145,21 @@ board:
       # This sensor's sample ages, replacing board.timing (e.g. for a recording from another IMU);
       # null = use board.timing.
       timing:
-        # Age of a gyroscope sample at its timestamp: the DLPF's group delay for an MPU-9250. null
-        # = board.timing's, and where that is null too the datasheet's for board.sensors[].dlpf_hz
-        # (5.9 ms at 41 Hz; 0 on a simulated board with sim.chip_timing instantaneous). Unit: s.
-        # Default: null. Allowed: 0 to 0.5, or null.
+        # Age of a gyroscope sample at its timestamp: for an MPU-9250 its DLPF's group delay plus
+        # half the period the registers hold a sample for (0.5 ms at the 1 kHz output rate the
+        # sampler sets; none for the data-ready reference, read as its sample appears). null =
+        # board.timing's, and where that is null too the datasheet's delay for
+        # board.sensors[].dlpf_hz (5.9 ms at 41 Hz, so 6.4 ms; no delay on a simulated board with
+        # sim.chip_timing instantaneous, so 0.5 ms). Unit: s. Default: null. Allowed: 0 to 0.5, or
+        # null.
         gyro_delay_s: null
-        # Age of an accelerometer sample at its timestamp (its A_DLPF group delay). null =
-        # board.timing's, and where that is null too the datasheet's for board.sensors[].dlpf_hz
-        # (4.88 ms at 41 Hz, the accelerometer's 44.8 Hz row; 0 on a simulated board with
-        # sim.chip_timing instantaneous). Unit: s. Default: null. Allowed: 0 to 0.5, or null.
+        # Age of an accelerometer sample at its timestamp: its A_DLPF group delay plus half the
+        # period the registers hold a sample for (0.5 ms at the 1 kHz output rate the sampler
+        # sets; none for the data-ready reference, read as its sample appears). null =
+        # board.timing's, and where that is null too the datasheet's delay for
+        # board.sensors[].dlpf_hz (4.88 ms at 41 Hz, the accelerometer's 44.8 Hz row, so 5.38 ms;
+        # no delay on a simulated board with sim.chip_timing instantaneous, so 0.5 ms). Unit: s.
+        # Default: null. Allowed: 0 to 0.5, or null.
         accel_delay_s: null
         # Age of a magnetometer sample when it is read. null = board.timing's, and where that is
         # null too 10 ms for a real AK8963 (half its 100 Hz period, its conversion and the read),

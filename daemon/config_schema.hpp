@@ -33,16 +33,18 @@ void describe_gpio(V& v, GpioLineConfig& g) {
 template <class V>
 void describe_timing(V& v, TimingConfig& t, const char* scope) {
   const std::string unset = scope;
-  const std::string gyro =
-      "Age of a gyroscope sample at its timestamp: the DLPF's group delay for an "
-      "MPU-9250. " +
-      unset +
-      " the datasheet's for board.sensors[].dlpf_hz (5.9 ms at 41 "
-      "Hz; 0 on a simulated board with sim.chip_timing instantaneous).";
-  const std::string accel = "Age of an accelerometer sample at its timestamp (its A_DLPF group delay). " + unset +
-                            " the datasheet's for board.sensors[].dlpf_hz (4.88 ms at 41 Hz, the "
-                            "accelerometer's 44.8 Hz row; 0 on a simulated board with sim.chip_timing "
-                            "instantaneous).";
+  const std::string held =
+      " plus half the period the registers hold a sample for (0.5 ms at the 1 kHz output rate the "
+      "sampler sets; none for the data-ready reference, read as its sample appears)";
+  const std::string gyro = "Age of a gyroscope sample at its timestamp: for an MPU-9250 its DLPF's group delay" + held +
+                           ". " + unset +
+                           " the datasheet's delay for board.sensors[].dlpf_hz (5.9 ms at 41 Hz, so 6.4 ms; "
+                           "no delay on a simulated board with sim.chip_timing instantaneous, so 0.5 ms).";
+  const std::string accel = "Age of an accelerometer sample at its timestamp: its A_DLPF group delay" + held + ". " +
+                            unset +
+                            " the datasheet's delay for board.sensors[].dlpf_hz (4.88 ms at 41 Hz, the "
+                            "accelerometer's 44.8 Hz row, so 5.38 ms; no delay on a simulated board with "
+                            "sim.chip_timing instantaneous, so 0.5 ms).";
   const std::string mag = "Age of a magnetometer sample when it is read. " + unset +
                           " 10 ms for a real "
                           "AK8963 (half its 100 Hz period, its conversion and the read), 5 ms (half the "

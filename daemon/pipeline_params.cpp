@@ -58,11 +58,17 @@ SensorTiming resolved_timing(const Config& config, int sensor) {
   // completes, so half a period is their whole age.
   const double implied_mag_age_s =
       simulated ? 0.5 / hal::ak8963::kModeContinuous2Hz : fusion::AttitudeEkfMagParams{}.age_s;
+  // The data registers hold the newest output sample. Read at instants unrelated to the chip's
+  // output clock, a reading is on average half an output period old on top of its filter's
+  // delay (0.5 ms at the 1 kHz the sampler sets); the data-ready reference is read as its
+  // sample appears.
+  const bool read_at_its_edge = config.sampler.data_ready_mode && config.board.data_ready_gpio.sensor == sensor;
+  const double hold_age_s = read_at_its_edge ? 0.0 : 0.5 / hal::output_data_rate_hz(chip);
   SensorTiming t;
-  t.gyro_delay_s =
-      s.timing.gyro_delay_s.value_or(board.gyro_delay_s.value_or(no_dlpf_delay ? 0.0 : hal::gyro_group_delay_s(chip)));
+  t.gyro_delay_s = s.timing.gyro_delay_s.value_or(
+      board.gyro_delay_s.value_or((no_dlpf_delay ? 0.0 : hal::gyro_group_delay_s(chip)) + hold_age_s));
   t.accel_delay_s = s.timing.accel_delay_s.value_or(
-      board.accel_delay_s.value_or(no_dlpf_delay ? 0.0 : hal::accel_group_delay_s(chip)));
+      board.accel_delay_s.value_or((no_dlpf_delay ? 0.0 : hal::accel_group_delay_s(chip)) + hold_age_s));
   t.mag_age_s = s.timing.mag_age_s.value_or(board.mag_age_s.value_or(implied_mag_age_s));
   return t;
 }

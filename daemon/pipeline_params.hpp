@@ -30,9 +30,11 @@ struct SensorTiming {
   double accel_delay_s = 0.0;
   double mag_age_s = 0.0;
 };
-// board.sensors[sensor].timing.*, else board.timing.*, else implied: the MPU-9250's DLPF group
-// delays for its dlpf_hz (gyro and accelerometer), the EKF's default field age (mag); on the
-// simulated board 0 and half the AK8963's period (its chips latch the truth, no filter delay).
+// board.sensors[sensor].timing.*, else board.timing.*, else implied: for the gyro and the
+// accelerometer the MPU-9250's DLPF group delay for its dlpf_hz (none with sim.chip_timing
+// instantaneous) plus half the output period a sample is held for (not for the data-ready
+// reference, read as its sample appears); for the field the EKF's default age, or half the
+// AK8963's period on the simulated board.
 SensorTiming resolved_timing(const Config& config, int sensor);
 
 }  // namespace imu::daemon

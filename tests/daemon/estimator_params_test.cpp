@@ -59,25 +59,34 @@ TEST(SamplerOptionsFromConfig, EveryFaultDetectionAndSamplerKeyReachesTheSamplin
   EXPECT_EQ(d.retry_stable_s, built_in.retry_stable_s);
 }
 
-TEST(EstimatorParams, GyroDelayIsTheDatasheetGroupDelayOfTheConfiguredDlpf) {
+// A reading is on average half the sampler's 1 kHz output period older than its DLPF's delay.
+constexpr double kHeld_s = 0.5e-3;
+
+TEST(EstimatorParams, GyroDelayIsTheDatasheetGroupDelayOfTheConfiguredDlpfAndTheHold) {
   // MPU-9250 register map, CONFIG: DLPF_CFG 3 (41 Hz) 5.9 ms, 2 (92 Hz) 3.9 ms, 5 (10 Hz) 17.85 ms.
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf.gyro.delay_s, 5.9e-3);
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 92)).ekf.gyro.delay_s, 3.9e-3);
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 10)).ekf.gyro.delay_s, 17.85e-3);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 41)).ekf.gyro.delay_s,
+                   5.9e-3 + kHeld_s);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 92)).ekf.gyro.delay_s,
+                   3.9e-3 + kHeld_s);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::linux_i2c, 10)).ekf.gyro.delay_s,
+                   17.85e-3 + kHeld_s);
   // Sensors set differently: their mean.
   Config mixed = board_with_dlpf(BoardKind::linux_i2c, 41);
   mixed.board.sensors[0].dlpf_hz = 92;
-  EXPECT_NEAR(estimator_params_from_config(mixed).ekf.gyro.delay_s, (3.9e-3 + 3 * 5.9e-3) / 4, 1e-15);
+  EXPECT_NEAR(estimator_params_from_config(mixed).ekf.gyro.delay_s, (3.9e-3 + 3 * 5.9e-3) / 4 + kHeld_s, 1e-15);
 }
 
-TEST(EstimatorParams, SimulatedChipsDelayAsTheirDlpfRowUnlessInstantaneous) {
+TEST(EstimatorParams, SimulatedChipsDelayAsTheirDlpfRowUnlessInstantaneousAndAreHeldAlike) {
   // With datasheet timing (the default) the simulated MPU-9250 delays as a real one; with
-  // instantaneous timing it latches the truth of the latch instant, whatever its DLPF.
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.gyro.delay_s, 5.9e-3);
-  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 5)).ekf.gyro.delay_s, 33.48e-3);
+  // instantaneous timing it latches the truth of its output tick, whatever its DLPF. Either way
+  // the registers hold that sample until the next tick.
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 41)).ekf.gyro.delay_s,
+                   5.9e-3 + kHeld_s);
+  EXPECT_DOUBLE_EQ(estimator_params_from_config(board_with_dlpf(BoardKind::simulated, 5)).ekf.gyro.delay_s,
+                   33.48e-3 + kHeld_s);
   Config instantaneous = board_with_dlpf(BoardKind::simulated, 41);
   instantaneous.sim.params().chip_timing = hal::sim::ChipTiming::instantaneous;
-  EXPECT_EQ(estimator_params_from_config(instantaneous).ekf.gyro.delay_s, 0.0);
+  EXPECT_EQ(estimator_params_from_config(instantaneous).ekf.gyro.delay_s, kHeld_s);
 }
 
 TEST(EstimatorParams, TheFieldIsHalfAMagnetometerPeriodOldOnTheSimulatedChips) {

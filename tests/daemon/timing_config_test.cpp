@@ -1,6 +1,7 @@
 // What the timing keys tell the estimator: a written age reaches its parameters exactly, a
 // sensor's own timing wins over the board's, and without the keys the ages are those the
-// MPU-9250 datasheet gives for the DLPF setting (and the field age the EKF assumes).
+// MPU-9250 datasheet gives for the DLPF setting plus half the period a sample is held for (and
+// the field age the EKF assumes).
 #include <gtest/gtest.h>
 
 #include "daemon/config.hpp"
@@ -34,47 +35,62 @@ TEST(TimingConfig, WrittenGyroDelayReachesTheEstimatorExactly) {
   EXPECT_EQ(p.ekf.mag.age_s, 0.0123);
 }
 
-TEST(TimingConfig, AbsentKeysGiveTheDatasheetDelaysOfTheDlpf) {
+// Half of the sampler's 1 kHz output period: a reading is on average this old when it is read.
+constexpr double kHeldAt1kHz_s = 0.5e-3;
+
+TEST(TimingConfig, AbsentKeysGiveTheDatasheetDelaysOfTheDlpfAndHalfTheOutputPeriod) {
   const Config c = real_board(41);
   for (int k = 0; k < static_cast<int>(c.board.sensors.size()); ++k) {
     const SensorTiming t = resolved_timing(c, k);
-    EXPECT_EQ(t.gyro_delay_s, 5.9e-3) << k;    // register map, CONFIG: DLPF_CFG 3 (41 Hz)
-    EXPECT_EQ(t.accel_delay_s, 4.88e-3) << k;  // ACCEL_CONFIG 2: A_DLPF_CFG 3 (44.8 Hz)
+    EXPECT_EQ(t.gyro_delay_s, 5.9e-3 + kHeldAt1kHz_s) << k;    // register map, CONFIG: DLPF_CFG 3 (41 Hz)
+    EXPECT_EQ(t.accel_delay_s, 4.88e-3 + kHeldAt1kHz_s) << k;  // ACCEL_CONFIG 2: A_DLPF_CFG 3 (44.8 Hz)
     EXPECT_EQ(t.mag_age_s, fusion::AttitudeEkfParams{}.mag.age_s) << k;
   }
   const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
-  EXPECT_EQ(p.ekf.gyro.delay_s, 5.9e-3);
+  EXPECT_EQ(p.ekf.gyro.delay_s, 5.9e-3 + kHeldAt1kHz_s);
   EXPECT_EQ(p.ekf.mag.age_s, fusion::AttitudeEkfParams{}.mag.age_s);
   // Another bandwidth, another row: 92 Hz is DLPF_CFG 2.
-  EXPECT_EQ(resolved_timing(real_board(92), 0).gyro_delay_s, 3.9e-3);
-  EXPECT_EQ(resolved_timing(real_board(92), 0).accel_delay_s, 2.88e-3);
+  EXPECT_EQ(resolved_timing(real_board(92), 0).gyro_delay_s, 3.9e-3 + kHeldAt1kHz_s);
+  EXPECT_EQ(resolved_timing(real_board(92), 0).accel_delay_s, 2.88e-3 + kHeldAt1kHz_s);
+  // 250 Hz (DLPF_CFG 0) bypasses the divider: the output runs at 8 kHz, held 62.5 µs on average.
+  EXPECT_EQ(resolved_timing(real_board(250), 0).gyro_delay_s, 0.97e-3 + 0.5 / 8000.0);
 }
 
-TEST(TimingConfig, SimulatedChipsWithDatasheetTimingDelayAsTheirDlpfRow) {
+TEST(TimingConfig, TheDataReadyReferenceIsReadAsItsSampleAppearsAndTheOthersHalfAPeriodLate) {
+  Config c = real_board(41);
+  c.sampler.data_ready_mode = true;
+  c.board.data_ready_gpio.sensor = 1;
+  EXPECT_EQ(resolved_timing(c, 1).gyro_delay_s, 5.9e-3);
+  EXPECT_EQ(resolved_timing(c, 1).accel_delay_s, 4.88e-3);
+  EXPECT_EQ(resolved_timing(c, 0).gyro_delay_s, 5.9e-3 + kHeldAt1kHz_s);
+  EXPECT_EQ(resolved_timing(c, 2).accel_delay_s, 4.88e-3 + kHeldAt1kHz_s);
+}
+
+TEST(TimingConfig, SimulatedChipsWithDatasheetTimingDelayAsTheirDlpfRowAndTheirHold) {
   Config c = default_config();  // DLPF 41 Hz
   c.board.kind = BoardKind::simulated;
   ASSERT_EQ(c.sim.params().chip_timing, hal::sim::ChipTiming::datasheet);
   const SensorTiming t = resolved_timing(c, 0);
-  EXPECT_EQ(t.gyro_delay_s, 5.9e-3);
-  EXPECT_EQ(t.accel_delay_s, 4.88e-3);
+  EXPECT_EQ(t.gyro_delay_s, 5.9e-3 + kHeldAt1kHz_s);
+  EXPECT_EQ(t.accel_delay_s, 4.88e-3 + kHeldAt1kHz_s);
   EXPECT_EQ(t.mag_age_s, 0.5 / hal::ak8963::kModeContinuous2Hz);
   const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
-  EXPECT_EQ(p.ekf.gyro.delay_s, 5.9e-3);
-  EXPECT_EQ(p.ekf.accel.delay_s, 4.88e-3);
+  EXPECT_EQ(p.ekf.gyro.delay_s, 5.9e-3 + kHeldAt1kHz_s);
+  EXPECT_EQ(p.ekf.accel.delay_s, 4.88e-3 + kHeldAt1kHz_s);
   EXPECT_EQ(p.ekf.mag.age_s, 0.5 / hal::ak8963::kModeContinuous2Hz);
 }
 
-TEST(TimingConfig, InstantaneousSimulatedChipsHaveNoFilterDelayAndHalfAPeriodFieldAge) {
+TEST(TimingConfig, InstantaneousSimulatedChipsHaveNoFilterDelayOnlyTheirHoldAndHalfAPeriodFieldAge) {
   Config c = default_config();
   c.board.kind = BoardKind::simulated;
   c.sim.params().chip_timing = hal::sim::ChipTiming::instantaneous;
   const SensorTiming t = resolved_timing(c, 0);
-  EXPECT_EQ(t.gyro_delay_s, 0.0);
-  EXPECT_EQ(t.accel_delay_s, 0.0);
+  EXPECT_EQ(t.gyro_delay_s, kHeldAt1kHz_s);
+  EXPECT_EQ(t.accel_delay_s, kHeldAt1kHz_s);
   EXPECT_EQ(t.mag_age_s, 0.5 / hal::ak8963::kModeContinuous2Hz);
   const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
-  EXPECT_EQ(p.ekf.gyro.delay_s, 0.0);
-  EXPECT_EQ(p.ekf.accel.delay_s, 0.0);
+  EXPECT_EQ(p.ekf.gyro.delay_s, kHeldAt1kHz_s);
+  EXPECT_EQ(p.ekf.accel.delay_s, kHeldAt1kHz_s);
   EXPECT_EQ(p.ekf.mag.age_s, 0.5 / hal::ak8963::kModeContinuous2Hz);
 }
 
