@@ -4,6 +4,7 @@
 //
 //   sim_accuracy_benchmark [--config FILE] [--set KEY=VALUE ...] [--seeds N] [--duration S]
 //                          [--motion-model free|bounded|auto] [--bias DPS] [--motion-start S]
+//                          [--timing-error gyro|accel|mag=SECONDS ...]
 //                          [--diagnose MOTION SENSORS SEED | --quick MOTION[,MOTION...]]
 //
 // MOTION is a preset (rest, moderate, fast, tumble) or KIND:MAX_RATE_DPS:MAX_ACCEL_MPS2:
@@ -22,6 +23,9 @@
 // also prints the filter's own tilt, heading and bias sigmas, the NEES of the attitude and of the bias (≈3 each when
 // the covariance is honest), the home dip's error and sigma, and the count of bias corrections the physical bound
 // refused.
+// --timing-error KIND=SECONDS (gyro, accel or mag; repeatable) tells every sensor's filter its delay or field age
+// SECONDS off what the config resolves (written, else implied by the chips), while the simulated chips keep their
+// own timing; --quick prints the timing told.
 //
 // Conditions: the thesis board (4 MPU-9250 on a 2x2 grid: lever arms), 100 Hz,
 // DLPF 41 Hz, datasheet noise and quantisation; turn-on gyro bias uniform in +-2.5 deg/s per
@@ -113,6 +117,39 @@ std::optional<imu::hal::sim::MotionParams> motion_from_spec(const std::string& s
 // --set KEY=VALUE assignments applied, as imu-fusiond reads its own.
 Config g_config = imu::daemon::default_config();
 
+// --timing-error KIND=SECONDS: how far each sensor's delay (gyro, accel) or field age (mag), as
+// the config resolves it (daemon/pipeline_params.hpp: written, else implied by the chips), is
+// told wrong; the simulated chips' own timing is unchanged.
+imu::daemon::SensorTiming g_timing_error;
+
+// KIND=SECONDS into g_timing_error; false when KIND or SECONDS is not one.
+bool parse_timing_error(const std::string& arg) {
+  const std::size_t eq = arg.find('=');
+  if (eq == std::string::npos) return false;
+  const std::string kind = arg.substr(0, eq);
+  char* end = nullptr;
+  const double v = std::strtod(arg.c_str() + eq + 1, &end);
+  if (end == arg.c_str() + eq + 1 || *end != '\0' || !std::isfinite(v)) return false;
+  double* field = kind == "gyro"    ? &g_timing_error.gyro_delay_s
+                  : kind == "accel" ? &g_timing_error.accel_delay_s
+                  : kind == "mag"   ? &g_timing_error.mag_age_s
+                                    : nullptr;
+  if (field == nullptr) return false;
+  *field = v;
+  return true;
+}
+
+// Sensor k of c told its resolved timing plus g_timing_error (nothing changes without one).
+void tell_timing_error(Config& c) {
+  for (std::size_t k = 0; k < c.board.sensors.size(); ++k) {
+    const imu::daemon::SensorTiming t = imu::daemon::resolved_timing(c, static_cast<int>(k));
+    imu::daemon::TimingConfig& told = c.board.sensors[k].timing;
+    if (g_timing_error.gyro_delay_s != 0.0) told.gyro_delay_s = t.gyro_delay_s + g_timing_error.gyro_delay_s;
+    if (g_timing_error.accel_delay_s != 0.0) told.accel_delay_s = t.accel_delay_s + g_timing_error.accel_delay_s;
+    if (g_timing_error.mag_age_s != 0.0) told.mag_age_s = t.mag_age_s + g_timing_error.mag_age_s;
+  }
+}
+
 // A case: g_config with the scenario's own keys (the simulated board, the sensor count, seed,
 // motion, error preset, faults); the rest (fusion.*, the sensors' settings) is the config's.
 Config base_config(int sensors, const std::string& motion, std::uint64_t seed, double turn_on_bias_dps) {
@@ -137,6 +174,7 @@ Config base_config(int sensors, const std::string& motion, std::uint64_t seed, d
   // residual for the published covariance to carry.
   c.fusion.accel_bias_residual_mps2 = 0.0;
   c.fusion.mag_heading_residual_deg = 0.0;
+  tell_timing_error(c);
   return c;
 }
 
@@ -479,6 +517,10 @@ int run_quick(const std::string& list, int seeds, double duration_s) {
           motion.c_str());
       return 2;
     }
+    const Config told = base_config(1, motion, 101, g_bias_dps);
+    const imu::daemon::SensorTiming t = imu::daemon::resolved_timing(told, 0);
+    std::printf("%-9s filter told: gyro delay %.2f ms, accel delay %.2f ms, field age %.2f ms\n", motion.c_str(),
+                1e3 * t.gyro_delay_s, 1e3 * t.accel_delay_s, 1e3 * t.mag_age_s);
     for (int n : {1, 4}) {
       double sum = 0.0;
       std::array<double, 4> ratio{};  // error / sigma: world x, y, z, total
@@ -742,6 +784,11 @@ int main(int argc, char** argv) {
       g_motion_start_s = std::atof(argv[++i]);
     } else if (a == "--motion-model" && i + 1 < argc) {
       assignments.push_back(std::string("fusion.motion_model=") + argv[++i]);  // validated with --set's
+    } else if (a == "--timing-error" && i + 1 < argc) {
+      if (!parse_timing_error(argv[++i])) {
+        std::fprintf(stderr, "--timing-error: expected gyro|accel|mag=SECONDS, got '%s'\n", argv[i]);
+        return 2;
+      }
     } else if (a == "--bias" && i + 1 < argc) {
       g_bias_dps = std::atof(argv[++i]);
     } else if (a == "--quick" && i + 1 < argc) {
@@ -754,7 +801,8 @@ int main(int argc, char** argv) {
     } else {
       std::fprintf(stderr,
                    "usage: sim_accuracy_benchmark [--config FILE] [--set KEY=VALUE ...] [--seeds N] [--duration S] "
-                   "[--motion-model free|bounded|auto] [--bias DPS] [--motion-start S] [--diagnose MOTION SENSORS SEED "
+                   "[--motion-model free|bounded|auto] [--bias DPS] [--motion-start S] "
+                   "[--timing-error gyro|accel|mag=SECONDS ...] [--diagnose MOTION SENSORS SEED "
                    "| --quick MOTION[,MOTION...]]\n");
       return 2;
     }
