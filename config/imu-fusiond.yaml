@@ -79,8 +79,9 @@ board:
     # the period the registers hold a sample for (0.5 ms at the 1 kHz output rate the sampler
     # sets; none for the data-ready reference, read as its sample appears). null = the datasheet's
     # delay for board.sensors[].dlpf_hz (5.9 ms at 41 Hz, so 6.4 ms; no delay on a simulated board
-    # with sim.chip_timing instantaneous, so 0.5 ms). Unit: s. Default: null. Allowed: 0 to 0.5,
-    # or null.
+    # with sim.chip_timing instantaneous, so 0.5 ms), and the hold's spread (a period over
+    # sqrt(12)) makes the rate's change rate noise; a written delay carries no spread. Unit: s.
+    # Default: null. Allowed: 0 to 0.5, or null.
     gyro_delay_s: null
     # Age of an accelerometer sample at its timestamp: its A_DLPF group delay plus half the period
     # the registers hold a sample for (0.5 ms at the 1 kHz output rate the sampler sets; none for
@@ -150,8 +151,9 @@ board:
         # sampler sets; none for the data-ready reference, read as its sample appears). null =
         # board.timing's, and where that is null too the datasheet's delay for
         # board.sensors[].dlpf_hz (5.9 ms at 41 Hz, so 6.4 ms; no delay on a simulated board with
-        # sim.chip_timing instantaneous, so 0.5 ms). Unit: s. Default: null. Allowed: 0 to 0.5, or
-        # null.
+        # sim.chip_timing instantaneous, so 0.5 ms), and the hold's spread (a period over
+        # sqrt(12)) makes the rate's change rate noise; a written delay carries no spread. Unit:
+        # s. Default: null. Allowed: 0 to 0.5, or null.
         gyro_delay_s: null
         # Age of an accelerometer sample at its timestamp: its A_DLPF group delay plus half the
         # period the registers hold a sample for (0.5 ms at the 1 kHz output rate the sampler

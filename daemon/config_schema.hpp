@@ -39,7 +39,9 @@ void describe_timing(V& v, TimingConfig& t, const char* scope) {
   const std::string gyro = "Age of a gyroscope sample at its timestamp: for an MPU-9250 its DLPF's group delay" + held +
                            ". " + unset +
                            " the datasheet's delay for board.sensors[].dlpf_hz (5.9 ms at 41 Hz, so 6.4 ms; "
-                           "no delay on a simulated board with sim.chip_timing instantaneous, so 0.5 ms).";
+                           "no delay on a simulated board with sim.chip_timing instantaneous, so 0.5 ms), and "
+                           "the hold's spread (a period over sqrt(12)) makes the rate's change rate noise; a "
+                           "written delay carries no spread.";
   const std::string accel = "Age of an accelerometer sample at its timestamp: its A_DLPF group delay" + held + ". " +
                             unset +
                             " the datasheet's delay for board.sensors[].dlpf_hz (4.88 ms at 41 Hz, the "

@@ -63,10 +63,12 @@ SensorTiming resolved_timing(const Config& config, int sensor) {
   // delay (0.5 ms at the 1 kHz the sampler sets); the data-ready reference is read as its
   // sample appears.
   const bool read_at_its_edge = config.sampler.data_ready_mode && config.board.data_ready_gpio.sensor == sensor;
-  const double hold_age_s = read_at_its_edge ? 0.0 : 0.5 / hal::output_data_rate_hz(chip);
+  const double hold_period_s = read_at_its_edge ? 0.0 : 1.0 / hal::output_data_rate_hz(chip);
+  const double hold_age_s = 0.5 * hold_period_s;
   SensorTiming t;
-  t.gyro_delay_s = s.timing.gyro_delay_s.value_or(
-      board.gyro_delay_s.value_or((no_dlpf_delay ? 0.0 : hal::gyro_group_delay_s(chip)) + hold_age_s));
+  const std::optional<double> written_gyro_delay_s = s.timing.gyro_delay_s ? s.timing.gyro_delay_s : board.gyro_delay_s;
+  t.gyro_delay_s = written_gyro_delay_s.value_or((no_dlpf_delay ? 0.0 : hal::gyro_group_delay_s(chip)) + hold_age_s);
+  t.gyro_time_sigma_s = written_gyro_delay_s ? 0.0 : hold_period_s / std::sqrt(12.0);
   t.accel_delay_s = s.timing.accel_delay_s.value_or(
       board.accel_delay_s.value_or((no_dlpf_delay ? 0.0 : hal::accel_group_delay_s(chip)) + hold_age_s));
   t.mag_age_s = s.timing.mag_age_s.value_or(board.mag_age_s.value_or(implied_mag_age_s));
@@ -133,6 +135,7 @@ fusion::BoardEstimatorParams estimator_params_from_config(const Config& config) 
     const hal::Mpu9250Config chip = chip_config_from(s, f.rate_hz);
     const SensorTiming timing = resolved_timing(config, k);
     gyro_delay.add(timing.gyro_delay_s);
+    p.array.gyro_time_var_s2[ku] = timing.gyro_time_sigma_s * timing.gyro_time_sigma_s;
     accel_delay.add(timing.accel_delay_s);
     mag_age.add(timing.mag_age_s);
     const double gyro_density = s.noise.gyro_noise_density_dps_rthz.value_or(f.gyro_noise_density_dps_rthz);

@@ -29,6 +29,10 @@ struct SensorTiming {
   double gyro_delay_s = 0.0;
   double accel_delay_s = 0.0;
   double mag_age_s = 0.0;
+  // 1 σ of the instant a gyro reading was sampled at about gyro_delay_s's: with the implied
+  // delay the hold's spread, uniform over one output period (T/√12); 0 for the data-ready
+  // reference and for a written delay (it describes its recording's timing).
+  double gyro_time_sigma_s = 0.0;
 };
 // board.sensors[sensor].timing.*, else board.timing.*, else implied: for the gyro and the
 // accelerometer the MPU-9250's DLPF group delay for its dlpf_hz (none with sim.chip_timing

@@ -268,7 +268,7 @@ void AttitudeEkf::update(const BoardSample& sample) {
   }
   if (dt > 0.0) {
     if (sample.has_gyro) {
-      predict(sample.gyro_radps, dt, sample.gyro_noise_var_radps2);
+      predict(sample.gyro_radps, dt, sample.gyro_noise_var_radps2, sample.gyro_time_var_s2);
     } else if (s.initialised) {
       // Gyro dropout: hold the last rate, with its noise doubled for the doubt.
       predict(s.rate_radps + s.gyro_bias_radps, dt,

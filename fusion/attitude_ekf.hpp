@@ -297,9 +297,11 @@ class AttitudeEkf {
   void initialise(const Vec3& accel_mps2, const Vec3* field_uT = nullptr);
 
   // Propagates by dt with the bias-corrected rate (exact quaternion exponential). A
-  // variance <= 0 uses params.gyro.noise_sigma_radps. Returns false (and does nothing) for
-  // dt <= 0 or non-finite input; a dt beyond max_gap_s marks the attitude lost.
-  bool predict(const Vec3& gyro_radps, double dt_s, double gyro_noise_var_radps2 = 0.0);
+  // variance <= 0 uses params.gyro.noise_sigma_radps. gyro_time_var_s2: how uncertain the
+  // reading's instant is (BoardSample::gyro_time_var_s2); the rate's change over the step
+  // turns it into rate noise. Returns false (and does nothing) for dt <= 0 or non-finite
+  // input; a dt beyond max_gap_s marks the attitude lost.
+  bool predict(const Vec3& gyro_radps, double dt_s, double gyro_noise_var_radps2 = 0.0, double gyro_time_var_s2 = 0.0);
   // Gravity-direction update; false if the sample was rejected (or used to initialise).
   bool update_accel(const Vec3& accel_mps2, double accel_noise_var_mps2sq = 0.0);
   // Heading update, then (mag.dip_corrects_tilt) the dip's; false if the field was not used
@@ -344,10 +346,13 @@ class AttitudeEkf {
   void lowpass_rotation_integral();
   Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
   // The board's turn over the step (t − dt, t] that this reading ends, rad, board axes, from
-  // the bias-corrected rate and the last reading; keeps this one for the next step.
-  Vec3 step_turn(const Vec3& gyro_radps, double dt_s);
-  // The covariance propagation of predict() over dt_s with rotation matrix M = R·dt.
-  void propagate_covariance(const Mat3& M, double dt_s, double gyro_var);
+  // the bias-corrected rate and its change since the last reading; keeps this one for the
+  // next step.
+  Vec3 step_turn(const Vec3& gyro_radps, const Vec3& rate_change_radps, double dt_s);
+  // The covariance propagation of predict() over dt_s with rotation matrix M = R·dt, white
+  // rate noise gyro_var and, from the reading's uncertain instant, an attitude noise of
+  // covariance instant_turn_cov_rad2 (world frame).
+  void propagate_covariance(const Mat3& M, double dt_s, double gyro_var, const Mat3& instant_turn_cov_rad2);
   // A timing error's random walk over dt_s (state i: the field's age, the accelerometer's
   // delay), its variance bounded by its prior sigma0_s.
   void propagate_timing_variance(int i, double sigma0_s, double random_walk_s_rts, double dt_s);

@@ -9,7 +9,7 @@
 
 namespace imu::fusion {
 
-bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise_var_radps2) {
+bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise_var_radps2, double gyro_time_var_s2) {
   AttitudeEkfState& s = state_;
   if (!(dt_s > 0.0) || !std::isfinite(dt_s) || !finite3(gyro_radps)) return false;
   const double var = gyro_noise_var_radps2 > 0.0 ? gyro_noise_var_radps2
@@ -26,7 +26,10 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   const bool tracking = s.initialised && !s.lost;
   set_rate(gyro_radps - s.gyro_bias_radps);  // untracked: for initialise(), is the board turning?
   if (tracking) {
-    const Vec3 dtheta = step_turn(gyro_radps, dt_s);
+    // The rate's change over the step, along the line through the last two readings (the bias
+    // cancels in it).
+    const Vec3 rate_change = s.last_gyro_valid ? Vec3(gyro_radps - s.last_gyro_radps) : Vec3::Zero();
+    const Vec3 dtheta = step_turn(gyro_radps, rate_change, dt_s);
     s.q_enu_from_board = renormalized(s.q_enu_from_board * quat_exp(dtheta));
     s.history.push(dt_s, dtheta);
     const Mat3 M = s.q_enu_from_board.toRotationMatrix() * dt_s;
@@ -34,7 +37,10 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
     s.heading_bias_sensitivity_s += up_dt;
     for (int j = 0; j < 3; ++j) s.heading_scale_sensitivity_rad.col(j) += (dtheta[j] / dt_s) * up_dt;  // up·ωᵀ·dt
     if (params_.accel.lp_tau_s > 0.0) s.acc_G += M;
-    propagate_covariance(M, dt_s, var);
+    // A reading sampled δ later than its delay states is the rate of that instant: off by
+    // ω̇·δ ≈ (Δω/dt)·δ, which turns the step by Δω·δ (world frame R·Δω·δ, R·Δω = M·Δω/dt).
+    const Vec3 instant_turn = M * rate_change / dt_s;
+    propagate_covariance(M, dt_s, var, gyro_time_var_s2 * instant_turn * instant_turn.transpose());
   } else {
     s.last_gyro_valid = false;
     s.history.clear();
@@ -47,11 +53,8 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   return tracking;
 }
 
-Vec3 AttitudeEkf::step_turn(const Vec3& gyro_radps, double dt_s) {
+Vec3 AttitudeEkf::step_turn(const Vec3& gyro_radps, const Vec3& rate_change_radps, double dt_s) {
   AttitudeEkfState& s = state_;
-  // The rate's change over the step, along the line through the last two readings (the bias
-  // cancels in it).
-  const Vec3 rate_change = s.last_gyro_valid ? Vec3(gyro_radps - s.last_gyro_radps) : Vec3::Zero();
   s.last_gyro_radps = gyro_radps;
   s.last_gyro_valid = true;
   Vec3 interval_rate = s.rate_radps;
@@ -60,16 +63,16 @@ Vec3 AttitudeEkf::step_turn(const Vec3& gyro_radps, double dt_s) {
     // the middle of (t − dt, t]: along that line (extrapolated by at most one step, for a
     // delay far beyond the sample period).
     const double f = std::clamp((params_.gyro.delay_s - 0.5 * dt_s) / dt_s, -0.5, 1.0);
-    interval_rate += f * rate_change;
+    interval_rate += f * rate_change_radps;
   }
   // Rotations about changing axes do not commute: a rate ω + (τ/dt)·Δω over the step (τ from
   // its middle) turns by ω·dt + (dt²/12)·ω × Δω to second order (the Bortz equation; the
   // coning term). Without it, fast turning about changing axes drifts the attitude as a gyro
   // bias would.
-  return interval_rate * dt_s + (dt_s * dt_s / 12.0) * interval_rate.cross(rate_change);
+  return interval_rate * dt_s + (dt_s * dt_s / 12.0) * interval_rate.cross(rate_change_radps);
 }
 
-void AttitudeEkf::propagate_covariance(const Mat3& M, double dt_s, double var) {
+void AttitudeEkf::propagate_covariance(const Mat3& M, double dt_s, double var, const Mat3& instant_turn_cov_rad2) {
   // Error dynamics in the world frame: dtheta' = dtheta − M·dbias (M = R·dt) and, in the free
   // model, lin_dir' = φ·lin_dir: P' = Φ·P·Φᵀ + Q. Φ changes rows and columns 0-2 only (and
   // scales 6-7 by φ). With P = [A B; Bᵀ C]: A' = A − M·Bᵀ − B·Mᵀ + M·C·Mᵀ + Qa, B' = B − M·C,
@@ -84,6 +87,7 @@ void AttitudeEkf::propagate_covariance(const Mat3& M, double dt_s, double var) {
   const double k_rot = params_.gyro.rotation_noise_rad_rtrad;
   const double q_att = var * dt_s * dt_s + k_rot * k_rot * s.rate_norm_radps * dt_s;
   A.diagonal().array() += q_att;
+  A += instant_turn_cov_rad2;
   X.topRows<3>() = 0.5 * (A + A.transpose());
   motion_model_.decay_attitude_columns(X, s.motion);
   s.P.leftCols<3>() = X;

@@ -203,6 +203,21 @@ struct SensorArray::AccelTransport {
 
 namespace {
 
+// The variance of the sample instant of the fused sensors' inverse-variance weighted mean
+// (weights 1/noise_var; the sensors' instants independent): Σ w_k²·time_var_k / (Σ w_k)².
+double combined_time_var(const std::array<double, kMaxSensors>& noise_var, std::uint32_t fused_mask,
+                         const std::array<double, kMaxSensors>& time_var) {
+  double weight_sum = 0.0;
+  double sum = 0.0;
+  for (int k = 0; k < kMaxSensors; ++k) {
+    if ((fused_mask & (1u << k)) == 0) continue;
+    const double w = noise_var[uk(k)] > 0.0 ? 1.0 / noise_var[uk(k)] : 1.0;
+    weight_sum += w;
+    sum += w * w * time_var[uk(k)];
+  }
+  return weight_sum > 0.0 ? sum / (weight_sum * weight_sum) : 0.0;
+}
+
 // Sample k carries a usable value of q.
 bool present(std::span<const ImuSample> samples, int given, int k, Quantity q) {
   if (k >= given) return false;
@@ -880,6 +895,7 @@ Vec3 SensorArray::combine_gyro(const Cycle& cycle, BoardSample& out, bool& valid
   out.gyro_radps = res.value();
   out.gyro_noise_var_radps2 = res.var;
   out.gyro_sensor_mask = res.vote.included_mask;
+  out.gyro_time_var_s2 = combined_time_var(in.var, res.vote.included_mask, params_.gyro_time_var_s2);
   state_.last_rate_radps = res.value();
   state_.has_last_rate = true;
   update_angular_accel(cycle.t_s, res.value(), res.var);

@@ -122,6 +122,11 @@ struct SensorArrayParams {
   std::array<SensorGeometry, kMaxSensors> geometry{};
   std::array<SensorNoise, kMaxSensors> noise = same_noise_for_all(kMpu9250Noise);
   std::array<SensorRange, kMaxSensors> range{};  // MPU-9250 at 2000 °/s and 8 g by default
+  // Variance of the instant each sensor's gyro reading was sampled at, about the one its delay
+  // states, s²: an output register read at instants unrelated to the chip's own output clock
+  // holds a sample uniformly 0 to one output period old (T²/12). The combined reading's is
+  // that of the fused sensors' weighted mean (BoardSample::gyro_time_var_s2).
+  std::array<double, kMaxSensors> gyro_time_var_s2{};
 
   ChannelParams gyro{};
   ChannelParams accel{.bias_time_constant_s = 30.0};

@@ -42,6 +42,9 @@ struct BoardSample {
   double gyro_noise_var_radps2 = 0.0;   // (rad/s)^2
   double accel_noise_var_mps2sq = 0.0;  // (m/s^2)^2
   double field_noise_var_uT2 = 0.0;     // uT^2
+  // Variance of the instant the combined gyro reading was sampled at, about the one its delay
+  // states, s² (a chip read at instants unrelated to its own output clock: its hold).
+  double gyro_time_var_s2 = 0.0;
   bool has_gyro = false;
   bool has_accel = false;
   bool has_mag = false;

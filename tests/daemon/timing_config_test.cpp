@@ -4,6 +4,8 @@
 // the field age the EKF assumes).
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "daemon/config.hpp"
 #include "daemon/pipeline_params.hpp"
 #include "daemon/sim_config.hpp"
@@ -64,6 +66,28 @@ TEST(TimingConfig, TheDataReadyReferenceIsReadAsItsSampleAppearsAndTheOthersHalf
   EXPECT_EQ(resolved_timing(c, 1).accel_delay_s, 4.88e-3);
   EXPECT_EQ(resolved_timing(c, 0).gyro_delay_s, 5.9e-3 + kHeldAt1kHz_s);
   EXPECT_EQ(resolved_timing(c, 2).accel_delay_s, 4.88e-3 + kHeldAt1kHz_s);
+}
+
+// The hold is uniform over one output period: its spread, T/√12, is the uncertainty of the
+// instant a gyro reading belongs to. The data-ready reference has none; a written delay
+// describes its recording's timing, so it carries none either.
+TEST(TimingConfig, TheImpliedGyroDelayCarriesTheHoldsSpreadAndTheReferenceAndAWrittenDelayNone) {
+  Config c = real_board(41);
+  EXPECT_DOUBLE_EQ(resolved_timing(c, 0).gyro_time_sigma_s, 1e-3 / std::sqrt(12.0));
+  EXPECT_DOUBLE_EQ(resolved_timing(real_board(250), 0).gyro_time_sigma_s, (1.0 / 8000.0) / std::sqrt(12.0));
+  c.sampler.data_ready_mode = true;
+  c.board.data_ready_gpio.sensor = 1;
+  EXPECT_EQ(resolved_timing(c, 1).gyro_time_sigma_s, 0.0);
+  EXPECT_DOUBLE_EQ(resolved_timing(c, 2).gyro_time_sigma_s, 1e-3 / std::sqrt(12.0));
+  const fusion::BoardEstimatorParams p = estimator_params_from_config(c);
+  EXPECT_EQ(p.array.gyro_time_var_s2[1], 0.0);
+  EXPECT_DOUBLE_EQ(p.array.gyro_time_var_s2[2], 1e-6 / 12.0);
+
+  Config written = real_board(41);
+  written.board.timing.gyro_delay_s = 0.0035;
+  written.board.sensors[3].timing.gyro_delay_s = 0.004;
+  for (int k = 0; k < 4; ++k) EXPECT_EQ(resolved_timing(written, k).gyro_time_sigma_s, 0.0) << k;
+  EXPECT_EQ(estimator_params_from_config(written).array.gyro_time_var_s2[0], 0.0);
 }
 
 TEST(TimingConfig, SimulatedChipsWithDatasheetTimingDelayAsTheirDlpfRowAndTheirHold) {

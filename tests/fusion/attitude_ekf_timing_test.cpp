@@ -178,6 +178,47 @@ TEST(AttitudeEkf, LearnsTheFieldsAgeErrorWhileTheFieldTurns) {
   EXPECT_LT(told_wrong_learned, 0.5 * told_wrong_fixed);
 }
 
+// A reading sampled δ later than its delay states is the rate of that instant, off by ω̇·δ: on
+// a board whose rate changes fast that is rate noise the white figure does not hold. Filters fed
+// the same turning board's readings, exact or sampled at instants uniform within ±0.5 ms (a
+// hold of one 1 kHz output period), and nothing else: the attitude they part by is the
+// instants' doing alone, and its spread over the trials is what the covariance added by
+// gyro_time_var_s2 says, about each world axis.
+TEST(AttitudeEkf, AReadingsUncertainInstantAddsTheAttitudeNoiseItCauses) {
+  const auto true_rate = [](double t) {
+    return Vec3(5.0 * std::sin(kTwoPi * 1.5 * t), 4.0 * std::cos(kTwoPi * 1.1 * t), 3.0 * std::sin(kTwoPi * 0.7 * t));
+  };
+  const double hold_s = 1e-3;
+  const double time_var = hold_s * hold_s / 12.0;  // uniform over the hold
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> instant(-0.5 * hold_s, 0.5 * hold_s);
+  const int trials = 400, steps = 100;
+  Vec3 spread = Vec3::Zero();  // Σ d² per world axis
+  Mat3 added = Mat3::Zero();   // Σ (P_jittered − P_exact), attitude block
+  for (int trial = 0; trial < trials; ++trial) {
+    AttitudeEkfParams params;
+    params.gyro.noise_sigma_radps = 1e-9;
+    AttitudeEkf exact(params), jittered(params);
+    exact.initialise(Vec3(0, 0, test::kG), &kMotionFieldEnu_uT);
+    jittered.initialise(Vec3(0, 0, test::kG), &kMotionFieldEnu_uT);
+    for (int i = 1; i <= steps; ++i) {
+      const double t = i * test::kDt;
+      ASSERT_TRUE(exact.predict(true_rate(t), test::kDt, 1e-18));
+      ASSERT_TRUE(jittered.predict(true_rate(t + instant(rng)), test::kDt, 1e-18, time_var));
+    }
+    const Vec3 d =
+        rotation_vector(jittered.estimate().q_world_from_board * exact.estimate().q_world_from_board.conjugate());
+    spread += d.cwiseProduct(d);
+    added += jittered.state().P.topLeftCorner<3, 3>() - exact.state().P.topLeftCorner<3, 3>();
+  }
+  for (int a = 0; a < 3; ++a) {
+    const double measured = spread[a] / trials, predicted = added(a, a) / trials;
+    std::printf("axis %d: spread %.3g rad², added to P %.3g rad²\n", a, measured, predicted);
+    EXPECT_GT(predicted, 0.0) << a;
+    EXPECT_NEAR(measured / predicted, 1.0, 0.25) << a;  // 400 trials: the spread's own σ about 7 %
+  }
+}
+
 TEST(AttitudeEkf, ReportedAttitudeCovarianceNeverClaimsMoreThanTheErrorOnATurningBoard) {
   // RMS error over RMS reported σ about each world axis: never above 1.4 (a filter that claims
   // more than it knows misleads every node downstream). A board turning about all axes with

@@ -183,6 +183,37 @@ TEST(SensorArrayNoise, ASensorNotFusedLosesItsShareToTheOthersWithinSeconds) {
   for (const double share : shares()) EXPECT_NEAR(share, 0.25, 1e-3);
 }
 
+// Each reading was sampled at an instant its delay states only within the chip's hold: the
+// combined gyro's instant is as uncertain as the fused sensors' weighted mean makes it.
+TEST(SensorArrayNoise, TheCombinedGyrosInstantVarianceIsThatOfTheFusedSensorsWeightedMean) {
+  Board b = thesis_board(4);
+  for (int k = 0; k < 4; ++k) b.params.gyro_time_var_s2[static_cast<std::size_t>(k)] = (k + 1) * 1e-8;
+  Rig rig(b, at_rest(), 5);
+  BoardSample out;
+  for (int i = 0; i < 300; ++i) out = rig.step();
+  EXPECT_DOUBLE_EQ(out.gyro_time_var_s2, (1 + 2 + 3 + 4) * 1e-8 / 16.0);  // equal weights, a quarter each
+  out = rig.step([](int, Rig::Samples& s) { s[2].has_gyro = false; });
+  EXPECT_EQ(out.gyro_sensor_mask, 0b1011u);
+  EXPECT_DOUBLE_EQ(out.gyro_time_var_s2, (1 + 2 + 4) * 1e-8 / 9.0);  // a third each of the others
+
+  // Weights 1/σ²: noise variances 1, 2, 4, 8 give weights 8, 4, 2, 1 fifteenths.
+  Board weighted = thesis_board(4);
+  for (int k = 0; k < 4; ++k) {
+    weighted.params.noise[static_cast<std::size_t>(k)].gyro_var_radps2 =
+        kMpu9250Noise.gyro_var_radps2 * std::pow(2.0, k);
+    weighted.params.gyro_time_var_s2[static_cast<std::size_t>(k)] = 1e-8;
+  }
+  Rig weighted_rig(weighted, at_rest(), 5);
+  for (int i = 0; i < 300; ++i) out = weighted_rig.step();
+  EXPECT_NEAR(out.gyro_time_var_s2, 1e-8 * (64.0 + 16.0 + 4.0 + 1.0) / 225.0, 1e-20);
+
+  // One sensor: its own.
+  Board one = thesis_board(1);
+  one.params.gyro_time_var_s2[0] = 3e-8;
+  Rig one_rig(one, at_rest(), 5);
+  EXPECT_DOUBLE_EQ(one_rig.step().gyro_time_var_s2, 3e-8);
+}
+
 // ---- Per-sensor biases -----------------------------------------------------------------------
 
 TEST(SensorArrayBias, RelativeGyroBiasesAreLearnedAndTheOutputAveragesNoise) {
