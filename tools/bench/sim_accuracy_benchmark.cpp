@@ -374,6 +374,41 @@ void print_diagnosis(const DiagnosisSums& d, SimulatedDaemonRun& sim, const std:
   }
 }
 
+// One IMU_DIAG_TRACE line: the errors against the filter's own sigmas, the NEES and the states
+// the model switching and the bias bound change.
+void print_trace_line(SimulatedDaemonRun& sim, const Config& c, double t_cycle, const Vec3& true_bias,
+                      const imu::fusion::AttitudeErrorRad& e, double rate_radps, double accel_mps2) {
+  const auto& est = sim.estimator();
+  const Vec3 be = est.estimate().gyro_bias_radps - true_bias;
+  // Consistency: the world-frame error rotation against what the filter reports (NEES,
+  // ~3 for the attitude and ~3 for the bias when the covariance is honest).
+  const Vec3 dtheta = imu::fusion::rotation_vector(est.estimate().q_world_from_board.normalized() *
+                                                   sim.truth_now().q_world_from_board.normalized().conjugate());
+  const Mat3 P_att = est.estimate().attitude_covariance_rad2;
+  const Mat3 P_bias = est.ekf().state().P.block<3, 3>(3, 3);
+  const double nees_att = dtheta.dot(P_att.ldlt().solve(dtheta));
+  const double nees_bias = be.dot(P_bias.ldlt().solve(be));
+  const double tilt_sigma = std::sqrt(std::max(0.0, est.ekf().state().P(0, 0) + est.ekf().state().P(1, 1)));
+  const double bias_sigma = std::sqrt(std::max(0.0, P_bias.trace()));
+  // The home dip (state 10) against the simulated field's.
+  const Vec3& field = c.sim.params().environment.field_world_uT;
+  const double true_dip = std::atan2(-field.z(), std::hypot(field.x(), field.y()));
+  const double dip_sigma =
+      std::sqrt(std::max(0.0, est.ekf().state().P(imu::fusion::kFieldDipState, imu::fusion::kFieldDipState)));
+  std::printf(
+      "  t %6.1f tilt %7.3f heading %7.3f bias err %8.5f %8.5f %8.5f |w| %.2f |a_lin| %.2f"
+      " | tilt sd %6.2f heading sd %6.3f bias sd %.4f est %.4f NEES att %8.1f bias %8.1f"
+      " dip err %.3f sd %.3f bound hits %u"
+      " | %s travel %u%s\n",
+      t_cycle, imu::fusion::rad_to_deg(e.inclination_rad), imu::fusion::rad_to_deg(e.heading_rad), be.x(), be.y(),
+      be.z(), rate_radps, accel_mps2, imu::fusion::rad_to_deg(tilt_sigma),
+      imu::fusion::rad_to_deg(std::sqrt(P_att(2, 2))), bias_sigma, est.estimate().gyro_bias_radps.norm(), nees_att,
+      nees_bias, imu::fusion::rad_to_deg(est.ekf().state().field_dip_rad - true_dip),
+      imu::fusion::rad_to_deg(dip_sigma), est.estimate().bias_bound_hits,
+      est.estimate().motion_bounded ? "bounded" : "free", est.estimate().motion_resets,
+      est.estimate().accel_rejected ? " gated" : "");
+}
+
 int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double duration_s) {
   const Config c_in = base_config(sensors, motion, seed, g_bias_dps);
   const Config c = with_delayed_motion(c_in);
@@ -464,36 +499,9 @@ int diagnose(const std::string& motion, int sensors, std::uint64_t seed, double 
     }
     if (est.estimate().at_rest) ++d.at_rest;
     if (est.estimate().accel_rejected) ++d.accel_rejected;
-    if (trace != nullptr && i % std::max(1, std::atoi(trace)) == 0) {
-      const Vec3 be = est.estimate().gyro_bias_radps - true_bias;
-      // Consistency: the world-frame error rotation against what the filter reports (NEES,
-      // ~3 for the attitude and ~3 for the bias when the covariance is honest).
-      const Vec3 dtheta = imu::fusion::rotation_vector(est.estimate().q_world_from_board.normalized() *
-                                                       sim.truth_now().q_world_from_board.normalized().conjugate());
-      const Mat3 P_att = est.estimate().attitude_covariance_rad2;
-      const Mat3 P_bias = est.ekf().state().P.block<3, 3>(3, 3);
-      const double nees_att = dtheta.dot(P_att.ldlt().solve(dtheta));
-      const double nees_bias = be.dot(P_bias.ldlt().solve(be));
-      const double tilt_sigma = std::sqrt(std::max(0.0, est.ekf().state().P(0, 0) + est.ekf().state().P(1, 1)));
-      const double bias_sigma = std::sqrt(std::max(0.0, P_bias.trace()));
-      // The home dip (state 10) against the simulated field's.
-      const Vec3& field = c.sim.params().environment.field_world_uT;
-      const double true_dip = std::atan2(-field.z(), std::hypot(field.x(), field.y()));
-      const double dip_sigma =
-          std::sqrt(std::max(0.0, est.ekf().state().P(imu::fusion::kFieldDipState, imu::fusion::kFieldDipState)));
-      std::printf(
-          "  t %6.1f tilt %7.3f heading %7.3f bias err %8.5f %8.5f %8.5f |w| %.2f |a_lin| %.2f"
-          " | tilt sd %6.2f heading sd %6.3f bias sd %.4f est %.4f NEES att %8.1f bias %8.1f"
-          " dip err %.3f sd %.3f bound hits %u"
-          " | %s travel %u%s\n",
-          t_cycle, imu::fusion::rad_to_deg(e.inclination_rad), imu::fusion::rad_to_deg(e.heading_rad), be.x(), be.y(),
-          be.z(), truth_t.angular_velocity_board_radps.norm(), truth_t.acceleration_world_mps2.norm(),
-          imu::fusion::rad_to_deg(tilt_sigma), imu::fusion::rad_to_deg(std::sqrt(P_att(2, 2))), bias_sigma,
-          est.estimate().gyro_bias_radps.norm(), nees_att, nees_bias,
-          imu::fusion::rad_to_deg(est.ekf().state().field_dip_rad - true_dip), imu::fusion::rad_to_deg(dip_sigma),
-          est.estimate().bias_bound_hits, est.estimate().motion_bounded ? "bounded" : "free",
-          est.estimate().motion_resets, est.estimate().accel_rejected ? " gated" : "");
-    }
+    if (trace != nullptr && i % std::max(1, std::atoi(trace)) == 0)
+      print_trace_line(sim, c, t_cycle, true_bias, e, truth_t.angular_velocity_board_radps.norm(),
+                       truth_t.acceleration_world_mps2.norm());
     d.tilt.add(e.inclination_rad);
     d.heading.add(e.heading_rad);
   }
