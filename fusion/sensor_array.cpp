@@ -119,6 +119,8 @@ const char* validate(const SensorArrayParams& p) {
     if (!finite_positive(r.gyro_range_radps) || !finite_positive(r.accel_range_mps2) ||
         !finite_positive(r.field_lsb_uT))
       return "sensor ranges must be positive and finite";
+    const double time_var = p.gyro_time_var_s2[uk(k)];
+    if (!(time_var >= 0.0) || !std::isfinite(time_var)) return "gyro_time_var_s2 must be >= 0 and finite";
   }
   for (const ChannelParams* c : {&p.gyro, &p.accel, &p.mag}) {
     if (!finite_positive(c->reject_chi2) || !finite_positive(c->step_chi2))

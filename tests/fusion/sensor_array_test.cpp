@@ -70,6 +70,10 @@ TEST(SensorArrayGeometry, ValidateRefusesBadParams) {
   EXPECT_NE(validate(p), nullptr);
   p.range[1] = SensorRange{};
   EXPECT_EQ(validate(p), nullptr);
+  p.gyro_time_var_s2[1] = -1e-8;  // a variance
+  EXPECT_NE(validate(p), nullptr);
+  p.gyro_time_var_s2[1] = 1e-6 / 12.0;
+  EXPECT_EQ(validate(p), nullptr);
   p.accel.reject_chi2 = -1.0;
   EXPECT_NE(validate(p), nullptr);
 }
