@@ -120,7 +120,12 @@ Config g_config = imu::daemon::default_config();
 // --timing-error KIND=SECONDS: how far each sensor's delay (gyro, accel) or field age (mag), as
 // the config resolves it (daemon/pipeline_params.hpp: written, else implied by the chips), is
 // told wrong; the simulated chips' own timing is unchanged.
-imu::daemon::SensorTiming g_timing_error;
+struct TimingError {
+  double gyro_delay_s = 0.0;
+  double accel_delay_s = 0.0;
+  double mag_age_s = 0.0;
+};
+TimingError g_timing_error;
 
 // KIND=SECONDS into g_timing_error; false when KIND or SECONDS is not one.
 bool parse_timing_error(const std::string& arg) {
@@ -176,6 +181,17 @@ Config base_config(int sensors, const std::string& motion, std::uint64_t seed, d
   c.fusion.mag_heading_residual_deg = 0.0;
   tell_timing_error(c);
   return c;
+}
+
+// Every delay and field age the cases are told is >= 0 s (a negative gyro delay means something
+// else to the filter: each reading the rate of the interval ending at it).
+bool timing_told_is_an_age() {
+  const Config c = base_config(4, "rest", 101, 0.0);
+  for (int k = 0; k < static_cast<int>(c.board.sensors.size()); ++k) {
+    const imu::daemon::SensorTiming t = imu::daemon::resolved_timing(c, k);
+    if (t.gyro_delay_s < 0.0 || t.accel_delay_s < 0.0 || t.mag_age_s < 0.0) return false;
+  }
+  return true;
 }
 
 // Accelerometer and magnetometer calibrated exactly (the physics' own turn-on draws); the
@@ -821,6 +837,10 @@ int main(int argc, char** argv) {
   } catch (const imu::daemon::ConfigError& e) {
     std::fprintf(stderr, "sim_accuracy_benchmark: %s\n", e.what());
     return imu::kExitConfig;
+  }
+  if (!timing_told_is_an_age()) {
+    std::fprintf(stderr, "--timing-error: a delay or field age told below 0 s\n");
+    return 2;
   }
   if (!quick.empty()) return run_quick(quick, seeds, duration_s);
   if (!diagnose_motion.empty() && !motion_from_spec(diagnose_motion)) {
