@@ -25,7 +25,8 @@
 // refused.
 // --timing-error KIND=SECONDS (gyro, accel or mag; repeatable) tells every sensor's filter its delay or field age
 // SECONDS off what the config resolves (written, else implied by the chips), while the simulated chips keep their
-// own timing; --quick prints the timing told.
+// own timing; --quick prints the timing told. The error is written as the sensors' timing keys, so a gyro error also
+// drops the hold's spread, as any written gyro delay does.
 //
 // Conditions: the thesis board (4 MPU-9250 on a 2x2 grid: lever arms), 100 Hz,
 // DLPF 41 Hz, datasheet noise and quantisation; turn-on gyro bias uniform in +-2.5 deg/s per
