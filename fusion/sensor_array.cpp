@@ -160,7 +160,8 @@ struct SensorArray::QuantityInput {
 // combined value is its consensus.
 struct SensorArray::QuantityOutput {
   VoteResult vote;
-  double var = 0.0;  // reported: consensus variance · noise scale + ambiguity
+  double var = 0.0;       // reported: consensus variance · noise scale + ambiguity
+  double time_var = 0.0;  // gyro: variance of the consensus's sample instant, s²
   bool valid() const { return vote.included_count > 0; }
   const Vec3& value() const { return vote.consensus; }
 };
@@ -204,21 +205,6 @@ struct SensorArray::AccelTransport {
 };
 
 namespace {
-
-// The variance of the sample instant of the fused sensors' inverse-variance weighted mean
-// (weights 1/noise_var; the sensors' instants independent): Σ w_k²·time_var_k / (Σ w_k)².
-double combined_time_var(const std::array<double, kMaxSensors>& noise_var, std::uint32_t fused_mask,
-                         const std::array<double, kMaxSensors>& time_var) {
-  double weight_sum = 0.0;
-  double sum = 0.0;
-  for (int k = 0; k < kMaxSensors; ++k) {
-    if ((fused_mask & (1u << k)) == 0) continue;
-    const double w = noise_var[uk(k)] > 0.0 ? 1.0 / noise_var[uk(k)] : 1.0;
-    weight_sum += w;
-    sum += w * w * time_var[uk(k)];
-  }
-  return weight_sum > 0.0 ? sum / (weight_sum * weight_sum) : 0.0;
-}
 
 // Sample k carries a usable value of q.
 bool present(std::span<const ImuSample> samples, int given, int k, Quantity q) {
@@ -333,7 +319,21 @@ SensorArray::QuantityOutput SensorArray::process_quantity(Quantity q, const Quan
   if (cy.warm && any_present) end_warmup(cy);
   const VoteResult& result = out.vote;
   if (out.valid()) out.var = result.consensus_var * cy.scale + result.ambiguity_var;
+  if (q == Quantity::gyro) out.time_var = consensus_time_var(cy, result);
   return out;
+}
+
+double SensorArray::consensus_time_var(const QuantityCycle& cy, const VoteResult& vote) const noexcept {
+  // The consensus is the fused sensors' mean weighted by each one's share, consensus_var / var_k
+  // (as update_health reports it); their instants independent: Σ share_k²·time_var_k.
+  double sum = 0.0;
+  for (int k = 0; k < cy.n; ++k) {
+    const double var = cy.candidates[uk(k)].var;
+    if ((vote.included_mask & (1u << k)) == 0 || !(var > 0.0)) continue;
+    const double share = vote.consensus_var / var;
+    sum += share * share * params_.gyro_time_var_s2[uk(k)];
+  }
+  return sum;
 }
 
 SensorArray::QuantityCycle SensorArray::begin_quantity(Quantity q, double t_s, double dt_s) const noexcept {
@@ -897,7 +897,7 @@ Vec3 SensorArray::combine_gyro(const Cycle& cycle, BoardSample& out, bool& valid
   out.gyro_radps = res.value();
   out.gyro_noise_var_radps2 = res.var;
   out.gyro_sensor_mask = res.vote.included_mask;
-  out.gyro_time_var_s2 = combined_time_var(in.var, res.vote.included_mask, params_.gyro_time_var_s2);
+  out.gyro_time_var_s2 = res.time_var;
   state_.last_rate_radps = res.value();
   state_.has_last_rate = true;
   update_angular_accel(cycle.t_s, res.value(), res.var);

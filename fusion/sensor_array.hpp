@@ -125,7 +125,7 @@ struct SensorArrayParams {
   // Variance of the instant each sensor's gyro reading was sampled at, about the one its delay
   // states, s²: an output register read at instants unrelated to the chip's own output clock
   // holds a sample uniformly 0 to one output period old (T²/12). The combined reading's is
-  // that of the fused sensors' weighted mean (BoardSample::gyro_time_var_s2).
+  // that of the vote's weighted mean of the fused sensors (BoardSample::gyro_time_var_s2).
   std::array<double, kMaxSensors> gyro_time_var_s2{};
 
   ChannelParams gyro{};
@@ -325,6 +325,8 @@ class SensorArray {
 
   // One quantity: its own checks, the vote, attribution, health, learning, in that order.
   QuantityOutput process_quantity(Quantity q, const QuantityInput& in, double t_s, double dt_s) noexcept;
+  // The variance of the consensus's sample instant (gyro_time_var_s2 through the vote's weights).
+  double consensus_time_var(const QuantityCycle& cy, const VoteResult& vote) const noexcept;
   QuantityCycle begin_quantity(Quantity q, double t_s, double dt_s) const noexcept;
   static std::span<const VoteCandidate> voters(const QuantityCycle& cy);
   int update_presence(const QuantityInput& in, const QuantityCycle& cy) noexcept;
