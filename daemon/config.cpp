@@ -90,10 +90,13 @@ hal::BusModel bus_model(const BoardConfig& board) {
   return {static_cast<double>(board.bus_speed_hz), board.bus_speed_ratio, board.bus_transfer_overhead_us * 1e-6};
 }
 
+bool paces_the_loop(const Config& config, std::size_t k) {
+  return config.sampler.data_ready_mode && static_cast<std::size_t>(config.board.data_ready_gpio.sensor) == k;
+}
+
 bool reads_int_status(const Config& config, std::size_t k) {
-  const DataReadyGpioConfig& drdy = config.board.data_ready_gpio;
   // On a shared line another chip's interrupt would be an edge of its own.
-  return config.sampler.data_ready_mode && (static_cast<std::size_t>(drdy.sensor) == k || !drdy.shared);
+  return paces_the_loop(config, k) || (config.sampler.data_ready_mode && !config.board.data_ready_gpio.shared);
 }
 
 hal::CycleShape cycle_shape(const Config& config) {

@@ -383,6 +383,9 @@ std::string calibration_path(const StorageConfig& storage);
 inline constexpr double kBusMaxUtilisation = 0.8;
 // The bus model of board.bus_speed_hz, board.bus_speed_ratio, board.bus_transfer_overhead_us.
 hal::BusModel bus_model(const BoardConfig& board);
+// Whether sensor k is the data-ready reference whose edges pace the loop (in
+// sampler.data_ready_mode): read as its sample appears.
+bool paces_the_loop(const Config& config, std::size_t k);
 // Whether sensor k's chip has its data-ready interrupt on, so that each burst also reads
 // INT_STATUS: in sampler.data_ready_mode the reference, and every sensor on unshared lines.
 bool reads_int_status(const Config& config, std::size_t k);

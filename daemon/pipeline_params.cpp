@@ -62,16 +62,20 @@ SensorTiming resolved_timing(const Config& config, int sensor) {
   // output clock, a reading is on average half an output period old on top of its filter's
   // delay (0.5 ms at the 1 kHz the sampler sets); the data-ready reference is read as its
   // sample appears.
-  const bool read_at_its_edge = config.sampler.data_ready_mode && config.board.data_ready_gpio.sensor == sensor;
+  const bool read_at_its_edge = paces_the_loop(config, static_cast<std::size_t>(sensor));
   const double hold_period_s = read_at_its_edge ? 0.0 : 1.0 / hal::output_data_rate_hz(chip);
   const double hold_age_s = 0.5 * hold_period_s;
+  // The sensor's own key, else the board's.
+  const auto written = [](const std::optional<double>& own, const std::optional<double>& on_board) {
+    return own ? own : on_board;
+  };
+  const std::optional<double> gyro_delay_s = written(s.timing.gyro_delay_s, board.gyro_delay_s);
   SensorTiming t;
-  const std::optional<double> written_gyro_delay_s = s.timing.gyro_delay_s ? s.timing.gyro_delay_s : board.gyro_delay_s;
-  t.gyro_delay_s = written_gyro_delay_s.value_or((no_dlpf_delay ? 0.0 : hal::gyro_group_delay_s(chip)) + hold_age_s);
-  t.gyro_time_sigma_s = written_gyro_delay_s ? 0.0 : hold_period_s / std::sqrt(12.0);
-  t.accel_delay_s = s.timing.accel_delay_s.value_or(
-      board.accel_delay_s.value_or((no_dlpf_delay ? 0.0 : hal::accel_group_delay_s(chip)) + hold_age_s));
-  t.mag_age_s = s.timing.mag_age_s.value_or(board.mag_age_s.value_or(implied_mag_age_s));
+  t.gyro_delay_s = gyro_delay_s.value_or((no_dlpf_delay ? 0.0 : hal::gyro_group_delay_s(chip)) + hold_age_s);
+  t.gyro_time_sigma_s = gyro_delay_s ? 0.0 : hold_period_s / std::sqrt(12.0);
+  t.accel_delay_s = written(s.timing.accel_delay_s, board.accel_delay_s)
+                        .value_or((no_dlpf_delay ? 0.0 : hal::accel_group_delay_s(chip)) + hold_age_s);
+  t.mag_age_s = written(s.timing.mag_age_s, board.mag_age_s).value_or(implied_mag_age_s);
   return t;
 }
 
@@ -95,8 +99,7 @@ hal::Mpu9250Config chip_config_from(const SensorConfig& sensor, double rate_hz, 
 // also reads INT_STATUS with each burst (new or repeated sample).
 static hal::Mpu9250Config paced_chip_config(const Config& config, std::size_t k) {
   const DataReadyGpioConfig& drdy = config.board.data_ready_gpio;
-  const bool reference = static_cast<std::size_t>(drdy.sensor) == k;
-  hal::Mpu9250Config chip = chip_config_from(config.board.sensors[k], config.fusion.rate_hz, reference);
+  hal::Mpu9250Config chip = chip_config_from(config.board.sensors[k], config.fusion.rate_hz, paces_the_loop(config, k));
   chip.int_drive = drdy.drive == IntDrive::open_drain ? hal::IntPinDrive::open_drain : hal::IntPinDrive::push_pull;
   chip.int_polarity =
       drdy.polarity == IntPolarity::active_low ? hal::IntPinPolarity::active_low : hal::IntPinPolarity::active_high;
