@@ -218,9 +218,12 @@ void AttitudeEkf::gated_update(const Eigen::Matrix<double, kEkfStates, 2>& PHt, 
   apply_correction(K * nu);
 }
 
-void AttitudeEkf::update_rest_bias(const Vec3& gyro_radps, double noise_var) {
+void AttitudeEkf::update_rest_bias(const Vec3& gyro_radps, double noise_var, const Mat3& turn_per_rate) {
   // Zero-rate update: the gyro reads its bias. Three scalar updates (H = unit rows on the
-  // bias block).
+  // bias block). The reading's noise n also turned the attitude by −turn_per_rate·n in this
+  // step's prediction, so the innovation and the attitude error share it: Cov(δθ, ν_i) =
+  // P(θ, b_i) − turn_per_rate.col(i)·σ², and the update takes back the share of that turn the
+  // reading explains (docs/design/attitude-filter.md, "Rest detection").
   AttitudeEkfState& s = state_;
   const double r = noise_var * params_.rest.bias_noise_factor * params_.rest.bias_noise_factor;
   // A reading further from the bias than its noise and the bias's uncertainty allow is the
@@ -234,7 +237,8 @@ void AttitudeEkf::update_rest_bias(const Vec3& gyro_radps, double noise_var) {
     const int j = 3 + i;
     const double innov = gyro_radps[i] - (s.gyro_bias_radps[i] + dx[j]);
     const double S = s.P(j, j) + r;
-    const EkfVec p = s.P.col(j);
+    EkfVec p = s.P.col(j);
+    p.head<3>() -= turn_per_rate.col(i) * noise_var;
     const EkfVec k = p * (1.0 / S);
     dx += k * innov;
     subtract_symmetric(s.P, k, p);

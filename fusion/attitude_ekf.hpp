@@ -341,8 +341,9 @@ class AttitudeEkf {
   // would change the bias by dbias: 1 inside the physical bound (or moving inward), less
   // where the estimate would leave it. Counts the refusals.
   Vec3 bias_gain_scale(const Vec3& dbias_radps);
-  // Zero-rate update at rest (the gyro reads its bias).
-  void update_rest_bias(const Vec3& gyro_radps, double noise_var);
+  // Zero-rate update at rest (the gyro reads its bias); turn_per_rate is the step's world from
+  // board times dt, through which the same reading turned the attitude.
+  void update_rest_bias(const Vec3& gyro_radps, double noise_var, const Mat3& turn_per_rate);
   void lowpass_rotation_integral();
   Vec3 lowpass_accel(const Vec3& accel_world_mps2, double dt_s);
   // The board's turn over the step (t − dt, t] that this reading ends, rad, board axes, from

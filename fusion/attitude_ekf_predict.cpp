@@ -25,6 +25,7 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   }
   const bool tracking = s.initialised && !s.lost;
   set_rate(gyro_radps - s.gyro_bias_radps);  // untracked: for initialise(), is the board turning?
+  Mat3 M = Mat3::Zero();                     // world from board, times dt: how this reading's rate turned the attitude
   if (tracking) {
     // The rate's change over the step, along the line through the last two readings (the bias
     // cancels in it).
@@ -32,7 +33,7 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
     const Vec3 dtheta = step_turn(gyro_radps, rate_change, dt_s);
     s.q_enu_from_board = renormalized(s.q_enu_from_board * quat_exp(dtheta));
     s.history.push(dt_s, dtheta);
-    const Mat3 M = s.q_enu_from_board.toRotationMatrix() * dt_s;
+    M = s.q_enu_from_board.toRotationMatrix() * dt_s;
     const Vec3 up_dt = M.row(2).transpose();  // the board's up, times dt
     s.heading_bias_sensitivity_s += up_dt;
     for (int j = 0; j < 3; ++j) s.heading_scale_sensitivity_rad.col(j) += (dtheta[j] / dt_s) * up_dt;  // up·ωᵀ·dt
@@ -48,7 +49,7 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   const double bias_std = std::sqrt(std::max(0.0, s.P.block<3, 3>(3, 3).diagonal().maxCoeff()));
   if (rest_detector::update_gyro(params_.rest, s.rest, gyro_radps, dt_s, s.gyro_bias_radps, bias_std) &&
       s.initialised) {
-    update_rest_bias(gyro_radps, var);
+    update_rest_bias(gyro_radps, var, M);
   }
   return tracking;
 }

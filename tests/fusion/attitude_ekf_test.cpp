@@ -244,6 +244,56 @@ TEST(AttitudeEkf, GyroBiasConvergesAtRest) {
   EXPECT_LT(deg(error_of(ekf, board.q_true).total_rad), 1.0);
 }
 
+// At rest each reading is both a step's turn and a zero-rate measurement of the bias: its
+// noise n turns the attitude by −R·n·dt and shows in the reading, so the update takes back the
+// share of that turn the reading explains. The factor f in the update's noise (f²·σ², the rest
+// rate the detector admits) leaves a board really jittering at (f² − 1)·σ² a heading spread of
+// (1 − 1/f²)·N·σ²·dt² after N steps, not N·σ²·dt², and the covariance says the same. No field,
+// so nothing else turns the heading; the bias known, so its error adds nothing.
+TEST(AttitudeEkf, AtRestTheZeroRateReadingTakesBackTheTurnItsOwnNoiseMade) {
+  AttitudeEkfParams params;
+  params.gyro.bias_initial_sigma_radps = 1e-7;
+  params.gyro.bias_random_walk_radps_rts = 0.0;
+  params.gyro.rotation_noise_rad_rtrad = 0.0;
+  params.gyro.delay_s = -1.0;  // each reading the rate of its step: the step turns by it alone
+  params.rest.min_duration_s = 0.0;
+  params.init.tilt_sigma_rad = params.init.tilt_max_sigma_rad = 1e-6;  // no tilt to learn, nor a
+  params.init.tilt_sigma_per_radps = 0.0;                              // heading through it
+  const double f = params.rest.bias_noise_factor;
+  const double sigma = 1e-3;  // rad/s per reading
+  const double jitter = sigma * std::sqrt(f * f - 1.0);
+  const int trials = 400, steps = 500;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  double spread = 0.0, claimed = 0.0;
+  for (int trial = 0; trial < trials; ++trial) {
+    AttitudeEkf ekf(params);
+    ekf.initialise(Vec3(0, 0, kG), &kFieldEnu_uT);
+    const double p0 = ekf.state().P(2, 2);
+    double heading_true = 0.0;
+    BoardSample s;
+    s.has_gyro = s.has_accel = true;
+    s.gyro_noise_var_radps2 = sigma * sigma;
+    s.accel_noise_var_mps2sq = 1e-4;
+    for (int i = 1; i <= steps; ++i) {
+      const double rate = jitter * n01(rng);  // white: the turn over the step is rate·dt
+      heading_true += rate * test::kDt;
+      s.t_s = i * test::kDt;
+      s.gyro_radps = Vec3(0.0, 0.0, rate + sigma * n01(rng));
+      s.accel_mps2 = Vec3(0, 0, kG);
+      ekf.update(s);
+    }
+    ASSERT_TRUE(ekf.estimate().at_rest);
+    const double e = rotation_vector(ekf.estimate().q_world_from_board).z() - heading_true;
+    spread += e * e / trials;
+    claimed += (ekf.state().P(2, 2) - p0) / trials;
+  }
+  const double untaken = steps * sigma * sigma * test::kDt * test::kDt;  // the turns all kept
+  std::printf("heading spread %.3g rad², claimed %.3g, all turns kept %.3g\n", spread, claimed, untaken);
+  EXPECT_NEAR(spread / untaken, 1.0 - 1.0 / (f * f), 0.1);  // 400 trials: the spread's σ about 7 %
+  EXPECT_NEAR(spread / claimed, 1.0, 0.15);
+}
+
 TEST(AttitudeEkf, ConstantRateIntegratesExactlyWithIrregularSteps) {
   AttitudeEkf ekf;
   const Quat q0 = from_ypr_deg(30, -20, 10);
