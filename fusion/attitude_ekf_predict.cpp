@@ -25,7 +25,8 @@ bool AttitudeEkf::predict(const Vec3& gyro_radps, double dt_s, double gyro_noise
   }
   const bool tracking = s.initialised && !s.lost;
   set_rate(gyro_radps - s.gyro_bias_radps);  // untracked: for initialise(), is the board turning?
-  Mat3 M = Mat3::Zero();                     // world from board, times dt: how this reading's rate turned the attitude
+  // World from board, times dt: how this reading's rate turned the attitude (none untracked).
+  Mat3 M = Mat3::Zero();
   if (tracking) {
     // The rate's change over the step, along the line through the last two readings (the bias
     // cancels in it).
