@@ -78,6 +78,12 @@ void push_history(ChannelState& c, const Vec3& value, double t_s, double max_gap
 
 bool fused(VoteOutcome o) { return o == VoteOutcome::included || o == VoteOutcome::ambiguous; }
 
+// A fused sensor's weight in the consensus, the inverse-variance mean: consensus_var / var_k
+// (consensus_var = 1 / Σ 1/var_j over the fused), at most 1; 0 without a variance.
+double consensus_share(const VoteResult& vote, double var_k) {
+  return var_k > 0.0 ? std::min(1.0, vote.consensus_var / var_k) : 0.0;
+}
+
 }  // namespace
 
 const char* to_string(SensorState state) {
@@ -324,13 +330,12 @@ SensorArray::QuantityOutput SensorArray::process_quantity(Quantity q, const Quan
 }
 
 double SensorArray::consensus_time_var(const QuantityCycle& cy, const VoteResult& vote) const noexcept {
-  // The consensus is the fused sensors' mean weighted by each one's share, consensus_var / var_k
-  // (as update_health reports it); their instants independent: Σ share_k²·time_var_k.
+  // The consensus is the fused sensors' mean weighted by each one's share; their instants
+  // independent: Σ share_k²·time_var_k.
   double sum = 0.0;
   for (int k = 0; k < cy.n; ++k) {
-    const double var = cy.candidates[uk(k)].var;
-    if ((vote.included_mask & (1u << k)) == 0 || !(var > 0.0)) continue;
-    const double share = vote.consensus_var / var;
+    if ((vote.included_mask & (1u << k)) == 0) continue;
+    const double share = consensus_share(vote, cy.candidates[uk(k)].var);
     sum += share * share * params_.gyro_time_var_s2[uk(k)];
   }
   return sum;
@@ -624,10 +629,9 @@ void SensorArray::update_health(const QuantityInput& in, const QuantityCycle& cy
     ChannelState& c = state_.channel[uk(k)][cy.qi];
     ChannelHealth& h = c.health;
     const VoteOutcome o = out.vote.outcome[uk(k)];
-    // This cycle's share, its weight over the fused sum (consensus_var = 1 / Σ 1/var_j over the
-    // fused), averaged over kShareAveraging_s; dt 0 (the first cycle, after a gap) takes it as is.
-    const double var = cy.candidates[uk(k)].var;
-    const double share = in.present[uk(k)] && fused(o) && var > 0.0 ? std::min(1.0, out.vote.consensus_var / var) : 0.0;
+    // This cycle's share, averaged over kShareAveraging_s; dt 0 (the first cycle, after a gap)
+    // takes it as is.
+    const double share = in.present[uk(k)] && fused(o) ? consensus_share(out.vote, cy.candidates[uk(k)].var) : 0.0;
     h.fused_share += (cy.dt_s > 0.0 ? std::min(1.0, cy.dt_s / kShareAveraging_s) : 1.0) * (share - h.fused_share);
     if (!in.present[uk(k)]) continue;
     h.fused = fused(o);
